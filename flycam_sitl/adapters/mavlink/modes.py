@@ -56,6 +56,20 @@ _LABELS = {
 
 _BY_PAIR = {m.value: m for m in FlightMode}
 
+#: names of every PX4 mode (flown here or not), as the client side shows them
+_AUTO_SUB_NAMES = {SUB_READY: "READY", SUB_TAKEOFF: "TAKEOFF", SUB_LOITER: "HOLD", SUB_MISSION: "MISSION",
+                   SUB_RTL: "RTL", SUB_LAND: "LAND"}  # fmt: skip
+_MAIN_NAMES = {MAIN_MANUAL: "MANUAL", MAIN_ALTCTL: "ALTCTL", MAIN_POSCTL: "POSCTL", MAIN_ACRO: "ACRO",
+               MAIN_OFFBOARD: "OFFBOARD", MAIN_STABILIZED: "STABILIZED"}  # fmt: skip
+
+
+def px4_mode_name(custom_mode: int) -> str:
+    """Short name of any PX4 custom_mode (HOLD, TAKEOFF, OFFBOARD, ...; else AUTO.<sub> / MODE<main>.<sub>)."""
+    main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
+    if main == MAIN_AUTO:
+        return _AUTO_SUB_NAMES.get(sub, f"AUTO.{sub}")
+    return _MAIN_NAMES.get(main, f"MODE{main}.{sub}")
+
 
 def mode_from_main_sub(main: int, sub: int) -> FlightMode | None:
     """Mode for a DO_SET_MODE (main, sub) pair; None if PX4 has it but this simulator does not fly it."""

@@ -19,6 +19,7 @@ import numpy as np
 from flycam_sitl.adapters.config.mission import Mission
 from flycam_sitl.adapters.mavlink.client import control
 from flycam_sitl.adapters.mavlink.client.link import VehicleLink
+from flycam_sitl.adapters.mavlink.geo import DEFAULT_HOME, latlon_to_offset
 from flycam_sitl.adapters.zenoh_bus import codec, keys, session
 from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, TargetWatch
 from flycam_sitl.apps.agent.sensing import relative_neighbours, target_at
@@ -27,7 +28,6 @@ from flycam_sitl.core.formation import formation_command, goal_kinematics
 
 log = logging.getLogger("flycam_sitl.agent")
 
-EARTH_RADIUS = 6378137.0
 STREAM_BEFORE_OFFBOARD_S = 1.3  # PX4 wants the setpoint stream present > 1 s before OFFBOARD
 TICK_TOLERANCE_S = 1e-3  # a stamp this close before a tick counts (stamps are truncated to whole us / ms)
 LINK_LOST_S = 1.0  # wall seconds without telemetry -> "vehicle link lost" (setpoints have stopped already)
@@ -42,7 +42,7 @@ class AgentConfig:
     fleet: str
     sysid: int | None = None
     local_origin: tuple[float, float, float] | None = None  # position of the vehicle's LOCAL_NED origin (m)
-    geo_origin: tuple[float, float, float] = (47.397742, 8.545594, 488.0)  # origin of the mission frame
+    geo_origin: tuple[float, float, float] = DEFAULT_HOME  # origin of the mission frame
     takeoff_altitude: float | None = None  # m; default: seeded draw in the mission's [init] altitude range
     duration_s: float | None = None  # stop after this much mission time (None: run until signalled)
     connect_timeout_s: float = 60.0
@@ -56,8 +56,7 @@ def origin_from_home(home: tuple[float, float, float], geo_origin: tuple[float, 
     degE7 latitude/longitude quantise it to about 1 cm)."""
     lat0, lon0, alt0 = geo_origin
     lat, lon, alt = home
-    north = math.radians(lat - lat0) * EARTH_RADIUS
-    east = math.radians(lon - lon0) * EARTH_RADIUS * math.cos(math.radians(lat0))
+    north, east = latlon_to_offset(lat0, lon0, lat, lon)
     down = -(alt - alt0)
     home_ned = np.array([north, east, down])
     return home_ned - (home_local if home_local is not None else np.zeros(3))

@@ -7,6 +7,7 @@ import argparse
 import logging
 import sys
 
+from flycam_sitl.adapters.mavlink.geo import DEFAULT_HOME
 from flycam_sitl.apps import cli_types as ct
 from flycam_sitl.apps.agent import hostspec as hs
 
@@ -29,7 +30,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--local-origin", type=hs.origin_arg, default=None, metavar="N,E,D",
                    help="mission-frame position (m) of the vehicle's LOCAL_NED origin; default: from HOME_POSITION "
                         "(several ids: one triple per agent, separated by ';')")
-    p.add_argument("--geo-origin", type=ct.triple(), default=(47.397742, 8.545594, 488.0), metavar="LAT,LON,ALT",
+    p.add_argument("--geo-origin", type=ct.triple(), default=DEFAULT_HOME, metavar="LAT,LON,ALT",
                    help="geodetic origin of the mission frame (used with HOME_POSITION)")
     p.add_argument("--takeoff-alt", type=hs.altitude_arg, default=None, metavar="M",
                    help="take-off altitude (default: seeded draw within the mission's [init] altitudes; several ids: "

@@ -6,7 +6,8 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-DEFAULT_HOME = (47.397742, 8.545594, 488.0)  # PX4 SITL's Zurich home: lat deg, lon deg, alt m AMSL
+from flycam_sitl.adapters.mavlink.geo import DEFAULT_HOME
+
 DEFAULT_AIRFRAME = Path(__file__).resolve().parents[3] / "vehicles" / "x500.toml"
 
 

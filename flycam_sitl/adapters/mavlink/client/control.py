@@ -15,7 +15,8 @@ import time
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from flycam_sitl.adapters.mavlink.client.link import PX4_MAIN_AUTO, PX4_MAIN_OFFBOARD, PX4_SUB_LOITER, VehicleLink
+from flycam_sitl.adapters.mavlink.client.link import VehicleLink
+from flycam_sitl.adapters.mavlink.modes import MAIN_AUTO, MAIN_OFFBOARD, SUB_LOITER
 
 log = logging.getLogger(__name__)
 
@@ -103,11 +104,11 @@ def set_px4_mode(link: VehicleLink, main: int, sub: int = 0) -> None:
 
 
 def offboard(link: VehicleLink) -> None:
-    set_px4_mode(link, PX4_MAIN_OFFBOARD)
+    set_px4_mode(link, MAIN_OFFBOARD)
 
 
 def hold(link: VehicleLink) -> None:
-    set_px4_mode(link, PX4_MAIN_AUTO, PX4_SUB_LOITER)
+    set_px4_mode(link, MAIN_AUTO, SUB_LOITER)
 
 
 def send_setpoint(link: VehicleLink, t_boot_s: float, x: np.ndarray | None, v: np.ndarray | None = None,

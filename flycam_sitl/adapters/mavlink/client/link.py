@@ -19,6 +19,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.adapters.mavlink.client.clock import VehicleClock
+from flycam_sitl.adapters.mavlink.modes import px4_mode_name
 
 log = logging.getLogger(__name__)
 
@@ -26,23 +27,6 @@ os.environ.setdefault("MAVLINK20", "1")
 
 SOURCE_SYSTEM = 250  # not 255 (some stacks treat 255 as "the GCS") and not an autopilot id
 SOURCE_COMPONENT = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
-
-# PX4 main/sub modes (px4_custom_mode.h)
-PX4_MAIN_AUTO = 4
-PX4_MAIN_OFFBOARD = 6
-PX4_SUB_TAKEOFF = 2
-PX4_SUB_LOITER = 3
-PX4_SUB_LAND = 6
-
-
-def px4_mode_name(custom_mode: int) -> str:
-    main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
-    if main == PX4_MAIN_OFFBOARD:
-        return "OFFBOARD"
-    if main == PX4_MAIN_AUTO:
-        return {1: "READY", 2: "TAKEOFF", 3: "HOLD", 4: "MISSION", 5: "RTL", 6: "LAND"}.get(sub, f"AUTO.{sub}")
-    return {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 5: "ACRO", 7: "STABILIZED"}.get(main, f"MODE{main}.{sub}")
-
 
 @dataclass
 class Telemetry:
