@@ -89,6 +89,10 @@ class Link:
         self._out_len += n
         self.stats.frames_out += 1
 
+    def has_pending(self) -> bool:
+        """Frames are queued and not yet sent."""
+        return bool(self._out)
+
     def flush(self) -> None:
         if not self._out:
             return

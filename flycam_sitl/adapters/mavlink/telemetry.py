@@ -8,17 +8,15 @@ the whole fleet, so per-vehicle Python only runs for messages actually sent. SET
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from flycam_sitl.adapters.mavlink.heartbeat import heartbeat
-from flycam_sitl.adapters.mavlink.modes import FlightMode
-
-EARTH_RADIUS = 6_378_137.0  # m (WGS-84 equatorial); flat-earth projection around home
+from flycam_sitl.adapters.mavlink.geo import offset_to_latlon
+from flycam_sitl.core.so3 import R_to_euler, R_to_quat
 
 # sensors reported present, enabled and healthy in SYS_STATUS (MAVSDK's health: gyro, accel, mag, GPS, prearm)
 SENSORS = (
@@ -46,11 +44,11 @@ class VehicleView(Protocol):
     """What the builders read from a vehicle besides the physics snapshot."""
 
     sysid: int
-    mode: FlightMode
-    armed: bool
-    failsafe: bool
     landed_state: int
     battery_remaining: int  # percent
+
+    def heartbeat(self) -> mavlink.MAVLink_heartbeat_message:
+        """HEARTBEAT of the vehicle's autopilot personality (mode numbering, base_mode, system_status)."""
 
 
 @dataclass
@@ -85,26 +83,6 @@ def _clip_int(a: np.ndarray, lo: float, hi: float) -> list[int]:
     return np.clip(np.rint(a), lo, hi).astype(np.int64).tolist()  # type: ignore[no-any-return]
 
 
-def rotation_to_quaternion(R: np.ndarray) -> np.ndarray:
-    """(B,3,3) body-to-world rotations -> (B,4) Hamilton quaternions (w, x, y, z), w >= 0 (copysign method)."""
-    r00, r11, r22 = R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]
-    q = np.empty((R.shape[0], 4))
-    q[:, 0] = 0.5 * np.sqrt(np.maximum(0.0, 1.0 + r00 + r11 + r22))
-    q[:, 1] = np.copysign(0.5 * np.sqrt(np.maximum(0.0, 1.0 + r00 - r11 - r22)), R[:, 2, 1] - R[:, 1, 2])
-    q[:, 2] = np.copysign(0.5 * np.sqrt(np.maximum(0.0, 1.0 - r00 + r11 - r22)), R[:, 0, 2] - R[:, 2, 0])
-    q[:, 3] = np.copysign(0.5 * np.sqrt(np.maximum(0.0, 1.0 - r00 - r11 + r22)), R[:, 1, 0] - R[:, 0, 1])
-    q /= np.maximum(np.linalg.norm(q, axis=1, keepdims=True), 1e-12)
-    return q
-
-
-def rotation_to_euler(R: np.ndarray) -> np.ndarray:
-    """(B,3,3) -> (B,3) roll, pitch, yaw (ZYX, aerospace)."""
-    roll = np.arctan2(R[:, 2, 1], R[:, 2, 2])
-    pitch = np.arcsin(np.clip(-R[:, 2, 0], -1.0, 1.0))
-    yaw = np.arctan2(R[:, 1, 0], R[:, 0, 0])
-    return np.stack([roll, pitch, yaw], axis=1)
-
-
 def make_snapshot(
     t_sim: float,
     unix_start: float,
@@ -116,24 +94,25 @@ def make_snapshot(
     accel_world: np.ndarray,
     spawn: np.ndarray,
     load: float = 0.0,
+    *,
+    gravity: float | np.ndarray,
 ) -> Snapshot:
     """Telemetry for the whole fleet from the core state arrays (NED, FRD).
 
     ``x`` is each vehicle's position in its own local frame (origin at its spawn point, as every PX4 instance has its
-    own EKF origin); ``spawn`` (B,3) places those origins in the fleet frame whose origin is ``home``.
+    own EKF origin); ``spawn`` (B,3) places those origins in the fleet frame whose origin is ``home``. ``gravity``
+    (scalar or (B,)) is the g of the simulated physics (the airframe's), so HIGHRES_IMU reports the specific force the
+    model produces: at rest exactly -g along body z.
     """
     lat0, lon0, alt0 = home
     # the fleet's finite guard keeps the state finite; clipping keeps the integer fields in range
     x = np.clip(x, -1e9, 1e9)
-    coslat = EARTH_RADIUS * math.cos(math.radians(lat0))
-    home_lat = lat0 + np.degrees(spawn[:, 0] / EARTH_RADIUS)
-    home_lon = lon0 + np.degrees(spawn[:, 1] / coslat)
-    lat = home_lat + np.degrees(x[:, 0] / EARTH_RADIUS)
-    lon = home_lon + np.degrees(x[:, 1] / coslat)
-    euler = rotation_to_euler(R)
-    quat = rotation_to_quaternion(R)
-    g = np.array([0.0, 0.0, 9.80665])
-    f_world = accel_world - g
+    home_lat, home_lon = offset_to_latlon(lat0, lon0, spawn[:, 0], spawn[:, 1])
+    lat, lon = offset_to_latlon(lat0, lon0, spawn[:, 0] + x[:, 0], spawn[:, 1] + x[:, 1])
+    euler = np.stack(R_to_euler(R), axis=1)
+    quat = R_to_quat(R)
+    f_world = accel_world.copy()
+    f_world[:, 2] -= gravity
     accel_body = np.einsum("bji,bj->bi", R, f_world)
     hdg = np.degrees(euler[:, 2]) % 360.0
     gs = np.hypot(v[:, 0], v[:, 1])
@@ -154,8 +133,8 @@ def make_snapshot(
         accel=accel_body.tolist(),
         lat=_clip_int(lat * 1e7, -900_000_000, 900_000_000),
         lon=_clip_int(lon * 1e7, -1_800_000_000, 1_800_000_000),
-        alt_mm=_clip_int((alt0 - x[:, 2]) * 1000.0, -2**31 + 1, 2**31 - 1),
-        rel_alt_mm=_clip_int(-x[:, 2] * 1000.0, -2**31 + 1, 2**31 - 1),
+        alt_mm=_clip_int((alt0 - x[:, 2]) * 1000.0, -(2**31) + 1, 2**31 - 1),
+        rel_alt_mm=_clip_int(-x[:, 2] * 1000.0, -(2**31) + 1, 2**31 - 1),
         vel_cms=np.clip(np.rint(v * 100.0), -32767, 32767).astype(np.int64).tolist(),
         hdg_cdeg=_clip_int(hdg * 100.0, 0, 35999),
         groundspeed=gs.tolist(),
@@ -168,7 +147,7 @@ Builder = Callable[[Snapshot, int, VehicleView], mavlink.MAVLink_message]
 
 
 def _heartbeat(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
-    return heartbeat(v.mode, v.armed, v.failsafe)
+    return v.heartbeat()
 
 
 def _sys_status(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
@@ -219,9 +198,7 @@ def _global_position_int(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink
 
 def _vfr_hud(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
     gs = s.groundspeed[b]
-    return mavlink.MAVLink_vfr_hud_message(
-        gs, gs, s.hdg_cdeg[b] // 100, 0, s.alt_mm[b] * 1e-3, -s.vel[b][2]
-    )
+    return mavlink.MAVLink_vfr_hud_message(gs, gs, s.hdg_cdeg[b] // 100, 0, s.alt_mm[b] * 1e-3, -s.vel[b][2])
 
 
 def _highres_imu(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
@@ -252,7 +229,7 @@ def _home_position(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_messa
     return mavlink.MAVLink_home_position_message(
         s.home_lat_e7[b], s.home_lon_e7[b], s.home_alt_mm, 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
         s.time_usec,
-    )
+    )  # fmt: skip
 
 
 def _extended_sys_state(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
@@ -280,7 +257,8 @@ STREAM_INDEX = {mid: i for i, (mid, _, _) in enumerate(STREAMS)}
 BUILDERS = [b for _, _, b in STREAMS]
 NAMES = [n for _, n, _ in STREAMS]
 
-# default rates in Hz (sim time); 0 = off by default but can be enabled with SET_MESSAGE_INTERVAL
+# PX4's default rates in Hz (sim time) per link, the PX4 personality's streams; 0 = off by default but can be enabled
+# with SET_MESSAGE_INTERVAL. Another personality passes its own table to StreamTable.
 DEFAULT_RATES: dict[int, dict[str, float]] = {
     LINK_API: {
         "HEARTBEAT": 1.0, "SYS_STATUS": 5.0, "SYSTEM_TIME": 1.0, "GPS_RAW_INT": 5.0, "ATTITUDE": 50.0,
@@ -299,13 +277,19 @@ class StreamTable:
     """Periods and due times of every stream of every link of every vehicle: arrays of shape (B, L, S)."""
 
     def __init__(
-        self, n_vehicles: int, frame_dt: float, heartbeat_period: float = 1.0, links: int = 2, t0: float = 0.0
+        self,
+        n_vehicles: int,
+        frame_dt: float,
+        heartbeat_period: float = 1.0,
+        links: int = 2,
+        t0: float = 0.0,
+        default_rates: Mapping[int, Mapping[str, float]] = DEFAULT_RATES,
     ) -> None:
         S = len(STREAMS)
         self.frame_dt = frame_dt
         default = np.full((links, S), np.inf)
         for link in range(links):
-            for name, hz in DEFAULT_RATES[link].items():
+            for name, hz in default_rates[link].items():
                 if hz > 0:
                     default[link, NAMES.index(name)] = 1.0 / hz
         default[:, STREAM_INDEX[mavlink.MAVLINK_MSG_ID_HEARTBEAT]] = heartbeat_period
@@ -352,7 +336,3 @@ class StreamTable:
             return 0
         p = float(self.interval[vehicle, link, s])
         return -1 if not math.isfinite(p) else int(round(p * 1e6))
-
-    def rate_hz(self, vehicle: int, link: int, msg_id: int) -> float:
-        p = float(self.interval[vehicle, link, STREAM_INDEX[msg_id]])
-        return 0.0 if not math.isfinite(p) else 1.0 / p

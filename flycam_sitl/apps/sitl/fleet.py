@@ -30,10 +30,10 @@ from flycam_sitl.adapters.mavlink.telemetry import BUILDERS, LINK_GCS, Snapshot,
 from flycam_sitl.adapters.mavlink.tlog import TlogWriter
 from flycam_sitl.apps.sitl.arrays import FleetArrays
 from flycam_sitl.apps.sitl.config import FleetConfig
-from flycam_sitl.apps.sitl.parameters import specs_for
+from flycam_sitl.apps.sitl.personality import PX4
 from flycam_sitl.apps.sitl.truth import TruthWriter
 from flycam_sitl.apps.sitl.vehicle import Vehicle
-from flycam_sitl.core.airframe import Airframe
+from flycam_sitl.core.airframe import P_GRAVITY, Airframe
 from flycam_sitl.core.sim import advance_inplace
 from flycam_sitl.core.state import VehicleState
 
@@ -73,7 +73,9 @@ class Fleet:
             spawn[:, :2] = np.asarray(config.spawn, dtype=np.float64)
         self.spawn = spawn
         self.arrays = FleetArrays(VehicleState.on_ground(np.zeros((n, 3))), self.airframe)
-        self.streams = StreamTable(n, self.frame_dt, heartbeat_period=min(1.0, self.speed))
+        self.personality = PX4  # the autopilot every vehicle simulates (apps/sitl/personality)
+        rates = self.personality.default_rates
+        self.streams = StreamTable(n, self.frame_dt, heartbeat_period=min(1.0, self.speed), default_rates=rates)
         self.t = 0.0
         self.frame = 0
         self.wall_start = 0.0
@@ -93,7 +95,7 @@ class Fleet:
         self.selector = selectors.DefaultSelector()
         self.truth: TruthWriter | None = None
         signing = SigningConfig(config.signing_key) if config.signing_key else None
-        specs = specs_for(self.airframe)
+        specs = self.personality.param_specs(self.airframe)
         self.vehicles: list[Vehicle] = []
         try:
             for i in range(n):
@@ -108,7 +110,9 @@ class Fleet:
                     links.append(self._open(f"gcs{i}", sysid, gcs_local, config.gcs_port, signing, tlog))
                 self.links.append(links)
                 params = ParamTable(specs, {"MAV_SYS_ID": sysid})
-                v = Vehicle(i, sysid, self.arrays, self.streams, params, links, self._clock, config.home[2], self.speed)
+                v = Vehicle(
+                    i, sysid, self.arrays, self.streams, params, links, self._clock, config.home[2], self.personality
+                )
                 v.snapshot_fn = self.telemetry_snapshot
                 lat0, lon0, alt0 = config.home
                 v.local_frame = LocalFrame(lat0, lon0, alt0, float(spawn[i, 0]), float(spawn[i, 1]))
@@ -185,7 +189,7 @@ class Fleet:
             st = a.state
             accel = (st.v - a.prev_v) / self.frame_dt
             self._snap = make_snapshot(self.t, self.unix_start, self.config.home, st.x, st.v, st.R, st.omega, accel,
-                                       self.spawn, self.load)  # fmt: skip
+                                       self.spawn, self.load, gravity=a.params[:, P_GRAVITY])  # fmt: skip
             self._snap_frame = self.frame
         return self._snap
 
@@ -217,10 +221,7 @@ class Fleet:
             for b in bad.tolist():
                 log.error("vehicle %d: non-finite state, reset to the ground", b + 1)
                 st.data[b] = VehicleState.on_ground(np.zeros((1, 3))).data[0]
-                v = self.vehicles[b]
-                v.armed = False
-                v.mode = type(v.mode).HOLD
-                a.idle(b, 0.0)
+                self.vehicles[b].reset("non-finite state")
 
     # ------------------------------------------------------------------ loop
     def step_frame(self) -> None:
@@ -243,7 +244,7 @@ class Fleet:
         # most one frame (10 ms) of extra latency; command answers are flushed at once in _poll
         for links in self._flush_groups[self.frame % FLUSH_EVERY]:
             for link in links:
-                if link._out:
+                if link.has_pending():
                     link.flush()
         if self.truth is not None:
             self.truth.write(self.t, a.state.data)
@@ -257,7 +258,7 @@ class Fleet:
         for key, _ in events:
             link, handler = key.data
             link.receive(handler, now)
-            if link._out:
+            if link.has_pending():
                 link.flush()
 
     def run(self) -> None:

@@ -1,0 +1,27 @@
+"""Capability handlers of a simulated vehicle; each registers the messages and MAV_CMDs it handles (base.Router).
+
+To add one: write a ``Capability`` subclass with ``register(router)`` and append it to ``CAPABILITIES``.
+"""
+
+from __future__ import annotations
+
+from flycam_sitl.apps.sitl.capabilities.actions import ActionCapability
+from flycam_sitl.apps.sitl.capabilities.base import Capability
+from flycam_sitl.apps.sitl.capabilities.commands import CommandCapability
+from flycam_sitl.apps.sitl.capabilities.mission import MissionCapability
+from flycam_sitl.apps.sitl.capabilities.modes import ModeCapability
+from flycam_sitl.apps.sitl.capabilities.offboard import OffboardCapability
+from flycam_sitl.apps.sitl.capabilities.params import ParamCapability
+from flycam_sitl.apps.sitl.capabilities.services import ServiceCapability
+from flycam_sitl.apps.sitl.capabilities.streams import StreamCapability
+
+CAPABILITIES: list[type[Capability]] = [
+    CommandCapability,
+    ActionCapability,
+    ModeCapability,
+    ParamCapability,
+    MissionCapability,
+    OffboardCapability,
+    StreamCapability,
+    ServiceCapability,
+]

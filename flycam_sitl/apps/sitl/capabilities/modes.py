@@ -1,0 +1,30 @@
+"""Mode changes: the SET_MODE message and MAV_CMD_DO_SET_MODE; the personality numbers the modes and rules on them.
+
+SET_MODE must name this vehicle in target_system (0 is not accepted, as PX4 does); DO_SET_MODE follows the usual
+command targeting.
+"""
+
+from __future__ import annotations
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from flycam_sitl.adapters.mavlink import commands as cmds
+from flycam_sitl.apps.sitl.capabilities.base import Capability, Router, Target
+
+
+class ModeCapability(Capability):
+    def register(self, router: Router) -> None:
+        router.on_message(mavlink.MAVLINK_MSG_ID_SET_MODE, self._on_set_mode, Target.OWN)
+        router.on_command(mavlink.MAV_CMD_DO_SET_MODE, self._do_set_mode)
+
+    def _on_set_mode(self, msg: mavlink.MAVLink_message, link_index: int) -> None:
+        mode = self.v.personality.mode_from_set_mode(int(msg.base_mode), int(msg.custom_mode))
+        if mode is not None:
+            self.v.set_mode(mode)
+            self.v.announce()
+
+    def _do_set_mode(self, c: cmds.Command) -> int:
+        mode = self.v.personality.mode_from_command(c)
+        if mode is None:
+            return cmds.DENIED
+        return self.v.set_mode(mode)

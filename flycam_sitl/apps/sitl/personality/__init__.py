@@ -1,0 +1,8 @@
+"""Autopilot personalities: everything that differs between autopilots, one class each (base.Personality)."""
+
+from __future__ import annotations
+
+from flycam_sitl.apps.sitl.personality.base import Personality
+from flycam_sitl.apps.sitl.personality.px4 import PX4
+
+PERSONALITIES: dict[str, type[Personality]] = {PX4.name: PX4}

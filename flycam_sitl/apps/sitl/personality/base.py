@@ -1,0 +1,118 @@
+"""What an autopilot personality provides: the behaviour that differs between PX4 and ArduCopter.
+
+A personality is one object per vehicle (it may keep per-vehicle flight state such as the RTL leg). The vehicle
+owns the generic state (armed, mode, landed state, timers) and calls the personality for every decision an
+autopilot makes its own way; capability handlers call it for the semantics of the commands they decode. A second
+autopilot is a second subclass, selected per vehicle by the fleet; nothing else branches on the autopilot.
+"""
+
+from __future__ import annotations
+
+import enum
+from abc import ABC, abstractmethod
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, ClassVar
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from flycam_sitl.adapters.mavlink.commands import Command
+from flycam_sitl.adapters.mavlink.params import ParamSpec
+from flycam_sitl.core.airframe import Airframe
+
+if TYPE_CHECKING:
+    from flycam_sitl.apps.sitl.vehicle import Vehicle
+
+
+class Personality(ABC):
+    #: short name (``--autopilot`` value)
+    name: ClassVar[str]
+    #: default stream rates in Hz per link (LINK_API, LINK_GCS) and stream name; 0 = off until asked
+    default_rates: ClassVar[Mapping[int, Mapping[str, float]]]
+
+    def __init__(self, vehicle: Vehicle) -> None:
+        self.v = vehicle
+
+    # ------------------------------------------------------------ identity
+    @staticmethod
+    @abstractmethod
+    def param_specs(airframe: Airframe) -> list[ParamSpec]:
+        """The parameter table of a vehicle with this airframe (autopilot parameters + FC_* airframe tunables)."""
+
+    @property
+    @abstractmethod
+    def initial_mode(self) -> enum.Enum:
+        """Mode at boot and after a reset."""
+
+    @abstractmethod
+    def heartbeat(self) -> mavlink.MAVLink_heartbeat_message:
+        """HEARTBEAT for the vehicle's current mode, arming and failsafe state (type, autopilot, base/custom mode,
+        system_status)."""
+
+    @abstractmethod
+    def autopilot_version(self) -> mavlink.MAVLink_autopilot_version_message: ...
+
+    # --------------------------------------------------------------- modes
+    @abstractmethod
+    def mode_from_set_mode(self, base_mode: int, custom_mode: int) -> enum.Enum | None:
+        """Mode asked for by a SET_MODE message; None = not a mode this autopilot flies (ignored)."""
+
+    @abstractmethod
+    def mode_from_command(self, c: Command) -> enum.Enum | None:
+        """Mode asked for by MAV_CMD_DO_SET_MODE; None = DENIED."""
+
+    @abstractmethod
+    def set_mode(self, mode: enum.Enum) -> int:
+        """Apply the mode rules (allowed transitions) and switch; returns a MAV_RESULT."""
+
+    @abstractmethod
+    def apply_mode(self) -> None:
+        """Write the setpoint row that the current mode and arming state ask for."""
+
+    # -------------------------------------------------------------- arming
+    @abstractmethod
+    def arming_refused(self, force: bool) -> int | None:
+        """Pre-arm checks: None = arm, else the MAV_RESULT (after a STATUSTEXT saying why)."""
+
+    @abstractmethod
+    def on_disarmed(self) -> None:
+        """Mode changes that follow a disarm (before the disarmed row is written)."""
+
+    # -------------------------------------------------------------- flight
+    @abstractmethod
+    def takeoff_command(self, c: Command) -> int:
+        """MAV_CMD_NAV_TAKEOFF with this autopilot's parameter semantics."""
+
+    @abstractmethod
+    def land(self) -> int: ...
+
+    @abstractmethod
+    def return_to_launch(self) -> int: ...
+
+    @abstractmethod
+    def reposition(self, c: Command) -> int:
+        """MAV_CMD_DO_REPOSITION (lat/lon already checked to be finite and in range)."""
+
+    @abstractmethod
+    def accepts_setpoints(self) -> bool:
+        """True if an offboard/guided setpoint is applied at once (right mode, armed)."""
+
+    @abstractmethod
+    def setpoint_timeout(self) -> float:
+        """Seconds after the last setpoint that the stream counts as lost."""
+
+    # -------------------------------------------------------------- timers
+    @abstractmethod
+    def on_ramp_done(self) -> None:
+        """The position reference reached the end of a takeoff/RTL/goto ramp."""
+
+    @abstractmethod
+    def on_touchdown(self) -> None:
+        """Armed and the ground contact just began."""
+
+    @abstractmethod
+    def tick(self, t: float, landed: bool) -> None:
+        """10 Hz while armed: setpoint-loss failsafe, auto-disarm."""
+
+    @abstractmethod
+    def landed_state(self, landed: bool) -> int:
+        """MAV_LANDED_STATE for EXTENDED_SYS_STATE."""

@@ -1,0 +1,140 @@
+"""The PX4 personality: HEARTBEAT identity and mode numbering (adapters/mavlink/modes.py), mode rules, arming
+checks, offboard-loss failsafe, auto-disarm, the parameter table and default streams.
+
+Flight behaviours (takeoff, land, RTL legs, goto) are in px4_flight.py; this class combines both.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from flycam_sitl.adapters.mavlink import commands as cmds
+from flycam_sitl.adapters.mavlink.commands import Command
+from flycam_sitl.adapters.mavlink.heartbeat import autopilot_version, heartbeat
+from flycam_sitl.adapters.mavlink.modes import FlightMode, mode_from_custom, mode_from_main_sub
+from flycam_sitl.adapters.mavlink.params import ParamSpec
+from flycam_sitl.adapters.mavlink.telemetry import DEFAULT_RATES
+from flycam_sitl.apps.sitl.parameters import airframe_specs
+from flycam_sitl.apps.sitl.personality.px4_flight import PX4Flight, RtlPhase
+from flycam_sitl.apps.sitl.personality.px4_params import PX4_PARAMS
+from flycam_sitl.core.airframe import Airframe
+
+#: modes a disarm or an arm on the ground leaves for Hold (PX4 does not stay in a finished flight task)
+_FLIGHT_TASKS = (FlightMode.LAND, FlightMode.TAKEOFF, FlightMode.RTL)
+
+
+class PX4(PX4Flight):
+    name = "px4"
+    default_rates = DEFAULT_RATES
+
+    @staticmethod
+    def param_specs(airframe: Airframe) -> list[ParamSpec]:
+        return list(PX4_PARAMS) + airframe_specs(airframe)
+
+    @property
+    def initial_mode(self) -> enum.Enum:
+        return FlightMode.HOLD
+
+    def _mode(self) -> FlightMode:
+        mode = self.v.mode
+        assert isinstance(mode, FlightMode)
+        return mode
+
+    def heartbeat(self) -> mavlink.MAVLink_heartbeat_message:
+        return heartbeat(self._mode(), self.v.armed, self.v.failsafe)
+
+    def autopilot_version(self) -> mavlink.MAVLink_autopilot_version_message:
+        return autopilot_version(self.v.sysid)
+
+    # --------------------------------------------------------------- modes
+    def mode_from_set_mode(self, base_mode: int, custom_mode: int) -> enum.Enum | None:
+        if not base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return None
+        return mode_from_custom(custom_mode)
+
+    def mode_from_command(self, c: Command) -> enum.Enum | None:
+        """DO_SET_MODE: p1 base mode with CUSTOM_MODE_ENABLED, p2 PX4 main mode, p3 sub mode (NaN = 0)."""
+        if not c.finite(1, 2) or not int(c.param(1)) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return None
+        sub = c.param(3) if math.isfinite(c.param(3)) else 0.0
+        return mode_from_main_sub(int(c.param(2)), int(sub))
+
+    def set_mode(self, mode: enum.Enum) -> int:
+        v = self.v
+        if mode is FlightMode.OFFBOARD and not v.setpoint_fresh():
+            v.say(mavlink.MAV_SEVERITY_CRITICAL, "Switching to Offboard is currently not possible: no setpoints")
+            return cmds.DENIED
+        if mode is FlightMode.TAKEOFF:
+            if not v.armed:
+                return cmds.TEMPORARILY_REJECTED
+            return self.takeoff(v.params["MIS_TAKEOFF_ALT"])
+        if mode is v.mode and mode is not FlightMode.OFFBOARD and not v.arrays.ramp_active[v.index]:
+            return cmds.ACCEPTED
+        assert isinstance(mode, FlightMode)
+        self._switch(mode)
+        self.rtl_phase = RtlPhase.START
+        self.apply_mode()
+        return cmds.ACCEPTED
+
+    def accepts_setpoints(self) -> bool:
+        return self.v.mode is FlightMode.OFFBOARD and self.v.armed
+
+    def setpoint_timeout(self) -> float:
+        return self.v.params["COM_OF_LOSS_T"]
+
+    # -------------------------------------------------------------- arming
+    def arming_refused(self, force: bool) -> int | None:
+        v = self.v
+        if force:
+            return None
+        if not v.landed():
+            v.say(mavlink.MAV_SEVERITY_CRITICAL, "Arming denied: not landed")
+            return cmds.DENIED
+        if v.mode in _FLIGHT_TASKS:
+            v.mode = FlightMode.HOLD
+        if v.mode is FlightMode.OFFBOARD and not v.setpoint_fresh():
+            v.say(mavlink.MAV_SEVERITY_CRITICAL, "Arming denied: no offboard signal")
+            return cmds.DENIED
+        return None
+
+    def on_disarmed(self) -> None:
+        if self.v.mode in _FLIGHT_TASKS:
+            self.v.mode = FlightMode.HOLD
+
+    # -------------------------------------------------------------- timers
+    def on_touchdown(self) -> None:
+        if self.v.mode in (FlightMode.LAND, FlightMode.RTL):
+            self.v.say(mavlink.MAV_SEVERITY_INFO, "Landing detected")
+            self._idle_on_ground()
+
+    def tick(self, t: float, landed: bool) -> None:
+        """Offboard loss (COM_OF_LOSS_T -> Hold, failsafe flag) and auto-disarm (COM_DISARM_LAND/_PRFLT)."""
+        v = self.v
+        if v.mode is FlightMode.OFFBOARD and not v.setpoint_fresh():
+            v.mode = FlightMode.HOLD
+            self.apply_mode()
+            v.failsafe = True
+            v.say(mavlink.MAV_SEVERITY_CRITICAL, "Failsafe activated: offboard signal lost, holding")
+        if not landed:
+            return
+        if v.has_flown:
+            delay = v.params["COM_DISARM_LAND"]
+            if delay > 0 and t - v.landed_since >= delay:
+                v.disarm(False, "auto disarm on land")
+        else:
+            delay = v.params["COM_DISARM_PRFLT"]
+            if delay > 0 and t - v.armed_time >= delay and v.mode is not FlightMode.TAKEOFF:
+                v.disarm(False, "auto preflight disarming")
+
+    def landed_state(self, landed: bool) -> int:
+        mode = self.v.mode
+        if landed and mode is not FlightMode.TAKEOFF:
+            return mavlink.MAV_LANDED_STATE_ON_GROUND
+        if mode is FlightMode.TAKEOFF:
+            return mavlink.MAV_LANDED_STATE_TAKEOFF
+        if mode is FlightMode.LAND or (mode is FlightMode.RTL and self.rtl_phase is RtlPhase.LAND):
+            return mavlink.MAV_LANDED_STATE_LANDING
+        return mavlink.MAV_LANDED_STATE_IN_AIR

@@ -1,0 +1,169 @@
+"""PX4's flight behaviours in the SITL: takeoff, land, RTL legs, goto (DO_REPOSITION) and what each mode holds.
+
+Part of the PX4 personality (personality/px4.py), kept apart so that file stays the identity and the rules.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from flycam_sitl.adapters.mavlink import commands as cmds
+from flycam_sitl.adapters.mavlink.commands import Command
+from flycam_sitl.adapters.mavlink.modes import FlightMode
+from flycam_sitl.apps.sitl.personality.base import Personality
+
+IDLE_THRUST_FRACTION = 0.1  # of hover thrust, armed on the ground
+MAX_ALTITUDE = 1000.0  # m above home for takeoff and goto targets
+MAX_DISTANCE = 10_000.0  # m from home for goto targets
+LAND_Z = 0.5  # m below the ground: a landing reference ends under the ground so the vehicle settles on it
+
+
+class RtlPhase(enum.Enum):
+    """The legs of PX4's RTL, in order."""
+
+    START = 0  # not begun (RTL entered; landed: nothing to do)
+    CLIMB = 1  # to RTL_RETURN_ALT if lower
+    RETURN = 2  # fly home at MPC_XY_CRUISE
+    LAND = 3  # descend on home at MPC_LAND_SPEED
+
+
+class PX4Flight(Personality):
+    rtl_phase = RtlPhase.START
+
+    # ----------------------------------------------------------- helpers
+    def _idle_on_ground(self) -> None:
+        a, b = self.v.arrays, self.v.index
+        a.idle(b, IDLE_THRUST_FRACTION * a.hover_thrust(b))
+
+    def _switch(self, mode: FlightMode) -> None:
+        self.v.mode = mode
+        self.v.failsafe = False
+
+    # ------------------------------------------------------------ takeoff
+    def takeoff_command(self, c: Command) -> int:
+        """param7 = altitude AMSL (NaN: MIS_TAKEOFF_ALT above home), param4 = yaw deg (NaN: keep)."""
+        v = self.v
+        alt_amsl = c.param(7)
+        if math.isnan(alt_amsl):
+            rel = v.params["MIS_TAKEOFF_ALT"]
+        elif math.isfinite(alt_amsl):
+            rel = alt_amsl - v.home_alt
+        else:
+            return cmds.DENIED
+        if not (0.1 <= rel <= MAX_ALTITUDE):
+            return cmds.DENIED
+        yaw = c.param(4)
+        if not math.isnan(yaw) and not math.isfinite(yaw):
+            return cmds.DENIED
+        if not v.armed:
+            return cmds.TEMPORARILY_REJECTED
+        return self.takeoff(rel, math.radians(yaw) if math.isfinite(yaw) else None)
+
+    def takeoff(self, rel_alt: float, yaw: float | None = None) -> int:
+        v = self.v
+        a, b = v.arrays, v.index
+        x = a.position(b)
+        self._switch(FlightMode.TAKEOFF)
+        v.say(mavlink.MAV_SEVERITY_INFO, f"Takeoff to {rel_alt:.1f} m")
+        start = (x[0], x[1], min(x[2], 0.0))
+        a.ramp(b, start, (x[0], x[1], -rel_alt), v.params["MPC_TKO_SPEED"], yaw)
+        return cmds.ACCEPTED
+
+    # --------------------------------------------------------- land, RTL
+    def land(self) -> int:
+        return self.set_mode(FlightMode.LAND)
+
+    def return_to_launch(self) -> int:
+        return self.set_mode(FlightMode.RTL)
+
+    def _land_here(self) -> None:
+        v = self.v
+        if v.landed():
+            self._idle_on_ground()
+            return
+        x = v.arrays.position(v.index)
+        v.arrays.ramp(v.index, x, (x[0], x[1], LAND_Z), v.params["MPC_LAND_SPEED"])
+        v.say(mavlink.MAV_SEVERITY_INFO, "Landing at current position")
+
+    def _rtl_step(self) -> None:
+        """Start the next RTL leg: climb to RTL_RETURN_ALT (if lower), fly home at MPC_XY_CRUISE, land."""
+        v = self.v
+        a, b = v.arrays, v.index
+        x = a.position(b)
+        phase = self.rtl_phase
+        if phase is RtlPhase.START:
+            if v.landed():
+                self._idle_on_ground()
+                return
+            v.say(mavlink.MAV_SEVERITY_INFO, "RTL: climbing")
+            self.rtl_phase = RtlPhase.CLIMB
+            a.ramp(b, x, (x[0], x[1], min(x[2], -v.params["RTL_RETURN_ALT"])), v.params["MPC_Z_VEL_MAX_UP"])
+        elif phase is RtlPhase.CLIMB:
+            self.rtl_phase = RtlPhase.RETURN
+            a.ramp(b, x, (0.0, 0.0, x[2]), v.params["MPC_XY_CRUISE"])
+        elif phase is RtlPhase.RETURN:
+            self.rtl_phase = RtlPhase.LAND  # descend on the home position (the reference, not where the vehicle lags)
+            a.ramp(b, (0.0, 0.0, x[2]), (0.0, 0.0, LAND_Z), v.params["MPC_LAND_SPEED"])
+            v.say(mavlink.MAV_SEVERITY_INFO, "RTL: landing")
+
+    # --------------------------------------------------------------- goto
+    def reposition(self, c: Command) -> int:
+        """DO_REPOSITION (MAVSDK goto_location): fly in a straight line to lat/lon/alt (AMSL; above home for the
+        relative/terrain frames of COMMAND_INT), then hold there (mode AUTO.LOITER)."""
+        v = self.v
+        if not v.armed or v.landed():
+            return cmds.TEMPORARILY_REJECTED
+        a, b = v.arrays, v.index
+        x = a.position(b)
+        alt = c.param(7)
+        if math.isnan(alt):
+            down = x[2]
+        elif math.isfinite(alt):
+            relative = c.is_int and c.frame != mavlink.MAV_FRAME_GLOBAL_INT and c.frame != mavlink.MAV_FRAME_GLOBAL
+            down = -alt if relative else v.home_alt - alt
+        else:
+            return cmds.DENIED
+        target = v.local_frame.to_local(c.param(5), c.param(6), v.home_alt)[:2] + (down,)
+        if not (math.hypot(target[0], target[1]) <= MAX_DISTANCE and -MAX_ALTITUDE <= down <= 0.0):
+            return cmds.DENIED
+        speed = c.param(1) if math.isfinite(c.param(1)) and 0.1 <= c.param(1) <= 20.0 else v.params["MPC_XY_CRUISE"]
+        yaw = math.radians(c.param(4)) if math.isfinite(c.param(4)) else None
+        self._switch(FlightMode.HOLD)
+        a.ramp(b, x, target, speed, yaw)
+        return cmds.ACCEPTED
+
+    # ------------------------------------------------------- mode -> row
+    def apply_mode(self) -> None:
+        v = self.v
+        a, b = v.arrays, v.index
+        if not v.armed:
+            a.idle(b, 0.0)
+            return
+        mode = v.mode
+        if mode is FlightMode.OFFBOARD:
+            target = v.offboard.last_target
+            if target is not None:
+                a.offboard(b, target, bool(v.params["FC_SP_PROPAGATE"]))
+            else:
+                a.hold(b)
+        elif mode is FlightMode.LAND:
+            self._land_here()
+        elif mode is FlightMode.RTL:
+            self._rtl_step()
+        elif mode is FlightMode.TAKEOFF:
+            pass  # the takeoff ramp is already written
+        elif v.landed():  # HOLD, POSCTL, READY
+            self._idle_on_ground()
+        else:
+            a.hold(b)
+
+    def on_ramp_done(self) -> None:
+        v = self.v
+        if v.mode is FlightMode.TAKEOFF:
+            v.mode = FlightMode.HOLD
+            v.say(mavlink.MAV_SEVERITY_INFO, "Takeoff complete, holding")
+        elif v.mode is FlightMode.RTL and self.rtl_phase in (RtlPhase.CLIMB, RtlPhase.RETURN):
+            self._rtl_step()

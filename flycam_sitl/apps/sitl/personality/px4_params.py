@@ -1,0 +1,21 @@
+"""PX4's parameters as the SITL exposes them (PX4 names, types, defaults and units)."""
+
+from __future__ import annotations
+
+from flycam_sitl.adapters.mavlink.params import INT32, REAL32, ParamSpec
+
+PX4_PARAMS = [
+    ParamSpec("MIS_TAKEOFF_ALT", REAL32, 2.5, 0.1, 1000.0, "takeoff altitude above home (m) when NAV_TAKEOFF has NaN"),
+    ParamSpec("RTL_RETURN_ALT", REAL32, 60.0, 0.0, 1000.0, "RTL climbs to at least this altitude above home (m)"),
+    ParamSpec("COM_OF_LOSS_T", REAL32, 1.0, 0.0, 60.0, "offboard setpoint timeout (s) before failsafe to Hold"),
+    ParamSpec("COM_DISARM_LAND", REAL32, 2.0, -1.0, 20.0, "auto-disarm delay after landing (s), <= 0 disables"),
+    ParamSpec("COM_DISARM_PRFLT", REAL32, 10.0, -1.0, 60.0, "auto-disarm if no takeoff after arming (s), <= 0 off"),
+    ParamSpec("MPC_TKO_SPEED", REAL32, 1.5, 0.2, 5.0, "takeoff climb speed (m/s)"),
+    ParamSpec("MPC_LAND_SPEED", REAL32, 0.7, 0.2, 3.0, "landing descent speed (m/s)"),
+    ParamSpec("MPC_XY_CRUISE", REAL32, 5.0, 0.5, 20.0, "horizontal speed of RTL (m/s)"),
+    ParamSpec("MPC_Z_VEL_MAX_UP", REAL32, 3.0, 0.5, 8.0, "vertical speed of RTL climbs (m/s)"),
+    ParamSpec("MAV_SYS_ID", INT32, 1, 1, 254, "MAVLink system id (takes effect after a restart, as on PX4)"),
+    ParamSpec("MAV_TYPE", INT32, 2, 2, 2, "MAV_TYPE_QUADROTOR (read-only)"),
+    ParamSpec("SYS_AUTOSTART", INT32, 4001, 4001, 4001, "PX4 airframe id of a generic quadrotor (read-only)"),
+    ParamSpec("FC_SP_PROPAGATE", INT32, 1, 0, 1, "1: position+velocity offboard setpoints are extrapolated"),
+]
