@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -108,3 +110,10 @@ def orthonormality_error(R: F64) -> F64:  # noqa: N803
     eye = np.eye(3)
     out: F64 = np.linalg.norm(np.swapaxes(R, -1, -2) @ R - eye, axis=(-2, -1))
     return out
+
+
+def rotate_z(v: tuple[float, float, float], yaw: float) -> tuple[float, float, float]:
+    """One 3-vector rotated by heading ``yaw`` about the world z axis: ``rot_z(yaw) @ v`` in plain floats (the
+    per-message path of the MAVLink side, where a numpy call per vector would cost more than the arithmetic)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return (c * v[0] - s * v[1], s * v[0] + c * v[1], v[2])

@@ -19,10 +19,10 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
-import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.adapters.mavlink.geo import LocalFrame
+from flycam_sitl.core.so3 import rotate_z
 
 # SET_POSITION_TARGET_LOCAL_NED type_mask bits (POSITION_TARGET_TYPEMASK)
 PX_IGNORE, PY_IGNORE, PZ_IGNORE = 1, 2, 4
@@ -99,11 +99,6 @@ def _finite(name: str, values: tuple[float, ...], bound: float) -> None:
             raise SetpointError(f"{name} {v:g} beyond {bound:g}")
 
 
-def _rot_yaw(v: tuple[float, float, float], yaw: float) -> tuple[float, float, float]:
-    c, s = math.cos(yaw), math.sin(yaw)
-    return (c * v[0] - s * v[1], s * v[0] + c * v[1], v[2])
-
-
 Pose = Callable[[], tuple[tuple[float, float, float], float]]
 
 
@@ -147,10 +142,10 @@ def decode_position_target(
         if frame in (FRAME_BODY_NED, FRAME_BODY_OFFSET_NED):
             if any_vel and not all(vel_used[:2]) and any(vel_used[:2]):
                 raise SetpointError("body frame needs both horizontal velocity axes")
-            vel = _rot_yaw(vel, current_yaw)
-            acc = _rot_yaw(acc, current_yaw)
+            vel = rotate_z(vel, current_yaw)
+            acc = rotate_z(acc, current_yaw)
         if frame in (FRAME_LOCAL_OFFSET_NED, FRAME_BODY_OFFSET_NED) and any_pos:
-            off = _rot_yaw(pos, current_yaw) if frame == FRAME_BODY_OFFSET_NED else pos
+            off = rotate_z(pos, current_yaw) if frame == FRAME_BODY_OFFSET_NED else pos
             pos = (current_position[0] + off[0], current_position[1] + off[1], current_position[2] + off[2])
             _finite("position", pos, limits.position)
     if all(pos_used):
@@ -215,15 +210,3 @@ def decode_attitude_target(msg: mavlink.MAVLink_set_attitude_target_message, lim
         raise SetpointError(f"quaternion norm {n:g} not ~1")
     qn = tuple(v / n for v in q)
     return OffboardTarget(kind=KIND_ATTITUDE, quaternion=qn, body_rates=rates, thrust=thrust)  # type: ignore[arg-type]
-
-
-def quat_to_dcm(q: tuple[float, float, float, float]) -> np.ndarray:
-    """Hamilton (w, x, y, z) body-to-world quaternion -> rotation matrix."""
-    w, x, y, z = q
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )

@@ -17,11 +17,11 @@ from flycam_sitl.adapters.mavlink.offboard import (
     KIND_POSITION,
     KIND_RATES,
     OffboardTarget,
-    quat_to_dcm,
 )
 from flycam_sitl.core import setpoint as spm
 from flycam_sitl.core.airframe import P_FMAX, P_GRAVITY, P_MASS, P_SIZE, Airframe
 from flycam_sitl.core.setpoint import Mode, Setpoint
+from flycam_sitl.core.so3 import quat_to_R
 from flycam_sitl.core.state import VehicleState
 
 
@@ -122,7 +122,7 @@ class FleetArrays:
         if t.kind in (KIND_ATTITUDE, KIND_RATES):
             v[spm.MODE] = float(Mode.ATTITUDE if t.kind == KIND_ATTITUDE else Mode.RATES)
             if t.kind == KIND_ATTITUDE:
-                v[spm.R_D] = quat_to_dcm(t.quaternion).reshape(9).tolist()
+                v[spm.R_D] = quat_to_R(np.asarray(t.quaternion)).reshape(9).tolist()
             v[spm.OMEGA_D] = t.body_rates
             v[spm.THRUST] = t.thrust * self.max_thrust(b)
             self.setpoint.data[b] = v

@@ -1,0 +1,158 @@
+"""The vehicle's shape after the split: routing table from the capabilities, the PX4 personality, one maths.
+
+The maths tests keep the helpers that telemetry.py and offboard.py had before they used core/so3.py and
+adapters/mavlink/geo.py, and prove the shared ones give the same wire output (or the same attitude).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mavlink
+from sitl_gcs import fleet_ports
+
+from flycam_sitl.adapters.mavlink.geo import EARTH_RADIUS
+from flycam_sitl.adapters.mavlink.telemetry import make_snapshot
+from flycam_sitl.apps.sitl import Fleet, FleetConfig
+from flycam_sitl.apps.sitl.capabilities.base import Router, Target
+from flycam_sitl.apps.sitl.parameters import AIRFRAME_PARAMS
+from flycam_sitl.apps.sitl.personality import PERSONALITIES, PX4
+from flycam_sitl.apps.sitl.personality.px4_params import PX4_PARAMS
+from flycam_sitl.apps.sitl.personality.px4_flight import RtlPhase
+from flycam_sitl.core.so3 import R_to_euler, R_to_quat, euler_to_R, quat_to_R, rot_z, rotate_z
+
+
+# ------------------------------------------------------------------ the helpers as they were
+def _old_quaternion(R: np.ndarray) -> np.ndarray:
+    r00, r11, r22 = R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]
+    q = np.empty((R.shape[0], 4))
+    q[:, 0] = 0.5 * np.sqrt(np.maximum(0.0, 1.0 + r00 + r11 + r22))
+    q[:, 1] = np.copysign(0.5 * np.sqrt(np.maximum(0.0, 1.0 + r00 - r11 - r22)), R[:, 2, 1] - R[:, 1, 2])
+    q[:, 2] = np.copysign(0.5 * np.sqrt(np.maximum(0.0, 1.0 - r00 + r11 - r22)), R[:, 0, 2] - R[:, 2, 0])
+    q[:, 3] = np.copysign(0.5 * np.sqrt(np.maximum(0.0, 1.0 - r00 - r11 + r22)), R[:, 1, 0] - R[:, 0, 1])
+    q /= np.maximum(np.linalg.norm(q, axis=1, keepdims=True), 1e-12)
+    return q
+
+
+def _old_euler(R: np.ndarray) -> np.ndarray:
+    return np.stack([np.arctan2(R[:, 2, 1], R[:, 2, 2]), np.arcsin(np.clip(-R[:, 2, 0], -1.0, 1.0)),
+                     np.arctan2(R[:, 1, 0], R[:, 0, 0])], axis=1)  # fmt: skip
+
+
+def _rotations(n: int) -> np.ndarray:
+    rng = np.random.default_rng(7)
+    q = rng.normal(size=(n, 4))
+    R = quat_to_R(q)
+    # the awkward cases: identity, 180 deg about each axis, tiny angles, yaw only at +-pi
+    special = [np.eye(3), np.diag([1.0, -1, -1]), np.diag([-1.0, 1, -1]), np.diag([-1.0, -1, 1]),
+               euler_to_R(1e-9, -1e-9, 3e-9), rot_z(math.pi), rot_z(-math.pi + 1e-12)]  # fmt: skip
+    return np.concatenate([R, np.stack(special)])
+
+
+def test_quaternion_from_so3_is_the_same_attitude_and_the_same_float32_on_the_wire():
+    R = _rotations(5000)
+    old, new = _old_quaternion(R), R_to_quat(R)
+    assert np.all(new[:, 0] >= 0.0)
+    # same attitude: q and -q are one rotation
+    assert np.allclose(np.abs(np.einsum("ij,ij->i", old, new)), 1.0, atol=1e-12)
+    # Shepperd's method rebuilds R to round-off; the old copysign method loses small components (sqrt of a
+    # cancelled difference: ~1e-8 near identity), so where they differ the new one is the exact one
+    assert np.allclose(quat_to_R(new), R, atol=1e-12)
+    assert np.allclose(old, new, atol=1e-7)
+    # on the wire (float32) they agree except for those lost small components and w = 0 turns (sign of q free)
+    w_pos = old[:, 0] > 1e-6
+    same = np.all(old[w_pos].astype(np.float32) == new[w_pos].astype(np.float32), axis=1)
+    assert same.mean() > 0.99
+
+
+def test_euler_from_so3_matches_the_old_helper():
+    R = _rotations(5000)
+    assert np.allclose(np.stack(R_to_euler(R), axis=1), _old_euler(R), atol=1e-13, rtol=0)
+
+
+def test_geodesy_from_geo_matches_the_old_projection_to_a_tenth_of_a_millimetre():
+    lat0, lon0, alt0 = 47.397742, 8.545594, 488.0
+    rng = np.random.default_rng(3)
+    spawn = np.zeros((50, 3))
+    spawn[:, :2] = rng.uniform(-300, 300, (50, 2))
+    x = rng.uniform(-500, 500, (50, 3))
+    R = np.broadcast_to(np.eye(3), (50, 3, 3)).copy()
+    zeros = np.zeros((50, 3))
+    s = make_snapshot(1.0, 0.0, (lat0, lon0, alt0), x, zeros, R, zeros, zeros, spawn, gravity=9.81)
+    coslat = EARTH_RADIUS * math.cos(math.radians(lat0))
+    lat = lat0 + np.degrees(spawn[:, 0] / EARTH_RADIUS) + np.degrees(x[:, 0] / EARTH_RADIUS)
+    lon = lon0 + np.degrees(spawn[:, 1] / coslat) + np.degrees(x[:, 1] / coslat)
+    assert np.max(np.abs(np.array(s.lat) - lat * 1e7)) <= 0.5 + 1e-6  # int degE7: at most the rounding
+    assert np.max(np.abs(np.array(s.lon) - lon * 1e7)) <= 0.5 + 1e-6
+    home_lat = np.rint((lat0 + np.degrees(spawn[:, 0] / EARTH_RADIUS)) * 1e7)
+    assert np.array_equal(np.array(s.home_lat_e7), home_lat.astype(int))
+
+
+def test_imu_reports_the_airframe_gravity():
+    R = np.stack([np.eye(3), euler_to_R(0.0, 0.3, 1.0)])
+    zeros = np.zeros((2, 3))
+    s = make_snapshot(0.0, 0.0, (0.0, 0.0, 0.0), zeros, zeros, R, zeros, zeros, zeros, gravity=np.array([9.81, 3.7]))
+    assert s.accel[0] == pytest.approx([0.0, 0.0, -9.81])
+    assert s.accel[1] == pytest.approx((R[1].T @ np.array([0.0, 0.0, -3.7])).tolist())
+
+
+def test_rotate_z_is_rot_z_applied():
+    for yaw in (0.0, 0.7, -2.9, math.pi):
+        v = (1.5, -2.0, 0.25)
+        assert rotate_z(v, yaw) == pytest.approx((rot_z(yaw) @ np.array(v)).tolist(), abs=1e-15)
+
+
+# ------------------------------------------------------------------ routing and personality
+def test_router_refuses_duplicates_and_filters_targets():
+    r = Router(sysid=3)
+    seen: list[int] = []
+    r.on_message(mavlink.MAVLINK_MSG_ID_PING, lambda m, li: seen.append(li))
+    r.on_message(mavlink.MAVLINK_MSG_ID_SET_MODE, lambda m, li: seen.append(10 + li), Target.OWN)
+    with pytest.raises(ValueError, match="twice"):
+        r.on_message(mavlink.MAVLINK_MSG_ID_PING, lambda m, li: None)
+    r.on_command(400, lambda c: 0)
+    with pytest.raises(ValueError, match="twice"):
+        r.on_command(400, lambda c: 0)
+    assert r.route(mavlink.MAVLink_ping_message(0, 0, 0, 1), 1)  # broadcast
+    assert not r.route(mavlink.MAVLink_ping_message(0, 0, 4, 1), 1)  # another system
+    assert not r.route(mavlink.MAVLink_ping_message(0, 0, 3, 2), 1)  # another component
+    assert r.route(mavlink.MAVLink_set_mode_message(3, 1, 0), 0)
+    assert not r.route(mavlink.MAVLink_set_mode_message(0, 1, 0), 0)  # SET_MODE needs our sysid, as PX4
+    assert not r.route(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3), 0)  # nobody handles it
+    assert seen == [1, 10] and r.ignored_target == 3
+
+
+def test_vehicle_routing_table_and_personality():
+    cfg = FleetConfig(vehicles=1, **fleet_ports(1))
+    with Fleet(cfg) as fleet:
+        v = fleet.vehicles[0]
+        assert isinstance(v.personality, PX4) and PERSONALITIES["px4"] is PX4
+        routes = v.router.routes
+        targeted = {m for m, r in routes.items() if r.target is Target.ANY}
+        m = mavlink
+        # exactly the messages the old vehicle filtered by target_system 0/own and target_component 0/1
+        assert targeted == {
+            m.MAVLINK_MSG_ID_COMMAND_LONG, m.MAVLINK_MSG_ID_COMMAND_INT, m.MAVLINK_MSG_ID_PARAM_SET,
+            m.MAVLINK_MSG_ID_PARAM_REQUEST_LIST, m.MAVLINK_MSG_ID_PARAM_REQUEST_READ,
+            m.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED, m.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET,
+            m.MAVLINK_MSG_ID_SET_POSITION_TARGET_GLOBAL_INT, m.MAVLINK_MSG_ID_MISSION_REQUEST_LIST,
+            m.MAVLINK_MSG_ID_MISSION_CLEAR_ALL, m.MAVLINK_MSG_ID_MISSION_COUNT, m.MAVLINK_MSG_ID_MISSION_ITEM_INT,
+            m.MAVLINK_MSG_ID_MISSION_ITEM, m.MAVLINK_MSG_ID_MISSION_REQUEST_INT, m.MAVLINK_MSG_ID_MISSION_REQUEST,
+            m.MAVLINK_MSG_ID_MISSION_ACK, m.MAVLINK_MSG_ID_PING, m.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL,
+        }  # fmt: skip
+        assert routes[mavlink.MAVLINK_MSG_ID_TIMESYNC].target is Target.NONE
+        assert routes[mavlink.MAVLINK_MSG_ID_SET_MODE].target is Target.OWN
+        assert len(routes) == len(targeted) + 2
+        assert set(v.router.dispatcher.handlers) == {
+            mavlink.MAV_CMD_COMPONENT_ARM_DISARM, mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_NAV_LAND,
+            mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_CMD_DO_REPOSITION,
+            mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
+            mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAV_CMD_GET_MESSAGE_INTERVAL,
+        }  # fmt: skip
+        hb = v.heartbeat()
+        assert hb.autopilot == mavlink.MAV_AUTOPILOT_PX4 and hb.custom_mode == (4 << 16) | (3 << 24)
+        assert v.personality.rtl_phase is RtlPhase.START and v.mode.name == "HOLD"
+        names = {s.name for s in v.params.specs}
+        assert names == {s.name for s in PX4_PARAMS} | set(AIRFRAME_PARAMS) and "COM_OF_LOSS_T" in names
