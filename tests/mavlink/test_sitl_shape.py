@@ -19,8 +19,8 @@ from flycam_sitl.apps.sitl import Fleet, FleetConfig
 from flycam_sitl.apps.sitl.capabilities.base import Router, Target
 from flycam_sitl.apps.sitl.parameters import AIRFRAME_PARAMS
 from flycam_sitl.apps.sitl.personality import PERSONALITIES, PX4
-from flycam_sitl.apps.sitl.personality.px4_params import PX4_PARAMS
 from flycam_sitl.apps.sitl.personality.px4_flight import RtlPhase
+from flycam_sitl.apps.sitl.personality.px4_params import PX4_PARAMS
 from flycam_sitl.core.so3 import R_to_euler, R_to_quat, euler_to_R, quat_to_R, rot_z, rotate_z
 
 
