@@ -121,7 +121,7 @@ def test_router_refuses_duplicates_and_filters_targets():
     assert r.route(mavlink.MAVLink_set_mode_message(3, 1, 0), 0)
     assert not r.route(mavlink.MAVLink_set_mode_message(0, 1, 0), 0)  # SET_MODE needs our sysid, as PX4
     assert not r.route(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3), 0)  # nobody handles it
-    assert seen == [1, 10] and r.ignored_target == 3
+    assert seen == [1, 10] and r.counts["ignored_target"] == 3
 
 
 def test_vehicle_routing_table_and_personality():

@@ -14,12 +14,12 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink
 
-ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
-TEMPORARILY_REJECTED = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
-DENIED = mavlink.MAV_RESULT_DENIED
-UNSUPPORTED = mavlink.MAV_RESULT_UNSUPPORTED
-FAILED = mavlink.MAV_RESULT_FAILED
-IN_PROGRESS = mavlink.MAV_RESULT_IN_PROGRESS
+ACCEPTED: int = int(mavlink.MAV_RESULT_ACCEPTED)
+TEMPORARILY_REJECTED: int = int(mavlink.MAV_RESULT_TEMPORARILY_REJECTED)
+DENIED: int = int(mavlink.MAV_RESULT_DENIED)
+UNSUPPORTED: int = int(mavlink.MAV_RESULT_UNSUPPORTED)
+FAILED: int = int(mavlink.MAV_RESULT_FAILED)
+IN_PROGRESS: int = int(mavlink.MAV_RESULT_IN_PROGRESS)
 
 FORCE_MAGIC = 21196.0  # COMPONENT_ARM_DISARM param2: arm/disarm regardless of checks
 
@@ -109,4 +109,4 @@ class CommandDispatcher:
         )
         if after is not None and result == ACCEPTED:
             after()
-        return result
+        return int(result)

@@ -94,10 +94,10 @@ def base_mode(mode: FlightMode, armed: bool) -> int:
     elif main == MAIN_POSCTL:
         bm |= mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
         bm |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
-    return bm
+    return int(bm)
 
 
 def system_status(armed: bool, failsafe: bool) -> int:
     if failsafe:
-        return mavlink.MAV_STATE_CRITICAL
-    return mavlink.MAV_STATE_ACTIVE if armed else mavlink.MAV_STATE_STANDBY
+        return int(mavlink.MAV_STATE_CRITICAL)
+    return int(mavlink.MAV_STATE_ACTIVE if armed else mavlink.MAV_STATE_STANDBY)

@@ -113,16 +113,16 @@ class ParamTable:
                 if idx < len(self.specs):
                     send(self.value_message(idx))
                 return
-            i = self.index.get(_param_id(msg.param_id))
-            if i is not None:
-                send(self.value_message(i))
+            found = self.index.get(_param_id(msg.param_id))
+            if found is not None:
+                send(self.value_message(found))
         elif mid == mavlink.MAVLINK_MSG_ID_PARAM_SET:
             name = _param_id(msg.param_id)
-            i = self.index.get(name)
-            if i is None:
+            k = self.index.get(name)
+            if k is None:
                 warn(f"unknown parameter {name[:16]!r}")
                 return
-            spec = self.specs[i]
+            spec = self.specs[k]
             try:
                 value = decode_value(float(msg.param_value), spec.ptype)
             except (OverflowError, ValueError, struct.error):
@@ -130,4 +130,4 @@ class ParamTable:
             err = self.set(name, value)
             if err is not None:
                 warn(err)
-            send(self.value_message(i))
+            send(self.value_message(k))

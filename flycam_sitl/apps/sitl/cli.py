@@ -34,7 +34,7 @@ def _home(text: str) -> tuple[float, float, float]:
         raise argparse.ArgumentTypeError(f"expected LAT,LON,ALT (degrees, degrees, m), got {text!r}")
     if not (-89 <= vals[0] <= 89 and -180 <= vals[1] <= 180 and -500 <= vals[2] <= 9000):
         raise argparse.ArgumentTypeError(f"home out of range: {text!r}")
-    return vals  # type: ignore[return-value]
+    return (vals[0], vals[1], vals[2])
 
 
 
@@ -89,8 +89,9 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from flycam_sitl.adapters.config.toml_fields import ConfigError
+    from flycam_sitl.adapters.mavlink.geo import DEFAULT_HOME
     from flycam_sitl.adapters.mavlink.signing import SigningKeyError, load_key
-    from flycam_sitl.apps.sitl.config import DEFAULT_HOME, FleetConfig
+    from flycam_sitl.apps.sitl.config import FleetConfig
     from flycam_sitl.apps.sitl.fleet import Fleet, load_airframe
 
     parser: argparse.ArgumentParser | None = getattr(args, "_parser", None)

@@ -242,8 +242,8 @@ class Fleet:
                 links[b][li].queue(BUILDERS[s](snap, b, vehicles[b]))
         # telemetry datagrams go out every FLUSH_EVERY frames per vehicle (staggered): half the system calls for at
         # most one frame (10 ms) of extra latency; command answers are flushed at once in _poll
-        for links in self._flush_groups[self.frame % FLUSH_EVERY]:
-            for link in links:
+        for vehicle_links in self._flush_groups[self.frame % FLUSH_EVERY]:
+            for link in vehicle_links:
                 if link.has_pending():
                     link.flush()
         if self.truth is not None:

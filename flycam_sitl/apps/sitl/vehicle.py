@@ -86,12 +86,12 @@ class Vehicle:
         self.has_flown = False
         self.landed_since = 0.0
         self.was_landed = True
-        self.counts = {"bad_setpoint": 0}
+        self.counts = {"ignored_target": 0, "bad_setpoint": 0}
         self.rlog = RateLimitedLog()
         self.snapshot_fn: Callable[[], Snapshot] | None = None
         self.personality = personality(self)
         self.mode: enum.Enum = self.personality.initial_mode
-        self.router = Router(sysid)
+        self.router = Router(sysid, counts=self.counts)
         caps = [cls(self) for cls in CAPABILITIES]
         for cap in caps:
             cap.register(self.router)

@@ -25,3 +25,5 @@ CAPABILITIES: list[type[Capability]] = [
     StreamCapability,
     ServiceCapability,
 ]
+
+__all__ = ["CAPABILITIES", "Capability"]

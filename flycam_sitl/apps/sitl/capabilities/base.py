@@ -46,7 +46,8 @@ class Router:
     sysid: int
     routes: dict[int, Route] = field(default_factory=dict)
     dispatcher: cmds.CommandDispatcher = field(default_factory=cmds.CommandDispatcher)
-    ignored_target: int = 0  # messages dropped because they were for another system or component
+    #: counters shared with the vehicle; "ignored_target": messages dropped, addressed to another system/component
+    counts: dict[str, int] = field(default_factory=lambda: {"ignored_target": 0})
     command_link: int = 0  # link index of the command being handled (its answers and stream intervals go there)
 
     def on_message(self, msg_id: int, handler: MessageHandler, target: Target = Target.ANY) -> None:
@@ -73,7 +74,7 @@ class Router:
         if r is None:
             return False
         if not self._for_us(msg, r.target):
-            self.ignored_target += 1
+            self.counts["ignored_target"] = self.counts.get("ignored_target", 0) + 1
             return False
         r.handler(msg, link_index)
         return True

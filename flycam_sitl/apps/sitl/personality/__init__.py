@@ -6,3 +6,5 @@ from flycam_sitl.apps.sitl.personality.base import Personality
 from flycam_sitl.apps.sitl.personality.px4 import PX4
 
 PERSONALITIES: dict[str, type[Personality]] = {PX4.name: PX4}
+
+__all__ = ["PERSONALITIES", "PX4", "Personality"]

@@ -132,9 +132,9 @@ class PX4(PX4Flight):
     def landed_state(self, landed: bool) -> int:
         mode = self.v.mode
         if landed and mode is not FlightMode.TAKEOFF:
-            return mavlink.MAV_LANDED_STATE_ON_GROUND
+            return int(mavlink.MAV_LANDED_STATE_ON_GROUND)
         if mode is FlightMode.TAKEOFF:
-            return mavlink.MAV_LANDED_STATE_TAKEOFF
+            return int(mavlink.MAV_LANDED_STATE_TAKEOFF)
         if mode is FlightMode.LAND or (mode is FlightMode.RTL and self.rtl_phase is RtlPhase.LAND):
-            return mavlink.MAV_LANDED_STATE_LANDING
-        return mavlink.MAV_LANDED_STATE_IN_AIR
+            return int(mavlink.MAV_LANDED_STATE_LANDING)
+        return int(mavlink.MAV_LANDED_STATE_IN_AIR)
