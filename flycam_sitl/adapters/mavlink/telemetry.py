@@ -170,9 +170,7 @@ def _gps_raw_int(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message
 
 
 def _attitude(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
-    e = s.euler[b]
-    w = s.omega[b]
-    return mavlink.MAVLink_attitude_message(s.time_boot_ms, e[0], e[1], e[2], w[0], w[1], w[2])
+    return mavlink.MAVLink_attitude_message(s.time_boot_ms, *s.euler[b], *s.omega[b])
 
 
 def _attitude_quaternion(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
@@ -184,9 +182,7 @@ def _attitude_quaternion(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink
 
 
 def _local_position_ned(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
-    p = s.pos[b]
-    u = s.vel[b]
-    return mavlink.MAVLink_local_position_ned_message(s.time_boot_ms, p[0], p[1], p[2], u[0], u[1], u[2])
+    return mavlink.MAVLink_local_position_ned_message(s.time_boot_ms, *s.pos[b], *s.vel[b])
 
 
 def _global_position_int(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
