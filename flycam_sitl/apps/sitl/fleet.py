@@ -95,31 +95,11 @@ class Fleet:
         self.selector = selectors.DefaultSelector()
         self.truth: TruthWriter | None = None
         signing = SigningConfig(config.signing_key) if config.signing_key else None
-        specs = self.personality.param_specs(self.airframe)
+        self._specs = self.personality.param_specs(self.airframe)
         self.vehicles: list[Vehicle] = []
         try:
             for i in range(n):
-                sysid = i + 1
-                tlog = None
-                if config.tlog_dir is not None:
-                    tlog = TlogWriter(Path(config.tlog_dir) / f"vehicle_{sysid:03d}.tlog")
-                    self.tlogs.append(tlog)
-                links = [self._open(f"api{i}", sysid, config.api_local_base + i, config.base_port + i, signing, tlog)]
-                if config.gcs_port:
-                    gcs_local = config.gcs_local_base + i
-                    links.append(self._open(f"gcs{i}", sysid, gcs_local, config.gcs_port, signing, tlog))
-                self.links.append(links)
-                params = ParamTable(specs, {"MAV_SYS_ID": sysid})
-                v = Vehicle(
-                    i, sysid, self.arrays, self.streams, params, links, self._clock, config.home[2], self.personality
-                )
-                v.snapshot_fn = self.telemetry_snapshot
-                lat0, lon0, alt0 = config.home
-                v.local_frame = LocalFrame(lat0, lon0, alt0, float(spawn[i, 0]), float(spawn[i, 1]))
-                params.on_change.append(self._param_changed)
-                self.vehicles.append(v)
-                for li, link in enumerate(links):
-                    self.selector.register(link.sock, selectors.EVENT_READ, (link, self._handler(v, li)))
+                self._add_vehicle(i, signing)
             if config.truth_shm:
                 self.truth = TruthWriter(config.truth_shm, n, spawn)
         except BaseException:
@@ -137,6 +117,29 @@ class Fleet:
         self._flush_groups = [self.links[k::FLUSH_EVERY] for k in range(FLUSH_EVERY)]
 
     # ------------------------------------------------------------------ setup
+    def _add_vehicle(self, i: int, signing: SigningConfig | None) -> None:
+        """Vehicle i: its links (and tlog), parameter table, personality, geographic frame; its sockets polled."""
+        config = self.config
+        sysid = i + 1
+        tlog = None
+        if config.tlog_dir is not None:
+            tlog = TlogWriter(Path(config.tlog_dir) / f"vehicle_{sysid:03d}.tlog")
+            self.tlogs.append(tlog)
+        links = [self._open(f"api{i}", sysid, config.api_local_base + i, config.base_port + i, signing, tlog)]
+        if config.gcs_port:
+            gcs_local = config.gcs_local_base + i
+            links.append(self._open(f"gcs{i}", sysid, gcs_local, config.gcs_port, signing, tlog))
+        self.links.append(links)
+        params = ParamTable(self._specs, {"MAV_SYS_ID": sysid})
+        v = Vehicle(i, sysid, self.arrays, self.streams, params, links, self._clock, config.home[2], self.personality)
+        v.snapshot_fn = self.telemetry_snapshot
+        lat0, lon0, alt0 = config.home
+        v.local_frame = LocalFrame(lat0, lon0, alt0, float(self.spawn[i, 0]), float(self.spawn[i, 1]))
+        params.on_change.append(self._param_changed)
+        self.vehicles.append(v)
+        for li, link in enumerate(links):
+            self.selector.register(link.sock, selectors.EVENT_READ, (link, self._handler(v, li)))
+
     def _open(self, name: str, sysid: int, local: int, remote: int, signing: SigningConfig | None,
               tlog: TlogWriter | None) -> Link:  # fmt: skip
         cfg = self.config
