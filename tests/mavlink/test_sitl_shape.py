@@ -156,3 +156,22 @@ def test_vehicle_routing_table_and_personality():
         assert v.personality.rtl_phase is RtlPhase.START and v.mode.name == "HOLD"
         names = {s.name for s in v.params.specs}
         assert names == {s.name for s in PX4_PARAMS} | set(AIRFRAME_PARAMS) and "COM_OF_LOSS_T" in names
+
+
+def test_non_finite_reset_goes_through_disarm():
+    """The fleet's finite guard disarms through Vehicle.disarm: armed time counted, heartbeat announced."""
+    fleet = Fleet(FleetConfig(vehicles=2, **fleet_ports(2)))
+    try:
+        v = fleet.vehicles[0]
+        assert v.arm() == 0 and v.armed
+        for _ in range(10):
+            fleet.step_frame()
+        fleet.arrays.state.data[0, 0] = math.nan
+        fleet.step_frame()
+        assert not v.armed and v.mode.name == "HOLD" and not v.failsafe
+        assert v.armed_total == pytest.approx(0.11, abs=1e-9)  # 11 frames of 10 ms armed
+        assert v._announced == (v.mode, False, False)  # the disarm was announced (HEARTBEAT queued)
+        assert np.isfinite(fleet.arrays.state.data).all() and np.isfinite(fleet.arrays.setpoint.data).all()
+        assert not fleet.vehicles[1].armed and fleet.vehicles[1].armed_total == 0.0
+    finally:
+        fleet.close()
