@@ -30,10 +30,10 @@ from flycam_sitl.adapters.mavlink.telemetry import BUILDERS, LINK_GCS, Snapshot,
 from flycam_sitl.adapters.mavlink.tlog import TlogWriter
 from flycam_sitl.apps.sitl.arrays import FleetArrays
 from flycam_sitl.apps.sitl.config import FleetConfig
-from flycam_sitl.apps.sitl.parameters import specs_for
+from flycam_sitl.apps.sitl.personality import PX4
 from flycam_sitl.apps.sitl.truth import TruthWriter
 from flycam_sitl.apps.sitl.vehicle import Vehicle
-from flycam_sitl.core.airframe import Airframe
+from flycam_sitl.core.airframe import P_GRAVITY, Airframe
 from flycam_sitl.core.sim import advance_inplace
 from flycam_sitl.core.state import VehicleState
 
@@ -73,7 +73,9 @@ class Fleet:
             spawn[:, :2] = np.asarray(config.spawn, dtype=np.float64)
         self.spawn = spawn
         self.arrays = FleetArrays(VehicleState.on_ground(np.zeros((n, 3))), self.airframe)
-        self.streams = StreamTable(n, self.frame_dt, heartbeat_period=min(1.0, self.speed))
+        self.personality = PX4  # the autopilot every vehicle simulates (apps/sitl/personality)
+        rates = self.personality.default_rates
+        self.streams = StreamTable(n, self.frame_dt, heartbeat_period=min(1.0, self.speed), default_rates=rates)
         self.t = 0.0
         self.frame = 0
         self.wall_start = 0.0
@@ -93,29 +95,11 @@ class Fleet:
         self.selector = selectors.DefaultSelector()
         self.truth: TruthWriter | None = None
         signing = SigningConfig(config.signing_key) if config.signing_key else None
-        specs = specs_for(self.airframe)
+        self._specs = self.personality.param_specs(self.airframe)
         self.vehicles: list[Vehicle] = []
         try:
             for i in range(n):
-                sysid = i + 1
-                tlog = None
-                if config.tlog_dir is not None:
-                    tlog = TlogWriter(Path(config.tlog_dir) / f"vehicle_{sysid:03d}.tlog")
-                    self.tlogs.append(tlog)
-                links = [self._open(f"api{i}", sysid, config.api_local_base + i, config.base_port + i, signing, tlog)]
-                if config.gcs_port:
-                    gcs_local = config.gcs_local_base + i
-                    links.append(self._open(f"gcs{i}", sysid, gcs_local, config.gcs_port, signing, tlog))
-                self.links.append(links)
-                params = ParamTable(specs, {"MAV_SYS_ID": sysid})
-                v = Vehicle(i, sysid, self.arrays, self.streams, params, links, self._clock, config.home[2], self.speed)
-                v.snapshot_fn = self.telemetry_snapshot
-                lat0, lon0, alt0 = config.home
-                v.local_frame = LocalFrame(lat0, lon0, alt0, float(spawn[i, 0]), float(spawn[i, 1]))
-                params.on_change.append(self._param_changed)
-                self.vehicles.append(v)
-                for li, link in enumerate(links):
-                    self.selector.register(link.sock, selectors.EVENT_READ, (link, self._handler(v, li)))
+                self._add_vehicle(i, signing)
             if config.truth_shm:
                 self.truth = TruthWriter(config.truth_shm, n, spawn)
         except BaseException:
@@ -133,6 +117,29 @@ class Fleet:
         self._flush_groups = [self.links[k::FLUSH_EVERY] for k in range(FLUSH_EVERY)]
 
     # ------------------------------------------------------------------ setup
+    def _add_vehicle(self, i: int, signing: SigningConfig | None) -> None:
+        """Vehicle i: its links (and tlog), parameter table, personality, geographic frame; its sockets polled."""
+        config = self.config
+        sysid = i + 1
+        tlog = None
+        if config.tlog_dir is not None:
+            tlog = TlogWriter(Path(config.tlog_dir) / f"vehicle_{sysid:03d}.tlog")
+            self.tlogs.append(tlog)
+        links = [self._open(f"api{i}", sysid, config.api_local_base + i, config.base_port + i, signing, tlog)]
+        if config.gcs_port:
+            gcs_local = config.gcs_local_base + i
+            links.append(self._open(f"gcs{i}", sysid, gcs_local, config.gcs_port, signing, tlog))
+        self.links.append(links)
+        params = ParamTable(self._specs, {"MAV_SYS_ID": sysid})
+        v = Vehicle(i, sysid, self.arrays, self.streams, params, links, self._clock, config.home[2], self.personality)
+        v.snapshot_fn = self.telemetry_snapshot
+        lat0, lon0, alt0 = config.home
+        v.local_frame = LocalFrame(lat0, lon0, alt0, float(self.spawn[i, 0]), float(self.spawn[i, 1]))
+        params.on_change.append(self._param_changed)
+        self.vehicles.append(v)
+        for li, link in enumerate(links):
+            self.selector.register(link.sock, selectors.EVENT_READ, (link, self._handler(v, li)))
+
     def _open(self, name: str, sysid: int, local: int, remote: int, signing: SigningConfig | None,
               tlog: TlogWriter | None) -> Link:  # fmt: skip
         cfg = self.config
@@ -185,7 +192,7 @@ class Fleet:
             st = a.state
             accel = (st.v - a.prev_v) / self.frame_dt
             self._snap = make_snapshot(self.t, self.unix_start, self.config.home, st.x, st.v, st.R, st.omega, accel,
-                                       self.spawn, self.load)  # fmt: skip
+                                       self.spawn, self.load, gravity=a.params[:, P_GRAVITY])  # fmt: skip
             self._snap_frame = self.frame
         return self._snap
 
@@ -217,10 +224,7 @@ class Fleet:
             for b in bad.tolist():
                 log.error("vehicle %d: non-finite state, reset to the ground", b + 1)
                 st.data[b] = VehicleState.on_ground(np.zeros((1, 3))).data[0]
-                v = self.vehicles[b]
-                v.armed = False
-                v.mode = type(v.mode).HOLD
-                a.idle(b, 0.0)
+                self.vehicles[b].reset("non-finite state")
 
     # ------------------------------------------------------------------ loop
     def step_frame(self) -> None:
@@ -241,9 +245,9 @@ class Fleet:
                 links[b][li].queue(BUILDERS[s](snap, b, vehicles[b]))
         # telemetry datagrams go out every FLUSH_EVERY frames per vehicle (staggered): half the system calls for at
         # most one frame (10 ms) of extra latency; command answers are flushed at once in _poll
-        for links in self._flush_groups[self.frame % FLUSH_EVERY]:
-            for link in links:
-                if link._out:
+        for vehicle_links in self._flush_groups[self.frame % FLUSH_EVERY]:
+            for link in vehicle_links:
+                if link.has_pending():
                     link.flush()
         if self.truth is not None:
             self.truth.write(self.t, a.state.data)
@@ -257,7 +261,7 @@ class Fleet:
         for key, _ in events:
             link, handler = key.data
             link.receive(handler, now)
-            if link._out:
+            if link.has_pending():
                 link.flush()
 
     def run(self) -> None:
