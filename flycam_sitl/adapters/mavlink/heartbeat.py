@@ -34,12 +34,13 @@ def heartbeat(mode: FlightMode, armed: bool, failsafe: bool) -> mavlink.MAVLink_
     )
 
 
-def autopilot_version(sysid: int) -> mavlink.MAVLink_autopilot_version_message:
+def autopilot_version(sysid: int, capabilities: int = CAPABILITIES,
+                      version: int = FLIGHT_SW_VERSION) -> mavlink.MAVLink_autopilot_version_message:  # fmt: skip
     uid = UID_BASE + sysid
     uid2 = list(b"flycam-sitl" + bytes([sysid & 0xFF]) + bytes(6))[:18]
     return mavlink.MAVLink_autopilot_version_message(
-        CAPABILITIES,
-        FLIGHT_SW_VERSION,
+        capabilities,
+        version,
         0,
         0,
         0,

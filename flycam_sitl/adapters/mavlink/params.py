@@ -1,7 +1,8 @@
-"""Parameter protocol with PX4's bytewise encoding.
+"""Parameter protocol with PX4's bytewise encoding or ArduPilot's C-cast encoding.
 
 PX4 puts an INT32 parameter's bit pattern into PARAM_VALUE.param_value (a float field) instead of casting it; clients
-learn this from AUTOPILOT_VERSION's MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE. Parameters are listed in name
+learn this from AUTOPILOT_VERSION's MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE. ArduPilot casts (PARAM_ENCODE_C_CAST:
+an INT16 of 1500 travels as 1500.0): ``ParamTable(..., bytewise=False)``. Parameters are listed in name
 order (as PX4 does). Unknown names are never created; out-of-range or non-finite values are refused (the reply
 carries the unchanged value and a STATUSTEXT says why).
 """
@@ -15,8 +16,11 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink
 
+INT8 = mavlink.MAV_PARAM_TYPE_INT8
+INT16 = mavlink.MAV_PARAM_TYPE_INT16
 INT32 = mavlink.MAV_PARAM_TYPE_INT32
 REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
+INTEGER_TYPES = (INT8, INT16, INT32)
 
 _F = struct.Struct("<f")
 _I = struct.Struct("<i")
@@ -59,7 +63,9 @@ def _param_id(raw: str | bytes) -> str:
 class ParamTable:
     """One vehicle's parameter values over a shared, name-sorted schema."""
 
-    def __init__(self, specs: Iterable[ParamSpec], overrides: dict[str, float] | None = None) -> None:
+    def __init__(self, specs: Iterable[ParamSpec], overrides: dict[str, float] | None = None,
+                 bytewise: bool = True) -> None:  # fmt: skip
+        self.bytewise = bytewise
         self.specs = sorted(specs, key=lambda s: s.name)
         self.index = {s.name: i for i, s in enumerate(self.specs)}
         self.values = [s.default for s in self.specs]
@@ -81,8 +87,8 @@ class ParamTable:
         spec = self.specs[i]
         if not math.isfinite(value):
             return f"{name}: value not finite"
-        if spec.ptype == INT32:
-            value = float(int(value))
+        if spec.ptype in INTEGER_TYPES:
+            value = float(int(value)) if self.bytewise else float(round(value))
         if not (spec.minimum <= value <= spec.maximum):
             return f"{name}: {value:g} outside [{spec.minimum:g}, {spec.maximum:g}]"
         self.values[i] = value
@@ -93,8 +99,14 @@ class ParamTable:
     def value_message(self, i: int) -> mavlink.MAVLink_param_value_message:
         spec = self.specs[i]
         return mavlink.MAVLink_param_value_message(
-            spec.name.encode("ascii"), encode_value(self.values[i], spec.ptype), spec.ptype, len(self.specs), i
+            spec.name.encode("ascii"), self._encode(self.values[i], spec.ptype), spec.ptype, len(self.specs), i
         )
+
+    def _encode(self, value: float, ptype: int) -> float:
+        return encode_value(value, ptype) if self.bytewise else float(value)
+
+    def _decode(self, wire: float, ptype: int) -> float:
+        return decode_value(wire, ptype) if self.bytewise else float(wire)
 
     # ------------------------------------------------------------- protocol
     def handle(
@@ -124,7 +136,7 @@ class ParamTable:
                 return
             spec = self.specs[k]
             try:
-                value = decode_value(float(msg.param_value), spec.ptype)
+                value = self._decode(float(msg.param_value), spec.ptype)
             except (OverflowError, ValueError, struct.error):
                 value = math.nan
             err = self.set(name, value)

@@ -13,8 +13,10 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as apm
 from pymavlink.dialects.v20 import common as mavlink
 
+from flycam_sitl.adapters.mavlink import telemetry_extra as extra
 from flycam_sitl.adapters.mavlink.geo import offset_to_latlon
 from flycam_sitl.core.so3 import R_to_euler, R_to_quat
 
@@ -248,6 +250,19 @@ STREAMS: list[tuple[int, str, Builder]] = [
     (mavlink.MAVLINK_MSG_ID_BATTERY_STATUS, "BATTERY_STATUS", _battery_status),
     (mavlink.MAVLINK_MSG_ID_HOME_POSITION, "HOME_POSITION", _home_position),
     (mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, "EXTENDED_SYS_STATE", _extended_sys_state),
+    # what ArduPilot's stream groups carry besides the above (telemetry_extra.py); PX4 leaves them off by default
+    (mavlink.MAVLINK_MSG_ID_TIMESYNC, "TIMESYNC", extra.timesync_request),
+    (mavlink.MAVLINK_MSG_ID_RAW_IMU, "RAW_IMU", extra.raw_imu),
+    (mavlink.MAVLINK_MSG_ID_SCALED_PRESSURE, "SCALED_PRESSURE", extra.scaled_pressure),
+    (mavlink.MAVLINK_MSG_ID_POWER_STATUS, "POWER_STATUS", extra.power_status),
+    (mavlink.MAVLINK_MSG_ID_MISSION_CURRENT, "MISSION_CURRENT", extra.mission_current),
+    (mavlink.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT, "NAV_CONTROLLER_OUTPUT", extra.nav_controller_output),
+    (mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, "SERVO_OUTPUT_RAW", extra.servo_output_raw),
+    (mavlink.MAVLINK_MSG_ID_RC_CHANNELS, "RC_CHANNELS", extra.rc_channels),
+    (apm.MAVLINK_MSG_ID_AHRS, "AHRS", extra.ahrs),
+    (apm.MAVLINK_MSG_ID_EKF_STATUS_REPORT, "EKF_STATUS_REPORT", extra.ekf_status_report),
+    (mavlink.MAVLINK_MSG_ID_VIBRATION, "VIBRATION", extra.vibration),
+    (mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, "GPS_GLOBAL_ORIGIN", extra.gps_global_origin),
 ]
 STREAM_INDEX = {mid: i for i, (mid, _, _) in enumerate(STREAMS)}
 BUILDERS = [b for _, _, b in STREAMS]
@@ -281,21 +296,37 @@ class StreamTable:
         t0: float = 0.0,
         default_rates: Mapping[int, Mapping[str, float]] = DEFAULT_RATES,
     ) -> None:
-        S = len(STREAMS)
         self.frame_dt = frame_dt
-        default = np.full((links, S), np.inf)
-        for link in range(links):
-            for name, hz in default_rates[link].items():
+        self.heartbeat_period = heartbeat_period
+        self.links = links
+        self.default = self.periods(default_rates)
+        self.vehicle_default = np.broadcast_to(self.default, (n_vehicles, links, len(STREAMS))).copy()
+        self.interval = self.vehicle_default.copy()
+        # spread vehicles over the period (golden-ratio phases) so a frame's work is even
+        self.phase = (np.arange(n_vehicles) * 0.6180339887) % 1.0
+        finite = np.where(np.isfinite(self.interval), self.interval, 0.0)
+        self.next_due = t0 + self.phase[:, None, None] * finite
+        self.next_due[~np.isfinite(self.interval)] = np.inf
+
+    def periods(self, rates: Mapping[int, Mapping[str, float]]) -> np.ndarray:
+        """(links, streams) periods in s of a rate table in Hz (0 or missing = off; HEARTBEAT at the table's period)."""
+        default = np.full((self.links, len(STREAMS)), np.inf)
+        for link in range(self.links):
+            for name, hz in rates[link].items():
                 if hz > 0:
                     default[link, NAMES.index(name)] = 1.0 / hz
-        default[:, STREAM_INDEX[mavlink.MAVLINK_MSG_ID_HEARTBEAT]] = heartbeat_period
-        self.default = np.maximum(default, frame_dt)
-        self.interval = np.broadcast_to(self.default, (n_vehicles, links, S)).copy()
-        # spread vehicles over the period (golden-ratio phases) so a frame's work is even
-        phase = (np.arange(n_vehicles) * 0.6180339887) % 1.0
-        finite = np.where(np.isfinite(self.interval), self.interval, 0.0)
-        self.next_due = t0 + phase[:, None, None] * finite
-        self.next_due[~np.isfinite(self.interval)] = np.inf
+        default[:, STREAM_INDEX[mavlink.MAVLINK_MSG_ID_HEARTBEAT]] = self.heartbeat_period
+        periods: np.ndarray = np.maximum(default, self.frame_dt)
+        return periods
+
+    def set_defaults(self, vehicle: int, rates: Mapping[int, Mapping[str, float]], t: float = 0.0) -> None:
+        """Give one vehicle its own default rates (a mixed fleet: each personality has its own streams)."""
+        per = self.periods(rates)
+        self.vehicle_default[vehicle] = per
+        self.interval[vehicle] = per
+        nd = t + self.phase[vehicle] * np.where(np.isfinite(per), per, 0.0)
+        nd[~np.isfinite(per)] = np.inf
+        self.next_due[vehicle] = nd
 
     def due(self, t: float) -> tuple[list[int], list[int], list[int]]:
         """Streams due at time t, as (vehicle, link, stream) index lists; advances their due times."""
@@ -315,7 +346,7 @@ class StreamTable:
         if s is None or not math.isfinite(interval_us):
             return False
         if interval_us == 0:
-            period = float(self.default[link, s])
+            period = float(self.vehicle_default[vehicle, link, s])
         elif interval_us < 0:
             if interval_us != -1:
                 return False

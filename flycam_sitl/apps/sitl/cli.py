@@ -43,6 +43,16 @@ def _home(text: str) -> tuple[float, float, float]:
 
 
 
+def _autopilot(text: str) -> tuple[str, ...]:
+    from flycam_sitl.apps.sitl.personality import PERSONALITIES
+
+    names = tuple(part.strip().lower() for part in text.split(","))
+    bad = [n for n in names if n not in PERSONALITIES]
+    if bad:
+        raise argparse.ArgumentTypeError(f"expected {'|'.join(PERSONALITIES)} or a comma list of them, got {text!r}")
+    return names
+
+
 def _spawn(text: str) -> tuple[tuple[float, float], ...]:
     points = []
     for item in text.split(";"):
@@ -75,6 +85,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--spacing", type=ct.positive(), default=3.0, help="m between spawn points (a row to the east)")
     p.add_argument("--spawn", type=_spawn, default=None, metavar="N,E;N,E;...",
                    help="ground position (north, east m from home) of every vehicle, instead of the row")
+    p.add_argument("--autopilot", type=_autopilot, default=("px4",), metavar="px4|ardupilot[,...]",
+                   help="autopilot each vehicle simulates; a comma list cycles over the fleet (default px4)")
     p.add_argument("--truth-shm", default=None, metavar="NAME", help="publish ground truth in shared memory NAME")
     p.add_argument("--log-level", default="info", choices=["debug", "info", "warning", "error"])
     p.set_defaults(_parser=p)
@@ -117,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
         api_local_base=args.api_local_base, gcs_local_base=args.gcs_local_base, speed=args.speed,
         home=args.home or DEFAULT_HOME, bind=args.bind, tlog_dir=args.tlog, signing_key=key, seed=args.seed,
         physics_rate=args.physics_rate, frame_steps=args.frame_steps, spacing=args.spacing, truth_shm=args.truth_shm,
-        spawn=args.spawn,
+        spawn=args.spawn, autopilot=args.autopilot,
     )  # fmt: skip
     problems = cfg.validate()
     if problems:
@@ -141,8 +153,10 @@ def run(args: argparse.Namespace) -> int:
         for line in fleet.describe():
             print(line)
         speed = "max" if math.isinf(cfg.speed) else f"{cfg.speed:g}"
-        print(f"fleet ready: {cfg.vehicles} vehicles, airframe {airframe.name}, physics {cfg.physics_rate:g} Hz, "
-              f"frame {cfg.frame_dt * 1000:g} ms, speed {speed}", flush=True)  # fmt: skip
+        kinds = ",".join(cfg.autopilot)
+        print(f"fleet ready: {cfg.vehicles} vehicles ({kinds}), airframe {airframe.name}, "
+              f"physics {cfg.physics_rate:g} Hz, frame {cfg.frame_dt * 1000:g} ms, speed {speed}",
+              flush=True)  # fmt: skip
         # the loop allocates many short-lived, acyclic objects (messages): fewer gen-0 collections save ~7 % CPU
         gc.collect()
         gc.freeze()

@@ -31,6 +31,7 @@ class FleetConfig:
     spacing: float = 3.0  # m between vehicles on the ground (a row along east, with seeded jitter)
     truth_shm: str | None = None  # shared-memory block name for ground truth (see truth.py)
     spawn: tuple[tuple[float, float], ...] | None = None  # (north, east) m of each vehicle; None = the row
+    autopilot: tuple[str, ...] = ("px4",)  # personality of vehicle i: autopilot[i % len] (apps/sitl/personality)
 
     def validate(self) -> list[str]:
         p: list[str] = []
@@ -54,6 +55,11 @@ class FleetConfig:
             p.append(f"frame_steps: must be 1..100, got {self.frame_steps}")
         if not (math.isfinite(self.spacing) and self.spacing >= 0.5):
             p.append(f"spacing: must be >= 0.5 m, got {self.spacing}")
+        from flycam_sitl.apps.sitl.personality import PERSONALITIES
+
+        bad = [a for a in self.autopilot if a not in PERSONALITIES]
+        if not self.autopilot or bad:
+            p.append(f"autopilot: need one or more of {', '.join(PERSONALITIES)}, got {list(self.autopilot)}")
         if self.spawn is not None:
             pts = self.spawn
             if len(pts) != self.vehicles:
@@ -75,6 +81,10 @@ class FleetConfig:
     @property
     def frame_dt(self) -> float:
         return self.frame_steps / self.physics_rate
+
+    def autopilot_of(self, i: int) -> str:
+        """The autopilot vehicle i simulates (the list cycles over the fleet)."""
+        return self.autopilot[i % len(self.autopilot)]
 
     def airframe_path(self) -> Path:
         return Path(self.airframe) if self.airframe is not None else DEFAULT_AIRFRAME

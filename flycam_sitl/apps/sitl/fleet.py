@@ -30,7 +30,7 @@ from flycam_sitl.adapters.mavlink.telemetry import BUILDERS, LINK_GCS, Snapshot,
 from flycam_sitl.adapters.mavlink.tlog import TlogWriter
 from flycam_sitl.apps.sitl.arrays import FleetArrays
 from flycam_sitl.apps.sitl.config import FleetConfig
-from flycam_sitl.apps.sitl.personality import PX4
+from flycam_sitl.apps.sitl.personality import PERSONALITIES, Personality
 from flycam_sitl.apps.sitl.truth import TruthWriter
 from flycam_sitl.apps.sitl.vehicle import Vehicle
 from flycam_sitl.core.airframe import P_GRAVITY, Airframe
@@ -52,7 +52,8 @@ def load_airframe(path: str | Path) -> Airframe:
 
 
 class Fleet:
-    """N simulated PX4-like vehicles in one loop. ``run()`` blocks; ``start()``/``stop()`` run it in a thread."""
+    """N simulated vehicles (PX4, ArduCopter) in one loop. ``run()`` blocks; ``start()``/``stop()`` run it in a
+    thread."""
 
     def __init__(self, config: FleetConfig, airframe: Airframe | None = None) -> None:
         problems = config.validate()
@@ -73,9 +74,14 @@ class Fleet:
             spawn[:, :2] = np.asarray(config.spawn, dtype=np.float64)
         self.spawn = spawn
         self.arrays = FleetArrays(VehicleState.on_ground(np.zeros((n, 3))), self.airframe)
-        self.personality = PX4  # the autopilot every vehicle simulates (apps/sitl/personality)
+        # the autopilot each vehicle simulates (apps/sitl/personality; config.autopilot cycles over the fleet)
+        self.personalities: list[type[Personality]] = [PERSONALITIES[config.autopilot_of(i)] for i in range(n)]
+        self.personality = self.personalities[0]
         rates = self.personality.default_rates
         self.streams = StreamTable(n, self.frame_dt, heartbeat_period=min(1.0, self.speed), default_rates=rates)
+        for i, kind in enumerate(self.personalities):
+            if kind.default_rates is not rates:
+                self.streams.set_defaults(i, kind.default_rates)
         self.t = 0.0
         self.frame = 0
         self.wall_start = 0.0
@@ -95,7 +101,7 @@ class Fleet:
         self.selector = selectors.DefaultSelector()
         self.truth: TruthWriter | None = None
         signing = SigningConfig(config.signing_key) if config.signing_key else None
-        self._specs = self.personality.param_specs(self.airframe)
+        self._specs = {kind: kind.param_specs(self.airframe) for kind in set(self.personalities)}
         self.vehicles: list[Vehicle] = []
         try:
             for i in range(n):
@@ -130,8 +136,9 @@ class Fleet:
             gcs_local = config.gcs_local_base + i
             links.append(self._open(f"gcs{i}", sysid, gcs_local, config.gcs_port, signing, tlog))
         self.links.append(links)
-        params = ParamTable(self._specs, {"MAV_SYS_ID": sysid})
-        v = Vehicle(i, sysid, self.arrays, self.streams, params, links, self._clock, config.home[2], self.personality)
+        kind = self.personalities[i]
+        params = ParamTable(self._specs[kind], {kind.sysid_param: sysid}, bytewise=kind.bytewise_params)
+        v = Vehicle(i, sysid, self.arrays, self.streams, params, links, self._clock, config.home[2], kind)
         v.snapshot_fn = self.telemetry_snapshot
         lat0, lon0, alt0 = config.home
         v.local_frame = LocalFrame(lat0, lon0, alt0, float(self.spawn[i, 0]), float(self.spawn[i, 1]))

@@ -201,6 +201,7 @@ class Vehicle:
             self.personality.tick(t, landed)
             used = self.armed_total + (t - self.armed_time)
             self.battery_remaining = max(0, min(100, int(100.0 - 100.0 * used / BATTERY_DRAIN_S)))
+        self.personality.housekeeping(t)
         self.was_landed = landed
         self.landed_state = self.personality.landed_state(landed)
         self.announce()

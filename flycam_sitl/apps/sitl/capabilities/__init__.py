@@ -8,6 +8,7 @@ from __future__ import annotations
 from flycam_sitl.apps.sitl.capabilities.actions import ActionCapability
 from flycam_sitl.apps.sitl.capabilities.base import Capability
 from flycam_sitl.apps.sitl.capabilities.commands import CommandCapability
+from flycam_sitl.apps.sitl.capabilities.datastreams import DataStreamCapability
 from flycam_sitl.apps.sitl.capabilities.mission import MissionCapability
 from flycam_sitl.apps.sitl.capabilities.modes import ModeCapability
 from flycam_sitl.apps.sitl.capabilities.offboard import OffboardCapability
@@ -23,6 +24,7 @@ CAPABILITIES: list[type[Capability]] = [
     MissionCapability,
     OffboardCapability,
     StreamCapability,
+    DataStreamCapability,
     ServiceCapability,
 ]
 

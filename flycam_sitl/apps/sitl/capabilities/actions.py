@@ -26,6 +26,8 @@ class ActionCapability(Capability):
         router.on_command(mavlink.MAV_CMD_NAV_LAND, self._land)
         router.on_command(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, self._rtl)
         router.on_command(mavlink.MAV_CMD_DO_REPOSITION, self._reposition)
+        router.on_command(mavlink.MAV_CMD_DO_CHANGE_SPEED, lambda c: self.v.personality.change_speed(c))
+        router.on_command(mavlink.MAV_CMD_CONDITION_YAW, lambda c: self.v.personality.condition_yaw(c))
 
     def _arm_disarm(self, c: cmds.Command) -> int:
         if not c.finite(1):

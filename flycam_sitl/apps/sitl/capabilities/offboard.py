@@ -1,6 +1,6 @@
 """Offboard setpoints (SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT, SET_ATTITUDE_TARGET): decoded and validated by
 adapters/mavlink/offboard.py, remembered with their arrival time, applied at once when the personality says so
-(PX4: OFFBOARD and armed)."""
+(PX4: OFFBOARD and armed; ArduCopter: GUIDED, armed and flying) and as it says (personality.apply_setpoint)."""
 
 from __future__ import annotations
 
@@ -57,7 +57,7 @@ class OffboardCapability(Capability):
         self.last_wall = time.monotonic()
         self.last_target = target
         if v.personality.accepts_setpoints():
-            v.arrays.offboard(v.index, target, bool(v.params["FC_SP_PROPAGATE"]))
+            v.personality.apply_setpoint(target)
 
     def fresh(self) -> bool:
         """A valid setpoint arrived within the personality's timeout (PX4: COM_OF_LOSS_T), in sim time or in wall

@@ -23,6 +23,8 @@ class ParamCapability(Capability):
 
     def _on_message(self, msg: mavlink.MAVLink_message, link_index: int) -> None:
         v = self.v
+        if not v.personality.answers_params(link_index):
+            return  # ArduPilot: no parameter traffic on a link whose streams are all off
         v.params.handle(msg, v.links[link_index].queue, lambda text: v.warn(link_index, "param", text))
 
     def _changed(self, name: str, value: float) -> None:

@@ -15,7 +15,10 @@ from typing import TYPE_CHECKING, ClassVar
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from flycam_sitl.adapters.mavlink import commands as cmds
 from flycam_sitl.adapters.mavlink.commands import Command
+from flycam_sitl.adapters.mavlink.copter_modes import DataStream
+from flycam_sitl.adapters.mavlink.offboard import OffboardTarget
 from flycam_sitl.adapters.mavlink.params import ParamSpec
 from flycam_sitl.core.airframe import Airframe
 
@@ -28,6 +31,12 @@ class Personality(ABC):
     name: ClassVar[str]
     #: default stream rates in Hz per link (LINK_API, LINK_GCS) and stream name; 0 = off until asked
     default_rates: ClassVar[Mapping[int, Mapping[str, float]]]
+    #: the parameter that carries the MAVLink system id (set per vehicle by the fleet)
+    sysid_param: ClassVar[str] = "MAV_SYS_ID"
+    #: integer parameters encoded bytewise (PX4) or C-cast (ArduPilot) in PARAM_VALUE / PARAM_SET
+    bytewise_params: ClassVar[bool] = True
+    #: REQUEST_DATA_STREAM groups (message ids per MAV_DATA_STREAM); None = the message is ignored (PX4)
+    stream_groups: ClassVar[Mapping[DataStream, tuple[int, ...]] | None] = None
 
     def __init__(self, vehicle: Vehicle) -> None:
         self.v = vehicle
@@ -116,3 +125,25 @@ class Personality(ABC):
     @abstractmethod
     def landed_state(self, landed: bool) -> int:
         """MAV_LANDED_STATE for EXTENDED_SYS_STATE."""
+
+    # ------------------------------------------- optional (defaults = PX4's behaviour)
+    def answers_params(self, link_index: int) -> bool:
+        """False: parameter requests on this link go unanswered (ArduPilot while its streams are off)."""
+        return True
+
+    def apply_setpoint(self, target: OffboardTarget) -> None:
+        """An accepted offboard/guided setpoint: written as the vehicle's setpoint row (PX4: as it comes)."""
+        v = self.v
+        v.arrays.offboard(v.index, target, bool(v.params["FC_SP_PROPAGATE"]))
+
+    def housekeeping(self, t: float) -> None:
+        """10 Hz, armed or not (boot-time events such as the EKF origin)."""
+        return None
+
+    def change_speed(self, c: Command) -> int:
+        """MAV_CMD_DO_CHANGE_SPEED."""
+        return cmds.UNSUPPORTED
+
+    def condition_yaw(self, c: Command) -> int:
+        """MAV_CMD_CONDITION_YAW."""
+        return cmds.UNSUPPORTED

@@ -1,0 +1,187 @@
+"""The ArduCopter personality: HEARTBEAT identity (autopilot 3, Copter mode numbers, base_mode 89/217,
+system_status BOOT/STANDBY/ACTIVE), mode rules, pre-arm checks with a configurable EKF wait, GUIDED setpoint expiry,
+LAND/RTL auto-disarm, ArduPilot's parameters (C-cast) and streams that stay off until asked.
+
+Flight behaviours (takeoff, GUIDED targets, LAND, RTL, BRAKE) are in ardupilot_flight.py.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
+
+from flycam_sitl.adapters.mavlink import commands as cmds
+from flycam_sitl.adapters.mavlink.commands import Command
+from flycam_sitl.adapters.mavlink.copter_modes import (
+    FLOWN,
+    STREAM_GROUPS,
+    CopterMode,
+    copter_base_mode,
+    copter_mode,
+    copter_system_status,
+)
+from flycam_sitl.adapters.mavlink.heartbeat import autopilot_version
+from flycam_sitl.adapters.mavlink.params import ParamSpec
+from flycam_sitl.adapters.mavlink.telemetry import BUILDERS, LINK_API, LINK_GCS, STREAM_INDEX
+from flycam_sitl.apps.sitl.parameters import airframe_specs
+from flycam_sitl.apps.sitl.personality.ardupilot_flight import ArduFlight, Guided, RtlPhase
+from flycam_sitl.apps.sitl.personality.ardupilot_params import COPTER_PARAMS, STREAM_RATE_PARAMS
+from flycam_sitl.core.airframe import Airframe
+
+BOOT_S = 1.0  # s of MAV_STATE_BOOT after start
+LAND_DISARM_S = 1.0  # s from touchdown to the disarm in LAND/RTL (the land detector's trigger time)
+#: ArduCopter 4.6.0 official, encoded major << 24 | minor << 16 | patch << 8 | FIRMWARE_VERSION_TYPE_OFFICIAL
+FLIGHT_SW_VERSION = (4 << 24) | (6 << 16) | (0 << 8) | 255
+CAPABILITIES = (
+    mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+    | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
+)  # fmt: skip
+#: streams that run before anything is asked (the rest: REQUEST_DATA_STREAM, SRx_, SET_MESSAGE_INTERVAL)
+_QUIET = {"HEARTBEAT": 1.0, "TIMESYNC": 0.1}
+_ALWAYS_ON = [STREAM_INDEX[mavlink.MAVLINK_MSG_ID_HEARTBEAT], STREAM_INDEX[mavlink.MAVLINK_MSG_ID_TIMESYNC]]
+_NOT_ARMABLE = (CopterMode.AUTO, CopterMode.RTL, CopterMode.LAND, CopterMode.BRAKE, CopterMode.CIRCLE,
+                CopterMode.SMART_RTL, CopterMode.THROW, CopterMode.AVOID_ADSB)  # fmt: skip
+#: the pre-arm failures ArduCopter SITL reports while its EKF starts, in order
+_PREARM = ("PreArm: Accels/Gyros inconsistent", "PreArm: AHRS: waiting for home", "PreArm: Need Position Estimate")
+
+
+class ArduCopter(ArduFlight):
+    name = "ardupilot"
+    default_rates = {LINK_API: _QUIET, LINK_GCS: _QUIET}
+    sysid_param = "SYSID_THISMAV"
+    bytewise_params = False
+    stream_groups = STREAM_GROUPS
+    origin_sent = False
+
+    @staticmethod
+    def param_specs(airframe: Airframe) -> list[ParamSpec]:
+        return list(COPTER_PARAMS) + list(STREAM_RATE_PARAMS) + airframe_specs(airframe)
+
+    @property
+    def initial_mode(self) -> enum.Enum:
+        return CopterMode.STABILIZE
+
+    def _mode(self) -> CopterMode:
+        mode = self.v.mode
+        assert isinstance(mode, CopterMode)
+        return mode
+
+    def heartbeat(self) -> mavlink.MAVLink_heartbeat_message:
+        v = self.v
+        status = copter_system_status(v.clock() < BOOT_S, v.failsafe, v.landed() and self.guided is not Guided.TAKEOFF)
+        return mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                                                 copter_base_mode(v.armed), self._mode().value, status, 3)  # fmt: skip
+
+    def autopilot_version(self) -> mavlink.MAVLink_autopilot_version_message:
+        return autopilot_version(self.v.sysid, CAPABILITIES, FLIGHT_SW_VERSION)
+
+    # --------------------------------------------------------------- modes
+    def mode_from_set_mode(self, base_mode: int, custom_mode: int) -> enum.Enum | None:
+        if not base_mode & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return None
+        return copter_mode(custom_mode)
+
+    def mode_from_command(self, c: Command) -> enum.Enum | None:
+        """DO_SET_MODE: p1 base mode with CUSTOM_MODE_ENABLED, p2 the Copter mode number."""
+        if not c.finite(1, 2) or not int(c.param(1)) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return None
+        return copter_mode(int(c.param(2)))
+
+    def set_mode(self, mode: enum.Enum) -> int:
+        assert isinstance(mode, CopterMode)
+        if mode not in FLOWN:
+            self.v.say(mavlink.MAV_SEVERITY_WARNING, f"Mode change to {mode.name} failed: not simulated")
+            return cmds.FAILED
+        if mode is self.v.mode:
+            return cmds.ACCEPTED
+        self._set_mode_now(mode)
+        self.apply_mode()
+        return cmds.ACCEPTED
+
+    # -------------------------------------------------------------- arming
+    def arming_refused(self, force: bool) -> int | None:
+        v = self.v
+        if force:
+            return None
+        delay = v.params["SIM_ARM_DELAY"]
+        if v.params["ARMING_CHECK"] != 0 and v.clock() < delay:
+            stage = min(len(_PREARM) - 1, int(len(_PREARM) * v.clock() / max(delay, 1e-6)))
+            v.say(mavlink.MAV_SEVERITY_CRITICAL, _PREARM[stage])
+            return cmds.FAILED
+        if v.mode in _NOT_ARMABLE:
+            v.say(mavlink.MAV_SEVERITY_CRITICAL, "Arm: Mode not armable")
+            return cmds.FAILED
+        if not v.landed():
+            return cmds.FAILED
+        return None
+
+    def on_disarmed(self) -> None:
+        self.guided = Guided.HOLD  # the mode stays (LAND after a landing, as ArduCopter)
+
+    # -------------------------------------------------------------- timers
+    def on_touchdown(self) -> None:
+        if self.guided is Guided.TAKEOFF:
+            return
+        self.guided = Guided.HOLD
+        self._idle_on_ground()
+
+    def tick(self, t: float, landed: bool) -> None:
+        """GUID_TIMEOUT expiry (brake, stay GUIDED), RTL's loiter, disarm after LAND/RTL and DISARM_DELAY."""
+        v = self.v
+        if v.mode is CopterMode.GUIDED and self.guided is Guided.VELOCITY and not v.setpoint_fresh():
+            self.guided = Guided.HOLD
+            self._brake()
+        if v.mode is CopterMode.RTL and self.rtl_phase is RtlPhase.LOITER and t >= self.loiter_until:
+            self._rtl_step()
+        if not landed or self.guided is Guided.TAKEOFF:
+            return
+        since = t - v.landed_since
+        if v.mode in (CopterMode.LAND, CopterMode.RTL):
+            if since >= LAND_DISARM_S:
+                v.disarm(False, "landing")
+            return
+        delay = v.params["DISARM_DELAY"]
+        if delay > 0 and since >= delay:
+            v.disarm(False, "auto disarm")
+
+    def landed_state(self, landed: bool) -> int:
+        if self.guided is Guided.TAKEOFF:
+            return int(mavlink.MAV_LANDED_STATE_TAKEOFF)
+        if landed:
+            return int(mavlink.MAV_LANDED_STATE_ON_GROUND)
+        mode = self.v.mode
+        if mode is CopterMode.LAND or (mode is CopterMode.RTL and self.rtl_phase is RtlPhase.LAND):
+            return int(mavlink.MAV_LANDED_STATE_LANDING)
+        return int(mavlink.MAV_LANDED_STATE_IN_AIR)
+
+    def housekeeping(self, t: float) -> None:
+        """Once the simulated EKF has its origin (SIM_ARM_DELAY): GPS_GLOBAL_ORIGIN and HOME_POSITION, once."""
+        v = self.v
+        if self.origin_sent or t < v.params["SIM_ARM_DELAY"] or v.snapshot_fn is None:
+            return
+        self.origin_sent = True
+        v.say(mavlink.MAV_SEVERITY_INFO, "EKF3 IMU0 is using GPS")
+        snap = v.snapshot_fn()
+        for mid in (mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, mavlink.MAVLINK_MSG_ID_HOME_POSITION):
+            msg = BUILDERS[STREAM_INDEX[mid]](snap, v.index, v)
+            for link in v.links:
+                link.queue(msg)
+
+    # ---------------------------------------------------------- parameters
+    def answers_params(self, link_index: int) -> bool:
+        """As ArduPilot: parameters only move on a link with streams running (or SIM_PARAM_ANSWER = 1)."""
+        v = self.v
+        sr_params = f"SR{link_index}_PARAMS"
+        if v.params["SIM_PARAM_ANSWER"] or (sr_params in v.params and v.params[sr_params] > 0):
+            return True
+        row = v.streams.interval[v.index, link_index].copy()
+        row[_ALWAYS_ON] = math.inf
+        return bool(np.isfinite(row).any())
+

@@ -1,0 +1,38 @@
+"""ArduCopter's parameters as the SITL exposes them: ArduPilot names, types (INT8/INT16/INT32/REAL32), defaults of
+copter.parm and units (cm, cm/s, cdeg as ArduPilot uses them), the SRx_ stream rates, and two SIM_ options."""
+
+from __future__ import annotations
+
+from flycam_sitl.adapters.mavlink.copter_modes import DataStream, stream_param
+from flycam_sitl.adapters.mavlink.params import INT8, INT16, INT32, REAL32, ParamSpec
+
+COPTER_PARAMS = [
+    ParamSpec("SYSID_THISMAV", INT16, 1, 1, 255, "MAVLink system id (takes effect after a restart)"),
+    ParamSpec("SYSID_MYGCS", INT16, 255, 1, 255, "system id of the GCS"),
+    ParamSpec("FRAME_CLASS", INT8, 1, 1, 1, "1 = quad (read-only)"),
+    ParamSpec("FRAME_TYPE", INT8, 1, 1, 1, "1 = X (read-only)"),
+    ParamSpec("ARMING_CHECK", INT32, 1, 0, 0x7FFFFFFF, "pre-arm checks bitmask; 0 = no checks (arm at once)"),
+    ParamSpec("DISARM_DELAY", INT8, 10, 0, 127, "auto-disarm after this many s landed and armed; 0 = off"),
+    ParamSpec("RTL_ALT", INT32, 1500, 200, 300000, "RTL climbs to at least this altitude above home (cm)"),
+    ParamSpec("RTL_SPEED", INT16, 0, 0, 2000, "RTL horizontal speed (cm/s); 0 = WPNAV_SPEED"),
+    ParamSpec("RTL_LOIT_TIME", INT32, 5000, 0, 60000, "RTL hover over home before landing (ms)"),
+    ParamSpec("GUID_TIMEOUT", REAL32, 3.0, 0.1, 5.0, "GUIDED velocity/acceleration target lifetime (s)"),
+    ParamSpec("WPNAV_SPEED", REAL32, 1000.0, 20.0, 2000.0, "horizontal speed of GUIDED/RTL moves (cm/s)"),
+    ParamSpec("WPNAV_SPEED_UP", REAL32, 250.0, 10.0, 1000.0, "climb speed (cm/s)"),
+    ParamSpec("WPNAV_SPEED_DN", REAL32, 150.0, 10.0, 500.0, "descent speed (cm/s)"),
+    ParamSpec("WPNAV_ACCEL", REAL32, 250.0, 50.0, 500.0, "horizontal acceleration (cm/s/s)"),
+    ParamSpec("ANGLE_MAX", INT16, 3000, 1000, 8000, "maximum lean angle (cdeg)"),
+    ParamSpec("LAND_SPEED", INT16, 50, 30, 200, "final descent speed below LAND_ALT_LOW (cm/s)"),
+    ParamSpec("LAND_SPEED_HIGH", INT16, 0, 0, 2500, "descent speed above LAND_ALT_LOW (cm/s); 0 = WPNAV_SPEED_DN"),
+    ParamSpec("LAND_ALT_LOW", INT16, 1000, 100, 10000, "altitude of the switch to LAND_SPEED (cm)"),
+    ParamSpec("SIM_ARM_DELAY", REAL32, 2.0, 0.0, 120.0, "s from boot until pre-arm checks pass (real SITL ~40)"),
+    ParamSpec("SIM_PARAM_ANSWER", INT8, 0, 0, 1, "1: answer parameters even while all streams are off"),
+    ParamSpec("FC_SP_PROPAGATE", INT32, 1, 0, 1, "1: position+velocity guided targets are extrapolated"),
+]
+
+#: SRx_ stream rates (Hz) of the two links, all 0 as on a fresh ArduCopter (nothing streams until asked)
+STREAM_RATE_PARAMS = [
+    ParamSpec(stream_param(link, g), INT16, 0, 0, 50, f"{g.name} stream rate on link {link} (Hz)")
+    for link in (0, 1)
+    for g in DataStream
+] + [ParamSpec(f"SR{link}_PARAMS", INT16, 0, 0, 50, "parameter stream rate (Hz)") for link in (0, 1)]
