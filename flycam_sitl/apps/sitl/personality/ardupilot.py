@@ -135,6 +135,7 @@ class ArduCopter(ArduFlight):
     def tick(self, t: float, landed: bool) -> None:
         """GUID_TIMEOUT expiry (brake, stay GUIDED), RTL's loiter, disarm after LAND/RTL and DISARM_DELAY."""
         v = self.v
+        self._shape(t)
         if v.mode is CopterMode.GUIDED and self.guided is Guided.VELOCITY and not v.setpoint_fresh():
             self.guided = Guided.HOLD
             self._brake()
