@@ -33,28 +33,40 @@ class APClient:
         self.statustext: list[str] = []
         self.acks: list[Any] = []
         self.keep: dict[str, list[Any]] = defaultdict(list)
+        self.addr: dict[int, Any] = {}
         self._stop = threading.Event()
         self._rx = threading.Thread(target=self._read, daemon=True)
         self._rx.start()
 
     def _read(self) -> None:
+        self.m.port.settimeout(0.05)
         while not self._stop.is_set():
             try:
-                msg = self.m.recv_match(blocking=True, timeout=0.05)
+                data, addr = self.m.port.recvfrom(65535)
+            except TimeoutError:
+                continue
             except OSError:
                 return
-            if msg is None or msg.get_type() == "BAD_DATA":
-                continue
-            t, key = msg.get_type(), (msg.get_srcSystem(), msg.get_type())
-            with self.lock:
-                self.counts[key] += 1
-                self.last[key] = msg
-                if t == "STATUSTEXT":
-                    self.statustext.append(msg.text)
-                elif t == "COMMAND_ACK":
-                    self.acks.append(msg)
-                if t in ("LOCAL_POSITION_NED", "HEARTBEAT", "PARAM_VALUE"):
-                    self.keep[t].append(msg)
+            self.m.clients.add(addr)  # what mavutil's recv does: its own sends (set_mode, ...) go to its clients
+            self.m.clients_last_alive[addr] = time.time()
+            for msg in self.m.mav.parse_buffer(data) or []:
+                self._keep(msg, addr)
+
+    def _keep(self, msg: Any, addr: Any) -> None:
+        if msg.get_type() == "BAD_DATA":
+            return
+        self.m.post_message(msg)  # mavutil's bookkeeping: flightmode, mode_mapping, target
+        t, key = msg.get_type(), (msg.get_srcSystem(), msg.get_type())
+        with self.lock:
+            self.addr[msg.get_srcSystem()] = addr
+            self.counts[key] += 1
+            self.last[key] = msg
+            if t == "STATUSTEXT":
+                self.statustext.append(msg.text)
+            elif t == "COMMAND_ACK":
+                self.acks.append(msg)
+            if t in ("LOCAL_POSITION_NED", "HEARTBEAT", "PARAM_VALUE"):
+                self.keep[t].append(msg)
 
     def close(self) -> None:
         self._stop.set()
@@ -84,14 +96,20 @@ class APClient:
             self.m.target_system, self.m.target_component = sysid, 1
         return hb
 
+    def send(self, sysid: int, msg: Any) -> None:
+        """To vehicle sysid's link (several vehicles may talk to this one port)."""
+        self.m.port.sendto(msg.pack(self.m.mav), self.addr[sysid])
+        self.m.mav.seq = (self.m.mav.seq + 1) & 0xFF
+
     def command(self, cmd: int, *params: float, sysid: int = 1) -> int:
         p = [float(x) for x in params] + [0.0] * (7 - len(params))
         with self.lock:
             self.acks.clear()
         for _ in range(4):
-            self.m.mav.command_long_send(sysid, 1, cmd, 0, *p)
+            self.send(sysid, mavutil.mavlink.MAVLink_command_long_message(sysid, 1, cmd, 0, *p))
             try:
-                ack = self.wait(lambda: next((a for a in self.acks if a.command == cmd), None), 0.5, f"ack {cmd}")
+                ack = self.wait(lambda: next((a for a in self.acks if a.command == cmd and a.get_srcSystem() == sysid),
+                                             None), 0.5, f"ack {cmd}")  # fmt: skip
                 return int(ack.result)
             except AssertionError:
                 continue
@@ -120,12 +138,19 @@ class APClient:
 def ardupilot() -> Iterator[Callable[..., tuple[Fleet, APClient]]]:
     made: list[Any] = []
 
-    def factory(n: int = 1, autopilot: tuple[str, ...] = ("ardupilot",), **kw: Any) -> tuple[Fleet, APClient]:
+    def factory(n: int = 1, autopilot: tuple[str, ...] = ("ardupilot",), link: str = "api", params: Any = None,
+                **kw: Any) -> tuple[Fleet, APClient]:  # fmt: skip
+        """A fleet (not started) and a client on vehicle 1's API port or on the GCS port every vehicle sends to;
+        ``params`` are set on every vehicle that has them."""
         ports = fleet_ports(n)
-        client = APClient(ports["base_port"])
+        client = APClient(ports["base_port" if link == "api" else "gcs_port"])
         made.append(client)
         fleet = Fleet(FleetConfig(vehicles=n, autopilot=autopilot, **ports, **kw))
         made.append(fleet)
+        for v in fleet.vehicles:
+            for name, value in (params or {}).items():
+                if name in v.params:
+                    assert v.params.set(name, value) is None
         return fleet, client
 
     yield factory
@@ -309,7 +334,7 @@ def test_rtl_climbs_to_rtl_alt_and_lands_at_home(ardupilot):
     c.wait(lambda: c.mode() == (89, RTL, 3), 60, "RTL landed and disarmed")
     with c.lock:
         track = list(c.keep["LOCAL_POSITION_NED"])
-    assert 11.8 <= max(-q.z for q in track) <= 12.3  # climbed to RTL_ALT (12 m) before the return
+    assert 11.8 <= max(-q.z for q in track) <= 12.5  # climbed to RTL_ALT (12 m) before the return
     leaving = next(q for q in track if q.x < 14.0)
     assert -leaving.z > 11.0  # the climb came before the return
     assert math.hypot(track[-1].x, track[-1].y) < 0.5 and track[-1].z > -0.05

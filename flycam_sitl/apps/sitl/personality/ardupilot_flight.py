@@ -227,7 +227,7 @@ class ArduFlight(Personality):
                 self._idle_on_ground()
                 return
             self.rtl_phase = RtlPhase.CLIMB
-            a.ramp(b, a.position(b), (x[0], x[1], min(x[2], -self._cms("RTL_ALT"))), self._limits()[1])
+            self._move((x[0], x[1], min(x[2], -self._cms("RTL_ALT"))), start=a.position(b))
         elif self.rtl_phase is RtlPhase.CLIMB:
             self.rtl_phase = RtlPhase.RETURN
             self._move((0.0, 0.0, x[2]), self._cms("RTL_SPEED") or None)
@@ -237,6 +237,9 @@ class ArduFlight(Personality):
         elif self.rtl_phase is RtlPhase.LOITER:
             self.rtl_phase = RtlPhase.LAND
             self._land_step()
+            return
+        if self.rtl_phase in (RtlPhase.CLIMB, RtlPhase.RETURN) and not a.ramp_active[b]:
+            self._rtl_step()  # already at RTL_ALT / over home: next leg at once
 
     # ----------------------------------------------------- guided targets
     def accepts_setpoints(self) -> bool:
