@@ -141,6 +141,7 @@ def test_vehicle_routing_table_and_personality():
             m.MAVLINK_MSG_ID_MISSION_CLEAR_ALL, m.MAVLINK_MSG_ID_MISSION_COUNT, m.MAVLINK_MSG_ID_MISSION_ITEM_INT,
             m.MAVLINK_MSG_ID_MISSION_ITEM, m.MAVLINK_MSG_ID_MISSION_REQUEST_INT, m.MAVLINK_MSG_ID_MISSION_REQUEST,
             m.MAVLINK_MSG_ID_MISSION_ACK, m.MAVLINK_MSG_ID_PING, m.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL,
+            m.MAVLINK_MSG_ID_REQUEST_DATA_STREAM,  # registered for every vehicle; PX4 ignores it (no stream groups)
         }  # fmt: skip
         assert routes[mavlink.MAVLINK_MSG_ID_TIMESYNC].target is Target.NONE
         assert routes[mavlink.MAVLINK_MSG_ID_SET_MODE].target is Target.OWN
@@ -150,6 +151,7 @@ def test_vehicle_routing_table_and_personality():
             mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_CMD_DO_REPOSITION,
             mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
             mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAV_CMD_GET_MESSAGE_INTERVAL,
+            mavlink.MAV_CMD_DO_CHANGE_SPEED, mavlink.MAV_CMD_CONDITION_YAW,  # PX4 personality: UNSUPPORTED
         }  # fmt: skip
         hb = v.heartbeat()
         assert hb.autopilot == mavlink.MAV_AUTOPILOT_PX4 and hb.custom_mode == (4 << 16) | (3 << 24)
