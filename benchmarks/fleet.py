@@ -8,7 +8,12 @@ Measured from outside the fleet process:
 Every vehicle is armed and switched to OFFBOARD first, then flies a slow circle at 5 m from position+velocity
 setpoints. Prints one JSON object per fleet size, and the summary JSON object on the last line.
 
-    python benchmarks/fleet.py [--sizes 10,50,100,200] [--duration 10] [--warmup 3]
+With ``--autopilot ardupilot`` (or a comma list, as the CLI takes it) each ArduCopter vehicle is first asked for its
+streams the way a GCS and the agent do (REQUEST_DATA_STREAM ALL at 10 Hz, SET_MESSAGE_INTERVAL 50 Hz for
+LOCAL_POSITION_NED and ATTITUDE_QUATERNION), put in GUIDED, armed once its pre-arm checks pass and taken off to 5 m
+before the same circle is flown from GUIDED setpoints.
+
+    python benchmarks/fleet.py [--sizes 10,50,100,200] [--duration 10] [--warmup 3] [--autopilot px4|ardupilot]
 """
 
 from __future__ import annotations
@@ -136,13 +141,25 @@ def slope(pts: list[tuple[float, float]]) -> float:
     return num / den if den > 0 else 0.0
 
 
-def run_size(n: int, duration: float, warmup: float, speed: str) -> dict[str, float]:
+def ask_streams_and_take_off(client: Client, i: int) -> None:
+    """ArduCopter: streams off until asked; GUIDED, arm, NAV_TAKEOFF to 5 m (repeating is harmless)."""
+    client.send(i, mavlink.MAVLink_request_data_stream_message(i + 1, 1, 0, 10, 1))
+    for mid in (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION):
+        client.command(i, 511, float(mid), 20_000.0)
+    client.command(i, 176, 1.0, 4.0)
+    client.command(i, 400, 1.0)
+    client.command(i, 22, 0, 0, 0, 0, 0, 0, 5.0)
+
+
+def run_size(n: int, duration: float, warmup: float, speed: str, autopilot: str = "px4") -> dict[str, float]:
     blk = free_udp_block(3 * n + 1)
     base, api_local, gcs_local, gcs = blk, blk + n, blk + 2 * n, blk + 3 * n
     client = Client(n, base, gcs)
     cmd = [sys.executable, "-m", "flycam_sitl", "sitl", "--vehicles", str(n), "--base-port", str(base),
            "--api-local-base", str(api_local), "--gcs-local-base", str(gcs_local), "--gcs-port", str(gcs),
-           "--speed", speed, "--log-level", "warning"]  # fmt: skip
+           "--speed", speed, "--log-level", "warning", "--autopilot", autopilot]  # fmt: skip
+    kinds = autopilot.split(",")
+    ardupilot = [kinds[i % len(kinds)] == "ardupilot" for i in range(n)]
     err = open(os.environ.get("FLEET_BENCH_LOG", os.devnull), "w")  # noqa: SIM115 - closed with the process
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=err, text=True)
     try:
@@ -172,9 +189,21 @@ def run_size(n: int, duration: float, warmup: float, speed: str) -> dict[str, fl
                 phase, t_phase = "arm", now
             elif phase == "arm" and now - t_phase > 0.5:
                 for i in range(n):
-                    client.command(i, 400, 1.0)
-                    client.command(i, 176, 1.0, 6.0, 0.0)
-                phase, t_phase = "warmup", now
+                    if ardupilot[i]:
+                        ask_streams_and_take_off(client, i)
+                    else:
+                        client.command(i, 400, 1.0)
+                        client.command(i, 176, 1.0, 6.0, 0.0)
+                phase, t_phase = ("guided" if any(ardupilot) else "warmup"), now
+            elif phase == "guided" and now - t_phase > 1.0:
+                # pre-arm checks pass after SIM_ARM_DELAY (2 s): ask again until every sampled vehicle is armed
+                if all(client.armed[i] for i in client.sample) or now - t_start > 60:
+                    phase, t_phase = "warmup", now + 8.0  # + the climb to 5 m
+                else:
+                    for i in range(n):
+                        if ardupilot[i]:
+                            ask_streams_and_take_off(client, i)
+                    t_phase = now
             elif phase == "warmup" and now - t_phase >= warmup:
                 cpu = ps.cpu_times()
                 mc = me.cpu_times()
@@ -190,9 +219,11 @@ def run_size(n: int, duration: float, warmup: float, speed: str) -> dict[str, fl
                 tb0: dict[int, int] = m0["tboot"]  # type: ignore[assignment]
                 rtfs = [slope(pts) for pts in client.track.values() if len(pts) > 10]
                 ends = [(client.t_boot[i] - tb0[i]) / 1000.0 / wall for i in tb0 if i in client.t_boot]
-                offboard = sum(1 for i in client.sample if client.custom_mode[i] == 0x60000 and client.armed[i])
+                flying_mode = [4 if ardupilot[i] else 0x60000 for i in range(n)]  # GUIDED / OFFBOARD
+                offboard = sum(1 for i in client.sample if client.custom_mode[i] == flying_mode[i] and client.armed[i])
                 result = {
                     "vehicles": n,
+                    "autopilot": autopilot,  # type: ignore[dict-item]
                     "rtf": round(sum(rtfs) / max(len(rtfs), 1), 4),
                     "rtf_endpoints": round(sum(ends) / max(len(ends), 1), 4),
                     "api_msgs_per_vehicle": round((client.api_frames - m0["api"]) / wall / n, 1),
@@ -233,11 +264,12 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=10.0)
     ap.add_argument("--warmup", type=float, default=3.0)
     ap.add_argument("--speed", default="1")
+    ap.add_argument("--autopilot", default="px4", help="px4, ardupilot or a comma list cycling over the fleet")
     args = ap.parse_args()
     sizes = [int(s) for s in args.sizes.split(",")]
     results = []
     for n in sizes:
-        r = run_size(n, args.duration, args.warmup, args.speed)
+        r = run_size(n, args.duration, args.warmup, args.speed, args.autopilot)
         print(json.dumps(r), flush=True)
         results.append(r)
     bar = next((r for r in results if r["vehicles"] == BAR["vehicles"]), None)
