@@ -318,16 +318,29 @@ def test_rtl_climbs_to_rtl_alt_and_lands_at_home(ardupilot):
     fleet.start()
     c.heartbeat()
     c.m.mav.request_data_stream_send(1, 1, mavutil.mavlink.MAV_DATA_STREAM_POSITION, 10, 1)
+    c.m.mav.request_data_stream_send(1, 1, mavutil.mavlink.MAV_DATA_STREAM_EXTRA1, 10, 1)
     assert c.command(mavutil.mavlink.MAV_CMD_DO_SET_MODE, 1, GUIDED) == 0
+    assert c.command(mavutil.mavlink.MAV_CMD_CONDITION_YAW, 90, 0, 1, 0) == 4  # not flying yet
     c.wait(lambda: c.command(400, 1) == 0, 10, "armable")
     assert c.command(mavutil.mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5) == 0
     _wait_alt(c, 4.8, 20)
+    # CONDITION_YAW to 90 deg (absolute), DO_CHANGE_SPEED 2 m/s for the next move
+    assert c.command(mavutil.mavlink.MAV_CMD_CONDITION_YAW, 90, 0, 1, 0) == 0
+    c.wait(lambda: abs(c.get("ATTITUDE").yaw - math.pi / 2) < 0.05, 10, "yaw 90 deg")
+    assert c.command(mavutil.mavlink.MAV_CMD_DO_CHANGE_SPEED, 1, 2.0, -1) == 0
+    assert c.command(mavutil.mavlink.MAV_CMD_DO_CHANGE_SPEED, 7, 2.0, -1) == 4
+    with c.lock:
+        c.keep["LOCAL_POSITION_NED"].clear()
     # DO_REPOSITION (COMMAND_INT, relative altitude) 15 m north, then RTL
     home = c.wait(lambda: c.get("HOME_POSITION"), 5, "home")
     lat = home.latitude + int(15 / 111_320 * 1e7)
     c.m.mav.command_int_send(1, 1, mavutil.mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
                              mavutil.mavlink.MAV_CMD_DO_REPOSITION, 0, 0, -1, 0, 0, 0, lat, home.longitude, 6.0)
-    c.wait(lambda: abs(c.local().x - 15) < 0.3 and abs(c.local().z + 6) < 0.2, 20, "repositioned")
+    c.wait(lambda: abs(c.local().x - 15) < 0.3 and abs(c.local().z + 6) < 0.2, 30, "repositioned")
+    with c.lock:
+        peak = max(math.hypot(q.vx, q.vy) for q in c.keep["LOCAL_POSITION_NED"])
+    assert 1.8 <= peak <= 2.5  # DO_CHANGE_SPEED's 2 m/s, not the ~4.3 m/s the 15 m move would cruise at
+    assert abs(c.get("ATTITUDE").yaw - math.pi / 2) < 0.05  # the heading is kept through the move
     with c.lock:
         c.keep["LOCAL_POSITION_NED"].clear()
     c.m.set_mode("RTL")

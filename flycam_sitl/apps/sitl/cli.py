@@ -153,10 +153,8 @@ def run(args: argparse.Namespace) -> int:
         for line in fleet.describe():
             print(line)
         speed = "max" if math.isinf(cfg.speed) else f"{cfg.speed:g}"
-        kinds = ",".join(cfg.autopilot)
-        print(f"fleet ready: {cfg.vehicles} vehicles ({kinds}), airframe {airframe.name}, "
-              f"physics {cfg.physics_rate:g} Hz, frame {cfg.frame_dt * 1000:g} ms, speed {speed}",
-              flush=True)  # fmt: skip
+        print(f"fleet ready: {cfg.vehicles} vehicles ({','.join(cfg.autopilot)}), airframe {airframe.name}, "
+              f"physics {cfg.physics_rate:g} Hz, frame {cfg.frame_dt * 1000:g} ms, speed {speed}", flush=True)
         # the loop allocates many short-lived, acyclic objects (messages): fewer gen-0 collections save ~7 % CPU
         gc.collect()
         gc.freeze()
