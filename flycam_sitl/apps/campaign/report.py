@@ -2,32 +2,76 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
+from enum import Enum
 from pathlib import Path
 from typing import Any
 
 from flycam_sitl.apps.campaign import figures
-from flycam_sitl.apps.campaign.stats import MissionStats, load_stats, mission_summary
+from flycam_sitl.apps.campaign.claims import Claim, decide
+from flycam_sitl.apps.campaign.power import runs_needed
+from flycam_sitl.apps.campaign.stats import MissionStats, config_samples, load_stats, mission_summary
 from flycam_sitl.apps.campaign.store import read_meta
 
 
 def _fmt(ms: dict[str, Any], unit: str = "s") -> str:
     if ms.get("mean") is None:
         return "never"
-    return f"{ms['mean']:.2f} ± {ms['std']:.2f} {unit}"
+    ci = ms.get("ci95")
+    band = f" [{ci[0]:.2f}, {ci[1]:.2f}]" if ci else ""
+    return f"{ms['mean']:.2f} ± {ms['std']:.2f}{band} {unit}"
 
 
-def build_report(out: Path) -> dict[str, Any]:
-    """(Re)compute DIR/summary.json, DIR/fig*.png and DIR/report.md; returns the summary."""
+def _jsonable(obj: Any) -> Any:
+    """Dataclasses, enums and floats as JSON values (nan and inf become null)."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: _jsonable(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, Enum):
+        return obj.value
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    return obj
+
+
+def power_table(claims: list[Claim], runs: int, total_runs: int) -> list[dict[str, Any]]:
+    """Per claim, the runs per configuration that resolve its smallest reported effect (80 % power); for the
+    pooled collision claim, runs in total."""
+    rows = []
+    for c in claims:
+        if c.need.label == "":
+            continue
+        n = runs_needed(c.need)
+        pooled = c.config == "all"
+        have = total_runs if pooled else runs
+        rows.append({"key": c.key, "config": c.config, "effect": c.need.label, "test": c.need.kind.value,
+                     "alpha": c.need.alpha, "runs_needed": n, "pooled_over_configs": pooled,
+                     "runs": have, "suffices": None if n is None else bool(n <= have)})
+    return rows
+
+
+def build_report(out: Path, power: bool = False) -> dict[str, Any]:
+    """(Re)compute DIR/summary.json, DIR/fig*.png and DIR/report.md; returns the summary.
+
+    With ``power`` the summary and report also say how many runs each claim needs (``power`` key)."""
     meta = read_meta(out)
     entries: list[tuple[dict[str, Any], MissionStats]] = []
     configs = []
+    samples = []
     for info in meta["missions"]:
         st = load_stats(out, info["mission"])
         entries.append((info, st))
         configs.append(mission_summary(st, info))
+        samples.append(config_samples(st, info))
+    claims = decide(samples)
     summary: dict[str, Any] = {
         "configs": configs,
+        "claims": _jsonable(claims),
         "wall_s": meta.get("wall_s"),
         "vehicle_steps": meta.get("vehicle_steps"),
         "vehicle_steps_per_s": meta.get("vehicle_steps_per_s"),
@@ -38,6 +82,9 @@ def build_report(out: Path) -> dict[str, Any]:
         "scheduler": meta.get("scheduler"),
         "chunk_runs": meta.get("chunk_runs"),
     }
+    if power:
+        summary["power"] = _jsonable(power_table(claims, min(c["runs"] for c in configs),
+                                                  sum(c["runs"] for c in configs)))
     (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
 
     made = {
@@ -46,7 +93,7 @@ def build_report(out: Path) -> dict[str, Any]:
         figures.FIG5: figures.fig_views(entries, "straight", out / figures.FIG5),
         figures.FIG6: figures.fig_views(entries, "sinusoid", out / figures.FIG6),
     }
-    (out / "report.md").write_text(_markdown(summary, made))
+    (out / "report.md").write_text(_markdown(summary, made) + verdict_markdown(summary))
     return summary
 
 
@@ -95,4 +142,30 @@ def _markdown(summary: dict[str, Any], made: dict[str, bool]) -> str:
             lines += [f"## {captions[name]}", "", f"![{name}]({name})", ""]
         else:
             lines += [f"## {captions[name]}", "", "(no mission of that kind in this campaign)", ""]
+    return "\n".join(lines) + "\n"
+
+
+def _num(x: float | None, spec: str = ".3g") -> str:
+    return "-" if x is None else format(x, spec)
+
+
+def verdict_markdown(summary: dict[str, Any]) -> str:
+    """The verdict table (and, when computed, the runs each claim needs) as markdown."""
+    lines = ["## Claims of the paper, tested (alpha = 0.05)", "",
+             "| claim | config | test | statistic | p | effect size | holds? | detail |", "|---|---|---|---|---|---|---|---|"]
+    for c in summary.get("claims", []):
+        p = c["p_value"]
+        p_txt = "-" if p is None else f"{p:.2g}"
+        lines.append(f"| {c['claim']} | {c['config']} | {c['test']} | {_num(c['statistic'])} | {p_txt} "
+                     f"| {c['effect_name']} {_num(c['effect'])} | **{c['verdict']}** | {c['detail']} |")
+    if "power" in summary:
+        lines += ["", "## Runs needed per claim (80 % power, from the observed variance)", "",
+                  "| claim | config | smallest effect | test (alpha) | runs needed | have | enough? |",
+                  "|---|---|---|---|---|---|---|"]
+        for r in summary["power"]:
+            need = "never (effect is zero or against the claim)" if r["runs_needed"] is None else r["runs_needed"]
+            pooled = " in total" if r["pooled_over_configs"] else ""
+            ok = "-" if r["suffices"] is None else "yes" if r["suffices"] else "no"
+            lines.append(f"| {r['key']} | {r['config']} | {r['effect']} | {r['test']} ({r['alpha']:.3g}) "
+                         f"| {need}{pooled} | {r['runs']} | {ok} |")
     return "\n".join(lines) + "\n"

@@ -10,6 +10,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from flycam_sitl.apps.campaign import inference as inf
+from flycam_sitl.apps.campaign.claims import ConfigSamples, run_mean
 from flycam_sitl.apps.campaign.store import iter_chunks
 
 F64 = NDArray[np.float64]
@@ -29,6 +31,8 @@ class MissionStats:
     collisions: list[NDArray[np.int64]] = field(default_factory=list)
     run_min_sep: list[F64] = field(default_factory=list)
     saturated: list[F64] = field(default_factory=list)
+    views_run: list[F64] = field(default_factory=list)  # (R, N) mean over the flight, per run and camera
+    views_run_2nd: list[F64] = field(default_factory=list)  # (R, N) mean over the second half
 
     def add(self, chunk: dict[str, np.ndarray]) -> None:
         views = chunk["views"].astype(np.float64)
@@ -50,6 +54,8 @@ class MissionStats:
         self.collisions.append(chunk["collisions"])
         self.run_min_sep.append(chunk["min_sep"].min(axis=1).astype(np.float64))
         self.saturated.append(chunk["saturated_frac"])
+        self.views_run.append(views.mean(axis=1))
+        self.views_run_2nd.append(views[:, views.shape[1] // 2:].mean(axis=1))
 
     # -- derived -----------------------------------------------------------------------------------------------
     def _mean_std(self, s: F64 | None, sq: F64 | None) -> tuple[F64, F64]:
@@ -83,41 +89,83 @@ def _num(x: float) -> float | None:
     return None if not math.isfinite(x) else float(x)
 
 
-def mean_std(values: np.ndarray) -> dict[str, float | int | None]:
-    v = np.asarray(values, dtype=np.float64).ravel()
-    v = v[np.isfinite(v)]
+BOOTSTRAP_SEED = 2015  # fixed: the same campaign gives the same intervals
+
+
+def _ci(iv: inf.Interval | None) -> list[float] | None:
+    return None if iv is None else iv.as_list()
+
+
+def mean_std(values: np.ndarray) -> dict[str, Any]:
+    """Mean, std and 95 % interval of the mean over the finite values. 1-D (one value per run): t interval;
+    2-D (runs x cameras, pooled): bootstrap over whole runs (the cameras of one run are not independent)."""
+    a = np.asarray(values, dtype=np.float64)
+    v = a[np.isfinite(a)]
     if v.size == 0:
-        return {"mean": None, "std": None, "n": 0}
-    return {"mean": float(v.mean()), "std": float(v.std()), "n": int(v.size)}
+        return {"mean": None, "std": None, "n": 0, "ci95": None, "ci_method": None}
+    if a.ndim == 1:
+        ci, method = inf.t_interval(v), "t"
+    else:
+        ci, method = inf.cluster_bootstrap_interval(a, BOOTSTRAP_SEED), "bootstrap over runs (BCa)"
+    return {"mean": float(v.mean()), "std": float(v.std()), "n": int(v.size), "ci95": _ci(ci), "ci_method": method}
+
+
+def _column_cis(a: np.ndarray) -> list[list[float] | None]:
+    """t interval of each column's mean (one value per run)."""
+    return [_ci(inf.t_interval(col)) for col in np.asarray(a, dtype=np.float64).T]
+
+
+def config_samples(st: MissionStats, info: dict[str, Any]) -> ConfigSamples:
+    settle = st.cat("settle")
+    reached = np.all(np.isfinite(settle), axis=1)
+    formation = np.where(reached, np.max(np.nan_to_num(settle, nan=0.0), axis=1), np.nan)
+    return ConfigSamples(st.name, str(info.get("trajectory")), int(settle.shape[1]), settle, formation,
+                         st.cat("converge"), st.cat("views_run_2nd"), int((st.cat("collisions") > 0).sum()),
+                         int(st.runs))
+
+
+def _intervals(st: MissionStats, sat: F64, run_min: F64) -> dict[str, Any]:
+    """95 % intervals of the per-camera and per-run means of a mission's summary entry."""
+    settle = st.cat("settle")
+    views, views2 = st.cat("views_run"), st.cat("views_run_2nd")
+    return {
+        "level": inf.LEVEL,
+        "stabilization_time_per_camera_s": _column_cis(settle),
+        "final_goal_error_per_camera_m": _column_cis(st.cat("final_err")),
+        "vertices_in_view_per_camera": _column_cis(views),
+        "vertices_in_view_second_half_per_camera": _column_cis(views2),
+        "vertices_in_view_team": mean_std(run_mean(views)),
+        "vertices_in_view_second_half_team": mean_std(run_mean(views2)),
+        "min_separation_run_mean_m": _ci(inf.t_interval(run_min)),
+        "rotor_saturation_fraction": _ci(inf.cluster_bootstrap_interval(sat, BOOTSTRAP_SEED)),
+    }
 
 
 def mission_summary(st: MissionStats, info: dict[str, Any]) -> dict[str, Any]:
     """The summary.json entry of one mission."""
-    settle = st.cat("settle")  # (R, N)
-    converge = st.cat("converge")
+    cs = config_samples(st, info)
+    settle, converge = cs.camera_time, cs.converge_time
     final_err = st.cat("final_err")
-    collisions = st.cat("collisions")
     run_min = st.cat("run_min_sep")
     sat = st.cat("saturated")
-    dk = float(info["dk_s"])
     vm, _ = st.views_mean_std()
     k_half = vm.shape[0] // 2
-    reached_run = np.all(np.isfinite(settle), axis=1)
-    formation_time = np.where(reached_run, np.max(np.nan_to_num(settle, nan=0.0), axis=1), np.nan)
+    reached = int(np.isfinite(cs.formation_time).sum())
     conv_run = np.all(np.isfinite(converge), axis=1)
     conv_time = np.where(conv_run, np.max(np.nan_to_num(converge, nan=0.0), axis=1), np.nan)
     per_cam_settle = [_num(float(np.nanmean(c))) if np.isfinite(c).any() else None for c in settle.T]
     return {
         "mission": st.name,
         "trajectory": info.get("trajectory"),
-        "cameras": int(settle.shape[1]),
-        "runs": int(st.runs),
+        "cameras": cs.cameras,
+        "runs": cs.runs,
         "seed": info.get("seed"),
         "epsilon_m": info.get("epsilon_m"),
-        "reached_fraction": float(reached_run.mean()),
+        "reached_fraction": reached / cs.runs,
+        "reached_fraction_ci95": inf.clopper_pearson(reached, cs.runs).as_list(),
         "camera_reached_fraction": float(np.isfinite(settle).mean()),
         "stabilization_time_s": {**mean_std(settle), "per_camera_mean": per_cam_settle},
-        "formation_time_s": mean_std(formation_time),
+        "formation_time_s": mean_std(cs.formation_time),
         "convergence": {
             "tolerance_m": info.get("converge_m"),
             "reached_fraction": float(conv_run.mean()),
@@ -127,14 +175,16 @@ def mission_summary(st: MissionStats, info: dict[str, Any]) -> dict[str, Any]:
         "min_separation_m": float(run_min.min()),
         "min_separation_run_mean_m": float(run_min.mean()),
         "collision_distance_m": info.get("collision_distance_m"),
-        "collisions": int(collisions.sum()),
-        "collision_runs": int((collisions > 0).sum()),
+        "collisions": int(st.cat("collisions").sum()),
+        "collision_runs": cs.collision_runs,
+        "collision_run_rate_ci95": inf.clopper_pearson(cs.collision_runs, cs.runs).as_list(),
         "mean_vertices_in_view": [float(x) for x in vm.mean(axis=0)],
         "mean_vertices_in_view_second_half": [float(x) for x in vm[k_half:].mean(axis=0)],
         "final_goal_error_m": {"median": float(np.median(final_err)), "max": float(final_err.max()),
                                "per_camera_mean": [float(x) for x in final_err.mean(axis=0)]},
         "rotor_saturation_fraction": float(sat.mean()),
+        "ci95": _intervals(st, sat, run_min),
         "duration_s": info.get("duration_s"),
-        "dk_s": dk,
+        "dk_s": float(info["dk_s"]),
         "wall_s": info.get("wall_s"),
     }
