@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass
-from enum import Enum
+from enum import StrEnum
 
 import numpy as np
 
@@ -17,14 +17,14 @@ from flycam_sitl.apps.campaign import inference as inf
 from flycam_sitl.apps.campaign.inference import ALPHA, F64
 
 
-class Verdict(str, Enum):
+class Verdict(StrEnum):
     HOLDS = "yes"
     PARTLY = "partly"
     NOT_SHOWN = "no"  # no significant evidence for the claim
     REVERSED = "no, the opposite"  # significant evidence against it
 
 
-class NeedKind(str, Enum):
+class NeedKind(StrEnum):
     TWO_SAMPLE = "two-sample t"
     PAIRED = "paired t"
     VARIANCE = "F test of variances"
@@ -181,12 +181,28 @@ def reached_claim(straight: list[ConfigSamples]) -> Claim:
                  Need(NeedKind.NONE, "", math.nan))
 
 
+MIN_SAMPLES = 3  # per group, for a test to be run at all
+
+
+def _enough(*groups: F64) -> bool:
+    return all(int(np.isfinite(g).sum()) >= MIN_SAMPLES for g in groups)
+
+
 def decide(configs: list[ConfigSamples]) -> list[Claim]:
-    """Every claim the campaign's configurations allow (a claim over N needs at least two team sizes)."""
+    """Every claim the campaign's configurations allow: a claim over N needs two team sizes, and every group of
+    a test MIN_SAMPLES finite values (a camera that never reached eps has no time)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # constant samples: scipy warns and returns nan
+        return _decide(configs)
+
+
+def _decide(configs: list[ConfigSamples]) -> list[Claim]:
     out: list[Claim] = []
     straight, sinus = _by_n(configs, "straight"), _by_n(configs, "sinusoid")
     if straight:
         out.append(reached_claim(straight))
+    straight = [c for c in straight if _enough(run_mean(c.camera_time), c.formation_time)]
+    sinus_conv = [c for c in sinus if _enough(run_mean(c.converge_time))]
     if len(straight) >= 2:
         out.append(growth_claim("time_grows_with_n", "time to eps per camera (run mean)",
                                 {c.cameras: run_mean(c.camera_time) for c in straight}, "straight"))
@@ -196,11 +212,12 @@ def decide(configs: list[ConfigSamples]) -> list[Claim]:
             {str(c.cameras): c.camera_time for c in straight}), "straight", "Brown-Forsythe, run as unit"))
         out.append(spread_claim("team_spread_widest_at_max_n", "the team's formation time", inf.spread_test(
             {str(c.cameras): c.formation_time for c in straight}), "straight", "Brown-Forsythe"))
-    out += [camera_claim(c) for c in straight]
-    if len(sinus) >= 2:
+    out += [camera_claim(c) for c in straight if _enough(*(run_mean(c.camera_time[:, i])
+                                                            for i in slot_groups(c.cameras).values()))]
+    if len(sinus_conv) >= 2:
         out.append(growth_claim("sinusoid_time_grows_with_n", "sinusoid: time to tolerance per camera (run mean)",
-                                {c.cameras: run_mean(c.converge_time) for c in sinus}, "sinusoid"))
-    out += [views_claim(c) for c in sinus]
+                                {c.cameras: run_mean(c.converge_time) for c in sinus_conv}, "sinusoid"))
+    out += [views_claim(c) for c in sinus if c.runs >= MIN_SAMPLES]
     if configs:
         out.append(collision_claim(configs))
     return out

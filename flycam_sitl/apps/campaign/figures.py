@@ -11,6 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from flycam_sitl.apps.campaign.inference import t_band  # noqa: E402
 from flycam_sitl.apps.campaign.stats import MissionStats  # noqa: E402
 
 FIG3 = "fig3_distance_to_goal.png"
@@ -26,16 +27,20 @@ def _by_trajectory(entries: list[tuple[dict[str, Any], MissionStats]], kind: str
 
 
 def fig3_distance(entries: list[tuple[dict[str, Any], MissionStats]], path: Path) -> bool:
-    """Fig. 3: distance of each camera to its goal over time (mean over runs), one panel per team size."""
+    """Fig. 3: distance of each camera to its goal over time (mean over runs; band: its 95 % t interval, where
+    that is positive), one panel per team size."""
     sel = _by_trajectory(entries, "straight") or sorted(entries, key=lambda e: int(e[0]["cameras"]))
     if not sel:
         return False
     fig, axes = plt.subplots(1, len(sel), figsize=(4.2 * len(sel), 3.4), squeeze=False, sharey=True)
     for ax, (info, st) in zip(axes[0], sel, strict=True):
-        mean, _ = st.dist_mean_std()
+        mean, std = st.dist_mean_std()
+        lo, hi = t_band(mean, std, st.runs)
         t = np.arange(mean.shape[0]) * float(info["dk_s"])
         for i in range(mean.shape[1]):
-            ax.semilogy(t, np.maximum(mean[:, i], 1e-12), lw=0.9, label=f"camera {i + 1}")
+            line, = ax.semilogy(t, np.maximum(mean[:, i], 1e-12), lw=0.9, label=f"camera {i + 1}")
+            # on a log axis a t interval reaching below 0 has no lower end: the band is drawn where it has one
+            ax.fill_between(t, lo[:, i], hi[:, i], where=lo[:, i] > 1e-12, color=line.get_color(), alpha=0.2, lw=0)
         ax.axhline(float(info["epsilon_m"]), color="k", ls="--", lw=0.8)
         ax.set_title(f"N = {info['cameras']} ({info['trajectory']}, {st.runs} runs)")
         ax.set_xlabel("time (s)")
@@ -48,7 +53,8 @@ def fig3_distance(entries: list[tuple[dict[str, Any], MissionStats]], path: Path
 
 
 def fig4_stabilization(summaries: list[dict[str, Any]], path: Path) -> bool:
-    """Fig. 4: time to reach stability (mean and std over runs) per team size."""
+    """Fig. 4: time to reach stability per team size: mean, std over runs (thin bars) and the 95 % interval of
+    the mean (thick bars)."""
     if not summaries:
         return False
     fig, ax = plt.subplots(figsize=(5.5, 3.8))
@@ -62,11 +68,14 @@ def fig4_stabilization(summaries: list[dict[str, Any]], path: Path) -> bool:
             else:
                 ms, label = s["convergence"]["camera_time_s"], f"{kind}: {s['convergence']['tolerance_m']} m"
             if ms["mean"] is not None:
-                pts.append((s["cameras"], ms["mean"], ms["std"]))
+                ci = ms.get("ci95") or [ms["mean"], ms["mean"]]
+                pts.append((s["cameras"], ms["mean"], ms["std"], ms["mean"] - ci[0], ci[1] - ms["mean"]))
         if pts:
-            n, m, sd = (np.array(v, dtype=float) for v in zip(*pts, strict=True))
+            n, m, sd, lo, hi = (np.array(v, dtype=float) for v in zip(*pts, strict=True))
             off = -0.15 if kind == "straight" else 0.15
-            ax.errorbar(n + off, m, yerr=sd, fmt=mk, color=col, ms=9, capsize=4, label=label)
+            ax.errorbar(n + off, m, yerr=sd, fmt="none", ecolor=col, elinewidth=0.8, capsize=4, alpha=0.6)
+            ax.errorbar(n + off, m, yerr=np.vstack([lo, hi]), fmt=mk, color=col, ms=9, elinewidth=3.0, capsize=0,
+                        label=label + " (thin: std, thick: 95 % CI)")
     ax.set_xlabel("number of cameras N")
     ax.set_ylabel("time to stay within tolerance (s)")
     ax.set_xticks(sorted({int(s["cameras"]) for s in summaries}))

@@ -7,7 +7,7 @@ the bootstrap draws from a generator seeded by its ``seed`` argument, so the sam
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -145,7 +145,7 @@ class TrendTest:
     pairs: list[PairTest]  # consecutive groups, Welch t, Holm-adjusted
 
 
-def trend_test(groups: dict[int, ArrayLike]) -> TrendTest:
+def trend_test(groups: Mapping[int, ArrayLike]) -> TrendTest:
     """Does the value grow with the (ordered, numeric) key? Spearman over all samples + consecutive Welch tests."""
     keys = sorted(groups)
     data = {str(k): finite(groups[k]) for k in keys}
@@ -171,14 +171,14 @@ def _spread_result(w: float, p: float, sd: dict[str, float]) -> SpreadTest:
     return SpreadTest(w, p, sd, widest, sd[widest] / narrow if narrow > 0 else math.inf)
 
 
-def spread_test(groups: dict[str, ArrayLike]) -> SpreadTest:
+def spread_test(groups: Mapping[str, ArrayLike]) -> SpreadTest:
     """Brown-Forsythe test of equal spread across groups of independent samples."""
     data = {k: finite(v) for k, v in groups.items()}
     r = stats.levene(*data.values(), center="median")
     return _spread_result(float(r.statistic), float(r.pvalue), {k: float(v.std(ddof=1)) for k, v in data.items()})
 
 
-def clustered_spread_test(groups: dict[str, ArrayLike]) -> SpreadTest:
+def clustered_spread_test(groups: Mapping[str, ArrayLike]) -> SpreadTest:
     """Brown-Forsythe for runs x cameras samples: a one-way ANOVA of each run's mean absolute deviation from its
     group's median, so that the independent unit is the run (the cameras of one run are correlated)."""
     dev, sd = {}, {}
@@ -204,14 +204,18 @@ class GroupTest:
     pairs: list[PairTest]  # every pair, Mann-Whitney U, Holm-adjusted; effect = rank-biserial correlation
 
 
-def group_test(groups: dict[str, ArrayLike]) -> GroupTest:
+def group_test(groups: Mapping[str, ArrayLike]) -> GroupTest:
     """Kruskal-Wallis across groups, then pairwise Mann-Whitney with the Holm correction."""
     data = {k: finite(v) for k, v in groups.items()}
-    r = stats.kruskal(*data.values())
+    if np.ptp(np.concatenate(list(data.values()))) == 0.0:
+        h, p = 0.0, 1.0  # every value identical: no difference between the groups (scipy gives nan)
+    else:
+        r = stats.kruskal(*data.values())
+        h, p = float(r.statistic), float(r.pvalue)
     n = sum(v.size for v in data.values())
     keys = list(data)
     pairs = [(keys[i], keys[j]) for i in range(len(keys)) for j in range(i + 1, len(keys))]
-    return GroupTest(float(r.statistic), float(r.pvalue), float(r.statistic) / (n - 1),
+    return GroupTest(h, p, h / (n - 1),
                      {k: float(v.mean()) for k, v in data.items()}, _pairs(data, pairs, welch=False))
 
 
@@ -236,3 +240,12 @@ def paired_test(a: ArrayLike, b: ArrayLike) -> PairedTest:
     r = stats.wilcoxon(d)
     dz = float(d.mean()) / sd if sd > 0 else math.copysign(math.inf, float(d.mean()))
     return PairedTest(float(r.statistic), float(r.pvalue), float(d.mean()), t_interval(d), dz, sd)
+
+
+def t_band(mean: ArrayLike, std: ArrayLike, n: int, level: float = LEVEL) -> tuple[F64, F64]:
+    """Pointwise t interval of a mean series from its mean, population std (ddof 0) and sample count."""
+    m, s = np.asarray(mean, dtype=np.float64), np.asarray(std, dtype=np.float64)
+    if n < 2:
+        return m.copy(), m.copy()
+    half = float(stats.t.ppf(0.5 + level / 2.0, n - 1)) * s / math.sqrt(n - 1)
+    return m - half, m + half

@@ -131,8 +131,10 @@ def _markdown(summary: dict[str, Any], made: dict[str, bool]) -> str:
     for c in summary["configs"]:
         lines.append(f"- {c['mission']}: " + ", ".join(f"{v:.2f}" for v in c["mean_vertices_in_view"]))
     captions = {
-        figures.FIG3: "Fig. 3 — distance to goal over time (mean over runs, log scale; dashed: epsilon).",
-        figures.FIG4: "Fig. 4 — time to reach stability, mean and standard deviation over runs.",
+        figures.FIG3: "Fig. 3 — distance to goal over time (mean over runs, log scale; bands: 95 % t interval of the "
+                      "mean where it is positive; dashed: epsilon).",
+        figures.FIG4: "Fig. 4 — time to reach stability: mean, standard deviation over runs (thin) and 95 % interval "
+                      "of the mean (thick; bootstrap over runs).",
         figures.FIG5: "Fig. 5 — vertices in view, straight trajectory: mean (left) and std (right) over runs.",
         figures.FIG6: "Fig. 6 — vertices in view, sinusoidal trajectory: mean (left) and std (right) over runs.",
     }
@@ -152,7 +154,8 @@ def _num(x: float | None, spec: str = ".3g") -> str:
 def verdict_markdown(summary: dict[str, Any]) -> str:
     """The verdict table (and, when computed, the runs each claim needs) as markdown."""
     lines = ["## Claims of the paper, tested (alpha = 0.05)", "",
-             "| claim | config | test | statistic | p | effect size | holds? | detail |", "|---|---|---|---|---|---|---|---|"]
+             "| claim | config | test | statistic | p | effect size | holds? | detail |",
+             "|---|---|---|---|---|---|---|---|"]
     for c in summary.get("claims", []):
         p = c["p_value"]
         p_txt = "-" if p is None else f"{p:.2g}"
