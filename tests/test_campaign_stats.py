@@ -14,7 +14,7 @@ from test_campaign import _write as _mission_file
 
 from flycam_sitl.apps.campaign import inference as inf
 from flycam_sitl.apps.campaign import power
-from flycam_sitl.apps.campaign.claims import ConfigSamples, Verdict, decide, slot_groups
+from flycam_sitl.apps.campaign.claims import ConfigSamples, Need, NeedKind, Verdict, decide, slot_groups
 from flycam_sitl.apps.cli import main
 
 
@@ -110,6 +110,13 @@ def test_runs_needed_match_textbook_values_and_simulation() -> None:
     assert power.runs_paired(0.5, 1.0) == 34
     assert power.runs_two_sample(0.0, 1.0) is None and power.runs_variance_ratio(0.9) is None
     assert power.runs_two_sample(1.0, 1.0, alpha=0.05 / 3) > power.runs_two_sample(1.0, 1.0)  # type: ignore[operator]
+    # an effect against the claim is resolved like the same effect for it, and flagged
+    for_it, against = Need(NeedKind.TWO_SAMPLE, "x", 0.5, 1.0), Need(NeedKind.TWO_SAMPLE, "x", -0.5, 1.0)
+    assert power.runs_needed(for_it) == power.runs_needed(against) == 64
+    assert power.supports_claim(for_it) is True and power.supports_claim(against) is False
+    wide, narrow = Need(NeedKind.VARIANCE, "x", 1.5), Need(NeedKind.VARIANCE, "x", 1.0 / 1.5)
+    assert power.runs_needed(wide) == power.runs_needed(narrow) == power.runs_variance_ratio(1.5)
+    assert power.supports_claim(narrow) is False and power.supports_claim(Need(NeedKind.ZERO_EVENTS, "x", 0.01)) is None
     n = power.runs_zero_events(0.001)
     assert inf.clopper_pearson(0, n).hi < 0.001 <= inf.clopper_pearson(0, n - 1).hi
     # the promised power, by simulation (seeded)

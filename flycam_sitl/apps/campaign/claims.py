@@ -38,7 +38,7 @@ class Need:
 
     kind: NeedKind
     label: str  # what the effect is, in words
-    effect: float  # mean difference, SD ratio, or event rate to bound
+    effect: float  # mean difference (> 0: in the claim's direction), SD ratio (> 1: idem), or event rate to bound
     sd: float = math.nan  # SD of one group (two-sample) or of the differences (paired)
     alpha: float = ALPHA  # per-comparison level (Bonferroni over the claim's family)
 
@@ -130,7 +130,7 @@ def camera_claim(c: ConfigSamples) -> Claim:
     fr = [post[("front", o)] for o in ("side", "rear")]
     small = min(fr, key=lambda p: abs(p.diff))
     sd = math.sqrt(0.5 * (np.nanvar(groups[small.a], ddof=1) + np.nanvar(groups[small.b], ddof=1)))
-    need = Need(NeedKind.TWO_SAMPLE, f"{small.a} vs {small.b} ({-small.diff:+.2f} s)", small.diff, sd, ALPHA / 3)
+    need = Need(NeedKind.TWO_SAMPLE, f"{small.a} - {small.b} ({-small.diff:+.2f} s)", -small.diff, sd, ALPHA / 3)
     return Claim("front_cameras_slower", "front cameras take longer than side and rear ones", c.mission,
                  "Kruskal-Wallis; pairwise Mann-Whitney, Holm", t.statistic, t.p_value, "epsilon^2", t.epsilon_sq,
                  verdict, f"{means}; {pairs}", need)

@@ -85,14 +85,25 @@ def runs_zero_events(rate: float, level: float = 0.95) -> int:
     return math.ceil(math.log((1.0 - level) / 2.0) / math.log1p(-rate))
 
 
+def supports_claim(need: Need) -> bool | None:
+    """Whether the observed effect points the way the claim says (None: no direction, e.g. an event rate)."""
+    if need.kind in (NeedKind.TWO_SAMPLE, NeedKind.PAIRED):
+        return need.effect > 0.0
+    if need.kind is NeedKind.VARIANCE:
+        return need.effect > 1.0
+    return None
+
+
 def runs_needed(need: Need, power: float = POWER) -> int | None:
-    """Runs per configuration to resolve a claim's smallest reported effect (None: no number of runs does)."""
+    """Runs per configuration to resolve a claim's smallest reported effect, whichever way it points (None: no
+    number of runs does: a zero effect)."""
     if need.kind is NeedKind.TWO_SAMPLE:
         return runs_two_sample(need.effect, need.sd, need.alpha, power)
     if need.kind is NeedKind.PAIRED:
         return runs_paired(need.effect, need.sd, need.alpha, power)
-    if need.kind is NeedKind.VARIANCE:
-        return runs_variance_ratio(need.effect, need.alpha, power)
+    if need.kind is NeedKind.VARIANCE:  # a ratio below 1 (against the claim) is resolved like its inverse
+        ratio = need.effect if need.effect >= 1.0 or need.effect <= 0.0 else 1.0 / need.effect
+        return runs_variance_ratio(ratio, need.alpha, power)
     if need.kind is NeedKind.ZERO_EVENTS:
         return runs_zero_events(need.effect)
     return None

@@ -11,7 +11,7 @@ from typing import Any
 
 from flycam_sitl.apps.campaign import figures
 from flycam_sitl.apps.campaign.claims import Claim, decide
-from flycam_sitl.apps.campaign.power import runs_needed
+from flycam_sitl.apps.campaign.power import runs_needed, supports_claim
 from flycam_sitl.apps.campaign.stats import MissionStats, config_samples, load_stats, mission_summary
 from flycam_sitl.apps.campaign.store import read_meta
 
@@ -21,7 +21,7 @@ def _fmt(ms: dict[str, Any], unit: str = "s") -> str:
         return "never"
     ci = ms.get("ci95")
     band = f" [{ci[0]:.2f}, {ci[1]:.2f}]" if ci else ""
-    return f"{ms['mean']:.2f} ± {ms['std']:.2f}{band} {unit}"
+    return f"{ms['mean']:.2f} ± {ms['std']:.2f}{band}" + (f" {unit}" if unit else "")
 
 
 def _jsonable(obj: Any) -> Any:
@@ -50,7 +50,8 @@ def power_table(claims: list[Claim], runs: int, total_runs: int) -> list[dict[st
         pooled = c.config == "all"
         have = total_runs if pooled else runs
         rows.append({"key": c.key, "config": c.config, "effect": c.need.label, "test": c.need.kind.value,
-                     "alpha": c.need.alpha, "runs_needed": n, "pooled_over_configs": pooled,
+                     "alpha": c.need.alpha, "runs_needed": n, "supports_claim": supports_claim(c.need),
+                     "pooled_over_configs": pooled,
                      "runs": have, "suffices": None if n is None else bool(n <= have)})
     return rows
 
@@ -117,19 +118,21 @@ def _markdown(summary: dict[str, Any], made: dict[str, bool]) -> str:
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for c in summary["configs"]:
-        views = c["mean_vertices_in_view"]
-        views2 = c["mean_vertices_in_view_second_half"]
+        ci = c["ci95"]
         lines.append(
             f"| {c['mission']} | {c['cameras']} | {c['runs']} | {c['reached_fraction']:.2f} "
             f"| {_fmt(c['stabilization_time_s'])} | {_fmt(c['formation_time_s'])} "
             f"| {c['convergence']['tolerance_m']} m | {_fmt(c['convergence']['camera_time_s'])} "
             f"| {c['min_separation_m']:.2f} | {c['collisions']} ({c['collision_runs']}) "
-            f"| {sum(views) / len(views):.2f} | {sum(views2) / len(views2):.2f} |"
+            f"| {_fmt(ci['vertices_in_view_team'], '')} | {_fmt(ci['vertices_in_view_second_half_team'], '')} |"
         )
-    lines += ["", "Mean vertices in view per camera (camera 1 is in front of the target, then clockwise from above):",
-              ""]
+    lines += ["", "Mean ± std [95 % interval of the mean] over runs. Mean vertices in view per camera (camera 1 is in "
+              "front of the target, then clockwise from above; ± half-width of the 95 % t interval):", ""]
     for c in summary["configs"]:
-        lines.append(f"- {c['mission']}: " + ", ".join(f"{v:.2f}" for v in c["mean_vertices_in_view"]))
+        cis = c["ci95"]["vertices_in_view_per_camera"]
+        lines.append(f"- {c['mission']}: " + ", ".join(
+            f"{v:.2f}" + ("" if ci is None else f" ±{(ci[1] - ci[0]) / 2:.2f}")
+            for v, ci in zip(c["mean_vertices_in_view"], cis, strict=True)))
     captions = {
         figures.FIG3: "Fig. 3 — distance to goal over time (mean over runs, log scale; bands: 95 % t interval of the "
                       "mean where it is positive; dashed: epsilon).",
@@ -163,12 +166,13 @@ def verdict_markdown(summary: dict[str, Any]) -> str:
                      f"| {c['effect_name']} {_num(c['effect'])} | **{c['verdict']}** | {c['detail']} |")
     if "power" in summary:
         lines += ["", "## Runs needed per claim (80 % power, from the observed variance)", "",
-                  "| claim | config | smallest effect | test (alpha) | runs needed | have | enough? |",
-                  "|---|---|---|---|---|---|---|"]
+                  "| claim | config | smallest effect | claim's way? | test (alpha) | runs needed | have | enough? |",
+                  "|---|---|---|---|---|---|---|---|"]
         for r in summary["power"]:
-            need = "never (effect is zero or against the claim)" if r["runs_needed"] is None else r["runs_needed"]
+            need = "never (zero effect)" if r["runs_needed"] is None else r["runs_needed"]
+            way = {True: "yes", False: "no, against", None: "-"}[r["supports_claim"]]
             pooled = " in total" if r["pooled_over_configs"] else ""
             ok = "-" if r["suffices"] is None else "yes" if r["suffices"] else "no"
-            lines.append(f"| {r['key']} | {r['config']} | {r['effect']} | {r['test']} ({r['alpha']:.3g}) "
+            lines.append(f"| {r['key']} | {r['config']} | {r['effect']} | {way} | {r['test']} ({r['alpha']:.3g}) "
                          f"| {need}{pooled} | {r['runs']} | {ok} |")
     return "\n".join(lines) + "\n"
