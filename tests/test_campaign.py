@@ -179,7 +179,7 @@ def test_dask_local_cluster_gives_the_same_runs(tmp_path: Path) -> None:
 def test_bad_mission_field_fails_before_any_work(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     good = _write(tmp_path, "fc6_straight", 2.0)
     bad = tmp_path / "bad.toml"
-    bad.write_text(good.read_text().replace("k_g = 54.25", 'k_g = "strong"'))
+    bad.write_text(good.read_text() + '\n[law]\nk_g = "strong"\n')  # the shipped files keep the law's defaults
     out = tmp_path / "never"
     assert main(["campaign", str(good), str(bad), "--runs", "2", "--out", str(out)]) == 2
     err = capsys.readouterr().err

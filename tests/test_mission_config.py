@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import math
 import re
 from pathlib import Path
@@ -9,8 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flycam_sitl.adapters.config.mission import load_mission
+from flycam_sitl.adapters.config.mission import LAW_KEYS, LawKey, law_default, load_mission
 from flycam_sitl.adapters.config.toml_fields import ConfigError
+from flycam_sitl.core.formation import FormationParams
 
 ROOT = Path(__file__).resolve().parent.parent
 BASE = ROOT / "mission" / "fc6_straight.toml"
@@ -50,9 +53,9 @@ BAD = [
     (r"^radius_m = 6.0", "radius_m = nan", "formation.radius_m", "finite"),
     (r"^radius_m = 6.0", 'radius_m = "six"', "formation.radius_m", "number"),
     (r"^altitude_m = 7.0", "altitude_m = -7.0", "formation.altitude_m", "> 0"),
-    (r"^k_g = .*", "k_g = inf", "law.k_g", "finite"),
-    (r"^d_d = .*", "d_d = -1.0", "law.d_d", ">= 0"),
-    (r"^tau_s = 3.0", "tau_s = 0.0", "law.tau_s", "> 0"),
+    (r"^\[init\]", "[law]\nk_g = inf\n[init]", "law.k_g", "finite"),
+    (r"^\[init\]", "[law]\nd_d = -1.0\n[init]", "law.d_d", ">= 0"),
+    (r"^\[init\]", "[law]\ntau_s = 0.0\n[init]", "law.tau_s", "> 0"),
     (r'^trajectory = "straight"', 'trajectory = "zigzag"', "target.trajectory", "one of"),
     (r"^size_m = .*", "size_m = [4.0, 2.0]", "target.size_m", "array of 3"),
     (r"^size_m = .*", "size_m = [4.0, -2.0, 1.5]", "target.size_m[1]", "> 0"),
@@ -64,7 +67,7 @@ BAD = [
     (r"^duration_s = 20.0", "duration_s = 20.01", "mission.duration_s", "multiple"),
     (r"^seed = 2015", "seed = -3", "mission.seed", ">= 0"),
     (r"^airframe = .*", 'airframe = "nowhere.toml"', "mission.airframe", "not found"),
-    (r"^k_p = 1.0", "k_p = 1.0\nk_q = 2.0", "law.k_q", "unknown field"),
+    (r"^\[init\]", "[law]\nk_p = 1.0\nk_q = 2.0\n[init]", "law.k_q", "unknown field"),
     (r"^\[camera\]", "[kamera]", "kamera", "unknown field"),
     (r"^name = .*\n", "", "mission.name", "missing"),
     (r"^min_separation_m = 2.0", "min_separation_m = 9.0", "init.min_separation_m", "do not fit"),
@@ -92,6 +95,48 @@ def test_missing_and_malformed_files(tmp_path: Path) -> None:
 
 
 def test_the_law_constants_come_from_the_file(tmp_path: Path) -> None:
-    m = load_mission(_variant(tmp_path, r"^k_d = .*", "k_d = 1234.5"))
+    m = load_mission(_variant(tmp_path, r"^\[init\]", "[law]\nk_d = 1234.5\n[init]"))
     assert m.law.k_d == 1234.5
     assert m.law.validate() == []
+
+
+def _plain(v: object) -> object:
+    """A loaded value as JSON would hold it (dataclasses -> dicts, tuples -> lists, paths relative to the repo)."""
+    if dataclasses.is_dataclass(v) and not isinstance(v, type):
+        return {f.name: _plain(getattr(v, f.name)) for f in dataclasses.fields(v)}
+    if isinstance(v, Path):
+        return str(v.resolve().relative_to(ROOT.resolve()))
+    if isinstance(v, tuple):
+        return [_plain(x) for x in v]
+    return v
+
+
+def test_every_mission_file_loads_exactly_as_before_the_law_table() -> None:
+    """tests/data/missions_67c09b9.json: every Mission as the hand-written loader of commit 67c09b9 read it (dumped
+    from that commit's mission.py), before the [law] table and the section loaders."""
+    before = json.loads((ROOT / "tests" / "data" / "missions_67c09b9.json").read_text())
+    files = sorted((ROOT / "mission").glob("*.toml"))
+    assert sorted(p.stem for p in files) == sorted(before) and len(files) == 8
+    for p in files:
+        assert _plain(load_mission(p)) == before[p.stem], p.name
+
+
+def test_the_law_table_covers_every_formation_parameter_once() -> None:
+    fields = {f.name for f in dataclasses.fields(FormationParams)}
+    mapped = [k.field for k in LAW_KEYS]
+    assert len(mapped) == len(set(mapped)) and set(mapped) == fields - {"rho"}
+    assert len({k.key for k in LAW_KEYS}) == len(LAW_KEYS)
+    # the defaults are FormationParams' own: a file without [law] gets exactly FormationParams()
+    assert all(law_default(k.field) == getattr(FormationParams(), k.field) for k in LAW_KEYS)
+    doc = (ROOT / "docs" / "mission-format.md").read_text()
+    assert all(f"`{k.key}`" in doc for k in LAW_KEYS)
+
+
+@pytest.mark.parametrize("key", [k for k in LAW_KEYS])
+def test_every_law_key_is_read_and_range_checked(tmp_path: Path, key: LawKey) -> None:
+    good = load_mission(_variant(tmp_path, r"^\[init\]", f"[law]\n{key.key} = 0.5\n\n[init]", "good.toml"))
+    assert getattr(good.law, key.field) == 0.5
+    bad = -0.5 if key.ge0 else 0.0
+    with pytest.raises(ConfigError) as info:
+        load_mission(_variant(tmp_path, r"^\[init\]", f"[law]\n{key.key} = {bad}\n\n[init]"))
+    assert info.value.field == f"law.{key.key}" and (">= 0" if key.ge0 else "> 0") in str(info.value)

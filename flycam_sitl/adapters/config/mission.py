@@ -1,14 +1,15 @@
 """Mission files (mission/*.toml) -> typed, frozen, validated dataclasses. Format: docs/mission-format.md.
 
 Every problem (missing, unknown, wrong type, NaN, out of range) raises :class:`ConfigError` naming the file, the
-dotted field and the reason, before any work starts.
+dotted field and the reason, before any work starts. One section loader per table; the ``[law]`` keys, their units and
+ranges are one table (:data:`LAW_KEYS`) and their defaults are those of :class:`FormationParams` (their only home).
 """
 
 from __future__ import annotations
 
 import math
 import zlib
-from dataclasses import dataclass
+from dataclasses import MISSING, dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -98,36 +99,97 @@ class Mission:
         return zlib.crc32(self.name.encode("utf-8"))
 
 
+@dataclass(frozen=True)
+class LawKey:
+    """One ``[law]`` key: its FormationParams field, unit (documentation) and range (> 0 unless ``ge0``)."""
+
+    key: str
+    field: str
+    unit: str
+    ge0: bool = False  # >= 0 allowed (a damping or margin that may be switched off)
+    le: float | None = None
+
+
+#: every ``[law]`` key (the neighbour range rho is ``sensing.range_m``); defaults: FormationParams
+LAW_KEYS: tuple[LawKey, ...] = (
+    LawKey("dk_s", "dk", "s", le=1.0),
+    LawKey("tau_s", "tau", "s"),
+    LawKey("a", "a", ""),
+    LawKey("b", "b", "", ge0=True),
+    LawKey("c", "c", ""),
+    LawKey("mass_kg", "mass", "kg"),
+    LawKey("k_p", "k_p", "1/s"),
+    LawKey("v_max_mps", "v_max", "m/s"),
+    LawKey("k_g", "k_g", "N"),
+    LawKey("l_g_m", "l_g", "m"),
+    LawKey("d_g", "d_g", "N s/m", ge0=True),
+    LawKey("k_d", "k_d", "N/m"),
+    LawKey("d_d", "d_d", "N s/m", ge0=True),
+    LawKey("l_r_m", "l_r", "m"),
+    LawKey("v_rep_max_mps", "v_rep_max", "m/s"),
+    LawKey("yield_speed_mps", "yield_speed", "m/s"),
+    LawKey("brake_distance_m", "brake_distance", "m", ge0=True),
+    LawKey("brake_decel_mps2", "brake_decel", "m/s^2"),
+    LawKey("brake_lag_s", "brake_lag", "s", ge0=True),
+    LawKey("heading_blend_mps", "heading_blend", "m/s", ge0=True),
+    LawKey("ff_radius_m", "ff_radius", "m"),
+    LawKey("track_radius_m", "track_radius", "m"),
+    LawKey("yaw_gain", "yaw_gain", "1/s"),
+    LawKey("yaw_rate_max_rps", "yaw_rate_max", "rad/s"),
+)
+
+
+def law_default(field: str) -> float:
+    """The default of a FormationParams field (core/formation.py is the one home of the law's defaults)."""
+    for f in fields(FormationParams):
+        if f.name == field and f.default is not MISSING:
+            return float(f.default)
+    raise KeyError(field)
+
+
+@dataclass(frozen=True)
+class _General:
+    """The ``[mission]`` table."""
+
+    name: str
+    description: str
+    duration_s: float
+    physics_rate_hz: float
+    seed: int
+    airframe_path: Path
+    epsilon_m: float
+    converge_m: float
+    collision_distance_m: float
+
+
 def _resolve(base: Path, raw: str) -> Path:
     p = Path(raw).expanduser()
     return p if p.is_absolute() else (base.parent / p)
 
 
-def load_mission(path: str | Path) -> Mission:
-    """Load and validate a mission file."""
-    path = Path(path)
-    root = Table(load_toml(path), path)
-    version = root.integer("format", FORMAT_VERSION)
-    if version != FORMAT_VERSION:
-        raise root.error("format", f"unsupported format version {version}, this build reads {FORMAT_VERSION}")
-
+def _general(root: Table) -> _General:
     m = root.table("mission")
     name = m.string("name")
     if not name.strip():
         raise m.error("name", "must not be empty")
-    description = m.string("description", "")
-    duration = m.number("duration_s", gt=0.0, le=3600.0)
-    rate = m.number("physics_rate_hz", 500.0, ge=50.0, le=10000.0)
-    seed = m.integer("seed", 0, ge=0, le=2**63 - 1)
-    airframe_raw = m.string("airframe", "../vehicles/lee2010.toml")
-    airframe_path = _resolve(path, airframe_raw)
-    if not airframe_path.is_file():
-        raise m.error("airframe", f"file {str(airframe_path)!r} not found")
-    epsilon = m.number("epsilon_m", 0.001, gt=0.0)
-    converge = m.number("converge_m", 0.25, gt=0.0)
-    collision = m.number("collision_distance_m", 1.0, gt=0.0)
+    general = _General(
+        name=name,
+        description=m.string("description", ""),
+        duration_s=m.number("duration_s", gt=0.0, le=3600.0),
+        physics_rate_hz=m.number("physics_rate_hz", 500.0, ge=50.0, le=10000.0),
+        seed=m.integer("seed", 0, ge=0, le=2**63 - 1),
+        airframe_path=_resolve(root.path, m.string("airframe", "../vehicles/lee2010.toml")),
+        epsilon_m=m.number("epsilon_m", 0.001, gt=0.0),
+        converge_m=m.number("converge_m", 0.25, gt=0.0),
+        collision_distance_m=m.number("collision_distance_m", 1.0, gt=0.0),
+    )
+    if not general.airframe_path.is_file():
+        raise m.error("airframe", f"file {str(general.airframe_path)!r} not found")
     m.finish()
+    return general
 
+
+def _formation(root: Table) -> FormationSpec:
     f = root.table("formation")
     formation = FormationSpec(
         cameras=f.integer("cameras", ge=1, le=64),
@@ -135,32 +197,47 @@ def load_mission(path: str | Path) -> Mission:
         altitude_m=f.number("altitude_m", gt=0.0),
     )
     f.finish()
+    return formation
 
+
+def _target(root: Table) -> TargetTrajectory:
     t = root.table("target")
     kind = t.string("trajectory", choices=TRAJECTORIES)
+    size = t.vector("size_m", 3, (4.0, 2.0, 1.5), gt=0.0)
+    start = t.vector("start_m", 2, (0.0, 0.0))
     target = TargetTrajectory(
         kind=kind,
         speed=t.number("speed_mps", 2.0, ge=0.0),
         weave_speed=t.number("weave_speed_mps", 2.0, ge=0.0),
         weave_period=t.number("weave_period_s", 5.0, gt=0.0),
-        size=t.vector("size_m", 3, (4.0, 2.0, 1.5), gt=0.0),  # type: ignore[arg-type]
-        start=t.vector("start_m", 2, (0.0, 0.0)),  # type: ignore[arg-type]
+        size=(size[0], size[1], size[2]),
+        start=(start[0], start[1]),
         course=math.radians(t.number("course_deg", 0.0, ge=-360.0, le=360.0)),
     )
     t.finish()
+    return target
 
+
+def _camera(root: Table) -> CameraModel:
     c = root.table("camera", required=False)
     camera = CameraModel(
         fov=math.radians(c.number("fov_deg", 45.0, gt=0.0, lt=180.0)),
         range=c.number("range_m", 20.0, gt=0.0),
     )
     c.finish()
+    return camera
 
+
+def _sensing(root: Table) -> tuple[SensingSpec, float]:
+    """The sensor, and its range rho (a law constant: FormationParams.rho)."""
     s = root.table("sensing", required=False)
     sensing = SensingSpec(range_noise_m=s.number("range_noise_m", 0.0, ge=0.0))
-    rho = s.number("range_m", 8.0, gt=0.0)
+    rho = s.number("range_m", law_default("rho"), gt=0.0)
     s.finish()
+    return sensing, rho
 
+
+def _init(root: Table) -> InitSpec:
     i = root.table("init", required=False)
     init = InitSpec(
         half_width_m=i.number("half_width_m", 10.0, gt=0.0),
@@ -172,44 +249,27 @@ def load_mission(path: str | Path) -> Mission:
     if init.altitude_max_m < init.altitude_min_m:
         raise i.error("altitude_max_m", f"must be >= altitude_min_m ({init.altitude_min_m:g})")
     i.finish()
+    return init
 
-    law_t = root.table("law", required=False)
-    defaults = FormationParams()
-    law = FormationParams(
-        dk=law_t.number("dk_s", defaults.dk, gt=0.0, le=1.0),
-        tau=law_t.number("tau_s", defaults.tau, gt=0.0),
-        rho=rho,
-        a=law_t.number("a", defaults.a, gt=0.0),
-        b=law_t.number("b", defaults.b, ge=0.0),
-        c=law_t.number("c", defaults.c, gt=0.0),
-        mass=law_t.number("mass_kg", defaults.mass, gt=0.0),
-        k_p=law_t.number("k_p", defaults.k_p, gt=0.0),
-        v_max=law_t.number("v_max_mps", defaults.v_max, gt=0.0),
-        k_g=law_t.number("k_g", defaults.k_g, gt=0.0),
-        l_g=law_t.number("l_g_m", defaults.l_g, gt=0.0),
-        d_g=law_t.number("d_g", defaults.d_g, ge=0.0),
-        k_d=law_t.number("k_d", defaults.k_d, gt=0.0),
-        d_d=law_t.number("d_d", defaults.d_d, ge=0.0),
-        l_r=law_t.number("l_r_m", defaults.l_r, gt=0.0),
-        v_rep_max=law_t.number("v_rep_max_mps", defaults.v_rep_max, gt=0.0),
-        yield_speed=law_t.number("yield_speed_mps", defaults.yield_speed, gt=0.0),
-        brake_distance=law_t.number("brake_distance_m", defaults.brake_distance, ge=0.0),
-        brake_decel=law_t.number("brake_decel_mps2", defaults.brake_decel, gt=0.0),
-        brake_lag=law_t.number("brake_lag_s", defaults.brake_lag, ge=0.0),
-        heading_blend=law_t.number("heading_blend_mps", defaults.heading_blend, ge=0.0),
-        ff_radius=law_t.number("ff_radius_m", defaults.ff_radius, gt=0.0),
-        track_radius=law_t.number("track_radius_m", defaults.track_radius, gt=0.0),
-        yaw_gain=law_t.number("yaw_gain", defaults.yaw_gain, gt=0.0),
-        yaw_rate_max=law_t.number("yaw_rate_max_rps", defaults.yaw_rate_max, gt=0.0),
-    )
-    law_t.finish()
-    root.finish()
 
-    ratio = rate * law.dk
+def _law(root: Table, rho: float) -> FormationParams:
+    t = root.table("law", required=False)
+    values = {
+        k.field: t.number(k.key, law_default(k.field), gt=None if k.ge0 else 0.0, ge=0.0 if k.ge0 else None, le=k.le)
+        for k in LAW_KEYS
+    }
+    t.finish()
+    return FormationParams(rho=rho, **values)
+
+
+def _check_consistency(path: Path, general: _General, law: FormationParams, formation: FormationSpec,
+                       init: InitSpec) -> None:  # fmt: skip
+    """Cross-table rules: whole physics steps per law step, whole law steps per run, room for the initial draw."""
+    ratio = general.physics_rate_hz * law.dk
     if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
         raise ConfigError(path, "mission.physics_rate_hz",
                           f"physics_rate_hz x law.dk_s must be a whole number of steps, got {ratio:g}")
-    steps = duration / law.dk
+    steps = general.duration_s / law.dk
     if abs(steps - round(steps)) > 1e-6:
         raise ConfigError(path, "mission.duration_s", f"must be a multiple of law.dk_s ({law.dk:g} s)")
     if formation.cameras > 1 and init.min_separation_m > 0:
@@ -219,12 +279,32 @@ def load_mission(path: str | Path) -> Mission:
             raise ConfigError(path, "init.min_separation_m",
                               f"{formation.cameras} cameras {init.min_separation_m:g} m apart do not fit in a "
                               f"{2 * init.half_width_m:g} m square")
+
+
+def load_mission(path: str | Path) -> Mission:
+    """Load and validate a mission file."""
+    path = Path(path)
+    root = Table(load_toml(path), path)
+    version = root.integer("format", FORMAT_VERSION)
+    if version != FORMAT_VERSION:
+        raise root.error("format", f"unsupported format version {version}, this build reads {FORMAT_VERSION}")
+    general = _general(root)
+    formation = _formation(root)
+    target = _target(root)
+    camera = _camera(root)
+    sensing, rho = _sensing(root)
+    init = _init(root)
+    law = _law(root, rho)
+    root.finish()
+    _check_consistency(path, general, law, formation, init)
     for obj, prefix in ((target, "target"), (camera, "camera")):
         problems = obj.validate()
         if problems:
             raise ConfigError(path, prefix, problems[0])
     return Mission(
-        name=name, path=path, description=description, duration_s=duration, physics_rate_hz=rate, seed=seed,
-        airframe_path=airframe_path, epsilon_m=epsilon, converge_m=converge, collision_distance_m=collision,
-        formation=formation, target=target, camera=camera, sensing=sensing, init=init, law=law,
+        name=general.name, path=path, description=general.description, duration_s=general.duration_s,
+        physics_rate_hz=general.physics_rate_hz, seed=general.seed, airframe_path=general.airframe_path,
+        epsilon_m=general.epsilon_m, converge_m=general.converge_m,
+        collision_distance_m=general.collision_distance_m, formation=formation, target=target, camera=camera,
+        sensing=sensing, init=init, law=law,
     )
