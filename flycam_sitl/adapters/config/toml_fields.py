@@ -80,6 +80,13 @@ class Table:
             raise self.error(key, f"must be a table, got {type(raw).__name__}")
         return Table(raw, self.path, self.name(key))
 
+    def tables(self, key: str) -> list[Table]:
+        """An array of tables (``[[key]]``), each named ``key[i]``; missing = empty."""
+        raw = self._get(key, [])
+        if not isinstance(raw, list):
+            raise self.error(key, f"must be an array of tables ([[{key}]]), got {type(raw).__name__}")
+        return [Table(item, self.path, self.name(f"{key}[{i}]")) for i, item in enumerate(raw)]
+
     def number(
         self,
         key: str,

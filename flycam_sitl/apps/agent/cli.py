@@ -6,21 +6,39 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
+from dataclasses import fields
+from typing import TYPE_CHECKING
 
+from flycam_sitl.adapters.config.agents import AgentHost, SetpointKind, load_agent_host
+from flycam_sitl.adapters.config.toml_fields import ConfigError
 from flycam_sitl.adapters.mavlink.geo import DEFAULT_HOME
 from flycam_sitl.apps import cli_types as ct
 from flycam_sitl.apps.agent import hostspec as hs
 
+if TYPE_CHECKING:
+    from flycam_sitl.adapters.config.mission import Mission
+    from flycam_sitl.apps.agent.agent import AgentConfig
+
 HELP = "run one formation agent: fly a PX4-compatible vehicle (MAVLink) in formation with its neighbours (Zenoh)"
 
+#: the options an agent file (--config) replaces: name -> argparse dest
+DESCRIBING = {"--id": "id", "--mavlink": "mavlink", "--mission": "mission", "--zenoh": "zenoh", "--fleet": "fleet",
+              "--sysid": "sysid", "--local-origin": "local_origin", "--geo-origin": "geo_origin",
+              "--takeoff-alt": "takeoff_alt", "--duration": "duration", "--setpoint": "setpoint",
+              "--accel-lead": "accel_lead"}  # fmt: skip
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--id", type=hs.id_arg, required=True, metavar="I|A-B|I,J,...",
+    p.add_argument("--config", metavar="FILE", default=None,
+                   help="agent file describing this process's agent(s) (TOML; docs/agent.md, 'Agent files'), "
+                        "instead of the options below; what fly passes its agent processes")
+    p.add_argument("--id", type=hs.id_arg, default=None, metavar="I|A-B|I,J,...",
                    help="camera index in the formation (0-based); a range or comma list runs several agents in this "
                         "process on one zenoh session (a host; see docs/agent.md)")
-    p.add_argument("--mavlink", required=True, metavar="URL",
+    p.add_argument("--mavlink", default=None, metavar="URL",
                    help="autopilot connection, e.g. udpin:127.0.0.1:14540, udpout:HOST:14580, /dev/ttyACM0,921600; "
                         "for several ids a template such as udpin:127.0.0.1:{14540+i} (i = the id) or a comma list")
-    p.add_argument("--mission", required=True, metavar="FILE", help="mission file (mission/*.toml)")
+    p.add_argument("--mission", default=None, metavar="FILE", help="mission file (mission/*.toml)")
     p.add_argument("--zenoh", metavar="CONFIG", default=None,
                    help="zenoh config file (.json5/.yaml/.toml); default: loopback peer, router tcp/127.0.0.1:7447")
     p.add_argument("--fleet", default=None, help="fleet name in the zenoh keys (default: the mission name)")
@@ -30,56 +48,80 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--local-origin", type=hs.origin_arg, default=None, metavar="N,E,D",
                    help="mission-frame position (m) of the vehicle's LOCAL_NED origin; default: from HOME_POSITION "
                         "(several ids: one triple per agent, separated by ';')")
-    p.add_argument("--geo-origin", type=ct.triple(), default=DEFAULT_HOME, metavar="LAT,LON,ALT",
-                   help="geodetic origin of the mission frame (used with HOME_POSITION)")
+    p.add_argument("--geo-origin", type=ct.triple(), default=None, metavar="LAT,LON,ALT",
+                   help="geodetic origin of the mission frame (used with HOME_POSITION; default: "
+                        f"{','.join(map(str, DEFAULT_HOME))})")
     p.add_argument("--takeoff-alt", type=hs.altitude_arg, default=None, metavar="M",
                    help="take-off altitude (default: seeded draw within the mission's [init] altitudes; several ids: "
                         "one for all or a comma list)")
     p.add_argument("--duration", type=ct.positive(), default=None, metavar="S",
                    help="stop after S s of mission time (default: until SIGINT/SIGTERM)")
-    p.add_argument("--setpoint", choices=["va", "pva"], default="va",
+    p.add_argument("--setpoint", choices=[k.value for k in SetpointKind], default=None,
                    help="va: velocity+acceleration+yaw (latency-proof, default); pva: plus the measured position")
-    p.add_argument("--accel-lead", type=ct.number(0.0, 2.0), default=0.0, metavar="S",
+    p.add_argument("--accel-lead", type=ct.number(0.0, 2.0), default=None, metavar="S",
                    help="lead the acceleration setpoint by S s (a_d + S da_d/dt) to stand in for the jerk "
                         "feed-forward MAVLink cannot carry; 0 = off (default; fly uses 0.2 for the SITL)")
     p.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
 
 
+def _host(args: argparse.Namespace) -> AgentHost:
+    """The agent file of ``--config``, or the command line's agents; ConfigError/ValueError name the problem."""
+    if args.config is None:
+        missing = [opt for opt in ("--id", "--mavlink", "--mission") if getattr(args, DESCRIBING[opt]) is None]
+        if missing:
+            raise ValueError(f"the following arguments are required: {', '.join(missing)} (or --config FILE)")
+        return hs.host_from_args(args)
+    given = [opt for opt, dest in DESCRIBING.items() if getattr(args, dest) is not None]
+    if given:
+        raise ValueError(f"--config {args.config} describes the agents: give none of {', '.join(given)} with it")
+    return load_agent_host(args.config)
+
+
+def _check_ids(host: AgentHost, cameras: int) -> None:
+    for k, a in enumerate(host.agents):
+        if a.agent_id >= cameras:
+            reason = f"{host.mission} has cameras 0..{cameras - 1}"
+            if host.path is not None:
+                raise ConfigError(host.path, f"agent[{k}].id", f"{a.agent_id}: {reason}")
+            raise ValueError(f"--id {a.agent_id}: {reason}")
+
+
+def agent_configs(host: AgentHost, mission: Mission, fleet: str) -> list[AgentConfig]:
+    """One AgentConfig per agent of ``host`` (every AgentSettings field is an AgentConfig field of the same name)."""
+    from flycam_sitl.apps.agent.agent import AgentConfig
+
+    return [AgentConfig(mission=mission, fleet=fleet, **{f.name: getattr(a, f.name) for f in fields(a)})
+            for a in host.agents]  # fmt: skip
+
+
 def run(args: argparse.Namespace) -> int:
     from flycam_sitl.adapters.zenoh_bus import session
-    from flycam_sitl.apps.agent.agent import Agent, AgentConfig
-    from flycam_sitl.apps.bus_setup import configure_logging, load_bus_setup
+    from flycam_sitl.apps.agent.agent import Agent
+    from flycam_sitl.apps.bus_setup import configure_logging, load_bus
 
     configure_logging(args.log_level)
-    setup = load_bus_setup(args, "agent")
-    if setup is None:
-        return 2
-    mission, fleet, zcfg = setup.mission, setup.fleet, setup.zenoh_config
-    ids = hs.as_ids(args.id)
-    bad = [i for i in ids if i >= mission.formation.cameras]
     try:
-        if bad:
-            raise ValueError(f"--id {bad[0]}: {args.mission} has cameras 0..{mission.formation.cameras - 1}")
-        urls = hs.mavlink_urls(args.mavlink, ids)
-        sysids = hs.sysids(args.sysid, ids)
-        origins = hs.as_origins(args.local_origin, len(ids))
-        alts = hs.as_altitudes(args.takeoff_alt, len(ids))
-    except ValueError as exc:
+        host = _host(args)
+    except (ConfigError, ValueError) as exc:
         sys.stderr.write(f"flycam-sitl agent: error: {exc}\n")
         return 2
-    cfgs = [AgentConfig(
-        agent_id=i, mavlink_url=url, mission=mission, fleet=fleet, sysid=sysid,
-        local_origin=origin, geo_origin=args.geo_origin, takeoff_altitude=alt,
-        duration_s=args.duration, setpoint_kind=args.setpoint, accel_lead_s=args.accel_lead,
-    ) for i, url, sysid, origin, alt in zip(ids, urls, sysids, origins, alts, strict=True)]  # fmt: skip
+    setup = load_bus(host.mission, host.fleet, host.zenoh, "agent")
+    if setup is None:
+        return 2
+    try:
+        _check_ids(host, setup.mission.formation.cameras)
+    except (ConfigError, ValueError) as exc:
+        sys.stderr.write(f"flycam-sitl agent: error: {exc}\n")
+        return 2
+    cfgs = agent_configs(host, setup.mission, setup.fleet)
     if len(cfgs) > 1:
         from flycam_sitl.apps.agent.host import run_host
 
-        with session.open_session(zcfg) as z:
-            return run_host(cfgs, z, fleet)
+        with session.open_session(setup.zenoh_config) as z:
+            return run_host(cfgs, z, setup.fleet)
     try:
-        with session.open_session(zcfg) as z:
+        with session.open_session(setup.zenoh_config) as z:
             return Agent(cfgs[0], z).run()
     except (TimeoutError, ConnectionError) as exc:
-        logging.getLogger("flycam_sitl.agent").error("agent %d: %s", ids[0], exc)
+        logging.getLogger("flycam_sitl.agent").error("agent %d: %s", cfgs[0].agent_id, exc)
         return 1

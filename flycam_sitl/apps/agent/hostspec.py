@@ -7,6 +7,9 @@ given. A per-agent value (``--mavlink``, ``--sysid``) is either
 - a template with one placeholder ``{i}``, ``{B+i}`` or ``{i+B}`` (B an integer), where i is the agent id, e.g.
   ``udpin:127.0.0.1:{14540+i}`` (PX4's API port of instance i) or ``{1+i}`` for the sysid;
 - a comma list with exactly one entry per id, in the order of ``--id`` (``udpin:127.0.0.1:14540,udpin:...``).
+
+:func:`host_from_args` is the one place a command line becomes the typed :class:`AgentHost` that an agent file
+(``--config FILE``, :mod:`flycam_sitl.adapters.config.agents`) also loads into.
 """
 
 from __future__ import annotations
@@ -16,6 +19,10 @@ import math
 import re
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from flycam_sitl.adapters.config.agents import AgentHost, AgentSettings, SetpointKind
 
 MAX_ID = 65535
 MAX_AGENTS = 256
@@ -204,3 +211,19 @@ def as_altitudes(value: float | tuple[float, ...] | None, n: int) -> list[float 
     if len(value) != n:
         raise ValueError(f"--takeoff-alt: {len(value)} value(s) for {n} agents (one for all, or one per id)")
     return list(value)
+
+
+def host_from_args(args: argparse.Namespace) -> AgentHost:
+    """The agents of a command line (``--id``, ``--mavlink``, ``--sysid``, ...), expanded per id; ValueError names the
+    option. Options left out keep :class:`AgentSettings`' defaults (their one home)."""
+    ids = as_ids(args.id)
+    common: dict[str, Any] = {"geo_origin": args.geo_origin, "duration_s": args.duration,
+                              "setpoint_kind": None if args.setpoint is None else SetpointKind(args.setpoint),
+                              "accel_lead_s": args.accel_lead}  # fmt: skip
+    common = {k: v for k, v in common.items() if v is not None}
+    per_id = zip(ids, mavlink_urls(args.mavlink, ids), sysids(args.sysid, ids), as_origins(args.local_origin, len(ids)),
+                 as_altitudes(args.takeoff_alt, len(ids)), strict=True)  # fmt: skip
+    agents = tuple(AgentSettings(agent_id=i, mavlink_url=url, sysid=sysid, local_origin=origin, takeoff_altitude=alt,
+                                 **common) for i, url, sysid, origin, alt in per_id)  # fmt: skip
+    return AgentHost(mission=Path(args.mission), agents=agents, zenoh=None if args.zenoh is None else Path(args.zenoh),
+                     fleet=args.fleet)  # fmt: skip

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from flycam_sitl.adapters.config.agents import AgentHost, AgentSettings, SetpointKind, dump_agent_host
 from flycam_sitl.adapters.config.mission import Mission
 from flycam_sitl.adapters.ports import free_udp_block
 from flycam_sitl.adapters.zenoh_bus import keys, session
@@ -49,6 +50,7 @@ class Runner:
         out = self.out
         (out / "logs").mkdir(parents=True, exist_ok=True)
         (out / "tlogs").mkdir(parents=True, exist_ok=True)
+        (out / "agents").mkdir(parents=True, exist_ok=True)
         rng = random.Random()
         base = free_udp_block(n, rng)
         api_local = free_udp_block(n, rng)
@@ -78,22 +80,10 @@ class Runner:
             self.children.append(Child("target", [
                 "target", "--mission", mpath, "--zenoh", str(zfile), "--fleet", fleet_name,
                 "--clock", f"mavlink:udpin:127.0.0.1:{gcs}", "--wait-agents", str(n)], out / "logs" / "target.log"))
-            # one agent process per drone, or (agent_hosts = K) K multi-agent hosts of contiguous id ranges
-            groups = ([[i] for i in range(n)] if self.agent_hosts <= 0 else
-                      [g for g in np.array_split(np.arange(n), min(self.agent_hosts, n)) if len(g)])  # fmt: skip
-            for g in groups:
-                a, b = int(g[0]), int(g[-1])
-                name, log_name = (f"agent{a}", f"agent_{a}") if len(g) == 1 else (f"agents{a}-{b}", f"agents_{a}-{b}")
-                origin = ";".join(",".join(repr(float(v)) for v in spawn[i]) for i in g)
-                self.children.append(Child(name, [
-                    "agent", "--id", str(a) if len(g) == 1 else f"{a}-{b}",
-                    "--mavlink", f"udpin:127.0.0.1:{base + a}" if len(g) == 1 else f"udpin:127.0.0.1:{{{base}+i}}",
-                    "--sysid", str(a + 1) if len(g) == 1 else "{1+i}",
-                    "--mission", mpath, "--zenoh", str(zfile), "--fleet", fleet_name, f"--local-origin={origin}",
-                    "--duration", repr(self.duration + 5.0), "--setpoint", self.setpoint,
-                    "--accel-lead", repr(self.accel_lead),
-                    "--takeoff-alt", ",".join(repr(float(-start[i, 2])) for i in g)],
-                    out / "logs" / f"{log_name}.log"))
+            for name, log_name, host in self._agent_hosts(base, spawn, start, zfile, fleet_name):
+                cfg_path = dump_agent_host(host, out / "agents" / f"{log_name}.toml")
+                self.children.append(Child(name, ["agent", "--config", str(cfg_path)],
+                                           out / "logs" / f"{log_name}.log"))
             # every child is running: only now open a zenoh session in this process
             with session.open_session(session.router_config(router)) as z:
                 watch = TargetWatch(stale_after_s=2.0)
@@ -109,6 +99,27 @@ class Runner:
             fleet.stop()
             sitl_log.close()
         return self._finish(rec, codes)
+
+    def _agent_hosts(self, base: int, spawn: np.ndarray, start: np.ndarray, zfile: Path,
+                     fleet: str) -> list[tuple[str, str, AgentHost]]:  # fmt: skip
+        """(child name, log name, agent file contents) of every agent process: one per drone, or (agent_hosts = K)
+        K multi-agent hosts of contiguous id ranges. Agent i flies vehicle i (sysid i + 1, API port base + i) from
+        its spawn point up to its initial altitude."""
+        n = self.mission.formation.cameras
+        groups = ([[i] for i in range(n)] if self.agent_hosts <= 0 else
+                  [[int(i) for i in g] for g in np.array_split(np.arange(n), min(self.agent_hosts, n)) if len(g)])
+        out = []
+        for g in groups:
+            agents = tuple(AgentSettings(
+                agent_id=i, mavlink_url=f"udpin:127.0.0.1:{base + i}", sysid=i + 1,
+                local_origin=(float(spawn[i][0]), float(spawn[i][1]), float(spawn[i][2])),
+                takeoff_altitude=float(-start[i, 2]), duration_s=self.duration + 5.0,
+                setpoint_kind=SetpointKind(self.setpoint), accel_lead_s=self.accel_lead,
+            ) for i in g)  # fmt: skip
+            a, b = g[0], g[-1]
+            name, log_name = (f"agent{a}", f"agent_{a}") if len(g) == 1 else (f"agents{a}-{b}", f"agents_{a}-{b}")
+            out.append((name, log_name, AgentHost(mission=self.mission.path, agents=agents, zenoh=zfile, fleet=fleet)))
+        return out
 
     def _record(self, fleet: Any, watch: TargetWatch, agents: NeighbourTable) -> dict[str, Any]:
         from flycam_sitl.adapters.zenoh_bus import codec
