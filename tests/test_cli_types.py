@@ -28,3 +28,22 @@ def test_ranges(parse, good, bad, message: str) -> None:  # type: ignore[no-unty
         assert repr(text) in str(exc.value)
     with pytest.raises(argparse.ArgumentTypeError, match=message.replace("(", r"\(").replace("]", r"\]")):
         parse(bad[0])
+
+
+def test_no_sub_command_prints_usage_and_exits_2() -> None:
+    import subprocess
+    import sys
+
+    from flycam_sitl.apps.cli import COMMANDS, build_parser
+
+    r = subprocess.run([sys.executable, "-m", "flycam_sitl"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and r.stdout == ""
+    lines = r.stderr.strip().splitlines()
+    assert lines[0].startswith("usage: flycam-sitl") and "COMMAND" in lines[0]
+    assert lines[-1].startswith("flycam-sitl: error: ") and "required" in lines[-1]
+    assert all(name in lines[-1] for name in COMMANDS)
+    r = subprocess.run([sys.executable, "-m", "flycam_sitl", "bogus"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and r.stderr.startswith("usage: flycam-sitl") and "'bogus'" in r.stderr
+    # every sub-command is there: a module that fails to import is an error, never a silently missing command
+    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    assert list(sub.choices) == list(COMMANDS)  # type: ignore[arg-type]

@@ -11,6 +11,8 @@ import importlib
 import sys
 from collections.abc import Sequence
 
+PROG = "flycam-sitl"
+
 # sub-command -> module path. Order is the order shown by --help.
 COMMANDS: dict[str, str] = {
     "fly": "flycam_sitl.apps.fly",
@@ -28,21 +30,21 @@ class _Parser(argparse.ArgumentParser):
     """argparse that reports a bad argument as one line on stderr and exits with code 2."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        sys.stderr.write(f"flycam-sitl {self.prog.split()[-1]}: error: {message}\n")
+        if self.prog == PROG:  # no (or an unknown) sub-command: show what there is
+            self.print_usage(sys.stderr)
+            if "invalid choice" not in message:  # argparse lists the choices there already
+                message += f" (one of: {', '.join(COMMANDS)})"
+            message += f"; {PROG} COMMAND --help shows its options"
+        sys.stderr.write(f"{self.prog}: error: {message}\n")
         raise SystemExit(2)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="flycam-sitl", description=__doc__.splitlines()[0] if __doc__ else None)
+    parser = _Parser(prog=PROG, description=__doc__.splitlines()[0] if __doc__ else None)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     for name, module_path in COMMANDS.items():
-        try:
-            module = importlib.import_module(module_path)
-        except ModuleNotFoundError as exc:
-            if exc.name and module_path.startswith(exc.name):
-                continue  # sub-command not built yet
-            raise
+        module = importlib.import_module(module_path)  # a missing module is a packaging error: say so, loudly
         p = sub.add_parser(name, help=module.HELP, description=module.HELP)
         module.add_arguments(p)
         p.set_defaults(_run=module.run)

@@ -23,12 +23,6 @@ _SPEED = ct.number(0.05, 20.0)
 HELP = "run a mission end to end: SITL fleet + target + one agent per drone over Zenoh; write metrics and plots"
 
 
-
-
-
-
-
-
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("mission", metavar="MISSION", help="mission file, e.g. mission/fc6_straight.toml")
     p.add_argument("--out", default=None, metavar="DIR", help="output directory (default: out/<mission name>)")
