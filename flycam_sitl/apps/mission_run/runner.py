@@ -18,6 +18,7 @@ from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, TargetWatc
 from flycam_sitl.apps.mission_run import metrics as mx
 from flycam_sitl.apps.mission_run.children import Child, cpu_seconds
 from flycam_sitl.apps.mission_run.plots import plot_all
+from flycam_sitl.apps.mission_run.startup import HOLDUP_AFTER_S, HOLDUP_EVERY_S, describe, holdups
 from flycam_sitl.core.state import VehicleState
 
 
@@ -37,6 +38,8 @@ class Runner:
         self.children: list[Child] = []
         self.fleet: Any = None
         self.cpu: dict[str, float] = {}
+        self.agent_logs: dict[int, Path] = {}  # agent id -> the log of the process that runs it
+        self._holdup_said = -HOLDUP_EVERY_S  # start-up wall time at which fly last named the cameras not READY
 
     def _say(self, text: str) -> None:
         if self.progress:
@@ -82,8 +85,9 @@ class Runner:
                 "--clock", f"mavlink:udpin:127.0.0.1:{gcs}", "--wait-agents", str(n)], out / "logs" / "target.log"))
             for name, log_name, host in self._agent_hosts(base, spawn, start, zfile, fleet_name):
                 cfg_path = dump_agent_host(host, out / "agents" / f"{log_name}.toml")
-                self.children.append(Child(name, ["agent", "--config", str(cfg_path)],
-                                           out / "logs" / f"{log_name}.log"))
+                log_path = out / "logs" / f"{log_name}.log"
+                self.agent_logs |= {a.agent_id: log_path for a in host.agents}
+                self.children.append(Child(name, ["agent", "--config", str(cfg_path)], log_path))
             # every child is running: only now open a zenoh session in this process
             with session.open_session(session.router_config(router)) as z:
                 watch = TargetWatch(stale_after_s=2.0)
@@ -122,7 +126,6 @@ class Runner:
         return out
 
     def _record(self, fleet: Any, watch: TargetWatch, agents: NeighbourTable) -> dict[str, Any]:
-        from flycam_sitl.adapters.zenoh_bus import codec
 
         m = self.mission
         dk = m.dk
@@ -151,10 +154,8 @@ class Runner:
                     started_wall = now
                     self._say(f"  target started at sim t={t0:.2f} s (take-off and offboard took "
                               f"{now - wall0:.1f} s wall)")  # fmt: skip
-                elif now - wall0 > self.startup_timeout:
-                    ready = [s.agent_id for s in agents.present() if s.flags & codec.FLAG_READY]
-                    raise RuntimeError(f"the target did not start within {self.startup_timeout:g} s "
-                                       f"(agents ready: {ready}); see {self.out / 'logs'}")  # fmt: skip
+                else:
+                    self._watch_start(now - wall0, rows, agents)
             if t >= t_next:
                 st = VehicleState(rows)
                 ts.append(t)
@@ -169,17 +170,32 @@ class Runner:
         return {"t": np.array(ts), "x": np.array(xs), "R": np.array(Rs), "t0": t0, "wall_s": time.monotonic() - wall0,
                 "mission_wall_s": time.monotonic() - (started_wall or wall0)}  # fmt: skip
 
+    def _watch_start(self, waited: float, rows: np.ndarray, agents: NeighbourTable) -> None:
+        """While the target waits for its agents: name the cameras not READY (after HOLDUP_AFTER_S, then every
+        HOLDUP_EVERY_S), and fail with them named once the start-up timeout expires."""
+        due = waited >= HOLDUP_AFTER_S and waited - self._holdup_said >= HOLDUP_EVERY_S
+        if not due and waited <= self.startup_timeout:
+            return
+        st = VehicleState(rows)
+        waiting = holdups(self.mission.formation.cameras, agents.present(), st.x, st.v, self.agent_logs)
+        if waited > self.startup_timeout:
+            raise RuntimeError(f"the target did not start within {self.startup_timeout:g} s: {describe(waiting)}; "
+                               f"see {self.out / 'logs'}")  # fmt: skip
+        self._holdup_said = waited
+        self._say(f"  after {waited:.0f} s {describe(waiting)}")
+
     def _progress(self, t: float, t0: float | None, xs: list[np.ndarray], agents: NeighbourTable, wall0: float,
                   started_wall: float | None) -> None:  # fmt: skip
         from flycam_sitl.adapters.zenoh_bus import codec
 
         m = self.mission
         present = agents.present()
-        ready = sum(1 for s in present if s.flags & codec.FLAG_READY)
+        ready = {s.agent_id for s in present if s.flags & codec.FLAG_READY}
         if t0 is None:
             alt = -np.array(xs[-1])[:, 2] if xs else np.zeros(0)
-            self._say(f"  t={t:6.2f} s  start-up: {ready}/{m.formation.cameras} agents ready, altitudes "
-                      f"{np.round(alt, 1).tolist()}")  # fmt: skip
+            waiting = sorted(set(range(m.formation.cameras)) - ready)
+            self._say(f"  t={t:6.2f} s  start-up: {len(ready)}/{m.formation.cameras} agents ready (waiting for "
+                      f"{waiting}), altitudes {np.round(alt, 1).tolist()}")  # fmt: skip
             return
         tm = t - t0
         s = mx.series(m, np.array([tm]), np.array(xs[-1:]), np.eye(3)[None, None].repeat(len(xs[-1]), 1))
