@@ -1,9 +1,11 @@
 """``flycam-sitl fly MISSION``: the whole stack on one machine and the mission's metrics.
 
 Starts the SITL fleet (one process, ground truth over shared memory), the target process and one agent process
-per drone, links them through a zenoh router hosted here (loopback TCP on a free port, multicast scouting off),
-prints progress while the mission runs, then writes DIR/metrics.json, DIR/distance_to_goal.png, DIR/views.png,
-DIR/tlogs/*.tlog (every vehicle's MAVLink traffic), DIR/logs/*.log and DIR/truth.npz.
+per drone (each given an agent file, DIR/agents/*.toml: docs/agent-file-format.md), links them through a zenoh
+router hosted here (loopback TCP on a free port, multicast scouting off), prints progress while the mission runs
+(naming the cameras that hold up the start, if any: mission_run/startup.py), then writes DIR/metrics.json,
+DIR/distance_to_goal.png, DIR/views.png, DIR/tlogs/*.tlog (every vehicle's MAVLink traffic), DIR/logs/*.log and
+DIR/truth.npz.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Agent files: one formation agent or a host of agents, as ``flycam-sitl agent --config FILE`` reads them.
 
 ``fly`` writes one per agent process (DIR/agents/*.toml) instead of encoding values into command lines; people may
-write them too (format: docs/agent.md, "Agent files"). Every problem raises :class:`ConfigError` naming the file and
+write them too (format: docs/agent-file-format.md). Every problem raises :class:`ConfigError` naming the file and
 the field (``agent[2].sysid``), as for mission files. The people's command-line forms (``--id 0-11``, templates) are
 parsed by ``apps/agent/hostspec.py`` into the same :class:`AgentHost`.
 

@@ -30,7 +30,7 @@ DESCRIBING = {"--id": "id", "--mavlink": "mavlink", "--mission": "mission", "--z
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", metavar="FILE", default=None,
-                   help="agent file describing this process's agent(s) (TOML; docs/agent.md, 'Agent files'), "
+                   help="agent file describing this process's agent(s) (TOML; docs/agent-file-format.md), "
                         "instead of the options below; what fly passes its agent processes")
     p.add_argument("--id", type=hs.id_arg, default=None, metavar="I|A-B|I,J,...",
                    help="camera index in the formation (0-based); a range or comma list runs several agents in this "
