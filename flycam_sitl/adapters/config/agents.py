@@ -18,7 +18,7 @@ from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
-from flycam_sitl.adapters.config.toml_fields import Table, load_toml
+from flycam_sitl.adapters.config.toml_fields import Table, load_versioned, resolve_relative
 from flycam_sitl.adapters.mavlink.geo import DEFAULT_HOME
 
 FORMAT_VERSION = 1
@@ -99,11 +99,6 @@ def _values(t: Table) -> dict[str, Any]:
     return {k.field: k.read(t, k.key) for k in AGENT_KEYS if t.has(k.key)}
 
 
-def _resolve(base: Path, raw: str) -> Path:
-    p = Path(raw).expanduser()
-    return p if p.is_absolute() else base.parent / p
-
-
 def _agents(root: Table, defaults: dict[str, Any]) -> tuple[AgentSettings, ...]:
     entries = root.tables("agent")
     if not entries or len(entries) > MAX_AGENTS:
@@ -124,12 +119,9 @@ def _agents(root: Table, defaults: dict[str, Any]) -> tuple[AgentSettings, ...]:
 def load_agent_host(path: str | Path) -> AgentHost:
     """Load and check an agent file (paths in it are relative to the file)."""
     path = Path(path)
-    root = Table(load_toml(path), path)
-    version = root.integer("format", FORMAT_VERSION)
-    if version != FORMAT_VERSION:
-        raise root.error("format", f"unsupported format version {version}, this build reads {FORMAT_VERSION}")
-    mission = _resolve(path, root.string("mission"))
-    zenoh = _resolve(path, root.string("zenoh")) if root.has("zenoh") else None
+    root = load_versioned(path, FORMAT_VERSION)
+    mission = resolve_relative(path, root.string("mission"))
+    zenoh = resolve_relative(path, root.string("zenoh")) if root.has("zenoh") else None
     fleet = root.string("fleet") if root.has("fleet") else None
     d = root.table("defaults", required=False)
     defaults = _values(d)

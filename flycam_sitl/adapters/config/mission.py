@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from flycam_sitl.adapters.config.toml_fields import ConfigError, Table, load_toml
+from flycam_sitl.adapters.config.toml_fields import ConfigError, Table, load_versioned, resolve_relative
 from flycam_sitl.core.camera import CameraModel
 from flycam_sitl.core.formation import FormationParams, table_one_offsets
 from flycam_sitl.core.target import TRAJECTORIES, TargetTrajectory
@@ -162,11 +162,6 @@ class _General:
     collision_distance_m: float
 
 
-def _resolve(base: Path, raw: str) -> Path:
-    p = Path(raw).expanduser()
-    return p if p.is_absolute() else (base.parent / p)
-
-
 def _general(root: Table) -> _General:
     m = root.table("mission")
     name = m.string("name")
@@ -178,7 +173,7 @@ def _general(root: Table) -> _General:
         duration_s=m.number("duration_s", gt=0.0, le=3600.0),
         physics_rate_hz=m.number("physics_rate_hz", 500.0, ge=50.0, le=10000.0),
         seed=m.integer("seed", 0, ge=0, le=2**63 - 1),
-        airframe_path=_resolve(root.path, m.string("airframe", "../vehicles/lee2010.toml")),
+        airframe_path=resolve_relative(root.path, m.string("airframe", "../vehicles/lee2010.toml")),
         epsilon_m=m.number("epsilon_m", 0.001, gt=0.0),
         converge_m=m.number("converge_m", 0.25, gt=0.0),
         collision_distance_m=m.number("collision_distance_m", 1.0, gt=0.0),
@@ -284,10 +279,7 @@ def _check_consistency(path: Path, general: _General, law: FormationParams, form
 def load_mission(path: str | Path) -> Mission:
     """Load and validate a mission file."""
     path = Path(path)
-    root = Table(load_toml(path), path)
-    version = root.integer("format", FORMAT_VERSION)
-    if version != FORMAT_VERSION:
-        raise root.error("format", f"unsupported format version {version}, this build reads {FORMAT_VERSION}")
+    root = load_versioned(path, FORMAT_VERSION)
     general = _general(root)
     formation = _formation(root)
     target = _target(root)

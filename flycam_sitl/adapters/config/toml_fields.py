@@ -41,6 +41,21 @@ def load_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(p, "", f"not valid UTF-8 ({exc})") from None
 
 
+def load_versioned(path: Path, version: int) -> Table:
+    """The root table of a TOML file whose optional ``format`` key must equal ``version`` (the format it reads)."""
+    root = Table(load_toml(path), path)
+    found = root.integer("format", version)
+    if found != version:
+        raise root.error("format", f"unsupported format version {found}, this build reads {version}")
+    return root
+
+
+def resolve_relative(base: Path, raw: str) -> Path:
+    """A path from a config file: ``~`` expanded, relative to the directory of the file ``base``."""
+    p = Path(raw).expanduser()
+    return p if p.is_absolute() else base.parent / p
+
+
 _MISSING = object()
 
 
