@@ -1,0 +1,350 @@
+"""PX4's multicopter position-control envelope as a batched, state-carrying stage in front of the Lee controller.
+
+Per vehicle and per frame (100 Hz in the fleet), after PX4's mc_pos_control (written independently):
+
+    AUTO only:  target -> jerk-limited trajectory (core/trajectory.py)     -> pos_sp, vel_ff, acc_ff
+    position:   vel_sp = vel_ff + P (pos_sp - x), horizontal |vel_sp| <= MPC_XY_VEL_MAX with the P part first,
+                vertical in [-MPC_Z_VEL_MAX_UP, MPC_Z_VEL_MAX_DN]
+    velocity:   acc_sp = acc_ff + P_v (vel_sp - v) + integral - D_v dv/dt (low-passed at MPC_VELD_LP)
+    thrust:     thrust axis from (acc_xy, g), tilt <= MPC_TILTMAX_AIR, collective from acc_z and MPC_THR_HOVER,
+                vertical thrust in [MPC_THR_MIN, MPC_THR_MAX] keeping MPC_THR_XY_MARG for the horizontal,
+                horizontal thrust within what is left, anti-windup of the integral
+    output:     Lee POSITION setpoint x_d = x, v_d = v, a_d = the acceleration that thrust gives (propagated)
+
+so the Lee controller only tracks the attitude and thrust PX4 would command, with its own position errors zero at
+each frame. The vehicle's yaw (b1_d and derivatives) and every other field come from the caller's ``base``
+setpoint; a vehicle whose command mode is OFF gets ``base`` unchanged (pass-through). Non-finite command fields
+are ignored (the last valid value is kept, the vehicle's position on activation); a non-finite vehicle state gives
+a hold at its last finite position. The caller keeps the :class:`EnvelopeMemory` (integrator, derivative filter,
+last valid command, trajectory) between frames.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+from numpy.typing import NDArray
+
+from flycam_sitl.core import pos_params as pp
+from flycam_sitl.core import setpoint as spm
+from flycam_sitl.core import state as stm
+from flycam_sitl.core._jit import inline_jit, kernel_jit
+from flycam_sitl.core.pos_params import PosControlParams
+from flycam_sitl.core.setpoint import Mode, Setpoint
+from flycam_sitl.core.state import VehicleState
+from flycam_sitl.core.trajectory import TRAJ_SIZE, smooth_step
+
+F64 = NDArray[np.float64]
+G = 9.81  # PX4's CONSTANTS_ONE_G rounded as the airframes' gravity
+
+
+class EnvelopeMode(IntEnum):
+    OFF = 0  # pass-through: the base setpoint goes to Lee unchanged
+    OFFBOARD = 1  # position and/or velocity (+ acceleration feed-forward) per axis, PX4's offboard path
+    AUTO = 2  # goto / waypoint / takeoff / land: jerk-limited trajectory to the target position
+
+
+# command layout, (B, COMMAND_SIZE)
+C_MODE = 0
+C_POS = slice(1, 4)  # NED position setpoint (OFFBOARD) or target (AUTO)
+C_VEL = slice(4, 7)  # OFFBOARD velocity setpoint / feed-forward
+C_ACC = slice(7, 10)  # OFFBOARD acceleration feed-forward
+C_POS_USED = slice(10, 13)  # OFFBOARD: 1 where the axis is position-controlled
+C_VEL_USED = slice(13, 16)  # OFFBOARD: 1 where the axis has a velocity setpoint
+C_SPEED_XY, C_SPEED_UP, C_SPEED_DN = 16, 17, 18  # AUTO speeds; NaN or <= 0 = MPC_XY_CRUISE / MPC_Z_V_AUTO_UP / _DN
+COMMAND_SIZE = 19
+_CP, _CV, _CA, _CPU, _CVU = C_POS.start, C_VEL.start, C_ACC.start, C_POS_USED.start, C_VEL_USED.start
+
+# memory layout, (B, MEMORY_SIZE)
+M_INT, M_VDOT, M_PREV_V = 0, 3, 6  # velocity integral (m/s^2), filtered dv/dt, last velocity
+M_POS, M_VEL, M_ACC = 9, 12, 15  # last valid command
+M_TRAJ = 18  # AUTO reference p, v, a and the last desired velocity (TRAJ_SIZE)
+M_ACTIVE = M_TRAJ + TRAJ_SIZE  # mode of the last frame (0 = inactive: the next active frame starts afresh)
+M_HOLD = M_ACTIVE + 1  # last finite vehicle position
+M_VEL_SP = M_HOLD + 3  # the limited velocity setpoint of the last frame (for POSITION_TARGET_LOCAL_NED)
+MEMORY_SIZE = M_VEL_SP + 3
+
+#: offsets of the other packed layouts, passed to the kernel at run time (robust to layout changes elsewhere)
+_LAYOUT = np.array(
+    [stm.SL_X.start, stm.SL_V.start, spm.MODE, spm.PROPAGATE, spm.X_D.start, spm.V_D.start, spm.A_D.start,
+     spm.J_D.start, spm.S_D.start, int(Mode.POSITION)], dtype=np.int64,
+)
+
+
+def _column(index: int | slice) -> property:
+    return property(lambda self: self.data[:, index])
+
+
+@dataclass
+class EnvelopeCommand:
+    """What the autopilot was told, per vehicle (packed; the properties are views into ``data``)."""
+
+    data: F64
+
+    def __post_init__(self) -> None:
+        if self.data.ndim != 2 or self.data.shape[1] != COMMAND_SIZE or self.data.dtype != np.float64:
+            raise ValueError(f"command data must be float64 of shape (B, {COMMAND_SIZE}), got {self.data.shape}")
+
+    @classmethod
+    def create(cls, batch: int) -> EnvelopeCommand:
+        """Every vehicle OFF (pass-through), AUTO speeds at their parameter defaults."""
+        data = np.zeros((batch, COMMAND_SIZE))
+        data[:, C_SPEED_XY:C_SPEED_DN + 1] = np.nan
+        return cls(data)
+
+    mode = _column(C_MODE)
+    pos = _column(C_POS)
+    vel = _column(C_VEL)
+    acc = _column(C_ACC)
+    pos_used = _column(C_POS_USED)
+    vel_used = _column(C_VEL_USED)
+    speed_xy = _column(C_SPEED_XY)
+    speed_up = _column(C_SPEED_UP)
+    speed_dn = _column(C_SPEED_DN)
+
+    def set_offboard(self, b: int, pos: tuple[float | None, float | None, float | None] = (None, None, None),
+                     vel: tuple[float | None, float | None, float | None] = (None, None, None),
+                     acc: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
+        """Vehicle b in OFFBOARD; None leaves an axis without position (or velocity) setpoint."""
+        row = self.data[b]
+        row[C_MODE] = EnvelopeMode.OFFBOARD
+        row[C_POS] = [math.nan if p is None else p for p in pos]
+        row[C_VEL] = [0.0 if q is None else q for q in vel]
+        row[C_POS_USED] = [p is not None for p in pos]
+        row[C_VEL_USED] = [q is not None for q in vel]
+        row[C_ACC] = acc
+
+    def set_auto(self, b: int, target: tuple[float, float, float], speed_xy: float = math.nan,
+                 speed_up: float = math.nan, speed_dn: float = math.nan) -> None:
+        """Vehicle b in AUTO toward ``target`` (NED); speeds NaN = the MPC_* defaults."""
+        row = self.data[b]
+        row[C_MODE] = EnvelopeMode.AUTO
+        row[C_POS] = target
+        row[C_SPEED_XY], row[C_SPEED_UP], row[C_SPEED_DN] = speed_xy, speed_up, speed_dn
+
+
+@dataclass
+class EnvelopeMemory:
+    """What the stage carries between frames per vehicle: (B, MEMORY_SIZE), zeros = every vehicle fresh."""
+
+    data: F64
+
+    def __post_init__(self) -> None:
+        if self.data.ndim != 2 or self.data.shape[1] != MEMORY_SIZE or self.data.dtype != np.float64:
+            raise ValueError(f"memory data must be float64 of shape (B, {MEMORY_SIZE}), got {self.data.shape}")
+
+    @classmethod
+    def create(cls, batch: int) -> EnvelopeMemory:
+        return cls(np.zeros((batch, MEMORY_SIZE)))
+
+    def copy(self) -> EnvelopeMemory:
+        return EnvelopeMemory(self.data.copy())
+
+    integral = _column(slice(M_INT, M_INT + 3))
+    trajectory = _column(slice(M_TRAJ, M_TRAJ + TRAJ_SIZE))
+    velocity_setpoint = _column(slice(M_VEL_SP, M_VEL_SP + 3))
+
+
+@inline_jit
+def _finite3(a: F64, i: int) -> bool:
+    return math.isfinite(a[i]) and math.isfinite(a[i + 1]) and math.isfinite(a[i + 2])
+
+
+@inline_jit
+def _activate(m: F64, x: F64, v: F64) -> None:
+    """Start afresh: integral and derivative zero, hold here, trajectory from the current state at rest."""
+    m[:] = 0.0
+    for i in range(3):
+        m[M_PREV_V + i] = v[i]
+        m[M_POS + i] = x[i]
+        m[M_TRAJ + i] = x[i]
+        m[M_TRAJ + 3 + i] = v[i]
+
+
+@inline_jit
+def _latch(m: F64, c: F64) -> None:
+    """Keep each finite command component; a non-finite one leaves the last valid value."""
+    for i in range(3):
+        for src, dst in ((_CP, M_POS), (_CV, M_VEL), (_CA, M_ACC)):
+            if math.isfinite(c[src + i]):
+                m[dst + i] = c[src + i]
+
+
+@inline_jit
+def _speed(c: float, default: float) -> float:
+    return c if (math.isfinite(c) and c > 0.0) else default
+
+
+@inline_jit
+def _auto_reference(m: F64, c: F64, p: F64, x: F64, dt: float) -> None:
+    """Advance the AUTO trajectory, slowed down while the vehicle lags behind it (PX4's time stretch)."""
+    lim = (
+        _speed(c[C_SPEED_XY], p[pp.P_XY_CRUISE]), _speed(c[C_SPEED_UP], p[pp.P_Z_V_AUTO_UP]),
+        _speed(c[C_SPEED_DN], p[pp.P_Z_V_AUTO_DN]), p[pp.P_ACC_HOR], p[pp.P_ACC_UP_MAX], p[pp.P_ACC_DOWN_MAX],
+        p[pp.P_JERK_AUTO],
+    )
+    tr = m[M_TRAJ:M_TRAJ + TRAJ_SIZE]
+    stretch = 1.0
+    vxy = math.hypot(tr[3], tr[4])
+    if p[pp.P_XY_ERR_MAX] > 0.0 and vxy > 1e-3:  # horizontal lag of the vehicle behind the reference
+        lag = ((tr[0] - x[0]) * tr[3] + (tr[1] - x[1]) * tr[4]) / vxy
+        stretch = min(stretch, 1.0 - min(max(lag / p[pp.P_XY_ERR_MAX], 0.0), 1.0))
+    if p[pp.P_Z_ERR_MAX] > 0.0 and abs(tr[5]) > 1e-3:
+        lag = (tr[2] - x[2]) * (1.0 if tr[5] > 0.0 else -1.0)
+        stretch = min(stretch, 1.0 - min(max(lag / p[pp.P_Z_ERR_MAX], 0.0), 1.0))
+    if stretch > 0.0:
+        smooth_step(tr, (m[M_POS], m[M_POS + 1], m[M_POS + 2]), lim, dt * stretch)
+
+
+@inline_jit
+def _velocity_setpoint(p: F64, x: F64, sp: tuple[float, float, float], used: tuple[bool, bool, bool],
+                       ff: tuple[float, float, float]) -> tuple[float, float, float]:
+    """Position P-loop plus feed-forward, horizontal norm limited with the P part first, vertical clamped."""
+    px = p[pp.P_XY_P] * (sp[0] - x[0]) if used[0] else 0.0
+    py = p[pp.P_XY_P] * (sp[1] - x[1]) if used[1] else 0.0
+    pz = p[pp.P_Z_P] * (sp[2] - x[2]) if used[2] else 0.0
+    vmax = p[pp.P_XY_VEL_MAX]
+    sx, sy = px + ff[0], py + ff[1]
+    if sx * sx + sy * sy > vmax * vmax:
+        npos = math.hypot(px, py)
+        if npos >= vmax:
+            sx, sy = px * vmax / npos, py * vmax / npos
+        else:  # the largest share s of the feed-forward with |P + s ff| = vmax
+            a = ff[0] * ff[0] + ff[1] * ff[1]
+            b = px * ff[0] + py * ff[1]
+            s = (-b + math.sqrt(b * b + a * (vmax * vmax - npos * npos))) / a
+            sx, sy = px + s * ff[0], py + s * ff[1]
+    sz = min(max(pz + ff[2], -p[pp.P_Z_VEL_MAX_UP]), p[pp.P_Z_VEL_MAX_DN])
+    return sx, sy, sz
+
+
+@inline_jit
+def _thrust(p: F64, a: tuple[float, float, float]) -> tuple[float, float, float]:
+    """Normalised thrust vector (NED, up = -z) for acceleration a: tilt-limited axis from (a_xy, g)."""
+    hover = p[pp.P_THR_HOVER]
+    n = math.sqrt(a[0] * a[0] + a[1] * a[1] + G * G)
+    bx, by, bz = -a[0] / n, -a[1] / n, G / n  # body z axis (down)
+    cmax = math.cos(math.radians(p[pp.P_TILTMAX]))
+    if bz < cmax:
+        h = math.hypot(bx, by)
+        k = math.sqrt(1.0 - cmax * cmax) / h
+        bx, by, bz = bx * k, by * k, cmax
+    coll = min((a[2] * hover / G - hover) / bz, -p[pp.P_THR_MIN])
+    return bx * coll, by * coll, bz * coll
+
+
+@inline_jit
+def _velocity_control(p: F64, m: F64, v: F64, vsp: tuple[float, float, float], acc_ff: F64, dt: float
+                      ) -> tuple[float, float, float]:
+    """PID on velocity -> thrust with PX4's saturations and anti-windup; returns the acceleration produced."""
+    ex, ey, ez = vsp[0] - v[0], vsp[1] - v[1], vsp[2] - v[2]
+    kp, ki, kd = p[pp.P_XY_VEL_P], p[pp.P_XY_VEL_I], p[pp.P_XY_VEL_D]
+    ax = acc_ff[0] + kp * ex + m[M_INT] - kd * m[M_VDOT]
+    ay = acc_ff[1] + kp * ey + m[M_INT + 1] - kd * m[M_VDOT + 1]
+    az = acc_ff[2] + p[pp.P_Z_VEL_P] * ez + m[M_INT + 2] - p[pp.P_Z_VEL_D] * m[M_VDOT + 2]
+    tx, ty, tz = _thrust(p, (ax, ay, az))
+    tmin, tmax = p[pp.P_THR_MIN], p[pp.P_THR_MAX]
+    if (tz >= -tmin and ez >= 0.0) or (tz <= -tmax and ez <= 0.0):
+        ez = 0.0  # vertical anti-windup
+    txy = math.hypot(tx, ty)
+    margin = min(txy, p[pp.P_THR_XY_MARG])
+    tz = min(max(tz, -math.sqrt(tmax * tmax - margin * margin)), -tmin)
+    rest = tmax * tmax - tz * tz
+    txy_max = math.sqrt(rest) if rest > 0.0 else 0.0
+    if txy > txy_max:
+        tx, ty = tx * txy_max / txy, ty * txy_max / txy
+    scale = G / p[pp.P_THR_HOVER]
+    px, py = tx * scale, ty * scale  # horizontal acceleration produced
+    if ax * ax + ay * ay > px * px + py * py:  # tracking anti-windup while saturated
+        arw = 2.0 / kp
+        ex -= arw * (ax - px)
+        ey -= arw * (ay - py)
+    m[M_INT] += ki * ex * dt
+    m[M_INT + 1] += ki * ey * dt
+    m[M_INT + 2] += p[pp.P_Z_VEL_I] * ez * dt
+    return px, py, tz * scale + G
+
+
+@inline_jit
+def _vehicle(s: F64, c: F64, p: F64, m: F64, base: F64, out: F64, lay: NDArray[np.int64], dt: float) -> None:
+    out[:] = base
+    mode = int(c[C_MODE]) if math.isfinite(c[C_MODE]) else -1
+    if mode != EnvelopeMode.OFFBOARD and mode != EnvelopeMode.AUTO:
+        mode = int(m[M_ACTIVE]) if mode == -1 else 0  # non-finite mode: keep the last one
+        if mode == 0:
+            m[M_ACTIVE] = 0.0
+            return
+    x, v = s[lay[0]:lay[0] + 3], s[lay[1]:lay[1] + 3]
+    out[lay[2]], out[lay[3]] = lay[9], 1.0
+    out[lay[7]:lay[7] + 3] = 0.0
+    out[lay[8]:lay[8] + 3] = 0.0
+    if not (_finite3(x, 0) and _finite3(v, 0)):
+        out[lay[4]:lay[4] + 3] = m[M_HOLD:M_HOLD + 3]  # zeros if never active
+        out[lay[5]:lay[5] + 3] = 0.0
+        out[lay[6]:lay[6] + 3] = 0.0
+        return
+    if m[M_ACTIVE] != mode:
+        _activate(m, x, v)
+    _latch(m, c)
+    if mode == EnvelopeMode.AUTO:
+        _auto_reference(m, c, p, x, dt)
+        sp = (m[M_TRAJ], m[M_TRAJ + 1], m[M_TRAJ + 2])
+        used = (True, True, True)
+        ff = (m[M_TRAJ + 3], m[M_TRAJ + 4], m[M_TRAJ + 5])
+        acc_ff = m[M_TRAJ + 6:M_TRAJ + 9]
+    else:
+        sp = (m[M_POS], m[M_POS + 1], m[M_POS + 2])
+        used = (c[_CPU] > 0.5, c[_CPU + 1] > 0.5, c[_CPU + 2] > 0.5)
+        ff = (m[M_VEL] if c[_CVU] > 0.5 else 0.0, m[M_VEL + 1] if c[_CVU + 1] > 0.5 else 0.0,
+              m[M_VEL + 2] if c[_CVU + 2] > 0.5 else 0.0)
+        acc_ff = m[M_ACC:M_ACC + 3]
+    lp = p[pp.P_VELD_LP]
+    k = 1.0 if lp <= 0.0 else dt / (dt + 1.0 / (2.0 * math.pi * lp))
+    for i in range(3):
+        m[M_VDOT + i] += k * ((v[i] - m[M_PREV_V + i]) / dt - m[M_VDOT + i])
+        m[M_PREV_V + i] = v[i]
+    vsp = _velocity_setpoint(p, x, sp, used, ff)
+    m[M_VEL_SP], m[M_VEL_SP + 1], m[M_VEL_SP + 2] = vsp
+    a = _velocity_control(p, m, v, vsp, acc_ff, dt)
+    out[lay[4]:lay[4] + 3] = x
+    out[lay[5]:lay[5] + 3] = v
+    out[lay[6]], out[lay[6] + 1], out[lay[6] + 2] = a
+    m[M_HOLD:M_HOLD + 3] = x
+    m[M_ACTIVE] = mode
+
+
+@kernel_jit
+def _run(state: F64, cmd: F64, prm: F64, mem: F64, base: F64, out: F64, lay: NDArray[np.int64], dt: float) -> None:
+    for b in range(state.shape[0]):
+        _vehicle(state[b], cmd[b], prm[b], mem[b], base[b], out[b], lay, dt)
+
+
+def pos_control_inplace(vehicle: VehicleState, command: EnvelopeCommand, base: Setpoint,
+                        params: PosControlParams | F64, memory: EnvelopeMemory, dt: float, out: Setpoint) -> None:
+    """One frame of the envelope for B vehicles: writes ``out`` and updates ``memory`` (the fleet's hot path).
+
+    ``params`` may be pre-packed (``PosControlParams.packed()``, (B, N_PARAMS)). ``out`` may not alias ``base``.
+    """
+    p = params.packed() if isinstance(params, PosControlParams) else params
+    b = vehicle.batch
+    if not (command.data.shape[0] == base.batch == memory.data.shape[0] == out.batch == p.shape[0] == b):
+        raise ValueError("vehicle, command, base, params, memory and out must have the same batch size")
+    if p.shape[1] != pp.N_PARAMS:
+        raise ValueError(f"packed params must be (B, {pp.N_PARAMS}), got {p.shape}")
+    if not (dt > 0.0 and math.isfinite(dt)):
+        raise ValueError(f"bad frame step dt={dt!r}")
+    if out.data is base.data:
+        raise ValueError("out must not be the base setpoint")
+    _run(vehicle.data, command.data, p, memory.data, base.data, out.data, _LAYOUT, float(dt))
+
+
+def pos_control(vehicle: VehicleState, command: EnvelopeCommand, base: Setpoint, params: PosControlParams | F64,
+                memory: EnvelopeMemory, dt: float) -> tuple[Setpoint, EnvelopeMemory]:
+    """Pure form of :func:`pos_control_inplace`: returns the Lee setpoint and the new memory."""
+    out = Setpoint.zeros(vehicle.batch)
+    mem = memory.copy()
+    pos_control_inplace(vehicle, command, base, params, mem, dt, out)
+    return out, mem

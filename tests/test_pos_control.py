@@ -1,0 +1,244 @@
+"""PX4's position-control envelope (core/pos_control.py) flown in-core: x500 airframe, 100 Hz stage, 500 Hz physics.
+
+PX4's reference figures (shared/notes/reference-autopilots.md) are measured on SIH, whose body has a linear drag of
+SIH_KDV = 1 N/(m/s) on SIH_MASS = 1 kg, i.e. 1/s: that drag is what caps the 50 m step at 9.5 m/s under a 45 deg
+tilt. ``X500_SIH`` is our x500 with the same drag per kilogram; the plain x500 (no drag) is flown too, against
+the limits only (docs/physics.md, "PX4 position-control envelope", gives both sets of figures).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from flycam_sitl.adapters.config.airframe import load_airframe
+from flycam_sitl.core.pos_control import (
+    EnvelopeCommand,
+    EnvelopeMemory,
+    EnvelopeMode,
+    pos_control,
+    pos_control_inplace,
+)
+from flycam_sitl.core.pos_params import PARAM_NAMES, PX4_DEFAULTS, PosControlParams
+from flycam_sitl.core.setpoint import Mode, Setpoint
+from flycam_sitl.core.sim import advance_inplace
+from flycam_sitl.core.state import VehicleState
+from flycam_sitl.core.trajectory import stop_speed
+
+X500 = load_airframe("x500")
+X500_SIH = dataclasses.replace(X500, linear_drag=1.0 * X500.mass)  # SIH_KDV / SIH_MASS = 1/s
+FRAME = 0.01  # stage period (100 Hz)
+PHYS = 0.002  # physics period (500 Hz)
+HOME = (0.0, 0.0, -10.0)
+
+
+@dataclass
+class Flight:
+    t: np.ndarray  # (N,) s
+    x: np.ndarray  # (N, B, 3)
+    v: np.ndarray  # (N, B, 3)
+    tilt: np.ndarray  # (N, B) deg
+    traj: np.ndarray  # (N, B, 12) AUTO reference memory
+    vel_sp: np.ndarray  # (N, B, 3) the envelope's limited velocity setpoint
+
+    def dist(self, target: tuple[float, float, float], b: int = 0) -> np.ndarray:
+        return np.linalg.norm(self.x[:, b] - np.asarray(target), axis=1)
+
+    def first_within(self, target: tuple[float, float, float], r: float) -> float:
+        inside = np.flatnonzero(self.dist(target) <= r)
+        return float(self.t[inside[0]]) if inside.size else math.inf
+
+    def peak_hspeed(self) -> float:
+        return float(np.hypot(self.v[:, 0, 0], self.v[:, 0, 1]).max())
+
+
+class Rig:
+    """B vehicles hovering at HOME, the envelope in front of the Lee controller, flown frame by frame."""
+
+    def __init__(self, airframe=X500_SIH, batch: int = 1, x0: tuple[float, float, float] = HOME, **params: float):
+        x0a = np.tile(np.asarray(x0, dtype=float), (batch, 1))
+        self.af = airframe.packed()
+        self.state = VehicleState.hovering(x0a, airframe.mass, airframe.gravity)
+        self.params = PosControlParams.for_airframe(airframe, batch, **params)
+        self.cmd = EnvelopeCommand.create(batch)
+        self.mem = EnvelopeMemory.create(batch)
+        self.base = Setpoint.position(x0a)
+        self.out = Setpoint.zeros(batch)
+
+    def fly(self, seconds: float) -> Flight:
+        p = self.params.packed()
+        rec: list[tuple[np.ndarray, ...]] = []
+        for _ in range(round(seconds / FRAME)):
+            pos_control_inplace(self.state, self.cmd, self.base, p, self.mem, FRAME, self.out)
+            advance_inplace(self.state, self.out, self.af, PHYS, round(FRAME / PHYS))
+            tilt = np.degrees(np.arccos(np.clip(self.state.R[:, 2, 2], -1.0, 1.0)))
+            rec.append((self.state.x.copy(), self.state.v.copy(), tilt, self.mem.trajectory.copy(),
+                        self.mem.velocity_setpoint.copy()))
+        t = FRAME * np.arange(1, len(rec) + 1)
+        return Flight(t, *(np.stack([r[i] for r in rec]) for i in range(5)))
+
+
+def test_offboard_50m_position_step_then_descent_stays_in_px4s_envelope() -> None:
+    rig = Rig()
+    target = (50.0, 0.0, -10.0)
+    rig.cmd.set_offboard(0, pos=target)
+    f = rig.fly(15.0)
+    assert 9.55 * 0.85 <= f.peak_hspeed() <= 9.55 * 1.15  # PX4: 9.5-9.6 m/s
+    assert f.tilt.max() <= 46.0  # MPC_TILTMAX_AIR 45 deg
+    assert np.abs(f.x[:, 0, 2] + 10.0).max() < 2.0
+    assert 5.0 <= f.first_within(target, 1.0) <= 9.0  # PX4: within 1 m after 7 s
+    assert f.x[:, 0, 0].max() - 50.0 < 2.5  # PX4: 1.9-2.0 m
+    assert f.dist(target)[-1] < 0.5
+    low = (50.0, 0.0, -2.0)
+    rig.cmd.set_offboard(0, pos=low)
+    g = rig.fly(10.0)
+    assert 1.3 <= g.v[:, 0, 2].max() <= 1.55  # MPC_Z_VEL_MAX_DN 1.5
+    assert g.dist(low)[-1] < 0.2
+
+
+def test_offboard_10m_step_matches_px4s_timing() -> None:
+    rig = Rig()
+    target = (10.0, 0.0, -10.0)
+    rig.cmd.set_offboard(0, pos=target)
+    f = rig.fly(8.0)
+    for r, px4 in ((2.0, 2.5), (1.0, 3.0), (0.5, 3.4)):
+        assert px4 * 0.75 <= f.first_within(target, r) <= px4 * 1.25, r
+    over = f.x[:, 0, 0].max() - 10.0
+    assert 0.2 < over < 1.2  # PX4: 0.7 m
+    assert 5.1 * 0.85 <= f.peak_hspeed() <= 5.1 * 1.15
+    assert f.tilt.max() <= 46.0
+
+
+def test_plain_x500_without_drag_keeps_the_limits() -> None:
+    rig = Rig(X500)
+    target = (50.0, 0.0, -10.0)
+    rig.cmd.set_offboard(0, pos=target)
+    f = rig.fly(15.0)
+    assert 12.0 <= f.peak_hspeed() <= 12.0 * 1.1  # the setpoint is limited, the speed overshoots a little
+    assert f.tilt.max() <= 46.0
+    assert np.abs(f.x[:, 0, 2] + 10.0).max() < 0.5
+    assert f.x[:, 0, 0].max() - 50.0 < 2.5
+    assert f.dist(target)[-1] < 0.5
+    rig.cmd.set_offboard(0, pos=(50.0, 0.0, -2.0))
+    g = rig.fly(10.0)
+    assert g.v[:, 0, 2].max() <= 1.5 * 1.1
+
+
+def test_velocity_setpoints_beyond_the_limits_are_clamped() -> None:
+    rig = Rig(X500, batch=3, x0=(0.0, 0.0, -30.0))
+    rig.cmd.set_offboard(0, vel=(20.0, 0.0, 0.0), pos=(None, None, -30.0))
+    rig.cmd.set_offboard(1, vel=(0.0, 0.0, 5.0), pos=(0.0, 0.0, None))
+    rig.cmd.set_offboard(2, vel=(0.0, -9.0, -10.0), pos=(0.0, None, None))
+    f = rig.fly(15.0)
+    sp = f.vel_sp[-1]
+    assert sp[0] == pytest.approx((12.0, 0.0, 0.0), abs=0.01)  # MPC_XY_VEL_MAX
+    assert sp[1] == pytest.approx((0.0, 0.0, 1.5), abs=1e-12)  # MPC_Z_VEL_MAX_DN
+    assert sp[2] == pytest.approx((0.0, -9.0, -3.0), abs=1e-12)  # within the limit: kept; MPC_Z_VEL_MAX_UP
+    assert np.abs(f.v[-1] - sp).max() < 0.1  # the vehicle flies them
+    # the limits are on the setpoint (as PX4): without drag the PI velocity loop overshoots them by < 10 %
+    assert f.v[:, 0, 0].max() < 12.0 * 1.1 and f.v[:, 1, 2].max() < 1.5 * 1.1
+    assert f.tilt.max() <= 46.0
+
+
+def test_auto_goto_is_jerk_limited_at_cruise_speed() -> None:
+    rig = Rig(X500)
+    target = (40.0, 30.0, -10.0)
+    rig.cmd.set_auto(0, target)
+    f = rig.fly(20.0)
+    ref_v, ref_a = f.traj[:, 0, 3:6], f.traj[:, 0, 6:9]
+    assert np.linalg.norm(ref_v, axis=1).max() == pytest.approx(5.0, abs=0.05)  # MPC_XY_CRUISE
+    assert np.linalg.norm(ref_a[:, :2], axis=1).max() <= 3.0 + 1e-9  # MPC_ACC_HOR
+    jerk = np.linalg.norm(np.diff(ref_a, axis=0), axis=1) / FRAME
+    assert jerk.max() <= 4.0 * 1.001  # MPC_JERK_AUTO
+    assert f.peak_hspeed() < 5.0 * 1.06
+    d = f.dist(target)
+    assert d[-1] < 0.2
+    overshoot = np.dot(f.x[:, 0, :2] - np.asarray(target[:2]), np.array([0.8, 0.6])).max()
+    assert overshoot < 0.5
+    assert 11.0 < f.first_within(target, 0.5) < 15.0  # 50 m at 5 m/s plus the ramps
+
+
+def test_auto_climb_and_descent_use_the_auto_vertical_speeds() -> None:
+    rig = Rig(X500, batch=2)
+    rig.cmd.set_auto(0, (0.0, 0.0, -30.0))
+    rig.cmd.set_auto(1, (0.0, 0.0, -2.0), speed_dn=0.7)  # MPC_LAND_SPEED-like override
+    f = rig.fly(14.0)
+    assert f.v[:, 0, 2].min() == pytest.approx(-3.0, abs=0.1)  # MPC_Z_V_AUTO_UP
+    assert f.v[:, 1, 2].max() == pytest.approx(0.7, abs=0.05)
+    assert f.dist((0.0, 0.0, -30.0))[-1] < 0.3
+    assert np.abs(f.traj[:, 0, 8]).max() <= 4.0 + 1e-9  # MPC_ACC_UP_MAX
+
+
+def test_off_flag_passes_the_base_setpoint_through_exactly() -> None:
+    rng = np.random.default_rng(7)
+    rig = Rig(X500, batch=4)
+    rig.base = Setpoint(rng.normal(size=rig.base.data.shape))
+    rig.cmd.set_offboard(1, pos=(5.0, 0.0, -10.0))
+    out, mem = pos_control(rig.state, rig.cmd, rig.base, rig.params, rig.mem, FRAME)
+    off = [0, 2, 3]
+    assert np.array_equal(out.data[off], rig.base.data[off])
+    assert out.mode[1] == Mode.POSITION and not np.array_equal(out.data[1], rig.base.data[1])
+    assert np.array_equal(out.b1_d[1], rig.base.b1_d[1])  # heading always from the base
+    assert np.all(rig.mem.data == 0.0)  # pure form: the caller's memory is untouched
+    assert mem.data[1].any() and not mem.data[off].any()
+
+
+def test_non_finite_inputs_never_give_non_finite_outputs() -> None:
+    rig = Rig(X500, batch=4)
+    for b in range(4):
+        rig.cmd.set_offboard(b, pos=(3.0, 0.0, -10.0))
+    rig.fly(1.0)
+    rig.cmd.pos[0] = (math.nan, math.inf, -math.inf)  # keep the last valid position setpoint
+    rig.cmd.vel[1] = math.nan
+    rig.cmd.vel_used[1] = 1.0
+    rig.cmd.acc[2] = (math.inf, 0.0, math.nan)
+    rig.cmd.mode[3] = math.nan  # keeps the last mode
+    f = rig.fly(6.0)
+    assert np.all(np.isfinite(rig.out.data))
+    for b in range(4):
+        assert f.dist((3.0, 0.0, -10.0), b)[-1] < 0.1
+    rig.state.data[2, 0:3] = math.nan  # a broken vehicle state: hold, finite
+    pos_control_inplace(rig.state, rig.cmd, rig.base, rig.params, rig.mem, FRAME, rig.out)
+    assert np.all(np.isfinite(rig.out.data))
+    assert np.allclose(rig.out.x_d[2], (3.0, 0.0, -10.0), atol=0.1) and not rig.out.v_d[2].any()
+
+
+def test_a_batch_reproduces_single_vehicles_bit_for_bit() -> None:
+    cmds = [((20.0, 0.0, -10.0), EnvelopeMode.OFFBOARD), ((-5.0, 8.0, -4.0), EnvelopeMode.AUTO)]
+    rig = Rig(X500, batch=2)
+    for b, (tgt, mode) in enumerate(cmds):
+        (rig.cmd.set_auto(b, tgt) if mode == EnvelopeMode.AUTO else rig.cmd.set_offboard(b, pos=tgt))
+    both = rig.fly(3.0)
+    for b, (tgt, mode) in enumerate(cmds):
+        one = Rig(X500)
+        (one.cmd.set_auto(0, tgt) if mode == EnvelopeMode.AUTO else one.cmd.set_offboard(0, pos=tgt))
+        assert np.array_equal(one.fly(3.0).x[:, 0], both.x[:, b])
+
+
+def test_parameters_have_px4_names_defaults_and_checks() -> None:
+    p = PosControlParams.defaults(3, MPC_XY_CRUISE=8.0)
+    assert p.batch == 3 and p.MPC_XY_CRUISE.tolist() == [8.0] * 3
+    assert PX4_DEFAULTS["MPC_XY_VEL_MAX"] == 12.0 and PX4_DEFAULTS["MPC_TILTMAX_AIR"] == 45.0
+    assert PX4_DEFAULTS["MPC_Z_VEL_MAX_DN"] == 1.5 and PX4_DEFAULTS["MPC_JERK_AUTO"] == 4.0
+    assert p.packed().shape == (3, len(PARAM_NAMES))
+    assert PosControlParams.for_airframe(X500, 1).MPC_THR_HOVER[0] == pytest.approx(1.0 / X500.thrust_to_weight)
+    with pytest.raises(ValueError, match="MPC_XY_VEL_MAX"):
+        PosControlParams.defaults(1, MPC_XY_VEL_MAX=-1.0)
+    with pytest.raises(ValueError, match="unknown"):
+        PosControlParams.defaults(1, MPC_NOPE=1.0)
+    rig = Rig(X500)
+    with pytest.raises(ValueError, match="dt"):
+        pos_control_inplace(rig.state, rig.cmd, rig.base, rig.params, rig.mem, math.nan, rig.out)
+
+
+@pytest.mark.parametrize("dist", [0.05, 0.5, 1.69, 5.0, 40.0])
+def test_stop_speed_stops_exactly_within_the_distance(dist: float) -> None:
+    jerk, acc = 4.0, 3.0
+    v = stop_speed(jerk, acc, dist)
+    t = acc / jerk
+    covered = v ** 1.5 / math.sqrt(jerk) if v <= acc * t else v * v / (2 * acc) + v * t / 2
+    assert covered == pytest.approx(dist, rel=1e-9)
