@@ -242,3 +242,16 @@ def test_stop_speed_stops_exactly_within_the_distance(dist: float) -> None:
     t = acc / jerk
     covered = v ** 1.5 / math.sqrt(jerk) if v <= acc * t else v * v / (2 * acc) + v * t / 2
     assert covered == pytest.approx(dist, rel=1e-9)
+
+
+def test_the_fleet_setpoint_can_be_both_base_and_output() -> None:
+    rigs = [Rig(X500, batch=2), Rig(X500, batch=2)]
+    for rig in rigs:
+        rig.cmd.set_offboard(0, pos=(8.0, 0.0, -10.0))
+        rig.base = Setpoint.position(rig.state.x.copy(), v_d=np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]),
+                                     propagate=True)  # vehicle 1 OFF: a ramp the physics propagates
+    rigs[1].out = rigs[1].base
+    separate, aliased = rigs[0].fly(2.0), rigs[1].fly(2.0)
+    assert np.array_equal(separate.x[:, 0], aliased.x[:, 0])
+    assert rigs[1].out.x_d[1, 0] == pytest.approx(2.0, abs=1e-9)  # the OFF ramp went on: 1 m/s for 2 s
+    assert aliased.x[-1, 1, 0] > 1.5 and separate.x[-1, 1, 0] < 1.0  # a separate output restarts it each frame

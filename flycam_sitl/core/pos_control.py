@@ -22,8 +22,6 @@ last valid command, trajectory) between frames.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from enum import IntEnum
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,120 +30,46 @@ from flycam_sitl.core import pos_params as pp
 from flycam_sitl.core import setpoint as spm
 from flycam_sitl.core import state as stm
 from flycam_sitl.core._jit import inline_jit, kernel_jit
+from flycam_sitl.core.pos_arrays import (
+    C_MODE,
+    C_SPEED_DN,
+    C_SPEED_UP,
+    C_SPEED_XY,
+    CA0,
+    CP0,
+    CPU0,
+    CV0,
+    CVU0,
+    M_ACC,
+    M_ACTIVE,
+    M_HOLD,
+    M_INT,
+    M_POS,
+    M_PREV_V,
+    M_TRAJ,
+    M_VDOT,
+    M_VEL,
+    M_VEL_SP,
+    EnvelopeCommand,
+    EnvelopeMemory,
+    EnvelopeMode,
+)
 from flycam_sitl.core.pos_params import PosControlParams
 from flycam_sitl.core.setpoint import Mode, Setpoint
 from flycam_sitl.core.state import VehicleState
 from flycam_sitl.core.trajectory import TRAJ_SIZE, smooth_step
 
+__all__ = ["EnvelopeCommand", "EnvelopeMemory", "EnvelopeMode", "pos_control", "pos_control_inplace"]
+
 F64 = NDArray[np.float64]
 G = 9.81  # PX4's CONSTANTS_ONE_G rounded as the airframes' gravity
 
-
-class EnvelopeMode(IntEnum):
-    OFF = 0  # pass-through: the base setpoint goes to Lee unchanged
-    OFFBOARD = 1  # position and/or velocity (+ acceleration feed-forward) per axis, PX4's offboard path
-    AUTO = 2  # goto / waypoint / takeoff / land: jerk-limited trajectory to the target position
-
-
-# command layout, (B, COMMAND_SIZE)
-C_MODE = 0
-C_POS = slice(1, 4)  # NED position setpoint (OFFBOARD) or target (AUTO)
-C_VEL = slice(4, 7)  # OFFBOARD velocity setpoint / feed-forward
-C_ACC = slice(7, 10)  # OFFBOARD acceleration feed-forward
-C_POS_USED = slice(10, 13)  # OFFBOARD: 1 where the axis is position-controlled
-C_VEL_USED = slice(13, 16)  # OFFBOARD: 1 where the axis has a velocity setpoint
-C_SPEED_XY, C_SPEED_UP, C_SPEED_DN = 16, 17, 18  # AUTO speeds; NaN or <= 0 = MPC_XY_CRUISE / MPC_Z_V_AUTO_UP / _DN
-COMMAND_SIZE = 19
-_CP, _CV, _CA, _CPU, _CVU = C_POS.start, C_VEL.start, C_ACC.start, C_POS_USED.start, C_VEL_USED.start
-
-# memory layout, (B, MEMORY_SIZE)
-M_INT, M_VDOT, M_PREV_V = 0, 3, 6  # velocity integral (m/s^2), filtered dv/dt, last velocity
-M_POS, M_VEL, M_ACC = 9, 12, 15  # last valid command
-M_TRAJ = 18  # AUTO reference p, v, a and the last desired velocity (TRAJ_SIZE)
-M_ACTIVE = M_TRAJ + TRAJ_SIZE  # mode of the last frame (0 = inactive: the next active frame starts afresh)
-M_HOLD = M_ACTIVE + 1  # last finite vehicle position
-M_VEL_SP = M_HOLD + 3  # the limited velocity setpoint of the last frame (for POSITION_TARGET_LOCAL_NED)
-MEMORY_SIZE = M_VEL_SP + 3
 
 #: offsets of the other packed layouts, passed to the kernel at run time (robust to layout changes elsewhere)
 _LAYOUT = np.array(
     [stm.SL_X.start, stm.SL_V.start, spm.MODE, spm.PROPAGATE, spm.X_D.start, spm.V_D.start, spm.A_D.start,
      spm.J_D.start, spm.S_D.start, int(Mode.POSITION)], dtype=np.int64,
 )
-
-
-def _column(index: int | slice) -> property:
-    return property(lambda self: self.data[:, index])
-
-
-@dataclass
-class EnvelopeCommand:
-    """What the autopilot was told, per vehicle (packed; the properties are views into ``data``)."""
-
-    data: F64
-
-    def __post_init__(self) -> None:
-        if self.data.ndim != 2 or self.data.shape[1] != COMMAND_SIZE or self.data.dtype != np.float64:
-            raise ValueError(f"command data must be float64 of shape (B, {COMMAND_SIZE}), got {self.data.shape}")
-
-    @classmethod
-    def create(cls, batch: int) -> EnvelopeCommand:
-        """Every vehicle OFF (pass-through), AUTO speeds at their parameter defaults."""
-        data = np.zeros((batch, COMMAND_SIZE))
-        data[:, C_SPEED_XY:C_SPEED_DN + 1] = np.nan
-        return cls(data)
-
-    mode = _column(C_MODE)
-    pos = _column(C_POS)
-    vel = _column(C_VEL)
-    acc = _column(C_ACC)
-    pos_used = _column(C_POS_USED)
-    vel_used = _column(C_VEL_USED)
-    speed_xy = _column(C_SPEED_XY)
-    speed_up = _column(C_SPEED_UP)
-    speed_dn = _column(C_SPEED_DN)
-
-    def set_offboard(self, b: int, pos: tuple[float | None, float | None, float | None] = (None, None, None),
-                     vel: tuple[float | None, float | None, float | None] = (None, None, None),
-                     acc: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
-        """Vehicle b in OFFBOARD; None leaves an axis without position (or velocity) setpoint."""
-        row = self.data[b]
-        row[C_MODE] = EnvelopeMode.OFFBOARD
-        row[C_POS] = [math.nan if p is None else p for p in pos]
-        row[C_VEL] = [0.0 if q is None else q for q in vel]
-        row[C_POS_USED] = [p is not None for p in pos]
-        row[C_VEL_USED] = [q is not None for q in vel]
-        row[C_ACC] = acc
-
-    def set_auto(self, b: int, target: tuple[float, float, float], speed_xy: float = math.nan,
-                 speed_up: float = math.nan, speed_dn: float = math.nan) -> None:
-        """Vehicle b in AUTO toward ``target`` (NED); speeds NaN = the MPC_* defaults."""
-        row = self.data[b]
-        row[C_MODE] = EnvelopeMode.AUTO
-        row[C_POS] = target
-        row[C_SPEED_XY], row[C_SPEED_UP], row[C_SPEED_DN] = speed_xy, speed_up, speed_dn
-
-
-@dataclass
-class EnvelopeMemory:
-    """What the stage carries between frames per vehicle: (B, MEMORY_SIZE), zeros = every vehicle fresh."""
-
-    data: F64
-
-    def __post_init__(self) -> None:
-        if self.data.ndim != 2 or self.data.shape[1] != MEMORY_SIZE or self.data.dtype != np.float64:
-            raise ValueError(f"memory data must be float64 of shape (B, {MEMORY_SIZE}), got {self.data.shape}")
-
-    @classmethod
-    def create(cls, batch: int) -> EnvelopeMemory:
-        return cls(np.zeros((batch, MEMORY_SIZE)))
-
-    def copy(self) -> EnvelopeMemory:
-        return EnvelopeMemory(self.data.copy())
-
-    integral = _column(slice(M_INT, M_INT + 3))
-    trajectory = _column(slice(M_TRAJ, M_TRAJ + TRAJ_SIZE))
-    velocity_setpoint = _column(slice(M_VEL_SP, M_VEL_SP + 3))
 
 
 @inline_jit
@@ -168,7 +92,7 @@ def _activate(m: F64, x: F64, v: F64) -> None:
 def _latch(m: F64, c: F64) -> None:
     """Keep each finite command component; a non-finite one leaves the last valid value."""
     for i in range(3):
-        for src, dst in ((_CP, M_POS), (_CV, M_VEL), (_CA, M_ACC)):
+        for src, dst in ((CP0, M_POS), (CV0, M_VEL), (CA0, M_ACC)):
             if math.isfinite(c[src + i]):
                 m[dst + i] = c[src + i]
 
@@ -297,9 +221,9 @@ def _vehicle(s: F64, c: F64, p: F64, m: F64, base: F64, out: F64, lay: NDArray[n
         acc_ff = m[M_TRAJ + 6:M_TRAJ + 9]
     else:
         sp = (m[M_POS], m[M_POS + 1], m[M_POS + 2])
-        used = (c[_CPU] > 0.5, c[_CPU + 1] > 0.5, c[_CPU + 2] > 0.5)
-        ff = (m[M_VEL] if c[_CVU] > 0.5 else 0.0, m[M_VEL + 1] if c[_CVU + 1] > 0.5 else 0.0,
-              m[M_VEL + 2] if c[_CVU + 2] > 0.5 else 0.0)
+        used = (c[CPU0] > 0.5, c[CPU0 + 1] > 0.5, c[CPU0 + 2] > 0.5)
+        ff = (m[M_VEL] if c[CVU0] > 0.5 else 0.0, m[M_VEL + 1] if c[CVU0 + 1] > 0.5 else 0.0,
+              m[M_VEL + 2] if c[CVU0 + 2] > 0.5 else 0.0)
         acc_ff = m[M_ACC:M_ACC + 3]
     lp = p[pp.P_VELD_LP]
     k = 1.0 if lp <= 0.0 else dt / (dt + 1.0 / (2.0 * math.pi * lp))
@@ -326,18 +250,20 @@ def pos_control_inplace(vehicle: VehicleState, command: EnvelopeCommand, base: S
                         params: PosControlParams | F64, memory: EnvelopeMemory, dt: float, out: Setpoint) -> None:
     """One frame of the envelope for B vehicles: writes ``out`` and updates ``memory`` (the fleet's hot path).
 
-    ``params`` may be pre-packed (``PosControlParams.packed()``, (B, N_PARAMS)). ``out`` may not alias ``base``.
+    ``params`` may be pre-packed (``PosControlParams.packed()``, (B, N_PARAMS)). ``out`` may be ``base`` itself
+    (the fleet's own setpoint array): OFF rows are then left as they are, so they keep being propagated by
+    ``advance_inplace`` exactly as without the envelope, and active rows are rewritten every frame. With that
+    aliasing the caller must write a fresh row (hold, idle, ...) when it turns a vehicle OFF, since the row last
+    written by the envelope is a moving reference (x_d, v_d, a_d propagated).
     """
     p = params.packed() if isinstance(params, PosControlParams) else params
     b = vehicle.batch
-    if not (command.data.shape[0] == base.batch == memory.data.shape[0] == out.batch == p.shape[0] == b):
+    if not (command.batch == base.batch == memory.batch == out.batch == p.shape[0] == b):
         raise ValueError("vehicle, command, base, params, memory and out must have the same batch size")
     if p.shape[1] != pp.N_PARAMS:
         raise ValueError(f"packed params must be (B, {pp.N_PARAMS}), got {p.shape}")
     if not (dt > 0.0 and math.isfinite(dt)):
         raise ValueError(f"bad frame step dt={dt!r}")
-    if out.data is base.data:
-        raise ValueError("out must not be the base setpoint")
     _run(vehicle.data, command.data, p, memory.data, base.data, out.data, _LAYOUT, float(dt))
 
 

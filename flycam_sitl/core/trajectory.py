@@ -44,7 +44,7 @@ def stop_speed(jerk: float, acc: float, dist: float) -> float:
     t = acc / jerk
     v_tri = acc * t  # speed at which the profile stops being a triangle
     if dist <= v_tri ** 1.5 / math.sqrt(jerk):
-        return (dist * math.sqrt(jerk)) ** (2.0 / 3.0)
+        return float((dist * math.sqrt(jerk)) ** (2.0 / 3.0))
     b = 0.5 * t
     return acc * (-b + math.sqrt(b * b + 2.0 * dist / acc))
 

@@ -1,0 +1,128 @@
+"""The envelope's per-vehicle arrays: its command (what the autopilot was told) and its memory between frames.
+
+Both are packed float64 arrays of shape (B, N) with named offsets (C_*, M_*), wrapped in typed dataclasses whose
+properties are views. core/pos_control.py reads them in its kernel.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import IntEnum
+from typing import ClassVar, Self
+
+import numpy as np
+from numpy.typing import NDArray
+
+from flycam_sitl.core.trajectory import TRAJ_SIZE
+
+F64 = NDArray[np.float64]
+
+
+class EnvelopeMode(IntEnum):
+    OFF = 0  # pass-through: the base setpoint goes to Lee unchanged
+    OFFBOARD = 1  # position and/or velocity (+ acceleration feed-forward) per axis, PX4's offboard path
+    AUTO = 2  # goto / waypoint / takeoff / land: jerk-limited trajectory to the target position
+
+
+# command layout, (B, COMMAND_SIZE)
+C_MODE = 0
+C_POS = slice(1, 4)  # NED position setpoint (OFFBOARD) or target (AUTO)
+C_VEL = slice(4, 7)  # OFFBOARD velocity setpoint / feed-forward
+C_ACC = slice(7, 10)  # OFFBOARD acceleration feed-forward
+C_POS_USED = slice(10, 13)  # OFFBOARD: 1 where the axis is position-controlled
+C_VEL_USED = slice(13, 16)  # OFFBOARD: 1 where the axis has a velocity setpoint
+C_SPEED_XY, C_SPEED_UP, C_SPEED_DN = 16, 17, 18  # AUTO speeds; NaN or <= 0 = MPC_XY_CRUISE / MPC_Z_V_AUTO_UP / _DN
+COMMAND_SIZE = 19
+CP0, CV0, CA0, CPU0, CVU0 = C_POS.start, C_VEL.start, C_ACC.start, C_POS_USED.start, C_VEL_USED.start
+
+# memory layout, (B, MEMORY_SIZE)
+M_INT, M_VDOT, M_PREV_V = 0, 3, 6  # velocity integral (m/s^2), filtered dv/dt, last velocity
+M_POS, M_VEL, M_ACC = 9, 12, 15  # last valid command
+M_TRAJ = 18  # AUTO reference p, v, a and the last desired velocity (TRAJ_SIZE)
+M_ACTIVE = M_TRAJ + TRAJ_SIZE  # mode of the last frame (0 = inactive: the next active frame starts afresh)
+M_HOLD = M_ACTIVE + 1  # last finite vehicle position
+M_VEL_SP = M_HOLD + 3  # the limited velocity setpoint of the last frame (for POSITION_TARGET_LOCAL_NED)
+MEMORY_SIZE = M_VEL_SP + 3
+
+def _column(index: int | slice) -> property:
+    return property(lambda self: self.data[:, index])
+
+
+@dataclass
+class _Packed:
+    """A packed (B, SIZE) float64 array; subclasses name its columns."""
+
+    SIZE: ClassVar[int]
+    data: F64
+
+    def __post_init__(self) -> None:
+        if self.data.ndim != 2 or self.data.shape[1] != self.SIZE or self.data.dtype != np.float64:
+            raise ValueError(f"{type(self).__name__} data must be float64 of shape (B, {self.SIZE}), "
+                             f"got {self.data.shape}")
+
+    @property
+    def batch(self) -> int:
+        return int(self.data.shape[0])
+
+    def copy(self) -> Self:
+        return type(self)(self.data.copy())
+
+
+@dataclass
+class EnvelopeCommand(_Packed):
+    """What the autopilot was told, per vehicle (packed; the properties are views into ``data``)."""
+
+    SIZE: ClassVar[int] = COMMAND_SIZE
+
+    @classmethod
+    def create(cls, batch: int) -> EnvelopeCommand:
+        """Every vehicle OFF (pass-through), AUTO speeds at their parameter defaults."""
+        data = np.zeros((batch, COMMAND_SIZE))
+        data[:, C_SPEED_XY:C_SPEED_DN + 1] = np.nan
+        return cls(data)
+
+    mode = _column(C_MODE)
+    pos = _column(C_POS)
+    vel = _column(C_VEL)
+    acc = _column(C_ACC)
+    pos_used = _column(C_POS_USED)
+    vel_used = _column(C_VEL_USED)
+    speed_xy = _column(C_SPEED_XY)
+    speed_up = _column(C_SPEED_UP)
+    speed_dn = _column(C_SPEED_DN)
+
+    def set_offboard(self, b: int, pos: tuple[float | None, float | None, float | None] = (None, None, None),
+                     vel: tuple[float | None, float | None, float | None] = (None, None, None),
+                     acc: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
+        """Vehicle b in OFFBOARD; None leaves an axis without position (or velocity) setpoint."""
+        row = self.data[b]
+        row[C_MODE] = EnvelopeMode.OFFBOARD
+        row[C_POS] = [math.nan if p is None else p for p in pos]
+        row[C_VEL] = [0.0 if q is None else q for q in vel]
+        row[C_POS_USED] = [p is not None for p in pos]
+        row[C_VEL_USED] = [q is not None for q in vel]
+        row[C_ACC] = acc
+
+    def set_auto(self, b: int, target: tuple[float, float, float], speed_xy: float = math.nan,
+                 speed_up: float = math.nan, speed_dn: float = math.nan) -> None:
+        """Vehicle b in AUTO toward ``target`` (NED); speeds NaN = the MPC_* defaults."""
+        row = self.data[b]
+        row[C_MODE] = EnvelopeMode.AUTO
+        row[C_POS] = target
+        row[C_SPEED_XY], row[C_SPEED_UP], row[C_SPEED_DN] = speed_xy, speed_up, speed_dn
+
+
+@dataclass
+class EnvelopeMemory(_Packed):
+    """What the stage carries between frames per vehicle: (B, MEMORY_SIZE), zeros = every vehicle fresh."""
+
+    SIZE: ClassVar[int] = MEMORY_SIZE
+
+    @classmethod
+    def create(cls, batch: int) -> EnvelopeMemory:
+        return cls(np.zeros((batch, MEMORY_SIZE)))
+
+    integral = _column(slice(M_INT, M_INT + 3))
+    trajectory = _column(slice(M_TRAJ, M_TRAJ + TRAJ_SIZE))
+    velocity_setpoint = _column(slice(M_VEL_SP, M_VEL_SP + 3))
