@@ -201,6 +201,14 @@ def test_non_finite_inputs_never_give_non_finite_outputs() -> None:
     assert np.all(np.isfinite(rig.out.data))
     for b in range(4):
         assert f.dist((3.0, 0.0, -10.0), b)[-1] < 0.1
+    bad = rig.params.packed()
+    bad[1, :] = math.nan  # unchecked packed parameters: hold where it is
+    rig.cmd.set_offboard(1, pos=(9.0, 0.0, -10.0))
+    for _ in range(200):
+        pos_control_inplace(rig.state, rig.cmd, rig.base, bad, rig.mem, FRAME, rig.out)
+        advance_inplace(rig.state, rig.out, rig.af, PHYS, 5)
+    assert np.all(np.isfinite(rig.out.data)) and np.all(np.isfinite(rig.mem.data))
+    assert np.linalg.norm(rig.state.x[1] - (3.0, 0.0, -10.0)) < 0.1
     rig.state.data[2, 0:3] = math.nan  # a broken vehicle state: hold, finite
     pos_control_inplace(rig.state, rig.cmd, rig.base, rig.params, rig.mem, FRAME, rig.out)
     assert np.all(np.isfinite(rig.out.data))

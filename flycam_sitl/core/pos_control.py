@@ -78,14 +78,15 @@ def _finite3(a: F64, i: int) -> bool:
 
 
 @inline_jit
-def _activate(m: F64, x: F64, v: F64) -> None:
-    """Start afresh: integral and derivative zero, hold here, trajectory from the current state at rest."""
-    m[:] = 0.0
+def _activate(m: F64, x: F64, v: F64, fresh: bool) -> None:
+    """Enter a mode: hold here, AUTO reference from the current state; ``fresh`` also clears the loops' memory
+    (integral, derivative), which a switch between two active modes keeps, as PX4's controller does."""
+    if fresh:
+        m[:] = 0.0
+        m[M_PREV_V:M_PREV_V + 3] = v
     for i in range(3):
-        m[M_PREV_V + i] = v[i]
-        m[M_POS + i] = x[i]
-        m[M_TRAJ + i] = x[i]
-        m[M_TRAJ + 3 + i] = v[i]
+        m[M_POS + i], m[M_VEL + i], m[M_ACC + i] = x[i], 0.0, 0.0
+        m[M_TRAJ + i], m[M_TRAJ + 3 + i], m[M_TRAJ + 6 + i], m[M_TRAJ + 9 + i] = x[i], v[i], 0.0, v[i]
 
 
 @inline_jit
@@ -211,7 +212,7 @@ def _vehicle(s: F64, c: F64, p: F64, m: F64, base: F64, out: F64, lay: NDArray[n
         out[lay[6]:lay[6] + 3] = 0.0
         return
     if m[M_ACTIVE] != mode:
-        _activate(m, x, v)
+        _activate(m, x, v, m[M_ACTIVE] == 0.0)
     _latch(m, c)
     if mode == EnvelopeMode.AUTO:
         _auto_reference(m, c, p, x, dt)
@@ -236,6 +237,10 @@ def _vehicle(s: F64, c: F64, p: F64, m: F64, base: F64, out: F64, lay: NDArray[n
     out[lay[4]:lay[4] + 3] = x
     out[lay[5]:lay[5] + 3] = v
     out[lay[6]], out[lay[6] + 1], out[lay[6] + 2] = a
+    if not (_finite3(out, lay[6]) and _finite3(m, M_INT)):  # e.g. unchecked packed parameters: hold here
+        _activate(m, x, v, True)
+        out[lay[5]:lay[5] + 3] = 0.0
+        out[lay[6]:lay[6] + 3] = 0.0
     m[M_HOLD:M_HOLD + 3] = x
     m[M_ACTIVE] = mode
 
