@@ -14,6 +14,8 @@ from typing import ClassVar, Self
 import numpy as np
 from numpy.typing import NDArray
 
+# the kernels compile these offsets in, and core/_jit.py keys the numba cache on the files that import it
+from flycam_sitl.core._jit import inline_jit as _cache_key  # noqa: F401
 from flycam_sitl.core.trajectory import TRAJ_SIZE
 
 F64 = NDArray[np.float64]

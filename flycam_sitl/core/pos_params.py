@@ -11,6 +11,8 @@ from dataclasses import dataclass, fields
 import numpy as np
 from numpy.typing import NDArray
 
+# the kernels compile these offsets in, and core/_jit.py keys the numba cache on the files that import it
+from flycam_sitl.core._jit import inline_jit as _cache_key  # noqa: F401
 from flycam_sitl.core.airframe import Airframe
 
 F64 = NDArray[np.float64]
