@@ -15,6 +15,7 @@ or length and on any NaN/inf or otherwise impossible value, so a receiver can lo
 
 from __future__ import annotations
 
+import enum
 import math
 import struct
 from dataclasses import dataclass, field
@@ -41,10 +42,32 @@ HEADER_SIZE = _HEADER.size
 FLAG_AIRBORNE = 1
 FLAG_OFFBOARD = 2
 FLAG_READY = 4  # agent: airborne in offboard, waiting for (or flying) the mission
+PHASE_SHIFT = 8  # agent: bits 8-11 of flags carry its AgentPhase (0 = not told; the layout is unchanged)
+PHASE_MASK = 0xF << PHASE_SHIFT
 TARGET_STARTED = 1  # target: moving along its trajectory since t0 (else at rest at its start pose)
 MAX_ABS = 1.0e6  # metres, m/s, ...: anything larger is not a plausible state
 
 F64 = npt.NDArray[np.float64]
+
+
+class AgentPhase(enum.IntEnum):
+    """An agent's phase (docs/agent.md), as carried in bits 8-11 of AgentState.flags."""
+
+    UNKNOWN = 0  # an agent that does not tell
+    CONNECT = 1
+    TAKEOFF = 2
+    OFFBOARD = 3
+    READY = 4
+    FORMATION = 5
+
+
+def with_phase(flags: int, phase: AgentPhase) -> int:
+    return (flags & ~PHASE_MASK) | (int(phase) << PHASE_SHIFT)
+
+
+def phase_of(flags: int) -> AgentPhase:
+    value = (flags & PHASE_MASK) >> PHASE_SHIFT
+    return AgentPhase(value) if value in AgentPhase._value2member_map_ else AgentPhase.UNKNOWN
 
 
 class PayloadError(ValueError):
@@ -67,6 +90,10 @@ class AgentState:
     q: F64 = field(default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0]))
     flags: int = 0
     seq: int = 0
+
+    @property
+    def phase(self) -> AgentPhase:
+        return phase_of(self.flags)
 
 
 @dataclass(frozen=True)

@@ -96,18 +96,22 @@ class NeighbourTable:
         try:
             state = codec.decode_agent(payload)
         except codec.PayloadError as exc:
-            return self._reject(key, f"malformed payload on {key}: {exc}")
+            self._reject(key, f"malformed payload on {key}: {exc}")
+            return None
         if key_id is None or key_id != state.agent_id:
-            return self._reject(key, f"payload for agent {state.agent_id} arrived on key {key}")
+            self._reject(key, f"payload for agent {state.agent_id} arrived on key {key}")
+            return None
         if state.agent_id == self.own_id:
             return None
         now = self._clock()
         with self._lock:
             if self._alive.get(state.agent_id) is False:
-                return self._reject(key, f"sample from agent {state.agent_id} after its liveliness was withdrawn")
+                self._reject(key, f"sample from agent {state.agent_id} after its liveliness was withdrawn")
+                return None
             prev = self._latest.get(state.agent_id)
             if prev is not None and state.t < prev.state.t:
-                return self._reject(key, f"stale sample t={state.t:.3f} < {prev.state.t:.3f} on {key}")
+                self._reject(key, f"stale sample t={state.t:.3f} < {prev.state.t:.3f} on {key}")
+                return None
             self._latest[state.agent_id] = Received(state, now)
             self.accepted += 1
         return state
@@ -116,7 +120,6 @@ class NeighbourTable:
         with self._lock:
             self.rejected += 1
         self._rl.warning(key, msg)
-        return None
 
     def present(self, now_sim: float | None = None) -> list[codec.AgentState]:
         """Neighbours that count now, sorted by id."""

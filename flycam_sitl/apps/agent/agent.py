@@ -1,37 +1,42 @@
 """The agent's loop: vehicle discovery, take-off, offboard entry, then the formation law at 1/dk of vehicle time.
 
-Phases (logged as they change): CONNECT -> TAKEOFF -> OFFBOARD -> READY (holding, waiting for the target to start)
--> FORMATION. Ticks are driven by the vehicle's own clock (its telemetry time stamps), so a SITL at --speed K gets
-setpoints at K/dk per wall second, and a silent or dead vehicle link gets none: the autopilot's offboard-loss
-failsafe then holds the vehicle, as on a real drone. State is published on every tick in every phase.
+Phases (:class:`phases.Phase`, logged as they change and published in the state flags): CONNECT -> TAKEOFF ->
+OFFBOARD -> READY (holding, waiting for the target to start) -> FORMATION. Every wait is a state with a deadline
+(:class:`phases.Wait`), never a sleep in the tick loop; exit codes are :class:`phases.ExitCode`. Ticks are driven
+by the vehicle's own clock (its telemetry time stamps), so a SITL at --speed K gets setpoints at K/dk per wall
+second, and a silent or dead vehicle link gets none: the autopilot's offboard-loss failsafe then holds the vehicle,
+as on a real drone. State is published on every tick in every phase.
 """
 
 from __future__ import annotations
 
 import logging
-import math
 import signal
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from flycam_sitl.adapters.config.mission import Mission
 from flycam_sitl.adapters.mavlink.client import control
+from flycam_sitl.adapters.mavlink.client.flavour import LandedState, ModeKind
 from flycam_sitl.adapters.mavlink.client.link import VehicleLink
 from flycam_sitl.adapters.mavlink.geo import DEFAULT_HOME, latlon_to_offset
 from flycam_sitl.adapters.zenoh_bus import codec, keys, session
 from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, TargetWatch
-from flycam_sitl.apps.agent.sensing import relative_neighbours, target_at
+from flycam_sitl.apps.agent import phases as ph
+from flycam_sitl.apps.agent.phases import AIRBORNE_M, ExitCode, Outcome, Phase, TakeoffSignal, TakeoffWatch, TickState
+from flycam_sitl.apps.agent.setpoints import Setpoints
 from flycam_sitl.apps.agent.shared_bus import SharedFeeds
-from flycam_sitl.core.formation import formation_command, goal_kinematics
 
 log = logging.getLogger("flycam_sitl.agent")
 
 STREAM_BEFORE_OFFBOARD_S = 1.3  # PX4 wants the setpoint stream present > 1 s before OFFBOARD
 TICK_TOLERANCE_S = 1e-3  # a stamp this close before a tick counts (stamps are truncated to whole us / ms)
 LINK_LOST_S = 1.0  # wall seconds without telemetry -> "vehicle link lost" (setpoints have stopped already)
-MAX_LEAD_JERK = 50.0  # m/s^3, cap of the finite-difference jerk used by accel_lead_s
+COMMAND_RETRY_S = 1.0  # vehicle s between tries of a refused arm/take-off (PX4 refuses arming for ~5 s after boot)
+STATUS_PERIOD_S = 5.0  # wall s between status lines
 
 
 @dataclass(frozen=True)
@@ -48,6 +53,8 @@ class AgentConfig:
     connect_timeout_s: float = 60.0
     setpoint_kind: str = "va"  # "va": velocity + acceleration + yaw; "pva": plus position
     accel_lead_s: float = 0.0  # s: send a_d + lead * (da_d/dt), a stand-in for the jerk feed-forward MAVLink lacks
+    takeoff_timeout_s: float = 60.0  # vehicle s for arm + take-off accepted, and again for the climb
+    offboard_timeout_s: float = 30.0  # vehicle s for OFFBOARD to show in the heartbeat
 
 
 def origin_from_home(home: tuple[float, float, float], geo_origin: tuple[float, float, float],
@@ -59,7 +66,8 @@ def origin_from_home(home: tuple[float, float, float], geo_origin: tuple[float, 
     north, east = latlon_to_offset(lat0, lon0, lat, lon)
     down = -(alt - alt0)
     home_ned = np.array([north, east, down])
-    return home_ned - (home_local if home_local is not None else np.zeros(3))
+    origin: np.ndarray = home_ned - (home_local if home_local is not None else np.zeros(3))
+    return origin
 
 
 class Agent:
@@ -73,37 +81,41 @@ class Agent:
             raise ValueError(f"--id {cfg.agent_id}: mission {m.name} has cameras 0..{m.formation.cameras - 1}")
         self.bus = bus
         self.law = m.law
-        self.offset = m.formation.offsets()[cfg.agent_id : cfg.agent_id + 1]  # (1, 3)
         self.rng = np.random.default_rng([m.seed, cfg.agent_id])
         if cfg.takeoff_altitude is not None:
             self.takeoff_alt = cfg.takeoff_altitude
         else:
             self.takeoff_alt = float(self.rng.uniform(m.init.altitude_min_m, m.init.altitude_max_m))
-        self.phase = "CONNECT"
-        self.origin = np.zeros(3)
+        self.phase = Phase.CONNECT
+        self.setpoints = Setpoints(m, cfg.agent_id, self.rng, cfg.setpoint_kind, cfg.accel_lead_s)
         self.seq = 0
         self.stop = False
         self.ticks = 0
-        self.hold_x: np.ndarray | None = None
-        self.hold_yaw = 0.0
-        self._a_prev: tuple[float, np.ndarray] | None = None
         self._ticking = False
 
+    @property
+    def origin(self) -> np.ndarray:
+        return self.setpoints.origin
+
+    @origin.setter
+    def origin(self, value: np.ndarray) -> None:
+        self.setpoints.origin = value
+
     # ------------------------------------------------------------------ helpers
-    def _set_phase(self, phase: str) -> None:
-        if phase != self.phase:
-            log.info("agent %d: %s -> %s", self.cfg.agent_id, self.phase, phase)
+    def _set_phase(self, phase: Phase) -> None:
+        if phase is not self.phase:
+            log.info("agent %d: %s -> %s", self.cfg.agent_id, self.phase.name, phase.name)
             self.phase = phase
 
     def _flags(self, link: VehicleLink) -> int:
         f = 0
-        if link.tm.landed_state == 2 or link.tm.x[2] < -0.5:
+        if link.tm.landed_state is LandedState.IN_AIR or -link.tm.x[2] > AIRBORNE_M:
             f |= codec.FLAG_AIRBORNE
-        if link.tm.mode == "OFFBOARD":
+        if link.tm.mode is ModeKind.OFFBOARD:
             f |= codec.FLAG_OFFBOARD
-        if self.phase in ("READY", "FORMATION"):
+        if self.phase in (Phase.READY, Phase.FORMATION):
             f |= codec.FLAG_READY
-        return f
+        return codec.with_phase(f, self.phase)
 
     def _publish(self, pub: object, link: VehicleLink) -> None:
         tm = link.tm
@@ -116,44 +128,6 @@ class Agent:
             pub.put(codec.encode_agent(state))  # type: ignore[attr-defined]
         except codec.PayloadError as exc:
             log.warning("agent %d: not publishing a bad own state: %s", self.cfg.agent_id, exc)
-
-    def _hold_setpoint(self, link: VehicleLink) -> None:
-        if self.hold_x is None:
-            self.hold_x = link.tm.x.copy()
-            self.hold_yaw = link.tm.yaw
-        control.send_setpoint(link, link.tm.t, self.hold_x, np.zeros(3), np.zeros(3), self.hold_yaw)
-
-    def _formation_setpoint(self, link: VehicleLink, table: NeighbourTable, target: codec.TargetState) -> None:
-        tm = link.tm
-        t = tm.t
-        x = tm.x + self.origin
-        others = table.present(now_sim=t)
-        nb = relative_neighbours(t, x, tm.v, others, self.law.rho, self.cfg.mission.sensing.range_noise_m, self.rng)
-        ts = target_at(target, t)
-        goals = goal_kinematics(ts, self.offset)
-        cmd = formation_command(
-            t, x[None, None], tm.v[None, None], tm.R[None, None], goals, nb, ts.heading, self.law, t0=target.t0
-        )
-        # "va" (default): velocity + acceleration only; the autopilot anchors the reference at its own position when
-        # the setpoint arrives (x_d = x_i of eq. 9 at the freshest instant), so link latency cannot bias the position.
-        # "pva": also the position x_d = x_i measured at the telemetry time stamp.
-        x_d = cmd.x_d[0, 0] - self.origin if self.cfg.setpoint_kind == "pva" else None
-        b1, b1_dot = cmd.b1_d[0, 0], cmd.b1_d_dot[0, 0]
-        yaw = math.atan2(b1[1], b1[0])
-        yaw_rate = float(b1[0] * b1_dot[1] - b1[1] * b1_dot[0])
-        a_d = cmd.a_d[0, 0]
-        a_sent = a_d
-        lead = self.cfg.accel_lead_s
-        if lead > 0.0 and self._a_prev is not None and t - self._a_prev[0] > 1e-6:
-            # MAVLink carries no jerk: lead the acceleration by the attitude loop's lag instead (docs/agent.md)
-            jerk = (a_d - self._a_prev[1]) / (t - self._a_prev[0])
-            n = float(np.linalg.norm(jerk))
-            if n > MAX_LEAD_JERK:
-                jerk *= MAX_LEAD_JERK / n
-            a_sent = a_d + lead * jerk
-        self._a_prev = (t, a_d.copy())
-        control.send_setpoint(link, t, x_d, cmd.v_d[0, 0], a_sent, yaw, yaw_rate)
-        self.hold_x = None
 
     def _on_sigterm(self, *_: object) -> None:
         self.stop = True
@@ -205,8 +179,8 @@ class Agent:
         cfg = self.cfg
         z = self.bus
         dk = self.law.dk
-        token = z.liveliness().declare_token(keys.agent_alive(cfg.fleet, cfg.agent_id))  # type: ignore[attr-defined]
-        pub = session.state_publisher(z, keys.agent_state(cfg.fleet, cfg.agent_id))  # type: ignore[arg-type]
+        token: Any = z.liveliness().declare_token(keys.agent_alive(cfg.fleet, cfg.agent_id))  # type: ignore[attr-defined]
+        pub: Any = session.state_publisher(z, keys.agent_state(cfg.fleet, cfg.agent_id))  # type: ignore[arg-type]
         try:
             if self.feeds is not None:  # hosted: the host's one subscription feeds our own table
                 self._ticking = True
@@ -221,84 +195,157 @@ class Agent:
             token.undeclare()
 
     def _ticks(self, link: VehicleLink, table: NeighbourTable, watch: TargetWatch, pub: object, dk: float) -> int:
-        cfg = self.cfg
-        next_tick = link.tm.t
-        stream_since: float | None = None
-        lost_logged = False
-        takeoff_sent = False
-        last_status = 0.0
+        st = TickState(next_tick=link.tm.t, lost=ph.lost_wait(), ready=ph.ready_wait())
+        code: ExitCode | None = None
         while not self.stop:
             link.poll(0.005)
             now_w = time.monotonic()
-            if link.link_age(now_w) > LINK_LOST_S:
-                if not lost_logged:
-                    log.warning("agent %d: vehicle link lost; setpoints stopped (the autopilot's failsafe holds)",
-                                cfg.agent_id)  # fmt: skip
-                    lost_logged = True
+            if not self._link_ok(link, st, now_w):
                 continue
-            if lost_logged:
-                log.info("agent %d: vehicle link back", cfg.agent_id)
-                lost_logged = False
             t = link.tm.t
-            if t < next_tick - TICK_TOLERANCE_S:
+            if t < st.next_tick - TICK_TOLERANCE_S:
                 continue
-            next_tick = max(next_tick + dk, t - dk)  # keep the 1/dk grid; never burst to catch up
+            st.next_tick = max(st.next_tick + dk, t - dk)  # keep the 1/dk grid; never burst to catch up
             self.ticks += 1
-            tm = link.tm
-            # ---------------------------------------------------------------- phases
-            if self.phase == "CONNECT":
-                if tm.armed and tm.x[2] < -0.5:  # already flying (agent restarted)
-                    self._set_phase("OFFBOARD")
-                else:
-                    self._set_phase("TAKEOFF")
-            if self.phase == "TAKEOFF":
-                if not takeoff_sent:
-                    try:
-                        if not tm.armed:
-                            control.arm(link)
-                        control.takeoff(link, self.takeoff_alt)
-                        takeoff_sent = True
-                    except control.CommandFailed as exc:
-                        log.warning("agent %d: %s; retrying", cfg.agent_id, exc)
-                        time.sleep(0.5)
-                        continue
-                elif tm.x[2] < -(self.takeoff_alt - 0.3) and abs(tm.v[2]) < 0.3:
-                    self._set_phase("OFFBOARD")
-                    stream_since = None
-            if self.phase == "OFFBOARD":
-                self._hold_setpoint(link)
-                if stream_since is None:
-                    stream_since = t
-                if tm.mode == "OFFBOARD":
-                    self._set_phase("READY")
-                elif t - stream_since >= STREAM_BEFORE_OFFBOARD_S:
-                    try:
-                        control.offboard(link)
-                    except control.CommandFailed as exc:
-                        log.warning("agent %d: %s; retrying", cfg.agent_id, exc)
-                        stream_since = t
-            elif self.phase in ("READY", "FORMATION"):
-                target = watch.latest()
-                if tm.mode != "OFFBOARD" and tm.last_heartbeat_wall > 0:
-                    log.warning("agent %d: vehicle left OFFBOARD (%s); stopping", cfg.agent_id, tm.mode)
-                    return 3
-                if target is None or not target.started:
-                    self._hold_setpoint(link)
-                else:
-                    if self.phase == "READY":
-                        self._set_phase("FORMATION")
-                    self._formation_setpoint(link, table, target)
-                    if cfg.duration_s is not None and t - target.t0 >= cfg.duration_s:
-                        log.info("agent %d: mission time %.1f s done", cfg.agent_id, t - target.t0)
-                        self.stop = True
+            code = self._step(link, table, watch, st)
+            if code is not None:
+                break
             self._publish(pub, link)
-            if now_w - last_status > 5.0:
-                last_status = now_w
-                log.info("agent %d: t=%.2f phase=%s mode=%s neighbours=%s rejected=%d", cfg.agent_id, t, self.phase,
-                         tm.mode, table.present_ids(t), table.rejected + watch.rejected)  # fmt: skip
-        # asked to stop: hand the vehicle to the autopilot's Hold explicitly rather than waiting for the failsafe
+            if now_w - st.last_status > STATUS_PERIOD_S:
+                st.last_status = now_w
+                log.info("agent %d: t=%.2f phase=%s %s neighbours=%s rejected=%d", self.cfg.agent_id, t,
+                         self.phase.name, ph.vehicle_values(link.tm), table.present_ids(t),
+                         table.rejected + watch.rejected)  # fmt: skip
+        if code is ExitCode.LEFT_OFFBOARD:
+            return int(code)  # the autopilot (pilot, failsafe) has the vehicle: do not fight it
+        # stopped or giving up: hand the vehicle to the autopilot's Hold explicitly rather than wait for the failsafe
         try:
             control.hold(link)
         except control.CommandFailed as exc:
-            log.warning("agent %d: %s", cfg.agent_id, exc)
-        return 0
+            log.warning("agent %d: %s", self.cfg.agent_id, exc)
+        return int(ExitCode.OK if code is None else code)
+
+    def _link_ok(self, link: VehicleLink, st: TickState, now_w: float) -> bool:
+        """False while the telemetry is silent (no ticks, no setpoints: the autopilot's failsafe holds); logs the
+        loss after LINK_LOST_S and then every LINK_LOG_S (outcome: retry, i.e. keep listening)."""
+        age = link.link_age(now_w)
+        if age > LINK_LOST_S:
+            if not st.lost_logged:
+                log.warning("agent %d: vehicle link lost; setpoints stopped (the autopilot's failsafe holds)",
+                            self.cfg.agent_id)  # fmt: skip
+                st.lost_logged = True
+                st.lost.start(now_w)
+            elif st.lost.expired(now_w):
+                log.warning(st.lost.message(self.cfg.agent_id, now_w, f"telemetry {age:.1f} s old, "
+                                            f"{ph.vehicle_values(link.tm)}"))  # fmt: skip
+                st.lost.start(now_w)
+            return False
+        if st.lost_logged:
+            log.info("agent %d: vehicle link back", self.cfg.agent_id)
+            st.lost_logged = False
+        return True
+
+    def _step(self, link: VehicleLink, table: NeighbourTable, watch: TargetWatch, st: TickState) -> ExitCode | None:
+        if self.phase is Phase.CONNECT:
+            tm = link.tm
+            if tm.armed and -tm.x[2] > AIRBORNE_M:  # already flying (agent restarted)
+                self._enter_offboard(st, link.tm.t)
+            else:
+                self._set_phase(Phase.TAKEOFF)
+                st.wait = ph.command_wait(self.cfg.takeoff_timeout_s).start(tm.t)
+        if self.phase is Phase.TAKEOFF:
+            return self._step_takeoff(link, st)
+        if self.phase is Phase.OFFBOARD:
+            return self._step_offboard(link, st)
+        return self._step_mission(link, table, watch, st)
+
+    def _step_takeoff(self, link: VehicleLink, st: TickState) -> ExitCode | None:
+        """Arm and command the take-off (retried every COMMAND_RETRY_S), then wait for its completion."""
+        tm, t, cfg = link.tm, link.tm.t, self.cfg
+        assert st.wait is not None
+        if st.takeoff is None:
+            if st.wait.expired(t):
+                return self._takeoff_timeout(st, t, link, airborne=False)
+            if t < st.retry_at:
+                return None
+            try:
+                if not tm.armed:
+                    control.arm(link)
+                control.takeoff(link, self.takeoff_alt)
+            except control.CommandFailed as exc:
+                log.warning("agent %d: %s; retrying in %g s", cfg.agent_id, exc, COMMAND_RETRY_S)
+                st.retry_at = t + COMMAND_RETRY_S
+                return None
+            st.takeoff = TakeoffWatch(self.takeoff_alt)
+            st.wait = ph.climb_wait(self.takeoff_alt, cfg.takeoff_timeout_s).start(t)
+            return None
+        signal_ = st.takeoff.update(tm.mode, tm.landed_state, -tm.x[2])
+        if signal_ is not TakeoffSignal.NONE:
+            log.info("agent %d: take-off complete (%s): %s", cfg.agent_id, signal_.value, ph.vehicle_values(link.tm))
+            self._enter_offboard(st, t)
+        elif st.wait.expired(t):
+            airborne = -tm.x[2] > AIRBORNE_M or tm.landed_state is LandedState.IN_AIR
+            return self._takeoff_timeout(st, t, link, airborne)
+        return None
+
+    def _takeoff_timeout(self, st: TickState, t: float, link: VehicleLink, airborne: bool) -> ExitCode | None:
+        """A take-off wait expired: go on to OFFBOARD if its outcome allows it and the vehicle is airborne, else give
+        up with its exit code."""
+        assert st.wait is not None
+        wait, last = st.wait, ph.vehicle_values(link.tm)
+        if airborne and wait.outcome is Outcome.GO_ON:
+            log.warning(wait.message(self.cfg.agent_id, t, last))
+            self._enter_offboard(st, t)
+            return None
+        log.error(wait.message(self.cfg.agent_id, t, last, Outcome.GIVE_UP))
+        return wait.exit_code
+
+    def _enter_offboard(self, st: TickState, t: float) -> None:
+        self._set_phase(Phase.OFFBOARD)
+        st.retry_at = t + STREAM_BEFORE_OFFBOARD_S
+        st.wait = ph.offboard_wait(self.cfg.offboard_timeout_s).start(t)
+
+    def _step_offboard(self, link: VehicleLink, st: TickState) -> ExitCode | None:
+        """Stream hold setpoints; DO_SET_MODE OFFBOARD once they flowed STREAM_BEFORE_OFFBOARD_S (again every
+        STREAM_BEFORE_OFFBOARD_S until the heartbeat shows it, PX4 accepts and then may not switch)."""
+        tm, t = link.tm, link.tm.t
+        self.setpoints.hold(link)
+        if tm.mode is ModeKind.OFFBOARD:
+            self._set_phase(Phase.READY)
+            st.ready.start(t)
+            return None
+        assert st.wait is not None
+        if st.wait.expired(t):
+            log.error(st.wait.message(self.cfg.agent_id, t, ph.vehicle_values(tm)))
+            return st.wait.exit_code
+        if t >= st.retry_at:
+            st.retry_at = t + STREAM_BEFORE_OFFBOARD_S
+            try:
+                control.offboard(link)
+            except control.CommandFailed as exc:
+                log.warning("agent %d: %s; retrying", self.cfg.agent_id, exc)
+        return None
+
+    def _step_mission(self, link: VehicleLink, table: NeighbourTable, watch: TargetWatch,
+                      st: TickState) -> ExitCode | None:  # fmt: skip
+        """READY (hold until the target starts; logs every READY_LOG_S, outcome retry) and FORMATION."""
+        tm, t, cfg = link.tm, link.tm.t, self.cfg
+        target = watch.latest()
+        if tm.mode is not ModeKind.OFFBOARD and tm.last_heartbeat_wall > 0:
+            log.warning("agent %d: vehicle left OFFBOARD (%s); stopping (exit %s)", cfg.agent_id, tm.mode_name,
+                        ExitCode.LEFT_OFFBOARD.name)  # fmt: skip
+            return ExitCode.LEFT_OFFBOARD
+        if target is None or not target.started:
+            self.setpoints.hold(link)
+            if st.ready.expired(t):
+                last = "no fresh target sample" if target is None else f"target at rest (its t={target.t:.2f} s)"
+                log.info(st.ready.message(cfg.agent_id, t, last))
+                st.ready.start(t)
+            return None
+        if self.phase is Phase.READY:
+            self._set_phase(Phase.FORMATION)
+        self.setpoints.formation(link, table, target)
+        if cfg.duration_s is not None and t - target.t0 >= cfg.duration_s:
+            log.info("agent %d: mission time %.1f s done", cfg.agent_id, t - target.t0)
+            self.stop = True
+        return None

@@ -8,7 +8,8 @@ the team, and one session pays it once per sample instead of once per sample and
 
 SIGTERM/SIGINT stop every agent (each hands its vehicle to Hold, as a stand-alone agent does); agents still looking
 for their vehicle are abandoned. Killing the process (SIGKILL) closes the session's transport: the router withdraws
-every hosted agent's liveliness token at once. Exit code: the largest of the agents' codes (0 when all are done).
+every hosted agent's liveliness token at once. Exit code: the largest of the agents' codes (phases.ExitCode; 0 when
+all are done).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import time
 from typing import Any
 
 from flycam_sitl.apps.agent.agent import Agent, AgentConfig
+from flycam_sitl.apps.agent.phases import ExitCode
 from flycam_sitl.apps.agent.shared_bus import SharedFeeds
 
 log = logging.getLogger("flycam_sitl.agent.host")
@@ -33,11 +35,11 @@ def _run_one(agent: Agent, codes: dict[int, int]) -> None:
         codes[i] = agent.run(handle_signals=False)
     except (TimeoutError, ConnectionError) as exc:
         log.error("agent %d: %s", i, exc)
-        codes[i] = 1
+        codes[i] = ExitCode.ERROR
     except Exception:  # one agent's failure must not take the others down
         log.exception("agent %d: failed", i)
-        codes[i] = 1
-    log.info("agent %d: finished with code %d", i, codes[i])
+        codes[i] = ExitCode.ERROR
+    log.info("agent %d: finished with code %d (%s)", i, codes[i], ExitCode(codes[i]).name)
 
 
 def run_host(cfgs: list[AgentConfig], z: Any, fleet: str) -> int:
@@ -70,5 +72,5 @@ def run_host(cfgs: list[AgentConfig], z: Any, fleet: str) -> int:
                 if t.is_alive():
                     log.warning("agent %d: abandoned (%s)", a.cfg.agent_id,
                                 "still connecting" if not a._ticking else "no exit within the grace period")
-                    codes.setdefault(a.cfg.agent_id, 0 if not a._ticking else 1)
+                    codes.setdefault(a.cfg.agent_id, ExitCode.OK if not a._ticking else ExitCode.ERROR)
     return max(codes.values(), default=0)

@@ -1,5 +1,6 @@
 """Commands and setpoints for a PX4-compatible autopilot (COMMAND_LONG + COMMAND_ACK, PARAM_SET, offboard stream).
 
+Mode numbers and take-off parameters come from the link's flavour (:mod:`.flavour`, chosen from HEARTBEAT.autopilot).
 PX4 conventions used (px4_custom_mode.h, commander): DO_SET_MODE param1 = CUSTOM_MODE_ENABLED (| SAFETY_ARMED),
 param2 = main mode, param3 = sub mode; OFFBOARD = main 6 and is accepted only while a setpoint stream is present
 (> ~1 s); NAV_TAKEOFF with NaN altitude climbs to MIS_TAKEOFF_ALT; loss of the setpoint stream for COM_OF_LOSS_T
@@ -9,14 +10,13 @@ makes the autopilot leave OFFBOARD for its failsafe (Hold by default in our SITL
 from __future__ import annotations
 
 import logging
-import math
 import time
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from flycam_sitl.adapters.mavlink.client.link import VehicleLink
-from flycam_sitl.adapters.mavlink.modes import MAIN_AUTO, MAIN_OFFBOARD, SUB_LOITER
+from flycam_sitl.adapters.mavlink.client.flavour import ModeKind, NoModeTable
+from flycam_sitl.adapters.mavlink.client.link import F64, VehicleLink
 
 log = logging.getLogger(__name__)
 
@@ -93,26 +93,38 @@ def arm(link: VehicleLink) -> None:
 
 
 def takeoff(link: VehicleLink, altitude_m: float) -> None:
-    """Climb to ``altitude_m`` above home (PX4: via MIS_TAKEOFF_ALT, NAV_TAKEOFF with NaN altitude)."""
-    set_param(link, "MIS_TAKEOFF_ALT", altitude_m)
-    require(command(link, mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, math.nan), "takeoff")
+    """Climb to ``altitude_m`` above home the flavour's way (PX4: PARAM_SET MIS_TAKEOFF_ALT, NAV_TAKEOFF with NaN
+    altitude)."""
+    flavour = link.tm.flavour
+    try:
+        cmd_params = flavour.takeoff_command(altitude_m)
+    except NoModeTable as exc:
+        raise CommandFailed(str(exc)) from exc
+    for name, value in flavour.takeoff_params(altitude_m):
+        set_param(link, name, value)
+    require(command(link, mavlink.MAV_CMD_NAV_TAKEOFF, *cmd_params), "takeoff")
 
 
-def set_px4_mode(link: VehicleLink, main: int, sub: int = 0) -> None:
+def set_mode(link: VehicleLink, kind: ModeKind) -> None:
+    """DO_SET_MODE to the flavour's mode of this kind (CUSTOM_MODE_ENABLED, | SAFETY_ARMED when armed)."""
+    try:
+        p2, p3 = link.tm.flavour.set_mode_params(kind)
+    except NoModeTable as exc:
+        raise CommandFailed(str(exc)) from exc
     base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if link.tm.armed else 0)
-    require(command(link, mavlink.MAV_CMD_DO_SET_MODE, base, main, sub), f"mode {main}.{sub}")
+    require(command(link, mavlink.MAV_CMD_DO_SET_MODE, base, p2, p3), f"mode {kind.name} ({p2:g}.{p3:g})")
 
 
 def offboard(link: VehicleLink) -> None:
-    set_px4_mode(link, MAIN_OFFBOARD)
+    set_mode(link, ModeKind.OFFBOARD)
 
 
 def hold(link: VehicleLink) -> None:
-    set_px4_mode(link, MAIN_AUTO, SUB_LOITER)
+    set_mode(link, ModeKind.HOLD)
 
 
-def send_setpoint(link: VehicleLink, t_boot_s: float, x: np.ndarray | None, v: np.ndarray | None = None,
-                  a: np.ndarray | None = None, yaw: float = 0.0, yaw_rate: float | None = None) -> None:  # fmt: skip
+def send_setpoint(link: VehicleLink, t_boot_s: float, x: F64 | None, v: F64 | None = None,
+                  a: F64 | None = None, yaw: float = 0.0, yaw_rate: float | None = None) -> None:  # fmt: skip
     """SET_POSITION_TARGET_LOCAL_NED in MAV_FRAME_LOCAL_NED: position + velocity + acceleration + yaw (rad), and the
     yaw rate (rad/s) as feed-forward if given. ``x = None`` sends velocity + acceleration only (the autopilot
     anchors the reference at its own position when the setpoint arrives)."""

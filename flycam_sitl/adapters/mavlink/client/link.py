@@ -15,11 +15,13 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+import numpy.typing as npt
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.adapters.mavlink.client.clock import VehicleClock
-from flycam_sitl.adapters.mavlink.modes import px4_mode_name
+from flycam_sitl.adapters.mavlink.client.flavour import PX4, Flavour, LandedState, ModeKind, flavour_for
+from flycam_sitl.core.so3 import quat_to_R
 
 log = logging.getLogger(__name__)
 
@@ -27,6 +29,8 @@ os.environ.setdefault("MAVLINK20", "1")
 
 SOURCE_SYSTEM = 250  # not 255 (some stacks treat 255 as "the GCS") and not an autopilot id
 SOURCE_COMPONENT = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
+F64 = npt.NDArray[np.float64]
+
 
 @dataclass
 class Telemetry:
@@ -34,35 +38,35 @@ class Telemetry:
 
     t: float = 0.0  # vehicle time of the newest LOCAL_POSITION_NED, s
     t_ms: int = 0  # its raw time_boot_ms
-    x: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    v: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    q: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0]))
-    omega: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    x: F64 = field(default_factory=lambda: np.zeros(3))
+    v: F64 = field(default_factory=lambda: np.zeros(3))
+    q: F64 = field(default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0]))
+    omega: F64 = field(default_factory=lambda: np.zeros(3))
     have_position: bool = False
     have_attitude: bool = False
     armed: bool = False
     custom_mode: int = 0
     autopilot: int = 0
-    landed_state: int = 0  # MAV_LANDED_STATE
+    flavour: Flavour = PX4  # from HEARTBEAT.autopilot (flavour.flavour_for)
+    landed_state: LandedState = LandedState.UNDEFINED  # EXTENDED_SYS_STATE
     home_lat_lon_alt: tuple[float, float, float] | None = None
-    home_local: np.ndarray | None = None
+    home_local: F64 | None = None
     last_heartbeat_wall: float = 0.0
     statustext: list[str] = field(default_factory=list)
 
     @property
-    def mode(self) -> str:
-        if self.autopilot == mavlink.MAV_AUTOPILOT_PX4:
-            return px4_mode_name(self.custom_mode)
-        return f"custom {self.custom_mode}"
+    def mode(self) -> ModeKind:
+        """Kind of the current flight mode (compare this, not names)."""
+        return self.flavour.kind(self.custom_mode)
 
     @property
-    def R(self) -> np.ndarray:  # noqa: N802
-        w, x, y, z = self.q
-        return np.array([
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ])
+    def mode_name(self) -> str:
+        """The autopilot's own short name of the mode, for logs (PX4: HOLD, TAKEOFF, OFFBOARD, ...)."""
+        return self.flavour.mode_name(self.custom_mode)
+
+    @property
+    def R(self) -> F64:  # noqa: N802
+        return quat_to_R(self.q)
 
     @property
     def yaw(self) -> float:
@@ -171,7 +175,9 @@ class VehicleLink:
         if mtype == "HEARTBEAT":
             tm.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
             tm.custom_mode = int(msg.custom_mode)
-            tm.autopilot = int(msg.autopilot)
+            if tm.autopilot != int(msg.autopilot) or tm.last_heartbeat_wall == 0.0:
+                tm.autopilot = int(msg.autopilot)
+                tm.flavour = flavour_for(tm.autopilot)
             tm.last_heartbeat_wall = now
         elif mtype == "LOCAL_POSITION_NED":
             vals = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
@@ -201,7 +207,7 @@ class VehicleLink:
                 tm.t = t_us
             self.clock.update(t_us, now)
         elif mtype == "EXTENDED_SYS_STATE":
-            tm.landed_state = int(msg.landed_state)
+            tm.landed_state = LandedState.of(int(msg.landed_state))
         elif mtype == "HOME_POSITION":
             tm.home_lat_lon_alt = (msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)
             tm.home_local = np.array([msg.x, msg.y, msg.z], dtype=np.float64)

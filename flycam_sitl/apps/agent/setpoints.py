@@ -1,0 +1,76 @@
+"""The agent's setpoints: hold where the vehicle is, or one formation-law step (eq. 1-10) sent over MAVLink."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from flycam_sitl.adapters.config.mission import Mission
+from flycam_sitl.adapters.mavlink.client import control
+from flycam_sitl.adapters.mavlink.client.link import VehicleLink
+from flycam_sitl.adapters.zenoh_bus import codec
+from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable
+from flycam_sitl.apps.agent.sensing import relative_neighbours, target_at
+from flycam_sitl.core.formation import formation_command, goal_kinematics
+
+MAX_LEAD_JERK = 50.0  # m/s^3, cap of the finite-difference jerk used by accel_lead_s
+
+
+class Setpoints:
+    """SET_POSITION_TARGET_LOCAL_NED for one agent. ``origin``: mission-frame position of the vehicle's LOCAL_NED
+    origin; ``setpoint_kind`` "va" (velocity + acceleration + yaw) or "pva" (plus position); ``accel_lead_s``: see
+    docs/agent.md."""
+
+    def __init__(self, mission: Mission, agent_id: int, rng: np.random.Generator, setpoint_kind: str = "va",
+                 accel_lead_s: float = 0.0) -> None:  # fmt: skip
+        self.mission = mission
+        self.law = mission.law
+        self.offset = mission.formation.offsets()[agent_id : agent_id + 1]  # (1, 3)
+        self.rng = rng
+        self.setpoint_kind = setpoint_kind
+        self.accel_lead_s = accel_lead_s
+        self.origin = np.zeros(3)
+        self.hold_x: np.ndarray | None = None
+        self.hold_yaw = 0.0
+        self._a_prev: tuple[float, np.ndarray] | None = None
+
+    def hold(self, link: VehicleLink) -> None:
+        """Hold the position (and yaw) of the first call since the last formation setpoint."""
+        if self.hold_x is None:
+            self.hold_x = link.tm.x.copy()
+            self.hold_yaw = link.tm.yaw
+        control.send_setpoint(link, link.tm.t, self.hold_x, np.zeros(3), np.zeros(3), self.hold_yaw)
+
+    def formation(self, link: VehicleLink, table: NeighbourTable, target: codec.TargetState) -> None:
+        """One law step at the newest telemetry instant."""
+        tm = link.tm
+        t = tm.t
+        x = tm.x + self.origin
+        others = table.present(now_sim=t)
+        nb = relative_neighbours(t, x, tm.v, others, self.law.rho, self.mission.sensing.range_noise_m, self.rng)
+        ts = target_at(target, t)
+        goals = goal_kinematics(ts, self.offset)
+        cmd = formation_command(
+            t, x[None, None], tm.v[None, None], tm.R[None, None], goals, nb, ts.heading, self.law, t0=target.t0
+        )
+        # "va" (default): velocity + acceleration only; the autopilot anchors the reference at its own position when
+        # the setpoint arrives (x_d = x_i of eq. 9 at the freshest instant), so link latency cannot bias the position.
+        # "pva": also the position x_d = x_i measured at the telemetry time stamp.
+        x_d = cmd.x_d[0, 0] - self.origin if self.setpoint_kind == "pva" else None
+        b1, b1_dot = cmd.b1_d[0, 0], cmd.b1_d_dot[0, 0]
+        yaw = math.atan2(b1[1], b1[0])
+        yaw_rate = float(b1[0] * b1_dot[1] - b1[1] * b1_dot[0])
+        a_d = cmd.a_d[0, 0]
+        a_sent = a_d
+        lead = self.accel_lead_s
+        if lead > 0.0 and self._a_prev is not None and t - self._a_prev[0] > 1e-6:
+            # MAVLink carries no jerk: lead the acceleration by the attitude loop's lag instead (docs/agent.md)
+            jerk = (a_d - self._a_prev[1]) / (t - self._a_prev[0])
+            n = float(np.linalg.norm(jerk))
+            if n > MAX_LEAD_JERK:
+                jerk *= MAX_LEAD_JERK / n
+            a_sent = a_d + lead * jerk
+        self._a_prev = (t, a_d.copy())
+        control.send_setpoint(link, t, x_d, cmd.v_d[0, 0], a_sent, yaw, yaw_rate)
+        self.hold_x = None
