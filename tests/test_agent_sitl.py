@@ -165,3 +165,54 @@ def test_agents_fly_a_separate_sitl_and_survive_failures(tmp_path: Path) -> None
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(150)
+def test_agent_named_timeouts_against_the_sitl(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    """Only the agents' thresholds are perturbed: agent 0 gives OFFBOARD 0.5 s (less than the 1.3 s setpoint stream
+    PX4 wants first) and gives up with OFFBOARD_REFUSED; agent 1 gives a 20 m take-off 3 s, goes on airborne and
+    reaches READY."""
+    import logging
+
+    from flycam_sitl.apps.agent.agent import Agent, AgentConfig
+    from flycam_sitl.apps.agent.phases import ExitCode, Phase
+
+    caplog.set_level(logging.INFO, logger="flycam_sitl.agent")
+    base, gcs = free_udp_block(2), free_udp_block(1)
+    router = f"tcp/127.0.0.1:{session.free_tcp_port()}"
+    mission = load_mission(MISSION)
+    sitl = spawn_cli(["sitl", "--vehicles", "2", "--base-port", str(base), "--gcs-port", str(gcs), "--speed",
+                      str(SPEED), "--airframe", str(mission.airframe_path)], tmp_path / "sitl.log")  # fmt: skip
+    codes: dict[int, int] = {}
+    try:
+        with zenoh.open(session.router_config(router)) as z:
+            agents = [
+                Agent(AgentConfig(agent_id=0, mavlink_url=f"udpin:127.0.0.1:{base}", mission=mission, fleet="tmo",
+                                  local_origin=(0.0, 0.0, 0.0), offboard_timeout_s=0.5), z),
+                Agent(AgentConfig(agent_id=1, mavlink_url=f"udpin:127.0.0.1:{base + 1}", mission=mission,
+                                  fleet="tmo", local_origin=(0.0, 3.0, 0.0), takeoff_altitude=20.0,
+                                  takeoff_timeout_s=3.0), z),
+            ]  # fmt: skip
+
+            def fly(a: Agent) -> None:
+                codes[a.cfg.agent_id] = a.run(handle_signals=False)
+
+            threads = [threading.Thread(target=fly, args=(a,), daemon=True) for a in agents]
+            for t in threads:
+                t.start()
+            assert wait_for(lambda: 0 in codes and agents[1].phase is Phase.READY, 100), caplog.text[-3000:]
+            agents[1].stop = True
+            for t in threads:
+                t.join(20)
+    finally:
+        sitl.send_signal(signal.SIGTERM)
+        sitl.wait(20)
+    assert codes == {0: ExitCode.OFFBOARD_REFUSED, 1: ExitCode.OK}, caplog.text[-3000:]
+    text = caplog.text
+    assert "agent 0: waited" in text and "for OFFBOARD in the heartbeat; last seen: alt=" in text
+    assert "outcome: give up (exit OFFBOARD_REFUSED)" in text
+    climb = [r.getMessage() for r in caplog.records if r.getMessage().startswith("agent 1: waited")]
+    assert len(climb) == 1 and "for take-off to 20.0 m" in climb[0] and climb[0].endswith("outcome: go on"), climb
+    alt = float(climb[0].split("alt=")[1].split(" m")[0])
+    assert 0.5 < alt < 20.0 - 6.0  # airborne, far from done: the timeout, not a completion signal, moved it on

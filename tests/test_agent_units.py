@@ -7,10 +7,20 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from flycam_sitl.adapters.mavlink.client.clock import VehicleClock
+from flycam_sitl.adapters.mavlink.client.flavour import LandedState, ModeKind
 from flycam_sitl.adapters.zenoh_bus import codec
 from flycam_sitl.apps.agent.agent import origin_from_home
+from flycam_sitl.apps.agent.phases import (
+    ExitCode,
+    Outcome,
+    TakeoffSignal,
+    TakeoffWatch,
+    Wait,
+    takeoff_tolerance,
+)
 from flycam_sitl.apps.agent.sensing import relative_neighbours, target_at
 
 
@@ -67,3 +77,58 @@ def test_origin_from_home() -> None:
     lon = geo[1] + math.degrees(-6.0 / (6378137.0 * math.cos(math.radians(geo[0]))))
     o = origin_from_home((lat, lon, 489.0), geo, np.zeros(3))
     np.testing.assert_allclose(o, [3.0, -6.0, -1.0], atol=1e-6)
+
+
+# ------------------------------------------------------------------ take-off decision (issue 16)
+def _noisy_hover(rng: np.random.Generator, n: int, alt: float) -> list[tuple[float, float]]:
+    """(altitude, vz) of a real SIH hover: altitude wandering +-1 m around ``alt``, |vz| of 0.1-0.6 m/s."""
+    out = []
+    for k in range(n):
+        z = alt + math.sin(0.7 * k) * 0.8 + rng.uniform(-0.2, 0.2)
+        vz = rng.choice([-1.0, 1.0]) * rng.uniform(0.1, 0.6)
+        out.append((z, vz))
+    return out
+
+
+def test_takeoff_completes_when_px4_says_hold_under_estimate_noise() -> None:
+    alt = 7.0
+    rng = np.random.default_rng(16)
+    w = TakeoffWatch(alt)
+    # on the ground in Hold (PX4's disarmed default) right after NAV_TAKEOFF was accepted: not done
+    for _ in range(5):
+        assert w.update(ModeKind.HOLD, LandedState.ON_GROUND, rng.uniform(-0.1, 0.1)) is TakeoffSignal.NONE
+    # climbing in Takeoff, with noise, even above the target altitude: not done while PX4 says Takeoff
+    for z in np.r_[np.linspace(0.2, 6.5, 30), [7.4, 8.3]]:
+        assert w.update(ModeKind.TAKEOFF, LandedState.TAKEOFF, float(z)) is TakeoffSignal.NONE
+    # PX4: "Takeoff detected", Hold, with the estimate at 5.2 m of 7 m and vz 0.5 m/s
+    z, vz = 5.2, 0.5
+    assert not (z > alt - 0.3 and abs(vz) < 0.3)  # the old rule would have waited here (the stall of issue 16)
+    assert w.update(ModeKind.HOLD, LandedState.IN_AIR, z) is TakeoffSignal.AUTOPILOT_MODE
+
+
+def test_takeoff_from_landed_state_and_altitude_fallback() -> None:
+    alt = 7.0
+    rng = np.random.default_rng(3)
+    w = TakeoffWatch(alt)
+    assert w.update(ModeKind.OTHER, LandedState.TAKEOFF, 3.0) is TakeoffSignal.NONE
+    assert w.update(ModeKind.OTHER, LandedState.IN_AIR, 4.0) is TakeoffSignal.LANDED_STATE
+    # an autopilot without a take-off mode (ArduCopter stays in GUIDED): the altitude within the tolerance counts,
+    # whatever the vertical speed; the whole noisy hover is inside the tolerance
+    assert takeoff_tolerance(alt) == pytest.approx(2.1)
+    for z, _vz in _noisy_hover(rng, 50, alt):
+        assert TakeoffWatch(alt).update(ModeKind.OFFBOARD, LandedState.UNDEFINED, z) is TakeoffSignal.ALTITUDE
+    w = TakeoffWatch(alt)
+    assert w.update(ModeKind.OTHER, LandedState.UNDEFINED, alt - 2.2) is TakeoffSignal.NONE
+    assert w.update(ModeKind.OTHER, LandedState.UNDEFINED, alt - 2.0) is TakeoffSignal.ALTITUDE
+
+
+def test_named_waits_expire_with_their_outcome_and_last_values() -> None:
+    wait = Wait("OFFBOARD in the heartbeat", 30.0, Outcome.GIVE_UP, ExitCode.OFFBOARD_REFUSED).start(100.0)
+    assert not wait.expired(129.9) and wait.expired(130.0)
+    msg = wait.message(2, 130.5, "alt=7.01 m mode=HOLD")
+    assert "agent 2: waited 30.5 s (timeout 30 s) for OFFBOARD in the heartbeat" in msg
+    assert "last seen: alt=7.01 m mode=HOLD" in msg and msg.endswith("outcome: give up (exit OFFBOARD_REFUSED)")
+    assert int(ExitCode.LEFT_OFFBOARD) == 3 and int(ExitCode.TAKEOFF_FAILED) == 4
+    assert int(ExitCode.OFFBOARD_REFUSED) == 5
+    ready = Wait("the target to start", 30.0, Outcome.RETRY).start(0.0)
+    assert ready.message(0, 31.0, "no fresh target sample").endswith("outcome: retry")

@@ -14,19 +14,26 @@ import logging
 import math
 import signal
 import sys
+import threading
 import time
+from dataclasses import dataclass
+from typing import Any
 
+import numpy as np
+
+from flycam_sitl.adapters.config.mission import Mission
+from flycam_sitl.adapters.zenoh_bus import codec, keys, session
+from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable
 from flycam_sitl.apps import cli_types as ct
+from flycam_sitl.apps.bus_setup import configure_logging, load_bus_setup
+from flycam_sitl.core.target import TargetTrajectory, target_state
 
 _RATE = ct.number(25.0, 1000.0, unit="Hz")
 
 HELP = "publish the moving target of a mission on Zenoh (pose, velocity, size) at >= 25 Hz"
 
 log = logging.getLogger("flycam_sitl.target")
-
-
-
-
+LOG_PERIOD_S = 5.0  # wall s between progress lines
 
 
 def _clock(text: str) -> str:
@@ -92,82 +99,125 @@ class _Clock:
             self.link.close()
 
 
+def waiting_for(cameras: int, ready_ids: set[int], last: dict[int, codec.AgentState]) -> str:
+    """The agents the target still waits for, with their last phase if known: ``0 (TAKEOFF), 2 (not heard)``."""
+    parts = []
+    for i in range(cameras):
+        if i in ready_ids:
+            continue
+        s = last.get(i)
+        if s is None:
+            parts.append(f"{i} (not heard)")
+        elif s.phase is not codec.AgentPhase.UNKNOWN:
+            parts.append(f"{i} ({s.phase.name})")
+        else:
+            parts.append(f"{i} (flags {s.flags:#x})")
+    return ", ".join(parts) if parts else "none"
+
+
+@dataclass
+class StartGate:
+    """Holds the target at rest until ``wait_n`` agents are READY or ``start_timeout`` s of the clock passed; logs
+    every LOG_PERIOD_S wall s which agents it still waits for."""
+
+    wait_n: int
+    cameras: int
+    start_timeout: float
+    t_first: float
+    t0: float | None = None
+    last_log: float = 0.0
+
+    def check(self, t: float, agents: NeighbourTable) -> bool:
+        """True on the instant the target starts (then t0 = t)."""
+        if self.t0 is not None:
+            return False
+        ready = {s.agent_id for s in agents.present() if s.flags & codec.FLAG_READY}
+        timed_out = t - self.t_first >= self.start_timeout
+        if len(ready) >= self.wait_n or timed_out:
+            self.t0 = t
+            why = f"after the start timeout of {self.start_timeout:g} s" if len(ready) < self.wait_n else "READY"
+            log.info("target: started at t=%.3f s (%d agents ready, %s)", t, len(ready), why)
+            return True
+        if time.monotonic() - self.last_log > LOG_PERIOD_S:
+            self.last_log = time.monotonic()
+            log.info("target: t=%.2f waiting for %d more READY agent(s) of %d (start timeout in %.0f s); not ready: %s",
+                     t, self.wait_n - len(ready), self.wait_n, self.start_timeout - (t - self.t_first),
+                     waiting_for(self.cameras, ready, agents.last_states()))  # fmt: skip
+        return False
+
+
+def target_message(traj: TargetTrajectory, size: np.ndarray, t: float, t0: float | None,
+                   seq: int) -> codec.TargetState:  # fmt: skip
+    """The sample at clock time ``t``: at rest at the start pose before t0, then along the trajectory."""
+    moving = t0 is not None
+    st = target_state(traj, [t - t0 if t0 is not None else 0.0])
+    yaw = float(st.yaw[0])
+    zero = np.zeros(3)
+    return codec.TargetState(
+        t=t,
+        x=st.x[0],
+        v=st.v[0] if moving else zero,
+        a=st.a[0] if moving else zero,
+        q=np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]),
+        omega=np.array([0.0, 0.0, float(st.yaw_rate[0]) if moving else 0.0]),
+        alpha=np.array([0.0, 0.0, float(st.yaw_acc[0]) if moving else 0.0]),
+        size=size,
+        t0=t0 if t0 is not None else t,
+        flags=codec.TARGET_STARTED if moving else 0,
+        seq=seq,
+    )
+
+
+def _publish(args: argparse.Namespace, mission: Mission, fleet: str, z: Any, clock: _Clock, wait_n: int,
+             stop: threading.Event) -> None:  # fmt: skip
+    """Publish at args.rate of the clock until ``stop`` or args.duration of mission time."""
+    traj, size = mission.target, np.array(mission.target.size)
+    token = z.liveliness().declare_token(keys.target_alive(fleet))
+    pub: Any = session.state_publisher(z, keys.target_state(fleet))
+    agents = NeighbourTable(own_id=-1, stale_after_s=2.0)
+    try:
+        with contextlib.ExitStack() as listening:
+            listening.enter_context(agents.attached(z, fleet))
+            period = 1.0 / args.rate
+            t_next = clock.now()
+            gate = StartGate(wait_n, mission.formation.cameras, args.start_timeout, t_next)
+            log.info("target %s on %s: waiting for %d READY agents", traj.kind, keys.target_state(fleet), wait_n)
+            seq, last_log = 0, 0.0
+            while not stop.is_set():
+                clock.wait_until(t_next)
+                t = max(clock.now(), t_next)
+                t_next = max(t_next + period, t - period)
+                if gate.check(t, agents):
+                    listening.close()  # agents' states are not needed any more: save their CPU
+                msg = target_message(traj, size, t, gate.t0, seq)
+                seq += 1
+                pub.put(codec.encode_target(msg))
+                if time.monotonic() - last_log > LOG_PERIOD_S:
+                    last_log = time.monotonic()
+                    log.info("target: t=%.2f mission t=%.2f x=%s", t, t - (gate.t0 or t), np.round(msg.x, 2).tolist())
+                if args.duration is not None and gate.t0 is not None and t - gate.t0 >= args.duration:
+                    return
+    finally:
+        pub.undeclare()
+        token.undeclare()
+
+
 def run(args: argparse.Namespace) -> int:
-    import numpy as np
-
-    from flycam_sitl.adapters.zenoh_bus import codec, keys, session
-    from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable
-    from flycam_sitl.apps.bus_setup import configure_logging, load_bus_setup
-    from flycam_sitl.core.target import target_state
-
     configure_logging(args.log_level)
     setup = load_bus_setup(args, "target")
     if setup is None:
         return 2
-    mission, fleet, zcfg = setup.mission, setup.fleet, setup.zenoh_config
-    wait_n = mission.formation.cameras if args.wait_agents is None else args.wait_agents
+    wait_n = setup.mission.formation.cameras if args.wait_agents is None else args.wait_agents
     if wait_n < 0:
         sys.stderr.write("flycam-sitl target: error: --wait-agents must be >= 0\n")
         return 2
-    stop = [False]
-    signal.signal(signal.SIGTERM, lambda *_: stop.__setitem__(0, True))
-    traj = mission.target
-    size = np.array(traj.size)
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
     clock = _Clock(args.clock, args.speed)
     try:
         clock.start()
-        with session.open_session(zcfg) as z:
-            token = z.liveliness().declare_token(keys.target_alive(fleet))
-            pub = session.state_publisher(z, keys.target_state(fleet))
-            agents = NeighbourTable(own_id=-1, stale_after_s=2.0)
-            try:
-                with contextlib.ExitStack() as listening:
-                    listening.enter_context(agents.attached(z, fleet))
-                    period = 1.0 / args.rate
-                    t_first = clock.now()
-                    t_next = t_first
-                    t0: float | None = None
-                    seq = 0
-                    last_log = 0.0
-                    log.info("target %s on %s: waiting for %d READY agents", traj.kind, keys.target_state(fleet),
-                             wait_n)  # fmt: skip
-                    while not stop[0]:
-                        clock.wait_until(t_next)
-                        t = max(clock.now(), t_next)
-                        t_next = max(t_next + period, t - period)
-                        if t0 is None:
-                            ready = sum(1 for s in agents.present() if s.flags & codec.FLAG_READY)
-                            if ready >= wait_n or t - t_first >= args.start_timeout:
-                                t0 = t
-                                listening.close()  # agents' states are not needed any more: save their CPU
-                                log.info("target: started at t=%.3f s (%d agents ready)", t0, ready)
-                        tau = 0.0 if t0 is None else t - t0
-                        st = target_state(traj, [tau])
-                        moving = t0 is not None
-                        yaw = float(st.yaw[0])
-                        msg = codec.TargetState(
-                            t=t,
-                            x=st.x[0],
-                            v=st.v[0] if moving else np.zeros(3),
-                            a=st.a[0] if moving else np.zeros(3),
-                            q=np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]),
-                            omega=np.array([0.0, 0.0, float(st.yaw_rate[0]) if moving else 0.0]),
-                            alpha=np.array([0.0, 0.0, float(st.yaw_acc[0]) if moving else 0.0]),
-                            size=size,
-                            t0=t0 if t0 is not None else t,
-                            flags=codec.TARGET_STARTED if moving else 0,
-                            seq=seq,
-                        )
-                        seq += 1
-                        pub.put(codec.encode_target(msg))
-                        if time.monotonic() - last_log > 5.0:
-                            last_log = time.monotonic()
-                            log.info("target: t=%.2f mission t=%.2f x=%s", t, tau, np.round(st.x[0], 2).tolist())
-                        if args.duration is not None and t0 is not None and tau >= args.duration:
-                            break
-            finally:
-                pub.undeclare()
-                token.undeclare()
+        with session.open_session(setup.zenoh_config) as z:
+            _publish(args, setup.mission, setup.fleet, z, clock, wait_n, stop)
     except (TimeoutError, ConnectionError) as exc:
         log.error("target: %s", exc)
         return 1

@@ -138,6 +138,11 @@ class NeighbourTable:
             out.append(rec.state)
         return out
 
+    def last_states(self) -> dict[int, codec.AgentState]:
+        """The newest state of every publisher heard (stale or not) whose liveliness was not withdrawn."""
+        with self._lock:
+            return {i: rec.state for i, rec in self._latest.items() if self._alive.get(i) is not False}
+
     def present_ids(self, now_sim: float | None = None) -> list[int]:
         return [s.agent_id for s in self.present(now_sim)]
 
