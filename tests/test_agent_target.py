@@ -78,3 +78,46 @@ def test_default_peer_configs_meet_through_a_router() -> None:
                 time.sleep(0.05)
             sub.undeclare()
     assert got and got[0] == b"ping"
+
+
+def _agent(i: int, flags: int) -> codec.AgentState:
+    return codec.AgentState(agent_id=i, t=1.0, x=np.zeros(3), v=np.zeros(3), flags=flags)
+
+
+def test_waiting_for_names_agents_and_their_last_phase() -> None:
+    from flycam_sitl.apps.target import waiting_for
+
+    last = {0: _agent(0, codec.with_phase(codec.FLAG_AIRBORNE, codec.AgentPhase.TAKEOFF)),
+            1: _agent(1, codec.with_phase(codec.FLAG_READY | 3, codec.AgentPhase.READY)),
+            3: _agent(3, codec.FLAG_AIRBORNE)}  # fmt: skip
+    assert waiting_for(4, {1}, last) == "0 (TAKEOFF), 2 (not heard), 3 (flags 0x1)"
+    assert waiting_for(2, {0, 1}, last) == "none"
+    assert codec.decode_agent(codec.encode_agent(last[0])).phase is codec.AgentPhase.TAKEOFF
+    assert codec.phase_of(0xF00) is codec.AgentPhase.UNKNOWN  # a phase number this build does not know
+
+
+def test_target_log_names_the_agents_it_waits_for(tmp_path: Path) -> None:
+    router = f"tcp/127.0.0.1:{session.free_tcp_port()}"
+    zfile = session.write_client_config(tmp_path / "z.json5", router)
+    log = tmp_path / "target.log"
+    with zenoh.open(session.router_config(router)) as z:
+        pub = session.state_publisher(z, keys.agent_state("wt", 1))
+        token = z.liveliness().declare_token(keys.agent_alive("wt", 1))
+        with open(log, "wb") as f:
+            proc = subprocess.Popen([sys.executable, "-m", "flycam_sitl", "target", "--mission", str(MISSION),
+                                     "--zenoh", str(zfile), "--fleet", "wt", "--wait-agents", "6"],
+                                    stdout=f, stderr=subprocess.STDOUT)  # fmt: skip
+        try:
+            state = _agent(1, codec.with_phase(codec.FLAG_AIRBORNE, codec.AgentPhase.TAKEOFF))
+            end = time.monotonic() + 40
+            while time.monotonic() < end and "not ready: 0 (not heard), 1 (TAKEOFF)" not in log.read_text():
+                pub.put(codec.encode_agent(state))
+                time.sleep(0.1)
+        finally:
+            proc.send_signal(signal.SIGTERM)
+            proc.wait(10)
+            pub.undeclare()
+            token.undeclare()
+    text = log.read_text()
+    assert "waiting for 6 more READY agent(s) of 6" in text, text[-2000:]
+    assert "not ready: 0 (not heard), 1 (TAKEOFF), 2 (not heard), 3 (not heard), 4 (not heard), 5 (not heard)" in text

@@ -1,6 +1,8 @@
 """The companion-computer side of MAVLink (what a formation agent needs from any PX4-compatible autopilot).
 
 - :mod:`.clock`: the vehicle's clock (time_boot_ms) as a continuous estimate, so agents follow a sped-up SITL;
+- :mod:`.flavour`: what differs between autopilots (mode kinds, mode requests, take-off), chosen from
+  HEARTBEAT.autopilot;
 - :mod:`.link`: connection, heartbeat discovery, telemetry (LOCAL_POSITION_NED, ATTITUDE_QUATERNION, HOME_POSITION,
   HEARTBEAT mode/armed, EXTENDED_SYS_STATE);
 - :mod:`.control`: COMMAND_LONG with COMMAND_ACK and retries, PARAM_SET, arm/takeoff/offboard/hold, and the
