@@ -160,15 +160,7 @@ class VehicleLink:
         if mtype == "BAD_DATA":
             self.bad += 1
             return
-        src, comp = msg.get_srcSystem(), msg.get_srcComponent()
-        if self.sysid is None:
-            if mtype != "HEARTBEAT" or comp != 1 or msg.autopilot == mavlink.MAV_AUTOPILOT_INVALID:
-                return
-            if self.want_sysid is not None and src != self.want_sysid:
-                return
-            self.sysid, self.compid = src, comp
-            log.info("vehicle sysid %d found on %s (autopilot %d)", src, self.url, msg.autopilot)
-        if src != self.sysid or comp != self.compid:
+        if not self._from_vehicle(msg, mtype):
             return
         tm = self.tm
         now = time.monotonic()
@@ -176,20 +168,10 @@ class VehicleLink:
             tm.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
             tm.custom_mode = int(msg.custom_mode)
             if tm.autopilot != int(msg.autopilot) or tm.last_heartbeat_wall == 0.0:
-                tm.autopilot = int(msg.autopilot)
-                tm.flavour = flavour_for(tm.autopilot)
+                tm.autopilot, tm.flavour = int(msg.autopilot), flavour_for(int(msg.autopilot))
             tm.last_heartbeat_wall = now
         elif mtype == "LOCAL_POSITION_NED":
-            vals = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
-            if all(math.isfinite(v) for v in vals):
-                tm.x = np.array(vals[:3], dtype=np.float64)
-                tm.v = np.array(vals[3:], dtype=np.float64)
-                tm.t_ms = int(msg.time_boot_ms)
-                tm.t = tm.t_ms / 1000.0 + 0.0005  # centre of the millisecond (refined by HIGHRES_IMU below)
-                if -1e-3 < self._t_us * 1000.0 - tm.t_ms < 1.0:
-                    tm.t = self._t_us
-                tm.have_position = True
-                self.clock.update(tm.t, now)
+            self._on_position(msg, now)
         elif mtype == "ATTITUDE_QUATERNION":
             q = np.array((msg.q1, msg.q2, msg.q3, msg.q4), dtype=np.float64)
             if np.all(np.isfinite(q)) and 0.5 < np.linalg.norm(q) < 1.5:
@@ -220,6 +202,32 @@ class VehicleLink:
             tm.statustext.append(text)
             del tm.statustext[:-20]
             log.info("vehicle %d: %s", self.sysid, text)
+
+    def _from_vehicle(self, msg: mavlink.MAVLink_message, mtype: str) -> bool:
+        """Whether ``msg`` comes from our autopilot; the first autopilot HEARTBEAT (compid 1, ``sysid`` if given)
+        picks it."""
+        src, comp = msg.get_srcSystem(), msg.get_srcComponent()
+        if self.sysid is None:
+            if mtype != "HEARTBEAT" or comp != 1 or msg.autopilot == mavlink.MAV_AUTOPILOT_INVALID:
+                return False
+            if self.want_sysid is not None and src != self.want_sysid:
+                return False
+            self.sysid, self.compid = src, comp
+            log.info("vehicle sysid %d found on %s (autopilot %d)", src, self.url, msg.autopilot)
+        return bool(src == self.sysid and comp == self.compid)
+
+    def _on_position(self, msg: mavlink.MAVLink_message, now: float) -> None:
+        tm = self.tm
+        vals = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
+        if all(math.isfinite(v) for v in vals):
+            tm.x = np.array(vals[:3], dtype=np.float64)
+            tm.v = np.array(vals[3:], dtype=np.float64)
+            tm.t_ms = int(msg.time_boot_ms)
+            tm.t = tm.t_ms / 1000.0 + 0.0005  # centre of the millisecond (refined by HIGHRES_IMU)
+            if -1e-3 < self._t_us * 1000.0 - tm.t_ms < 1.0:
+                tm.t = self._t_us
+            tm.have_position = True
+            self.clock.update(tm.t, now)
 
     # ------------------------------------------------------------ discovery
     def wait_vehicle(self, timeout: float = 30.0, need_position: bool = True) -> None:
