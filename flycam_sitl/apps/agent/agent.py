@@ -22,13 +22,16 @@ from flycam_sitl.adapters.config.mission import Mission
 from flycam_sitl.adapters.mavlink.client import control
 from flycam_sitl.adapters.mavlink.client.flavour import LandedState, ModeKind
 from flycam_sitl.adapters.mavlink.client.link import VehicleLink
-from flycam_sitl.adapters.mavlink.geo import DEFAULT_HOME, latlon_to_offset
+from flycam_sitl.adapters.mavlink.geo import DEFAULT_HOME
 from flycam_sitl.adapters.zenoh_bus import codec, keys, session
 from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, TargetWatch
 from flycam_sitl.apps.agent import phases as ph
+from flycam_sitl.apps.agent.connect import origin_from_home, origin_from_vehicle, request_streams
 from flycam_sitl.apps.agent.phases import AIRBORNE_M, ExitCode, Outcome, Phase, TakeoffSignal, TakeoffWatch, TickState
 from flycam_sitl.apps.agent.setpoints import Setpoints
 from flycam_sitl.apps.agent.shared_bus import SharedFeeds
+
+__all__ = ["Agent", "AgentConfig", "origin_from_home"]
 
 log = logging.getLogger("flycam_sitl.agent")
 
@@ -55,19 +58,6 @@ class AgentConfig:
     accel_lead_s: float = 0.0  # s: send a_d + lead * (da_d/dt), a stand-in for the jerk feed-forward MAVLink lacks
     takeoff_timeout_s: float = 60.0  # vehicle s for arm + take-off accepted, and again for the climb
     offboard_timeout_s: float = 30.0  # vehicle s for OFFBOARD to show in the heartbeat
-
-
-def origin_from_home(home: tuple[float, float, float], geo_origin: tuple[float, float, float],
-                     home_local: np.ndarray | None) -> np.ndarray:  # fmt: skip
-    """Mission-frame position of the autopilot's LOCAL_NED origin from HOME_POSITION (flat earth; the integer
-    degE7 latitude/longitude quantise it to about 1 cm)."""
-    lat0, lon0, alt0 = geo_origin
-    lat, lon, alt = home
-    north, east = latlon_to_offset(lat0, lon0, lat, lon)
-    down = -(alt - alt0)
-    home_ned = np.array([north, east, down])
-    origin: np.ndarray = home_ned - (home_local if home_local is not None else np.zeros(3))
-    return origin
 
 
 class Agent:
@@ -144,20 +134,7 @@ class Agent:
         with VehicleLink(cfg.mavlink_url, cfg.sysid) as link:
             log.info("agent %d: waiting for a vehicle on %s", cfg.agent_id, cfg.mavlink_url)
             link.wait_vehicle(cfg.connect_timeout_s)
-            from pymavlink.dialects.v20 import common as mavlink
-
-            # 50 Hz position/attitude; HIGHRES_IMU (microsecond stamps) at 100 Hz so that every position, stamped in
-            # whole milliseconds, has a same-instant microsecond stamp (0.5 ms of error is 1 mm at 2 m/s)
-            # streams the agent does not read are switched off on this (its own) link: less parsing per tick
-            for mid, hz in ((mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 50.0),
-                            (mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, 50.0),
-                            (mavlink.MAVLINK_MSG_ID_HIGHRES_IMU, 100.0),
-                            (mavlink.MAVLINK_MSG_ID_ATTITUDE, 0.0),
-                            (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 0.0)):  # fmt: skip
-                try:
-                    control.set_message_rate(link, mid, hz)
-                except control.CommandFailed as exc:
-                    log.warning("agent %d: %s (keeping the default rate)", cfg.agent_id, exc)
+            request_streams(link, cfg.agent_id)
             self._resolve_origin(link)
             return self._loop(link)
 
@@ -166,12 +143,7 @@ class Agent:
         if cfg.local_origin is not None:
             self.origin = np.array(cfg.local_origin, dtype=np.float64)
             return
-        deadline = time.monotonic() + 10.0
-        while link.tm.home_lat_lon_alt is None and time.monotonic() < deadline:
-            link.poll(0.05)
-        if link.tm.home_lat_lon_alt is None:
-            raise TimeoutError("no HOME_POSITION from the vehicle: give --local-origin N,E,D")
-        self.origin = origin_from_home(link.tm.home_lat_lon_alt, cfg.geo_origin, link.tm.home_local)
+        self.origin = origin_from_vehicle(link, cfg.geo_origin)
         log.info("agent %d: local origin at %s m in the mission frame (from HOME_POSITION)", cfg.agent_id,
                  np.round(self.origin, 3).tolist())  # fmt: skip
 
