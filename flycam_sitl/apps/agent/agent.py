@@ -254,6 +254,7 @@ class Agent:
         signal_ = st.takeoff.update(tm.mode, tm.landed_state, -tm.x[2])
         if signal_ is not TakeoffSignal.NONE:
             log.info("agent %d: take-off complete (%s): %s", cfg.agent_id, signal_.value, ph.vehicle_values(link.tm))
+            self.setpoints.hold_at_altitude(link, self.takeoff_alt)
             self._enter_offboard(st, t)
         elif st.wait.expired(t):
             airborne = -tm.x[2] > AIRBORNE_M or tm.landed_state is LandedState.IN_AIR
@@ -267,6 +268,7 @@ class Agent:
         wait, last = st.wait, ph.vehicle_values(link.tm)
         if airborne and wait.outcome is Outcome.GO_ON:
             log.warning(wait.message(self.cfg.agent_id, t, last))
+            self.setpoints.hold_at_altitude(link, self.takeoff_alt)
             self._enter_offboard(st, t)
             return None
         log.error(wait.message(self.cfg.agent_id, t, last, Outcome.GIVE_UP))

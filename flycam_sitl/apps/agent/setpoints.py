@@ -35,8 +35,16 @@ class Setpoints:
         self.hold_yaw = 0.0
         self._a_prev: tuple[float, np.ndarray] | None = None
 
+    def hold_at_altitude(self, link: VehicleLink, altitude_m: float) -> None:
+        """Make the next holds keep the current horizontal position and yaw at ``altitude_m`` above home (what PX4's
+        Hold after a take-off does: the vehicle may still be climbing or wandering when the take-off completes)."""
+        home_z = float(link.tm.home_local[2]) if link.tm.home_local is not None else 0.0
+        self.hold_x = np.array([link.tm.x[0], link.tm.x[1], home_z - altitude_m])
+        self.hold_yaw = link.tm.yaw
+
     def hold(self, link: VehicleLink) -> None:
-        """Hold the position (and yaw) of the first call since the last formation setpoint."""
+        """Hold the position (and yaw) of the first call since the last formation setpoint (or the one of
+        :meth:`hold_at_altitude`)."""
         if self.hold_x is None:
             self.hold_x = link.tm.x.copy()
             self.hold_yaw = link.tm.yaw
