@@ -179,11 +179,12 @@ def test_agent_named_timeouts_against_the_sitl(tmp_path: Path, caplog: pytest.Lo
     from flycam_sitl.apps.agent.phases import ExitCode, Phase
 
     caplog.set_level(logging.INFO, logger="flycam_sitl.agent")
-    base, gcs = free_udp_block(2), free_udp_block(1)
+    base, api, gcsl, gcs = free_udp_block(2), free_udp_block(2), free_udp_block(2), free_udp_block(1)
     router = f"tcp/127.0.0.1:{session.free_tcp_port()}"
     mission = load_mission(MISSION)
-    sitl = spawn_cli(["sitl", "--vehicles", "2", "--base-port", str(base), "--gcs-port", str(gcs), "--speed",
-                      str(SPEED), "--airframe", str(mission.airframe_path)], tmp_path / "sitl.log")  # fmt: skip
+    sitl = spawn_cli(["sitl", "--vehicles", "2", "--base-port", str(base), "--gcs-port", str(gcs),
+                      "--api-local-base", str(api), "--gcs-local-base", str(gcsl), "--speed", str(SPEED),
+                      "--airframe", str(mission.airframe_path)], tmp_path / "sitl.log")  # fmt: skip
     codes: dict[int, int] = {}
     try:
         with zenoh.open(session.router_config(router)) as z:
