@@ -3,7 +3,9 @@
 FC-6, 8, 10, 12 x straight and sinusoid x 100 runs (7 200 simulated cameras), each run 20 s of flight with the
 physics at the missions' rate (500 Hz: 10 000 RK4 steps of the Lee-controlled quadrotor per camera) and the formation
 law at 1/dk = 25 Hz. Neither rate nor duration is shortened. Prints one line per mission and, on the last line, one
-JSON object with the wall time and vehicle-steps/s. Bar: <= 60 s on the 2-core dev machine, goal 20 s.
+JSON object with the wall time and vehicle-steps/s, and the calibration of benchmarks/calibration.py (numba kernel
+basis) measured before and after with the same figures in calibration units. Bar: <= 60 s on the 2-core dev
+machine, goal 20 s.
 
     python benchmarks/campaign.py [--workers 2] [--runs 100] [--out DIR]
 """
@@ -17,6 +19,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+from calibration import Basis, Calibration, normalised
 
 ROOT = Path(__file__).resolve().parent.parent
 MISSIONS = [f"fc{n}_{t}.toml" for t in ("straight", "sinusoid") for n in (6, 8, 10, 12)]
@@ -34,6 +38,8 @@ def main() -> int:
     from flycam_sitl.apps.campaign.report import build_report
     from flycam_sitl.apps.campaign.runner import run_campaign
 
+    cal = Calibration.measure()
+    print(cal.line(), file=sys.stderr, flush=True)
     missions = [load_mission(ROOT / "mission" / m) for m in MISSIONS]
     simulate(missions[0], count=1)  # JIT / cache warm-up in this process (workers load the on-disk cache)
     with tempfile.TemporaryDirectory() as tmp:
@@ -44,6 +50,8 @@ def main() -> int:
         t1 = time.perf_counter()
         summary = build_report(out)
         report_s = time.perf_counter() - t1
+    cal = cal.again()
+    print(cal.line(), file=sys.stderr)
     for c in summary["configs"]:
         print(f"{c['mission']:>14}: {c['runs']} runs, reached {c['reached_fraction']:.2f}, "
               f"collision runs {c['collision_runs']}, compute {c['wall_s']:.1f} s", file=sys.stderr)
@@ -63,6 +71,8 @@ def main() -> int:
         "bar_s": 60.0,
         "goal_s": 20.0,
         "within_bar": wall <= 60.0,
+        **normalised(cal, Basis.NUMBA, rates={"vehicle_steps": meta["vehicle_steps"] / wall},
+                     durations={"wall_s": wall}),
     }
     print(json.dumps(result))
     return 0

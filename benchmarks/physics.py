@@ -3,7 +3,8 @@
 For each batch size B the vehicles fly a POSITION setpoint (a 2 m step, propagated) and we time ``advance_inplace``
 called once per physics step (dt = 2 ms), i.e. the cost a fleet pays per tick including the Python call overhead,
 and also with 20 steps per call (the campaign's pattern: one call per formation step dk = 0.04 s).
-Prints one JSON object on its last line.
+Prints one JSON object on its last line, with the calibration of benchmarks/calibration.py (numba kernel basis)
+measured before and after, and the throughputs per calibration-second.
 
     python benchmarks/physics.py [--seconds 1.0]
 """
@@ -16,6 +17,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from calibration import Basis, Calibration, normalised
 
 from flycam_sitl.adapters.config.airframe import load_airframe
 from flycam_sitl.core.setpoint import Setpoint
@@ -61,6 +63,8 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=1.0, help="timing window per configuration")
     ap.add_argument("--airframe", default=str(ROOT / "vehicles" / "lee2010.toml"))
     args = ap.parse_args()
+    cal = Calibration.measure()
+    print(cal.line(), flush=True)
     af = load_airframe(args.airframe)
     packed = af.packed()
     per_batch: dict[str, dict[str, float]] = {}
@@ -76,9 +80,15 @@ def main() -> None:
               f"{twenty / 1e6:7.2f} M with 20 steps per call", flush=True)
     best = max(v["vehicle_steps_per_s"] for v in per_batch.values())
     best20 = max(v["vehicle_steps_per_s_20_per_call"] for v in per_batch.values())
+    cal = cal.again()
+    norm = normalised(cal, Basis.NUMBA, rates={"vehicle_steps": best, "vehicle_steps_20_per_call": best20,
+                                               "vehicle_steps_batch_12": per_batch["12"]["vehicle_steps_per_s"]})
+    print(cal.line())
+    print(f"best: {best * cal.seconds(Basis.NUMBA) / 1e6:.2f} M vehicle-steps per calibration-second "
+          f"({best20 * cal.seconds(Basis.NUMBA) / 1e6:.2f} M with 20 steps per call)")
     print(json.dumps({"benchmark": "physics", "dt_s": 0.002, "airframe": af.name, "vehicle_steps_per_s": best,
                       "vehicle_steps_per_s_20_per_call": best20, "us_per_step_batch_12": per_batch["12"]["us_per_step"],
-                      "batches": per_batch}))
+                      "batches": per_batch, **norm}))
 
 
 if __name__ == "__main__":
