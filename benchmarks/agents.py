@@ -18,7 +18,8 @@ of a hosted sample is taken when the fan-out hands it to each table (samples bet
     python benchmarks/agents.py [--agents 6,12,24] [--hosts K] [--hosted 24x2,...|none] [--rate 25] [--seconds 8]
                                 [--no-mission]
 
-Last line: one JSON object.
+Last line: one JSON object, with the calibration of benchmarks/calibration.py (pure-Python loop basis, measured
+before and after) and the CPU per agent of every team in calibration units.
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+from calibration import Basis, Calibration, normalised
 
 ROOT = Path(__file__).resolve().parents[1]
 MISSION = ROOT / "mission" / "fc12_straight.toml"
@@ -275,6 +277,12 @@ def _hosted_specs(text: str) -> list[tuple[int, int]]:
     return out
 
 
+def _cpu_shares(teams: list[dict[str, object]]) -> dict[str, float]:
+    """CPU per agent (fraction of a core) of every team, keyed ``cpu_per_agent_<N>_<processes>proc``."""
+    return {f"cpu_per_agent_{t['agents']}_{t['processes']}proc": float(t["cpu_per_agent_pct"]) / 100.0  # type: ignore[arg-type]
+            for t in teams}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--agents", default="6,12,24")
@@ -286,6 +294,8 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=8.0)
     ap.add_argument("--no-mission", action="store_true")
     args = ap.parse_args()
+    cal = Calibration.measure()
+    print(cal.line(), file=sys.stderr, flush=True)
     teams = []
     for n in (int(v) for v in args.agents.split(",")):
         res = run_team(n, args.rate, args.seconds, args.hosts)
@@ -317,6 +327,9 @@ def main() -> int:
         out["fc12_mission"] = mission
         rtf = mission.get("real_time_factor")
         out["fc12_real_time"] = isinstance(rtf, float) and rtf >= 0.98
+    cal = cal.again()
+    print(cal.line(), file=sys.stderr)
+    out.update(normalised(cal, Basis.PYTHON, shares=_cpu_shares(teams + hosted)))
     print(json.dumps(out))
     return 0
 

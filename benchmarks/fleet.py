@@ -8,7 +8,15 @@ Measured from outside the fleet process:
 Every vehicle is armed and switched to OFFBOARD first, then flies a slow circle at 5 m from position+velocity
 setpoints. Prints one JSON object per fleet size, and the summary JSON object on the last line.
 
-    python benchmarks/fleet.py [--sizes 10,50,100,200] [--duration 10] [--warmup 3]
+A size *holds* when its RTF >= 0.98 with >= 115 API messages/s per vehicle. The sweep runs the sizes in order (a
+1-vehicle fleet first, always: the reference of the CPU ratios) and stops after the first size that does not hold
+(``--all-sizes``: run them all). The summary gives the largest size that held, the vehicles held in real time per
+core of CPU the fleet process used there (at least one core counted), the CPU per vehicle of every size as a ratio
+to the 1-vehicle fleet, and the calibration of benchmarks/calibration.py (pure-Python loop basis, measured before
+and after) with the CPU figures in calibration units. The default sweep takes 2-3 minutes on the 2-core dev machine.
+
+    python benchmarks/fleet.py [--sizes 1,10,25,50,100,200] [--all-sizes] [--duration 10] [--warmup 3]
+                               [--sitl-args "--frame-steps 4"]
 """
 
 from __future__ import annotations
@@ -18,21 +26,30 @@ import json
 import math
 import os
 import selectors
+import shlex
 import socket
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
+from enum import Enum
 
 import psutil
+from calibration import Basis, Calibration, normalised
 from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.adapters.mavlink.tlog import split_frames
 from flycam_sitl.adapters.ports import free_udp_block
 
 SP_RATE = 20.0
-BAR = {"vehicles": 100, "rtf": 0.98, "api_msgs_per_vehicle": 115.0}
-
-
+HOLD = {"rtf": 0.98, "api_msgs_per_vehicle": 115.0}  # a size "holds" in real time
+BAR = {"vehicles": 300, **HOLD}  # issue 12's bar on the 2-core dev machine (goal: 1000)
+DEFAULT_SIZES = "1,10,25,50,100,200"
+CONNECT_TIMEOUT_S = 30.0
+MAV_CMD_COMPONENT_ARM_DISARM = 400
+MAV_CMD_DO_SET_MODE = 176
+PX4_OFFBOARD = 0x60000  # custom_mode of PX4's OFFBOARD main mode
+ARMED = 128  # MAV_MODE_FLAG_SAFETY_ARMED
 
 
 class Client:
@@ -107,7 +124,7 @@ class Client:
                                 self.track.setdefault(i, []).append((time.monotonic(), m.time_boot_ms / 1000.0))
                         elif t == "HEARTBEAT":
                             self.custom_mode[i] = m.custom_mode
-                            self.armed[i] = bool(m.base_mode & 128)
+                            self.armed[i] = bool(m.base_mode & ARMED)
                 else:
                     self.api_frames += len(split_frames(data))
 
@@ -125,6 +142,15 @@ class Client:
         q = list(p) + [0.0] * (7 - len(p))
         self.send(i, mavlink.MAVLink_command_long_message(i + 1, 1, cmd, 0, *q))
 
+    def offboard_sampled(self) -> int:
+        return sum(1 for i in self.sample if self.custom_mode[i] == PX4_OFFBOARD and self.armed[i])
+
+    def close(self) -> None:
+        self.sel.close()
+        for s in self.socks:
+            s.close()
+        self.gcs.close()
+
 
 def slope(pts: list[tuple[float, float]]) -> float:
     """Least-squares d(sim)/d(wall): robust to delivery jitter at the window's ends."""
@@ -136,121 +162,226 @@ def slope(pts: list[tuple[float, float]]) -> float:
     return num / den if den > 0 else 0.0
 
 
-def run_size(n: int, duration: float, warmup: float, speed: str) -> dict[str, float]:
-    blk = free_udp_block(3 * n + 1)
-    base, api_local, gcs_local, gcs = blk, blk + n, blk + 2 * n, blk + 3 * n
-    client = Client(n, base, gcs)
-    cmd = [sys.executable, "-m", "flycam_sitl", "sitl", "--vehicles", str(n), "--base-port", str(base),
-           "--api-local-base", str(api_local), "--gcs-local-base", str(gcs_local), "--gcs-port", str(gcs),
-           "--speed", speed, "--log-level", "warning"]  # fmt: skip
+class Phase(Enum):
+    CONNECT = "connect"  # waiting for every vehicle's first datagram
+    ARM = "arm"  # setpoints flowing, arm + OFFBOARD after 0.5 s of them
+    WARMUP = "warmup"
+    MEASURE = "measure"
+    DONE = "done"
+
+
+@dataclass(frozen=True)
+class Ports:
+    base: int  # this process's API peers: base + i
+    api_local: int  # the vehicles' API sockets
+    gcs_local: int  # the vehicles' GCS sockets
+    gcs: int  # this process's GCS port
+
+    @classmethod
+    def free(cls, n: int) -> Ports:
+        blk = free_udp_block(3 * n + 1)
+        return cls(blk, blk + n, blk + 2 * n, blk + 3 * n)
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """Counters at one instant: the measurement is the difference of two."""
+
+    wall: float
+    api: int
+    gcs: int
+    sent: int
+    fleet_cpu: float
+    client_cpu: float
+    rss_mb: float
+    t_boot: dict[int, int]
+
+    @classmethod
+    def take(cls, client: Client, fleet: psutil.Process, me: psutil.Process) -> Snapshot:
+        f, c = fleet.cpu_times(), me.cpu_times()
+        return cls(time.monotonic(), client.api_frames, client.gcs_frames, client.sent, f.user + f.system,
+                   c.user + c.system, fleet.memory_info().rss / 2**20, dict(client.t_boot))
+
+
+def start_fleet(n: int, ports: Ports, speed: str, extra: list[str]) -> subprocess.Popen[str]:
+    """`flycam-sitl sitl` with ``n`` vehicles, returned once it printed "fleet ready"."""
+    cmd = [sys.executable, "-m", "flycam_sitl", "sitl", "--vehicles", str(n), "--base-port", str(ports.base),
+           "--api-local-base", str(ports.api_local), "--gcs-local-base", str(ports.gcs_local),
+           "--gcs-port", str(ports.gcs), "--speed", speed, "--log-level", "warning", *extra]  # fmt: skip
     err = open(os.environ.get("FLEET_BENCH_LOG", os.devnull), "w")  # noqa: SIM115 - closed with the process
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=err, text=True)
+    assert proc.stdout is not None
+    for line in proc.stdout:
+        if line.startswith("fleet ready"):
+            return proc
+    proc.wait(10)
+    raise RuntimeError(f"the fleet of {n} exited with {proc.returncode} before it was ready")
+
+
+def stop_fleet(proc: subprocess.Popen[str], n: int) -> None:
+    proc.terminate()
     try:
-        assert proc.stdout is not None
-        for line in proc.stdout:
-            if line.startswith("fleet ready"):
-                break
-        ps = psutil.Process(proc.pid)
-        me = psutil.Process()
-        t_start = time.monotonic()
-        next_sp = [t_start + k / (SP_RATE * n) for k in range(n)]
-        period = 1.0 / SP_RATE
-        phase = "connect"
-        t_phase = t_start
-        m0: dict[str, float] = {}
-        result: dict[str, float] = {}
-        while True:
-            now = time.monotonic()
-            # setpoints, spread evenly over the period
+        out, _ = proc.communicate(timeout=10)
+        for line in out.splitlines():
+            if line.startswith("fleet stopped"):
+                print(f"# n={n}: {line}", file=sys.stderr)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+
+
+class Schedule:
+    """Setpoints at SP_RATE per vehicle, spread evenly over the period."""
+
+    def __init__(self, n: int, t_start: float) -> None:
+        self.t_start = t_start
+        self.period = 1.0 / SP_RATE
+        self.next = [t_start + k / (SP_RATE * n) for k in range(n)]
+
+    def send_due(self, client: Client, now: float) -> None:
+        for i, due in enumerate(self.next):
+            if due <= now:
+                client.send(i, client.setpoint(i, now - self.t_start))
+                self.next[i] = due + self.period if due + self.period >= now else now + self.period
+
+    def wait(self) -> float:
+        return max(0.0, min(min(self.next) - time.monotonic(), 0.005))
+
+
+def measured(n: int, client: Client, s0: Snapshot, s1: Snapshot) -> dict[str, object]:
+    """The figures of one size from the snapshots at the start and end of its measurement window."""
+    wall = s1.wall - s0.wall
+    rtfs = [slope(pts) for pts in client.track.values() if len(pts) > 10]
+    ends = [(s1.t_boot[i] - s0.t_boot[i]) / 1000.0 / wall for i in s0.t_boot if i in s1.t_boot]
+    cpu = (s1.fleet_cpu - s0.fleet_cpu) / wall
+    r: dict[str, object] = {
+        "vehicles": n,
+        "rtf": round(sum(rtfs) / max(len(rtfs), 1), 4),
+        "rtf_endpoints": round(sum(ends) / max(len(ends), 1), 4),
+        "api_msgs_per_vehicle": round((s1.api - s0.api) / wall / n, 1),
+        "gcs_msgs_per_vehicle": round((s1.gcs - s0.gcs) / wall / n, 1),
+        "setpoints_per_vehicle": round((s1.sent - s0.sent) / wall / n, 1),
+        "cpu_percent_per_vehicle": round(100.0 * cpu / n, 3),
+        "cpu_percent_total": round(100.0 * cpu, 1),
+        "rss_mb": round(s1.rss_mb, 1),
+        "rss_mb_per_vehicle": round(s1.rss_mb / n, 3),
+        "client_cpu_percent": round(100.0 * (s1.client_cpu - s0.client_cpu) / wall, 1),
+        "loadavg_1min": round(os.getloadavg()[0], 2),  # the machine is shared: context for noise
+        "sampled_in_offboard": f"{client.offboard_sampled()}/{len(client.sample)}",
+    }
+    r["holds"] = holds(r)
+    # this process could not feed 20 Hz setpoints: the figures then say more about the client than the fleet
+    r["client_limited"] = float(r["setpoints_per_vehicle"]) < 0.95 * SP_RATE  # type: ignore[arg-type]
+    return r
+
+
+def holds(r: dict[str, object]) -> bool:
+    return float(r["rtf"]) >= HOLD["rtf"] and float(r["api_msgs_per_vehicle"]) >= HOLD["api_msgs_per_vehicle"]  # type: ignore[arg-type]
+
+
+def drive(n: int, client: Client, fleet: psutil.Process, duration: float, warmup: float) -> dict[str, object]:
+    """Connect, arm and switch to OFFBOARD, warm up, measure: one size's phases, setpoints flowing throughout."""
+    me = psutil.Process()
+    t_start = time.monotonic()
+    sched = Schedule(n, t_start)
+    phase, t_phase = Phase.CONNECT, t_start
+    s0: Snapshot | None = None
+    while True:
+        now = time.monotonic()
+        sched.send_due(client, now)
+        if phase is Phase.CONNECT and all(a is not None for a in client.addr):
+            phase, t_phase = Phase.ARM, now
+        elif phase is Phase.CONNECT and now - t_phase > CONNECT_TIMEOUT_S:
+            raise RuntimeError(f"vehicles did not all speak within {CONNECT_TIMEOUT_S:g} s")
+        elif phase is Phase.ARM and now - t_phase > 0.5:  # OFFBOARD needs setpoints already flowing
             for i in range(n):
-                if next_sp[i] <= now:
-                    client.send(i, client.setpoint(i, now - t_start))
-                    next_sp[i] += period
-                    if next_sp[i] < now:
-                        next_sp[i] = now + period
-            if phase == "connect" and all(a is not None for a in client.addr):
-                phase, t_phase = "arm", now
-            elif phase == "arm" and now - t_phase > 0.5:
-                for i in range(n):
-                    client.command(i, 400, 1.0)
-                    client.command(i, 176, 1.0, 6.0, 0.0)
-                phase, t_phase = "warmup", now
-            elif phase == "warmup" and now - t_phase >= warmup:
-                cpu = ps.cpu_times()
-                mc = me.cpu_times()
-                m0 = {"client_cpu": mc.user + mc.system,
-                      "wall": now, "api": client.api_frames, "gcs": client.gcs_frames, "sent": client.sent,
-                      "cpu": cpu.user + cpu.system, "tboot": dict(client.t_boot)}  # type: ignore[dict-item]
-                client.recording = True
-                phase, t_phase = "measure", now
-            elif phase == "measure" and now - t_phase >= duration:
-                cpu = ps.cpu_times()
-                mc = me.cpu_times()
-                wall = now - m0["wall"]
-                tb0: dict[int, int] = m0["tboot"]  # type: ignore[assignment]
-                rtfs = [slope(pts) for pts in client.track.values() if len(pts) > 10]
-                ends = [(client.t_boot[i] - tb0[i]) / 1000.0 / wall for i in tb0 if i in client.t_boot]
-                offboard = sum(1 for i in client.sample if client.custom_mode[i] == 0x60000 and client.armed[i])
-                result = {
-                    "vehicles": n,
-                    "rtf": round(sum(rtfs) / max(len(rtfs), 1), 4),
-                    "rtf_endpoints": round(sum(ends) / max(len(ends), 1), 4),
-                    "api_msgs_per_vehicle": round((client.api_frames - m0["api"]) / wall / n, 1),
-                    "gcs_msgs_per_vehicle": round((client.gcs_frames - m0["gcs"]) / wall / n, 1),
-                    "setpoints_per_vehicle": round((client.sent - m0["sent"]) / wall / n, 1),
-                    "cpu_percent_per_vehicle": round(100.0 * (cpu.user + cpu.system - m0["cpu"]) / wall / n, 3),
-                    "cpu_percent_total": round(100.0 * (cpu.user + cpu.system - m0["cpu"]) / wall, 1),
-                    "rss_mb": round(ps.memory_info().rss / 2**20, 1),
-                    "rss_mb_per_vehicle": round(ps.memory_info().rss / 2**20 / n, 3),
-                    "client_cpu_percent": round(100.0 * (mc.user + mc.system - m0["client_cpu"]) / wall, 1),
-                    "loadavg_1min": round(os.getloadavg()[0], 2),  # the machine is shared: context for noise
-                    "sampled_in_offboard": f"{offboard}/{len(client.sample)}",  # type: ignore[dict-item]
-                }
-                break
-            elif phase == "connect" and now - t_phase > 30:
-                raise RuntimeError("vehicles did not all speak within 30 s")
-            nxt = min(next_sp)
-            client.poll(max(0.0, min(nxt - time.monotonic(), 0.005)))
-        return result
-    finally:
-        proc.terminate()
+                client.command(i, MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+                client.command(i, MAV_CMD_DO_SET_MODE, 1.0, 6.0, 0.0)  # custom, PX4 main mode 6 = OFFBOARD
+            phase, t_phase = Phase.WARMUP, now
+        elif phase is Phase.WARMUP and now - t_phase >= warmup:
+            s0 = Snapshot.take(client, fleet, me)
+            client.recording = True
+            phase, t_phase = Phase.MEASURE, now
+        elif phase is Phase.MEASURE and now - t_phase >= duration:
+            assert s0 is not None
+            return measured(n, client, s0, Snapshot.take(client, fleet, me))
+        client.poll(sched.wait())
+
+
+def run_size(n: int, duration: float, warmup: float, speed: str, extra: list[str] | None = None) -> dict[str, object]:
+    """One fleet of ``n`` vehicles: start it, drive it, stop it."""
+    ports = Ports.free(n)
+    client = Client(n, ports.base, ports.gcs)
+    try:
+        proc = start_fleet(n, ports, speed, extra or [])
         try:
-            out, _ = proc.communicate(timeout=10)
-            for line in out.splitlines():
-                if line.startswith("fleet stopped"):
-                    print(f"# n={n}: {line}", file=sys.stderr)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-        client.sel.close()
-        for s in client.socks:
-            s.close()
-        client.gcs.close()
+            return drive(n, client, psutil.Process(proc.pid), duration, warmup)
+        finally:
+            stop_fleet(proc, n)
+    finally:
+        client.close()
+
+
+def sweep(sizes: list[int], args: argparse.Namespace) -> list[dict[str, object]]:
+    """The sizes in order, the 1-vehicle reference first; stops after the first size that does not hold."""
+    results = []
+    for n in [1, *(s for s in sizes if s != 1)]:
+        r = run_size(n, args.duration, args.warmup, args.speed, shlex.split(args.sitl_args))
+        print(json.dumps(r), flush=True)
+        results.append(r)
+        if not r["holds"] and not args.all_sizes:
+            break
+    return results
+
+
+def summarise(results: list[dict[str, object]], cal: Calibration) -> dict[str, object]:
+    one = results[0]
+    base = max(float(one["cpu_percent_per_vehicle"]), 1e-9)  # type: ignore[arg-type]
+    for r in results:
+        r["cpu_per_vehicle_vs_1"] = round(float(r["cpu_percent_per_vehicle"]) / base, 4)  # type: ignore[arg-type]
+    held = [r for r in results if r["holds"]]
+    top = max(held, key=lambda r: int(r["vehicles"]), default=None)  # type: ignore[call-overload]
+    # a size that holds on less than one core says nothing about more vehicles: count at least one core
+    per_core = (round(int(top["vehicles"]) / max(float(top["cpu_percent_total"]) / 100.0, 1.0), 1)  # type: ignore[call-overload, arg-type]
+                if top else 0.0)
+    shares = {f"cpu_per_vehicle_{r['vehicles']}": float(r["cpu_percent_per_vehicle"]) / 100.0 for r in results}  # type: ignore[arg-type]
+    return {
+        "benchmark": "fleet",
+        "cores": os.cpu_count(),
+        "results": results,
+        "largest_size_held": int(top["vehicles"]) if top else 0,  # type: ignore[call-overload]
+        "vehicles_held_per_core": per_core,  # the largest size held / cores of CPU its fleet process used (>= 1)
+        # False: every size held, the limit lies beyond the sweep and vehicles_held_per_core is a lower bound
+        "limit_found": any(not r["holds"] for r in results),
+        "cpu_per_vehicle_vs_1": {str(r["vehicles"]): r["cpu_per_vehicle_vs_1"] for r in results},
+        "hold": HOLD,
+        "bar": BAR,
+        "bar_met": any(int(r["vehicles"]) >= BAR["vehicles"] and r["holds"] for r in results),  # type: ignore[call-overload]
+        **normalised(cal, Basis.PYTHON, rates={"vehicles_held_per_core": per_core}, shares=shares),
+    }
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", default="10,50,100,200")
-    ap.add_argument("--duration", type=float, default=10.0)
-    ap.add_argument("--warmup", type=float, default=3.0)
+    ap.add_argument("--sizes", default=DEFAULT_SIZES, help="fleet sizes in order (1 is always run first)")
+    ap.add_argument("--all-sizes", action="store_true", help="do not stop after the first size that does not hold")
+    ap.add_argument("--duration", type=float, default=10.0, help="measurement window per size (s)")
+    ap.add_argument("--warmup", type=float, default=3.0, help="flight before the window (s)")
     ap.add_argument("--speed", default="1")
+    ap.add_argument("--sitl-args", default="", help="extra arguments for `flycam-sitl sitl`, one string")
     args = ap.parse_args()
-    sizes = [int(s) for s in args.sizes.split(",")]
-    results = []
-    for n in sizes:
-        r = run_size(n, args.duration, args.warmup, args.speed)
-        print(json.dumps(r), flush=True)
-        results.append(r)
-    bar = next((r for r in results if r["vehicles"] == BAR["vehicles"]), None)
-    summary = {
-        "benchmark": "fleet",
-        "cores": os.cpu_count(),
-        "results": results,
-        "bar": BAR,
-        "bar_met": bool(
-            bar and bar["rtf"] >= BAR["rtf"] and bar["api_msgs_per_vehicle"] >= BAR["api_msgs_per_vehicle"]
-        ),
-    }
-    print(json.dumps(summary))
+    try:
+        sizes = [int(s) for s in args.sizes.split(",")]
+    except ValueError:
+        ap.error(f"--sizes: expected comma-separated integers, got {args.sizes!r}")
+    if any(s < 1 for s in sizes):
+        ap.error("--sizes: every size must be >= 1")
+    cal = Calibration.measure()
+    print(cal.line(), file=sys.stderr, flush=True)
+    results = sweep(sizes, args)
+    cal = cal.again()
+    print(cal.line(), file=sys.stderr)
+    print(json.dumps(summarise(results, cal)))
     return 0
 
 

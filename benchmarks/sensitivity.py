@@ -1,7 +1,9 @@
 """Sensitivity sweep behind docs/reproduction.md: where our own choices (unpublished constants of ref. [16], the
 reading of the sinusoid's units, the target size, the initial distribution, the airframe's yaw authority) drive a
 result of the paper's Sec. IV. Each row re-runs one mission of mission/ with a few fields replaced, through the same
-campaign engine, and prints one markdown table row; the last line is one JSON object with all rows.
+campaign engine, and prints one markdown table row; the last line is one JSON object with all rows, the total wall
+time and vehicle-steps/s, and the calibration of benchmarks/calibration.py (numba kernel basis, measured before and
+after) with those figures in calibration units.
 
     python benchmarks/sensitivity.py [--runs 50] [--workers 2]
 """
@@ -12,12 +14,14 @@ import argparse
 import dataclasses
 import json
 import multiprocessing as mp
+import sys
 import time
 import warnings
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from calibration import Basis, Calibration, normalised
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -92,6 +96,7 @@ def _row(args: tuple[int, int]) -> dict[str, Any]:
         "views_second_half": float(views2.mean()),
         "views_side_vs_front_rear": [float(views2[side].mean()), float(views2[fr].mean())],
         "wall_s": round(time.perf_counter() - t0, 2),
+        "vehicle_steps": runs * n * m.steps * m.substeps,
     }
 
 
@@ -105,8 +110,14 @@ def main() -> int:
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
     jobs = [(i, args.runs) for i in range(len(ROWS))]
+    cal = Calibration.measure()
+    print(cal.line(), file=sys.stderr, flush=True)
+    t0 = time.perf_counter()
     with mp.get_context("spawn").Pool(args.workers) as pool:
         rows = pool.map(_row, jobs)
+    wall = time.perf_counter() - t0
+    cal = cal.again()
+    print(cal.line(), file=sys.stderr)
     print("| change | mission | reached eps | time to eps (s) | formation time (s) | time to 0.25 m (s) "
           "| min sep (m) | collision runs | views 2nd half | side / front+rear |")
     print("|---|---|---|---|---|---|---|---|---|---|")
@@ -115,7 +126,10 @@ def main() -> int:
               f"| {_fmt(r['formation_time_s'])} | {_fmt(r['converge_time_s'])} | {r['min_sep_m']:.2f} "
               f"| {r['collision_runs']}/{r['runs']} | {r['views_second_half']:.2f} "
               f"| {r['views_side_vs_front_rear'][0]:.2f} / {r['views_side_vs_front_rear'][1]:.2f} |")
-    print(json.dumps({"benchmark": "sensitivity", "rows": rows}))
+    steps = sum(r["vehicle_steps"] for r in rows)
+    norm = normalised(cal, Basis.NUMBA, rates={"vehicle_steps": steps / wall}, durations={"wall_s": wall})
+    print(json.dumps({"benchmark": "sensitivity", "workers": args.workers, "wall_s": round(wall, 2),
+                      "vehicle_steps": steps, "vehicle_steps_per_s": round(steps / wall), "rows": rows, **norm}))
     return 0
 
 
