@@ -270,6 +270,8 @@ def measured(n: int, client: Client, s0: Snapshot, s1: Snapshot) -> dict[str, ob
         "sampled_in_offboard": f"{client.offboard_sampled()}/{len(client.sample)}",
     }
     r["holds"] = holds(r)
+    # fell behind on less than 80 % of a core: the machine was busy with other work, not the fleet at its limit
+    r["cpu_starved"] = not r["holds"] and 100.0 * cpu < 80.0
     # this process could not feed 20 Hz setpoints: the figures then say more about the client than the fleet
     r["client_limited"] = float(r["setpoints_per_vehicle"]) < 0.95 * SP_RATE  # type: ignore[arg-type]
     return r
@@ -351,8 +353,9 @@ def summarise(results: list[dict[str, object]], cal: Calibration) -> dict[str, o
         "results": results,
         "largest_size_held": int(top["vehicles"]) if top else 0,  # type: ignore[call-overload]
         "vehicles_held_per_core": per_core,  # the largest size held / cores of CPU its fleet process used (>= 1)
-        # False: every size held, the limit lies beyond the sweep and vehicles_held_per_core is a lower bound
-        "limit_found": any(not r["holds"] for r in results),
+        # False: every size held (or the first that did not was starved of CPU by other work), so the limit lies
+        # beyond the sweep or was not measured, and vehicles_held_per_core is a lower bound
+        "limit_found": any(not r["holds"] and not r["cpu_starved"] for r in results),
         "cpu_per_vehicle_vs_1": {str(r["vehicles"]): r["cpu_per_vehicle_vs_1"] for r in results},
         "hold": HOLD,
         "bar": BAR,
