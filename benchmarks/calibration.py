@@ -23,6 +23,7 @@ from __future__ import annotations
 import json
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum
 
@@ -55,11 +56,11 @@ def python_loop(n: int = PYTHON_LOOP_ITERATIONS) -> int:
     return s
 
 
-def _best(fn: object, arg: int, repeats: int) -> float:
+def _best(fn: Callable[[int], object], arg: int, repeats: int) -> float:
     best = float("inf")
     for _ in range(repeats):
         t0 = time.perf_counter()
-        fn(arg)  # type: ignore[operator]
+        fn(arg)
         best = min(best, time.perf_counter() - t0)
     return best
 
@@ -91,9 +92,9 @@ class Calibration:
 
     def seconds(self, basis: Basis) -> float:
         """Mean of the before/after measurements of ``basis``."""
-        before = getattr(self, basis.value)
+        before = float(getattr(self, basis.value))
         after = getattr(self, basis.value + "_after")
-        return before if after is None else 0.5 * (before + after)
+        return before if after is None else 0.5 * (before + float(after))
 
     def rate(self, per_s: float, basis: Basis) -> float:
         """A rate per wall second as a rate per calibration-second."""
