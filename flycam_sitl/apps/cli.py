@@ -21,6 +21,8 @@ COMMANDS: dict[str, str] = {
     "report": "flycam_sitl.apps.campaign.report_cli",
     "lee2010": "flycam_sitl.apps.lee2010",
     "router": "flycam_sitl.apps.router",
+    "replay": "flycam_sitl.apps.replay.cli",
+    "view": "flycam_sitl.apps.view.cli",
 }
 
 

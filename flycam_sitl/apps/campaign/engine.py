@@ -43,6 +43,7 @@ class ChunkResult:
     final_err: F64  # (R, N) |x - g| at the end (m)
     saturated_frac: F64  # (R, N) fraction of law steps in which a rotor command was clipped
     x: F64 | None = None  # (R, K+1, N, 3) positions (only with record_positions)
+    att: F64 | None = None  # (R, K+1, N, 3, 3) attitudes (only with record_positions; not stored in chunks)
 
     @property
     def runs(self) -> int:
@@ -124,6 +125,7 @@ def simulate(
     min_sep = np.empty((r, k_steps + 1))
     close = np.zeros((r, n, n), dtype=bool)
     xs = np.empty((r, k_steps + 1, n, 3)) if record_positions else None
+    atts = np.empty((r, k_steps + 1, n, 3, 3)) if record_positions else None
     eye = np.eye(n, dtype=bool)[None]
 
     def measure(k: int) -> None:
@@ -138,8 +140,9 @@ def simulate(
         d = np.where(eye, np.inf, d)
         min_sep[:, k] = d.min(axis=(1, 2)) if n > 1 else np.inf
         close[:] |= d < mission.collision_distance_m
-        if xs is not None:
+        if xs is not None and atts is not None:
             xs[:, k] = x
+            atts[:, k] = state.R.reshape(r, n, 3, 3)
 
     measure(0)
     for k in range(k_steps):
@@ -173,4 +176,5 @@ def simulate(
         final_err=dist[:, -1, :].copy(),
         saturated_frac=sat_count / max(k_steps, 1),
         x=xs,
+        att=atts,
     )

@@ -17,6 +17,8 @@ from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, TargetWatc
 from flycam_sitl.apps.mission_run import metrics as mx
 from flycam_sitl.apps.mission_run.children import Child, cpu_seconds
 from flycam_sitl.apps.mission_run.plots import plot_all
+from flycam_sitl.apps.replay.draw import Flight
+from flycam_sitl.apps.replay.render import draw_flight
 from flycam_sitl.core.state import VehicleState
 
 
@@ -192,8 +194,11 @@ class Runner:
         }
         metrics = mx.summarize(m, s, x, extra)
         (self.out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-        np.savez_compressed(self.out / "truth.npz", t=t, x=x, R=R, goal_error=s.goal_error, views=s.views)
+        np.savez_compressed(self.out / "truth.npz", t=t, x=x, R=R, goal_error=s.goal_error, views=s.views,
+                            mission=str(m.path.resolve()))  # fmt: skip
         plot_all(s, self.out, m.name, m.epsilon_m)
+        if len(t):  # trajectories.png and flight.gif (flycam-sitl replay redraws them from truth.npz)
+            draw_flight(Flight(m, t, x, R, s.views, label=m.name), self.out)
         self._say(f"  formation reached: {metrics['formation_reached']}  time to formation "
                   f"{metrics['time_to_formation_s']}  min separation {metrics['min_separation_m']:.2f} m  "
                   f"collisions {len(metrics['collisions'])}  views {np.round(metrics['mean_vertices_in_view'], 2)}")
