@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from flycam_sitl.apps.replay.draw import GIF_FPS, MAX_FRAMES, VIEW_CMAP, Flight, target_outline, camera_colours, pyplot
+from flycam_sitl.apps.replay.draw import GIF_FPS, MAX_FRAMES, VIEW_CMAP, Flight, camera_colours, pyplot, target_outline
 from flycam_sitl.core.camera import camera_axes_body
 
 HEADING_M = 1.5  # length of the heading tick (m)
@@ -85,7 +85,8 @@ class _Scene:
         (self.path,) = ax.plot([], [], "k--", lw=0.8)
         (self.box,) = ax.plot([], [], "k-", lw=1.6)
         self.slot_pts = ax.scatter(self.slots[0][:, 1], self.slots[0][:, 0], marker="x", c="k", s=30, zorder=4)
-        self.cams = ax.scatter(f.x[0][:, 1], f.x[0][:, 0], c=camera_colours(self.n), s=36, edgecolors="k", linewidths=0.5, zorder=5)
+        self.cams = ax.scatter(f.x[0][:, 1], f.x[0][:, 0], c=camera_colours(self.n), s=36, edgecolors="k",
+                               linewidths=0.5, zorder=5)  # fmt: skip
         self.heads = LineCollection([], colors="k", linewidths=1.2, zorder=6)
         ax.add_collection(self.heads)
         self.clock = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", fontsize=10, family="monospace",
@@ -152,7 +153,7 @@ def draw_animation(f: Flight, out: Path, fps: float = GIF_FPS, max_frames: int =
 
 
 def _write_mp4(frames: list[np.ndarray], path: Path, fps: float) -> Path:
-    import imageio_ffmpeg
+    import imageio_ffmpeg  # type: ignore[import-not-found]
 
     h, w = frames[0].shape[:2]
     writer: Any = imageio_ffmpeg.write_frames(str(path), (w, h), fps=fps, quality=7, macro_block_size=1)

@@ -109,7 +109,8 @@ def draw_trajectories(f: Flight, path: Path) -> Path:
     ax.legend(fontsize=7, loc="best")
     for i in range(n):
         ax_alt.plot(f.t, -f.x[:, i, 2], color=cols[i], lw=1.0)
-    ax_alt.axhline(m.formation.altitude_m, color="k", ls="--", lw=0.8, label=f"slot altitude {m.formation.altitude_m:g} m")
+    h = m.formation.altitude_m
+    ax_alt.axhline(h, color="k", ls="--", lw=0.8, label=f"slot altitude {h:g} m")
     ax_alt.set_xlabel("time since the target started (s)")
     ax_alt.set_ylabel("altitude (m)")
     ax_alt.grid(True, alpha=0.3)
