@@ -76,6 +76,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--spawn", type=_spawn, default=None, metavar="N,E;N,E;...",
                    help="ground position (north, east m from home) of every vehicle, instead of the row")
     p.add_argument("--truth-shm", default=None, metavar="NAME", help="publish ground truth in shared memory NAME")
+    p.add_argument("--view", nargs="?", type=_PORT, const=8765, default=None, metavar="PORT",
+                   help="also serve the live view on http://127.0.0.1:PORT/ (default 8765; docs/view.md)")
     p.add_argument("--log-level", default="info", choices=["debug", "info", "warning", "error"])
     p.set_defaults(_parser=p)
 
@@ -83,6 +85,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import gc
     import logging
+    import os
     import signal
     import sys
     import time
@@ -92,6 +95,8 @@ def run(args: argparse.Namespace) -> int:
     from flycam_sitl.adapters.mavlink.signing import SigningKeyError, load_key
     from flycam_sitl.apps.sitl.config import DEFAULT_HOME, FleetConfig
     from flycam_sitl.apps.sitl.fleet import Fleet, load_airframe
+    from flycam_sitl.apps.sitl.status import attach as attach_status
+    from flycam_sitl.apps.view.launch import spawn_view
 
     parser: argparse.ArgumentParser | None = getattr(args, "_parser", None)
 
@@ -115,7 +120,8 @@ def run(args: argparse.Namespace) -> int:
         vehicles=args.vehicles, airframe=args.airframe, base_port=args.base_port, gcs_port=args.gcs_port,
         api_local_base=args.api_local_base, gcs_local_base=args.gcs_local_base, speed=args.speed,
         home=args.home or DEFAULT_HOME, bind=args.bind, tlog_dir=args.tlog, signing_key=key, seed=args.seed,
-        physics_rate=args.physics_rate, frame_steps=args.frame_steps, spacing=args.spacing, truth_shm=args.truth_shm,
+        physics_rate=args.physics_rate, frame_steps=args.frame_steps, spacing=args.spacing,
+        truth_shm=args.truth_shm or (f"flycam_view_{os.getpid()}" if args.view is not None else None),
         spawn=args.spawn,
     )  # fmt: skip
     problems = cfg.validate()
@@ -136,6 +142,8 @@ def run(args: argparse.Namespace) -> int:
         fleet._stop.set()
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    status = attach_status(fleet)  # mode, armed, battery, link health beside the truth (the live view reads both)
+    view = spawn_view(cfg.truth_shm, args.view) if args.view is not None and cfg.truth_shm else None
     try:
         for line in fleet.describe():
             print(line)
@@ -152,7 +160,12 @@ def run(args: argparse.Namespace) -> int:
         print(f"fleet stopped: sim {fleet.t:.2f} s in {wall:.2f} s wall (RTF {fleet.t / max(wall, 1e-9):.3f}), "
               f"{fleet.overruns} overruns", flush=True)  # fmt: skip
     finally:
+        if view is not None:
+            view.terminate()
+            view.wait(10)
         fleet.close()
+        if status is not None:
+            status.close()
         for s, h in old.items():
             signal.signal(s, h)
     return 0

@@ -1,0 +1,66 @@
+"""The live view's Zenoh side: the target state and the agents present, with the mission's formation (optional)."""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, TargetWatch
+from flycam_sitl.apps.view.source import Formation, Frame, Snapshot, TargetView, vehicle_columns
+from flycam_sitl.core import so3
+
+
+@dataclass
+class Bus:
+    """Zenoh watchers (None without ``--zenoh``) and the formation (None without ``--mission``)."""
+
+    watch: TargetWatch | None = None
+    agents: NeighbourTable | None = None
+    formation: Formation | None = None
+
+
+@contextlib.contextmanager
+def open_bus(zenoh_config: str | None, fleet: str | None, offsets: np.ndarray | None) -> Iterator[Bus]:
+    """Subscribe to the fleet's target and agent states for the block's duration (nothing without a config)."""
+    formation = Formation(offsets) if offsets is not None else None
+    if zenoh_config is None or fleet is None:
+        yield Bus(formation=formation)
+        return
+    from flycam_sitl.adapters.zenoh_bus import session
+
+    watch = TargetWatch(stale_after_s=2.0)
+    agents = NeighbourTable(own_id=-1, stale_after_s=2.0)
+    with session.open_session(session.config_for(zenoh_config)) as z:
+        with watch.attached(z, fleet), agents.attached(z, fleet):
+            yield Bus(watch, agents, formation)
+
+
+def _target(frame: Frame, bus: Bus, x: np.ndarray) -> None:
+    tgt: Any = bus.watch.latest() if bus.watch is not None else None
+    if tgt is None:
+        return
+    r = so3.quat_to_R(np.asarray(tgt.q, dtype=np.float64)[None])[0]
+    started = tgt.started
+    frame.target = TargetView(round(float(tgt.x[0]), 2), round(float(tgt.x[1]), 2),
+                              round(math.degrees(math.atan2(r[1, 0], r[0, 0])), 1), float(tgt.size[0]),
+                              float(tgt.size[1]), round(float(tgt.t - tgt.t0), 2) if started else None)  # fmt: skip
+    if bus.formation is not None:
+        slots = bus.formation.slots(tgt.x, tgt.q)
+        frame.slots = np.round(slots[:, :2], 2).tolist()
+        frame.error = np.round(bus.formation.errors(x, slots), 3).tolist()
+
+
+def build_frame(seq: int, state: str, session: int, snap: Snapshot | None, bus: Bus) -> Frame:
+    frame = Frame(seq, state, session)
+    if snap is None:
+        return frame
+    vehicle_columns(frame, snap)
+    if bus.agents is not None:
+        frame.agents = len(bus.agents.present())
+    _target(frame, bus, snap.rows[:, 0:3])
+    return frame
