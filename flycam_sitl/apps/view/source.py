@@ -83,16 +83,21 @@ class FleetSource:
             self._detach()
             self.state = "stale"
             return None
+        status = self._read_status(len(rows))
+        self.state = "live"
+        return Snapshot(t, rows, status)
+
+    def _read_status(self, n: int) -> Status | None:
+        if self._status is not None and self._status.n != n:  # opened while the writer was setting it up
+            self._status.close()
+            self._status = None
         if self._status is None:
             try:
                 self._status = StatusReader(self.name)
             except FileNotFoundError:
-                pass
-        status = self._status.read() if self._status is not None else None
-        if status is not None and len(status.rows) != len(rows):
-            status = None
-        self.state = "live"
-        return Snapshot(t, rows, status)
+                return None
+        status = self._status.read()
+        return status if status is not None and len(status.rows) == n else None
 
     def close(self) -> None:
         self._detach()

@@ -115,9 +115,15 @@ function drawMap(f) {
     g.closePath();
     g.fillStyle = f.armed[i] ? col : "#fff";
     g.fill();
-    g.lineWidth = 2;
-    g.strokeStyle = f.armed[i] ? linkColour(f.link_age[i] ?? -1) : col;
+    g.lineWidth = 1.5;
+    g.strokeStyle = col;
     g.stroke();
+    if (f.n <= 200) { // link health: a ring around the vehicle
+      g.beginPath();
+      g.arc(x, y, r * 2, 0, 2 * Math.PI);
+      g.strokeStyle = linkColour(f.link_age[i] ?? -1);
+      g.stroke();
+    }
     g.lineWidth = 1;
     if (f.n <= 60) {
       g.fillStyle = "#000";
@@ -197,7 +203,7 @@ function setupTable() {
     });
   });
   $("legend").innerHTML = Object.entries(MODE_COLOURS).map(([m, c]) => '<span><i style="background:' + c + '"></i>' + m + "</span>").join("") +
-    "<span>hollow: disarmed; outline: link (green &lt; 1.5 s, orange &lt; 5 s, red stale, grey none)</span>";
+    "<span>hollow: disarmed; ring: link (green &lt; 1.5 s, orange &lt; 5 s, red stale, grey none)</span>";
 }
 
 setupTable();
