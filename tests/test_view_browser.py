@@ -8,7 +8,6 @@ import os
 import re
 import signal
 import struct
-import subprocess
 import threading
 import uuid
 from collections.abc import Iterator
@@ -173,11 +172,13 @@ def test_replay_files_open_in_chromium(tmp_path: Path) -> None:
     try:
         with Browser(f"http://127.0.0.1:{httpd.server_address[1]}/index.html") as b:
             sizes = b.wait_for("(() => { const p = document.getElementById('png'), g = document.getElementById('gif');"
-                               " return p && g && p.complete && g.complete && p.naturalWidth > 0 && g.naturalWidth > 0 && "
-                               "[p.naturalWidth, p.naturalHeight, g.naturalWidth, g.naturalHeight]; })()", 30)
+                               " return p && g && p.complete && g.complete && p.naturalWidth > 0 &&"
+                               " g.naturalWidth > 0 && [p.naturalWidth, p.naturalHeight, g.naturalWidth,"
+                               " g.naturalHeight]; })()", 30)  # fmt: skip
             assert sizes == [800, 900, 560, 560]
             frames = b.evaluate_async("(async () => { if (!('ImageDecoder' in window)) return -1;"
-                                " const d = new ImageDecoder({data: (await fetch('flight.gif')).body, type: 'image/gif'});"
+                                " const d = new ImageDecoder({data: (await fetch('flight.gif')).body,"
+                                " type: 'image/gif'});"
                                 " await d.tracks.ready; return d.tracks.selectedTrack.frameCount; })()")  # fmt: skip
     finally:
         httpd.shutdown()
