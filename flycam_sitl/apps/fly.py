@@ -3,7 +3,8 @@
 Starts the SITL fleet (one process, ground truth over shared memory), the target process and one agent process
 per drone, links them through a zenoh router hosted here (loopback TCP on a free port, multicast scouting off),
 prints progress while the mission runs, then writes DIR/metrics.json, DIR/distance_to_goal.png, DIR/views.png,
-DIR/tlogs/*.tlog (every vehicle's MAVLink traffic), DIR/logs/*.log and DIR/truth.npz.
+DIR/tlogs/*.tlog (every vehicle's MAVLink traffic), DIR/logs/*.log, DIR/truth.npz, DIR/trajectories.png and
+DIR/flight.gif (flycam-sitl replay redraws them). ``--view`` serves the live view meanwhile (docs/view.md).
 """
 
 from __future__ import annotations
@@ -44,6 +45,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--agent-hosts", type=ct.integer(0, 1000), default=0, metavar="K",
                    help="run the agents in K multi-agent processes sharing a zenoh session each "
                         "(0 = one process per drone, default; docs/agent.md)")
+    p.add_argument("--view", nargs="?", type=ct.integer(1, 65535, "a port number"), const=8765, default=None,
+                   metavar="PORT", help="serve the live view on http://127.0.0.1:PORT/ (default 8765; docs/view.md)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
 
 
@@ -62,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
 
     runner = Runner(mission, out, duration=args.duration or mission.duration_s, speed=args.speed,
                     startup_timeout=args.startup_timeout, progress=not args.quiet, setpoint=args.setpoint,
-                    accel_lead=args.accel_lead, agent_hosts=args.agent_hosts)  # fmt: skip
+                    accel_lead=args.accel_lead, agent_hosts=args.agent_hosts, view_port=args.view)  # fmt: skip
 
     def _stop(signum: int, _frame: object) -> None:
         raise KeyboardInterrupt(f"signal {signum}")  # unwinds through the runner's cleanup (children, fleet)

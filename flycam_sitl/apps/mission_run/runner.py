@@ -19,13 +19,14 @@ from flycam_sitl.apps.mission_run.children import Child, cpu_seconds
 from flycam_sitl.apps.mission_run.plots import plot_all
 from flycam_sitl.apps.replay.draw import Flight
 from flycam_sitl.apps.replay.render import draw_flight
+from flycam_sitl.apps.view.launch import view_argv
 from flycam_sitl.core.state import VehicleState
 
 
 class Runner:
     def __init__(self, mission: Mission, out: Path, duration: float, speed: float = 1.0,
                  startup_timeout: float = 120.0, progress: bool = True, setpoint: str = "va",
-                 accel_lead: float = 0.2, agent_hosts: int = 0) -> None:  # fmt: skip
+                 accel_lead: float = 0.2, agent_hosts: int = 0, view_port: int | None = None) -> None:  # fmt: skip
         self.mission = mission
         self.out = out
         self.duration = duration
@@ -35,6 +36,7 @@ class Runner:
         self.setpoint = setpoint
         self.accel_lead = accel_lead
         self.agent_hosts = agent_hosts  # 0: one agent process per drone; K: the agents in K hosts (docs/agent.md)
+        self.view_port = view_port  # serve the live view (docs/view.md) on this port
         self.children: list[Child] = []
         self.fleet: Any = None
         self.cpu: dict[str, float] = {}
@@ -77,6 +79,10 @@ class Runner:
             fleet.start()
             _t, _rows, spawn = fleet.truth()
             mpath = str(m.path)
+            if self.view_port is not None:
+                argv = view_argv(cfg.truth_shm or "", self.view_port, str(zfile), fleet_name, mpath)
+                self.children.append(Child("view", argv, out / "logs" / "view.log"))
+                self._say(f"  live view: http://127.0.0.1:{self.view_port}/")
             self.children.append(Child("target", [
                 "target", "--mission", mpath, "--zenoh", str(zfile), "--fleet", fleet_name,
                 "--clock", f"mavlink:udpin:127.0.0.1:{gcs}", "--wait-agents", str(n)], out / "logs" / "target.log"))

@@ -18,12 +18,24 @@ from flycam_sitl.apps.replay.draw import GIF_FPS, MAX_FRAMES, VIEW_CMAP, Flight,
 from flycam_sitl.core.camera import camera_axes_body
 
 HEADING_M = 1.5  # length of the heading tick (m)
+FIXED_MAX_M = 80.0  # a flight that fits in a square this size is drawn in one fixed window (fast: blitting)
 
 
 def _window(f: Flight, tgt_x: np.ndarray) -> float:
     """Half-width (m) of the window around the target that holds every camera during the whole flight."""
     rel = np.abs(f.x[..., :2] - tgt_x[:, None, :2])
     return float(max(10.0, rel.max() + 2.5))
+
+
+def fixed_window(f: Flight, tgt_x: np.ndarray) -> tuple[float, float, float] | None:
+    """(east centre, north centre, half side) of a square holding the whole flight, or None if it is too large."""
+    pts = np.concatenate([f.x[..., :2].reshape(-1, 2), tgt_x[:, :2]])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    half = float(max(hi - lo) / 2 + 3.0)
+    if 2 * half > FIXED_MAX_M:
+        return None
+    centre = (lo + hi) / 2
+    return float(centre[1]), float(centre[0]), half
 
 
 def frame_indices(t: np.ndarray, fps: float = GIF_FPS, max_frames: int = MAX_FRAMES) -> np.ndarray:
@@ -93,13 +105,27 @@ class _Scene:
                              bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "none"})  # fmt: skip
         sm = plt.cm.ScalarMappable(cmap=self.cmap, norm=plt.Normalize(0, 8))
         self.fig.colorbar(sm, ax=ax, fraction=0.046, pad=0.03, label="target vertices in view")
+        self.dynamic = [self.cones, self.path, self.box, self.slot_pts, self.cams, self.heads, self.clock]
+        self.fixed = fixed_window(f, self.tgt.x)
+        self.background: Any = None
+        if self.fixed is not None:  # draw the static parts once, then only the moving artists (blitting)
+            e0, n0, half = self.fixed
+            ax.set_xlim(e0 - half, e0 + half)
+            ax.set_ylim(n0 - half, n0 + half)
+            ax.plot(self.tgt.x[:, 1], self.tgt.x[:, 0], ":", color="0.6", lw=0.8)
+            for art in self.dynamic:
+                art.set_animated(True)
         self.fig.tight_layout()
+        if self.fixed is not None:
+            self.fig.canvas.draw()
+            self.background = self.fig.canvas.copy_from_bbox(self.fig.bbox)
 
     def update(self, k: int) -> None:
         f, tgt = self.f, self.tgt
-        e0, n0 = float(tgt.x[k, 1]), float(tgt.x[k, 0])
-        self.ax.set_xlim(e0 - self.half, e0 + self.half)
-        self.ax.set_ylim(n0 - self.half, n0 + self.half)
+        if self.fixed is None:  # follow the target
+            e0, n0 = float(tgt.x[k, 1]), float(tgt.x[k, 0])
+            self.ax.set_xlim(e0 - self.half, e0 + self.half)
+            self.ax.set_ylim(n0 - self.half, n0 + self.half)
         self.cones.set_verts(list(_cones(f, k, self.axes_body, self.arc)))
         self.cones.set_facecolor(self.cmap(f.views[k] / 8.0))
         self.path.set_data(tgt.x[: k + 1, 1], tgt.x[: k + 1, 0])
@@ -115,7 +141,13 @@ class _Scene:
         self.clock.set_text(f"t = {f.t[k]:5.1f} s   views {f.views[k].mean():.1f}/8")
 
     def rgb(self) -> np.ndarray:
-        self.fig.canvas.draw()
+        canvas = self.fig.canvas
+        if self.background is None:
+            canvas.draw()
+        else:
+            canvas.restore_region(self.background)
+            for art in self.dynamic:
+                self.ax.draw_artist(art)
         buf = np.asarray(self.fig.canvas.buffer_rgba())
         return np.ascontiguousarray(buf[..., :3])
 
@@ -143,7 +175,7 @@ def draw_animation(f: Flight, out: Path, fps: float = GIF_FPS, max_frames: int =
     finally:
         scene.close()
     gif = out / "flight.gif"
-    images = [Image.fromarray(a).quantize(colors=128, method=Image.Quantize.MEDIANCUT) for a in frames]
+    images = [Image.fromarray(a).quantize(colors=128, method=Image.Quantize.FASTOCTREE) for a in frames]
     images[0].save(gif, save_all=True, append_images=images[1:], duration=max(20, round(step_s * 1000)), loop=0,
                    optimize=False)  # fmt: skip
     paths = [gif]

@@ -127,10 +127,10 @@ function drawMap(f) {
     g.lineWidth = 1;
     if (f.n <= 60) {
       g.fillStyle = "#000";
-      g.fillText(String(i + 1), x + r + 2, y - r);
-      const batt = f.battery[i] ?? 0;
+      g.fillText(String(i + 1), x + 2 * r + 2, y - r);
+      const batt = f.battery[i] ?? 0; // battery: a bar beside the ring
       g.fillStyle = batt > 30 ? "#2ca02c" : "#d62728";
-      g.fillRect(x + r + 2, y + 2, (batt / 100) * 14, 3);
+      g.fillRect(x + 2 * r + 2, y + 2, (batt / 100) * 14, 3);
     }
   }
 }
