@@ -82,7 +82,9 @@ def test_source_reads_truth_and_status_and_frames_carry_them(shm_name: str) -> N
         tw.close()
 
 
-def test_source_notices_a_stopped_fleet_and_attaches_to_the_next(shm_name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_source_notices_a_stopped_fleet_and_attaches_to_the_next(
+    shm_name: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
     monkeypatch.setattr(src, "STALE_S", 0.2)
     source = FleetSource(shm_name)
     assert source.poll() is None and source.state == "waiting"
