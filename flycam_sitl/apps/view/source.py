@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
@@ -158,7 +158,10 @@ class Frame:
     agents: int = 0
 
     def to_json(self) -> bytes:
-        return json.dumps(asdict(self), separators=(",", ":"), allow_nan=False).encode()
+        # a shallow dict: dataclasses.asdict would deep-copy every column (1000 vehicles: most of the cost)
+        d = {f.name: getattr(self, f.name) for f in fields(self)}
+        d["target"] = asdict(self.target) if self.target is not None else None
+        return json.dumps(d, separators=(",", ":"), allow_nan=False).encode()
 
 
 def _r(a: np.ndarray, digits: int) -> list[float]:
