@@ -110,9 +110,7 @@ def test_source_notices_a_stopped_fleet_and_attaches_to_the_next(
 def test_formation_slots_turn_with_the_target_and_errors_are_distances() -> None:
     offsets = np.array([[6.0, 0.0, -7.0], [0.0, 6.0, -7.0]])
     f = Formation(offsets)
-    yaw = math.pi / 2  # the target heads east
-    q = np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
-    slots = f.slots(np.array([10.0, 20.0, 0.0]), q)
+    slots = f.slots(np.array([10.0, 20.0, 0.0]), math.pi / 2)  # the target heads east
     assert np.allclose(slots, [[10.0, 26.0, -7.0], [4.0, 20.0, -7.0]])
     x = np.array([[10.0, 26.0, -7.0], [4.0, 23.0, -3.0], [0.0, 0.0, 0.0]])  # a third vehicle has no slot
     assert np.allclose(Formation.errors(x, slots), [0.0, 5.0])

@@ -13,6 +13,7 @@ import numpy as np
 from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, TargetWatch
 from flycam_sitl.apps.view.source import Formation, Frame, Snapshot, TargetView, vehicle_columns
 from flycam_sitl.core import so3
+from flycam_sitl.core.state import SL_X
 
 
 @dataclass
@@ -40,17 +41,25 @@ def open_bus(zenoh_config: str | None, fleet: str | None, offsets: np.ndarray | 
             yield Bus(watch, agents, formation)
 
 
-def _target(frame: Frame, bus: Bus, x: np.ndarray) -> None:
+MAX_EXTRAPOLATION_S = 1.0
+
+
+def _target(frame: Frame, bus: Bus, t_truth: float, x: np.ndarray) -> None:
     tgt: Any = bus.watch.latest() if bus.watch is not None else None
     if tgt is None:
         return
+    # the target sample is a few tens of ms older than the truth: bring it to the truth's sim time (at 2 m/s,
+    # 50 ms of lag would read as 0.1 m of formation error)
+    dt = float(np.clip(t_truth - tgt.t, -MAX_EXTRAPOLATION_S, MAX_EXTRAPOLATION_S))
+    pos = tgt.x + tgt.v * dt + 0.5 * tgt.a * dt * dt
     r = so3.quat_to_R(np.asarray(tgt.q, dtype=np.float64)[None])[0]
+    yaw = math.atan2(r[1, 0], r[0, 0]) + float(tgt.omega[2]) * dt
     started = tgt.started
-    frame.target = TargetView(round(float(tgt.x[0]), 2), round(float(tgt.x[1]), 2),
-                              round(math.degrees(math.atan2(r[1, 0], r[0, 0])), 1), float(tgt.size[0]),
-                              float(tgt.size[1]), round(float(tgt.t - tgt.t0), 2) if started else None)  # fmt: skip
+    frame.target = TargetView(round(float(pos[0]), 2), round(float(pos[1]), 2), round(math.degrees(yaw), 1),
+                              float(tgt.size[0]), float(tgt.size[1]),
+                              round(t_truth - float(tgt.t0), 2) if started else None)  # fmt: skip
     if bus.formation is not None:
-        slots = bus.formation.slots(tgt.x, tgt.q)
+        slots = bus.formation.slots(pos, yaw)
         frame.slots = np.round(slots[:, :2], 2).tolist()
         frame.error = np.round(bus.formation.errors(x, slots), 3).tolist()
 
@@ -62,5 +71,5 @@ def build_frame(seq: int, state: str, session: int, snap: Snapshot | None, bus: 
     vehicle_columns(frame, snap)
     if bus.agents is not None:
         frame.agents = len(bus.agents.present())
-    _target(frame, bus, snap.rows[:, 0:3])
+    _target(frame, bus, snap.t, snap.rows[:, SL_X])
     return frame

@@ -109,8 +109,9 @@ class Formation:
     def __init__(self, offsets: np.ndarray) -> None:
         self.offsets = np.asarray(offsets, dtype=np.float64)
 
-    def slots(self, target_x: np.ndarray, target_q: np.ndarray) -> np.ndarray:
-        r_t = so3.quat_to_R(np.asarray(target_q, dtype=np.float64)[None])[0]
+    def slots(self, target_x: np.ndarray, target_yaw: float) -> np.ndarray:
+        """(N, 3) goals g_i = x_t + R_t x_f of a target at ``target_x`` heading ``target_yaw`` (rad)."""
+        r_t = so3.rot_z(float(target_yaw))
         out: np.ndarray = np.asarray(target_x, dtype=np.float64)[None] + self.offsets @ r_t.T
         return out
 

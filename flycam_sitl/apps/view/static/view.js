@@ -101,8 +101,6 @@ function drawMap(f) {
   const Y = (n) => c.height - ((n - b[1]) * s + (c.height - (b[3] - b[1]) * s) / 2);
   drawGrid(g, c, b, s, X, Y);
   if (f.target) drawTarget(g, f.target, s, X, Y);
-  g.strokeStyle = "#000";
-  (f.slots || []).forEach((p) => { const x = X(p[1]), y = Y(p[0]); g.beginPath(); g.moveTo(x - 4, y - 4); g.lineTo(x + 4, y + 4); g.moveTo(x + 4, y - 4); g.lineTo(x - 4, y + 4); g.stroke(); });
   const r = f.n > 200 ? 4 : 7;
   for (let i = 0; i < f.n; i++) {
     const x = X(f.east[i]), y = Y(f.north[i]), a = (f.yaw[i] * Math.PI) / 180;
@@ -133,6 +131,8 @@ function drawMap(f) {
       g.fillRect(x + 2 * r + 2, y + 2, (batt / 100) * 14, 3);
     }
   }
+  g.strokeStyle = "#000"; // the formation slots, on top: a vehicle in its slot shows an x on it
+  (f.slots || []).forEach((p) => { const x = X(p[1]), y = Y(p[0]); g.beginPath(); g.moveTo(x - 5, y - 5); g.lineTo(x + 5, y + 5); g.moveTo(x + 5, y - 5); g.lineTo(x - 5, y + 5); g.stroke(); });
 }
 
 function drawGrid(g, c, b, s, X, Y) {
