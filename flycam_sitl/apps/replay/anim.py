@@ -2,7 +2,10 @@
 
 Each frame: every camera (marker, heading tick, view cone on the ground coloured by the number of target vertices
 in view, 0 red .. 8 green), the target's box and path so far, the formation slots, and the mission clock. The window
-follows the target; frames are decimated to GIF_FPS per second of mission time (at most MAX_FRAMES).
+follows the target in jumps (it re-centres when the target is RECENTRE of its half-width off centre), so the static
+parts are drawn a few times per flight and every frame only blits the moving artists; frames are decimated to
+GIF_FPS per second of mission time (at most MAX_FRAMES). Cones are drawn on the ground up to where the camera axis
+meets it, at most radius + target length long (a tilted camera's cone would otherwise cover the picture).
 """
 
 from __future__ import annotations
@@ -18,24 +21,13 @@ from flycam_sitl.apps.replay.draw import GIF_FPS, MAX_FRAMES, VIEW_CMAP, Flight,
 from flycam_sitl.core.camera import camera_axes_body
 
 HEADING_M = 1.5  # length of the heading tick (m)
-FIXED_MAX_M = 80.0  # a flight that fits in a square this size is drawn in one fixed window (fast: blitting)
+RECENTRE = 0.35  # the window jumps to the target when the target is this fraction of the half-width off centre
 
 
 def _window(f: Flight, tgt_x: np.ndarray) -> float:
-    """Half-width (m) of the window around the target that holds every camera during the whole flight."""
+    """Half-width (m) of a window that holds every camera while its centre is within RECENTRE of the target."""
     rel = np.abs(f.x[..., :2] - tgt_x[:, None, :2])
-    return float(max(10.0, rel.max() + 2.5))
-
-
-def fixed_window(f: Flight, tgt_x: np.ndarray) -> tuple[float, float, float] | None:
-    """(east centre, north centre, half side) of a square holding the whole flight, or None if it is too large."""
-    pts = np.concatenate([f.x[..., :2].reshape(-1, 2), tgt_x[:, :2]])
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    half = float(max(hi - lo) / 2 + 3.0)
-    if 2 * half > FIXED_MAX_M:
-        return None
-    centre = (lo + hi) / 2
-    return float(centre[1]), float(centre[0]), half
+    return float(max(10.0, rel.max() + 2.5) / (1.0 - RECENTRE))
 
 
 def frame_indices(t: np.ndarray, fps: float = GIF_FPS, max_frames: int = MAX_FRAMES) -> np.ndarray:
@@ -105,27 +97,32 @@ class _Scene:
                              bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "none"})  # fmt: skip
         sm = plt.cm.ScalarMappable(cmap=self.cmap, norm=plt.Normalize(0, 8))
         self.fig.colorbar(sm, ax=ax, fraction=0.046, pad=0.03, label="target vertices in view")
+        # the static parts (axes, ticks, colour bar, the whole target path) are drawn only when the window jumps;
+        # every frame redraws the moving artists only (blitting)
         self.dynamic = [self.cones, self.path, self.box, self.slot_pts, self.cams, self.heads, self.clock]
-        self.fixed = fixed_window(f, self.tgt.x)
+        ax.plot(self.tgt.x[:, 1], self.tgt.x[:, 0], ":", color="0.6", lw=0.8)
+        for art in self.dynamic:
+            art.set_animated(True)
+        self.centre: tuple[float, float] | None = None
         self.background: Any = None
-        if self.fixed is not None:  # draw the static parts once, then only the moving artists (blitting)
-            e0, n0, half = self.fixed
-            ax.set_xlim(e0 - half, e0 + half)
-            ax.set_ylim(n0 - half, n0 + half)
-            ax.plot(self.tgt.x[:, 1], self.tgt.x[:, 0], ":", color="0.6", lw=0.8)
-            for art in self.dynamic:
-                art.set_animated(True)
+        self.redraws = 0
+        # lay the figure out with the widest tick labels it will show (tight_layout would not rerun on a jump)
+        lo, hi = self.tgt.x[:, :2].min(axis=0) - self.half, self.tgt.x[:, :2].max(axis=0) + self.half
+        widest = max([lo[0], hi[0]], key=lambda v: len(f"{v:.0f}"))
+        ax.set_ylim(widest - 1.0, widest + 1.0)
         self.fig.tight_layout()
-        if self.fixed is not None:
-            self.fig.canvas.draw()
-            self.background = self.fig.canvas.copy_from_bbox(self.fig.bbox)
 
     def update(self, k: int) -> None:
         f, tgt = self.f, self.tgt
-        if self.fixed is None:  # follow the target
-            e0, n0 = float(tgt.x[k, 1]), float(tgt.x[k, 0])
+        e0, n0 = float(tgt.x[k, 1]), float(tgt.x[k, 0])
+        c = self.centre
+        if c is None or max(abs(e0 - c[0]), abs(n0 - c[1])) > RECENTRE * self.half:  # follow the target
+            self.centre = (e0, n0)
             self.ax.set_xlim(e0 - self.half, e0 + self.half)
             self.ax.set_ylim(n0 - self.half, n0 + self.half)
+            self.fig.canvas.draw()
+            self.background = self.fig.canvas.copy_from_bbox(self.fig.bbox)
+            self.redraws += 1
         self.cones.set_verts(list(_cones(f, k, self.axes_body, self.arc)))
         self.cones.set_facecolor(self.cmap(f.views[k] / 8.0))
         self.path.set_data(tgt.x[: k + 1, 1], tgt.x[: k + 1, 0])
@@ -142,12 +139,9 @@ class _Scene:
 
     def rgb(self) -> np.ndarray:
         canvas = self.fig.canvas
-        if self.background is None:
-            canvas.draw()
-        else:
-            canvas.restore_region(self.background)
-            for art in self.dynamic:
-                self.ax.draw_artist(art)
+        canvas.restore_region(self.background)
+        for art in self.dynamic:
+            self.ax.draw_artist(art)
         buf = np.asarray(self.fig.canvas.buffer_rgba())
         return np.ascontiguousarray(buf[..., :3])
 
