@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from flycam_sitl.adapters.mavlink.modes import FlightMode
+from flycam_sitl.apps.sitl.truth import create_block, release_block
 
 if TYPE_CHECKING:
     from flycam_sitl.apps.sitl.fleet import Fleet
@@ -59,14 +60,7 @@ class Status:
 
 class StatusWriter:
     def __init__(self, truth_name: str, n: int) -> None:
-        name = block_name(truth_name)
-        try:
-            old = shared_memory.SharedMemory(name=name)
-            old.close()
-            old.unlink()
-        except FileNotFoundError:
-            pass
-        self.shm = shared_memory.SharedMemory(name=name, create=True, size=_size(n))
+        self.shm = create_block(block_name(truth_name), _size(n))
         self.buf = np.ndarray((_size(n) // 8,), dtype=np.float64, buffer=self.shm.buf)
         self.buf[:] = 0.0
         self.buf[2] = n
@@ -92,11 +86,7 @@ class StatusWriter:
     def close(self) -> None:
         del self._rows
         del self.buf
-        self.shm.close()
-        try:
-            self.shm.unlink()
-        except FileNotFoundError:
-            pass
+        release_block(self.shm)
 
 
 class StatusReader:

@@ -22,15 +22,29 @@ def _size(n: int) -> int:
     return 8 * (HEADER + n * STATE_SIZE + n * 3)
 
 
+def create_block(name: str, size: int) -> shared_memory.SharedMemory:
+    """A new shared-memory block ``name`` (a stale block of that name, left by a killed writer, is replaced)."""
+    try:
+        old = shared_memory.SharedMemory(name=name)
+        old.close()
+        old.unlink()
+    except FileNotFoundError:
+        pass
+    return shared_memory.SharedMemory(name=name, create=True, size=size)
+
+
+def release_block(shm: shared_memory.SharedMemory) -> None:
+    """Close and unlink a block this process created."""
+    shm.close()
+    try:
+        shm.unlink()
+    except FileNotFoundError:
+        pass
+
+
 class TruthWriter:
     def __init__(self, name: str, n: int, spawn: np.ndarray) -> None:
-        try:
-            old = shared_memory.SharedMemory(name=name)
-            old.close()
-            old.unlink()
-        except FileNotFoundError:
-            pass
-        self.shm = shared_memory.SharedMemory(name=name, create=True, size=_size(n))
+        self.shm = create_block(name, _size(n))
         self.buf = np.ndarray((_size(n) // 8,), dtype=np.float64, buffer=self.shm.buf)
         self.n = n
         self.buf[:] = 0.0
@@ -50,11 +64,7 @@ class TruthWriter:
     def close(self) -> None:
         del self._rows
         del self.buf
-        self.shm.close()
-        try:
-            self.shm.unlink()
-        except FileNotFoundError:
-            pass
+        release_block(self.shm)
 
 
 class TruthReader:
