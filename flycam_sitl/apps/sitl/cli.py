@@ -57,6 +57,13 @@ def _spawn(text: str) -> tuple[tuple[float, float], ...]:
     return tuple(points)
 
 
+def _truth_name(args: argparse.Namespace) -> str | None:
+    """--truth-shm, or a name of this process's own when --view needs a truth block."""
+    import os
+
+    return args.truth_shm or (f"flycam_view_{os.getpid()}" if args.view is not None else None)
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--vehicles", type=ct.integer(1, 1000), default=1, help="number of vehicles (1..1000)")
     p.add_argument("--airframe", default=None, help="airframe TOML (default vehicles/x500.toml) or shipped name")
@@ -85,7 +92,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import gc
     import logging
-    import os
     import signal
     import sys
     import time
@@ -95,8 +101,7 @@ def run(args: argparse.Namespace) -> int:
     from flycam_sitl.adapters.mavlink.signing import SigningKeyError, load_key
     from flycam_sitl.apps.sitl.config import DEFAULT_HOME, FleetConfig
     from flycam_sitl.apps.sitl.fleet import Fleet, load_airframe
-    from flycam_sitl.apps.sitl.status import attach as attach_status
-    from flycam_sitl.apps.view.launch import spawn_view
+    from flycam_sitl.apps.view.launch import FleetExtras
 
     parser: argparse.ArgumentParser | None = getattr(args, "_parser", None)
 
@@ -120,8 +125,7 @@ def run(args: argparse.Namespace) -> int:
         vehicles=args.vehicles, airframe=args.airframe, base_port=args.base_port, gcs_port=args.gcs_port,
         api_local_base=args.api_local_base, gcs_local_base=args.gcs_local_base, speed=args.speed,
         home=args.home or DEFAULT_HOME, bind=args.bind, tlog_dir=args.tlog, signing_key=key, seed=args.seed,
-        physics_rate=args.physics_rate, frame_steps=args.frame_steps, spacing=args.spacing,
-        truth_shm=args.truth_shm or (f"flycam_view_{os.getpid()}" if args.view is not None else None),
+        physics_rate=args.physics_rate, frame_steps=args.frame_steps, spacing=args.spacing, truth_shm=_truth_name(args),
         spawn=args.spawn,
     )  # fmt: skip
     problems = cfg.validate()
@@ -142,8 +146,7 @@ def run(args: argparse.Namespace) -> int:
         fleet._stop.set()
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    status = attach_status(fleet)  # mode, armed, battery, link health beside the truth (the live view reads both)
-    view = spawn_view(cfg.truth_shm, args.view) if args.view is not None and cfg.truth_shm else None
+    extras = FleetExtras(fleet, args.view)  # status block beside the truth; the live view with --view
     try:
         for line in fleet.describe():
             print(line)
@@ -160,12 +163,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"fleet stopped: sim {fleet.t:.2f} s in {wall:.2f} s wall (RTF {fleet.t / max(wall, 1e-9):.3f}), "
               f"{fleet.overruns} overruns", flush=True)  # fmt: skip
     finally:
-        if view is not None:
-            view.terminate()
-            view.wait(10)
+        extras.close()
         fleet.close()
-        if status is not None:
-            status.close()
         for s, h in old.items():
             signal.signal(s, h)
     return 0
