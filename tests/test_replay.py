@@ -132,3 +132,15 @@ def test_campaign_replay_bad_arguments(campaign_dir: Path, capsys: pytest.Captur
     assert f"no mission 'nope' in the campaign (missions: {name})" in capsys.readouterr().err
     assert main(["replay", str(out), "--mission", name, "--run", "2"]) == 2
     assert "has runs 0 .. 1, not 2" in capsys.readouterr().err
+
+
+def test_mp4_beside_the_gif_when_imageio_ffmpeg_is_present(tmp_path: Path) -> None:
+    imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg", reason="imageio-ffmpeg (the 'video' extra) not installed")
+    from flycam_sitl.apps.replay.anim import draw_animation
+
+    f = short_flight(2.0)
+    paths = draw_animation(f, tmp_path, fps=10.0, mp4=True)
+    assert [p.name for p in paths] == ["flight.gif", "flight.mp4"]
+    frames, secs = imageio_ffmpeg.count_frames_and_secs(str(tmp_path / "flight.mp4"))
+    assert frames == len(frame_indices(f.t, 10.0)) == 21
+    assert secs == pytest.approx(2.1, abs=0.15)

@@ -159,7 +159,7 @@ def draw_animation(f: Flight, out: Path, fps: float = GIF_FPS, max_frames: int =
     from PIL import Image
 
     idx = frame_indices(f.t, fps, max_frames)
-    step_s = float(f.t[idx[1]] - f.t[idx[0]]) if len(idx) > 1 else 1.0 / fps
+    step_s = float(f.t[idx[-1]] - f.t[idx[0]]) / (len(idx) - 1) if len(idx) > 1 else 1.0 / fps  # mean frame step
     scene = _Scene(f)
     frames: list[np.ndarray] = []
     try:
