@@ -139,11 +139,15 @@ class Browser:
     def wait_for(self, expression: str, timeout: float, period: float = 0.25) -> Any:
         """Poll ``expression`` until it is truthy; returns its value (raises AssertionError on timeout)."""
         deadline = time.monotonic() + timeout
-        value = None
+        value: Any = None
         while time.monotonic() < deadline:
-            value = self.evaluate(expression)
-            if value:
-                return value
+            try:
+                value = self.evaluate(expression)
+            except RuntimeError as exc:  # e.g. the page is still loading: its elements do not exist yet
+                value = exc
+            else:
+                if value:
+                    return value
             time.sleep(period)
         raise AssertionError(f"page never satisfied {expression!r} in {timeout:g} s (last value {value!r})")
 

@@ -38,7 +38,7 @@ def test_fly_fc6_straight(tmp_path: Path) -> None:
     views = m["mean_vertices_in_view"]
     assert len(views) == 6 and min(views) >= MIN_VIEWS_PER_CAMERA and sum(views) / 6 >= MIN_MEAN_VIEWS, views
     assert m["duration_s"] >= 19.9
-    for name in ("distance_to_goal.png", "views.png"):
+    for name in ("distance_to_goal.png", "views.png", "trajectories.png", "flight.gif"):
         assert (out / name).stat().st_size > 10_000
     tlogs = sorted((out / "tlogs").glob("*.tlog"))
     assert len(tlogs) == 6

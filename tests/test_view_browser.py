@@ -189,3 +189,27 @@ def test_replay_files_open_in_chromium(tmp_path: Path) -> None:
         n_frames = im.n_frames
     assert n_frames > 10
     assert frames == n_frames  # Chromium's own GIF decoder sees every frame
+
+
+def test_fly_view_shows_the_target_slots_and_formation_errors(tmp_path: Path) -> None:
+    from flycam_sitl.adapters.zenoh_bus.session import free_tcp_port
+
+    port = free_tcp_port()
+    log = tmp_path / "fly.log"
+    root = Path(__file__).resolve().parents[1]
+    proc = spawn_cli(["fly", str(root / "mission" / "fc6_straight.toml"), "--out", str(tmp_path / "out"),
+                      "--duration", "8", "--view", str(port)], log)  # fmt: skip
+    try:
+        assert wait_for(lambda: "mission t=" in log.read_text(errors="replace"), 180), log.read_text()[-2000:]
+        with Browser(f"http://127.0.0.1:{port}/") as b:
+            b.wait_for("document.getElementById('target').textContent.startsWith('t+')", 30)
+            assert b.wait_for("+document.getElementById('agents').textContent === 6", 10)
+            errors = b.wait_for(f"(t => t.length === 6 && t.every(r => r.mode === 'OFFBOARD') && "
+                                f"{ROWS}.map(r => r.children[8].textContent))({TABLE})", 20)  # fmt: skip
+            assert all(e != "-" and 0.0 <= float(e) < 20.0 for e in errors)
+            # the formation-error chart and the slots are drawn: the chart has a history, the frame has 6 slots
+            assert b.wait_for("view.history.length > 5 && view.frame.slots.length", 20) == 6
+    finally:
+        rc = proc.wait(240)
+    assert rc == 0, log.read_text()[-2000:]
+    assert (tmp_path / "out" / "logs" / "view.log").read_text().startswith("view: http://127.0.0.1:")
