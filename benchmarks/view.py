@@ -7,7 +7,10 @@ vehicles, so its cost is the one the fleet loop pays). This process runs the vie
 Prints per size: frames/s received per client, frame build time (mean, p99 ms), frame size, the view process's CPU,
 and the status writer's cost per write in the fleet; the summary JSON object on the last line.
 
-    python benchmarks/view.py [--sizes 100,1000] [--rate 10] [--clients 2] [--duration 10]
+    python benchmarks/view.py [--sizes 100,1000] [--rate 10] [--clients 2] [--duration 10] [--browser]
+
+With --browser, headless Chromium (tests/browser.py) also shows the page during the measurement and the page's own
+count of frames drawn per second is reported (``page_frames_per_s``).
 """
 
 from __future__ import annotations
@@ -15,10 +18,12 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing as mp
+import sys
 import threading
 import time
 import urllib.request
 import uuid
+from pathlib import Path
 
 import numpy as np
 import psutil
@@ -71,7 +76,19 @@ def client(url: str, stop: threading.Event, got: list[float], sizes: list[int]) 
                     sizes.append(len(line))
 
 
-def one(n: int, rate: float, clients: int, duration: float) -> dict[str, object]:
+def _page_rate(url: str, duration: float) -> float:
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from browser import Browser
+
+    with Browser(url) as b:
+        b.wait_for("document.querySelectorAll('#vehicles tbody tr').length > 0", 60)
+        n0, t0 = b.evaluate("view.drawn"), time.monotonic()
+        time.sleep(duration)
+        n1, t1 = b.evaluate("view.drawn"), time.monotonic()
+    return float(n1 - n0) / (t1 - t0)
+
+
+def one(n: int, rate: float, clients: int, duration: float, browser: bool = False) -> dict[str, object]:
     from flycam_sitl.apps.view.bus import Bus, build_frame
     from flycam_sitl.apps.view.server import ViewServer
     from flycam_sitl.apps.view.source import FleetSource
@@ -109,7 +126,9 @@ def one(n: int, rate: float, clients: int, duration: float) -> dict[str, object]
     builds.clear()
     cpu0, w0 = me.cpu_times(), time.monotonic()
     counts0 = [len(g) for g in got]
-    time.sleep(duration)
+    page = _page_rate(server.url, duration) if browser else None
+    if not browser:
+        time.sleep(duration)
     cpu1, w1 = me.cpu_times(), time.monotonic()
     counts1 = [len(g) for g in got]
     stop_c.set()
@@ -124,7 +143,8 @@ def one(n: int, rate: float, clients: int, duration: float) -> dict[str, object]
             "build_ms_mean": round(float(b.mean()), 2), "build_ms_p99": round(float(np.percentile(b, 99)), 2),
             "frame_kB": round(float(np.mean(sizes)) / 1000, 1),
             "view_cpu_pct": round(100 * ((cpu1.user + cpu1.system) - (cpu0.user + cpu0.system)) / (w1 - w0), 1),
-            "status_write_ms_in_fleet": round(status_ms, 2)}  # fmt: skip
+            "status_write_ms_in_fleet": round(status_ms, 2),
+            "page_frames_per_s": None if page is None else round(page, 2)}  # fmt: skip
 
 
 def main() -> None:
@@ -133,10 +153,11 @@ def main() -> None:
     ap.add_argument("--rate", type=float, default=10.0)
     ap.add_argument("--clients", type=int, default=2)
     ap.add_argument("--duration", type=float, default=10.0)
+    ap.add_argument("--browser", action="store_true", help="also measure the page in headless Chromium")
     a = ap.parse_args()
     results = []
     for n in (int(s) for s in a.sizes.split(",")):
-        r = one(n, a.rate, a.clients, a.duration)
+        r = one(n, a.rate, a.clients, a.duration, a.browser)
         print(json.dumps(r), flush=True)
         results.append(r)
     big = results[-1]

@@ -10,7 +10,7 @@ const HISTORY_S = 60;
 
 const view = {
   frame: null, session: -1, state: "", sortKey: "id", sortDir: 1, history: [],
-  box: null, lastTable: 0, counts: [], source: null,
+  box: null, lastTable: 0, counts: [], source: null, drawn: 0, // drawn: frames drawn since the page loaded
 };
 
 function logEvent(text) {
@@ -64,6 +64,7 @@ function onFrame(f) {
   }
   drawMap(f);
   drawError();
+  view.drawn += 1;
   if (now - view.lastTable >= TABLE_PERIOD_MS) {
     view.lastTable = now;
     drawTable(f);
