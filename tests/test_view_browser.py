@@ -177,9 +177,9 @@ def test_replay_files_open_in_chromium(tmp_path: Path) -> None:
                                " g.naturalHeight]; })()", 30)  # fmt: skip
             assert sizes == [800, 900, 560, 560]
             frames = b.evaluate_async("(async () => { if (!('ImageDecoder' in window)) return -1;"
-                                " const d = new ImageDecoder({data: (await fetch('flight.gif')).body,"
-                                " type: 'image/gif'});"
-                                " await d.tracks.ready; return d.tracks.selectedTrack.frameCount; })()")  # fmt: skip
+                                " const d = new ImageDecoder({data: await (await fetch('flight.gif')).arrayBuffer(),"
+                                " type: 'image/gif'}); await d.tracks.ready; await d.completed;"
+                                " return d.tracks.selectedTrack.frameCount; })()")  # fmt: skip
     finally:
         httpd.shutdown()
         httpd.server_close()
