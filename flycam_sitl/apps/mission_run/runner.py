@@ -19,13 +19,16 @@ from flycam_sitl.apps.mission_run import metrics as mx
 from flycam_sitl.apps.mission_run.children import Child, cpu_seconds
 from flycam_sitl.apps.mission_run.plots import plot_all
 from flycam_sitl.apps.mission_run.startup import HOLDUP_AFTER_S, HOLDUP_EVERY_S, describe, holdups
+from flycam_sitl.apps.replay.draw import Flight
+from flycam_sitl.apps.replay.render import draw_flight
+from flycam_sitl.apps.view.launch import view_argv
 from flycam_sitl.core.state import VehicleState
 
 
 class Runner:
     def __init__(self, mission: Mission, out: Path, duration: float, speed: float = 1.0,
                  startup_timeout: float = 120.0, progress: bool = True, setpoint: str = "va",
-                 accel_lead: float = 0.2, agent_hosts: int = 0) -> None:  # fmt: skip
+                 accel_lead: float = 0.2, agent_hosts: int = 0, view_port: int | None = None) -> None:  # fmt: skip
         self.mission = mission
         self.out = out
         self.duration = duration
@@ -35,6 +38,7 @@ class Runner:
         self.setpoint = setpoint
         self.accel_lead = accel_lead
         self.agent_hosts = agent_hosts  # 0: one agent process per drone; K: the agents in K hosts (docs/agent.md)
+        self.view_port = view_port  # serve the live view (docs/view.md) on this port
         self.children: list[Child] = []
         self.fleet: Any = None
         self.cpu: dict[str, float] = {}
@@ -80,6 +84,10 @@ class Runner:
             fleet.start()
             _t, _rows, spawn = fleet.truth()
             mpath = str(m.path)
+            if self.view_port is not None:
+                argv = view_argv(cfg.truth_shm or "", self.view_port, str(zfile), fleet_name, mpath)
+                self.children.append(Child("view", argv, out / "logs" / "view.log"))
+                self._say(f"  live view: http://127.0.0.1:{self.view_port}/")
             self.children.append(Child("target", [
                 "target", "--mission", mpath, "--zenoh", str(zfile), "--fleet", fleet_name,
                 "--clock", f"mavlink:udpin:127.0.0.1:{gcs}", "--wait-agents", str(n)], out / "logs" / "target.log"))
@@ -219,8 +227,11 @@ class Runner:
         }
         metrics = mx.summarize(m, s, x, extra)
         (self.out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-        np.savez_compressed(self.out / "truth.npz", t=t, x=x, R=R, goal_error=s.goal_error, views=s.views)
+        np.savez_compressed(self.out / "truth.npz", t=t, x=x, R=R, goal_error=s.goal_error, views=s.views,
+                            mission=str(m.path.resolve()))  # fmt: skip
         plot_all(s, self.out, m.name, m.epsilon_m)
+        if len(t):  # trajectories.png and flight.gif (flycam-sitl replay redraws them from truth.npz)
+            draw_flight(Flight(m, t, x, R, s.views, label=m.name), self.out)
         self._say(f"  formation reached: {metrics['formation_reached']}  time to formation "
                   f"{metrics['time_to_formation_s']}  min separation {metrics['min_separation_m']:.2f} m  "
                   f"collisions {len(metrics['collisions'])}  views {np.round(metrics['mean_vertices_in_view'], 2)}")
