@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from flycam_sitl.adapters.config.airframe import load_airframe
-from flycam_sitl.core import mixer, so3
+from flycam_sitl.core import layout, mixer, so3
 from flycam_sitl.core.setpoint import Mode, Setpoint
 from flycam_sitl.core.sim import advance, advance_inplace, integrate_wrench
 from flycam_sitl.core.state import VehicleState
@@ -29,7 +31,7 @@ def test_free_fall_accelerates_at_g() -> None:
 def test_free_fall_through_the_full_stack_with_rotors_off() -> None:
     st = VehicleState.create(np.array([[0.0, 0.0, -100.0]]))
     sp = Setpoint.zeros(1)
-    sp.data[:, 0] = Mode.RATES
+    sp.mode[:] = Mode.RATES
     sp.thrust[:] = 0.0
     res = advance(st, sp, AF, DT, 500, ground=True)
     assert res.state.v[0, 2] == pytest.approx(AF.gravity * 1.0, rel=1e-9)
@@ -183,7 +185,7 @@ def test_motor_lag_is_first_order() -> None:
     x0 = np.array([[0.0, 0.0, -10.0]])
     st = VehicleState.create(x0, rotor=np.zeros((1, 4)))
     sp = Setpoint.zeros(1)
-    sp.data[:, 0] = Mode.RATES  # zero rates, constant collective: a constant command for every rotor
+    sp.mode[:] = Mode.RATES  # zero rates, constant collective: a constant command for every rotor
     sp.thrust[:] = 40.0
     res = advance(st, sp, af, DT, 25)  # one time constant
     np.testing.assert_allclose(res.rotor_cmd[0], 10.0)
@@ -199,3 +201,52 @@ def test_nan_setpoint_keeps_state_finite() -> None:
     assert res.saturated[1]
     np.testing.assert_array_equal(res.state.data[2:], advance(st.take(slice(2, 4)), Setpoint(sp.data[2:].copy()),
                                                               AF, DT, 100).state.data)
+
+
+@pytest.mark.parametrize(
+    ("table", "size"),
+    [(layout.AIRFRAME_FIELDS, layout.P_SIZE), (layout.STATE_FIELDS, layout.STATE_SIZE),
+     (layout.SETPOINT_FIELDS, layout.SETPOINT_SIZE)],
+    ids=["airframe", "state", "setpoint"],
+)
+def test_each_packed_layout_is_contiguous_without_overlap_and_fills_its_row(
+    table: tuple[tuple[str, int, int], ...], size: int
+) -> None:
+    names = [name for name, _, _ in table]
+    assert len(set(names)) == len(names)
+    end = 0
+    for name, offset, width in sorted(table, key=lambda f: f[1]):
+        assert offset == end, f"{name} starts at {offset}, the previous field ends at {end}"
+        assert width >= 1
+        end = offset + width
+    assert end == size == sum(width for _, _, width in table)
+
+
+def test_packed_rows_put_each_field_at_its_table_offset() -> None:
+    p = AF.packed()
+    assert p.shape == (layout.P_SIZE,)
+    fields = {name: p[layout.block(offset, width)] for name, offset, width in layout.AIRFRAME_FIELDS}
+    assert fields["mass"][0] == AF.mass and fields["gravity"][0] == AF.gravity
+    np.testing.assert_array_equal(fields["J"].reshape(3, 3), np.asarray(AF.inertia))
+    np.testing.assert_array_equal(fields["alloc"].reshape(4, 4), AF.allocation())
+    np.testing.assert_allclose(fields["alloc_inv"].reshape(4, 4) @ AF.allocation(), np.eye(4), atol=1e-12)
+    assert (fields["k_x"][0], fields["k_Omega"][0], fields["f_max"][0]) == (
+        AF.gains.k_x, AF.gains.k_Omega, AF.rotor_max_thrust)
+    st = VehicleState.create(np.array([[1.0, 2.0, 3.0]]), v=np.array([4.0, 5.0, 6.0]), omega=np.array([7.0, 8, 9]),
+                             rotor=np.array([1.5, 2.5, 3.5, 4.5]), landed=np.array([True]))
+    row = {name: st.data[0, layout.block(offset, width)] for name, offset, width in layout.STATE_FIELDS}
+    assert row["x"].tolist() == [1, 2, 3] and row["v"].tolist() == [4, 5, 6] and row["omega"].tolist() == [7, 8, 9]
+    assert row["rotor"].tolist() == [1.5, 2.5, 3.5, 4.5] and row["landed"].tolist() == [1.0]
+    assert row["R"].tolist() == np.eye(3).reshape(9).tolist()
+    sp = Setpoint.position(np.array([[1.0, 2.0, 3.0]]), v_d=np.array([[4.0, 5.0, 6.0]]), propagate=True)
+    q = {name: sp.data[0, layout.block(offset, width)] for name, offset, width in layout.SETPOINT_FIELDS}
+    assert q["x_d"].tolist() == [1, 2, 3] and q["v_d"].tolist() == [4, 5, 6] and q["propagate"].tolist() == [1.0]
+    assert q["b1_d"].tolist() == [1, 0, 0] and q["mode"].tolist() == [float(Mode.POSITION)]
+
+
+def test_kernels_index_packed_rows_by_name_only() -> None:
+    core = Path(layout.__file__).parent
+    bare = re.compile(r"\b[pqs]\[\d")
+    for name in ("controller.py", "dynamics.py", "mixer.py", "sim.py"):
+        hits = [line for line in (core / name).read_text().splitlines() if bare.search(line)]
+        assert hits == [], f"{name} indexes a packed row by number: {hits}"

@@ -17,11 +17,12 @@ _HERE = Path(__file__).resolve().parent
 
 
 def _source_hash() -> str:
-    """Hash of this file and of every core module that compiles kernels with it."""
+    """Hash of this file, of the packed-row offsets (frozen into the kernels as constants) and of every core module
+    that compiles kernels with it."""
     h = hashlib.sha256()
     for path in sorted(_HERE.glob("*.py")):
         text = path.read_bytes()
-        if path.name == "_jit.py" or b"flycam_sitl.core._jit import" in text:
+        if path.name in ("_jit.py", "layout.py") or b"flycam_sitl.core._jit import" in text:
             h.update(path.name.encode())
             h.update(text)
     return h.hexdigest()[:16]

@@ -9,8 +9,35 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flycam_sitl.core import mixer
+from flycam_sitl.core.layout import (
+    P_ALLOC,
+    P_ALLOC_INV,
+    P_DRAG,
+    P_FMAX,
+    P_FMIN,
+    P_GRAVITY,
+    P_J,
+    P_JINV,
+    P_KOMEGA,
+    P_KR,
+    P_KV,
+    P_KX,
+    P_MASS,
+    P_SIZE,
+    P_TAU_MOTOR,
+    block,
+)
+
+# the packed offsets are re-exported here, next to the airframe they describe (their table is core/layout.py)
+__all__ = [
+    "GRAVITY", "P_DRAG", "P_FMAX", "P_FMIN", "P_GRAVITY", "P_KOMEGA", "P_KR", "P_KV", "P_KX", "P_MASS", "P_SIZE",
+    "P_TAU_MOTOR", "Airframe", "LeeGains",
+]
 
 F64 = NDArray[np.float64]
+
+#: standard gravity of every airframe file in vehicles/ (m/s^2); an airframe may set its own
+GRAVITY = 9.81
 
 
 @dataclass(frozen=True)
@@ -34,7 +61,7 @@ class Airframe:
     c_tau: float  # yaw moment per unit thrust (m)
     rotor_max_thrust: float  # f_max (N) per rotor
     gains: LeeGains
-    gravity: float = 9.81
+    gravity: float = GRAVITY
     rotor_angles_deg: tuple[float, float, float, float] = (0.0, 90.0, 180.0, 270.0)  # eq. 12 "+" layout
     rotor_yaw_sign: tuple[float, float, float, float] = (-1.0, 1.0, -1.0, 1.0)  # eq. 12 last row
     rotor_min_thrust: float = 0.0  # f_min (N); -inf with f_max = inf gives Lee 2010's ideal actuators
@@ -62,16 +89,16 @@ class Airframe:
         return mixer.allocation_matrix(self.arm_length, self.c_tau, self.rotor_angles_deg, self.rotor_yaw_sign)
 
     def packed(self) -> F64:
-        """Parameters in the flat layout the kernels read (see the P_* indices)."""
+        """Parameters in the flat layout the kernels read (the P_* offsets of core/layout.py)."""
         p = np.zeros(P_SIZE)
         j = np.asarray(self.inertia, dtype=np.float64)
         a = self.allocation()
         p[P_MASS] = self.mass
         p[P_GRAVITY] = self.gravity
-        p[P_J] = j.reshape(9)
-        p[P_JINV] = np.linalg.inv(j).reshape(9)
-        p[P_ALLOC] = a.reshape(16)
-        p[P_ALLOC_INV] = np.linalg.inv(a).reshape(16)
+        p[block(P_J, 9)] = j.reshape(9)
+        p[block(P_JINV, 9)] = np.linalg.inv(j).reshape(9)
+        p[block(P_ALLOC, 16)] = a.reshape(16)
+        p[block(P_ALLOC_INV, 16)] = np.linalg.inv(a).reshape(16)
         p[P_FMAX] = self.rotor_max_thrust
         p[P_TAU_MOTOR] = self.motor_time_constant
         p[P_KX] = self.gains.k_x
@@ -112,21 +139,3 @@ class Airframe:
             if self.thrust_to_weight <= 1.0:
                 problems.append(f"rotor_max_thrust: 4 rotors give {self.thrust_to_weight:.2f} x weight, need > 1")
         return problems
-
-
-# Flat parameter layout read by the kernels.
-P_MASS = 0
-P_GRAVITY = 1
-P_J = slice(2, 11)
-P_JINV = slice(11, 20)
-P_ALLOC = slice(20, 36)
-P_ALLOC_INV = slice(36, 52)
-P_FMAX = 52
-P_TAU_MOTOR = 53
-P_KX = 54
-P_KV = 55
-P_KR = 56
-P_KOMEGA = 57
-P_DRAG = 58
-P_FMIN = 59
-P_SIZE = 60

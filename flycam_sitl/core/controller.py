@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flycam_sitl.core._jit import inline_jit
+from flycam_sitl.core.layout import P_FMAX, P_FMIN, P_GRAVITY, P_J, P_KOMEGA, P_KR, P_KV, P_KX, P_MASS
 from flycam_sitl.core.vec3 import (
     Mat,
     Vec,
@@ -29,6 +30,7 @@ from flycam_sitl.core.vec3 import (
     dot,
     from_cols,
     hat,
+    mat_at,
     mat_sub,
     matmul,
     matvec,
@@ -57,20 +59,11 @@ def _unit_derivs(w: Vec, wd: Vec, wdd: Vec) -> tuple[Vec, Vec, Vec]:
 
 
 @inline_jit
-def _matrix(p: F64, start: int) -> Mat:
-    return (
-        (p[start], p[start + 1], p[start + 2]),
-        (p[start + 3], p[start + 4], p[start + 5]),
-        (p[start + 6], p[start + 7], p[start + 8]),
-    )
-
-
-@inline_jit
 def attitude_moment(p: F64, R: Mat, om: Vec, Rc: Mat, omc: Vec, domc: Vec) -> Vec:  # noqa: N803
     """Lee 2010 attitude tracking moment for desired attitude Rc with angular velocity omc and acceleration domc."""
-    J = _matrix(p, 2)  # noqa: N806
-    k_r = p[56]
-    k_om = p[57]
+    J = mat_at(p, P_J)  # noqa: N806
+    k_r = p[P_KR]
+    k_om = p[P_KOMEGA]
     e_r = vee_skew(tmatmul(Rc, R))
     rtrc = tmatmul(R, Rc)
     omc_b = matvec(rtrc, omc)
@@ -83,8 +76,8 @@ def attitude_moment(p: F64, R: Mat, om: Vec, Rc: Mat, omc: Vec, domc: Vec) -> Ve
 @inline_jit
 def rate_moment(p: F64, om: Vec, omd: Vec) -> Vec:
     """Body-rate tracking: M = -k_Omega (Omega - Omega_d) + Omega x J Omega."""
-    J = _matrix(p, 2)  # noqa: N806
-    return add(scale(-p[57], sub(om, omd)), cross(om, matvec(J, om)))
+    J = mat_at(p, P_J)  # noqa: N806
+    return add(scale(-p[P_KOMEGA], sub(om, omd)), cross(om, matvec(J, om)))
 
 
 @inline_jit
@@ -104,10 +97,10 @@ def position_control(
     b1d_ddot: Vec,
 ) -> tuple[float, Vec, Mat]:
     """Lee 2010 position tracking: returns (f, M, R_c)."""
-    m = p[0]
-    g = p[1]
-    k_x = p[54]
-    k_v = p[55]
+    m = p[P_MASS]
+    g = p[P_GRAVITY]
+    k_x = p[P_KX]
+    k_v = p[P_KV]
     e3 = (0.0, 0.0, 1.0)
     ex = sub(x, xd)
     ev = sub(v, vd)
@@ -116,7 +109,7 @@ def position_control(
     f = -dot(A, re3)
     # derivatives of A from the model acceleration under this thrust (Lee 2010, appendix), limited to the collective
     # thrust the rotors can really give (a unidirectional rotor cannot pull)
-    fm = min(max(f, 4.0 * p[59]), 4.0 * p[52])
+    fm = min(max(f, 4.0 * p[P_FMIN]), 4.0 * p[P_FMAX])
     acc = sub(scale(g, e3), scale(fm / m, re3))
     ea = sub(acc, ad)
     Ad = add(add(scale(-k_x, ev), scale(-k_v, ea)), scale(m, jd))  # noqa: N806

@@ -15,19 +15,33 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flycam_sitl.core._jit import inline_jit
-from flycam_sitl.core.vec3 import Mat, Vec, add, axpy, col, cross, mat_axpy, matvec, mul_hat, reorthonormalize, scale
+from flycam_sitl.core.layout import P_DRAG, P_GRAVITY, P_J, P_JINV, P_MASS
+from flycam_sitl.core.vec3 import (
+    Mat,
+    Vec,
+    add,
+    axpy,
+    col,
+    cross,
+    mat_at,
+    mat_axpy,
+    matvec,
+    mul_hat,
+    reorthonormalize,
+    scale,
+)
 
 F64 = NDArray[np.float64]
 
 
 @inline_jit
 def derivative(p: F64, v: Vec, R: Mat, om: Vec, f: float, M: Vec) -> tuple[Vec, Vec, Mat, Vec]:  # noqa: N803
-    m = p[0]
-    g = p[1]
-    J = ((p[2], p[3], p[4]), (p[5], p[6], p[7]), (p[8], p[9], p[10]))  # noqa: N806
-    Jinv = ((p[11], p[12], p[13]), (p[14], p[15], p[16]), (p[17], p[18], p[19]))  # noqa: N806
+    m = p[P_MASS]
+    g = p[P_GRAVITY]
+    J = mat_at(p, P_J)  # noqa: N806
+    Jinv = mat_at(p, P_JINV)  # noqa: N806
     re3 = col(R, 2)
-    acc = axpy(-f / m, re3, axpy(-p[58] / m, v, (0.0, 0.0, g)))
+    acc = axpy(-f / m, re3, axpy(-p[P_DRAG] / m, v, (0.0, 0.0, g)))
     rdot = mul_hat(R, om)
     domega = matvec(Jinv, add(M, scale(-1.0, cross(om, matvec(J, om)))))
     return v, acc, rdot, domega

@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flycam_sitl.core._jit import inline_jit, kernel_jit
+from flycam_sitl.core.layout import P_ALLOC, P_ALLOC_INV, P_FMAX, P_FMIN, block
 
 F64 = NDArray[np.float64]
 
@@ -46,21 +47,22 @@ def mix(p: F64, f: float, m1: float, m2: float, m3: float) -> tuple[float, float
     part is shifted as a whole into the feasible band (changing the collective thrust, not the moments); the yaw part
     is then scaled down to what fits; whatever still does not fit is clipped rotor-wise. Any such change sets the
     clipped flag, which the caller reports. ``p`` is the packed airframe (``Airframe.packed``): the inverse
-    allocation matrix at 36:52, f_max at 52 and f_min at 59. A non-finite wrench gives f_min on every rotor.
+    allocation matrix at P_ALLOC_INV, f_max at P_FMAX and f_min at P_FMIN (core/layout.py). A non-finite wrench
+    gives f_min on every rotor.
     """
-    fmax = p[52]
-    fmin = p[59]
+    fmax = p[P_FMAX]
+    fmin = p[P_FMIN]
     if not (math.isfinite(f) and math.isfinite(m1) and math.isfinite(m2) and math.isfinite(m3)):
         return fmin, fmin, fmin, fmin, True
     # thrust + roll/pitch part and yaw part of each rotor command
-    a0 = p[36] * f + p[37] * m1 + p[38] * m2
-    a1 = p[40] * f + p[41] * m1 + p[42] * m2
-    a2 = p[44] * f + p[45] * m1 + p[46] * m2
-    a3 = p[48] * f + p[49] * m1 + p[50] * m2
-    y0 = p[39] * m3
-    y1 = p[43] * m3
-    y2 = p[47] * m3
-    y3 = p[51] * m3
+    a0 = p[P_ALLOC_INV] * f + p[P_ALLOC_INV + 1] * m1 + p[P_ALLOC_INV + 2] * m2
+    a1 = p[P_ALLOC_INV + 4] * f + p[P_ALLOC_INV + 5] * m1 + p[P_ALLOC_INV + 6] * m2
+    a2 = p[P_ALLOC_INV + 8] * f + p[P_ALLOC_INV + 9] * m1 + p[P_ALLOC_INV + 10] * m2
+    a3 = p[P_ALLOC_INV + 12] * f + p[P_ALLOC_INV + 13] * m1 + p[P_ALLOC_INV + 14] * m2
+    y0 = p[P_ALLOC_INV + 3] * m3
+    y1 = p[P_ALLOC_INV + 7] * m3
+    y2 = p[P_ALLOC_INV + 11] * m3
+    y3 = p[P_ALLOC_INV + 15] * m3
     lo = min(min(a0, a1), min(a2, a3))
     hi = max(max(a0, a1), max(a2, a3))
     clipped = False
@@ -110,5 +112,5 @@ def _mix_rows(p: F64, w: F64, out: F64, clipped: NDArray[np.bool_]) -> None:
 
 def wrench(packed: F64, rotor: F64) -> F64:
     """(B, 4) rotor thrusts -> (B, 4) wrench (f, M1, M2, M3)."""
-    return np.asarray(rotor, dtype=np.float64) @ packed[20:36].reshape(4, 4).T
+    return np.asarray(rotor, dtype=np.float64) @ packed[block(P_ALLOC, 16)].reshape(4, 4).T
 

@@ -1,4 +1,4 @@
-"""Batched controller setpoints, packed in one float64 array of shape (B, SETPOINT_SIZE).
+"""Batched controller setpoints, packed in one float64 array of shape (B, SETPOINT_SIZE) (offsets: core/layout.py).
 
 Three modes, chosen per vehicle by ``mode``:
 
@@ -17,7 +17,30 @@ from enum import IntEnum
 import numpy as np
 from numpy.typing import NDArray
 
+from flycam_sitl.core.layout import (
+    Q_A_D,
+    Q_B1_D,
+    Q_B1_D_DDOT,
+    Q_B1_D_DOT,
+    Q_J_D,
+    Q_MODE,
+    Q_OMEGA_D,
+    Q_PROPAGATE,
+    Q_R_D,
+    Q_S_D,
+    Q_THRUST,
+    Q_V_D,
+    Q_X_D,
+    SETPOINT_SIZE,
+    block,
+)
+
 F64 = NDArray[np.float64]
+
+__all__ = [
+    "A_D", "B1_D", "B1_D_DDOT", "B1_D_DOT", "J_D", "MODE", "OMEGA_D", "PROPAGATE", "R_D", "S_D", "SETPOINT_SIZE",
+    "THRUST", "V_D", "X_D", "Mode", "Setpoint",
+]
 
 
 class Mode(IntEnum):
@@ -26,20 +49,20 @@ class Mode(IntEnum):
     RATES = 2
 
 
-MODE = 0
-PROPAGATE = 1
-X_D = slice(2, 5)
-V_D = slice(5, 8)
-A_D = slice(8, 11)
-J_D = slice(11, 14)
-S_D = slice(14, 17)
-B1_D = slice(17, 20)
-B1_D_DOT = slice(20, 23)
-B1_D_DDOT = slice(23, 26)
-R_D = slice(26, 35)
-OMEGA_D = slice(35, 38)
-THRUST = 38
-SETPOINT_SIZE = 39
+# the fields of a setpoint row for numpy code: the scalars' offsets and the vectors' slices (table: core/layout.py)
+MODE = Q_MODE
+PROPAGATE = Q_PROPAGATE
+X_D = block(Q_X_D, 3)
+V_D = block(Q_V_D, 3)
+A_D = block(Q_A_D, 3)
+J_D = block(Q_J_D, 3)
+S_D = block(Q_S_D, 3)
+B1_D = block(Q_B1_D, 3)
+B1_D_DOT = block(Q_B1_D_DOT, 3)
+B1_D_DDOT = block(Q_B1_D_DDOT, 3)
+R_D = block(Q_R_D, 9)
+OMEGA_D = block(Q_OMEGA_D, 3)
+THRUST = Q_THRUST
 
 
 @dataclass

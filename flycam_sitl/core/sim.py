@@ -19,15 +19,41 @@ from flycam_sitl.core._jit import inline_jit, kernel_jit, parallel_jit
 from flycam_sitl.core.airframe import Airframe
 from flycam_sitl.core.controller import attitude_moment, position_control, rate_moment
 from flycam_sitl.core.dynamics import level_with_yaw, rk4_step
+from flycam_sitl.core.layout import (
+    P_ALLOC,
+    P_TAU_MOTOR,
+    Q_A_D,
+    Q_B1_D,
+    Q_B1_D_DDOT,
+    Q_B1_D_DOT,
+    Q_J_D,
+    Q_MODE,
+    Q_OMEGA_D,
+    Q_PROPAGATE,
+    Q_R_D,
+    Q_S_D,
+    Q_THRUST,
+    Q_V_D,
+    Q_X_D,
+    S_LANDED,
+    S_OMEGA,
+    S_R,
+    S_ROTOR,
+    S_V,
+    S_X,
+)
 from flycam_sitl.core.mixer import mix
-from flycam_sitl.core.setpoint import SETPOINT_SIZE, Setpoint
-from flycam_sitl.core.state import STATE_SIZE, VehicleState
-from flycam_sitl.core.vec3 import Mat, Vec, axpy
+from flycam_sitl.core.setpoint import Mode, Setpoint
+from flycam_sitl.core.state import VehicleState
+from flycam_sitl.core.vec3 import Mat, Vec, axpy, mat_at, put_mat, put_vec, vec_at
 
 F64 = NDArray[np.float64]
 
 #: batches at least this large use the multi-threaded kernel
 PARALLEL_THRESHOLD = 512
+# setpoint modes as plain ints: compile-time constants in the kernel
+_POSITION = int(Mode.POSITION)
+_ATTITUDE = int(Mode.ATTITUDE)
 
 
 @dataclass
@@ -42,24 +68,12 @@ class StepResult:
 
 
 @inline_jit
-def _vec(a: F64, i: int) -> Vec:
-    return (a[i], a[i + 1], a[i + 2])
-
-
-@inline_jit
-def _mat(a: F64, i: int) -> Mat:
-    return ((a[i], a[i + 1], a[i + 2]), (a[i + 3], a[i + 4], a[i + 5]), (a[i + 6], a[i + 7], a[i + 8]))
-
-
-@inline_jit
 def _store(s: F64, x: Vec, v: Vec, R: Mat, om: Vec) -> None:  # noqa: N803
-    """Write a rigid-body state back into its packed row (layout: core/state.py)."""
-    s[0], s[1], s[2] = x
-    s[3], s[4], s[5] = v
-    s[6], s[7], s[8] = R[0]
-    s[9], s[10], s[11] = R[1]
-    s[12], s[13], s[14] = R[2]
-    s[15], s[16], s[17] = om
+    """Write a rigid-body state back into its packed row."""
+    put_vec(s, S_X, x)
+    put_vec(s, S_V, v)
+    put_mat(s, S_R, R)
+    put_vec(s, S_OMEGA, om)
 
 
 @inline_jit
@@ -67,40 +81,41 @@ def _vehicle(
     s: F64, q: F64, p: F64, dt: float, n_steps: int, ground: bool, alpha: float, cmd: F64, wr: F64
 ) -> bool:
     """Advance one vehicle (state row ``s``, setpoint row ``q``) in place; returns whether a rotor was clipped."""
-    x = _vec(s, 0)
-    v = _vec(s, 3)
-    R = _mat(s, 6)  # noqa: N806
-    om = _vec(s, 15)
-    r0, r1, r2, r3 = s[18], s[19], s[20], s[21]
-    landed = s[22]
-    mode = int(q[0])
+    x = vec_at(s, S_X)
+    v = vec_at(s, S_V)
+    R = mat_at(s, S_R)  # noqa: N806
+    om = vec_at(s, S_OMEGA)
+    r0, r1, r2, r3 = s[S_ROTOR], s[S_ROTOR + 1], s[S_ROTOR + 2], s[S_ROTOR + 3]
+    landed = s[S_LANDED]
+    mode = int(q[Q_MODE])
     clipped_any = False
     u0 = u1 = u2 = u3 = 0.0
     f = 0.0
     M = (0.0, 0.0, 0.0)  # noqa: N806
     for _ in range(n_steps):
-        if mode == 0:
+        if mode == _POSITION:
             f, M, _rc = position_control(  # noqa: N806
-                p, x, v, R, om, _vec(q, 2), _vec(q, 5), _vec(q, 8), _vec(q, 11), _vec(q, 14),
-                _vec(q, 17), _vec(q, 20), _vec(q, 23),
+                p, x, v, R, om, vec_at(q, Q_X_D), vec_at(q, Q_V_D), vec_at(q, Q_A_D), vec_at(q, Q_J_D),
+                vec_at(q, Q_S_D), vec_at(q, Q_B1_D), vec_at(q, Q_B1_D_DOT), vec_at(q, Q_B1_D_DDOT),
             )
-        elif mode == 1:
-            f = q[38]
-            M = attitude_moment(p, R, om, _mat(q, 26), _vec(q, 35), (0.0, 0.0, 0.0))  # noqa: N806
+        elif mode == _ATTITUDE:
+            f = q[Q_THRUST]
+            M = attitude_moment(p, R, om, mat_at(q, Q_R_D), vec_at(q, Q_OMEGA_D), (0.0, 0.0, 0.0))  # noqa: N806
         else:
-            f = q[38]
-            M = rate_moment(p, om, _vec(q, 35))  # noqa: N806
+            f = q[Q_THRUST]
+            M = rate_moment(p, om, vec_at(q, Q_OMEGA_D))  # noqa: N806
         u0, u1, u2, u3, clipped = mix(p, f, M[0], M[1], M[2])
         clipped_any = clipped_any or clipped
         r0 += alpha * (u0 - r0)
         r1 += alpha * (u1 - r1)
         r2 += alpha * (u2 - r2)
         r3 += alpha * (u3 - r3)
-        fa = p[20] * r0 + p[21] * r1 + p[22] * r2 + p[23] * r3
+        a = P_ALLOC  # eq. 12, row-major: (f, M1, M2, M3) of the actual rotor thrusts
+        fa = p[a] * r0 + p[a + 1] * r1 + p[a + 2] * r2 + p[a + 3] * r3
         ma = (
-            p[24] * r0 + p[25] * r1 + p[26] * r2 + p[27] * r3,
-            p[28] * r0 + p[29] * r1 + p[30] * r2 + p[31] * r3,
-            p[32] * r0 + p[33] * r1 + p[34] * r2 + p[35] * r3,
+            p[a + 4] * r0 + p[a + 5] * r1 + p[a + 6] * r2 + p[a + 7] * r3,
+            p[a + 8] * r0 + p[a + 9] * r1 + p[a + 10] * r2 + p[a + 11] * r3,
+            p[a + 12] * r0 + p[a + 13] * r1 + p[a + 14] * r2 + p[a + 15] * r3,
         )
         x, v, R, om = rk4_step(p, x, v, R, om, fa, ma, dt)  # noqa: N806
         if ground and x[2] >= 0.0:
@@ -112,15 +127,15 @@ def _vehicle(
             landed = 1.0
         else:
             landed = 0.0
-        if mode == 0 and q[1] > 0.5:
+        if mode == _POSITION and q[Q_PROPAGATE] > 0.5:
             # kinematic propagation of the reference between setpoint updates
-            xd = axpy(dt, _vec(q, 5), axpy(0.5 * dt * dt, _vec(q, 8), _vec(q, 2)))
-            vd = axpy(dt, _vec(q, 8), _vec(q, 5))
-            q[2], q[3], q[4] = xd
-            q[5], q[6], q[7] = vd
+            xd = axpy(dt, vec_at(q, Q_V_D), axpy(0.5 * dt * dt, vec_at(q, Q_A_D), vec_at(q, Q_X_D)))
+            vd = axpy(dt, vec_at(q, Q_A_D), vec_at(q, Q_V_D))
+            put_vec(q, Q_X_D, xd)
+            put_vec(q, Q_V_D, vd)
     _store(s, x, v, R, om)
-    s[18], s[19], s[20], s[21] = r0, r1, r2, r3
-    s[22] = landed
+    s[S_ROTOR], s[S_ROTOR + 1], s[S_ROTOR + 2], s[S_ROTOR + 3] = r0, r1, r2, r3
+    s[S_LANDED] = landed
     cmd[0], cmd[1], cmd[2], cmd[3] = u0, u1, u2, u3
     wr[0] = f
     wr[1], wr[2], wr[3] = M
@@ -157,7 +172,7 @@ def _advance_parallel(
 def _integrate_wrench(state: F64, wrench: F64, p: F64, dt: float, n_steps: int) -> None:
     for b in range(state.shape[0]):
         s = state[b]
-        x, v, R, om = _vec(s, 0), _vec(s, 3), _mat(s, 6), _vec(s, 15)  # noqa: N806
+        x, v, R, om = vec_at(s, S_X), vec_at(s, S_V), mat_at(s, S_R), vec_at(s, S_OMEGA)  # noqa: N806
         w = wrench[b]
         for _ in range(n_steps):
             x, v, R, om = rk4_step(p, x, v, R, om, w[0], (w[1], w[2], w[3]), dt)  # noqa: N806
@@ -207,7 +222,7 @@ def advance_inplace(
     sat = np.empty(b, dtype=np.bool_) if saturated is None else saturated
     use_parallel = b >= PARALLEL_THRESHOLD if parallel is None else parallel
     kernel = _advance_parallel if use_parallel else _advance_serial
-    kernel(state.data, setpoint.data, p, float(dt), int(n_steps), bool(ground), motor_alpha(float(p[53]), dt),
+    kernel(state.data, setpoint.data, p, float(dt), int(n_steps), bool(ground), motor_alpha(float(p[P_TAU_MOTOR]), dt),
            cmd, wr, sat)
 
 
@@ -246,5 +261,3 @@ def advance(
     advance_inplace(new_state, new_sp, airframe, dt, n_steps, ground, parallel, cmd, wr, sat)
     return StepResult(new_state, new_sp, cmd, sat, wr)
 
-
-assert STATE_SIZE == 23 and SETPOINT_SIZE == 39  # the kernel's hard-coded offsets

@@ -1,6 +1,6 @@
 """Batched rigid-body state of B quadrotors, packed in one float64 array.
 
-Layout of ``data[b]`` (NED world frame, FRD body frame, SI units):
+Layout of ``data[b]`` (NED world frame, FRD body frame, SI units; the offsets are ``S_*`` in core/layout.py):
 
 ====== ======= ==================================================
 slice  field   meaning
@@ -22,16 +22,18 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flycam_sitl.core import so3
+from flycam_sitl.core.layout import S_LANDED, S_OMEGA, S_R, S_ROTOR, S_V, S_X, STATE_SIZE, block
 
 F64 = NDArray[np.float64]
 
-STATE_SIZE = 23
-SL_X = slice(0, 3)
-SL_V = slice(3, 6)
-SL_R = slice(6, 15)
-SL_OMEGA = slice(15, 18)
-SL_ROTOR = slice(18, 22)
-I_LANDED = 22
+__all__ = ["SL_OMEGA", "SL_R", "SL_ROTOR", "SL_V", "SL_X", "STATE_SIZE", "VehicleState"]
+
+#: the fields of a state row as slices, for numpy code
+SL_X = block(S_X, 3)
+SL_V = block(S_V, 3)
+SL_R = block(S_R, 9)
+SL_OMEGA = block(S_OMEGA, 3)
+SL_ROTOR = block(S_ROTOR, 4)
 
 
 @dataclass
@@ -70,7 +72,7 @@ class VehicleState:
 
     @property
     def landed(self) -> NDArray[np.bool_]:
-        return self.data[:, I_LANDED] > 0.5
+        return self.data[:, S_LANDED] > 0.5
 
     def copy(self) -> VehicleState:
         return VehicleState(self.data.copy())
@@ -107,7 +109,7 @@ class VehicleState:
         if rotor is not None:
             data[:, SL_ROTOR] = rotor
         if landed is not None:
-            data[:, I_LANDED] = np.broadcast_to(np.asarray(landed, dtype=np.float64), (batch,))
+            data[:, S_LANDED] = np.broadcast_to(np.asarray(landed, dtype=np.float64), (batch,))
         return cls(data)
 
     @classmethod

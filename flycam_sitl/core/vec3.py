@@ -9,10 +9,40 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+from numpy.typing import NDArray
+
 from flycam_sitl.core._jit import inline_jit
 
 Vec = tuple[float, float, float]
 Mat = tuple[Vec, Vec, Vec]
+F64 = NDArray[np.float64]
+
+
+@inline_jit
+def vec_at(a: F64, i: int) -> Vec:
+    """The 3-vector stored at a[i:i+3] of a packed row (offsets: core/layout.py)."""
+    return (a[i], a[i + 1], a[i + 2])
+
+
+@inline_jit
+def mat_at(a: F64, i: int) -> Mat:
+    """The row-major 3x3 matrix stored at a[i:i+9] of a packed row."""
+    return ((a[i], a[i + 1], a[i + 2]), (a[i + 3], a[i + 4], a[i + 5]), (a[i + 6], a[i + 7], a[i + 8]))
+
+
+@inline_jit
+def put_vec(a: F64, i: int, v: Vec) -> None:
+    """Write a 3-vector to a[i:i+3]."""
+    a[i], a[i + 1], a[i + 2] = v
+
+
+@inline_jit
+def put_mat(a: F64, i: int, m: Mat) -> None:
+    """Write a 3x3 matrix to a[i:i+9], row-major."""
+    put_vec(a, i, m[0])
+    put_vec(a, i + 3, m[1])
+    put_vec(a, i + 6, m[2])
 
 
 

@@ -22,7 +22,7 @@ from flycam_sitl.adapters.mavlink.offboard import (
 from flycam_sitl.core import setpoint as spm
 from flycam_sitl.core.airframe import P_FMAX, P_GRAVITY, P_MASS, P_SIZE, Airframe
 from flycam_sitl.core.setpoint import Mode, Setpoint
-from flycam_sitl.core.state import VehicleState
+from flycam_sitl.core.state import SL_R, SL_V, SL_X, VehicleState
 
 
 def yaw_of(R: np.ndarray) -> float:  # noqa: N803
@@ -47,11 +47,11 @@ class FleetArrays:
 
     # --------------------------------------------------------------- helpers
     def position(self, b: int) -> tuple[float, float, float]:
-        x = self.state.data[b, 0:3]
+        x = self.state.data[b, SL_X]
         return (float(x[0]), float(x[1]), float(x[2]))
 
     def yaw(self, b: int) -> float:
-        return yaw_of(self.state.data[b, 6:15].reshape(3, 3))
+        return yaw_of(self.state.data[b, SL_R].reshape(3, 3))
 
     def hover_thrust(self, b: int) -> float:
         return float(self.params[b, P_MASS] * self.params[b, P_GRAVITY])
@@ -128,13 +128,14 @@ class FleetArrays:
             self.setpoint.data[b] = v
             self.yaw_ref[b] = self.yaw(b)
             return
-        cur = self.state.data[b, 0:6].tolist()
+        cur_x = self.state.data[b, SL_X].tolist()
         pu = t.pos_used
         v[spm.MODE] = float(Mode.POSITION)
-        v[2] = t.position[0] if pu[0] else cur[0]
-        v[3] = t.position[1] if pu[1] else cur[1]
-        v[4] = t.position[2] if pu[2] else cur[2]
-        v[spm.V_D] = cur[3:6] if (t.kind == KIND_ACCELERATION and not t.has_velocity) else t.velocity
+        v[spm.X_D] = [t.position[i] if pu[i] else cur_x[i] for i in range(3)]
+        if t.kind == KIND_ACCELERATION and not t.has_velocity:
+            v[spm.V_D] = self.state.data[b, SL_V].tolist()
+        else:
+            v[spm.V_D] = t.velocity
         v[spm.A_D] = t.acceleration
         moving = t.has_velocity or t.has_acceleration
         if moving and (t.kind != KIND_POSITION or propagate_position):
