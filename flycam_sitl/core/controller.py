@@ -81,6 +81,33 @@ def rate_moment(p: F64, om: Vec, omd: Vec) -> Vec:
 
 
 @inline_jit
+def _desired_attitude(
+    R: Mat, b3: Vec, b3d: Vec, b3dd: Vec, b1d: Vec, b1d_dot: Vec, b1d_ddot: Vec  # noqa: N803
+) -> tuple[Mat, Vec, Vec]:
+    """R_c = [b2_c x b3_c, b2_c, b3_c] from the thrust axis b3_c and b1_d (with their derivatives), and the
+    Omega_c, dOmega_c of its analytic derivatives."""
+    C = cross(b3, b1d)  # noqa: N806
+    if norm(C) > _EPS:
+        Cd = add(cross(b3d, b1d), cross(b3, b1d_dot))  # noqa: N806
+        Cdd = add(add(cross(b3dd, b1d), scale(2.0, cross(b3d, b1d_dot))), cross(b3, b1d_ddot))  # noqa: N806
+    else:  # b1_d parallel to the thrust axis: keep the current heading
+        C = cross(b3, col(R, 0))  # noqa: N806
+        Cd = (0.0, 0.0, 0.0)  # noqa: N806
+        Cdd = (0.0, 0.0, 0.0)  # noqa: N806
+    b2, b2d, b2dd = _unit_derivs(C, Cd, Cdd)
+    b1 = cross(b2, b3)
+    b1dot = add(cross(b2d, b3), cross(b2, b3d))
+    b1ddot = add(add(cross(b2dd, b3), scale(2.0, cross(b2d, b3d))), cross(b2, b3dd))
+    Rc = from_cols(b1, b2, b3)  # noqa: N806
+    Rc_dot = from_cols(b1dot, b2d, b3d)  # noqa: N806
+    Rc_ddot = from_cols(b1ddot, b2dd, b3dd)  # noqa: N806
+    omc = vee_skew(tmatmul(Rc, Rc_dot))
+    h = hat(omc)
+    domc = vee_skew(mat_sub(tmatmul(Rc, Rc_ddot), matmul(h, h)))
+    return Rc, omc, domc
+
+
+@inline_jit
 def position_control(
     p: F64,
     x: Vec,
@@ -122,24 +149,7 @@ def position_control(
         b3, b3d, b3dd = _unit_derivs(scale(-1.0, A), scale(-1.0, Ad), scale(-1.0, Add))
     else:  # commanded free fall: keep the current thrust axis
         b3, b3d, b3dd = re3, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
-    C = cross(b3, b1d)  # noqa: N806
-    if norm(C) > _EPS:
-        Cd = add(cross(b3d, b1d), cross(b3, b1d_dot))  # noqa: N806
-        Cdd = add(add(cross(b3dd, b1d), scale(2.0, cross(b3d, b1d_dot))), cross(b3, b1d_ddot))  # noqa: N806
-    else:  # b1_d parallel to the thrust axis: keep the current heading
-        C = cross(b3, col(R, 0))  # noqa: N806
-        Cd = (0.0, 0.0, 0.0)  # noqa: N806
-        Cdd = (0.0, 0.0, 0.0)  # noqa: N806
-    b2, b2d, b2dd = _unit_derivs(C, Cd, Cdd)
-    b1 = cross(b2, b3)
-    b1dot = add(cross(b2d, b3), cross(b2, b3d))
-    b1ddot = add(add(cross(b2dd, b3), scale(2.0, cross(b2d, b3d))), cross(b2, b3dd))
-    Rc = from_cols(b1, b2, b3)  # noqa: N806
-    Rc_dot = from_cols(b1dot, b2d, b3d)  # noqa: N806
-    Rc_ddot = from_cols(b1ddot, b2dd, b3dd)  # noqa: N806
-    omc = vee_skew(tmatmul(Rc, Rc_dot))
-    h = hat(omc)
-    domc = vee_skew(mat_sub(tmatmul(Rc, Rc_ddot), matmul(h, h)))
+    Rc, omc, domc = _desired_attitude(R, b3, b3d, b3dd, b1d, b1d_dot, b1d_ddot)  # noqa: N806
     M = attitude_moment(p, R, om, Rc, omc, domc)  # noqa: N806
     return f, M, Rc
 

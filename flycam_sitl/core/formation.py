@@ -201,6 +201,32 @@ def _cap(u: F64, limit: float) -> F64:
     return out
 
 
+def _heading_command(
+    v_d: F64, a_d: F64, R: F64, target_heading: F64, p: FormationParams  # noqa: N803
+) -> tuple[F64, F64, F64, F64]:
+    """Eq. 10 for (B, N) cameras: b1_d and its two derivatives, and the heading psi* they steer towards."""
+    # eq. 10: heading along the displacement of this step, plus a small bias along the target's heading
+    disp = v_d * p.dk + (0.5 * p.dk * p.dk) * a_d
+    hb = np.broadcast_to(target_heading[:, None, :], v_d.shape)
+    h = disp + (p.heading_blend * p.dk) * hb
+    h = np.stack([h[..., 0], h[..., 1], np.zeros_like(h[..., 0])], axis=-1)
+    hn = np.sqrt(h[..., 0] * h[..., 0] + h[..., 1] * h[..., 1])
+    ok = hn > 1e-9
+    psi_star = np.where(ok, np.arctan2(h[..., 1], h[..., 0]), np.arctan2(hb[..., 1], hb[..., 0]))
+    # the heading is reached through a bounded yaw-rate command from the current heading (anchored to the actual
+    # attitude like x_d = x_i), so the autopilot's yaw loop is never asked for more than its small yaw authority
+    psi = np.arctan2(R[..., 1, 0], R[..., 0, 0])
+    err = np.mod(psi_star - psi + math.pi, 2.0 * math.pi) - math.pi
+    r_d = np.clip(p.yaw_gain * err, -p.yaw_rate_max, p.yaw_rate_max)
+    psi_d = psi + r_d * p.dk
+    c, s = np.cos(psi_d), np.sin(psi_d)
+    z = np.zeros_like(c)
+    b1 = np.stack([c, s, z], axis=-1)
+    b1_dot = np.stack([-r_d * s, r_d * c, z], axis=-1)
+    b1_ddot = np.stack([-r_d * r_d * c, -r_d * r_d * s, z], axis=-1)
+    return b1, b1_dot, b1_ddot, psi_star
+
+
 def formation_command(
     t: F64 | float,
     x: F64,
@@ -245,25 +271,7 @@ def formation_command(
     v_goal = yield_f * v_goal
     v_d = v_goal + v_rep  # eq. 9 as a velocity
     a_d = by * a_ff
-    # eq. 10: heading along the displacement of this step, plus a small bias along the target's heading
-    disp = v_d * p.dk + (0.5 * p.dk * p.dk) * a_d
-    hb = np.broadcast_to(target_heading[:, None, :], x.shape)
-    h = disp + (p.heading_blend * p.dk) * hb
-    h = np.stack([h[..., 0], h[..., 1], np.zeros_like(h[..., 0])], axis=-1)
-    hn = np.sqrt(h[..., 0] * h[..., 0] + h[..., 1] * h[..., 1])
-    ok = hn > 1e-9
-    psi_star = np.where(ok, np.arctan2(h[..., 1], h[..., 0]), np.arctan2(hb[..., 1], hb[..., 0]))
-    # the heading is reached through a bounded yaw-rate command from the current heading (anchored to the actual
-    # attitude like x_d = x_i), so the autopilot's yaw loop is never asked for more than its small yaw authority
-    psi = np.arctan2(R[..., 1, 0], R[..., 0, 0])
-    err = np.mod(psi_star - psi + math.pi, 2.0 * math.pi) - math.pi
-    r_d = np.clip(p.yaw_gain * err, -p.yaw_rate_max, p.yaw_rate_max)
-    psi_d = psi + r_d * p.dk
-    c, s = np.cos(psi_d), np.sin(psi_d)
-    z = np.zeros_like(c)
-    b1 = np.stack([c, s, z], axis=-1)
-    b1_dot = np.stack([-r_d * s, r_d * c, z], axis=-1)
-    b1_ddot = np.stack([-r_d * r_d * c, -r_d * r_d * s, z], axis=-1)
+    b1, b1_dot, b1_ddot, psi_star = _heading_command(v_d, a_d, R, target_heading, p)
     # near the slot the reference is the goal itself (the Lee controller's own position loop tracks it), far from
     # it the reference starts at the camera (x_d = x_i, eq. 9) and only v_d, a_d steer
     s_x = np.clip(2.0 - en / p.track_radius, 0.0, 1.0)

@@ -77,6 +77,33 @@ def _store(s: F64, x: Vec, v: Vec, R: Mat, om: Vec) -> None:  # noqa: N803
 
 
 @inline_jit
+def _command(p: F64, q: F64, mode: int, x: Vec, v: Vec, R: Mat, om: Vec) -> tuple[float, Vec]:  # noqa: N803
+    """The controller's collective thrust and body moment for setpoint row ``q`` in its mode."""
+    if mode == _POSITION:
+        f, M, _rc = position_control(  # noqa: N806
+            p, x, v, R, om, vec_at(q, Q_X_D), vec_at(q, Q_V_D), vec_at(q, Q_A_D), vec_at(q, Q_J_D),
+            vec_at(q, Q_S_D), vec_at(q, Q_B1_D), vec_at(q, Q_B1_D_DOT), vec_at(q, Q_B1_D_DDOT),
+        )
+        return f, M
+    if mode == _ATTITUDE:
+        return q[Q_THRUST], attitude_moment(p, R, om, mat_at(q, Q_R_D), vec_at(q, Q_OMEGA_D), (0.0, 0.0, 0.0))
+    return q[Q_THRUST], rate_moment(p, om, vec_at(q, Q_OMEGA_D))
+
+
+@inline_jit
+def _rotor_wrench(p: F64, r0: float, r1: float, r2: float, r3: float) -> tuple[float, Vec]:
+    """Eq. 12 (row-major at P_ALLOC): the (f, M) of the actual rotor thrusts."""
+    a = P_ALLOC
+    fa = p[a] * r0 + p[a + 1] * r1 + p[a + 2] * r2 + p[a + 3] * r3
+    ma = (
+        p[a + 4] * r0 + p[a + 5] * r1 + p[a + 6] * r2 + p[a + 7] * r3,
+        p[a + 8] * r0 + p[a + 9] * r1 + p[a + 10] * r2 + p[a + 11] * r3,
+        p[a + 12] * r0 + p[a + 13] * r1 + p[a + 14] * r2 + p[a + 15] * r3,
+    )
+    return fa, ma
+
+
+@inline_jit
 def _vehicle(
     s: F64, q: F64, p: F64, dt: float, n_steps: int, ground: bool, alpha: float, cmd: F64, wr: F64
 ) -> bool:
@@ -93,30 +120,14 @@ def _vehicle(
     f = 0.0
     M = (0.0, 0.0, 0.0)  # noqa: N806
     for _ in range(n_steps):
-        if mode == _POSITION:
-            f, M, _rc = position_control(  # noqa: N806
-                p, x, v, R, om, vec_at(q, Q_X_D), vec_at(q, Q_V_D), vec_at(q, Q_A_D), vec_at(q, Q_J_D),
-                vec_at(q, Q_S_D), vec_at(q, Q_B1_D), vec_at(q, Q_B1_D_DOT), vec_at(q, Q_B1_D_DDOT),
-            )
-        elif mode == _ATTITUDE:
-            f = q[Q_THRUST]
-            M = attitude_moment(p, R, om, mat_at(q, Q_R_D), vec_at(q, Q_OMEGA_D), (0.0, 0.0, 0.0))  # noqa: N806
-        else:
-            f = q[Q_THRUST]
-            M = rate_moment(p, om, vec_at(q, Q_OMEGA_D))  # noqa: N806
+        f, M = _command(p, q, mode, x, v, R, om)  # noqa: N806
         u0, u1, u2, u3, clipped = mix(p, f, M[0], M[1], M[2])
         clipped_any = clipped_any or clipped
         r0 += alpha * (u0 - r0)
         r1 += alpha * (u1 - r1)
         r2 += alpha * (u2 - r2)
         r3 += alpha * (u3 - r3)
-        a = P_ALLOC  # eq. 12, row-major: (f, M1, M2, M3) of the actual rotor thrusts
-        fa = p[a] * r0 + p[a + 1] * r1 + p[a + 2] * r2 + p[a + 3] * r3
-        ma = (
-            p[a + 4] * r0 + p[a + 5] * r1 + p[a + 6] * r2 + p[a + 7] * r3,
-            p[a + 8] * r0 + p[a + 9] * r1 + p[a + 10] * r2 + p[a + 11] * r3,
-            p[a + 12] * r0 + p[a + 13] * r1 + p[a + 14] * r2 + p[a + 15] * r3,
-        )
+        fa, ma = _rotor_wrench(p, r0, r1, r2, r3)
         x, v, R, om = rk4_step(p, x, v, R, om, fa, ma, dt)  # noqa: N806
         if ground and x[2] >= 0.0:
             # inelastic contact with the ground plane z = 0: the vehicle rests flat, keeping its heading

@@ -3,12 +3,13 @@
 Per law update (every dk) the whole batch goes through exactly the code the agents and the SITL fleet use:
 ``core.formation`` (the law, batched over runs and cameras), one ``core.sim.advance_inplace`` call (Lee controller,
 mixer, rigid body at the mission's physics rate, n = physics_rate * dk steps with the setpoint propagated),
-``core.target`` (the target) and ``core.camera`` (the view metric). Nothing here re-implements any of them.
+``core.target`` (the target), ``core.camera`` (the view metric) and ``core.metrics`` (goal error, settle time,
+separation). Nothing here re-implements any of them.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 from numpy.typing import NDArray
@@ -18,8 +19,8 @@ from flycam_sitl.adapters.config.mission import Mission
 from flycam_sitl.apps.campaign.initial import STREAM_NOISE, initial_poses, run_rng
 from flycam_sitl.core.airframe import Airframe
 from flycam_sitl.core.camera import camera_axes_body, vertices_in_view
-from flycam_sitl.core.forces import dot3
 from flycam_sitl.core.formation import Goals, Neighbours, formation_command, goal_kinematics
+from flycam_sitl.core.metrics import goal_error, min_separation, pair_distances, settle_times
 from flycam_sitl.core.setpoint import Setpoint
 from flycam_sitl.core.sim import advance_inplace
 from flycam_sitl.core.state import VehicleState
@@ -60,16 +61,6 @@ class ChunkResult:
         return out
 
 
-def settle_times(dist: F64, tol: float, dk: float) -> F64:
-    """(R, K+1, N) distances -> (R, N) first time from which every later sample is < tol (NaN if the last is not)."""
-    bad = dist >= tol
-    k1 = dist.shape[1]
-    # index of the last bad sample + 1 (0 if never bad)
-    last_bad = np.where(bad.any(axis=1), k1 - np.argmax(bad[:, ::-1, :], axis=1), 0)
-    out: F64 = np.where(bad[:, -1, :], np.nan, last_bad * dk)
-    return out
-
-
 def team_goals(mission: Mission, target: TargetState) -> Goals:
     """Goals of the mission's slots for a (T,)-batched target: (T, N, 3)."""
     return goal_kinematics(target, mission.formation.offsets())
@@ -80,6 +71,112 @@ def initial_state(mission: Mission, airframe: Airframe, seed: int, run_start: in
     x0 = np.concatenate(xs, axis=0)
     yaw = np.concatenate(yaws, axis=0)
     return VehicleState.hovering(x0, airframe.mass, airframe.gravity, yaw)
+
+
+@dataclass(frozen=True)
+class Reference:
+    """What is the same for every run of a mission, at each law time t_k = k dk, k = 0..K."""
+
+    t: F64  # (K+1,) law times (s)
+    goals: Goals  # (K+1, N, 3) goal kinematics of the slots
+    vertices: F64  # (K+1, 8, 3) target vertices
+    heading: F64  # (K+1, 3) target heading
+    axes: F64  # (N, 3) camera axes in the body frame
+
+    @classmethod
+    def of(cls, mission: Mission) -> Reference:
+        size = mission.target.size
+        t = np.arange(mission.steps + 1, dtype=np.float64) * mission.dk
+        tgt = target_state(mission.target, t)
+        return cls(t, team_goals(mission, tgt), target_vertices(tgt, size), tgt.heading,
+                   camera_axes_body(mission.formation.offsets(), size))
+
+    def goals_at(self, k: int, runs: int) -> Goals:
+        """The goals at step k, broadcast to (runs, N, 3)."""
+        at_k = {f.name: getattr(self.goals, f.name)[k] for f in fields(Goals)}
+        return Goals(**{name: np.broadcast_to(a, (runs, *a.shape)) for name, a in at_k.items()})
+
+
+class _Recorder:
+    """The per-step measurements of a batch of ``runs`` runs of ``mission``."""
+
+    def __init__(self, mission: Mission, runs: int, record_positions: bool) -> None:
+        n = mission.formation.cameras
+        k1 = mission.steps + 1
+        self.mission = mission
+        self.dist = np.empty((runs, k1, n))
+        self.views = np.empty((runs, k1, n), dtype=np.uint8)
+        self.min_sep = np.empty((runs, k1))
+        self.close = np.zeros((runs, n, n), dtype=bool)
+        self.xs = np.empty((runs, k1, n, 3)) if record_positions else None
+
+    def measure(self, k: int, state: VehicleState, ref: Reference) -> None:
+        r, _, n = self.dist.shape
+        x = state.x.reshape(r, n, 3)
+        self.dist[:, k, :] = goal_error(x, ref.goals.g[k][None])
+        self.views[:, k, :] = vertices_in_view(x, state.R.reshape(r, n, 3, 3), ref.axes,
+                                               np.broadcast_to(ref.vertices[k], (r, 8, 3)), self.mission.camera)
+        d = pair_distances(x)
+        self.min_sep[:, k] = min_separation(d)
+        self.close |= d < self.mission.collision_distance_m
+        if self.xs is not None:
+            self.xs[:, k] = x
+
+    def result(self, run_start: int, ref: Reference, saturated_frac: F64) -> ChunkResult:
+        m = self.mission
+        iu = np.triu_indices(m.formation.cameras, 1)
+        return ChunkResult(
+            mission=m.name,
+            run_start=run_start,
+            dist=self.dist.astype(np.float32),
+            views=self.views,
+            min_sep=self.min_sep.astype(np.float32),
+            settle_s=settle_times(self.dist, ref.t, m.epsilon_m),
+            converge_s=settle_times(self.dist, ref.t, m.converge_m),
+            collisions=self.close[:, iu[0], iu[1]].sum(axis=1).astype(np.int64),
+            final_err=self.dist[:, -1, :].copy(),
+            saturated_frac=saturated_frac,
+            x=self.xs,
+        )
+
+
+class _Batch:
+    """The vehicles of ``count`` runs flown together, with their setpoints, step buffers and range-noise streams."""
+
+    def __init__(self, mission: Mission, af: Airframe, seed: int, run_start: int, count: int) -> None:
+        n = mission.formation.cameras
+        self.mission = mission
+        self.runs = count
+        self.packed = af.packed()
+        self.state = initial_state(mission, af, seed, run_start, count)
+        self.sp = Setpoint.zeros(count * n)
+        self.cmd_buf = np.empty((count * n, 4))
+        self.wr_buf = np.empty((count * n, 4))
+        self.sat_buf = np.empty(count * n, dtype=np.bool_)
+        self.sat_count = np.zeros((count, n))
+        self.noise_rngs = [run_rng(seed, mission, run, STREAM_NOISE) for run in range(run_start, run_start + count)]
+
+    def _range_noise(self) -> F64 | None:
+        sd = self.mission.sensing.range_noise_m
+        if sd <= 0.0:
+            return None
+        n = self.mission.formation.cameras
+        return np.stack([g.normal(0.0, sd, (n, n, 3)) for g in self.noise_rngs])
+
+    def law_step(self, k: int, ref: Reference, parallel: bool | None) -> None:
+        """One law update at t_k (eq. 1-6 for every camera) and the flight to t_{k+1} under its setpoints."""
+        m = self.mission
+        r, n = self.runs, m.formation.cameras
+        x = self.state.x.reshape(r, n, 3)
+        v = self.state.v.reshape(r, n, 3)
+        noise = self._range_noise()
+        neigh = Neighbours.from_states(x, v, m.law.rho, noise)
+        cmd = formation_command(k * m.dk, x, v, self.state.R.reshape(r, n, 3, 3), ref.goals_at(k, r), neigh,
+                                np.broadcast_to(ref.heading[k], (r, 3)), m.law)
+        self.sp.data[:] = cmd.setpoint().data
+        advance_inplace(self.state, self.sp, self.packed, m.dt, m.substeps, True, parallel, self.cmd_buf,
+                        self.wr_buf, self.sat_buf)
+        self.sat_count += self.sat_buf.reshape(r, n)
 
 
 def simulate(
@@ -94,83 +191,11 @@ def simulate(
     """Fly runs ``run_start .. run_start + count - 1`` of ``mission`` as one batch and measure them."""
     seed = mission.seed if seed is None else seed
     af = load_airframe(mission.airframe_path) if airframe is None else airframe
-    packed = af.packed()
-    n = mission.formation.cameras
-    r = count
-    k_steps = mission.steps
-    dk = mission.dk
-    law = mission.law
-    size = mission.target.size
-    offsets = mission.formation.offsets()
-    axes = camera_axes_body(offsets, size)
-
-    t_all = np.arange(k_steps + 1, dtype=np.float64) * dk
-    tgt = target_state(mission.target, t_all)
-    goals_all = team_goals(mission, tgt)  # (T, N, 3): the same for every run
-    verts_all = target_vertices(tgt, size)  # (T, 8, 3)
-    heading_all = tgt.heading  # (T, 3)
-
-    state = initial_state(mission, af, seed, run_start, r)
-    sp = Setpoint.zeros(r * n)
-    cmd_buf = np.empty((r * n, 4))
-    wr_buf = np.empty((r * n, 4))
-    sat_buf = np.empty(r * n, dtype=np.bool_)
-    sat_count = np.zeros((r, n))
-    noise_sd = mission.sensing.range_noise_m
-    noise_rngs = [run_rng(seed, mission, run, STREAM_NOISE) for run in range(run_start, run_start + r)]
-
-    dist = np.empty((r, k_steps + 1, n))
-    views = np.empty((r, k_steps + 1, n), dtype=np.uint8)
-    min_sep = np.empty((r, k_steps + 1))
-    close = np.zeros((r, n, n), dtype=bool)
-    xs = np.empty((r, k_steps + 1, n, 3)) if record_positions else None
-    eye = np.eye(n, dtype=bool)[None]
-
-    def measure(k: int) -> None:
-        x = state.x.reshape(r, n, 3)
-        e = x - goals_all.g[k][None]
-        dist[:, k, :] = np.sqrt(dot3(e, e))
-        views[:, k, :] = vertices_in_view(
-            x, state.R.reshape(r, n, 3, 3), axes, np.broadcast_to(verts_all[k], (r, 8, 3)), mission.camera
-        )
-        rel = x[:, :, None, :] - x[:, None, :, :]
-        d = np.sqrt(dot3(rel, rel))
-        d = np.where(eye, np.inf, d)
-        min_sep[:, k] = d.min(axis=(1, 2)) if n > 1 else np.inf
-        close[:] |= d < mission.collision_distance_m
-        if xs is not None:
-            xs[:, k] = x
-
-    measure(0)
-    for k in range(k_steps):
-        x = state.x.reshape(r, n, 3)
-        v = state.v.reshape(r, n, 3)
-        noise = None
-        if noise_sd > 0.0:
-            noise = np.stack([g.normal(0.0, noise_sd, (n, n, 3)) for g in noise_rngs])
-        goals = Goals(*(np.broadcast_to(a[k], (r, *a.shape[1:])) for a in
-                        (goals_all.g, goals_all.v, goals_all.a, goals_all.v_t, goals_all.a_t, goals_all.j,
-                         goals_all.j_t)))
-        neigh = Neighbours.from_states(x, v, law.rho, noise)
-        cmd = formation_command(
-            k * dk, x, v, state.R.reshape(r, n, 3, 3), goals, neigh, np.broadcast_to(heading_all[k], (r, 3)), law
-        )
-        sp.data[:] = cmd.setpoint().data
-        advance_inplace(state, sp, packed, mission.dt, mission.substeps, True, parallel, cmd_buf, wr_buf, sat_buf)
-        sat_count += sat_buf.reshape(r, n)
-        measure(k + 1)
-
-    iu = np.triu_indices(n, 1)
-    return ChunkResult(
-        mission=mission.name,
-        run_start=run_start,
-        dist=dist.astype(np.float32),
-        views=views,
-        min_sep=min_sep.astype(np.float32),
-        settle_s=settle_times(dist, mission.epsilon_m, dk),
-        converge_s=settle_times(dist, mission.converge_m, dk),
-        collisions=close[:, iu[0], iu[1]].sum(axis=1).astype(np.int64),
-        final_err=dist[:, -1, :].copy(),
-        saturated_frac=sat_count / max(k_steps, 1),
-        x=xs,
-    )
+    ref = Reference.of(mission)
+    batch = _Batch(mission, af, seed, run_start, count)
+    rec = _Recorder(mission, count, record_positions)
+    rec.measure(0, batch.state, ref)
+    for k in range(mission.steps):
+        batch.law_step(k, ref, parallel)
+        rec.measure(k + 1, batch.state, ref)
+    return rec.result(run_start, ref, batch.sat_count / max(mission.steps, 1))

@@ -1,7 +1,8 @@
 """Mission metrics from ground truth (SITL states) and the target's trajectory, with the science core's functions.
 
 Recorded arrays: ``t`` (K,) mission time (s since the target started), ``x`` (K, N, 3) positions in the mission
-frame, ``R`` (K, N, 3, 3) attitudes. Definitions (docs/agent.md, "Metrics"):
+frame, ``R`` (K, N, 3, 3) attitudes. Definitions (docs/agent.md, "Metrics"; goal error, settle time and separation
+are core.metrics, the same functions the campaign engine uses):
 - goal error d_i(k) = |x_i(k) - g_i(k)| with g from core.formation.goal_kinematics (eq. 6);
 - a camera reached the formation if d_i < epsilon from some k until the end; time_to_formation_s is that k's time;
 - min_separation_m: smallest centre distance between any two drones over the mission;
@@ -19,6 +20,7 @@ import numpy as np
 from flycam_sitl.adapters.config.mission import Mission
 from flycam_sitl.core.camera import camera_axes_body, vertices_in_view
 from flycam_sitl.core.formation import goal_kinematics
+from flycam_sitl.core.metrics import goal_error, min_separation, pair_distances, settle_times
 from flycam_sitl.core.target import target_state, target_vertices
 
 
@@ -34,38 +36,26 @@ def series(mission: Mission, t: np.ndarray, x: np.ndarray, R: np.ndarray) -> Ser
     offsets = mission.formation.offsets()
     ts = target_state(mission.target, t)
     goals = goal_kinematics(ts, offsets)
-    err = np.linalg.norm(x - goals.g, axis=-1)
+    err = goal_error(x, goals.g)
     verts = target_vertices(ts, mission.target.size)
     axes = camera_axes_body(offsets, mission.target.size)
     views = vertices_in_view(x, R, axes, verts, mission.camera)
-    n = x.shape[1]
-    if n > 1:
-        d = np.linalg.norm(x[:, :, None, :] - x[:, None, :, :], axis=-1)
-        d[:, np.arange(n), np.arange(n)] = np.inf
-        sep = d.min(axis=(1, 2))
-    else:
-        sep = np.full(len(t), np.inf)
-    return Series(t, err, views, sep)
+    return Series(t, err, views, min_separation(pair_distances(x)))
 
 
-def _settle_time(t: np.ndarray, err: np.ndarray, tol: float) -> float | None:
-    """Time from which ``err`` stays below ``tol`` until the end (None if it ends above)."""
-    inside = err < tol
-    if len(inside) == 0 or not inside[-1]:
-        return None
-    outside = np.flatnonzero(~inside)
-    k = 0 if len(outside) == 0 else int(outside[-1]) + 1
-    return float(t[k])
+def _settle_times(t: np.ndarray, err: np.ndarray, tol: float) -> list[float | None]:
+    """Per camera, the time from which ``err`` (K, N) stays below ``tol`` until the end (None if it ends above)."""
+    return [None if np.isnan(v) else float(v) for v in settle_times(err, t, tol)]
 
 
 def summarize(mission: Mission, s: Series, x: np.ndarray, extra: dict[str, Any] | None = None) -> dict[str, Any]:
     n = mission.formation.cameras
     eps = mission.epsilon_m
-    ttf = [_settle_time(s.t, s.goal_error[:, i], eps) for i in range(n)]
-    conv = [_settle_time(s.t, s.goal_error[:, i], mission.converge_m) for i in range(n)]
+    ttf = _settle_times(s.t, s.goal_error, eps)
+    conv = _settle_times(s.t, s.goal_error, mission.converge_m)
     collisions = []
     if n > 1:
-        d = np.linalg.norm(x[:, :, None, :] - x[:, None, :, :], axis=-1)
+        d = pair_distances(x)
         for i in range(n):
             for j in range(i + 1, n):
                 close = np.flatnonzero(d[:, i, j] < mission.collision_distance_m)
