@@ -25,6 +25,28 @@ def _norm(u: F64) -> F64:
     return out
 
 
+def _usable(rel_pos: F64, rel_vel: F64, valid: B8) -> tuple[F64, F64, B8, F64]:
+    """Neighbour measurements zeroed where unusable, the mask of usable ones and their distances (1 where not).
+
+    A non-finite measurement (bad sensor reading, corrupt message) is ignored like an unsensed neighbour, and so is
+    one at zero distance."""
+    ok = valid & np.all(np.isfinite(rel_pos), axis=-1) & np.all(np.isfinite(rel_vel), axis=-1)
+    rel_pos = np.where(ok[..., None], rel_pos, 0.0)
+    rel_vel = np.where(ok[..., None], rel_vel, 0.0)
+    dist = _norm(rel_pos)
+    ok &= dist > 1e-9
+    safe: F64 = np.where(ok, dist, 1.0)
+    return rel_pos, rel_vel, ok, safe
+
+
+def _sum_over_neighbours(coef: F64, rel_pos: F64) -> F64:
+    """sum_j coef_j L_ij, (..., M) x (..., M, 3) -> (..., 3), in index order (masked entries add an exact 0.0)."""
+    out: F64 = np.zeros(rel_pos.shape[:-2] + (3,))
+    for j in range(rel_pos.shape[-2]):
+        out += coef[..., j, None] * rel_pos[..., j, :]
+    return out
+
+
 def goal_force(e: F64, e_dot: F64, k_g: float, l_g: float, d_g: float) -> F64:
     """Eq. 2, saturated-linear: ``K_g L / max(|L|, l_g) + D_g dL/dk``.
 
@@ -54,22 +76,12 @@ def neighbour_force(
     holds its shape (equal velocities, or a rigid rotation, which has no closing speed), so the steady formation is
     not biased. Entries with ``valid = False`` (or non-finite) contribute exactly zero.
     """
-    # a non-finite measurement (bad sensor reading, corrupt message) is ignored like an unsensed neighbour
-    ok = valid & np.all(np.isfinite(rel_pos), axis=-1) & np.all(np.isfinite(rel_vel), axis=-1)
-    rel_pos = np.where(ok[..., None], rel_pos, 0.0)
-    rel_vel = np.where(ok[..., None], rel_vel, 0.0)
-    dist = _norm(rel_pos)
-    ok &= dist > 1e-9
-    safe = np.where(ok, dist, 1.0)
+    rel_pos, rel_vel, ok, safe = _usable(rel_pos, rel_vel, valid)
     w = neighbour_weight(safe, a, b, c)
     gap = np.minimum(safe - l_r, 0.0)  # <= 0: repulsion only below L_r
     closing = np.minimum(dot3(rel_pos, rel_vel) / safe, 0.0)  # <= 0 when approaching
     coef = np.where(ok, w * (k_d * gap + d_d * closing) / safe, 0.0)
-    # sum over neighbours in index order (masked entries add an exact 0.0)
-    out: F64 = np.zeros(rel_pos.shape[:-2] + (3,))
-    for j in range(rel_pos.shape[-2]):
-        out += coef[..., j, None] * rel_pos[..., j, :]
-    return out
+    return _sum_over_neighbours(coef, rel_pos)
 
 
 def braking_velocity(rel_pos: F64, rel_vel: F64, valid: B8, d_safe: float, decel: float, lag: float) -> F64:
@@ -82,17 +94,9 @@ def braking_velocity(rel_pos: F64, rel_vel: F64, valid: B8, d_safe: float, decel
     speed (a formation keeping its shape, translating or turning rigidly) and for ``valid = False`` or non-finite
     entries.
     """
-    ok = valid & np.all(np.isfinite(rel_pos), axis=-1) & np.all(np.isfinite(rel_vel), axis=-1)
-    rel_pos = np.where(ok[..., None], rel_pos, 0.0)
-    rel_vel = np.where(ok[..., None], rel_vel, 0.0)
-    dist = _norm(rel_pos)
-    ok &= dist > 1e-9
-    safe = np.where(ok, dist, 1.0)
+    rel_pos, rel_vel, ok, safe = _usable(rel_pos, rel_vel, valid)
     gap = np.maximum(safe - d_safe, 0.0)
     s_max = decel * (np.sqrt(lag * lag + 2.0 * gap / decel) - lag)
     s = -dot3(rel_pos, rel_vel) / safe
     coef = np.where(ok, -0.5 * np.maximum(s - s_max, 0.0) / safe, 0.0)
-    out: F64 = np.zeros(rel_pos.shape[:-2] + (3,))
-    for j in range(rel_pos.shape[-2]):
-        out += coef[..., j, None] * rel_pos[..., j, :]
-    return out
+    return _sum_over_neighbours(coef, rel_pos)

@@ -17,23 +17,8 @@ from enum import IntEnum
 import numpy as np
 from numpy.typing import NDArray
 
-from flycam_sitl.core.layout import (
-    Q_A_D,
-    Q_B1_D,
-    Q_B1_D_DDOT,
-    Q_B1_D_DOT,
-    Q_J_D,
-    Q_MODE,
-    Q_OMEGA_D,
-    Q_PROPAGATE,
-    Q_R_D,
-    Q_S_D,
-    Q_THRUST,
-    Q_V_D,
-    Q_X_D,
-    SETPOINT_SIZE,
-    block,
-)
+from flycam_sitl.core import layout as lay
+from flycam_sitl.core.layout import SETPOINT_SIZE, block
 
 F64 = NDArray[np.float64]
 
@@ -50,19 +35,19 @@ class Mode(IntEnum):
 
 
 # the fields of a setpoint row for numpy code: the scalars' offsets and the vectors' slices (table: core/layout.py)
-MODE = Q_MODE
-PROPAGATE = Q_PROPAGATE
-X_D = block(Q_X_D, 3)
-V_D = block(Q_V_D, 3)
-A_D = block(Q_A_D, 3)
-J_D = block(Q_J_D, 3)
-S_D = block(Q_S_D, 3)
-B1_D = block(Q_B1_D, 3)
-B1_D_DOT = block(Q_B1_D_DOT, 3)
-B1_D_DDOT = block(Q_B1_D_DDOT, 3)
-R_D = block(Q_R_D, 9)
-OMEGA_D = block(Q_OMEGA_D, 3)
-THRUST = Q_THRUST
+MODE = lay.Q_MODE
+PROPAGATE = lay.Q_PROPAGATE
+X_D = block(lay.Q_X_D, 3)
+V_D = block(lay.Q_V_D, 3)
+A_D = block(lay.Q_A_D, 3)
+J_D = block(lay.Q_J_D, 3)
+S_D = block(lay.Q_S_D, 3)
+B1_D = block(lay.Q_B1_D, 3)
+B1_D_DOT = block(lay.Q_B1_D_DOT, 3)
+B1_D_DDOT = block(lay.Q_B1_D_DDOT, 3)
+R_D = block(lay.Q_R_D, 9)
+OMEGA_D = block(lay.Q_OMEGA_D, 3)
+THRUST = lay.Q_THRUST
 
 
 @dataclass
