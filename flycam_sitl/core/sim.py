@@ -77,20 +77,6 @@ def _store(s: F64, x: Vec, v: Vec, R: Mat, om: Vec) -> None:  # noqa: N803
 
 
 @inline_jit
-def _command(p: F64, q: F64, mode: int, x: Vec, v: Vec, R: Mat, om: Vec) -> tuple[float, Vec]:  # noqa: N803
-    """The controller's collective thrust and body moment for setpoint row ``q`` in its mode."""
-    if mode == _POSITION:
-        f, M, _rc = position_control(  # noqa: N806
-            p, x, v, R, om, vec_at(q, Q_X_D), vec_at(q, Q_V_D), vec_at(q, Q_A_D), vec_at(q, Q_J_D),
-            vec_at(q, Q_S_D), vec_at(q, Q_B1_D), vec_at(q, Q_B1_D_DOT), vec_at(q, Q_B1_D_DDOT),
-        )
-        return f, M
-    if mode == _ATTITUDE:
-        return q[Q_THRUST], attitude_moment(p, R, om, mat_at(q, Q_R_D), vec_at(q, Q_OMEGA_D), (0.0, 0.0, 0.0))
-    return q[Q_THRUST], rate_moment(p, om, vec_at(q, Q_OMEGA_D))
-
-
-@inline_jit
 def _rotor_wrench(p: F64, r0: float, r1: float, r2: float, r3: float) -> tuple[float, Vec]:
     """Eq. 12 (row-major at P_ALLOC): the (f, M) of the actual rotor thrusts."""
     a = P_ALLOC
@@ -120,7 +106,17 @@ def _vehicle(
     f = 0.0
     M = (0.0, 0.0, 0.0)  # noqa: N806
     for _ in range(n_steps):
-        f, M = _command(p, q, mode, x, v, R, om)  # noqa: N806
+        if mode == _POSITION:
+            f, M, _rc = position_control(  # noqa: N806
+                p, x, v, R, om, vec_at(q, Q_X_D), vec_at(q, Q_V_D), vec_at(q, Q_A_D), vec_at(q, Q_J_D),
+                vec_at(q, Q_S_D), vec_at(q, Q_B1_D), vec_at(q, Q_B1_D_DOT), vec_at(q, Q_B1_D_DDOT),
+            )
+        elif mode == _ATTITUDE:
+            f = q[Q_THRUST]
+            M = attitude_moment(p, R, om, mat_at(q, Q_R_D), vec_at(q, Q_OMEGA_D), (0.0, 0.0, 0.0))  # noqa: N806
+        else:
+            f = q[Q_THRUST]
+            M = rate_moment(p, om, vec_at(q, Q_OMEGA_D))  # noqa: N806
         u0, u1, u2, u3, clipped = mix(p, f, M[0], M[1], M[2])
         clipped_any = clipped_any or clipped
         r0 += alpha * (u0 - r0)
