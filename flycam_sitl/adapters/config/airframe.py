@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from flycam_sitl.adapters.config.toml_fields import ConfigError, Table, load_toml
-from flycam_sitl.core.airframe import Airframe, LeeGains
+from flycam_sitl.core.airframe import GRAVITY, Airframe, LeeGains
 
 #: directory of the airframes shipped with the project
 VEHICLES_DIR = Path(__file__).resolve().parents[3] / "vehicles"
@@ -31,7 +31,7 @@ def load_airframe(name_or_path: str | Path) -> Airframe:
         description=a.string("description", ""),
         source=a.string("source", ""),
         mass=a.number("mass", gt=0),
-        gravity=a.number("gravity", 9.81, gt=0),
+        gravity=a.number("gravity", GRAVITY, gt=0),
         inertia=inertia,
         arm_length=a.number("arm_length", gt=0),
         c_tau=a.number("c_tau", gt=0),

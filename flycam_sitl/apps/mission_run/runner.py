@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from flycam_sitl.adapters.config.agents import AgentHost, AgentSettings, SetpointKind, dump_agent_host
 from flycam_sitl.adapters.config.mission import Mission
 from flycam_sitl.adapters.ports import free_udp_block
 from flycam_sitl.adapters.zenoh_bus import keys, session
@@ -17,13 +18,17 @@ from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, TargetWatc
 from flycam_sitl.apps.mission_run import metrics as mx
 from flycam_sitl.apps.mission_run.children import Child, cpu_seconds
 from flycam_sitl.apps.mission_run.plots import plot_all
+from flycam_sitl.apps.mission_run.startup import HOLDUP_AFTER_S, HOLDUP_EVERY_S, describe, holdups
+from flycam_sitl.apps.replay.draw import Flight
+from flycam_sitl.apps.replay.render import draw_flight
+from flycam_sitl.apps.view.launch import view_argv
 from flycam_sitl.core.state import VehicleState
 
 
 class Runner:
     def __init__(self, mission: Mission, out: Path, duration: float, speed: float = 1.0,
                  startup_timeout: float = 120.0, progress: bool = True, setpoint: str = "va",
-                 accel_lead: float = 0.2, agent_hosts: int = 0) -> None:  # fmt: skip
+                 accel_lead: float = 0.2, agent_hosts: int = 0, view_port: int | None = None) -> None:  # fmt: skip
         self.mission = mission
         self.out = out
         self.duration = duration
@@ -33,9 +38,12 @@ class Runner:
         self.setpoint = setpoint
         self.accel_lead = accel_lead
         self.agent_hosts = agent_hosts  # 0: one agent process per drone; K: the agents in K hosts (docs/agent.md)
+        self.view_port = view_port  # serve the live view (docs/view.md) on this port
         self.children: list[Child] = []
         self.fleet: Any = None
         self.cpu: dict[str, float] = {}
+        self.agent_logs: dict[int, Path] = {}  # agent id -> the log of the process that runs it
+        self._holdup_said = -HOLDUP_EVERY_S  # start-up wall time at which fly last named the cameras not READY
 
     def _say(self, text: str) -> None:
         if self.progress:
@@ -49,6 +57,7 @@ class Runner:
         out = self.out
         (out / "logs").mkdir(parents=True, exist_ok=True)
         (out / "tlogs").mkdir(parents=True, exist_ok=True)
+        (out / "agents").mkdir(parents=True, exist_ok=True)
         rng = random.Random()
         base = free_udp_block(n, rng)
         api_local = free_udp_block(n, rng)
@@ -75,25 +84,18 @@ class Runner:
             fleet.start()
             _t, _rows, spawn = fleet.truth()
             mpath = str(m.path)
+            if self.view_port is not None:
+                argv = view_argv(cfg.truth_shm or "", self.view_port, str(zfile), fleet_name, mpath)
+                self.children.append(Child("view", argv, out / "logs" / "view.log"))
+                self._say(f"  live view: http://127.0.0.1:{self.view_port}/")
             self.children.append(Child("target", [
                 "target", "--mission", mpath, "--zenoh", str(zfile), "--fleet", fleet_name,
                 "--clock", f"mavlink:udpin:127.0.0.1:{gcs}", "--wait-agents", str(n)], out / "logs" / "target.log"))
-            # one agent process per drone, or (agent_hosts = K) K multi-agent hosts of contiguous id ranges
-            groups = ([[i] for i in range(n)] if self.agent_hosts <= 0 else
-                      [g for g in np.array_split(np.arange(n), min(self.agent_hosts, n)) if len(g)])  # fmt: skip
-            for g in groups:
-                a, b = int(g[0]), int(g[-1])
-                name, log_name = (f"agent{a}", f"agent_{a}") if len(g) == 1 else (f"agents{a}-{b}", f"agents_{a}-{b}")
-                origin = ";".join(",".join(repr(float(v)) for v in spawn[i]) for i in g)
-                self.children.append(Child(name, [
-                    "agent", "--id", str(a) if len(g) == 1 else f"{a}-{b}",
-                    "--mavlink", f"udpin:127.0.0.1:{base + a}" if len(g) == 1 else f"udpin:127.0.0.1:{{{base}+i}}",
-                    "--sysid", str(a + 1) if len(g) == 1 else "{1+i}",
-                    "--mission", mpath, "--zenoh", str(zfile), "--fleet", fleet_name, f"--local-origin={origin}",
-                    "--duration", repr(self.duration + 5.0), "--setpoint", self.setpoint,
-                    "--accel-lead", repr(self.accel_lead),
-                    "--takeoff-alt", ",".join(repr(float(-start[i, 2])) for i in g)],
-                    out / "logs" / f"{log_name}.log"))
+            for name, log_name, host in self._agent_hosts(base, spawn, start, zfile, fleet_name):
+                cfg_path = dump_agent_host(host, out / "agents" / f"{log_name}.toml")
+                log_path = out / "logs" / f"{log_name}.log"
+                self.agent_logs |= {a.agent_id: log_path for a in host.agents}
+                self.children.append(Child(name, ["agent", "--config", str(cfg_path)], log_path))
             # every child is running: only now open a zenoh session in this process
             with session.open_session(session.router_config(router)) as z:
                 watch = TargetWatch(stale_after_s=2.0)
@@ -110,8 +112,28 @@ class Runner:
             sitl_log.close()
         return self._finish(rec, codes)
 
+    def _agent_hosts(self, base: int, spawn: np.ndarray, start: np.ndarray, zfile: Path,
+                     fleet: str) -> list[tuple[str, str, AgentHost]]:  # fmt: skip
+        """(child name, log name, agent file contents) of every agent process: one per drone, or (agent_hosts = K)
+        K multi-agent hosts of contiguous id ranges. Agent i flies vehicle i (sysid i + 1, API port base + i) from
+        its spawn point up to its initial altitude."""
+        n = self.mission.formation.cameras
+        groups = ([[i] for i in range(n)] if self.agent_hosts <= 0 else
+                  [[int(i) for i in g] for g in np.array_split(np.arange(n), min(self.agent_hosts, n)) if len(g)])
+        out = []
+        for g in groups:
+            agents = tuple(AgentSettings(
+                agent_id=i, mavlink_url=f"udpin:127.0.0.1:{base + i}", sysid=i + 1,
+                local_origin=(float(spawn[i][0]), float(spawn[i][1]), float(spawn[i][2])),
+                takeoff_altitude=float(-start[i, 2]), duration_s=self.duration + 5.0,
+                setpoint_kind=SetpointKind(self.setpoint), accel_lead_s=self.accel_lead,
+            ) for i in g)  # fmt: skip
+            a, b = g[0], g[-1]
+            name, log_name = (f"agent{a}", f"agent_{a}") if len(g) == 1 else (f"agents{a}-{b}", f"agents_{a}-{b}")
+            out.append((name, log_name, AgentHost(mission=self.mission.path, agents=agents, zenoh=zfile, fleet=fleet)))
+        return out
+
     def _record(self, fleet: Any, watch: TargetWatch, agents: NeighbourTable) -> dict[str, Any]:
-        from flycam_sitl.adapters.zenoh_bus import codec
 
         m = self.mission
         dk = m.dk
@@ -140,10 +162,8 @@ class Runner:
                     started_wall = now
                     self._say(f"  target started at sim t={t0:.2f} s (take-off and offboard took "
                               f"{now - wall0:.1f} s wall)")  # fmt: skip
-                elif now - wall0 > self.startup_timeout:
-                    ready = [s.agent_id for s in agents.present() if s.flags & codec.FLAG_READY]
-                    raise RuntimeError(f"the target did not start within {self.startup_timeout:g} s "
-                                       f"(agents ready: {ready}); see {self.out / 'logs'}")  # fmt: skip
+                else:
+                    self._watch_start(now - wall0, rows, agents)
             if t >= t_next:
                 st = VehicleState(rows)
                 ts.append(t)
@@ -158,17 +178,32 @@ class Runner:
         return {"t": np.array(ts), "x": np.array(xs), "R": np.array(Rs), "t0": t0, "wall_s": time.monotonic() - wall0,
                 "mission_wall_s": time.monotonic() - (started_wall or wall0)}  # fmt: skip
 
+    def _watch_start(self, waited: float, rows: np.ndarray, agents: NeighbourTable) -> None:
+        """While the target waits for its agents: name the cameras not READY (after HOLDUP_AFTER_S, then every
+        HOLDUP_EVERY_S), and fail with them named once the start-up timeout expires."""
+        due = waited >= HOLDUP_AFTER_S and waited - self._holdup_said >= HOLDUP_EVERY_S
+        if not due and waited <= self.startup_timeout:
+            return
+        st = VehicleState(rows)
+        waiting = holdups(self.mission.formation.cameras, agents.present(), st.x, st.v, self.agent_logs)
+        if waited > self.startup_timeout:
+            raise RuntimeError(f"the target did not start within {self.startup_timeout:g} s: {describe(waiting)}; "
+                               f"see {self.out / 'logs'}")  # fmt: skip
+        self._holdup_said = waited
+        self._say(f"  after {waited:.0f} s {describe(waiting)}")
+
     def _progress(self, t: float, t0: float | None, xs: list[np.ndarray], agents: NeighbourTable, wall0: float,
                   started_wall: float | None) -> None:  # fmt: skip
         from flycam_sitl.adapters.zenoh_bus import codec
 
         m = self.mission
         present = agents.present()
-        ready = sum(1 for s in present if s.flags & codec.FLAG_READY)
+        ready = {s.agent_id for s in present if s.flags & codec.FLAG_READY}
         if t0 is None:
             alt = -np.array(xs[-1])[:, 2] if xs else np.zeros(0)
-            self._say(f"  t={t:6.2f} s  start-up: {ready}/{m.formation.cameras} agents ready, altitudes "
-                      f"{np.round(alt, 1).tolist()}")  # fmt: skip
+            waiting = sorted(set(range(m.formation.cameras)) - ready)
+            self._say(f"  t={t:6.2f} s  start-up: {len(ready)}/{m.formation.cameras} agents ready (waiting for "
+                      f"{waiting}), altitudes {np.round(alt, 1).tolist()}")  # fmt: skip
             return
         tm = t - t0
         s = mx.series(m, np.array([tm]), np.array(xs[-1:]), np.eye(3)[None, None].repeat(len(xs[-1]), 1))
@@ -192,8 +227,11 @@ class Runner:
         }
         metrics = mx.summarize(m, s, x, extra)
         (self.out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-        np.savez_compressed(self.out / "truth.npz", t=t, x=x, R=R, goal_error=s.goal_error, views=s.views)
+        np.savez_compressed(self.out / "truth.npz", t=t, x=x, R=R, goal_error=s.goal_error, views=s.views,
+                            mission=str(m.path.resolve()))  # fmt: skip
         plot_all(s, self.out, m.name, m.epsilon_m)
+        if len(t):  # trajectories.png and flight.gif (flycam-sitl replay redraws them from truth.npz)
+            draw_flight(Flight(m, t, x, R, s.views, label=m.name), self.out)
         self._say(f"  formation reached: {metrics['formation_reached']}  time to formation "
                   f"{metrics['time_to_formation_s']}  min separation {metrics['min_separation_m']:.2f} m  "
                   f"collisions {len(metrics['collisions'])}  views {np.round(metrics['mean_vertices_in_view'], 2)}")

@@ -30,7 +30,7 @@ from flycam_sitl.apps.sitl.capabilities.mission import MissionCapability
 from flycam_sitl.apps.sitl.capabilities.offboard import OffboardCapability
 from flycam_sitl.apps.sitl.personality.base import Personality
 from flycam_sitl.apps.sitl.personality.px4 import PX4
-from flycam_sitl.core.state import I_LANDED
+from flycam_sitl.core.state import S_LANDED
 
 log = logging.getLogger("flycam_sitl.sitl")
 
@@ -182,7 +182,7 @@ class Vehicle:
 
     # ================================================================ timers
     def landed(self) -> bool:
-        return bool(self.arrays.state.data[self.index, I_LANDED] > 0.5)
+        return bool(self.arrays.state.data[self.index, S_LANDED] > 0.5)
 
     def on_ramp_done(self) -> None:
         self.personality.on_ramp_done()
