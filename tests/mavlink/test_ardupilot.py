@@ -351,3 +351,18 @@ def test_rtl_climbs_to_rtl_alt_and_lands_at_home(ardupilot):
     leaving = next(q for q in track if q.x < 14.0)
     assert -leaving.z > 11.0  # the climb came before the return
     assert math.hypot(track[-1].x, track[-1].y) < 0.5 and track[-1].z > -0.05
+
+
+def test_envelope_overrides_map_ardupilot_limits_onto_the_core_stage():
+    from flycam_sitl.adapters.mavlink.params import ParamTable
+    from flycam_sitl.apps.sitl.fleet import load_airframe
+    from flycam_sitl.apps.sitl.personality.ardupilot_params import COPTER_PARAMS, envelope_overrides
+    from flycam_sitl.core.pos_params import PosControlParams
+
+    table = ParamTable(COPTER_PARAMS, bytewise=False)
+    assert table.set("ANGLE_MAX", 4500) is None
+    o = envelope_overrides(table)
+    assert o["MPC_XY_CRUISE"] == 10.0 and o["MPC_ACC_HOR"] == 2.5 and o["MPC_Z_V_AUTO_UP"] == 2.5
+    assert o["MPC_Z_VEL_MAX_DN"] == 1.5 and o["MPC_TILTMAX_AIR"] == 45.0 and o["MPC_LAND_SPEED"] == 0.5
+    p = PosControlParams.for_airframe(load_airframe(FleetConfig().airframe_path()), 2, **o)
+    assert not p.validate() and float(p.MPC_ACC_HOR[1]) == 2.5

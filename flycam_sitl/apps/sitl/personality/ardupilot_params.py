@@ -3,8 +3,10 @@ copter.parm and units (cm, cm/s, cdeg as ArduPilot uses them), the SRx_ stream r
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 from flycam_sitl.adapters.mavlink.copter_modes import DataStream, stream_param
-from flycam_sitl.adapters.mavlink.params import INT8, INT16, INT32, REAL32, ParamSpec
+from flycam_sitl.adapters.mavlink.params import INT8, INT16, INT32, REAL32, ParamSpec, ParamTable
 
 COPTER_PARAMS = [
     ParamSpec("SYSID_THISMAV", INT16, 1, 1, 255, "MAVLink system id (takes effect after a restart)"),
@@ -36,3 +38,22 @@ STREAM_RATE_PARAMS = [
     for link in (0, 1)
     for g in DataStream
 ] + [ParamSpec(f"SR{link}_PARAMS", INT16, 0, 0, 50, "parameter stream rate (Hz)") for link in (0, 1)]
+
+
+def envelope_overrides(params: Mapping[str, float] | ParamTable) -> dict[str, float]:
+    """ArduCopter's limits in the terms of the core position-control envelope (core/pos_params.py, PX4's MPC_*
+    names, SI units), for the fleet to pass to ``PosControlParams.for_airframe(..., **overrides)`` once it runs
+    that stage for an ArduCopter vehicle: WPNAV_SPEED/_UP/_DN/ACCEL, ANGLE_MAX, LAND_SPEED (cm, cdeg -> m, deg)."""
+    cm = 0.01
+    up, dn = params["WPNAV_SPEED_UP"] * cm, params["WPNAV_SPEED_DN"] * cm
+    return {
+        "MPC_XY_CRUISE": params["WPNAV_SPEED"] * cm,
+        "MPC_XY_VEL_MAX": params["WPNAV_SPEED"] * cm,
+        "MPC_ACC_HOR": params["WPNAV_ACCEL"] * cm,
+        "MPC_Z_V_AUTO_UP": up,
+        "MPC_Z_VEL_MAX_UP": up,
+        "MPC_Z_V_AUTO_DN": dn,
+        "MPC_Z_VEL_MAX_DN": dn,
+        "MPC_TILTMAX_AIR": params["ANGLE_MAX"] * cm,
+        "MPC_LAND_SPEED": params["LAND_SPEED"] * cm,
+    }
