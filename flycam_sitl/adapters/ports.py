@@ -5,6 +5,8 @@ from __future__ import annotations
 import random
 import socket
 
+from flycam_sitl.adapters.mavlink.addressing import AddressPlan, check, port_offset, ports_of
+
 
 def free_udp_block(n: int, rng: random.Random | None = None, lo: int = 20000, hi: int = 60000) -> int:
     """First port of ``n`` consecutive UDP ports on 127.0.0.1 that are free right now."""
@@ -24,3 +26,29 @@ def free_udp_block(n: int, rng: random.Random | None = None, lo: int = 20000, hi
             for s in socks:
                 s.close()
     raise OSError(f"no block of {n} free UDP ports on 127.0.0.1")
+
+
+def free_address_plan(n: int, rng: random.Random | None = None, lo: int = 20000, hi: int = 60000,
+                      sysid_base: int = 1) -> AddressPlan:  # fmt: skip
+    """Bases for a fleet of ``n`` vehicles whose every port (addressing rule) is free on 127.0.0.1 right now.
+
+    The four families keep the default layout's distances modulo 100 (API port +0, GCS ports +10, GCS sockets +30,
+    API sockets +40 from ``base_port``), so they never collide with each other."""
+    rng = rng or random.Random()
+    span = port_offset(n - 1) + 50
+    for _ in range(200):
+        a = rng.randrange(lo, hi - span)
+        plan = AddressPlan(sysid_base=sysid_base, base_port=a, api_local_base=a + 40, gcs_port=a + 10,
+                           gcs_local_base=a + 30)  # fmt: skip
+        if not check(n, plan) and all(_free(port) for port, _ in ports_of(n, plan)):
+            return plan
+    raise OSError(f"no free set of UDP ports for {n} vehicles on 127.0.0.1")
+
+
+def _free(port: int) -> bool:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True

@@ -12,19 +12,18 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from flycam_sitl.adapters.ports import free_udp_block
+from flycam_sitl.adapters.ports import free_address_plan
 
 POS_YAW_MASK = 2552  # MAVSDK's position + yaw
 VEL_YAW_MASK = 2503  # MAVSDK's velocity + yaw
 POS_VEL_YAW_MASK = 2496
 
 
-
-
 def fleet_ports(n: int) -> dict[str, int]:
-    """Distinct free port ranges for a fleet of n vehicles (base, gcs, api/gcs local bases)."""
-    blk = free_udp_block(3 * n + 1)
-    return {"base_port": blk, "api_local_base": blk + n, "gcs_local_base": blk + 2 * n, "gcs_port": blk + 3 * n}
+    """Free ports for a fleet of n vehicles under the addressing rule (base, gcs, api/gcs local bases)."""
+    plan = free_address_plan(n)
+    return {"base_port": plan.base_port, "api_local_base": plan.api_local_base, "gcs_local_base": plan.gcs_local_base,
+            "gcs_port": plan.gcs_port}  # fmt: skip
 
 
 class MockGCS:

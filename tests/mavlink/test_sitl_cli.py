@@ -27,7 +27,13 @@ CMD = [sys.executable, "-m", "flycam_sitl", "sitl"]
         (["--home", "47.3,8.5"], "--home"),
         (["--home", "95,8.5,400"], "--home"),
         (["--base-port", "70000"], "--base-port"),
-        (["--vehicles", "10", "--base-port", "65530"], "base_port"),
+        (["--vehicles", "10", "--base-port", "65530"], "--base-port"),
+        (["--vehicles", "260", "--sysid-base", "7"], "--sysid-base 7"),
+        (["--vehicles", "10", "--sysid-base", "247"], "--sysid-base 247"),
+        (["--sysid-base", "0"], "--sysid-base"),
+        (["--sysid-base", "256"], "--sysid-base"),
+        (["--vehicles", "20", "--base-port", "14580"], "ports collide"),
+        (["--vehicles", "300", "--gcs-port", "65535"], "--gcs-port: GCS ports 65535..65536"),
         (["--airframe", "/nonexistent/frame.toml"], "frame.toml"),
         (["--signing-key", "/nonexistent/key"], "/nonexistent/key"),
         (["--physics-rate", "nan"], "--physics-rate"),
@@ -57,10 +63,11 @@ def test_prints_vehicles_and_exits_cleanly_on_signal(sig):
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert proc.stdout is not None
-        lines = [proc.stdout.readline() for _ in range(4)]
-        assert [x.split()[3] for x in lines[:3]] == ["1", "2", "3"]  # "vehicle i: sysid N ..."
-        assert f"-> 127.0.0.1:{ports['base_port'] + 2}" in lines[2]
-        assert lines[3].startswith("fleet ready")
+        lines = [proc.stdout.readline() for _ in range(5)]
+        assert lines[0].startswith("address rule: vehicle i -> block b = i // 250, sysid 1 + i % 250")
+        assert [x.split()[3] for x in lines[1:4]] == ["1", "2", "3"]  # "vehicle i: sysid N ..."
+        assert f"-> 127.0.0.1:{ports['base_port'] + 2}" in lines[3]
+        assert lines[4].startswith("fleet ready")
         for s in (1, 2, 3):
             gcs.wait_heartbeat(s)
         proc.send_signal(sig)

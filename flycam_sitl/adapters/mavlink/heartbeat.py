@@ -20,7 +20,7 @@ CAPABILITIES = (
     | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
     | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
 )
-UID_BASE = 0x46C5_0000_0000_0000  # "FC" + zeros; vehicle i gets UID_BASE + sysid
+UID_BASE = 0x46C5_0000_0000_0000  # "FC" + zeros; vehicle i gets UID_BASE + i + 1
 
 
 def heartbeat(mode: FlightMode, armed: bool, failsafe: bool) -> mavlink.MAVLink_heartbeat_message:
@@ -34,9 +34,12 @@ def heartbeat(mode: FlightMode, armed: bool, failsafe: bool) -> mavlink.MAVLink_
     )
 
 
-def autopilot_version(sysid: int) -> mavlink.MAVLink_autopilot_version_message:
-    uid = UID_BASE + sysid
-    uid2 = list(b"flycam-sitl" + bytes([sysid & 0xFF]) + bytes(6))[:18]
+def autopilot_version(sysid: int, serial: int | None = None) -> mavlink.MAVLink_autopilot_version_message:
+    """``serial`` (default: sysid) makes uid/uid2 distinct per vehicle; a fleet passes index + 1, since sysids repeat
+    from one block of 250 vehicles to the next."""
+    n = sysid if serial is None else serial
+    uid = UID_BASE + n
+    uid2 = list(b"flycam-sitl" + n.to_bytes(2, "little") + bytes(5))[:18]
     return mavlink.MAVLink_autopilot_version_message(
         CAPABILITIES,
         FLIGHT_SW_VERSION,

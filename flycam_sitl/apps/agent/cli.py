@@ -19,14 +19,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "process on one zenoh session (a host; see docs/agent.md)")
     p.add_argument("--mavlink", required=True, metavar="URL",
                    help="autopilot connection, e.g. udpin:127.0.0.1:14540, udpout:HOST:14580, /dev/ttyACM0,921600; "
-                        "for several ids a template such as udpin:127.0.0.1:{14540+i} (i = the id) or a comma list")
+                        "for several ids a template such as udpin:127.0.0.1:{14540+p(i)} (i = the id; p(i) = the SITL "
+                        "fleet's port offset, = i below 10) or a comma list")
     p.add_argument("--mission", required=True, metavar="FILE", help="mission file (mission/*.toml)")
     p.add_argument("--zenoh", metavar="CONFIG", default=None,
                    help="zenoh config file (.json5/.yaml/.toml); default: loopback peer, router tcp/127.0.0.1:7447")
     p.add_argument("--fleet", default=None, help="fleet name in the zenoh keys (default: the mission name)")
     p.add_argument("--sysid", type=hs.sysid_arg, default=None, metavar="S",
                    help="only fly the vehicle with this MAVLink system id (several ids: one for all, a template "
-                        "such as {1+i}, or a comma list)")
+                        "such as {1+i%250} (the SITL fleet's rule), or a comma list)")
     p.add_argument("--local-origin", type=hs.origin_arg, default=None, metavar="N,E,D",
                    help="mission-frame position (m) of the vehicle's LOCAL_NED origin; default: from HOME_POSITION "
                         "(several ids: one triple per agent, separated by ';')")

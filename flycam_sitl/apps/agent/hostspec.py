@@ -4,8 +4,10 @@
 given. A per-agent value (``--mavlink``, ``--sysid``) is either
 
 - one value containing no ``{``: used as is (only allowed for a single agent for ``--mavlink``);
-- a template with one placeholder ``{i}``, ``{B+i}`` or ``{i+B}`` (B an integer), where i is the agent id, e.g.
-  ``udpin:127.0.0.1:{14540+i}`` (PX4's API port of instance i) or ``{1+i}`` for the sysid;
+- a template with one placeholder ``{T}``, ``{B+T}`` or ``{T+B}`` (B an integer), where T is ``i`` (the agent id),
+  ``i%M`` (i modulo an integer M) or ``p(i)`` (the fleet's port offset of vehicle i, addressing.port_offset), e.g.
+  ``udpin:127.0.0.1:{14540+p(i)}`` (the API port of the fleet's vehicle i, = 14540 + i below 10) and
+  ``{1+i%250}`` (its sysid: blocks of 250 vehicles); ``{14540+i}`` and ``{1+i}`` still mean what they say;
 - a comma list with exactly one entry per id, in the order of ``--id`` (``udpin:127.0.0.1:14540,udpin:...``).
 """
 
@@ -17,10 +19,13 @@ import re
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from flycam_sitl.adapters.mavlink.addressing import port_offset
+
 MAX_ID = 65535
 MAX_AGENTS = 256
 _PLACEHOLDER = re.compile(r"\{([^{}]*)\}")
-_EXPR = re.compile(r"^\s*(?:i|(-?\d+)\s*\+\s*i|i\s*\+\s*(-?\d+))\s*$")
+_EXPR = re.compile(r"^\s*(?:(-?\d+)\s*\+\s*)?(i\s*%\s*(\d+)|p\(i\)|i)\s*(?:\+\s*(-?\d+))?\s*$")
+_FORMS = "{i}, {B+i}, {i+B}, {B+i%M} or {B+p(i)} with integers B, M"
 
 
 def parse_ids(text: str) -> tuple[int, ...]:
@@ -69,8 +74,14 @@ def _substitute(text: str, agent_id: int) -> str:
     def repl(m: re.Match[str]) -> str:
         e = _EXPR.match(m.group(1))
         assert e is not None  # checked by per_agent()
-        base = e.group(1) or e.group(2) or "0"
-        return str(int(base) + agent_id)
+        term, modulus = e.group(2), e.group(3)
+        if modulus is not None:
+            value = agent_id % int(modulus)
+        elif term.startswith("p"):
+            value = port_offset(agent_id)
+        else:
+            value = agent_id
+        return str(int(e.group(1) or 0) + value + int(e.group(4) or 0))
 
     return _PLACEHOLDER.sub(repl, text)
 
@@ -85,10 +96,10 @@ def per_agent(what: str, single_ok: bool = True, split_commas: bool = True) -> C
         if "{" in text or "}" in text:
             holes = _PLACEHOLDER.findall(text)
             if len(holes) != 1 or text.count("{") != 1 or text.count("}") != 1:
-                raise argparse.ArgumentTypeError(f"{text!r}: a template needs exactly one {{i}}, {{B+i}} or {{i+B}}")
-            if _EXPR.match(holes[0]) is None:
-                raise argparse.ArgumentTypeError(
-                    f"{text!r}: placeholder {{{holes[0]}}} must be {{i}}, {{B+i}} or {{i+B}} with an integer B")
+                raise argparse.ArgumentTypeError(f"{text!r}: a template needs exactly one placeholder: {_FORMS}")
+            e = _EXPR.match(holes[0])
+            if e is None or (e.group(1) is not None and e.group(4) is not None) or int(e.group(3) or 1) == 0:
+                raise argparse.ArgumentTypeError(f"{text!r}: placeholder {{{holes[0]}}} must be {_FORMS}")
             return PerAgent(text, True, ())
         items = tuple(s.strip() for s in text.split(",")) if split_commas else (text,)
         if any(not s for s in items):

@@ -11,7 +11,8 @@ from typing import Any
 import numpy as np
 
 from flycam_sitl.adapters.config.mission import Mission
-from flycam_sitl.adapters.ports import free_udp_block
+from flycam_sitl.adapters.mavlink.addressing import BLOCK_SIZE
+from flycam_sitl.adapters.ports import free_address_plan
 from flycam_sitl.adapters.zenoh_bus import keys, session
 from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, TargetWatch
 from flycam_sitl.apps.mission_run import metrics as mx
@@ -50,10 +51,8 @@ class Runner:
         (out / "logs").mkdir(parents=True, exist_ok=True)
         (out / "tlogs").mkdir(parents=True, exist_ok=True)
         rng = random.Random()
-        base = free_udp_block(n, rng)
-        api_local = free_udp_block(n, rng)
-        gcs_local = free_udp_block(n, rng)
-        gcs = free_udp_block(1, rng)
+        plan = free_address_plan(n, rng)  # every port of the addressing rule free (adapters/mavlink/addressing.py)
+        base, gcs = plan.base_port, plan.gcs_port
         router = f"tcp/127.0.0.1:{session.free_tcp_port()}"
         zfile = session.write_client_config(out / "zenoh.json5", router)
         fleet_name = keys.check_fleet(m.name)
@@ -63,8 +62,9 @@ class Runner:
 
         start, _yaw = initial_poses(m, m.seed, 0)
         cfg = FleetConfig(
-            vehicles=n, airframe=m.airframe_path, base_port=base, gcs_port=gcs, api_local_base=api_local,
-            gcs_local_base=gcs_local, speed=self.speed, tlog_dir=out / "tlogs", seed=m.seed,
+            vehicles=n, airframe=m.airframe_path, base_port=base, gcs_port=gcs, api_local_base=plan.api_local_base,
+            gcs_local_base=plan.gcs_local_base, sysid_base=plan.sysid_base, speed=self.speed, tlog_dir=out / "tlogs",
+            seed=m.seed,
             physics_rate=m.physics_rate_hz, spawn=tuple((float(q[0]), float(q[1])) for q in start),
         )
         self._say(f"fly {m.name}: {n} drones, speed x{self.speed:g}, {self.duration:g} s of mission -> {out}")
@@ -87,8 +87,9 @@ class Runner:
                 origin = ";".join(",".join(repr(float(v)) for v in spawn[i]) for i in g)
                 self.children.append(Child(name, [
                     "agent", "--id", str(a) if len(g) == 1 else f"{a}-{b}",
-                    "--mavlink", f"udpin:127.0.0.1:{base + a}" if len(g) == 1 else f"udpin:127.0.0.1:{{{base}+i}}",
-                    "--sysid", str(a + 1) if len(g) == 1 else "{1+i}",
+                    "--mavlink", f"udpin:127.0.0.1:{cfg.address(a).api_port}" if len(g) == 1 else
+                    f"udpin:127.0.0.1:{{{base}+p(i)}}",
+                    "--sysid", str(cfg.address(a).sysid) if len(g) == 1 else f"{{{plan.sysid_base}+i%{BLOCK_SIZE}}}",
                     "--mission", mpath, "--zenoh", str(zfile), "--fleet", fleet_name, f"--local-origin={origin}",
                     "--duration", repr(self.duration + 5.0), "--setpoint", self.setpoint,
                     "--accel-lead", repr(self.accel_lead),

@@ -37,12 +37,6 @@ def _home(text: str) -> tuple[float, float, float]:
     return (vals[0], vals[1], vals[2])
 
 
-
-
-
-
-
-
 def _spawn(text: str) -> tuple[tuple[float, float], ...]:
     points = []
     for item in text.split(";"):
@@ -57,13 +51,26 @@ def _spawn(text: str) -> tuple[tuple[float, float], ...]:
     return tuple(points)
 
 
+def _as_option(problem: str, fields: set[str]) -> str:
+    """A FleetConfig problem named by the option the user typed (``sysid_base 7: ...`` -> ``--sysid-base 7: ...``)."""
+    name, sep, rest = problem.partition(" ")
+    field = name.rstrip(":")
+    if field in fields and sep:
+        return f"--{field.replace('_', '-')}{name[len(field):]} {rest}"
+    return problem
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--vehicles", type=ct.integer(1, 1000), default=1, help="number of vehicles (1..1000)")
     p.add_argument("--airframe", default=None, help="airframe TOML (default vehicles/x500.toml) or shipped name")
-    p.add_argument("--base-port", type=_PORT, default=14540, help="vehicle i's API link sends to base-port + i")
-    p.add_argument("--gcs-port", type=_PORT, default=14550, help="GCS link destination port (0: no GCS links)")
-    p.add_argument("--api-local-base", type=_PORT, default=14580, help="vehicle i's API link binds this + i")
-    p.add_argument("--gcs-local-base", type=_PORT, default=18570, help="vehicle i's GCS link binds this + i")
+    p.add_argument("--base-port", type=_PORT, default=14540,
+                   help="vehicle i's API link sends to base-port + p, p = 100 * (i // 10) + i %% 10 (= i below 10)")
+    p.add_argument("--gcs-port", type=_PORT, default=14550,
+                   help="block b (vehicles 250 b ..) sends its GCS links to gcs-port + b (0: no GCS links)")
+    p.add_argument("--api-local-base", type=_PORT, default=14580, help="vehicle i's API link binds this + p")
+    p.add_argument("--gcs-local-base", type=_PORT, default=18570, help="vehicle i's GCS link binds this + p")
+    p.add_argument("--sysid-base", type=ct.integer(1, 255, "a MAVLink system id"), default=1,
+                   help="vehicle i's MAVLink system id is sysid-base + i %% 250 (default 1)")
     p.add_argument("--speed", type=_speed, default=1.0, help="sim seconds per wall second, or 'max'")
     p.add_argument("--home", type=_home, default=None, help="LAT,LON,ALT of the fleet origin")
     p.add_argument("--bind", default="127.0.0.1", help="local address of every socket (default 127.0.0.1)")
@@ -81,6 +88,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import dataclasses
     import gc
     import logging
     import signal
@@ -114,14 +122,16 @@ def run(args: argparse.Namespace) -> int:
         return fail(f"--tlog {args.tlog}: not a directory")
     cfg = FleetConfig(
         vehicles=args.vehicles, airframe=args.airframe, base_port=args.base_port, gcs_port=args.gcs_port,
-        api_local_base=args.api_local_base, gcs_local_base=args.gcs_local_base, speed=args.speed,
+        api_local_base=args.api_local_base, gcs_local_base=args.gcs_local_base, sysid_base=args.sysid_base,
+        speed=args.speed,
         home=args.home or DEFAULT_HOME, bind=args.bind, tlog_dir=args.tlog, signing_key=key, seed=args.seed,
         physics_rate=args.physics_rate, frame_steps=args.frame_steps, spacing=args.spacing, truth_shm=args.truth_shm,
         spawn=args.spawn,
     )  # fmt: skip
     problems = cfg.validate()
     if problems:
-        return fail("; ".join(problems))
+        names = {f.name for f in dataclasses.fields(FleetConfig)}
+        return fail("; ".join(_as_option(t, names) for t in problems))
     try:
         airframe = load_airframe(cfg.airframe_path())
     except ConfigError as exc:

@@ -6,6 +6,8 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from flycam_sitl.adapters.mavlink import addressing
+from flycam_sitl.adapters.mavlink.addressing import VehicleAddress
 from flycam_sitl.adapters.mavlink.geo import DEFAULT_HOME
 
 DEFAULT_AIRFRAME = Path(__file__).resolve().parents[3] / "vehicles" / "x500.toml"
@@ -15,10 +17,12 @@ DEFAULT_AIRFRAME = Path(__file__).resolve().parents[3] / "vehicles" / "x500.toml
 class FleetConfig:
     vehicles: int = 1
     airframe: str | Path | None = None  # vehicles/<name>.toml; None = DEFAULT_AIRFRAME
-    base_port: int = 14540  # vehicle i's API link sends to base_port + i
-    gcs_port: int = 14550  # every vehicle's GCS link sends here; 0 disables the GCS links
-    api_local_base: int = 14580  # vehicle i's API link binds api_local_base + i (PX4)
-    gcs_local_base: int = 18570  # vehicle i's GCS link binds gcs_local_base + i (PX4)
+    # addresses (the rule: adapters/mavlink/addressing.py; p(i) = i for the first 10 vehicles)
+    base_port: int = 14540  # vehicle i's API link sends to base_port + p(i)
+    gcs_port: int = 14550  # block b's GCS links send to gcs_port + b; 0 disables the GCS links
+    api_local_base: int = 14580  # vehicle i's API link binds api_local_base + p(i) (PX4)
+    gcs_local_base: int = 18570  # vehicle i's GCS link binds gcs_local_base + p(i) (PX4)
+    sysid_base: int = 1  # vehicle i's sysid is sysid_base + i % 250
     speed: float = 1.0  # sim seconds per wall second; math.inf = as fast as possible
     home: tuple[float, float, float] = DEFAULT_HOME
     bind: str = "127.0.0.1"
@@ -33,15 +37,7 @@ class FleetConfig:
     spawn: tuple[tuple[float, float], ...] | None = None  # (north, east) m of each vehicle; None = the row
 
     def validate(self) -> list[str]:
-        p: list[str] = []
-        if not (1 <= self.vehicles <= 1000):
-            p.append(f"vehicles: must be 1..1000, got {self.vehicles}")
-        for name in ("base_port", "api_local_base", "gcs_local_base"):
-            v = getattr(self, name)
-            if not (1 <= v and v + self.vehicles - 1 <= 65535):
-                p.append(f"{name}: ports {v}..{v + self.vehicles - 1} outside 1..65535")
-        if not (0 <= self.gcs_port <= 65535):
-            p.append(f"gcs_port: must be 0..65535, got {self.gcs_port}")
+        p = addressing.check(self.vehicles, self)
         if not (self.speed > 0 and not math.isnan(self.speed)):
             p.append(f"speed: must be > 0 or max, got {self.speed}")
         lat, lon, alt = self.home
@@ -67,6 +63,10 @@ class FleetConfig:
                     i, j = close[0]
                     p.append(f"spawn: vehicles {j + 1} and {i + 1} closer than 0.5 m")
         return p
+
+    def address(self, i: int) -> VehicleAddress:
+        """Block, sysid and ports of vehicle i (the one rule, adapters/mavlink/addressing.py)."""
+        return addressing.vehicle_address(i, self)
 
     @property
     def dt(self) -> float:

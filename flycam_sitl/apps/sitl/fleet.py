@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from flycam_sitl.adapters.mavlink import addressing
+from flycam_sitl.adapters.mavlink.addressing import VehicleAddress
 from flycam_sitl.adapters.mavlink.geo import LocalFrame
 from flycam_sitl.adapters.mavlink.link import Link
 from flycam_sitl.adapters.mavlink.params import ParamTable
@@ -101,7 +103,7 @@ class Fleet:
             for i in range(n):
                 self._add_vehicle(i, signing)
             if config.truth_shm:
-                self.truth = TruthWriter(config.truth_shm, n, spawn)
+                self.truth = TruthWriter(config.truth_shm, n, spawn, config.sysid_base)
         except BaseException:
             self.close()
             raise
@@ -120,15 +122,15 @@ class Fleet:
     def _add_vehicle(self, i: int, signing: SigningConfig | None) -> None:
         """Vehicle i: its links (and tlog), parameter table, personality, geographic frame; its sockets polled."""
         config = self.config
-        sysid = i + 1
+        addr = config.address(i)
+        sysid = addr.sysid
         tlog = None
-        if config.tlog_dir is not None:
-            tlog = TlogWriter(Path(config.tlog_dir) / f"vehicle_{sysid:03d}.tlog")
+        if config.tlog_dir is not None:  # named by index: sysids repeat from block to block
+            tlog = TlogWriter(Path(config.tlog_dir) / f"vehicle_{i + 1:03d}.tlog")
             self.tlogs.append(tlog)
-        links = [self._open(f"api{i}", sysid, config.api_local_base + i, config.base_port + i, signing, tlog)]
-        if config.gcs_port:
-            gcs_local = config.gcs_local_base + i
-            links.append(self._open(f"gcs{i}", sysid, gcs_local, config.gcs_port, signing, tlog))
+        links = [self._open(i, f"api{i}", sysid, addr.api_local, addr.api_port, signing, tlog)]
+        if addr.gcs_port:
+            links.append(self._open(i, f"gcs{i}", sysid, addr.gcs_local, addr.gcs_port, signing, tlog))
         self.links.append(links)
         params = ParamTable(self._specs, {"MAV_SYS_ID": sysid})
         v = Vehicle(i, sysid, self.arrays, self.streams, params, links, self._clock, config.home[2], self.personality)
@@ -140,13 +142,14 @@ class Fleet:
         for li, link in enumerate(links):
             self.selector.register(link.sock, selectors.EVENT_READ, (link, self._handler(v, li)))
 
-    def _open(self, name: str, sysid: int, local: int, remote: int, signing: SigningConfig | None,
+    def _open(self, i: int, name: str, sysid: int, local: int, remote: int, signing: SigningConfig | None,
               tlog: TlogWriter | None) -> Link:  # fmt: skip
         cfg = self.config
         try:
             return Link(name, sysid, cfg.bind, local, (cfg.remote_host, remote), signing, tlog)
         except OSError as exc:
-            raise OSError(exc.errno, f"vehicle {sysid}: cannot bind {cfg.bind}:{local}: {exc.strerror}") from None
+            raise OSError(exc.errno, f"vehicle {i} (sysid {sysid}): cannot bind {cfg.bind}:{local}: "
+                                     f"{exc.strerror}") from None  # fmt: skip
 
     @staticmethod
     def _handler(v: Vehicle, li: int) -> Callable[..., None]:
@@ -160,18 +163,13 @@ class Fleet:
             self._airframe_groups = None
 
     def describe(self) -> list[str]:
-        """One line per vehicle: sysid and ports."""
+        """The address rule, then one line per vehicle (sysid and ports) or, for big fleets, per block."""
         cfg = self.config
-        lines = []
-        for i, links in enumerate(self.links):
-            api = links[0]
-            s = f"vehicle {i}: sysid {i + 1} compid 1 api {cfg.bind}:{api.local_port} -> {api.default_remote[0]}:" \
-                f"{api.default_remote[1]}"  # fmt: skip
-            if len(links) > 1:
-                g = links[1]
-                s += f" gcs {cfg.bind}:{g.local_port} -> {g.default_remote[0]}:{g.default_remote[1]}"
-            lines.append(s)
-        return lines
+        return addressing.describe(len(self.vehicles), cfg, cfg.bind, cfg.remote_host)
+
+    def address(self, i: int) -> VehicleAddress:
+        """Block, sysid and ports of vehicle i."""
+        return self.config.address(i)
 
     def add_observer(self, fn: Observer, every_frames: int = 1) -> None:
         """Call ``fn(t_sim, fleet)`` from the loop every ``every_frames`` frames (keep it short)."""

@@ -24,6 +24,7 @@ def cli_args(config: FleetConfig, key_file: str | None = None) -> list[str]:
     args = [
         "--vehicles", str(c.vehicles), "--base-port", str(c.base_port), "--gcs-port", str(c.gcs_port),
         "--api-local-base", str(c.api_local_base), "--gcs-local-base", str(c.gcs_local_base),
+        "--sysid-base", str(c.sysid_base),
         "--speed", "max" if math.isinf(c.speed) else repr(c.speed),
         "--home", ",".join(repr(float(v)) for v in c.home), "--bind", c.bind, "--seed", str(c.seed),
         "--physics-rate", repr(c.physics_rate), "--frame-steps", str(c.frame_steps), "--spacing", repr(c.spacing),

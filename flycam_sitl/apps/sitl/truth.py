@@ -1,9 +1,11 @@
 """Ground truth of a running fleet over POSIX shared memory (for metrics in another process).
 
-Block layout (little-endian float64 words): [seq, t_sim, B, 0] then B rows of the core state (23 values: x, v, R,
-omega, rotor, landed) with x in the *fleet* frame (NED, origin at --home; each vehicle's MAVLink LOCAL_NED origin is
-its spawn point, see docs/mavlink.md), then B rows of spawn offsets (3 values). ``seq`` is odd while the writer
-updates the block (seqlock); readers retry until they see the same even ``seq`` before and after copying.
+Block layout (little-endian float64 words): [seq, t_sim, B, sysid_base] then B rows of the core state (23 values:
+x, v, R, omega, rotor, landed) with x in the *fleet* frame (NED, origin at --home; each vehicle's MAVLink LOCAL_NED
+origin is its spawn point, see docs/mavlink.md), then B rows of spawn offsets (3 values). ``seq`` is odd while the
+writer updates the block (seqlock); readers retry until they see the same even ``seq`` before and after copying.
+Row i is vehicle i; ``TruthReader.sysid(i)`` / ``block(i)`` name it as MAVLink does (adapters/mavlink/addressing.py;
+a block written before sysid_base was stored reads as sysid_base 1).
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from multiprocessing import resource_tracker, shared_memory
 
 import numpy as np
 
+from flycam_sitl.adapters.mavlink.addressing import block_of, sysid_of
 from flycam_sitl.core.state import STATE_SIZE
 
 HEADER = 4
@@ -23,7 +26,7 @@ def _size(n: int) -> int:
 
 
 class TruthWriter:
-    def __init__(self, name: str, n: int, spawn: np.ndarray) -> None:
+    def __init__(self, name: str, n: int, spawn: np.ndarray, sysid_base: int = 1) -> None:
         try:
             old = shared_memory.SharedMemory(name=name)
             old.close()
@@ -34,6 +37,7 @@ class TruthWriter:
         self.buf = np.ndarray((_size(n) // 8,), dtype=np.float64, buffer=self.shm.buf)
         self.n = n
         self.buf[:] = 0.0
+        self.buf[3] = sysid_base  # before B: a reader waits for B != 0
         self.buf[2] = n
         self.buf[HEADER + n * STATE_SIZE :] = spawn.reshape(-1)
         self._rows = self.buf[HEADER : HEADER + n * STATE_SIZE].reshape(n, STATE_SIZE)
@@ -80,6 +84,15 @@ class TruthReader:
         while self.buf[2] == 0 and time.monotonic() < deadline:
             time.sleep(0.01)
         self.n = int(self.buf[2])
+        self.sysid_base = int(self.buf[3]) or 1
+
+    def sysid(self, i: int) -> int:
+        """MAVLink system id of row i (the fleet's rule)."""
+        return sysid_of(i, self.sysid_base)
+
+    def block(self, i: int) -> int:
+        """MAVLink network (block) of row i: its GCS port is the fleet's gcs_port + block."""
+        return block_of(i)
 
     def read(self) -> tuple[float, np.ndarray, np.ndarray]:
         n = self.n

@@ -47,7 +47,7 @@ class PX4(PX4Flight):
         return heartbeat(self._mode(), self.v.armed, self.v.failsafe)
 
     def autopilot_version(self) -> mavlink.MAVLink_autopilot_version_message:
-        return autopilot_version(self.v.sysid)
+        return autopilot_version(self.v.sysid, self.v.index + 1)
 
     # --------------------------------------------------------------- modes
     def mode_from_set_mode(self, base_mode: int, custom_mode: int) -> enum.Enum | None:
