@@ -36,7 +36,7 @@ from flycam_sitl.apps.sitl.personality import PX4
 from flycam_sitl.apps.sitl.truth import TruthWriter
 from flycam_sitl.apps.sitl.vehicle import Vehicle
 from flycam_sitl.core.airframe import P_GRAVITY, Airframe
-from flycam_sitl.core.sim import advance_inplace
+from flycam_sitl.core.sim import PARALLEL_THRESHOLD, advance_inplace
 from flycam_sitl.core.state import VehicleState
 
 log = logging.getLogger("flycam_sitl.sitl")
@@ -112,7 +112,7 @@ class Fleet:
             self.streams.next_due[:, LINK_GCS, :] = math.inf
         # load the compiled kernel now (numba cache), not in the first frame of the real-time loop
         warm = FleetArrays(VehicleState.on_ground(np.zeros((1, 3))), self.airframe)
-        advance_inplace(warm.state, warm.setpoint, warm.params[0], self.dt, 1, True)
+        advance_inplace(warm.state, warm.setpoint, warm.params[0], self.dt, 1, True, parallel=n >= PARALLEL_THRESHOLD)
         every = max(1, round(TICK_PERIOD / self.frame_dt))
         self._tick_every = every
         self._tick_groups = [list(range(k, n, every)) for k in range(every)]

@@ -1,0 +1,52 @@
+"""Arm one vehicle and take it off with the native MAVSDK binding (mavsdk 4.x); prints one JSON line.
+
+Run as a subprocess by test_sitl_blocks.py: ``python client_native_takeoff.py PORT`` (a light flight for a big,
+slow fleet: every wait is generous, none is a timing assertion).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+from mavsdk import ComponentType, Configuration, Mavsdk
+from mavsdk.plugins.action import Action
+from mavsdk.plugins.telemetry import Telemetry
+
+
+def until(pred, timeout: float, what: str):  # type: ignore[no-untyped-def]
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        r = pred()
+        if r:
+            return r
+        time.sleep(0.1)
+    raise SystemExit(f"timeout: {what}")
+
+
+def main() -> None:
+    port = int(sys.argv[1])
+    m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    m.add_any_connection(f"udpin://0.0.0.0:{port}")
+    s = m.first_autopilot(120.0)
+    if s is None:
+        raise SystemExit("no autopilot")
+    out: dict[str, object] = {"sysid": s.get_system_id()}
+    tel, act = Telemetry(s), Action(s)
+    until(lambda: (lambda h: h.is_global_position_ok and h.is_home_position_ok and h.is_armable)(tel.health()), 60,
+          "health")  # fmt: skip
+    act.set_takeoff_altitude(2.5)
+    act.arm()
+    until(tel.armed, 30, "armed")
+    out["armed"] = True
+    act.takeoff()
+    until(lambda: tel.position_velocity_ned().position.down_m < -2.0, 90, "takeoff")
+    out["down"] = tel.position_velocity_ned().position.down_m
+    out["in_air"] = tel.in_air()
+    print(json.dumps(out), flush=True)
+    m.destroy()
+
+
+if __name__ == "__main__":
+    main()
