@@ -26,8 +26,9 @@ import time
 import psutil
 from pymavlink.dialects.v20 import common as mavlink
 
+from flycam_sitl.adapters.mavlink.addressing import AddressPlan, blocks, vehicle_address
 from flycam_sitl.adapters.mavlink.tlog import split_frames
-from flycam_sitl.adapters.ports import free_udp_block
+from flycam_sitl.adapters.ports import free_address_plan
 
 SP_RATE = 20.0
 BAR = {"vehicles": 100, "rtf": 0.98, "api_msgs_per_vehicle": 115.0}
@@ -38,23 +39,13 @@ BAR = {"vehicles": 100, "rtf": 0.98, "api_msgs_per_vehicle": 115.0}
 class Client:
     """All vehicles' API-link peers (one socket per vehicle, like N MAVSDK instances) plus the GCS port."""
 
-    def __init__(self, n: int, base: int, gcs: int) -> None:
+    def __init__(self, n: int, plan: AddressPlan) -> None:
         self.n = n
         self.sel = selectors.DefaultSelector()
         self.socks = []
-        for i in range(n):
-            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
-            s.bind(("127.0.0.1", base + i))
-            s.setblocking(False)
-            self.socks.append(s)
-            self.sel.register(s, selectors.EVENT_READ, i)
-        g = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        g.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
-        g.bind(("127.0.0.1", gcs))
-        g.setblocking(False)
-        self.sel.register(g, selectors.EVENT_READ, -1)
-        self.gcs = g
+        for i in range(n):  # vehicle i's API port and (one per block of 250) the GCS ports: the addressing rule
+            self.socks.append(self._listen(vehicle_address(i, plan).api_port, i))
+        self.gcs = [self._listen(plan.gcs_port + b, -1) for b in range(blocks(n))]
         self.addr: list[tuple[str, int] | None] = [None] * n
         self.mav = mavlink.MAVLink(None, srcSystem=245, srcComponent=190)
         self.dec = mavlink.MAVLink(None)
@@ -68,6 +59,14 @@ class Client:
         self.recording = False
         self.track: dict[int, list[tuple[float, float]]] = {}  # vehicle -> (wall, sim) samples in the window
         self.sample = set(range(0, n, max(1, n // 10)))  # vehicles whose frames are fully decoded
+
+    def _listen(self, port: int, key: int) -> socket.socket:
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        s.bind(("127.0.0.1", port))
+        s.setblocking(False)
+        self.sel.register(s, selectors.EVENT_READ, key)
+        return s
 
     def send(self, i: int, msg: mavlink.MAVLink_message) -> None:
         a = self.addr[i]
@@ -137,9 +136,9 @@ def slope(pts: list[tuple[float, float]]) -> float:
 
 
 def run_size(n: int, duration: float, warmup: float, speed: str) -> dict[str, float]:
-    blk = free_udp_block(3 * n + 1)
-    base, api_local, gcs_local, gcs = blk, blk + n, blk + 2 * n, blk + 3 * n
-    client = Client(n, base, gcs)
+    plan = free_address_plan(n)
+    base, api_local, gcs_local, gcs = plan.base_port, plan.api_local_base, plan.gcs_local_base, plan.gcs_port
+    client = Client(n, plan)
     cmd = [sys.executable, "-m", "flycam_sitl", "sitl", "--vehicles", str(n), "--base-port", str(base),
            "--api-local-base", str(api_local), "--gcs-local-base", str(gcs_local), "--gcs-port", str(gcs),
            "--speed", speed, "--log-level", "warning"]  # fmt: skip
@@ -224,7 +223,8 @@ def run_size(n: int, duration: float, warmup: float, speed: str) -> dict[str, fl
         client.sel.close()
         for s in client.socks:
             s.close()
-        client.gcs.close()
+        for s in client.gcs:
+            s.close()
 
 
 def main() -> int:

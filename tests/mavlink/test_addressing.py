@@ -129,7 +129,8 @@ def test_agent_templates_apply_the_rule() -> None:
 def test_start_up_lines() -> None:
     small = ad.describe(3, PX4)
     assert small[0] == ("address rule: vehicle i -> block b = i // 250, sysid 1 + i % 250, p = 100 * (i // 10) + "
-                        "i % 10, api 127.0.0.1:14580+p -> 127.0.0.1:14540+p, gcs 127.0.0.1:18570+p -> 127.0.0.1:14550+b")
+                        "i % 10, api 127.0.0.1:14580+p -> 127.0.0.1:14540+p, "
+                        "gcs 127.0.0.1:18570+p -> 127.0.0.1:14550+b")
     assert small[3] == ("vehicle 2: sysid 3 compid 1 block 0 api 127.0.0.1:14582 -> 127.0.0.1:14542 "
                         "gcs 127.0.0.1:18572 -> 127.0.0.1:14550")  # fmt: skip
     big = ad.describe(260, AddressPlan(sysid_base=3))

@@ -57,3 +57,27 @@ def test_260_vehicles_two_networks_and_mavsdk_beyond_254() -> None:
     finally:
         for g in gcs:
             g.close()
+
+
+def test_agent_link_flies_the_vehicle_with_its_own_source_sysid_250() -> None:
+    """The agent speaks as (250, 191) (client/link.py SOURCE_SYSTEM); vehicle 249 of every block is (250, 1):
+    a different MAVLink component on the vehicle's own API link, so both work (here: a fleet with sysid_base 250)."""
+    from flycam_sitl.adapters.mavlink.client import control
+    from flycam_sitl.adapters.mavlink.client.link import SOURCE_COMPONENT, SOURCE_SYSTEM, VehicleLink
+    from flycam_sitl.apps.sitl import Fleet
+
+    assert (SOURCE_SYSTEM, SOURCE_COMPONENT) == (250, 191)
+    plan = free_address_plan(1, sysid_base=250)
+    cfg = FleetConfig(vehicles=1, speed=2.0, **{k: getattr(plan, k) for k in (
+        "sysid_base", "base_port", "api_local_base", "gcs_port", "gcs_local_base")})  # fmt: skip
+    gcs = MockGCS(plan.gcs_port)
+    try:
+        with Fleet(cfg) as fleet, VehicleLink(f"udpin:127.0.0.1:{cfg.address(0).api_port}", sysid=250) as link:
+            link.wait_vehicle(30.0)
+            assert link.sysid == 250 and link.compid == 1
+            control.arm(link)
+            control.takeoff(link, 2.0)
+            gcs.wait(lambda: gcs.local(250)[2] < -1.5, 30, "sysid 250 climbing (seen by the GCS)")
+            assert fleet.vehicles[0].armed and fleet.vehicles[0].counts["ignored_target"] == 0
+    finally:
+        gcs.close()
