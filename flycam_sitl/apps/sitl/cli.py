@@ -66,7 +66,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--base-port", type=_PORT, default=14540,
                    help="vehicle i's API link sends to base-port + p, p = 100 * (i // 10) + i %% 10 (= i below 10)")
     p.add_argument("--gcs-port", type=_PORT, default=14550,
-                   help="block b (vehicles 250 b ..) sends its GCS links to gcs-port + b (0: no GCS links)")
+                   help="block b = i // 250 sends its GCS links to gcs-port + b (0: no GCS links)")
     p.add_argument("--api-local-base", type=_PORT, default=14580, help="vehicle i's API link binds this + p")
     p.add_argument("--gcs-local-base", type=_PORT, default=18570, help="vehicle i's GCS link binds this + p")
     p.add_argument("--sysid-base", type=ct.integer(1, 255, "a MAVLink system id"), default=1,
