@@ -60,6 +60,13 @@ def _as_option(problem: str, fields: set[str]) -> str:
     return problem
 
 
+def _truth_name(args: argparse.Namespace) -> str | None:
+    """--truth-shm, or a name of this process's own when --view needs a truth block."""
+    import os
+
+    return args.truth_shm or (f"flycam_view_{os.getpid()}" if args.view is not None else None)
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--vehicles", type=ct.integer(1, 1000), default=1, help="number of vehicles (1..1000)")
     p.add_argument("--airframe", default=None, help="airframe TOML (default vehicles/x500.toml) or shipped name")
@@ -83,6 +90,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--spawn", type=_spawn, default=None, metavar="N,E;N,E;...",
                    help="ground position (north, east m from home) of every vehicle, instead of the row")
     p.add_argument("--truth-shm", default=None, metavar="NAME", help="publish ground truth in shared memory NAME")
+    p.add_argument("--view", nargs="?", type=_PORT, const=8765, default=None, metavar="PORT",
+                   help="also serve the live view on http://127.0.0.1:PORT/ (default 8765; docs/view.md)")
     p.add_argument("--log-level", default="info", choices=["debug", "info", "warning", "error"])
     p.set_defaults(_parser=p)
 
@@ -101,6 +110,7 @@ def run(args: argparse.Namespace) -> int:
     from flycam_sitl.adapters.mavlink.signing import SigningKeyError, load_key
     from flycam_sitl.apps.sitl.config import FleetConfig
     from flycam_sitl.apps.sitl.fleet import Fleet, load_airframe
+    from flycam_sitl.apps.view.launch import FleetExtras
 
     parser: argparse.ArgumentParser | None = getattr(args, "_parser", None)
 
@@ -125,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
         api_local_base=args.api_local_base, gcs_local_base=args.gcs_local_base, sysid_base=args.sysid_base,
         speed=args.speed,
         home=args.home or DEFAULT_HOME, bind=args.bind, tlog_dir=args.tlog, signing_key=key, seed=args.seed,
-        physics_rate=args.physics_rate, frame_steps=args.frame_steps, spacing=args.spacing, truth_shm=args.truth_shm,
+        physics_rate=args.physics_rate, frame_steps=args.frame_steps, spacing=args.spacing, truth_shm=_truth_name(args),
         spawn=args.spawn,
     )  # fmt: skip
     problems = cfg.validate()
@@ -147,6 +157,7 @@ def run(args: argparse.Namespace) -> int:
         fleet._stop.set()
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    extras = FleetExtras(fleet, args.view)  # status block beside the truth; the live view with --view
     try:
         for line in fleet.describe():
             print(line)
@@ -163,6 +174,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"fleet stopped: sim {fleet.t:.2f} s in {wall:.2f} s wall (RTF {fleet.t / max(wall, 1e-9):.3f}), "
               f"{fleet.overruns} overruns", flush=True)  # fmt: skip
     finally:
+        extras.close()
         fleet.close()
         for s, h in old.items():
             signal.signal(s, h)
