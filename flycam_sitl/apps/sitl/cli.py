@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import argparse
 import math
+from typing import TYPE_CHECKING
 
 from flycam_sitl.apps import cli_types as ct
+
+if TYPE_CHECKING:
+    from flycam_sitl.apps.sitl.config import FleetConfig
 
 _PORT = ct.integer(0, 65535, "a port number")
 
@@ -51,13 +55,17 @@ def _spawn(text: str) -> tuple[tuple[float, float], ...]:
     return tuple(points)
 
 
-def _as_option(problem: str, fields: set[str]) -> str:
-    """A FleetConfig problem named by the option the user typed (``sysid_base 7: ...`` -> ``--sysid-base 7: ...``)."""
-    name, sep, rest = problem.partition(" ")
-    field = name.rstrip(":")
-    if field in fields and sep:
-        return f"--{field.replace('_', '-')}{name[len(field):]} {rest}"
-    return problem
+def _problems(cfg: FleetConfig) -> str:
+    """FleetConfig problems named by the options the user typed (``sysid_base 7: ...`` -> ``--sysid-base 7: ...``)."""
+    import dataclasses
+
+    fields = {f.name for f in dataclasses.fields(cfg)}
+    out = []
+    for problem in cfg.validate():
+        name, sep, rest = problem.partition(" ")
+        field = name.rstrip(":")
+        out.append(f"--{field.replace('_', '-')}{name[len(field):]} {rest}" if field in fields and sep else problem)
+    return "; ".join(out)
 
 
 def _truth_name(args: argparse.Namespace) -> str | None:
@@ -97,7 +105,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import dataclasses
     import gc
     import logging
     import signal
@@ -133,15 +140,13 @@ def run(args: argparse.Namespace) -> int:
     cfg = FleetConfig(
         vehicles=args.vehicles, airframe=args.airframe, base_port=args.base_port, gcs_port=args.gcs_port,
         api_local_base=args.api_local_base, gcs_local_base=args.gcs_local_base, sysid_base=args.sysid_base,
-        speed=args.speed,
-        home=args.home or DEFAULT_HOME, bind=args.bind, tlog_dir=args.tlog, signing_key=key, seed=args.seed,
-        physics_rate=args.physics_rate, frame_steps=args.frame_steps, spacing=args.spacing, truth_shm=_truth_name(args),
-        spawn=args.spawn,
+        speed=args.speed, home=args.home or DEFAULT_HOME, bind=args.bind, tlog_dir=args.tlog, signing_key=key,
+        seed=args.seed, physics_rate=args.physics_rate, frame_steps=args.frame_steps, spacing=args.spacing,
+        truth_shm=_truth_name(args), spawn=args.spawn,
     )  # fmt: skip
-    problems = cfg.validate()
+    problems = _problems(cfg)
     if problems:
-        names = {f.name for f in dataclasses.fields(FleetConfig)}
-        return fail("; ".join(_as_option(t, names) for t in problems))
+        return fail(problems)
     try:
         airframe = load_airframe(cfg.airframe_path())
     except ConfigError as exc:
