@@ -43,8 +43,9 @@ import psutil
 from calibration import Basis, Calibration, normalised
 from pymavlink.dialects.v20 import common as mavlink
 
+from flycam_sitl.adapters.mavlink.addressing import AddressPlan, blocks, vehicle_address
 from flycam_sitl.adapters.mavlink.tlog import split_frames
-from flycam_sitl.adapters.ports import free_udp_block
+from flycam_sitl.adapters.ports import free_address_plan
 
 SP_RATE = 20.0
 HOLD = {"rtf": 0.98, "api_msgs_per_vehicle": 115.0}  # a size "holds" in real time
@@ -61,23 +62,12 @@ ARMED = 128  # MAV_MODE_FLAG_SAFETY_ARMED
 class Client:
     """All vehicles' API-link peers (one socket per vehicle, like N MAVSDK instances) plus the GCS port."""
 
-    def __init__(self, n: int, base: int, gcs: int) -> None:
+    def __init__(self, n: int, plan: AddressPlan) -> None:
         self.n = n
         self.sel = selectors.DefaultSelector()
-        self.socks = []
-        for i in range(n):
-            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
-            s.bind(("127.0.0.1", base + i))
-            s.setblocking(False)
-            self.socks.append(s)
-            self.sel.register(s, selectors.EVENT_READ, i)
-        g = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        g.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
-        g.bind(("127.0.0.1", gcs))
-        g.setblocking(False)
-        self.sel.register(g, selectors.EVENT_READ, -1)
-        self.gcs = g
+        # vehicle i's API port and (one per block of 250 vehicles) the GCS ports: the addressing rule
+        self.socks = [self._listen(vehicle_address(i, plan).api_port, i) for i in range(n)]
+        self.gcs = [self._listen(plan.gcs_port + b, -1) for b in range(blocks(n))]
         self.addr: list[tuple[str, int] | None] = [None] * n
         self.mav = mavlink.MAVLink(None, srcSystem=245, srcComponent=190)
         self.dec = mavlink.MAVLink(None)
@@ -149,14 +139,21 @@ class Client:
         q = list(p) + [0.0] * (7 - len(p))
         self.send(i, mavlink.MAVLink_command_long_message(i + 1, 1, cmd, 0, *q))
 
+    def _listen(self, port: int, key: int) -> socket.socket:
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        s.bind(("127.0.0.1", port))
+        s.setblocking(False)
+        self.sel.register(s, selectors.EVENT_READ, key)
+        return s
+
     def offboard_sampled(self) -> int:
         return sum(1 for i in self.sample if self.custom_mode[i] == self.flying_mode[i] and self.armed[i])
 
     def close(self) -> None:
         self.sel.close()
-        for s in self.socks:
+        for s in [*self.socks, *self.gcs]:
             s.close()
-        self.gcs.close()
 
 
 def slope(pts: list[tuple[float, float]]) -> float:
@@ -180,15 +177,19 @@ class Phase(Enum):
 
 @dataclass(frozen=True)
 class Ports:
-    base: int  # this process's API peers: base + i
+    base: int  # this process's API peers: base + p(i) (the addressing rule)
     api_local: int  # the vehicles' API sockets
     gcs_local: int  # the vehicles' GCS sockets
-    gcs: int  # this process's GCS port
+    gcs: int  # this process's GCS port (of block 0; block b: gcs + b)
 
     @classmethod
     def free(cls, n: int) -> Ports:
-        blk = free_udp_block(3 * n + 1)
-        return cls(blk, blk + n, blk + 2 * n, blk + 3 * n)
+        p = free_address_plan(n)
+        return cls(p.base_port, p.api_local_base, p.gcs_local_base, p.gcs_port)
+
+    def plan(self) -> AddressPlan:
+        return AddressPlan(base_port=self.base, api_local_base=self.api_local, gcs_port=self.gcs,
+                           gcs_local_base=self.gcs_local)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -348,7 +349,7 @@ def run_size(n: int, duration: float, warmup: float, speed: str, extra: list[str
              autopilot: str = "px4") -> dict[str, object]:  # fmt: skip
     """One fleet of ``n`` vehicles: start it, drive it, stop it."""
     ports = Ports.free(n)
-    client = Client(n, ports.base, ports.gcs)
+    client = Client(n, ports.plan())
     kinds = autopilot.split(",")
     client.flying_mode = [COPTER_GUIDED if kinds[i % len(kinds)] == "ardupilot" else PX4_OFFBOARD for i in range(n)]
     try:

@@ -80,7 +80,7 @@ class ArduCopter(ArduFlight):
                                                  copter_base_mode(v.armed), self._mode().value, status, 3)  # fmt: skip
 
     def autopilot_version(self) -> mavlink.MAVLink_autopilot_version_message:
-        return autopilot_version(self.v.sysid, CAPABILITIES, FLIGHT_SW_VERSION)
+        return autopilot_version(self.v.sysid, self.v.index + 1, CAPABILITIES, FLIGHT_SW_VERSION)
 
     # --------------------------------------------------------------- modes
     def mode_from_set_mode(self, base_mode: int, custom_mode: int) -> enum.Enum | None:
