@@ -15,8 +15,13 @@ core of CPU the fleet process used there (at least one core counted), the CPU pe
 to the 1-vehicle fleet, and the calibration of benchmarks/calibration.py (pure-Python loop basis, measured before
 and after) with the CPU figures in calibration units. The default sweep takes 2-3 minutes on the 2-core dev machine.
 
+With ``--autopilot ardupilot`` (or a comma list, as the CLI takes it) each ArduCopter vehicle is first asked for its
+streams the way a GCS and the agent do (REQUEST_DATA_STREAM ALL at 10 Hz, SET_MESSAGE_INTERVAL 50 Hz for
+LOCAL_POSITION_NED and ATTITUDE_QUATERNION), put in GUIDED, armed once its pre-arm checks pass and taken off to 5 m
+before the same circle is flown from GUIDED setpoints (docs/ardupilot.md).
+
     python benchmarks/fleet.py [--sizes 1,10,25,50,100,200] [--all-sizes] [--duration 10] [--warmup 3]
-                               [--sitl-args "--frame-steps 4"]
+                               [--sitl-args "--frame-steps 4"] [--autopilot px4|ardupilot[,...]]
 """
 
 from __future__ import annotations
@@ -50,6 +55,7 @@ CONNECT_TIMEOUT_S = 30.0
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_CMD_DO_SET_MODE = 176
 PX4_OFFBOARD = 0x60000  # custom_mode of PX4's OFFBOARD main mode
+COPTER_GUIDED = 4  # custom_mode of ArduCopter's GUIDED
 ARMED = 128  # MAV_MODE_FLAG_SAFETY_ARMED
 
 
@@ -71,6 +77,7 @@ class Client:
         self.sent = 0
         self.t_boot: dict[int, int] = {}  # vehicle -> latest ATTITUDE.time_boot_ms
         self.custom_mode = [0] * n
+        self.flying_mode = [PX4_OFFBOARD] * n  # the custom_mode a vehicle flies the circle in
         self.armed = [False] * n
         self.recording = False
         self.track: dict[int, list[tuple[float, float]]] = {}  # vehicle -> (wall, sim) samples in the window
@@ -141,7 +148,7 @@ class Client:
         return s
 
     def offboard_sampled(self) -> int:
-        return sum(1 for i in self.sample if self.custom_mode[i] == PX4_OFFBOARD and self.armed[i])
+        return sum(1 for i in self.sample if self.custom_mode[i] == self.flying_mode[i] and self.armed[i])
 
     def close(self) -> None:
         self.sel.close()
@@ -162,6 +169,7 @@ def slope(pts: list[tuple[float, float]]) -> float:
 class Phase(Enum):
     CONNECT = "connect"  # waiting for every vehicle's first datagram
     ARM = "arm"  # setpoints flowing, arm + OFFBOARD after 0.5 s of them
+    GUIDED = "guided"  # ArduCopter: streams asked, GUIDED, arm and takeoff repeated until the sampled ones are armed
     WARMUP = "warmup"
     MEASURE = "measure"
     DONE = "done"
@@ -282,6 +290,29 @@ def holds(r: dict[str, object]) -> bool:
     return float(r["rtf"]) >= HOLD["rtf"] and float(r["api_msgs_per_vehicle"]) >= HOLD["api_msgs_per_vehicle"]  # type: ignore[arg-type]
 
 
+def ask_streams_and_take_off(client: Client, i: int) -> None:
+    """ArduCopter: streams off until asked; GUIDED, arm, NAV_TAKEOFF to 5 m (repeating is harmless)."""
+    client.send(i, mavlink.MAVLink_request_data_stream_message(i + 1, 1, mavlink.MAV_DATA_STREAM_ALL, 10, 1))
+    for mid in (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION):
+        client.command(i, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, float(mid), 20_000.0)
+    client.command(i, MAV_CMD_DO_SET_MODE, 1.0, float(COPTER_GUIDED))
+    client.command(i, MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+    client.command(i, mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5.0)
+
+
+def arm_all(client: Client, n: int) -> bool:
+    """Arm every vehicle and put it in its flying mode; True if some are ArduCopters (to be asked again)."""
+    copters = False
+    for i in range(n):
+        if client.flying_mode[i] == COPTER_GUIDED:
+            ask_streams_and_take_off(client, i)
+            copters = True
+        else:
+            client.command(i, MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+            client.command(i, MAV_CMD_DO_SET_MODE, 1.0, 6.0, 0.0)  # custom, PX4 main mode 6 = OFFBOARD
+    return copters
+
+
 def drive(n: int, client: Client, fleet: psutil.Process, duration: float, warmup: float) -> dict[str, object]:
     """Connect, arm and switch to OFFBOARD, warm up, measure: one size's phases, setpoints flowing throughout."""
     me = psutil.Process()
@@ -297,10 +328,13 @@ def drive(n: int, client: Client, fleet: psutil.Process, duration: float, warmup
         elif phase is Phase.CONNECT and now - t_phase > CONNECT_TIMEOUT_S:
             raise RuntimeError(f"vehicles did not all speak within {CONNECT_TIMEOUT_S:g} s")
         elif phase is Phase.ARM and now - t_phase > 0.5:  # OFFBOARD needs setpoints already flowing
-            for i in range(n):
-                client.command(i, MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
-                client.command(i, MAV_CMD_DO_SET_MODE, 1.0, 6.0, 0.0)  # custom, PX4 main mode 6 = OFFBOARD
-            phase, t_phase = Phase.WARMUP, now
+            phase, t_phase = (Phase.GUIDED if arm_all(client, n) else Phase.WARMUP), now
+        elif phase is Phase.GUIDED and now - t_phase > 1.0:  # ArduCopter: pre-arm checks pass after 2 s
+            if client.offboard_sampled() == len(client.sample) or now - t_start > CONNECT_TIMEOUT_S:
+                phase, t_phase = Phase.WARMUP, now + 5.0  # + the climb to 5 m
+            else:
+                arm_all(client, n)
+                t_phase = now
         elif phase is Phase.WARMUP and now - t_phase >= warmup:
             s0 = Snapshot.take(client, fleet, me)
             client.recording = True
@@ -311,14 +345,17 @@ def drive(n: int, client: Client, fleet: psutil.Process, duration: float, warmup
         client.poll(sched.wait())
 
 
-def run_size(n: int, duration: float, warmup: float, speed: str, extra: list[str] | None = None) -> dict[str, object]:
+def run_size(n: int, duration: float, warmup: float, speed: str, extra: list[str] | None = None,
+             autopilot: str = "px4") -> dict[str, object]:  # fmt: skip
     """One fleet of ``n`` vehicles: start it, drive it, stop it."""
     ports = Ports.free(n)
     client = Client(n, ports.plan())
+    kinds = autopilot.split(",")
+    client.flying_mode = [COPTER_GUIDED if kinds[i % len(kinds)] == "ardupilot" else PX4_OFFBOARD for i in range(n)]
     try:
-        proc = start_fleet(n, ports, speed, extra or [])
+        proc = start_fleet(n, ports, speed, [*(extra or []), "--autopilot", autopilot])
         try:
-            return drive(n, client, psutil.Process(proc.pid), duration, warmup)
+            return {**drive(n, client, psutil.Process(proc.pid), duration, warmup), "autopilot": autopilot}
         finally:
             stop_fleet(proc, n)
     finally:
@@ -329,7 +366,7 @@ def sweep(sizes: list[int], args: argparse.Namespace) -> list[dict[str, object]]
     """The sizes in order, the 1-vehicle reference first; stops after the first size that does not hold."""
     results = []
     for n in [1, *(s for s in sizes if s != 1)]:
-        r = run_size(n, args.duration, args.warmup, args.speed, shlex.split(args.sitl_args))
+        r = run_size(n, args.duration, args.warmup, args.speed, shlex.split(args.sitl_args), args.autopilot)
         print(json.dumps(r), flush=True)
         results.append(r)
         if not r["holds"] and not args.all_sizes:
@@ -373,6 +410,7 @@ def main() -> int:
     ap.add_argument("--warmup", type=float, default=3.0, help="flight before the window (s)")
     ap.add_argument("--speed", default="1")
     ap.add_argument("--sitl-args", default="", help="extra arguments for `flycam-sitl sitl`, one string")
+    ap.add_argument("--autopilot", default="px4", help="px4, ardupilot or a comma list cycling over the fleet")
     args = ap.parse_args()
     try:
         sizes = [int(s) for s in args.sizes.split(",")]

@@ -34,15 +34,16 @@ def heartbeat(mode: FlightMode, armed: bool, failsafe: bool) -> mavlink.MAVLink_
     )
 
 
-def autopilot_version(sysid: int, serial: int | None = None) -> mavlink.MAVLink_autopilot_version_message:
+def autopilot_version(sysid: int, serial: int | None = None, capabilities: int = CAPABILITIES,
+                      version: int = FLIGHT_SW_VERSION) -> mavlink.MAVLink_autopilot_version_message:  # fmt: skip
     """``serial`` (default: sysid) makes uid/uid2 distinct per vehicle; a fleet passes index + 1, since sysids repeat
-    from one block of 250 vehicles to the next."""
+    from one block of 250 vehicles to the next. ``capabilities``/``version``: another autopilot's (ArduCopter)."""
     n = sysid if serial is None else serial
     uid = UID_BASE + n
     uid2 = list(b"flycam-sitl" + n.to_bytes(2, "little") + bytes(5))[:18]
     return mavlink.MAVLink_autopilot_version_message(
-        CAPABILITIES,
-        FLIGHT_SW_VERSION,
+        capabilities,
+        version,
         0,
         0,
         0,
