@@ -29,7 +29,7 @@ from flycam_sitl.core.sim import advance_inplace
 from flycam_sitl.core.state import VehicleState
 from flycam_sitl.core.trajectory import stop_speed
 
-X500 = load_airframe("x500")
+X500 = dataclasses.replace(load_airframe("x500"), linear_drag=0.0)  # x500.toml carries SIH's drag; this is without
 X500_SIH = dataclasses.replace(X500, linear_drag=1.0 * X500.mass)  # SIH_KDV / SIH_MASS = 1/s
 FRAME = 0.01  # stage period (100 Hz)
 PHYS = 0.002  # physics period (500 Hz)

@@ -64,6 +64,8 @@ class ParamTable:
         self.index = {s.name: i for i, s in enumerate(self.specs)}
         self.values = [s.default for s in self.specs]
         self.on_change: list[Callable[[str, float], None]] = []
+        #: consulted before a value is stored: an error text refuses it (e.g. a combination the vehicle cannot use)
+        self.checks: list[Callable[[str, float], str | None]] = []
         for name, v in (overrides or {}).items():
             self.values[self.index[name]] = float(v)
 
@@ -85,6 +87,10 @@ class ParamTable:
             value = float(int(value))
         if not (spec.minimum <= value <= spec.maximum):
             return f"{name}: {value:g} outside [{spec.minimum:g}, {spec.maximum:g}]"
+        for check in self.checks:
+            problem = check(name, value)
+            if problem is not None:
+                return problem
         self.values[i] = value
         for cb in self.on_change:
             cb(name, value)

@@ -1,5 +1,6 @@
 """Fleet-wide arrays shared by the fleet loop and the vehicles, and the row writers that turn a vehicle's intent
-(idle, hold, ramp, offboard target) into core Setpoint rows.
+(idle, hold, ramp, offboard target) into core Setpoint rows and, where the autopilot controls position, into the
+position-control envelope's command (apps/sitl/envelope.py; the envelope then rewrites those rows every frame).
 
 Per-frame work on these arrays is vectorized over the fleet (ramp completion, yaw-rate integration); per-vehicle
 Python only writes a row when a vehicle's intent changes (a mode change, a setpoint message).
@@ -8,6 +9,7 @@ Python only writes a row when a vehicle's intent changes (a mode change, a setpo
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -18,6 +20,7 @@ from flycam_sitl.adapters.mavlink.offboard import (
     KIND_RATES,
     OffboardTarget,
 )
+from flycam_sitl.apps.sitl.envelope import FleetEnvelope
 from flycam_sitl.core import setpoint as spm
 from flycam_sitl.core.airframe import P_FMAX, P_GRAVITY, P_MASS, P_SIZE, Airframe
 from flycam_sitl.core.setpoint import Mode, Setpoint
@@ -42,6 +45,8 @@ class FleetArrays:
         self.yaw_rate = np.zeros(B)
         self.yaw_rate_active = np.zeros(B, dtype=bool)
         self.prev_v = np.zeros((B, 3))
+        self.envelope = FleetEnvelope(B, airframe)
+        self._intent: list[Callable[[], None] | None] = [None] * B  # the last row writer, replayed on a switch
         for b in range(B):
             self.idle(b, 0.0)
 
@@ -75,19 +80,30 @@ class FleetArrays:
         row[spm.B1_D_DDOT] = 0.0
 
     # ----------------------------------------------------------------- rows
+    def envelope_frame(self, frame_dt: float) -> None:
+        """The envelope for every vehicle (OFF rows untouched), before the frame's physics."""
+        self.envelope.frame(self.state, self.setpoint, frame_dt)
+
     def idle(self, b: int, thrust: float) -> None:
         """Rates mode, zero body rates, collective thrust (N): disarmed (0) or armed on the ground (idle)."""
+        self.envelope.off(b)
+        self._intent[b] = None
         row = self._clear(b)
         row[spm.MODE] = Mode.RATES
         row[spm.THRUST] = thrust
         self.yaw_ref[b] = self.yaw(b)
 
     def hold(self, b: int, x: tuple[float, float, float] | None = None, yaw: float | None = None) -> None:
-        """Position hold at x (default: where the vehicle is) with heading yaw (default: current)."""
+        """Position hold at x (default: where the vehicle is) with heading yaw (default: current); through the
+        envelope, an AUTO trajectory to x (it brakes from the current velocity and comes back to x)."""
         row = self._clear(b)
         row[spm.MODE] = Mode.POSITION
-        row[spm.X_D] = self.position(b) if x is None else x
-        self._set_heading(row, b, self.yaw(b) if yaw is None else yaw)
+        here = self.position(b) if x is None else x
+        heading = self.yaw(b) if yaw is None else yaw
+        row[spm.X_D] = here
+        self._set_heading(row, b, heading)
+        self.envelope.auto(b, here)
+        self._intent[b] = lambda: self.hold(b, here, heading)
 
     def ramp(
         self,
@@ -97,13 +113,25 @@ class FleetArrays:
         speed: float,
         yaw: float | None = None,
     ) -> None:
-        """Move the position reference from start to target at constant speed (core propagation), then stop."""
+        """Move the position reference from start to target at constant speed (core propagation), then stop.
+
+        Through the envelope: an AUTO trajectory from where the vehicle (or its current AUTO reference) is, with
+        ``speed`` as the horizontal speed, or as the climb/descent speed of a vertical move; done (``finish_ramps``)
+        when the reference settles on the target."""
         row = self._clear(b)
         row[spm.MODE] = Mode.POSITION
         d = np.subtract(target, start)
         n = float(np.linalg.norm(d))
         row[spm.X_D] = start
-        self._set_heading(row, b, self.yaw(b) if yaw is None else yaw)
+        heading = self.yaw(b) if yaw is None else yaw
+        self._set_heading(row, b, heading)
+        self._intent[b] = lambda: self._resume_ramp(b, target, speed, heading)
+        vertical = math.hypot(float(d[0]), float(d[1])) < 1e-3
+        up, dn = (speed, speed) if vertical else (math.nan, math.nan)
+        if self.envelope.auto(b, target, math.nan if vertical else speed, up, dn):
+            self.ramp_target[b] = target
+            self.ramp_active[b] = n >= 1e-6
+            return
         if n < 1e-6:
             row[spm.X_D] = target
             return
@@ -112,8 +140,35 @@ class FleetArrays:
         self.ramp_target[b] = target
         self.ramp_active[b] = True
 
+    def _resume_ramp(self, b: int, target: tuple[float, float, float], speed: float, yaw: float) -> None:
+        if self.ramp_active[b]:
+            self.ramp(b, self.position(b), target, speed, yaw)
+        else:
+            self.hold(b, target, yaw)
+
+    def set_envelope(self, b: int, on: bool) -> None:
+        """Switch vehicle b's envelope on or off (FC_ENVELOPE), rewriting its current intent either way."""
+        if bool(self.envelope.enabled[b]) == on:
+            return
+        self.envelope.enabled[b] = on
+        replay = self._intent[b]
+        if replay is not None:
+            replay()
+
+    def _offboard_envelope(self, b: int, t: OffboardTarget) -> None:
+        """Position/velocity offboard targets go through the envelope (acceleration-only ones do not)."""
+        if t.kind in (KIND_ATTITUDE, KIND_RATES) or (t.kind == KIND_ACCELERATION and not t.has_velocity):
+            self.envelope.off(b)
+            return
+        pu, p = t.pos_used, t.position
+        pos = (p[0] if pu[0] else None, p[1] if pu[1] else None, p[2] if pu[2] else None)
+        vel: tuple[float | None, float | None, float | None] = t.velocity if t.has_velocity else (None, None, None)
+        self.envelope.offboard(b, pos, vel, t.acceleration)
+
     def offboard(self, b: int, t: OffboardTarget, propagate_position: bool) -> None:
         """Write a validated offboard target as vehicle b's setpoint row (one row assignment: the hot path)."""
+        self._offboard_envelope(b, t)
+        self._intent[b] = lambda: self.offboard(b, t, propagate_position)
         self.ramp_active[b] = False
         self.yaw_rate_active[b] = False
         self.yaw_rate[b] = 0.0
@@ -172,8 +227,19 @@ class FleetArrays:
         d[idx, spm.B1_D_DOT.start + 2] = 0.0
 
     def finish_ramps(self) -> list[int]:
-        """Clamp every ramp whose reference reached (or passed) its target; returns those vehicles."""
+        """Clamp every ramp whose reference reached (or passed) its target; returns those vehicles (with the
+        envelope: every AUTO trajectory that settled on its target)."""
         idx = np.flatnonzero(self.ramp_active)
+        if idx.size == 0:
+            return []
+        on = self.envelope.command.mode[idx] != 0
+        if on.any():
+            arrived = idx[on][self.envelope.arrived(idx[on])]
+            self.ramp_active[arrived] = False
+            return arrived.tolist() + self._finish_plain_ramps(idx[~on])  # type: ignore[no-any-return]
+        return self._finish_plain_ramps(idx)
+
+    def _finish_plain_ramps(self, idx: np.ndarray) -> list[int]:
         if idx.size == 0:
             return []
         d = self.setpoint.data

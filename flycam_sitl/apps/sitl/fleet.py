@@ -1,8 +1,9 @@
 """The batched fleet loop: one core advance call per frame for all vehicles, protocol work only when due.
 
 A frame is ``frame_steps`` physics steps (default 5 x 2 ms = 10 ms of sim time). Per frame:
-1. physics: ``core.sim.advance_inplace`` once for the whole fleet (once per distinct airframe if a vehicle's airframe
-   parameters were changed), setpoints held and propagated by the kernel;
+1. physics: the position-control envelope (apps/sitl/envelope.py) rewrites the rows of the vehicles whose
+   autopilot controls position, then ``core.sim.advance_inplace`` once for the whole fleet (once per distinct
+   airframe if a vehicle's airframe parameters were changed), setpoints held and propagated by the kernel;
 2. vectorized bookkeeping: finite guard, finished ramps, yaw-rate integration;
 3. vehicle timers (10 Hz, staggered over the fleet);
 4. telemetry: the stream table says which (vehicle, link, message) are due; only those are encoded;
@@ -111,6 +112,8 @@ class Fleet:
         # load the compiled kernel now (numba cache), not in the first frame of the real-time loop
         warm = FleetArrays(VehicleState.on_ground(np.zeros((1, 3))), self.airframe)
         advance_inplace(warm.state, warm.setpoint, warm.params[0], self.dt, 1, True)
+        warm.hold(0)
+        warm.envelope_frame(self.frame_dt)
         every = max(1, round(TICK_PERIOD / self.frame_dt))
         self._tick_every = every
         self._tick_groups = [list(range(k, n, every)) for k in range(every)]
@@ -156,7 +159,7 @@ class Fleet:
         return self.t
 
     def _param_changed(self, name: str, value: float) -> None:
-        if name.startswith("FC_") and name != "FC_SP_PROPAGATE":
+        if name.startswith("FC_") and name not in ("FC_SP_PROPAGATE", "FC_ENVELOPE"):
             self._airframe_groups = None
 
     def describe(self) -> list[str]:
@@ -207,6 +210,7 @@ class Fleet:
             self._airframe_groups = [np.flatnonzero(inverse == g) for g in range(int(inverse.max()) + 1)]
         groups = self._airframe_groups
         with self._lock:
+            a.envelope_frame(self.frame_dt)
             if len(groups) == 1:
                 advance_inplace(st, sp, a.params[0], self.dt, self.config.frame_steps, True)
             else:  # vehicles whose airframe parameters were changed run in their own batch

@@ -1,11 +1,13 @@
 """The parameter protocol (PARAM_REQUEST_LIST / _READ / PARAM_SET) over the vehicle's ParamTable; FC_* airframe
-parameters are written through to the vehicle's packed airframe row."""
+parameters are written through to the vehicle's packed airframe row, the personality's envelope parameters
+(``Personality.envelope_map``) and FC_ENVELOPE to the fleet's position-control envelope (apps/sitl/envelope.py)."""
 
 from __future__ import annotations
 
 from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.apps.sitl.capabilities.base import Capability, Router
+from flycam_sitl.apps.sitl.envelope import SWITCH
 from flycam_sitl.apps.sitl.parameters import AIRFRAME_PARAMS
 
 _MESSAGES = (
@@ -19,7 +21,24 @@ class ParamCapability(Capability):
     def register(self, router: Router) -> None:
         for mid in _MESSAGES:
             router.on_message(mid, self._on_message)
-        self.v.params.on_change.append(self._changed)
+        v = self.v
+        v.params.checks.append(self._check)
+        v.params.on_change.append(self._changed)
+        for name, binding in v.personality.envelope_map.items():  # the table's values, not the stage's defaults
+            if name in v.params:
+                problem = v.arrays.envelope.set_param(v.index, binding.field, v.params[name] * binding.scale)
+                if problem is not None:
+                    raise ValueError(f"parameter {name}: {problem}")
+        if SWITCH in v.params:
+            v.arrays.envelope.enabled[v.index] = v.params[SWITCH] > 0.5
+
+    def _check(self, name: str, value: float) -> str | None:
+        """An envelope parameter is written (and refused if the set becomes unusable) before the table stores it."""
+        binding = self.v.personality.envelope_map.get(name)
+        if binding is None:
+            return None
+        problem = self.v.arrays.envelope.set_param(self.v.index, binding.field, value * binding.scale)
+        return None if problem is None else f"{name}: {problem}"
 
     def _on_message(self, msg: mavlink.MAVLink_message, link_index: int) -> None:
         v = self.v
@@ -29,3 +48,5 @@ class ParamCapability(Capability):
         spec = AIRFRAME_PARAMS.get(name)
         if spec is not None:
             self.v.arrays.params[self.v.index, spec[0]] = value
+        elif name == SWITCH:
+            self.v.arrays.set_envelope(self.v.index, value > 0.5)

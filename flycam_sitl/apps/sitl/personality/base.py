@@ -17,6 +17,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.adapters.mavlink.commands import Command
 from flycam_sitl.adapters.mavlink.params import ParamSpec
+from flycam_sitl.apps.sitl.envelope import EnvelopeBinding
 from flycam_sitl.core.airframe import Airframe
 
 if TYPE_CHECKING:
@@ -28,6 +29,8 @@ class Personality(ABC):
     name: ClassVar[str]
     #: default stream rates in Hz per link (LINK_API, LINK_GCS) and stream name; 0 = off until asked
     default_rates: ClassVar[Mapping[int, Mapping[str, float]]]
+    #: autopilot parameter -> position-control envelope parameter (apps/sitl/envelope.py); empty = PX4's defaults
+    envelope_map: ClassVar[Mapping[str, EnvelopeBinding]] = {}
 
     def __init__(self, vehicle: Vehicle) -> None:
         self.v = vehicle

@@ -18,6 +18,7 @@ from flycam_sitl.adapters.mavlink.modes import FlightMode, mode_from_custom, mod
 from flycam_sitl.adapters.mavlink.params import ParamSpec
 from flycam_sitl.adapters.mavlink.telemetry import DEFAULT_RATES
 from flycam_sitl.apps.sitl.parameters import airframe_specs
+from flycam_sitl.apps.sitl.personality.px4_envelope import PX4_ENVELOPE_MAP, envelope_specs
 from flycam_sitl.apps.sitl.personality.px4_flight import PX4Flight, RtlPhase
 from flycam_sitl.apps.sitl.personality.px4_params import PX4_PARAMS
 from flycam_sitl.core.airframe import Airframe
@@ -29,10 +30,12 @@ _FLIGHT_TASKS = (FlightMode.LAND, FlightMode.TAKEOFF, FlightMode.RTL)
 class PX4(PX4Flight):
     name = "px4"
     default_rates = DEFAULT_RATES
+    envelope_map = PX4_ENVELOPE_MAP
 
     @staticmethod
     def param_specs(airframe: Airframe) -> list[ParamSpec]:
-        return list(PX4_PARAMS) + airframe_specs(airframe)
+        own = {s.name for s in PX4_PARAMS}
+        return list(PX4_PARAMS) + envelope_specs(airframe, own) + airframe_specs(airframe)
 
     @property
     def initial_mode(self) -> enum.Enum:

@@ -1,0 +1,103 @@
+"""The fleet's position-control envelope (core/pos_control.py): its per-vehicle command, memory and parameters.
+
+Owned by FleetArrays (apps/sitl/arrays.py), which writes a vehicle's envelope command whenever it writes its
+setpoint row, and run once per frame by the fleet loop before the physics. The fleet setpoint array is both the
+stage's base and its output: rows of vehicles whose envelope is OFF (switched off, disarmed, attitude/rate offboard)
+are left as the row writers made them and propagate exactly as without the envelope.
+
+Parameters reach the stage from a personality's parameter table through its ``envelope_map`` (autopilot parameter
+name -> :class:`EnvelopeBinding`), so PX4 (MPC_*) and other autopilots share the stage. The switch is the
+parameter FC_ENVELOPE (1 = on, the default; 0 = the setpoint goes to the Lee controller unfiltered).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from flycam_sitl.adapters.mavlink.params import INT32, ParamSpec
+from flycam_sitl.core.airframe import Airframe
+from flycam_sitl.core.pos_arrays import M_ACTIVE, M_TRAJ, EnvelopeCommand, EnvelopeMemory, EnvelopeMode
+from flycam_sitl.core.pos_control import pos_control_inplace
+from flycam_sitl.core.pos_params import PARAM_NAMES, PosControlParams
+from flycam_sitl.core.setpoint import Setpoint
+from flycam_sitl.core.state import VehicleState
+
+SWITCH = "FC_ENVELOPE"
+SWITCH_SPEC = ParamSpec(SWITCH, INT32, 1, 0, 1, "1: position-controlled modes go through PX4's envelope (0: off)")
+Vec3 = tuple[float, float, float]
+Axes = tuple[float | None, float | None, float | None]
+
+
+@dataclass(frozen=True)
+class EnvelopeBinding:
+    """An autopilot parameter feeding one envelope parameter: envelope value = parameter value * scale."""
+
+    field: str  # PosControlParams attribute (PX4 name)
+    scale: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.field not in PARAM_NAMES:
+            raise ValueError(f"unknown envelope parameter {self.field!r}")
+
+
+class FleetEnvelope:
+    """Envelope command, memory and parameters of B vehicles, plus each vehicle's on/off switch."""
+
+    def __init__(self, batch: int, airframe: Airframe) -> None:
+        self.command = EnvelopeCommand.create(batch)
+        self.memory = EnvelopeMemory.create(batch)
+        self.params = PosControlParams.for_airframe(airframe, batch)
+        self.packed = self.params.packed()
+        self.enabled = np.ones(batch, dtype=bool)
+
+    # ---------------------------------------------------------- commands
+    def off(self, b: int) -> None:
+        """Pass-through for vehicle b (its integrator and filters start afresh on the next activation)."""
+        self.command.mode[b] = EnvelopeMode.OFF
+
+    def offboard(self, b: int, pos: Axes, vel: Axes, acc: Vec3) -> bool:
+        """OFFBOARD position/velocity setpoint; False (and OFF) when the envelope is switched off for b."""
+        if not self.enabled[b]:
+            self.off(b)
+            return False
+        self.command.set_offboard(b, pos=pos, vel=vel, acc=acc)
+        return True
+
+    def auto(self, b: int, target: Vec3, speed_xy: float = math.nan, speed_up: float = math.nan,
+             speed_dn: float = math.nan) -> bool:  # fmt: skip
+        """AUTO trajectory to target (NED); NaN speeds = the AUTO defaults. False (and OFF) when switched off."""
+        if not self.enabled[b]:
+            self.off(b)
+            return False
+        self.command.set_auto(b, target, speed_xy=speed_xy, speed_up=speed_up, speed_dn=speed_dn)
+        return True
+
+    def active(self, b: int) -> bool:
+        return bool(self.command.mode[b] != EnvelopeMode.OFF)
+
+    def arrived(self, idx: np.ndarray) -> np.ndarray:
+        """Of vehicles idx, those flying AUTO whose trajectory reference sits on its target (snapped there)."""
+        c, m = self.command.data[idx], self.memory.data[idx]
+        auto = (c[:, 0] == EnvelopeMode.AUTO) & (m[:, M_ACTIVE] == EnvelopeMode.AUTO)
+        return auto & np.all(m[:, M_TRAJ:M_TRAJ + 3] == c[:, 1:4], axis=1)  # type: ignore[no-any-return]
+
+    # -------------------------------------------------------- parameters
+    def set_param(self, b: int, name: str, value: float) -> str | None:
+        """Write one envelope parameter of vehicle b; an error text (value unchanged) if the set is unusable."""
+        column = getattr(self.params, name)
+        old = float(column[b])
+        column[b] = value
+        problems = self.params.validate()
+        if problems:
+            column[b] = old
+            return "; ".join(problems)
+        self.packed[b, PARAM_NAMES.index(name)] = value
+        return None
+
+    # --------------------------------------------------------- per frame
+    def frame(self, state: VehicleState, setpoint: Setpoint, dt: float) -> None:
+        """One envelope frame for the whole fleet, in place on the fleet setpoint."""
+        pos_control_inplace(state, self.command, setpoint, self.packed, self.memory, dt, setpoint)
