@@ -82,6 +82,7 @@ class FleetArrays:
     # ----------------------------------------------------------------- rows
     def envelope_frame(self, frame_dt: float) -> None:
         """The envelope for every vehicle (OFF rows untouched), before the frame's physics."""
+        self.envelope.propagate(frame_dt)
         self.envelope.frame(self.state, self.setpoint, frame_dt)
 
     def idle(self, b: int, thrust: float) -> None:
@@ -155,7 +156,7 @@ class FleetArrays:
         if replay is not None:
             replay()
 
-    def _offboard_envelope(self, b: int, t: OffboardTarget) -> None:
+    def _offboard_envelope(self, b: int, t: OffboardTarget, propagate: bool) -> None:
         """Position/velocity offboard targets go through the envelope (acceleration-only ones do not)."""
         if t.kind in (KIND_ATTITUDE, KIND_RATES) or (t.kind == KIND_ACCELERATION and not t.has_velocity):
             self.envelope.off(b)
@@ -163,11 +164,12 @@ class FleetArrays:
         pu, p = t.pos_used, t.position
         pos = (p[0] if pu[0] else None, p[1] if pu[1] else None, p[2] if pu[2] else None)
         vel: tuple[float | None, float | None, float | None] = t.velocity if t.has_velocity else (None, None, None)
-        self.envelope.offboard(b, pos, vel, t.acceleration)
+        moving = t.has_velocity or t.has_acceleration
+        self.envelope.offboard(b, pos, vel, t.acceleration, moving and (t.kind != KIND_POSITION or propagate))
 
     def offboard(self, b: int, t: OffboardTarget, propagate_position: bool) -> None:
         """Write a validated offboard target as vehicle b's setpoint row (one row assignment: the hot path)."""
-        self._offboard_envelope(b, t)
+        self._offboard_envelope(b, t, propagate_position)
         self._intent[b] = lambda: self.offboard(b, t, propagate_position)
         self.ramp_active[b] = False
         self.yaw_rate_active[b] = False

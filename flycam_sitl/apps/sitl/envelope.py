@@ -52,18 +52,22 @@ class FleetEnvelope:
         self.params = PosControlParams.for_airframe(airframe, batch)
         self.packed = self.params.packed()
         self.enabled = np.ones(batch, dtype=bool)
+        self.extrapolate = np.zeros(batch, dtype=bool)  # OFFBOARD commands moved on between setpoints
 
     # ---------------------------------------------------------- commands
     def off(self, b: int) -> None:
         """Pass-through for vehicle b (its integrator and filters start afresh on the next activation)."""
         self.command.mode[b] = EnvelopeMode.OFF
+        self.extrapolate[b] = False
 
-    def offboard(self, b: int, pos: Axes, vel: Axes, acc: Vec3) -> bool:
-        """OFFBOARD position/velocity setpoint; False (and OFF) when the envelope is switched off for b."""
+    def offboard(self, b: int, pos: Axes, vel: Axes, acc: Vec3, extrapolate: bool = False) -> bool:
+        """OFFBOARD position/velocity setpoint; ``extrapolate``: move it on with its velocity and acceleration
+        between setpoints (FC_SP_PROPAGATE). False (and OFF) when the envelope is switched off for b."""
         if not self.enabled[b]:
             self.off(b)
             return False
         self.command.set_offboard(b, pos=pos, vel=vel, acc=acc)
+        self.extrapolate[b] = extrapolate
         return True
 
     def auto(self, b: int, target: Vec3, speed_xy: float = math.nan, speed_up: float = math.nan,
@@ -73,6 +77,7 @@ class FleetEnvelope:
             self.off(b)
             return False
         self.command.set_auto(b, target, speed_xy=speed_xy, speed_up=speed_up, speed_dn=speed_dn)
+        self.extrapolate[b] = False
         return True
 
     def active(self, b: int) -> bool:
@@ -98,6 +103,16 @@ class FleetEnvelope:
         return None
 
     # --------------------------------------------------------- per frame
+    def propagate(self, dt: float) -> None:
+        """Extrapolate the OFFBOARD commands that ask for it: pos += vel dt + acc dt^2 / 2, vel += acc dt."""
+        idx = np.flatnonzero(self.extrapolate)
+        if idx.size == 0:
+            return
+        c = self.command
+        vel, acc = c.vel[idx], c.acc[idx]
+        c.pos[idx] = c.pos[idx] + vel * dt + 0.5 * acc * dt * dt  # NaN (unused) axes stay NaN
+        c.vel[idx] = vel + acc * dt * c.vel_used[idx]
+
     def frame(self, state: VehicleState, setpoint: Setpoint, dt: float) -> None:
         """One envelope frame for the whole fleet, in place on the fleet setpoint."""
         pos_control_inplace(state, self.command, setpoint, self.packed, self.memory, dt, setpoint)
