@@ -74,6 +74,8 @@ class Mission:
     sensing: SensingSpec
     init: InitSpec
     law: FormationParams
+    #: autopilot parameters each agent sets by PARAM_SET before flying ([autopilot_params]; name, value)
+    autopilot_params: tuple[tuple[str, float], ...] = ()
 
     @property
     def dk(self) -> float:
@@ -257,6 +259,18 @@ def _law(root: Table, rho: float) -> FormationParams:
     return FormationParams(rho=rho, **values)
 
 
+def _autopilot_params(root: Table) -> tuple[tuple[str, float], ...]:
+    """``[autopilot_params]``: NAME = number, MAVLink parameter names (<= 16 of A-Z, 0-9, _)."""
+    t = root.table("autopilot_params", required=False)
+    out = []
+    for key in t.keys():
+        if not (0 < len(key) <= 16 and all(ch.isupper() or ch.isdigit() or ch == "_" for ch in key)):
+            raise t.error(key, "not a MAVLink parameter name (1-16 of A-Z, 0-9, _)")
+        out.append((key, t.number(key)))
+    t.finish()
+    return tuple(out)
+
+
 def _check_consistency(path: Path, general: _General, law: FormationParams, formation: FormationSpec,
                        init: InitSpec) -> None:  # fmt: skip
     """Cross-table rules: whole physics steps per law step, whole law steps per run, room for the initial draw."""
@@ -287,6 +301,7 @@ def load_mission(path: str | Path) -> Mission:
     sensing, rho = _sensing(root)
     init = _init(root)
     law = _law(root, rho)
+    autopilot_params = _autopilot_params(root)
     root.finish()
     _check_consistency(path, general, law, formation, init)
     for obj, prefix in ((target, "target"), (camera, "camera")):
@@ -298,5 +313,5 @@ def load_mission(path: str | Path) -> Mission:
         physics_rate_hz=general.physics_rate_hz, seed=general.seed, airframe_path=general.airframe_path,
         epsilon_m=general.epsilon_m, converge_m=general.converge_m,
         collision_distance_m=general.collision_distance_m, formation=formation, target=target, camera=camera,
-        sensing=sensing, init=init, law=law,
+        sensing=sensing, init=init, law=law, autopilot_params=autopilot_params,
     )

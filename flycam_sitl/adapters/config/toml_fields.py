@@ -80,6 +80,10 @@ class Table:
     def has(self, key: str) -> bool:
         return key in self._data
 
+    def keys(self) -> list[str]:
+        """The table's keys, in file order (for tables of free names such as parameter sets)."""
+        return list(self._data)
+
     def _get(self, key: str, default: Any) -> Any:
         self._used.add(key)
         if key in self._data:

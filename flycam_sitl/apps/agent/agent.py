@@ -184,8 +184,17 @@ class Agent:
                     control.set_message_rate(link, mid, hz)
                 except control.CommandFailed as exc:
                     log.warning("agent %d: %s (keeping the default rate)", cfg.agent_id, exc)
+            self._set_autopilot_params(link)
             self._resolve_origin(link)
             return self._loop(link)
+
+    def _set_autopilot_params(self, link: VehicleLink) -> None:
+        """The mission's [autopilot_params] by PARAM_SET, as a PX4 user tunes for a job (a refusal is logged)."""
+        for name, value in self.cfg.mission.autopilot_params:
+            try:
+                control.set_param(link, name, value)
+            except control.CommandFailed as exc:
+                log.warning("agent %d: %s", self.cfg.agent_id, exc)
 
     def _resolve_origin(self, link: VehicleLink) -> None:
         cfg = self.cfg
