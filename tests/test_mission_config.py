@@ -118,7 +118,20 @@ def test_every_mission_file_loads_exactly_as_before_the_law_table() -> None:
     files = sorted((ROOT / "mission").glob("*.toml"))
     assert sorted(p.stem for p in files) == sorted(before) and len(files) == 8
     for p in files:
-        assert _plain(load_mission(p)) == before[p.stem], p.name
+        got = _plain(load_mission(p))
+        assert isinstance(got, dict)
+        params = dict(got.pop("autopilot_params"))  # type: ignore[arg-type]  # added after that commit
+        assert got == before[p.stem], p.name
+        assert params["MPC_XY_P"] == 2.0 and params["MPC_XY_VEL_P_ACC"] == 5.0, p.name
+
+
+def test_autopilot_params_are_read_as_names_and_numbers(tmp_path: Path) -> None:
+    m = load_mission(_variant(tmp_path, r"^\[autopilot_params\]\n(.*\n)*", "[autopilot_params]\nMPC_XY_VEL_MAX = 4\n"))
+    assert m.autopilot_params == (("MPC_XY_VEL_MAX", 4.0),)
+    with pytest.raises(ConfigError, match=r"autopilot_params\.mpc_xy_p: not a MAVLink parameter name"):
+        load_mission(_variant(tmp_path, r"^\[autopilot_params\]", "[autopilot_params]\nmpc_xy_p = 1.0"))
+    with pytest.raises(ConfigError, match=r"autopilot_params\.MPC_Z_P"):
+        load_mission(_variant(tmp_path, r"^MPC_Z_P = 1.5", 'MPC_Z_P = "fast"'))
 
 
 def test_the_law_table_covers_every_formation_parameter_once() -> None:
