@@ -136,7 +136,7 @@ def slope(pts: list[tuple[float, float]]) -> float:
     return num / den if den > 0 else 0.0
 
 
-def run_size(n: int, duration: float, warmup: float, speed: str) -> dict[str, float]:
+def run_size(n: int, duration: float, warmup: float, speed: str, envelope: int = 1) -> dict[str, float]:
     blk = free_udp_block(3 * n + 1)
     base, api_local, gcs_local, gcs = blk, blk + n, blk + 2 * n, blk + 3 * n
     client = Client(n, base, gcs)
@@ -172,6 +172,9 @@ def run_size(n: int, duration: float, warmup: float, speed: str) -> dict[str, fl
                 phase, t_phase = "arm", now
             elif phase == "arm" and now - t_phase > 0.5:
                 for i in range(n):
+                    if not envelope:  # FC_ENVELOPE = 0 (INT32 0 has the bit pattern of 0.0)
+                        client.send(i, mavlink.MAVLink_param_set_message(i + 1, 1, b"FC_ENVELOPE", 0.0,
+                                                                         mavlink.MAV_PARAM_TYPE_INT32))  # fmt: skip
                     client.command(i, 400, 1.0)
                     client.command(i, 176, 1.0, 6.0, 0.0)
                 phase, t_phase = "warmup", now
@@ -233,11 +236,12 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=10.0)
     ap.add_argument("--warmup", type=float, default=3.0)
     ap.add_argument("--speed", default="1")
+    ap.add_argument("--envelope", type=int, choices=(0, 1), default=1, help="FC_ENVELOPE of every vehicle")
     args = ap.parse_args()
     sizes = [int(s) for s in args.sizes.split(",")]
     results = []
     for n in sizes:
-        r = run_size(n, args.duration, args.warmup, args.speed)
+        r = run_size(n, args.duration, args.warmup, args.speed, args.envelope) | {"envelope": args.envelope}
         print(json.dumps(r), flush=True)
         results.append(r)
     bar = next((r for r in results if r["vehicles"] == BAR["vehicles"]), None)
