@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import subprocess
 import sys
 import threading
@@ -114,12 +115,14 @@ def main() -> None:
     ap.add_argument("--envelope", type=int, default=1)
     args = ap.parse_args()
     summary = {}
+    port = 20000 + (os.getpid() % 500) * 4  # not 14540: the machine is shared
     for name, flow in FLOWS.items():
         sitl = subprocess.Popen([sys.executable, "-m", "flycam_sitl", "sitl", "--vehicles", "1", "--speed",
-                                 str(args.speed), "--gcs-port", "0"], stdout=subprocess.DEVNULL)
+                                 str(args.speed), "--gcs-port", "0", "--base-port", str(port),
+                                 "--api-local-base", str(port + 1)], stdout=subprocess.DEVNULL)
         try:
             m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
-            m.add_any_connection("udpin://0.0.0.0:14540")
+            m.add_any_connection(f"udpin://127.0.0.1:{port}")
             s = m.first_autopilot(20.0)
             if s is None:
                 raise SystemExit("no autopilot")
