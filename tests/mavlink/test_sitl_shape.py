@@ -21,6 +21,7 @@ from flycam_sitl.apps.sitl.parameters import AIRFRAME_PARAMS
 from flycam_sitl.apps.sitl.personality import PERSONALITIES, PX4
 from flycam_sitl.apps.sitl.personality.px4_flight import RtlPhase
 from flycam_sitl.apps.sitl.personality.px4_params import PX4_PARAMS
+from flycam_sitl.core.pos_params import PARAM_NAMES
 from flycam_sitl.core.so3 import R_to_euler, R_to_quat, euler_to_R, quat_to_R, rot_z, rotate_z
 
 
@@ -155,7 +156,8 @@ def test_vehicle_routing_table_and_personality():
         assert hb.autopilot == mavlink.MAV_AUTOPILOT_PX4 and hb.custom_mode == (4 << 16) | (3 << 24)
         assert v.personality.rtl_phase is RtlPhase.START and v.mode.name == "HOLD"
         names = {s.name for s in v.params.specs}
-        assert names == {s.name for s in PX4_PARAMS} | set(AIRFRAME_PARAMS) and "COM_OF_LOSS_T" in names
+        envelope = set(PARAM_NAMES) | {"FC_ENVELOPE"}  # personality/px4_envelope.py
+        assert names == {s.name for s in PX4_PARAMS} | envelope | set(AIRFRAME_PARAMS) and "COM_OF_LOSS_T" in names
 
 
 def test_non_finite_reset_goes_through_disarm():

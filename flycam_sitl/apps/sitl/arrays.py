@@ -128,7 +128,9 @@ class FleetArrays:
         self._set_heading(row, b, heading)
         self._intent[b] = lambda: self._resume_ramp(b, target, speed, heading)
         vertical = math.hypot(float(d[0]), float(d[1])) < 1e-3
-        up, dn = (speed, speed) if vertical else (math.nan, math.nan)
+        lim = self.envelope.params  # a vertical move at its own speed, within the vertical limits
+        up, dn = (min(speed, float(lim.MPC_Z_VEL_MAX_UP[b])), min(speed, float(lim.MPC_Z_VEL_MAX_DN[b]))) \
+            if vertical else (math.nan, math.nan)
         if self.envelope.auto(b, target, math.nan if vertical else speed, up, dn):
             self.ramp_target[b] = target
             self.ramp_active[b] = n >= 1e-6
