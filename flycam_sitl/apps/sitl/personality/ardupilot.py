@@ -59,6 +59,8 @@ class ArduCopter(ArduFlight):
     bytewise_params = False
     stream_groups = STREAM_GROUPS
     origin_sent = False
+    # ArduCopter shapes its own moves (WPNAV profile, ardupilot_moves.py): PX4's envelope stage is off for it
+    envelope_at_start = False
 
     @staticmethod
     def param_specs(airframe: Airframe) -> list[ParamSpec]:

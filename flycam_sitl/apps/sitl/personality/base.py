@@ -20,6 +20,7 @@ from flycam_sitl.adapters.mavlink.commands import Command
 from flycam_sitl.adapters.mavlink.copter_modes import DataStream
 from flycam_sitl.adapters.mavlink.offboard import OffboardTarget
 from flycam_sitl.adapters.mavlink.params import ParamSpec
+from flycam_sitl.apps.sitl.envelope import EnvelopeBinding
 from flycam_sitl.core.airframe import Airframe
 
 if TYPE_CHECKING:
@@ -37,6 +38,10 @@ class Personality(ABC):
     bytewise_params: ClassVar[bool] = True
     #: REQUEST_DATA_STREAM groups (message ids per MAV_DATA_STREAM); None = the message is ignored (PX4)
     stream_groups: ClassVar[Mapping[DataStream, tuple[int, ...]] | None] = None
+    #: autopilot parameter -> position-control envelope parameter (apps/sitl/envelope.py); empty = PX4's defaults
+    envelope_map: ClassVar[Mapping[str, EnvelopeBinding]] = {}
+    #: whether position-controlled modes go through the fleet's envelope stage at start (FC_ENVELOPE's default)
+    envelope_at_start: ClassVar[bool] = True
 
     def __init__(self, vehicle: Vehicle) -> None:
         self.v = vehicle
