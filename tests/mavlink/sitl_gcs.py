@@ -30,7 +30,8 @@ def fleet_ports(n: int) -> dict[str, int]:
 class MockGCS:
     """Listens on one UDP port like ``udpin://127.0.0.1:PORT``; answers every vehicle from that socket."""
 
-    def __init__(self, port: int, sysid: int = 245, compid: int = 190, key: bytes | None = None) -> None:
+    def __init__(self, port: int, sysid: int = 245, compid: int = 190, key: bytes | None = None,
+                 heartbeat: bool = True) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", port))
         self.sock.settimeout(0.05)
@@ -50,6 +51,7 @@ class MockGCS:
         self.params: dict[int, dict[str, Any]] = defaultdict(dict)
         self.messages: list[Any] = []
         self.keep: set[str] = set()  # message types to keep in self.messages
+        self.gcs_heartbeat = heartbeat  # a MAV_TYPE_GCS HEARTBEAT at 1 Hz (PX4 sends STATUSTEXT only to a GCS)
         self.bad = 0
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -75,6 +77,8 @@ class MockGCS:
                         self.bad += 1
                         continue
                     sid = m.get_srcSystem()
+                    if sid not in self.addr and self.gcs_heartbeat:
+                        self._send_heartbeat(addr)
                     self.addr[sid] = addr
                     key = (sid, t)
                     self.last[key] = m
@@ -107,7 +111,25 @@ class MockGCS:
         raise AssertionError(f"timeout waiting for {what}")
 
     def wait_heartbeat(self, sysid: int, timeout: float = 10.0) -> Any:
-        return self.wait(lambda: self.get(sysid, "HEARTBEAT"), timeout, f"heartbeat of {sysid}")
+        """The first HEARTBEAT of sysid that says its preflight checks passed (system_status not UNINIT)."""
+        def ready() -> Any:
+            hb = self.get(sysid, "HEARTBEAT")
+            return hb if hb is not None and hb.system_status != 0 else None
+
+        return self.wait(ready, timeout, f"heartbeat of {sysid}")
+
+    def _send_heartbeat(self, addr: tuple[str, int]) -> None:
+        hb = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 4, 3)
+        buf = hb.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) & 0xFF
+        try:
+            self.sock.sendto(buf, addr)
+        except OSError:
+            pass
+
+    def offboard(self, sysid: int) -> bool:
+        """DO_SET_MODE OFFBOARD accepted and the vehicle switched (PX4 accepts without switching when no stream)."""
+        return self.set_mode(sysid, 6) == 0 and self.mode(sysid) == 0x60000
 
     # --------------------------------------------------------------- send
     def send(self, sysid: int, msg: Any) -> None:
@@ -157,9 +179,15 @@ class MockGCS:
                 self._streams[sysid] = factory
 
     def _stream(self) -> None:
+        next_hb = 0.0
         while not self._stop.is_set():
             with self._lock:
                 items = list(self._streams.items())
+                addrs = set(self.addr.values())
+            if self.gcs_heartbeat and time.monotonic() >= next_hb:
+                next_hb = time.monotonic() + 1.0
+                for addr in addrs:
+                    self._send_heartbeat(addr)
             for sid, f in items:
                 try:
                     self.send(sid, f())

@@ -4,13 +4,22 @@ from __future__ import annotations
 
 import math
 
+import struct
+
 import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
 from sitl_gcs import POS_YAW_MASK, VEL_YAW_MASK
 
 HOLD = 0x3040000
+RTL = 0x5040000
 OFFBOARD = 0x60000
 LAND = 0x6040000
 NAN7 = [math.nan] * 7
+
+
+def struct_int(value: int) -> float:
+    """An INT32 parameter value in PARAM_SET's float field, bytewise (as PX4 expects)."""
+    return float(struct.unpack("<f", struct.pack("<i", value))[0])
 
 
 def _dist(a: tuple[float, float, float], b: tuple[float, float, float]) -> float:
@@ -35,7 +44,7 @@ def test_three_vehicles_end_to_end_and_isolated(make_fleet):
         tgt = targets[s]
         gcs.stream(s, lambda s=s, tgt=tgt: gcs.position_target(s, POS_YAW_MASK, tgt, yaw=0.5 * s))
     for s in flyers:
-        gcs.wait(lambda s=s: gcs.set_mode(s, 6) == 0, 5, "offboard accepted")
+        gcs.wait(lambda s=s: gcs.offboard(s), 5, "offboard accepted")
     for s in flyers:
         gcs.wait(lambda s=s: _dist(gcs.local(s), targets[s]) < 0.2, 20, f"vehicle {s} at its target")
         gcs.wait(lambda s=s: abs(gcs.get(s, "ATTITUDE").yaw - 0.5 * s) < 0.05, 10, "yaw")
@@ -92,22 +101,45 @@ def test_arm_refused_in_air_unless_forced_and_takeoff_needs_arming(make_fleet):
     assert np.isfinite(fleet.snapshot()[1].data).all()
 
 
-def test_offboard_needs_stream_and_loss_triggers_hold(make_fleet):
+def test_offboard_needs_stream_and_loss_triggers_rtl(make_fleet):
     fleet, gcs, _ = make_fleet(1, link="api")
     gcs.wait_heartbeat(1)
     assert gcs.arm(1) == 0
     assert gcs.command(1, 22, *NAN7) == 0
     gcs.wait(lambda: gcs.mode(1) == HOLD and gcs.local(1)[2] < -2.3, 15, "takeoff")
-    assert gcs.set_mode(1, 6) == 2  # no setpoint stream: DENIED
+    assert gcs.set_mode(1, 6) == 0  # no setpoint stream: ACCEPTED (as PX4), but the mode stays Hold
+    gcs.wait(lambda: any("Offboard is currently not available" in t for t in gcs.statustext[1]), 2, "text")
+    assert gcs.mode(1) == HOLD
     gcs.stream(1, lambda: gcs.position_target(1, POS_YAW_MASK, (1.0, 1.0, -3.0)))
-    gcs.wait(lambda: gcs.set_mode(1, 6) == 0, 5, "offboard")
+    gcs.wait(lambda: gcs.offboard(1), 5, "offboard")
     gcs.wait(lambda: _dist(gcs.local(1), (1, 1, -3)) < 0.2 and gcs.mode(1) == OFFBOARD, 10, "offboard target")
+    v = fleet.vehicles[0]
+    entered: list[float] = []  # sim time the vehicle entered RTL, recorded by the fleet loop itself
+    fleet.add_observer(lambda t, f: entered.append(t) if not entered and v.mode.name == "RTL" else None)
     gcs.stream(1, None)
-    gcs.wait(lambda: gcs.mode(1) == HOLD, 3.0, "failsafe to hold after COM_OF_LOSS_T")
-    assert any("offboard" in t.lower() for t in gcs.statustext[1])
-    assert gcs.get(1, "HEARTBEAT").system_status == 5  # CRITICAL
-    x = gcs.local(1)
-    assert _dist(x, (1, 1, -3)) < 0.5 and gcs.armed(1)
+    gcs.wait(lambda: gcs.mode(1) == RTL, 5.0, "failsafe to RTL after COM_OF_LOSS_T (COM_OBL_RC_ACT 0, no RC)")
+    assert 1.25 <= entered[0] - v.last_sp_sim <= 2.1  # sim s after the last setpoint: PX4 SIH's measured window
+    assert any(t.startswith("Failsafe activated") for t in gcs.statustext[1])
+    gcs.wait(lambda: any(t.startswith("RTL: start return") for t in gcs.statustext[1]), 2, "RTL text")
+    assert gcs.get(1, "HEARTBEAT").system_status == 5  # CRITICAL after a failsafe
+    assert gcs.armed(1) and v.failsafe
+
+
+def test_offboard_loss_action_hold_and_land(make_fleet):
+    fleet, gcs, _ = make_fleet(2, speed=2.0)
+    for s, action in ((1, 5), (2, 4)):  # COM_OBL_RC_ACT 5 Hold, 4 Land
+        gcs.wait_heartbeat(s)
+        gcs.send(s, mavlink.MAVLink_param_set_message(s, 1, b"COM_OBL_RC_ACT", struct_int(action), 6))
+        gcs.wait(lambda s=s, a=action: fleet.vehicles[s - 1].params["COM_OBL_RC_ACT"] == a, 3, "param")
+        assert gcs.arm(s) == 0 and gcs.command(s, 22, *NAN7) == 0
+    for s in (1, 2):
+        gcs.wait(lambda s=s: gcs.mode(s) == HOLD and gcs.local(s)[2] < -2.3, 15, "takeoff")
+        gcs.stream(s, lambda s=s: gcs.position_target(s, POS_YAW_MASK, (0.0, 0.0, -3.0)))
+        gcs.wait(lambda s=s: gcs.offboard(s), 5, "offboard")
+        gcs.stream(s, None)
+    gcs.wait(lambda: gcs.mode(1) == HOLD and gcs.mode(2) == LAND, 5, "Hold and Land after the loss")
+    assert gcs.get(1, "HEARTBEAT").system_status == 5
+    gcs.wait(lambda: not gcs.armed(2), 30, "landed and disarmed")
 
 
 def test_client_started_after_the_fleet_is_discovered():

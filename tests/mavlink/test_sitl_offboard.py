@@ -102,7 +102,7 @@ def _airborne(make_fleet, speed=4.0):  # type: ignore[no-untyped-def]
 def test_propagation_flag_and_parameter(make_fleet):
     fleet, gcs = _airborne(make_fleet)
     gcs.stream(1, lambda: gcs.position_target(1, 2496, (0.0, 0.0, -2.5), vel=(0.5, 0.0, 0.0)))
-    assert gcs.wait(lambda: gcs.set_mode(1, 6) == 0, 5)
+    assert gcs.wait(lambda: gcs.offboard(1), 5)
     gcs.wait(lambda: fleet.arrays.setpoint.data[0, spm.PROPAGATE] == 1.0, 3, "propagating")
     gcs.send(1, mavlink.MAVLink_param_set_message(1, 1, b"FC_SP_PROPAGATE", 0.0, 6))  # bytewise 0 == 0.0
     gcs.wait(lambda: fleet.arrays.setpoint.data[0, spm.PROPAGATE] == 0.0, 3, "not propagating")
@@ -117,7 +117,7 @@ def test_yaw_rate_and_attitude_and_rates_fly(make_fleet):
     # velocity zero, yaw ignored, yaw rate 0.5 rad/s: heading turns
     mask = 1 | 2 | 4 | IGN_ACC | 1024
     gcs.stream(1, lambda: gcs.position_target(1, mask, yaw_rate=0.5))
-    assert gcs.wait(lambda: gcs.set_mode(1, 6) == 0, 5)
+    assert gcs.wait(lambda: gcs.offboard(1), 5)
     y0 = fleet.arrays.yaw(0)
     t0 = fleet.t
     gcs.wait(lambda: fleet.t - t0 > 2.0, 5)
@@ -153,7 +153,7 @@ def test_rtl_returns_home_and_lands(make_fleet):
     fleet, gcs = _airborne(make_fleet, speed=6.0)
     gcs.send(1, mavlink.MAVLink_param_set_message(1, 1, b"RTL_RETURN_ALT", 4.0, 9))
     gcs.stream(1, lambda: gcs.position_target(1, 2552, (6.0, -4.0, -3.0)))
-    assert gcs.wait(lambda: gcs.set_mode(1, 6) == 0, 5)
+    assert gcs.wait(lambda: gcs.offboard(1), 5)
     gcs.wait(lambda: math.dist(fleet.arrays.position(0), (6, -4, -3)) < 0.3, 15, "away from home")
     assert gcs.command(1, 20) == 0
     gcs.stream(1, None)
@@ -171,7 +171,7 @@ def test_global_int_position_target(make_fleet):
         0, 1, 1, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, 2552, lat, fleet2_home.longitude, 3.0,
         0, 0, 0, 0, 0, 0, 0.0, 0.0)  # fmt: skip
     gcs.stream(1, msg)
-    assert gcs.wait(lambda: gcs.set_mode(1, 6) == 0, 5)
+    assert gcs.wait(lambda: gcs.offboard(1), 5)
     gcs.wait(lambda: math.dist(fleet.arrays.position(0), (4.0, 0.0, -3.0)) < 0.15, 10, "4 m north, 3 m up")
     bad = mavlink.MAVLink_set_position_target_global_int_message(0, 1, 1, 6, 2552, 10**9, 0, 3.0, *[0] * 6, 0, 0)
     n_bad = fleet.vehicles[0].counts["bad_setpoint"]

@@ -110,7 +110,7 @@ def test_set_message_interval_changes_rates(make_fleet):
     gcs.keep.add("MESSAGE_INTERVAL")
     assert gcs.command(1, 510, 105) == 0
     gcs.wait(lambda: any(m.message_id == 105 and m.interval_us == 20_000 for m in gcs.messages), 3, "interval")
-    assert gcs.command(1, 511, 9999, 1000) == 2  # not a stream: DENIED
+    assert gcs.command(1, 511, 9999, 1000) == 4  # not a stream: FAILED, as PX4
     assert gcs.command(1, 511, math.nan, 1000) == 2
 
 
@@ -293,7 +293,7 @@ def test_hostile_input_never_breaks_a_vehicle(make_fleet):
     gcs.wait(lambda: fleet.vehicles[0].mode.name == "HOLD" and fleet.arrays.position(0)[2] < -2.4, 15, "takeoff")
     target = (1.0, 0.5, -3.0)
     gcs.stream(1, lambda: gcs.position_target(1, POS_YAW_MASK, target))
-    gcs.wait(lambda: gcs.set_mode(1, 6) == 0, 5, "offboard")
+    gcs.wait(lambda: gcs.offboard(1), 5, "offboard")
     mav = mavlink.MAVLink(None, srcSystem=245, srcComponent=190)
     good = [m.pack(mav) for m in (
         mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3),

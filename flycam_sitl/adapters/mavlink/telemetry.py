@@ -46,6 +46,7 @@ class VehicleView(Protocol):
     sysid: int
     landed_state: int
     battery_remaining: int  # percent
+    prearm_ok: bool  # SYS_STATUS reports the PREARM_CHECK health bit (MAVSDK's is_armable)
 
     def heartbeat(self) -> mavlink.MAVLink_heartbeat_message:
         """HEARTBEAT of the vehicle's autopilot personality (mode numbering, base_mode, system_status)."""
@@ -151,8 +152,9 @@ def _heartbeat(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
 
 
 def _sys_status(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
+    health = SENSORS if v.prearm_ok else SENSORS & ~mavlink.MAV_SYS_STATUS_PREARM_CHECK
     return mavlink.MAVLink_sys_status_message(
-        SENSORS, SENSORS, SENSORS, s.load, 16200 - (100 - v.battery_remaining) * 20, -1, v.battery_remaining,
+        SENSORS, SENSORS, health, s.load, 16200 - (100 - v.battery_remaining) * 20, -1, v.battery_remaining,
         0, 0, 0, 0, 0, 0, 0, 0, 0,
     )  # fmt: skip
 

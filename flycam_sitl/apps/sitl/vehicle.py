@@ -28,6 +28,7 @@ from flycam_sitl.apps.sitl.capabilities import CAPABILITIES
 from flycam_sitl.apps.sitl.capabilities.base import Router
 from flycam_sitl.apps.sitl.capabilities.mission import MissionCapability
 from flycam_sitl.apps.sitl.capabilities.offboard import OffboardCapability
+from flycam_sitl.apps.sitl.capabilities.peers import PeerCapability
 from flycam_sitl.apps.sitl.personality.base import Personality
 from flycam_sitl.apps.sitl.personality.px4 import PX4
 from flycam_sitl.core.state import I_LANDED
@@ -79,6 +80,8 @@ class Vehicle:
         self.local_frame = LocalFrame(0.0, 0.0, home_alt)  # replaced by the fleet with the real origin and spawn
         self.armed = False
         self.failsafe = False
+        self.crashed = False  # set by the fleet's crash detector; cleared by a reboot
+        self.boot_time = 0.0  # sim time of the (last) boot
         self.landed_state = mavlink.MAV_LANDED_STATE_ON_GROUND
         self.battery_remaining = 100
         self.armed_time = 0.0
@@ -97,11 +100,17 @@ class Vehicle:
             cap.register(self.router)
         self.mission = next(c for c in caps if isinstance(c, MissionCapability)).store
         self.offboard = next(c for c in caps if isinstance(c, OffboardCapability))
+        self.peers = next(c for c in caps if isinstance(c, PeerCapability))
         self._announced = self._status()
 
     # ================================================================ identity
-    def _status(self) -> tuple[enum.Enum, bool, bool]:
-        return (self.mode, self.armed, self.failsafe)
+    def _status(self) -> tuple[enum.Enum, bool, bool, bool, bool]:
+        return (self.mode, self.armed, self.failsafe, self.crashed, self.personality.preflight_ok())
+
+    @property
+    def prearm_ok(self) -> bool:
+        """Preflight checks passed and not crashed (SYS_STATUS PREARM_CHECK health)."""
+        return not self.crashed and self.personality.preflight_ok()
 
     def heartbeat(self) -> mavlink.MAVLink_heartbeat_message:
         return self.personality.heartbeat()
@@ -116,16 +125,18 @@ class Vehicle:
                 link.queue(msg)
 
     def say(self, severity: int, text: str) -> None:
-        """STATUSTEXT on every link (and the log)."""
+        """STATUSTEXT on every link with a ground station (as PX4: capabilities/peers.py), and the log."""
         log.info("vehicle %d: %s", self.sysid, text)
         msg = statustext(severity, text)
-        for link in self.links:
-            link.queue(msg)
+        for li, link in enumerate(self.links):
+            if self.peers.has_gcs(li):
+                link.queue(msg)
 
     def warn(self, link_index: int, key: str, text: str) -> None:
-        """A rate-limited log line and a STATUSTEXT warning to the link that caused it."""
+        """A rate-limited log line and a STATUSTEXT warning to the link that caused it (if a GCS is on it)."""
         self.rlog(f"{self.sysid}:{key}", f"vehicle {self.sysid}: {text}")
-        self.links[link_index].queue(statustext(mavlink.MAV_SEVERITY_WARNING, text))
+        if self.peers.has_gcs(link_index):
+            self.links[link_index].queue(statustext(mavlink.MAV_SEVERITY_WARNING, text))
 
     # ================================================================ messages
     def handle(self, msg: mavlink.MAVLink_message, link_index: int) -> None:

@@ -12,6 +12,7 @@ from flycam_sitl.apps.sitl.capabilities.mission import MissionCapability
 from flycam_sitl.apps.sitl.capabilities.modes import ModeCapability
 from flycam_sitl.apps.sitl.capabilities.offboard import OffboardCapability
 from flycam_sitl.apps.sitl.capabilities.params import ParamCapability
+from flycam_sitl.apps.sitl.capabilities.peers import PeerCapability
 from flycam_sitl.apps.sitl.capabilities.services import ServiceCapability
 from flycam_sitl.apps.sitl.capabilities.streams import StreamCapability
 
@@ -24,6 +25,7 @@ CAPABILITIES: list[type[Capability]] = [
     OffboardCapability,
     StreamCapability,
     ServiceCapability,
+    PeerCapability,
 ]
 
 __all__ = ["CAPABILITIES", "Capability"]

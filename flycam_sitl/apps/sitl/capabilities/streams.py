@@ -50,6 +50,8 @@ class StreamCapability(Capability):
         if mid == mavlink.MAVLINK_MSG_ID_HEARTBEAT and us != 0:
             return cmds.DENIED  # the heartbeat stays at 1 Hz: clients time out without it
         v = self.v
+        if mid not in STREAM_INDEX:
+            return cmds.FAILED  # PX4: an id it has no stream for
         ok = v.streams.set_interval(v.index, self.router.command_link, mid, us, v.clock())
         return cmds.ACCEPTED if ok else cmds.DENIED
 

@@ -48,6 +48,10 @@ class Personality(ABC):
         """HEARTBEAT for the vehicle's current mode, arming and failsafe state (type, autopilot, base/custom mode,
         system_status)."""
 
+    def preflight_ok(self) -> bool:
+        """The preflight checks passed (arming possible); default: at once."""
+        return True
+
     @abstractmethod
     def autopilot_version(self) -> mavlink.MAVLink_autopilot_version_message: ...
 

@@ -1,7 +1,8 @@
 """The PX4 personality: HEARTBEAT identity and mode numbering (adapters/mavlink/modes.py), mode rules, arming
-checks, offboard-loss failsafe, auto-disarm, the parameter table and default streams.
+checks, auto-disarm, the parameter table and default streams.
 
-Flight behaviours (takeoff, land, RTL legs, goto) are in px4_flight.py; this class combines both.
+Flight behaviours (takeoff, land, RTL legs, goto) are in px4_flight.py, failsafes (offboard loss, preflight,
+crash) in px4_failsafe.py; this class combines them.
 """
 
 from __future__ import annotations
@@ -18,7 +19,8 @@ from flycam_sitl.adapters.mavlink.modes import FlightMode, mode_from_custom, mod
 from flycam_sitl.adapters.mavlink.params import ParamSpec
 from flycam_sitl.adapters.mavlink.telemetry import DEFAULT_RATES
 from flycam_sitl.apps.sitl.parameters import airframe_specs
-from flycam_sitl.apps.sitl.personality.px4_flight import PX4Flight, RtlPhase
+from flycam_sitl.apps.sitl.personality.px4_failsafe import PX4Failsafe
+from flycam_sitl.apps.sitl.personality.px4_flight import RtlPhase
 from flycam_sitl.apps.sitl.personality.px4_params import PX4_PARAMS
 from flycam_sitl.core.airframe import Airframe
 
@@ -26,7 +28,7 @@ from flycam_sitl.core.airframe import Airframe
 _FLIGHT_TASKS = (FlightMode.LAND, FlightMode.TAKEOFF, FlightMode.RTL)
 
 
-class PX4(PX4Flight):
+class PX4(PX4Failsafe):
     name = "px4"
     default_rates = DEFAULT_RATES
 
@@ -44,7 +46,9 @@ class PX4(PX4Flight):
         return mode
 
     def heartbeat(self) -> mavlink.MAVLink_heartbeat_message:
-        return heartbeat(self._mode(), self.v.armed, self.v.failsafe)
+        hb = heartbeat(self._mode(), self.v.armed, self.v.failsafe)
+        hb.system_status = self.system_status(int(hb.system_status))
+        return hb
 
     def autopilot_version(self) -> mavlink.MAVLink_autopilot_version_message:
         return autopilot_version(self.v.sysid)
@@ -65,8 +69,9 @@ class PX4(PX4Flight):
     def set_mode(self, mode: enum.Enum) -> int:
         v = self.v
         if mode is FlightMode.OFFBOARD and not v.setpoint_fresh():
-            v.say(mavlink.MAV_SEVERITY_CRITICAL, "Switching to Offboard is currently not possible: no setpoints")
-            return cmds.DENIED
+            # PX4 acknowledges the command and stays in its mode (the mode request is evaluated later)
+            v.say(mavlink.MAV_SEVERITY_CRITICAL, "Switching to Offboard is currently not available")
+            return cmds.ACCEPTED
         if mode is FlightMode.TAKEOFF:
             if not v.armed:
                 return cmds.TEMPORARILY_REJECTED
@@ -88,8 +93,14 @@ class PX4(PX4Flight):
     # -------------------------------------------------------------- arming
     def arming_refused(self, force: bool) -> int | None:
         v = self.v
+        if v.crashed:
+            v.say(mavlink.MAV_SEVERITY_CRITICAL, "Arming denied: vehicle crashed, reboot required")
+            return cmds.DENIED
         if force:
             return None
+        if not self.preflight_ok():
+            v.say(mavlink.MAV_SEVERITY_CRITICAL, "Arming denied: Resolve system health failures first")
+            return cmds.TEMPORARILY_REJECTED
         if not v.landed():
             v.say(mavlink.MAV_SEVERITY_CRITICAL, "Arming denied: not landed")
             return cmds.DENIED
@@ -111,13 +122,10 @@ class PX4(PX4Flight):
             self._idle_on_ground()
 
     def tick(self, t: float, landed: bool) -> None:
-        """Offboard loss (COM_OF_LOSS_T -> Hold, failsafe flag) and auto-disarm (COM_DISARM_LAND/_PRFLT)."""
+        """Offboard loss (COM_OF_LOSS_T -> COM_OBL_RC_ACT, failsafe flag) and auto-disarm (COM_DISARM_LAND/_PRFLT)."""
         v = self.v
-        if v.mode is FlightMode.OFFBOARD and not v.setpoint_fresh():
-            v.mode = FlightMode.HOLD
-            self.apply_mode()
-            v.failsafe = True
-            v.say(mavlink.MAV_SEVERITY_CRITICAL, "Failsafe activated: offboard signal lost, holding")
+        if v.mode is FlightMode.OFFBOARD and self.offboard_lost():
+            self.offboard_failsafe()
         if not landed:
             return
         if v.has_flown:

@@ -98,16 +98,18 @@ class PX4Flight(Personality):
             if v.landed():
                 self._idle_on_ground()
                 return
-            v.say(mavlink.MAV_SEVERITY_INFO, "RTL: climbing")
+            down = min(x[2], -v.params["RTL_RETURN_ALT"])
+            v.say(mavlink.MAV_SEVERITY_INFO, f"RTL: start return at {v.home_alt - down:.0f} m ({-down:.0f} m above "
+                                             "destination)")  # fmt: skip
             self.rtl_phase = RtlPhase.CLIMB
-            a.ramp(b, x, (x[0], x[1], min(x[2], -v.params["RTL_RETURN_ALT"])), v.params["MPC_Z_VEL_MAX_UP"])
+            a.ramp(b, x, (x[0], x[1], down), v.params["MPC_Z_VEL_MAX_UP"])
         elif phase is RtlPhase.CLIMB:
             self.rtl_phase = RtlPhase.RETURN
             a.ramp(b, x, (0.0, 0.0, x[2]), v.params["MPC_XY_CRUISE"])
         elif phase is RtlPhase.RETURN:
             self.rtl_phase = RtlPhase.LAND  # descend on the home position (the reference, not where the vehicle lags)
             a.ramp(b, (0.0, 0.0, x[2]), (0.0, 0.0, LAND_Z), v.params["MPC_LAND_SPEED"])
-            v.say(mavlink.MAV_SEVERITY_INFO, "RTL: landing")
+            v.say(mavlink.MAV_SEVERITY_INFO, "RTL: land at destination")
 
     # --------------------------------------------------------------- goto
     def reposition(self, c: Command) -> int:

@@ -7,7 +7,11 @@ from flycam_sitl.adapters.mavlink.params import INT32, REAL32, ParamSpec
 PX4_PARAMS = [
     ParamSpec("MIS_TAKEOFF_ALT", REAL32, 2.5, 0.1, 1000.0, "takeoff altitude above home (m) when NAV_TAKEOFF has NaN"),
     ParamSpec("RTL_RETURN_ALT", REAL32, 60.0, 0.0, 1000.0, "RTL climbs to at least this altitude above home (m)"),
-    ParamSpec("COM_OF_LOSS_T", REAL32, 1.0, 0.0, 60.0, "offboard setpoint timeout (s) before failsafe to Hold"),
+    ParamSpec("COM_OF_LOSS_T", REAL32, 1.0, 0.0, 60.0, "offboard setpoint timeout (s) before the failsafe"),
+    ParamSpec("COM_OBL_RC_ACT", INT32, 0, 0, 7, "offboard loss action: 0 Position, 1 Altitude, 2 Manual (all need "
+              "RC: without it Return), 3 Return, 4 Land, 5 Hold, 6 Terminate, 7 Disarm"),
+    ParamSpec("NAV_ACC_RAD", REAL32, 2.0, 0.05, 200.0, "mission waypoint acceptance radius (m) when param2 is 0"),
+    ParamSpec("NAV_MC_ALT_RAD", REAL32, 0.8, 0.05, 200.0, "mission waypoint altitude acceptance (m)"),
     ParamSpec("COM_DISARM_LAND", REAL32, 2.0, -1.0, 20.0, "auto-disarm delay after landing (s), <= 0 disables"),
     ParamSpec("COM_DISARM_PRFLT", REAL32, 10.0, -1.0, 60.0, "auto-disarm if no takeoff after arming (s), <= 0 off"),
     ParamSpec("MPC_TKO_SPEED", REAL32, 1.5, 0.2, 5.0, "takeoff climb speed (m/s)"),

@@ -1,0 +1,91 @@
+"""PX4's failsafes in the SITL: offboard-signal loss (COM_OF_LOSS_T, COM_OBL_RC_ACT and the fallback chain without
+RC), the preflight window (system_status UNINIT, arming refused) and crashes (EMERGENCY until a reboot).
+
+Part of the PX4 personality; PX4's failsafe framework (src/modules/commander/failsafe) picks an action per
+condition and falls back when the action cannot run: the position, altitude and manual modes need RC, and the SITL
+has none, so they become Return, as on a real PX4 without RC.
+"""
+
+from __future__ import annotations
+
+import enum
+import time
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from flycam_sitl.adapters.mavlink.modes import FlightMode
+from flycam_sitl.apps.sitl.personality.px4_flight import PX4Flight, RtlPhase
+
+#: s after COM_OF_LOSS_T until PX4 SIH reacts (commander and failsafe update rates): measured 1.25-2.07 s in all
+FAILSAFE_LATENCY_S = 0.25
+#: s of sim time after boot (and after a reboot) before the preflight checks pass (PX4 SIH: 3.2 s after the first
+#: HEARTBEAT; shorter here so that tests and fleets do not wait)
+PREFLIGHT_S = 1.0
+
+
+class OffboardLossAction(enum.IntEnum):
+    """COM_OBL_RC_ACT values."""
+
+    POSITION = 0
+    ALTITUDE = 1
+    MANUAL = 2
+    RETURN = 3
+    LAND = 4
+    HOLD = 5
+    TERMINATE = 6
+    DISARM = 7
+
+
+_NEEDS_RC = (OffboardLossAction.POSITION, OffboardLossAction.ALTITUDE, OffboardLossAction.MANUAL)
+_MODE_OF = {
+    OffboardLossAction.RETURN: FlightMode.RTL,
+    OffboardLossAction.LAND: FlightMode.LAND,
+    OffboardLossAction.HOLD: FlightMode.HOLD,
+}
+
+
+def loss_action(value: float, rc_available: bool = False) -> OffboardLossAction:
+    """The action PX4 takes on offboard loss for a COM_OBL_RC_ACT value (the RC modes fall back to Return)."""
+    try:
+        action = OffboardLossAction(int(value))
+    except ValueError:
+        action = OffboardLossAction.RETURN
+    if action in _NEEDS_RC and not rc_available:
+        return OffboardLossAction.RETURN
+    return action
+
+
+class PX4Failsafe(PX4Flight):
+    def preflight_ok(self) -> bool:
+        return self.v.clock() - self.v.boot_time >= PREFLIGHT_S
+
+    def system_status(self, normal: int) -> int:
+        """HEARTBEAT system_status: EMERGENCY after a crash, UNINIT before the preflight checks pass."""
+        if self.v.crashed:
+            return int(mavlink.MAV_STATE_EMERGENCY)
+        if not self.preflight_ok():
+            return int(mavlink.MAV_STATE_UNINIT)
+        return normal
+
+    def offboard_lost(self) -> bool:
+        """No valid setpoint for COM_OF_LOSS_T plus PX4's reaction time, in sim and in wall time."""
+        v = self.v
+        limit = v.params["COM_OF_LOSS_T"] + FAILSAFE_LATENCY_S
+        off = v.offboard
+        return v.clock() - off.last_sim > limit and time.monotonic() - off.last_wall > limit
+
+    def offboard_failsafe(self) -> None:
+        """COM_OBL_RC_ACT: switch to Return / Land / Hold, or terminate / disarm (the vehicle falls)."""
+        v = self.v
+        action = loss_action(v.params["COM_OBL_RC_ACT"])
+        v.say(mavlink.MAV_SEVERITY_CRITICAL, f"Failsafe activated: no offboard signal, {action.name.lower()}")
+        mode = _MODE_OF.get(action)
+        if mode is None:
+            why = "flight termination" if action is OffboardLossAction.TERMINATE else "failsafe"
+            v.disarm(True, why)
+            v.failsafe = True
+            return
+        self._switch(mode)
+        self.rtl_phase = RtlPhase.START
+        self.apply_mode()
+        v.failsafe = True
