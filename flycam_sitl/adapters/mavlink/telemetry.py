@@ -47,6 +47,7 @@ class VehicleView(Protocol):
     landed_state: int
     battery_remaining: int  # percent
     prearm_ok: bool  # SYS_STATUS reports the PREARM_CHECK health bit (MAVSDK's is_armable)
+    boot_time: float  # sim s of the vehicle's last boot: time_boot_ms / time_usec count from it
 
     def heartbeat(self) -> mavlink.MAVLink_heartbeat_message:
         """HEARTBEAT of the vehicle's autopilot personality (mode numbering, base_mode, system_status)."""
@@ -147,6 +148,14 @@ def make_snapshot(
 Builder = Callable[[Snapshot, int, VehicleView], mavlink.MAVLink_message]
 
 
+def _ms(s: Snapshot, v: VehicleView) -> int:
+    return max(0, s.time_boot_ms - int(v.boot_time * 1e3))
+
+
+def _us(s: Snapshot, v: VehicleView) -> int:
+    return max(0, s.time_usec - int(v.boot_time * 1e6))
+
+
 def _heartbeat(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
     return v.heartbeat()
 
@@ -160,37 +169,37 @@ def _sys_status(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
 
 
 def _system_time(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
-    return mavlink.MAVLink_system_time_message(s.time_unix_usec, s.time_boot_ms)
+    return mavlink.MAVLink_system_time_message(s.time_unix_usec, _ms(s, v))
 
 
 def _gps_raw_int(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
     alt = s.alt_mm[b]
     return mavlink.MAVLink_gps_raw_int_message(
-        s.time_usec, mavlink.GPS_FIX_TYPE_3D_FIX, s.lat[b], s.lon[b], alt, 80, 120,
+        _us(s, v), mavlink.GPS_FIX_TYPE_3D_FIX, s.lat[b], s.lon[b], alt, 80, 120,
         min(int(s.groundspeed[b] * 100), 65534), s.cog_cdeg[b], 12, alt, 500, 800, 200, 0, 0,
     )  # fmt: skip
 
 
 def _attitude(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
-    return mavlink.MAVLink_attitude_message(s.time_boot_ms, *s.euler[b], *s.omega[b])
+    return mavlink.MAVLink_attitude_message(_ms(s, v), *s.euler[b], *s.omega[b])
 
 
 def _attitude_quaternion(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
     q = s.quat[b]
     w = s.omega[b]
     return mavlink.MAVLink_attitude_quaternion_message(
-        s.time_boot_ms, q[0], q[1], q[2], q[3], w[0], w[1], w[2], [0.0, 0.0, 0.0, 0.0]
+        _ms(s, v), q[0], q[1], q[2], q[3], w[0], w[1], w[2], [0.0, 0.0, 0.0, 0.0]
     )
 
 
 def _local_position_ned(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
-    return mavlink.MAVLink_local_position_ned_message(s.time_boot_ms, *s.pos[b], *s.vel[b])
+    return mavlink.MAVLink_local_position_ned_message(_ms(s, v), *s.pos[b], *s.vel[b])
 
 
 def _global_position_int(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
     u = s.vel_cms[b]
     return mavlink.MAVLink_global_position_int_message(
-        s.time_boot_ms, s.lat[b], s.lon[b], s.alt_mm[b], s.rel_alt_mm[b], u[0], u[1], u[2], s.hdg_cdeg[b]
+        _ms(s, v), s.lat[b], s.lon[b], s.alt_mm[b], s.rel_alt_mm[b], u[0], u[1], u[2], s.hdg_cdeg[b]
     )
 
 
@@ -205,14 +214,14 @@ def _highres_imu(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message
     alt = s.alt_mm[b] * 1e-3
     pressure = 1013.25 * (1.0 - 2.25577e-5 * alt) ** 5.25588 if alt < 40000 else 0.0
     return mavlink.MAVLink_highres_imu_message(
-        s.time_usec, a[0], a[1], a[2], w[0], w[1], w[2], 0.21, 0.0, 0.42, pressure, 0.0, alt, 25.0, 0x1FFF, 0
+        _us(s, v), a[0], a[1], a[2], w[0], w[1], w[2], 0.21, 0.0, 0.42, pressure, 0.0, alt, 25.0, 0x1FFF, 0
     )
 
 
 def _altitude(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
     amsl = s.alt_mm[b] * 1e-3
     rel = s.rel_alt_mm[b] * 1e-3
-    return mavlink.MAVLink_altitude_message(s.time_usec, amsl, amsl, -s.pos[b][2], rel, rel, rel)
+    return mavlink.MAVLink_altitude_message(_us(s, v), amsl, amsl, -s.pos[b][2], rel, rel, rel)
 
 
 def _battery_status(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
@@ -226,7 +235,7 @@ def _battery_status(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_mess
 def _home_position(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
     return mavlink.MAVLink_home_position_message(
         s.home_lat_e7[b], s.home_lon_e7[b], s.home_alt_mm, 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
-        s.time_usec,
+        _us(s, v),
     )  # fmt: skip
 
 

@@ -6,7 +6,8 @@ frame, ``R`` (K, N, 3, 3) attitudes. Definitions (docs/agent.md, "Metrics"):
 - a camera reached the formation if d_i < epsilon from some k until the end; time_to_formation_s is that k's time;
 - min_separation_m: smallest centre distance between any two drones over the mission;
 - collisions: pairs ever closer than the mission's collision_distance_m (centre to centre);
-- vertices in view: core.camera.vertices_in_view with the cameras mounted by core.camera.camera_axes_body.
+- vertices in view: core.camera.vertices_in_view with the cameras mounted by core.camera.camera_axes_body;
+- crashes: per drone, hard touchdowns the SITL counted in its ground truth (apps/sitl/crash.py), whole flight.
 """
 
 from __future__ import annotations
@@ -58,7 +59,8 @@ def _settle_time(t: np.ndarray, err: np.ndarray, tol: float) -> float | None:
     return float(t[k])
 
 
-def summarize(mission: Mission, s: Series, x: np.ndarray, extra: dict[str, Any] | None = None) -> dict[str, Any]:
+def summarize(mission: Mission, s: Series, x: np.ndarray, extra: dict[str, Any] | None = None,
+              crashes: list[int] | None = None) -> dict[str, Any]:
     n = mission.formation.cameras
     eps = mission.epsilon_m
     ttf = [_settle_time(s.t, s.goal_error[:, i], eps) for i in range(n)]
@@ -87,6 +89,7 @@ def summarize(mission: Mission, s: Series, x: np.ndarray, extra: dict[str, Any] 
         "safety_distance_m": mission.collision_distance_m,
         "collisions": collisions,
         "mean_vertices_in_view": [float(v) for v in s.views.mean(axis=0)] if len(s.t) else [],
+        "crashes": list(crashes) if crashes is not None else [0] * n,
     }
     if extra:
         out.update(extra)

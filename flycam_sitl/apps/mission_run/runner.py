@@ -167,7 +167,8 @@ class Runner:
             if self.progress and now - last_print >= 1.0:
                 last_print = now
                 self._progress(ts[-1] if ts else t, t0, xs, agents, wall0, started_wall)
-        return {"t": np.array(ts), "x": np.array(xs), "R": np.array(Rs), "t0": t0, "wall_s": time.monotonic() - wall0,
+        return {"t": np.array(ts), "x": np.array(xs), "R": np.array(Rs), "t0": t0, "crashes": fleet.crashes(),
+                "wall_s": time.monotonic() - wall0,
                 "mission_wall_s": time.monotonic() - (started_wall or wall0)}  # fmt: skip
 
     def _watch_start(self, waited: float, rows: np.ndarray, agents: NeighbourTable) -> None:
@@ -217,7 +218,7 @@ class Runner:
             "real_time_factor": round(float(t[-1]) / max(rec["mission_wall_s"], 1e-9), 3) if len(t) else None,
             "target_t0_sim_s": t0, "exit_codes": codes, "process_cpu_s": self.cpu,
         }
-        metrics = mx.summarize(m, s, x, extra)
+        metrics = mx.summarize(m, s, x, extra, crashes=rec["crashes"])
         (self.out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
         np.savez_compressed(self.out / "truth.npz", t=t, x=x, R=R, goal_error=s.goal_error, views=s.views)
         plot_all(s, self.out, m.name, m.epsilon_m)

@@ -30,6 +30,7 @@ from flycam_sitl.adapters.mavlink.telemetry import BUILDERS, LINK_GCS, Snapshot,
 from flycam_sitl.adapters.mavlink.tlog import TlogWriter
 from flycam_sitl.apps.sitl.arrays import FleetArrays
 from flycam_sitl.apps.sitl.config import FleetConfig
+from flycam_sitl.apps.sitl.crash import CrashDetector
 from flycam_sitl.apps.sitl.personality import PX4
 from flycam_sitl.apps.sitl.truth import TruthWriter
 from flycam_sitl.apps.sitl.vehicle import Vehicle
@@ -73,6 +74,7 @@ class Fleet:
             spawn[:, :2] = np.asarray(config.spawn, dtype=np.float64)
         self.spawn = spawn
         self.arrays = FleetArrays(VehicleState.on_ground(np.zeros((n, 3))), self.airframe)
+        self.crashes = CrashDetector(n)
         self.personality = PX4  # the autopilot every vehicle simulates (apps/sitl/personality)
         rates = self.personality.default_rates
         self.streams = StreamTable(n, self.frame_dt, heartbeat_period=min(1.0, self.speed), default_rates=rates)
@@ -133,6 +135,7 @@ class Fleet:
         params = ParamTable(self._specs, {"MAV_SYS_ID": sysid})
         v = Vehicle(i, sysid, self.arrays, self.streams, params, links, self._clock, config.home[2], self.personality)
         v.snapshot_fn = self.telemetry_snapshot
+        v.on_reboot.append(self.crashes.reset)
         lat0, lon0, alt0 = config.home
         v.local_frame = LocalFrame(lat0, lon0, alt0, float(self.spawn[i, 0]), float(self.spawn[i, 1]))
         params.on_change.append(self._param_changed)
@@ -201,6 +204,7 @@ class Fleet:
         a = self.arrays
         st, sp = a.state, a.setpoint
         np.copyto(a.prev_v, st.v)
+        self.crashes.before(st.data)
         if self._airframe_groups is None:
             _, inverse = np.unique(a.params, axis=0, return_inverse=True)
             inverse = inverse.reshape(-1)
@@ -231,6 +235,8 @@ class Fleet:
         """Advance one frame (physics, bookkeeping, telemetry); no I/O wait."""
         self._physics()
         a = self.arrays
+        for b, descent, tilt in self.crashes.after(a.state.data):
+            self.vehicles[b].crash(descent, tilt)
         for b in a.finish_ramps():
             self.vehicles[b].on_ramp_done()
         a.integrate_yaw(self.frame_dt)
@@ -242,7 +248,8 @@ class Fleet:
             links = self.links
             vehicles = self.vehicles
             for b, li, s in zip(bs, ls, ss, strict=True):
-                links[b][li].queue(BUILDERS[s](snap, b, vehicles[b]))
+                if not vehicles[b].offline:  # silent while rebooting
+                    links[b][li].queue(BUILDERS[s](snap, b, vehicles[b]))
         # telemetry datagrams go out every FLUSH_EVERY frames per vehicle (staggered): half the system calls for at
         # most one frame (10 ms) of extra latency; command answers are flushed at once in _poll
         for vehicle_links in self._flush_groups[self.frame % FLUSH_EVERY]:
@@ -250,7 +257,7 @@ class Fleet:
                 if link.has_pending():
                     link.flush()
         if self.truth is not None:
-            self.truth.write(self.t, a.state.data)
+            self.truth.write(self.t, a.state.data, self.crashes.count)
         for fn, every in self._observers:
             if self.frame % every == 0:
                 fn(self.t, self)

@@ -86,6 +86,12 @@ class FleetProcess:
             raise RuntimeError("fleet not started")
         return self._reader.read()
 
+    def crashes(self) -> list[int]:
+        """Crashes per vehicle so far (ground truth, apps/sitl/crash.py)."""
+        if self._reader is None:
+            raise RuntimeError("fleet not started")
+        return self._reader.crashes()
+
     def stop(self, timeout: float = 10.0) -> int | None:
         if self._reader is not None:
             self._reader.close()

@@ -2,7 +2,7 @@
 
 Block layout (little-endian float64 words): [seq, t_sim, B, 0] then B rows of the core state (23 values: x, v, R,
 omega, rotor, landed) with x in the *fleet* frame (NED, origin at --home; each vehicle's MAVLink LOCAL_NED origin is
-its spawn point, see docs/mavlink.md), then B rows of spawn offsets (3 values). ``seq`` is odd while the writer
+its spawn point, see docs/mavlink.md), then B rows of spawn offsets (3 values), then B crash counts (apps/sitl/crash.py). ``seq`` is odd while the writer
 updates the block (seqlock); readers retry until they see the same even ``seq`` before and after copying.
 """
 
@@ -19,7 +19,7 @@ HEADER = 4
 
 
 def _size(n: int) -> int:
-    return 8 * (HEADER + n * STATE_SIZE + n * 3)
+    return 8 * (HEADER + n * STATE_SIZE + n * 3 + n)
 
 
 class TruthWriter:
@@ -35,20 +35,24 @@ class TruthWriter:
         self.n = n
         self.buf[:] = 0.0
         self.buf[2] = n
-        self.buf[HEADER + n * STATE_SIZE :] = spawn.reshape(-1)
+        self.buf[HEADER + n * STATE_SIZE : HEADER + n * STATE_SIZE + 3 * n] = spawn.reshape(-1)
         self._rows = self.buf[HEADER : HEADER + n * STATE_SIZE].reshape(n, STATE_SIZE)
+        self._crashes = self.buf[HEADER + n * STATE_SIZE + 3 * n :]
         self._spawn = spawn
 
-    def write(self, t: float, data: np.ndarray) -> None:
+    def write(self, t: float, data: np.ndarray, crashes: np.ndarray | None = None) -> None:
         b = self.buf
         b[0] += 1.0
         b[1] = t
         self._rows[:] = data
         self._rows[:, 0:3] += self._spawn
+        if crashes is not None:
+            self._crashes[:] = crashes
         b[0] += 1.0
 
     def close(self) -> None:
         del self._rows
+        del self._crashes
         del self.buf
         self.shm.close()
         try:
@@ -93,6 +97,14 @@ class TruthReader:
                     return t, rows, spawn
             time.sleep(0.0002)
         raise TimeoutError("truth block kept changing")
+
+    def crashes(self) -> list[int]:
+        """Crashes per vehicle since the fleet started (0 for a writer without the counters)."""
+        n = self.n
+        start = HEADER + n * STATE_SIZE + 3 * n
+        if self.buf.size < start + n:
+            return [0] * n
+        return [int(c) for c in self.buf[start : start + n]]
 
     def close(self) -> None:
         del self.buf

@@ -15,6 +15,7 @@ import math
 import time
 from collections.abc import Callable
 
+import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.adapters.mavlink import commands as cmds
@@ -31,10 +32,11 @@ from flycam_sitl.apps.sitl.capabilities.offboard import OffboardCapability
 from flycam_sitl.apps.sitl.capabilities.peers import PeerCapability
 from flycam_sitl.apps.sitl.personality.base import Personality
 from flycam_sitl.apps.sitl.personality.px4 import PX4
-from flycam_sitl.core.state import I_LANDED
+from flycam_sitl.core.state import I_LANDED, VehicleState
 
 log = logging.getLogger("flycam_sitl.sitl")
 
+REBOOT_GAP_S = 2.0  # s of sim time a rebooting vehicle is silent (PX4 SIH: first HEARTBEAT 2.2 s after launch)
 BATTERY_DRAIN_S = 1200.0  # s of armed time from 100 % to 0 % (reported only, no failsafe)
 
 
@@ -82,6 +84,8 @@ class Vehicle:
         self.failsafe = False
         self.crashed = False  # set by the fleet's crash detector; cleared by a reboot
         self.boot_time = 0.0  # sim time of the (last) boot
+        self.offline_until = -math.inf  # sim time a reboot ends (silent until then)
+        self.crashes = 0
         self.landed_state = mavlink.MAV_LANDED_STATE_ON_GROUND
         self.battery_remaining = 100
         self.armed_time = 0.0
@@ -92,6 +96,7 @@ class Vehicle:
         self.counts = {"ignored_target": 0, "bad_setpoint": 0}
         self.rlog = RateLimitedLog()
         self.snapshot_fn: Callable[[], Snapshot] | None = None
+        self.on_reboot: list[Callable[[int], None]] = []  # called with the index when a reboot completes
         self.personality = personality(self)
         self.mode: enum.Enum = self.personality.initial_mode
         self.router = Router(sysid, counts=self.counts)
@@ -140,7 +145,8 @@ class Vehicle:
 
     # ================================================================ messages
     def handle(self, msg: mavlink.MAVLink_message, link_index: int) -> None:
-        self.router.route(msg, link_index)
+        if not self.offline:
+            self.router.route(msg, link_index)
 
     @property
     def last_sp_sim(self) -> float:
@@ -191,6 +197,45 @@ class Vehicle:
         self.personality.apply_mode()
         self.announce()
 
+    # ================================================================ crash and reboot
+    @property
+    def offline(self) -> bool:
+        """Rebooting: sends nothing and answers nothing."""
+        return self.clock() < self.offline_until
+
+    def crash(self, descent: float, tilt_deg: float) -> None:
+        """The fleet's crash detector saw a hard touchdown: motors stop, disarm, EMERGENCY until a reboot."""
+        if self.crashed:
+            return
+        self.crashes += 1
+        self.say(mavlink.MAV_SEVERITY_CRITICAL, f"Crash: {descent:.1f} m/s, {tilt_deg:.0f} deg; reboot to fly")
+        self.disarm(True, "crash")
+        self.crashed = True
+        self.announce()
+
+    def reboot(self) -> None:
+        """Start a reboot (after the ACK is sent): silent for REBOOT_GAP_S, then ``finish_reboot`` in ``tick``."""
+        self.offline_until = self.clock() + REBOOT_GAP_S
+
+    def finish_reboot(self) -> None:
+        """Back on the ground at the spawn point (origin of the local frame), parameters kept, boot time now."""
+        self.offline_until = -math.inf
+        self.arrays.state.data[self.index] = VehicleState.on_ground(np.zeros((1, 3))).data[0]
+        self.arrays.prev_v[self.index] = 0.0
+        self.crashed = self.failsafe = self.armed = False
+        self.has_flown = False
+        self.was_landed = True
+        self.boot_time = self.clock()
+        off = self.offboard
+        off.last_sim = off.last_wall = -math.inf
+        off.last_target = None
+        self.mode = self.personality.initial_mode
+        self.personality.on_reboot()
+        self.personality.apply_mode()
+        for cb in self.on_reboot:
+            cb(self.index)
+        self.announce()
+
     # ================================================================ timers
     def landed(self) -> bool:
         return bool(self.arrays.state.data[self.index, I_LANDED] > 0.5)
@@ -202,6 +247,10 @@ class Vehicle:
     def tick(self) -> None:
         """Timers at 10 Hz: landing detection, the personality's failsafes and auto-disarm, landed state, battery."""
         t = self.clock()
+        if self.offline_until != -math.inf:
+            if t >= self.offline_until:
+                self.finish_reboot()
+            return
         landed = self.landed()
         if self.armed:
             if not landed and self.was_landed:

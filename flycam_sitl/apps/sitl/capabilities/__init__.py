@@ -15,6 +15,7 @@ from flycam_sitl.apps.sitl.capabilities.params import ParamCapability
 from flycam_sitl.apps.sitl.capabilities.peers import PeerCapability
 from flycam_sitl.apps.sitl.capabilities.services import ServiceCapability
 from flycam_sitl.apps.sitl.capabilities.streams import StreamCapability
+from flycam_sitl.apps.sitl.capabilities.system import SystemCapability
 
 CAPABILITIES: list[type[Capability]] = [
     CommandCapability,
@@ -26,6 +27,7 @@ CAPABILITIES: list[type[Capability]] = [
     StreamCapability,
     ServiceCapability,
     PeerCapability,
+    SystemCapability,
 ]
 
 __all__ = ["CAPABILITIES", "Capability"]

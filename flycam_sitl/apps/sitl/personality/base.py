@@ -48,6 +48,9 @@ class Personality(ABC):
         """HEARTBEAT for the vehicle's current mode, arming and failsafe state (type, autopilot, base/custom mode,
         system_status)."""
 
+    def on_reboot(self) -> None:
+        """Forget per-flight state after a reboot (the vehicle is back on the ground, disarmed)."""
+
     def preflight_ok(self) -> bool:
         """The preflight checks passed (arming possible); default: at once."""
         return True

@@ -56,6 +56,9 @@ def loss_action(value: float, rc_available: bool = False) -> OffboardLossAction:
 
 
 class PX4Failsafe(PX4Flight):
+    def on_reboot(self) -> None:
+        self.rtl_phase = RtlPhase.START
+
     def preflight_ok(self) -> bool:
         return self.v.clock() - self.v.boot_time >= PREFLIGHT_S
 
