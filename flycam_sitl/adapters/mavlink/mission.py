@@ -1,25 +1,73 @@
-"""Mission protocol (mission, fence, rally): list, upload, download, clear. Items are stored, not flown.
+"""Mission protocol (mission, fence, rally): list, upload, download, clear; decoded mission items for the autopilot
+that flies them (apps/sitl/personality/px4_mission.py).
 
 MISSION_REQUEST_LIST -> MISSION_COUNT (0 when empty, same mission_type). Upload: MISSION_COUNT ->
-MISSION_REQUEST_INT(seq) for every item -> MISSION_ACK. MISSION_CLEAR_ALL -> MISSION_ACK ACCEPTED.
+MISSION_REQUEST_INT(seq) for every item -> MISSION_ACK. MISSION_CLEAR_ALL -> MISSION_ACK ACCEPTED. Every completed
+upload or clear calls ``on_change(mission_type)`` (a mission uploaded while flying replaces the old one).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink
 
 MAX_ITEMS = 500
+MISSION = mavlink.MAV_MISSION_TYPE_MISSION
 
 Send = Callable[[mavlink.MAVLink_message], None]
+
+#: frames whose altitude is relative to home (terrain frames are read as relative: no terrain here)
+_RELATIVE_FRAMES = frozenset({
+    mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+    mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT, mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
+})  # fmt: skip
+
+
+@dataclass(frozen=True)
+class MissionItem:
+    """One stored mission item, decoded: position in degrees (None when lat/lon are both 0 = "here")."""
+
+    seq: int
+    command: int
+    params: tuple[float, float, float, float]
+    lat: float | None
+    lon: float | None
+    alt: float  # m, as given (see alt_relative)
+    alt_relative: bool  # True: above home; False: AMSL
+
+    def param(self, i: int) -> float:
+        return self.params[i - 1]
+
+
+def decode_item(it: mavlink.MAVLink_mission_item_int_message) -> MissionItem:
+    here = int(it.x) == 0 and int(it.y) == 0
+    return MissionItem(
+        int(it.seq), int(it.command), (float(it.param1), float(it.param2), float(it.param3), float(it.param4)),
+        None if here else int(it.x) * 1e-7, None if here else int(it.y) * 1e-7, float(it.z),
+        int(it.frame) in _RELATIVE_FRAMES,
+    )  # fmt: skip
 
 
 class MissionStore:
     def __init__(self) -> None:
         self.items: dict[int, list[mavlink.MAVLink_mission_item_int_message]] = {}
         self._upload: dict[int, tuple[int, list[mavlink.MAVLink_mission_item_int_message]]] = {}
+        self.on_change: list[Callable[[int], None]] = []
+
+    def mission(self) -> list[MissionItem]:
+        """The stored mission (type MISSION), decoded."""
+        return [decode_item(it) for it in self.items.get(MISSION, [])]
+
+    def start_index(self) -> int:
+        """The item an uploaded mission starts at: the one flagged ``current``, else 0."""
+        return next((i for i, it in enumerate(self.items.get(MISSION, [])) if int(it.current) == 1), 0)
+
+    def _changed(self, mtype: int) -> None:
+        for cb in self.on_change:
+            cb(mtype)
 
     def count(self, mission_type: int = 0) -> int:
         return len(self.items.get(mission_type, []))
@@ -37,6 +85,7 @@ class MissionStore:
             self.items.pop(mtype, None)
             self._upload.pop(mtype, None)
             send(mavlink.MAVLink_mission_ack_message(src_sys, src_comp, mavlink.MAV_MISSION_ACCEPTED, mtype))
+            self._changed(mtype)
         elif mid == mavlink.MAVLINK_MSG_ID_MISSION_COUNT:
             n = int(msg.count)
             if n > MAX_ITEMS:
@@ -45,6 +94,7 @@ class MissionStore:
             if n == 0:
                 self.items.pop(mtype, None)
                 send(mavlink.MAVLink_mission_ack_message(src_sys, src_comp, mavlink.MAV_MISSION_ACCEPTED, mtype))
+                self._changed(mtype)
                 return
             self._upload[mtype] = (n, [])
             send(mavlink.MAVLink_mission_request_int_message(src_sys, src_comp, 0, mtype))
@@ -75,6 +125,7 @@ class MissionStore:
                 self.items[mtype] = got
                 del self._upload[mtype]
                 send(mavlink.MAVLink_mission_ack_message(src_sys, src_comp, mavlink.MAV_MISSION_ACCEPTED, mtype))
+                self._changed(mtype)
         elif mid in (mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_INT, mavlink.MAVLINK_MSG_ID_MISSION_REQUEST):
             items = self.items.get(mtype, [])
             seq = int(msg.seq)

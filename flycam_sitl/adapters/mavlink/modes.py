@@ -30,6 +30,7 @@ class FlightMode(enum.Enum):
     TAKEOFF = (MAIN_AUTO, SUB_TAKEOFF)
     LAND = (MAIN_AUTO, SUB_LAND)
     RTL = (MAIN_AUTO, SUB_RTL)
+    MISSION = (MAIN_AUTO, SUB_MISSION)
     READY = (MAIN_AUTO, SUB_READY)
     OFFBOARD = (MAIN_OFFBOARD, 0)
     POSCTL = (MAIN_POSCTL, 0)
@@ -49,6 +50,7 @@ _LABELS = {
     FlightMode.TAKEOFF: "AUTO.TAKEOFF",
     FlightMode.LAND: "AUTO.LAND",
     FlightMode.RTL: "AUTO.RTL",
+    FlightMode.MISSION: "AUTO.MISSION",
     FlightMode.READY: "AUTO.READY",
     FlightMode.OFFBOARD: "OFFBOARD",
     FlightMode.POSCTL: "POSCTL",

@@ -2,7 +2,8 @@
 
 Block layout (little-endian float64 words): [seq, t_sim, B, 0] then B rows of the core state (23 values: x, v, R,
 omega, rotor, landed) with x in the *fleet* frame (NED, origin at --home; each vehicle's MAVLink LOCAL_NED origin is
-its spawn point, see docs/mavlink.md), then B rows of spawn offsets (3 values), then B crash counts (apps/sitl/crash.py). ``seq`` is odd while the writer
+its spawn point, see docs/mavlink.md), then B rows of spawn offsets (3 values), then B crash counts
+(apps/sitl/crash.py). ``seq`` is odd while the writer
 updates the block (seqlock); readers retry until they see the same even ``seq`` before and after copying.
 """
 

@@ -103,7 +103,8 @@ class Vehicle:
         caps = [cls(self) for cls in CAPABILITIES]
         for cap in caps:
             cap.register(self.router)
-        self.mission = next(c for c in caps if isinstance(c, MissionCapability)).store
+        self.mission_protocol = next(c for c in caps if isinstance(c, MissionCapability))
+        self.mission = self.mission_protocol.store
         self.offboard = next(c for c in caps if isinstance(c, OffboardCapability))
         self.peers = next(c for c in caps if isinstance(c, PeerCapability))
         self._announced = self._status()
@@ -263,4 +264,5 @@ class Vehicle:
             self.battery_remaining = max(0, min(100, int(100.0 - 100.0 * used / BATTERY_DRAIN_S)))
         self.was_landed = landed
         self.landed_state = self.personality.landed_state(landed)
+        self.mission_protocol.tick(t)
         self.announce()

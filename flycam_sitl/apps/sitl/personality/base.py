@@ -48,8 +48,26 @@ class Personality(ABC):
         """HEARTBEAT for the vehicle's current mode, arming and failsafe state (type, autopilot, base/custom mode,
         system_status)."""
 
+    # ------------------------------------------------------------- mission (defaults: stored, not flown)
+    def mission_status(self) -> tuple[int, int]:
+        """(current seq, MISSION_STATE) for MISSION_CURRENT."""
+        return 0, int(mavlink.MISSION_STATE_UNKNOWN)
+
+    def mission_changed(self, mission_type: int) -> None:
+        """An upload or a clear of that mission type completed."""
+        return None
+
+    def mission_start(self, first: float, last: float) -> int:
+        """MAV_CMD_MISSION_START (params 1, 2); a MAV_RESULT."""
+        return int(mavlink.MAV_RESULT_UNSUPPORTED)
+
+    def set_mission_current(self, seq: int) -> int:
+        """MAV_CMD_DO_SET_MISSION_CURRENT / MISSION_SET_CURRENT; a MAV_RESULT."""
+        return int(mavlink.MAV_RESULT_UNSUPPORTED)
+
     def on_reboot(self) -> None:
         """Forget per-flight state after a reboot (the vehicle is back on the ground, disarmed)."""
+        return None
 
     def preflight_ok(self) -> bool:
         """The preflight checks passed (arming possible); default: at once."""

@@ -19,8 +19,8 @@ from flycam_sitl.adapters.mavlink.modes import FlightMode, mode_from_custom, mod
 from flycam_sitl.adapters.mavlink.params import ParamSpec
 from flycam_sitl.adapters.mavlink.telemetry import DEFAULT_RATES
 from flycam_sitl.apps.sitl.parameters import airframe_specs
-from flycam_sitl.apps.sitl.personality.px4_failsafe import PX4Failsafe
 from flycam_sitl.apps.sitl.personality.px4_flight import RtlPhase
+from flycam_sitl.apps.sitl.personality.px4_mission import MissionPhase, PX4Mission
 from flycam_sitl.apps.sitl.personality.px4_params import PX4_PARAMS
 from flycam_sitl.core.airframe import Airframe
 
@@ -28,7 +28,7 @@ from flycam_sitl.core.airframe import Airframe
 _FLIGHT_TASKS = (FlightMode.LAND, FlightMode.TAKEOFF, FlightMode.RTL)
 
 
-class PX4(PX4Failsafe):
+class PX4(PX4Mission):
     name = "px4"
     default_rates = DEFAULT_RATES
 
@@ -72,6 +72,9 @@ class PX4(PX4Failsafe):
             # PX4 acknowledges the command and stays in its mode (the mode request is evaluated later)
             v.say(mavlink.MAV_SEVERITY_CRITICAL, "Switching to Offboard is currently not available")
             return cmds.ACCEPTED
+        if mode is FlightMode.MISSION and not self.mission_runner.items():
+            v.say(mavlink.MAV_SEVERITY_CRITICAL, "Mission rejected: no valid mission available")
+            return cmds.DENIED
         if mode is FlightMode.TAKEOFF:
             if not v.armed:
                 return cmds.TEMPORARILY_REJECTED
@@ -79,6 +82,7 @@ class PX4(PX4Failsafe):
         if mode is v.mode and mode is not FlightMode.OFFBOARD and not v.arrays.ramp_active[v.index]:
             return cmds.ACCEPTED
         assert isinstance(mode, FlightMode)
+        self.leave_mission(mode)
         self._switch(mode)
         self.rtl_phase = RtlPhase.START
         self.apply_mode()
@@ -112,20 +116,25 @@ class PX4(PX4Failsafe):
         return None
 
     def on_disarmed(self) -> None:
+        self.leave_mission(FlightMode.HOLD)
         if self.v.mode in _FLIGHT_TASKS:
             self.v.mode = FlightMode.HOLD
 
     # -------------------------------------------------------------- timers
     def on_touchdown(self) -> None:
-        if self.v.mode in (FlightMode.LAND, FlightMode.RTL):
+        landing_item = self.v.mode is FlightMode.MISSION and self.mission_runner.phase is MissionPhase.LAND
+        if self.v.mode in (FlightMode.LAND, FlightMode.RTL) or landing_item:
             self.v.say(mavlink.MAV_SEVERITY_INFO, "Landing detected")
             self._idle_on_ground()
+            self.mission_runner.touchdown()
 
     def tick(self, t: float, landed: bool) -> None:
         """Offboard loss (COM_OF_LOSS_T -> COM_OBL_RC_ACT, failsafe flag) and auto-disarm (COM_DISARM_LAND/_PRFLT)."""
         v = self.v
         if v.mode is FlightMode.OFFBOARD and self.offboard_lost():
             self.offboard_failsafe()
+        elif v.mode is FlightMode.MISSION:
+            self.mission_runner.tick(t)
         if not landed:
             return
         if v.has_flown:
@@ -139,10 +148,13 @@ class PX4(PX4Failsafe):
 
     def landed_state(self, landed: bool) -> int:
         mode = self.v.mode
-        if landed and mode is not FlightMode.TAKEOFF:
+        phase = self.mission_runner.phase if mode is FlightMode.MISSION else None
+        taking_off = mode is FlightMode.TAKEOFF or (phase is MissionPhase.TAKEOFF and self.v.armed)
+        if landed and not taking_off:
             return int(mavlink.MAV_LANDED_STATE_ON_GROUND)
-        if mode is FlightMode.TAKEOFF:
+        if taking_off:
             return int(mavlink.MAV_LANDED_STATE_TAKEOFF)
-        if mode is FlightMode.LAND or (mode is FlightMode.RTL and self.rtl_phase is RtlPhase.LAND):
+        if mode is FlightMode.LAND or (mode is FlightMode.RTL and self.rtl_phase is RtlPhase.LAND) or \
+                phase is MissionPhase.LAND:
             return int(mavlink.MAV_LANDED_STATE_LANDING)
         return int(mavlink.MAV_LANDED_STATE_IN_AIR)

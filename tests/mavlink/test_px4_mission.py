@@ -1,0 +1,141 @@
+"""Missions flown as PX4 flies them (AUTO.MISSION), driven with pymavlink over real UDP."""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+from pymavlink.dialects.v20 import common as mavlink
+from sitl_gcs import MockGCS
+
+from flycam_sitl.adapters.mavlink.geo import offset_to_latlon
+
+HOLD, MISSION, RTL = 0x3040000, 0x4040000, 0x5040000
+REL = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+
+
+def item(v: Any, seq: int, cmd: int, north: float = 0.0, east: float = 0.0, alt: float = 0.0,
+         p: tuple[float, float, float, float] = (0.0, 0.0, 0.0, math.nan), here: bool = False) -> Any:  # fmt: skip
+    """A MISSION_ITEM_INT at north/east metres from vehicle v's home (its spawn point); here = lat/lon 0."""
+    f = v.local_frame
+    lat, lon = offset_to_latlon(f.lat0, f.lon0, f.north0 + north, f.east0 + east)
+    x, y = (0, 0) if here else (int(round(lat * 1e7)), int(round(lon * 1e7)))
+    return mavlink.MAVLink_mission_item_int_message(v.sysid, 1, seq, REL, cmd, 0, 1, *p, x, y, alt, 0)
+
+
+def upload(gcs: MockGCS, sysid: int, items: list[Any]) -> None:
+    """MISSION_COUNT, answer every MISSION_REQUEST_INT, wait for MISSION_ACK ACCEPTED."""
+    gcs.keep |= {"MISSION_REQUEST_INT", "MISSION_ACK"}
+    with gcs._lock:
+        gcs.messages.clear()
+    gcs.send(sysid, mavlink.MAVLink_mission_count_message(sysid, 1, len(items), 0))
+    sent: set[int] = set()
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline:
+        with gcs._lock:
+            msgs = list(gcs.messages)
+        for m in msgs:
+            if m.get_type() == "MISSION_ACK":
+                assert m.type == 0, m
+                return
+            if m.get_type() == "MISSION_REQUEST_INT" and m.seq not in sent:
+                sent.add(m.seq)
+                gcs.send(sysid, items[m.seq])
+        time.sleep(0.01)
+    raise AssertionError("mission upload timed out")
+
+
+def reached(gcs: MockGCS) -> list[int]:
+    with gcs._lock:
+        return [m.seq for m in gcs.messages if m.get_type() == "MISSION_ITEM_REACHED"]
+
+
+def test_mission_takeoff_waypoints_speed_jump_land(make_fleet) -> None:
+    fleet, gcs, _ = make_fleet(1, speed=4.0)
+    gcs.wait_heartbeat(1)
+    v = fleet.vehicles[0]
+    wp, nan = mavlink.MAV_CMD_NAV_WAYPOINT, math.nan
+    items = [
+        item(v, 0, mavlink.MAV_CMD_NAV_TAKEOFF, alt=5.0, here=True),
+        item(v, 1, wp, 8.0, 0.0, 5.0, (1.0, 1.0, 0.0, 90.0)),  # hold 1 s, radius 1 m, yaw 90 deg
+        item(v, 2, mavlink.MAV_CMD_DO_CHANGE_SPEED, p=(1.0, 3.0, -1.0, 0.0), here=True),
+        item(v, 3, wp, 8.0, 8.0, 6.0),
+        item(v, 4, mavlink.MAV_CMD_DO_JUMP, p=(1.0, 1.0, 0.0, 0.0), here=True),  # back to 1, once
+        item(v, 5, mavlink.MAV_CMD_NAV_LAND, 0.0, 0.0, 0.0),
+    ]
+    assert gcs.command(1, mavlink.MAV_CMD_MISSION_START, 0, 0) == 2  # no mission yet: DENIED
+    upload(gcs, 1, items)
+    gcs.keep |= {"MISSION_ITEM_REACHED", "MISSION_CURRENT"}
+    gcs.wait(lambda: gcs.get(1, "MISSION_CURRENT") and gcs.get(1, "MISSION_CURRENT").total == 6, 3, "current")
+    assert gcs.get(1, "MISSION_CURRENT").mission_state == mavlink.MISSION_STATE_NOT_STARTED
+    assert gcs.command(1, mavlink.MAV_CMD_MISSION_START, 0, 0) == 0
+    assert gcs.mode(1) == MISSION
+    assert gcs.arm(1) == 0  # armed in AUTO.MISSION: the mission starts
+    gcs.wait(lambda: reached(gcs)[:1] == [0], 20, "takeoff item reached")
+    gcs.wait(lambda: 1 in reached(gcs), 20, "waypoint 1")
+    gcs.wait(lambda: abs(fleet.arrays.yaw(0) - math.pi / 2) < 0.1, 5, "yaw 90 deg (param4) at waypoint 1")
+    gcs.wait(lambda: gcs.get(1, "MISSION_CURRENT").mission_state == mavlink.MISSION_STATE_ACTIVE, 3, "active")
+    # DO_CHANGE_SPEED 3 m/s on the way to waypoint 3
+    gcs.wait(lambda: gcs.get(1, "MISSION_CURRENT").seq == 3, 10, "current 3")
+    gcs.wait(lambda: math.hypot(*gcs.local(1)[:2]) > 9.0, 10, "on the way")
+    assert math.hypot(*fleet.arrays.state.v[0, :2]) < 3.3
+    gcs.wait(lambda: not gcs.armed(1), 90, "landed and disarmed at the end")
+    assert reached(gcs) == [0, 1, 3, 1, 3, 5]  # DO_JUMP flew 1 -> 3 twice; DO items are not "reached"
+    x = gcs.local(1)
+    assert math.hypot(x[0], x[1]) < 1.0 and abs(x[2]) < 0.05
+    gcs.wait(lambda: gcs.get(1, "MISSION_CURRENT").mission_state == mavlink.MISSION_STATE_COMPLETE, 3, "complete")
+    assert not v.crashed
+
+
+def test_pause_resume_set_current_loiter_and_replace_in_flight(make_fleet) -> None:
+    fleet, gcs, _ = make_fleet(1, speed=4.0)
+    gcs.wait_heartbeat(1)
+    v = fleet.vehicles[0]
+    wp = mavlink.MAV_CMD_NAV_WAYPOINT
+    upload(gcs, 1, [item(v, 0, wp, 0.0, 0.0, 4.0), item(v, 1, wp, 20.0, 0.0, 4.0),
+                    item(v, 2, mavlink.MAV_CMD_NAV_LOITER_TIME, 20.0, 5.0, 4.0, (2.0, 0.0, 0.0, 0.0)),
+                    item(v, 3, wp, 0.0, 5.0, 4.0)])  # fmt: skip
+    gcs.keep |= {"MISSION_ITEM_REACHED"}
+    assert gcs.arm(1) == 0
+    assert gcs.set_mode(1, 4, 4) == 0  # DO_SET_MODE AUTO.MISSION (MAVSDK's start_mission)
+    gcs.wait(lambda: 0 in reached(gcs) and fleet.arrays.position(0)[0] > 5.0, 20, "on the way to waypoint 1")
+    assert gcs.set_mode(1, 4, 3) == 0  # pause = Hold
+    gcs.wait(lambda: gcs.get(1, "MISSION_CURRENT").mission_state == mavlink.MISSION_STATE_PAUSED, 3, "paused")
+    time.sleep(1.0)  # braking
+    paused_at = fleet.arrays.position(0)
+    time.sleep(0.5)
+    assert math.dist(fleet.arrays.position(0), paused_at) < 0.3 and gcs.get(1, "MISSION_CURRENT").seq == 1
+    assert gcs.set_mode(1, 4, 4) == 0  # resume: continues to waypoint 1
+    gcs.wait(lambda: 1 in reached(gcs), 20, "waypoint 1 after the resume")
+    gcs.wait(lambda: 2 in reached(gcs), 20, "loiter item")
+    assert gcs.command(1, mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, 9) == 2  # out of range
+    assert gcs.command(1, mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, 1) == 0  # back to waypoint 1
+    gcs.wait(lambda: reached(gcs).count(1) == 2, 20, f"waypoint 1 again: {reached(gcs)} {fleet.vehicles[0].personality.mission_runner.phase}")
+    # a mission uploaded in flight replaces the old one at once: a single unlimited loiter 10 m east
+    upload(gcs, 1, [item(v, 0, mavlink.MAV_CMD_NAV_LOITER_UNLIM, 0.0, 10.0, 6.0)])
+    gcs.wait(lambda: math.dist(fleet.arrays.position(0), (0.0, 10.0, -6.0)) < 0.5, 20, "at the new mission's loiter")
+    gcs.wait(lambda: gcs.get(1, "MISSION_CURRENT").total == 1, 3, "new total")
+    time.sleep(1.0)
+    assert gcs.mode(1) == MISSION and gcs.get(1, "MISSION_CURRENT").mission_state == mavlink.MISSION_STATE_ACTIVE
+    assert math.dist(fleet.arrays.position(0), (0.0, 10.0, -6.0)) < 0.5  # unlimited: stays
+    assert gcs.command(1, mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH) == 0
+    gcs.wait(lambda: not gcs.armed(1), 60, "RTL lands")
+
+
+def test_mission_end_loiters_or_returns(make_fleet) -> None:
+    fleet, gcs, _ = make_fleet(1, speed=4.0)
+    gcs.wait_heartbeat(1)
+    v = fleet.vehicles[0]
+    gcs.send(1, mavlink.MAVLink_param_set_message(1, 1, b"RTL_RETURN_ALT", 5.0, 9))
+    upload(gcs, 1, [item(v, 0, mavlink.MAV_CMD_NAV_WAYPOINT, 6.0, 0.0, 3.0)])
+    assert gcs.command(1, mavlink.MAV_CMD_MISSION_START, 0, 0) == 0 and gcs.arm(1) == 0
+    gcs.wait(lambda: gcs.get(1, "MISSION_CURRENT").mission_state == mavlink.MISSION_STATE_COMPLETE, 30, "done")
+    assert gcs.mode(1) == MISSION and gcs.armed(1)  # loitering at the last waypoint in AUTO.MISSION
+    gcs.wait(lambda: math.dist(fleet.arrays.position(0), (6.0, 0.0, -3.0)) < 0.3, 10, "at the last waypoint")
+    assert any("Mission finished" in t for t in gcs.statustext[1])
+    upload(gcs, 1, [item(v, 0, mavlink.MAV_CMD_NAV_WAYPOINT, 0.0, 4.0, 3.0),
+                    item(v, 1, mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, here=True)])  # fmt: skip
+    gcs.wait(lambda: gcs.mode(1) == RTL, 30, "the last item returns")
+    gcs.wait(lambda: not gcs.armed(1), 60, "landed at home")
+    assert math.hypot(*gcs.local(1)[:2]) < 1.0
