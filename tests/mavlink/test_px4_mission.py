@@ -111,7 +111,10 @@ def test_pause_resume_set_current_loiter_and_replace_in_flight(make_fleet) -> No
     gcs.wait(lambda: 2 in reached(gcs), 20, "loiter item")
     assert gcs.command(1, mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, 9) == 2  # out of range
     assert gcs.command(1, mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, 1) == 0  # back to waypoint 1
-    gcs.wait(lambda: reached(gcs).count(1) == 2, 20, f"waypoint 1 again: {reached(gcs)} {fleet.vehicles[0].personality.mission_runner.phase}")
+    try:
+        gcs.wait(lambda: reached(gcs).count(1) == 2, 20, "waypoint 1 again")
+    except AssertionError as exc:
+        raise AssertionError(f"{exc}: reached {reached(gcs)}, {v.personality.mission_runner.phase}") from None
     # a mission uploaded in flight replaces the old one at once: a single unlimited loiter 10 m east
     upload(gcs, 1, [item(v, 0, mavlink.MAV_CMD_NAV_LOITER_UNLIM, 0.0, 10.0, 6.0)])
     gcs.wait(lambda: math.dist(fleet.arrays.position(0), (0.0, 10.0, -6.0)) < 0.5, 20, "at the new mission's loiter")

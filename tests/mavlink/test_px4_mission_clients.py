@@ -1,0 +1,40 @@
+"""MAVSDK's own mission and mission_raw flows, unmodified, with both MAVSDK flavours (subprocess clients)."""
+
+from __future__ import annotations
+
+import pytest
+from sitl_gcs import fleet_ports
+from test_sitl_clients import _free_tcp, _run_client
+
+from flycam_sitl.apps.sitl import Fleet, FleetConfig
+
+pytestmark = pytest.mark.slow
+
+
+def _check(r: dict, fleet: Fleet, n_items: int) -> None:  # type: ignore[type-arg]
+    assert r["downloaded"] == n_items and "HOLD" in r["paused_mode"]  # pause = Hold
+    assert r["progress"] == [n_items, n_items]  # MAVSDK's mission item count (its RTL item not included)
+    assert r["final_home_distance"] < 1.0  # RTL after the mission landed at home
+    assert r["raw_downloaded"] == [22, 16, 21]
+    north, east, down = r["raw_final"]
+    assert abs(north) < 1.0 and abs(down) < 0.05  # landed by the NAV_LAND item, east of home
+    v = fleet.vehicles[0]
+    assert not v.armed and not v.crashed and v.mission.count() == 3
+
+
+def test_native_mavsdk_mission_and_mission_raw():
+    ports = fleet_ports(1)
+    with Fleet(FleetConfig(vehicles=1, speed=3.0, **ports)) as fleet:
+        r = _run_client(["client_px4_mission_native.py", str(ports["base_port"])], timeout=240)
+        assert r["after_clear"] == 0
+        _check(r, fleet, 3)
+        assert abs(r["raw_final"][1] - 8.0) < 1.0
+
+
+def test_grpc_mavsdk_mission_and_mission_raw():
+    ports = fleet_ports(1)
+    with Fleet(FleetConfig(vehicles=1, speed=3.0, **ports)) as fleet:
+        r = _run_client(["client_px4_mission_grpc.py", str(ports["base_port"]), str(_free_tcp())], timeout=240)
+        assert r["finished"] is True
+        _check(r, fleet, 2)
+        assert abs(r["raw_final"][1] - 6.0) < 1.0
