@@ -240,8 +240,9 @@ class MissionRunner:
     def _land(self) -> None:
         v = self.v
         x = v.arrays.position(v.index)
+        tx, ty, _ = self.target  # on the item's position (the reference, not where the vehicle lags)
         self.phase = MissionPhase.LAND
-        v.arrays.ramp(v.index, x, (x[0], x[1], LAND_Z), v.params["MPC_LAND_SPEED"])
+        v.arrays.ramp(v.index, (tx, ty, x[2]), (tx, ty, LAND_Z), v.params["MPC_LAND_SPEED"])
 
     def touchdown(self) -> None:
         """Ground contact while landing on a NAV_LAND item: the item is reached, the mission is complete."""
