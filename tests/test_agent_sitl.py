@@ -28,7 +28,7 @@ MISSION = ROOT / "mission" / "fc6_straight.toml"
 FLEET = "agenttest"
 N = 3
 SPEED = 2.0
-HOLD = (4 << 16) | (3 << 24)
+RTL = (4 << 16) | (5 << 24)  # PX4's offboard-loss failsafe without RC (COM_OBL_RC_ACT 0 falls back to Return)
 OFFBOARD = 6 << 16
 
 
@@ -129,19 +129,19 @@ def test_agents_fly_a_separate_sitl_and_survive_failures(tmp_path: Path) -> None
                 assert all(watch_modes.modes.get(i + 1) == OFFBOARD for i in range(N)), watch_modes.modes
                 assert np.all(goal_errors() < np.minimum(0.5 * e_start, 2.0))
                 assert "malformed payload" in (tmp_path / "agent0.log").read_text()
-                # a killed agent: gone from the table within 1 s, its vehicle holds (offboard-loss failsafe)
+                # a killed agent: gone from the table within 1 s, its vehicle returns (offboard-loss failsafe, as PX4)
                 t_kill = time.monotonic()
                 procs["agent1"].send_signal(signal.SIGKILL)
                 assert wait_for(lambda: 1 not in table.present_ids(), 1.0)
                 gone_after = time.monotonic() - t_kill
                 assert gone_after < 1.0
-                assert wait_for(lambda: watch_modes.modes.get(2) == HOLD, 5.0), watch_modes.modes
-                # a frozen agent (SIGSTOP): gone within 1 s too, and its vehicle holds
+                assert wait_for(lambda: watch_modes.modes.get(2) == RTL, 5.0), watch_modes.modes
+                # a frozen agent (SIGSTOP): gone within 1 s too, and its vehicle returns
                 t_stop = time.monotonic()
                 procs["agent2"].send_signal(signal.SIGSTOP)
                 assert wait_for(lambda: 2 not in table.present_ids(), 1.0)
                 assert time.monotonic() - t_stop < 1.0
-                assert wait_for(lambda: watch_modes.modes.get(3) == HOLD, 5.0), watch_modes.modes
+                assert wait_for(lambda: watch_modes.modes.get(3) == RTL, 5.0), watch_modes.modes
                 assert watch_modes.modes.get(1) == OFFBOARD  # the surviving agent still flies
                 procs["agent2"].send_signal(signal.SIGKILL)
                 # a lost vehicle link (the whole SITL frozen): the agent notices and sends nothing until it is back

@@ -55,7 +55,7 @@ def test_mission_takeoff_waypoints_speed_jump_land(make_fleet) -> None:
     fleet, gcs, _ = make_fleet(1, speed=4.0)
     gcs.wait_heartbeat(1)
     v = fleet.vehicles[0]
-    wp, nan = mavlink.MAV_CMD_NAV_WAYPOINT, math.nan
+    wp = mavlink.MAV_CMD_NAV_WAYPOINT
     items = [
         item(v, 0, mavlink.MAV_CMD_NAV_TAKEOFF, alt=5.0, here=True),
         item(v, 1, wp, 8.0, 0.0, 5.0, (1.0, 1.0, 0.0, 90.0)),  # hold 1 s, radius 1 m, yaw 90 deg

@@ -99,33 +99,7 @@ class MissionStore:
             self._upload[mtype] = (n, [])
             send(mavlink.MAVLink_mission_request_int_message(src_sys, src_comp, 0, mtype))
         elif mid in (mavlink.MAVLINK_MSG_ID_MISSION_ITEM_INT, mavlink.MAVLINK_MSG_ID_MISSION_ITEM):
-            up = self._upload.get(mtype)
-            if up is None:
-                return
-            n, got = up
-            seq = int(msg.seq)
-            if seq != len(got):
-                send(mavlink.MAVLink_mission_request_int_message(src_sys, src_comp, len(got), mtype))
-                return
-            params = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.z))
-            if not all(math.isfinite(float(p)) or math.isnan(float(p)) for p in params):
-                send(mavlink.MAVLink_mission_ack_message(src_sys, src_comp, mavlink.MAV_MISSION_INVALID, mtype))
-                self._upload.pop(mtype, None)
-                return
-            if mid == mavlink.MAVLINK_MSG_ID_MISSION_ITEM:
-                msg = mavlink.MAVLink_mission_item_int_message(
-                    msg.target_system, msg.target_component, seq, msg.frame, msg.command, msg.current,
-                    msg.autocontinue, msg.param1, msg.param2, msg.param3, msg.param4,
-                    _deg_e7(msg.x), _deg_e7(msg.y), msg.z, mtype,
-                )  # fmt: skip
-            got.append(msg)
-            if len(got) < n:
-                send(mavlink.MAVLink_mission_request_int_message(src_sys, src_comp, len(got), mtype))
-            else:
-                self.items[mtype] = got
-                del self._upload[mtype]
-                send(mavlink.MAVLink_mission_ack_message(src_sys, src_comp, mavlink.MAV_MISSION_ACCEPTED, mtype))
-                self._changed(mtype)
+            self._on_item(msg, send, mtype)
         elif mid in (mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_INT, mavlink.MAVLINK_MSG_ID_MISSION_REQUEST):
             items = self.items.get(mtype, [])
             seq = int(msg.seq)
@@ -140,6 +114,37 @@ class MissionStore:
             else:
                 bad = mavlink.MAV_MISSION_INVALID_SEQUENCE
                 send(mavlink.MAVLink_mission_ack_message(src_sys, src_comp, bad, mtype))
+
+    def _on_item(self, msg: mavlink.MAVLink_message, send: Send, mtype: int) -> None:
+        """One uploaded item: stored if it is the next one; the last one completes the upload."""
+        src_sys, src_comp = msg.get_srcSystem(), msg.get_srcComponent()
+        up = self._upload.get(mtype)
+        if up is None:
+            return
+        n, got = up
+        seq = int(msg.seq)
+        if seq != len(got):
+            send(mavlink.MAVLink_mission_request_int_message(src_sys, src_comp, len(got), mtype))
+            return
+        params = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.z))
+        if not all(math.isfinite(float(p)) or math.isnan(float(p)) for p in params):
+            send(mavlink.MAVLink_mission_ack_message(src_sys, src_comp, mavlink.MAV_MISSION_INVALID, mtype))
+            self._upload.pop(mtype, None)
+            return
+        if msg.get_msgId() == mavlink.MAVLINK_MSG_ID_MISSION_ITEM:
+            msg = mavlink.MAVLink_mission_item_int_message(
+                msg.target_system, msg.target_component, seq, msg.frame, msg.command, msg.current,
+                msg.autocontinue, msg.param1, msg.param2, msg.param3, msg.param4,
+                _deg_e7(msg.x), _deg_e7(msg.y), msg.z, mtype,
+            )  # fmt: skip
+        got.append(msg)
+        if len(got) < n:
+            send(mavlink.MAVLink_mission_request_int_message(src_sys, src_comp, len(got), mtype))
+            return
+        self.items[mtype] = got
+        del self._upload[mtype]
+        send(mavlink.MAVLink_mission_ack_message(src_sys, src_comp, mavlink.MAV_MISSION_ACCEPTED, mtype))
+        self._changed(mtype)
 
 
 def _deg_e7(v: float) -> int:

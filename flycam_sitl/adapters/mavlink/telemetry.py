@@ -46,8 +46,11 @@ class VehicleView(Protocol):
     sysid: int
     landed_state: int
     battery_remaining: int  # percent
-    prearm_ok: bool  # SYS_STATUS reports the PREARM_CHECK health bit (MAVSDK's is_armable)
     boot_time: float  # sim s of the vehicle's last boot: time_boot_ms / time_usec count from it
+
+    @property
+    def prearm_ok(self) -> bool:
+        """SYS_STATUS reports the PREARM_CHECK health bit (MAVSDK's is_armable)."""
 
     def heartbeat(self) -> mavlink.MAVLink_heartbeat_message:
         """HEARTBEAT of the vehicle's autopilot personality (mode numbering, base_mode, system_status)."""
