@@ -3,7 +3,8 @@
 Phases (logged as they change): CONNECT -> TAKEOFF -> OFFBOARD -> READY (holding, waiting for the target to start)
 -> FORMATION. Ticks are driven by the vehicle's own clock (its telemetry time stamps), so a SITL at --speed K gets
 setpoints at K/dk per wall second, and a silent or dead vehicle link gets none: the autopilot's offboard-loss
-failsafe then takes the vehicle (PX4 without RC: RTL), as on a real drone. State is published on every tick in every phase.
+failsafe then takes the vehicle (PX4 without RC: RTL), as on a real drone. State is published on every tick in
+every phase.
 """
 
 from __future__ import annotations
