@@ -75,6 +75,7 @@ class Fleet:
         self.spawn = spawn
         self.arrays = FleetArrays(VehicleState.on_ground(np.zeros((n, 3))), self.airframe)
         self.crashes = CrashDetector(n)
+        self.rebooting: set[int] = set()  # vehicles silent while they reboot (Vehicle.reboot)
         self.personality = PX4  # the autopilot every vehicle simulates (apps/sitl/personality)
         rates = self.personality.default_rates
         self.streams = StreamTable(n, self.frame_dt, heartbeat_period=min(1.0, self.speed), default_rates=rates)
@@ -136,6 +137,7 @@ class Fleet:
         v = Vehicle(i, sysid, self.arrays, self.streams, params, links, self._clock, config.home[2], self.personality)
         v.snapshot_fn = self.telemetry_snapshot
         v.on_reboot.append(self.crashes.reset)
+        v.rebooting = self.rebooting
         lat0, lon0, alt0 = config.home
         v.local_frame = LocalFrame(lat0, lon0, alt0, float(self.spawn[i, 0]), float(self.spawn[i, 1]))
         params.on_change.append(self._param_changed)
@@ -247,8 +249,9 @@ class Fleet:
             snap = self.telemetry_snapshot()
             links = self.links
             vehicles = self.vehicles
+            quiet = self.rebooting  # silent while rebooting
             for b, li, s in zip(bs, ls, ss, strict=True):
-                if not vehicles[b].offline:  # silent while rebooting
+                if not (quiet and b in quiet):
                     links[b][li].queue(BUILDERS[s](snap, b, vehicles[b]))
         # telemetry datagrams go out every FLUSH_EVERY frames per vehicle (staggered): half the system calls for at
         # most one frame (10 ms) of extra latency; command answers are flushed at once in _poll

@@ -85,6 +85,7 @@ class Vehicle:
         self.crashed = False  # set by the fleet's crash detector; cleared by a reboot
         self.boot_time = 0.0  # sim time of the (last) boot
         self.offline_until = -math.inf  # sim time a reboot ends (silent until then)
+        self.rebooting: set[int] = set()  # indices of rebooting vehicles (the fleet shares one set among all)
         self.crashes = 0
         self.landed_state = mavlink.MAV_LANDED_STATE_ON_GROUND
         self.battery_remaining = 100
@@ -202,7 +203,7 @@ class Vehicle:
     @property
     def offline(self) -> bool:
         """Rebooting: sends nothing and answers nothing."""
-        return self.clock() < self.offline_until
+        return self.index in self.rebooting
 
     def crash(self, descent: float, tilt_deg: float) -> None:
         """The fleet's crash detector saw a hard touchdown: motors stop, disarm, EMERGENCY until a reboot."""
@@ -217,10 +218,12 @@ class Vehicle:
     def reboot(self) -> None:
         """Start a reboot (after the ACK is sent): silent for REBOOT_GAP_S, then ``finish_reboot`` in ``tick``."""
         self.offline_until = self.clock() + REBOOT_GAP_S
+        self.rebooting.add(self.index)
 
     def finish_reboot(self) -> None:
         """Back on the ground at the spawn point (origin of the local frame), parameters kept, boot time now."""
         self.offline_until = -math.inf
+        self.rebooting.discard(self.index)
         self.arrays.state.data[self.index] = VehicleState.on_ground(np.zeros((1, 3))).data[0]
         self.arrays.prev_v[self.index] = 0.0
         self.crashed = self.failsafe = self.armed = False
