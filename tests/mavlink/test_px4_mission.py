@@ -114,10 +114,16 @@ def test_pause_resume_set_current_loiter_and_replace_in_flight(make_fleet) -> No
     try:
         gcs.wait(lambda: reached(gcs).count(1) == 2, 20, "waypoint 1 again")
     except AssertionError as exc:
-        raise AssertionError(f"{exc}: reached {reached(gcs)}, {v.personality.mission_runner.phase}") from None
+        raise AssertionError(f"{exc}: reached {reached(gcs)}, {v.personality.mission_runner.phase} {v.mode} armed "
+                             f"{v.armed} crashed {v.crashed} {gcs.statustext[1][-8:]}") from None
     # a mission uploaded in flight replaces the old one at once: a single unlimited loiter 10 m east
     upload(gcs, 1, [item(v, 0, mavlink.MAV_CMD_NAV_LOITER_UNLIM, 0.0, 10.0, 6.0)])
-    gcs.wait(lambda: math.dist(fleet.arrays.position(0), (0.0, 10.0, -6.0)) < 0.5, 20, "at the new mission's loiter")
+    try:
+        gcs.wait(lambda: math.dist(fleet.arrays.position(0), (0.0, 10.0, -6.0)) < 0.5, 20, "at the new mission's loiter")
+    except AssertionError as exc:
+        r = v.personality.mission_runner
+        raise AssertionError(f"{exc}: {r.phase} seq {r.seq} target {r.target} at {fleet.arrays.position(0)} mode "
+                             f"{v.mode} items {v.mission.count()} ramp {fleet.arrays.ramp_active[0]}") from None
     gcs.wait(lambda: gcs.get(1, "MISSION_CURRENT").total == 1, 3, "new total")
     time.sleep(1.0)
     assert gcs.mode(1) == MISSION and gcs.get(1, "MISSION_CURRENT").mission_state == mavlink.MISSION_STATE_ACTIVE
@@ -141,4 +147,5 @@ def test_mission_end_loiters_or_returns(make_fleet) -> None:
                     item(v, 1, mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, here=True)])  # fmt: skip
     gcs.wait(lambda: gcs.mode(1) == RTL, 30, "the last item returns")
     gcs.wait(lambda: not gcs.armed(1), 60, "landed at home")
-    assert math.hypot(*gcs.local(1)[:2]) < 1.0
+    assert not v.crashed, gcs.statustext[1][-10:]
+    assert math.hypot(*fleet.arrays.position(0)[:2]) < 1.0

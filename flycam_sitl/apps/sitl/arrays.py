@@ -74,6 +74,10 @@ class FleetArrays:
         row[spm.B1_D_DOT] = 0.0
         row[spm.B1_D_DDOT] = 0.0
 
+    def set_heading(self, b: int, yaw: float) -> None:
+        """Change only the heading of vehicle b's current setpoint row (a slew step of an AUTO mode)."""
+        self._set_heading(self.setpoint.data[b], b, yaw)
+
     # ----------------------------------------------------------------- rows
     def idle(self, b: int, thrust: float) -> None:
         """Rates mode, zero body rates, collective thrust (N): disarmed (0) or armed on the ground (idle)."""

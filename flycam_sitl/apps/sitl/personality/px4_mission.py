@@ -30,6 +30,9 @@ from flycam_sitl.apps.sitl.personality.px4_flight import LAND_Z, RtlPhase
 if TYPE_CHECKING:
     from flycam_sitl.apps.sitl.vehicle import Vehicle
 
+YAW_RATE_DEG_S = 45.0  # heading slew of mission items (PX4's MPC_YAWRAUTO_MAX default); a yaw step upsets the
+#                       Lee controller (large moments, saturated rotors, lost altitude)
+TICK_S = 0.1  # the personality's timers
 MAX_DO_STEPS = 1000  # DO items followed in one go (a DO_JUMP loop without a NAV item stops there)
 DESCENT_MPS = 1.5  # mission descents between waypoints (PX4's MPC_Z_VEL_MAX_DN default) unless that parameter exists
 _NAV = frozenset({
@@ -65,6 +68,7 @@ class MissionRunner:
         self.jumps: dict[int, int] = {}
         self.target = (0.0, 0.0, 0.0)
         self.radius = 2.0
+        self.yaw_goal: float | None = None  # heading the current item turns to (slewed in tick)
 
     # ---------------------------------------------------------------- state
     def items(self) -> list[MissionItem]:
@@ -106,6 +110,7 @@ class MissionRunner:
         self._go(self.seq)
 
     def pause(self) -> None:
+        self.yaw_goal = None
         self.phase = MissionPhase.IDLE if self.phase is not MissionPhase.DONE else self.phase
 
     def _go(self, seq: int) -> None:
@@ -167,7 +172,8 @@ class MissionRunner:
         if it.command == mavlink.MAV_CMD_NAV_LAND:
             target = self.target = (target[0], target[1], x[2])
         self.phase = MissionPhase.MOVE
-        a.ramp(b, x, target, self._speed(x, target), self._yaw(it, x, target))
+        self.yaw_goal = self._yaw(it, x, target)
+        a.ramp(b, x, target, self._speed(x, target), float(a.yaw_ref[b]))
 
     def _speed(self, x: tuple[float, float, float], target: tuple[float, float, float]) -> float:
         """Cruise speed along the line, slowed so its vertical part stays within the climb/descent limits."""
@@ -192,6 +198,7 @@ class MissionRunner:
     # ---------------------------------------------------------------- progress (10 Hz, armed, in the mode)
     def tick(self, t: float) -> None:
         v = self.v
+        self._slew_yaw()
         if self.phase in (MissionPhase.IDLE, MissionPhase.LOITER, MissionPhase.DONE, MissionPhase.LAND):
             return
         if self.phase is MissionPhase.HOLD:
@@ -211,6 +218,21 @@ class MissionRunner:
             self._land()
         else:
             self._reached(it)
+
+    def _slew_yaw(self) -> None:
+        """Turn the heading reference toward yaw_goal at YAW_RATE_DEG_S."""
+        goal = self.yaw_goal
+        if goal is None:
+            return
+        a, b = self.v.arrays, self.v.index
+        now = float(a.yaw_ref[b])
+        err = math.remainder(goal - now, math.tau)
+        step = math.radians(YAW_RATE_DEG_S) * TICK_S
+        if abs(err) <= step:
+            a.set_heading(b, goal)
+            self.yaw_goal = None
+        else:
+            a.set_heading(b, now + math.copysign(step, err))
 
     def _arrived(self) -> bool:
         v = self.v
