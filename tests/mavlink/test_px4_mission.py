@@ -143,7 +143,9 @@ def test_mission_end_loiters_or_returns(make_fleet) -> None:
     assert gcs.mode(1) == MISSION and gcs.armed(1)  # loitering at the last waypoint in AUTO.MISSION
     gcs.wait(lambda: math.dist(fleet.arrays.position(0), (6.0, 0.0, -3.0)) < 0.3, 10, "at the last waypoint")
     assert any("Mission finished" in t for t in gcs.statustext[1])
-    upload(gcs, 1, [item(v, 0, mavlink.MAV_CMD_NAV_WAYPOINT, 0.0, 4.0, 3.0),
+    # (hold 2 s at the waypoint: without the position-control envelope, an RTL leg started at full speed from a
+    # moving vehicle can tilt it past 60 deg, which is a crash here)
+    upload(gcs, 1, [item(v, 0, mavlink.MAV_CMD_NAV_WAYPOINT, 0.0, 4.0, 3.0, (2.0, 0.0, 0.0, math.nan)),
                     item(v, 1, mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, here=True)])  # fmt: skip
     gcs.wait(lambda: gcs.mode(1) == RTL, 30, "the last item returns")
     gcs.wait(lambda: not gcs.armed(1), 60, "landed at home")
