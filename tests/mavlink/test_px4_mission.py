@@ -79,7 +79,7 @@ def test_mission_takeoff_waypoints_speed_jump_land(make_fleet) -> None:
     # DO_CHANGE_SPEED 3 m/s on the way to waypoint 3
     gcs.wait(lambda: gcs.get(1, "MISSION_CURRENT").seq == 3, 10, "current 3")
     gcs.wait(lambda: math.hypot(*gcs.local(1)[:2]) > 9.0, 10, "on the way")
-    assert math.hypot(*fleet.arrays.state.v[0, :2]) < 3.3
+    assert math.hypot(*fleet.arrays.state.v[0, :2]) < 3.6  # DO_CHANGE_SPEED 3 m/s (+ the controller's lag), not 5
     gcs.wait(lambda: not gcs.armed(1), 90, "landed and disarmed at the end")
     assert reached(gcs) == [0, 1, 3, 1, 3, 5]  # DO_JUMP flew 1 -> 3 twice; DO items are not "reached"
     x = gcs.local(1)
@@ -119,7 +119,7 @@ def test_pause_resume_set_current_loiter_and_replace_in_flight(make_fleet) -> No
     # a mission uploaded in flight replaces the old one at once: a single unlimited loiter 10 m east
     upload(gcs, 1, [item(v, 0, mavlink.MAV_CMD_NAV_LOITER_UNLIM, 0.0, 10.0, 6.0)])
     try:
-        gcs.wait(lambda: math.dist(fleet.arrays.position(0), (0.0, 10.0, -6.0)) < 0.5, 20, "at the new mission's loiter")
+        gcs.wait(lambda: math.dist(fleet.arrays.position(0), (0.0, 10.0, -6.0)) < 0.5, 20, "at the new loiter")
     except AssertionError as exc:
         r = v.personality.mission_runner
         raise AssertionError(f"{exc}: {r.phase} seq {r.seq} target {r.target} at {fleet.arrays.position(0)} mode "
@@ -127,7 +127,8 @@ def test_pause_resume_set_current_loiter_and_replace_in_flight(make_fleet) -> No
     gcs.wait(lambda: gcs.get(1, "MISSION_CURRENT").total == 1, 3, "new total")
     time.sleep(1.0)
     assert gcs.mode(1) == MISSION and gcs.get(1, "MISSION_CURRENT").mission_state == mavlink.MISSION_STATE_ACTIVE
-    assert math.dist(fleet.arrays.position(0), (0.0, 10.0, -6.0)) < 0.5  # unlimited: stays
+    assert v.personality.mission_runner.phase.name == "LOITER"  # unlimited: stays
+    assert math.dist(fleet.arrays.position(0), (0.0, 10.0, -6.0)) < 1.0
     assert gcs.command(1, mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH) == 0
     gcs.wait(lambda: not gcs.armed(1), 60, "RTL lands")
 

@@ -304,6 +304,8 @@ def test_hostile_input_never_breaks_a_vehicle(make_fleet):
     rng = random.Random(1234)
     datagrams = _hostile_datagrams(rng, good, 1)
     assert len(datagrams) >= 10_000
+    gcs.gcs_heartbeat = False  # from here on only the hostile datagrams (vehicle 2 must receive nothing)
+    time.sleep(0.3)
     hb0 = gcs.count(1, "HEARTBEAT")
     acks0 = len(gcs.acks)
     v2_in = fleet.links[1][1].stats.datagrams_in

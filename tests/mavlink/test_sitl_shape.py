@@ -141,15 +141,19 @@ def test_vehicle_routing_table_and_personality():
             m.MAVLINK_MSG_ID_MISSION_CLEAR_ALL, m.MAVLINK_MSG_ID_MISSION_COUNT, m.MAVLINK_MSG_ID_MISSION_ITEM_INT,
             m.MAVLINK_MSG_ID_MISSION_ITEM, m.MAVLINK_MSG_ID_MISSION_REQUEST_INT, m.MAVLINK_MSG_ID_MISSION_REQUEST,
             m.MAVLINK_MSG_ID_MISSION_ACK, m.MAVLINK_MSG_ID_PING, m.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL,
+            m.MAVLINK_MSG_ID_MISSION_SET_CURRENT,
         }  # fmt: skip
         assert routes[mavlink.MAVLINK_MSG_ID_TIMESYNC].target is Target.NONE
+        assert routes[mavlink.MAVLINK_MSG_ID_HEARTBEAT].target is Target.NONE  # the clients' types (peers)
         assert routes[mavlink.MAVLINK_MSG_ID_SET_MODE].target is Target.OWN
-        assert len(routes) == len(targeted) + 2
+        assert len(routes) == len(targeted) + 3
         assert set(v.router.dispatcher.handlers) == {
             mavlink.MAV_CMD_COMPONENT_ARM_DISARM, mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_NAV_LAND,
             mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_CMD_DO_REPOSITION,
             mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
             mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAV_CMD_GET_MESSAGE_INTERVAL,
+            mavlink.MAV_CMD_MISSION_START, mavlink.MAV_CMD_DO_SET_MISSION_CURRENT,
+            mavlink.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN,
         }  # fmt: skip
         hb = v.heartbeat()
         assert hb.autopilot == mavlink.MAV_AUTOPILOT_PX4 and hb.custom_mode == (4 << 16) | (3 << 24)
@@ -163,6 +167,9 @@ def test_non_finite_reset_goes_through_disarm():
     fleet = Fleet(FleetConfig(vehicles=2, **fleet_ports(2)))
     try:
         v = fleet.vehicles[0]
+        assert v.arm() == 1 and not v.armed  # TEMPORARILY_REJECTED: preflight checks not passed yet
+        for _ in range(100):  # 1 s of sim time
+            fleet.step_frame()
         assert v.arm() == 0 and v.armed
         for _ in range(10):
             fleet.step_frame()
@@ -170,7 +177,7 @@ def test_non_finite_reset_goes_through_disarm():
         fleet.step_frame()
         assert not v.armed and v.mode.name == "HOLD" and not v.failsafe
         assert v.armed_total == pytest.approx(0.11, abs=1e-9)  # 11 frames of 10 ms armed
-        assert v._announced == (v.mode, False, False)  # the disarm was announced (HEARTBEAT queued)
+        assert v._announced == (v.mode, False, False, False, True)  # the disarm was announced (HEARTBEAT queued)
         assert np.isfinite(fleet.arrays.state.data).all() and np.isfinite(fleet.arrays.setpoint.data).all()
         assert not fleet.vehicles[1].armed and fleet.vehicles[1].armed_total == 0.0
     finally:
