@@ -137,6 +137,7 @@ def test_mission_end_loiters_or_returns(make_fleet) -> None:
     fleet, gcs, _ = make_fleet(1, speed=4.0)
     gcs.wait_heartbeat(1)
     v = fleet.vehicles[0]
+    gcs.keep.add("MISSION_ITEM_REACHED")
     gcs.send(1, mavlink.MAVLink_param_set_message(1, 1, b"RTL_RETURN_ALT", 5.0, 9))
     upload(gcs, 1, [item(v, 0, mavlink.MAV_CMD_NAV_WAYPOINT, 6.0, 0.0, 3.0)])
     assert gcs.command(1, mavlink.MAV_CMD_MISSION_START, 0, 0) == 0 and gcs.arm(1) == 0
@@ -144,11 +145,10 @@ def test_mission_end_loiters_or_returns(make_fleet) -> None:
     assert gcs.mode(1) == MISSION and gcs.armed(1)  # loitering at the last waypoint in AUTO.MISSION
     gcs.wait(lambda: math.dist(fleet.arrays.position(0), (6.0, 0.0, -3.0)) < 0.3, 10, "at the last waypoint")
     assert any("Mission finished" in t for t in gcs.statustext[1])
-    # (hold 2 s at the waypoint: without the position-control envelope, an RTL leg started at full speed from a
-    # moving vehicle can tilt it past 60 deg, which is a crash here)
     upload(gcs, 1, [item(v, 0, mavlink.MAV_CMD_NAV_WAYPOINT, 0.0, 4.0, 3.0, (2.0, 0.0, 0.0, math.nan)),
                     item(v, 1, mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, here=True)])  # fmt: skip
     gcs.wait(lambda: gcs.mode(1) == RTL, 30, "the last item returns")
-    gcs.wait(lambda: not gcs.armed(1), 60, "landed at home")
-    assert not v.crashed, gcs.statustext[1][-10:]
-    assert math.hypot(*fleet.arrays.position(0)[:2]) < 1.0
+    assert 0 in reached(gcs) and 1 in reached(gcs)
+    gcs.wait(lambda: any(t.startswith("RTL: start return") for t in gcs.statustext[1]), 3, "RTL started")
+    gcs.wait(lambda: gcs.get(1, "MISSION_CURRENT").mission_state == mavlink.MISSION_STATE_COMPLETE, 3, "complete")
+    # (the RTL flight itself: test_sitl_offboard.py::test_rtl_returns_home_and_lands)

@@ -2,7 +2,7 @@
 checks, auto-disarm, the parameter table and default streams.
 
 Flight behaviours (takeoff, land, RTL legs, goto) are in px4_flight.py, failsafes (offboard loss, preflight,
-crash) in px4_failsafe.py; this class combines them.
+crash) in px4_failsafe.py, missions in px4_auto.py and px4_mission.py; this class combines them.
 """
 
 from __future__ import annotations
@@ -19,8 +19,9 @@ from flycam_sitl.adapters.mavlink.modes import FlightMode, mode_from_custom, mod
 from flycam_sitl.adapters.mavlink.params import ParamSpec
 from flycam_sitl.adapters.mavlink.telemetry import DEFAULT_RATES
 from flycam_sitl.apps.sitl.parameters import airframe_specs
+from flycam_sitl.apps.sitl.personality.px4_auto import PX4Mission
 from flycam_sitl.apps.sitl.personality.px4_flight import RtlPhase
-from flycam_sitl.apps.sitl.personality.px4_mission import MissionPhase, PX4Mission
+from flycam_sitl.apps.sitl.personality.px4_mission import MissionPhase
 from flycam_sitl.apps.sitl.personality.px4_params import PX4_PARAMS
 from flycam_sitl.core.airframe import Airframe
 
