@@ -4,8 +4,8 @@ Phases (:class:`phases.Phase`, logged as they change and published in the state 
 OFFBOARD -> READY (holding, waiting for the target to start) -> FORMATION. Every wait is a state with a deadline
 (:class:`phases.Wait`), never a sleep in the tick loop; exit codes are :class:`phases.ExitCode`. Ticks are driven
 by the vehicle's own clock (its telemetry time stamps), so a SITL at --speed K gets setpoints at K/dk per wall
-second, and a silent or dead vehicle link gets none: the autopilot's offboard-loss failsafe then holds the vehicle,
-as on a real drone. State is published on every tick in every phase.
+second, and a silent or dead vehicle link gets none: the autopilot's offboard-loss failsafe then takes the vehicle
+(PX4 without RC: RTL), as on a real drone. State is published on every tick in every phase.
 """
 
 from __future__ import annotations
@@ -212,7 +212,7 @@ class Agent:
         age = link.link_age(now_w)
         if age > LINK_LOST_S:
             if not st.lost_logged:
-                log.warning("agent %d: vehicle link lost; setpoints stopped (the autopilot's failsafe holds)",
+                log.warning("agent %d: vehicle link lost; setpoints stopped (the autopilot's failsafe takes over)",
                             self.cfg.agent_id)  # fmt: skip
                 st.lost_logged = True
                 st.lost.start(now_w)

@@ -79,6 +79,10 @@ class FleetArrays:
         row[spm.B1_D_DOT] = 0.0
         row[spm.B1_D_DDOT] = 0.0
 
+    def set_heading(self, b: int, yaw: float) -> None:
+        """Change only the heading of vehicle b's current setpoint row (a slew step of an AUTO mode)."""
+        self._set_heading(self.setpoint.data[b], b, yaw)
+
     # ----------------------------------------------------------------- rows
     def envelope_frame(self, frame_dt: float) -> None:
         """The envelope for every vehicle (OFF rows untouched), before the frame's physics."""

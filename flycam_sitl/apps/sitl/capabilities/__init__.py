@@ -13,8 +13,10 @@ from flycam_sitl.apps.sitl.capabilities.mission import MissionCapability
 from flycam_sitl.apps.sitl.capabilities.modes import ModeCapability
 from flycam_sitl.apps.sitl.capabilities.offboard import OffboardCapability
 from flycam_sitl.apps.sitl.capabilities.params import ParamCapability
+from flycam_sitl.apps.sitl.capabilities.peers import PeerCapability
 from flycam_sitl.apps.sitl.capabilities.services import ServiceCapability
 from flycam_sitl.apps.sitl.capabilities.streams import StreamCapability
+from flycam_sitl.apps.sitl.capabilities.system import SystemCapability
 
 CAPABILITIES: list[type[Capability]] = [
     CommandCapability,
@@ -26,6 +28,8 @@ CAPABILITIES: list[type[Capability]] = [
     StreamCapability,
     DataStreamCapability,
     ServiceCapability,
+    PeerCapability,
+    SystemCapability,
 ]
 
 __all__ = ["CAPABILITIES", "Capability"]
