@@ -6,6 +6,12 @@ router hosted here (loopback TCP on a free port, multicast scouting off), prints
 (naming the cameras that hold up the start, if any: mission_run/startup.py), then writes DIR/metrics.json,
 DIR/distance_to_goal.png, DIR/views.png, DIR/tlogs/*.tlog (every vehicle's MAVLink traffic), DIR/logs/*.log and
 DIR/truth.npz.
+
+A part that dies mid-run (an agent, an agent host, the target) is recorded in metrics.json ("losses") and the others
+fly on; ``--restart-agents`` restarts a dead agent process, which takes its vehicle back from the failsafe. The
+outputs are written (atomically) on every ending: success, a death, SIGINT/SIGTERM, a failed start (then with
+"completed": false and the "reason"). Exit codes: :class:`mission_run.outputs.FlyExit` (docs/agent.md, "When a
+part fails").
 """
 
 from __future__ import annotations
@@ -40,6 +46,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--agent-hosts", type=ct.integer(0, 1000), default=0, metavar="K",
                    help="run the agents in K multi-agent processes sharing a zenoh session each "
                         "(0 = one process per drone, default; docs/agent.md)")
+    p.add_argument("--restart-agents", action="store_true",
+                   help="restart an agent process that dies (it re-finds its vehicle in its failsafe mode and takes "
+                        "it back into OFFBOARD); default: fly on without it")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
 
 
@@ -52,28 +61,34 @@ def run(args: argparse.Namespace) -> int:
         mission = load_mission(args.mission)
     except (ConfigError, OSError) as exc:
         sys.stderr.write(f"flycam-sitl fly: error: {exc}\n")
-        return 2
+        return 2  # FlyExit.USAGE
     out = Path(args.out) if args.out else Path("out") / mission.name
+    from flycam_sitl.apps.mission_run.outputs import FlyExit
     from flycam_sitl.apps.mission_run.runner import Runner
 
     runner = Runner(mission, out, duration=args.duration or mission.duration_s, speed=args.speed,
                     startup_timeout=args.startup_timeout, progress=not args.quiet, setpoint=args.setpoint,
-                    accel_lead=args.accel_lead, agent_hosts=args.agent_hosts)  # fmt: skip
+                    accel_lead=args.accel_lead, agent_hosts=args.agent_hosts,
+                    restart_agents=args.restart_agents)  # fmt: skip
+    stopping: list[int] = []
 
     def _stop(signum: int, _frame: object) -> None:
-        raise KeyboardInterrupt(f"signal {signum}")  # unwinds through the runner's cleanup (children, fleet)
+        if stopping or runner.unwinding:  # already unwinding: let the runner stop its processes, write the outputs
+            sys.stderr.write("flycam-sitl fly: stopping, writing the outputs\n")
+            return
+        stopping.append(signum)
+        raise KeyboardInterrupt(signal.Signals(signum).name)  # unwinds through the runner's cleanup
 
     signal.signal(signal.SIGTERM, _stop)
-    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:  # started in the background by a shell
-        signal.signal(signal.SIGINT, _stop)
-    try:
-        metrics = runner.run()
-    except RuntimeError as exc:
-        sys.stderr.write(f"flycam-sitl fly: error: {exc}\n")
-        return 1
-    except KeyboardInterrupt:
-        sys.stderr.write("flycam-sitl fly: interrupted; every process stopped\n")
-        return 130
-    print(json.dumps({k: metrics[k] for k in ("mission", "formation_reached", "min_separation_m")} |
-                     {"collisions": len(metrics["collisions"]), "metrics": str(out / "metrics.json")}))  # fmt: skip
-    return 0
+    signal.signal(signal.SIGINT, _stop)
+    metrics = runner.run()
+    code = runner.exit
+    if code is FlyExit.INTERRUPTED:
+        sys.stderr.write(f"flycam-sitl fly: interrupted; every process stopped; outputs in {out}\n")
+    elif code is FlyExit.FAILED:
+        sys.stderr.write(f"flycam-sitl fly: error: {runner.reason}\n")
+    else:
+        print(json.dumps({k: metrics[k] for k in ("mission", "formation_reached", "min_separation_m", "exit")} |
+                         {"collisions": len(metrics["collisions"]), "losses": len(metrics["losses"]),
+                          "metrics": str(out / "metrics.json")}))  # fmt: skip
+    return int(code)

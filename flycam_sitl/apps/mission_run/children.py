@@ -1,5 +1,7 @@
 """Child processes of ``fly``: started with subprocess (fork + immediate exec, before ``fly`` opens any zenoh
-session), each logging to its own file, stopped with SIGTERM (then SIGKILL)."""
+session), each logging to its own file, stopped with SIGTERM (then SIGKILL). A :class:`Crew` watches them: it
+reports each death once and restarts a dead child on request (``fly --restart-agents``; the new process appends to
+the same log; ``fly`` has no zenoh session of its own open in the forked child: subprocess execs at once)."""
 
 from __future__ import annotations
 
@@ -11,11 +13,16 @@ from typing import IO
 
 
 class Child:
-    def __init__(self, name: str, argv: list[str], log_path: Path) -> None:
+    def __init__(self, name: str, argv: list[str], log_path: Path, agent_ids: tuple[int, ...] = (),
+                 append: bool = False) -> None:  # fmt: skip
         self.name = name
+        self.args = list(argv)
+        self.agent_ids = agent_ids  # the cameras this child flies (an agent or agent host)
         self.argv = [sys.executable, "-m", "flycam_sitl", *argv]
         self.log_path = log_path
-        self._log: IO[bytes] = open(log_path, "wb")  # noqa: SIM115 - closed in stop()
+        self.reported = False  # its death was reported by Crew.deaths()
+        self.restarts = 0
+        self._log: IO[bytes] = open(log_path, "ab" if append else "wb")  # noqa: SIM115 - closed in stop()
         self.proc = subprocess.Popen(self.argv, stdout=self._log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
 
     @property
@@ -40,12 +47,44 @@ class Child:
         self._log.close()
         return int(self.proc.returncode)
 
+    def close_log(self) -> None:
+        self._log.close()
+
     def tail(self, n: int = 5) -> str:
         try:
             lines = self.log_path.read_text(errors="replace").splitlines()
         except OSError:
             return ""
         return " | ".join(lines[-n:])
+
+
+class Crew:
+    """The children of one ``fly`` run."""
+
+    def __init__(self) -> None:
+        self.children: list[Child] = []
+
+    def add(self, child: Child) -> Child:
+        self.children.append(child)
+        return child
+
+    def deaths(self) -> list[Child]:
+        """The children found dead since the last call (each reported once)."""
+        dead = [c for c in self.children if not c.reported and not c.alive]
+        for c in dead:
+            c.reported = True
+        return dead
+
+    def restart(self, child: Child) -> Child:
+        """A new process with the same arguments in ``child``'s place (its log appended to)."""
+        child.close_log()
+        new = Child(child.name, child.args, child.log_path, child.agent_ids, append=True)
+        new.restarts = child.restarts + 1
+        self.children[self.children.index(child)] = new
+        return new
+
+    def stop(self) -> dict[str, int]:
+        return {c.name: c.stop() for c in self.children}
 
 
 def cpu_seconds(pid: int) -> float | None:

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import json
 import random
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -13,19 +13,44 @@ import numpy as np
 from flycam_sitl.adapters.config.agents import AgentHost, AgentSettings, SetpointKind, dump_agent_host
 from flycam_sitl.adapters.config.mission import Mission
 from flycam_sitl.adapters.ports import free_udp_block
-from flycam_sitl.adapters.zenoh_bus import keys, session
+from flycam_sitl.adapters.zenoh_bus import codec, keys, session
 from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, TargetWatch
+from flycam_sitl.apps.mission_run import losses as ls
 from flycam_sitl.apps.mission_run import metrics as mx
-from flycam_sitl.apps.mission_run.children import Child, cpu_seconds
+from flycam_sitl.apps.mission_run import outputs
+from flycam_sitl.apps.mission_run.children import Child, Crew, cpu_seconds
+from flycam_sitl.apps.mission_run.outputs import FlyExit
 from flycam_sitl.apps.mission_run.plots import plot_all
 from flycam_sitl.apps.mission_run.startup import HOLDUP_AFTER_S, HOLDUP_EVERY_S, describe, holdups
 from flycam_sitl.core.state import VehicleState
+
+MAX_RESTARTS = 3  # --restart-agents: restarts of one agent process per run
+
+
+@dataclass
+class Recording:
+    """Ground truth sampled every dk of sim time (kept on the runner so that an interrupted run still has it)."""
+
+    ts: list[float] = field(default_factory=list)  # sim time
+    walls: list[float] = field(default_factory=list)  # time.time() of each sample (maps tlog stamps to sim time)
+    xs: list[np.ndarray] = field(default_factory=list)
+    Rs: list[np.ndarray] = field(default_factory=list)  # noqa: N815
+    t0: float | None = None  # sim time at which the target started
+    wall0: float = field(default_factory=time.monotonic)
+    started_wall: float | None = None
+
+    def mission_t(self, wall: float) -> float | None:
+        """Mission time at wall time ``wall`` (time.time()), from the samples; None before the target started."""
+        if self.t0 is None or not self.ts:
+            return None
+        t = float(np.interp(wall, self.walls, self.ts)) - self.t0
+        return round(t, 3) if t >= 0 else None
 
 
 class Runner:
     def __init__(self, mission: Mission, out: Path, duration: float, speed: float = 1.0,
                  startup_timeout: float = 120.0, progress: bool = True, setpoint: str = "va",
-                 accel_lead: float = 0.2, agent_hosts: int = 0) -> None:  # fmt: skip
+                 accel_lead: float = 0.2, agent_hosts: int = 0, restart_agents: bool = False) -> None:  # fmt: skip
         self.mission = mission
         self.out = out
         self.duration = duration
@@ -35,8 +60,18 @@ class Runner:
         self.setpoint = setpoint
         self.accel_lead = accel_lead
         self.agent_hosts = agent_hosts  # 0: one agent process per drone; K: the agents in K hosts (docs/agent.md)
-        self.children: list[Child] = []
+        self.restart_agents = restart_agents
+        self.crew = Crew()
         self.fleet: Any = None
+        self.rec = Recording()
+        self.losses: list[ls.Loss] = []
+        self.completed = False
+        self.reason: str | None = None  # why the run did not complete
+        self.exit = FlyExit.OK
+        self.sysids: list[int] = []
+        self._codes: dict[str, int] = {}
+        self._lost_at_end: set[int] = set()
+        self.unwinding = False  # set once the run stops its processes: a signal then must not interrupt
         self.cpu: dict[str, float] = {}
         self.agent_logs: dict[int, Path] = {}  # agent id -> the log of the process that runs it
         self._holdup_said = -HOLDUP_EVERY_S  # start-up wall time at which fly last named the cameras not READY
@@ -46,6 +81,22 @@ class Runner:
             print(text, flush=True)
 
     def run(self) -> dict[str, Any]:
+        """Fly the mission; always write the outputs (also when a part dies, on SIGINT/SIGTERM and when the start
+        fails) and set ``exit``. Returns the metrics."""
+        (self.out / "logs").mkdir(parents=True, exist_ok=True)
+        try:
+            self._run()
+            self.completed = True
+        except KeyboardInterrupt as exc:
+            self.reason, self.exit = f"interrupted ({exc or 'SIGINT'})", FlyExit.INTERRUPTED
+        except Exception as exc:  # noqa: BLE001 - a start-up or SITL failure: written into the outputs
+            self.reason, self.exit = str(exc) if isinstance(exc, RuntimeError) else repr(exc), FlyExit.FAILED
+        self.unwinding = True
+        if self.completed:
+            self.exit = FlyExit.DEGRADED if self.losses else FlyExit.OK
+        return self._finish()
+
+    def _run(self) -> None:
         from flycam_sitl.apps.sitl import FleetConfig, FleetProcess
 
         m = self.mission
@@ -76,33 +127,42 @@ class Runner:
         sitl_log = open(out / "logs" / "sitl.log", "wb")  # noqa: SIM115 - closed below
         fleet = FleetProcess(cfg, stderr=sitl_log.fileno())
         self.fleet = fleet
+        self.sysids = [i + 1 for i in range(n)]
         try:
             fleet.start()
             _t, _rows, spawn = fleet.truth()
             mpath = str(m.path)
-            self.children.append(Child("target", [
+            self.crew.add(Child("target", [
                 "target", "--mission", mpath, "--zenoh", str(zfile), "--fleet", fleet_name,
                 "--clock", f"mavlink:udpin:127.0.0.1:{gcs}", "--wait-agents", str(n)], out / "logs" / "target.log"))
             for name, log_name, host in self._agent_hosts(base, spawn, start, zfile, fleet_name):
                 cfg_path = dump_agent_host(host, out / "agents" / f"{log_name}.toml")
                 log_path = out / "logs" / f"{log_name}.log"
                 self.agent_logs |= {a.agent_id: log_path for a in host.agents}
-                self.children.append(Child(name, ["agent", "--config", str(cfg_path)], log_path))
+                ids = tuple(a.agent_id for a in host.agents)
+                self.crew.add(Child(name, ["agent", "--config", str(cfg_path)], log_path, ids))
             # every child is running: only now open a zenoh session in this process
             with session.open_session(session.router_config(router)) as z:
                 watch = TargetWatch(stale_after_s=2.0)
                 agents = NeighbourTable(own_id=-1, stale_after_s=2.0)
                 with watch.attached(z, fleet_name), agents.attached(z, fleet_name):
-                    rec = self._record(fleet, watch, agents)
+                    self._record(fleet, watch, agents)
         finally:
-            cpu = {c.name: c.cpu_seconds() for c in self.children}
-            if fleet.proc is not None:
-                cpu["sitl"] = cpu_seconds(fleet.proc.pid)
-            self.cpu = {k: round(v, 2) for k, v in cpu.items() if v is not None}
-            codes = {c.name: c.stop() for c in self.children}
-            fleet.stop()
-            sitl_log.close()
-        return self._finish(rec, codes)
+            self._stop_all(fleet, sitl_log)
+
+    def _stop_all(self, fleet: Any, sitl_log: Any) -> None:
+        """Stop every process (a SIGINT/SIGTERM from now on is ignored by fly's handler)."""
+        self.unwinding = True
+        self._lost_at_end = {i for c in self.crew.children if not c.alive for i in c.agent_ids}
+        self._lost_at_end |= {i for loss in self.losses if loss.restarted_sim_t_s is not None
+                              and loss.rejoined_mission_t_s is None for i in loss.agent_ids}  # fmt: skip
+        cpu = {c.name: c.cpu_seconds() for c in self.crew.children}
+        if fleet.proc is not None:
+            cpu["sitl"] = cpu_seconds(fleet.proc.pid)
+        self.cpu = {k: round(v, 2) for k, v in cpu.items() if v is not None}
+        self._codes = self.crew.stop()
+        fleet.stop()
+        sitl_log.close()
 
     def _agent_hosts(self, base: int, spawn: np.ndarray, start: np.ndarray, zfile: Path,
                      fleet: str) -> list[tuple[str, str, AgentHost]]:  # fmt: skip
@@ -125,50 +185,77 @@ class Runner:
             out.append((name, log_name, AgentHost(mission=self.mission.path, agents=agents, zenoh=zfile, fleet=fleet)))
         return out
 
-    def _record(self, fleet: Any, watch: TargetWatch, agents: NeighbourTable) -> dict[str, Any]:
-
-        m = self.mission
-        dk = m.dk
-        ts: list[float] = []
-        xs: list[np.ndarray] = []
-        Rs: list[np.ndarray] = []  # noqa: N806
-        wall0 = time.monotonic()
+    def _record(self, fleet: Any, watch: TargetWatch, agents: NeighbourTable) -> None:
+        """Sample ground truth every dk of sim time until ``duration`` of mission time; on the way, record (and with
+        --restart-agents restart) every process that dies, print progress and watch the start-up."""
+        dk = self.mission.dk
+        rec = self.rec
+        rec.wall0 = time.monotonic()
         t_next = 0.0
-        t0: float | None = None
         last_print = 0.0
-        started_wall: float | None = None
         poll = min(0.01, dk / self.speed / 4)
         while True:
             time.sleep(poll)
             now = time.monotonic()
-            for c in self.children:
-                if not c.alive:
-                    raise RuntimeError(f"{c.name} exited with code {c.proc.returncode}: {c.tail()}")
             if fleet.proc is not None and fleet.proc.poll() is not None:
                 raise RuntimeError(f"the SITL fleet exited with code {fleet.proc.returncode}; see {self.out / 'logs'}")
             t, rows, _spawn = fleet.truth()
-            if t0 is None:
+            for c in self.crew.deaths():
+                self._on_death(c, t, rows)
+            self._check_rejoined(agents)
+            if rec.t0 is None:
                 tgt = watch.latest()
                 if tgt is not None and tgt.started:
-                    t0 = tgt.t0
-                    started_wall = now
-                    self._say(f"  target started at sim t={t0:.2f} s (take-off and offboard took "
-                              f"{now - wall0:.1f} s wall)")  # fmt: skip
+                    rec.t0, rec.started_wall = tgt.t0, now
+                    self._say(f"  target started at sim t={rec.t0:.2f} s (take-off and offboard took "
+                              f"{now - rec.wall0:.1f} s wall)")  # fmt: skip
                 else:
-                    self._watch_start(now - wall0, rows, agents)
+                    self._watch_start(now - rec.wall0, rows, agents)
             if t >= t_next:
                 st = VehicleState(rows)
-                ts.append(t)
-                xs.append(st.x.copy())
-                Rs.append(st.R.copy())
+                rec.ts.append(t)
+                rec.walls.append(time.time())
+                rec.xs.append(st.x.copy())
+                rec.Rs.append(st.R.copy())
                 t_next = t + dk - 1e-9 if t > t_next + dk else t_next + dk
-            if t0 is not None and t - t0 >= self.duration:
+            if rec.t0 is not None and t - rec.t0 >= self.duration:
                 break
             if self.progress and now - last_print >= 1.0:
                 last_print = now
-                self._progress(ts[-1] if ts else t, t0, xs, agents, wall0, started_wall)
-        return {"t": np.array(ts), "x": np.array(xs), "R": np.array(Rs), "t0": t0, "wall_s": time.monotonic() - wall0,
-                "mission_wall_s": time.monotonic() - (started_wall or wall0)}  # fmt: skip
+                self._progress(rec.ts[-1] if rec.ts else t, rec.t0, rec.xs, agents, rec.wall0, rec.started_wall)
+
+    def _on_death(self, child: Child, t: float, rows: np.ndarray) -> None:
+        """Record a dead child as a :class:`losses.Loss`, fly on without it, restart it if asked (agents only)."""
+        x = VehicleState(rows).x
+        tm = None if self.rec.t0 is None else t - self.rec.t0
+        loss = ls.Loss(child.name, int(child.proc.returncode), t, tm, time.time(),
+                       [ls.VehicleAfter(i, ls.position(x, i)) for i in child.agent_ids])  # fmt: skip
+        self.losses.append(loss)
+        when = "during start-up" if tm is None else f"at mission t={tm:.2f} s"
+        what = f"camera(s) {list(child.agent_ids)}" if child.agent_ids else "the target (the agents hold)"
+        self._say(f"  {child.name} exited with code {loss.exit_code} ({ls.exit_name(loss.exit_code)}) {when}: "
+                  f"flying on without {what}; last log: {child.tail(2)}")  # fmt: skip
+        if self.restart_agents and child.agent_ids and child.restarts < MAX_RESTARTS:
+            new = self.crew.restart(child)
+            loss.restarted_sim_t_s = round(t, 3)
+            self._say(f"  restarted {new.name} (restart {new.restarts} of at most {MAX_RESTARTS})")
+
+    def _check_rejoined(self, agents: NeighbourTable) -> None:
+        """A restarted agent rejoined once all its cameras publish READY again (a state newer than the restart)."""
+        pending = [loss for loss in self.losses if loss.restarted_sim_t_s is not None
+                   and loss.rejoined_mission_t_s is None]  # fmt: skip
+        if not pending:
+            return
+        ready = {}
+        for s in agents.present():
+            if s.flags & codec.FLAG_READY:
+                ready[s.agent_id] = s.t
+        for loss in pending:
+            restarted = loss.restarted_sim_t_s or 0.0
+            if all(ready.get(i, -1.0) > restarted for i in loss.agent_ids):
+                t = max(ready[i] for i in loss.agent_ids)
+                loss.rejoined_mission_t_s = None if self.rec.t0 is None else round(t - self.rec.t0, 3)
+                self._say(f"  {loss.process} rejoined the formation (mission t={loss.rejoined_mission_t_s} s)")
 
     def _watch_start(self, waited: float, rows: np.ndarray, agents: NeighbourTable) -> None:
         """While the target waits for its agents: name the cameras not READY (after HOLDUP_AFTER_S, then every
@@ -204,24 +291,54 @@ class Runner:
         self._say(f"  mission t={tm:6.2f}/{self.duration:g} s  goal error mean {err.mean():.4f} max {err.max():.4f} m"
                   f"  min sep {s.separation[0]:.2f} m  agents {len(present)}  speed x{rtf:.2f}")  # fmt: skip
 
-    def _finish(self, rec: dict[str, Any], codes: dict[str, int]) -> dict[str, Any]:
-        m = self.mission
-        t0 = rec["t0"]
-        keep = rec["t"] >= t0
-        t = rec["t"][keep] - t0
-        x, R = rec["x"][keep], rec["R"][keep]  # noqa: N806
-        s = mx.series(m, t, x, R)
-        extra = {
+    def _finish(self) -> dict[str, Any]:
+        """metrics.json and truth.npz (atomically), then the plots; of whatever was recorded."""
+        m, rec = self.mission, self.rec
+        self._vehicles_after()
+        extra: dict[str, Any] = {
+            "completed": self.completed, "reason": self.reason, "exit": self.exit.name, "exit_code": int(self.exit),
+            "losses": [loss.as_dict() for loss in self.losses], "restart_agents": self.restart_agents,
             "speed": self.speed, "setpoint": self.setpoint, "accel_lead_s": self.accel_lead,
-            "wall_s": round(rec["wall_s"], 2),
-            "real_time_factor": round(float(t[-1]) / max(rec["mission_wall_s"], 1e-9), 3) if len(t) else None,
-            "target_t0_sim_s": t0, "exit_codes": codes, "process_cpu_s": self.cpu,
-        }
+            "wall_s": round(time.monotonic() - rec.wall0, 2), "target_t0_sim_s": rec.t0, "exit_codes": self._codes,
+            "process_cpu_s": self.cpu,
+        }  # fmt: skip
+        n = m.formation.cameras
+        t_all = np.array(rec.ts)
+        x_all = np.array(rec.xs).reshape(-1, n, 3)
+        R_all = np.array(rec.Rs).reshape(-1, n, 3, 3)  # noqa: N806
+        keep = t_all >= (rec.t0 if rec.t0 is not None else np.inf)
+        if not keep.any():  # the mission never started: the take-off part of the truth, in sim time
+            metrics: dict[str, Any] = {"mission": m.name, "cameras": n, "started": False, "samples": len(t_all)}
+            metrics |= extra
+            outputs.write_json(self.out / "metrics.json", metrics)
+            outputs.save_npz(self.out / "truth.npz", t_sim=t_all, x=x_all, R=R_all)
+            self._say(f"  no mission flown ({self.reason}); outputs in {self.out}")
+            return metrics
+        t, x, R = t_all[keep] - rec.t0, x_all[keep], R_all[keep]  # noqa: N806
+        s = mx.series(m, t, x, R)
+        mission_wall = time.monotonic() - (rec.started_wall or rec.wall0)
+        extra["real_time_factor"] = round(float(t[-1]) / max(mission_wall, 1e-9), 3)
         metrics = mx.summarize(m, s, x, extra)
-        (self.out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-        np.savez_compressed(self.out / "truth.npz", t=t, x=x, R=R, goal_error=s.goal_error, views=s.views)
+        metrics["started"] = True
+        metrics |= ls.over_flying(metrics, n, self._lost_at_end)
+        outputs.write_json(self.out / "metrics.json", metrics)
+        outputs.save_npz(self.out / "truth.npz", t=t, x=x, R=R, goal_error=s.goal_error, views=s.views)
         plot_all(s, self.out, m.name, m.epsilon_m)
-        self._say(f"  formation reached: {metrics['formation_reached']}  time to formation "
-                  f"{metrics['time_to_formation_s']}  min separation {metrics['min_separation_m']:.2f} m  "
-                  f"collisions {len(metrics['collisions'])}  views {np.round(metrics['mean_vertices_in_view'], 2)}")
+        self._say(f"  formation reached: {metrics['formation_reached']} (cameras flying {metrics['cameras_flying']})"
+                  f"  time to formation {metrics['time_to_formation_s']}  min separation "
+                  f"{metrics['min_separation_m']:.2f} m  collisions {len(metrics['collisions'])}  views "
+                  f"{np.round(metrics['mean_vertices_in_view'], 2)}")  # fmt: skip
         return metrics
+
+    def _vehicles_after(self) -> None:
+        """Each lost camera's modes after the loss (its tlog, closed by now) and its final true position."""
+        rec = self.rec
+        for loss in self.losses:
+            for v in loss.vehicles:
+                if rec.xs:
+                    v.position_end_m = ls.position(rec.xs[-1], v.camera)
+                tlog = self.out / "tlogs" / f"vehicle_{v.camera + 1:03d}.tlog"
+                try:
+                    v.modes = ls.modes_after(tlog, v.camera + 1, loss.wall_s, rec.mission_t)
+                except (OSError, ValueError) as exc:
+                    self._say(f"  could not read {tlog}: {exc}")
