@@ -1,0 +1,102 @@
+"""``fly`` survives its parts (issue 11, section 1): a killed agent is recorded and the others fly on; with
+``--restart-agents`` it comes back and re-reaches its slot; outputs are written atomically on every ending."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import IO
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mavlink
+
+from flycam_sitl.adapters.mavlink.modes import FlightMode, base_mode
+from flycam_sitl.adapters.mavlink.tlog import TlogWriter
+from flycam_sitl.apps.mission_run import losses as ls
+from flycam_sitl.apps.mission_run import outputs
+from flycam_sitl.apps.mission_run.outputs import FlyExit
+from flycam_sitl.apps.mission_run.runner import Recording
+
+ROOT = Path(__file__).resolve().parents[1]
+MISSION = ROOT / "mission" / "fc6_straight.toml"
+
+
+# ------------------------------------------------------------------------------------------------ units
+def test_atomic_json_replaces_whole_files_and_leaves_no_temporary(tmp_path: Path) -> None:
+    p = tmp_path / "metrics.json"
+    outputs.write_json(p, {"a": 1})
+    outputs.write_json(p, {"a": 2, "b": [1.5, None]})
+    assert json.loads(p.read_text()) == {"a": 2, "b": [1.5, None]}
+    assert [f.name for f in tmp_path.iterdir()] == ["metrics.json"]
+
+
+def test_a_failed_write_keeps_the_old_file(tmp_path: Path) -> None:
+    p = tmp_path / "metrics.json"
+    outputs.write_json(p, {"ok": True})
+    with pytest.raises(TypeError):
+        outputs.write_json(p, {"bad": object()})  # not JSON: fails before anything is written
+
+    def half_then_die(fh: IO[bytes]) -> None:
+        fh.write(b'{"ok": fal')
+        raise KeyboardInterrupt("SIGTERM while writing")
+
+    with pytest.raises(KeyboardInterrupt):
+        outputs._write_atomic(p, half_then_die)
+    assert json.loads(p.read_text()) == {"ok": True}
+    assert sorted(f.name for f in tmp_path.iterdir()) == ["metrics.json"]
+
+
+def test_atomic_npz_round_trips(tmp_path: Path) -> None:
+    p = outputs.save_npz(tmp_path / "truth.npz", t=np.arange(4.0), x=np.ones((4, 2, 3)))
+    with np.load(p) as z:
+        assert z["t"].tolist() == [0.0, 1.0, 2.0, 3.0] and z["x"].shape == (4, 2, 3)
+
+
+def test_exit_names() -> None:
+    assert ls.exit_name(-9) == "SIGKILL" and ls.exit_name(-15) == "SIGTERM"
+    assert ls.exit_name(3) == "LEFT_OFFBOARD" and ls.exit_name(0) == "OK" and ls.exit_name(77) == "exit 77"
+    assert [e.value for e in FlyExit] == [0, 1, 2, 3, 130]
+
+
+def test_formation_metrics_over_the_cameras_still_flying() -> None:
+    m = {"time_to_formation_s": [1.0, None, 2.0], "final_goal_error_m": [0.001, 4.0, 0.0005]}
+    got = ls.over_flying(m, 3, {1})
+    assert got["cameras_flying"] == [0, 2] and got["cameras_lost"] == [1]
+    assert got["formation_reached"] is True and got["formation_reached_all_cameras"] is False
+    assert got["final_goal_error_flying_max_m"] == 0.001
+    assert ls.over_flying(m, 3, set())["formation_reached"] is False
+    assert ls.over_flying(m, 3, {0, 1, 2})["formation_reached"] is False  # nobody left flying
+
+
+def test_recording_maps_wall_time_to_mission_time() -> None:
+    rec = Recording(ts=[10.0, 10.04, 10.08], walls=[100.0, 100.02, 100.04], t0=10.02)
+    assert rec.mission_t(100.03) == pytest.approx(0.04)
+    assert rec.mission_t(99.0) is None  # before the target started
+    assert Recording().mission_t(100.0) is None
+
+
+def test_modes_after_a_loss_come_from_the_vehicle_tlog(tmp_path: Path) -> None:
+    path = tmp_path / "vehicle_003.tlog"
+    w = TlogWriter(path)
+    mav = mavlink.MAVLink(None, srcSystem=3, srcComponent=1)
+    gcs = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    stamps = []
+    for mode in (FlightMode.OFFBOARD, FlightMode.OFFBOARD, FlightMode.HOLD, FlightMode.HOLD, FlightMode.RTL):
+        stamps.append(time.time())
+        hb = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4,
+                                               base_mode(mode, True), mode.custom_mode, mavlink.MAV_STATE_ACTIVE, 3)
+        w.write_frames(hb.pack(mav))
+        w.write_frames(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(gcs))  # a GCS: ignored
+        time.sleep(0.01)
+    w.close()
+    changes = ls.modes_after(path, 3, stamps[1] - 0.001, lambda wall: round(wall - stamps[0], 2))
+    assert [(c.mode, c.armed) for c in changes] == [("OFFBOARD", True), ("HOLD", True), ("RTL", True)]
+    assert changes[1].mission_t_s is not None and changes[1].mission_t_s > changes[0].mission_t_s
+    assert ls.modes_after(path, 4, 0.0, lambda wall: None) == []  # another vehicle's
+    assert ls.modes_after(tmp_path / "none.tlog", 3, 0.0, lambda wall: None) == []
