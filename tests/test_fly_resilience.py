@@ -98,5 +98,93 @@ def test_modes_after_a_loss_come_from_the_vehicle_tlog(tmp_path: Path) -> None:
     changes = ls.modes_after(path, 3, stamps[1] - 0.001, lambda wall: round(wall - stamps[0], 2))
     assert [(c.mode, c.armed) for c in changes] == [("OFFBOARD", True), ("HOLD", True), ("RTL", True)]
     assert changes[1].mission_t_s is not None and changes[1].mission_t_s > changes[0].mission_t_s
+    assert [c.mode for c in ls.modes_after(path, 3, 0.0, lambda wall: None, stamps[3])] == ["OFFBOARD", "HOLD"]
     assert ls.modes_after(path, 4, 0.0, lambda wall: None) == []  # another vehicle's
     assert ls.modes_after(tmp_path / "none.tlog", 3, 0.0, lambda wall: None) == []
+
+
+# ------------------------------------------------------------------------------------------------ full stack
+def _pids_with(text: str) -> list[int]:
+    pids = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                if text in (d / "cmdline").read_bytes().decode(errors="replace"):
+                    pids.append(int(d.name))
+            except OSError:
+                continue
+    return pids
+
+
+def fly_until_mission(out: Path, *args: str) -> tuple[subprocess.Popen[bytes], Path]:
+    """Start ``fly`` (speed 2) and return once it prints mission progress (the target started)."""
+    stdout = out.with_suffix(".out")
+    log = open(stdout, "wb")  # noqa: SIM115 - the child owns it
+    proc = subprocess.Popen([sys.executable, "-m", "flycam_sitl", "fly", str(MISSION), "--out", str(out),
+                             "--speed", "2", *args], stdout=log, stderr=subprocess.STDOUT)  # fmt: skip
+    end = time.monotonic() + 300
+    while "mission t=" not in stdout.read_text(errors="replace"):
+        assert proc.poll() is None and time.monotonic() < end, stdout.read_text()[-3000:]
+        time.sleep(0.2)
+    return proc, stdout
+
+
+def kill_agent(out: Path, name: str = "agent_2") -> None:
+    pids = _pids_with(str(out / "agents" / f"{name}.toml"))
+    assert len(pids) == 1, pids
+    os.kill(pids[0], signal.SIGKILL)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(420)
+def test_fly_flies_on_when_an_agent_is_killed(tmp_path: Path) -> None:
+    out = tmp_path / "kill"
+    proc, stdout = fly_until_mission(out, "--duration", "12")
+    time.sleep(1.0)
+    kill_agent(out)
+    assert proc.wait(timeout=360) == FlyExit.DEGRADED, stdout.read_text()[-3000:]
+    text = stdout.read_text()
+    assert "agent2 exited with code -9 (SIGKILL)" in text and '"exit": "DEGRADED"' in text
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["completed"] is True and m["reason"] is None and m["exit"] == "DEGRADED" and m["exit_code"] == 3
+    (loss,) = m["losses"]
+    assert loss["process"] == "agent2" and loss["agent_ids"] == [2] and loss["exit_code"] == -9
+    assert loss["exit"] == "SIGKILL" and 0.0 < loss["mission_t_s"] < 12.0 and loss["restarted"] is False
+    (after,) = loss["vehicle_after"]
+    assert after["camera"] == 2 and len(after["position_at_loss_m"]) == 3 and len(after["position_end_m"]) == 3
+    modes = after["modes"]  # the autopilot's offboard-loss failsafe took the vehicle (Hold, or RTL as real PX4)
+    assert modes and modes[-1]["mode"] in ("HOLD", "RTL", "LAND"), modes
+    assert all(c["mission_t_s"] >= loss["mission_t_s"] - 1.0 for c in modes), modes
+    # the formation metrics are over the five cameras still flying; camera 2's own entries are kept
+    assert m["cameras_flying"] == [0, 1, 3, 4, 5] and m["cameras_lost"] == [2]
+    flying_err = [m["final_goal_error_m"][i] for i in m["cameras_flying"]]
+    assert len(m["final_goal_error_m"]) == 6 and max(flying_err) < m["converge_m"], m["final_goal_error_m"]
+    assert m["final_goal_error_flying_max_m"] == max(flying_err)
+    assert m["collisions"] == [] and m["duration_s"] >= 11.9
+    with np.load(out / "truth.npz") as z:
+        assert z["x"].shape[1:] == (6, 3) and z["t"][-1] >= 11.9 and z["goal_error"].shape == (len(z["t"]), 6)
+    for name in ("distance_to_goal.png", "views.png"):
+        assert (out / name).stat().st_size > 10_000
+    assert _pids_with(str(out)) == []
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(420)
+def test_fly_restarts_a_killed_agent_which_re_reaches_its_slot(tmp_path: Path) -> None:
+    out = tmp_path / "restart"
+    proc, stdout = fly_until_mission(out, "--duration", "16", "--restart-agents")
+    time.sleep(1.0)
+    kill_agent(out)
+    assert proc.wait(timeout=360) == FlyExit.DEGRADED, stdout.read_text()[-3000:]
+    m = json.loads((out / "metrics.json").read_text())
+    (loss,) = m["losses"]
+    assert loss["process"] == "agent2" and loss["exit"] == "SIGKILL" and loss["restarted"] is True
+    assert loss["rejoined_mission_t_s"] is not None and loss["rejoined_mission_t_s"] > loss["mission_t_s"], loss
+    assert m["cameras_flying"] == [0, 1, 2, 3, 4, 5] and m["cameras_lost"] == []
+    # the restarted agent took its vehicle back from the failsafe into OFFBOARD and flew it to its slot
+    modes = [c["mode"] for c in loss["vehicle_after"][0]["modes"]]
+    assert modes[-1] == "OFFBOARD" and any(x in ("HOLD", "RTL") for x in modes), modes
+    assert m["final_goal_error_m"][2] < m["converge_m"], m["final_goal_error_m"]
+    assert max(m["final_goal_error_m"]) < m["converge_m"] and m["collisions"] == []
+    log = (out / "logs" / "agent_2.log").read_text()
+    assert log.count("waiting for a vehicle") == 2 and "re-found its vehicle airborne in" in log

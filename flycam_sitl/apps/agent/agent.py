@@ -220,7 +220,9 @@ class Agent:
     def _step(self, link: VehicleLink, table: NeighbourTable, watch: TargetWatch, st: TickState) -> ExitCode | None:
         if self.phase is Phase.CONNECT:
             tm = link.tm
-            if tm.armed and -tm.x[2] > AIRBORNE_M:  # already flying (agent restarted)
+            if tm.armed and -tm.x[2] > AIRBORNE_M:  # already flying (agent restarted): take it back from the failsafe
+                log.info("agent %d: re-found its vehicle airborne in %s; taking it back into OFFBOARD: %s",
+                         self.cfg.agent_id, tm.mode_name, ph.vehicle_values(tm))  # fmt: skip
                 self._enter_offboard(st, link.tm.t)
             else:
                 self._set_phase(Phase.TAKEOFF)

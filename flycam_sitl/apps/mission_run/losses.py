@@ -80,9 +80,10 @@ class Loss:
         }  # fmt: skip
 
 
-def modes_after(tlog: Path, sysid: int, wall_from: float, wall_to_mission: Any) -> list[ModeChange]:
-    """The vehicle's mode changes in its tlog from ``wall_from`` on (the first entry: its mode then).
-    ``wall_to_mission``: maps a wall time (s since the epoch) to mission time (or None)."""
+def modes_after(tlog: Path, sysid: int, wall_from: float, wall_to_mission: Any,
+                wall_until: float = float("inf")) -> list[ModeChange]:  # fmt: skip
+    """The vehicle's mode changes in its tlog between ``wall_from`` and ``wall_until`` (the mission's end; the first
+    entry: its mode then). ``wall_to_mission``: maps a wall time (s since the epoch) to mission time (or None)."""
     from pymavlink import mavutil
 
     out: list[ModeChange] = []
@@ -91,6 +92,8 @@ def modes_after(tlog: Path, sysid: int, wall_from: float, wall_to_mission: Any) 
     conn = mavutil.mavlink_connection(str(tlog))
     try:
         while (msg := conn.recv_match(type="HEARTBEAT")) is not None:
+            if msg._timestamp > wall_until:
+                break
             if msg.get_srcSystem() != sysid or msg.type == MAV_TYPE_GCS or msg._timestamp < wall_from:
                 continue
             mode = px4_mode_name(int(msg.custom_mode))

@@ -333,12 +333,13 @@ class Runner:
     def _vehicles_after(self) -> None:
         """Each lost camera's modes after the loss (its tlog, closed by now) and its final true position."""
         rec = self.rec
+        until = rec.walls[-1] if rec.walls else float("inf")
         for loss in self.losses:
             for v in loss.vehicles:
                 if rec.xs:
                     v.position_end_m = ls.position(rec.xs[-1], v.camera)
                 tlog = self.out / "tlogs" / f"vehicle_{v.camera + 1:03d}.tlog"
                 try:
-                    v.modes = ls.modes_after(tlog, v.camera + 1, loss.wall_s, rec.mission_t)
+                    v.modes = ls.modes_after(tlog, v.camera + 1, loss.wall_s, rec.mission_t, until)
                 except (OSError, ValueError) as exc:
                     self._say(f"  could not read {tlog}: {exc}")
