@@ -64,20 +64,37 @@ def _processes_mentioning(text: str) -> list[int]:
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(120)
-def test_fly_sigterm_stops_every_process(tmp_path: Path) -> None:
+@pytest.mark.timeout(360)
+def test_fly_sigterm_mid_run_stops_every_process_and_writes_the_outputs(tmp_path: Path) -> None:
     import signal
     import time
 
+    import numpy as np
+
     out = tmp_path / "stopme"
-    proc = subprocess.Popen([sys.executable, "-m", "flycam_sitl", "fly", str(ROOT / "mission" / "fc6_straight.toml"),
-                             "--out", str(out), "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    end = time.monotonic() + 60
-    while time.monotonic() < end and len(_processes_mentioning(str(out))) < 8:  # sitl, target, 6 agents + fly
+    stdout = tmp_path / "stopme.out"
+    with open(stdout, "wb") as fh:
+        mission = str(ROOT / "mission" / "fc6_straight.toml")
+        proc = subprocess.Popen([sys.executable, "-m", "flycam_sitl", "fly", mission,
+                                 "--out", str(out), "--speed", "2"],
+                                stdout=fh, stderr=subprocess.STDOUT)  # fmt: skip
+    end = time.monotonic() + 300
+    while "mission t=" not in stdout.read_text(errors="replace"):  # mid-run: the target has started
+        assert proc.poll() is None and time.monotonic() < end, stdout.read_text()[-3000:]
         time.sleep(0.2)
-    assert len(_processes_mentioning(str(out))) >= 8
+    assert len(_processes_mentioning(str(out))) >= 8  # sitl, target, 6 agents + fly
+    time.sleep(1.0)
     proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130 and "interrupted" in err, err
+    assert proc.wait(timeout=120) == 130
+    text = stdout.read_text()
+    assert "interrupted; every process stopped" in text, text[-2000:]
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["completed"] is False and m["exit"] == "INTERRUPTED" and "SIGTERM" in m["reason"], m["reason"]
+    assert m["started"] is True and 0.0 < m["duration_s"] < 20.0 and m["losses"] == []
+    assert len(m["final_goal_error_m"]) == 6
+    with np.load(out / "truth.npz") as z:
+        assert z["x"].shape == (len(z["t"]), 6, 3) and z["t"][-1] == m["duration_s"]
+    assert (out / "distance_to_goal.png").stat().st_size > 10_000
+    assert not list(out.glob(".*.tmp"))  # no temporary left by the atomic writes
     time.sleep(0.5)
     assert _processes_mentioning(str(out)) == []

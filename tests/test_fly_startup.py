@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import re
 import subprocess
 import sys
@@ -71,3 +72,9 @@ def test_fly_names_the_cameras_not_ready_when_the_start_times_out(tmp_path: Path
         assert any(f"camera {i}: {s}" in err for s in statuses), (i, err)
     # fly handed each agent process its agent file, and stopped every child
     assert sorted(p.name for p in (out / "agents").glob("*.toml")) == [f"agent_{i}.toml" for i in range(6)]
+    # and wrote its outputs anyway: "completed": false with the reason, the take-off part of the truth in sim time
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["completed"] is False and metrics["started"] is False and metrics["exit"] == "FAILED"
+    assert metrics["reason"].startswith("the target did not start within 3 s: start held up by camera(s)")
+    with np.load(out / "truth.npz") as z:
+        assert z["x"].shape == (len(z["t_sim"]), 6, 3) and len(z["t_sim"]) == metrics["samples"]
