@@ -188,3 +188,123 @@ def test_fly_restarts_a_killed_agent_which_re_reaches_its_slot(tmp_path: Path) -
     assert max(m["final_goal_error_m"]) < m["converge_m"] and m["collisions"] == []
     log = (out / "logs" / "agent_2.log").read_text()
     assert log.count("waiting for a vehicle") == 2 and "re-found its vehicle airborne in" in log
+
+
+# ------------------------------------------------------------------------------------------------ link drop
+class Relay:
+    """A real UDP relay between a vehicle's API link and its agent that can drop every datagram for a while: the
+    vehicle sends to ``vehicle_dest``, the relay forwards to the agent's ``udpin`` port and the replies back."""
+
+    def __init__(self, vehicle_dest: int, agent_port: int) -> None:
+        import socket
+        import threading
+
+        self.a = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.a.bind(("127.0.0.1", vehicle_dest))
+        self.b = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.b.bind(("127.0.0.1", 0))
+        self.agent = ("127.0.0.1", agent_port)
+        self.vehicle: tuple[str, int] | None = None
+        self.dropping = False
+        self.dropped = 0
+        self._stop = False
+        self._t = threading.Thread(target=self._run, daemon=True)
+        self._t.start()
+
+    def _run(self) -> None:
+        import select
+
+        while not self._stop:
+            ready, _, _ = select.select([self.a, self.b], [], [], 0.05)
+            for s in ready:
+                data, addr = s.recvfrom(65536)
+                if self.dropping:
+                    self.dropped += 1
+                elif s is self.a:
+                    self.vehicle = addr
+                    self.b.sendto(data, self.agent)
+                elif self.vehicle is not None:
+                    self.a.sendto(data, self.vehicle)
+
+    def close(self) -> None:
+        self._stop = True
+        self._t.join(2)
+        self.a.close()
+        self.b.close()
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(300)
+def test_agent_rides_out_a_10_s_link_drop_and_takes_its_vehicle_back(tmp_path: Path) -> None:
+    import zenoh
+    from proc_helpers import spawn_cli, wait_for
+    from test_agent_sitl import OFFBOARD, ModeWatch
+
+    from flycam_sitl.adapters.config.mission import load_mission
+    from flycam_sitl.adapters.ports import free_udp_block
+    from flycam_sitl.adapters.zenoh_bus import session
+    from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, TargetWatch
+    from flycam_sitl.core.formation import goal_kinematics
+    from flycam_sitl.core.target import target_state
+
+    base, api, gcsl, gcs, agent_port = (free_udp_block(1) for _ in range(5))
+    router = f"tcp/127.0.0.1:{session.free_tcp_port()}"
+    zfile = session.write_client_config(tmp_path / "z.json5", router)
+    mission = load_mission(MISSION)
+    fleet = "linkdrop"
+    procs: dict[str, subprocess.Popen[bytes]] = {}
+    relay = Relay(base, agent_port)
+    modes: ModeWatch | None = None
+    log = tmp_path / "agent0.log"
+    try:
+        procs["sitl"] = spawn_cli(["sitl", "--vehicles", "1", "--base-port", str(base), "--gcs-port", str(gcs),
+                                   "--api-local-base", str(api), "--gcs-local-base", str(gcsl), "--speed", "2",
+                                   "--airframe", str(mission.airframe_path)], tmp_path / "sitl.log")  # fmt: skip
+        modes = ModeWatch([gcsl])
+        procs["target"] = spawn_cli(["target", "--mission", str(MISSION), "--zenoh", str(zfile), "--fleet", fleet,
+                                     "--clock", f"mavlink:udpout:127.0.0.1:{gcsl}", "--wait-agents", "1"],
+                                    tmp_path / "target.log")  # fmt: skip
+        procs["agent"] = spawn_cli(["agent", "--id", "0", "--mavlink", f"udpin:127.0.0.1:{agent_port}", "--mission",
+                                    str(MISSION), "--zenoh", str(zfile), "--fleet", fleet], log)  # fmt: skip
+        with zenoh.open(session.router_config(router)) as z:
+            table, target = NeighbourTable(own_id=-1, stale_after_s=0.5), TargetWatch()
+            with table.attached(z, fleet), target.attached(z, fleet):
+                assert wait_for(lambda: "READY -> FORMATION" in log.read_text(), 180), log.read_text()[-2000:]
+                t0 = target.latest().t0  # type: ignore[union-attr]
+
+                def goal_error() -> float:
+                    (s,) = table.present()
+                    g = goal_kinematics(target_state(mission.target, [s.t - t0]), mission.formation.offsets())
+                    return float(np.linalg.norm(s.x - g.g[0, 0]))
+
+                time.sleep(2.0)
+                relay.dropping = True  # 10 s without a datagram either way
+                assert wait_for(lambda: modes.modes.get(1) not in (None, OFFBOARD), 8.0), modes.modes  # failsafe
+                failsafe_mode = modes.modes[1]
+                time.sleep(10.0)
+                relay.dropping = False
+                assert relay.dropped > 100
+                tail = lambda: log.read_text()[-2000:]  # noqa: E731
+                assert wait_for(lambda: "taking it back into OFFBOARD" in log.read_text(), 15.0), tail()
+                assert wait_for(lambda: modes.modes.get(1) == OFFBOARD, 15.0), modes.modes
+                assert wait_for(lambda: log.read_text().count("READY -> FORMATION") == 2, 15.0), tail()
+                assert wait_for(lambda: len(table.present()) == 1 and goal_error() < 0.5, 60.0), goal_error()
+                assert procs["agent"].poll() is None
+                text = log.read_text()
+                # each transition logged once
+                assert text.count("vehicle link lost") == 1 and text.count("vehicle link back after") == 1, text
+                assert text.count("taking it back into OFFBOARD") == 1 and "LEFT_OFFBOARD" not in text
+                assert failsafe_mode != OFFBOARD
+    finally:
+        relay.close()
+        if modes is not None:
+            modes.close()
+        for p in procs.values():
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        for p in procs.values():
+            try:
+                p.wait(10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()

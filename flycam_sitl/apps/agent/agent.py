@@ -206,6 +206,7 @@ class Agent:
                 log.warning("agent %d: vehicle link lost; setpoints stopped (the autopilot's failsafe holds)",
                             self.cfg.agent_id)  # fmt: skip
                 st.lost_logged = True
+                st.lost_since = now_w - age
                 st.lost.start(now_w)
             elif st.lost.expired(now_w):
                 log.warning(st.lost.message(self.cfg.agent_id, now_w, f"telemetry {age:.1f} s old, "
@@ -213,8 +214,9 @@ class Agent:
                 st.lost.start(now_w)
             return False
         if st.lost_logged:
-            log.info("agent %d: vehicle link back", self.cfg.agent_id)
+            log.info("agent %d: vehicle link back after %.1f s", self.cfg.agent_id, now_w - st.lost_since)
             st.lost_logged = False
+            st.link_back_wall = now_w
         return True
 
     def _step(self, link: VehicleLink, table: NeighbourTable, watch: TargetWatch, st: TickState) -> ExitCode | None:
@@ -302,11 +304,29 @@ class Agent:
                 log.warning("agent %d: %s; retrying", self.cfg.agent_id, exc)
         return None
 
+    def _resume_after_link_loss(self, link: VehicleLink, st: TickState) -> bool:
+        """After the vehicle link came back: at the first fresh heartbeat, a vehicle out of OFFBOARD was put there
+        by the autopilot's offboard-loss failsafe (our setpoints stopped), not by a pilot: take it back into
+        OFFBOARD (hold where it is, then the formation again). True if it does."""
+        tm = link.tm
+        if st.link_back_wall is None or tm.last_heartbeat_wall <= st.link_back_wall:
+            return False  # no heartbeat since the link came back: the mode we know is stale
+        st.link_back_wall = None
+        if tm.mode is ModeKind.OFFBOARD:
+            return False
+        log.warning("agent %d: vehicle in %s after the link loss (offboard-loss failsafe); taking it back into "
+                    "OFFBOARD: %s", self.cfg.agent_id, tm.mode_name, ph.vehicle_values(tm))  # fmt: skip
+        self.setpoints.hold_x = None
+        self._enter_offboard(st, tm.t)
+        return True
+
     def _step_mission(self, link: VehicleLink, table: NeighbourTable, watch: TargetWatch,
                       st: TickState) -> ExitCode | None:  # fmt: skip
         """READY (hold until the target starts; logs every READY_LOG_S, outcome retry) and FORMATION."""
         tm, t, cfg = link.tm, link.tm.t, self.cfg
         target = watch.latest()
+        if st.link_back_wall is not None and self._resume_after_link_loss(link, st):
+            return None
         if tm.mode is not ModeKind.OFFBOARD and tm.last_heartbeat_wall > 0:
             log.warning("agent %d: vehicle left OFFBOARD (%s); stopping (exit %s)", cfg.agent_id, tm.mode_name,
                         ExitCode.LEFT_OFFBOARD.name)  # fmt: skip

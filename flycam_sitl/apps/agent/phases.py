@@ -119,6 +119,8 @@ class TickState:
     retry_at: float = 0.0
     lost_logged: bool = False
     last_status: float = 0.0
+    lost_since: float = 0.0  # wall time the vehicle link was found lost
+    link_back_wall: float | None = None  # wall time the vehicle link came back after a loss (until a heartbeat)
 
 
 def vehicle_values(tm: Telemetry) -> str:
