@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
 
@@ -234,8 +235,13 @@ class Relay:
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(300)
-def test_agent_rides_out_a_10_s_link_drop_and_takes_its_vehicle_back(tmp_path: Path) -> None:
+@pytest.mark.timeout(400)
+def test_agent_rides_out_a_link_drop_a_target_restart_and_a_router_restart(tmp_path: Path) -> None:
+    """One vehicle, its agent, the target; this process is the zenoh router. In turn: the MAVLink link drops for
+    10 s, the target is killed and restarted, the router is restarted. After each the agent flies its slot again, and
+    it logs each transition once."""
+    import contextlib
+
     import zenoh
     from proc_helpers import spawn_cli, wait_for
     from test_agent_sitl import OFFBOARD, ModeWatch
@@ -251,50 +257,76 @@ def test_agent_rides_out_a_10_s_link_drop_and_takes_its_vehicle_back(tmp_path: P
     router = f"tcp/127.0.0.1:{session.free_tcp_port()}"
     zfile = session.write_client_config(tmp_path / "z.json5", router)
     mission = load_mission(MISSION)
-    fleet = "linkdrop"
+    fleet = "ridesout"
     procs: dict[str, subprocess.Popen[bytes]] = {}
     relay = Relay(base, agent_port)
     modes: ModeWatch | None = None
     log = tmp_path / "agent0.log"
+
+    def text() -> str:
+        return log.read_text(errors="replace")
+
+    target_argv = ["target", "--mission", str(MISSION), "--zenoh", str(zfile), "--fleet", fleet,
+                   "--clock", f"mavlink:udpout:127.0.0.1:{gcsl}", "--wait-agents", "1"]  # fmt: skip
+
+    @contextlib.contextmanager
+    def bus() -> Iterator[tuple[NeighbourTable, TargetWatch]]:
+        with zenoh.open(session.router_config(router)) as z:
+            table, target = NeighbourTable(own_id=-1, stale_after_s=0.5), TargetWatch()
+            with table.attached(z, fleet), target.attached(z, fleet):
+                yield table, target
+
+    def in_slot(table: NeighbourTable, target: TargetWatch, tol: float = 0.5) -> bool:
+        states, tgt = table.present(), target.latest()
+        if len(states) != 1 or tgt is None or not tgt.started:
+            return False
+        s = states[0]
+        g = goal_kinematics(target_state(mission.target, [s.t - tgt.t0]), mission.formation.offsets())
+        return float(np.linalg.norm(s.x - g.g[0, 0])) < tol
+
     try:
         procs["sitl"] = spawn_cli(["sitl", "--vehicles", "1", "--base-port", str(base), "--gcs-port", str(gcs),
                                    "--api-local-base", str(api), "--gcs-local-base", str(gcsl), "--speed", "2",
                                    "--airframe", str(mission.airframe_path)], tmp_path / "sitl.log")  # fmt: skip
         modes = ModeWatch([gcsl])
-        procs["target"] = spawn_cli(["target", "--mission", str(MISSION), "--zenoh", str(zfile), "--fleet", fleet,
-                                     "--clock", f"mavlink:udpout:127.0.0.1:{gcsl}", "--wait-agents", "1"],
-                                    tmp_path / "target.log")  # fmt: skip
+        procs["target"] = spawn_cli(target_argv, tmp_path / "target.log")
         procs["agent"] = spawn_cli(["agent", "--id", "0", "--mavlink", f"udpin:127.0.0.1:{agent_port}", "--mission",
                                     str(MISSION), "--zenoh", str(zfile), "--fleet", fleet], log)  # fmt: skip
-        with zenoh.open(session.router_config(router)) as z:
-            table, target = NeighbourTable(own_id=-1, stale_after_s=0.5), TargetWatch()
-            with table.attached(z, fleet), target.attached(z, fleet):
-                assert wait_for(lambda: "READY -> FORMATION" in log.read_text(), 180), log.read_text()[-2000:]
-                t0 = target.latest().t0  # type: ignore[union-attr]
-
-                def goal_error() -> float:
-                    (s,) = table.present()
-                    g = goal_kinematics(target_state(mission.target, [s.t - t0]), mission.formation.offsets())
-                    return float(np.linalg.norm(s.x - g.g[0, 0]))
-
-                time.sleep(2.0)
-                relay.dropping = True  # 10 s without a datagram either way
-                assert wait_for(lambda: modes.modes.get(1) not in (None, OFFBOARD), 8.0), modes.modes  # failsafe
-                failsafe_mode = modes.modes[1]
-                time.sleep(10.0)
-                relay.dropping = False
-                assert relay.dropped > 100
-                tail = lambda: log.read_text()[-2000:]  # noqa: E731
-                assert wait_for(lambda: "taking it back into OFFBOARD" in log.read_text(), 15.0), tail()
-                assert wait_for(lambda: modes.modes.get(1) == OFFBOARD, 15.0), modes.modes
-                assert wait_for(lambda: log.read_text().count("READY -> FORMATION") == 2, 15.0), tail()
-                assert wait_for(lambda: len(table.present()) == 1 and goal_error() < 0.5, 60.0), goal_error()
-                assert procs["agent"].poll() is None
-                text = log.read_text()
-                # each transition logged once
-                assert text.count("vehicle link lost") == 1 and text.count("vehicle link back after") == 1, text
-                assert text.count("taking it back into OFFBOARD") == 1 and "LEFT_OFFBOARD" not in text
-                assert failsafe_mode != OFFBOARD
+        with bus() as (table, target):
+            assert wait_for(lambda: "READY -> FORMATION" in text(), 180), text()[-2000:]
+            assert wait_for(lambda: in_slot(table, target), 60), text()[-2000:]
+            # 1. the MAVLink link drops for 10 s: the autopilot's failsafe takes the vehicle; once the link is back
+            #    the agent takes it back into OFFBOARD and into its slot
+            relay.dropping = True
+            assert wait_for(lambda: modes.modes.get(1) not in (None, OFFBOARD), 8.0), modes.modes
+            time.sleep(10.0)
+            relay.dropping = False
+            assert relay.dropped > 100
+            assert wait_for(lambda: "taking it back into OFFBOARD" in text(), 15.0), text()[-2000:]
+            assert wait_for(lambda: modes.modes.get(1) == OFFBOARD, 15.0), modes.modes
+            assert wait_for(lambda: text().count("READY -> FORMATION") == 2, 15.0), text()[-2000:]
+            assert wait_for(lambda: in_slot(table, target), 60.0), text()[-2000:]
+            # 2. the target dies: the agent holds (still in OFFBOARD); a new target starts at once (the agent is
+            #    READY) and the agent flies the slot of the new trajectory
+            procs["target"].send_signal(signal.SIGKILL)
+            procs["target"].wait(10)
+            assert wait_for(lambda: "target lost" in text(), 5.0), text()[-2000:]
+            time.sleep(1.0)
+            assert modes.modes.get(1) == OFFBOARD and procs["agent"].poll() is None
+            procs["target"] = spawn_cli(target_argv, tmp_path / "target2.log")
+            assert wait_for(lambda: "target back" in text(), 60.0), text()[-2000:]
+            assert wait_for(lambda: in_slot(table, target), 60.0), text()[-2000:]
+        # 3. the router restarts (this process closes it and opens a new one on the same port 2 s later)
+        time.sleep(2.0)
+        with bus() as (table, target):
+            assert wait_for(lambda: len(table.present()) == 1 and target.latest() is not None, 30.0), text()[-2000:]
+            assert wait_for(lambda: in_slot(table, target), 60.0), text()[-2000:]
+            assert modes.modes.get(1) == OFFBOARD and procs["agent"].poll() is None
+        out = text()
+        # each transition logged once
+        assert out.count("vehicle link lost") == 1 and out.count("vehicle link back after") == 1, out
+        assert out.count("taking it back into OFFBOARD") == 1 and "LEFT_OFFBOARD" not in out
+        assert out.count("target lost") == out.count("target back") and out.count("target lost") in (1, 2), out
     finally:
         relay.close()
         if modes is not None:

@@ -333,11 +333,18 @@ class Agent:
             return ExitCode.LEFT_OFFBOARD
         if target is None or not target.started:
             self.setpoints.hold(link)
-            if st.ready.expired(t):
-                last = "no fresh target sample" if target is None else f"target at rest (its t={target.t:.2f} s)"
+            last = "no fresh target sample" if target is None else f"target at rest (its t={target.t:.2f} s)"
+            if self.phase is Phase.FORMATION and st.target_lost_since is None:  # target died or restarted: hold
+                log.warning("agent %d: target lost (%s); holding position until it is back", cfg.agent_id, last)
+                st.target_lost_since = t
+            elif self.phase is Phase.READY and st.ready.expired(t):
                 log.info(st.ready.message(cfg.agent_id, t, last))
                 st.ready.start(t)
             return None
+        if st.target_lost_since is not None:
+            log.info("agent %d: target back after %.1f s (its t0=%.2f s); resuming the formation", cfg.agent_id,
+                     t - st.target_lost_since, target.t0)  # fmt: skip
+            st.target_lost_since = None
         if self.phase is Phase.READY:
             self._set_phase(Phase.FORMATION)
         self.setpoints.formation(link, table, target)
