@@ -105,6 +105,23 @@ def modes_after(tlog: Path, sysid: int, wall_from: float, wall_to_mission: Any,
     return out
 
 
+def vehicles_after(losses: list[Loss], tlog_dir: Path, x_end: NDArray[np.float64] | None, wall_to_mission: Any,
+                   wall_until: float) -> list[str]:  # fmt: skip
+    """Fill in each lost camera's modes after the loss (its tlog ``vehicle_NNN.tlog``, sysid = camera + 1, closed by
+    now) and its final true position ``x_end[camera]``; returns the tlogs that could not be read."""
+    problems = []
+    for loss in losses:
+        for v in loss.vehicles:
+            if x_end is not None:
+                v.position_end_m = position(x_end, v.camera)
+            tlog = tlog_dir / f"vehicle_{v.camera + 1:03d}.tlog"
+            try:
+                v.modes = modes_after(tlog, v.camera + 1, loss.wall_s, wall_to_mission, wall_until)
+            except (OSError, ValueError) as exc:
+                problems.append(f"could not read {tlog}: {exc}")
+    return problems
+
+
 def over_flying(metrics: dict[str, Any], cameras: int, lost: set[int]) -> dict[str, Any]:
     """The formation metrics over the cameras still flying (the others' per-camera entries stay, for the record):
     ``formation_reached`` and the goal-error figures over ``cameras_flying``; ``formation_reached_all_cameras`` over

@@ -294,7 +294,9 @@ class Runner:
     def _finish(self) -> dict[str, Any]:
         """metrics.json and truth.npz (atomically), then the plots; of whatever was recorded."""
         m, rec = self.mission, self.rec
-        self._vehicles_after()
+        for problem in ls.vehicles_after(self.losses, self.out / "tlogs", rec.xs[-1] if rec.xs else None,
+                                         rec.mission_t, rec.walls[-1] if rec.walls else float("inf")):  # fmt: skip
+            self._say(f"  {problem}")
         extra: dict[str, Any] = {
             "completed": self.completed, "reason": self.reason, "exit": self.exit.name, "exit_code": int(self.exit),
             "losses": [loss.as_dict() for loss in self.losses], "restart_agents": self.restart_agents,
@@ -329,17 +331,3 @@ class Runner:
                   f"{metrics['min_separation_m']:.2f} m  collisions {len(metrics['collisions'])}  views "
                   f"{np.round(metrics['mean_vertices_in_view'], 2)}")  # fmt: skip
         return metrics
-
-    def _vehicles_after(self) -> None:
-        """Each lost camera's modes after the loss (its tlog, closed by now) and its final true position."""
-        rec = self.rec
-        until = rec.walls[-1] if rec.walls else float("inf")
-        for loss in self.losses:
-            for v in loss.vehicles:
-                if rec.xs:
-                    v.position_end_m = ls.position(rec.xs[-1], v.camera)
-                tlog = self.out / "tlogs" / f"vehicle_{v.camera + 1:03d}.tlog"
-                try:
-                    v.modes = ls.modes_after(tlog, v.camera + 1, loss.wall_s, rec.mission_t, until)
-                except (OSError, ValueError) as exc:
-                    self._say(f"  could not read {tlog}: {exc}")
