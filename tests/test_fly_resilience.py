@@ -342,3 +342,24 @@ def test_agent_rides_out_a_link_drop_a_target_restart_and_a_router_restart(tmp_p
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()
+
+
+def test_crew_reports_each_death_once_and_restarts_into_the_same_log(tmp_path: Path) -> None:
+    from proc_helpers import wait_for
+
+    from flycam_sitl.apps.mission_run.children import Child, Crew
+
+    crew = Crew()
+    log = tmp_path / "agents_0-1.log"
+    child = crew.add(Child("agents0-1", ["agent", "--no-such-option"], log, (0, 1)))  # exits 2 (usage)
+    assert wait_for(lambda: not child.alive, 60.0)
+    (dead,) = crew.deaths()
+    assert dead is child and dead.proc.returncode == 2 and crew.deaths() == []
+    first = log.read_text()
+    assert "--no-such-option" in first
+    new = crew.restart(dead)
+    assert crew.children == [new] and new.agent_ids == (0, 1) and new.restarts == 1 and new.name == "agents0-1"
+    assert wait_for(lambda: not new.alive, 60.0)
+    assert [c.name for c in crew.deaths()] == ["agents0-1"]
+    assert crew.stop() == {"agents0-1": 2}
+    assert log.read_text().startswith(first) and log.read_text().count("--no-such-option") == 2  # appended
