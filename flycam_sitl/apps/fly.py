@@ -81,7 +81,11 @@ def run(args: argparse.Namespace) -> int:
 
     signal.signal(signal.SIGTERM, _stop)
     signal.signal(signal.SIGINT, _stop)
-    metrics = runner.run()
+    try:
+        metrics = runner.run()
+    except OSError as exc:  # the output directory itself cannot be written
+        sys.stderr.write(f"flycam-sitl fly: error: cannot write the outputs in {out}: {exc}\n")
+        return int(FlyExit.FAILED)
     code = runner.exit
     if code is FlyExit.INTERRUPTED:
         sys.stderr.write(f"flycam-sitl fly: interrupted; every process stopped; outputs in {out}\n")

@@ -68,7 +68,6 @@ class Runner:
         self.completed = False
         self.reason: str | None = None  # why the run did not complete
         self.exit = FlyExit.OK
-        self.sysids: list[int] = []
         self._codes: dict[str, int] = {}
         self._lost_at_end: set[int] = set()
         self.unwinding = False  # set once the run stops its processes: a signal then must not interrupt
@@ -127,7 +126,6 @@ class Runner:
         sitl_log = open(out / "logs" / "sitl.log", "wb")  # noqa: SIM115 - closed below
         fleet = FleetProcess(cfg, stderr=sitl_log.fileno())
         self.fleet = fleet
-        self.sysids = [i + 1 for i in range(n)]
         try:
             fleet.start()
             _t, _rows, spawn = fleet.truth()
