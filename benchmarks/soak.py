@@ -2,7 +2,7 @@
 
 Runs ``flycam-sitl fly MISSION --restart-agents`` for ``--duration`` s of mission time (default 60 s of FC-6 at
 speed 2, a few minutes; the hour of the issue: ``--mission mission/fc12_straight.toml --duration 3600 --speed K``)
-and, once the target started, injects one fault every ``--fault-every`` wall seconds, in turn:
+and injects one fault every ``--fault-every`` s of mission time (none in the last ``--settle`` s), in turn:
 
 - ``kill``: SIGKILL of a random agent process (fly restarts it; it re-finds its vehicle in Hold);
 - ``mavlink-garbage``: 200 random datagrams to every agent's MAVLink port (its ``udpin``);
@@ -127,7 +127,7 @@ def main() -> int:
     ap.add_argument("--mission", default=str(ROOT / "mission" / "fc6_straight.toml"))
     ap.add_argument("--duration", type=float, default=60.0, help="mission seconds (3600: the hour)")
     ap.add_argument("--speed", type=float, default=2.0)
-    ap.add_argument("--fault-every", type=float, default=10.0, metavar="S", help="wall seconds between faults")
+    ap.add_argument("--fault-every", type=float, default=12.0, metavar="S", help="mission seconds between faults")
     ap.add_argument("--sample-every", type=float, default=5.0, metavar="S")
     ap.add_argument("--settle", type=float, default=10.0, metavar="S", help="mission s after a fault to judge it")
     ap.add_argument("--seed", type=int, default=1)
@@ -146,7 +146,7 @@ def main() -> int:
                                 "--duration", str(args.duration), "--speed", str(args.speed), "--restart-agents"],
                                stdout=fh, stderr=subprocess.STDOUT)  # fmt: skip
     print(f"soak: {mission.name}, {args.duration:g} s of mission at speed {args.speed:g}, a fault every "
-          f"{args.fault_every:g} s wall -> {out}", flush=True)  # fmt: skip
+          f"{args.fault_every:g} s of mission -> {out}", flush=True)  # fmt: skip
     while mission_time(stdout) is None:
         if fly.poll() is not None:
             print(stdout.read_text()[-3000:])
@@ -155,7 +155,7 @@ def main() -> int:
     faults: list[dict[str, object]] = []
     usage: list[dict[str, float]] = []
     wall0 = time.monotonic()
-    next_fault, next_sample, k = wall0 + args.fault_every, wall0, 0
+    next_fault, next_sample, k = args.fault_every, wall0, 0
     while fly.poll() is None:
         now = time.monotonic()
         if now >= next_sample:
@@ -164,11 +164,11 @@ def main() -> int:
             usage.append({"wall_s": round(now - wall0, 1), "rss_mb": round(rss, 1), "fds": fds})
             print(f"  wall {now - wall0:7.1f} s  mission t={mission_time(stdout)}  RSS {rss:7.1f} MB  fds {fds}",
                   flush=True)  # fmt: skip
-        if now >= next_fault:
+        t = mission_time(stdout)
+        if t is not None and t >= next_fault and t < args.duration - args.settle:
             next_fault += args.fault_every
             kind = FAULTS[k % len(FAULTS)]
             k += 1
-            t = mission_time(stdout)
             try:
                 what = (kill_agent(out, rng) if kind == "kill" else mavlink_garbage(out, rng)
                         if kind == "mavlink-garbage" else zenoh_garbage(out, fleet, mission.formation.cameras, rng))

@@ -83,8 +83,14 @@ class Crew:
         self.children[self.children.index(child)] = new
         return new
 
-    def stop(self) -> dict[str, int]:
-        return {c.name: c.stop() for c in self.children}
+    def stop(self, timeout: float = 5.0) -> dict[str, int]:
+        """SIGTERM to every child at once, then each gets what is left of ``timeout`` before SIGKILL."""
+        import time
+
+        for c in self.children:
+            c.terminate()
+        deadline = time.monotonic() + timeout
+        return {c.name: c.stop(max(0.1, deadline - time.monotonic())) for c in self.children}
 
 
 def cpu_seconds(pid: int) -> float | None:

@@ -143,13 +143,20 @@ class Runner:
             with session.open_session(session.router_config(router)) as z:
                 watch = TargetWatch(stale_after_s=2.0)
                 agents = NeighbourTable(own_id=-1, stale_after_s=2.0)
-                with watch.attached(z, fleet_name), agents.attached(z, fleet_name):
-                    self._record(fleet, watch, agents)
+                try:
+                    with watch.attached(z, fleet_name), agents.attached(z, fleet_name):
+                        self._record(fleet, watch, agents)
+                finally:
+                    self._stop_children(fleet)  # while the router still runs: their zenoh sessions close at once
         finally:
-            self._stop_all(fleet, sitl_log)
+            self._stop_children(fleet)
+            fleet.stop()
+            sitl_log.close()
 
-    def _stop_all(self, fleet: Any, sitl_log: Any) -> None:
-        """Stop every process (a SIGINT/SIGTERM from now on is ignored by fly's handler)."""
+    def _stop_children(self, fleet: Any) -> None:
+        """Stop every child (once; a SIGINT/SIGTERM from now on is ignored by fly's handler)."""
+        if self.unwinding:
+            return
         self.unwinding = True
         self._lost_at_end = {i for c in self.crew.children if not c.alive for i in c.agent_ids}
         self._lost_at_end |= {i for loss in self.losses if loss.restarted_sim_t_s is not None
@@ -159,8 +166,6 @@ class Runner:
             cpu["sitl"] = cpu_seconds(fleet.proc.pid)
         self.cpu = {k: round(v, 2) for k, v in cpu.items() if v is not None}
         self._codes = self.crew.stop()
-        fleet.stop()
-        sitl_log.close()
 
     def _agent_hosts(self, base: int, spawn: np.ndarray, start: np.ndarray, zfile: Path,
                      fleet: str) -> list[tuple[str, str, AgentHost]]:  # fmt: skip
