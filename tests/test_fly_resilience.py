@@ -183,9 +183,10 @@ def test_fly_restarts_a_killed_agent_which_re_reaches_its_slot(tmp_path: Path) -
     assert loss["process"] == "agent2" and loss["exit"] == "SIGKILL" and loss["restarted"] is True
     assert loss["rejoined_mission_t_s"] is not None and loss["rejoined_mission_t_s"] > loss["mission_t_s"], loss
     assert m["cameras_flying"] == [0, 1, 2, 3, 4, 5] and m["cameras_lost"] == []
-    # the restarted agent took its vehicle back from the failsafe into OFFBOARD and flew it to its slot
+    # the restarted agent took its vehicle back into OFFBOARD (from the failsafe's Hold, or still in OFFBOARD when the
+    # new process streamed setpoints within the 1 s offboard-loss timeout) and flew it to its slot
     modes = [c["mode"] for c in loss["vehicle_after"][0]["modes"]]
-    assert modes[-1] == "OFFBOARD" and any(x in ("HOLD", "RTL") for x in modes), modes
+    assert modes[-1] == "OFFBOARD" and set(modes) <= {"OFFBOARD", "HOLD", "RTL"}, modes
     assert m["final_goal_error_m"][2] < m["converge_m"], m["final_goal_error_m"]
     assert max(m["final_goal_error_m"]) < m["converge_m"]
     assert [c for c in m["collisions"] if 2 not in c["pair"]] == []
