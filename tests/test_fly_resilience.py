@@ -179,6 +179,7 @@ def test_fly_restarts_a_killed_agent_which_re_reaches_its_slot(tmp_path: Path) -
     kill_agent(out)
     assert proc.wait(timeout=360) == FlyExit.DEGRADED, stdout.read_text()[-3000:]
     m = json.loads((out / "metrics.json").read_text())
+    assert len(m["losses"]) == 1, m["losses"]
     (loss,) = m["losses"]
     assert loss["process"] == "agent2" and loss["exit"] == "SIGKILL" and loss["restarted"] is True
     assert loss["rejoined_mission_t_s"] is not None and loss["rejoined_mission_t_s"] > loss["mission_t_s"], loss

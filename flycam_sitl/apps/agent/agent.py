@@ -280,6 +280,7 @@ class Agent:
 
     def _enter_offboard(self, st: TickState, t: float) -> None:
         self._set_phase(Phase.OFFBOARD)
+        st.stream_since = t
         st.retry_at = t + STREAM_BEFORE_OFFBOARD_S
         st.wait = ph.offboard_wait(self.cfg.offboard_timeout_s).start(t)
 
@@ -288,7 +289,9 @@ class Agent:
         STREAM_BEFORE_OFFBOARD_S until the heartbeat shows it, PX4 accepts and then may not switch)."""
         tm, t = link.tm, link.tm.t
         self.setpoints.hold(link)
-        if tm.mode is ModeKind.OFFBOARD:
+        # a vehicle already in OFFBOARD (agent restarted, link back) counts once our stream has flowed: until then
+        # the autopilot's offboard-loss failsafe may still take it, and the heartbeat we hold may be older than that
+        if tm.mode is ModeKind.OFFBOARD and t - st.stream_since >= STREAM_BEFORE_OFFBOARD_S:
             self._set_phase(Phase.READY)
             st.ready.start(t)
             return None

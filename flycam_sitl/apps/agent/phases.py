@@ -119,6 +119,7 @@ class TickState:
     retry_at: float = 0.0
     lost_logged: bool = False
     last_status: float = 0.0
+    stream_since: float = 0.0  # vehicle time the OFFBOARD phase started streaming hold setpoints
     lost_since: float = 0.0  # wall time the vehicle link was found lost
     target_lost_since: float | None = None  # vehicle time the target was lost in FORMATION (until it is back)
     link_back_wall: float | None = None  # wall time the vehicle link came back after a loss (until a heartbeat)
