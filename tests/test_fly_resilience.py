@@ -326,7 +326,7 @@ def test_agent_rides_out_a_link_drop_a_target_restart_and_a_router_restart(tmp_p
             assert wait_for(lambda: len(table.present()) == 1 and target.latest() is not None, 30.0), text()[-2000:]
             assert wait_for(lambda: in_slot(table, target), 60.0), text()[-2000:]
             assert modes.modes.get(1) == OFFBOARD and procs["agent"].poll() is None
-        out = text()
+            out = text()  # (before this router closes too)
         # each transition logged once
         assert out.count("vehicle link lost") == 1 and out.count("vehicle link back after") == 1, out
         assert out.count("taking it back into OFFBOARD") == 1 and "LEFT_OFFBOARD" not in out
