@@ -22,6 +22,7 @@ class Child:
         self.log_path = log_path
         self.reported = False  # its death was reported by Crew.deaths()
         self.restarts = 0
+        self._terminated = False
         self._log: IO[bytes] = open(log_path, "ab" if append else "wb")  # noqa: SIM115 - closed in stop()
         self.proc = subprocess.Popen(self.argv, stdout=self._log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
 
@@ -34,7 +35,9 @@ class Child:
         return cpu_seconds(self.proc.pid)
 
     def terminate(self) -> None:
-        if self.alive:
+        """SIGTERM, once (a second one may hit a process already shutting down, without its handler)."""
+        if self.alive and not self._terminated:
+            self._terminated = True
             self.proc.send_signal(signal.SIGTERM)
 
     def stop(self, timeout: float = 5.0) -> int:
