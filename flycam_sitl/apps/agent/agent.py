@@ -215,6 +215,7 @@ class Agent:
                 log.warning("agent %d: vehicle link lost; setpoints stopped (the autopilot's failsafe takes over)",
                             self.cfg.agent_id)  # fmt: skip
                 st.lost_logged = True
+                st.lost_since = now_w - age
                 st.lost.start(now_w)
             elif st.lost.expired(now_w):
                 log.warning(st.lost.message(self.cfg.agent_id, now_w, f"telemetry {age:.1f} s old, "
@@ -222,14 +223,17 @@ class Agent:
                 st.lost.start(now_w)
             return False
         if st.lost_logged:
-            log.info("agent %d: vehicle link back", self.cfg.agent_id)
+            log.info("agent %d: vehicle link back after %.1f s", self.cfg.agent_id, now_w - st.lost_since)
             st.lost_logged = False
+            st.link_back_wall = now_w
         return True
 
     def _step(self, link: VehicleLink, table: NeighbourTable, watch: TargetWatch, st: TickState) -> ExitCode | None:
         if self.phase is Phase.CONNECT:
             tm = link.tm
-            if tm.armed and -tm.x[2] > AIRBORNE_M:  # already flying (agent restarted)
+            if tm.armed and -tm.x[2] > AIRBORNE_M:  # already flying (agent restarted): take it back from the failsafe
+                log.info("agent %d: re-found its vehicle airborne in %s; taking it back into OFFBOARD: %s",
+                         self.cfg.agent_id, tm.mode_name, ph.vehicle_values(tm))  # fmt: skip
                 self._enter_offboard(st, link.tm.t)
             else:
                 self._set_phase(Phase.TAKEOFF)
@@ -285,6 +289,7 @@ class Agent:
 
     def _enter_offboard(self, st: TickState, t: float) -> None:
         self._set_phase(Phase.OFFBOARD)
+        st.stream_since = t
         st.retry_at = t + STREAM_BEFORE_OFFBOARD_S
         st.wait = ph.offboard_wait(self.cfg.offboard_timeout_s).start(t)
 
@@ -293,7 +298,9 @@ class Agent:
         STREAM_BEFORE_OFFBOARD_S until the heartbeat shows it, PX4 accepts and then may not switch)."""
         tm, t = link.tm, link.tm.t
         self.setpoints.hold(link)
-        if tm.mode is ModeKind.OFFBOARD:
+        # a vehicle already in OFFBOARD (agent restarted, link back) counts once our stream has flowed: until then
+        # the autopilot's offboard-loss failsafe may still take it, and the heartbeat we hold may be older than that
+        if tm.mode is ModeKind.OFFBOARD and t - st.stream_since >= STREAM_BEFORE_OFFBOARD_S:
             self._set_phase(Phase.READY)
             st.ready.start(t)
             return None
@@ -309,22 +316,47 @@ class Agent:
                 log.warning("agent %d: %s; retrying", self.cfg.agent_id, exc)
         return None
 
+    def _resume_after_link_loss(self, link: VehicleLink, st: TickState) -> bool:
+        """After the vehicle link came back: at the first fresh heartbeat, a vehicle out of OFFBOARD was put there
+        by the autopilot's offboard-loss failsafe (our setpoints stopped), not by a pilot: take it back into
+        OFFBOARD (hold where it is, then the formation again). True if it does."""
+        tm = link.tm
+        if st.link_back_wall is None or tm.last_heartbeat_wall <= st.link_back_wall:
+            return False  # no heartbeat since the link came back: the mode we know is stale
+        st.link_back_wall = None
+        if tm.mode is ModeKind.OFFBOARD:
+            return False
+        log.warning("agent %d: vehicle in %s after the link loss (offboard-loss failsafe); taking it back into "
+                    "OFFBOARD: %s", self.cfg.agent_id, tm.mode_name, ph.vehicle_values(tm))  # fmt: skip
+        self.setpoints.hold_x = None
+        self._enter_offboard(st, tm.t)
+        return True
+
     def _step_mission(self, link: VehicleLink, table: NeighbourTable, watch: TargetWatch,
                       st: TickState) -> ExitCode | None:  # fmt: skip
         """READY (hold until the target starts; logs every READY_LOG_S, outcome retry) and FORMATION."""
         tm, t, cfg = link.tm, link.tm.t, self.cfg
         target = watch.latest()
+        if st.link_back_wall is not None and self._resume_after_link_loss(link, st):
+            return None
         if tm.mode is not ModeKind.OFFBOARD and tm.last_heartbeat_wall > 0:
             log.warning("agent %d: vehicle left OFFBOARD (%s); stopping (exit %s)", cfg.agent_id, tm.mode_name,
                         ExitCode.LEFT_OFFBOARD.name)  # fmt: skip
             return ExitCode.LEFT_OFFBOARD
         if target is None or not target.started:
             self.setpoints.hold(link)
-            if st.ready.expired(t):
-                last = "no fresh target sample" if target is None else f"target at rest (its t={target.t:.2f} s)"
+            last = "no fresh target sample" if target is None else f"target at rest (its t={target.t:.2f} s)"
+            if self.phase is Phase.FORMATION and st.target_lost_since is None:  # target died or restarted: hold
+                log.warning("agent %d: target lost (%s); holding position until it is back", cfg.agent_id, last)
+                st.target_lost_since = t
+            elif self.phase is Phase.READY and st.ready.expired(t):
                 log.info(st.ready.message(cfg.agent_id, t, last))
                 st.ready.start(t)
             return None
+        if st.target_lost_since is not None:
+            log.info("agent %d: target back after %.1f s (its t0=%.2f s); resuming the formation", cfg.agent_id,
+                     t - st.target_lost_since, target.t0)  # fmt: skip
+            st.target_lost_since = None
         if self.phase is Phase.READY:
             self._set_phase(Phase.FORMATION)
         self.setpoints.formation(link, table, target)
