@@ -132,17 +132,21 @@ class Vehicle:
                 link.queue(msg)
 
     def say(self, severity: int, text: str) -> None:
-        """STATUSTEXT on every link with a ground station (as PX4: capabilities/peers.py), and the log."""
+        """STATUSTEXT on every link that takes it (PX4: links with a ground station, capabilities/peers.py;
+        ArduCopter: every link), and the log."""
         log.info("vehicle %d: %s", self.sysid, text)
         msg = statustext(severity, text)
         for li, link in enumerate(self.links):
-            if self.peers.has_gcs(li):
+            if self._takes_statustext(li):
                 link.queue(msg)
+
+    def _takes_statustext(self, link_index: int) -> bool:
+        return not self.personality.statustext_to_gcs_only or self.peers.has_gcs(link_index)
 
     def warn(self, link_index: int, key: str, text: str) -> None:
         """A rate-limited log line and a STATUSTEXT warning to the link that caused it (if a GCS is on it)."""
         self.rlog(f"{self.sysid}:{key}", f"vehicle {self.sysid}: {text}")
-        if self.peers.has_gcs(link_index):
+        if self._takes_statustext(link_index):
             self.links[link_index].queue(statustext(mavlink.MAV_SEVERITY_WARNING, text))
 
     # ================================================================ messages

@@ -77,7 +77,9 @@ class MissionCapability(Capability):
             link.queue(msg)
 
     def tick(self, t: float) -> None:
-        """From the vehicle's 10 Hz timers: MISSION_CURRENT once a second."""
+        """From the vehicle's 10 Hz timers: MISSION_CURRENT once a second, where the autopilot sends it unasked."""
+        if not self.v.personality.mission_current_unasked:
+            return
         if t >= self._next_current or not math.isfinite(self._next_current):
             self._next_current = t + CURRENT_PERIOD_S
             self.send_current()

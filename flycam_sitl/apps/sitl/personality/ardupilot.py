@@ -61,6 +61,8 @@ class ArduCopter(ArduFlight):
     origin_sent = False
     # ArduCopter shapes its own moves (WPNAV profile, ardupilot_moves.py): PX4's envelope stage is off for it
     envelope_at_start = False
+    mission_current_unasked = False  # MISSION_CURRENT comes with the EXTENDED_STATUS group only
+    statustext_to_gcs_only = False  # ArduPilot sends STATUSTEXT to every link
 
     @staticmethod
     def param_specs(airframe: Airframe) -> list[ParamSpec]:

@@ -42,6 +42,10 @@ class Personality(ABC):
     envelope_map: ClassVar[Mapping[str, EnvelopeBinding]] = {}
     #: whether position-controlled modes go through the fleet's envelope stage at start (FC_ENVELOPE's default)
     envelope_at_start: ClassVar[bool] = True
+    #: MISSION_CURRENT at 1 Hz whatever the streams (PX4); False: only in a requested stream group (ArduCopter)
+    mission_current_unasked: ClassVar[bool] = True
+    #: STATUSTEXT only to links whose client said MAV_TYPE_GCS in its HEARTBEAT (PX4); False: every link (ArduPilot)
+    statustext_to_gcs_only: ClassVar[bool] = True
 
     def __init__(self, vehicle: Vehicle) -> None:
         self.v = vehicle
