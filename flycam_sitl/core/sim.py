@@ -91,9 +91,11 @@ def _rotor_wrench(p: F64, r0: float, r1: float, r2: float, r3: float) -> tuple[f
 
 @inline_jit
 def _vehicle(
-    s: F64, q: F64, p: F64, dt: float, n_steps: int, ground: bool, alpha: float, cmd: F64, wr: F64
+    s: F64, q: F64, p: F64, dt: float, n_steps: int, ground: bool, alpha: float, cmd: F64, wr: F64, wind: F64
 ) -> bool:
-    """Advance one vehicle (state row ``s``, setpoint row ``q``) in place; returns whether a rotor was clipped."""
+    """Advance one vehicle (state row ``s``, setpoint row ``q``, wind ``wind`` (3,) held) in place; returns whether a
+    rotor was clipped."""
+    w = (wind[0], wind[1], wind[2])
     x = vec_at(s, S_X)
     v = vec_at(s, S_V)
     R = mat_at(s, S_R)  # noqa: N806
@@ -124,7 +126,7 @@ def _vehicle(
         r2 += alpha * (u2 - r2)
         r3 += alpha * (u3 - r3)
         fa, ma = _rotor_wrench(p, r0, r1, r2, r3)
-        x, v, R, om = rk4_step(p, x, v, R, om, fa, ma, dt)  # noqa: N806
+        x, v, R, om = rk4_step(p, x, v, R, om, fa, ma, dt, w)  # noqa: N806
         if ground and x[2] >= 0.0:
             # inelastic contact with the ground plane z = 0: the vehicle rests flat, keeping its heading
             x = (x[0], x[1], 0.0)
@@ -151,28 +153,28 @@ def _vehicle(
 
 @kernel_jit
 def _vehicle_call(
-    s: F64, q: F64, p: F64, dt: float, n_steps: int, ground: bool, alpha: float, cmd: F64, wr: F64
+    s: F64, q: F64, p: F64, dt: float, n_steps: int, ground: bool, alpha: float, cmd: F64, wr: F64, wind: F64
 ) -> bool:
     """Out-of-line entry to :func:`_vehicle` (numba's parfor analysis cannot see through the inlined tuples)."""
-    return _vehicle(s, q, p, dt, n_steps, ground, alpha, cmd, wr)
+    return _vehicle(s, q, p, dt, n_steps, ground, alpha, cmd, wr, wind)
 
 
 @kernel_jit
 def _advance_serial(
     state: F64, sp: F64, p: F64, dt: float, n_steps: int, ground: bool, alpha: float, cmd: F64, wr: F64,
-    sat: NDArray[np.bool_],
+    sat: NDArray[np.bool_], wind: F64,
 ) -> None:
     for b in range(state.shape[0]):
-        sat[b] = _vehicle(state[b], sp[b], p, dt, n_steps, ground, alpha, cmd[b], wr[b])
+        sat[b] = _vehicle(state[b], sp[b], p, dt, n_steps, ground, alpha, cmd[b], wr[b], wind[b])
 
 
 @parallel_jit
 def _advance_parallel(
     state: F64, sp: F64, p: F64, dt: float, n_steps: int, ground: bool, alpha: float, cmd: F64, wr: F64,
-    sat: NDArray[np.bool_],
+    sat: NDArray[np.bool_], wind: F64,
 ) -> None:
     for b in prange(state.shape[0]):
-        sat[b] = _vehicle_call(state[b], sp[b], p, dt, n_steps, ground, alpha, cmd[b], wr[b])
+        sat[b] = _vehicle_call(state[b], sp[b], p, dt, n_steps, ground, alpha, cmd[b], wr[b], wind[b])
 
 
 @kernel_jit
@@ -182,7 +184,8 @@ def _integrate_wrench(state: F64, wrench: F64, p: F64, dt: float, n_steps: int) 
         x, v, R, om = vec_at(s, S_X), vec_at(s, S_V), mat_at(s, S_R), vec_at(s, S_OMEGA)  # noqa: N806
         w = wrench[b]
         for _ in range(n_steps):
-            x, v, R, om = rk4_step(p, x, v, R, om, w[0], (w[1], w[2], w[3]), dt)  # noqa: N806
+            x, v, R, om = rk4_step(  # noqa: N806
+                p, x, v, R, om, w[0], (w[1], w[2], w[3]), dt, (0.0, 0.0, 0.0))
         _store(s, x, v, R, om)
 
 
@@ -195,6 +198,17 @@ def integrate_wrench(state: VehicleState, wrench: F64, airframe: Airframe | F64,
     w = np.ascontiguousarray(np.broadcast_to(np.asarray(wrench, dtype=np.float64), (state.batch, 4)))
     _integrate_wrench(out.data, w, p, float(dt), int(n_steps))
     return out
+
+
+_STILL: dict[int, F64] = {}
+
+
+def _still_air(b: int) -> F64:
+    """A shared (b, 3) zero wind (no allocation per call on the hot path; never written)."""
+    w = _STILL.get(b)
+    if w is None:
+        w = _STILL[b] = np.zeros((b, 3))
+    return w
 
 
 def motor_alpha(tau: float, dt: float) -> float:
@@ -213,10 +227,12 @@ def advance_inplace(
     rotor_cmd: F64 | None = None,
     wrench_cmd: F64 | None = None,
     saturated: NDArray[np.bool_] | None = None,
+    wind: F64 | None = None,
 ) -> None:
     """Like :func:`advance`, but updates ``state`` and ``setpoint`` in place (the hot path of the fleet loop).
 
-    ``airframe`` may be pre-packed (``Airframe.packed()``) to skip re-packing on every call.
+    ``airframe`` may be pre-packed (``Airframe.packed()``) to skip re-packing on every call. ``wind`` (B, 3) NED m/s
+    is the air velocity at each vehicle, held over the call (None: still air); it acts through the airframe's drag.
     """
     p = airframe.packed() if isinstance(airframe, Airframe) else airframe
     b = state.batch
@@ -227,10 +243,13 @@ def advance_inplace(
     cmd = np.empty((b, 4)) if rotor_cmd is None else rotor_cmd
     wr = np.empty((b, 4)) if wrench_cmd is None else wrench_cmd
     sat = np.empty(b, dtype=np.bool_) if saturated is None else saturated
+    w = _still_air(b) if wind is None else np.ascontiguousarray(wind, dtype=np.float64)
+    if w.shape != (b, 3):
+        raise ValueError(f"wind must be ({b}, 3), got {w.shape}")
     use_parallel = b >= PARALLEL_THRESHOLD if parallel is None else parallel
     kernel = _advance_parallel if use_parallel else _advance_serial
     kernel(state.data, setpoint.data, p, float(dt), int(n_steps), bool(ground), motor_alpha(float(p[P_TAU_MOTOR]), dt),
-           cmd, wr, sat)
+           cmd, wr, sat, w)
 
 
 def warm_up() -> None:
@@ -254,6 +273,7 @@ def advance(
     n_steps: int = 1,
     ground: bool = True,
     parallel: bool | None = None,
+    wind: F64 | None = None,
 ) -> StepResult:
     """Advance B vehicles by ``n_steps`` fixed steps of ``dt`` seconds with the setpoints held (and propagated).
 
@@ -265,6 +285,6 @@ def advance(
     cmd = np.empty((b, 4))
     wr = np.empty((b, 4))
     sat = np.empty(b, dtype=np.bool_)
-    advance_inplace(new_state, new_sp, airframe, dt, n_steps, ground, parallel, cmd, wr, sat)
+    advance_inplace(new_state, new_sp, airframe, dt, n_steps, ground, parallel, cmd, wr, sat, wind)
     return StepResult(new_state, new_sp, cmd, sat, wr)
 

@@ -5,6 +5,10 @@ then on it answers every address that sent it a valid MAVLink frame in the last 
 ``MAX_REMOTES``), as PX4 does with the address a client replies from. Outgoing frames of one loop iteration are
 concatenated into datagrams of at most ``MAX_DATAGRAM`` bytes (MAVLink parsers in MAVSDK, pymavlink and MAVProxy
 read several frames per datagram) so that the per-message cost is a pymavlink pack, not a system call.
+
+With ``faults`` (adapters/mavlink/link_faults.py) every datagram sent and received passes the seeded fault model on
+the link's ``clock``; held datagrams go out (or are handled) at the first :meth:`Link.pump` after they are due. The
+tlog records what the vehicle sent (before the faults) and what it received (after them).
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from flycam_sitl.adapters.mavlink.link_faults import LinkFaults
 from flycam_sitl.adapters.mavlink.signing import SigningConfig
 from flycam_sitl.adapters.mavlink.tlog import TlogWriter
 
@@ -25,6 +30,7 @@ MAX_REMOTES = 4
 MAX_DATAGRAMS_PER_POLL = 64  # per socket and readiness event: a flood on one link cannot starve the others
 
 Address = tuple[str, int]
+Handler = Callable[[mavlink.MAVLink_message], None]
 
 
 @dataclass
@@ -52,6 +58,8 @@ class Link:
         signing: SigningConfig | None = None,
         tlog: TlogWriter | None = None,
         compid: int = 1,
+        faults: LinkFaults | None = None,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.name = name
         self.sysid = sysid
@@ -75,6 +83,8 @@ class Link:
         self.stats = LinkStats()
         self._out: list[bytes] = []
         self._out_len = 0
+        self.faults = faults
+        self.clock = clock
 
     # ---------------------------------------------------------------- sending
     def queue(self, msg: mavlink.MAVLink_message) -> None:
@@ -99,6 +109,15 @@ class Link:
         data = b"".join(self._out)
         self._out.clear()
         self._out_len = 0
+        if self.tlog is not None:
+            self.tlog.write_frames(data)
+        if self.faults is None:
+            self._sendto(data)
+            return
+        for out, _ in self.faults.outgoing.push(data, self.clock(), None):
+            self._sendto(out)
+
+    def _sendto(self, data: bytes) -> None:
         targets = list(self.remotes) if self.remotes else [self.default_remote]
         for addr in targets:
             try:
@@ -106,14 +125,25 @@ class Link:
                 self.stats.datagrams_out += 1
             except OSError:  # ECONNREFUSED from an earlier ICMP, ENOBUFS, ...: UDP is best effort
                 self.stats.send_errors += 1
-        if self.tlog is not None:
-            self.tlog.write_frames(data)
+
+    def pump(self, handle: Handler, now_wall: float | None = None) -> int:
+        """Send and handle the held datagrams of the fault model that are due; returns the frames handled."""
+        if self.faults is None:
+            return 0
+        t = self.clock()
+        for out, _ in self.faults.outgoing.due(t):
+            self._sendto(out)
+        now = time.monotonic() if now_wall is None else now_wall
+        frames = 0
+        for data, addr in self.faults.incoming.due(t):
+            frames += self._deliver(data, addr, handle, now)
+        self.stats.frames_in += frames
+        return frames
 
     # -------------------------------------------------------------- receiving
-    def receive(self, handle: Callable[[mavlink.MAVLink_message], None], now_wall: float | None = None) -> int:
+    def receive(self, handle: Handler, now_wall: float | None = None) -> int:
         """Read pending datagrams, decode them and call ``handle(msg)`` for every valid frame. Returns frames."""
         now = time.monotonic() if now_wall is None else now_wall
-        mav = self.mav
         frames = 0
         for _ in range(MAX_DATAGRAMS_PER_POLL):
             try:
@@ -123,35 +153,43 @@ class Link:
             except OSError:  # ICMP port unreachable reported on this socket: ignore
                 continue
             self.stats.datagrams_in += 1
-            # one datagram is one parse: a truncated frame must not glue onto the next sender's datagram
-            mav.buf = bytearray()
-            mav.buf_index = 0
-            mav.expected_length = mavlink.HEADER_LEN_V1 + 2
-            mav.have_prefix_error = False
-            try:
-                msgs = mav.parse_buffer(data) or []
-            except Exception:  # noqa: BLE001 - hostile bytes must never take the vehicle down
-                self.stats.bad_frames += 1
+            if self.faults is None:
+                frames += self._deliver(data, addr, handle, now)
                 continue
-            good = False
-            for msg in msgs:
-                if isinstance(msg, mavlink.MAVLink_bad_data) or isinstance(msg, mavlink.MAVLink_unknown):
-                    self.stats.bad_frames += 1
-                    reason = getattr(msg, "reason", "")
-                    if reason == "Invalid signature":
-                        self.stats.bad_signature += 1
-                    continue
-                good = True
-                frames += 1
-                if self.tlog is not None:
-                    self.tlog.write_frames(msg.get_msgbuf())
-                try:
-                    handle(msg)
-                except Exception:  # noqa: BLE001 - a handler bug on one message never stops the vehicle
-                    self.stats.bad_frames += 1
-            if good:
-                self._add_remote(addr, now)
+            for held, src in self.faults.incoming.push(data, self.clock(), addr):
+                frames += self._deliver(held, src, handle, now)
         self.stats.frames_in += frames
+        return frames
+
+    def _deliver(self, data: bytes, addr: Address, handle: Handler, now: float) -> int:
+        """Parse one datagram and handle its valid frames; returns how many."""
+        mav = self.mav
+        # one datagram is one parse: a truncated frame must not glue onto the next sender's datagram
+        mav.buf = bytearray()
+        mav.buf_index = 0
+        mav.expected_length = mavlink.HEADER_LEN_V1 + 2
+        mav.have_prefix_error = False
+        try:
+            msgs = mav.parse_buffer(data) or []
+        except Exception:  # noqa: BLE001 - hostile bytes must never take the vehicle down
+            self.stats.bad_frames += 1
+            return 0
+        frames = 0
+        for msg in msgs:
+            if isinstance(msg, mavlink.MAVLink_bad_data) or isinstance(msg, mavlink.MAVLink_unknown):
+                self.stats.bad_frames += 1
+                if getattr(msg, "reason", "") == "Invalid signature":
+                    self.stats.bad_signature += 1
+                continue
+            frames += 1
+            if self.tlog is not None:
+                self.tlog.write_frames(msg.get_msgbuf())
+            try:
+                handle(msg)
+            except Exception:  # noqa: BLE001 - a handler bug on one message never stops the vehicle
+                self.stats.bad_frames += 1
+        if frames:
+            self._add_remote(addr, now)
         return frames
 
     def _add_remote(self, addr: Address, now: float) -> None:

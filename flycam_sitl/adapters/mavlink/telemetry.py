@@ -76,6 +76,7 @@ class Snapshot:
     hdg_cdeg: list[int]
     groundspeed: list[float]
     cog_cdeg: list[int]
+    gps: list[tuple[int, int, int, int]] | None = None  # per vehicle (fix type, eph, epv, satellites); None: ideal
 
 
 def _clip_int(a: np.ndarray, lo: float, hi: float) -> list[int]:
@@ -96,13 +97,15 @@ def make_snapshot(
     load: float = 0.0,
     *,
     gravity: float | np.ndarray,
+    gps: list[tuple[int, int, int, int]] | None = None,
 ) -> Snapshot:
     """Telemetry for the whole fleet from the core state arrays (NED, FRD).
 
     ``x`` is each vehicle's position in its own local frame (origin at its spawn point, as every PX4 instance has its
     own EKF origin); ``spawn`` (B,3) places those origins in the fleet frame whose origin is ``home``. ``gravity``
     (scalar or (B,)) is the g of the simulated physics (the airframe's), so HIGHRES_IMU reports the specific force the
-    model produces: at rest exactly -g along body z.
+    model produces: at rest exactly -g along body z. ``x``, ``v``, ``R`` are what the vehicle reports (the truth, or
+    the estimate of apps/sitl/estimate.py), ``gps`` its GPS fix quality.
     """
     lat0, lon0, alt0 = home
     # the fleet's finite guard keeps the state finite; clipping keeps the integer fields in range
@@ -139,6 +142,7 @@ def make_snapshot(
         hdg_cdeg=_clip_int(hdg * 100.0, 0, 35999),
         groundspeed=gs.tolist(),
         cog_cdeg=_clip_int(cog * 100.0, 0, 35999),
+        gps=gps,
     )
 
 
@@ -163,9 +167,11 @@ def _system_time(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message
 
 def _gps_raw_int(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
     alt = s.alt_mm[b]
+    fix, eph, epv, sats = (mavlink.GPS_FIX_TYPE_3D_FIX, 80, 120, 12) if s.gps is None else s.gps[b]
+    h_acc, v_acc = (500, 800) if s.gps is None else (eph * 6, epv * 6)  # mm
     return mavlink.MAVLink_gps_raw_int_message(
-        s.time_usec, mavlink.GPS_FIX_TYPE_3D_FIX, s.lat[b], s.lon[b], alt, 80, 120,
-        min(int(s.groundspeed[b] * 100), 65534), s.cog_cdeg[b], 12, alt, 500, 800, 200, 0, 0,
+        s.time_usec, fix, s.lat[b], s.lon[b], alt, eph, epv,
+        min(int(s.groundspeed[b] * 100), 65534), s.cog_cdeg[b], sats, alt, h_acc, v_acc, 200, 0, 0,
     )  # fmt: skip
 
 
