@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flycam_sitl.adapters.config.toml_fields import ConfigError, Table, load_versioned, resolve_relative
+from flycam_sitl.adapters.config.world import WorldSpec, world_section
 from flycam_sitl.core.camera import CameraModel
 from flycam_sitl.core.formation import FormationParams, table_one_offsets
 from flycam_sitl.core.target import TRAJECTORIES, TargetTrajectory
@@ -74,6 +75,7 @@ class Mission:
     sensing: SensingSpec
     init: InitSpec
     law: FormationParams
+    world: WorldSpec = WorldSpec()  # the SITL's world for `fly` (docs/world.md); the campaign ignores it
 
     @property
     def dk(self) -> float:
@@ -287,6 +289,7 @@ def load_mission(path: str | Path) -> Mission:
     sensing, rho = _sensing(root)
     init = _init(root)
     law = _law(root, rho)
+    world = world_section(root)
     root.finish()
     _check_consistency(path, general, law, formation, init)
     for obj, prefix in ((target, "target"), (camera, "camera")):
@@ -298,5 +301,5 @@ def load_mission(path: str | Path) -> Mission:
         physics_rate_hz=general.physics_rate_hz, seed=general.seed, airframe_path=general.airframe_path,
         epsilon_m=general.epsilon_m, converge_m=general.converge_m,
         collision_distance_m=general.collision_distance_m, formation=formation, target=target, camera=camera,
-        sensing=sensing, init=init, law=law,
+        sensing=sensing, init=init, law=law, world=world,
     )

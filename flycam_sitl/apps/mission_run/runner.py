@@ -74,7 +74,7 @@ class Runner:
         cfg = FleetConfig(
             vehicles=n, airframe=m.airframe_path, base_port=base, gcs_port=gcs, api_local_base=api_local,
             gcs_local_base=gcs_local, speed=self.speed, tlog_dir=out / "tlogs", seed=m.seed,
-            physics_rate=m.physics_rate_hz, spawn=tuple((float(q[0]), float(q[1])) for q in start),
+            physics_rate=m.physics_rate_hz, spawn=tuple((float(q[0]), float(q[1])) for q in start), world=m.world,
         )
         self._say(f"fly {m.name}: {n} drones, speed x{self.speed:g}, {self.duration:g} s of mission -> {out}")
         sitl_log = open(out / "logs" / "sitl.log", "wb")  # noqa: SIM115 - closed below

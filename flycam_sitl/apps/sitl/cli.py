@@ -6,6 +6,7 @@ import argparse
 import math
 
 from flycam_sitl.apps import cli_types as ct
+from flycam_sitl.apps.sitl.world_cli import add_world_arguments, world_spec
 
 _PORT = ct.integer(0, 65535, "a port number")
 
@@ -35,12 +36,6 @@ def _home(text: str) -> tuple[float, float, float]:
     if not (-89 <= vals[0] <= 89 and -180 <= vals[1] <= 180 and -500 <= vals[2] <= 9000):
         raise argparse.ArgumentTypeError(f"home out of range: {text!r}")
     return (vals[0], vals[1], vals[2])
-
-
-
-
-
-
 
 
 def _spawn(text: str) -> tuple[tuple[float, float], ...]:
@@ -75,7 +70,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--home", type=_home, default=None, help="LAT,LON,ALT of the fleet origin")
     p.add_argument("--bind", default="127.0.0.1", help="local address of every socket (default 127.0.0.1)")
     p.add_argument("--tlog", default=None, metavar="DIR", help="write DIR/vehicle_NNN.tlog per vehicle")
-    p.add_argument("--seed", type=int, default=0, help="seed of the spawn jitter")
+    p.add_argument("--seed", type=int, default=0, help="seed of the spawn jitter, wind, estimate noise and link faults")
     p.add_argument("--signing-key", default=None, metavar="FILE", help="MAVLink 2 signing key file")
     p.add_argument("--physics-rate", type=ct.positive(), default=500.0, help="physics steps per sim second")
     p.add_argument("--frame-steps", type=int, default=5, help="physics steps per protocol frame")
@@ -86,6 +81,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--view", nargs="?", type=_PORT, const=8765, default=None, metavar="PORT",
                    help="also serve the live view on http://127.0.0.1:PORT/ (default 8765; docs/view.md)")
     p.add_argument("--log-level", default="info", choices=["debug", "info", "warning", "error"])
+    add_world_arguments(p)
     p.set_defaults(_parser=p)
 
 
@@ -127,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
         api_local_base=args.api_local_base, gcs_local_base=args.gcs_local_base, speed=args.speed,
         home=args.home or DEFAULT_HOME, bind=args.bind, tlog_dir=args.tlog, signing_key=key, seed=args.seed,
         physics_rate=args.physics_rate, frame_steps=args.frame_steps, spacing=args.spacing, truth_shm=_truth_name(args),
-        spawn=args.spawn,
+        spawn=args.spawn, world=world_spec(args),
     )  # fmt: skip
     problems = cfg.validate()
     if problems:

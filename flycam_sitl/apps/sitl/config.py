@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
+from flycam_sitl.adapters.config.world import WorldSpec
 from flycam_sitl.adapters.mavlink.geo import DEFAULT_HOME
 
 DEFAULT_AIRFRAME = Path(__file__).resolve().parents[3] / "vehicles" / "x500.toml"
@@ -31,6 +32,7 @@ class FleetConfig:
     spacing: float = 3.0  # m between vehicles on the ground (a row along east, with seeded jitter)
     truth_shm: str | None = None  # shared-memory block name for ground truth (see truth.py)
     spawn: tuple[tuple[float, float], ...] | None = None  # (north, east) m of each vehicle; None = the row
+    world: WorldSpec = field(default_factory=WorldSpec)  # wind, estimate noise, link faults (docs/world.md)
 
     def validate(self) -> list[str]:
         p: list[str] = []
@@ -66,7 +68,7 @@ class FleetConfig:
                 if close:
                     i, j = close[0]
                     p.append(f"spawn: vehicles {j + 1} and {i + 1} closer than 0.5 m")
-        return p
+        return p + [f"world {q}" for q in self.world.validate()]
 
     @property
     def dt(self) -> float:

@@ -2,7 +2,7 @@
 
 A frame is ``frame_steps`` physics steps (default 5 x 2 ms = 10 ms of sim time). Per frame:
 1. physics: ``core.sim.advance_inplace`` once for the whole fleet (once per distinct airframe if a vehicle's airframe
-   parameters were changed), setpoints held and propagated by the kernel;
+   parameters were changed), setpoints held and propagated by the kernel, the world's wind as input (world.py);
 2. vectorized bookkeeping: finite guard, finished ramps, yaw-rate integration;
 3. vehicle timers (10 Hz, staggered over the fleet);
 4. telemetry: the stream table says which (vehicle, link, message) are due; only those are encoded;
@@ -33,7 +33,8 @@ from flycam_sitl.apps.sitl.config import FleetConfig
 from flycam_sitl.apps.sitl.personality import PX4
 from flycam_sitl.apps.sitl.truth import TruthWriter
 from flycam_sitl.apps.sitl.vehicle import Vehicle
-from flycam_sitl.core.airframe import P_GRAVITY, Airframe
+from flycam_sitl.apps.sitl.world import World, world_params
+from flycam_sitl.core.airframe import P_DRAG, P_GRAVITY, Airframe
 from flycam_sitl.core.sim import advance_inplace
 from flycam_sitl.core.state import SL_X, VehicleState
 
@@ -73,6 +74,10 @@ class Fleet:
             spawn[:, :2] = np.asarray(config.spawn, dtype=np.float64)
         self.spawn = spawn
         self.arrays = FleetArrays(VehicleState.on_ground(np.zeros((n, 3))), self.airframe)
+        self.world = World(config.world, n, config.seed)  # wind, estimate noise, link faults (docs/world.md)
+        self._drag = config.world.drag_for(self.airframe.linear_drag)
+        self.arrays.params[:, P_DRAG] = self._drag
+        self._pumps: list[tuple[Link, Callable[..., None]]] = []  # links with held datagrams to release per frame
         self.personality = PX4  # the autopilot every vehicle simulates (apps/sitl/personality)
         rates = self.personality.default_rates
         self.streams = StreamTable(n, self.frame_dt, heartbeat_period=min(1.0, self.speed), default_rates=rates)
@@ -95,7 +100,7 @@ class Fleet:
         self.selector = selectors.DefaultSelector()
         self.truth: TruthWriter | None = None
         signing = SigningConfig(config.signing_key) if config.signing_key else None
-        self._specs = self.personality.param_specs(self.airframe)
+        self._specs = self.personality.param_specs(self.airframe) + world_params(config.world)
         self.vehicles: list[Vehicle] = []
         try:
             for i in range(n):
@@ -130,21 +135,25 @@ class Fleet:
             gcs_local = config.gcs_local_base + i
             links.append(self._open(f"gcs{i}", sysid, gcs_local, config.gcs_port, signing, tlog))
         self.links.append(links)
-        params = ParamTable(self._specs, {"MAV_SYS_ID": sysid})
+        params = ParamTable(self._specs, {"MAV_SYS_ID": sysid, "FC_DRAG": self._drag})
         v = Vehicle(i, sysid, self.arrays, self.streams, params, links, self._clock, config.home[2], self.personality)
         v.snapshot_fn = self.telemetry_snapshot
         lat0, lon0, alt0 = config.home
         v.local_frame = LocalFrame(lat0, lon0, alt0, float(self.spawn[i, 0]), float(self.spawn[i, 1]))
         params.on_change.append(self._param_changed)
+        params.on_change.append(lambda name, value: self.world.set_param(i, name, value, links))
         self.vehicles.append(v)
         for li, link in enumerate(links):
-            self.selector.register(link.sock, selectors.EVENT_READ, (link, self._handler(v, li)))
+            handler = self._handler(v, li)
+            self.selector.register(link.sock, selectors.EVENT_READ, (link, handler))
+            link.faults = self.world.link_faults(i, li)
+            self._pumps.append((link, handler))
 
     def _open(self, name: str, sysid: int, local: int, remote: int, signing: SigningConfig | None,
               tlog: TlogWriter | None) -> Link:  # fmt: skip
         cfg = self.config
         try:
-            return Link(name, sysid, cfg.bind, local, (cfg.remote_host, remote), signing, tlog)
+            return Link(name, sysid, cfg.bind, local, (cfg.remote_host, remote), signing, tlog, clock=self._clock)
         except OSError as exc:
             raise OSError(exc.errno, f"vehicle {sysid}: cannot bind {cfg.bind}:{local}: {exc.strerror}") from None
 
@@ -191,8 +200,10 @@ class Fleet:
             a = self.arrays
             st = a.state
             accel = (st.v - a.prev_v) / self.frame_dt
-            self._snap = make_snapshot(self.t, self.unix_start, self.config.home, st.x, st.v, st.R, st.omega, accel,
-                                       self.spawn, self.load, gravity=a.params[:, P_GRAVITY])  # fmt: skip
+            noise = self.world.noise  # the reported estimate: the truth plus its errors (estimate.py)
+            x, v, R = noise.apply(st.x, st.v, st.R)  # noqa: N806
+            self._snap = make_snapshot(self.t, self.unix_start, self.config.home, x, v, R, st.omega, accel, self.spawn,
+                                       self.load, gravity=a.params[:, P_GRAVITY], gps=noise.gps())  # fmt: skip
             self._snap_frame = self.frame
         return self._snap
 
@@ -206,14 +217,16 @@ class Fleet:
             inverse = inverse.reshape(-1)
             self._airframe_groups = [np.flatnonzero(inverse == g) for g in range(int(inverse.max()) + 1)]
         groups = self._airframe_groups
+        wind = self.world.step(self.frame_dt)  # None: still air
         with self._lock:
             if len(groups) == 1:
-                advance_inplace(st, sp, a.params[0], self.dt, self.config.frame_steps, True)
+                advance_inplace(st, sp, a.params[0], self.dt, self.config.frame_steps, True, wind=wind)
             else:  # vehicles whose airframe parameters were changed run in their own batch
                 for idx in groups:
                     sub_st = VehicleState(st.data[idx])
                     sub_sp = type(sp)(sp.data[idx])
-                    advance_inplace(sub_st, sub_sp, a.params[idx[0]], self.dt, self.config.frame_steps, True)
+                    advance_inplace(sub_st, sub_sp, a.params[idx[0]], self.dt, self.config.frame_steps, True,
+                                    wind=None if wind is None else wind[idx])  # fmt: skip
                     st.data[idx] = sub_st.data
                     sp.data[idx] = sub_sp.data
             self.frame += 1
@@ -245,6 +258,9 @@ class Fleet:
                 links[b][li].queue(BUILDERS[s](snap, b, vehicles[b]))
         # telemetry datagrams go out every FLUSH_EVERY frames per vehicle (staggered): half the system calls for at
         # most one frame (10 ms) of extra latency; command answers are flushed at once in _poll
+        for link, handler in self._pumps:  # datagrams the link fault models held back, now due
+            if link.faults is not None:
+                link.pump(handler)
         for vehicle_links in self._flush_groups[self.frame % FLUSH_EVERY]:
             for link in vehicle_links:
                 if link.has_pending():

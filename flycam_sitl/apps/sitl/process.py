@@ -17,6 +17,7 @@ import numpy as np
 
 from flycam_sitl.apps.sitl.config import FleetConfig
 from flycam_sitl.apps.sitl.truth import TruthReader
+from flycam_sitl.apps.sitl.world_cli import world_args
 
 
 def cli_args(config: FleetConfig, key_file: str | None = None) -> list[str]:
@@ -39,7 +40,7 @@ def cli_args(config: FleetConfig, key_file: str | None = None) -> list[str]:
         args.append("--spawn=" + ";".join(f"{n!r},{e!r}" for n, e in c.spawn))
     if key_file:
         args += ["--signing-key", key_file]
-    return args
+    return args + world_args(c.world)
 
 
 class FleetProcess:

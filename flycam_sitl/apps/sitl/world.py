@@ -1,0 +1,89 @@
+"""The world of a fleet at run time: wind per vehicle, estimate noise per vehicle, link faults per link; SIM_* params.
+
+Fleet-wide settings come from a :class:`~flycam_sitl.adapters.config.world.WorldSpec` (``sitl`` options or a
+mission file's ``[world]``); every vehicle's SIM_* parameters start at those values and a PARAM_SET changes that
+vehicle only. ``--seed`` drives everything: each process draws from its own generator seeded by ``(seed, stream,
+...)``, advanced by simulated time (once per frame), so the same seed gives the same world (docs/world.md).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from flycam_sitl.adapters.config.world import NoisePreset, WorldSpec
+from flycam_sitl.adapters.mavlink.link import Link
+from flycam_sitl.adapters.mavlink.link_faults import LinkFaults, LinkFaultSpec
+from flycam_sitl.adapters.mavlink.params import INT32, REAL32, ParamSpec
+from flycam_sitl.apps.sitl.estimate import EstimateNoise
+from flycam_sitl.core.wind import WindField
+
+F64 = np.ndarray
+# RNG stream numbers under the fleet seed (the fleet's own spawn jitter draws from default_rng(seed))
+_WIND, _NOISE, _LINK = 101, 102, 103
+_LINK_FIELDS = {"SIM_LINK_LOSS": "loss_pct", "SIM_LINK_LAT": "latency_ms", "SIM_LINK_JIT": "jitter_ms",
+                "SIM_LINK_DUP": "duplicate_pct", "SIM_LINK_REORD": "reorder_pct"}  # fmt: skip
+
+
+def world_params(spec: WorldSpec) -> list[ParamSpec]:
+    """The SIM_* parameters of every vehicle, with the fleet-wide settings as defaults."""
+    w, ln = spec.wind, spec.link
+    return [
+        ParamSpec("SIM_WIND_N", REAL32, w[0], -50.0, 50.0, "mean wind towards north (m/s, NED air velocity)"),
+        ParamSpec("SIM_WIND_E", REAL32, w[1], -50.0, 50.0, "mean wind towards east (m/s)"),
+        ParamSpec("SIM_WIND_D", REAL32, w[2], -50.0, 50.0, "mean wind downwards (m/s)"),
+        ParamSpec("SIM_GUST_SIGMA", REAL32, spec.gust_sigma, 0.0, 20.0, "gust standard deviation (m/s)"),
+        ParamSpec("SIM_GUST_TAU", REAL32, spec.gust_tau, 0.01, 600.0, "gust correlation time (s)"),
+        ParamSpec("SIM_NOISE", INT32, int(spec.noise), 0, max(NoisePreset), "estimate noise: 0 none, 1 sih, 2 poor"),
+        ParamSpec("SIM_LINK_LOSS", REAL32, ln.loss_pct, 0.0, 100.0, "datagram loss (%)"),
+        ParamSpec("SIM_LINK_LAT", REAL32, ln.latency_ms, 0.0, 10_000.0, "link latency (ms)"),
+        ParamSpec("SIM_LINK_JIT", REAL32, ln.jitter_ms, 0.0, 10_000.0, "extra latency U(0, jitter) (ms)"),
+        ParamSpec("SIM_LINK_DUP", REAL32, ln.duplicate_pct, 0.0, 100.0, "duplicated datagrams (%)"),
+        ParamSpec("SIM_LINK_REORD", REAL32, ln.reorder_pct, 0.0, 100.0, "datagrams held back 30 ms (%)"),
+    ]
+
+
+class World:
+    """Wind field, estimate noise and link fault settings of n vehicles."""
+
+    def __init__(self, spec: WorldSpec, n: int, seed: int) -> None:
+        problems = spec.validate()
+        if problems:
+            raise ValueError("; ".join(problems))
+        self.spec = spec
+        self.seed = int(seed)
+        mean = np.tile(np.asarray(spec.wind, dtype=np.float64), (n, 1))
+        self.wind = WindField(mean, np.full(n, spec.gust_sigma), np.full(n, spec.gust_tau),
+                              np.random.default_rng([self.seed, _WIND]))  # fmt: skip
+        self.noise = EstimateNoise([spec.noise] * n, np.random.default_rng([self.seed, _NOISE]))
+        self.links = [spec.link] * n
+
+    def link_faults(self, vehicle: int, link_index: int) -> LinkFaults | None:
+        """The fault model of one link of one vehicle (None for a perfect link)."""
+        spec = self.links[vehicle]
+        return LinkFaults(spec, [self.seed, _LINK, vehicle, link_index]) if spec.active else None
+
+    def step(self, dt: float) -> F64 | None:
+        """Advance gusts and estimate errors by one frame; the (B, 3) wind for the physics (None: still air)."""
+        self.noise.step(dt)
+        return self.wind.step(dt) if self.wind.active else None
+
+    def set_param(self, vehicle: int, name: str, value: float, links: list[Link]) -> None:
+        """Apply a SIM_* parameter of one vehicle (other names are ignored); ``links`` are that vehicle's links."""
+        b = vehicle
+        if name.startswith("SIM_WIND_"):
+            self.wind.mean[b, "NED".index(name[-1])] = value
+        elif name == "SIM_GUST_SIGMA":
+            self.wind.sigma[b] = value
+        elif name == "SIM_GUST_TAU":
+            self.wind.tau[b] = value
+        elif name == "SIM_NOISE":
+            self.noise.set_preset(b, NoisePreset(int(value)))
+        elif name in _LINK_FIELDS:
+            old = self.links[b]
+            fields = {f: getattr(old, f) for f in _LINK_FIELDS.values()} | {_LINK_FIELDS[name]: value}
+            self.links[b] = LinkFaultSpec(**fields)
+            for li, link in enumerate(links):
+                if link.faults is None:
+                    link.faults = self.link_faults(b, li)
+                else:
+                    link.faults.set_spec(self.links[b])
