@@ -36,7 +36,7 @@ class NoiseSpec:
     satellites: int  # mean satellites used (a slow random walk +-2 around it)
     eph_cm: int  # GPS_RAW_INT eph / epv (HDOP, VDOP x 100)
     epv_cm: int
-    fix_2d_below: float = -np.inf  # fix drops to 2D while the satellite process is below mean - this
+    fix_2d_below: float = np.inf  # fix drops to 2D while the satellite process is below -this (inf: never)
 
 
 #: the presets of SIM_NOISE / --noise
