@@ -76,7 +76,8 @@ class _Flight:
                 for i in range(N):
                     self.send(i, mavlink.MAVLink_command_long_message(i + 1, 1, 22, 0, NAN, 0, 0, NAN, NAN, NAN, NAN))
             if k == 300:
-                self.send(1, mavlink.MAVLink_param_set_message(2, 1, b"SIM_WIND_E", -4.0, mavlink.MAV_PARAM_TYPE_REAL32))
+                real32 = mavlink.MAV_PARAM_TYPE_REAL32
+                self.send(1, mavlink.MAVLink_param_set_message(2, 1, b"SIM_WIND_E", -4.0, real32))
             self.frame()
 
     def close(self) -> tuple[np.ndarray, list[list[bytes]]]:
