@@ -13,6 +13,7 @@ import pytest
 
 from flycam_sitl.adapters.config.mission import LAW_KEYS, LawKey, law_default, load_mission
 from flycam_sitl.adapters.config.toml_fields import ConfigError
+from flycam_sitl.adapters.config.world import WorldSpec
 from flycam_sitl.core.formation import FormationParams
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -118,7 +119,10 @@ def test_every_mission_file_loads_exactly_as_before_the_law_table() -> None:
     files = sorted((ROOT / "mission").glob("*.toml"))
     assert sorted(p.stem for p in files) == sorted(before) and len(files) == 8
     for p in files:
-        assert _plain(load_mission(p)) == before[p.stem], p.name
+        m = load_mission(p)
+        plain = _plain(m)
+        assert isinstance(plain, dict) and plain.pop("world") == _plain(WorldSpec())  # no [world]: the perfect world
+        assert plain == before[p.stem], p.name
 
 
 def test_the_law_table_covers_every_formation_parameter_once() -> None:
