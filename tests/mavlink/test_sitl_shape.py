@@ -13,6 +13,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 from sitl_gcs import fleet_ports
 
+from flycam_sitl.adapters.config.world import WorldSpec
 from flycam_sitl.adapters.mavlink.geo import EARTH_RADIUS
 from flycam_sitl.adapters.mavlink.telemetry import make_snapshot
 from flycam_sitl.apps.sitl import Fleet, FleetConfig
@@ -21,6 +22,7 @@ from flycam_sitl.apps.sitl.parameters import AIRFRAME_PARAMS
 from flycam_sitl.apps.sitl.personality import PERSONALITIES, PX4
 from flycam_sitl.apps.sitl.personality.px4_flight import RtlPhase
 from flycam_sitl.apps.sitl.personality.px4_params import PX4_PARAMS
+from flycam_sitl.apps.sitl.world import world_params
 from flycam_sitl.core.so3 import R_to_euler, R_to_quat, euler_to_R, quat_to_R, rot_z, rotate_z
 
 
@@ -155,7 +157,8 @@ def test_vehicle_routing_table_and_personality():
         assert hb.autopilot == mavlink.MAV_AUTOPILOT_PX4 and hb.custom_mode == (4 << 16) | (3 << 24)
         assert v.personality.rtl_phase is RtlPhase.START and v.mode.name == "HOLD"
         names = {s.name for s in v.params.specs}
-        assert names == {s.name for s in PX4_PARAMS} | set(AIRFRAME_PARAMS) and "COM_OF_LOSS_T" in names
+        world = {s.name for s in world_params(WorldSpec())}  # SIM_*: the vehicle's world (docs/world.md)
+        assert names == {s.name for s in PX4_PARAMS} | set(AIRFRAME_PARAMS) | world and "COM_OF_LOSS_T" in names
 
 
 def test_non_finite_reset_goes_through_disarm():
