@@ -132,3 +132,13 @@ def test_the_client_sees_the_estimate_noise_not_the_truth(tmp_path: Path) -> Non
     assert np.all(truth[:, 2] == 0.0)
     assert len(z) > 100 and np.std(z) > 0.02 and max(abs(v) for v in z) < 3.0
     assert gps and all(fix == 3 and 6 <= sats <= 18 for fix, sats in gps)
+
+
+def test_sim_link_loss_of_one_vehicle_silences_that_vehicle_only(tmp_path: Path) -> None:
+    f = _Flight(tmp_path, 1, WorldSpec())
+    assert f.fleet._pumps == []  # a perfect world: no fault model on any link
+    assert f.fleet.vehicles[0].params.set("SIM_LINK_LOSS", 100.0) is None
+    for _ in range(200):  # 2 s
+        f.frame()
+    _, got = f.close()
+    assert got[0] == [] and len(got[1]) > 50

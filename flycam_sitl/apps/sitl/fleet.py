@@ -77,7 +77,8 @@ class Fleet:
         self.world = World(config.world, n, config.seed)  # wind, estimate noise, link faults (docs/world.md)
         self._drag = config.world.drag_for(self.airframe.linear_drag)
         self.arrays.params[:, P_DRAG] = self._drag
-        self._pumps: list[tuple[Link, Callable[..., None]]] = []  # links with held datagrams to release per frame
+        self._handlers: list[tuple[Link, Callable[..., None]]] = []
+        self._pumps: list[tuple[Link, Callable[..., None]]] = []  # the links with a fault model (held datagrams)
         self.personality = PX4  # the autopilot every vehicle simulates (apps/sitl/personality)
         rates = self.personality.default_rates
         self.streams = StreamTable(n, self.frame_dt, heartbeat_period=min(1.0, self.speed), default_rates=rates)
@@ -141,13 +142,18 @@ class Fleet:
         lat0, lon0, alt0 = config.home
         v.local_frame = LocalFrame(lat0, lon0, alt0, float(self.spawn[i, 0]), float(self.spawn[i, 1]))
         params.on_change.append(self._param_changed)
-        params.on_change.append(lambda name, value: self.world.set_param(i, name, value, links))
+        params.on_change.append(lambda name, value: self._world_param(i, name, value))
         self.vehicles.append(v)
         for li, link in enumerate(links):
             handler = self._handler(v, li)
             self.selector.register(link.sock, selectors.EVENT_READ, (link, handler))
             link.faults = self.world.link_faults(i, li)
-            self._pumps.append((link, handler))
+            self._handlers.append((link, handler))
+        self._pumps = [(link, h) for link, h in self._handlers if link.faults is not None]
+
+    def _world_param(self, i: int, name: str, value: float) -> None:
+        self.world.set_param(i, name, value, self.links[i])  # a SIM_* parameter of vehicle i (world.py)
+        self._pumps = [(link, h) for link, h in self._handlers if link.faults is not None]
 
     def _open(self, name: str, sysid: int, local: int, remote: int, signing: SigningConfig | None,
               tlog: TlogWriter | None) -> Link:  # fmt: skip
@@ -259,8 +265,7 @@ class Fleet:
         # telemetry datagrams go out every FLUSH_EVERY frames per vehicle (staggered): half the system calls for at
         # most one frame (10 ms) of extra latency; command answers are flushed at once in _poll
         for link, handler in self._pumps:  # datagrams the link fault models held back, now due
-            if link.faults is not None:
-                link.pump(handler)
+            link.pump(handler)
         for vehicle_links in self._flush_groups[self.frame % FLUSH_EVERY]:
             for link in vehicle_links:
                 if link.has_pending():
