@@ -13,6 +13,7 @@ import pytest
 
 from flycam_sitl.adapters.config.mission import LAW_KEYS, LawKey, law_default, load_mission
 from flycam_sitl.adapters.config.toml_fields import ConfigError
+from flycam_sitl.adapters.config.world import WorldSpec
 from flycam_sitl.core.formation import FormationParams
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -121,6 +122,7 @@ def test_every_mission_file_loads_exactly_as_before_the_law_table() -> None:
         got = _plain(load_mission(p))
         assert isinstance(got, dict)
         params = dict(got.pop("autopilot_params"))  # type: ignore[arg-type]  # added after that commit
+        assert got.pop("world") == _plain(WorldSpec())  # no [world]: the perfect world
         assert got == before[p.stem], p.name
         assert params["MPC_XY_P"] == 2.0 and params["MPC_XY_VEL_P_ACC"] == 5.0, p.name
 

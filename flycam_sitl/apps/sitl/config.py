@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
+from flycam_sitl.adapters.config.world import WorldSpec
 from flycam_sitl.adapters.mavlink import addressing
 from flycam_sitl.adapters.mavlink.addressing import VehicleAddress
 from flycam_sitl.adapters.mavlink.geo import DEFAULT_HOME
@@ -36,6 +37,7 @@ class FleetConfig:
     truth_shm: str | None = None  # shared-memory block name for ground truth (see truth.py)
     spawn: tuple[tuple[float, float], ...] | None = None  # (north, east) m of each vehicle; None = the row
     autopilot: tuple[str, ...] = ("px4",)  # personality of vehicle i: autopilot[i % len] (apps/sitl/personality)
+    world: WorldSpec = field(default_factory=WorldSpec)  # wind, estimate noise, link faults (docs/world.md)
 
     def validate(self) -> list[str]:
         p = addressing.check(self.vehicles, self)
@@ -68,7 +70,7 @@ class FleetConfig:
                 if close:
                     i, j = close[0]
                     p.append(f"spawn: vehicles {j + 1} and {i + 1} closer than 0.5 m")
-        return p
+        return p + [f"world {q}" for q in self.world.validate()]
 
     def address(self, i: int) -> VehicleAddress:
         """Block, sysid and ports of vehicle i (the one rule, adapters/mavlink/addressing.py)."""

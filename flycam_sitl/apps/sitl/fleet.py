@@ -3,7 +3,8 @@
 A frame is ``frame_steps`` physics steps (default 5 x 2 ms = 10 ms of sim time). Per frame:
 1. physics: the position-control envelope (apps/sitl/envelope.py) rewrites the rows of the vehicles whose
    autopilot controls position, then ``core.sim.advance_inplace`` once for the whole fleet (once per distinct
-   airframe if a vehicle's airframe parameters were changed), setpoints held and propagated by the kernel;
+   airframe if a vehicle's airframe parameters were changed), setpoints held and propagated by the kernel, the
+   world's wind as input (world.py);
 2. vectorized bookkeeping: finite guard, finished ramps, yaw-rate integration;
 3. vehicle timers (10 Hz, staggered over the fleet);
 4. telemetry: the stream table says which (vehicle, link, message) are due; only those are encoded;
@@ -37,7 +38,8 @@ from flycam_sitl.apps.sitl.crash import CrashDetector
 from flycam_sitl.apps.sitl.personality import PERSONALITIES, Personality
 from flycam_sitl.apps.sitl.truth import TruthWriter
 from flycam_sitl.apps.sitl.vehicle import Vehicle
-from flycam_sitl.core.airframe import P_GRAVITY, Airframe
+from flycam_sitl.apps.sitl.world import World, world_params
+from flycam_sitl.core.airframe import P_DRAG, P_GRAVITY, Airframe
 from flycam_sitl.core.sim import PARALLEL_THRESHOLD, advance_inplace
 from flycam_sitl.core.state import SL_X, VehicleState
 
@@ -83,6 +85,11 @@ class Fleet:
         self.personality = self.personalities[0]
         self.crashes = CrashDetector(n)
         self.rebooting: set[int] = set()  # vehicles silent while they reboot (Vehicle.reboot)
+        self.world = World(config.world, n, config.seed)  # wind, estimate noise, link faults (docs/world.md)
+        self._drag = config.world.drag_for(self.airframe.linear_drag)
+        self.arrays.params[:, P_DRAG] = self._drag
+        self._handlers: list[tuple[Link, Callable[..., None]]] = []
+        self._pumps: list[tuple[Link, Callable[..., None]]] = []  # the links with a fault model (held datagrams)
         rates = self.personality.default_rates
         self.streams = StreamTable(n, self.frame_dt, heartbeat_period=min(1.0, self.speed), default_rates=rates)
         for i, kind in enumerate(self.personalities):
@@ -107,7 +114,8 @@ class Fleet:
         self.selector = selectors.DefaultSelector()
         self.truth: TruthWriter | None = None
         signing = SigningConfig(config.signing_key) if config.signing_key else None
-        self._specs = {kind: kind.param_specs(self.airframe) for kind in set(self.personalities)}
+        world = world_params(config.world)
+        self._specs = {kind: kind.param_specs(self.airframe) + world for kind in set(self.personalities)}
         self.vehicles: list[Vehicle] = []
         try:
             for i in range(n):
@@ -145,7 +153,8 @@ class Fleet:
             links.append(self._open(i, f"gcs{i}", sysid, addr.gcs_local, addr.gcs_port, signing, tlog))
         self.links.append(links)
         kind = self.personalities[i]
-        params = ParamTable(self._specs[kind], {kind.sysid_param: sysid}, bytewise=kind.bytewise_params)
+        params = ParamTable(self._specs[kind], {kind.sysid_param: sysid, "FC_DRAG": self._drag},
+                            bytewise=kind.bytewise_params)
         v = Vehicle(i, sysid, self.arrays, self.streams, params, links, self._clock, config.home[2], kind)
         v.snapshot_fn = self.telemetry_snapshot
         if not kind.envelope_at_start:
@@ -155,15 +164,24 @@ class Fleet:
         lat0, lon0, alt0 = config.home
         v.local_frame = LocalFrame(lat0, lon0, alt0, float(self.spawn[i, 0]), float(self.spawn[i, 1]))
         params.on_change.append(self._param_changed)
+        params.on_change.append(lambda name, value: self._world_param(i, name, value))
         self.vehicles.append(v)
         for li, link in enumerate(links):
-            self.selector.register(link.sock, selectors.EVENT_READ, (link, self._handler(v, li)))
+            handler = self._handler(v, li)
+            self.selector.register(link.sock, selectors.EVENT_READ, (link, handler))
+            link.faults = self.world.link_faults(i, li)
+            self._handlers.append((link, handler))
+        self._pumps = [(link, h) for link, h in self._handlers if link.faults is not None]
+
+    def _world_param(self, i: int, name: str, value: float) -> None:
+        self.world.set_param(i, name, value, self.links[i])  # a SIM_* parameter of vehicle i (world.py)
+        self._pumps = [(link, h) for link, h in self._handlers if link.faults is not None]
 
     def _open(self, i: int, name: str, sysid: int, local: int, remote: int, signing: SigningConfig | None,
               tlog: TlogWriter | None) -> Link:  # fmt: skip
         cfg = self.config
         try:
-            return Link(name, sysid, cfg.bind, local, (cfg.remote_host, remote), signing, tlog)
+            return Link(name, sysid, cfg.bind, local, (cfg.remote_host, remote), signing, tlog, clock=self._clock)
         except OSError as exc:
             raise OSError(exc.errno, f"vehicle {i} (sysid {sysid}): cannot bind {cfg.bind}:{local}: "
                                      f"{exc.strerror}") from None  # fmt: skip
@@ -206,8 +224,10 @@ class Fleet:
             a = self.arrays
             st = a.state
             accel = (st.v - a.prev_v) / self.frame_dt
-            self._snap = make_snapshot(self.t, self.unix_start, self.config.home, st.x, st.v, st.R, st.omega, accel,
-                                       self.spawn, self.load, gravity=a.params[:, P_GRAVITY])  # fmt: skip
+            noise = self.world.noise  # the reported estimate: the truth plus its errors (estimate.py)
+            x, v, R = noise.apply(st.x, st.v, st.R)  # noqa: N806
+            self._snap = make_snapshot(self.t, self.unix_start, self.config.home, x, v, R, st.omega, accel, self.spawn,
+                                       self.load, gravity=a.params[:, P_GRAVITY], gps=noise.gps())  # fmt: skip
             self._snap_frame = self.frame
         return self._snap
 
@@ -222,15 +242,17 @@ class Fleet:
             inverse = inverse.reshape(-1)
             self._airframe_groups = [np.flatnonzero(inverse == g) for g in range(int(inverse.max()) + 1)]
         groups = self._airframe_groups
+        wind = self.world.step(self.frame_dt)  # None: still air
         with self._lock:
             a.envelope_frame(self.frame_dt)
             if len(groups) == 1:
-                advance_inplace(st, sp, a.params[0], self.dt, self.config.frame_steps, True)
+                advance_inplace(st, sp, a.params[0], self.dt, self.config.frame_steps, True, wind=wind)
             else:  # vehicles whose airframe parameters were changed run in their own batch
                 for idx in groups:
                     sub_st = VehicleState(st.data[idx])
                     sub_sp = type(sp)(sp.data[idx])
-                    advance_inplace(sub_st, sub_sp, a.params[idx[0]], self.dt, self.config.frame_steps, True)
+                    advance_inplace(sub_st, sub_sp, a.params[idx[0]], self.dt, self.config.frame_steps, True,
+                                    wind=None if wind is None else wind[idx])  # fmt: skip
                     st.data[idx] = sub_st.data
                     sp.data[idx] = sub_sp.data
             self.frame += 1
@@ -266,6 +288,8 @@ class Fleet:
                     links[b][li].queue(BUILDERS[s](snap, b, vehicles[b]))
         # telemetry datagrams go out every FLUSH_EVERY frames per vehicle (staggered): half the system calls for at
         # most one frame (10 ms) of extra latency; command answers are flushed at once in _poll
+        for link, handler in self._pumps:  # datagrams the link fault models held back, now due
+            link.pump(handler)
         for vehicle_links in self._flush_groups[self.frame % FLUSH_EVERY]:
             for link in vehicle_links:
                 if link.has_pending():
