@@ -170,4 +170,6 @@ def test_view_cli_errors(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_modes_table_is_every_flight_mode() -> None:
-    assert set(MODES) == set(FlightMode) and len(MODES) == len(FlightMode)
+    from flycam_sitl.adapters.mavlink.copter_modes import CopterMode
+
+    assert set(MODES) == set(FlightMode) | set(CopterMode) and len(MODES) == len(FlightMode) + len(CopterMode)

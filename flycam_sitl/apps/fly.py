@@ -22,6 +22,8 @@ from flycam_sitl.apps import cli_types as ct
 
 _SECONDS = ct.number(0.0, 3600.0, lo_open=True, unit="s")
 _SPEED = ct.number(0.05, 20.0)
+#: --autopilot choice -> the SITL's per-vehicle autopilot list (cycled over the fleet)
+AUTOPILOTS = {"px4": ("px4",), "ardupilot": ("ardupilot",), "mixed": ("px4", "ardupilot")}
 
 HELP = "run a mission end to end: SITL fleet + target + one agent per drone over Zenoh; write metrics and plots"
 
@@ -43,6 +45,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "(0 = one process per drone, default; docs/agent.md)")
     p.add_argument("--view", nargs="?", type=ct.integer(1, 65535, "a port number"), const=8765, default=None,
                    metavar="PORT", help="serve the live view on http://127.0.0.1:PORT/ (default 8765; docs/view.md)")
+    p.add_argument("--autopilot", choices=list(AUTOPILOTS), default="px4",
+                   help="autopilot the SITL vehicles simulate: px4, ardupilot (ArduCopter) or mixed (alternating, "
+                        "px4 first); the agents detect it (docs/ardupilot.md)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
 
 
@@ -61,7 +66,8 @@ def run(args: argparse.Namespace) -> int:
 
     runner = Runner(mission, out, duration=args.duration or mission.duration_s, speed=args.speed,
                     startup_timeout=args.startup_timeout, progress=not args.quiet, setpoint=args.setpoint,
-                    accel_lead=args.accel_lead, agent_hosts=args.agent_hosts, view_port=args.view)  # fmt: skip
+                    accel_lead=args.accel_lead, agent_hosts=args.agent_hosts, view_port=args.view,
+                    autopilot=AUTOPILOTS[args.autopilot])  # fmt: skip
 
     def _stop(signum: int, _frame: object) -> None:
         raise KeyboardInterrupt(f"signal {signum}")  # unwinds through the runner's cleanup (children, fleet)

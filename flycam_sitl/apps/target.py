@@ -70,6 +70,12 @@ class _Clock:
     def start(self, timeout: float = 60.0) -> None:
         if self.link is not None:
             self.link.wait_vehicle(timeout, need_position=False)
+            from flycam_sitl.adapters.mavlink.client import control
+
+            try:
+                control.request_clock(self.link)  # ArduPilot: nothing with a time stamp streams until asked
+            except control.CommandFailed as exc:
+                log.warning("target clock: %s", exc)
             deadline = time.monotonic() + timeout
             while not self.link.clock.valid and time.monotonic() < deadline:
                 self.link.poll(0.05)

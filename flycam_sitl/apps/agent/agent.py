@@ -35,7 +35,6 @@ __all__ = ["Agent", "AgentConfig", "origin_from_home"]
 
 log = logging.getLogger("flycam_sitl.agent")
 
-STREAM_BEFORE_OFFBOARD_S = 1.3  # PX4 wants the setpoint stream present > 1 s before OFFBOARD
 TICK_TOLERANCE_S = 1e-3  # a stamp this close before a tick counts (stamps are truncated to whole us / ms)
 LINK_LOST_S = 1.0  # wall seconds without telemetry -> "vehicle link lost" (setpoints have stopped already)
 COMMAND_RETRY_S = 1.0  # vehicle s between tries of a refused arm/take-off (PX4 refuses arming for ~5 s after boot)
@@ -133,8 +132,11 @@ class Agent:
             signal.signal(signal.SIGTERM, self._on_sigterm)
         with VehicleLink(cfg.mavlink_url, cfg.sysid) as link:
             log.info("agent %d: waiting for a vehicle on %s", cfg.agent_id, cfg.mavlink_url)
-            link.wait_vehicle(cfg.connect_timeout_s)
+            deadline = time.monotonic() + cfg.connect_timeout_s
+            link.wait_vehicle(cfg.connect_timeout_s, need_position=False)
+            # ask before waiting: ArduPilot streams nothing until asked (PX4 streams these anyway)
             request_streams(link, cfg.agent_id)
+            link.wait_vehicle(max(deadline - time.monotonic(), 0.0))
             self._resolve_origin(link)
             return self._loop(link)
 
@@ -221,7 +223,7 @@ class Agent:
         if self.phase is Phase.CONNECT:
             tm = link.tm
             if tm.armed and -tm.x[2] > AIRBORNE_M:  # already flying (agent restarted)
-                self._enter_offboard(st, link.tm.t)
+                self._enter_offboard(st, link.tm.t, link)
             else:
                 self._set_phase(Phase.TAKEOFF)
                 st.wait = ph.command_wait(self.cfg.takeoff_timeout_s).start(tm.t)
@@ -242,7 +244,7 @@ class Agent:
                 return None
             try:
                 if not tm.armed:
-                    control.arm(link)
+                    control.arm_for_takeoff(link)  # ArduCopter: GUIDED first
                 control.takeoff(link, self.takeoff_alt)
             except control.CommandFailed as exc:
                 log.warning("agent %d: %s; retrying in %g s", cfg.agent_id, exc, COMMAND_RETRY_S)
@@ -255,7 +257,7 @@ class Agent:
         if signal_ is not TakeoffSignal.NONE:
             log.info("agent %d: take-off complete (%s): %s", cfg.agent_id, signal_.value, ph.vehicle_values(link.tm))
             self.setpoints.hold_at_altitude(link, self.takeoff_alt)
-            self._enter_offboard(st, t)
+            self._enter_offboard(st, t, link)
         elif st.wait.expired(t):
             airborne = -tm.x[2] > AIRBORNE_M or tm.landed_state is LandedState.IN_AIR
             return self._takeoff_timeout(st, t, link, airborne)
@@ -269,19 +271,20 @@ class Agent:
         if airborne and wait.outcome is Outcome.GO_ON:
             log.warning(wait.message(self.cfg.agent_id, t, last))
             self.setpoints.hold_at_altitude(link, self.takeoff_alt)
-            self._enter_offboard(st, t)
+            self._enter_offboard(st, t, link)
             return None
         log.error(wait.message(self.cfg.agent_id, t, last, Outcome.GIVE_UP))
         return wait.exit_code
 
-    def _enter_offboard(self, st: TickState, t: float) -> None:
+    def _enter_offboard(self, st: TickState, t: float, link: VehicleLink) -> None:
         self._set_phase(Phase.OFFBOARD)
-        st.retry_at = t + STREAM_BEFORE_OFFBOARD_S
+        st.retry_at = t + link.tm.flavour.offboard_stream_s
         st.wait = ph.offboard_wait(self.cfg.offboard_timeout_s).start(t)
 
     def _step_offboard(self, link: VehicleLink, st: TickState) -> ExitCode | None:
-        """Stream hold setpoints; DO_SET_MODE OFFBOARD once they flowed STREAM_BEFORE_OFFBOARD_S (again every
-        STREAM_BEFORE_OFFBOARD_S until the heartbeat shows it, PX4 accepts and then may not switch)."""
+        """Stream hold setpoints; DO_SET_MODE OFFBOARD (ArduCopter: GUIDED) once they flowed the flavour's
+        offboard_stream_s (PX4 1.3 s; again every max(that, COMMAND_RETRY_S) until the heartbeat shows it: PX4
+        accepts and then may not switch)."""
         tm, t = link.tm, link.tm.t
         self.setpoints.hold(link)
         if tm.mode is ModeKind.OFFBOARD:
@@ -293,7 +296,7 @@ class Agent:
             log.error(st.wait.message(self.cfg.agent_id, t, ph.vehicle_values(tm)))
             return st.wait.exit_code
         if t >= st.retry_at:
-            st.retry_at = t + STREAM_BEFORE_OFFBOARD_S
+            st.retry_at = t + max(tm.flavour.offboard_stream_s, COMMAND_RETRY_S)
             try:
                 control.offboard(link)
             except control.CommandFailed as exc:

@@ -19,13 +19,17 @@ HOME_TIMEOUT_S = 10.0  # wall s to wait for HOME_POSITION (outcome: give up, the
 
 
 def request_streams(link: VehicleLink, agent_id: int) -> None:
-    """SET_MESSAGE_INTERVAL for what the agent reads (a refusal keeps the default rate, logged)."""
+    """SET_MESSAGE_INTERVAL for what the agent reads (a refusal keeps the default rate, logged). Sent before the
+    agent waits for telemetry: ArduPilot streams nothing until asked (and ATTITUDE_QUATERNION is in none of its
+    REQUEST_DATA_STREAM groups), PX4 streams these anyway and takes the rates."""
     # 50 Hz position/attitude; HIGHRES_IMU (microsecond stamps) at 100 Hz so that every position, stamped in
-    # whole milliseconds, has a same-instant microsecond stamp (0.5 ms of error is 1 mm at 2 m/s)
-    # streams the agent does not read are switched off on this (its own) link: less parsing per tick
+    # whole milliseconds, has a same-instant microsecond stamp (0.5 ms of error is 1 mm at 2 m/s); the landed
+    # state (EXTENDED_SYS_STATE) for the take-off; streams the agent does not read are switched off on this (its
+    # own) link: less parsing per tick
     for mid, hz in ((mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 50.0),
                     (mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, 50.0),
                     (mavlink.MAVLINK_MSG_ID_HIGHRES_IMU, 100.0),
+                    (mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 5.0),
                     (mavlink.MAVLINK_MSG_ID_ATTITUDE, 0.0),
                     (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 0.0)):  # fmt: skip
         try:
@@ -48,10 +52,19 @@ def origin_from_home(home: tuple[float, float, float], geo_origin: tuple[float, 
 
 
 def origin_from_vehicle(link: VehicleLink, geo_origin: tuple[float, float, float]) -> np.ndarray:
-    """The LOCAL_NED origin from the vehicle's HOME_POSITION; TimeoutError after HOME_TIMEOUT_S without one."""
+    """The LOCAL_NED origin from the vehicle's HOME_POSITION (asked for with REQUEST_MESSAGE if it did not come
+    within a second: ArduPilot sends it once, when its EKF origin is set); TimeoutError after HOME_TIMEOUT_S."""
     deadline = time.monotonic() + HOME_TIMEOUT_S
+    ask_at = time.monotonic() + 1.0
     while link.tm.home_lat_lon_alt is None and time.monotonic() < deadline:
         link.poll(0.05)
+        if link.tm.home_lat_lon_alt is None and time.monotonic() >= ask_at:
+            ask_at = time.monotonic() + 2.0
+            try:
+                control.command(link, mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_HOME_POSITION,
+                                retries=1)  # fmt: skip
+            except control.CommandFailed as exc:
+                log.debug("HOME_POSITION request: %s", exc)
     if link.tm.home_lat_lon_alt is None:
         raise TimeoutError(f"no HOME_POSITION from the vehicle within {HOME_TIMEOUT_S:g} s: give --local-origin N,E,D")
     return origin_from_home(link.tm.home_lat_lon_alt, geo_origin, link.tm.home_local)

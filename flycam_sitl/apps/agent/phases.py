@@ -85,8 +85,10 @@ class TakeoffWatch:
 
     - the mode was TAKEOFF (or the landed state TAKEOFF) and is now HOLD: the autopilot says it is done (PX4);
     - the autopilot's take-off was seen and EXTENDED_SYS_STATE now says IN_AIR outside the TAKEOFF mode;
-    - fallback (an autopilot without a take-off mode, e.g. ArduCopter in GUIDED, or a missed TAKEOFF heartbeat):
-      the mode is not TAKEOFF and the relative altitude is within :func:`takeoff_tolerance` of the target, with no
+    - while the mode or the landed state says TAKEOFF (ArduCopter has no take-off mode: its landed state is TAKEOFF
+      during a GUIDED take-off, then IN_AIR), never complete;
+    - fallback (no such signal, e.g. EXTENDED_SYS_STATE not streamed, or a missed TAKEOFF heartbeat): the mode is
+      not TAKEOFF and the relative altitude is within :func:`takeoff_tolerance` of the target, with no
       condition on the vertical speed (a real SIH estimate wanders +-1 m at 0.1-0.6 m/s while hovering).
     """
 
@@ -96,8 +98,8 @@ class TakeoffWatch:
     def update(self, mode: ModeKind, landed: LandedState, altitude: float) -> TakeoffSignal:
         if mode is ModeKind.TAKEOFF or landed is LandedState.TAKEOFF:
             self.seen_takeoff = True
-        if mode is ModeKind.TAKEOFF:
-            return TakeoffSignal.NONE
+        if mode is ModeKind.TAKEOFF or landed is LandedState.TAKEOFF:
+            return TakeoffSignal.NONE  # the autopilot says it is still taking off (ArduCopter GUIDED: landed state)
         if self.seen_takeoff and mode is ModeKind.HOLD:
             return TakeoffSignal.AUTOPILOT_MODE
         if self.seen_takeoff and landed is LandedState.IN_AIR:

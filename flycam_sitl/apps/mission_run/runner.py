@@ -28,7 +28,8 @@ from flycam_sitl.core.state import VehicleState
 class Runner:
     def __init__(self, mission: Mission, out: Path, duration: float, speed: float = 1.0,
                  startup_timeout: float = 120.0, progress: bool = True, setpoint: str = "va",
-                 accel_lead: float = 0.2, agent_hosts: int = 0, view_port: int | None = None) -> None:  # fmt: skip
+                 accel_lead: float = 0.2, agent_hosts: int = 0, view_port: int | None = None,
+                 autopilot: tuple[str, ...] = ("px4",)) -> None:  # fmt: skip
         self.mission = mission
         self.out = out
         self.duration = duration
@@ -39,6 +40,8 @@ class Runner:
         self.accel_lead = accel_lead
         self.agent_hosts = agent_hosts  # 0: one agent process per drone; K: the agents in K hosts (docs/agent.md)
         self.view_port = view_port  # serve the live view (docs/view.md) on this port
+        self.autopilot = autopilot  # the SITL's per-vehicle autopilot list (FleetConfig.autopilot: cycles)
+        self.flavours: list[str] = []  # the autopilot of vehicle (camera) i, recorded in metrics.json
         self.children: list[Child] = []
         self.fleet: Any = None
         self.cpu: dict[str, float] = {}
@@ -75,7 +78,9 @@ class Runner:
             vehicles=n, airframe=m.airframe_path, base_port=base, gcs_port=gcs, api_local_base=api_local,
             gcs_local_base=gcs_local, speed=self.speed, tlog_dir=out / "tlogs", seed=m.seed,
             physics_rate=m.physics_rate_hz, spawn=tuple((float(q[0]), float(q[1])) for q in start),
+            autopilot=self.autopilot,
         )
+        self.flavours = [cfg.autopilot_of(i) for i in range(n)]
         self._say(f"fly {m.name}: {n} drones, speed x{self.speed:g}, {self.duration:g} s of mission -> {out}")
         sitl_log = open(out / "logs" / "sitl.log", "wb")  # noqa: SIM115 - closed below
         fleet = FleetProcess(cfg, stderr=sitl_log.fileno())
@@ -90,7 +95,8 @@ class Runner:
                 self._say(f"  live view: http://127.0.0.1:{self.view_port}/")
             self.children.append(Child("target", [
                 "target", "--mission", mpath, "--zenoh", str(zfile), "--fleet", fleet_name,
-                "--clock", f"mavlink:udpin:127.0.0.1:{gcs}", "--wait-agents", str(n)], out / "logs" / "target.log"))
+                "--clock", f"mavlink:udpout:127.0.0.1:{gcs_local}",  # vehicle 0's GCS link, spoken to alone
+                "--wait-agents", str(n)], out / "logs" / "target.log"))
             for name, log_name, host in self._agent_hosts(base, spawn, start, zfile, fleet_name):
                 cfg_path = dump_agent_host(host, out / "agents" / f"{log_name}.toml")
                 log_path = out / "logs" / f"{log_name}.log"
@@ -223,7 +229,7 @@ class Runner:
             "speed": self.speed, "setpoint": self.setpoint, "accel_lead_s": self.accel_lead,
             "wall_s": round(rec["wall_s"], 2),
             "real_time_factor": round(float(t[-1]) / max(rec["mission_wall_s"], 1e-9), 3) if len(t) else None,
-            "target_t0_sim_s": t0, "exit_codes": codes, "process_cpu_s": self.cpu,
+            "target_t0_sim_s": t0, "exit_codes": codes, "process_cpu_s": self.cpu, "autopilot": self.flavours,
         }
         metrics = mx.summarize(m, s, x, extra)
         (self.out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")

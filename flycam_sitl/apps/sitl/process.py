@@ -37,6 +37,8 @@ def cli_args(config: FleetConfig, key_file: str | None = None) -> list[str]:
     if c.spawn is not None:
         # "=" form: a list starting with a negative number must not look like an option to argparse
         args.append("--spawn=" + ";".join(f"{n!r},{e!r}" for n, e in c.spawn))
+    if tuple(c.autopilot) != ("px4",):
+        args += ["--autopilot", ",".join(c.autopilot)]
     if key_file:
         args += ["--signing-key", key_file]
     return args

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from flycam_sitl.adapters.mavlink.copter_modes import CopterMode
 from flycam_sitl.adapters.mavlink.modes import FlightMode
 from flycam_sitl.apps.sitl.truth import create_block, release_block
 
@@ -24,7 +25,8 @@ if TYPE_CHECKING:
     from flycam_sitl.apps.sitl.fleet import Fleet
 
 HEADER = 4
-MODES: tuple[FlightMode, ...] = tuple(FlightMode)  # mode column = index into this tuple
+#: mode column = index into this tuple: PX4's modes, then ArduCopter's (a fleet may mix them)
+MODES: tuple[enum.Enum, ...] = (*FlightMode, *CopterMode)
 STATUS_PERIOD_S = 0.1  # sim seconds between writes
 
 

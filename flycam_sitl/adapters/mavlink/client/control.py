@@ -1,6 +1,7 @@
-"""Commands and setpoints for a PX4-compatible autopilot (COMMAND_LONG + COMMAND_ACK, PARAM_SET, offboard stream).
+"""Commands and setpoints for a PX4 or ArduPilot autopilot (COMMAND_LONG + COMMAND_ACK, PARAM_SET, setpoint stream).
 
-Mode numbers and take-off parameters come from the link's flavour (:mod:`.flavour`, chosen from HEARTBEAT.autopilot).
+Mode numbers, take-off parameters and the mode to arm in come from the link's flavour (:mod:`.flavour`, chosen from
+HEARTBEAT.autopilot); ArduCopter's GUIDED is requested as ModeKind.OFFBOARD, its LOITER as HOLD.
 PX4 conventions used (px4_custom_mode.h, commander): DO_SET_MODE param1 = CUSTOM_MODE_ENABLED (| SAFETY_ARMED),
 param2 = main mode, param3 = sub mode; OFFBOARD = main 6 and is accepted only while a setpoint stream is present
 (> ~1 s); NAV_TAKEOFF with NaN altitude climbs to MIS_TAKEOFF_ALT; loss of the setpoint stream for COM_OF_LOSS_T
@@ -92,9 +93,24 @@ def arm(link: VehicleLink) -> None:
     require(command(link, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0), "arm")
 
 
+def arm_for_takeoff(link: VehicleLink) -> None:
+    """Select the flavour's take-off mode first if it has one (ArduCopter: GUIDED), then arm."""
+    kind = link.tm.flavour.arm_mode
+    if kind is not None and link.tm.mode is not kind:
+        set_mode(link, kind)
+    arm(link)
+
+
+def request_clock(link: VehicleLink, hz: float = 20.0) -> None:
+    """Ask for SYSTEM_TIME at ``hz`` if the autopilot streams nothing unasked (ArduPilot): a time-stamp source for
+    :class:`~.clock.VehicleClock` on a link that reads no other telemetry."""
+    if link.tm.flavour.quiet_until_asked:
+        require(set_message_rate(link, mavlink.MAVLINK_MSG_ID_SYSTEM_TIME, hz), "SYSTEM_TIME stream")
+
+
 def takeoff(link: VehicleLink, altitude_m: float) -> None:
     """Climb to ``altitude_m`` above home the flavour's way (PX4: PARAM_SET MIS_TAKEOFF_ALT, NAV_TAKEOFF with NaN
-    altitude)."""
+    altitude; ArduCopter: NAV_TAKEOFF with the altitude in param7, no parameter)."""
     flavour = link.tm.flavour
     try:
         cmd_params = flavour.takeoff_command(altitude_m)

@@ -1,11 +1,12 @@
 """What differs between autopilots, as seen by a companion computer: one *flavour* object per autopilot family.
 
 A flavour decodes HEARTBEAT.custom_mode into a flavour-independent :class:`ModeKind`, says how to request a mode
-(DO_SET_MODE parameters) and how to command a take-off (parameters to set, NAV_TAKEOFF parameters). The link picks
-the flavour from HEARTBEAT.autopilot (:func:`flavour_for`); the agent only ever compares ModeKinds and
-:class:`LandedState` members. PX4 is the only flavour implemented: an ArduPilot flavour (custom_mode = Copter mode
-number, GUIDED = 4 as the companion-control mode, NAV_TAKEOFF with the altitude in param7 and no parameter) would be
-a second instance of the same interface registered in ``_BY_AUTOPILOT``, not a branch in the agent.
+(DO_SET_MODE parameters), how to command a take-off (parameters to set, NAV_TAKEOFF parameters, the mode to select
+before arming) and what the autopilot streams unasked. The link picks the flavour from HEARTBEAT.autopilot
+(:func:`flavour_for`); the agent only ever compares ModeKinds and :class:`LandedState` members and reads these
+attributes, never the autopilot number. Two flavours: :class:`Px4Flavour` (PX4) and :class:`ArduPilotFlavour`
+(ArduCopter: custom_mode = Copter mode number, GUIDED = the companion-control mode, NAV_TAKEOFF with the altitude in
+param7, GUIDED before arming); any other autopilot gets :class:`UnknownFlavour`.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from typing import Protocol
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from flycam_sitl.adapters.mavlink.copter_modes import CopterMode, copter_mode, copter_mode_name
 from flycam_sitl.adapters.mavlink.modes import (
     MAIN_AUTO,
     MAIN_OFFBOARD,
@@ -69,6 +71,22 @@ class Flavour(Protocol):
     @property
     def name(self) -> str: ...
 
+    @property
+    def arm_mode(self) -> ModeKind | None:
+        """The mode to select before arming for a take-off (None: arm in whatever mode the vehicle is in)."""
+        ...
+
+    @property
+    def offboard_stream_s(self) -> float:
+        """Seconds of setpoint stream the autopilot wants before it accepts the OFFBOARD-kind mode."""
+        ...
+
+    @property
+    def quiet_until_asked(self) -> bool:
+        """True: the autopilot streams (almost) nothing until a client asks (ArduPilot), so ask for every stream,
+        clock ones included."""
+        ...
+
     def kind(self, custom_mode: int) -> ModeKind: ...
 
     def mode_name(self, custom_mode: int) -> str: ...
@@ -85,6 +103,9 @@ class Px4Flavour:
     """PX4 (px4_custom_mode.h): custom_mode = main << 16 | sub << 24; OFFBOARD = main 6; AUTO sub modes."""
 
     name: str = "PX4"
+    arm_mode: ModeKind | None = None
+    offboard_stream_s: float = 1.3  # PX4 wants the setpoint stream present > 1 s before OFFBOARD
+    quiet_until_asked: bool = False
     #: parameter that sets the NAV_TAKEOFF altitude (NaN altitude in the command)
     takeoff_altitude_param: str = "MIS_TAKEOFF_ALT"
 
@@ -120,12 +141,60 @@ _PX4_AUTO_KINDS = {SUB_LOITER: ModeKind.HOLD, SUB_TAKEOFF: ModeKind.TAKEOFF, SUB
                    SUB_RTL: ModeKind.RTL, SUB_READY: ModeKind.READY}  # fmt: skip
 
 
+_COPTER_KINDS = {CopterMode.GUIDED: ModeKind.OFFBOARD, CopterMode.LOITER: ModeKind.HOLD,
+                 CopterMode.BRAKE: ModeKind.HOLD, CopterMode.LAND: ModeKind.LAND, CopterMode.RTL: ModeKind.RTL,
+                 CopterMode.SMART_RTL: ModeKind.RTL}  # fmt: skip
+#: the mode requested for each kind (BRAKE and SMART_RTL are only recognised)
+_COPTER_REQUEST = {ModeKind.OFFBOARD: CopterMode.GUIDED, ModeKind.HOLD: CopterMode.LOITER,
+                   ModeKind.LAND: CopterMode.LAND, ModeKind.RTL: CopterMode.RTL}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class ArduPilotFlavour:
+    """ArduCopter (ArduCopter/mode.h): custom_mode = Copter mode number; GUIDED (4) is the companion-control mode
+    (ModeKind.OFFBOARD), LOITER (5) / BRAKE (17) are HOLD. No take-off mode: GUIDED, arm, NAV_TAKEOFF with the
+    altitude in param7 (a NaN altitude crashes real ArduCopter SITL: never sent), no parameter. Streams are off until
+    asked (SET_MESSAGE_INTERVAL). Setpoint loss: GUIDED keeps a velocity/acceleration target GUID_TIMEOUT (3 s), then
+    brakes and hovers, staying in GUIDED (no failsafe mode change, unlike PX4's offboard loss)."""
+
+    name: str = "ArduPilot"
+    arm_mode: ModeKind | None = ModeKind.OFFBOARD
+    offboard_stream_s: float = 0.0  # GUIDED takes targets at once (and is the take-off mode already)
+    quiet_until_asked: bool = True
+
+    def kind(self, custom_mode: int) -> ModeKind:
+        mode = copter_mode(custom_mode)
+        return ModeKind.OTHER if mode is None else _COPTER_KINDS.get(mode, ModeKind.OTHER)
+
+    def mode_name(self, custom_mode: int) -> str:
+        return copter_mode_name(custom_mode)
+
+    def set_mode_params(self, kind: ModeKind) -> tuple[float, float]:
+        """(param2, param3) of DO_SET_MODE: the Copter mode number, 0."""
+        mode = _COPTER_REQUEST.get(kind)
+        if mode is None:
+            raise NoModeTable(f"ArduCopter has no mode of kind {kind.name} here")
+        return float(mode.value), 0.0
+
+    def takeoff_params(self, altitude_m: float) -> list[tuple[str, float]]:
+        return []
+
+    def takeoff_command(self, altitude_m: float) -> tuple[float, ...]:
+        """NAV_TAKEOFF params 1-7: every one finite, param7 = altitude above home (m)."""
+        if not (math.isfinite(altitude_m) and altitude_m > 0.0):
+            raise NoModeTable(f"ArduCopter needs a finite positive take-off altitude, got {altitude_m}")
+        return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, float(altitude_m))
+
+
 @dataclass(frozen=True)
 class UnknownFlavour:
     """An autopilot without a mode table here: every mode is OTHER and no mode can be requested."""
 
     autopilot: int
     name: str = "unknown"
+    arm_mode: ModeKind | None = None
+    offboard_stream_s: float = 1.3
+    quiet_until_asked: bool = False
 
     def kind(self, custom_mode: int) -> ModeKind:
         return ModeKind.OTHER
@@ -134,17 +203,18 @@ class UnknownFlavour:
         return f"custom {custom_mode}"
 
     def set_mode_params(self, kind: ModeKind) -> tuple[float, float]:
-        raise NoModeTable(f"autopilot type {self.autopilot}: no mode table (only PX4 is implemented)")
+        raise NoModeTable(f"autopilot type {self.autopilot}: no mode table (PX4 and ArduPilot are implemented)")
 
     def takeoff_params(self, altitude_m: float) -> list[tuple[str, float]]:
         return []
 
     def takeoff_command(self, altitude_m: float) -> tuple[float, ...]:
-        raise NoModeTable(f"autopilot type {self.autopilot}: take-off not implemented (only PX4 is)")
+        raise NoModeTable(f"autopilot type {self.autopilot}: take-off not implemented (PX4 and ArduPilot are)")
 
 
 PX4 = Px4Flavour()
-_BY_AUTOPILOT: dict[int, Flavour] = {mavlink.MAV_AUTOPILOT_PX4: PX4}
+ARDUPILOT = ArduPilotFlavour()
+_BY_AUTOPILOT: dict[int, Flavour] = {mavlink.MAV_AUTOPILOT_PX4: PX4, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA: ARDUPILOT}
 
 
 def flavour_for(autopilot: int) -> Flavour:
