@@ -1,0 +1,57 @@
+"""Full stack with ArduCopter vehicles: ``flycam-sitl fly mission/fc6_straight.toml --autopilot ardupilot|mixed``
+reaches the formation with the same agents; metrics.json records the autopilot of every camera."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from pymavlink import mavutil
+
+ROOT = Path(__file__).resolve().parents[1]
+AGENT_SYSID = 250
+
+
+def _sent_by_agent(tlog: Path) -> list[mavutil.mavlink.MAVLink_message]:
+    log = mavutil.mavlink_connection(str(tlog))
+    out = []
+    while (msg := log.recv_match()) is not None:
+        if msg.get_srcSystem() == AGENT_SYSID:
+            out.append(msg)
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(260)
+@pytest.mark.parametrize(("choice", "expected"), [
+    ("ardupilot", ["ardupilot"] * 6),
+    ("mixed", ["px4", "ardupilot"] * 3),
+])  # fmt: skip
+def test_fly_fc6_with_ardupilot_vehicles(tmp_path: Path, choice: str, expected: list[str]) -> None:
+    out = tmp_path / choice
+    proc = subprocess.run(
+        [sys.executable, "-m", "flycam_sitl", "fly", str(ROOT / "mission" / "fc6_straight.toml"), "--out", str(out),
+         "--speed", "2", "--autopilot", choice, "--quiet"],
+        capture_output=True, text=True, timeout=240,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["autopilot"] == expected
+    assert m["formation_reached"], m
+    assert all(t is not None and 0 < t < 20 for t in m["time_to_formation_s"]), m["time_to_formation_s"]
+    assert all(e < m["epsilon_m"] for e in m["final_goal_error_m"]), m["final_goal_error_m"]
+    assert m["collisions"] == [] and m["min_separation_m"] > m["safety_distance_m"]
+    assert all(code == 0 for code in m["exit_codes"].values()), m["exit_codes"]
+    for i, kind in enumerate(expected):
+        sent = _sent_by_agent(out / "tlogs" / f"vehicle_{i + 1:03d}.tlog")
+        params = [str(p.param_id) for p in sent if p.get_type() == "PARAM_SET"]
+        takeoff = [c for c in sent if c.get_type() == "COMMAND_LONG" and c.command == 22]
+        assert len(takeoff) >= 1
+        if kind == "ardupilot":  # no PX4 parameter, no NaN: the altitude is in param7
+            assert params == [] and all(math.isfinite(c.param7) and c.param7 > 2.0 for c in takeoff)
+        else:
+            assert "MIS_TAKEOFF_ALT" in params and all(math.isnan(c.param7) for c in takeoff)
