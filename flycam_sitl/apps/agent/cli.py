@@ -19,7 +19,7 @@ if TYPE_CHECKING:
     from flycam_sitl.adapters.config.mission import Mission
     from flycam_sitl.apps.agent.agent import AgentConfig
 
-HELP = "run one formation agent: fly a PX4-compatible vehicle (MAVLink) in formation with its neighbours (Zenoh)"
+HELP = "run one formation agent: fly a PX4 or ArduCopter vehicle (MAVLink) in formation with its neighbours (Zenoh)"
 
 #: the options an agent file (--config) replaces: name -> argparse dest
 DESCRIBING = {"--id": "id", "--mavlink": "mavlink", "--mission": "mission", "--zenoh": "zenoh", "--fleet": "fleet",
