@@ -2,7 +2,8 @@
 (real UDP, real zenoh, separate processes). The ArduPilot agent asks for its streams before waiting for them,
 selects GUIDED before arming, retries arming through the pre-arm checks, takes off with the altitude in param7,
 flies the formation in GUIDED and hands the vehicle to LOITER when stopped; no PX4-only parameter and no NaN ever
-goes to the ArduPilot vehicle (read back from its tlog). The target's clock follows the ArduPilot vehicle."""
+goes to the ArduPilot vehicle (read back from its tlog). The target's clock follows the ArduPilot vehicle. Killed,
+the ArduPilot agent's vehicle keeps its velocity, then brakes and hovers in GUIDED; restarted, the agent flies on."""
 
 from __future__ import annotations
 
@@ -44,7 +45,9 @@ class ArduGcs:
     def __init__(self, port: int) -> None:
         self.m = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255)
         self.modes: dict[int, int] = {}
+        self.armed: dict[int, bool] = {}
         self.params: dict[str, float] = {}
+        self.positions: list[tuple[float, float]] = []  # (time_boot s, horizontal speed m/s) of the ArduPilot one
         self._lock = threading.Lock()
         self._stop = False
         self._t = threading.Thread(target=self._run, daemon=True)
@@ -63,6 +66,9 @@ class ArduGcs:
                 continue
             if msg.get_type() == "HEARTBEAT":
                 self.modes[msg.get_srcSystem()] = int(msg.custom_mode)
+                self.armed[msg.get_srcSystem()] = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            elif msg.get_type() == "LOCAL_POSITION_NED" and msg.get_srcSystem() == AP_SYSID:
+                self.positions.append((msg.time_boot_ms * 1e-3, math.hypot(msg.vx, msg.vy)))
             elif msg.get_type() == "PARAM_VALUE":
                 self.params[str(msg.param_id).rstrip("\x00")] = float(msg.param_value)
 
@@ -74,6 +80,14 @@ class ArduGcs:
             return wait_for(lambda: self.params.get(name) == value, 1.0)
 
         assert wait_for(echoed, 20.0, period=0.0), f"{name} = {value} not echoed"
+
+    def stream_positions(self) -> None:
+        with self._lock:
+            self.m.mav.command_long_send(AP_SYSID, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                         mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 1e5, 0, 0, 0, 0, 0)  # fmt: skip
+
+    def speeds(self, t0: float, t1: float) -> list[float]:
+        return [v for t, v in list(self.positions) if t0 <= t <= t1]
 
     def close(self) -> None:
         self._stop = True
@@ -126,8 +140,39 @@ def _check_ardupilot_tlog(msgs: list[mavlink.MAVLink_message]) -> float:
     return float(takeoff[0].param7)
 
 
+def _kill_and_restart_ardupilot_agent(procs: dict[str, subprocess.Popen[bytes]], gcs_client: ArduGcs,
+                                      table: NeighbourTable, goal_errors: object, tmp_path: Path, zfile: Path,
+                                      url: str) -> None:  # fmt: skip
+    """ArduCopter's setpoint loss: a killed agent's vehicle keeps its last velocity GUID_TIMEOUT (3 s), then brakes
+    and hovers, still GUIDED and armed; the same agent restarted finds it flying in GUIDED and flies the formation
+    again."""
+    gcs_client.stream_positions()
+    assert wait_for(lambda: len(gcs_client.positions) > 5, 10)
+    procs["agent1"].send_signal(signal.SIGKILL)
+    procs["agent1"].wait(10)
+    t_kill = gcs_client.positions[-1][0]
+    # the SITL keeps a target GUID_TIMEOUT of sim *or* wall time (3 s wall = 6 s sim at --speed 2), then brakes
+    assert wait_for(lambda: gcs_client.positions[-1][0] > t_kill + 10.0, 30)
+    kept, stopped = gcs_client.speeds(t_kill + 0.5, t_kill + 2.4), gcs_client.speeds(t_kill + 9.0, t_kill + 10.0)
+    assert kept and min(kept) > 1.5, kept  # FC-6 follows the target at 2 m/s: the last velocity is kept
+    assert stopped and max(stopped) < 0.2, stopped  # then braked and hovering
+    assert gcs_client.modes.get(AP_SYSID) == GUIDED and gcs_client.armed.get(AP_SYSID)
+    procs["agent1"] = spawn_cli(["agent", "--id", "1", "--mavlink", url,
+                                 "--mission", str(MISSION), "--zenoh", str(zfile), "--fleet", FLEET],
+                                tmp_path / "agent1_restarted.log")  # fmt: skip
+
+    def flying_again() -> bool:
+        states = {s.agent_id: s for s in table.present()}
+        return 1 in states and codec.phase_of(states[1].flags) is codec.AgentPhase.FORMATION
+
+    assert wait_for(flying_again, 60), (tmp_path / "agent1_restarted.log").read_text()[-3000:]
+    assert wait_for(lambda: goal_errors()[1] < 1.0, 40), goal_errors()  # type: ignore[operator]
+    log = (tmp_path / "agent1_restarted.log").read_text()
+    assert "CONNECT -> OFFBOARD" in log and "OFFBOARD -> READY" in log and "-> TAKEOFF" not in log
+
+
 @pytest.mark.slow
-@pytest.mark.timeout(200)
+@pytest.mark.timeout(300)
 def test_one_agent_code_flies_px4_and_ardupilot(tmp_path: Path) -> None:
     base, api, gcsl, gcs = (free_udp_block(2), free_udp_block(2), free_udp_block(2), free_udp_block(1))
     router = f"tcp/127.0.0.1:{session.free_tcp_port()}"
@@ -177,6 +222,8 @@ def test_one_agent_code_flies_px4_and_ardupilot(tmp_path: Path) -> None:
                 phases = {s.agent_id: codec.phase_of(s.flags) for s in table.present()}
                 assert phases == {0: codec.AgentPhase.FORMATION, 1: codec.AgentPhase.FORMATION}, phases
                 assert gcs_client.modes.get(AP_SYSID) == GUIDED
+                _kill_and_restart_ardupilot_agent(procs, gcs_client, table, goal_errors, tmp_path, zfile,
+                                                  f"udpin:127.0.0.1:{base + 1}")
         for i in range(2):  # stopped: each agent hands its vehicle to its autopilot's hold mode and exits 0
             procs[f"agent{i}"].send_signal(signal.SIGTERM)
         assert [procs[f"agent{i}"].wait(30) for i in range(2)] == [0, 0]
