@@ -186,6 +186,7 @@ def test_one_agent_code_flies_px4_and_ardupilot(tmp_path: Path) -> None:
                                    "--gcs-local-base", str(gcsl), "--speed", "2", "--tlog", str(tmp_path / "tlogs"),
                                    "--airframe", str(mission.airframe_path)], tmp_path / "sitl.log")  # fmt: skip
         gcs_client = ArduGcs(gcsl + 1)
+        assert wait_for(lambda: AP_SYSID in gcs_client.modes, 120), (tmp_path / "sitl.log").read_text()[-2000:]
         gcs_client.set_param("SIM_ARM_DELAY", 120.0)  # pre-arm checks fail until we say so (ArduCopter's EKF wait)
         # the target follows the ArduPilot vehicle's clock: it must ask for time stamps (nothing streams unasked)
         procs["target"] = spawn_cli(["target", "--mission", str(MISSION), "--zenoh", str(zfile), "--fleet", FLEET,
