@@ -28,6 +28,8 @@ from flycam_sitl.apps import cli_types as ct
 
 _SECONDS = ct.number(0.0, 3600.0, lo_open=True, unit="s")
 _SPEED = ct.number(0.05, 20.0)
+#: --autopilot choice -> the SITL's per-vehicle autopilot list (cycled over the fleet)
+AUTOPILOTS = {"px4": ("px4",), "ardupilot": ("ardupilot",), "mixed": ("px4", "ardupilot")}
 
 HELP = "run a mission end to end: SITL fleet + target + one agent per drone over Zenoh; write metrics and plots"
 
@@ -52,6 +54,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--restart-agents", action="store_true",
                    help="restart an agent process that dies (it re-finds its vehicle in its failsafe mode and takes "
                         "it back into OFFBOARD); default: fly on without it")
+    p.add_argument("--autopilot", choices=list(AUTOPILOTS), default="px4",
+                   help="autopilot the SITL vehicles simulate: px4, ardupilot (ArduCopter) or mixed (alternating, "
+                        "px4 first); the agents detect it (docs/ardupilot.md)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
 
 
@@ -72,7 +77,8 @@ def run(args: argparse.Namespace) -> int:
     runner = Runner(mission, out, duration=args.duration or mission.duration_s, speed=args.speed,
                     startup_timeout=args.startup_timeout, progress=not args.quiet, setpoint=args.setpoint,
                     accel_lead=args.accel_lead, agent_hosts=args.agent_hosts,
-                    restart_agents=args.restart_agents, view_port=args.view)  # fmt: skip
+                    restart_agents=args.restart_agents, view_port=args.view,
+                    autopilot=AUTOPILOTS[args.autopilot])  # fmt: skip
     stopping: list[int] = []
 
     def _stop(signum: int, _frame: object) -> None:

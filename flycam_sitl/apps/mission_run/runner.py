@@ -58,7 +58,7 @@ class Runner:
     def __init__(self, mission: Mission, out: Path, duration: float, speed: float = 1.0,
                  startup_timeout: float = 120.0, progress: bool = True, setpoint: str = "va",
                  accel_lead: float = 0.2, agent_hosts: int = 0, restart_agents: bool = False,
-                 view_port: int | None = None) -> None:  # fmt: skip
+                 view_port: int | None = None, autopilot: tuple[str, ...] = ("px4",)) -> None:  # fmt: skip
         self.mission = mission
         self.out = out
         self.duration = duration
@@ -71,6 +71,8 @@ class Runner:
         self.restart_agents = restart_agents
         self.view_port = view_port  # serve the live view (docs/view.md) on this port
         self.crew = Crew()
+        self.autopilot = autopilot  # the SITL's per-vehicle autopilot list (FleetConfig.autopilot: cycles)
+        self.flavours: list[str] = []  # the autopilot of vehicle (camera) i, recorded in metrics.json
         self.fleet: Any = None
         self.rec = Recording()
         self.losses: list[ls.Loss] = []
@@ -129,7 +131,9 @@ class Runner:
             gcs_local_base=plan.gcs_local_base, sysid_base=plan.sysid_base, speed=self.speed, tlog_dir=out / "tlogs",
             seed=m.seed,
             physics_rate=m.physics_rate_hz, spawn=tuple((float(q[0]), float(q[1])) for q in start), world=m.world,
+            autopilot=self.autopilot,
         )
+        self.flavours = [cfg.autopilot_of(i) for i in range(n)]
         self._say(f"fly {m.name}: {n} drones, speed x{self.speed:g}, {self.duration:g} s of mission -> {out}")
         sitl_log = open(out / "logs" / "sitl.log", "wb")  # noqa: SIM115 - closed below
         fleet = FleetProcess(cfg, stderr=sitl_log.fileno())
@@ -144,7 +148,8 @@ class Runner:
                 self._say(f"  live view: http://127.0.0.1:{self.view_port}/")
             self.crew.add(Child("target", [
                 "target", "--mission", mpath, "--zenoh", str(zfile), "--fleet", fleet_name,
-                "--clock", f"mavlink:udpin:127.0.0.1:{gcs}", "--wait-agents", str(n)], out / "logs" / "target.log"))
+                "--clock", f"mavlink:udpout:127.0.0.1:{plan.gcs_local_base}",  # vehicle 0's GCS link, spoken to alone
+                "--wait-agents", str(n)], out / "logs" / "target.log"))
             for name, log_name, host in self._agent_hosts(cfg, spawn, start, zfile, fleet_name):
                 cfg_path = dump_agent_host(host, out / "agents" / f"{log_name}.toml")
                 log_path = out / "logs" / f"{log_name}.log"
@@ -318,7 +323,7 @@ class Runner:
             "losses": [loss.as_dict() for loss in self.losses], "restart_agents": self.restart_agents,
             "speed": self.speed, "setpoint": self.setpoint, "accel_lead_s": self.accel_lead,
             "wall_s": round(time.monotonic() - rec.wall0, 2), "target_t0_sim_s": rec.t0, "exit_codes": self._codes,
-            "process_cpu_s": self.cpu,
+            "process_cpu_s": self.cpu, "autopilot": self.flavours,
         }  # fmt: skip
         n = m.formation.cameras
         t_all = np.array(rec.ts)
