@@ -11,6 +11,7 @@ import tempfile
 import threading
 import time
 import uuid
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -45,12 +46,14 @@ def cli_args(config: FleetConfig, key_file: str | None = None) -> list[str]:
 class FleetProcess:
     """``with FleetProcess(cfg) as p: t, data, spawn = p.truth()``; ``p.lines`` holds the fleet's stdout lines."""
 
-    def __init__(self, config: FleetConfig, ready_timeout: float = 60.0, stderr: int | None = None) -> None:
+    def __init__(self, config: FleetConfig, ready_timeout: float = 60.0, stderr: int | None = None,
+                 extra_args: Sequence[str] = ()) -> None:  # fmt: skip
         if not config.truth_shm:
             config.truth_shm = f"flycam_{os.getpid()}_{uuid.uuid4().hex[:8]}"
         self.config = config
         self.ready_timeout = ready_timeout
         self._stderr = stderr
+        self._extra_args = list(extra_args)  # more `flycam-sitl sitl` options (e.g. --autopilot)
         self._key_file: str | None = None
         self.proc: subprocess.Popen[str] | None = None
         self.lines: list[str] = []
@@ -62,7 +65,7 @@ class FleetProcess:
             fd, self._key_file = tempfile.mkstemp(prefix="flycam_key_")
             os.write(fd, self.config.signing_key.hex().encode())
             os.close(fd)
-        cmd = [sys.executable, "-m", "flycam_sitl", "sitl", *cli_args(self.config, self._key_file)]
+        cmd = [sys.executable, "-m", "flycam_sitl", "sitl", *cli_args(self.config, self._key_file), *self._extra_args]
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self._stderr, text=True, bufsize=1)
         threading.Thread(target=self._pump, daemon=True).start()
         ok = self._ready.wait(self.ready_timeout) and any(x.startswith("fleet ready") for x in self.lines)

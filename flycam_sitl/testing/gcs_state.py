@@ -1,0 +1,137 @@
+"""What the kit's ground station knows of one vehicle: the newest HEARTBEAT, position, texts, acks and parameters."""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections import defaultdict
+from dataclasses import dataclass, field
+from typing import Any
+
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mavlink
+
+from flycam_sitl.adapters.mavlink.client.flavour import Flavour, ModeKind, UnknownFlavour, flavour_for
+
+_F = struct.Struct("<f")
+_I = struct.Struct("<i")
+_INT_TYPES = {mavlink.MAV_PARAM_TYPE_UINT8, mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_UINT16,
+              mavlink.MAV_PARAM_TYPE_INT16, mavlink.MAV_PARAM_TYPE_UINT32, mavlink.MAV_PARAM_TYPE_INT32}  # fmt: skip
+
+
+def result_name(result: int) -> str:
+    """``MAV_RESULT_ACCEPTED`` ... for a MAV_RESULT value."""
+    entry = mavlink.enums["MAV_RESULT"].get(result)
+    return entry.name if entry is not None else f"MAV_RESULT {result}"
+
+
+def command_name(command: int) -> str:
+    entry = mavlink.enums["MAV_CMD"].get(command)
+    return f"{entry.name} ({command})" if entry is not None else f"command {command}"
+
+
+@dataclass
+class ParamValue:
+    value: float
+    ptype: int
+    seq: int  # how many PARAM_VALUEs of this name arrived so far (to tell an answer from an old value)
+
+
+@dataclass
+class VehicleView:
+    """One vehicle as the ground station sees it (updated by the receive thread under the station's lock)."""
+
+    sysid: int
+    addr: tuple[str, int]
+    heartbeat: Any = None  # newest HEARTBEAT of the autopilot component (compid 1)
+    altitude: float = math.nan  # m above the vehicle's home (-z of LOCAL_POSITION_NED, else relative_alt)
+    position: tuple[float, float, float] = (math.nan, math.nan, math.nan)  # LOCAL_POSITION_NED, m
+    landed_state: int = mavlink.MAV_LANDED_STATE_UNDEFINED
+    texts: list[str] = field(default_factory=list)
+    acks: dict[int, list[int]] = field(default_factory=lambda: defaultdict(list))  # command -> results, in order
+    params: dict[str, ParamValue] = field(default_factory=dict)
+    last: dict[str, Any] = field(default_factory=dict)  # newest message of each type
+    counts: dict[str, int] = field(default_factory=lambda: defaultdict(int))
+    streams_requested: bool = False
+
+    # ------------------------------------------------------------------ decoding
+    @property
+    def autopilot(self) -> int:
+        return int(self.heartbeat.autopilot) if self.heartbeat is not None else mavlink.MAV_AUTOPILOT_INVALID
+
+    @property
+    def flavour(self) -> Flavour:
+        return flavour_for(self.autopilot)
+
+    @property
+    def bytewise_params(self) -> bool:
+        """PX4 carries integer parameters' bit patterns in the float field; ArduPilot casts them (C-cast)."""
+        return self.autopilot == mavlink.MAV_AUTOPILOT_PX4
+
+    @property
+    def armed(self) -> bool:
+        return self.heartbeat is not None and bool(self.heartbeat.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    def mode_name(self) -> str:
+        if self.heartbeat is None:
+            return "(no heartbeat)"
+        custom = int(self.heartbeat.custom_mode)
+        fl = self.flavour
+        if isinstance(fl, UnknownFlavour) and self.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA:
+            return str(mavutil.mode_mapping_acm.get(custom, f"MODE{custom}"))  # until the client has a flavour
+        return fl.mode_name(custom)
+
+    def in_mode(self, mode: str | ModeKind) -> bool:
+        if self.heartbeat is None:
+            return False
+        if isinstance(mode, ModeKind):
+            return self.flavour.kind(int(self.heartbeat.custom_mode)) is mode
+        return self.mode_name().upper() == mode.upper()
+
+    def decode_param(self, wire: float, ptype: int) -> float:
+        if ptype in _INT_TYPES and self.bytewise_params:
+            return float(_I.unpack(_F.pack(wire))[0])
+        return float(wire)
+
+    def encode_param(self, value: float, ptype: int) -> float:
+        if ptype in _INT_TYPES and self.bytewise_params:
+            return float(_F.unpack(_I.pack(int(value)))[0])
+        return float(value)
+
+    # ------------------------------------------------------------------ updates
+    def update(self, m: Any) -> None:
+        t = m.get_type()
+        self.last[t] = m
+        self.counts[t] += 1
+        if t == "HEARTBEAT":
+            if m.get_srcComponent() == mavlink.MAV_COMP_ID_AUTOPILOT1:
+                self.heartbeat = m
+        elif t == "LOCAL_POSITION_NED":
+            self.position = (float(m.x), float(m.y), float(m.z))
+            self.altitude = -float(m.z)
+        elif t == "GLOBAL_POSITION_INT" and "LOCAL_POSITION_NED" not in self.last:
+            self.altitude = m.relative_alt / 1000.0
+        elif t == "EXTENDED_SYS_STATE":
+            self.landed_state = int(m.landed_state)
+        elif t == "STATUSTEXT":
+            self.texts.append(str(m.text))
+        elif t == "COMMAND_ACK":
+            self.acks[int(m.command)].append(int(m.result))
+        elif t == "PARAM_VALUE":
+            name = str(m.param_id).split("\x00", 1)[0]
+            old = self.params.get(name)
+            value = self.decode_param(float(m.param_value), int(m.param_type))
+            self.params[name] = ParamValue(value, int(m.param_type), (old.seq if old else 0) + 1)
+
+    # ------------------------------------------------------------------ reporting
+    def describe(self) -> str:
+        """One line of the vehicle's last seen state, for timeout messages."""
+        if self.heartbeat is None:
+            return f"vehicle {self.sysid}: no HEARTBEAT from its autopilot yet"
+        landed = mavlink.enums["MAV_LANDED_STATE"].get(self.landed_state)
+        parts = [f"vehicle {self.sysid}: mode {self.mode_name()}", "armed" if self.armed else "disarmed",
+                 f"altitude {self.altitude:.2f} m" if math.isfinite(self.altitude) else "no position yet",
+                 landed.name.removeprefix("MAV_LANDED_STATE_") if landed is not None else "landed state unknown"]  # fmt: skip
+        if self.texts:
+            parts.append(f"last STATUSTEXT {self.texts[-1]!r}")
+        return ", ".join(parts)

@@ -1,0 +1,113 @@
+"""Child processes of a test: ``python -m flycam_sitl ...`` (or any command) with its output in a log file."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from types import TracebackType
+from typing import IO
+
+from flycam_sitl.testing.waiting import WaitTimeout, wait_until
+
+
+def cli_command(argv: Sequence[str]) -> list[str]:
+    """The command line of ``flycam-sitl ARGV`` run by this interpreter (the package on its path)."""
+    return [sys.executable, "-m", "flycam_sitl", *argv]
+
+
+def spawn_cli(argv: Sequence[str], log: Path) -> subprocess.Popen[bytes]:
+    """``python -m flycam_sitl ARGV`` with stdout and stderr to ``log`` (fork+exec: no zenoh session is inherited)."""
+    f = open(log, "wb")  # noqa: SIM115 - the child owns it
+    try:
+        return subprocess.Popen(cli_command(argv), stdout=f, stderr=subprocess.STDOUT)
+    finally:
+        f.close()
+
+
+class ManagedProcess:
+    """A child process whose stdout and stderr go to ``log``; stopped with SIGTERM (then SIGKILL) by ``stop()``.
+
+    ``with ManagedProcess(cmd, "name") as p: p.wait_output("ready", 30)``."""
+
+    def __init__(self, command: Sequence[str], name: str, log: Path | None = None) -> None:
+        self.command = list(command)
+        self.name = name
+        self.log = log if log is not None else Path(tempfile.mkdtemp(prefix="flycam_kit_")) / f"{name}.log"
+        self.proc: subprocess.Popen[bytes] | None = None
+        self._log_file: IO[bytes] | None = None
+
+    def start(self) -> ManagedProcess:
+        self.log.parent.mkdir(parents=True, exist_ok=True)
+        self._log_file = open(self.log, "wb")  # noqa: SIM115 - closed in stop()
+        self.proc = subprocess.Popen(self.command, stdout=self._log_file, stderr=subprocess.STDOUT)
+        return self
+
+    def output(self) -> str:
+        """Everything the process wrote so far."""
+        try:
+            return self.log.read_text(errors="replace")
+        except FileNotFoundError:
+            return ""
+
+    def tail(self, lines: int = 8) -> str:
+        return " | ".join(self.output().splitlines()[-lines:]) or "(no output)"
+
+    @property
+    def returncode(self) -> int | None:
+        return None if self.proc is None else self.proc.poll()
+
+    def running(self) -> bool:
+        return self.proc is not None and self.proc.poll() is None
+
+    def wait_output(self, text: str, timeout: float = 30.0) -> None:
+        """Wait until the output contains ``text``; WaitTimeout (with the output's tail) if not, or if it exits."""
+
+        def seen() -> bool:
+            if text in self.output():
+                return True
+            if not self.running():
+                raise WaitTimeout(f"{self.name} to print {text!r}", timeout,
+                                  f"exited with code {self.returncode}: {self.tail()}")  # fmt: skip
+            return False
+
+        wait_until(seen, timeout, f"{self.name} to print {text!r}", lambda: self.tail())
+
+    def wait_exit(self, timeout: float = 30.0) -> int:
+        """Wait for the process to end by itself; returns its exit code."""
+        assert self.proc is not None, f"{self.name} not started"
+        try:
+            return self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            raise WaitTimeout(f"{self.name} to exit", timeout, f"still running: {self.tail()}") from None
+
+    def signal(self, sig: int) -> None:
+        if self.running():
+            assert self.proc is not None
+            self.proc.send_signal(sig)
+
+    def stop(self, timeout: float = 10.0) -> int | None:
+        """SIGTERM, then SIGKILL after ``timeout``; returns the exit code (None if never started)."""
+        rc = None
+        if self.proc is not None:
+            if self.proc.poll() is None:
+                self.proc.send_signal(signal.SIGTERM)
+                try:
+                    self.proc.wait(timeout)
+                except subprocess.TimeoutExpired:
+                    self.proc.kill()
+                    self.proc.wait()
+            rc = self.proc.returncode
+        if self._log_file is not None:
+            self._log_file.close()
+            self._log_file = None
+        return rc
+
+    def __enter__(self) -> ManagedProcess:
+        return self.start()
+
+    def __exit__(self, et: type[BaseException] | None, e: BaseException | None, tb: TracebackType | None) -> None:
+        self.stop()
