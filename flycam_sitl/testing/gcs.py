@@ -65,6 +65,9 @@ class GroundStation:
                 data, addr = self.sock.recvfrom(65535)
             except (TimeoutError, OSError):
                 continue
+            # one datagram is one parse: a truncated frame must not glue onto the next datagram
+            self.mav.buf, self.mav.buf_index, self.mav.have_prefix_error = bytearray(), 0, False
+            self.mav.expected_length = mavlink.HEADER_LEN_V1 + 2
             try:
                 msgs = self.mav.parse_buffer(data) or []
             except Exception:  # noqa: BLE001 - a test peer must survive any datagram
