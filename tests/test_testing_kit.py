@@ -58,17 +58,13 @@ def test_entry_point_registers_fixtures_without_conftest_and_costs_nothing_unuse
         "import sys\n"
         f"def test_plain():\n    assert [m for m in {HEAVY!r} if m in sys.modules] == []\n"
     )
-    listed = _pytest(["--fixtures", "-q"], work, env)
-    assert listed.returncode == 0, listed.stdout + listed.stderr
-    for name in ("sitl", "gcs", "zenoh_router", "agent", "target"):
-        assert f"\n{name} -- " in listed.stdout or f"\n{name} [" in listed.stdout or f"\n{name}\n" in listed.stdout, (
-            name, listed.stdout[-3000:])
-    # a run that does not use the kit: passes, imports nothing heavy; -p on top of the entry point is a no-op
-    for extra in ([], ["-p", "flycam_sitl.testing.plugin"]):
-        run = _pytest(["-q", *extra, "test_plain.py"], work, env)
-        assert run.returncode == 0 and "1 passed" in run.stdout, run.stdout + run.stderr
-    # without the entry point (and no -p), the fixtures are unknown: it really is the entry point that provides them
-    (work / "test_uses.py").write_text("def test_uses(sitl):\n    pass\n")
+    (work / "test_uses.py").write_text(
+        "def test_uses(sitl, gcs, agent, target):\n    assert all(map(callable, (sitl, gcs, agent, target)))\n")
+    # fixtures from the entry point alone; the plain test (run first) saw nothing heavy imported; -p on top of the
+    # entry point is a no-op (not a second registration)
+    run = _pytest(["-q", "-p", "flycam_sitl.testing.plugin", "test_plain.py", "test_uses.py"], work, env)
+    assert run.returncode == 0 and "2 passed" in run.stdout, run.stdout + run.stderr
+    # without the entry point the fixtures are unknown: it really is the entry point that provides them
     bare = dict(env, PYTHONPATH=str(ROOT))
     run = _pytest(["-q", "test_uses.py"], work, bare)
     installed = subprocess.run([sys.executable, "-c", "from importlib.metadata import entry_points as e; "

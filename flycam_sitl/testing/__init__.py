@@ -29,7 +29,8 @@ _WHERE = {
     "ManagedProcess": "process", "CommandRefused": "waiting", "WaitTimeout": "waiting",
 }  # fmt: skip
 
-__all__ = sorted(_WHERE)
+__all__ = ["AgentProcess", "CommandRefused", "FleetPorts", "GroundStation", "ManagedProcess", "SitlFleet",
+           "TargetProcess", "TruthSnapshot", "WaitTimeout", "ZenohRouter", "fleet_ports", "sysid"]  # fmt: skip
 
 
 def __getattr__(name: str) -> Any:

@@ -55,7 +55,8 @@ class SitlFleet:
     tlog_dir, signing_key, ...); the ports, the speed and the truth block are chosen here."""
 
     def __init__(self, vehicles: int = 1, speed: float = 1.0, autopilot: str | Sequence[str] = "px4", *,
-                 log_dir: str | Path | None = None, ready_timeout: float = 60.0, **sitl_options: Any) -> None:  # fmt: skip
+                 log_dir: str | Path | None = None, ready_timeout: float = 60.0,
+                 **sitl_options: Any) -> None:  # fmt: skip
         from flycam_sitl.apps.sitl.config import FleetConfig
 
         known = {f.name for f in dataclasses.fields(FleetConfig)}
@@ -68,7 +69,10 @@ class SitlFleet:
         self.vehicles = int(vehicles)
         self.speed = float(speed)
         self.ports = fleet_ports(self.vehicles)
-        self.config = FleetConfig(vehicles=self.vehicles, speed=self.speed, **self.ports.as_dict(), **sitl_options)
+        p = self.ports
+        self.config = FleetConfig(vehicles=self.vehicles, speed=self.speed, base_port=p.base_port,
+                                  api_local_base=p.api_local_base, gcs_local_base=p.gcs_local_base,
+                                  gcs_port=p.gcs_port, **sitl_options)  # fmt: skip
         problems = self.config.validate()
         if problems:
             raise ValueError("SitlFleet: " + "; ".join(problems))

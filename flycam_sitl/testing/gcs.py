@@ -22,7 +22,7 @@ from typing import Any, TypeVar
 from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.adapters.mavlink.client.flavour import ModeKind, NoModeTable
-from flycam_sitl.testing.gcs_state import VehicleView, command_name, result_name
+from flycam_sitl.testing.gcs_state import ParamValue, VehicleView, command_name, result_name
 from flycam_sitl.testing.waiting import CommandRefused, WaitTimeout, wait_until
 
 T = TypeVar("T")
@@ -98,9 +98,10 @@ class GroundStation:
         if v.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA:  # ArduPilot sends (and answers) little until asked
             self.send(v.sysid, mavlink.MAVLink_request_data_stream_message(
                 v.sysid, 1, mavlink.MAV_DATA_STREAM_ALL, int(_STREAM_HZ), 1))  # fmt: skip
+        interval_us = 1e6 / _STREAM_HZ
         for msg_id in (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE):
             self.send(v.sysid, mavlink.MAVLink_command_long_message(
-                v.sysid, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msg_id, 1e6 / _STREAM_HZ, 0, 0, 0, 0, 0))  # fmt: skip
+                v.sysid, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msg_id, interval_us, 0, 0, 0, 0, 0))  # fmt: skip
 
     def _heartbeats(self) -> None:
         while not self._stop.wait(self._period if math.isfinite(self._period) else 1.0):
@@ -277,21 +278,25 @@ class GroundStation:
 
     # ------------------------------------------------------------------ parameters
     def _param_answer(self, sysid: int, name: str, send: Callable[[], None], timeout: float) -> float:
+        """Send (and resend every 0.5 s) until a PARAM_VALUE of ``name`` newer than the last one arrives."""
         v = self._view(sysid)
         with self._lock:
             old = v.params.get(name)
         seq0 = old.seq if old is not None else 0
+
+        def answer(view: VehicleView) -> ParamValue | None:
+            p = view.params.get(name)
+            return p if p is not None and p.seq > seq0 else None
+
+        what = f"PARAM_VALUE {name} from vehicle {sysid}"
         deadline = time.monotonic() + timeout
         while True:
             send()
             try:
-                return self.wait(sysid, lambda vv: (p := vv.params.get(name)) is not None and p.seq > seq0 and p,
-                                 f"PARAM_VALUE {name} from vehicle {sysid}",
-                                 min(_RESEND_S, max(0.0, deadline - time.monotonic()))).value  # fmt: skip
+                return self.wait(sysid, answer, what, min(_RESEND_S, max(0.0, deadline - time.monotonic()))).value
             except WaitTimeout:
                 if time.monotonic() >= deadline:
-                    raise WaitTimeout(f"PARAM_VALUE {name} from vehicle {sysid}", timeout,
-                                      self.describe(sysid)) from None  # fmt: skip
+                    raise WaitTimeout(what, timeout, self.describe(sysid)) from None
 
     def get_param(self, sysid: int, name: str, timeout: float = 5.0) -> float:
         """PARAM_REQUEST_READ by name; the value decoded the autopilot's way (PX4 integers bytewise)."""

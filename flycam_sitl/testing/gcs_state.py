@@ -57,7 +57,7 @@ class VehicleView:
     # ------------------------------------------------------------------ decoding
     @property
     def autopilot(self) -> int:
-        return int(self.heartbeat.autopilot) if self.heartbeat is not None else mavlink.MAV_AUTOPILOT_INVALID
+        return int(self.heartbeat.autopilot) if self.heartbeat is not None else int(mavlink.MAV_AUTOPILOT_INVALID)
 
     @property
     def flavour(self) -> Flavour:
@@ -66,11 +66,11 @@ class VehicleView:
     @property
     def bytewise_params(self) -> bool:
         """PX4 carries integer parameters' bit patterns in the float field; ArduPilot casts them (C-cast)."""
-        return self.autopilot == mavlink.MAV_AUTOPILOT_PX4
+        return bool(self.autopilot == mavlink.MAV_AUTOPILOT_PX4)
 
     @property
     def armed(self) -> bool:
-        return self.heartbeat is not None and bool(self.heartbeat.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        return bool(self.heartbeat is not None and self.heartbeat.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
 
     def mode_name(self) -> str:
         if self.heartbeat is None:
@@ -129,9 +129,9 @@ class VehicleView:
         if self.heartbeat is None:
             return f"vehicle {self.sysid}: no HEARTBEAT from its autopilot yet"
         landed = mavlink.enums["MAV_LANDED_STATE"].get(self.landed_state)
-        parts = [f"vehicle {self.sysid}: mode {self.mode_name()}", "armed" if self.armed else "disarmed",
-                 f"altitude {self.altitude:.2f} m" if math.isfinite(self.altitude) else "no position yet",
-                 landed.name.removeprefix("MAV_LANDED_STATE_") if landed is not None else "landed state unknown"]  # fmt: skip
+        where = f"altitude {self.altitude:.2f} m" if math.isfinite(self.altitude) else "no position yet"
+        ground = landed.name.removeprefix("MAV_LANDED_STATE_") if landed is not None else "landed state unknown"
+        parts = [f"vehicle {self.sysid}: mode {self.mode_name()}", "armed" if self.armed else "disarmed", where, ground]
         if self.texts:
             parts.append(f"last STATUSTEXT {self.texts[-1]!r}")
         return ", ".join(parts)
