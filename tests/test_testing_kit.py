@@ -79,9 +79,8 @@ def test_addressing_and_options() -> None:
     with pytest.raises(IndexError):
         sysid(-1)
     p = fleet_ports(4)
-    ports = [p.base_port + i for i in range(4)] + [p.api_local_base + i for i in range(4)]
-    ports += [p.gcs_local_base + i for i in range(4)] + [p.gcs_port]
-    assert len(set(ports)) == 13 and p.cli_args()[0] == f"--base-port={p.base_port}"
+    ports = [f(i) for f in (p.api_port, p.api_local_port, p.gcs_local_port, p.gcs_port_of) for i in range(4)]
+    assert len(set(ports)) == 13 and p.cli_args()[0] == f"--base-port={p.base_port}"  # the GCS port is shared
     assert autopilot_option("px4") == [] and autopilot_option(["PX4", "px4"]) == []
     assert autopilot_option("ardupilot") == ["--autopilot", "ardupilot"]
     assert autopilot_option(["px4", "ardupilot"]) == ["--autopilot", "px4,ardupilot"]
@@ -97,7 +96,7 @@ def test_addressing_and_options() -> None:
         SitlFleet(1, speed=-1.0)
     fleet = SitlFleet(2)
     assert (fleet.api_port(1), fleet.api_local_port(1), fleet.sysid(1)) == (
-        fleet.ports.base_port + 1, fleet.ports.api_local_base + 1, 2)
+        fleet.ports.api_port(1), fleet.ports.api_local_port(1), 2)
     with pytest.raises(IndexError, match="0..1"):
         fleet.api_port(2)
     with pytest.raises(RuntimeError, match="not started"):
@@ -137,8 +136,9 @@ def test_ground_station_heartbeat_says_gcs_and_survives_garbage() -> None:
 def test_sitl_and_gcs_fixtures_fly_a_vehicle(sitl, gcs) -> None:
     fleet = sitl(vehicles=2, speed=3.0)
     station = gcs(fleet)
-    assert f"-> 127.0.0.1:{fleet.api_port(1)}" in fleet.lines[1] and f"-> 127.0.0.1:{fleet.gcs_port}" in fleet.lines[1]
-    assert fleet.lines[1].split()[3] == str(fleet.sysid(1))  # "vehicle 1: sysid 2 ..."
+    line = next(x for x in fleet.lines if x.startswith("vehicle 1:"))  # "vehicle 1: sysid 2 ... api A -> B ..."
+    assert f"-> 127.0.0.1:{fleet.api_port(1)}" in line and f"-> 127.0.0.1:{fleet.gcs_port_of(1)}" in line
+    assert line.split()[3] == str(fleet.sysid(1)) and f"127.0.0.1:{fleet.api_local_port(1)} ->" in line
     s1, s2 = fleet.sysid(0), fleet.sysid(1)
     assert station.wait_heartbeat(s2).autopilot == mavlink.MAV_AUTOPILOT_PX4
     station.wait_heartbeat(s1)

@@ -45,7 +45,7 @@ class TargetProcess(ManagedProcess):
                  fleet_name: str | None = None, extra_args: Sequence[str] = (),
                  log_dir: str | Path | None = None) -> None:  # fmt: skip
         argv = ["target", "--mission", str(mission), "--zenoh", str(router.client_config_file),
-                "--clock", f"mavlink:udpout:127.0.0.1:{fleet.ports.gcs_local_base}"]  # fmt: skip
+                "--clock", f"mavlink:udpout:127.0.0.1:{fleet.gcs_local_port(0)}"]  # fmt: skip
         if wait_agents is not None:
             argv += ["--wait-agents", str(wait_agents)]
         if fleet_name is not None:

@@ -85,20 +85,28 @@ class SitlFleet:
     # ------------------------------------------------------------------ addresses
     @property
     def gcs_port(self) -> int:
-        """The UDP port every vehicle's GCS link sends to (a ground station listens there)."""
+        """The UDP port the vehicles' GCS links send to (a ground station listens there); for fleets split into
+        several MAVLink networks, that of the first (``gcs_port_of(i)`` for vehicle i's)."""
         return self.ports.gcs_port
+
+    def gcs_port_of(self, i: int) -> int:
+        return self.ports.gcs_port_of(self._index(i))
 
     def api_port(self, i: int) -> int:
         """The UDP port vehicle ``i``'s API link sends to: a client listens with ``udpin:127.0.0.1:PORT``."""
-        return self.ports.base_port + self._index(i)
+        return self.ports.api_port(self._index(i))
 
     def api_local_port(self, i: int) -> int:
         """The port vehicle ``i``'s API link listens on (a client may also start with ``udpout:127.0.0.1:PORT``)."""
-        return self.ports.api_local_base + self._index(i)
+        return self.ports.api_local_port(self._index(i))
+
+    def gcs_local_port(self, i: int) -> int:
+        """The port vehicle ``i``'s GCS link listens on (a second ground station may talk to it there)."""
+        return self.ports.gcs_local_port(self._index(i))
 
     def sysid(self, i: int) -> int:
         """MAVLink system id of vehicle ``i`` (0-based)."""
-        return sysid(self._index(i))
+        return sysid(self._index(i), getattr(self.config, "sysid_base", 1))
 
     def _index(self, i: int) -> int:
         if not 0 <= i < self.vehicles:
