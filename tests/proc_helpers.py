@@ -1,12 +1,13 @@
-"""Helpers for tests that start flycam-sitl sub-commands as real processes."""
+"""Helpers for tests that start flycam-sitl sub-commands as real processes (``spawn_cli`` is the test kit's)."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import time
 from collections.abc import Callable
-from pathlib import Path
+
+from flycam_sitl.testing.process import spawn_cli
+
+__all__ = ["spawn_cli", "wait_for"]
 
 
 def wait_for(pred: Callable[[], object], timeout: float, period: float = 0.02) -> bool:
@@ -17,9 +18,3 @@ def wait_for(pred: Callable[[], object], timeout: float, period: float = 0.02) -
             return True
         time.sleep(period)
     return False
-
-
-def spawn_cli(argv: list[str], log: Path) -> subprocess.Popen[bytes]:
-    """``python -m flycam_sitl ARGV`` with stdout and stderr to ``log`` (fork+exec: no zenoh session is inherited)."""
-    f = open(log, "wb")  # noqa: SIM115 - the child owns it
-    return subprocess.Popen([sys.executable, "-m", "flycam_sitl", *argv], stdout=f, stderr=subprocess.STDOUT)

@@ -47,18 +47,14 @@ def _saw(log: Path, agent: int, neighbours: list[int]) -> bool:
 
 @pytest.mark.slow
 @pytest.mark.timeout(120)
-def test_hosted_and_standalone_agents_see_each_other_and_host_kill(tmp_path: Path) -> None:
-    base, api, gcsl, gcs = (free_udp_block(N), free_udp_block(N), free_udp_block(N), free_udp_block(1))
-    router = f"tcp/127.0.0.1:{session.free_tcp_port()}"
-    zfile = session.write_client_config(tmp_path / "z.json5", router)
-    mission = load_mission(MISSION)
+def test_hosted_and_standalone_agents_see_each_other_and_host_kill(tmp_path: Path, sitl, zenoh_router) -> None:
+    fleet = sitl(vehicles=N, speed=2.0, airframe=load_mission(MISSION).airframe_path)  # the test kit's fixtures
+    base = fleet.api_port(0)
+    zfile = zenoh_router.client_config_file
     procs: dict[str, subprocess.Popen[bytes]] = {}
     common = ["--mission", str(MISSION), "--zenoh", str(zfile), "--fleet", FLEET, "--takeoff-alt", "3"]
     host_log, solo_log = tmp_path / "host.log", tmp_path / "agent2.log"
     try:
-        procs["sitl"] = spawn_cli(["sitl", "--vehicles", str(N), "--base-port", str(base), "--gcs-port", str(gcs),
-                                "--api-local-base", str(api), "--gcs-local-base", str(gcsl), "--speed", "2",
-                                "--airframe", str(mission.airframe_path)], tmp_path / "sitl.log")
         # agents 0 and 1 in one host process (template URL, sysid template), agent 2 stand-alone
         procs["host"] = spawn_cli(["agent", "--id", "0,1", "--mavlink", f"udpin:127.0.0.1:{{{base}+i}}",
                                 "--sysid", "{1+i}", *common], host_log)
@@ -68,7 +64,7 @@ def test_hosted_and_standalone_agents_see_each_other_and_host_kill(tmp_path: Pat
         host2_log = tmp_path / "host2.log"
         procs["host2"] = spawn_cli(["agent", "--id", "3-4", "--mavlink", f"udpin:127.0.0.1:{base + 3},"
                                  f"udpin:127.0.0.1:{base + 4}", "--sysid", "4,5", *common], host2_log)
-        with zenoh.open(session.router_config(router)) as z:
+        with zenoh_router.session() as z:
             table = NeighbourTable(own_id=-1, stale_after_s=0.5)
             with table.attached(z, FLEET):
                 assert wait_for(lambda: table.present_ids() == [0, 1, 2, 3, 4], 60), (
@@ -85,6 +81,7 @@ def test_hosted_and_standalone_agents_see_each_other_and_host_kill(tmp_path: Pat
                 assert "neighbour 0 alive" in solo and "neighbour 1 alive" in solo
                 assert "neighbour 2 alive" in host_log.read_text()
                 assert all(p.poll() is None for p in procs.values()), {k: p.poll() for k, p in procs.items()}
+                assert fleet.running()
                 # kill the host: both of its agents leave the table within 1 s (liveliness: one transport closes)
                 t_kill = time.monotonic()
                 procs["host"].send_signal(signal.SIGKILL)
