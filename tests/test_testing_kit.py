@@ -179,6 +179,49 @@ def test_sitl_and_gcs_fixtures_fly_a_vehicle(sitl, gcs) -> None:
     assert fleet.stop() == 0 and not fleet.running()
 
 
+def test_ardupilot_modes_until_the_client_has_its_flavour() -> None:
+    from flycam_sitl.adapters.mavlink.client.flavour import NoModeTable
+    from flycam_sitl.testing.gcs_state import ArduCopterModes, VehicleView
+
+    acm = ArduCopterModes()
+    assert [acm.mode_name(m) for m in (0, 4, 5, 9, 17)] == ["STABILIZE", "GUIDED", "LOITER", "LAND", "BRAKE"]
+    assert acm.kind(4) is ModeKind.OFFBOARD and acm.kind(0) is ModeKind.OTHER
+    assert acm.set_mode_params(ModeKind.OFFBOARD) == (4.0, 0.0) and acm.takeoff_command(7.5)[6] == 7.5
+    with pytest.raises(NoModeTable, match="finite"):
+        acm.takeoff_command(math.nan)  # NaN altitudes crash real ArduCopter: never sent
+    v = VehicleView(1, ("127.0.0.1", 1))
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    hb = mavlink.MAVLink_heartbeat_message(2, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 89, 4, 3, 3)
+    v.update(mav.parse_buffer(hb.pack(mav))[0])
+    assert v.mode_name() == "GUIDED" and v.in_mode(ModeKind.OFFBOARD) and v.in_mode("guided") and not v.armed
+    assert not v.bytewise_params and v.encode_param(3, mavlink.MAV_PARAM_TYPE_INT32) == 3.0  # C-cast
+
+
+@pytest.mark.timeout(180)
+def test_ardupilot_fleet_with_the_kit(sitl, gcs) -> None:
+    from flycam_sitl.apps.sitl.personality import PERSONALITIES
+
+    if "ardupilot" not in PERSONALITIES:
+        pytest.skip("this SITL has no ArduCopter personality yet")
+    fleet = sitl(vehicles=1, speed=3.0, autopilot="ardupilot")
+    station = gcs(fleet)
+    s = fleet.sysid(0)
+    assert station.wait_heartbeat(s).autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+    assert station.get_param(s, "RTL_ALT") == 1500.0  # answered: the station asked for the data streams
+    station.set_mode(s, ModeKind.OFFBOARD)
+    station.wait_mode(s, "GUIDED")
+    deadline = time.monotonic() + 60
+    while station.command(s, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) != mavlink.MAV_RESULT_ACCEPTED:
+        assert time.monotonic() < deadline, station.statustexts(s)[-3:]  # pre-arm checks pass after a delay
+        time.sleep(0.5)
+    station.takeoff(s, 5.0)
+    assert station.wait_altitude(s, 5.0, timeout=60, tolerance=0.3) == pytest.approx(-fleet.truth()[0, 2], abs=0.3)
+    station.land(s)
+    station.wait_mode(s, ModeKind.LAND)
+    station.wait_disarmed(s, timeout=90)
+    assert any(t.startswith("PreArm:") for t in station.statustexts(s))
+
+
 @pytest.mark.slow
 @pytest.mark.timeout(240)
 def test_router_agent_and_target_fixtures_fly_one_camera(sitl, gcs, zenoh_router, agent, target) -> None:

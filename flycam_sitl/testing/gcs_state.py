@@ -11,7 +11,7 @@ from typing import Any
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
-from flycam_sitl.adapters.mavlink.client.flavour import Flavour, ModeKind, UnknownFlavour, flavour_for
+from flycam_sitl.adapters.mavlink.client.flavour import Flavour, ModeKind, NoModeTable, UnknownFlavour, flavour_for
 
 _F = struct.Struct("<f")
 _I = struct.Struct("<i")
@@ -28,6 +28,38 @@ def result_name(result: int) -> str:
 def command_name(command: int) -> str:
     entry = mavlink.enums["MAV_CMD"].get(command)
     return f"{entry.name} ({command})" if entry is not None else f"command {command}"
+
+
+_ACM_MODES = {ModeKind.OFFBOARD: 4, ModeKind.HOLD: 5, ModeKind.RTL: 6, ModeKind.LAND: 9}  # ArduCopter mode.h
+_ACM_KINDS = {number: kind for kind, number in _ACM_MODES.items()}
+
+
+@dataclass(frozen=True)
+class ArduCopterModes:
+    """ArduCopter as the kit's ground station drives it while the MAVLink client has no ArduPilot flavour:
+    custom_mode = Copter mode number (OFFBOARD kind = GUIDED), NAV_TAKEOFF with the altitude in param7 (never NaN:
+    real ArduCopter SITL crashes on it) and no parameter."""
+
+    name: str = "ArduCopter"
+
+    def kind(self, custom_mode: int) -> ModeKind:
+        return _ACM_KINDS.get(custom_mode, ModeKind.OTHER)
+
+    def mode_name(self, custom_mode: int) -> str:
+        return str(mavutil.mode_mapping_acm.get(custom_mode, f"MODE{custom_mode}"))
+
+    def set_mode_params(self, kind: ModeKind) -> tuple[float, float]:
+        if kind not in _ACM_MODES:
+            raise NoModeTable(f"ArduCopter: no mode of kind {kind.name} here")
+        return float(_ACM_MODES[kind]), 0.0
+
+    def takeoff_params(self, altitude_m: float) -> list[tuple[str, float]]:
+        return []
+
+    def takeoff_command(self, altitude_m: float) -> tuple[float, ...]:
+        if not math.isfinite(altitude_m):
+            raise NoModeTable(f"ArduCopter needs a finite take-off altitude, got {altitude_m}")
+        return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, float(altitude_m))
 
 
 @dataclass
@@ -61,7 +93,10 @@ class VehicleView:
 
     @property
     def flavour(self) -> Flavour:
-        return flavour_for(self.autopilot)
+        fl = flavour_for(self.autopilot)
+        if isinstance(fl, UnknownFlavour) and self.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA:
+            return ArduCopterModes()
+        return fl
 
     @property
     def bytewise_params(self) -> bool:
@@ -75,11 +110,7 @@ class VehicleView:
     def mode_name(self) -> str:
         if self.heartbeat is None:
             return "(no heartbeat)"
-        custom = int(self.heartbeat.custom_mode)
-        fl = self.flavour
-        if isinstance(fl, UnknownFlavour) and self.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA:
-            return str(mavutil.mode_mapping_acm.get(custom, f"MODE{custom}"))  # until the client has a flavour
-        return fl.mode_name(custom)
+        return self.flavour.mode_name(int(self.heartbeat.custom_mode))
 
     def in_mode(self, mode: str | ModeKind) -> bool:
         if self.heartbeat is None:
