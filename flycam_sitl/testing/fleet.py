@@ -55,7 +55,7 @@ class SitlFleet:
     tlog_dir, signing_key, ...); the ports, the speed and the truth block are chosen here."""
 
     def __init__(self, vehicles: int = 1, speed: float = 1.0, autopilot: str | Sequence[str] = "px4", *,
-                 log_dir: str | Path | None = None, ready_timeout: float = 60.0,
+                 log_dir: str | Path | None = None, ready_timeout: float = 180.0,
                  **sitl_options: Any) -> None:  # fmt: skip
         from flycam_sitl.apps.sitl.config import FleetConfig
 
@@ -127,7 +127,8 @@ class SitlFleet:
             self._proc.start()
         except RuntimeError as exc:
             self.stop()
-            raise RuntimeError(f"{exc}; stderr: {self._stderr_tail()}") from None
+            raise RuntimeError(f"{exc} (waited up to {self.ready_timeout:g} s: a first run also compiles the physics "
+                               f"kernels); stderr: {self._stderr_tail()}") from None
         return self
 
     def _stderr_tail(self) -> str:
