@@ -35,7 +35,7 @@ from flycam_sitl.apps.sitl.truth import TruthWriter
 from flycam_sitl.apps.sitl.vehicle import Vehicle
 from flycam_sitl.core.airframe import P_GRAVITY, Airframe
 from flycam_sitl.core.sim import advance_inplace
-from flycam_sitl.core.state import VehicleState
+from flycam_sitl.core.state import SL_X, VehicleState
 
 log = logging.getLogger("flycam_sitl.sitl")
 
@@ -183,7 +183,7 @@ class Fleet:
         with self._lock:
             data = self.arrays.state.data.copy()
             t = self.t
-        data[:, 0:3] += self.spawn
+        data[:, SL_X] += self.spawn
         return t, VehicleState(data)
 
     def telemetry_snapshot(self) -> Snapshot:
