@@ -132,7 +132,7 @@ def test_ground_station_heartbeat_says_gcs_and_survives_garbage() -> None:
 
 
 # ---------------------------------------------------------------------------------------------- with a real fleet
-@pytest.mark.timeout(180)
+@pytest.mark.timeout(300)  # a first run compiles the kernels
 def test_sitl_and_gcs_fixtures_fly_a_vehicle(sitl, gcs) -> None:
     fleet = sitl(vehicles=2, speed=3.0)
     station = gcs(fleet)
@@ -197,7 +197,7 @@ def test_ardupilot_modes_until_the_client_has_its_flavour() -> None:
     assert not v.bytewise_params and v.encode_param(3, mavlink.MAV_PARAM_TYPE_INT32) == 3.0  # C-cast
 
 
-@pytest.mark.timeout(180)
+@pytest.mark.timeout(300)
 def test_ardupilot_fleet_with_the_kit(sitl, gcs) -> None:
     from flycam_sitl.apps.sitl.personality import PERSONALITIES
 
@@ -254,8 +254,8 @@ def test_router_agent_and_target_fixtures_fly_one_camera(sitl, gcs, zenoh_router
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(240)
+@pytest.mark.timeout(300)
 def test_worked_example_passes_through_the_entry_point(tmp_path: Path) -> None:
     """examples/square, run as a user runs it: plain pytest, fixtures from the entry point, no conftest."""
-    run = _pytest(["-q", "examples/square"], ROOT, _site_with_entry_point(tmp_path), timeout=200)
+    run = _pytest(["-q", "examples/square"], ROOT, _site_with_entry_point(tmp_path), timeout=280)
     assert run.returncode == 0 and "1 passed" in run.stdout, run.stdout[-3000:] + run.stderr[-2000:]
