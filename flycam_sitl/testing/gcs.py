@@ -217,7 +217,7 @@ class GroundStation:
         with self._lock:
             v.acks.pop(command_id, None)
         deadline = time.monotonic() + timeout
-        confirmation = 0
+        confirmation = progress = 0
         while time.monotonic() < deadline:
             self.send(sysid, mavlink.MAVLink_command_long_message(sysid, 1, command_id, confirmation, *p))
             confirmation = min(confirmation + 1, 255)
@@ -228,8 +228,9 @@ class GroundStation:
                 final = [r for r in results if r != mavlink.MAV_RESULT_IN_PROGRESS]
                 if final:
                     return final[0]
-                if results:  # in progress: the vehicle is working on it, do not resend
-                    resend = deadline = max(deadline, time.monotonic() + _RESEND_S)
+                if len(results) > progress:  # a new IN_PROGRESS: the vehicle works on it; wait (do not resend)
+                    progress = len(results)
+                    resend = deadline = time.monotonic() + timeout
                 time.sleep(0.01)
         raise WaitTimeout(f"COMMAND_ACK of {command_name(command_id)} from vehicle {sysid}", timeout,
                           self.describe(sysid))  # fmt: skip

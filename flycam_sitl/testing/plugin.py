@@ -38,8 +38,15 @@ class _Made:
         return obj
 
     def stop_all(self) -> None:
+        """Stop everything (newest first), even when one of them fails; then raise the first failure."""
+        errors: list[BaseException] = []
         for obj in reversed(self.items):
-            (obj.close if hasattr(obj, "close") else obj.stop)()
+            try:
+                (obj.close if hasattr(obj, "close") else obj.stop)()
+            except Exception as exc:  # noqa: BLE001 - the others must still stop
+                errors.append(exc)
+        if errors:
+            raise errors[0]
 
 
 @pytest.fixture
