@@ -12,10 +12,9 @@ import contextlib
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
-from types import TracebackType
 from typing import TYPE_CHECKING
 
-from flycam_sitl.testing.process import ManagedProcess, cli_command
+from flycam_sitl.testing.process import ManagedProcess, StartStop, cli_command
 from flycam_sitl.testing.waiting import WaitTimeout
 
 if TYPE_CHECKING:
@@ -24,7 +23,7 @@ if TYPE_CHECKING:
 _ATTEMPTS = 3  # a free port can be taken between choosing and binding it
 
 
-class ZenohRouter:
+class ZenohRouter(StartStop):
     """``flycam-sitl router --listen tcp/127.0.0.1:PORT`` in a child process; ``endpoint``, ``client_config_file``."""
 
     def __init__(self, log_dir: str | Path | None = None, ready_timeout: float = 30.0) -> None:
@@ -82,9 +81,3 @@ class ZenohRouter:
         rc = self._proc.stop() if self._proc is not None else None
         self._proc = None
         return rc
-
-    def __enter__(self) -> ZenohRouter:
-        return self.start()
-
-    def __exit__(self, et: type[BaseException] | None, e: BaseException | None, tb: TracebackType | None) -> None:
-        self.stop()

@@ -13,13 +13,13 @@ import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from types import TracebackType
 from typing import IO, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from flycam_sitl.testing.ports import FleetPorts, fleet_ports, sysid
+from flycam_sitl.testing.process import StartStop, close_log
 from flycam_sitl.testing.waiting import wait_until
 
 F64 = NDArray[np.float64]
@@ -48,7 +48,7 @@ def autopilot_option(autopilot: str | Sequence[str]) -> list[str]:
     return [] if all(n == "px4" for n in names) else ["--autopilot", ",".join(names)]
 
 
-class SitlFleet:
+class SitlFleet(StartStop):
     """N simulated vehicles (``flycam-sitl sitl``) on free ports; a context manager, or ``start()``/``stop()``.
 
     ``sitl_options`` are FleetConfig fields (airframe, seed, spacing, spawn, home, physics_rate, frame_steps,
@@ -145,20 +145,11 @@ class SitlFleet:
 
     def stop(self) -> int | None:
         """Stop the fleet (SIGTERM); returns its exit code (0 = clean), None if it never started."""
-        rc = None
-        if self._proc is not None:
-            rc = self._proc.stop()
-            self._proc = None
-        if self._log_file is not None:
-            self._log_file.close()
-            self._log_file = None
+        rc = self._proc.stop() if self._proc is not None else None
+        self._proc = None
+        close_log(self._log_file)
+        self._log_file = None
         return rc
-
-    def __enter__(self) -> SitlFleet:
-        return self.start()
-
-    def __exit__(self, et: type[BaseException] | None, e: BaseException | None, tb: TracebackType | None) -> None:
-        self.stop()
 
     # ------------------------------------------------------------------ ground truth
     def snapshot(self) -> TruthSnapshot:

@@ -6,10 +6,11 @@ import signal
 import subprocess
 import sys
 import tempfile
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from types import TracebackType
-from typing import IO
+from typing import IO, Self
 
 from flycam_sitl.testing.waiting import WaitTimeout, wait_until
 
@@ -28,7 +29,28 @@ def spawn_cli(argv: Sequence[str], log: Path) -> subprocess.Popen[bytes]:
         f.close()
 
 
-class ManagedProcess:
+class StartStop:
+    """``with X(...) as x:`` = ``x = X(...).start()`` ... ``x.stop()``."""
+
+    def start(self) -> Self:
+        raise NotImplementedError
+
+    def stop(self) -> int | None:
+        raise NotImplementedError
+
+    def __enter__(self) -> Self:
+        return self.start()
+
+    def __exit__(self, et: type[BaseException] | None, e: BaseException | None, tb: TracebackType | None) -> None:
+        self.stop()
+
+
+def close_log(f: IO[bytes] | None) -> None:
+    if f is not None:
+        f.close()
+
+
+class ManagedProcess(StartStop):
     """A child process whose stdout and stderr go to ``log``; stopped with SIGTERM (then SIGKILL) by ``stop()``.
 
     ``with ManagedProcess(cmd, "name") as p: p.wait_output("ready", 30)``."""
@@ -91,23 +113,14 @@ class ManagedProcess:
 
     def stop(self, timeout: float = 10.0) -> int | None:
         """SIGTERM, then SIGKILL after ``timeout``; returns the exit code (None if never started)."""
-        rc = None
-        if self.proc is not None:
-            if self.proc.poll() is None:
-                self.proc.send_signal(signal.SIGTERM)
-                try:
-                    self.proc.wait(timeout)
-                except subprocess.TimeoutExpired:
-                    self.proc.kill()
-                    self.proc.wait()
-            rc = self.proc.returncode
-        if self._log_file is not None:
-            self._log_file.close()
-            self._log_file = None
-        return rc
-
-    def __enter__(self) -> ManagedProcess:
-        return self.start()
-
-    def __exit__(self, et: type[BaseException] | None, e: BaseException | None, tb: TracebackType | None) -> None:
-        self.stop()
+        proc = self.proc
+        if proc is not None and proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
+            deadline = time.monotonic() + timeout
+            while proc.poll() is None and time.monotonic() < deadline:
+                time.sleep(0.02)
+            if proc.poll() is None:
+                proc.kill()
+        close_log(self._log_file)
+        self._log_file = None
+        return proc.wait() if proc is not None else None
