@@ -47,10 +47,12 @@ def _saw(log: Path, agent: int, neighbours: list[int]) -> bool:
 
 @pytest.mark.slow
 @pytest.mark.timeout(120)
-def test_hosted_and_standalone_agents_see_each_other_and_host_kill(tmp_path: Path, sitl, zenoh_router) -> None:
-    fleet = sitl(vehicles=N, speed=2.0, airframe=load_mission(MISSION).airframe_path)  # the test kit's fixtures
+def test_hosted_and_standalone_agents_see_each_other_and_host_kill(tmp_path: Path, sitl) -> None:
+    fleet = sitl(vehicles=N, speed=2.0, airframe=load_mission(MISSION).airframe_path)  # the test kit's fixture
     base = fleet.api_port(0)
-    zfile = zenoh_router.client_config_file
+    # the router lives in this process: its own liveliness answers do not wait on another loaded process
+    router = f"tcp/127.0.0.1:{session.free_tcp_port()}"
+    zfile = session.write_client_config(tmp_path / "z.json5", router)
     procs: dict[str, subprocess.Popen[bytes]] = {}
     common = ["--mission", str(MISSION), "--zenoh", str(zfile), "--fleet", FLEET, "--takeoff-alt", "3"]
     host_log, solo_log = tmp_path / "host.log", tmp_path / "agent2.log"
@@ -64,7 +66,7 @@ def test_hosted_and_standalone_agents_see_each_other_and_host_kill(tmp_path: Pat
         host2_log = tmp_path / "host2.log"
         procs["host2"] = spawn_cli(["agent", "--id", "3-4", "--mavlink", f"udpin:127.0.0.1:{base + 3},"
                                  f"udpin:127.0.0.1:{base + 4}", "--sysid", "4,5", *common], host2_log)
-        with zenoh_router.session() as z:
+        with zenoh.open(session.router_config(router)) as z:
             table = NeighbourTable(own_id=-1, stale_after_s=0.5)
             with table.attached(z, FLEET):
                 assert wait_for(lambda: table.present_ids() == [0, 1, 2, 3, 4], 60), (
