@@ -21,6 +21,7 @@ from flycam_sitl.apps.sitl.parameters import AIRFRAME_PARAMS
 from flycam_sitl.apps.sitl.personality import PERSONALITIES, PX4
 from flycam_sitl.apps.sitl.personality.px4_flight import RtlPhase
 from flycam_sitl.apps.sitl.personality.px4_params import PX4_PARAMS
+from flycam_sitl.core.pos_params import PARAM_NAMES
 from flycam_sitl.core.so3 import R_to_euler, R_to_quat, euler_to_R, quat_to_R, rot_z, rotate_z
 
 
@@ -141,21 +142,28 @@ def test_vehicle_routing_table_and_personality():
             m.MAVLINK_MSG_ID_MISSION_CLEAR_ALL, m.MAVLINK_MSG_ID_MISSION_COUNT, m.MAVLINK_MSG_ID_MISSION_ITEM_INT,
             m.MAVLINK_MSG_ID_MISSION_ITEM, m.MAVLINK_MSG_ID_MISSION_REQUEST_INT, m.MAVLINK_MSG_ID_MISSION_REQUEST,
             m.MAVLINK_MSG_ID_MISSION_ACK, m.MAVLINK_MSG_ID_PING, m.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL,
+            m.MAVLINK_MSG_ID_REQUEST_DATA_STREAM,  # registered for every vehicle; PX4 ignores it (no stream groups)
+            m.MAVLINK_MSG_ID_MISSION_SET_CURRENT,
         }  # fmt: skip
         assert routes[mavlink.MAVLINK_MSG_ID_TIMESYNC].target is Target.NONE
+        assert routes[mavlink.MAVLINK_MSG_ID_HEARTBEAT].target is Target.NONE  # the clients' types (peers)
         assert routes[mavlink.MAVLINK_MSG_ID_SET_MODE].target is Target.OWN
-        assert len(routes) == len(targeted) + 2
+        assert len(routes) == len(targeted) + 3
         assert set(v.router.dispatcher.handlers) == {
             mavlink.MAV_CMD_COMPONENT_ARM_DISARM, mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_NAV_LAND,
             mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_CMD_DO_REPOSITION,
             mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
             mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAV_CMD_GET_MESSAGE_INTERVAL,
+            mavlink.MAV_CMD_DO_CHANGE_SPEED, mavlink.MAV_CMD_CONDITION_YAW,  # PX4 personality: UNSUPPORTED
+            mavlink.MAV_CMD_MISSION_START, mavlink.MAV_CMD_DO_SET_MISSION_CURRENT,
+            mavlink.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN,
         }  # fmt: skip
         hb = v.heartbeat()
         assert hb.autopilot == mavlink.MAV_AUTOPILOT_PX4 and hb.custom_mode == (4 << 16) | (3 << 24)
         assert v.personality.rtl_phase is RtlPhase.START and v.mode.name == "HOLD"
         names = {s.name for s in v.params.specs}
-        assert names == {s.name for s in PX4_PARAMS} | set(AIRFRAME_PARAMS) and "COM_OF_LOSS_T" in names
+        envelope = set(PARAM_NAMES) | {"FC_ENVELOPE"}  # personality/px4_envelope.py
+        assert names == {s.name for s in PX4_PARAMS} | envelope | set(AIRFRAME_PARAMS) and "COM_OF_LOSS_T" in names
 
 
 def test_non_finite_reset_goes_through_disarm():
@@ -163,6 +171,9 @@ def test_non_finite_reset_goes_through_disarm():
     fleet = Fleet(FleetConfig(vehicles=2, **fleet_ports(2)))
     try:
         v = fleet.vehicles[0]
+        assert v.arm() == 1 and not v.armed  # TEMPORARILY_REJECTED: preflight checks not passed yet
+        for _ in range(100):  # 1 s of sim time
+            fleet.step_frame()
         assert v.arm() == 0 and v.armed
         for _ in range(10):
             fleet.step_frame()
@@ -170,7 +181,7 @@ def test_non_finite_reset_goes_through_disarm():
         fleet.step_frame()
         assert not v.armed and v.mode.name == "HOLD" and not v.failsafe
         assert v.armed_total == pytest.approx(0.11, abs=1e-9)  # 11 frames of 10 ms armed
-        assert v._announced == (v.mode, False, False)  # the disarm was announced (HEARTBEAT queued)
+        assert v._announced == (v.mode, False, False, False, True)  # the disarm was announced (HEARTBEAT queued)
         assert np.isfinite(fleet.arrays.state.data).all() and np.isfinite(fleet.arrays.setpoint.data).all()
         assert not fleet.vehicles[1].armed and fleet.vehicles[1].armed_total == 0.0
     finally:

@@ -13,8 +13,10 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as apm
 from pymavlink.dialects.v20 import common as mavlink
 
+from flycam_sitl.adapters.mavlink import telemetry_extra as extra
 from flycam_sitl.adapters.mavlink.geo import offset_to_latlon
 from flycam_sitl.core.so3 import R_to_euler, R_to_quat
 
@@ -46,6 +48,11 @@ class VehicleView(Protocol):
     sysid: int
     landed_state: int
     battery_remaining: int  # percent
+    boot_time: float  # sim s of the vehicle's last boot: time_boot_ms / time_usec count from it
+
+    @property
+    def prearm_ok(self) -> bool:
+        """SYS_STATUS reports the PREARM_CHECK health bit (MAVSDK's is_armable)."""
 
     def heartbeat(self) -> mavlink.MAVLink_heartbeat_message:
         """HEARTBEAT of the vehicle's autopilot personality (mode numbering, base_mode, system_status)."""
@@ -146,49 +153,58 @@ def make_snapshot(
 Builder = Callable[[Snapshot, int, VehicleView], mavlink.MAVLink_message]
 
 
+def _ms(s: Snapshot, v: VehicleView) -> int:
+    return max(0, s.time_boot_ms - int(v.boot_time * 1e3))
+
+
+def _us(s: Snapshot, v: VehicleView) -> int:
+    return max(0, s.time_usec - int(v.boot_time * 1e6))
+
+
 def _heartbeat(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
     return v.heartbeat()
 
 
 def _sys_status(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
+    health = SENSORS if v.prearm_ok else SENSORS & ~mavlink.MAV_SYS_STATUS_PREARM_CHECK
     return mavlink.MAVLink_sys_status_message(
-        SENSORS, SENSORS, SENSORS, s.load, 16200 - (100 - v.battery_remaining) * 20, -1, v.battery_remaining,
+        SENSORS, SENSORS, health, s.load, 16200 - (100 - v.battery_remaining) * 20, -1, v.battery_remaining,
         0, 0, 0, 0, 0, 0, 0, 0, 0,
     )  # fmt: skip
 
 
 def _system_time(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
-    return mavlink.MAVLink_system_time_message(s.time_unix_usec, s.time_boot_ms)
+    return mavlink.MAVLink_system_time_message(s.time_unix_usec, _ms(s, v))
 
 
 def _gps_raw_int(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
     alt = s.alt_mm[b]
     return mavlink.MAVLink_gps_raw_int_message(
-        s.time_usec, mavlink.GPS_FIX_TYPE_3D_FIX, s.lat[b], s.lon[b], alt, 80, 120,
+        _us(s, v), mavlink.GPS_FIX_TYPE_3D_FIX, s.lat[b], s.lon[b], alt, 80, 120,
         min(int(s.groundspeed[b] * 100), 65534), s.cog_cdeg[b], 12, alt, 500, 800, 200, 0, 0,
     )  # fmt: skip
 
 
 def _attitude(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
-    return mavlink.MAVLink_attitude_message(s.time_boot_ms, *s.euler[b], *s.omega[b])
+    return mavlink.MAVLink_attitude_message(_ms(s, v), *s.euler[b], *s.omega[b])
 
 
 def _attitude_quaternion(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
     q = s.quat[b]
     w = s.omega[b]
     return mavlink.MAVLink_attitude_quaternion_message(
-        s.time_boot_ms, q[0], q[1], q[2], q[3], w[0], w[1], w[2], [0.0, 0.0, 0.0, 0.0]
+        _ms(s, v), q[0], q[1], q[2], q[3], w[0], w[1], w[2], [0.0, 0.0, 0.0, 0.0]
     )
 
 
 def _local_position_ned(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
-    return mavlink.MAVLink_local_position_ned_message(s.time_boot_ms, *s.pos[b], *s.vel[b])
+    return mavlink.MAVLink_local_position_ned_message(_ms(s, v), *s.pos[b], *s.vel[b])
 
 
 def _global_position_int(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
     u = s.vel_cms[b]
     return mavlink.MAVLink_global_position_int_message(
-        s.time_boot_ms, s.lat[b], s.lon[b], s.alt_mm[b], s.rel_alt_mm[b], u[0], u[1], u[2], s.hdg_cdeg[b]
+        _ms(s, v), s.lat[b], s.lon[b], s.alt_mm[b], s.rel_alt_mm[b], u[0], u[1], u[2], s.hdg_cdeg[b]
     )
 
 
@@ -203,14 +219,14 @@ def _highres_imu(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message
     alt = s.alt_mm[b] * 1e-3
     pressure = 1013.25 * (1.0 - 2.25577e-5 * alt) ** 5.25588 if alt < 40000 else 0.0
     return mavlink.MAVLink_highres_imu_message(
-        s.time_usec, a[0], a[1], a[2], w[0], w[1], w[2], 0.21, 0.0, 0.42, pressure, 0.0, alt, 25.0, 0x1FFF, 0
+        _us(s, v), a[0], a[1], a[2], w[0], w[1], w[2], 0.21, 0.0, 0.42, pressure, 0.0, alt, 25.0, 0x1FFF, 0
     )
 
 
 def _altitude(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
     amsl = s.alt_mm[b] * 1e-3
     rel = s.rel_alt_mm[b] * 1e-3
-    return mavlink.MAVLink_altitude_message(s.time_usec, amsl, amsl, -s.pos[b][2], rel, rel, rel)
+    return mavlink.MAVLink_altitude_message(_us(s, v), amsl, amsl, -s.pos[b][2], rel, rel, rel)
 
 
 def _battery_status(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
@@ -224,7 +240,7 @@ def _battery_status(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_mess
 def _home_position(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
     return mavlink.MAVLink_home_position_message(
         s.home_lat_e7[b], s.home_lon_e7[b], s.home_alt_mm, 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
-        s.time_usec,
+        _us(s, v),
     )  # fmt: skip
 
 
@@ -248,6 +264,19 @@ STREAMS: list[tuple[int, str, Builder]] = [
     (mavlink.MAVLINK_MSG_ID_BATTERY_STATUS, "BATTERY_STATUS", _battery_status),
     (mavlink.MAVLINK_MSG_ID_HOME_POSITION, "HOME_POSITION", _home_position),
     (mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, "EXTENDED_SYS_STATE", _extended_sys_state),
+    # what ArduPilot's stream groups carry besides the above (telemetry_extra.py); PX4 leaves them off by default
+    (mavlink.MAVLINK_MSG_ID_TIMESYNC, "TIMESYNC", extra.timesync_request),
+    (mavlink.MAVLINK_MSG_ID_RAW_IMU, "RAW_IMU", extra.raw_imu),
+    (mavlink.MAVLINK_MSG_ID_SCALED_PRESSURE, "SCALED_PRESSURE", extra.scaled_pressure),
+    (mavlink.MAVLINK_MSG_ID_POWER_STATUS, "POWER_STATUS", extra.power_status),
+    (mavlink.MAVLINK_MSG_ID_MISSION_CURRENT, "MISSION_CURRENT", extra.mission_current),
+    (mavlink.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT, "NAV_CONTROLLER_OUTPUT", extra.nav_controller_output),
+    (mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, "SERVO_OUTPUT_RAW", extra.servo_output_raw),
+    (mavlink.MAVLINK_MSG_ID_RC_CHANNELS, "RC_CHANNELS", extra.rc_channels),
+    (apm.MAVLINK_MSG_ID_AHRS, "AHRS", extra.ahrs),
+    (apm.MAVLINK_MSG_ID_EKF_STATUS_REPORT, "EKF_STATUS_REPORT", extra.ekf_status_report),
+    (mavlink.MAVLINK_MSG_ID_VIBRATION, "VIBRATION", extra.vibration),
+    (mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, "GPS_GLOBAL_ORIGIN", extra.gps_global_origin),
 ]
 STREAM_INDEX = {mid: i for i, (mid, _, _) in enumerate(STREAMS)}
 BUILDERS = [b for _, _, b in STREAMS]
@@ -281,21 +310,37 @@ class StreamTable:
         t0: float = 0.0,
         default_rates: Mapping[int, Mapping[str, float]] = DEFAULT_RATES,
     ) -> None:
-        S = len(STREAMS)
         self.frame_dt = frame_dt
-        default = np.full((links, S), np.inf)
-        for link in range(links):
-            for name, hz in default_rates[link].items():
+        self.heartbeat_period = heartbeat_period
+        self.links = links
+        self.default = self.periods(default_rates)
+        self.vehicle_default = np.broadcast_to(self.default, (n_vehicles, links, len(STREAMS))).copy()
+        self.interval = self.vehicle_default.copy()
+        # spread vehicles over the period (golden-ratio phases) so a frame's work is even
+        self.phase = (np.arange(n_vehicles) * 0.6180339887) % 1.0
+        finite = np.where(np.isfinite(self.interval), self.interval, 0.0)
+        self.next_due = t0 + self.phase[:, None, None] * finite
+        self.next_due[~np.isfinite(self.interval)] = np.inf
+
+    def periods(self, rates: Mapping[int, Mapping[str, float]]) -> np.ndarray:
+        """(links, streams) periods in s of a rate table in Hz (0 or missing = off; HEARTBEAT at the table's period)."""
+        default = np.full((self.links, len(STREAMS)), np.inf)
+        for link in range(self.links):
+            for name, hz in rates[link].items():
                 if hz > 0:
                     default[link, NAMES.index(name)] = 1.0 / hz
-        default[:, STREAM_INDEX[mavlink.MAVLINK_MSG_ID_HEARTBEAT]] = heartbeat_period
-        self.default = np.maximum(default, frame_dt)
-        self.interval = np.broadcast_to(self.default, (n_vehicles, links, S)).copy()
-        # spread vehicles over the period (golden-ratio phases) so a frame's work is even
-        phase = (np.arange(n_vehicles) * 0.6180339887) % 1.0
-        finite = np.where(np.isfinite(self.interval), self.interval, 0.0)
-        self.next_due = t0 + phase[:, None, None] * finite
-        self.next_due[~np.isfinite(self.interval)] = np.inf
+        default[:, STREAM_INDEX[mavlink.MAVLINK_MSG_ID_HEARTBEAT]] = self.heartbeat_period
+        periods: np.ndarray = np.maximum(default, self.frame_dt)
+        return periods
+
+    def set_defaults(self, vehicle: int, rates: Mapping[int, Mapping[str, float]], t: float = 0.0) -> None:
+        """Give one vehicle its own default rates (a mixed fleet: each personality has its own streams)."""
+        per = self.periods(rates)
+        self.vehicle_default[vehicle] = per
+        self.interval[vehicle] = per
+        nd = t + self.phase[vehicle] * np.where(np.isfinite(per), per, 0.0)
+        nd[~np.isfinite(per)] = np.inf
+        self.next_due[vehicle] = nd
 
     def due(self, t: float) -> tuple[list[int], list[int], list[int]]:
         """Streams due at time t, as (vehicle, link, stream) index lists; advances their due times."""
@@ -315,7 +360,7 @@ class StreamTable:
         if s is None or not math.isfinite(interval_us):
             return False
         if interval_us == 0:
-            period = float(self.default[link, s])
+            period = float(self.vehicle_default[vehicle, link, s])
         elif interval_us < 0:
             if interval_us != -1:
                 return False

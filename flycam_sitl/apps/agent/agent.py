@@ -4,8 +4,8 @@ Phases (:class:`phases.Phase`, logged as they change and published in the state 
 OFFBOARD -> READY (holding, waiting for the target to start) -> FORMATION. Every wait is a state with a deadline
 (:class:`phases.Wait`), never a sleep in the tick loop; exit codes are :class:`phases.ExitCode`. Ticks are driven
 by the vehicle's own clock (its telemetry time stamps), so a SITL at --speed K gets setpoints at K/dk per wall
-second, and a silent or dead vehicle link gets none: the autopilot's offboard-loss failsafe then holds the vehicle,
-as on a real drone. State is published on every tick in every phase.
+second, and a silent or dead vehicle link gets none: the autopilot's offboard-loss failsafe then takes the vehicle
+(PX4 without RC: RTL), as on a real drone. State is published on every tick in every phase.
 """
 
 from __future__ import annotations
@@ -135,8 +135,17 @@ class Agent:
             log.info("agent %d: waiting for a vehicle on %s", cfg.agent_id, cfg.mavlink_url)
             link.wait_vehicle(cfg.connect_timeout_s)
             request_streams(link, cfg.agent_id)
+            self._set_autopilot_params(link)
             self._resolve_origin(link)
             return self._loop(link)
+
+    def _set_autopilot_params(self, link: VehicleLink) -> None:
+        """The mission's [autopilot_params] by PARAM_SET, as a PX4 user tunes for a job (a refusal is logged)."""
+        for name, value in self.cfg.mission.autopilot_params:
+            try:
+                control.set_param(link, name, value)
+            except control.CommandFailed as exc:
+                log.warning("agent %d: %s", self.cfg.agent_id, exc)
 
     def _resolve_origin(self, link: VehicleLink) -> None:
         cfg = self.cfg
@@ -203,7 +212,7 @@ class Agent:
         age = link.link_age(now_w)
         if age > LINK_LOST_S:
             if not st.lost_logged:
-                log.warning("agent %d: vehicle link lost; setpoints stopped (the autopilot's failsafe holds)",
+                log.warning("agent %d: vehicle link lost; setpoints stopped (the autopilot's failsafe takes over)",
                             self.cfg.agent_id)  # fmt: skip
                 st.lost_logged = True
                 st.lost.start(now_w)

@@ -7,7 +7,8 @@ are core.metrics, the same functions the campaign engine uses):
 - a camera reached the formation if d_i < epsilon from some k until the end; time_to_formation_s is that k's time;
 - min_separation_m: smallest centre distance between any two drones over the mission;
 - collisions: pairs ever closer than the mission's collision_distance_m (centre to centre);
-- vertices in view: core.camera.vertices_in_view with the cameras mounted by core.camera.camera_axes_body.
+- vertices in view: core.camera.vertices_in_view with the cameras mounted by core.camera.camera_axes_body;
+- crashes: per drone, hard touchdowns the SITL counted in its ground truth (apps/sitl/crash.py), whole flight.
 """
 
 from __future__ import annotations
@@ -48,7 +49,8 @@ def _settle_times(t: np.ndarray, err: np.ndarray, tol: float) -> list[float | No
     return [None if np.isnan(v) else float(v) for v in settle_times(err, t, tol)]
 
 
-def summarize(mission: Mission, s: Series, x: np.ndarray, extra: dict[str, Any] | None = None) -> dict[str, Any]:
+def summarize(mission: Mission, s: Series, x: np.ndarray, extra: dict[str, Any] | None = None,
+              crashes: list[int] | None = None) -> dict[str, Any]:
     n = mission.formation.cameras
     eps = mission.epsilon_m
     ttf = _settle_times(s.t, s.goal_error, eps)
@@ -77,6 +79,7 @@ def summarize(mission: Mission, s: Series, x: np.ndarray, extra: dict[str, Any] 
         "safety_distance_m": mission.collision_distance_m,
         "collisions": collisions,
         "mean_vertices_in_view": [float(v) for v in s.views.mean(axis=0)] if len(s.t) else [],
+        "crashes": list(crashes) if crashes is not None else [0] * n,
     }
     if extra:
         out.update(extra)

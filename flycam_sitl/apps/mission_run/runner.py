@@ -6,13 +6,13 @@ import json
 import random
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from flycam_sitl.adapters.config.agents import AgentHost, AgentSettings, SetpointKind, dump_agent_host
 from flycam_sitl.adapters.config.mission import Mission
-from flycam_sitl.adapters.ports import free_udp_block
+from flycam_sitl.adapters.ports import free_address_plan
 from flycam_sitl.adapters.zenoh_bus import keys, session
 from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, TargetWatch
 from flycam_sitl.apps.mission_run import metrics as mx
@@ -23,6 +23,9 @@ from flycam_sitl.apps.replay.draw import Flight
 from flycam_sitl.apps.replay.render import draw_flight
 from flycam_sitl.apps.view.launch import view_argv
 from flycam_sitl.core.state import VehicleState
+
+if TYPE_CHECKING:
+    from flycam_sitl.apps.sitl.config import FleetConfig
 
 
 class Runner:
@@ -59,10 +62,8 @@ class Runner:
         (out / "tlogs").mkdir(parents=True, exist_ok=True)
         (out / "agents").mkdir(parents=True, exist_ok=True)
         rng = random.Random()
-        base = free_udp_block(n, rng)
-        api_local = free_udp_block(n, rng)
-        gcs_local = free_udp_block(n, rng)
-        gcs = free_udp_block(1, rng)
+        plan = free_address_plan(n, rng)  # every port of the addressing rule free (adapters/mavlink/addressing.py)
+        base, gcs = plan.base_port, plan.gcs_port
         router = f"tcp/127.0.0.1:{session.free_tcp_port()}"
         zfile = session.write_client_config(out / "zenoh.json5", router)
         fleet_name = keys.check_fleet(m.name)
@@ -72,8 +73,9 @@ class Runner:
 
         start, _yaw = initial_poses(m, m.seed, 0)
         cfg = FleetConfig(
-            vehicles=n, airframe=m.airframe_path, base_port=base, gcs_port=gcs, api_local_base=api_local,
-            gcs_local_base=gcs_local, speed=self.speed, tlog_dir=out / "tlogs", seed=m.seed,
+            vehicles=n, airframe=m.airframe_path, base_port=base, gcs_port=gcs, api_local_base=plan.api_local_base,
+            gcs_local_base=plan.gcs_local_base, sysid_base=plan.sysid_base, speed=self.speed, tlog_dir=out / "tlogs",
+            seed=m.seed,
             physics_rate=m.physics_rate_hz, spawn=tuple((float(q[0]), float(q[1])) for q in start),
         )
         self._say(f"fly {m.name}: {n} drones, speed x{self.speed:g}, {self.duration:g} s of mission -> {out}")
@@ -91,7 +93,7 @@ class Runner:
             self.children.append(Child("target", [
                 "target", "--mission", mpath, "--zenoh", str(zfile), "--fleet", fleet_name,
                 "--clock", f"mavlink:udpin:127.0.0.1:{gcs}", "--wait-agents", str(n)], out / "logs" / "target.log"))
-            for name, log_name, host in self._agent_hosts(base, spawn, start, zfile, fleet_name):
+            for name, log_name, host in self._agent_hosts(cfg, spawn, start, zfile, fleet_name):
                 cfg_path = dump_agent_host(host, out / "agents" / f"{log_name}.toml")
                 log_path = out / "logs" / f"{log_name}.log"
                 self.agent_logs |= {a.agent_id: log_path for a in host.agents}
@@ -112,18 +114,18 @@ class Runner:
             sitl_log.close()
         return self._finish(rec, codes)
 
-    def _agent_hosts(self, base: int, spawn: np.ndarray, start: np.ndarray, zfile: Path,
+    def _agent_hosts(self, cfg: FleetConfig, spawn: np.ndarray, start: np.ndarray, zfile: Path,
                      fleet: str) -> list[tuple[str, str, AgentHost]]:  # fmt: skip
         """(child name, log name, agent file contents) of every agent process: one per drone, or (agent_hosts = K)
-        K multi-agent hosts of contiguous id ranges. Agent i flies vehicle i (sysid i + 1, API port base + i) from
-        its spawn point up to its initial altitude."""
+        K multi-agent hosts of contiguous id ranges. Agent i flies vehicle i (its sysid and API port by the fleet's
+        addressing rule, ``cfg.address(i)``) from its spawn point up to its initial altitude."""
         n = self.mission.formation.cameras
         groups = ([[i] for i in range(n)] if self.agent_hosts <= 0 else
                   [[int(i) for i in g] for g in np.array_split(np.arange(n), min(self.agent_hosts, n)) if len(g)])
         out = []
         for g in groups:
             agents = tuple(AgentSettings(
-                agent_id=i, mavlink_url=f"udpin:127.0.0.1:{base + i}", sysid=i + 1,
+                agent_id=i, mavlink_url=f"udpin:127.0.0.1:{cfg.address(i).api_port}", sysid=cfg.address(i).sysid,
                 local_origin=(float(spawn[i][0]), float(spawn[i][1]), float(spawn[i][2])),
                 takeoff_altitude=float(-start[i, 2]), duration_s=self.duration + 5.0,
                 setpoint_kind=SetpointKind(self.setpoint), accel_lead_s=self.accel_lead,
@@ -175,7 +177,8 @@ class Runner:
             if self.progress and now - last_print >= 1.0:
                 last_print = now
                 self._progress(ts[-1] if ts else t, t0, xs, agents, wall0, started_wall)
-        return {"t": np.array(ts), "x": np.array(xs), "R": np.array(Rs), "t0": t0, "wall_s": time.monotonic() - wall0,
+        return {"t": np.array(ts), "x": np.array(xs), "R": np.array(Rs), "t0": t0, "crashes": fleet.crashes(),
+                "wall_s": time.monotonic() - wall0,
                 "mission_wall_s": time.monotonic() - (started_wall or wall0)}  # fmt: skip
 
     def _watch_start(self, waited: float, rows: np.ndarray, agents: NeighbourTable) -> None:
@@ -225,7 +228,7 @@ class Runner:
             "real_time_factor": round(float(t[-1]) / max(rec["mission_wall_s"], 1e-9), 3) if len(t) else None,
             "target_t0_sim_s": t0, "exit_codes": codes, "process_cpu_s": self.cpu,
         }
-        metrics = mx.summarize(m, s, x, extra)
+        metrics = mx.summarize(m, s, x, extra, crashes=rec["crashes"])
         (self.out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
         np.savez_compressed(self.out / "truth.npz", t=t, x=x, R=R, goal_error=s.goal_error, views=s.views,
                             mission=str(m.path.resolve()))  # fmt: skip

@@ -1,8 +1,9 @@
 """The batched fleet loop: one core advance call per frame for all vehicles, protocol work only when due.
 
 A frame is ``frame_steps`` physics steps (default 5 x 2 ms = 10 ms of sim time). Per frame:
-1. physics: ``core.sim.advance_inplace`` once for the whole fleet (once per distinct airframe if a vehicle's airframe
-   parameters were changed), setpoints held and propagated by the kernel;
+1. physics: the position-control envelope (apps/sitl/envelope.py) rewrites the rows of the vehicles whose
+   autopilot controls position, then ``core.sim.advance_inplace`` once for the whole fleet (once per distinct
+   airframe if a vehicle's airframe parameters were changed), setpoints held and propagated by the kernel;
 2. vectorized bookkeeping: finite guard, finished ramps, yaw-rate integration;
 3. vehicle timers (10 Hz, staggered over the fleet);
 4. telemetry: the stream table says which (vehicle, link, message) are due; only those are encoded;
@@ -22,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from flycam_sitl.adapters.mavlink import addressing
+from flycam_sitl.adapters.mavlink.addressing import VehicleAddress
 from flycam_sitl.adapters.mavlink.geo import LocalFrame
 from flycam_sitl.adapters.mavlink.link import Link
 from flycam_sitl.adapters.mavlink.params import ParamTable
@@ -30,11 +33,12 @@ from flycam_sitl.adapters.mavlink.telemetry import BUILDERS, LINK_GCS, Snapshot,
 from flycam_sitl.adapters.mavlink.tlog import TlogWriter
 from flycam_sitl.apps.sitl.arrays import FleetArrays
 from flycam_sitl.apps.sitl.config import FleetConfig
-from flycam_sitl.apps.sitl.personality import PX4
+from flycam_sitl.apps.sitl.crash import CrashDetector
+from flycam_sitl.apps.sitl.personality import PERSONALITIES, Personality
 from flycam_sitl.apps.sitl.truth import TruthWriter
 from flycam_sitl.apps.sitl.vehicle import Vehicle
 from flycam_sitl.core.airframe import P_GRAVITY, Airframe
-from flycam_sitl.core.sim import advance_inplace
+from flycam_sitl.core.sim import PARALLEL_THRESHOLD, advance_inplace
 from flycam_sitl.core.state import SL_X, VehicleState
 
 log = logging.getLogger("flycam_sitl.sitl")
@@ -52,7 +56,8 @@ def load_airframe(path: str | Path) -> Airframe:
 
 
 class Fleet:
-    """N simulated PX4-like vehicles in one loop. ``run()`` blocks; ``start()``/``stop()`` run it in a thread."""
+    """N simulated vehicles (PX4, ArduCopter) in one loop. ``run()`` blocks; ``start()``/``stop()`` run it in a
+    thread."""
 
     def __init__(self, config: FleetConfig, airframe: Airframe | None = None) -> None:
         problems = config.validate()
@@ -73,9 +78,16 @@ class Fleet:
             spawn[:, :2] = np.asarray(config.spawn, dtype=np.float64)
         self.spawn = spawn
         self.arrays = FleetArrays(VehicleState.on_ground(np.zeros((n, 3))), self.airframe)
-        self.personality = PX4  # the autopilot every vehicle simulates (apps/sitl/personality)
+        # the autopilot each vehicle simulates (apps/sitl/personality; config.autopilot cycles over the fleet)
+        self.personalities: list[type[Personality]] = [PERSONALITIES[config.autopilot_of(i)] for i in range(n)]
+        self.personality = self.personalities[0]
+        self.crashes = CrashDetector(n)
+        self.rebooting: set[int] = set()  # vehicles silent while they reboot (Vehicle.reboot)
         rates = self.personality.default_rates
         self.streams = StreamTable(n, self.frame_dt, heartbeat_period=min(1.0, self.speed), default_rates=rates)
+        for i, kind in enumerate(self.personalities):
+            if kind.default_rates is not rates:
+                self.streams.set_defaults(i, kind.default_rates)
         self.t = 0.0
         self.frame = 0
         self.wall_start = 0.0
@@ -95,13 +107,13 @@ class Fleet:
         self.selector = selectors.DefaultSelector()
         self.truth: TruthWriter | None = None
         signing = SigningConfig(config.signing_key) if config.signing_key else None
-        self._specs = self.personality.param_specs(self.airframe)
+        self._specs = {kind: kind.param_specs(self.airframe) for kind in set(self.personalities)}
         self.vehicles: list[Vehicle] = []
         try:
             for i in range(n):
                 self._add_vehicle(i, signing)
             if config.truth_shm:
-                self.truth = TruthWriter(config.truth_shm, n, spawn)
+                self.truth = TruthWriter(config.truth_shm, n, spawn, config.sysid_base)
         except BaseException:
             self.close()
             raise
@@ -110,7 +122,9 @@ class Fleet:
             self.streams.next_due[:, LINK_GCS, :] = math.inf
         # load the compiled kernel now (numba cache), not in the first frame of the real-time loop
         warm = FleetArrays(VehicleState.on_ground(np.zeros((1, 3))), self.airframe)
-        advance_inplace(warm.state, warm.setpoint, warm.params[0], self.dt, 1, True)
+        advance_inplace(warm.state, warm.setpoint, warm.params[0], self.dt, 1, True, parallel=n >= PARALLEL_THRESHOLD)
+        warm.hold(0)
+        warm.envelope_frame(self.frame_dt)
         every = max(1, round(TICK_PERIOD / self.frame_dt))
         self._tick_every = every
         self._tick_groups = [list(range(k, n, every)) for k in range(every)]
@@ -120,19 +134,24 @@ class Fleet:
     def _add_vehicle(self, i: int, signing: SigningConfig | None) -> None:
         """Vehicle i: its links (and tlog), parameter table, personality, geographic frame; its sockets polled."""
         config = self.config
-        sysid = i + 1
+        addr = config.address(i)
+        sysid = addr.sysid
         tlog = None
-        if config.tlog_dir is not None:
-            tlog = TlogWriter(Path(config.tlog_dir) / f"vehicle_{sysid:03d}.tlog")
+        if config.tlog_dir is not None:  # named by index: sysids repeat from block to block
+            tlog = TlogWriter(Path(config.tlog_dir) / f"vehicle_{i + 1:03d}.tlog")
             self.tlogs.append(tlog)
-        links = [self._open(f"api{i}", sysid, config.api_local_base + i, config.base_port + i, signing, tlog)]
-        if config.gcs_port:
-            gcs_local = config.gcs_local_base + i
-            links.append(self._open(f"gcs{i}", sysid, gcs_local, config.gcs_port, signing, tlog))
+        links = [self._open(i, f"api{i}", sysid, addr.api_local, addr.api_port, signing, tlog)]
+        if addr.gcs_port:
+            links.append(self._open(i, f"gcs{i}", sysid, addr.gcs_local, addr.gcs_port, signing, tlog))
         self.links.append(links)
-        params = ParamTable(self._specs, {"MAV_SYS_ID": sysid})
-        v = Vehicle(i, sysid, self.arrays, self.streams, params, links, self._clock, config.home[2], self.personality)
+        kind = self.personalities[i]
+        params = ParamTable(self._specs[kind], {kind.sysid_param: sysid}, bytewise=kind.bytewise_params)
+        v = Vehicle(i, sysid, self.arrays, self.streams, params, links, self._clock, config.home[2], kind)
         v.snapshot_fn = self.telemetry_snapshot
+        if not kind.envelope_at_start:
+            self.arrays.set_envelope(i, False)
+        v.on_reboot.append(self.crashes.reset)
+        v.rebooting = self.rebooting
         lat0, lon0, alt0 = config.home
         v.local_frame = LocalFrame(lat0, lon0, alt0, float(self.spawn[i, 0]), float(self.spawn[i, 1]))
         params.on_change.append(self._param_changed)
@@ -140,13 +159,14 @@ class Fleet:
         for li, link in enumerate(links):
             self.selector.register(link.sock, selectors.EVENT_READ, (link, self._handler(v, li)))
 
-    def _open(self, name: str, sysid: int, local: int, remote: int, signing: SigningConfig | None,
+    def _open(self, i: int, name: str, sysid: int, local: int, remote: int, signing: SigningConfig | None,
               tlog: TlogWriter | None) -> Link:  # fmt: skip
         cfg = self.config
         try:
             return Link(name, sysid, cfg.bind, local, (cfg.remote_host, remote), signing, tlog)
         except OSError as exc:
-            raise OSError(exc.errno, f"vehicle {sysid}: cannot bind {cfg.bind}:{local}: {exc.strerror}") from None
+            raise OSError(exc.errno, f"vehicle {i} (sysid {sysid}): cannot bind {cfg.bind}:{local}: "
+                                     f"{exc.strerror}") from None  # fmt: skip
 
     @staticmethod
     def _handler(v: Vehicle, li: int) -> Callable[..., None]:
@@ -156,22 +176,17 @@ class Fleet:
         return self.t
 
     def _param_changed(self, name: str, value: float) -> None:
-        if name.startswith("FC_") and name != "FC_SP_PROPAGATE":
+        if name.startswith("FC_") and name not in ("FC_SP_PROPAGATE", "FC_ENVELOPE"):
             self._airframe_groups = None
 
     def describe(self) -> list[str]:
-        """One line per vehicle: sysid and ports."""
+        """The address rule, then one line per vehicle (sysid and ports) or, for big fleets, per block."""
         cfg = self.config
-        lines = []
-        for i, links in enumerate(self.links):
-            api = links[0]
-            s = f"vehicle {i}: sysid {i + 1} compid 1 api {cfg.bind}:{api.local_port} -> {api.default_remote[0]}:" \
-                f"{api.default_remote[1]}"  # fmt: skip
-            if len(links) > 1:
-                g = links[1]
-                s += f" gcs {cfg.bind}:{g.local_port} -> {g.default_remote[0]}:{g.default_remote[1]}"
-            lines.append(s)
-        return lines
+        return addressing.describe(len(self.vehicles), cfg, cfg.bind, cfg.remote_host)
+
+    def address(self, i: int) -> VehicleAddress:
+        """Block, sysid and ports of vehicle i."""
+        return self.config.address(i)
 
     def add_observer(self, fn: Observer, every_frames: int = 1) -> None:
         """Call ``fn(t_sim, fleet)`` from the loop every ``every_frames`` frames (keep it short)."""
@@ -201,12 +216,14 @@ class Fleet:
         a = self.arrays
         st, sp = a.state, a.setpoint
         np.copyto(a.prev_v, st.v)
+        self.crashes.before(st.data)
         if self._airframe_groups is None:
             _, inverse = np.unique(a.params, axis=0, return_inverse=True)
             inverse = inverse.reshape(-1)
             self._airframe_groups = [np.flatnonzero(inverse == g) for g in range(int(inverse.max()) + 1)]
         groups = self._airframe_groups
         with self._lock:
+            a.envelope_frame(self.frame_dt)
             if len(groups) == 1:
                 advance_inplace(st, sp, a.params[0], self.dt, self.config.frame_steps, True)
             else:  # vehicles whose airframe parameters were changed run in their own batch
@@ -231,6 +248,8 @@ class Fleet:
         """Advance one frame (physics, bookkeeping, telemetry); no I/O wait."""
         self._physics()
         a = self.arrays
+        for b, descent, tilt in self.crashes.after(a.state.data):
+            self.vehicles[b].crash(descent, tilt)
         for b in a.finish_ramps():
             self.vehicles[b].on_ramp_done()
         a.integrate_yaw(self.frame_dt)
@@ -241,8 +260,10 @@ class Fleet:
             snap = self.telemetry_snapshot()
             links = self.links
             vehicles = self.vehicles
+            quiet = self.rebooting  # silent while rebooting
             for b, li, s in zip(bs, ls, ss, strict=True):
-                links[b][li].queue(BUILDERS[s](snap, b, vehicles[b]))
+                if not (quiet and b in quiet):
+                    links[b][li].queue(BUILDERS[s](snap, b, vehicles[b]))
         # telemetry datagrams go out every FLUSH_EVERY frames per vehicle (staggered): half the system calls for at
         # most one frame (10 ms) of extra latency; command answers are flushed at once in _poll
         for vehicle_links in self._flush_groups[self.frame % FLUSH_EVERY]:
@@ -250,7 +271,7 @@ class Fleet:
                 if link.has_pending():
                     link.flush()
         if self.truth is not None:
-            self.truth.write(self.t, a.state.data)
+            self.truth.write(self.t, a.state.data, self.crashes.count)
         for fn, every in self._observers:
             if self.frame % every == 0:
                 fn(self.t, self)

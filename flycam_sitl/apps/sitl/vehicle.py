@@ -15,6 +15,7 @@ import math
 import time
 from collections.abc import Callable
 
+import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.adapters.mavlink import commands as cmds
@@ -28,12 +29,14 @@ from flycam_sitl.apps.sitl.capabilities import CAPABILITIES
 from flycam_sitl.apps.sitl.capabilities.base import Router
 from flycam_sitl.apps.sitl.capabilities.mission import MissionCapability
 from flycam_sitl.apps.sitl.capabilities.offboard import OffboardCapability
+from flycam_sitl.apps.sitl.capabilities.peers import PeerCapability
 from flycam_sitl.apps.sitl.personality.base import Personality
 from flycam_sitl.apps.sitl.personality.px4 import PX4
-from flycam_sitl.core.state import S_LANDED
+from flycam_sitl.core.state import S_LANDED, VehicleState
 
 log = logging.getLogger("flycam_sitl.sitl")
 
+REBOOT_GAP_S = 2.0  # s of sim time a rebooting vehicle is silent (PX4 SIH: first HEARTBEAT 2.2 s after launch)
 BATTERY_DRAIN_S = 1200.0  # s of armed time from 100 % to 0 % (reported only, no failsafe)
 
 
@@ -79,6 +82,11 @@ class Vehicle:
         self.local_frame = LocalFrame(0.0, 0.0, home_alt)  # replaced by the fleet with the real origin and spawn
         self.armed = False
         self.failsafe = False
+        self.crashed = False  # set by the fleet's crash detector; cleared by a reboot
+        self.boot_time = 0.0  # sim time of the (last) boot
+        self.offline_until = -math.inf  # sim time a reboot ends (silent until then)
+        self.rebooting: set[int] = set()  # indices of rebooting vehicles (the fleet shares one set among all)
+        self.crashes = 0
         self.landed_state = mavlink.MAV_LANDED_STATE_ON_GROUND
         self.battery_remaining = 100
         self.armed_time = 0.0
@@ -89,19 +97,27 @@ class Vehicle:
         self.counts = {"ignored_target": 0, "bad_setpoint": 0}
         self.rlog = RateLimitedLog()
         self.snapshot_fn: Callable[[], Snapshot] | None = None
+        self.on_reboot: list[Callable[[int], None]] = []  # called with the index when a reboot completes
         self.personality = personality(self)
         self.mode: enum.Enum = self.personality.initial_mode
         self.router = Router(sysid, counts=self.counts)
         caps = [cls(self) for cls in CAPABILITIES]
         for cap in caps:
             cap.register(self.router)
-        self.mission = next(c for c in caps if isinstance(c, MissionCapability)).store
+        self.mission_protocol = next(c for c in caps if isinstance(c, MissionCapability))
+        self.mission = self.mission_protocol.store
         self.offboard = next(c for c in caps if isinstance(c, OffboardCapability))
+        self.peers = next(c for c in caps if isinstance(c, PeerCapability))
         self._announced = self._status()
 
     # ================================================================ identity
-    def _status(self) -> tuple[enum.Enum, bool, bool]:
-        return (self.mode, self.armed, self.failsafe)
+    def _status(self) -> tuple[enum.Enum, bool, bool, bool, bool]:
+        return (self.mode, self.armed, self.failsafe, self.crashed, self.personality.preflight_ok())
+
+    @property
+    def prearm_ok(self) -> bool:
+        """Preflight checks passed and not crashed (SYS_STATUS PREARM_CHECK health)."""
+        return not self.crashed and self.personality.preflight_ok()
 
     def heartbeat(self) -> mavlink.MAVLink_heartbeat_message:
         return self.personality.heartbeat()
@@ -116,20 +132,23 @@ class Vehicle:
                 link.queue(msg)
 
     def say(self, severity: int, text: str) -> None:
-        """STATUSTEXT on every link (and the log)."""
+        """STATUSTEXT on every link with a ground station (as PX4: capabilities/peers.py), and the log."""
         log.info("vehicle %d: %s", self.sysid, text)
         msg = statustext(severity, text)
-        for link in self.links:
-            link.queue(msg)
+        for li, link in enumerate(self.links):
+            if self.peers.has_gcs(li):
+                link.queue(msg)
 
     def warn(self, link_index: int, key: str, text: str) -> None:
-        """A rate-limited log line and a STATUSTEXT warning to the link that caused it."""
+        """A rate-limited log line and a STATUSTEXT warning to the link that caused it (if a GCS is on it)."""
         self.rlog(f"{self.sysid}:{key}", f"vehicle {self.sysid}: {text}")
-        self.links[link_index].queue(statustext(mavlink.MAV_SEVERITY_WARNING, text))
+        if self.peers.has_gcs(link_index):
+            self.links[link_index].queue(statustext(mavlink.MAV_SEVERITY_WARNING, text))
 
     # ================================================================ messages
     def handle(self, msg: mavlink.MAVLink_message, link_index: int) -> None:
-        self.router.route(msg, link_index)
+        if not self.offline:
+            self.router.route(msg, link_index)
 
     @property
     def last_sp_sim(self) -> float:
@@ -180,6 +199,47 @@ class Vehicle:
         self.personality.apply_mode()
         self.announce()
 
+    # ================================================================ crash and reboot
+    @property
+    def offline(self) -> bool:
+        """Rebooting: sends nothing and answers nothing."""
+        return self.index in self.rebooting
+
+    def crash(self, descent: float, tilt_deg: float) -> None:
+        """The fleet's crash detector saw a hard touchdown: motors stop, disarm, EMERGENCY until a reboot."""
+        if self.crashed:
+            return
+        self.crashes += 1
+        self.say(mavlink.MAV_SEVERITY_CRITICAL, f"Crash: {descent:.1f} m/s, {tilt_deg:.0f} deg; reboot to fly")
+        self.disarm(True, "crash")
+        self.crashed = True
+        self.announce()
+
+    def reboot(self) -> None:
+        """Start a reboot (after the ACK is sent): silent for REBOOT_GAP_S, then ``finish_reboot`` in ``tick``."""
+        self.offline_until = self.clock() + REBOOT_GAP_S
+        self.rebooting.add(self.index)
+
+    def finish_reboot(self) -> None:
+        """Back on the ground at the spawn point (origin of the local frame), parameters kept, boot time now."""
+        self.offline_until = -math.inf
+        self.rebooting.discard(self.index)
+        self.arrays.state.data[self.index] = VehicleState.on_ground(np.zeros((1, 3))).data[0]
+        self.arrays.prev_v[self.index] = 0.0
+        self.crashed = self.failsafe = self.armed = False
+        self.has_flown = False
+        self.was_landed = True
+        self.boot_time = self.clock()
+        off = self.offboard
+        off.last_sim = off.last_wall = -math.inf
+        off.last_target = None
+        self.mode = self.personality.initial_mode
+        self.personality.on_reboot()
+        self.personality.apply_mode()
+        for cb in self.on_reboot:
+            cb(self.index)
+        self.announce()
+
     # ================================================================ timers
     def landed(self) -> bool:
         return bool(self.arrays.state.data[self.index, S_LANDED] > 0.5)
@@ -191,6 +251,10 @@ class Vehicle:
     def tick(self) -> None:
         """Timers at 10 Hz: landing detection, the personality's failsafes and auto-disarm, landed state, battery."""
         t = self.clock()
+        if self.offline_until != -math.inf:
+            if t >= self.offline_until:
+                self.finish_reboot()
+            return
         landed = self.landed()
         if self.armed:
             if not landed and self.was_landed:
@@ -201,6 +265,8 @@ class Vehicle:
             self.personality.tick(t, landed)
             used = self.armed_total + (t - self.armed_time)
             self.battery_remaining = max(0, min(100, int(100.0 - 100.0 * used / BATTERY_DRAIN_S)))
+        self.personality.housekeeping(t)
         self.was_landed = landed
         self.landed_state = self.personality.landed_state(landed)
+        self.mission_protocol.tick(t)
         self.announce()

@@ -8,12 +8,15 @@ from __future__ import annotations
 from flycam_sitl.apps.sitl.capabilities.actions import ActionCapability
 from flycam_sitl.apps.sitl.capabilities.base import Capability
 from flycam_sitl.apps.sitl.capabilities.commands import CommandCapability
+from flycam_sitl.apps.sitl.capabilities.datastreams import DataStreamCapability
 from flycam_sitl.apps.sitl.capabilities.mission import MissionCapability
 from flycam_sitl.apps.sitl.capabilities.modes import ModeCapability
 from flycam_sitl.apps.sitl.capabilities.offboard import OffboardCapability
 from flycam_sitl.apps.sitl.capabilities.params import ParamCapability
+from flycam_sitl.apps.sitl.capabilities.peers import PeerCapability
 from flycam_sitl.apps.sitl.capabilities.services import ServiceCapability
 from flycam_sitl.apps.sitl.capabilities.streams import StreamCapability
+from flycam_sitl.apps.sitl.capabilities.system import SystemCapability
 
 CAPABILITIES: list[type[Capability]] = [
     CommandCapability,
@@ -23,7 +26,10 @@ CAPABILITIES: list[type[Capability]] = [
     MissionCapability,
     OffboardCapability,
     StreamCapability,
+    DataStreamCapability,
     ServiceCapability,
+    PeerCapability,
+    SystemCapability,
 ]
 
 __all__ = ["CAPABILITIES", "Capability"]

@@ -15,8 +15,12 @@ from typing import TYPE_CHECKING, ClassVar
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from flycam_sitl.adapters.mavlink import commands as cmds
 from flycam_sitl.adapters.mavlink.commands import Command
+from flycam_sitl.adapters.mavlink.copter_modes import DataStream
+from flycam_sitl.adapters.mavlink.offboard import OffboardTarget
 from flycam_sitl.adapters.mavlink.params import ParamSpec
+from flycam_sitl.apps.sitl.envelope import EnvelopeBinding
 from flycam_sitl.core.airframe import Airframe
 
 if TYPE_CHECKING:
@@ -28,6 +32,16 @@ class Personality(ABC):
     name: ClassVar[str]
     #: default stream rates in Hz per link (LINK_API, LINK_GCS) and stream name; 0 = off until asked
     default_rates: ClassVar[Mapping[int, Mapping[str, float]]]
+    #: the parameter that carries the MAVLink system id (set per vehicle by the fleet)
+    sysid_param: ClassVar[str] = "MAV_SYS_ID"
+    #: integer parameters encoded bytewise (PX4) or C-cast (ArduPilot) in PARAM_VALUE / PARAM_SET
+    bytewise_params: ClassVar[bool] = True
+    #: REQUEST_DATA_STREAM groups (message ids per MAV_DATA_STREAM); None = the message is ignored (PX4)
+    stream_groups: ClassVar[Mapping[DataStream, tuple[int, ...]] | None] = None
+    #: autopilot parameter -> position-control envelope parameter (apps/sitl/envelope.py); empty = PX4's defaults
+    envelope_map: ClassVar[Mapping[str, EnvelopeBinding]] = {}
+    #: whether position-controlled modes go through the fleet's envelope stage at start (FC_ENVELOPE's default)
+    envelope_at_start: ClassVar[bool] = True
 
     def __init__(self, vehicle: Vehicle) -> None:
         self.v = vehicle
@@ -47,6 +61,31 @@ class Personality(ABC):
     def heartbeat(self) -> mavlink.MAVLink_heartbeat_message:
         """HEARTBEAT for the vehicle's current mode, arming and failsafe state (type, autopilot, base/custom mode,
         system_status)."""
+
+    # ------------------------------------------------------------- mission (defaults: stored, not flown)
+    def mission_status(self) -> tuple[int, int]:
+        """(current seq, MISSION_STATE) for MISSION_CURRENT."""
+        return 0, int(mavlink.MISSION_STATE_UNKNOWN)
+
+    def mission_changed(self, mission_type: int) -> None:
+        """An upload or a clear of that mission type completed."""
+        return None
+
+    def mission_start(self, first: float, last: float) -> int:
+        """MAV_CMD_MISSION_START (params 1, 2); a MAV_RESULT."""
+        return int(mavlink.MAV_RESULT_UNSUPPORTED)
+
+    def set_mission_current(self, seq: int) -> int:
+        """MAV_CMD_DO_SET_MISSION_CURRENT / MISSION_SET_CURRENT; a MAV_RESULT."""
+        return int(mavlink.MAV_RESULT_UNSUPPORTED)
+
+    def on_reboot(self) -> None:
+        """Forget per-flight state after a reboot (the vehicle is back on the ground, disarmed)."""
+        return None
+
+    def preflight_ok(self) -> bool:
+        """The preflight checks passed (arming possible); default: at once."""
+        return True
 
     @abstractmethod
     def autopilot_version(self) -> mavlink.MAVLink_autopilot_version_message: ...
@@ -116,3 +155,25 @@ class Personality(ABC):
     @abstractmethod
     def landed_state(self, landed: bool) -> int:
         """MAV_LANDED_STATE for EXTENDED_SYS_STATE."""
+
+    # ------------------------------------------- optional (defaults = PX4's behaviour)
+    def answers_params(self, link_index: int) -> bool:
+        """False: parameter requests on this link go unanswered (ArduPilot while its streams are off)."""
+        return True
+
+    def apply_setpoint(self, target: OffboardTarget) -> None:
+        """An accepted offboard/guided setpoint: written as the vehicle's setpoint row (PX4: as it comes)."""
+        v = self.v
+        v.arrays.offboard(v.index, target, bool(v.params["FC_SP_PROPAGATE"]))
+
+    def housekeeping(self, t: float) -> None:
+        """10 Hz, armed or not (boot-time events such as the EKF origin)."""
+        return None
+
+    def change_speed(self, c: Command) -> int:
+        """MAV_CMD_DO_CHANGE_SPEED."""
+        return cmds.UNSUPPORTED
+
+    def condition_yaw(self, c: Command) -> int:
+        """MAV_CMD_CONDITION_YAW."""
+        return cmds.UNSUPPORTED

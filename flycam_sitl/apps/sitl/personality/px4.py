@@ -1,7 +1,8 @@
 """The PX4 personality: HEARTBEAT identity and mode numbering (adapters/mavlink/modes.py), mode rules, arming
-checks, offboard-loss failsafe, auto-disarm, the parameter table and default streams.
+checks, auto-disarm, the parameter table and default streams.
 
-Flight behaviours (takeoff, land, RTL legs, goto) are in px4_flight.py; this class combines both.
+Flight behaviours (takeoff, land, RTL legs, goto) are in px4_flight.py, failsafes (offboard loss, preflight,
+crash) in px4_failsafe.py, missions in px4_auto.py and px4_mission.py; this class combines them.
 """
 
 from __future__ import annotations
@@ -18,7 +19,10 @@ from flycam_sitl.adapters.mavlink.modes import FlightMode, mode_from_custom, mod
 from flycam_sitl.adapters.mavlink.params import ParamSpec
 from flycam_sitl.adapters.mavlink.telemetry import DEFAULT_RATES
 from flycam_sitl.apps.sitl.parameters import airframe_specs
-from flycam_sitl.apps.sitl.personality.px4_flight import PX4Flight, RtlPhase
+from flycam_sitl.apps.sitl.personality.px4_auto import PX4Mission
+from flycam_sitl.apps.sitl.personality.px4_envelope import PX4_ENVELOPE_MAP, envelope_specs
+from flycam_sitl.apps.sitl.personality.px4_flight import RtlPhase
+from flycam_sitl.apps.sitl.personality.px4_mission import MissionPhase
 from flycam_sitl.apps.sitl.personality.px4_params import PX4_PARAMS
 from flycam_sitl.core.airframe import Airframe
 
@@ -26,13 +30,15 @@ from flycam_sitl.core.airframe import Airframe
 _FLIGHT_TASKS = (FlightMode.LAND, FlightMode.TAKEOFF, FlightMode.RTL)
 
 
-class PX4(PX4Flight):
+class PX4(PX4Mission):
     name = "px4"
     default_rates = DEFAULT_RATES
+    envelope_map = PX4_ENVELOPE_MAP
 
     @staticmethod
     def param_specs(airframe: Airframe) -> list[ParamSpec]:
-        return list(PX4_PARAMS) + airframe_specs(airframe)
+        own = {s.name for s in PX4_PARAMS}
+        return list(PX4_PARAMS) + envelope_specs(airframe, own) + airframe_specs(airframe)
 
     @property
     def initial_mode(self) -> enum.Enum:
@@ -44,10 +50,12 @@ class PX4(PX4Flight):
         return mode
 
     def heartbeat(self) -> mavlink.MAVLink_heartbeat_message:
-        return heartbeat(self._mode(), self.v.armed, self.v.failsafe)
+        hb = heartbeat(self._mode(), self.v.armed, self.v.failsafe)
+        hb.system_status = self.system_status(int(hb.system_status))
+        return hb
 
     def autopilot_version(self) -> mavlink.MAVLink_autopilot_version_message:
-        return autopilot_version(self.v.sysid)
+        return autopilot_version(self.v.sysid, self.v.index + 1)
 
     # --------------------------------------------------------------- modes
     def mode_from_set_mode(self, base_mode: int, custom_mode: int) -> enum.Enum | None:
@@ -65,7 +73,11 @@ class PX4(PX4Flight):
     def set_mode(self, mode: enum.Enum) -> int:
         v = self.v
         if mode is FlightMode.OFFBOARD and not v.setpoint_fresh():
-            v.say(mavlink.MAV_SEVERITY_CRITICAL, "Switching to Offboard is currently not possible: no setpoints")
+            # PX4 acknowledges the command and stays in its mode (the mode request is evaluated later)
+            v.say(mavlink.MAV_SEVERITY_CRITICAL, "Switching to Offboard is currently not available")
+            return cmds.ACCEPTED
+        if mode is FlightMode.MISSION and not self.mission_runner.items():
+            v.say(mavlink.MAV_SEVERITY_CRITICAL, "Mission rejected: no valid mission available")
             return cmds.DENIED
         if mode is FlightMode.TAKEOFF:
             if not v.armed:
@@ -74,6 +86,7 @@ class PX4(PX4Flight):
         if mode is v.mode and mode is not FlightMode.OFFBOARD and not v.arrays.ramp_active[v.index]:
             return cmds.ACCEPTED
         assert isinstance(mode, FlightMode)
+        self.leave_mission(mode)
         self._switch(mode)
         self.rtl_phase = RtlPhase.START
         self.apply_mode()
@@ -88,8 +101,14 @@ class PX4(PX4Flight):
     # -------------------------------------------------------------- arming
     def arming_refused(self, force: bool) -> int | None:
         v = self.v
+        if v.crashed:
+            v.say(mavlink.MAV_SEVERITY_CRITICAL, "Arming denied: vehicle crashed, reboot required")
+            return cmds.DENIED
         if force:
             return None
+        if not self.preflight_ok():
+            v.say(mavlink.MAV_SEVERITY_CRITICAL, "Arming denied: Resolve system health failures first")
+            return cmds.TEMPORARILY_REJECTED
         if not v.landed():
             v.say(mavlink.MAV_SEVERITY_CRITICAL, "Arming denied: not landed")
             return cmds.DENIED
@@ -101,23 +120,25 @@ class PX4(PX4Flight):
         return None
 
     def on_disarmed(self) -> None:
+        self.leave_mission(FlightMode.HOLD)
         if self.v.mode in _FLIGHT_TASKS:
             self.v.mode = FlightMode.HOLD
 
     # -------------------------------------------------------------- timers
     def on_touchdown(self) -> None:
-        if self.v.mode in (FlightMode.LAND, FlightMode.RTL):
+        landing_item = self.v.mode is FlightMode.MISSION and self.mission_runner.phase is MissionPhase.LAND
+        if self.v.mode in (FlightMode.LAND, FlightMode.RTL) or landing_item:
             self.v.say(mavlink.MAV_SEVERITY_INFO, "Landing detected")
             self._idle_on_ground()
+            self.mission_runner.touchdown()
 
     def tick(self, t: float, landed: bool) -> None:
-        """Offboard loss (COM_OF_LOSS_T -> Hold, failsafe flag) and auto-disarm (COM_DISARM_LAND/_PRFLT)."""
+        """Offboard loss (COM_OF_LOSS_T -> COM_OBL_RC_ACT, failsafe flag) and auto-disarm (COM_DISARM_LAND/_PRFLT)."""
         v = self.v
-        if v.mode is FlightMode.OFFBOARD and not v.setpoint_fresh():
-            v.mode = FlightMode.HOLD
-            self.apply_mode()
-            v.failsafe = True
-            v.say(mavlink.MAV_SEVERITY_CRITICAL, "Failsafe activated: offboard signal lost, holding")
+        if v.mode is FlightMode.OFFBOARD and self.offboard_lost():
+            self.offboard_failsafe()
+        elif v.mode is FlightMode.MISSION:
+            self.mission_runner.tick(t)
         if not landed:
             return
         if v.has_flown:
@@ -131,10 +152,13 @@ class PX4(PX4Flight):
 
     def landed_state(self, landed: bool) -> int:
         mode = self.v.mode
-        if landed and mode is not FlightMode.TAKEOFF:
+        phase = self.mission_runner.phase if mode is FlightMode.MISSION else None
+        taking_off = mode is FlightMode.TAKEOFF or (phase is MissionPhase.TAKEOFF and self.v.armed)
+        if landed and not taking_off:
             return int(mavlink.MAV_LANDED_STATE_ON_GROUND)
-        if mode is FlightMode.TAKEOFF:
+        if taking_off:
             return int(mavlink.MAV_LANDED_STATE_TAKEOFF)
-        if mode is FlightMode.LAND or (mode is FlightMode.RTL and self.rtl_phase is RtlPhase.LAND):
+        if mode is FlightMode.LAND or (mode is FlightMode.RTL and self.rtl_phase is RtlPhase.LAND) or \
+                phase is MissionPhase.LAND:
             return int(mavlink.MAV_LANDED_STATE_LANDING)
         return int(mavlink.MAV_LANDED_STATE_IN_AIR)
