@@ -81,6 +81,9 @@ def test_addressing_and_options() -> None:
     p = fleet_ports(4)
     ports = [f(i) for f in (p.api_port, p.api_local_port, p.gcs_local_port, p.gcs_port_of) for i in range(4)]
     assert len(set(ports)) == 13 and p.cli_args()[0] == f"--base-port={p.base_port}"  # the GCS port is shared
+    # the fleet's rule (docs/mavlink.md "Addresses"): PX4's layout per ten vehicles, a MAVLink network per 250
+    assert (sysid(249), sysid(250), sysid(259), sysid(0, sysid_base=7)) == (250, 1, 10, 7)
+    assert (p.api_port(12) - p.base_port, p.gcs_port_of(249), p.gcs_port_of(250)) == (102, p.gcs_port, p.gcs_port + 1)
     assert autopilot_option("px4") == [] and autopilot_option(["PX4", "px4"]) == []
     assert autopilot_option("ardupilot") == ["--autopilot", "ardupilot"]
     assert autopilot_option(["px4", "ardupilot"]) == ["--autopilot", "px4,ardupilot"]

@@ -3,7 +3,7 @@
 Fixtures (each a factory; everything it made is stopped at the end of the test):
 
 - ``sitl(vehicles=1, speed=1.0, autopilot="px4", **sitl_options) -> SitlFleet``: a fleet on free loopback ports;
-- ``gcs(fleet, **options) -> GroundStation``: a mock ground station on ``fleet.gcs_port``;
+- ``gcs(fleet, block=0, **options) -> GroundStation``: a mock ground station on ``fleet.gcs_port``;
 - ``zenoh_router -> ZenohRouter``: a router on a free loopback port, with ``client_config_file``;
 - ``agent(fleet, index, mission, router=None, **options) -> AgentProcess``: ``flycam-sitl agent`` for vehicle
   ``index`` (router None: the ``zenoh_router`` fixture);
@@ -67,13 +67,15 @@ def sitl(tmp_path: Path) -> Iterator[Callable[..., SitlFleet]]:
 
 @pytest.fixture
 def gcs() -> Iterator[Callable[..., GroundStation]]:
-    """``gcs(fleet, **options)`` -> a GroundStation listening on ``fleet.gcs_port`` (options: GroundStation's)."""
+    """``gcs(fleet, block=0, **options)`` -> a GroundStation on the GCS port of the fleet's MAVLink network ``block``
+    (``fleet.gcs_port`` for fleets of up to 250 vehicles); options are GroundStation's."""
     from flycam_sitl.testing.gcs import GroundStation
 
     made = _Made()
 
-    def factory(fleet: SitlFleet, **options: Any) -> GroundStation:
-        return made.add(GroundStation(fleet.gcs_port, **options))  # type: ignore[no-any-return]
+    def factory(fleet: SitlFleet, block: int = 0, **options: Any) -> GroundStation:
+        # fleets over 250 vehicles are several MAVLink networks: block b's GCS links send to gcs_port + b
+        return made.add(GroundStation(fleet.ports.gcs_port + block, **options))  # type: ignore[no-any-return]
 
     yield factory
     made.stop_all()

@@ -1,32 +1,33 @@
 """Addresses of a test fleet: free loopback ports and where vehicle i lives (system id, ports, MAVLink network).
 
-This module is the kit's only copy of the fleet's addressing rule; today's rule is PX4 SITL's (sysid i + 1, ports
-base + i, one MAVLink network). When the fleet's rule changes, ``sysid``, ``port_offset``, ``block`` and
-``fleet_ports`` change here and nowhere else in the kit.
+The rule is the fleet's own (:mod:`flycam_sitl.adapters.mavlink.addressing`, docs/mavlink.md "Addresses"): blocks of
+250 vehicles, each its own MAVLink network with its own GCS port (``gcs_port + block``), sysid ``sysid_base + i %
+250``, ports ``base + p(i)`` with ``p(i) = 100 * (i // 10) + i % 10``. The kit reads it only through this module.
 """
 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-from flycam_sitl.adapters.ports import free_udp_block
+from flycam_sitl.adapters.mavlink import addressing
+from flycam_sitl.adapters.ports import free_address_plan
 
 
 def sysid(index: int, sysid_base: int = 1) -> int:
     """MAVLink system id of vehicle ``index`` (0-based) of a fleet started by the kit."""
     if index < 0:
         raise IndexError(f"vehicle index must be >= 0, got {index}")
-    return sysid_base + index
+    return addressing.sysid_of(index, sysid_base)
 
 
 def port_offset(index: int) -> int:
-    """Offset of vehicle ``index``'s ports from each port base."""
-    return index
+    """Offset p(i) of vehicle ``index``'s ports from each port base."""
+    return addressing.port_offset(index)
 
 
 def block(index: int) -> int:
-    """MAVLink network (GCS port offset) of vehicle ``index``."""
-    return 0
+    """MAVLink network of vehicle ``index`` (its GCS link sends to gcs_port + block)."""
+    return addressing.block_of(index)
 
 
 @dataclass(frozen=True)
@@ -59,8 +60,9 @@ class FleetPorts:
 
 
 def fleet_ports(n: int) -> FleetPorts:
-    """Ports for a fleet of ``n`` vehicles, every one free on 127.0.0.1 right now (one block of 3 n + 1)."""
+    """Ports for a fleet of ``n`` vehicles under the rule, every one free on 127.0.0.1 right now."""
     if n < 1:
         raise ValueError(f"a fleet needs at least one vehicle, got {n}")
-    blk = free_udp_block(3 * n + 1)
-    return FleetPorts(base_port=blk, api_local_base=blk + n, gcs_local_base=blk + 2 * n, gcs_port=blk + 3 * n)
+    plan = free_address_plan(n)
+    return FleetPorts(base_port=plan.base_port, api_local_base=plan.api_local_base,
+                      gcs_local_base=plan.gcs_local_base, gcs_port=plan.gcs_port)  # fmt: skip
