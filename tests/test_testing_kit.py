@@ -249,8 +249,8 @@ def test_router_agent_and_target_fixtures_fly_one_camera(sitl, gcs, zenoh_router
             assert table.present_ids() == [0], cam.tail()
     cam.wait_output("take-off complete", timeout=5)
     assert tgt.running() and cam.running()
-    cam.signal(signal.SIGKILL)  # the camera dies: its vehicle fails safe out of OFFBOARD
-    station.wait_mode(fleet.sysid(0), ModeKind.HOLD, timeout=10)
+    cam.signal(signal.SIGKILL)  # the camera dies: its vehicle fails safe out of OFFBOARD (PX4 default: RTL)
+    station.wait_mode(fleet.sysid(0), ModeKind.RTL, timeout=10)
     assert station.armed(fleet.sysid(0))
     with pytest.raises(WaitTimeout, match="agent 0 to print 'never printed'.*exited with code -9"):
         cam.wait_output("never printed", timeout=5)
