@@ -118,6 +118,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.set_defaults(_parser=p)
 
 
+def _fleet_config(args: argparse.Namespace, key: bytes | None) -> FleetConfig:
+    from flycam_sitl.adapters.mavlink.geo import DEFAULT_HOME
+    from flycam_sitl.apps.sitl.config import FleetConfig
+
+    return FleetConfig(
+        vehicles=args.vehicles, airframe=args.airframe, base_port=args.base_port, gcs_port=args.gcs_port,
+        api_local_base=args.api_local_base, gcs_local_base=args.gcs_local_base, sysid_base=args.sysid_base,
+        speed=args.speed, home=args.home or DEFAULT_HOME, bind=args.bind, tlog_dir=args.tlog, signing_key=key,
+        seed=args.seed, physics_rate=args.physics_rate, frame_steps=args.frame_steps, spacing=args.spacing,
+        truth_shm=_truth_name(args), spawn=args.spawn, autopilot=args.autopilot, world=world_spec(args),
+    )  # fmt: skip
+
+
 def run(args: argparse.Namespace) -> int:
     import gc
     import logging
@@ -127,9 +140,7 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from flycam_sitl.adapters.config.toml_fields import ConfigError
-    from flycam_sitl.adapters.mavlink.geo import DEFAULT_HOME
     from flycam_sitl.adapters.mavlink.signing import SigningKeyError, load_key
-    from flycam_sitl.apps.sitl.config import FleetConfig
     from flycam_sitl.apps.sitl.fleet import Fleet, load_airframe
     from flycam_sitl.apps.view.launch import FleetExtras
 
@@ -151,14 +162,7 @@ def run(args: argparse.Namespace) -> int:
             return fail(str(exc))
     if args.tlog is not None and Path(args.tlog).exists() and not Path(args.tlog).is_dir():
         return fail(f"--tlog {args.tlog}: not a directory")
-    cfg = FleetConfig(
-        vehicles=args.vehicles, airframe=args.airframe, base_port=args.base_port, gcs_port=args.gcs_port,
-        api_local_base=args.api_local_base, gcs_local_base=args.gcs_local_base, sysid_base=args.sysid_base,
-        speed=args.speed, home=args.home or DEFAULT_HOME, bind=args.bind, tlog_dir=args.tlog, signing_key=key,
-        seed=args.seed, physics_rate=args.physics_rate, frame_steps=args.frame_steps, spacing=args.spacing,
-        truth_shm=_truth_name(args), spawn=args.spawn, autopilot=args.autopilot,
-        world=world_spec(args),
-    )  # fmt: skip
+    cfg = _fleet_config(args, key)
     problems = _problems(cfg)
     if problems:
         return fail(problems)

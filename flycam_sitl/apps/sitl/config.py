@@ -6,6 +6,8 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from flycam_sitl.adapters.config.world import WorldSpec
 from flycam_sitl.adapters.mavlink import addressing
 from flycam_sitl.adapters.mavlink.addressing import VehicleAddress
@@ -87,6 +89,17 @@ class FleetConfig:
     def autopilot_of(self, i: int) -> str:
         """The autopilot vehicle i simulates (the list cycles over the fleet)."""
         return self.autopilot[i % len(self.autopilot)]
+
+    def spawn_points(self) -> np.ndarray:
+        """(N, 3) ground positions of the vehicles in the fleet frame: ``spawn`` if given, else a row to the east
+        ``spacing`` apart with a seeded +-0.1 m scatter (distinct EKF origins, as PX4 instances)."""
+        rng = np.random.default_rng(self.seed)
+        spawn = np.zeros((self.vehicles, 3))
+        spawn[:, 1] = np.arange(self.vehicles) * self.spacing
+        spawn[:, :2] += rng.uniform(-0.1, 0.1, (self.vehicles, 2))
+        if self.spawn is not None:
+            spawn[:, :2] = np.asarray(self.spawn, dtype=np.float64)
+        return spawn
 
     def airframe_path(self) -> Path:
         return Path(self.airframe) if self.airframe is not None else DEFAULT_AIRFRAME

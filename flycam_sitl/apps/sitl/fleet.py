@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from flycam_sitl.adapters.config.airframe import load_airframe
 from flycam_sitl.adapters.mavlink import addressing
 from flycam_sitl.adapters.mavlink.addressing import VehicleAddress
 from flycam_sitl.adapters.mavlink.geo import LocalFrame
@@ -51,12 +52,6 @@ FLUSH_EVERY = 2  # frames between telemetry datagrams of one vehicle
 Observer = Callable[[float, "Fleet"], None]
 
 
-def load_airframe(path: str | Path) -> Airframe:
-    from flycam_sitl.adapters.config.airframe import load_airframe as _load
-
-    return _load(path)
-
-
 class Fleet:
     """N simulated vehicles (PX4, ArduCopter) in one loop. ``run()`` blocks; ``start()``/``stop()`` run it in a
     thread."""
@@ -72,13 +67,7 @@ class Fleet:
         self.dt = config.dt
         self.frame_dt = config.frame_dt
         self.speed = config.speed
-        rng = np.random.default_rng(config.seed)
-        spawn = np.zeros((n, 3))
-        spawn[:, 1] = np.arange(n) * config.spacing
-        spawn[:, :2] += rng.uniform(-0.1, 0.1, (n, 2))
-        if config.spawn is not None:
-            spawn[:, :2] = np.asarray(config.spawn, dtype=np.float64)
-        self.spawn = spawn
+        self.spawn = spawn = config.spawn_points()
         self.arrays = FleetArrays(VehicleState.on_ground(np.zeros((n, 3))), self.airframe)
         # the autopilot each vehicle simulates (apps/sitl/personality; config.autopilot cycles over the fleet)
         self.personalities: list[type[Personality]] = [PERSONALITIES[config.autopilot_of(i)] for i in range(n)]
