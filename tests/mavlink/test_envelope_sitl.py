@@ -14,6 +14,7 @@ from sitl_gcs import POS_YAW_MASK
 from flycam_sitl.adapters.mavlink.params import INT32, REAL32, decode_value, encode_value
 
 HOLD = 0x3040000
+OFFBOARD = 0x60000
 ALT = 10.0
 
 
@@ -56,7 +57,8 @@ def _airborne_in_offboard(fleet, gcs) -> Recorder:  # type: ignore[no-untyped-de
     assert gcs.command(1, 22, *([math.nan] * 6), fleet.config.home[2] + ALT) == 0
     gcs.wait(lambda: gcs.mode(1) == HOLD and abs(gcs.local(1)[2] + ALT) < 0.1, 30, "takeoff to 10 m")
     gcs.stream(1, lambda: gcs.position_target(1, POS_YAW_MASK, (0.0, 0.0, -ALT)))
-    gcs.wait(lambda: gcs.set_mode(1, 6) == 0, 5, "offboard accepted")
+    # PX4 ACCEPTs OFFBOARD at once but switches only once the setpoint stream is older than 1 s: ask until it shows
+    gcs.wait(lambda: gcs.set_mode(1, 6) == 0 and gcs.mode(1) == OFFBOARD, 10, "OFFBOARD in the heartbeat")
     return rec
 
 

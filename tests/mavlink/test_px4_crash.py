@@ -55,7 +55,8 @@ def test_crash_then_reboot_recovers(make_fleet) -> None:
     assert gcs.count(1, "HEARTBEAT") <= n_hb + 1  # silent while rebooting (one heartbeat may be in flight)
     gcs.wait(lambda: not v.offline and gcs.get(1, "HEARTBEAT").system_status != 6, 10, "back from the reboot")
     assert not v.crashed and v.boot_time > 0 and gcs.mode(1) == HOLD
-    assert math.dist(gcs.local(1), (0.0, 0.0, 0.0)) < 1e-6  # at its spawn point (the local origin)
+    # at its spawn point (the local origin), in the next LOCAL_POSITION_NED (the GCS link sends it at 1 Hz)
+    gcs.wait(lambda: math.dist(gcs.local(1), (0.0, 0.0, 0.0)) < 1e-6, 5, "at the spawn point after the reboot")
     gcs.wait_heartbeat(1)
     assert gcs.get(1, "SYSTEM_TIME").time_boot_ms < boot_before  # boot time restarted
     _fly_to(gcs, 3.0)  # it flies again, with its parameters kept

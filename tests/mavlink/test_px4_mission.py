@@ -102,10 +102,17 @@ def test_pause_resume_set_current_loiter_and_replace_in_flight(make_fleet) -> No
     gcs.wait(lambda: 0 in reached(gcs) and fleet.arrays.position(0)[0] > 5.0, 20, "on the way to waypoint 1")
     assert gcs.set_mode(1, 4, 3) == 0  # pause = Hold
     gcs.wait(lambda: gcs.get(1, "MISSION_CURRENT").mission_state == mavlink.MISSION_STATE_PAUSED, 3, "paused")
-    time.sleep(1.0)  # braking
+    # braking on the envelope's jerk-limited profile (MPC_ACC_HOR, MPC_JERK_AUTO), then held: settled = it moves
+    # less than 5 cm in 0.5 s (docs/mavlink.md: our Hold point is the estimated stopping point; PX4: where it stops)
+    def settled() -> bool:
+        before = fleet.arrays.position(0)
+        time.sleep(0.5)
+        return math.dist(fleet.arrays.position(0), before) < 0.05
+
+    gcs.wait(settled, 15, "held still after the pause")
     paused_at = fleet.arrays.position(0)
-    time.sleep(0.5)
-    assert math.dist(fleet.arrays.position(0), paused_at) < 0.3 and gcs.get(1, "MISSION_CURRENT").seq == 1
+    assert math.dist(paused_at, fleet.arrays.position(0)) < 0.3 and gcs.get(1, "MISSION_CURRENT").seq == 1
+    assert paused_at[0] < 20.0 - 1.0  # held short of waypoint 1 (20 m), not flown on
     assert gcs.set_mode(1, 4, 4) == 0  # resume: continues to waypoint 1
     gcs.wait(lambda: 1 in reached(gcs), 20, "waypoint 1 after the resume")
     gcs.wait(lambda: 2 in reached(gcs), 20, "loiter item")
@@ -125,6 +132,8 @@ def test_pause_resume_set_current_loiter_and_replace_in_flight(make_fleet) -> No
         raise AssertionError(f"{exc}: {r.phase} seq {r.seq} target {r.target} at {fleet.arrays.position(0)} mode "
                              f"{v.mode} items {v.mission.count()} ramp {fleet.arrays.ramp_active[0]}") from None
     gcs.wait(lambda: gcs.get(1, "MISSION_CURRENT").total == 1, 3, "new total")
+    # the envelope's AUTO reference settles on the item a moment after the vehicle is within 0.5 m of it
+    gcs.wait(lambda: v.personality.mission_runner.phase.name == "LOITER", 10, "loitering at the new item")
     time.sleep(1.0)
     assert gcs.mode(1) == MISSION and gcs.get(1, "MISSION_CURRENT").mission_state == mavlink.MISSION_STATE_ACTIVE
     assert v.personality.mission_runner.phase.name == "LOITER"  # unlimited: stays

@@ -99,16 +99,29 @@ class FleetArrays:
         self.yaw_ref[b] = self.yaw(b)
 
     def hold(self, b: int, x: tuple[float, float, float] | None = None, yaw: float | None = None) -> None:
-        """Position hold at x (default: where the vehicle is) with heading yaw (default: current); through the
-        envelope, an AUTO trajectory to x (it brakes from the current velocity and comes back to x)."""
+        """Position hold at x (default: where the vehicle stops, as PX4's Hold) with heading yaw (default:
+        current); through the envelope, an AUTO trajectory to x."""
         row = self._clear(b)
         row[spm.MODE] = Mode.POSITION
-        here = self.position(b) if x is None else x
+        here = self._stopping_point(b) if x is None else x
         heading = self.yaw(b) if yaw is None else yaw
         row[spm.X_D] = here
         self._set_heading(row, b, heading)
         self.envelope.auto(b, here)
         self._intent[b] = lambda: self.hold(b, here, heading)
+
+    def _stopping_point(self, b: int) -> tuple[float, float, float]:
+        """Where vehicle b comes to rest braking on the envelope's jerk-limited AUTO profile (MPC_ACC_HOR,
+        MPC_ACC_UP_MAX / _DOWN_MAX, MPC_JERK_AUTO: v^2 / 2a + v a / 2j per axis); where it is without the envelope
+        (the Lee controller brakes at once)."""
+        x, v = self.state.x[b], self.state.v[b]
+        if not self.envelope.enabled[b]:
+            return (float(x[0]), float(x[1]), float(x[2]))
+        p = self.envelope.params
+        acc = (float(p.MPC_ACC_HOR[b]),) * 2 + (float(p.MPC_ACC_DOWN_MAX[b] if v[2] > 0 else p.MPC_ACC_UP_MAX[b]),)
+        jerk = float(p.MPC_JERK_AUTO[b])
+        stop = [float(x[k] + v[k] * (abs(v[k]) / (2.0 * acc[k]) + acc[k] / (2.0 * jerk))) for k in range(3)]
+        return (stop[0], stop[1], stop[2])
 
     def ramp(
         self,
