@@ -32,6 +32,17 @@ SOURCE_COMPONENT = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
 F64 = npt.NDArray[np.float64]
 
 
+def _bind_loopback(conn: object, url: str) -> None:
+    """A ``udpout:`` link to a loopback address answers on a loopback port too (pymavlink leaves the socket unbound,
+    so the first send would bind it to 0.0.0.0: every socket stays on 127.0.0.1 unless asked)."""
+    kind, _, rest = url.partition(":")
+    host = rest.rpartition(":")[0]
+    if kind in ("udpout", "udp-out") and (host.startswith("127.") or host == "localhost"):
+        port = getattr(conn, "port", None)
+        if port is not None:
+            port.bind(("127.0.0.1", 0))
+
+
 @dataclass
 class Telemetry:
     """Newest values from the vehicle (local NED frame of the autopilot, SI units)."""
@@ -84,6 +95,7 @@ class VehicleLink:
             url, source_system=SOURCE_SYSTEM, source_component=SOURCE_COMPONENT, autoreconnect=True
         )
         self.conn.mav.robust_parsing = True
+        _bind_loopback(self.conn, url)
         self.sysid: int | None = None
         self.compid = 1
         self.tm = Telemetry()
