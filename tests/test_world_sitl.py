@@ -69,13 +69,14 @@ class _Flight:
 
     def fly(self, frames: int) -> None:
         for k in range(frames):
-            if 20 <= k <= 80 and k % 10 == 0:  # repeated: some are lost, which is part of the flight
+            # after PX4's preflight window (1 s: arming refused before); repeated: some are lost, part of the flight
+            if 120 <= k <= 180 and k % 10 == 0:
                 for i in range(N):
                     self.send(i, mavlink.MAVLink_command_long_message(i + 1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
-            if 100 <= k <= 160 and k % 10 == 0:
+            if 200 <= k <= 260 and k % 10 == 0:
                 for i in range(N):
                     self.send(i, mavlink.MAVLink_command_long_message(i + 1, 1, 22, 0, NAN, 0, 0, NAN, NAN, NAN, NAN))
-            if k == 300:
+            if k == 400:
                 real32 = mavlink.MAV_PARAM_TYPE_REAL32
                 self.send(1, mavlink.MAVLink_param_set_message(2, 1, b"SIM_WIND_E", -4.0, real32))
             self.frame()
