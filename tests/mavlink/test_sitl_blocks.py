@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -75,7 +76,15 @@ def test_agent_link_flies_the_vehicle_with_its_own_source_sysid_250() -> None:
         with Fleet(cfg) as fleet, VehicleLink(f"udpin:127.0.0.1:{cfg.address(0).api_port}", sysid=250) as link:
             link.wait_vehicle(30.0)
             assert link.sysid == 250 and link.compid == 1
-            control.arm(link)
+            deadline = time.monotonic() + 10.0
+            while True:  # PX4 refuses to arm (TEMPORARILY_REJECTED) during its preflight window after boot
+                try:
+                    control.arm(link)
+                    break
+                except control.CommandFailed:
+                    if time.monotonic() > deadline:
+                        raise
+                    time.sleep(0.2)
             control.takeoff(link, 2.0)
             gcs.wait(lambda: gcs.local(250)[2] < -1.5, 30, "sysid 250 climbing (seen by the GCS)")
             assert fleet.vehicles[0].armed and fleet.vehicles[0].counts["ignored_target"] == 0
