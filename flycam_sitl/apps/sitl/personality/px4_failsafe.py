@@ -79,9 +79,15 @@ class PX4Failsafe(PX4Flight):
 
     def offboard_failsafe(self) -> None:
         """COM_OBL_RC_ACT: switch to Return / Land / Hold, or terminate / disarm (the vehicle falls)."""
+        action = loss_action(self.v.params["COM_OBL_RC_ACT"])
+        self.failsafe_action(action, f"Failsafe activated: no offboard signal, {action.name.lower()}")
+
+    def failsafe_action(self, action: OffboardLossAction, text: str) -> None:
+        """Take one of PX4's failsafe actions (any failsafe: offboard loss, battery, geofence, RC loss...) after a
+        critical STATUSTEXT: switch to Return / Land / Hold with the failsafe flag, or terminate / disarm (the
+        vehicle falls). The RC-needing actions must already be resolved (``loss_action``)."""
         v = self.v
-        action = loss_action(v.params["COM_OBL_RC_ACT"])
-        v.say(mavlink.MAV_SEVERITY_CRITICAL, f"Failsafe activated: no offboard signal, {action.name.lower()}")
+        v.say(mavlink.MAV_SEVERITY_CRITICAL, text)
         mode = _MODE_OF.get(action)
         if mode is None:
             why = "flight termination" if action is OffboardLossAction.TERMINATE else "failsafe"
