@@ -70,3 +70,17 @@ def test_two_worker_processes_give_the_local_summary(tmp_path: Path) -> None:
     assert [(c["mission"], c["runs"], c["cameras"]) for c in remote] == [("fc6_straight", RUNS, 6),
                                                                           ("fc8_sinusoid", RUNS, 8)]
     assert all(c["min_separation_m"] > 0 for c in remote)
+
+
+@pytest.mark.parametrize("address", ["tcp://127.0.0.1:1", "tcp://127.0.0.1:notaport"])
+def test_unreachable_scheduler_is_one_line_error(tmp_path: Path, address: str) -> None:
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "flycam_sitl", "campaign", str(ROOT / "mission" / "fc6_straight.toml"),
+                           "--runs", "1", "--quiet", "--scheduler", address, "--out", str(tmp_path / "c")],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 1, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "cannot reach the Dask scheduler" in lines[0] and address in lines[0], proc.stderr
+    assert "Traceback" not in proc.stderr

@@ -57,12 +57,16 @@ def run(args: argparse.Namespace) -> int:
         return 2
 
     from flycam_sitl.apps.campaign.report import build_report
-    from flycam_sitl.apps.campaign.runner import Progress, run_campaign
+    from flycam_sitl.apps.campaign.runner import Progress, SchedulerUnreachable, run_campaign
 
     bar = None if args.quiet else Progress(args.runs * len(missions))
-    meta = run_campaign(missions, args.runs, args.out, seed=args.seed, workers=args.workers,
-                        scheduler=args.scheduler, chunk_runs=args.chunk_runs,
-                        progress=None if bar is None else bar.update)
+    try:
+        meta = run_campaign(missions, args.runs, args.out, seed=args.seed, workers=args.workers,
+                            scheduler=args.scheduler, chunk_runs=args.chunk_runs,
+                            progress=None if bar is None else bar.update)
+    except SchedulerUnreachable as exc:
+        sys.stderr.write(f"flycam-sitl campaign: error: {exc}\n")
+        return 1
     summary = build_report(args.out)
     for c in summary["configs"]:
         print(f"{c['mission']:>16}: reached {c['reached_fraction']:.2f}, min separation {c['min_separation_m']:.2f} m,"

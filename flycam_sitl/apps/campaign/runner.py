@@ -8,6 +8,7 @@ Workers return their arrays; only this process writes files (a Dask cluster need
 from __future__ import annotations
 
 import multiprocessing as mp
+import socket
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -15,9 +16,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from flycam_sitl.adapters.config.airframe import load_airframe
 from flycam_sitl.adapters.config.mission import Mission
 from flycam_sitl.apps.campaign.engine import ChunkResult, simulate
 from flycam_sitl.apps.campaign.store import write_chunk, write_meta
+from flycam_sitl.core.airframe import Airframe
+
+
+class SchedulerUnreachable(RuntimeError):
+    """The Dask scheduler given by ``--scheduler`` could not be reached (the message says which and why)."""
 
 
 @dataclass(frozen=True)
@@ -27,12 +34,15 @@ class Task:
     seed: int
     run_start: int
     count: int
+    #: loaded here, not in the worker: a Dask worker on another machine has no access to the airframe file
+    airframe: Airframe
 
 
 def run_task(task: Task) -> tuple[int, ChunkResult, float]:
     """Worker entry point (module level so that spawn and Dask can pickle it)."""
     t0 = time.perf_counter()
-    chunk = simulate(task.mission, seed=task.seed, run_start=task.run_start, count=task.count, parallel=False)
+    chunk = simulate(task.mission, seed=task.seed, run_start=task.run_start, count=task.count,
+                     airframe=task.airframe, parallel=False)
     return task.index, chunk, time.perf_counter() - t0
 
 
@@ -40,8 +50,9 @@ def plan(missions: list[Mission], runs: int, seed: int | None, chunk_runs: int) 
     tasks = []
     for i, m in enumerate(missions):
         s = m.seed if seed is None else seed
+        af = load_airframe(m.airframe_path)
         for start in range(0, runs, chunk_runs):
-            tasks.append(Task(i, m, s, start, min(chunk_runs, runs - start)))
+            tasks.append(Task(i, m, s, start, min(chunk_runs, runs - start), af))
     # biggest chunks first: better load balance
     return sorted(tasks, key=lambda t: -(t.count * t.mission.formation.cameras * t.mission.steps))
 
@@ -56,10 +67,26 @@ def _local(tasks: list[Task], workers: int) -> Iterator[tuple[int, ChunkResult, 
         yield from pool.imap_unordered(run_task, tasks)
 
 
+def _probe(address: str) -> None:
+    """Fail at once on a tcp:// scheduler that refuses or does not resolve (Dask itself retries for 20 s)."""
+    if not address.startswith("tcp://"):
+        return
+    host, _, port = address[len("tcp://"):].rpartition(":")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=10).close()
+    except (OSError, ValueError) as exc:
+        raise SchedulerUnreachable(f"cannot reach the Dask scheduler {address!r}: {exc}") from exc
+
+
 def _dask(tasks: list[Task], address: str) -> Iterator[tuple[int, ChunkResult, float]]:
     from distributed import Client, as_completed
 
-    with Client(address, timeout="20s") as client:
+    _probe(address)
+    try:
+        client = Client(address, timeout="20s")
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        raise SchedulerUnreachable(f"cannot reach the Dask scheduler {address!r}: {exc}") from exc
+    with client:
         futures = client.map(run_task, tasks, pure=False)
         for fut in as_completed(futures):
             yield fut.result()
