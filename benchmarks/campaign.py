@@ -7,7 +7,7 @@ JSON object with the wall time and vehicle-steps/s, and the calibration of bench
 basis) measured before and after with the same figures in calibration units. Bar: <= 60 s on the 2-core dev
 machine, goal 20 s.
 
-    python benchmarks/campaign.py [--workers 2] [--runs 100] [--out DIR]
+    python benchmarks/campaign.py [--workers 2] [--threads 1] [--runs 100] [--out DIR]
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ MISSIONS = [f"fc{n}_{t}.toml" for t in ("straight", "sinusoid") for n in (6, 8, 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    ap.add_argument("--threads", type=int, default=1, help="numba threads per worker (try --workers 1 --threads 2)")
     ap.add_argument("--runs", type=int, default=100)
     ap.add_argument("--out", type=Path, default=None, help="keep the campaign directory here")
     args = ap.parse_args()
@@ -45,7 +46,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         out = args.out or Path(tmp)
         t0 = time.perf_counter()
-        meta = run_campaign(missions, args.runs, out, workers=args.workers)
+        meta = run_campaign(missions, args.runs, out, workers=args.workers, threads=args.threads)
         wall = time.perf_counter() - t0
         t1 = time.perf_counter()
         summary = build_report(out)
@@ -64,6 +65,7 @@ def main() -> int:
         "physics_rate_hz": sorted({m.physics_rate_hz for m in missions}),
         "law_rate_hz": sorted({round(1.0 / m.dk, 6) for m in missions}),
         "workers": args.workers,
+        "threads": args.threads,
         "vehicle_steps": meta["vehicle_steps"],
         "wall_s": round(wall, 2),
         "report_s": round(report_s, 2),

@@ -176,6 +176,18 @@ def test_dask_local_cluster_gives_the_same_runs(tmp_path: Path) -> None:
         np.testing.assert_array_equal(a[key], b[key], err_msg=key)
 
 
+def test_threads_in_one_process_give_the_same_runs(tmp_path: Path) -> None:
+    """--threads 2 (the prange kernel over the batch, both cores in one process) computes what the serial kernel
+    computes, to the bit: every vehicle's integration is independent of the others'."""
+    m = _mission("fc8_sinusoid", 1.0)
+    run_campaign([m], 6, tmp_path / "serial", chunk_runs=6)
+    meta = run_campaign([m], 6, tmp_path / "threads", chunk_runs=6, threads=2)
+    assert meta["threads"] == 2
+    a, b = _arrays(tmp_path / "serial", m.name), _arrays(tmp_path / "threads", m.name)
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
 def test_bad_mission_field_fails_before_any_work(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     good = _write(tmp_path, "fc6_straight", 2.0)
     bad = tmp_path / "bad.toml"

@@ -14,6 +14,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--runs", type=int, default=100, help="runs per mission (default 100)")
     parser.add_argument("--seed", type=int, default=None, help="override the missions' seeds")
     parser.add_argument("--workers", type=int, default=1, help="local worker processes (default 1)")
+    parser.add_argument("--threads", type=int, default=1,
+                        help="numba threads per worker for the physics kernel (default 1; --workers 1 --threads 2 "
+                             "uses both cores in one process)")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="Dask distributed scheduler address (e.g. tcp://10.0.0.5:8786) instead of local workers")
     parser.add_argument("--chunk-runs", type=int, default=100,
@@ -29,6 +32,8 @@ def run(args: argparse.Namespace) -> int:
         parser.error(f"--runs must be >= 1, got {args.runs}")
     if args.workers < 1:
         parser.error(f"--workers must be >= 1, got {args.workers}")
+    if args.threads < 1:
+        parser.error(f"--threads must be >= 1, got {args.threads}")
     if args.chunk_runs < 1:
         parser.error(f"--chunk-runs must be >= 1, got {args.chunk_runs}")
     if args.seed is not None and args.seed < 0:
@@ -62,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
     bar = None if args.quiet else Progress(args.runs * len(missions))
     try:
         meta = run_campaign(missions, args.runs, args.out, seed=args.seed, workers=args.workers,
-                            scheduler=args.scheduler, chunk_runs=args.chunk_runs,
+                            scheduler=args.scheduler, chunk_runs=args.chunk_runs, threads=args.threads,
                             progress=None if bar is None else bar.update)
     except SchedulerUnreachable as exc:
         sys.stderr.write(f"flycam-sitl campaign: error: {exc}\n")

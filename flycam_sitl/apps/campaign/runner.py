@@ -36,23 +36,29 @@ class Task:
     count: int
     #: loaded here, not in the worker: a Dask worker on another machine has no access to the airframe file
     airframe: Airframe
+    #: numba threads for the physics kernel of this chunk (1: the serial kernel; >1: prange over the batch)
+    threads: int = 1
 
 
 def run_task(task: Task) -> tuple[int, ChunkResult, float]:
     """Worker entry point (module level so that spawn and Dask can pickle it)."""
     t0 = time.perf_counter()
+    if task.threads > 1:
+        import numba
+
+        numba.set_num_threads(min(task.threads, numba.config.NUMBA_NUM_THREADS))
     chunk = simulate(task.mission, seed=task.seed, run_start=task.run_start, count=task.count,
-                     airframe=task.airframe, parallel=False)
+                     airframe=task.airframe, parallel=task.threads > 1)
     return task.index, chunk, time.perf_counter() - t0
 
 
-def plan(missions: list[Mission], runs: int, seed: int | None, chunk_runs: int) -> list[Task]:
+def plan(missions: list[Mission], runs: int, seed: int | None, chunk_runs: int, threads: int = 1) -> list[Task]:
     tasks = []
     for i, m in enumerate(missions):
         s = m.seed if seed is None else seed
         af = load_airframe(m.airframe_path)
         for start in range(0, runs, chunk_runs):
-            tasks.append(Task(i, m, s, start, min(chunk_runs, runs - start), af))
+            tasks.append(Task(i, m, s, start, min(chunk_runs, runs - start), af, threads))
     # biggest chunks first: better load balance
     return sorted(tasks, key=lambda t: -(t.count * t.mission.formation.cameras * t.mission.steps))
 
@@ -124,13 +130,14 @@ def run_campaign(
     scheduler: str | None = None,
     chunk_runs: int = 100,
     progress: Callable[[int, str], None] | None = None,
+    threads: int = 1,
 ) -> dict[str, Any]:
     """Run every mission ``runs`` times, stream the chunks to ``out`` and write ``out/campaign.json``."""
     out.mkdir(parents=True, exist_ok=True)
     for m in missions:  # a re-run into the same directory must not mix in chunks of an earlier campaign
         for old in (out / "runs" / m.name).glob("chunk_*.npz"):
             old.unlink()
-    tasks = plan(missions, runs, seed, chunk_runs)
+    tasks = plan(missions, runs, seed, chunk_runs, threads)
     mission_wall = [0.0] * len(missions)
     t0 = time.perf_counter()
     source = _dask(tasks, scheduler) if scheduler else _local(tasks, workers)
@@ -146,6 +153,7 @@ def run_campaign(
         "runs": runs,
         "seed": seed,
         "workers": workers,
+        "threads": threads,
         "scheduler": scheduler,
         "chunk_runs": chunk_runs,
         "wall_s": round(wall_s, 3),
