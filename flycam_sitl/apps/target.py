@@ -25,7 +25,7 @@ from flycam_sitl.adapters.config.mission import Mission
 from flycam_sitl.adapters.zenoh_bus import codec, keys, session
 from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable
 from flycam_sitl.apps import cli_types as ct
-from flycam_sitl.apps.bus_setup import configure_logging, load_bus_setup
+from flycam_sitl.apps.bus_setup import add_security_arguments, configure_logging, load_bus_setup
 from flycam_sitl.core.target import TargetTrajectory, target_state
 
 _RATE = ct.number(25.0, 1000.0, unit="Hz")
@@ -55,6 +55,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="start anyway after S s of the clock")
     p.add_argument("--duration", type=ct.number(0.0), default=None, metavar="S", help="exit after S s of mission time")
     p.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
+    add_security_arguments(p)
 
 
 class _Clock:

@@ -105,18 +105,50 @@ def config_for(path: str | Path | None) -> zenoh.Config:
 
 
 def open_session(cfg: zenoh.Config, timeout_s: float = 30.0) -> zenoh.Session:
-    """Open a session, retrying (a client may start before its router) until ``timeout_s``; close it when done."""
+    """Open a session, retrying (a client may start before its router) until ``timeout_s``; close it when done.
+
+    A router that accepts the TCP connection but refuses the session (wrong TLS CA or server name, no client
+    certificate, wrong user/password) is not retried for long: ConnectionError says so after a few attempts."""
     deadline = time.monotonic() + timeout_s
     delay = 0.1
+    refused = 0
     while True:
         try:
             return zenoh.open(cfg)
-        except Exception as exc:  # zenoh.ZError: router not up yet
+        except Exception as exc:  # zenoh.ZError: router not up yet, or refusing us
+            reachable = _reachable(cfg)
+            refused = refused + 1 if reachable else 0
+            if refused >= _REFUSALS:
+                raise ConnectionError(f"zenoh router {', '.join(reachable)} accepts connections but refused the "
+                                      "session: check the TLS CA and the router certificate's name, the client "
+                                      "certificate (mTLS) and the user/password") from exc  # fmt: skip
             if time.monotonic() + delay > deadline:
                 raise ConnectionError(f"cannot open zenoh session: {exc}") from exc
             log.info("zenoh not reachable yet (%s); retrying", str(exc).split(" at ")[0])
             time.sleep(delay)
             delay = min(1.0, delay * 2)
+
+
+_REFUSALS = 3  # failed opens while the router's port answers: a refusal, not a router still starting
+
+
+def _reachable(cfg: zenoh.Config) -> list[str]:
+    """The tcp/tls connect endpoints of ``cfg`` whose port accepts a TCP connection (within 0.5 s each)."""
+    import socket
+
+    out: list[str] = []
+    eps = json.loads(cfg.get_json("connect/endpoints") or "[]")
+    for ep in [e for v in eps.values() for e in v] if isinstance(eps, dict) else eps:
+        proto, _, addr = str(ep).partition("/")
+        host, _, port = addr.split("#")[0].split("?")[0].rpartition(":")
+        if proto not in ("tcp", "tls") or not port.isdigit():
+            continue
+        try:
+            with socket.create_connection((host.strip("[]"), int(port)), timeout=0.5):
+                out.append(str(ep))
+        except OSError:
+            continue
+    return out
 
 
 def write_client_config(path: str | Path, router_endpoint: str, lease_ms: int = DEFAULT_LEASE_MS) -> Path:

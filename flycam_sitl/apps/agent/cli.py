@@ -63,6 +63,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="lead the acceleration setpoint by S s (a_d + S da_d/dt) to stand in for the jerk "
                         "feed-forward MAVLink cannot carry; 0 = off (default; fly uses 0.2 for the SITL)")
     p.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
+    from flycam_sitl.apps.bus_setup import add_security_arguments
+
+    add_security_arguments(p)
 
 
 def _host(args: argparse.Namespace) -> AgentHost:
@@ -106,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
     except (ConfigError, ValueError) as exc:
         sys.stderr.write(f"flycam-sitl agent: error: {exc}\n")
         return 2
-    setup = load_bus(host.mission, host.fleet, host.zenoh, "agent")
+    setup = load_bus(host.mission, host.fleet, host.zenoh, "agent", args)
     if setup is None:
         return 2
     try:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import math
 from collections.abc import Iterator
@@ -26,17 +27,20 @@ class Bus:
 
 
 @contextlib.contextmanager
-def open_bus(zenoh_config: str | None, fleet: str | None, offsets: np.ndarray | None) -> Iterator[Bus]:
-    """Subscribe to the fleet's target and agent states for the block's duration (nothing without a config)."""
+def open_bus(zenoh_config: str | None, fleet: str | None, offsets: np.ndarray | None,
+             args: argparse.Namespace | None = None) -> Iterator[Bus]:  # fmt: skip
+    """Subscribe to the fleet's target and agent states for the block's duration (nothing without a config); the
+    zenoh security options of ``args`` (or the FLYCAM_ZENOH_* environment) apply."""
     formation = Formation(offsets) if offsets is not None else None
     if zenoh_config is None or fleet is None:
         yield Bus(formation=formation)
         return
     from flycam_sitl.adapters.zenoh_bus import session
+    from flycam_sitl.apps.bus_setup import zenoh_config as config_with_security
 
     watch = TargetWatch(stale_after_s=2.0)
     agents = NeighbourTable(own_id=-1, stale_after_s=2.0)
-    with session.open_session(session.config_for(zenoh_config)) as z:
+    with session.open_session(config_with_security(zenoh_config, args)) as z:
         with watch.attached(z, fleet), agents.attached(z, fleet):
             yield Bus(watch, agents, formation)
 

@@ -19,6 +19,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--zenoh", default=None, metavar="CONFIG", help="zenoh config file: show the target and agents")
     p.add_argument("--fleet", default=None, metavar="NAME", help="zenoh fleet name (default: the mission's name)")
     p.add_argument("--mission", default=None, metavar="FILE", help="mission file: formation slots and errors")
+    from flycam_sitl.apps.bus_setup import add_security_arguments
+
+    add_security_arguments(p)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -52,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
     source = FleetSource(args.truth_shm)
     seq = [0]
     try:
-        with open_bus(args.zenoh, fleet_name, offsets) as bus:
+        with open_bus(args.zenoh, fleet_name, offsets, args) as bus:
 
             def make_frame() -> bytes:
                 seq[0] += 1
@@ -67,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"view: {server.url} (fleet truth {args.truth_shm!r}, {args.rate:g} Hz)", flush=True)
             stop.wait()
             server.stop()
-    except ConnectionError as exc:
+    except (ConnectionError, ValueError) as exc:  # ValueError: a bad zenoh file or security option
         sys.stderr.write(f"flycam-sitl view: error: {exc}\n")
         return 1
     finally:
