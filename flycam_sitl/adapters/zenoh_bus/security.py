@@ -12,7 +12,8 @@ Meaning of the TLS fields, by role:
   clients'; a router linking to another router: that router's);
 - ``tls_cert``/``tls_key``: this node's own certificate (a router's server certificate, whose name or IP must match the
   address clients connect to; a client's certificate when the router asks for mTLS);
-- ``mtls``: a router refuses TLS clients without a certificate signed by ``tls_ca``.
+- ``mtls``: a router refuses TLS clients without a certificate signed by ``tls_ca`` (a client or peer given a
+  certificate always presents it: zenoh's ``enable_mtls`` on its side).
 
 A router also takes ``users_file``: zenoh's usrpwd dictionary, one ``user:password`` per line; with it the router
 refuses every client that does not give one of those users and its password.
@@ -88,7 +89,8 @@ class ZenohSecurity:
             for side in ("listen", "connect"):
                 pairs += [(f"{tls}{side}_certificate", str(self.tls_cert)),
                           (f"{tls}{side}_private_key", str(self.tls_key))]  # fmt: skip
-        if self.mtls:
+        client_cert = self.tls_cert is not None and json.loads(cfg.get_json("mode")) != "router"
+        if self.mtls or client_cert:  # zenoh sends a client certificate only with enable_mtls
             pairs.append((tls + "enable_mtls", True))
         if self.user is not None:
             pairs += [("transport/auth/usrpwd/user", self.user), ("transport/auth/usrpwd/password", self.password)]

@@ -1,0 +1,248 @@
+"""Zenoh beyond loopback (issue 11 §2): TLS, user/password authentication and the mission's access control on the
+router, with real sessions on 127.0.0.1 (scouting off, every session closed)."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import threading
+import time
+from collections import Counter
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+import zenoh
+from zenoh_certs import Pki, make_pki
+
+from flycam_sitl.adapters.zenoh_bus import keys, session
+from flycam_sitl.adapters.zenoh_bus.acl import AclIdentity, acl_for_mission
+from flycam_sitl.adapters.zenoh_bus.security import ZenohSecurity, read_users_file, security_from
+from flycam_sitl.apps import router
+from flycam_sitl.apps.cli import build_parser
+
+ROOT = Path(__file__).resolve().parents[1]
+MISSION = ROOT / "mission" / "fc6_straight.toml"  # 6 cameras
+FLEET = "sec"
+PASSWORDS = {"agent0": "pw-a0", "agent1": "pw-a1", "target": "pw-t", "observer": "pw-o", "intruder": "pw-i"}
+
+
+@pytest.fixture(scope="module")
+def pki(tmp_path_factory: pytest.TempPathFactory) -> Pki:
+    return make_pki(tmp_path_factory.mktemp("pki"), clients=("agent0", "agent1", "observer"))
+
+
+@pytest.fixture(scope="module")
+def users(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    p = tmp_path_factory.mktemp("users") / "users.txt"
+    p.write_text("".join(f"{u}:{pw}\n" for u, pw in PASSWORDS.items()))
+    return p
+
+
+# --- units: the generated access control and the security settings ---------------------------------------------
+
+
+def test_acl_for_mission_gives_each_agent_only_its_own_keys() -> None:
+    acl = acl_for_mission(FLEET, 3, hosts={"hostB": [1, 2]})
+    doc = acl.to_json()
+    assert doc["default_permission"] == "deny" and doc["enabled"] is True
+    rules = {r["id"]: r for r in doc["rules"]}
+    assert rules["publish agent0"]["key_exprs"] == [keys.agent_state(FLEET, 0)]
+    assert rules["publish agent0"]["flows"] == ["ingress"]
+    assert rules["token agent0"]["key_exprs"] == [keys.agent_alive(FLEET, 0)]
+    assert rules["publish hostB"]["key_exprs"] == [keys.agent_state(FLEET, 1), keys.agent_state(FLEET, 2)]
+    assert rules["publish target"]["key_exprs"] == [keys.target_state(FLEET)]
+    assert rules["token target"]["key_exprs"] == [keys.target_alive(FLEET)]
+    assert "put" not in rules["read"]["messages"] and rules["read"]["flows"] == ["ingress"]
+    assert sorted(acl.users()) == ["agent0", "hostB", "observer", "router", "target"]
+    policies = {tuple(p["subjects"]): p["rules"] for p in doc["policies"]}
+    assert policies[("user agent0",)] == ["read", "deliver", "publish agent0", "token agent0"]
+    assert policies[("observers",)] == ["read", "deliver"]
+    assert {"id": "user agent0", "usernames": ["agent0"]} in doc["subjects"]
+    by_cert = acl_for_mission(FLEET, 2, identity=AclIdentity.CERT_COMMON_NAME).to_json()
+    assert {"id": "user agent1", "cert_common_names": ["agent1"]} in by_cert["subjects"]
+    cfg = zenoh.Config()
+    acl.apply(cfg)  # zenoh accepts the section
+    assert json.loads(cfg.get_json("access_control"))["rules"][0]["id"] == "read"
+    for bad, match in (({"h": [3]}, "not a camera"), ({"h": [0], "g": [0]}, "both"), ({"observer": [0]}, "two roles")):
+        with pytest.raises(ValueError, match=match):
+            acl_for_mission(FLEET, 3, hosts=bad)
+    with pytest.raises(ValueError, match="fleet name"):
+        acl_for_mission("a/b", 3)
+
+
+def test_security_settings_from_options_environment_and_files(pki: Pki, users: Path, tmp_path: Path) -> None:
+    pw = tmp_path / "pw"
+    pw.write_text("from-file\n")
+    env = {"FLYCAM_ZENOH_TLS_CA": str(pki.ca), "FLYCAM_ZENOH_USER": "agent0", "FLYCAM_ZENOH_PASSWORD": "from-env"}
+    s = security_from(environ=env)
+    assert (s.tls_ca, s.user, s.password) == (pki.ca, "agent0", "from-env")
+    assert "from-env" not in repr(s)
+    assert security_from(user="agent1", password_file=str(pw), environ=env).password == "from-file"
+    assert security_from(environ={}) == ZenohSecurity()
+    cfg = session.client_config("tls/127.0.0.1:7447")
+    cert, key = pki.client("agent0")
+    ZenohSecurity(tls_ca=pki.ca, tls_cert=cert, tls_key=key, user="agent0", password="x").apply(cfg)
+    assert json.loads(cfg.get_json("transport/link/tls/root_ca_certificate")) == str(pki.ca)
+    assert json.loads(cfg.get_json("transport/link/tls/connect_certificate")) == str(cert)
+    assert json.loads(cfg.get_json("transport/auth/usrpwd/user")) == "agent0"
+    assert read_users_file(users) == list(PASSWORDS)
+    bad_users = tmp_path / "bad_users"
+    bad_users.write_text("agent0:x\nno-colon\n")
+    not_pem = tmp_path / "x.pem"
+    not_pem.write_text("hello")
+    for kwargs, match in (
+        ({"tls_ca": tmp_path / "missing.pem"}, "cannot read"),
+        ({"tls_ca": not_pem}, "not a PEM file"),
+        ({"tls_cert": cert}, "go together"),
+        ({"user": "agent0"}, "has no password"),
+        ({"password": "x"}, "without a user"),
+        ({"user": "a:b", "password": "x"}, "must be 1-64"),
+        ({"mtls": True, "tls_ca": pki.ca}, "mTLS needs"),
+        ({"users_file": bad_users}, "line 2"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            ZenohSecurity(**kwargs)  # type: ignore[arg-type]
+
+
+def test_router_options_build_a_secure_config(pki: Pki, users: Path) -> None:
+    args = build_parser().parse_args(["router", "--listen", "tls/127.0.0.1:7447", "--zenoh-tls-cert",
+                                      str(pki.server_cert), "--zenoh-tls-key", str(pki.server_key), "--users",
+                                      str(users), "--acl-mission", str(MISSION), "--acl-host", "h=4-5"])  # fmt: skip
+    cfg, acl = router.router_config(args)
+    assert acl is not None and "h" in acl.users() and "agent5" not in acl.users()
+    assert json.loads(cfg.get_json("transport/link/tls/listen_certificate")) == str(pki.server_cert)
+    assert json.loads(cfg.get_json("transport/auth/usrpwd/dictionary_file")) == str(users)
+    assert json.loads(cfg.get_json("access_control/enabled")) is True
+    assert router.run(build_parser().parse_args(["router", "--users", str(pki.ca)])) == 2  # not a users file
+    assert router.run(build_parser().parse_args(["router", "--print-acl"])) == 2  # needs --acl-mission
+
+
+# --- real sessions ------------------------------------------------------------------------------------------------
+
+
+@contextlib.contextmanager
+def secure_router(pki: Pki, users: Path, *extra: str) -> Iterator[str]:
+    """A router in this process on tls/127.0.0.1:PORT with the users file and the access control of MISSION."""
+    ep = f"tls/127.0.0.1:{session.free_tcp_port()}"
+    args = build_parser().parse_args(["router", "--listen", ep, "--zenoh-tls-cert", str(pki.server_cert),
+                                      "--zenoh-tls-key", str(pki.server_key), "--users", str(users),
+                                      "--acl-mission", str(MISSION), "--fleet", FLEET, *extra])  # fmt: skip
+    cfg, _ = router.router_config(args)
+    with session.open_session(cfg):
+        yield ep
+
+
+def client(ep: str, ca: Path | None, user: str | None = None, password: str | None = None, **tls: Path) -> zenoh.Config:
+    cfg = session.client_config(ep)
+    ZenohSecurity(tls_ca=ca, user=user, password=password, **tls).apply(cfg)  # type: ignore[arg-type]
+    return cfg
+
+
+def as_user(ep: str, pki: Pki, user: str) -> zenoh.Config:
+    return client(ep, pki.ca, user, PASSWORDS[user])
+
+
+def test_refused_without_credentials_or_with_a_wrong_ca(pki: Pki, users: Path, tmp_path: Path) -> None:
+    other = make_pki(tmp_path / "other")
+    with secure_router(pki, users) as ep:
+        with session.open_session(as_user(ep, pki, "agent0"), timeout_s=10) as z:
+            assert str(z.zid())
+        for cfg in (client(ep, pki.ca), client(ep, pki.ca, "agent0", "wrong"), client(ep, other.ca, "agent0", "pw-a0"),
+                    client(ep.replace("tls/", "tcp/"), None, "agent0", "pw-a0")):  # fmt: skip
+            with pytest.raises(ConnectionError, match="refused the session"):
+                session.open_session(cfg, timeout_s=20).close()
+
+
+class Recorder:
+    """Every data sample (key -> payloads) from other sessions and liveliness change (key, kind) a session sees on
+    the fleet's keys (its own puts would reach it inside the session, not through the router)."""
+
+    def __init__(self, z: zenoh.Session) -> None:
+        self.lock = threading.Lock()
+        self.data: Counter[tuple[str, bytes]] = Counter()
+        self.alive: list[tuple[str, str]] = []
+        self._subs = [z.declare_subscriber(f"flycam/{FLEET}/**", self._on_data, allowed_origin=zenoh.Locality.REMOTE),
+                      z.liveliness().declare_subscriber(f"@flycam/{FLEET}/alive/**", self._on_alive, history=True)]
+
+    def _on_data(self, s: zenoh.Sample) -> None:
+        with self.lock:
+            self.data[(str(s.key_expr), s.payload.to_bytes())] += 1
+
+    def _on_alive(self, s: zenoh.Sample) -> None:
+        with self.lock:
+            self.alive.append((str(s.key_expr), str(s.kind).split(".")[-1]))
+
+    def wait(self, what: tuple[str, bytes], n: int = 1, timeout: float = 10.0) -> bool:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            with self.lock:
+                if self.data[what] >= n:
+                    return True
+            time.sleep(0.02)
+        return False
+
+    def close(self) -> None:
+        for s in self._subs:
+            s.undeclare()
+
+
+def _put_until_seen(pub: zenoh.Session, key: str, rec: Recorder, n: int = 5) -> None:
+    for _ in range(200):
+        pub.put(key, b"ok")
+        if rec.wait((key, b"ok"), n, timeout=0.05):
+            return
+    raise AssertionError(f"{key} never reached the observer")
+
+
+def test_agents_cannot_spoof_each_other_nor_the_target(pki: Pki, users: Path) -> None:
+    a0_key, a1_key, t_key = keys.agent_state(FLEET, 0), keys.agent_state(FLEET, 1), keys.target_state(FLEET)
+    with (secure_router(pki, users) as ep, zenoh.open(as_user(ep, pki, "agent0")) as a0,
+          zenoh.open(as_user(ep, pki, "agent1")) as a1, zenoh.open(as_user(ep, pki, "target")) as tg,
+          zenoh.open(as_user(ep, pki, "observer")) as ob, zenoh.open(as_user(ep, pki, "intruder")) as intr):  # fmt: skip
+        tokens = [a0.liveliness().declare_token(keys.agent_alive(FLEET, 0)),
+                  a0.liveliness().declare_token(keys.agent_alive(FLEET, 1)),  # spoofed token
+                  tg.liveliness().declare_token(keys.target_alive(FLEET))]  # fmt: skip
+        rec, spy = Recorder(ob), Recorder(intr)  # ob declared after the tokens: sees them through history
+        try:
+            _put_until_seen(a0, a0_key, rec)  # subscriptions are in place once agent 0's own state arrives
+            for _ in range(5):
+                a1.put(a0_key, b"spoof")  # agent 1 as agent 0
+                a1.put(t_key, b"spoof")  # agent 1 as the target
+                tg.put(a1_key, b"spoof")  # the target as agent 1
+                ob.put(a0_key, b"spoof")  # a read-only observer
+                intr.put(a0_key, b"spoof")  # an authenticated user the access control does not know
+                intr.put(f"flycam/{FLEET}/agent/7/state", b"spoof")
+            _put_until_seen(a1, a1_key, rec)  # each sender's own state after its spoofs: those had their chance
+            _put_until_seen(tg, t_key, rec)
+            _put_until_seen(a0, a0_key, rec, 10)
+            with rec.lock:
+                assert not [k for k in rec.data if k[1] == b"spoof"], rec.data
+                assert set(rec.alive) == {(keys.agent_alive(FLEET, 0), "PUT"), (keys.target_alive(FLEET), "PUT")}
+            with spy.lock:
+                assert not spy.data and not spy.alive  # the intruder cannot subscribe
+        finally:
+            rec.close()
+            spy.close()
+            for t in tokens:
+                t.undeclare()
+
+
+def test_mutual_tls_names_clients_by_certificate(pki: Pki, users: Path) -> None:
+    with secure_router(pki, users, "--zenoh-tls-ca", str(pki.ca), "--zenoh-mtls", "--acl-by-cert") as ep:
+        with pytest.raises(ConnectionError, match="refused the session"):  # no client certificate
+            session.open_session(as_user(ep, pki, "agent0"), timeout_s=20).close()
+
+        def with_cert(name: str) -> zenoh.Config:
+            cert, key = pki.client(name)
+            return client(ep, pki.ca, name, PASSWORDS[name], tls_cert=cert, tls_key=key)
+
+        with zenoh.open(with_cert("agent0")) as a0, zenoh.open(with_cert("observer")) as ob:
+            rec = Recorder(ob)
+            try:
+                a0.put(keys.agent_state(FLEET, 1), b"spoof")
+                _put_until_seen(a0, keys.agent_state(FLEET, 0), rec)
+                with rec.lock:
+                    assert (keys.agent_state(FLEET, 1), b"spoof") not in rec.data
+            finally:
+                rec.close()
