@@ -118,6 +118,23 @@ def test_router_options_build_a_secure_config(pki: Pki, users: Path) -> None:
     assert router.run(build_parser().parse_args(["router", "--print-acl"])) == 2  # needs --acl-mission
 
 
+def test_every_session_command_takes_the_security_options(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from flycam_sitl.apps.cli import main
+
+    missing = str(tmp_path / "missing.pem")
+    common = ["--mission", str(MISSION), "--zenoh-tls-ca", missing]
+    for argv in (["agent", "--id", "0", "--mavlink", "udpin:127.0.0.1:14540", *common], ["target", *common]):
+        assert main(argv) == 2, argv
+        assert f"TLS CA {missing}: cannot read" in capsys.readouterr().err
+    args = build_parser().parse_args(["view", "--truth-shm", "x", "--zenoh-user", "observer",
+                                      "--zenoh-password-file", "pw"])  # fmt: skip
+    assert (args.zenoh_user, args.zenoh_password_file) == ("observer", "pw")
+    for cmd in ("agent", "target", "view", "router"):
+        with pytest.raises(SystemExit):  # never a password option on the command line
+            build_parser().parse_args([cmd, "--zenoh-password", "x"])
+    capsys.readouterr()
+
+
 # --- real sessions ------------------------------------------------------------------------------------------------
 
 
@@ -246,3 +263,54 @@ def test_mutual_tls_names_clients_by_certificate(pki: Pki, users: Path) -> None:
                     assert (keys.agent_state(FLEET, 1), b"spoof") not in rec.data
             finally:
                 rec.close()
+
+
+@pytest.mark.slow
+def test_router_and_target_processes_over_tls_with_users_and_acl(pki: Pki, users: Path, tmp_path: Path) -> None:
+    """`flycam-sitl router` and `flycam-sitl target` as processes: TLS, the password from the environment only."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    from flycam_sitl.adapters.zenoh_bus import codec
+
+    ep = f"tls/127.0.0.1:{session.free_tcp_port()}"
+    zfile = session.write_client_config(tmp_path / "client.json5", ep)
+    cli = [sys.executable, "-m", "flycam_sitl"]
+    rproc = subprocess.Popen([*cli, "router", "--listen", ep, "--zenoh-tls-cert", str(pki.server_cert),
+                              "--zenoh-tls-key", str(pki.server_key), "--users", str(users),
+                              "--acl-mission", str(MISSION), "--fleet", FLEET],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    target_argv = [*cli, "target", "--mission", str(MISSION), "--fleet", FLEET, "--zenoh", str(zfile),
+                   "--zenoh-tls-ca", str(pki.ca), "--wait-agents", "0", "--speed", "4"]  # fmt: skip
+    env = {**os.environ, "FLYCAM_ZENOH_USER": "target"}
+    tproc = None
+    try:
+        assert rproc.stdout is not None and rproc.stdout.readline().strip() == "router ready"
+        wrong = subprocess.run(target_argv, env={**env, "FLYCAM_ZENOH_PASSWORD": "wrong"}, capture_output=True,
+                               text=True, timeout=60)  # fmt: skip
+        assert wrong.returncode == 1 and "refused the session" in wrong.stderr, wrong.stderr
+        tproc = subprocess.Popen(target_argv, env={**env, "FLYCAM_ZENOH_PASSWORD": PASSWORDS["target"]},
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)  # fmt: skip
+        with zenoh.open(as_user(ep, pki, "observer")) as ob:
+            rec = Recorder(ob)
+            try:
+                end = time.monotonic() + 30
+                while time.monotonic() < end and not any(k == keys.target_state(FLEET) for k, _ in rec.data):
+                    time.sleep(0.05)
+                with rec.lock:
+                    payloads = [p for (k, p) in rec.data if k == keys.target_state(FLEET)]
+                    alive = list(rec.alive)
+            finally:
+                rec.close()
+        assert payloads, "the observer never heard the target"
+        assert codec.decode_target(payloads[0]).size[0] > 0
+        assert (keys.target_alive(FLEET), "PUT") in alive
+    finally:
+        for p in (tproc, rproc):
+            if p is not None:
+                p.send_signal(signal.SIGTERM)
+                p.wait(10)
+    assert tproc is not None and tproc.returncode == 0, tproc.stderr.read() if tproc.stderr else ""
+    assert rproc.returncode == 0, rproc.stderr.read() if rproc.stderr else ""

@@ -26,6 +26,12 @@ def configure_logging(level: str) -> None:
     logging.basicConfig(level=level, format="%(asctime)s %(name)s %(levelname)s %(message)s", stream=sys.stderr)
 
 
+class _NoPassword(argparse.Action):
+    def __call__(self, parser: argparse.ArgumentParser, *_: Any, **__: Any) -> None:
+        parser.error("no password on the command line (it shows in ps and shell history): "
+                     "set FLYCAM_ZENOH_PASSWORD or give --zenoh-password-file FILE")  # fmt: skip
+
+
 def add_security_arguments(p: argparse.ArgumentParser, router: bool = False) -> None:
     """The zenoh TLS and user options of every command that opens a session (docs/zenoh.md, "Security"); each falls
     back to its FLYCAM_ZENOH_* environment variable. There is no password option: FLYCAM_ZENOH_PASSWORD or a file."""
@@ -43,6 +49,7 @@ def add_security_arguments(p: argparse.ArgumentParser, router: bool = False) -> 
                         "comes from FLYCAM_ZENOH_PASSWORD or --zenoh-password-file")  # fmt: skip
     g.add_argument("--zenoh-password-file", metavar="FILE", default=None,
                    help="file whose first line is the password (FLYCAM_ZENOH_PASSWORD_FILE)")
+    g.add_argument("--zenoh-password", action=_NoPassword, help=argparse.SUPPRESS)  # not a prefix of the above
     if router:
         g.add_argument("--zenoh-mtls", action="store_true",
                        help="require a client certificate signed by --zenoh-tls-ca (mutual TLS)")
