@@ -216,7 +216,8 @@ def test_agents_cannot_spoof_each_other_nor_the_target(pki: Pki, users: Path) ->
     a0_key, a1_key, t_key = keys.agent_state(FLEET, 0), keys.agent_state(FLEET, 1), keys.target_state(FLEET)
     with (secure_router(pki, users) as ep, zenoh.open(as_user(ep, pki, "agent0")) as a0,
           zenoh.open(as_user(ep, pki, "agent1")) as a1, zenoh.open(as_user(ep, pki, "target")) as tg,
-          zenoh.open(as_user(ep, pki, "observer")) as ob, zenoh.open(as_user(ep, pki, "intruder")) as intr):  # fmt: skip
+          zenoh.open(as_user(ep, pki, "observer")) as ob,
+          zenoh.open(as_user(ep, pki, "intruder")) as intr):  # fmt: skip
         tokens = [a0.liveliness().declare_token(keys.agent_alive(FLEET, 0)),
                   a0.liveliness().declare_token(keys.agent_alive(FLEET, 1)),  # spoofed token
                   tg.liveliness().declare_token(keys.target_alive(FLEET))]  # fmt: skip
