@@ -61,3 +61,40 @@ def test_agents_cover_the_mission_and_match_the_fleet() -> None:
     assert "tcp/router:7447" in cfg.get_json("connect/endpoints")
     assert cfg.get_json("scouting/multicast/enabled") == "false"
     assert cfg.get_json("transport/link/tx/lease") == "1000"
+
+
+SECURE = ROOT / "docker" / "compose.secure.yaml"
+
+
+def test_secure_overlay_is_consistent_and_keeps_secrets_out_of_commands() -> None:
+    """compose.secure.yaml over compose.yaml: TLS router with users and the mission's ACL; each client's user is the
+    one the ACL lets publish its keys; passwords only as compose secrets; no secret baked into the image."""
+    base, secure = _services(), yaml.safe_load(SECURE.read_text())
+    parser = build_parser()
+    router = parser.parse_args(secure["services"]["router"]["command"])
+    assert router.listen == ["tls/0.0.0.0:7447"] and router.users and router.zenoh_tls_cert and router.zenoh_tls_key
+    target = parser.parse_args(base["target"]["command"])
+    assert router.acl_mission == target.mission
+    mission = load_mission(ROOT / router.acl_mission)
+    from flycam_sitl.adapters.zenoh_bus.acl import acl_for_mission
+
+    acl_users = set(acl_for_mission(mission.name, mission.formation.cameras).users())
+    declared = set(secure["secrets"])
+    assert {"router_key", "zenoh_users"} <= declared and set(secure["services"]["router"]["secrets"]) <= declared
+    for name, svc in secure["services"].items():
+        if name == "router":
+            continue
+        env, cmd = svc["environment"], base[name]["command"]
+        user = env["FLYCAM_ZENOH_USER"]
+        assert user == ("target" if name == "target" else f"agent{parser.parse_args(cmd).id}"), name
+        assert user in acl_users and svc["secrets"] == [user] and user in declared, name
+        assert env["FLYCAM_ZENOH_PASSWORD_FILE"] == f"/run/secrets/{user}"
+        assert "FLYCAM_ZENOH_PASSWORD" not in env and env["FLYCAM_ZENOH_TLS_CA"] == "/certs/ca.pem"
+        assert "./zenoh-client-tls.json5:/app/docker/zenoh-client.json5:ro" in svc["volumes"]
+    for svc in secure["services"].values():
+        assert not any("password" in a.lower() and "file" not in a.lower() for a in svc.get("command", []))
+    cfg = session.load_config_file(ROOT / "docker" / "zenoh-client-tls.json5")
+    assert cfg.get_json("connect/endpoints") == '["tls/router:7447"]'
+    assert cfg.get_json("scouting/multicast/enabled") == "false"
+    ignored = (ROOT / "docker" / "Dockerfile.dockerignore").read_text().split()
+    assert {"docker/secrets", "docker/certs"} <= set(ignored)
