@@ -315,3 +315,31 @@ def test_router_and_target_processes_over_tls_with_users_and_acl(pki: Pki, users
                 p.wait(10)
     assert tproc is not None and tproc.returncode == 0, tproc.stderr.read() if tproc.stderr else ""
     assert rproc.returncode == 0, rproc.stderr.read() if rproc.stderr else ""
+
+
+def test_two_linked_routers_enforce_the_acl_on_both_hosts(pki: Pki, users: Path, tmp_path: Path) -> None:
+    """Host A's router (TLS) and host B's router, which connects to A as user `router` and knows A by the common
+    name of A's certificate: an agent on A reaches an observer on B, and B's agent 1 cannot spoof agent 0."""
+    routers_users = tmp_path / "users.txt"
+    routers_users.write_text(users.read_text() + "router:pw-r\n")
+    (tmp_path / "pw-r").write_text("pw-r\n")
+    b_ep = f"tcp/127.0.0.1:{session.free_tcp_port()}"
+    with secure_router(pki, routers_users) as a_ep:
+        args = build_parser().parse_args(["router", "--listen", b_ep, "--connect", a_ep, "--zenoh-tls-ca", str(pki.ca),
+                                          "--zenoh-user", "router", "--zenoh-password-file", str(tmp_path / "pw-r"),
+                                          "--users", str(routers_users), "--acl-mission", str(MISSION), "--fleet",
+                                          FLEET, "--acl-router-cert", "localhost"])  # fmt: skip
+        b_cfg, _ = router.router_config(args)
+        with (session.open_session(b_cfg), zenoh.open(as_user(a_ep, pki, "agent0")) as a0,
+              zenoh.open(client(b_ep, None, "agent1", PASSWORDS["agent1"])) as b1,
+              zenoh.open(client(b_ep, None, "observer", PASSWORDS["observer"])) as ob):  # fmt: skip
+            rec = Recorder(ob)
+            try:
+                _put_until_seen(a0, keys.agent_state(FLEET, 0), rec)  # A -> B
+                for _ in range(5):
+                    b1.put(keys.agent_state(FLEET, 0), b"spoof")
+                _put_until_seen(b1, keys.agent_state(FLEET, 1), rec)
+                with rec.lock:
+                    assert (keys.agent_state(FLEET, 0), b"spoof") not in rec.data
+            finally:
+                rec.close()

@@ -64,8 +64,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--acl-by-cert", action="store_true",
                    help="name clients by their TLS certificate's common name (mTLS) instead of their user")
     g.add_argument("--acl-router", action="append", default=None, metavar="NAME",
-                   help="a linked router allowed all the fleet's traffic: its user, or with --acl-by-cert its "
-                        "certificate's common name (repeatable; default: user 'router')")  # fmt: skip
+                   help="a router that connects to this one, allowed all the fleet's traffic: its user (with "
+                        "--acl-by-cert: its certificate's common name) (repeatable; default: router)")  # fmt: skip
+    g.add_argument("--acl-router-cert", action="append", default=None, metavar="CN",
+                   help="a router this one connects to (--connect tls/...), allowed all the fleet's traffic: the "
+                        "common name of its TLS server certificate (repeatable)")  # fmt: skip
     g.add_argument("--print-acl", action="store_true", help="print the access_control section (JSON) and exit")
 
 
@@ -80,7 +83,8 @@ def _acl(args: argparse.Namespace) -> AccessControl | None:
     mission = load_mission(args.acl_mission)
     by = acl.AclIdentity.CERT_COMMON_NAME if args.acl_by_cert else acl.AclIdentity.USERNAME
     return acl.acl_for_mission(args.fleet or mission.name, mission.formation.cameras, hosts=dict(args.acl_host or []),
-                               identity=by, routers=args.acl_router or ["router"], router_identity=by)  # fmt: skip
+                               identity=by, routers=args.acl_router or ["router"],
+                               router_certs=args.acl_router_cert or [])  # fmt: skip
 
 
 def router_config(args: argparse.Namespace) -> tuple[zenoh.Config, AccessControl | None]:

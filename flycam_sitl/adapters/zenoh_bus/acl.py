@@ -119,12 +119,14 @@ def acl_for_mission(
     identity: AclIdentity = AclIdentity.USERNAME,
     observers: Sequence[str] = ("observer",),
     routers: Sequence[str] = ("router",),
-    router_identity: AclIdentity = AclIdentity.USERNAME,
+    router_certs: Sequence[str] = (),
 ) -> AccessControl:
     """The access control of fleet ``fleet`` with ``cameras`` agents (ids 0..cameras-1).
 
     ``hosts`` maps a multi-agent host's user to the ids it flies (the others are ``agent<i>``); ``observers`` may
-    only read; ``routers`` (named by ``router_identity``) are linked routers, allowed everything of the fleet."""
+    only read; linked routers, allowed everything of the fleet, are the users ``routers`` (a router that connects to
+    this one authenticates with a user) and the TLS common names ``router_certs`` (a router this one connects to
+    presents its server certificate, but no user)."""
     if not 1 <= int(cameras) <= 100_000:
         raise ValueError(f"acl: {cameras} cameras, expected 1..100000")
     data, alive = f"flycam/{keys.check_fleet(fleet)}/**", f"@flycam/{fleet}/alive/**"
@@ -146,9 +148,12 @@ def acl_for_mission(
     if observers:
         subjects.append(AclSubject("observers", tuple(observers), identity))
         policies.append(AclPolicy(("read", "deliver"), ("observers",)))
-    if routers:
-        subjects.append(AclSubject("routers", tuple(routers), router_identity))
-        policies.append(AclPolicy(("route",), ("routers",)))
+    linked = [AclSubject(sid, tuple(names), who) for sid, names, who in
+              (("routers", routers, identity), ("router certificates", router_certs, AclIdentity.CERT_COMMON_NAME))
+              if names]  # fmt: skip
+    subjects += linked
+    if linked:
+        policies.append(AclPolicy(("route",), tuple(s.id for s in linked)))
     names = [n for s in subjects for n in s.names]
     if len(set(names)) != len(names):
         raise ValueError(f"acl: a name is given two roles: {sorted(n for n in set(names) if names.count(n) > 1)}")
