@@ -1,8 +1,10 @@
 #!/bin/sh
 # Make the certificates and passwords of docker/compose.secure.yaml (docs/deploy.md, "Secure bus"):
-#   docker/make-secrets.sh [ROUTER_NAME ...]      (default: router, the compose service; add host names / IPs)
+#   [CAMERAS=6] docker/make-secrets.sh [ROUTER_NAME ...]   (default name: router, the compose service; give the host
+#                                                            names / IPs clients use; the first is the common name)
 # writes docker/certs/{ca,router}.{pem,key} (a CA of its own and the router's certificate for those names) and
-# docker/secrets/{users.txt,agent0..agent5,target,observer} (random passwords; users.txt is the router's dictionary).
+# docker/secrets/{users.txt,agent0..agent<CAMERAS-1>,target,observer,router} (random passwords, one file per user;
+# users.txt is the router's dictionary for --users).
 # Keep docker/secrets/ and docker/certs/*.key private (they are in .gitignore). Needs openssl.
 set -eu
 cd "$(dirname "$0")"
@@ -24,7 +26,10 @@ openssl x509 -req -in certs/router.csr -CA certs/ca.pem -CAkey certs/ca.key -CAc
 rm -f certs/router.csr certs/router.ext certs/ca.srl
 umask 077
 : > secrets/users.txt
-for user in agent0 agent1 agent2 agent3 agent4 agent5 target observer; do
+i=0
+users=""
+while [ "$i" -lt "${CAMERAS:-6}" ]; do users="$users agent$i"; i=$((i + 1)); done
+for user in $users target observer router; do
   pw=$(openssl rand -hex 16)
   printf '%s\n' "$pw" > "secrets/$user"
   printf '%s:%s\n' "$user" "$pw" >> secrets/users.txt
