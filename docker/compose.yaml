@@ -4,7 +4,7 @@
 # agent0..agent5: one formation agent per drone. Agents talk first to their vehicle's API link (udpout to
 # sitl:14580+i), and the vehicle answers the address it hears from; the target follows vehicle 1's clock through
 # its GCS link (sitl:18570). Add agents by copying a block and bumping --id and the port.
-# docs/deploy.md explains spreading agents over several hosts.
+# docs/deploy.md explains spreading agents over several hosts; compose.secure.yaml is the TLS + users + ACL overlay.
 
 x-flycam: &flycam
   image: flycam-sitl:latest
