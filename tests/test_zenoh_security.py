@@ -105,7 +105,7 @@ def test_security_settings_from_options_environment_and_files(pki: Pki, users: P
             ZenohSecurity(**kwargs)  # type: ignore[arg-type]
 
 
-def test_router_options_build_a_secure_config(pki: Pki, users: Path) -> None:
+def test_router_options_build_a_secure_config(pki: Pki, users: Path, capsys: pytest.CaptureFixture[str]) -> None:
     args = build_parser().parse_args(["router", "--listen", "tls/127.0.0.1:7447", "--zenoh-tls-cert",
                                       str(pki.server_cert), "--zenoh-tls-key", str(pki.server_key), "--users",
                                       str(users), "--acl-mission", str(MISSION), "--acl-host", "h=4-5"])  # fmt: skip
@@ -116,6 +116,10 @@ def test_router_options_build_a_secure_config(pki: Pki, users: Path) -> None:
     assert json.loads(cfg.get_json("access_control/enabled")) is True
     assert router.run(build_parser().parse_args(["router", "--users", str(pki.ca)])) == 2  # not a users file
     assert router.run(build_parser().parse_args(["router", "--print-acl"])) == 2  # needs --acl-mission
+    capsys.readouterr()
+    assert router.run(build_parser().parse_args(["router", "--acl-mission", str(MISSION), "--print-acl"])) == 0
+    printed = json.loads(capsys.readouterr().out)["access_control"]
+    assert printed == acl_for_mission("fc6_straight", 6).to_json()
 
 
 def test_every_session_command_takes_the_security_options(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

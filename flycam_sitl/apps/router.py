@@ -100,9 +100,15 @@ def router_config(args: argparse.Namespace) -> tuple[zenoh.Config, AccessControl
     rules = _acl(args)
     if rules is not None:
         rules.apply(cfg)
+        log = logging.getLogger("flycam_sitl.router")
         if not args.users and not args.acl_by_cert and not args.print_acl:
-            logging.getLogger("flycam_sitl.router").warning(
-                "access control without --users names no client: every client is denied everything")
+            log.warning("access control without --users names no client: every client is denied everything")
+        elif args.users and not args.acl_by_cert:
+            from flycam_sitl.adapters.zenoh_bus.security import read_users_file
+
+            missing = sorted(set(rules.users()) - set(read_users_file(args.users)) - {"router", "observer"})
+            if missing:
+                log.info("users of the access control not in %s (they cannot connect): %s", args.users, missing)
     return cfg, rules
 
 
