@@ -347,3 +347,42 @@ def test_two_linked_routers_enforce_the_acl_on_both_hosts(pki: Pki, users: Path,
                     assert (keys.agent_state(FLEET, 0), b"spoof") not in rec.data
             finally:
                 rec.close()
+
+
+def test_the_agents_bus_code_works_through_the_acl(pki: Pki, users: Path) -> None:
+    """The agents' own bus pieces (state publisher, liveliness token, NeighbourTable) over the secure router: an
+    observer's table holds agents 0 and 1, and never agent 1's forged state of agent 0."""
+    import numpy as np
+
+    from flycam_sitl.adapters.zenoh_bus import codec
+    from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable
+
+    def state(i: int, t: float, x: float) -> bytes:
+        return codec.encode_agent(codec.AgentState(agent_id=i, t=t, x=np.array([x, 0.0, -5.0]), v=np.zeros(3)))
+
+    with (secure_router(pki, users) as ep, zenoh.open(as_user(ep, pki, "agent0")) as a0,
+          zenoh.open(as_user(ep, pki, "agent1")) as a1, zenoh.open(as_user(ep, pki, "observer")) as ob,
+          NeighbourTable(own_id=-1, stale_after_s=5.0).attached(ob, FLEET) as table):  # fmt: skip
+        tokens = [a0.liveliness().declare_token(keys.agent_alive(FLEET, 0)),
+                  a1.liveliness().declare_token(keys.agent_alive(FLEET, 1))]  # fmt: skip
+        pubs = [session.state_publisher(a0, keys.agent_state(FLEET, 0)),
+                session.state_publisher(a1, keys.agent_state(FLEET, 1)),
+                session.state_publisher(a1, keys.agent_state(FLEET, 0))]  # agent 1's forgery of agent 0
+        try:
+            for k in range(250):
+                t = 0.04 * k
+                pubs[2].put(state(0, t + 100.0, 99.0))  # newer than agent 0's own: would win if it arrived
+                pubs[0].put(state(0, t, 1.0))
+                pubs[1].put(state(1, t, 2.0))
+                if table.present_ids() == [0, 1] and table.accepted >= 20:
+                    break
+                time.sleep(0.02)
+            got = table.last_states()
+            assert sorted(got) == [0, 1], got
+            assert float(got[0].x[0]) == 1.0 and float(got[1].x[0]) == 2.0
+            assert table.rejected == 0
+        finally:
+            for p in pubs:
+                p.undeclare()
+            for tok in tokens:
+                tok.undeclare()
