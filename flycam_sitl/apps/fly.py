@@ -57,6 +57,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--autopilot", choices=list(AUTOPILOTS), default="px4",
                    help="autopilot the SITL vehicles simulate: px4, ardupilot (ArduCopter) or mixed (alternating, "
                         "px4 first); the agents detect it (docs/ardupilot.md)")
+    p.add_argument("--signing-key", default=None, metavar="FILE",
+                   help="MAVLink 2 signing key file: every vehicle link, agent and the target's clock link sign, "
+                        "unsigned frames are refused and counted (docs/mavlink.md, Signing)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
 
 
@@ -70,6 +73,13 @@ def run(args: argparse.Namespace) -> int:
     except (ConfigError, OSError) as exc:
         sys.stderr.write(f"flycam-sitl fly: error: {exc}\n")
         return 2  # FlyExit.USAGE
+    from flycam_sitl.adapters.mavlink.signing import SigningKeyError, load_key
+
+    try:
+        key = None if args.signing_key is None else load_key(args.signing_key)
+    except SigningKeyError as exc:
+        sys.stderr.write(f"flycam-sitl fly: error: {exc}\n")
+        return 2
     out = Path(args.out) if args.out else Path("out") / mission.name
     from flycam_sitl.apps.mission_run.outputs import FlyExit
     from flycam_sitl.apps.mission_run.runner import Runner
@@ -78,7 +88,8 @@ def run(args: argparse.Namespace) -> int:
                     startup_timeout=args.startup_timeout, progress=not args.quiet, setpoint=args.setpoint,
                     accel_lead=args.accel_lead, agent_hosts=args.agent_hosts,
                     restart_agents=args.restart_agents, view_port=args.view,
-                    autopilot=AUTOPILOTS[args.autopilot])  # fmt: skip
+                    autopilot=AUTOPILOTS[args.autopilot],
+                    signing=None if key is None else (Path(args.signing_key), key))  # fmt: skip
     stopping: list[int] = []
 
     def _stop(signum: int, _frame: object) -> None:

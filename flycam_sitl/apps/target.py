@@ -54,18 +54,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--start-timeout", type=ct.number(0.0), default=300.0, metavar="S",
                    help="start anyway after S s of the clock")
     p.add_argument("--duration", type=ct.number(0.0), default=None, metavar="S", help="exit after S s of mission time")
+    p.add_argument("--signing-key", default=None, metavar="FILE",
+                   help="MAVLink 2 signing key file for the --clock mavlink: link (as the vehicle's --signing-key)")
     p.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
 
 
 class _Clock:
-    def __init__(self, spec: str, speed: float) -> None:
+    def __init__(self, spec: str, speed: float, signing_key: bytes | None = None) -> None:
         self.link = None
         self.speed = speed
         self.w0 = time.monotonic()
         if spec.startswith("mavlink:"):
             from flycam_sitl.adapters.mavlink.client.link import VehicleLink
 
-            self.link = VehicleLink(spec[len("mavlink:"):])
+            self.link = VehicleLink(spec[len("mavlink:"):], signing_key=signing_key)
 
     def start(self, timeout: float = 60.0) -> None:
         if self.link is not None:
@@ -217,9 +219,16 @@ def run(args: argparse.Namespace) -> int:
     if wait_n < 0:
         sys.stderr.write("flycam-sitl target: error: --wait-agents must be >= 0\n")
         return 2
+    from flycam_sitl.adapters.mavlink.signing import SigningKeyError, load_key
+
+    try:
+        key = None if args.signing_key is None else load_key(args.signing_key)
+    except SigningKeyError as exc:
+        sys.stderr.write(f"flycam-sitl target: error: {exc}\n")
+        return 2
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    clock = _Clock(args.clock, args.speed)
+    clock = _Clock(args.clock, args.speed, key)
     try:
         clock.start()
         with session.open_session(setup.zenoh_config) as z:

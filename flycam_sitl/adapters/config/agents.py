@@ -47,6 +47,7 @@ class AgentSettings:
     duration_s: float | None = None  # stop after this much mission time (None: until signalled)
     setpoint_kind: SetpointKind = SetpointKind.VA
     accel_lead_s: float = 0.0  # s, acceleration lead standing in for the jerk feed-forward
+    signing_key: Path | None = None  # MAVLink 2 signing key file (adapters/mavlink/signing.py); None: no signing
 
 
 @dataclass(frozen=True)
@@ -63,6 +64,13 @@ class AgentHost:
 def _vec3(t: Table, key: str) -> Vec3:
     v = t.vector(key, 3)
     return (v[0], v[1], v[2])
+
+
+def _path(t: Table, key: str) -> Path:
+    raw = t.string(key)
+    if not raw.strip():
+        raise t.error(key, "must not be empty")
+    return resolve_relative(t.path, raw)
 
 
 def _url(t: Table, key: str) -> str:
@@ -91,6 +99,7 @@ AGENT_KEYS: tuple[AgentKey, ...] = (
     AgentKey("duration_s", "duration_s", lambda t, k: t.number(k, gt=0.0)),
     AgentKey("setpoint", "setpoint_kind", lambda t, k: SetpointKind(t.string(k, choices=list(SetpointKind)))),
     AgentKey("accel_lead_s", "accel_lead_s", lambda t, k: t.number(k, ge=0.0, le=2.0)),
+    AgentKey("signing_key", "signing_key", _path),
 )
 
 
@@ -136,6 +145,8 @@ def _toml_value(v: object) -> str:
         return "true" if v else "false"
     if isinstance(v, int | float):
         return repr(v)
+    if isinstance(v, Path):
+        return json.dumps(str(v.resolve()))
     if isinstance(v, tuple | list):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     return json.dumps(str(v))  # a JSON string is a TOML basic string

@@ -14,6 +14,7 @@ import logging
 import signal
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -23,6 +24,7 @@ from flycam_sitl.adapters.mavlink.client import control
 from flycam_sitl.adapters.mavlink.client.flavour import LandedState, ModeKind
 from flycam_sitl.adapters.mavlink.client.link import VehicleLink
 from flycam_sitl.adapters.mavlink.geo import DEFAULT_HOME
+from flycam_sitl.adapters.mavlink.signing import load_key
 from flycam_sitl.adapters.zenoh_bus import codec, keys, session
 from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, TargetWatch
 from flycam_sitl.apps.agent import phases as ph
@@ -57,6 +59,7 @@ class AgentConfig:
     accel_lead_s: float = 0.0  # s: send a_d + lead * (da_d/dt), a stand-in for the jerk feed-forward MAVLink lacks
     takeoff_timeout_s: float = 60.0  # vehicle s for arm + take-off accepted, and again for the climb
     offboard_timeout_s: float = 30.0  # vehicle s for OFFBOARD to show in the heartbeat
+    signing_key: Path | None = None  # MAVLink 2 signing key file: sign every frame, drop unsigned ones
 
 
 class Agent:
@@ -130,7 +133,8 @@ class Agent:
         cfg = self.cfg
         if handle_signals:
             signal.signal(signal.SIGTERM, self._on_sigterm)
-        with VehicleLink(cfg.mavlink_url, cfg.sysid) as link:
+        key = None if cfg.signing_key is None else load_key(cfg.signing_key)
+        with VehicleLink(cfg.mavlink_url, cfg.sysid, key) as link:
             log.info("agent %d: waiting for a vehicle on %s", cfg.agent_id, cfg.mavlink_url)
             deadline = time.monotonic() + cfg.connect_timeout_s
             link.wait_vehicle(cfg.connect_timeout_s, need_position=False)

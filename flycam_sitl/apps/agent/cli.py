@@ -25,7 +25,7 @@ HELP = "run one formation agent: fly a PX4 or ArduCopter vehicle (MAVLink) in fo
 DESCRIBING = {"--id": "id", "--mavlink": "mavlink", "--mission": "mission", "--zenoh": "zenoh", "--fleet": "fleet",
               "--sysid": "sysid", "--local-origin": "local_origin", "--geo-origin": "geo_origin",
               "--takeoff-alt": "takeoff_alt", "--duration": "duration", "--setpoint": "setpoint",
-              "--accel-lead": "accel_lead"}  # fmt: skip
+              "--accel-lead": "accel_lead", "--signing-key": "signing_key"}  # fmt: skip
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -62,6 +62,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--accel-lead", type=ct.number(0.0, 2.0), default=None, metavar="S",
                    help="lead the acceleration setpoint by S s (a_d + S da_d/dt) to stand in for the jerk "
                         "feed-forward MAVLink cannot carry; 0 = off (default; fly uses 0.2 for the SITL)")
+    p.add_argument("--signing-key", default=None, metavar="FILE",
+                   help="MAVLink 2 signing key file (as the vehicle's --signing-key): sign every frame, drop "
+                        "unsigned ones")
     p.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
 
 
@@ -76,6 +79,14 @@ def _host(args: argparse.Namespace) -> AgentHost:
     if given:
         raise ValueError(f"--config {args.config} describes the agents: give none of {', '.join(given)} with it")
     return load_agent_host(args.config)
+
+
+def _check_keys(host: AgentHost) -> None:
+    """Every signing key file readable (SigningKeyError, a ValueError, names the file)."""
+    from flycam_sitl.adapters.mavlink.signing import load_key
+
+    for key in {a.signing_key for a in host.agents if a.signing_key is not None}:
+        load_key(key)
 
 
 def _check_ids(host: AgentHost, cameras: int) -> None:
@@ -103,6 +114,7 @@ def run(args: argparse.Namespace) -> int:
     configure_logging(args.log_level)
     try:
         host = _host(args)
+        _check_keys(host)
     except (ConfigError, ValueError) as exc:
         sys.stderr.write(f"flycam-sitl agent: error: {exc}\n")
         return 2

@@ -58,7 +58,8 @@ class Runner:
     def __init__(self, mission: Mission, out: Path, duration: float, speed: float = 1.0,
                  startup_timeout: float = 120.0, progress: bool = True, setpoint: str = "va",
                  accel_lead: float = 0.2, agent_hosts: int = 0, restart_agents: bool = False,
-                 view_port: int | None = None, autopilot: tuple[str, ...] = ("px4",)) -> None:  # fmt: skip
+                 view_port: int | None = None, autopilot: tuple[str, ...] = ("px4",),
+                 signing: tuple[Path, bytes] | None = None) -> None:  # fmt: skip
         self.mission = mission
         self.out = out
         self.duration = duration
@@ -70,6 +71,7 @@ class Runner:
         self.agent_hosts = agent_hosts  # 0: one agent process per drone; K: the agents in K hosts (docs/agent.md)
         self.restart_agents = restart_agents
         self.view_port = view_port  # serve the live view (docs/view.md) on this port
+        self.signing = signing  # (key file, key): every vehicle link, agent and the target's clock link sign
         self.crew = Crew()
         self.autopilot = autopilot  # the SITL's per-vehicle autopilot list (FleetConfig.autopilot: cycles)
         self.flavours: list[str] = []  # the autopilot of vehicle (camera) i, recorded in metrics.json
@@ -131,7 +133,7 @@ class Runner:
             gcs_local_base=plan.gcs_local_base, sysid_base=plan.sysid_base, speed=self.speed, tlog_dir=out / "tlogs",
             seed=m.seed,
             physics_rate=m.physics_rate_hz, spawn=tuple((float(q[0]), float(q[1])) for q in start), world=m.world,
-            autopilot=self.autopilot,
+            autopilot=self.autopilot, signing_key=None if self.signing is None else self.signing[1],
         )
         self.flavours = [cfg.autopilot_of(i) for i in range(n)]
         self._say(f"fly {m.name}: {n} drones, speed x{self.speed:g}, {self.duration:g} s of mission -> {out}")
@@ -149,7 +151,7 @@ class Runner:
             self.crew.add(Child("target", [
                 "target", "--mission", mpath, "--zenoh", str(zfile), "--fleet", fleet_name,
                 "--clock", f"mavlink:udpout:127.0.0.1:{plan.gcs_local_base}",  # vehicle 0's GCS link, spoken to alone
-                "--wait-agents", str(n)], out / "logs" / "target.log"))
+                "--wait-agents", str(n), *self._key_args()], out / "logs" / "target.log"))
             for name, log_name, host in self._agent_hosts(cfg, spawn, start, zfile, fleet_name):
                 cfg_path = dump_agent_host(host, out / "agents" / f"{log_name}.toml")
                 log_path = out / "logs" / f"{log_name}.log"
@@ -169,6 +171,9 @@ class Runner:
             self._stop_children(fleet)
             fleet.stop()
             sitl_log.close()
+
+    def _key_args(self) -> list[str]:
+        return [] if self.signing is None else ["--signing-key", str(self.signing[0].resolve())]
 
     def _stop_children(self, fleet: Any) -> None:
         """Stop every child (once; a SIGINT/SIGTERM from now on is ignored by fly's handler)."""
@@ -199,6 +204,7 @@ class Runner:
                 local_origin=(float(spawn[i][0]), float(spawn[i][1]), float(spawn[i][2])),
                 takeoff_altitude=float(-start[i, 2]), duration_s=self.duration + 5.0,
                 setpoint_kind=SetpointKind(self.setpoint), accel_lead_s=self.accel_lead,
+                signing_key=None if self.signing is None else self.signing[0].resolve(),
             ) for i in g)  # fmt: skip
             a, b = g[0], g[-1]
             name, log_name = (f"agent{a}", f"agent_{a}") if len(g) == 1 else (f"agents{a}-{b}", f"agents_{a}-{b}")
@@ -323,7 +329,7 @@ class Runner:
             "losses": [loss.as_dict() for loss in self.losses], "restart_agents": self.restart_agents,
             "speed": self.speed, "setpoint": self.setpoint, "accel_lead_s": self.accel_lead,
             "wall_s": round(time.monotonic() - rec.wall0, 2), "target_t0_sim_s": rec.t0, "exit_codes": self._codes,
-            "process_cpu_s": self.cpu, "autopilot": self.flavours,
+            "process_cpu_s": self.cpu, "autopilot": self.flavours, "signed": self.signing is not None,
         }  # fmt: skip
         n = m.formation.cameras
         t_all = np.array(rec.ts)

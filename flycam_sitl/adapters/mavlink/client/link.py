@@ -21,6 +21,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.adapters.mavlink.client.clock import VehicleClock
 from flycam_sitl.adapters.mavlink.client.flavour import PX4, Flavour, LandedState, ModeKind, flavour_for
+from flycam_sitl.adapters.mavlink.signing import SigningConfig
 from flycam_sitl.core.so3 import quat_to_R
 
 log = logging.getLogger(__name__)
@@ -88,13 +89,17 @@ class Telemetry:
 class VehicleLink:
     """One autopilot over one MAVLink connection. Not thread-safe: one loop owns it."""
 
-    def __init__(self, url: str, sysid: int | None = None) -> None:
+    def __init__(self, url: str, sysid: int | None = None, signing_key: bytes | None = None) -> None:
+        """``signing_key``: sign every frame (MAVLink 2 signing) and drop unsigned or wrongly signed ones (counted
+        in ``bad``), as a vehicle started with ``--signing-key`` does."""
         self.url = url
         self.want_sysid = sysid
         self.conn = mavutil.mavlink_connection(
             url, source_system=SOURCE_SYSTEM, source_component=SOURCE_COMPONENT, autoreconnect=True
         )
         self.conn.mav.robust_parsing = True
+        if signing_key is not None:
+            SigningConfig(signing_key).apply(self.conn.mav)
         _bind_loopback(self.conn, url)
         self.sysid: int | None = None
         self.compid = 1

@@ -1,0 +1,122 @@
+"""MAVLink 2 signing end to end (issue 11, section 2): ``fly --signing-key FILE`` signs every vehicle link, agent and
+the target's clock link and still reaches the formation; on a signed fleet a pymavlink client with the key commands
+a vehicle, one without (pymavlink or native MAVSDK) gets no answer, and the fleet counts the frames it refused."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+from typing import Any
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink
+
+from flycam_sitl.testing.gcs import GroundStation
+from flycam_sitl.testing.waiting import WaitTimeout, wait_until
+
+ROOT = Path(__file__).resolve().parents[1]
+KEY_TEXT = "flycam signing test passphrase"
+ARM = mavlink.MAV_CMD_COMPONENT_ARM_DISARM
+
+
+def _key(tmp_path: Path) -> tuple[Path, bytes]:
+    from flycam_sitl.adapters.mavlink.signing import load_key
+
+    path = tmp_path / "key.txt"
+    path.write_text(KEY_TEXT + "\n")
+    return path, load_key(path)
+
+
+def _rejected(log: Path) -> int:
+    """The fleet's running total of refused (unsigned / wrongly signed) frames, from its log lines."""
+    totals = [int(line.rsplit("total ", 1)[1].rstrip(")")) for line in log.read_text(errors="replace").splitlines()
+              if "missing or wrong signature" in line]  # fmt: skip
+    return max(totals, default=0)
+
+
+def test_a_bad_key_file_is_a_usage_error(tmp_path: Path) -> None:
+    (tmp_path / "empty").write_text("  \n")
+    for args in (["--signing-key", str(tmp_path / "missing")], ["--signing-key", str(tmp_path / "empty")]):
+        proc = subprocess.run([sys.executable, "-m", "flycam_sitl", "fly", str(ROOT / "mission" / "fc6_straight.toml"),
+                               "--out", str(tmp_path / "out"), *args], capture_output=True, text=True, timeout=60)  # fmt: skip
+        assert proc.returncode == 2, proc.stderr
+        assert "signing key" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_signed_fleet_obeys_the_key_and_refuses_unsigned_commands(sitl: Any, gcs: Any, tmp_path: Path) -> None:
+    _path, key = _key(tmp_path)
+    fleet = sitl(vehicles=1, speed=2.0, signing_key=key)
+    sysid = fleet.sysid(0)
+    with GroundStation(fleet.api_port(0), sysid=254) as plain:  # no key, on the vehicle's API link
+        plain.wait_heartbeat(sysid, 10.0)  # the vehicle's signed frames are readable without the key ...
+        with pytest.raises(WaitTimeout):
+            plain.command(sysid, ARM, 1.0, timeout=2.0)  # ... but its unsigned COMMAND_LONG gets no answer
+        assert not plain.armed(sysid)
+        sent = plain.count(sysid, "HEARTBEAT")
+    assert sent > 0
+    counted = wait_until(lambda: _rejected(fleet.log) or None, 10.0, "the fleet's count of refused frames", str)
+    assert counted >= 4  # the command and its resends, plus the client's heartbeats
+    signed = gcs(fleet, signing_key=key)
+    signed.wait_heartbeat(sysid, 10.0)
+    wait_until(lambda: signed.command(sysid, ARM, 1.0) == mavlink.MAV_RESULT_ACCEPTED or None, 20.0,
+               "ARM accepted (PX4 refuses it for a few s after boot)", lambda: str(signed.statustexts(sysid)))
+    signed.wait_armed(sysid, 5.0)
+
+
+MAVSDK_CLIENT = textwrap.dedent("""
+    import json, sys, time
+    from mavsdk import ComponentType, Configuration, Mavsdk
+    from mavsdk.plugins.action import Action
+    m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    m.add_any_connection(f"udpin://127.0.0.1:{sys.argv[1]}")
+    s = m.first_autopilot(10.0)
+    out = {"found": s is not None}
+    if s is not None:
+        try:
+            Action(s).arm()
+            out["arm"] = "ok"
+        except Exception as exc:
+            out["arm"] = f"{type(exc).__name__}: {exc}"
+    print(json.dumps(out), flush=True)
+""")
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(120)
+def test_native_mavsdk_without_the_key_gets_no_answer(sitl: Any, gcs: Any, tmp_path: Path) -> None:
+    pytest.importorskip("mavsdk")
+    _path, key = _key(tmp_path)
+    fleet = sitl(vehicles=1, speed=1.0, signing_key=key)
+    script = tmp_path / "client.py"
+    script.write_text(MAVSDK_CLIENT)
+    proc = subprocess.run([sys.executable, str(script), str(fleet.api_port(0))], capture_output=True, text=True,
+                          timeout=90)  # fmt: skip
+    lines = [x for x in proc.stdout.splitlines() if x.startswith("{")]
+    assert lines, proc.stdout[-1000:] + proc.stderr[-1000:]
+    r = json.loads(lines[-1])
+    assert r.get("arm", "none") != "ok", r  # no system found, or its arm timed out: never accepted
+    assert wait_until(lambda: _rejected(fleet.log) or None, 10.0, "refused frames counted", str) > 0
+    signed = gcs(fleet, signing_key=key)
+    signed.wait_heartbeat(fleet.sysid(0), 10.0)
+    assert not signed.armed(fleet.sysid(0))
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(240)
+def test_fly_with_a_signing_key_reaches_the_formation(tmp_path: Path) -> None:
+    path, _key_bytes = _key(tmp_path)
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "flycam_sitl", "fly", str(ROOT / "mission" / "fc6_straight.toml"),
+                           "--out", str(out), "--speed", "2", "--duration", "15", "--quiet", "--signing-key", str(path)],
+                          capture_output=True, text=True, timeout=220)  # fmt: skip
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["signed"] is True and m["losses"] == []
+    assert m["formation_reached"], m["final_goal_error_m"]
+    assert m["collisions"] == []
+    assert _rejected(out / "logs" / "sitl.log") == 0  # every agent and the target signed every frame
+    agents = json.dumps(sorted((out / "agents").iterdir())[0].read_text())
+    assert "signing_key" in agents
