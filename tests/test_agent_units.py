@@ -46,8 +46,11 @@ def test_vehicle_clock_follows_a_sped_up_vehicle_and_freezes_when_silent() -> No
     frozen = c.now(200.0)  # link silent: at most 0.25 s of wall extrapolation
     assert math.isclose(frozen, 0.02 * 99 + 2.0 * 0.25)
     assert c.now(100.0) >= frozen  # never runs backwards
-    c.update(0.5, 300.0)  # vehicle restarted (time went back > 1 s): the estimate resets
-    assert c.resets == 1 and c.now(300.0) == 0.5
+    c.update(0.5, 101.49)  # vehicle restarted (boot time went back > 1 s) 0.5 s wall after its last stamp
+    assert c.resets == 1
+    # the clock goes on where the old boot would be (1.98 s + 2 x 0.5 s) instead of jumping back to 0.5 s
+    assert math.isclose(c.now(101.49), 2.98, rel_tol=1e-9) and math.isclose(c.continued(0.5), 2.98, rel_tol=1e-9)
+    assert math.isclose(c.to_boot(3.0), 0.52, rel_tol=1e-9)
 
 
 def test_relative_neighbours_range_noise_and_extrapolation() -> None:

@@ -110,7 +110,7 @@ def test_fly_with_a_signing_key_reaches_the_formation(tmp_path: Path) -> None:
     path, _key_bytes = _key(tmp_path)
     out = tmp_path / "out"
     proc = subprocess.run([sys.executable, "-m", "flycam_sitl", "fly", str(ROOT / "mission" / "fc6_straight.toml"),
-                           "--out", str(out), "--speed", "2", "--duration", "15", "--quiet", "--signing-key", str(path)],
+                           "--out", str(out), "--speed", "2", "--duration", "25", "--quiet", "--signing-key", str(path)],
                           capture_output=True, text=True, timeout=220)  # fmt: skip
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
     m = json.loads((out / "metrics.json").read_text())

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import zlib
 from dataclasses import MISSING, dataclass, fields
+from enum import StrEnum
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +25,13 @@ from flycam_sitl.core.target import TRAJECTORIES, TargetTrajectory
 F64 = NDArray[np.float64]
 
 FORMAT_VERSION = 1
+
+
+class RebootAction(StrEnum):
+    """``[mission] on_reboot``: what an agent does when its vehicle reboots (or its SITL restarts) under it."""
+
+    REJOIN = "rejoin"  # take off again, OFFBOARD, rejoin the formation (default)
+    HOLD = "hold"  # stay on the ground, disarmed, and say so
 
 
 @dataclass(frozen=True)
@@ -78,6 +86,7 @@ class Mission:
     #: autopilot parameters each agent sets by PARAM_SET before flying ([autopilot_params]; name, value)
     autopilot_params: tuple[tuple[str, float], ...] = ()
     world: WorldSpec = WorldSpec()  # the SITL's world for `fly` (docs/world.md); the campaign ignores it
+    on_reboot: RebootAction = RebootAction.REJOIN  # what an agent does after a vehicle reboot (docs/agent.md)
 
     @property
     def dk(self) -> float:
@@ -164,6 +173,7 @@ class _General:
     epsilon_m: float
     converge_m: float
     collision_distance_m: float
+    on_reboot: RebootAction
 
 
 def _general(root: Table) -> _General:
@@ -181,6 +191,7 @@ def _general(root: Table) -> _General:
         epsilon_m=m.number("epsilon_m", 0.001, gt=0.0),
         converge_m=m.number("converge_m", 0.25, gt=0.0),
         collision_distance_m=m.number("collision_distance_m", 1.0, gt=0.0),
+        on_reboot=RebootAction(m.string("on_reboot", RebootAction.REJOIN.value, choices=list(RebootAction))),
     )
     if not general.airframe_path.is_file():
         raise m.error("airframe", f"file {str(general.airframe_path)!r} not found")
@@ -317,4 +328,5 @@ def load_mission(path: str | Path) -> Mission:
         epsilon_m=general.epsilon_m, converge_m=general.converge_m,
         collision_distance_m=general.collision_distance_m, formation=formation, target=target, camera=camera,
         sensing=sensing, init=init, law=law, autopilot_params=autopilot_params, world=world,
+        on_reboot=general.on_reboot,
     )

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from flycam_sitl.adapters.config.mission import Mission
+from flycam_sitl.adapters.config.mission import Mission, RebootAction
 from flycam_sitl.adapters.mavlink.client import control
 from flycam_sitl.adapters.mavlink.client.flavour import LandedState, ModeKind
 from flycam_sitl.adapters.mavlink.client.link import VehicleLink
@@ -30,6 +30,7 @@ from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, TargetWatc
 from flycam_sitl.apps.agent import phases as ph
 from flycam_sitl.apps.agent.connect import origin_from_home, origin_from_vehicle, request_streams
 from flycam_sitl.apps.agent.phases import AIRBORNE_M, ExitCode, Outcome, Phase, TakeoffSignal, TakeoffWatch, TickState
+from flycam_sitl.apps.agent.riding import BootEvent, BootWatch, link_ok
 from flycam_sitl.apps.agent.setpoints import Setpoints
 from flycam_sitl.apps.agent.shared_bus import SharedFeeds
 
@@ -38,7 +39,6 @@ __all__ = ["Agent", "AgentConfig", "origin_from_home"]
 log = logging.getLogger("flycam_sitl.agent")
 
 TICK_TOLERANCE_S = 1e-3  # a stamp this close before a tick counts (stamps are truncated to whole us / ms)
-LINK_LOST_S = 1.0  # wall seconds without telemetry -> "vehicle link lost" (setpoints have stopped already)
 COMMAND_RETRY_S = 1.0  # vehicle s between tries of a refused arm/take-off (PX4 refuses arming for ~5 s after boot)
 STATUS_PERIOD_S = 5.0  # wall s between status lines
 
@@ -84,6 +84,8 @@ class Agent:
         self.stop = False
         self.ticks = 0
         self._ticking = False
+        self.boot = BootWatch()
+        self.grounded = False  # after a reboot with the mission's on_reboot = "hold": stay on the ground
 
     @property
     def origin(self) -> np.ndarray:
@@ -193,9 +195,14 @@ class Agent:
         while not self.stop:
             link.poll(0.005)
             now_w = time.monotonic()
-            if not self._link_ok(link, st, now_w):
+            if not link_ok(self.cfg.agent_id, link, st, now_w):
                 continue
             t = link.tm.t
+            boot = self.boot.update(link.tm.t_boot, link.clock.resets)
+            if boot is BootEvent.PENDING:
+                continue
+            if boot is BootEvent.REBOOTED:
+                st = self._after_reboot(link, st)
             if t < st.next_tick - TICK_TOLERANCE_S:
                 continue
             st.next_tick = max(st.next_tick + dk, t - dk)  # keep the 1/dk grid; never burst to catch up
@@ -218,29 +225,26 @@ class Agent:
             log.warning("agent %d: %s", self.cfg.agent_id, exc)
         return int(ExitCode.OK if code is None else code)
 
-    def _link_ok(self, link: VehicleLink, st: TickState, now_w: float) -> bool:
-        """False while the telemetry is silent (no ticks, no setpoints: the autopilot's failsafe holds); logs the
-        loss after LINK_LOST_S and then every LINK_LOG_S (outcome: retry, i.e. keep listening)."""
-        age = link.link_age(now_w)
-        if age > LINK_LOST_S:
-            if not st.lost_logged:
-                log.warning("agent %d: vehicle link lost; setpoints stopped (the autopilot's failsafe takes over)",
-                            self.cfg.agent_id)  # fmt: skip
-                st.lost_logged = True
-                st.lost_since = now_w - age
-                st.lost.start(now_w)
-            elif st.lost.expired(now_w):
-                log.warning(st.lost.message(self.cfg.agent_id, now_w, f"telemetry {age:.1f} s old, "
-                                            f"{ph.vehicle_values(link.tm)}"))  # fmt: skip
-                st.lost.start(now_w)
-            return False
-        if st.lost_logged:
-            log.info("agent %d: vehicle link back after %.1f s", self.cfg.agent_id, now_w - st.lost_since)
-            st.lost_logged = False
-            st.link_back_wall = now_w
-        return True
+    def _after_reboot(self, link: VehicleLink, st: TickState) -> TickState:
+        """The vehicle rebooted (or its SITL restarted): it is on the ground at its spawn point, disarmed, with its
+        stream rates (and, a new SITL process, its parameters) forgotten. Ask for them again and start over from
+        CONNECT (take-off, OFFBOARD, READY, FORMATION), or stay on the ground (on_reboot = "hold")."""
+        cfg, tm = self.cfg, link.tm
+        self.grounded = cfg.mission.on_reboot is RebootAction.HOLD
+        then = ("staying on the ground (mission on_reboot = hold)" if self.grounded else
+                "re-running the start-up (arm, take-off, OFFBOARD) to rejoin the formation")  # fmt: skip
+        log.warning("agent %d: vehicle rebooted or its SITL restarted (boot time went back from %.2f s to %.2f s; "
+                    "reboot %d): %s; %s", cfg.agent_id, self.boot.before, tm.t_boot, self.boot.reboots,
+                    ph.vehicle_values(tm), then)  # fmt: skip
+        request_streams(link, cfg.agent_id)
+        self._set_autopilot_params(link)
+        self.setpoints.hold_x = None
+        self._set_phase(Phase.CONNECT)
+        return TickState(next_tick=link.tm.t, lost=ph.lost_wait(), ready=ph.ready_wait(), last_status=st.last_status)
 
     def _step(self, link: VehicleLink, table: NeighbourTable, watch: TargetWatch, st: TickState) -> ExitCode | None:
+        if self.grounded:
+            return None  # on_reboot = "hold": on the ground, disarmed, no setpoints; state still published
         if self.phase is Phase.CONNECT:
             tm = link.tm
             if tm.armed and -tm.x[2] > AIRBORNE_M:  # already flying (agent restarted): take it back from the failsafe

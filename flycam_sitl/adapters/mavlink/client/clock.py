@@ -3,12 +3,20 @@
 ``update(t_vehicle, t_wall)`` for each received stamp; ``now(t_wall)`` interpolates with the measured rate of the
 vehicle clock relative to wall time (1 in real time, K in a SITL at ``--speed K``), never runs backwards, and
 never extrapolates more than ``max_extrapolation_s`` of wall time past the last stamp (a silent link freezes it).
-A stamp that jumps backwards (vehicle reboot) resets the estimate.
+
+A stamp that jumps back by more than BOOT_BACK_S (a vehicle reboot, a restarted SITL: time_boot_ms restarts) resets
+the rate estimate and *continues* the clock: ``offset`` grows by the time the old boot would have reached at the new
+stamp's arrival (last old stamp + rate x the wall seconds since it) minus the new stamp, so ``now()`` and
+``continued(stamp)`` never go back across reboots (off by the wall-clock jitter of that one arrival x the rate:
+a few ms of vehicle time). ``to_boot`` turns a continued time back into the current boot's time (what a setpoint's
+time_boot_ms carries).
 """
 
 from __future__ import annotations
 
 from collections import deque
+
+BOOT_BACK_S = 1.0  # a stamp this much older than the newest one: the vehicle's boot time restarted
 
 
 class VehicleClock:
@@ -19,6 +27,7 @@ class VehicleClock:
         self.rate = 1.0
         self._last_out = 0.0
         self.resets = 0
+        self.offset = 0.0  # s added to the current boot's stamps to continue the clock across reboots
 
     @property
     def valid(self) -> bool:
@@ -34,9 +43,10 @@ class VehicleClock:
 
     def update(self, t_vehicle: float, t_wall: float) -> None:
         pts = self._pts
-        if pts and t_vehicle < pts[-1][0] - 1.0:  # went back by more than 1 s: the vehicle restarted
+        if pts and t_vehicle < pts[-1][0] - BOOT_BACK_S:  # the vehicle restarted: continue the clock
+            t_old, w_old = pts[-1]
+            self.offset += t_old + self.rate * max(t_wall - w_old, 0.0) - t_vehicle
             pts.clear()
-            self._last_out = 0.0
             self.resets += 1
         if pts and t_vehicle <= pts[-1][0]:
             return  # several messages share a stamp: keep the first arrival
@@ -49,11 +59,20 @@ class VehicleClock:
             if dw > 0.05 and dv > 0:
                 self.rate = dv / dw
 
+    def continued(self, stamp: float) -> float:
+        """A stamp of the current boot on the clock continued across reboots."""
+        return stamp + self.offset
+
+    def to_boot(self, t: float) -> float:
+        """A continued time as a stamp of the current boot."""
+        return t - self.offset
+
     def now(self, t_wall: float) -> float:
+        """The continued vehicle time at ``t_wall``."""
         if not self._pts:
             return 0.0
         t_v, w = self._pts[-1]
         ahead = min(max(t_wall - w, 0.0), self.max_extrapolation_s)
-        out = max(t_v + self.rate * ahead, self._last_out)
+        out = max(t_v + self.offset + self.rate * ahead, self._last_out)
         self._last_out = out
         return out

@@ -139,11 +139,12 @@ def hold(link: VehicleLink) -> None:
     set_mode(link, ModeKind.HOLD)
 
 
-def send_setpoint(link: VehicleLink, t_boot_s: float, x: F64 | None, v: F64 | None = None,
+def send_setpoint(link: VehicleLink, t_s: float, x: F64 | None, v: F64 | None = None,
                   a: F64 | None = None, yaw: float = 0.0, yaw_rate: float | None = None) -> None:  # fmt: skip
     """SET_POSITION_TARGET_LOCAL_NED in MAV_FRAME_LOCAL_NED: position + velocity + acceleration + yaw (rad), and the
     yaw rate (rad/s) as feed-forward if given. ``x = None`` sends velocity + acceleration only (the autopilot
-    anchors the reference at its own position when the setpoint arrives)."""
+    anchors the reference at its own position when the setpoint arrives). ``t_s``: vehicle time continued across
+    reboots (``Telemetry.t``), sent as the current boot's time_boot_ms."""
     assert link.sysid is not None
     if v is None or a is None:
         mask, v, a = TYPE_MASK_POSITION_YAW, np.zeros(3), np.zeros(3)
@@ -159,7 +160,7 @@ def send_setpoint(link: VehicleLink, t_boot_s: float, x: F64 | None, v: F64 | No
     if not np.all(np.isfinite(vals)):
         raise ValueError(f"refusing to send a non-finite setpoint {vals.tolist()}")
     link.conn.mav.set_position_target_local_ned_send(
-        int(t_boot_s * 1000) & 0xFFFFFFFF, link.sysid, link.compid, mavlink.MAV_FRAME_LOCAL_NED, mask,
+        int(max(link.clock.to_boot(t_s), 0.0) * 1000) & 0xFFFFFFFF, link.sysid, link.compid, mavlink.MAV_FRAME_LOCAL_NED, mask,
         float(x[0]), float(x[1]), float(x[2]), float(v[0]), float(v[1]), float(v[2]),
         float(a[0]), float(a[1]), float(a[2]), float(yaw), rate,
     )

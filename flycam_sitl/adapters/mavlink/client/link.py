@@ -48,8 +48,9 @@ def _bind_loopback(conn: object, url: str) -> None:
 class Telemetry:
     """Newest values from the vehicle (local NED frame of the autopilot, SI units)."""
 
-    t: float = 0.0  # vehicle time of the newest LOCAL_POSITION_NED, s
-    t_ms: int = 0  # its raw time_boot_ms
+    t: float = 0.0  # vehicle time of the newest LOCAL_POSITION_NED, s, continued across reboots (clock.py)
+    t_ms: int = 0  # its raw time_boot_ms (restarts at a reboot)
+    t_boot: float = 0.0  # its time in the current boot, s
     x: F64 = field(default_factory=lambda: np.zeros(3))
     v: F64 = field(default_factory=lambda: np.zeros(3))
     q: F64 = field(default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0]))
@@ -202,9 +203,10 @@ class VehicleLink:
             # microsecond stamp of the same instant as a position stamped in whole ms: refine the position's time
             t_us = msg.time_usec * 1e-6
             self._t_us = t_us
-            if tm.have_position and -1e-3 < t_us * 1000.0 - tm.t_ms < 1.0:
-                tm.t = t_us
             self.clock.update(t_us, now)
+            if tm.have_position and -1e-3 < t_us * 1000.0 - tm.t_ms < 1.0:
+                tm.t_boot = t_us
+                tm.t = self.clock.continued(t_us)
         elif mtype == "EXTENDED_SYS_STATE":
             tm.landed_state = LandedState.of(int(msg.landed_state))
         elif mtype == "HOME_POSITION":
@@ -240,11 +242,12 @@ class VehicleLink:
             tm.x = np.array(vals[:3], dtype=np.float64)
             tm.v = np.array(vals[3:], dtype=np.float64)
             tm.t_ms = int(msg.time_boot_ms)
-            tm.t = tm.t_ms / 1000.0 + 0.0005  # centre of the millisecond (refined by HIGHRES_IMU)
+            t = tm.t_ms / 1000.0 + 0.0005  # centre of the millisecond (refined by HIGHRES_IMU)
             if -1e-3 < self._t_us * 1000.0 - tm.t_ms < 1.0:
-                tm.t = self._t_us
+                t = self._t_us
             tm.have_position = True
-            self.clock.update(tm.t, now)
+            self.clock.update(t, now)
+            tm.t_boot, tm.t = t, self.clock.continued(t)
 
     # ------------------------------------------------------------ discovery
     def wait_vehicle(self, timeout: float = 30.0, need_position: bool = True) -> None:
