@@ -18,6 +18,7 @@ from flycam_sitl.testing.gcs import GroundStation
 from flycam_sitl.testing.waiting import WaitTimeout, wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
+MISSION = ROOT / "mission" / "fc6_straight.toml"
 KEY_TEXT = "flycam signing test passphrase"
 ARM = mavlink.MAV_CMD_COMPONENT_ARM_DISARM
 
@@ -40,8 +41,8 @@ def _rejected(log: Path) -> int:
 def test_a_bad_key_file_is_a_usage_error(tmp_path: Path) -> None:
     (tmp_path / "empty").write_text("  \n")
     for args in (["--signing-key", str(tmp_path / "missing")], ["--signing-key", str(tmp_path / "empty")]):
-        proc = subprocess.run([sys.executable, "-m", "flycam_sitl", "fly", str(ROOT / "mission" / "fc6_straight.toml"),
-                               "--out", str(tmp_path / "out"), *args], capture_output=True, text=True, timeout=60)  # fmt: skip
+        proc = subprocess.run([sys.executable, "-m", "flycam_sitl", "fly", str(MISSION), "--out", str(tmp_path / "out"),
+                               *args], capture_output=True, text=True, timeout=60)  # fmt: skip
         assert proc.returncode == 2, proc.stderr
         assert "signing key" in proc.stderr and "Traceback" not in proc.stderr
 
@@ -109,8 +110,8 @@ def test_native_mavsdk_without_the_key_gets_no_answer(sitl: Any, gcs: Any, tmp_p
 def test_fly_with_a_signing_key_reaches_the_formation(tmp_path: Path) -> None:
     path, _key_bytes = _key(tmp_path)
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "flycam_sitl", "fly", str(ROOT / "mission" / "fc6_straight.toml"),
-                           "--out", str(out), "--speed", "2", "--duration", "25", "--quiet", "--signing-key", str(path)],
+    proc = subprocess.run([sys.executable, "-m", "flycam_sitl", "fly", str(MISSION), "--out", str(out), "--speed", "2",
+                           "--duration", "25", "--quiet", "--signing-key", str(path)],
                           capture_output=True, text=True, timeout=220)  # fmt: skip
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
     m = json.loads((out / "metrics.json").read_text())

@@ -36,6 +36,7 @@ from flycam_sitl.adapters.mavlink.tlog import TlogWriter
 from flycam_sitl.apps.sitl.arrays import FleetArrays
 from flycam_sitl.apps.sitl.config import FleetConfig
 from flycam_sitl.apps.sitl.crash import CrashDetector
+from flycam_sitl.apps.sitl.isolation import Isolation
 from flycam_sitl.apps.sitl.personality import PERSONALITIES, Personality
 from flycam_sitl.apps.sitl.truth import TruthWriter
 from flycam_sitl.apps.sitl.vehicle import Vehicle
@@ -109,6 +110,7 @@ class Fleet:
         try:
             for i in range(n):
                 self._add_vehicle(i, signing)
+            self.isolation = Isolation(self.arrays, self.vehicles)  # a bad vehicle is frozen, the others fly on
             if config.truth_shm:
                 self.truth = TruthWriter(config.truth_shm, n, spawn, config.sysid_base)
         except BaseException:
@@ -175,9 +177,8 @@ class Fleet:
             raise OSError(exc.errno, f"vehicle {i} (sysid {sysid}): cannot bind {cfg.bind}:{local}: "
                                      f"{exc.strerror}") from None  # fmt: skip
 
-    @staticmethod
-    def _handler(v: Vehicle, li: int) -> Callable[..., None]:
-        return lambda msg: v.handle(msg, li)
+    def _handler(self, v: Vehicle, li: int) -> Callable[..., None]:
+        return lambda msg: self.isolation.handle(v, msg, li)
 
     def _clock(self) -> float:
         return self.t
@@ -244,15 +245,9 @@ class Fleet:
                                     wind=None if wind is None else wind[idx])  # fmt: skip
                     st.data[idx] = sub_st.data
                     sp.data[idx] = sub_sp.data
+            self.isolation.after()  # a non-finite or exploded vehicle is frozen and disarmed (isolation.py)
             self.frame += 1
             self.t = self.frame * self.frame_dt
-        # finite guard: should never trigger (setpoints are validated), but a non-finite vehicle must not persist
-        if not (np.isfinite(st.data).all() and np.isfinite(sp.data).all()):
-            bad = np.flatnonzero(~(np.isfinite(st.data).all(axis=1) & np.isfinite(sp.data).all(axis=1)))
-            for b in bad.tolist():
-                log.error("vehicle %d: non-finite state, reset to the ground", b + 1)
-                st.data[b] = VehicleState.on_ground(np.zeros((1, 3))).data[0]
-                self.vehicles[b].reset("non-finite state")
 
     # ------------------------------------------------------------------ loop
     def step_frame(self) -> None:
@@ -265,7 +260,7 @@ class Fleet:
             self.vehicles[b].on_ramp_done()
         a.integrate_yaw(self.frame_dt)
         for b in self._tick_groups[self.frame % self._tick_every]:
-            self.vehicles[b].tick()
+            self.isolation.tick(self.vehicles[b])
         bs, ls, ss = self.streams.due(self.t)
         if bs:
             snap = self.telemetry_snapshot()

@@ -83,6 +83,7 @@ class Vehicle:
         self.armed = False
         self.failsafe = False
         self.crashed = False  # set by the fleet's crash detector; cleared by a reboot
+        self.isolated = False  # frozen by the fleet's isolation guard (isolation.py); cleared by a reboot
         self.boot_time = 0.0  # sim time of the (last) boot
         self.offline_until = -math.inf  # sim time a reboot ends (silent until then)
         self.rebooting: set[int] = set()  # indices of rebooting vehicles (the fleet shares one set among all)
@@ -195,13 +196,6 @@ class Vehicle:
 
     def set_mode(self, mode: enum.Enum) -> int:
         return self.personality.set_mode(mode)
-
-    def reset(self, why: str) -> None:
-        """After the fleet put the vehicle back on the ground (non-finite state): disarm, initial mode, motors off."""
-        self.disarm(True, why)
-        self.mode = self.personality.initial_mode
-        self.personality.apply_mode()
-        self.announce()
 
     # ================================================================ crash and reboot
     @property

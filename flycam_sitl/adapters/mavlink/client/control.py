@@ -159,8 +159,9 @@ def send_setpoint(link: VehicleLink, t_s: float, x: F64 | None, v: F64 | None = 
     vals = np.r_[x, v, a, yaw, rate]
     if not np.all(np.isfinite(vals)):
         raise ValueError(f"refusing to send a non-finite setpoint {vals.tolist()}")
+    t_boot_ms = int(max(link.clock.to_boot(t_s), 0.0) * 1000) & 0xFFFFFFFF
     link.conn.mav.set_position_target_local_ned_send(
-        int(max(link.clock.to_boot(t_s), 0.0) * 1000) & 0xFFFFFFFF, link.sysid, link.compid, mavlink.MAV_FRAME_LOCAL_NED, mask,
+        t_boot_ms, link.sysid, link.compid, mavlink.MAV_FRAME_LOCAL_NED, mask,
         float(x[0]), float(x[1]), float(x[2]), float(v[0]), float(v[1]), float(v[2]),
         float(a[0]), float(a[1]), float(a[2]), float(yaw), rate,
     )

@@ -80,6 +80,7 @@ class ArduCopter(ArduFlight):
     def heartbeat(self) -> mavlink.MAVLink_heartbeat_message:
         v = self.v
         status = copter_system_status(v.clock() < BOOT_S, v.failsafe, v.landed() and self.guided is not Guided.TAKEOFF)
+        status = int(mavlink.MAV_STATE_EMERGENCY) if v.isolated else status  # frozen by the fleet (isolation.py)
         return mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
                                                  copter_base_mode(v.armed), self._mode().value, status, 3)  # fmt: skip
 
