@@ -170,8 +170,9 @@ def test_vehicle_routing_table_and_personality():
         assert "COM_OF_LOSS_T" in names
 
 
-def test_non_finite_reset_goes_through_disarm():
-    """The fleet's finite guard disarms through Vehicle.disarm: armed time counted, heartbeat announced."""
+def test_non_finite_isolation_goes_through_disarm():
+    """The fleet's isolation guard (apps/sitl/isolation.py) disarms through Vehicle.disarm: armed time counted,
+    heartbeat announced (crashed: EMERGENCY until a reboot)."""
     fleet = Fleet(FleetConfig(vehicles=2, **fleet_ports(2)))
     try:
         v = fleet.vehicles[0]
@@ -185,7 +186,8 @@ def test_non_finite_reset_goes_through_disarm():
         fleet.step_frame()
         assert not v.armed and v.mode.name == "HOLD" and not v.failsafe
         assert v.armed_total == pytest.approx(0.11, abs=1e-9)  # 11 frames of 10 ms armed
-        assert v._announced == (v.mode, False, False, False, True)  # the disarm was announced (HEARTBEAT queued)
+        assert v._announced == (v.mode, False, False, True, True)  # the disarm was announced (HEARTBEAT queued)
+        assert v.isolated and v.crashed
         assert np.isfinite(fleet.arrays.state.data).all() and np.isfinite(fleet.arrays.setpoint.data).all()
         assert not fleet.vehicles[1].armed and fleet.vehicles[1].armed_total == 0.0
     finally:

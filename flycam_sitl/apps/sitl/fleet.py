@@ -245,9 +245,9 @@ class Fleet:
                                     wind=None if wind is None else wind[idx])  # fmt: skip
                     st.data[idx] = sub_st.data
                     sp.data[idx] = sub_sp.data
-            self.isolation.after()  # a non-finite or exploded vehicle is frozen and disarmed (isolation.py)
             self.frame += 1
             self.t = self.frame * self.frame_dt
+            self.isolation.after()  # a non-finite or exploded vehicle is frozen and disarmed (isolation.py)
 
     # ------------------------------------------------------------------ loop
     def step_frame(self) -> None:
