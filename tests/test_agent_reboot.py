@@ -73,6 +73,17 @@ def test_agent_flies_back_to_its_slot_after_its_vehicle_reboots(sitl: Any, gcs: 
     assert log.count("READY -> FORMATION") == 2
 
 
+def _kill_and_restart(fleet: Any, station: Any, cam: Any) -> None:
+    """Once the agent is READY (holding in OFFBOARD): SIGKILL the SITL process, start a new one on the same ports."""
+    station.wait_mode(fleet.sysid(0), ModeKind.OFFBOARD, 120)
+    cam.wait_output("OFFBOARD -> READY", 30)
+    os.kill(fleet._proc.proc.pid, signal.SIGKILL)  # the SITL dies in flight ...
+    fleet.stop()
+    time.sleep(1.0)
+    fleet.start()  # ... and a new one comes up on the same ports: every vehicle on the ground, boot time 0
+    cam.wait_output("vehicle rebooted or its SITL restarted", 60)
+
+
 @pytest.mark.timeout(400)
 def test_agent_rearms_and_flies_after_its_sitl_is_killed_and_restarted(sitl: Any, gcs: Any, zenoh_router: Any,
                                                                        agent: Any) -> None:  # fmt: skip
@@ -80,13 +91,7 @@ def test_agent_rearms_and_flies_after_its_sitl_is_killed_and_restarted(sitl: Any
     station = gcs(fleet)
     sysid = fleet.sysid(0)
     cam = agent(fleet, 0, MISSION, fleet_name="rs", extra_args=["--takeoff-alt", "3"])
-    station.wait_mode(sysid, ModeKind.OFFBOARD, 120)
-    cam.wait_output("OFFBOARD -> READY", 30)
-    os.kill(fleet._proc.proc.pid, signal.SIGKILL)  # the SITL dies in flight ...
-    fleet.stop()
-    time.sleep(1.0)
-    fleet.start()  # ... and a new one comes up on the same ports: every vehicle on the ground, boot time 0
-    cam.wait_output("vehicle rebooted or its SITL restarted", 60)
+    _kill_and_restart(fleet, station, cam)
     wait_until(lambda: station.armed(sysid) or None, 60, "re-armed by the agent", cam.tail)
     station.wait_altitude(sysid, 3.0, timeout=60, tolerance=0.5)
     station.wait_mode(sysid, ModeKind.OFFBOARD, 60)
@@ -94,3 +99,20 @@ def test_agent_rearms_and_flies_after_its_sitl_is_killed_and_restarted(sitl: Any
     wait_until(lambda: cam.output().count("OFFBOARD -> READY") == 2 or None, 60, "READY again", cam.tail)
     assert cam.running()
     assert -fleet.truth()[0, 2] > 2.0
+
+
+@pytest.mark.timeout(300)
+def test_with_on_reboot_hold_the_agent_stays_on_the_ground(sitl: Any, gcs: Any, zenoh_router: Any, agent: Any,
+                                                           tmp_path: Path) -> None:  # fmt: skip
+    text = MISSION.read_text().replace("[mission]\n", '[mission]\non_reboot = "hold"\n', 1)
+    mission = tmp_path / "hold.toml"
+    mission.write_text(text.replace('"../vehicles/', f'"{ROOT / "vehicles"}/'))
+    fleet = sitl(vehicles=1, speed=2.0)
+    station = gcs(fleet)
+    cam = agent(fleet, 0, mission, fleet_name="rh", extra_args=["--takeoff-alt", "3"])
+    _kill_and_restart(fleet, station, cam)
+    cam.wait_output("staying on the ground (mission on_reboot = hold)", 5)
+    time.sleep(3.0)  # 6 s of sim time: past PX4's preflight window, when the agent would have armed
+    assert cam.running() and not station.armed(fleet.sysid(0))
+    assert fleet.snapshot().landed[0]
+    assert cam.output().count("take-off complete") == 1

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flycam_sitl.adapters.config.mission import LAW_KEYS, LawKey, law_default, load_mission
+from flycam_sitl.adapters.config.mission import LAW_KEYS, LawKey, RebootAction, law_default, load_mission
 from flycam_sitl.adapters.config.toml_fields import ConfigError
 from flycam_sitl.adapters.config.world import WorldSpec
 from flycam_sitl.core.formation import FormationParams
@@ -112,6 +112,17 @@ def _plain(v: object) -> object:
     return v
 
 
+def test_on_reboot_is_rejoin_or_hold(tmp_path: Path) -> None:
+    text = (ROOT / "mission" / "fc6_straight.toml").read_text()
+    text = text.replace("[mission]\n", '[mission]\non_reboot = "hold"\n', 1)
+    airframe = (ROOT / "vehicles" / "lee2010.toml").resolve()
+    (tmp_path / "m.toml").write_text(text.replace("../vehicles/", str(airframe.parent) + "/"))
+    assert load_mission(tmp_path / "m.toml").on_reboot is RebootAction.HOLD
+    (tmp_path / "bad.toml").write_text((tmp_path / "m.toml").read_text().replace('"hold"', '"land"'))
+    with pytest.raises(ConfigError, match="mission.on_reboot"):
+        load_mission(tmp_path / "bad.toml")
+
+
 def test_every_mission_file_loads_exactly_as_before_the_law_table() -> None:
     """tests/data/missions_67c09b9.json: every Mission as the hand-written loader of commit 67c09b9 read it (dumped
     from that commit's mission.py), before the [law] table and the section loaders."""
@@ -123,6 +134,7 @@ def test_every_mission_file_loads_exactly_as_before_the_law_table() -> None:
         assert isinstance(got, dict)
         params = dict(got.pop("autopilot_params"))  # type: ignore[arg-type]  # added after that commit
         assert got.pop("world") == _plain(WorldSpec())  # no [world]: the perfect world
+        assert got.pop("on_reboot") == RebootAction.REJOIN  # added after that commit: the default
         assert got == before[p.stem], p.name
         assert params["MPC_XY_P"] == 2.0 and params["MPC_XY_VEL_P_ACC"] == 5.0, p.name
 
