@@ -45,12 +45,13 @@ def test_dump_and_load_give_back_the_same_agents(tmp_path: Path) -> None:
     host = AgentHost(mission=MISSION, zenoh=tmp_path / "z.json5", fleet="fc6_straight", agents=(
         AgentSettings(agent_id=3, mavlink_url='udpin:127.0.0.1:14543 "q"', sysid=4, local_origin=(0.1, -2.5, 1e-17),
                       geo_origin=(47.1, 8.2, 488.0), takeoff_altitude=6.123456789012345, duration_s=25.0,
-                      setpoint_kind=SetpointKind.PVA, accel_lead_s=0.2),
+                      setpoint_kind=SetpointKind.PVA, accel_lead_s=0.2, signing_key=tmp_path / "key.txt"),
         AgentSettings(agent_id=4, mavlink_url="/dev/ttyACM0,921600"),
     ))  # fmt: skip
     path = dump_agent_host(host, tmp_path / "a.toml")
     back = load_agent_host(path)
     assert back == dataclasses.replace(host, path=path)
+    assert back.agents[0].signing_key == tmp_path / "key.txt" and back.agents[1].signing_key is None
     assert back.agents[1].geo_origin == DEFAULT_HOME and back.agents[1].setpoint_kind is SetpointKind.VA
 
 
@@ -68,6 +69,14 @@ def test_the_command_line_and_the_file_load_into_the_same_host(tmp_path: Path) -
     # a bare command line keeps AgentSettings' defaults (one home), which are AgentConfig's own
     bare = hs.host_from_args(build_parser().parse_args(["agent", "--id", "2", "--mavlink", "u", "--mission", "m"]))
     assert bare.agents == (AgentSettings(agent_id=2, mavlink_url="u"),)
+
+
+def test_a_relative_signing_key_is_relative_to_the_file(tmp_path: Path) -> None:
+    (tmp_path / "sub").mkdir()
+    host = load_agent_host(_file(tmp_path, GOOD + 'signing_key = "keys/k.txt"\n', "sub/a.toml"))
+    assert host.agents[0].signing_key == tmp_path / "sub" / "keys" / "k.txt"
+    args = build_parser().parse_args(["agent", "--id", "0", "--mavlink", "u", "--mission", "m", "--signing-key", "k"])
+    assert hs.host_from_args(args).agents[0].signing_key == Path("k")
 
 
 def test_every_setting_is_an_agent_config_field_with_the_same_default() -> None:

@@ -45,6 +45,11 @@ def test_a_bad_key_file_is_a_usage_error(tmp_path: Path) -> None:
                                *args], capture_output=True, text=True, timeout=60)  # fmt: skip
         assert proc.returncode == 2, proc.stderr
         assert "signing key" in proc.stderr and "Traceback" not in proc.stderr
+    for cmd in (["agent", "--id", "0", "--mavlink", "udpin:127.0.0.1:9", "--mission", str(MISSION)],
+                ["target", "--mission", str(MISSION)]):  # fmt: skip
+        proc = subprocess.run([sys.executable, "-m", "flycam_sitl", *cmd, "--signing-key", str(tmp_path / "missing")],
+                              capture_output=True, text=True, timeout=60)  # fmt: skip
+        assert proc.returncode == 2 and "cannot read signing key" in proc.stderr, proc.stderr
 
 
 def test_signed_fleet_obeys_the_key_and_refuses_unsigned_commands(sitl: Any, gcs: Any, tmp_path: Path) -> None:
