@@ -14,6 +14,7 @@ from typing import Any
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
+from flycam_sitl.apps.mission_run.outputs import rejected_frames
 from flycam_sitl.testing.gcs import GroundStation
 from flycam_sitl.testing.waiting import WaitTimeout, wait_until
 
@@ -31,11 +32,11 @@ def _key(tmp_path: Path) -> tuple[Path, bytes]:
     return path, load_key(path)
 
 
-def _rejected(log: Path) -> int:
-    """The fleet's running total of refused (unsigned / wrongly signed) frames, from its log lines."""
-    totals = [int(line.rsplit("total ", 1)[1].rstrip(")")) for line in log.read_text(errors="replace").splitlines()
-              if "missing or wrong signature" in line]  # fmt: skip
-    return max(totals, default=0)
+def test_the_refused_frames_total_is_read_from_the_fleet_log(tmp_path: Path) -> None:
+    log = tmp_path / "sitl.log"
+    line = "flycam_sitl.sitl WARNING vehicle {}: rejected {} frames with a missing or wrong signature (total {})\n"
+    log.write_text(line.format(1, 3, 3) + "noise\n" + line.format(1, 2, 5) + line.format(12, 1, 1))
+    assert rejected_frames(log) == 6 and rejected_frames(tmp_path / "none.log") == 0
 
 
 def test_a_bad_key_file_is_a_usage_error(tmp_path: Path) -> None:
@@ -63,7 +64,7 @@ def test_signed_fleet_obeys_the_key_and_refuses_unsigned_commands(sitl: Any, gcs
         assert not plain.armed(sysid)
         sent = plain.count(sysid, "HEARTBEAT")
     assert sent > 0
-    counted = wait_until(lambda: _rejected(fleet.log) or None, 10.0, "the fleet's count of refused frames", str)
+    counted = wait_until(lambda: rejected_frames(fleet.log) or None, 10.0, "the fleet's count of refused frames", str)
     assert counted >= 4  # the command and its resends, plus the client's heartbeats
     signed = gcs(fleet, signing_key=key)
     signed.wait_heartbeat(sysid, 10.0)
@@ -104,7 +105,7 @@ def test_native_mavsdk_without_the_key_gets_no_answer(sitl: Any, gcs: Any, tmp_p
     assert lines, proc.stdout[-1000:] + proc.stderr[-1000:]
     r = json.loads(lines[-1])
     assert r.get("arm", "none") != "ok", r  # no system found, or its arm timed out: never accepted
-    assert wait_until(lambda: _rejected(fleet.log) or None, 10.0, "refused frames counted", str) > 0
+    assert wait_until(lambda: rejected_frames(fleet.log) or None, 10.0, "refused frames counted", str) > 0
     signed = gcs(fleet, signing_key=key)
     signed.wait_heartbeat(fleet.sysid(0), 10.0)
     assert not signed.armed(fleet.sysid(0))
@@ -123,6 +124,6 @@ def test_fly_with_a_signing_key_reaches_the_formation(tmp_path: Path) -> None:
     assert m["signed"] is True and m["losses"] == []
     assert m["formation_reached"], m["final_goal_error_m"]
     assert m["collisions"] == []
-    assert _rejected(out / "logs" / "sitl.log") == 0  # every agent and the target signed every frame
+    assert m["signature_rejected_frames"] == 0  # every agent and the target signed every frame
     agents = json.dumps(sorted((out / "agents").iterdir())[0].read_text())
     assert "signing_key" in agents

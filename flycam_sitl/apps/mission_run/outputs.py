@@ -56,3 +56,20 @@ def write_json(path: Path, obj: Any) -> Path:
 def save_npz(path: Path, **arrays: np.ndarray) -> Path:
     """``np.savez_compressed`` of ``arrays`` at ``path``, atomically."""
     return _write_atomic(path, lambda fh: np.savez_compressed(fh, **arrays))  # type: ignore[arg-type]
+
+
+def rejected_frames(sitl_log: Path) -> int:
+    """The SITL fleet's total of frames refused for a missing or wrong signature (the running totals of its log
+    lines ``vehicle i: rejected K frames with a missing or wrong signature (total T)``, summed over vehicles)."""
+    try:
+        text = sitl_log.read_text(errors="replace")
+    except OSError:
+        return 0
+    totals: dict[str, int] = {}
+    for line in text.splitlines():
+        if "missing or wrong signature (total " in line:
+            who = line.split(": rejected", 1)[0].rsplit("vehicle ", 1)[-1]
+            total = line.rsplit("(total ", 1)[1].rstrip(")")
+            if total.isdigit():
+                totals[who] = int(total)
+    return sum(totals.values())

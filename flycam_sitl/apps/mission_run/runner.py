@@ -330,6 +330,7 @@ class Runner:
             "speed": self.speed, "setpoint": self.setpoint, "accel_lead_s": self.accel_lead,
             "wall_s": round(time.monotonic() - rec.wall0, 2), "target_t0_sim_s": rec.t0, "exit_codes": self._codes,
             "process_cpu_s": self.cpu, "autopilot": self.flavours, "signed": self.signing is not None,
+            "signature_rejected_frames": outputs.rejected_frames(self.out / "logs" / "sitl.log"),
         }  # fmt: skip
         n = m.formation.cameras
         t_all = np.array(rec.ts)
