@@ -104,7 +104,8 @@ def test_native_mavsdk_without_the_key_gets_no_answer(sitl: Any, gcs: Any, tmp_p
     lines = [x for x in proc.stdout.splitlines() if x.startswith("{")]
     assert lines, proc.stdout[-1000:] + proc.stderr[-1000:]
     r = json.loads(lines[-1])
-    assert r.get("arm", "none") != "ok", r  # no system found, or its arm timed out: never accepted
+    # it reads the vehicle's signed telemetry (MAVLink signs, it does not encrypt), but its arm gets no answer at all
+    assert r["found"] and "TIMEOUT" in r["arm"], r
     assert wait_until(lambda: rejected_frames(fleet.log) or None, 10.0, "refused frames counted", str) > 0
     signed = gcs(fleet, signing_key=key)
     signed.wait_heartbeat(fleet.sysid(0), 10.0)
