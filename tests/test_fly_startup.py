@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import re
 import subprocess
 import sys
@@ -78,3 +79,16 @@ def test_fly_names_the_cameras_not_ready_when_the_start_times_out(tmp_path: Path
     assert metrics["reason"].startswith("the target did not start within 3 s: start held up by camera(s)")
     with np.load(out / "truth.npz") as z:
         assert z["x"].shape == (len(z["t_sim"]), 6, 3) and len(z["t_sim"]) == metrics["samples"]
+
+
+def test_children_do_not_inherit_bus_credentials(monkeypatch: pytest.MonkeyPatch) -> None:
+    """fly's children talk to fly's own loopback router (no users file), which refuses a client that brings a user:
+    FLYCAM_ZENOH_* exported in the user's shell must not reach them; everything else does."""
+    from flycam_sitl.apps.mission_run.children import child_env
+
+    monkeypatch.setenv("FLYCAM_ZENOH_USER", "agent0")
+    monkeypatch.setenv("FLYCAM_ZENOH_PASSWORD", "secret")
+    monkeypatch.setenv("FLYCAM_OTHER", "kept")
+    env = child_env()
+    assert "FLYCAM_ZENOH_USER" not in env and "FLYCAM_ZENOH_PASSWORD" not in env
+    assert env["FLYCAM_OTHER"] == "kept" and env["PATH"] == os.environ["PATH"]

@@ -5,11 +5,21 @@ the same log; ``fly`` has no zenoh session of its own open in the forked child: 
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
 from pathlib import Path
 from typing import IO
+
+#: environment variables of the bus security options (adapters/zenoh_bus/security.py); fly's children talk to fly's
+#: own loopback router, which has no users file: credentials exported in the user's shell would get them refused
+BUS_SECURITY_PREFIX = "FLYCAM_ZENOH_"
+
+
+def child_env() -> dict[str, str]:
+    """The environment of a child of ``fly``: this process's, less the bus security variables."""
+    return {k: v for k, v in os.environ.items() if not k.startswith(BUS_SECURITY_PREFIX)}
 
 
 class Child:
@@ -24,7 +34,8 @@ class Child:
         self.restarts = 0
         self._terminated = False
         self._log: IO[bytes] = open(log_path, "ab" if append else "wb")  # noqa: SIM115 - closed in stop()
-        self.proc = subprocess.Popen(self.argv, stdout=self._log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+        self.proc = subprocess.Popen(self.argv, stdout=self._log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                     env=child_env())
 
     @property
     def alive(self) -> bool:
