@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from flycam_sitl.core import mixer
+from flycam_sitl.core.battery import BatterySpec
 from flycam_sitl.core.layout import (
     P_ALLOC,
     P_ALLOC_INV,
@@ -67,6 +68,7 @@ class Airframe:
     rotor_min_thrust: float = 0.0  # f_min (N); -inf with f_max = inf gives Lee 2010's ideal actuators
     motor_time_constant: float = 0.0  # s; 0 = ideal rotors (thrust follows command within a step)
     linear_drag: float = 0.0  # N per m/s, world-frame linear drag
+    battery: BatterySpec = field(default_factory=BatterySpec)  # the pack (core/battery.py)
     description: str = ""
     source: str = ""
     extra: dict[str, float] = field(default_factory=dict, compare=False)
@@ -128,6 +130,7 @@ class Airframe:
             val = getattr(self.gains, name)
             if not (math.isfinite(val) and val > 0):
                 problems.append(f"gains.{name}: must be a finite number > 0, got {val!r}")
+        problems += [f"battery.{q}" for q in self.battery.validate()]
         j = np.asarray(self.inertia, dtype=np.float64)
         if j.shape != (3, 3) or not np.all(np.isfinite(j)):
             problems.append("inertia: must be a finite 3x3 matrix")

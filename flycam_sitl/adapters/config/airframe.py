@@ -6,6 +6,7 @@ from pathlib import Path
 
 from flycam_sitl.adapters.config.toml_fields import ConfigError, Table, load_toml
 from flycam_sitl.core.airframe import GRAVITY, Airframe, LeeGains
+from flycam_sitl.core.battery import BatterySpec
 
 #: directory of the airframes shipped with the project
 VEHICLES_DIR = Path(__file__).resolve().parents[3] / "vehicles"
@@ -25,6 +26,7 @@ def load_airframe(name_or_path: str | Path) -> Airframe:
     root = Table(load_toml(path), path)
     a = root.table("airframe")
     g = root.table("gains")
+    bat = root.table("battery", required=False)
     inertia = _inertia(a)
     airframe = Airframe(
         name=a.string("name"),
@@ -45,17 +47,33 @@ def load_airframe(name_or_path: str | Path) -> Airframe:
             k_x=g.number("k_x", gt=0), k_v=g.number("k_v", gt=0), k_R=g.number("k_R", gt=0),
             k_Omega=g.number("k_Omega", gt=0),
         ),
+        battery=_battery(bat),
     )
     for sign_i, sign in enumerate(airframe.rotor_yaw_sign):
         if sign not in (-1.0, 1.0):
             raise ConfigError(path, f"airframe.rotor_yaw_sign[{sign_i}]", f"must be -1 or 1, got {sign!r}")
     a.finish()
     g.finish()
+    bat.finish()
     root.finish()
     for problem in airframe.validate():
         field, _, reason = problem.partition(": ")
-        raise ConfigError(path, f"airframe.{field}" if not field.startswith("gains.") else field, reason)
+        raise ConfigError(path, field if field.startswith(("gains.", "battery.")) else f"airframe.{field}", reason)
     return airframe
+
+
+def _battery(t: Table) -> BatterySpec:
+    """The optional ``[battery]`` table (defaults: a 4S 5000 mAh X500-class pack, core/battery.py)."""
+    d = BatterySpec()
+    return BatterySpec(
+        capacity_mah=t.number("capacity_mah", d.capacity_mah, gt=0, le=100_000),
+        cells=t.integer("cells", d.cells, ge=1, le=16),
+        v_charged=t.number("v_charged", d.v_charged, gt=2.0, le=5.0),
+        v_empty=t.number("v_empty", d.v_empty, ge=2.0, lt=5.0),
+        r_internal=t.number("r_internal", d.r_internal, ge=0, le=0.2),
+        hover_current=t.number("hover_current", d.hover_current, gt=0, le=1000),
+        idle_current=t.number("idle_current", d.idle_current, ge=0, le=1000),
+    )
 
 
 def _four(v: tuple[float, ...]) -> tuple[float, float, float, float]:

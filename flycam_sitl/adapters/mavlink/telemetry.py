@@ -16,6 +16,7 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as apm
 from pymavlink.dialects.v20 import common as mavlink
 
+from flycam_sitl.adapters.mavlink import telemetry_battery as battery
 from flycam_sitl.adapters.mavlink import telemetry_extra as extra
 from flycam_sitl.adapters.mavlink.geo import offset_to_latlon
 from flycam_sitl.core.so3 import R_to_euler, R_to_quat
@@ -47,12 +48,14 @@ class VehicleView(Protocol):
 
     sysid: int
     landed_state: int
-    battery_remaining: int  # percent
     boot_time: float  # sim s of the vehicle's last boot: time_boot_ms / time_usec count from it
 
     @property
     def prearm_ok(self) -> bool:
         """SYS_STATUS reports the PREARM_CHECK health bit (MAVSDK's is_armable)."""
+
+    def battery_reading(self) -> battery.BatteryReading:
+        """The battery monitor's reading (SYS_STATUS, BATTERY_STATUS; telemetry_battery.py)."""
 
     def heartbeat(self) -> mavlink.MAVLink_heartbeat_message:
         """HEARTBEAT of the vehicle's autopilot personality (mode numbering, base_mode, system_status)."""
@@ -170,11 +173,13 @@ def _heartbeat(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
 
 
 def _sys_status(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
+    r = v.battery_reading()
     health = SENSORS if v.prearm_ok else SENSORS & ~mavlink.MAV_SYS_STATUS_PREARM_CHECK
-    return mavlink.MAVLink_sys_status_message(
-        SENSORS, SENSORS, health, s.load, 16200 - (100 - v.battery_remaining) * 20, -1, v.battery_remaining,
-        0, 0, 0, 0, 0, 0, 0, 0, 0,
-    )  # fmt: skip
+    if battery.healthy(r):
+        health |= mavlink.MAV_SYS_STATUS_SENSOR_BATTERY
+    present = SENSORS | mavlink.MAV_SYS_STATUS_SENSOR_BATTERY
+    mv, ca, pct = battery.sys_status_fields(r)
+    return mavlink.MAVLink_sys_status_message(present, present, health, s.load, mv, ca, pct, 0, 0, 0, 0, 0, 0, 0, 0, 0)
 
 
 def _system_time(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
@@ -235,14 +240,6 @@ def _altitude(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
     return mavlink.MAVLink_altitude_message(_us(s, v), amsl, amsl, -s.pos[b][2], rel, rel, rel)
 
 
-def _battery_status(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
-    cell = 3500 + 7 * v.battery_remaining
-    return mavlink.MAVLink_battery_status_message(
-        0, mavlink.MAV_BATTERY_FUNCTION_ALL, mavlink.MAV_BATTERY_TYPE_LIPO, 32767, [cell] * 4 + [65535] * 6,
-        -1, -1, -1, v.battery_remaining, 0, mavlink.MAV_BATTERY_CHARGE_STATE_OK, [0, 0, 0, 0], 0, 0,
-    )  # fmt: skip
-
-
 def _home_position(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
     return mavlink.MAVLink_home_position_message(
         s.home_lat_e7[b], s.home_lon_e7[b], s.home_alt_mm, 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
@@ -267,7 +264,7 @@ STREAMS: list[tuple[int, str, Builder]] = [
     (mavlink.MAVLINK_MSG_ID_VFR_HUD, "VFR_HUD", _vfr_hud),
     (mavlink.MAVLINK_MSG_ID_HIGHRES_IMU, "HIGHRES_IMU", _highres_imu),
     (mavlink.MAVLINK_MSG_ID_ALTITUDE, "ALTITUDE", _altitude),
-    (mavlink.MAVLINK_MSG_ID_BATTERY_STATUS, "BATTERY_STATUS", _battery_status),
+    (mavlink.MAVLINK_MSG_ID_BATTERY_STATUS, "BATTERY_STATUS", battery.battery_status),
     (mavlink.MAVLINK_MSG_ID_HOME_POSITION, "HOME_POSITION", _home_position),
     (mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, "EXTENDED_SYS_STATE", _extended_sys_state),
     # what ArduPilot's stream groups carry besides the above (telemetry_extra.py); PX4 leaves them off by default

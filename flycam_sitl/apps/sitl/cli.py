@@ -113,6 +113,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--truth-shm", default=None, metavar="NAME", help="publish ground truth in shared memory NAME")
     p.add_argument("--view", nargs="?", type=_PORT, const=8765, default=None, metavar="PORT",
                    help="also serve the live view on http://127.0.0.1:PORT/ (default 8765; docs/view.md)")
+    p.add_argument("--battery", type=ct.number(0.0, 100.0, unit="%"), default=100.0, metavar="PCT",
+                   help="charge of every battery at start (%%; per vehicle: SIM_BAT_START)")
+    p.add_argument("--battery-drain", type=ct.number(0.0, 86400.0, unit="s"), default=0.0, metavar="S",
+                   help="a hover empties a full battery in S s of sim time (0: the physical rate; SIM_BAT_DRAIN)")
     p.add_argument("--log-level", default="info", choices=["debug", "info", "warning", "error"])
     add_world_arguments(p)
     p.set_defaults(_parser=p)
@@ -128,6 +132,7 @@ def _fleet_config(args: argparse.Namespace, key: bytes | None) -> FleetConfig:
         speed=args.speed, home=args.home or DEFAULT_HOME, bind=args.bind, tlog_dir=args.tlog, signing_key=key,
         seed=args.seed, physics_rate=args.physics_rate, frame_steps=args.frame_steps, spacing=args.spacing,
         truth_shm=_truth_name(args), spawn=args.spawn, autopilot=args.autopilot, world=world_spec(args),
+        battery_start=args.battery, battery_drain=args.battery_drain,
     )  # fmt: skip
 
 

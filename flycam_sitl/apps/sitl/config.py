@@ -40,6 +40,8 @@ class FleetConfig:
     spawn: tuple[tuple[float, float], ...] | None = None  # (north, east) m of each vehicle; None = the row
     autopilot: tuple[str, ...] = ("px4",)  # personality of vehicle i: autopilot[i % len] (apps/sitl/personality)
     world: WorldSpec = field(default_factory=WorldSpec)  # wind, estimate noise, link faults (docs/world.md)
+    battery_start: float = 100.0  # % charge of every pack at start (SIM_BAT_START; apps/sitl/battery.py)
+    battery_drain: float = 0.0  # s for a hover to empty a full pack, 0 = physical (SIM_BAT_DRAIN)
 
     def validate(self) -> list[str]:
         p = addressing.check(self.vehicles, self)
@@ -53,6 +55,10 @@ class FleetConfig:
             p.append(f"physics_rate: must be 50..5000 Hz, got {self.physics_rate}")
         if not (1 <= self.frame_steps <= 100):
             p.append(f"frame_steps: must be 1..100, got {self.frame_steps}")
+        if not (0.0 <= self.battery_start <= 100.0):
+            p.append(f"battery_start: must be 0..100 %, got {self.battery_start}")
+        if not (0.0 <= self.battery_drain <= 86400.0):
+            p.append(f"battery_drain: must be 0..86400 s, got {self.battery_drain}")
         if not (math.isfinite(self.spacing) and self.spacing >= 0.5):
             p.append(f"spacing: must be >= 0.5 m, got {self.spacing}")
         from flycam_sitl.apps.sitl.personality import PERSONALITIES

@@ -34,6 +34,7 @@ from flycam_sitl.adapters.mavlink.signing import SigningConfig
 from flycam_sitl.adapters.mavlink.telemetry import BUILDERS, LINK_GCS, Snapshot, StreamTable, make_snapshot
 from flycam_sitl.adapters.mavlink.tlog import TlogWriter
 from flycam_sitl.apps.sitl.arrays import FleetArrays
+from flycam_sitl.apps.sitl.battery import FleetBattery, sim_battery_params
 from flycam_sitl.apps.sitl.config import FleetConfig
 from flycam_sitl.apps.sitl.crash import CrashDetector
 from flycam_sitl.apps.sitl.personality import PERSONALITIES, Personality
@@ -103,7 +104,7 @@ class Fleet:
         self.selector = selectors.DefaultSelector()
         self.truth: TruthWriter | None = None
         signing = SigningConfig(config.signing_key) if config.signing_key else None
-        world = world_params(config.world)
+        world = world_params(config.world) + sim_battery_params(config)
         self._specs = {kind: kind.param_specs(self.airframe) + world for kind in set(self.personalities)}
         self.vehicles: list[Vehicle] = []
         try:
@@ -111,6 +112,7 @@ class Fleet:
                 self._add_vehicle(i, signing)
             if config.truth_shm:
                 self.truth = TruthWriter(config.truth_shm, n, spawn, config.sysid_base)
+            self.battery = FleetBattery(self)  # the packs (apps/sitl/battery.py), stepped once per frame
         except BaseException:
             self.close()
             raise
@@ -258,6 +260,7 @@ class Fleet:
     def step_frame(self) -> None:
         """Advance one frame (physics, bookkeeping, telemetry); no I/O wait."""
         self._physics()
+        self.battery.step(self.frame_dt)
         a = self.arrays
         for b, descent, tilt in self.crashes.after(a.state.data):
             self.vehicles[b].crash(descent, tilt)

@@ -14,6 +14,7 @@ import logging
 import math
 import time
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
@@ -24,6 +25,7 @@ from flycam_sitl.adapters.mavlink.heartbeat import statustext
 from flycam_sitl.adapters.mavlink.link import Link
 from flycam_sitl.adapters.mavlink.params import ParamTable
 from flycam_sitl.adapters.mavlink.telemetry import Snapshot, StreamTable
+from flycam_sitl.adapters.mavlink.telemetry_battery import DISCONNECTED, BatteryReading
 from flycam_sitl.apps.sitl.arrays import FleetArrays
 from flycam_sitl.apps.sitl.capabilities import CAPABILITIES
 from flycam_sitl.apps.sitl.capabilities.base import Router
@@ -34,10 +36,12 @@ from flycam_sitl.apps.sitl.personality.base import Personality
 from flycam_sitl.apps.sitl.personality.px4 import PX4
 from flycam_sitl.core.state import S_LANDED, VehicleState
 
+if TYPE_CHECKING:
+    from flycam_sitl.apps.sitl.battery import FleetBattery
+
 log = logging.getLogger("flycam_sitl.sitl")
 
 REBOOT_GAP_S = 2.0  # s of sim time a rebooting vehicle is silent (PX4 SIH: first HEARTBEAT 2.2 s after launch)
-BATTERY_DRAIN_S = 1200.0  # s of armed time from 100 % to 0 % (reported only, no failsafe)
 
 
 class RateLimitedLog:
@@ -88,7 +92,7 @@ class Vehicle:
         self.rebooting: set[int] = set()  # indices of rebooting vehicles (the fleet shares one set among all)
         self.crashes = 0
         self.landed_state = mavlink.MAV_LANDED_STATE_ON_GROUND
-        self.battery_remaining = 100
+        self.battery: FleetBattery | None = None  # the fleet's batteries (apps/sitl/battery.py), set by the fleet
         self.armed_time = 0.0
         self.armed_total = 0.0
         self.has_flown = False
@@ -113,6 +117,14 @@ class Vehicle:
     # ================================================================ identity
     def _status(self) -> tuple[enum.Enum, bool, bool, bool, bool]:
         return (self.mode, self.armed, self.failsafe, self.crashed, self.personality.preflight_ok())
+
+    @property
+    def battery_remaining(self) -> int:
+        """Remaining charge (%), -1 unknown (battery disconnected or no battery model)."""
+        return -1 if self.battery is None else self.battery.remaining_pct(self.index)
+
+    def battery_reading(self) -> BatteryReading:
+        return DISCONNECTED if self.battery is None else self.battery.reading(self.index)
 
     @property
     def prearm_ok(self) -> bool:
@@ -253,7 +265,8 @@ class Vehicle:
         self.announce()
 
     def tick(self) -> None:
-        """Timers at 10 Hz: landing detection, the personality's failsafes and auto-disarm, landed state, battery."""
+        """Timers at 10 Hz: landing detection, the personality's failsafes (battery included) and auto-disarm, landed
+        state."""
         t = self.clock()
         if self.offline_until != -math.inf:
             if t >= self.offline_until:
@@ -267,8 +280,6 @@ class Vehicle:
                 self.landed_since = t
                 self.personality.on_touchdown()
             self.personality.tick(t, landed)
-            used = self.armed_total + (t - self.armed_time)
-            self.battery_remaining = max(0, min(100, int(100.0 - 100.0 * used / BATTERY_DRAIN_S)))
         self.personality.housekeeping(t)
         self.was_landed = landed
         self.landed_state = self.personality.landed_state(landed)

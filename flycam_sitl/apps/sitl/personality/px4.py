@@ -20,6 +20,7 @@ from flycam_sitl.adapters.mavlink.params import ParamSpec
 from flycam_sitl.adapters.mavlink.telemetry import DEFAULT_RATES
 from flycam_sitl.apps.sitl.parameters import airframe_specs
 from flycam_sitl.apps.sitl.personality.px4_auto import PX4Mission
+from flycam_sitl.apps.sitl.personality.px4_battery import battery_failsafe, battery_specs
 from flycam_sitl.apps.sitl.personality.px4_envelope import PX4_ENVELOPE_MAP, envelope_specs
 from flycam_sitl.apps.sitl.personality.px4_flight import RtlPhase
 from flycam_sitl.apps.sitl.personality.px4_mission import MissionPhase
@@ -38,7 +39,7 @@ class PX4(PX4Mission):
     @staticmethod
     def param_specs(airframe: Airframe) -> list[ParamSpec]:
         own = {s.name for s in PX4_PARAMS}
-        return list(PX4_PARAMS) + envelope_specs(airframe, own) + airframe_specs(airframe)
+        return list(PX4_PARAMS) + envelope_specs(airframe, own) + airframe_specs(airframe) + battery_specs(airframe)
 
     @property
     def initial_mode(self) -> enum.Enum:
@@ -135,6 +136,7 @@ class PX4(PX4Mission):
     def tick(self, t: float, landed: bool) -> None:
         """Offboard loss (COM_OF_LOSS_T -> COM_OBL_RC_ACT, failsafe flag) and auto-disarm (COM_DISARM_LAND/_PRFLT)."""
         v = self.v
+        battery_failsafe(self)  # COM_LOW_BAT_ACT (px4_battery.py)
         if v.mode is FlightMode.OFFBOARD and self.offboard_lost():
             self.offboard_failsafe()
         elif v.mode is FlightMode.MISSION:

@@ -21,5 +21,10 @@ PX4_PARAMS = [
     ParamSpec("MAV_SYS_ID", INT32, 1, 1, 254, "MAVLink system id (takes effect after a restart, as on PX4)"),
     ParamSpec("MAV_TYPE", INT32, 2, 2, 2, "MAV_TYPE_QUADROTOR (read-only)"),
     ParamSpec("SYS_AUTOSTART", INT32, 4001, 4001, 4001, "PX4 airframe id of a generic quadrotor (read-only)"),
+    ParamSpec("BAT_LOW_THR", REAL32, 0.15, 0.12, 0.4, "battery low threshold (remaining fraction)"),
+    ParamSpec("BAT_CRIT_THR", REAL32, 0.07, 0.05, 0.1, "battery critical threshold (remaining fraction)"),
+    ParamSpec("BAT_EMERGEN_THR", REAL32, 0.05, 0.03, 0.07, "battery emergency threshold (remaining fraction)"),
+    ParamSpec("COM_LOW_BAT_ACT", INT32, 0, 0, 3, "battery failsafe: 0 warning, 1 Return (deprecated), 2 Land, "
+              "3 Return at critical / Land at emergency"),
     ParamSpec("FC_SP_PROPAGATE", INT32, 1, 0, 1, "1: position+velocity offboard setpoints are extrapolated"),
 ]
