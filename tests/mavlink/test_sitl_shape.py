@@ -17,9 +17,11 @@ from flycam_sitl.adapters.config.world import WorldSpec
 from flycam_sitl.adapters.mavlink.geo import EARTH_RADIUS
 from flycam_sitl.adapters.mavlink.telemetry import make_snapshot
 from flycam_sitl.apps.sitl import Fleet, FleetConfig
+from flycam_sitl.apps.sitl.battery import sim_battery_params
 from flycam_sitl.apps.sitl.capabilities.base import Router, Target
 from flycam_sitl.apps.sitl.parameters import AIRFRAME_PARAMS
 from flycam_sitl.apps.sitl.personality import PERSONALITIES, PX4
+from flycam_sitl.apps.sitl.personality.px4_battery import battery_specs
 from flycam_sitl.apps.sitl.personality.px4_flight import RtlPhase
 from flycam_sitl.apps.sitl.personality.px4_params import PX4_PARAMS
 from flycam_sitl.apps.sitl.world import world_params
@@ -166,7 +168,8 @@ def test_vehicle_routing_table_and_personality():
         names = {s.name for s in v.params.specs}
         envelope = set(PARAM_NAMES) | {"FC_ENVELOPE"}  # personality/px4_envelope.py
         world = {s.name for s in world_params(WorldSpec())}  # SIM_*: the vehicle's world (docs/world.md)
-        assert names == {s.name for s in PX4_PARAMS} | envelope | set(AIRFRAME_PARAMS) | world
+        battery = {s.name for s in battery_specs(fleet.airframe) + sim_battery_params(fleet.config)}  # BAT1_*
+        assert names == {s.name for s in PX4_PARAMS} | envelope | set(AIRFRAME_PARAMS) | world | battery
         assert "COM_OF_LOSS_T" in names
 
 
