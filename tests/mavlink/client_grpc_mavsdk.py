@@ -38,6 +38,10 @@ async def fly(udp: int, grpc_port: int) -> dict[str, object]:
         async for pv in drone.telemetry.position_velocity_ned():
             if pv.position.down_m < -2.3:
                 break
+        async for b in drone.telemetry.battery():
+            if b.current_battery_a > 1.0:  # BATTERY_STATUS in the air
+                out["battery"] = [b.voltage_v, b.remaining_percent, b.current_battery_a]
+                break
         await drone.offboard.set_position_ned(PositionNedYaw(3.0, 2.0, -4.0, 90.0))
         await drone.offboard.start()
         async for pv in drone.telemetry.position_velocity_ned():

@@ -47,6 +47,8 @@ def main() -> None:
     act.takeoff()
     until(lambda: tel.position_velocity_ned().position.down_m < -2.8, 15, "takeoff")
     until(lambda: tel.in_air(), 5, "in air")
+    b = until(lambda: (lambda b: b if b.current_battery_a > 1.0 else None)(tel.battery()), 10, "battery in the air")
+    out["battery"] = [b.voltage_v, b.remaining_percent, b.current_battery_a]
     off.set_position_ned(PositionNedYaw(3.0, 2.0, -4.0, 90.0))
     off.start()
 

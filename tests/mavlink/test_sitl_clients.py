@@ -38,6 +38,8 @@ def _run_client(args: list[str], timeout: float = 120) -> dict:  # type: ignore[
 
 def _check_flight(r: dict, fleet: Fleet) -> None:  # type: ignore[type-arg]
     assert all(r["health"])
+    volts, pct, amps = r["battery"]  # telemetry.battery() from BATTERY_STATUS (core/battery.py, 4S 5000 mAh)
+    assert 15.0 < volts < 16.2 and 98.0 <= pct <= 100.0 and 8.0 < amps < 20.0
     assert "OFFBOARD" in r["offboard_mode"] and "HOLD" in r["after_stop"]
     assert abs(r["velocity_east"] - 1.0) < 0.05
     assert abs(r["final_down"]) < 0.05 and "ON_GROUND" in r["landed_state"]
