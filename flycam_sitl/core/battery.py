@@ -22,6 +22,8 @@ F64 = NDArray[np.float64]
 _OCV_SOC = np.array([0.0, 0.05, 0.10, 0.20, 0.40, 0.60, 0.80, 0.90, 1.0])
 _OCV_NORM = np.array([0.0, 0.22, 0.34, 0.45, 0.55, 0.65, 0.80, 0.89, 1.0])
 MAH_PER_AS = 1.0 / 3.6  # mAh in one ampere-second
+#: sum over rotors of (T / f_max)^1.5 above which the motors count as turning (the avionics current flows: armed)
+RUNNING_LOAD = 1e-9
 
 
 @dataclass(frozen=True)
@@ -91,22 +93,28 @@ class BatteryState:
         self.soc[idx] = np.clip(soc, 0.0, 1.0)
         self._voltage()
 
-    def current_of(self, rotor: F64, f_max: F64, running: NDArray[np.bool_]) -> F64:
-        """Pack current (A) of rotor thrusts ``rotor`` (B, 4) N against ``f_max`` (B,) N; zero where not running."""
-        load = np.clip(rotor / f_max[:, None], 0.0, 1.0)
-        amps: F64 = (self.i_idle + self.i_motor_max * (load * np.sqrt(load)).sum(axis=1)) * running
+    def current_of(self, rotor: F64, f_max: F64, running: NDArray[np.bool_] | None = None) -> F64:
+        """Pack current (A) of rotor thrusts ``rotor`` (B, 4) N against ``f_max`` (B,) N; zero where not running
+        (None: where any rotor turns). Few numpy calls: this runs once per fleet frame."""
+        load = rotor / f_max[:, None]
+        np.abs(load, out=load)  # reversible ideal rotors draw for either sign
+        np.minimum(load, 1.0, out=load)
+        power = (load * np.sqrt(load)).sum(axis=1)
+        on = power > RUNNING_LOAD if running is None else running
+        amps: F64 = (power * self.i_motor_max + self.i_idle) * on
         return amps
 
-    def step(self, rotor: F64, f_max: F64, running: NDArray[np.bool_], dt: float) -> None:
+    def step(self, rotor: F64, f_max: F64, running: NDArray[np.bool_] | None, dt: float) -> None:
         """Discharge over dt seconds at the current of the rotor thrusts (held over the interval)."""
-        self.current = self.current_of(rotor, f_max, running)
-        used = self.current * (dt * MAH_PER_AS) * self.drain_scale
-        self.soc = np.maximum(self.soc - used / self.capacity_mah, self.floor)
+        self.current = amps = self.current_of(rotor, f_max, running)
+        self.soc -= amps * (dt * MAH_PER_AS) * self.drain_scale / self.capacity_mah
+        np.maximum(self.soc, self.floor, out=self.soc)
         self._voltage()
 
     def _voltage(self) -> None:
-        sag = self.r_cell * self.current
-        self.voltage = self.cells * np.maximum(ocv_cell(self.soc, self.v_empty, self.v_charged) - sag, 0.0)
+        norm = np.interp(self.soc, _OCV_SOC, _OCV_NORM)  # soc stays in [0, 1]: the floor is >= 0, charges clip
+        cell = self.v_empty + (self.v_charged - self.v_empty) * norm - self.r_cell * self.current
+        self.voltage = self.cells * np.maximum(cell, 0.0)
 
     def consumed_mah(self) -> F64:
         """Charge drawn from the full pack (mAh; with SIM_BAT_DRAIN, as fast as the charge goes)."""

@@ -31,10 +31,6 @@ if TYPE_CHECKING:
     from flycam_sitl.apps.sitl.fleet import Fleet
     from flycam_sitl.apps.sitl.vehicle import Vehicle
 
-#: total rotor thrust (N) above which the motors count as turning (the avionics current flows while armed)
-RUNNING_N = 1e-3
-
-
 class BatteryLevel(enum.IntEnum):
     """PX4's battery_status warning levels."""
 
@@ -151,11 +147,8 @@ class FleetBattery:
     # ------------------------------------------------------------ per frame
     def step(self, frame_dt: float) -> None:
         """Discharge every pack over one frame at its rotors' current; raise the warning levels (vectorised)."""
-        st = self.arrays.state.data
-        rotor = st[:, SL_ROTOR]
-        f_max = self.arrays.params[:, P_FMAX]
         m = self.model
-        m.step(rotor, f_max, rotor.sum(axis=1) > RUNNING_N, frame_dt)
+        m.step(self.arrays.state.data[:, SL_ROTOR], self.arrays.params[:, P_FMAX], None, frame_dt)
         below = (m.soc[:, None] < self.thresholds).sum(axis=1)
         np.maximum(self.level, below, out=self.level)
 
@@ -165,12 +158,15 @@ class FleetBattery:
         return int(math.ceil(float(self.model.soc[i]) * 100.0 - 1e-9)) if self.connected[i] else -1
 
     def reading(self, i: int) -> BatteryReading:
+        """What vehicle i's battery monitor reports (telemetry_battery.py packs it)."""
         if not self.connected[i]:
             return DISCONNECTED
         m = self.model
-        return BatteryReading(True, float(m.voltage[i]), float(m.current[i]), float(m.soc[i]),
-                              float((1.0 - m.soc[i]) * m.capacity_mah[i]), float(m.time_remaining()[i]),
-                              CHARGE_STATE[BatteryLevel(int(self.level[i]))])  # fmt: skip
+        soc, amps, cap = float(m.soc[i]), float(m.current[i]), float(m.capacity_mah[i])
+        drain = amps * float(m.drain_scale[i])
+        left = soc * cap / MAH_PER_AS / drain if drain > 1e-6 else math.inf
+        level = BatteryLevel(int(self.level[i]))
+        return BatteryReading(True, float(m.voltage[i]), amps, soc, (1.0 - soc) * cap, left, CHARGE_STATE[level])
 
     # ------------------------------------------------------------ failures
     def inject_failure(self, vehicle_index: int, failure_type: int) -> int:
