@@ -36,18 +36,23 @@ def _takeoff(gcs: MockGCS, sysid: int) -> None:
 
 def test_battery_failsafes_fire_once_per_level_with_each_com_low_bat_act():
     """Three vehicles 17 % full, a hover emptying a pack in 60 s: COM_LOW_BAT_ACT 0 warns, 2 lands at critical,
-    3 returns at critical and lands at emergency; each level's text once."""
-    ports = fleet_ports(3)
+    3 returns at critical and lands at emergency; each level's text once. A fourth, armed already critical with
+    COM_LOW_BAT_ACT 2, only warns at that level and lands at the next (PX4: the level at arming)."""
+    ports = fleet_ports(4)
     gcs = MockGCS(ports["gcs_port"])
-    cfg = FleetConfig(vehicles=3, speed=5.0, battery_start=17.0, battery_drain=60.0, **ports)
+    cfg = FleetConfig(vehicles=4, speed=5.0, battery_start=17.0, battery_drain=60.0, **ports)
+    real = mavlink.MAV_PARAM_TYPE_REAL32
     try:
         with Fleet(cfg) as fleet:
-            for sysid, act in ((1, 0), (2, 2), (3, 3)):
+            for sysid, act in ((1, 0), (2, 2), (3, 3), (4, 2)):
                 gcs.wait_heartbeat(sysid)
                 assert _set(gcs, sysid, "COM_LOW_BAT_ACT", act, mavlink.MAV_PARAM_TYPE_INT32) == act
+                if sysid == 4:
+                    assert _set(gcs, 4, "SIM_BAT_START", 6.9, real) == pytest.approx(6.9)
+                    assert _set(gcs, 4, "SIM_BAT_DRAIN", 200.0, real) == 200.0
                 _takeoff(gcs, sysid)
             texts = gcs.statustext
-            gcs.wait(lambda: all(EMERG in texts[s] for s in (1, 2, 3)), 20, "emergency level on every vehicle")
+            gcs.wait(lambda: all(EMERG in texts[s] for s in (1, 2, 3, 4)), 20, "emergency level on every vehicle")
             time.sleep(0.5)  # 2.5 s of sim time more: nothing fires twice
             for s in (1, 2, 3):
                 assert [texts[s].count(t) for t in (LOW, CRIT, EMERG)] == [1, 1, 1], texts[s]
@@ -56,7 +61,9 @@ def test_battery_failsafes_fire_once_per_level_with_each_com_low_bat_act():
             assert [t for t in texts[2] if "Failsafe" in t] == ["Failsafe activated: critical battery level, land"]
             assert [t for t in texts[3] if "Failsafe" in t] == ["Failsafe activated: critical battery level, return",
                                                                 "Failsafe activated: emergency battery level, land"]
-            assert gcs.mode(2) == LAND and gcs.mode(3) == LAND
+            assert [texts[4].count(t) for t in (LOW, CRIT, EMERG)] == [0, 1, 1], texts[4]  # armed critical
+            assert [t for t in texts[4] if "Failsafe" in t] == ["Failsafe activated: emergency battery level, land"]
+            assert gcs.mode(2) == LAND and gcs.mode(3) == LAND and gcs.mode(4) == LAND
             assert fleet.vehicles[1].failsafe and fleet.vehicles[2].failsafe and not fleet.vehicles[0].failsafe
             bs = gcs.wait(lambda: gcs.get(1, "BATTERY_STATUS") if gcs.get(1, "BATTERY_STATUS").battery_remaining < 5
                           else None, 5, "BATTERY_STATUS at the emergency level")  # fmt: skip
