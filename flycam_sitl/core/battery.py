@@ -6,6 +6,7 @@ per cell. Current: an avionics current while the motors turn plus, per rotor, ``
 (momentum theory: power ~ thrust^1.5, as PX4 SIH's SIM_BAT_I_MOT), with ``i_motor_max`` fitted so that a hover at
 the airframe's weight draws ``hover_current``. Charge is coulomb-counted; the open-circuit cell voltage follows a
 LiPo-shaped curve between v_empty (0 %) and v_charged (100 %); the terminal voltage is ``cells (ocv - r i)``.
+Ideal rotors (f_max = inf, Lee 2010's actuators) have no thrust fraction: they draw nothing (the pack stays full).
 """
 
 from __future__ import annotations
