@@ -94,6 +94,7 @@ class PX4Failsafe(PX4Flight):
             v.disarm(True, why)
             v.failsafe = True
             return
+        self.leave_mission(mode)
         self._switch(mode)
         self.rtl_phase = RtlPhase.START
         self.apply_mode()

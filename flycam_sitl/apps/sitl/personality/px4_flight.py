@@ -38,6 +38,10 @@ class PX4Flight(Personality):
         a, b = self.v.arrays, self.v.index
         a.idle(b, IDLE_THRUST_FRACTION * a.hover_thrust(b))
 
+    def leave_mission(self, mode: FlightMode) -> None:
+        """Before a switch to ``mode``: a running mission pauses (px4_auto.py); nothing without missions."""
+        return None
+
     def _switch(self, mode: FlightMode) -> None:
         self.v.mode = mode
         self.v.failsafe = False
