@@ -21,6 +21,9 @@ SUB_LOITER = 3
 SUB_MISSION = 4
 SUB_RTL = 5
 SUB_LAND = 6
+SUB_FOLLOW_TARGET = 8
+# PX4 POSCTL sub modes
+SUB_POSCTL_ORBIT = 1
 
 
 class FlightMode(enum.Enum):
@@ -34,6 +37,8 @@ class FlightMode(enum.Enum):
     READY = (MAIN_AUTO, SUB_READY)
     OFFBOARD = (MAIN_OFFBOARD, 0)
     POSCTL = (MAIN_POSCTL, 0)
+    ORBIT = (MAIN_POSCTL, SUB_POSCTL_ORBIT)
+    FOLLOW = (MAIN_AUTO, SUB_FOLLOW_TARGET)
 
     @property
     def custom_mode(self) -> int:
@@ -54,13 +59,15 @@ _LABELS = {
     FlightMode.READY: "AUTO.READY",
     FlightMode.OFFBOARD: "OFFBOARD",
     FlightMode.POSCTL: "POSCTL",
+    FlightMode.ORBIT: "POSCTL.ORBIT",
+    FlightMode.FOLLOW: "AUTO.FOLLOW_TARGET",
 }
 
 _BY_PAIR = {m.value: m for m in FlightMode}
 
 #: names of every PX4 mode (flown here or not), as the client side shows them
 _AUTO_SUB_NAMES = {SUB_READY: "READY", SUB_TAKEOFF: "TAKEOFF", SUB_LOITER: "HOLD", SUB_MISSION: "MISSION",
-                   SUB_RTL: "RTL", SUB_LAND: "LAND"}  # fmt: skip
+                   SUB_RTL: "RTL", SUB_LAND: "LAND", SUB_FOLLOW_TARGET: "FOLLOW_TARGET"}  # fmt: skip
 _MAIN_NAMES = {MAIN_MANUAL: "MANUAL", MAIN_ALTCTL: "ALTCTL", MAIN_POSCTL: "POSCTL", MAIN_ACRO: "ACRO",
                MAIN_OFFBOARD: "OFFBOARD", MAIN_STABILIZED: "STABILIZED"}  # fmt: skip
 
@@ -70,13 +77,15 @@ def px4_mode_name(custom_mode: int) -> str:
     main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
     if main == MAIN_AUTO:
         return _AUTO_SUB_NAMES.get(sub, f"AUTO.{sub}")
+    if main == MAIN_POSCTL and sub == SUB_POSCTL_ORBIT:
+        return "ORBIT"
     return _MAIN_NAMES.get(main, f"MODE{main}.{sub}")
 
 
 def mode_from_main_sub(main: int, sub: int) -> FlightMode | None:
     """Mode for a DO_SET_MODE (main, sub) pair; None if PX4 has it but this simulator does not fly it."""
-    if main != MAIN_AUTO:
-        sub = 0
+    if main != MAIN_AUTO and (main, sub) not in _BY_PAIR:
+        sub = 0  # the sub mode of a main mode without sub modes here is ignored
     return _BY_PAIR.get((main, sub))
 
 

@@ -17,6 +17,7 @@ from flycam_sitl.apps.sitl.capabilities.peers import PeerCapability
 from flycam_sitl.apps.sitl.capabilities.services import ServiceCapability
 from flycam_sitl.apps.sitl.capabilities.streams import StreamCapability
 from flycam_sitl.apps.sitl.capabilities.system import SystemCapability
+from flycam_sitl.apps.sitl.capabilities.tasks import TaskCapability
 
 CAPABILITIES: list[type[Capability]] = [
     CommandCapability,
@@ -30,6 +31,7 @@ CAPABILITIES: list[type[Capability]] = [
     ServiceCapability,
     PeerCapability,
     SystemCapability,
+    TaskCapability,
 ]
 
 __all__ = ["CAPABILITIES", "Capability"]

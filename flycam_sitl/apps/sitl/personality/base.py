@@ -18,6 +18,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from flycam_sitl.adapters.mavlink import commands as cmds
 from flycam_sitl.adapters.mavlink.commands import Command
 from flycam_sitl.adapters.mavlink.copter_modes import DataStream
+from flycam_sitl.adapters.mavlink.follow import TargetFix
 from flycam_sitl.adapters.mavlink.offboard import OffboardTarget
 from flycam_sitl.adapters.mavlink.params import ParamSpec
 from flycam_sitl.apps.sitl.envelope import EnvelopeBinding
@@ -181,3 +182,11 @@ class Personality(ABC):
     def condition_yaw(self, c: Command) -> int:
         """MAV_CMD_CONDITION_YAW."""
         return cmds.UNSUPPORTED
+
+    def orbit_command(self, c: Command) -> int:
+        """MAV_CMD_DO_ORBIT."""
+        return cmds.UNSUPPORTED
+
+    def follow_target(self, fix: TargetFix) -> None:
+        """A valid FOLLOW_TARGET report (ignored unless the autopilot flies follow-me)."""
+        return None

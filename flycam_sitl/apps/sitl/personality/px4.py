@@ -19,18 +19,18 @@ from flycam_sitl.adapters.mavlink.modes import FlightMode, mode_from_custom, mod
 from flycam_sitl.adapters.mavlink.params import ParamSpec
 from flycam_sitl.adapters.mavlink.telemetry import DEFAULT_RATES
 from flycam_sitl.apps.sitl.parameters import airframe_specs
-from flycam_sitl.apps.sitl.personality.px4_auto import PX4Mission
 from flycam_sitl.apps.sitl.personality.px4_envelope import PX4_ENVELOPE_MAP, envelope_specs
 from flycam_sitl.apps.sitl.personality.px4_flight import RtlPhase
 from flycam_sitl.apps.sitl.personality.px4_mission import MissionPhase
 from flycam_sitl.apps.sitl.personality.px4_params import PX4_PARAMS
+from flycam_sitl.apps.sitl.personality.px4_tasks import PX4Tasks
 from flycam_sitl.core.airframe import Airframe
 
 #: modes a disarm or an arm on the ground leaves for Hold (PX4 does not stay in a finished flight task)
-_FLIGHT_TASKS = (FlightMode.LAND, FlightMode.TAKEOFF, FlightMode.RTL)
+_FLIGHT_TASKS = (FlightMode.LAND, FlightMode.TAKEOFF, FlightMode.RTL, FlightMode.ORBIT, FlightMode.FOLLOW)
 
 
-class PX4(PX4Mission):
+class PX4(PX4Tasks):
     name = "px4"
     default_rates = DEFAULT_RATES
     envelope_map = PX4_ENVELOPE_MAP
@@ -79,6 +79,8 @@ class PX4(PX4Mission):
         if mode is FlightMode.MISSION and not self.mission_runner.items():
             v.say(mavlink.MAV_SEVERITY_CRITICAL, "Mission rejected: no valid mission available")
             return cmds.DENIED
+        if self.task_refused(mode):  # orbit, follow-me: armed and flying
+            return cmds.TEMPORARILY_REJECTED
         if mode is FlightMode.TAKEOFF:
             if not v.armed:
                 return cmds.TEMPORARILY_REJECTED
@@ -139,6 +141,7 @@ class PX4(PX4Mission):
             self.offboard_failsafe()
         elif v.mode is FlightMode.MISSION:
             self.mission_runner.tick(t)
+        self.task_tick(t)  # orbit, follow-me
         if not landed:
             return
         if v.has_flown:

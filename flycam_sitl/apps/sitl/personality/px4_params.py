@@ -21,5 +21,16 @@ PX4_PARAMS = [
     ParamSpec("MAV_SYS_ID", INT32, 1, 1, 254, "MAVLink system id (takes effect after a restart, as on PX4)"),
     ParamSpec("MAV_TYPE", INT32, 2, 2, 2, "MAV_TYPE_QUADROTOR (read-only)"),
     ParamSpec("SYS_AUTOSTART", INT32, 4001, 4001, 4001, "PX4 airframe id of a generic quadrotor (read-only)"),
+    ParamSpec("MC_ORBIT_RAD_MAX", REAL32, 1000.0, 1.0, 10000.0, "maximum orbit radius (m)"),
+    ParamSpec("MC_ORBIT_YAW_MOD", INT32, 0, 0, 4, "orbit yaw: 0 front to centre, 1 hold initial heading, "
+              "2 uncontrolled, 3 front tangent to circle, 4 RC (as 2: no RC here)"),
+    ParamSpec("FLW_TGT_HT", REAL32, 8.0, 8.0, 1000.0, "follow-me height above home or the target (m)"),
+    ParamSpec("FLW_TGT_DST", REAL32, 8.0, 1.0, 1000.0, "follow-me horizontal distance to the target (m)"),
+    ParamSpec("FLW_TGT_FA", REAL32, 180.0, -180.0, 180.0, "follow-me angle (deg): 0 in front of the target's "
+              "course, clockwise, 180 behind"),
+    ParamSpec("FLW_TGT_ALT_M", INT32, 0, 0, 2, "follow-me altitude: 0 constant above home, 1 above terrain, "
+              "2 track the target's altitude"),
+    ParamSpec("FLW_TGT_MAX_VEL", REAL32, 5.0, 0.0, 20.0, "follow-me max tangential speed around the target (m/s)"),
+    ParamSpec("FLW_TGT_RS", REAL32, 0.1, 0.0, 1.0, "follow-me target estimator responsiveness (lower: faster)"),
     ParamSpec("FC_SP_PROPAGATE", INT32, 1, 0, 1, "1: position+velocity offboard setpoints are extrapolated"),
 ]
