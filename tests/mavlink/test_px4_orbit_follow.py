@@ -51,8 +51,10 @@ def check_circle(fleet: Any, centre: tuple[float, float], radius: float, speed: 
     x, v, yaw = sample(fleet, 8.0)
     rel = x[:, :2] - np.array(centre)
     r = np.hypot(rel[:, 0], rel[:, 1])
+    speeds = np.hypot(v[:, 0], v[:, 1])
+    print(f"orbit r={radius} v={speed}: radius {r.min():.2f}..{r.max():.2f}, speed {speeds.mean():.2f}")
     assert np.all(np.abs(r - radius) < 1.0), (r.min(), r.max())  # radius held within 1 m
-    assert abs(float(np.mean(np.hypot(v[:, 0], v[:, 1]))) - speed) < 0.3  # speed as requested
+    assert abs(float(np.mean(speeds)) - speed) < 0.3  # speed as requested
     cross = rel[:, 0] * v[:, 1] - rel[:, 1] * v[:, 0]  # > 0: north -> east, clockwise seen from above
     assert np.all(np.sign(cross) == sign)
     assert np.all(np.isfinite(x)) and np.ptp(x[:, 2]) < 0.5  # altitude held
@@ -91,9 +93,9 @@ def test_orbit_radius_speed_direction_status_and_bad_params(make_fleet) -> None:
     time.sleep(2.5)
     check_circle(fleet, (12.0, 0.0), 5.0, 3.0, -1.0)
     # too fast for the radius: PX4 lowers the speed to sqrt(2 r)
-    assert orbit(gcs, 2.0, 9.0, 0, math.nan, math.nan, math.nan) == 0
+    assert orbit(gcs, 4.0, 9.0, 0, math.nan, math.nan, math.nan) == 0
     time.sleep(4.0)
-    check_circle(fleet, (12.0, 0.0), 2.0, 2.0, 1.0)
+    check_circle(fleet, (12.0, 0.0), 4.0, math.sqrt(8.0), 1.0)
     # leaving: any other mode; the status stops
     assert gcs.set_mode(1, 4, 3) == 0
     gcs.wait(lambda: gcs.mode(1) == HOLD, 2, "hold")
