@@ -1,0 +1,88 @@
+"""DO_ORBIT and follow-me with the native MAVSDK binding (mavsdk 4.x); prints one JSON line of observations.
+
+Run as a subprocess by test_px4_orbit_follow_clients.py: ``python client_orbit_follow_native.py PORT``. The flows
+are those of MAVSDK-Python's do_orbit and follow_me examples: take off, orbit a point 12 m north at 10 m height,
+then follow a target walking east, stop, land.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+
+from mavsdk import ComponentType, Configuration, Mavsdk
+from mavsdk.plugins.action import Action, OrbitYawBehavior
+from mavsdk.plugins.follow_me import Config, FollowMe, TargetLocation
+from mavsdk.plugins.telemetry import Telemetry
+
+M_PER_DEG = 111_195.0
+
+
+def until(pred, timeout: float, what: str):  # type: ignore[no-untyped-def]
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        r = pred()
+        if r:
+            return r
+        time.sleep(0.05)
+    raise SystemExit(f"timeout: {what}")
+
+
+def main() -> None:
+    port = int(sys.argv[1])
+    out: dict[str, object] = {}
+    m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    m.add_any_connection(f"udpin://0.0.0.0:{port}")
+    s = m.first_autopilot(10.0)
+    if s is None:
+        raise SystemExit("no autopilot")
+    tel, act, fm = Telemetry(s), Action(s), FollowMe(s)
+    until(lambda: (lambda h: h.is_global_position_ok and h.is_home_position_ok and h.is_armable)(tel.health()), 10,
+          "health")
+    home = tel.home()
+    lat0, lon0, alt0 = home.latitude_deg, home.longitude_deg, home.absolute_altitude_m
+    fm.set_config(Config(8.0, 5.0, 0.1, Config.FollowAltitudeMode.CONSTANT, 5.0, 180.0))
+    out["config"] = [fm.get_config().follow_height_m, fm.get_config().follow_distance_m]
+    act.arm()
+    act.takeoff()
+    until(lambda: tel.position_velocity_ned().position.down_m < -2.3, 20, "takeoff")
+    act.do_orbit(6.0, 2.0, OrbitYawBehavior.HOLD_FRONT_TO_CIRCLE_CENTER, lat0 + 12.0 / M_PER_DEG, lon0, alt0 + 10.0)
+
+    def on_circle() -> bool:
+        p = tel.position_velocity_ned().position
+        return abs(math.hypot(p.north_m - 12.0, p.east_m) - 6.0) < 0.7 and abs(p.down_m + 10.0) < 0.5
+
+    until(on_circle, 40, "on the circle")
+    radii, speeds = [], []
+    for _ in range(40):
+        pv = tel.position_velocity_ned()
+        radii.append(math.hypot(pv.position.north_m - 12.0, pv.position.east_m))
+        speeds.append(math.hypot(pv.velocity.north_m_s, pv.velocity.east_m_s))
+        time.sleep(0.1)
+    out["orbit_radius"] = [min(radii), max(radii)]
+    out["orbit_speed"] = sum(speeds) / len(speeds)
+    out["orbit_mode"] = tel.flight_mode().name
+    fm.start()
+    out["follow_active"] = until(fm.is_active, 5, "follow active")
+    t0 = time.monotonic()
+    for _ in range(60):  # a target walking east at 1 m/s, 10 m north of home, 10 Hz for 6 s
+        e = 1.0 * (time.monotonic() - t0)
+        fm.set_target_location(TargetLocation(lat0 + 10.0 / M_PER_DEG,
+                                              lon0 + e / (M_PER_DEG * math.cos(math.radians(lat0))),
+                                              alt0, 1e-3, 1.0, 0.0))  # fmt: skip
+        time.sleep(0.1)
+    pv = tel.position_velocity_ned()
+    out["follow_target_east"] = 1.0 * (time.monotonic() - t0)
+    out["follow_position"] = [pv.position.north_m, pv.position.east_m, pv.position.down_m]
+    out["follow_mode"] = tel.flight_mode().name
+    fm.stop()
+    act.land()
+    until(lambda: not tel.armed(), 60, "landed and disarmed")
+    out["final_down"] = tel.position_velocity_ned().position.down_m
+    print(json.dumps(out), flush=True)
+
+
+if __name__ == "__main__":
+    main()
