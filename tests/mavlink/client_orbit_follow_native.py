@@ -1,8 +1,8 @@
 """DO_ORBIT and follow-me with the native MAVSDK binding (mavsdk 4.x); prints one JSON line of observations.
 
-Run as a subprocess by test_px4_orbit_follow_clients.py: ``python client_orbit_follow_native.py PORT``. The flows
-are those of MAVSDK-Python's do_orbit and follow_me examples: take off, orbit a point 12 m north at 10 m height,
-then follow a target walking east, stop, land.
+Run as a subprocess by test_px4_orbit_follow_clients.py: ``python client_orbit_follow_native.py PORT SIM_SPEED``.
+The flows are those of MAVSDK-Python's do_orbit and follow_me examples: take off, orbit a point 12 m north at
+10 m height, then follow a target walking east, stop, land.
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ def until(pred, timeout: float, what: str):  # type: ignore[no-untyped-def]
 
 
 def main() -> None:
-    port = int(sys.argv[1])
+    port, speed = int(sys.argv[1]), float(sys.argv[2])
     out: dict[str, object] = {}
     m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     m.add_any_connection(f"udpin://0.0.0.0:{port}")
@@ -67,14 +67,14 @@ def main() -> None:
     fm.start()
     out["follow_active"] = until(fm.is_active, 5, "follow active")
     t0 = time.monotonic()
-    for _ in range(60):  # a target walking east at 1 m/s, 10 m north of home, 10 Hz for 6 s
-        e = 1.0 * (time.monotonic() - t0)
+    for _ in range(60):  # a target walking east at 1 m/s of sim time, 10 m north of home, 10 Hz for 6 s
+        e = speed * (time.monotonic() - t0)
         fm.set_target_location(TargetLocation(lat0 + 10.0 / M_PER_DEG,
                                               lon0 + e / (M_PER_DEG * math.cos(math.radians(lat0))),
                                               alt0, 1e-3, 1.0, 0.0))  # fmt: skip
         time.sleep(0.1)
     pv = tel.position_velocity_ned()
-    out["follow_target_east"] = 1.0 * (time.monotonic() - t0)
+    out["follow_target_east"] = speed * (time.monotonic() - t0)
     out["follow_position"] = [pv.position.north_m, pv.position.east_m, pv.position.down_m]
     out["follow_mode"] = tel.flight_mode().name
     fm.stop()

@@ -1,0 +1,90 @@
+"""DO_ORBIT and follow-me with the gRPC MAVSDK-Python (mavsdk_grpc + bundled mavsdk_server); prints one JSON line.
+
+Run as a subprocess by test_px4_orbit_follow_clients.py: ``python client_orbit_follow_grpc.py UDP GRPC SIM_SPEED``.
+Same flow as client_orbit_follow_native.py (MAVSDK-Python's do_orbit and follow_me examples).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import sys
+import time
+
+from mavsdk_grpc import System
+from mavsdk_grpc.action import OrbitYawBehavior
+from mavsdk_grpc.follow_me import Config, TargetLocation
+
+M_PER_DEG = 111_195.0
+
+
+async def first(gen):  # type: ignore[no-untyped-def]
+    async for x in gen:
+        return x
+
+
+async def fly(udp: int, grpc_port: int, speed: float) -> dict[str, object]:
+    out: dict[str, object] = {}
+    drone = System(port=grpc_port)
+    await drone.connect(system_address=f"udpin://0.0.0.0:{udp}")
+    try:
+        async for st in drone.core.connection_state():
+            if st.is_connected:
+                break
+        async for h in drone.telemetry.health():
+            if h.is_global_position_ok and h.is_home_position_ok and h.is_armable:
+                break
+        home = await first(drone.telemetry.home())
+        lat0, lon0, alt0 = home.latitude_deg, home.longitude_deg, home.absolute_altitude_m
+        await drone.follow_me.set_config(Config(8.0, 5.0, 0.1, Config.FollowAltitudeMode.CONSTANT, 5.0, 180.0))
+        await drone.action.arm()
+        await drone.action.takeoff()
+        async for pv in drone.telemetry.position_velocity_ned():
+            if pv.position.down_m < -2.3:
+                break
+        await drone.action.do_orbit(6.0, 2.0, OrbitYawBehavior.HOLD_FRONT_TO_CIRCLE_CENTER,
+                                    lat0 + 12.0 / M_PER_DEG, lon0, alt0 + 10.0)  # fmt: skip
+        async for pv in drone.telemetry.position_velocity_ned():
+            p = pv.position
+            if abs(math.hypot(p.north_m - 12.0, p.east_m) - 6.0) < 0.7 and abs(p.down_m + 10.0) < 0.5:
+                break
+        radii, speeds = [], []
+        async for pv in drone.telemetry.position_velocity_ned():
+            radii.append(math.hypot(pv.position.north_m - 12.0, pv.position.east_m))
+            speeds.append(math.hypot(pv.velocity.north_m_s, pv.velocity.east_m_s))
+            if len(radii) >= 40:
+                break
+        out["orbit_radius"] = [min(radii), max(radii)]
+        out["orbit_speed"] = sum(speeds) / len(speeds)
+        out["orbit_mode"] = (await first(drone.telemetry.flight_mode())).name
+        await drone.follow_me.start()
+        out["follow_active"] = await drone.follow_me.is_active()
+        t0 = time.monotonic()
+        for _ in range(60):  # a target walking east at 1 m/s of sim time, 10 m north of home, 10 Hz for 6 s
+            e = speed * (time.monotonic() - t0)
+            await drone.follow_me.set_target_location(TargetLocation(
+                lat0 + 10.0 / M_PER_DEG, lon0 + e / (M_PER_DEG * math.cos(math.radians(lat0))), alt0, 1e-3, 1.0, 0.0))
+            await asyncio.sleep(0.1)
+        pv = await first(drone.telemetry.position_velocity_ned())
+        out["follow_target_east"] = speed * (time.monotonic() - t0)
+        out["follow_position"] = [pv.position.north_m, pv.position.east_m, pv.position.down_m]
+        out["follow_mode"] = (await first(drone.telemetry.flight_mode())).name
+        await drone.follow_me.stop()
+        await drone.action.land()
+        async for armed in drone.telemetry.armed():
+            if not armed:
+                break
+        out["final_down"] = (await first(drone.telemetry.position_velocity_ned())).position.down_m
+    finally:
+        drone._stop_mavsdk_server()
+    return out
+
+
+def main() -> None:
+    out = asyncio.run(asyncio.wait_for(fly(int(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3])), 180))
+    print(json.dumps(out), flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,40 @@
+"""Orbit (DO_ORBIT) and follow-me (FOLLOW_TARGET) with both MAVSDK flavours (subprocess clients): the flows of
+MAVSDK-Python's do_orbit and follow_me examples."""
+
+from __future__ import annotations
+
+import pytest
+from sitl_gcs import fleet_ports
+from test_sitl_clients import _free_tcp, _run_client
+
+from flycam_sitl.apps.sitl import Fleet, FleetConfig
+
+pytestmark = pytest.mark.slow
+SPEED = 2.0
+
+
+def _check(r: dict, fleet: Fleet) -> None:  # type: ignore[type-arg]
+    lo, hi = r["orbit_radius"]
+    assert 5.0 < lo and hi < 7.0 and abs(r["orbit_speed"] - 2.0) < 0.4  # 6 m circle at 2 m/s
+    assert r["follow_active"] is True and r["follow_mode"] == "FOLLOW_ME"
+    north, east, down = r["follow_position"]
+    assert abs(north - 10.0) < 1.5 and abs(down + 8.0) < 0.7  # on the target's line, FLW_TGT_HT (set_config: 8 m)
+    assert 3.5 < r["follow_target_east"] - east < 6.5  # behind the target walking east (FLW_TGT_DST 5 m)
+    assert abs(r["final_down"]) < 0.05
+    v = fleet.vehicles[0]
+    assert v.params["FLW_TGT_DST"] == 5.0 and not v.armed and not v.crashed
+
+
+def test_native_mavsdk_orbit_and_follow_me():
+    ports = fleet_ports(1)
+    with Fleet(FleetConfig(vehicles=1, speed=SPEED, **ports)) as fleet:
+        r = _run_client(["client_orbit_follow_native.py", str(ports["base_port"]), str(SPEED)], timeout=180)
+        _check(r, fleet)
+
+
+def test_grpc_mavsdk_orbit_and_follow_me():
+    ports = fleet_ports(1)
+    with Fleet(FleetConfig(vehicles=1, speed=SPEED, **ports)) as fleet:
+        r = _run_client(["client_orbit_follow_grpc.py", str(ports["base_port"]), str(_free_tcp()), str(SPEED)],
+                        timeout=200)  # fmt: skip
+        _check(r, fleet)
