@@ -150,14 +150,15 @@ def test_vehicle_routing_table_and_personality():
         assert routes[mavlink.MAVLINK_MSG_ID_TIMESYNC].target is Target.NONE
         assert routes[mavlink.MAVLINK_MSG_ID_HEARTBEAT].target is Target.NONE  # the clients' types (peers)
         assert routes[mavlink.MAVLINK_MSG_ID_SET_MODE].target is Target.OWN
-        assert len(routes) == len(targeted) + 3
+        assert routes[mavlink.MAVLINK_MSG_ID_FOLLOW_TARGET].target is Target.NONE  # no target fields
+        assert len(routes) == len(targeted) + 4
         assert set(v.router.dispatcher.handlers) == {
             mavlink.MAV_CMD_COMPONENT_ARM_DISARM, mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_NAV_LAND,
             mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_CMD_DO_REPOSITION,
             mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
             mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAV_CMD_GET_MESSAGE_INTERVAL,
             mavlink.MAV_CMD_DO_CHANGE_SPEED, mavlink.MAV_CMD_CONDITION_YAW,  # PX4 personality: UNSUPPORTED
-            mavlink.MAV_CMD_MISSION_START, mavlink.MAV_CMD_DO_SET_MISSION_CURRENT,
+            mavlink.MAV_CMD_MISSION_START, mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, mavlink.MAV_CMD_DO_ORBIT,
             mavlink.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN,
         }  # fmt: skip
         hb = v.heartbeat()
