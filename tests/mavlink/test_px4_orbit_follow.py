@@ -8,13 +8,61 @@ import time
 from typing import Any
 
 import numpy as np
+import pytest
 from pymavlink.dialects.v20 import common as mavlink
 from sitl_gcs import MockGCS
 
-from flycam_sitl.adapters.mavlink.geo import offset_to_latlon
+from flycam_sitl.adapters.mavlink.follow import FollowTargetError, TargetFix, decode_follow_target
+from flycam_sitl.adapters.mavlink.geo import LocalFrame, offset_to_latlon
+from flycam_sitl.apps.sitl.personality.px4_follow import TargetEstimator
+from flycam_sitl.apps.sitl.personality.px4_orbit import sanitize
 
 ORBIT, FOLLOW, HOLD = 0x1030000, 0x8040000, 0x3040000
 DENIED, TEMP_REJECTED = 2, 1
+
+
+def test_orbit_limits_as_px4() -> None:
+    assert sanitize(0.2, 1.0, 1000.0) == (1.0, 1.0)  # radius at least 1 m
+    assert sanitize(5000.0, -3.0, 1000.0) == (1000.0, -3.0)  # MC_ORBIT_RAD_MAX; the sign of the speed is kept
+    assert sanitize(50.0, 25.0, 1000.0) == (50.0, 10.0)  # at most 10 m/s
+    r, v = sanitize(2.0, -9.0, 1000.0)
+    assert r == 2.0 and v == pytest.approx(-2.0)  # v^2 < 2 m/s^2 r: the speed gives way
+
+
+def test_target_estimator_gains_throttle_and_stale() -> None:
+    est = TargetEstimator()
+    est.fuse(TargetFix((10.0, 0.0, 0.0), (1.0, 0.0, 0.0)), 0.0, 0.1)
+    e = est.predict(1.0)
+    assert e is not None and e.pos == pytest.approx((11.0, 0.0, 0.0))  # predicted with its velocity
+    est.fuse(TargetFix((13.0, 0.0, 0.0), (1.0, 0.0, 0.0)), 1.0, 0.1)  # 2 m ahead of the prediction
+    e = est.predict(1.0)
+    assert e is not None and e.pos[0] == pytest.approx(11.0 + 0.9 * 2.0)  # G = 1 - beta^3 = 1 - RS
+    assert e.vel[0] > 1.0  # the innovation also raised the velocity (H gain), the report pulled it back
+    before = e.pos
+    est.fuse(TargetFix((50.0, 0.0, 0.0), None), 1.2, 0.1)  # within 0.5 s of the last position fusion: not fused
+    assert est.predict(1.2).pos[0] == pytest.approx(before[0] + e.vel[0] * 0.2)  # type: ignore[union-attr]
+    late = est.predict(5.0)
+    assert late is not None and late.vel == (0.0, 0.0, 0.0)  # 3 s without a report: it stops moving
+
+
+def test_follow_target_decoding_refuses_bad_reports() -> None:
+    f = LocalFrame(47.0, 8.0, 400.0)
+    ok = mavlink.MAVLink_follow_target_message(0, 3, 470000000, 80000000, 410.0, [1.0, 2.0, 0.0], [0.0] * 3,
+                                               [1.0, 0, 0, 0], [0.0] * 3, [0.0] * 3, 0)  # fmt: skip
+    fix = decode_follow_target(ok, f)
+    assert fix.position == pytest.approx((0.0, 0.0, -10.0)) and fix.velocity == (1.0, 2.0, 0.0)
+    ok.est_capabilities = 1  # position only
+    assert decode_follow_target(ok, f).velocity is None
+    for field, value in (("lat", 910000000), ("lon", -1810000000), ("alt", math.nan), ("alt", 1e6)):
+        bad = mavlink.MAVLink_follow_target_message(0, 3, 470000000, 80000000, 410.0, [1.0, 2.0, 0.0], [0.0] * 3,
+                                                    [1.0, 0, 0, 0], [0.0] * 3, [0.0] * 3, 0)  # fmt: skip
+        setattr(bad, field, value)
+        with pytest.raises(FollowTargetError):
+            decode_follow_target(bad, f)
+    ok.est_capabilities = 3
+    ok.vel = [math.inf, 0.0, 0.0]
+    with pytest.raises(FollowTargetError):
+        decode_follow_target(ok, f)
 
 
 def latlon(v: Any, north: float, east: float) -> tuple[float, float]:
@@ -104,6 +152,12 @@ def test_orbit_radius_speed_direction_status_and_bad_params(make_fleet) -> None:
         gcs.messages.clear()
     time.sleep(1.0)
     assert not any(m.get_type() == "ORBIT_EXECUTION_STATUS" for m in gcs.messages)
+    # DO_SET_MODE POSCTL.ORBIT: PX4's defaults, 1 m around where the vehicle is, 1 m/s
+    here = gcs.local(1)
+    assert gcs.set_mode(1, 3, 1) == 0
+    gcs.wait(lambda: gcs.mode(1) == ORBIT and gcs.get(1, "ORBIT_EXECUTION_STATUS").radius == 1.0, 3, "default orbit")
+    time.sleep(2.0)
+    assert math.dist(gcs.local(1)[:2], here[:2]) < 2.0
     assert np.all(np.isfinite(fleet.arrays.state.x[0])) and not v.crashed
 
 

@@ -1,13 +1,14 @@
 """PX4's follow-me (AUTO.FOLLOW_TARGET) in the SITL, after PX4's FlightTaskAutoFollowTarget and TargetEstimator
 (written independently).
 
-The vehicle holds where it is until a FOLLOW_TARGET arrives. Each report is fused into a position/velocity estimate
-of the target with PX4's alpha-beta gains from FLW_TGT_RS (responsiveness: beta = RS^(1/3) with RS in [0.1, 1];
-position at most every 0.5 s, velocity every 0.1 s), predicted forward between reports. The vehicle keeps
-FLW_TGT_DST from the target at FLW_TGT_FA (deg, 0 = in front of the target's course, clockwise; 180 = behind),
-FLW_TGT_HT above home (FLW_TGT_ALT_M 0, and 1: the ground is flat here) or above the target (2), facing the
-target; the follow angle turns at most at FLW_TGT_MAX_VEL tangential speed, and the target's velocity is a
-feed-forward once it moves. After 3 s without a report the estimate stops moving and the vehicle holds.
+The vehicle holds where it is until a FOLLOW_TARGET arrives (reports are fused in any mode, as PX4's estimator
+does). Each report goes into a position/velocity estimate of the target with PX4's alpha-beta gains from FLW_TGT_RS
+(responsiveness: beta = RS^(1/3) with RS in [0.1, 1]; position at most every 0.5 s, velocity every 0.1 s), predicted
+forward between reports. The vehicle keeps FLW_TGT_DST from the target at FLW_TGT_FA (deg, 0 = in front of the
+target's course, clockwise; 180 = behind), FLW_TGT_HT above home (FLW_TGT_ALT_M 0, and 1: the ground is flat here)
+or above the target (2), facing the target; the follow angle turns at most at FLW_TGT_MAX_VEL tangential speed, and
+the target's velocity is a feed-forward once it moves. After 3 s without a report the estimate stops moving and
+the vehicle holds.
 """
 
 from __future__ import annotations
@@ -108,8 +109,8 @@ class FollowTask:
         self.holding = True
 
     def enter(self) -> None:
-        """Mode entered: forget the target, hold where the vehicle is until a report arrives."""
-        self.estimator = TargetEstimator()
+        """Mode entered: hold where the vehicle is until there is a fresh estimate (the estimator runs in every mode,
+        as PX4's; the follow direction starts from where the vehicle sees the target)."""
         self.angle = self.course = math.nan
         self.ff = 0.0
         self._hold()

@@ -56,6 +56,9 @@ class PX4Tasks(PX4Mission):
         dt = t - self._last_tick if math.isfinite(self._last_tick) else 0.1
         self._last_tick = t
         if self.v.landed():
+            if self.v.mode in TASK_MODES:  # e.g. an orbit centred on the ground: stop there, in Hold
+                self._switch(FlightMode.HOLD)
+                self.apply_mode()
             return
         if self.v.mode is FlightMode.ORBIT:
             self.orbit.tick(t)
