@@ -23,7 +23,7 @@ from flycam_sitl.apps.sitl.personality.px4_envelope import PX4_ENVELOPE_MAP, env
 from flycam_sitl.apps.sitl.personality.px4_flight import RtlPhase
 from flycam_sitl.apps.sitl.personality.px4_mission import MissionPhase
 from flycam_sitl.apps.sitl.personality.px4_params import PX4_PARAMS
-from flycam_sitl.apps.sitl.personality.px4_tasks import PX4Tasks
+from flycam_sitl.apps.sitl.personality.px4_tasks import TASK_MODES, PX4Tasks
 from flycam_sitl.core.airframe import Airframe
 
 #: modes a disarm or an arm on the ground leaves for Hold (PX4 does not stay in a finished flight task)
@@ -85,7 +85,8 @@ class PX4(PX4Tasks):
             if not v.armed:
                 return cmds.TEMPORARILY_REJECTED
             return self.takeoff(v.params["MIS_TAKEOFF_ALT"])
-        if mode is v.mode and mode is not FlightMode.OFFBOARD and not v.arrays.ramp_active[v.index]:
+        same = mode is v.mode and mode is not FlightMode.OFFBOARD
+        if same and (not v.arrays.ramp_active[v.index] or mode in TASK_MODES):  # a flight task goes on
             return cmds.ACCEPTED
         assert isinstance(mode, FlightMode)
         self.leave_mission(mode)
