@@ -198,6 +198,13 @@ def test_follow_target_keeps_distance_height_angle_and_holds_on_timeout(make_fle
     assert np.all(np.abs(x[:, 2] + 8.0) < 0.5)  # FLW_TGT_HT above home
     assert abs(float(np.mean(vel[:, 0])) - 1.5) < 0.3  # moving with it
     assert np.all(np.abs(yaw) < math.radians(15))  # facing it (north)
+    # FLW_TGT_FA 90: to the target's right (east of a target walking north), turning round it
+    gcs.send(1, mavlink.MAVLink_param_set_message(1, 1, b"FLW_TGT_FA", 90.0, 9))
+    gcs.wait(lambda: v.params["FLW_TGT_FA"] == 90.0, 2, "FLW_TGT_FA set")
+    time.sleep(3.0)  # 12 s of sim time
+    x = fleet.arrays.state.x[0]
+    tgt_n = 10.0 + 1.5 * (v.clock() - t0)
+    assert abs(x[1] - 8.0) < 1.5 and abs(x[0] - tgt_n) < 2.0, (x, tgt_n)
     # the reports stop: after 3 s the estimate stops and the vehicle holds
     gcs.stream(1, None)
     time.sleep(2.0)
