@@ -7,7 +7,8 @@ does). Each report goes into a position/velocity estimate of the target with PX4
 forward between reports. The vehicle keeps FLW_TGT_DST from the target at FLW_TGT_FA (deg, 0 = in front of the
 target's course, clockwise; 180 = behind), FLW_TGT_HT above home (FLW_TGT_ALT_M 0, and 1: the ground is flat here)
 or above the target (2), facing the target; the follow angle turns at most at FLW_TGT_MAX_VEL tangential speed, and
-the target's velocity is a feed-forward once it moves. After 3 s without a report the estimate stops moving and
+the target's velocity is a feed-forward once it moves; more than 3 m from the follow height it climbs (or descends)
+first where it is. After 3 s without a report the estimate stops moving and
 the vehicle holds.
 """
 
@@ -31,6 +32,7 @@ POS_FUSION_S = 0.5  # s between position fusions
 VEL_FUSION_S = 0.1  # s between velocity fusions
 MOVING = 0.1  # m/s: the target's course is known above this speed
 FF_TAU = 1.0  # s: the velocity feed-forward ramps in and out with this time constant
+ALT_FIRST = 3.0  # m: further from the follow height than this, only the height is controlled
 
 
 class FollowAltitude(enum.IntEnum):
@@ -147,6 +149,8 @@ class FollowTask:
         pos = (e.pos[0] + dist * math.cos(self.angle), e.pos[1] + dist * math.sin(self.angle), down)
         self.ff += (float(speed > MOVING) - self.ff) * min(1.0, dt / FF_TAU)
         vel = (e.vel[0] * self.ff, e.vel[1] * self.ff, e.vel[2] * self.ff if track_alt else 0.0)
+        if abs(down - x[2]) >= ALT_FIRST:  # reach the follow height first, where the vehicle is
+            pos, vel = (x[0], x[1], down), (0.0, 0.0, 0.0)
         to_target = (e.pos[0] - x[0], e.pos[1] - x[1])
         yaw = math.atan2(to_target[1], to_target[0]) if math.hypot(*to_target) > 1.0 else None
         track(self.p, pos, vel, (0.0, 0.0, 0.0), yaw, 0.0 if yaw is not None else None)
