@@ -47,3 +47,14 @@ def test_no_sub_command_prints_usage_and_exits_2() -> None:
     # every sub-command is there: a module that fails to import is an error, never a silently missing command
     sub = next(a for a in build_parser()._actions if a.dest == "command")
     assert list(sub.choices) == list(COMMANDS)  # type: ignore[arg-type]
+
+
+def test_every_command_prints_its_help(capsys: pytest.CaptureFixture[str]) -> None:
+    """`flycam-sitl COMMAND --help` formats every option's help (a bare % in a help string breaks argparse)."""
+    from flycam_sitl.apps.cli import COMMANDS, build_parser
+
+    for name in COMMANDS:
+        with pytest.raises(SystemExit) as exc:
+            build_parser().parse_args([name, "--help"])
+        assert exc.value.code == 0, name
+        assert capsys.readouterr().out.startswith(f"usage: flycam-sitl {name}"), name

@@ -45,7 +45,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fleet", default=None, help="fleet name in the zenoh keys (default: the mission name)")
     p.add_argument("--sysid", type=hs.sysid_arg, default=None, metavar="S",
                    help="only fly the vehicle with this MAVLink system id (several ids: one for all, a template "
-                        "such as {1+i%250} (the SITL fleet's rule), or a comma list)")
+                        "such as {1+i%%250} (the SITL fleet's rule), or a comma list)")
     p.add_argument("--local-origin", type=hs.origin_arg, default=None, metavar="N,E,D",
                    help="mission-frame position (m) of the vehicle's LOCAL_NED origin; default: from HOME_POSITION "
                         "(several ids: one triple per agent, separated by ';')")

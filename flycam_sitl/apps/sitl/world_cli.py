@@ -10,11 +10,11 @@ from flycam_sitl.apps import cli_types as ct
 
 _PCT = ct.number(0.0, 100.0, unit="%")
 _MS = ct.number(0.0, 10_000.0, unit="ms")
-_LINK_OPTIONS = (("--link-loss", "loss_pct", "datagrams lost on every link, each direction (%)"),
+_LINK_OPTIONS = (("--link-loss", "loss_pct", "datagrams lost on every link, each direction (%%)"),
                  ("--link-latency", "latency_ms", "latency of every link (ms of sim time)"),
                  ("--link-jitter", "jitter_ms", "extra latency U(0, JITTER) per datagram (ms)"),
-                 ("--link-duplicate", "duplicate_pct", "datagrams delivered twice (%)"),
-                 ("--link-reorder", "reorder_pct", "datagrams held back 30 ms so that later ones overtake (%)"))
+                 ("--link-duplicate", "duplicate_pct", "datagrams delivered twice (%%)"),
+                 ("--link-reorder", "reorder_pct", "datagrams held back 30 ms so that later ones overtake (%%)"))
 
 
 def _noise(text: str) -> NoisePreset:

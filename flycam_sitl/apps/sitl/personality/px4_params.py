@@ -26,5 +26,16 @@ PX4_PARAMS = [
     ParamSpec("BAT_EMERGEN_THR", REAL32, 0.05, 0.03, 0.07, "battery emergency threshold (remaining fraction)"),
     ParamSpec("COM_LOW_BAT_ACT", INT32, 0, 0, 3, "battery failsafe: 0 warning, 1 Return (deprecated), 2 Land, "
               "3 Return at critical / Land at emergency"),
+    ParamSpec("MC_ORBIT_RAD_MAX", REAL32, 1000.0, 1.0, 10000.0, "maximum orbit radius (m)"),
+    ParamSpec("MC_ORBIT_YAW_MOD", INT32, 0, 0, 4, "orbit yaw: 0 front to centre, 1 hold initial heading, "
+              "2 uncontrolled, 3 front tangent to circle, 4 RC (as 2: no RC here)"),
+    ParamSpec("FLW_TGT_HT", REAL32, 8.0, 8.0, 1000.0, "follow-me height above home or the target (m)"),
+    ParamSpec("FLW_TGT_DST", REAL32, 8.0, 1.0, 1000.0, "follow-me horizontal distance to the target (m)"),
+    ParamSpec("FLW_TGT_FA", REAL32, 180.0, -180.0, 180.0, "follow-me angle (deg): 0 in front of the target's "
+              "course, clockwise, 180 behind"),
+    ParamSpec("FLW_TGT_ALT_M", INT32, 0, 0, 2, "follow-me altitude: 0 constant above home, 1 above terrain, "
+              "2 track the target's altitude"),
+    ParamSpec("FLW_TGT_MAX_VEL", REAL32, 5.0, 0.0, 20.0, "follow-me max tangential speed around the target (m/s)"),
+    ParamSpec("FLW_TGT_RS", REAL32, 0.1, 0.0, 1.0, "follow-me target estimator responsiveness (lower: faster)"),
     ParamSpec("FC_SP_PROPAGATE", INT32, 1, 0, 1, "1: position+velocity offboard setpoints are extrapolated"),
 ]
