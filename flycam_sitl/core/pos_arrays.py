@@ -35,8 +35,10 @@ C_ACC = slice(7, 10)  # OFFBOARD acceleration feed-forward
 C_POS_USED = slice(10, 13)  # OFFBOARD: 1 where the axis is position-controlled
 C_VEL_USED = slice(13, 16)  # OFFBOARD: 1 where the axis has a velocity setpoint
 C_SPEED_XY, C_SPEED_UP, C_SPEED_DN = 16, 17, 18  # AUTO speeds; NaN or <= 0 = MPC_XY_CRUISE / MPC_Z_V_AUTO_UP / _DN
-COMMAND_SIZE = 19
+C_FREE = slice(19, 22)  # OFFBOARD: 1 where the axis is acceleration-only (no velocity loop: PX4's NaN velocity)
+COMMAND_SIZE = 22
 CP0, CV0, CA0, CPU0, CVU0 = C_POS.start, C_VEL.start, C_ACC.start, C_POS_USED.start, C_VEL_USED.start
+CF0 = C_FREE.start
 
 # memory layout, (B, MEMORY_SIZE)
 M_INT, M_VDOT, M_PREV_V = 0, 3, 6  # velocity integral (m/s^2), filtered dv/dt, last velocity
@@ -93,12 +95,16 @@ class EnvelopeCommand(_Packed):
     speed_xy = _column(C_SPEED_XY)
     speed_up = _column(C_SPEED_UP)
     speed_dn = _column(C_SPEED_DN)
+    free = _column(C_FREE)
 
     def set_offboard(self, b: int, pos: tuple[float | None, float | None, float | None] = (None, None, None),
                      vel: tuple[float | None, float | None, float | None] = (None, None, None),
-                     acc: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
-        """Vehicle b in OFFBOARD; None leaves an axis without position (or velocity) setpoint."""
+                     acc: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                     free: tuple[bool, bool, bool] = (False, False, False)) -> None:
+        """Vehicle b in OFFBOARD; None leaves an axis without position (or velocity) setpoint (held at zero
+        velocity), ``free`` axes have no velocity loop at all: the acceleration alone (PX4's ALTCTL tilt)."""
         row = self.data[b]
+        row[C_FREE] = free
         row[C_MODE] = EnvelopeMode.OFFBOARD
         row[C_POS] = [math.nan if p is None else p for p in pos]
         row[C_VEL] = [0.0 if q is None else q for q in vel]

@@ -36,6 +36,7 @@ from flycam_sitl.core.pos_arrays import (
     C_SPEED_UP,
     C_SPEED_XY,
     CA0,
+    CF0,
     CP0,
     CPU0,
     CV0,
@@ -162,11 +163,15 @@ def _thrust(p: F64, a: tuple[float, float, float]) -> tuple[float, float, float]
 
 
 @inline_jit
-def _velocity_control(p: F64, m: F64, v: F64, vsp: tuple[float, float, float], acc_ff: F64, dt: float
-                      ) -> tuple[float, float, float]:
-    """PID on velocity -> thrust with PX4's saturations and anti-windup; returns the acceleration produced."""
+def _velocity_control(p: F64, m: F64, v: F64, vsp: tuple[float, float, float], acc_ff: F64, dt: float,
+                      free_xy: bool) -> tuple[float, float, float]:
+    """PID on velocity -> thrust with PX4's saturations and anti-windup; returns the acceleration produced.
+    ``free_xy``: no horizontal velocity loop (error, integral and derivative zero), the feed-forward alone."""
     ex, ey, ez = vsp[0] - v[0], vsp[1] - v[1], vsp[2] - v[2]
     kp, ki, kd = p[pp.P_XY_VEL_P], p[pp.P_XY_VEL_I], p[pp.P_XY_VEL_D]
+    if free_xy:
+        ex = ey = kd = 0.0
+        m[M_INT] = m[M_INT + 1] = 0.0
     ax = acc_ff[0] + kp * ex + m[M_INT] - kd * m[M_VDOT]
     ay = acc_ff[1] + kp * ey + m[M_INT + 1] - kd * m[M_VDOT + 1]
     az = acc_ff[2] + p[pp.P_Z_VEL_P] * ez + m[M_INT + 2] - p[pp.P_Z_VEL_D] * m[M_VDOT + 2]
@@ -187,8 +192,9 @@ def _velocity_control(p: F64, m: F64, v: F64, vsp: tuple[float, float, float], a
         arw = 2.0 / kp
         ex -= arw * (ax - px)
         ey -= arw * (ay - py)
-    m[M_INT] += ki * ex * dt
-    m[M_INT + 1] += ki * ey * dt
+    if not free_xy:
+        m[M_INT] += ki * ex * dt
+        m[M_INT + 1] += ki * ey * dt
     m[M_INT + 2] += p[pp.P_Z_VEL_I] * ez * dt
     return px, py, tz * scale + G
 
@@ -233,7 +239,8 @@ def _vehicle(s: F64, c: F64, p: F64, m: F64, base: F64, out: F64, lay: NDArray[n
         m[M_PREV_V + i] = v[i]
     vsp = _velocity_setpoint(p, x, sp, used, ff)
     m[M_VEL_SP], m[M_VEL_SP + 1], m[M_VEL_SP + 2] = vsp
-    a = _velocity_control(p, m, v, vsp, acc_ff, dt)
+    free_xy = mode == EnvelopeMode.OFFBOARD and c[CF0] > 0.5 and c[CF0 + 1] > 0.5
+    a = _velocity_control(p, m, v, vsp, acc_ff, dt, free_xy)
     out[lay[4]:lay[4] + 3] = x
     out[lay[5]:lay[5] + 3] = v
     out[lay[6]], out[lay[6] + 1], out[lay[6] + 2] = a

@@ -91,10 +91,11 @@ def _rotor_wrench(p: F64, r0: float, r1: float, r2: float, r3: float) -> tuple[f
 
 @inline_jit
 def _vehicle(
-    s: F64, q: F64, p: F64, dt: float, n_steps: int, ground: bool, alpha: float, cmd: F64, wr: F64, wind: F64
+    s: F64, q: F64, p: F64, dt: float, n_steps: int, ground: bool, alpha: float, cmd: F64, wr: F64, wind: F64,
+    health: F64,
 ) -> bool:
     """Advance one vehicle (state row ``s``, setpoint row ``q``, wind ``wind`` (3,) held) in place; returns whether a
-    rotor was clipped."""
+    rotor was clipped. ``health`` (4,) scales each rotor's thrust command (1 = healthy, 0 = motor off: a failure)."""
     w = (wind[0], wind[1], wind[2])
     x = vec_at(s, S_X)
     v = vec_at(s, S_V)
@@ -121,6 +122,7 @@ def _vehicle(
             M = rate_moment(p, om, vec_at(q, Q_OMEGA_D))  # noqa: N806
         u0, u1, u2, u3, clipped = mix(p, f, M[0], M[1], M[2])
         clipped_any = clipped_any or clipped
+        u0, u1, u2, u3 = u0 * health[0], u1 * health[1], u2 * health[2], u3 * health[3]
         r0 += alpha * (u0 - r0)
         r1 += alpha * (u1 - r1)
         r2 += alpha * (u2 - r2)
@@ -153,28 +155,29 @@ def _vehicle(
 
 @kernel_jit
 def _vehicle_call(
-    s: F64, q: F64, p: F64, dt: float, n_steps: int, ground: bool, alpha: float, cmd: F64, wr: F64, wind: F64
+    s: F64, q: F64, p: F64, dt: float, n_steps: int, ground: bool, alpha: float, cmd: F64, wr: F64, wind: F64,
+    health: F64,
 ) -> bool:
     """Out-of-line entry to :func:`_vehicle` (numba's parfor analysis cannot see through the inlined tuples)."""
-    return _vehicle(s, q, p, dt, n_steps, ground, alpha, cmd, wr, wind)
+    return _vehicle(s, q, p, dt, n_steps, ground, alpha, cmd, wr, wind, health)
 
 
 @kernel_jit
 def _advance_serial(
     state: F64, sp: F64, p: F64, dt: float, n_steps: int, ground: bool, alpha: float, cmd: F64, wr: F64,
-    sat: NDArray[np.bool_], wind: F64,
+    sat: NDArray[np.bool_], wind: F64, health: F64,
 ) -> None:
     for b in range(state.shape[0]):
-        sat[b] = _vehicle(state[b], sp[b], p, dt, n_steps, ground, alpha, cmd[b], wr[b], wind[b])
+        sat[b] = _vehicle(state[b], sp[b], p, dt, n_steps, ground, alpha, cmd[b], wr[b], wind[b], health[b])
 
 
 @parallel_jit
 def _advance_parallel(
     state: F64, sp: F64, p: F64, dt: float, n_steps: int, ground: bool, alpha: float, cmd: F64, wr: F64,
-    sat: NDArray[np.bool_], wind: F64,
+    sat: NDArray[np.bool_], wind: F64, health: F64,
 ) -> None:
     for b in prange(state.shape[0]):
-        sat[b] = _vehicle_call(state[b], sp[b], p, dt, n_steps, ground, alpha, cmd[b], wr[b], wind[b])
+        sat[b] = _vehicle_call(state[b], sp[b], p, dt, n_steps, ground, alpha, cmd[b], wr[b], wind[b], health[b])
 
 
 @kernel_jit
@@ -201,6 +204,7 @@ def integrate_wrench(state: VehicleState, wrench: F64, airframe: Airframe | F64,
 
 
 _STILL: dict[int, F64] = {}
+_HEALTHY: dict[int, F64] = {}
 
 
 def _still_air(b: int) -> F64:
@@ -209,6 +213,15 @@ def _still_air(b: int) -> F64:
     if w is None:
         w = _STILL[b] = np.zeros((b, 3))
     return w
+
+
+def _all_healthy(b: int) -> F64:
+    """A shared (b, 4) array of ones: every rotor healthy (multiplying by 1.0 is exact: the campaign path is
+    unchanged bit for bit)."""
+    h = _HEALTHY.get(b)
+    if h is None:
+        h = _HEALTHY[b] = np.ones((b, 4))
+    return h
 
 
 def motor_alpha(tau: float, dt: float) -> float:
@@ -228,11 +241,13 @@ def advance_inplace(
     wrench_cmd: F64 | None = None,
     saturated: NDArray[np.bool_] | None = None,
     wind: F64 | None = None,
+    motor_health: F64 | None = None,
 ) -> None:
     """Like :func:`advance`, but updates ``state`` and ``setpoint`` in place (the hot path of the fleet loop).
 
     ``airframe`` may be pre-packed (``Airframe.packed()``) to skip re-packing on every call. ``wind`` (B, 3) NED m/s
     is the air velocity at each vehicle, held over the call (None: still air); it acts through the airframe's drag.
+    ``motor_health`` (B, 4) scales each rotor's thrust command (0 = that motor failed off; None: all healthy).
     """
     p = airframe.packed() if isinstance(airframe, Airframe) else airframe
     b = state.batch
@@ -246,10 +261,13 @@ def advance_inplace(
     w = _still_air(b) if wind is None else np.ascontiguousarray(wind, dtype=np.float64)
     if w.shape != (b, 3):
         raise ValueError(f"wind must be ({b}, 3), got {w.shape}")
+    h = _all_healthy(b) if motor_health is None else np.ascontiguousarray(motor_health, dtype=np.float64)
+    if h.shape != (b, 4):
+        raise ValueError(f"motor_health must be ({b}, 4), got {h.shape}")
     use_parallel = b >= PARALLEL_THRESHOLD if parallel is None else parallel
     kernel = _advance_parallel if use_parallel else _advance_serial
     kernel(state.data, setpoint.data, p, float(dt), int(n_steps), bool(ground), motor_alpha(float(p[P_TAU_MOTOR]), dt),
-           cmd, wr, sat, w)
+           cmd, wr, sat, w, h)
 
 
 def warm_up() -> None:

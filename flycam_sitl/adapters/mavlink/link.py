@@ -85,10 +85,13 @@ class Link:
         self._out_len = 0
         self.faults = faults
         self.clock = clock
+        self.muted = False  # an injected MAVLink-signal failure: the vehicle sends nothing
 
     # ---------------------------------------------------------------- sending
     def queue(self, msg: mavlink.MAVLink_message) -> None:
-        """Pack ``msg`` (sequence number, signature) and queue it for the next flush."""
+        """Pack ``msg`` (sequence number, signature) and queue it for the next flush (dropped while ``muted``)."""
+        if self.muted:
+            return
         mav = self.mav
         buf = msg.pack(mav)
         mav.seq = (mav.seq + 1) & 0xFF

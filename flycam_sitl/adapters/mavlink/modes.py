@@ -34,6 +34,7 @@ class FlightMode(enum.Enum):
     READY = (MAIN_AUTO, SUB_READY)
     OFFBOARD = (MAIN_OFFBOARD, 0)
     POSCTL = (MAIN_POSCTL, 0)
+    ALTCTL = (MAIN_ALTCTL, 0)
 
     @property
     def custom_mode(self) -> int:
@@ -54,6 +55,7 @@ _LABELS = {
     FlightMode.READY: "AUTO.READY",
     FlightMode.OFFBOARD: "OFFBOARD",
     FlightMode.POSCTL: "POSCTL",
+    FlightMode.ALTCTL: "ALTCTL",
 }
 
 _BY_PAIR = {m.value: m for m in FlightMode}
@@ -93,9 +95,10 @@ def base_mode(mode: FlightMode, armed: bool) -> int:
     if main in (MAIN_AUTO, MAIN_OFFBOARD):
         bm |= mavlink.MAV_MODE_FLAG_AUTO_ENABLED | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
         bm |= mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
-    elif main == MAIN_POSCTL:
+    elif main in (MAIN_POSCTL, MAIN_ALTCTL):
         bm |= mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
-        bm |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+        if main == MAIN_POSCTL:
+            bm |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
     return int(bm)
 
 

@@ -51,6 +51,10 @@ class VehicleView(Protocol):
     boot_time: float  # sim s of the vehicle's last boot: time_boot_ms / time_usec count from it
 
     @property
+    def gps_ok(self) -> bool:
+        """SYS_STATUS reports the GPS healthy (False while an injected GPS failure has it off)."""
+
+    @property
     def prearm_ok(self) -> bool:
         """SYS_STATUS reports the PREARM_CHECK health bit (MAVSDK's is_armable)."""
 
@@ -171,6 +175,8 @@ def _heartbeat(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
 
 def _sys_status(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
     health = SENSORS if v.prearm_ok else SENSORS & ~mavlink.MAV_SYS_STATUS_PREARM_CHECK
+    if not v.gps_ok:
+        health &= ~mavlink.MAV_SYS_STATUS_SENSOR_GPS
     return mavlink.MAVLink_sys_status_message(
         SENSORS, SENSORS, health, s.load, 16200 - (100 - v.battery_remaining) * 20, -1, v.battery_remaining,
         0, 0, 0, 0, 0, 0, 0, 0, 0,

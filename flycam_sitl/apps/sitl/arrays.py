@@ -21,6 +21,7 @@ from flycam_sitl.adapters.mavlink.offboard import (
     OffboardTarget,
 )
 from flycam_sitl.apps.sitl.envelope import FleetEnvelope
+from flycam_sitl.apps.sitl.failures import GpsFault
 from flycam_sitl.core import setpoint as spm
 from flycam_sitl.core.airframe import P_FMAX, P_GRAVITY, P_MASS, P_SIZE, Airframe
 from flycam_sitl.core.setpoint import Mode, Setpoint
@@ -46,6 +47,8 @@ class FleetArrays:
         self.yaw_rate_active = np.zeros(B, dtype=bool)
         self.prev_v = np.zeros((B, 3))
         self.envelope = FleetEnvelope(B, airframe)
+        self.motor_health = np.ones((B, 4))  # per-rotor thrust factor, 0 = failed off (apps/sitl/failures.py)
+        self.gps_faults: dict[int, GpsFault] = {}  # vehicles with an injected GPS failure
         self._intent: list[Callable[[], None] | None] = [None] * B  # the last row writer, replayed on a switch
         for b in range(B):
             self.idle(b, 0.0)
@@ -230,6 +233,14 @@ class FleetArrays:
         v[spm.B1_D_DOT] = (-s_ * rate, c * rate, 0.0)
         self.yaw_ref[b] = yaw
         self.setpoint.data[b] = v
+
+    def manual(self, b: int, t: OffboardTarget, free_xy: bool) -> None:
+        """A stick-mode command (PX4 POSCTL / ALTCTL): written as an offboard target; ``free_xy``: no horizontal
+        velocity loop in the envelope, the target's acceleration alone (ALTCTL's tilt)."""
+        self.offboard(b, t, False)
+        if free_xy and self.envelope.active(b):
+            self.envelope.command.free[b, :2] = 1.0
+        self._intent[b] = lambda: self.manual(b, t, free_xy)
 
     # ------------------------------------------------------- per-frame, vectorized
     def integrate_yaw(self, frame_dt: float) -> None:

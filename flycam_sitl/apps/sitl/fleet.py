@@ -36,6 +36,7 @@ from flycam_sitl.adapters.mavlink.tlog import TlogWriter
 from flycam_sitl.apps.sitl.arrays import FleetArrays
 from flycam_sitl.apps.sitl.config import FleetConfig
 from flycam_sitl.apps.sitl.crash import CrashDetector
+from flycam_sitl.apps.sitl.failures import failed_estimate
 from flycam_sitl.apps.sitl.personality import PERSONALITIES, Personality
 from flycam_sitl.apps.sitl.truth import TruthWriter
 from flycam_sitl.apps.sitl.vehicle import Vehicle
@@ -215,8 +216,9 @@ class Fleet:
             accel = (st.v - a.prev_v) / self.frame_dt
             noise = self.world.noise  # the reported estimate: the truth plus its errors (estimate.py)
             x, v, R = noise.apply(st.x, st.v, st.R)  # noqa: N806
+            x, gps = failed_estimate(a.gps_faults, x, noise.gps(), self.t)  # injected GPS failures (failures.py)
             self._snap = make_snapshot(self.t, self.unix_start, self.config.home, x, v, R, st.omega, accel, self.spawn,
-                                       self.load, gravity=a.params[:, P_GRAVITY], gps=noise.gps())  # fmt: skip
+                                       self.load, gravity=a.params[:, P_GRAVITY], gps=gps)  # fmt: skip
             self._snap_frame = self.frame
         return self._snap
 
@@ -235,13 +237,14 @@ class Fleet:
         with self._lock:
             a.envelope_frame(self.frame_dt)
             if len(groups) == 1:
-                advance_inplace(st, sp, a.params[0], self.dt, self.config.frame_steps, True, wind=wind)
+                advance_inplace(st, sp, a.params[0], self.dt, self.config.frame_steps, True, wind=wind,
+                                motor_health=a.motor_health)
             else:  # vehicles whose airframe parameters were changed run in their own batch
                 for idx in groups:
                     sub_st = VehicleState(st.data[idx])
                     sub_sp = type(sp)(sp.data[idx])
                     advance_inplace(sub_st, sub_sp, a.params[idx[0]], self.dt, self.config.frame_steps, True,
-                                    wind=None if wind is None else wind[idx])  # fmt: skip
+                                    wind=None if wind is None else wind[idx], motor_health=a.motor_health[idx])
                     st.data[idx] = sub_st.data
                     sp.data[idx] = sub_sp.data
             self.frame += 1

@@ -27,9 +27,11 @@ from flycam_sitl.adapters.mavlink.telemetry import Snapshot, StreamTable
 from flycam_sitl.apps.sitl.arrays import FleetArrays
 from flycam_sitl.apps.sitl.capabilities import CAPABILITIES
 from flycam_sitl.apps.sitl.capabilities.base import Router
+from flycam_sitl.apps.sitl.capabilities.failure import FailureCapability
 from flycam_sitl.apps.sitl.capabilities.mission import MissionCapability
 from flycam_sitl.apps.sitl.capabilities.offboard import OffboardCapability
 from flycam_sitl.apps.sitl.capabilities.peers import PeerCapability
+from flycam_sitl.apps.sitl.failures import FailureType
 from flycam_sitl.apps.sitl.personality.base import Personality
 from flycam_sitl.apps.sitl.personality.px4 import PX4
 from flycam_sitl.core.state import S_LANDED, VehicleState
@@ -108,6 +110,7 @@ class Vehicle:
         self.mission = self.mission_protocol.store
         self.offboard = next(c for c in caps if isinstance(c, OffboardCapability))
         self.peers = next(c for c in caps if isinstance(c, PeerCapability))
+        self.failure = next(c for c in caps if isinstance(c, FailureCapability))
         self._announced = self._status()
 
     # ================================================================ identity
@@ -118,6 +121,12 @@ class Vehicle:
     def prearm_ok(self) -> bool:
         """Preflight checks passed and not crashed (SYS_STATUS PREARM_CHECK health)."""
         return not self.crashed and self.personality.preflight_ok()
+
+    @property
+    def gps_ok(self) -> bool:
+        """No injected GPS-off failure (apps/sitl/failures.py)."""
+        gps = self.failure.state.gps
+        return gps is None or gps.kind is not FailureType.OFF
 
     def heartbeat(self) -> mavlink.MAVLink_heartbeat_message:
         return self.personality.heartbeat()

@@ -9,6 +9,8 @@ from flycam_sitl.apps.sitl.capabilities.actions import ActionCapability
 from flycam_sitl.apps.sitl.capabilities.base import Capability
 from flycam_sitl.apps.sitl.capabilities.commands import CommandCapability
 from flycam_sitl.apps.sitl.capabilities.datastreams import DataStreamCapability
+from flycam_sitl.apps.sitl.capabilities.failure import FailureCapability
+from flycam_sitl.apps.sitl.capabilities.manual import ManualControlCapability
 from flycam_sitl.apps.sitl.capabilities.mission import MissionCapability
 from flycam_sitl.apps.sitl.capabilities.modes import ModeCapability
 from flycam_sitl.apps.sitl.capabilities.offboard import OffboardCapability
@@ -30,6 +32,8 @@ CAPABILITIES: list[type[Capability]] = [
     ServiceCapability,
     PeerCapability,
     SystemCapability,
+    ManualControlCapability,
+    FailureCapability,
 ]
 
 __all__ = ["CAPABILITIES", "Capability"]

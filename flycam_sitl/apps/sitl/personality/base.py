@@ -18,6 +18,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from flycam_sitl.adapters.mavlink import commands as cmds
 from flycam_sitl.adapters.mavlink.commands import Command
 from flycam_sitl.adapters.mavlink.copter_modes import DataStream
+from flycam_sitl.adapters.mavlink.manual import Sticks
 from flycam_sitl.adapters.mavlink.offboard import OffboardTarget
 from flycam_sitl.adapters.mavlink.params import ParamSpec
 from flycam_sitl.apps.sitl.envelope import EnvelopeBinding
@@ -172,6 +173,10 @@ class Personality(ABC):
 
     def housekeeping(self, t: float) -> None:
         """10 Hz, armed or not (boot-time events such as the EKF origin)."""
+        return None
+
+    def manual_control(self, sticks: Sticks) -> None:
+        """A valid MANUAL_CONTROL addressed to the vehicle (PX4: POSCTL/ALTCTL sticks; default: ignored)."""
         return None
 
     def change_speed(self, c: Command) -> int:

@@ -22,6 +22,7 @@ from flycam_sitl.apps.sitl.parameters import airframe_specs
 from flycam_sitl.apps.sitl.personality.px4_auto import PX4Mission
 from flycam_sitl.apps.sitl.personality.px4_envelope import PX4_ENVELOPE_MAP, envelope_specs
 from flycam_sitl.apps.sitl.personality.px4_flight import RtlPhase
+from flycam_sitl.apps.sitl.personality.px4_manual import MANUAL_PARAMS, PX4Manual
 from flycam_sitl.apps.sitl.personality.px4_mission import MissionPhase
 from flycam_sitl.apps.sitl.personality.px4_params import PX4_PARAMS
 from flycam_sitl.core.airframe import Airframe
@@ -30,7 +31,7 @@ from flycam_sitl.core.airframe import Airframe
 _FLIGHT_TASKS = (FlightMode.LAND, FlightMode.TAKEOFF, FlightMode.RTL)
 
 
-class PX4(PX4Mission):
+class PX4(PX4Manual, PX4Mission):
     name = "px4"
     default_rates = DEFAULT_RATES
     envelope_map = PX4_ENVELOPE_MAP
@@ -38,7 +39,7 @@ class PX4(PX4Mission):
     @staticmethod
     def param_specs(airframe: Airframe) -> list[ParamSpec]:
         own = {s.name for s in PX4_PARAMS}
-        return list(PX4_PARAMS) + envelope_specs(airframe, own) + airframe_specs(airframe)
+        return list(PX4_PARAMS) + MANUAL_PARAMS + envelope_specs(airframe, own) + airframe_specs(airframe)
 
     @property
     def initial_mode(self) -> enum.Enum:
@@ -76,6 +77,8 @@ class PX4(PX4Mission):
             # PX4 acknowledges the command and stays in its mode (the mode request is evaluated later)
             v.say(mavlink.MAV_SEVERITY_CRITICAL, "Switching to Offboard is currently not available")
             return cmds.ACCEPTED
+        if (refused := self.manual_mode_refused(mode)) is not None:  # type: ignore[arg-type]
+            return refused
         if mode is FlightMode.MISSION and not self.mission_runner.items():
             v.say(mavlink.MAV_SEVERITY_CRITICAL, "Mission rejected: no valid mission available")
             return cmds.DENIED
@@ -117,7 +120,7 @@ class PX4(PX4Mission):
         if v.mode is FlightMode.OFFBOARD and not v.setpoint_fresh():
             v.say(mavlink.MAV_SEVERITY_CRITICAL, "Arming denied: no offboard signal")
             return cmds.DENIED
-        return None
+        return self.manual_arming_refused()
 
     def on_disarmed(self) -> None:
         self.leave_mission(FlightMode.HOLD)
@@ -135,6 +138,7 @@ class PX4(PX4Mission):
     def tick(self, t: float, landed: bool) -> None:
         """Offboard loss (COM_OF_LOSS_T -> COM_OBL_RC_ACT, failsafe flag) and auto-disarm (COM_DISARM_LAND/_PRFLT)."""
         v = self.v
+        self.manual_tick(t)  # RC loss (NAV_RCL_ACT), stick modes
         if v.mode is FlightMode.OFFBOARD and self.offboard_lost():
             self.offboard_failsafe()
         elif v.mode is FlightMode.MISSION:

@@ -41,6 +41,9 @@ _MODE_OF = {
     OffboardLossAction.RETURN: FlightMode.RTL,
     OffboardLossAction.LAND: FlightMode.LAND,
     OffboardLossAction.HOLD: FlightMode.HOLD,
+    OffboardLossAction.POSITION: FlightMode.POSCTL,  # with RC only (loss_action)
+    OffboardLossAction.ALTITUDE: FlightMode.ALTCTL,
+    OffboardLossAction.MANUAL: FlightMode.ALTCTL,  # no MANUAL (stabilized) mode here: the nearest stick mode
 }
 
 
@@ -58,6 +61,10 @@ def loss_action(value: float, rc_available: bool = False) -> OffboardLossAction:
 class PX4Failsafe(PX4Flight):
     def on_reboot(self) -> None:
         self.rtl_phase = RtlPhase.START
+
+    def rc_available(self) -> bool:
+        """Manual control (RC) is present (personality/px4_manual.py); the RC loss actions need it."""
+        return False
 
     def preflight_ok(self) -> bool:
         return self.v.clock() - self.v.boot_time >= PREFLIGHT_S
@@ -79,7 +86,7 @@ class PX4Failsafe(PX4Flight):
 
     def offboard_failsafe(self) -> None:
         """COM_OBL_RC_ACT: switch to Return / Land / Hold, or terminate / disarm (the vehicle falls)."""
-        action = loss_action(self.v.params["COM_OBL_RC_ACT"])
+        action = loss_action(self.v.params["COM_OBL_RC_ACT"], self.rc_available())
         self.failsafe_action(action, f"Failsafe activated: no offboard signal, {action.name.lower()}")
 
     def failsafe_action(self, action: OffboardLossAction, text: str) -> None:
