@@ -76,12 +76,13 @@ def test_altctl_tilts_with_the_sticks_and_holds_altitude(make_fleet) -> None:
     gcs.wait(lambda: gcs.set_mode(1, 2) == 0 and gcs.mode(1) == ALTCTL, 5, "ALTCTL with sticks")
     gcs.stream(1, _sticks(1, x=1000))  # full forward: MPC_MAN_TILT_MAX (35 deg) nose down
     gcs.wait(lambda: gcs.get(1, "ATTITUDE").pitch < math.radians(-30), 10, "tilted forward")
-    gcs.wait(lambda: _velocity(gcs)[0] > 8.0, 10, "accelerating forward")
+    # g tan(35 deg) = 6.9 m/s^2 against the x500's drag (1/s): it levels off near 6.9 m/s
+    gcs.wait(lambda: _velocity(gcs)[0] > 6.0, 10, "accelerating forward")
     assert gcs.get(1, "ATTITUDE").pitch > math.radians(-38)
     assert abs(gcs.local(1)[2] + 5.0) < 1.0  # altitude held
     gcs.stream(1, _sticks(1))  # centred: level, no velocity loop -> it drifts on, slowed by drag only
     gcs.wait(lambda: abs(gcs.get(1, "ATTITUDE").pitch) < math.radians(3), 10, "level")
-    assert _velocity(gcs)[0] > 2.0 and abs(gcs.local(1)[2] + 5.0) < 1.0
+    assert _velocity(gcs)[0] > 1.0 and abs(gcs.local(1)[2] + 5.0) < 1.0
 
 
 def test_rc_loss_fires_nav_rcl_act_and_arming_rules(make_fleet) -> None:

@@ -139,6 +139,7 @@ class PX4(PX4Manual, PX4Mission):
         """Offboard loss (COM_OF_LOSS_T -> COM_OBL_RC_ACT, failsafe flag) and auto-disarm (COM_DISARM_LAND/_PRFLT)."""
         v = self.v
         self.manual_tick(t)  # RC loss (NAV_RCL_ACT), stick modes
+        self.position_loss()  # injected GPS failure
         if v.mode is FlightMode.OFFBOARD and self.offboard_lost():
             self.offboard_failsafe()
         elif v.mode is FlightMode.MISSION:

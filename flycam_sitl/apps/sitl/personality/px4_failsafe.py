@@ -21,6 +21,10 @@ FAILSAFE_LATENCY_S = 0.25
 #: s of sim time after boot (and after a reboot) before the preflight checks pass (PX4 SIH: 3.2 s after the first
 #: HEARTBEAT; shorter here so that tests and fleets do not wait)
 PREFLIGHT_S = 1.0
+#: s with the GPS off before the position estimate is invalid (PX4: EKF2_NOAID_TOUT, 5 s of dead reckoning)
+POSITION_LOSS_S = 5.0
+_NEEDS_POSITION = (FlightMode.HOLD, FlightMode.MISSION, FlightMode.RTL, FlightMode.TAKEOFF, FlightMode.OFFBOARD,
+                   FlightMode.POSCTL)  # fmt: skip
 
 
 class OffboardLossAction(enum.IntEnum):
@@ -88,6 +92,21 @@ class PX4Failsafe(PX4Flight):
         """COM_OBL_RC_ACT: switch to Return / Land / Hold, or terminate / disarm (the vehicle falls)."""
         action = loss_action(self.v.params["COM_OBL_RC_ACT"], self.rc_available())
         self.failsafe_action(action, f"Failsafe activated: no offboard signal, {action.name.lower()}")
+
+    def position_loss(self) -> None:
+        """An injected GPS-off failure outlasting POSITION_LOSS_S: the modes that need a position fail safe, as PX4
+        (POSCTL with RC -> ALTCTL, else Land; PX4 descends without position, the SITL still lands in place)."""
+        v = self.v
+        state = v.failure.state
+        if state.position_lost or state.gps_off_for(v.clock()) < POSITION_LOSS_S:
+            return
+        state.position_lost = True
+        if v.mode not in _NEEDS_POSITION or v.landed():
+            return
+        if v.mode is FlightMode.POSCTL and self.rc_available():
+            self.failsafe_action(OffboardLossAction.ALTITUDE, "Failsafe activated: no global position, altitude")
+        else:
+            self.failsafe_action(OffboardLossAction.LAND, "Failsafe activated: no global position, land")
 
     def failsafe_action(self, action: OffboardLossAction, text: str) -> None:
         """Take one of PX4's failsafe actions (any failsafe: offboard loss, battery, geofence, RC loss...) after a
