@@ -1,0 +1,30 @@
+"""MAVSDK's manual_control plugin against the fleet (native and gRPC MAVSDK, unmodified libraries): the vehicle
+enters POSCTL / ALTCTL and moves with the sticks."""
+
+from __future__ import annotations
+
+import pytest
+from sitl_gcs import fleet_ports
+from test_sitl_clients import _free_tcp, _run_client
+
+from flycam_sitl.apps.sitl import Fleet, FleetConfig
+
+pytestmark = pytest.mark.slow
+
+
+def test_native_mavsdk_manual_control_moves_the_vehicle():
+    ports = fleet_ports(1)
+    with Fleet(FleetConfig(vehicles=1, speed=2.0, **ports)) as fleet:
+        r = _run_client(["client_manual_native.py", str(ports["base_port"])])
+        assert r["posctl"] == "POSCTL" and r["altctl"] == "ALTCTL"
+        assert 6.0 < r["north"] < 10.6 and abs(r["alt_change"]) < 1.0  # x stick forward, altitude held
+        assert fleet.vehicles[0].personality.rc_available()
+
+
+def test_grpc_mavsdk_manual_control_moves_the_vehicle():
+    ports = fleet_ports(1)
+    with Fleet(FleetConfig(vehicles=1, speed=2.0, **ports)) as fleet:
+        r = _run_client(["client_manual_grpc.py", str(ports["base_port"]), str(_free_tcp())])
+        assert r["posctl"] == "POSCTL"
+        assert 6.0 < r["east"] < 10.6 and 1.2 < r["down"] < 1.7  # y stick right; throttle 0: MPC_Z_VEL_MAX_DN
+        assert fleet.vehicles[0].armed
