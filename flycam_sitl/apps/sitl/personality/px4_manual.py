@@ -46,7 +46,7 @@ MANUAL_PARAMS = [
     ParamSpec("COM_RCL_EXCEPT", INT32, 0, 0, 7, "manual control loss ignored in: bit 0 Mission, 1 Hold, 2 Offboard"),
     ParamSpec("MPC_VEL_MANUAL", REAL32, 10.0, 3.0, 20.0, "POSCTL horizontal speed at full stick (m/s)"),
     ParamSpec("MPC_MAN_Y_MAX", REAL32, 150.0, 0.0, 400.0, "yaw rate at full stick (deg/s)"),
-    ParamSpec("MPC_MAN_TILT_MAX", REAL32, 35.0, 1.0, 85.0, "ALTCTL tilt at full stick (deg)"),
+    ParamSpec("MPC_MAN_TILT_MAX", REAL32, 35.0, 1.0, 70.0, "ALTCTL tilt at full stick (deg)"),
     ParamSpec("MPC_HOLD_DZ", REAL32, 0.1, 0.0, 1.0, "stick deadzone (fraction of full stick)"),
     ParamSpec("MPC_XY_MAN_EXPO", REAL32, 0.6, 0.0, 1.0, "horizontal stick expo (0 linear, 1 cubic)"),
     ParamSpec("MPC_Z_MAN_EXPO", REAL32, 0.6, 0.0, 1.0, "throttle stick expo (0 linear, 1 cubic)"),
