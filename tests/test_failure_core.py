@@ -79,7 +79,8 @@ def test_free_axes_fly_the_acceleration_alone() -> None:
 
 def test_gps_faults_shape_the_reported_estimate() -> None:
     x = np.zeros((3, 3))
-    faults = {1: GpsFault(FailureType.OFF, 10.0, (0.0, 0.0, 0.0)), 2: GpsFault(FailureType.STUCK, 0.0, (5.0, 6.0, -7.0))}
+    faults = {1: GpsFault(FailureType.OFF, 10.0, (0.0, 0.0, 0.0)),
+              2: GpsFault(FailureType.STUCK, 0.0, (5.0, 6.0, -7.0))}
     x[2] = (50.0, 60.0, -70.0)
     rep, gps = failed_estimate(faults, x, None, 12.0)
     assert rep[0].tolist() == [0.0, 0.0, 0.0] and x[2].tolist() == [50.0, 60.0, -70.0]  # input untouched
