@@ -77,7 +77,7 @@ class PX4(PX4Manual, PX4Mission):
             # PX4 acknowledges the command and stays in its mode (the mode request is evaluated later)
             v.say(mavlink.MAV_SEVERITY_CRITICAL, "Switching to Offboard is currently not available")
             return cmds.ACCEPTED
-        if (refused := self.manual_mode_refused(mode)) is not None:  # type: ignore[arg-type]
+        if (refused := self.manual_mode_refused(mode)) is not None:
             return refused
         if mode is FlightMode.MISSION and not self.mission_runner.items():
             v.say(mavlink.MAV_SEVERITY_CRITICAL, "Mission rejected: no valid mission available")

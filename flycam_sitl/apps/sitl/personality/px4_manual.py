@@ -15,6 +15,7 @@ when it stops for COM_RC_LOSS_T while armed, NAV_RCL_ACT runs through ``failsafe
 
 from __future__ import annotations
 
+import enum
 import math
 import time
 from dataclasses import dataclass, field
@@ -122,9 +123,9 @@ class PX4Manual(PX4Failsafe):
         return self.rc.fresh(self.v.clock(), self.v.params["COM_RC_LOSS_T"])
 
     # --------------------------------------------------------------- rules
-    def manual_mode_refused(self, mode: FlightMode) -> int | None:
+    def manual_mode_refused(self, mode: enum.Enum) -> int | None:
         """PX4 acknowledges POSCTL/ALTCTL without manual control and stays in its mode."""
-        if mode in MANUAL_MODES and not self.rc_available():
+        if isinstance(mode, FlightMode) and mode in MANUAL_MODES and not self.rc_available():
             self.v.say(mavlink.MAV_SEVERITY_CRITICAL, f"Switching to {_MODE_NAMES[mode]} is currently not available")
             return cmds.ACCEPTED
         return None
@@ -166,7 +167,8 @@ class PX4Manual(PX4Failsafe):
         self.rc.lost = True
         self.rc.resume = v.mode if isinstance(v.mode, FlightMode) else None
         action = _RCL_ACTIONS.get(int(v.params["NAV_RCL_ACT"]))
-        excepted = _RCL_EXCEPT_BITS.get(v.mode, 0) & int(v.params["COM_RCL_EXCEPT"])  # type: ignore[call-overload]
+        bit = _RCL_EXCEPT_BITS.get(v.mode, 0) if isinstance(v.mode, FlightMode) else 0
+        excepted = bit & int(v.params["COM_RCL_EXCEPT"])
         if action is None or excepted:
             v.say(mavlink.MAV_SEVERITY_WARNING, "Manual control lost")
             return
