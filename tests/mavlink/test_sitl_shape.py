@@ -150,7 +150,8 @@ def test_vehicle_routing_table_and_personality():
         assert routes[mavlink.MAVLINK_MSG_ID_TIMESYNC].target is Target.NONE
         assert routes[mavlink.MAVLINK_MSG_ID_HEARTBEAT].target is Target.NONE  # the clients' types (peers)
         assert routes[mavlink.MAVLINK_MSG_ID_SET_MODE].target is Target.OWN
-        assert len(routes) == len(targeted) + 3
+        assert routes[mavlink.MAVLINK_MSG_ID_MANUAL_CONTROL].target is Target.NONE  # its own `target` field
+        assert len(routes) == len(targeted) + 4
         assert set(v.router.dispatcher.handlers) == {
             mavlink.MAV_CMD_COMPONENT_ARM_DISARM, mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_NAV_LAND,
             mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_CMD_DO_REPOSITION,
