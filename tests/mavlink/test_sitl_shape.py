@@ -21,6 +21,7 @@ from flycam_sitl.apps.sitl.capabilities.base import Router, Target
 from flycam_sitl.apps.sitl.parameters import AIRFRAME_PARAMS
 from flycam_sitl.apps.sitl.personality import PERSONALITIES, PX4
 from flycam_sitl.apps.sitl.personality.px4_flight import RtlPhase
+from flycam_sitl.apps.sitl.personality.px4_manual import MANUAL_PARAMS
 from flycam_sitl.apps.sitl.personality.px4_params import PX4_PARAMS
 from flycam_sitl.apps.sitl.world import world_params
 from flycam_sitl.core.pos_params import PARAM_NAMES
@@ -159,7 +160,7 @@ def test_vehicle_routing_table_and_personality():
             mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAV_CMD_GET_MESSAGE_INTERVAL,
             mavlink.MAV_CMD_DO_CHANGE_SPEED, mavlink.MAV_CMD_CONDITION_YAW,  # PX4 personality: UNSUPPORTED
             mavlink.MAV_CMD_MISSION_START, mavlink.MAV_CMD_DO_SET_MISSION_CURRENT,
-            mavlink.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN,
+            mavlink.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, mavlink.MAV_CMD_INJECT_FAILURE,
         }  # fmt: skip
         hb = v.heartbeat()
         assert hb.autopilot == mavlink.MAV_AUTOPILOT_PX4 and hb.custom_mode == (4 << 16) | (3 << 24)
@@ -167,7 +168,8 @@ def test_vehicle_routing_table_and_personality():
         names = {s.name for s in v.params.specs}
         envelope = set(PARAM_NAMES) | {"FC_ENVELOPE"}  # personality/px4_envelope.py
         world = {s.name for s in world_params(WorldSpec())}  # SIM_*: the vehicle's world (docs/world.md)
-        assert names == {s.name for s in PX4_PARAMS} | envelope | set(AIRFRAME_PARAMS) | world
+        manual = {s.name for s in MANUAL_PARAMS}  # personality/px4_manual.py (sticks, RC loss, SYS_FAILURE_EN)
+        assert names == {s.name for s in PX4_PARAMS} | envelope | set(AIRFRAME_PARAMS) | world | manual
         assert "COM_OF_LOSS_T" in names
 
 
