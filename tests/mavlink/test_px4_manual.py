@@ -4,6 +4,7 @@ loss failsafe (COM_RC_LOSS_T -> NAV_RCL_ACT) and garbage MANUAL_CONTROL."""
 from __future__ import annotations
 
 import math
+import struct
 
 from pymavlink.dialects.v20 import common as mavlink
 from sitl_gcs import MockGCS
@@ -121,3 +122,29 @@ def test_garbage_manual_control_is_ignored(make_fleet) -> None:
     gcs.stream(1, None)
     gcs.wait_heartbeat(1)
     assert not v.personality.rc_available()
+
+
+def _set_int(gcs: MockGCS, fleet, name: str, value: int) -> None:  # type: ignore[no-untyped-def]
+    wire = struct.unpack("<f", struct.pack("<i", value))[0]  # PX4 encodes integers bytewise
+    msg = mavlink.MAVLink_param_set_message(1, 1, name.encode(), wire, mavlink.MAV_PARAM_TYPE_INT32)
+    gcs.wait(lambda: gcs.send(1, msg) or fleet.vehicles[0].params[name] == value, 5, name)
+
+
+def test_hold_failsafe_returns_to_posctl_and_offboard_loss_with_rc_goes_to_posctl(make_fleet) -> None:
+    fleet, gcs, _ = make_fleet(1, speed=5.0)
+    gcs.wait_heartbeat(1)
+    _set_int(gcs, fleet, "NAV_RCL_ACT", 1)  # Hold
+    _takeoff(gcs)
+    gcs.stream(1, _sticks(1))
+    gcs.wait(lambda: gcs.set_mode(1, 3) == 0 and gcs.mode(1) == POSCTL, 5, "POSCTL")
+    gcs.stream(1, None)
+    gcs.wait(lambda: gcs.mode(1) == HOLD, 10, "Hold on manual control loss")
+    assert any("manual control lost, hold" in t for t in gcs.statustext[1])
+    gcs.stream(1, _sticks(1))  # regained: back to the stick mode, failsafe cleared
+    gcs.wait(lambda: gcs.mode(1) == POSCTL and gcs.get(1, "HEARTBEAT").system_status == 4, 5, "back in POSCTL")
+    # offboard loss while RC is present: COM_OBL_RC_ACT 0 (Position) -> POSCTL, not the no-RC Return
+    gcs.stream(1, lambda: gcs.position_target(1, 0b110111111000, (0.0, 0.0, -5.0)))
+    gcs.wait(lambda: gcs.offboard(1), 5, "OFFBOARD")
+    gcs.stream(1, _sticks(1))  # the setpoints stop, the sticks go on
+    gcs.wait(lambda: gcs.mode(1) == POSCTL, 10, "POSCTL on offboard loss with RC")
+    assert any("no offboard signal, position" in t for t in gcs.statustext[1])
