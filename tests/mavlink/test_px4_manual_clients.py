@@ -1,5 +1,5 @@
-"""MAVSDK's manual_control plugin against the fleet (native and gRPC MAVSDK, unmodified libraries): the vehicle
-enters POSCTL / ALTCTL and moves with the sticks."""
+"""MAVSDK's manual_control and failure plugins against the fleet (native and gRPC MAVSDK, unmodified libraries):
+the vehicle enters POSCTL / ALTCTL and moves with the sticks; GPS off lands it, a motor off crashes it."""
 
 from __future__ import annotations
 
@@ -28,3 +28,20 @@ def test_grpc_mavsdk_manual_control_moves_the_vehicle():
         assert r["posctl"] == "POSCTL"
         assert 6.0 < r["east"] < 10.6 and 1.2 < r["down"] < 1.7  # y stick right; throttle 0: MPC_Z_VEL_MAX_DN
         assert fleet.vehicles[0].armed
+
+
+def test_native_mavsdk_failure_injection_gps():
+    ports = fleet_ports(1)
+    with Fleet(FleetConfig(vehicles=1, speed=2.0, **ports)) as fleet:
+        r = _run_client(["client_failure_native.py", str(ports["base_port"])])
+        assert r["battery"] == "UNSUPPORTED"  # no battery model yet
+        assert r["gps_off"] == "SUCCESS" and r["fix"] == "NO_FIX" and r["mode"] == "LAND" and r["gps_ok"] == "SUCCESS"
+        assert fleet.vehicles[0].params["SYS_FAILURE_EN"] == 1
+
+
+def test_grpc_mavsdk_failure_injection_motor():
+    ports = fleet_ports(1)
+    with Fleet(FleetConfig(vehicles=1, speed=2.0, **ports)) as fleet:
+        r = _run_client(["client_failure_grpc.py", str(ports["base_port"]), str(_free_tcp())])
+        assert r["no_motor_9"] == "DENIED" and r["motor_off"] == "SUCCESS"
+        assert r["crash"].startswith("Crash:") and r["armed"] is False and fleet.vehicles[0].crashed
