@@ -75,9 +75,9 @@ def test_motor_off_falls_and_crashes(make_fleet) -> None:
     assert gcs.command(1, 420, MOTOR, OFF, 9) == 2  # no motor 9 on a quad
     assert gcs.command(1, 420, MOTOR, OFF, 1) == 0
     v = fleet.vehicles[0]
-    gcs.wait(lambda: v.crashed, 15, "crash")
-    assert any(t.startswith("Crash:") for t in gcs.statustext[1])
+    gcs.wait(lambda: any(t.startswith("Crash:") for t in gcs.statustext[1]), 15, "crash reported")
     gcs.wait(lambda: gcs.get(1, "HEARTBEAT").system_status == 6, 5, "EMERGENCY")
+    assert v.crashed and v.crashes == 1
     assert fleet.arrays.motor_health[0].tolist() == [0.0, 1.0, 1.0, 1.0]
     assert gcs.command(1, 246, 1) == 0  # a reboot clears the failure
     gcs.wait(lambda: not v.offline and not v.crashed, 10, "rebooted")
