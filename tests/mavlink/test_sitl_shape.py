@@ -23,6 +23,7 @@ from flycam_sitl.apps.sitl.parameters import AIRFRAME_PARAMS
 from flycam_sitl.apps.sitl.personality import PERSONALITIES, PX4
 from flycam_sitl.apps.sitl.personality.px4_battery import battery_specs
 from flycam_sitl.apps.sitl.personality.px4_flight import RtlPhase
+from flycam_sitl.apps.sitl.personality.px4_manual import MANUAL_PARAMS
 from flycam_sitl.apps.sitl.personality.px4_params import PX4_PARAMS
 from flycam_sitl.apps.sitl.world import world_params
 from flycam_sitl.core.pos_params import PARAM_NAMES
@@ -153,6 +154,7 @@ def test_vehicle_routing_table_and_personality():
         assert routes[mavlink.MAVLINK_MSG_ID_HEARTBEAT].target is Target.NONE  # the clients' types (peers)
         assert routes[mavlink.MAVLINK_MSG_ID_SET_MODE].target is Target.OWN
         assert routes[mavlink.MAVLINK_MSG_ID_FOLLOW_TARGET].target is Target.NONE  # no target fields
+        assert routes[mavlink.MAVLINK_MSG_ID_MANUAL_CONTROL].target is Target.NONE  # its own `target` field
         assert len(routes) == len(targeted) + 4
         assert set(v.router.dispatcher.handlers) == {
             mavlink.MAV_CMD_COMPONENT_ARM_DISARM, mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_NAV_LAND,
@@ -161,7 +163,7 @@ def test_vehicle_routing_table_and_personality():
             mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAV_CMD_GET_MESSAGE_INTERVAL,
             mavlink.MAV_CMD_DO_CHANGE_SPEED, mavlink.MAV_CMD_CONDITION_YAW,  # PX4 personality: UNSUPPORTED
             mavlink.MAV_CMD_MISSION_START, mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, mavlink.MAV_CMD_DO_ORBIT,
-            mavlink.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN,
+            mavlink.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, mavlink.MAV_CMD_INJECT_FAILURE,
         }  # fmt: skip
         hb = v.heartbeat()
         assert hb.autopilot == mavlink.MAV_AUTOPILOT_PX4 and hb.custom_mode == (4 << 16) | (3 << 24)
@@ -170,7 +172,8 @@ def test_vehicle_routing_table_and_personality():
         envelope = set(PARAM_NAMES) | {"FC_ENVELOPE"}  # personality/px4_envelope.py
         world = {s.name for s in world_params(WorldSpec())}  # SIM_*: the vehicle's world (docs/world.md)
         battery = {s.name for s in battery_specs(fleet.airframe) + sim_battery_params(fleet.config)}  # BAT1_*
-        assert names == {s.name for s in PX4_PARAMS} | envelope | set(AIRFRAME_PARAMS) | world | battery
+        manual = {s.name for s in MANUAL_PARAMS}  # personality/px4_manual.py (sticks, RC loss, SYS_FAILURE_EN)
+        assert names == {s.name for s in PX4_PARAMS} | envelope | set(AIRFRAME_PARAMS) | world | battery | manual
         assert "COM_OF_LOSS_T" in names
 
 

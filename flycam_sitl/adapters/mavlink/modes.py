@@ -39,6 +39,7 @@ class FlightMode(enum.Enum):
     POSCTL = (MAIN_POSCTL, 0)
     ORBIT = (MAIN_POSCTL, SUB_POSCTL_ORBIT)
     FOLLOW = (MAIN_AUTO, SUB_FOLLOW_TARGET)
+    ALTCTL = (MAIN_ALTCTL, 0)
 
     @property
     def custom_mode(self) -> int:
@@ -61,6 +62,7 @@ _LABELS = {
     FlightMode.POSCTL: "POSCTL",
     FlightMode.ORBIT: "POSCTL.ORBIT",
     FlightMode.FOLLOW: "AUTO.FOLLOW_TARGET",
+    FlightMode.ALTCTL: "ALTCTL",
 }
 
 _BY_PAIR = {m.value: m for m in FlightMode}
@@ -102,9 +104,10 @@ def base_mode(mode: FlightMode, armed: bool) -> int:
     if main in (MAIN_AUTO, MAIN_OFFBOARD):
         bm |= mavlink.MAV_MODE_FLAG_AUTO_ENABLED | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
         bm |= mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
-    elif main == MAIN_POSCTL:
+    elif main in (MAIN_POSCTL, MAIN_ALTCTL):
         bm |= mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
-        bm |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+        if main == MAIN_POSCTL:
+            bm |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
     return int(bm)
 
 

@@ -51,6 +51,10 @@ class VehicleView(Protocol):
     boot_time: float  # sim s of the vehicle's last boot: time_boot_ms / time_usec count from it
 
     @property
+    def gps_ok(self) -> bool:
+        """SYS_STATUS reports the GPS healthy (False while an injected GPS failure has it off)."""
+
+    @property
     def prearm_ok(self) -> bool:
         """SYS_STATUS reports the PREARM_CHECK health bit (MAVSDK's is_armable)."""
 
@@ -175,6 +179,8 @@ def _heartbeat(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
 def _sys_status(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
     r = v.battery_reading()
     health = SENSORS if v.prearm_ok else SENSORS & ~mavlink.MAV_SYS_STATUS_PREARM_CHECK
+    if not v.gps_ok:
+        health &= ~mavlink.MAV_SYS_STATUS_SENSOR_GPS
     if battery.healthy(r):
         health |= mavlink.MAV_SYS_STATUS_SENSOR_BATTERY
     present = SENSORS | mavlink.MAV_SYS_STATUS_SENSOR_BATTERY

@@ -21,6 +21,10 @@ FAILSAFE_LATENCY_S = 0.25
 #: s of sim time after boot (and after a reboot) before the preflight checks pass (PX4 SIH: 3.2 s after the first
 #: HEARTBEAT; shorter here so that tests and fleets do not wait)
 PREFLIGHT_S = 1.0
+#: s with the GPS off before the position estimate is invalid (PX4: EKF2_NOAID_TOUT, 5 s of dead reckoning)
+POSITION_LOSS_S = 5.0
+_NEEDS_POSITION = (FlightMode.HOLD, FlightMode.MISSION, FlightMode.RTL, FlightMode.TAKEOFF, FlightMode.OFFBOARD,
+                   FlightMode.POSCTL)  # fmt: skip
 
 
 class OffboardLossAction(enum.IntEnum):
@@ -41,6 +45,9 @@ _MODE_OF = {
     OffboardLossAction.RETURN: FlightMode.RTL,
     OffboardLossAction.LAND: FlightMode.LAND,
     OffboardLossAction.HOLD: FlightMode.HOLD,
+    OffboardLossAction.POSITION: FlightMode.POSCTL,  # with RC only (loss_action)
+    OffboardLossAction.ALTITUDE: FlightMode.ALTCTL,
+    OffboardLossAction.MANUAL: FlightMode.ALTCTL,  # no MANUAL (stabilized) mode here: the nearest stick mode
 }
 
 
@@ -58,6 +65,10 @@ def loss_action(value: float, rc_available: bool = False) -> OffboardLossAction:
 class PX4Failsafe(PX4Flight):
     def on_reboot(self) -> None:
         self.rtl_phase = RtlPhase.START
+
+    def rc_available(self) -> bool:
+        """Manual control (RC) is present (personality/px4_manual.py); the RC loss actions need it."""
+        return False
 
     def preflight_ok(self) -> bool:
         return self.v.clock() - self.v.boot_time >= PREFLIGHT_S
@@ -79,8 +90,23 @@ class PX4Failsafe(PX4Flight):
 
     def offboard_failsafe(self) -> None:
         """COM_OBL_RC_ACT: switch to Return / Land / Hold, or terminate / disarm (the vehicle falls)."""
-        action = loss_action(self.v.params["COM_OBL_RC_ACT"])
+        action = loss_action(self.v.params["COM_OBL_RC_ACT"], self.rc_available())
         self.failsafe_action(action, f"Failsafe activated: no offboard signal, {action.name.lower()}")
+
+    def position_loss(self) -> None:
+        """An injected GPS-off failure outlasting POSITION_LOSS_S: the modes that need a position fail safe, as PX4
+        (POSCTL with RC -> ALTCTL, else Land; PX4 descends without position, the SITL still lands in place)."""
+        v = self.v
+        state = v.failure.state
+        if state.position_lost or state.gps_off_for(v.clock()) < POSITION_LOSS_S:
+            return
+        state.position_lost = True
+        if v.mode not in _NEEDS_POSITION or v.landed():
+            return
+        if v.mode is FlightMode.POSCTL and self.rc_available():
+            self.failsafe_action(OffboardLossAction.ALTITUDE, "Failsafe activated: no global position, altitude")
+        else:
+            self.failsafe_action(OffboardLossAction.LAND, "Failsafe activated: no global position, land")
 
     def failsafe_action(self, action: OffboardLossAction, text: str) -> None:
         """Take one of PX4's failsafe actions (any failsafe: offboard loss, battery, geofence, RC loss...) after a
