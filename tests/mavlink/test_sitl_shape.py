@@ -155,7 +155,7 @@ def test_vehicle_routing_table_and_personality():
         assert routes[mavlink.MAVLINK_MSG_ID_SET_MODE].target is Target.OWN
         assert routes[mavlink.MAVLINK_MSG_ID_FOLLOW_TARGET].target is Target.NONE  # no target fields
         assert routes[mavlink.MAVLINK_MSG_ID_MANUAL_CONTROL].target is Target.NONE  # its own `target` field
-        assert len(routes) == len(targeted) + 4
+        assert len(routes) == len(targeted) + 5  # TIMESYNC, HEARTBEAT, SET_MODE, FOLLOW_TARGET, MANUAL_CONTROL
         assert set(v.router.dispatcher.handlers) == {
             mavlink.MAV_CMD_COMPONENT_ARM_DISARM, mavlink.MAV_CMD_NAV_TAKEOFF, mavlink.MAV_CMD_NAV_LAND,
             mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_CMD_DO_REPOSITION,
