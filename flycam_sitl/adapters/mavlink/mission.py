@@ -3,7 +3,9 @@ that flies them (apps/sitl/personality/px4_mission.py).
 
 MISSION_REQUEST_LIST -> MISSION_COUNT (0 when empty, same mission_type). Upload: MISSION_COUNT ->
 MISSION_REQUEST_INT(seq) for every item -> MISSION_ACK. MISSION_CLEAR_ALL -> MISSION_ACK ACCEPTED. Every completed
-upload or clear calls ``on_change(mission_type)`` (a mission uploaded while flying replaces the old one).
+upload or clear calls ``on_change(mission_type)`` (a mission uploaded while flying replaces the old one). Fence
+items are checked as they come and once complete (adapters/mavlink/fence.py): a bad one ends the upload with a
+MISSION_ACK error, and the stored fence stays as it was.
 """
 
 from __future__ import annotations
@@ -11,13 +13,21 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TypeAlias
 
 from pymavlink.dialects.v20 import common as mavlink
+
+from flycam_sitl.adapters.mavlink import fence
 
 MAX_ITEMS = 500
 MISSION = mavlink.MAV_MISSION_TYPE_MISSION
 
 Send = Callable[[mavlink.MAVLink_message], None]
+Item: TypeAlias = mavlink.MAVLink_mission_item_int_message
+#: per mission type: (check of one item, check of the complete upload), each a MAV_MISSION_RESULT
+CHECKS: dict[int, tuple[Callable[[Item], int], Callable[[list[Item]], int]]] = {
+    fence.FENCE: (fence.check_item, fence.check_fence),
+}
 
 #: frames whose altitude is relative to home (terrain frames are read as relative: no terrain here)
 _RELATIVE_FRAMES = frozenset({
@@ -137,14 +147,23 @@ class MissionStore:
                 msg.autocontinue, msg.param1, msg.param2, msg.param3, msg.param4,
                 _deg_e7(msg.x), _deg_e7(msg.y), msg.z, mtype,
             )  # fmt: skip
-        got.append(msg)
-        if len(got) < n:
-            send(mavlink.MAVLink_mission_request_int_message(src_sys, src_comp, len(got), mtype))
-            return
-        self.items[mtype] = got
+        check_item, check_all = CHECKS.get(mtype, (_accept, _accept))
+        result = check_item(msg)
+        if result == mavlink.MAV_MISSION_ACCEPTED:
+            got.append(msg)
+            if len(got) < n:
+                send(mavlink.MAVLink_mission_request_int_message(src_sys, src_comp, len(got), mtype))
+                return
+            result = check_all(got)
         del self._upload[mtype]
-        send(mavlink.MAVLink_mission_ack_message(src_sys, src_comp, mavlink.MAV_MISSION_ACCEPTED, mtype))
-        self._changed(mtype)
+        send(mavlink.MAVLink_mission_ack_message(src_sys, src_comp, result, mtype))
+        if result == mavlink.MAV_MISSION_ACCEPTED:
+            self.items[mtype] = got
+            self._changed(mtype)
+
+
+def _accept(_: object) -> int:
+    return int(mavlink.MAV_MISSION_ACCEPTED)
 
 
 def _deg_e7(v: float) -> int:

@@ -22,6 +22,7 @@ from flycam_sitl.apps.sitl.parameters import airframe_specs
 from flycam_sitl.apps.sitl.personality.px4_auto import PX4Mission
 from flycam_sitl.apps.sitl.personality.px4_envelope import PX4_ENVELOPE_MAP, envelope_specs
 from flycam_sitl.apps.sitl.personality.px4_flight import RtlPhase
+from flycam_sitl.apps.sitl.personality.px4_geofence import GEOFENCE_PARAMS
 from flycam_sitl.apps.sitl.personality.px4_mission import MissionPhase
 from flycam_sitl.apps.sitl.personality.px4_params import PX4_PARAMS
 from flycam_sitl.core.airframe import Airframe
@@ -38,7 +39,7 @@ class PX4(PX4Mission):
     @staticmethod
     def param_specs(airframe: Airframe) -> list[ParamSpec]:
         own = {s.name for s in PX4_PARAMS}
-        return list(PX4_PARAMS) + envelope_specs(airframe, own) + airframe_specs(airframe)
+        return list(PX4_PARAMS) + GEOFENCE_PARAMS + envelope_specs(airframe, own) + airframe_specs(airframe)
 
     @property
     def initial_mode(self) -> enum.Enum:
@@ -112,6 +113,8 @@ class PX4(PX4Mission):
         if not v.landed():
             v.say(mavlink.MAV_SEVERITY_CRITICAL, "Arming denied: not landed")
             return cmds.DENIED
+        if (refused := self.geofence.arming_refused()) is not None:
+            return refused
         if v.mode in _FLIGHT_TASKS:
             v.mode = FlightMode.HOLD
         if v.mode is FlightMode.OFFBOARD and not v.setpoint_fresh():
@@ -120,6 +123,7 @@ class PX4(PX4Mission):
         return None
 
     def on_disarmed(self) -> None:
+        self.geofence.disarmed()
         self.leave_mission(FlightMode.HOLD)
         if self.v.mode in _FLIGHT_TASKS:
             self.v.mode = FlightMode.HOLD
@@ -135,6 +139,7 @@ class PX4(PX4Mission):
     def tick(self, t: float, landed: bool) -> None:
         """Offboard loss (COM_OF_LOSS_T -> COM_OBL_RC_ACT, failsafe flag) and auto-disarm (COM_DISARM_LAND/_PRFLT)."""
         v = self.v
+        self.geofence.tick()
         if v.mode is FlightMode.OFFBOARD and self.offboard_lost():
             self.offboard_failsafe()
         elif v.mode is FlightMode.MISSION:

@@ -9,10 +9,12 @@ from typing import TYPE_CHECKING
 from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.adapters.mavlink import commands as cmds
+from flycam_sitl.adapters.mavlink.fence import FENCE
 from flycam_sitl.adapters.mavlink.mission import MISSION
 from flycam_sitl.adapters.mavlink.modes import FlightMode
 from flycam_sitl.apps.sitl.personality.px4_failsafe import PX4Failsafe
 from flycam_sitl.apps.sitl.personality.px4_flight import RtlPhase
+from flycam_sitl.apps.sitl.personality.px4_geofence import GeofenceMonitor
 from flycam_sitl.apps.sitl.personality.px4_mission import MissionRunner
 
 if TYPE_CHECKING:
@@ -25,6 +27,7 @@ class PX4Mission(PX4Failsafe):
     def __init__(self, vehicle: Vehicle) -> None:
         super().__init__(vehicle)
         self.mission_runner = MissionRunner(self)
+        self.geofence = GeofenceMonitor(self)
 
     def hold_or_idle(self, at: tuple[float, float, float] | None = None) -> None:
         """Idle on the ground, else hold at ``at`` (default: where the vehicle is)."""
@@ -43,7 +46,10 @@ class PX4Mission(PX4Failsafe):
         return self.mission_runner.status()
 
     def mission_changed(self, mission_type: int) -> None:
-        """An upload or clear completed: the new mission replaces the old one at once, also in flight."""
+        """An upload or clear completed: the new mission replaces the old one at once, also in flight; a new fence
+        is enforced at once."""
+        if mission_type == FENCE:
+            self.geofence.reload()
         if mission_type != MISSION:
             return
         r = self.mission_runner
