@@ -1,0 +1,202 @@
+"""PX4's geofence over real UDP with pymavlink: fence upload checks, GF_ACTION on polygon/circle areas and on the
+GF_MAX_HOR_DIST / GF_MAX_VER_DIST cylinder, arming refused outside, a cleared fence does nothing."""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink
+from sitl_gcs import MockGCS
+
+from flycam_sitl.adapters.mavlink.geo import offset_to_latlon
+from flycam_sitl.adapters.mavlink.params import encode_value
+
+HOLD, RTL, LAND = 0x3040000, 0x5040000, 0x6040000
+GLOBAL = mavlink.MAV_FRAME_GLOBAL_INT
+FENCE = mavlink.MAV_MISSION_TYPE_FENCE
+POLY_IN, POLY_OUT = 5001, 5002
+CIRCLE_IN, CIRCLE_OUT = 5003, 5004
+
+
+def fence_item(v: Any, seq: int, cmd: int, north: float, east: float, p1: float, frame: int = GLOBAL) -> Any:
+    f = v.local_frame
+    lat, lon = offset_to_latlon(f.lat0, f.lon0, f.north0 + north, f.east0 + east)
+    return mavlink.MAVLink_mission_item_int_message(v.sysid, 1, seq, frame, cmd, 0, 1, p1, 0.0, 0.0, 0.0,
+                                                    int(round(lat * 1e7)), int(round(lon * 1e7)), 0.0, FENCE)
+
+
+def polygon(v: Any, first: int, cmd: int, corners: list[tuple[float, float]]) -> list[Any]:
+    return [fence_item(v, first + k, cmd, n, e, float(len(corners))) for k, (n, e) in enumerate(corners)]
+
+
+def square(v: Any, first: int, cmd: int, n0: float, e0: float, half: float) -> list[Any]:
+    return polygon(v, first, cmd, [(n0 - half, e0 - half), (n0 + half, e0 - half), (n0 + half, e0 + half),
+                                   (n0 - half, e0 + half)])
+
+
+def upload_fence(gcs: MockGCS, sysid: int, items: list[Any]) -> int:
+    """MISSION_COUNT (type FENCE), answer every MISSION_REQUEST_INT; the MISSION_ACK result."""
+    gcs.keep |= {"MISSION_REQUEST_INT", "MISSION_ACK"}
+    with gcs._lock:
+        gcs.messages.clear()
+    gcs.send(sysid, mavlink.MAVLink_mission_count_message(sysid, 1, len(items), FENCE))
+    sent: set[int] = set()
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline:
+        with gcs._lock:
+            msgs = list(gcs.messages)
+        for m in msgs:
+            if m.get_type() == "MISSION_ACK":
+                assert m.mission_type == FENCE
+                return int(m.type)
+            if m.get_type() == "MISSION_REQUEST_INT" and m.seq not in sent:
+                assert m.mission_type == FENCE
+                sent.add(m.seq)
+                gcs.send(sysid, items[m.seq])
+        time.sleep(0.01)
+    raise AssertionError("fence upload timed out")
+
+
+def set_param(gcs: MockGCS, fleet: Any, name: str, value: float) -> None:
+    ptype = mavlink.MAV_PARAM_TYPE_INT32 if name in ("GF_ACTION", "GF_PREDICT") else mavlink.MAV_PARAM_TYPE_REAL32
+    wire = encode_value(value, ptype)  # PX4 takes INT32 parameters bytewise in the float field
+    gcs.send(1, mavlink.MAVLink_param_set_message(1, 1, name.encode(), wire, ptype))
+    gcs.wait(lambda: fleet.vehicles[0].params[name] == value, 3, f"{name} set")
+
+
+def fly_east(gcs: MockGCS, fleet: Any, east: float, alt: float = 3.0) -> None:
+    """Arm, take off to ``alt``, then DO_REPOSITION to ``east`` m east of home at that altitude, at 2 m/s (Hold
+    brakes in v^2/2a + va/2j: 1.4 m)."""
+    v = fleet.vehicles[0]
+    gcs.wait_heartbeat(1)
+    assert gcs.arm(1) == 0
+    assert gcs.command(1, mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan,
+                       v.home_alt + alt) == 0  # fmt: skip
+    gcs.wait(lambda: fleet.arrays.position(0)[2] < -(alt - 0.3), 20, "takeoff")
+    f = v.local_frame
+    lat, lon = offset_to_latlon(f.lat0, f.lon0, f.north0, f.east0 + east)
+    assert gcs.command(1, mavlink.MAV_CMD_DO_REPOSITION, 2.0, 1, 0, math.nan, lat, lon, v.home_alt + alt) == 0
+
+
+def texts(gcs: MockGCS, needle: str) -> list[str]:
+    with gcs._lock:
+        return [t for t in gcs.statustext[1] if needle in t]
+
+
+def test_bad_fence_items_are_rejected_and_good_ones_kept(make_fleet) -> None:
+    fleet, gcs, _ = make_fleet(1, speed=4.0)
+    gcs.wait_heartbeat(1)
+    v = fleet.vehicles[0]
+    good = square(v, 0, POLY_IN, 0.0, 0.0, 20.0)
+    assert upload_fence(gcs, 1, good) == mavlink.MAV_MISSION_ACCEPTED
+    assert v.mission.count(FENCE) == 4 and len(v.personality.geofence.areas.counts) == 1
+    cases = [
+        ([fence_item(v, 0, 16, 0, 0, 0)], mavlink.MAV_MISSION_UNSUPPORTED),  # a NAV_WAYPOINT in a fence
+        (polygon(v, 0, POLY_IN, [(0, 0), (5, 0)]), mavlink.MAV_MISSION_INVALID_PARAM1),  # 2 vertices
+        ([fence_item(v, 0, CIRCLE_IN, 0, 0, -3.0)], mavlink.MAV_MISSION_INVALID_PARAM1),  # negative radius
+        ([fence_item(v, 0, CIRCLE_IN, 0, 0, 5.0, frame=mavlink.MAV_FRAME_LOCAL_NED)],
+         mavlink.MAV_MISSION_UNSUPPORTED_FRAME),
+        (square(v, 0, POLY_IN, 0, 0, 5)[:3] + [fence_item(v, 3, CIRCLE_IN, 0, 0, 5.0)],
+         mavlink.MAV_MISSION_INVALID_SEQUENCE),  # a 4-vertex polygon cut short by a circle
+    ]
+    for items, result in cases:
+        assert upload_fence(gcs, 1, items) == result
+        assert v.mission.count(FENCE) == 4  # the stored fence stays as it was
+    bad_lat = fence_item(v, 0, CIRCLE_IN, 0, 0, 5.0)
+    bad_lat.x = 91 * 10**7
+    assert upload_fence(gcs, 1, [bad_lat]) == mavlink.MAV_MISSION_INVALID_PARAM5_X
+    # an inclusion circle that leaves home out is acknowledged but dropped, with PX4's STATUSTEXT
+    assert upload_fence(gcs, 1, [fence_item(v, 0, CIRCLE_IN, 50.0, 0.0, 10.0)]) == mavlink.MAV_MISSION_ACCEPTED
+    gcs.wait(lambda: texts(gcs, "doesn't contain Home position"), 3, "home check STATUSTEXT")
+    assert v.personality.geofence.areas.empty
+    gcs.send(1, mavlink.MAVLink_mission_clear_all_message(1, 1, FENCE))
+    gcs.wait(lambda: v.mission.count(FENCE) == 0, 3, "fence cleared")
+
+
+@pytest.mark.parametrize(
+    ("action", "mode"), [(1, HOLD), (2, HOLD), (3, RTL), (4, None), (5, LAND)],
+    ids=["warning", "hold", "return", "terminate", "land"],
+)  # fmt: skip
+def test_max_distance_fires_each_gf_action_once(make_fleet, action: int, mode: int | None) -> None:
+    fleet, gcs, _ = make_fleet(1, speed=4.0)
+    gcs.wait_heartbeat(1)
+    set_param(gcs, fleet, "GF_ACTION", action)
+    set_param(gcs, fleet, "GF_MAX_HOR_DIST", 6.0)
+    fly_east(gcs, fleet, 14.0)
+    gcs.wait(lambda: texts(gcs, "Maximum distance from home reached (6.00000)"), 15, "distance STATUSTEXT")
+    east_at_breach = fleet.arrays.position(0)[1]
+    assert 6.0 <= east_at_breach < 8.0
+    v = fleet.vehicles[0]
+    if action == 1:  # warning: the goto goes on to its target
+        gcs.wait(lambda: fleet.arrays.position(0)[1] > 13.0, 15, "goto goes on")
+        assert gcs.mode(1) == HOLD and not v.failsafe and not texts(gcs, "Failsafe activated")
+    elif mode is None:  # terminate: motors off, the vehicle falls
+        gcs.wait(lambda: not gcs.armed(1), 5, "terminated")
+        assert texts(gcs, "Failsafe activated: geofence breach, terminate")
+    else:
+        gcs.wait(lambda: gcs.mode(1) == mode and v.failsafe, 5, "failsafe mode")
+        name = {2: "hold", 3: "return", 5: "land"}[action]
+        assert texts(gcs, f"Failsafe activated: geofence breach, {name}")
+        time.sleep(1.0)
+        assert fleet.arrays.position(0)[1] < 10.0  # it did not fly on to the goto target (14 m)
+    assert len(texts(gcs, "Maximum distance from home reached")) == 1  # once per breach
+    assert len(texts(gcs, "Failsafe activated")) == (0 if action == 1 else 1)
+
+
+def test_max_height_lands(make_fleet) -> None:
+    fleet, gcs, _ = make_fleet(1, speed=4.0)
+    gcs.wait_heartbeat(1)
+    set_param(gcs, fleet, "GF_ACTION", 5)
+    set_param(gcs, fleet, "GF_MAX_VER_DIST", 4.0)
+    v = fleet.vehicles[0]
+    assert gcs.arm(1) == 0
+    assert gcs.command(1, mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, v.home_alt + 8) == 0
+    gcs.wait(lambda: texts(gcs, "Maximum altitude above home reached (4.00000)"), 15, "height STATUSTEXT")
+    assert -fleet.arrays.position(0)[2] >= 4.0
+    gcs.wait(lambda: gcs.mode(1) == LAND, 5, "land")
+    assert -fleet.arrays.position(0)[2] < 5.5
+
+
+@pytest.mark.parametrize("shape", ["polygon_inclusion", "circle_inclusion", "polygon_exclusion", "circle_exclusion"])
+def test_fence_areas_hold_at_the_boundary(make_fleet, shape: str) -> None:
+    fleet, gcs, _ = make_fleet(1, speed=4.0)
+    gcs.wait_heartbeat(1)
+    v = fleet.vehicles[0]
+    items = {
+        "polygon_inclusion": square(v, 0, POLY_IN, 0.0, 0.0, 7.0),  # leaves at east 7
+        "circle_inclusion": [fence_item(v, 0, CIRCLE_IN, 0.0, 0.0, 7.0)],
+        "polygon_exclusion": square(v, 0, POLY_OUT, 0.0, 12.0, 5.0),  # enters at east 7
+        "circle_exclusion": [fence_item(v, 0, CIRCLE_OUT, 0.0, 12.0, 5.0)],
+    }[shape]
+    assert upload_fence(gcs, 1, items) == mavlink.MAV_MISSION_ACCEPTED
+    assert not v.personality.geofence.areas.empty
+    fly_east(gcs, fleet, 16.0)  # default GF_ACTION: Hold
+    gcs.wait(lambda: texts(gcs, "Geofence violation"), 15, "area STATUSTEXT")
+    assert 7.0 <= fleet.arrays.position(0)[1] < 9.0
+    gcs.wait(lambda: gcs.mode(1) == HOLD and v.failsafe, 5, "hold")
+    time.sleep(1.0)
+    assert fleet.arrays.position(0)[1] < 10.0  # stopped, the goto target was 16 m
+    assert len(texts(gcs, "Failsafe activated: geofence breach, hold")) == 1
+
+
+def test_cleared_fence_does_nothing_and_arming_is_refused_outside(make_fleet) -> None:
+    fleet, gcs, _ = make_fleet(1, speed=4.0)
+    gcs.wait_heartbeat(1)
+    v = fleet.vehicles[0]
+    assert upload_fence(gcs, 1, square(v, 0, POLY_IN, 0.0, 0.0, 5.0)) == mavlink.MAV_MISSION_ACCEPTED
+    gcs.send(1, mavlink.MAVLink_mission_clear_all_message(1, 1, FENCE))
+    gcs.wait(lambda: v.personality.geofence.areas.empty and v.mission.count(FENCE) == 0, 3, "cleared")
+    fly_east(gcs, fleet, 10.0)
+    gcs.wait(lambda: fleet.arrays.position(0)[1] > 9.5, 15, "goto reached")
+    assert gcs.command(1, mavlink.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, math.nan, math.nan, math.nan) == 0
+    gcs.wait(lambda: not gcs.armed(1), 30, "landed and auto-disarmed")
+    assert not texts(gcs, "Geofence") and not texts(gcs, "Failsafe")
+    # landed 10 m east: a fence around home (uploaded on the ground: kept) leaves the vehicle outside
+    assert upload_fence(gcs, 1, square(v, 0, POLY_IN, 0.0, 0.0, 5.0)) == mavlink.MAV_MISSION_ACCEPTED
+    assert gcs.arm(1) == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+    gcs.wait(lambda: texts(gcs, "Preflight Fail: Vehicle outside geofence"), 3, "arming refusal text")
+    set_param(gcs, fleet, "GF_ACTION", 0)  # GF_ACTION None: no geofence check at all
+    assert gcs.arm(1) == 0
