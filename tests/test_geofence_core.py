@@ -5,7 +5,13 @@ from __future__ import annotations
 import numpy as np
 
 from flycam_sitl.core.geofence import (
-    FenceAreas, braking_points, cylinder_breached, fence_breached, inside_circles, inside_polygons, polygon_areas,
+    FenceAreas,
+    braking_points,
+    cylinder_breached,
+    fence_breached,
+    inside_circles,
+    inside_polygons,
+    polygon_areas,
 )  # fmt: skip
 
 SQUARE = np.array([[-10.0, -10.0], [10.0, -10.0], [10.0, 10.0], [-10.0, 10.0]])
@@ -22,7 +28,7 @@ def test_points_in_polygons_of_different_vertex_counts() -> None:
     got = inside_polygons(pts, vertices, counts)
     assert got.shape == (7, 3)
     assert got[:, 0].tolist() == [True, False, True, True, True, True, True]
-    assert got[:, 1].tolist() == [True, False, False, True, False, True, False]  # (5, 0) and (1, 1) in the notch
+    assert got[:, 1].tolist() == [True, False, False, True, False, True, True]  # (5, 0), (1, 1) in the notch
     assert got[:, 2].tolist() == [False, False, False, False, True, False, False]  # (3, 3): past the hypotenuse
 
 
