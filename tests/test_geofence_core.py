@@ -35,7 +35,8 @@ def test_points_in_polygons_of_different_vertex_counts() -> None:
 def test_circles_are_strict_and_fence_areas_are_anded() -> None:
     centres, radii = np.array([[0.0, 0.0], [0.0, 12.0]]), np.array([10.0, 3.0])
     pts = np.array([[0.0, 9.99], [0.0, 10.0], [0.0, 12.0], [0.0, 20.0]])
-    assert inside_circles(pts, centres, radii).tolist() == [[True, False], [False, False], [False, True],
+    # 9.99 / 10.0 m from the first centre (radius 10: strict), 2.01 / 2 / 0 / 8 m from the second (radius 3)
+    assert inside_circles(pts, centres, radii).tolist() == [[True, True], [False, True], [False, True],
                                                             [False, False]]  # fmt: skip
     vertices, counts, inc = polygon_areas([SQUARE], [True])
     areas = FenceAreas(vertices, counts, inc, np.array([[0.0, 8.0]]), np.array([1.0]), np.array([False]))
