@@ -50,6 +50,14 @@ class TlogWriter:
         if not self._f.closed:
             self._f.flush()
 
+    def erase(self) -> None:
+        """Empty the file (LOG_ERASE); recording goes on from its start."""
+        if not self._f.closed:
+            self._f.flush()
+            self._f.seek(0)
+            self._f.truncate()
+            self.frames = 0
+
     def close(self) -> None:
         if not self._f.closed:
             self._f.close()

@@ -26,7 +26,7 @@ from flycam_sitl.adapters.mavlink.params import ParamTable
 from flycam_sitl.adapters.mavlink.telemetry import Snapshot, StreamTable
 from flycam_sitl.apps.sitl.arrays import FleetArrays
 from flycam_sitl.apps.sitl.capabilities import CAPABILITIES
-from flycam_sitl.apps.sitl.capabilities.base import Router
+from flycam_sitl.apps.sitl.capabilities.base import Capability, Router
 from flycam_sitl.apps.sitl.capabilities.mission import MissionCapability
 from flycam_sitl.apps.sitl.capabilities.offboard import OffboardCapability
 from flycam_sitl.apps.sitl.capabilities.peers import PeerCapability
@@ -108,6 +108,7 @@ class Vehicle:
         self.mission = self.mission_protocol.store
         self.offboard = next(c for c in caps if isinstance(c, OffboardCapability))
         self.peers = next(c for c in caps if isinstance(c, PeerCapability))
+        self._tickers = [c for c in caps if type(c).tick is not Capability.tick]  # 10 Hz timers (mission, logs)
         self._announced = self._status()
 
     # ================================================================ identity
@@ -272,5 +273,6 @@ class Vehicle:
         self.personality.housekeeping(t)
         self.was_landed = landed
         self.landed_state = self.personality.landed_state(landed)
-        self.mission_protocol.tick(t)
+        for cap in self._tickers:
+            cap.tick(t)
         self.announce()

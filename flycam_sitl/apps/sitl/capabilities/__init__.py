@@ -9,6 +9,7 @@ from flycam_sitl.apps.sitl.capabilities.actions import ActionCapability
 from flycam_sitl.apps.sitl.capabilities.base import Capability
 from flycam_sitl.apps.sitl.capabilities.commands import CommandCapability
 from flycam_sitl.apps.sitl.capabilities.datastreams import DataStreamCapability
+from flycam_sitl.apps.sitl.capabilities.logs import LogCapability
 from flycam_sitl.apps.sitl.capabilities.mission import MissionCapability
 from flycam_sitl.apps.sitl.capabilities.modes import ModeCapability
 from flycam_sitl.apps.sitl.capabilities.offboard import OffboardCapability
@@ -24,6 +25,7 @@ CAPABILITIES: list[type[Capability]] = [
     ModeCapability,
     ParamCapability,
     MissionCapability,
+    LogCapability,
     OffboardCapability,
     StreamCapability,
     DataStreamCapability,

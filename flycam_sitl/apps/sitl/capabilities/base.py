@@ -88,3 +88,7 @@ class Capability:
 
     def register(self, router: Router) -> None:
         raise NotImplementedError
+
+    def tick(self, t: float) -> None:
+        """The vehicle's 10 Hz timers (called only for capabilities that override it)."""
+        return None
