@@ -1,0 +1,34 @@
+"""MAVSDK's geofence flow with both MAVSDK flavours (subprocess clients) against PX4's geofence in the SITL."""
+
+from __future__ import annotations
+
+import pytest
+from sitl_gcs import fleet_ports
+from test_sitl_clients import _free_tcp, _run_client
+
+from flycam_sitl.adapters.mavlink.fence import FENCE
+from flycam_sitl.apps.sitl import Fleet, FleetConfig
+
+pytestmark = pytest.mark.slow
+
+
+def test_native_mavsdk_geofence_upload_download_clear():
+    ports = fleet_ports(1)
+    with Fleet(FleetConfig(vehicles=1, speed=2.0, **ports)) as fleet:
+        r = _run_client(["client_px4_geofence_native.py", str(ports["base_port"])])
+        assert r["downloaded"] == [1, 1, 4] and abs(r["circle_radius"] - 5.0) < 1e-6
+        assert r["bad_upload"] != "accepted" and r["after_bad"] == 1  # a 2-vertex polygon: MISSION_ACK error
+        assert r["after_clear"] == [0, 0]
+        assert fleet.vehicles[0].mission.count(FENCE) == 0 and fleet.vehicles[0].personality.geofence.areas.empty
+
+
+def test_grpc_mavsdk_geofence_flow_holds_at_the_fence():
+    ports = fleet_ports(1)
+    with Fleet(FleetConfig(vehicles=1, speed=2.0, **ports)) as fleet:
+        r = _run_client(["client_px4_geofence_grpc.py", str(ports["base_port"]), str(_free_tcp())], timeout=180)
+        assert r["downloaded"] == [1, 1, 4]
+        assert "Geofence violation" in r["texts"] and "Failsafe activated: geofence breach, hold" in r["texts"]
+        # the polygon ends 7.4 m east of home; Hold brakes from 5 m/s in about 6 m (PX4: v^2/2a + va/2j), short of 20 m
+        assert "HOLD" in r["mode"] and 7.0 < r["stopped_east"] < 16.0
+        assert r["after_clear"] == [0, 0]
+        assert fleet.vehicles[0].mission.count(FENCE) == 0
