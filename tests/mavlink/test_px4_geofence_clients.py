@@ -1,4 +1,5 @@
-"""MAVSDK's geofence flow with both MAVSDK flavours (subprocess clients) against PX4's geofence in the SITL."""
+"""MAVSDK's geofence flow with both MAVSDK flavours and its log_files flow (native) against the SITL (subprocess
+clients)."""
 
 from __future__ import annotations
 
@@ -32,3 +33,17 @@ def test_grpc_mavsdk_geofence_flow_holds_at_the_fence():
         assert "HOLD" in r["mode"] and 7.0 < r["stopped_east"] < 16.0
         assert r["after_clear"] == [0, 0]
         assert fleet.vehicles[0].mission.count(FENCE) == 0
+
+
+def test_native_mavsdk_log_download_with_and_without_tlog(tmp_path):
+    ports = fleet_ports(1)
+    with Fleet(FleetConfig(vehicles=1, speed=2.0, **ports)):
+        r = _run_client(["client_px4_logs_native.py", str(ports["base_port"]), str(tmp_path)])
+        assert "NO_LOGFILES" in r["error"]  # LOG_ENTRY num_logs 0 answered (no answer would be TIMEOUT)
+    ports = fleet_ports(1)
+    with Fleet(FleetConfig(vehicles=1, speed=2.0, tlog_dir=tmp_path / "tlogs", **ports)):
+        r = _run_client(["client_px4_logs_native.py", str(ports["base_port"]), str(tmp_path)])
+        ((log_id, size),) = r["entries"]
+        assert log_id == 0 and size > 1000 and r["results"] == ["SUCCESS"]
+        got = (tmp_path / "log-0.bin").read_bytes()
+        assert got == (tmp_path / "tlogs" / "vehicle_001.tlog").read_bytes()[:size] and len(got) == size
