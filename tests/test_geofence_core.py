@@ -56,3 +56,6 @@ def test_cylinder_and_braking_points() -> None:
     stop = braking_points(np.array([[1.0, 2.0, -3.0]]), np.array([[3.0, 4.0, 2.0]]), 5.0, 4.0)
     # speed 5 m/s at 5 m/s^2: 2.5 m along (0.6, 0.8); 2 m/s down at 4 m/s^2: 0.5 m
     assert np.allclose(stop, [[1.0 + 1.5, 2.0 + 2.0, -2.5]])
+    # with a jerk of 2 m/s^3 the deceleration ramps up for 2.5 s: v a / 2j = 5 * 5 / 4 = 6.25 m more (0.6, 0.8)
+    stop = braking_points(np.zeros((1, 3)), np.array([[3.0, 4.0, 0.0]]), 5.0, 4.0, jerk=2.0)
+    assert np.allclose(stop, [[0.6 * 8.75, 0.8 * 8.75, 0.0]])

@@ -11,6 +11,7 @@ every point.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -111,11 +112,15 @@ def cylinder_breached(offsets: Floats, max_hor: float, max_ver: float) -> tuple[
     return np.asarray(hor_bad, dtype=np.bool_), np.asarray(ver_bad, dtype=np.bool_)
 
 
-def braking_points(position: Floats, velocity: Floats, acc_hor: float, acc_ver: float) -> Floats:
-    """(B, 3): where a vehicle at ``position`` moving at ``velocity`` (NED) stops with constant decelerations
-    (v |v| / 2a per horizontal speed and vertically): the test point of PX4's GF_PREDICT."""
+def braking_points(position: Floats, velocity: Floats, acc_hor: float, acc_ver: float,
+                   jerk: float = math.inf) -> Floats:
+    """(B, 3): where a vehicle at ``position`` moving at ``velocity`` (NED) comes to rest braking at ``acc_hor``
+    (along its horizontal velocity) and ``acc_ver`` with the deceleration ramped up at ``jerk``:
+    v |v| / 2a + v a / 2j, the stopping point of a jerk-limited brake (PX4's Hold) and the test point of GF_PREDICT."""
+    a_h, a_v = max(acc_hor, 1e-3), max(acc_ver, 1e-3)
+    j = max(jerk, 1e-3)
     speed = np.hypot(velocity[:, 0], velocity[:, 1])
     out = position.astype(np.float64, copy=True)
-    out[:, :2] += velocity[:, :2] * (speed / (2.0 * max(acc_hor, 1e-3)))[:, None]
-    out[:, 2] += velocity[:, 2] * np.abs(velocity[:, 2]) / (2.0 * max(acc_ver, 1e-3))
+    out[:, :2] += velocity[:, :2] * (speed / (2.0 * a_h) + a_h / (2.0 * j))[:, None]
+    out[:, 2] += velocity[:, 2] * (np.abs(velocity[:, 2]) / (2.0 * a_v) + a_v / (2.0 * j))
     return out

@@ -67,9 +67,9 @@ def set_param(gcs: MockGCS, fleet: Any, name: str, value: float) -> None:
     gcs.wait(lambda: fleet.vehicles[0].params[name] == value, 3, f"{name} set")
 
 
-def fly_east(gcs: MockGCS, fleet: Any, east: float, alt: float = 3.0) -> None:
-    """Arm, take off to ``alt``, then DO_REPOSITION to ``east`` m east of home at that altitude, at 2 m/s (Hold
-    brakes in v^2/2a + va/2j: 1.4 m)."""
+def fly_east(gcs: MockGCS, fleet: Any, east: float, alt: float = 3.0, speed: float = 2.0) -> None:
+    """Arm, take off to ``alt``, then DO_REPOSITION to ``east`` m east of home at that altitude and ``speed`` (Hold
+    brakes in v^2/2a + va/2j: 1.4 m from 2 m/s)."""
     v = fleet.vehicles[0]
     gcs.wait_heartbeat(1)
     assert gcs.arm(1) == 0
@@ -78,7 +78,7 @@ def fly_east(gcs: MockGCS, fleet: Any, east: float, alt: float = 3.0) -> None:
     gcs.wait(lambda: fleet.arrays.position(0)[2] < -(alt - 0.3), 20, "takeoff")
     f = v.local_frame
     lat, lon = offset_to_latlon(f.lat0, f.lon0, f.north0, f.east0 + east)
-    assert gcs.command(1, mavlink.MAV_CMD_DO_REPOSITION, 2.0, 1, 0, math.nan, lat, lon, v.home_alt + alt) == 0
+    assert gcs.command(1, mavlink.MAV_CMD_DO_REPOSITION, speed, 1, 0, math.nan, lat, lon, v.home_alt + alt) == 0
 
 
 def texts(gcs: MockGCS, needle: str) -> list[str]:
@@ -200,3 +200,15 @@ def test_cleared_fence_does_nothing_and_arming_is_refused_outside(make_fleet) ->
     gcs.wait(lambda: texts(gcs, "Preflight Fail: Vehicle outside geofence"), 3, "arming refusal text")
     set_param(gcs, fleet, "GF_ACTION", 0)  # GF_ACTION None: no geofence check at all
     assert gcs.arm(1) == 0
+
+
+def test_gf_predict_breaches_at_the_braking_point_and_stops_inside(make_fleet) -> None:
+    fleet, gcs, _ = make_fleet(1, speed=4.0)
+    gcs.wait_heartbeat(1)
+    set_param(gcs, fleet, "GF_PREDICT", 1)
+    set_param(gcs, fleet, "GF_MAX_HOR_DIST", 12.0)
+    fly_east(gcs, fleet, 30.0, speed=5.0)
+    gcs.wait(lambda: texts(gcs, "Maximum distance from home reached"), 20, "predicted breach")
+    assert fleet.arrays.position(0)[1] < 9.0  # the 5 m/s vehicle would stop 6 m on: breached early
+    gcs.wait(lambda: fleet.vehicles[0].failsafe and abs(fleet.arrays.state.v[0, 1]) < 0.05, 10, "stopped")
+    assert 10.0 < fleet.arrays.position(0)[1] < 12.5  # Hold stops about at the limit (PX4's GF_PREDICT intent)

@@ -2,7 +2,8 @@
 around home (GF_MAX_HOR_DIST, GF_MAX_VER_DIST), enforced with GF_ACTION through PX4Failsafe.failsafe_action.
 
 As PX4's navigator (geofence.cpp) and commander: the check runs at 10 Hz (the vehicle's timers; PX4 every 200 ms)
-on the position (GF_PREDICT = 1: on the point where the vehicle would stop braking at MPC_ACC_HOR / MPC_ACC_DOWN_MAX)
+on the position (GF_PREDICT = 1: on the point where the vehicle would stop braking at MPC_ACC_HOR / MPC_ACC_DOWN_MAX
+and MPC_JERK_AUTO, where Hold stops it)
 and only while GF_ACTION is not None; a breach while armed says why (critical STATUSTEXT "Maximum distance from home
 reached (GF_MAX_HOR_DIST)", "Maximum altitude above home reached (GF_MAX_VER_DIST)", "Geofence violation" for an
 area) and takes the action once: Warning nothing more, Hold / Return / Land switch mode with the failsafe flag,
@@ -15,6 +16,7 @@ acknowledged (as PX4). The batched geometry is core/geofence.py.
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -126,7 +128,7 @@ class GeofenceMonitor:
         x = st.x[b : b + 1]
         if self._param("GF_PREDICT", 0) >= 1:
             acc_hor, acc_down = self._param("MPC_ACC_HOR", 3.0), self._param("MPC_ACC_DOWN_MAX", 3.0)
-            x = braking_points(x, st.v[b : b + 1], acc_hor, acc_down)
+            x = braking_points(x, st.v[b : b + 1], acc_hor, acc_down, self._param("MPC_JERK_AUTO", math.inf))
         hor, ver = cylinder_breached(x, self._param("GF_MAX_HOR_DIST", 0), self._param("GF_MAX_VER_DIST", 0))
         area = fence_breached(x[:, :2], self.areas) if not self.areas.empty else np.zeros(1, dtype=bool)
         return Breach(bool(hor[0]), bool(ver[0]), bool(area[0]))
