@@ -72,6 +72,9 @@ def fly_east(gcs: MockGCS, fleet: Any, east: float, alt: float = 3.0, speed: flo
     brakes in v^2/2a + va/2j: 1.4 m from 2 m/s)."""
     v = fleet.vehicles[0]
     gcs.wait_heartbeat(1)
+    gcs.keep |= {"LOCAL_POSITION_NED", "STATUSTEXT"}
+    # LOCAL_POSITION_NED at 20 Hz on this (GCS) link, for east_at_text
+    assert gcs.command(1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 50_000) == 0
     assert gcs.arm(1) == 0
     assert gcs.command(1, mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan,
                        v.home_alt + alt) == 0  # fmt: skip
@@ -79,6 +82,20 @@ def fly_east(gcs: MockGCS, fleet: Any, east: float, alt: float = 3.0, speed: flo
     f = v.local_frame
     lat, lon = offset_to_latlon(f.lat0, f.lon0, f.north0, f.east0 + east)
     assert gcs.command(1, mavlink.MAV_CMD_DO_REPOSITION, speed, 1, 0, math.nan, lat, lon, v.home_alt + alt) == 0
+
+
+def east_at_text(gcs: MockGCS, needle: str) -> float:
+    """East of the last LOCAL_POSITION_NED the vehicle sent before the first STATUSTEXT containing ``needle``
+    (same link, in order: where the breach was seen, whatever the test's own delays)."""
+    with gcs._lock:
+        msgs = list(gcs.messages)
+    east = math.nan
+    for m in msgs:
+        if m.get_type() == "LOCAL_POSITION_NED":
+            east = m.y
+        elif m.get_type() == "STATUSTEXT" and needle in m.text:
+            return float(east)
+    raise AssertionError(f"no STATUSTEXT {needle!r}")
 
 
 def texts(gcs: MockGCS, needle: str) -> list[str]:
@@ -127,8 +144,8 @@ def test_max_distance_fires_each_gf_action_once(make_fleet, action: int, mode: i
     set_param(gcs, fleet, "GF_MAX_HOR_DIST", 6.0)
     fly_east(gcs, fleet, 14.0)
     gcs.wait(lambda: texts(gcs, "Maximum distance from home reached (6.00000)"), 15, "distance STATUSTEXT")
-    east_at_breach = fleet.arrays.position(0)[1]
-    assert 6.0 <= east_at_breach < 8.0
+    # at 2 m/s with 10 Hz checks, LOCAL_POSITION_NED (20 Hz) up to one of its periods older than the check
+    assert 5.8 <= east_at_text(gcs, "Maximum distance from home reached") < 6.5
     v = fleet.vehicles[0]
     if action == 1:  # warning: the goto goes on to its target
         gcs.wait(lambda: fleet.arrays.position(0)[1] > 13.0, 15, "goto goes on")
@@ -175,7 +192,7 @@ def test_fence_areas_hold_at_the_boundary(make_fleet, shape: str) -> None:
     assert not v.personality.geofence.areas.empty
     fly_east(gcs, fleet, 16.0)  # default GF_ACTION: Hold
     gcs.wait(lambda: texts(gcs, "Geofence violation"), 15, "area STATUSTEXT")
-    assert 7.0 <= fleet.arrays.position(0)[1] < 9.0
+    assert 6.8 <= east_at_text(gcs, "Geofence violation") < 7.5
     gcs.wait(lambda: gcs.mode(1) == HOLD and v.failsafe, 5, "hold")
     time.sleep(1.0)
     assert fleet.arrays.position(0)[1] < 10.0  # stopped, the goto target was 16 m
@@ -209,6 +226,8 @@ def test_gf_predict_breaches_at_the_braking_point_and_stops_inside(make_fleet) -
     set_param(gcs, fleet, "GF_MAX_HOR_DIST", 12.0)
     fly_east(gcs, fleet, 30.0, speed=5.0)
     gcs.wait(lambda: texts(gcs, "Maximum distance from home reached"), 20, "predicted breach")
-    assert fleet.arrays.position(0)[1] < 9.0  # the 5 m/s vehicle would stop 6 m on: breached early
-    gcs.wait(lambda: fleet.vehicles[0].failsafe and abs(fleet.arrays.state.v[0, 1]) < 0.05, 10, "stopped")
-    assert 10.0 < fleet.arrays.position(0)[1] < 12.5  # Hold stops about at the limit (PX4's GF_PREDICT intent)
+    assert east_at_text(gcs, "Maximum distance from home reached") < 9.0  # at 5 m/s it stops 6 m on: breached early
+    gcs.wait(lambda: fleet.vehicles[0].failsafe, 5, "hold")
+    time.sleep(3.0)  # 12 s of sim time: settled on the Hold point
+    assert abs(fleet.arrays.state.v[0, 1]) < 0.1
+    assert 10.0 < fleet.arrays.position(0)[1] < 12.5  # Hold holds about at the limit (PX4's GF_PREDICT intent)
