@@ -228,6 +228,6 @@ def test_gf_predict_breaches_at_the_braking_point_and_stops_inside(make_fleet) -
     gcs.wait(lambda: texts(gcs, "Maximum distance from home reached"), 20, "predicted breach")
     assert east_at_text(gcs, "Maximum distance from home reached") < 9.0  # at 5 m/s it stops 6 m on: breached early
     gcs.wait(lambda: fleet.vehicles[0].failsafe, 5, "hold")
-    time.sleep(3.0)  # 12 s of sim time: settled on the Hold point
-    assert abs(fleet.arrays.state.v[0, 1]) < 0.1
-    assert 10.0 < fleet.arrays.position(0)[1] < 12.5  # Hold holds about at the limit (PX4's GF_PREDICT intent)
+    # Hold settles about at the limit (PX4's GF_PREDICT intent; without it 16.5 m, tests above)
+    gcs.wait(lambda: abs(fleet.arrays.state.v[0, 1]) < 0.05 and 10.0 < fleet.arrays.position(0)[1] < 12.5, 30,
+             "held at the limit")  # fmt: skip
