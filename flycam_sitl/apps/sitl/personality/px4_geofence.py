@@ -123,6 +123,8 @@ class GeofenceMonitor:
     def check(self) -> Breach:
         """Breaches of the test point (the position, or the braking point with GF_PREDICT) now."""
         v = self.p.v
+        if self.areas.empty and self._param("GF_MAX_HOR_DIST", 0) <= 0 and self._param("GF_MAX_VER_DIST", 0) <= 0:
+            return Breach()  # nothing to check (the default): no array work in the 10 Hz tick
         st = v.arrays.state
         b = v.index
         x = st.x[b : b + 1]
