@@ -10,6 +10,7 @@ from flycam_sitl.apps.sitl.capabilities.base import Capability
 from flycam_sitl.apps.sitl.capabilities.commands import CommandCapability
 from flycam_sitl.apps.sitl.capabilities.datastreams import DataStreamCapability
 from flycam_sitl.apps.sitl.capabilities.failure import FailureCapability
+from flycam_sitl.apps.sitl.capabilities.logs import LogCapability
 from flycam_sitl.apps.sitl.capabilities.manual import ManualControlCapability
 from flycam_sitl.apps.sitl.capabilities.mission import MissionCapability
 from flycam_sitl.apps.sitl.capabilities.modes import ModeCapability
@@ -27,6 +28,7 @@ CAPABILITIES: list[type[Capability]] = [
     ModeCapability,
     ParamCapability,
     MissionCapability,
+    LogCapability,
     OffboardCapability,
     StreamCapability,
     DataStreamCapability,

@@ -22,6 +22,7 @@ from flycam_sitl.apps.sitl.parameters import airframe_specs
 from flycam_sitl.apps.sitl.personality.px4_battery import battery_failsafe, battery_specs
 from flycam_sitl.apps.sitl.personality.px4_envelope import PX4_ENVELOPE_MAP, envelope_specs
 from flycam_sitl.apps.sitl.personality.px4_flight import RtlPhase
+from flycam_sitl.apps.sitl.personality.px4_geofence import GEOFENCE_PARAMS
 from flycam_sitl.apps.sitl.personality.px4_manual import MANUAL_PARAMS, PX4Manual
 from flycam_sitl.apps.sitl.personality.px4_mission import MissionPhase
 from flycam_sitl.apps.sitl.personality.px4_params import PX4_PARAMS
@@ -40,8 +41,8 @@ class PX4(PX4Manual, PX4Tasks):
     @staticmethod
     def param_specs(airframe: Airframe) -> list[ParamSpec]:
         own = {s.name for s in PX4_PARAMS}
-        return (list(PX4_PARAMS) + MANUAL_PARAMS + envelope_specs(airframe, own) + airframe_specs(airframe)
-                + battery_specs(airframe))
+        return (list(PX4_PARAMS) + MANUAL_PARAMS + GEOFENCE_PARAMS + envelope_specs(airframe, own)
+                + airframe_specs(airframe) + battery_specs(airframe))
 
     @property
     def initial_mode(self) -> enum.Enum:
@@ -120,6 +121,8 @@ class PX4(PX4Manual, PX4Tasks):
         if not v.landed():
             v.say(mavlink.MAV_SEVERITY_CRITICAL, "Arming denied: not landed")
             return cmds.DENIED
+        if (refused := self.geofence.arming_refused()) is not None:
+            return refused
         if v.mode in _FLIGHT_TASKS:
             v.mode = FlightMode.HOLD
         if v.mode is FlightMode.OFFBOARD and not v.setpoint_fresh():
@@ -128,6 +131,7 @@ class PX4(PX4Manual, PX4Tasks):
         return self.manual_arming_refused()
 
     def on_disarmed(self) -> None:
+        self.geofence.disarmed()
         self.leave_mission(FlightMode.HOLD)
         if self.v.mode in _FLIGHT_TASKS:
             self.v.mode = FlightMode.HOLD
@@ -146,6 +150,7 @@ class PX4(PX4Manual, PX4Tasks):
         battery_failsafe(self)  # COM_LOW_BAT_ACT (px4_battery.py)
         self.manual_tick(t)  # RC loss (NAV_RCL_ACT), stick modes
         self.position_loss()  # injected GPS failure
+        self.geofence.tick()
         if v.mode is FlightMode.OFFBOARD and self.offboard_lost():
             self.offboard_failsafe()
         elif v.mode is FlightMode.MISSION:
