@@ -23,6 +23,7 @@ from flycam_sitl.apps.sitl.parameters import AIRFRAME_PARAMS
 from flycam_sitl.apps.sitl.personality import PERSONALITIES, PX4
 from flycam_sitl.apps.sitl.personality.px4_battery import battery_specs
 from flycam_sitl.apps.sitl.personality.px4_flight import RtlPhase
+from flycam_sitl.apps.sitl.personality.px4_geofence import GEOFENCE_PARAMS
 from flycam_sitl.apps.sitl.personality.px4_manual import MANUAL_PARAMS
 from flycam_sitl.apps.sitl.personality.px4_params import PX4_PARAMS
 from flycam_sitl.apps.sitl.world import world_params
@@ -149,6 +150,8 @@ def test_vehicle_routing_table_and_personality():
             m.MAVLINK_MSG_ID_MISSION_ACK, m.MAVLINK_MSG_ID_PING, m.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL,
             m.MAVLINK_MSG_ID_REQUEST_DATA_STREAM,  # registered for every vehicle; PX4 ignores it (no stream groups)
             m.MAVLINK_MSG_ID_MISSION_SET_CURRENT,
+            m.MAVLINK_MSG_ID_LOG_REQUEST_LIST, m.MAVLINK_MSG_ID_LOG_REQUEST_DATA, m.MAVLINK_MSG_ID_LOG_ERASE,
+            m.MAVLINK_MSG_ID_LOG_REQUEST_END,  # capabilities/logs.py
         }  # fmt: skip
         assert routes[mavlink.MAVLINK_MSG_ID_TIMESYNC].target is Target.NONE
         assert routes[mavlink.MAVLINK_MSG_ID_HEARTBEAT].target is Target.NONE  # the clients' types (peers)
@@ -173,7 +176,8 @@ def test_vehicle_routing_table_and_personality():
         world = {s.name for s in world_params(WorldSpec())}  # SIM_*: the vehicle's world (docs/world.md)
         battery = {s.name for s in battery_specs(fleet.airframe) + sim_battery_params(fleet.config)}  # BAT1_*
         manual = {s.name for s in MANUAL_PARAMS}  # personality/px4_manual.py (sticks, RC loss, SYS_FAILURE_EN)
-        assert names == {s.name for s in PX4_PARAMS} | envelope | set(AIRFRAME_PARAMS) | world | battery | manual
+        fence = {s.name for s in GEOFENCE_PARAMS}  # personality/px4_geofence.py
+        assert names == {s.name for s in PX4_PARAMS} | envelope | set(AIRFRAME_PARAMS) | world | battery | manual | fence
         assert "COM_OF_LOSS_T" in names
 
 
