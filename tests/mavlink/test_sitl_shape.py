@@ -177,7 +177,8 @@ def test_vehicle_routing_table_and_personality():
         battery = {s.name for s in battery_specs(fleet.airframe) + sim_battery_params(fleet.config)}  # BAT1_*
         manual = {s.name for s in MANUAL_PARAMS}  # personality/px4_manual.py (sticks, RC loss, SYS_FAILURE_EN)
         fence = {s.name for s in GEOFENCE_PARAMS}  # personality/px4_geofence.py
-        assert names == {s.name for s in PX4_PARAMS} | envelope | set(AIRFRAME_PARAMS) | world | battery | manual | fence
+        features = world | battery | manual | fence
+        assert names == {s.name for s in PX4_PARAMS} | envelope | set(AIRFRAME_PARAMS) | features
         assert "COM_OF_LOSS_T" in names
 
 
