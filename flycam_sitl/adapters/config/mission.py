@@ -15,28 +15,16 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from flycam_sitl.adapters.config.formation import FormationSpec, check_slots, formation_section
 from flycam_sitl.adapters.config.toml_fields import ConfigError, Table, load_versioned, resolve_relative
 from flycam_sitl.adapters.config.world import WorldSpec, world_section
 from flycam_sitl.core.camera import CameraModel
-from flycam_sitl.core.formation import FormationParams, table_one_offsets
+from flycam_sitl.core.formation import FormationParams
 from flycam_sitl.core.target import TRAJECTORIES, TargetTrajectory
 
 F64 = NDArray[np.float64]
 
 FORMAT_VERSION = 1
-
-
-@dataclass(frozen=True)
-class FormationSpec:
-    """Table I: N cameras on a circle of radius L at altitude H around the target."""
-
-    cameras: int
-    radius_m: float
-    altitude_m: float
-
-    def offsets(self) -> F64:
-        """(N, 3) slots x_f in the target frame (NED, z = -H)."""
-        return table_one_offsets(self.cameras, self.radius_m, self.altitude_m)
 
 
 @dataclass(frozen=True)
@@ -188,17 +176,6 @@ def _general(root: Table) -> _General:
     return general
 
 
-def _formation(root: Table) -> FormationSpec:
-    f = root.table("formation")
-    formation = FormationSpec(
-        cameras=f.integer("cameras", ge=1, le=64),
-        radius_m=f.number("radius_m", gt=0.0),
-        altitude_m=f.number("altitude_m", gt=0.0),
-    )
-    f.finish()
-    return formation
-
-
 def _target(root: Table) -> TargetTrajectory:
     t = root.table("target")
     kind = t.string("trajectory", choices=TRAJECTORIES)
@@ -297,7 +274,7 @@ def load_mission(path: str | Path) -> Mission:
     path = Path(path)
     root = load_versioned(path, FORMAT_VERSION)
     general = _general(root)
-    formation = _formation(root)
+    formation = formation_section(root)
     target = _target(root)
     camera = _camera(root)
     sensing, rho = _sensing(root)
@@ -307,6 +284,7 @@ def load_mission(path: str | Path) -> Mission:
     world = world_section(root)
     root.finish()
     _check_consistency(path, general, law, formation, init)
+    check_slots(path, formation, law.l_r)
     for obj, prefix in ((target, "target"), (camera, "camera")):
         problems = obj.validate()
         if problems:
