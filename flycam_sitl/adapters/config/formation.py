@@ -1,4 +1,4 @@
-"""The ``[formation]`` table of a mission: Table I's ring of N cameras, or a lattice of N cameras (docs/mission-format.md).
+"""The ``[formation]`` table of a mission: Table I's ring of N cameras or a lattice (docs/mission-format.md).
 
 ``shape = "ring"`` (the default, Table I): ``cameras`` on a circle of ``radius_m`` at ``altitude_m``.
 ``shape = "lattice"``: ``layers`` grids of ``columns`` x rows slots ``spacing_m`` apart, the lowest at ``altitude_m``,

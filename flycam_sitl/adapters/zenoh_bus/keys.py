@@ -1,24 +1,32 @@
-"""Zenoh key layout of a fleet (documented in docs/zenoh.md).
+"""Zenoh key layout of a fleet (documented in docs/zenoh.md): agent states by spatial cell.
 
-Data keys (samples carry the binary payloads of :mod:`flycam_sitl.adapters.zenoh_bus.codec`)::
+Space (the mission frame, NED, m) is cut into cubic cells of size ``rho`` (the law's neighbourhood radius, so a
+camera's neighbours are in the <= 27 cells around it); cell ``(ix, iy, iz) = floor(x / rho)``. Data keys (samples
+carry the binary payloads of :mod:`flycam_sitl.adapters.zenoh_bus.codec`)::
 
-    flycam/<fleet>/agent/<id>/state     AgentState of agent <id> (0-based camera index), ~1/dk Hz
-    flycam/<fleet>/target/state         TargetState of the tracked target, >= 25 Hz
+    flycam/<fleet>/cell/<ix>/<iy>/<iz>/agent/<id>     AgentState of agent <id> (0-based camera index), ~1/dk Hz
+    flycam/<fleet>/target/state                       TargetState of the tracked target, >= 25 Hz
 
 Liveliness tokens (a leading ``@`` keeps them out of ``*``/``**`` matches on data keys)::
 
-    @flycam/<fleet>/alive/agent/<id>    declared by agent <id> while its process runs
-    @flycam/<fleet>/alive/target        declared by the target process
+    @flycam/<fleet>/alive/cell/<ix>/<iy>/<iz>/agent/<id>   declared by agent <id> for the cell it publishes in
+    @flycam/<fleet>/alive/target                           declared by the target process
 
-``<fleet>`` is one key chunk: letters, digits, ``_`` and ``-`` only.
+``<fleet>`` is one key chunk: letters, digits, ``_`` and ``-`` only. Cell indices are integers (``-3`` is one chunk).
+An agent subscribes to the cells within rho (plus a margin) of itself: :func:`cells_near`.
 """
 
 from __future__ import annotations
 
+import math
 import re
+from collections.abc import Sequence
 
 DEFAULT_FLEET = "default"
 _CHUNK = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
+MAX_CELL = 10**6  # |index| bound: a key outside it is not one of ours
+
+Cell = tuple[int, int, int]
 
 
 def check_fleet(fleet: str) -> str:
@@ -28,39 +36,96 @@ def check_fleet(fleet: str) -> str:
     return fleet
 
 
-def agent_state(fleet: str, agent_id: int) -> str:
-    return f"flycam/{check_fleet(fleet)}/agent/{int(agent_id)}/state"
+def _cell_chunks(cell: Cell) -> str:
+    return f"{int(cell[0])}/{int(cell[1])}/{int(cell[2])}"
+
+
+def cell_of(x: Sequence[float], size: float) -> Cell:
+    """The cell of a position (m) for cells of ``size`` (m)."""
+    return (math.floor(x[0] / size), math.floor(x[1] / size), math.floor(x[2] / size))
+
+
+def cell_distance(x: Sequence[float], cell: Cell, size: float) -> float:
+    """Distance (m) from ``x`` to the nearest point of ``cell`` (0 inside it)."""
+    d2 = 0.0
+    for k in range(3):
+        lo = cell[k] * size
+        gap = max(lo - x[k], 0.0, x[k] - (lo + size))
+        d2 += gap * gap
+    return math.sqrt(d2)
+
+
+def cells_near(x: Sequence[float], radius: float, size: float) -> set[Cell]:
+    """Every cell with a point within ``radius`` of ``x``."""
+    lo = [math.floor((x[k] - radius) / size) for k in range(3)]
+    hi = [math.floor((x[k] + radius) / size) for k in range(3)]
+    return {(i, j, k) for i in range(lo[0], hi[0] + 1) for j in range(lo[1], hi[1] + 1)
+            for k in range(lo[2], hi[2] + 1) if cell_distance(x, (i, j, k), size) <= radius}  # fmt: skip
+
+
+def agent_state(fleet: str, cell: Cell, agent_id: int) -> str:
+    return f"flycam/{check_fleet(fleet)}/cell/{_cell_chunks(cell)}/agent/{int(agent_id)}"
+
+
+def agent_state_in(fleet: str, cell: Cell) -> str:
+    """Every agent's state published in ``cell``."""
+    return f"flycam/{check_fleet(fleet)}/cell/{_cell_chunks(cell)}/agent/*"
 
 
 def agent_state_all(fleet: str) -> str:
-    return f"flycam/{check_fleet(fleet)}/agent/*/state"
+    """Every agent's state, whatever its cell (the target, the view, `fly`'s recorder)."""
+    return f"flycam/{check_fleet(fleet)}/cell/*/*/*/agent/*"
 
 
 def target_state(fleet: str) -> str:
     return f"flycam/{check_fleet(fleet)}/target/state"
 
 
-def agent_alive(fleet: str, agent_id: int) -> str:
-    return f"@flycam/{check_fleet(fleet)}/alive/agent/{int(agent_id)}"
+def agent_alive(fleet: str, cell: Cell, agent_id: int) -> str:
+    return f"@flycam/{check_fleet(fleet)}/alive/cell/{_cell_chunks(cell)}/agent/{int(agent_id)}"
+
+
+def agent_alive_in(fleet: str, cell: Cell) -> str:
+    return f"@flycam/{check_fleet(fleet)}/alive/cell/{_cell_chunks(cell)}/agent/*"
 
 
 def agent_alive_all(fleet: str) -> str:
-    return f"@flycam/{check_fleet(fleet)}/alive/agent/*"
+    return f"@flycam/{check_fleet(fleet)}/alive/cell/*/*/*/agent/*"
 
 
 def target_alive(fleet: str) -> str:
     return f"@flycam/{check_fleet(fleet)}/alive/target"
 
 
-def agent_id_from_key(key: str) -> int | None:
-    """The agent id in an agent state or liveliness key, or None if ``key`` is not one."""
+def _int_chunk(chunk: str, bound: int) -> int | None:
+    digits = chunk[1:] if chunk.startswith("-") else chunk
+    if not digits.isdigit() or len(digits) > 7:
+        return None
+    value = int(chunk)
+    return value if abs(value) <= bound else None
+
+
+def parse_agent_key(key: str) -> tuple[int, Cell] | None:
+    """(agent id, cell) of an agent state or liveliness key, or None if ``key`` is not one."""
     parts = str(key).split("/")
-    if len(parts) == 5 and parts[0] == "flycam" and parts[2] == "agent" and parts[4] == "state":
-        chunk = parts[3]
-    elif len(parts) == 5 and parts[0] == "@flycam" and parts[2] == "alive" and parts[3] == "agent":
-        chunk = parts[4]
+    if len(parts) == 8 and parts[0] == "flycam" and parts[2] == "cell" and parts[6] == "agent":
+        rest = parts[3:6] + parts[7:]
+    elif len(parts) == 9 and parts[0] == "@flycam" and parts[2] == "alive" and parts[3] == "cell" \
+            and parts[7] == "agent":  # fmt: skip
+        rest = parts[4:7] + parts[8:]
     else:
         return None
-    if not chunk.isdigit() or len(chunk) > 6:
+    agent_id = _int_chunk(rest[3], 999_999)
+    if agent_id is None or agent_id < 0:
         return None
-    return int(chunk)
+    idx = [_int_chunk(c, MAX_CELL) for c in rest[:3]]
+    if idx[0] is None or idx[1] is None or idx[2] is None:
+        return None
+    return agent_id, (idx[0], idx[1], idx[2])
+
+
+def agent_id_from_key(key: str) -> int | None:
+    """The agent id in an agent state or liveliness key, or None if ``key`` is not one."""
+    parsed = parse_agent_key(key)
+    return None if parsed is None else parsed[0]
+

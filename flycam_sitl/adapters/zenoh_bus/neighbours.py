@@ -16,12 +16,13 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
-from flycam_sitl.adapters.zenoh_bus import codec, keys
+from flycam_sitl.adapters.zenoh_bus import cells, codec, keys
+from flycam_sitl.adapters.zenoh_bus.cells import CellSubscriptions
 
 log = logging.getLogger(__name__)
 
@@ -70,6 +71,10 @@ class NeighbourTable:
         self._lock = threading.RLock()
         self._latest: dict[int, Received] = {}
         self._alive: dict[int, bool] = {}
+        self._tokens: dict[int, set[keys.Cell]] = {}
+        self._cells: CellSubscriptions | None = None
+        self._rho = self._cell_m = 0.0
+        self._followed: tuple[float, float, float] | None = None  # position of the last move of the subscriptions
         self.rejected = 0
         self.accepted = 0
         self._rl = RateLimitedLog(log)
@@ -79,17 +84,40 @@ class NeighbourTable:
         self.offer(str(sample.key_expr), sample.payload.to_bytes())
 
     def on_liveliness(self, sample: Any) -> None:
-        agent_id = keys.agent_id_from_key(str(sample.key_expr))
-        if agent_id is None or agent_id == self.own_id:
-            return
-        alive = sample.kind == _put_kind()
-        with self._lock:
-            self._alive[agent_id] = alive
-            if not alive:
-                self._latest.pop(agent_id, None)
-        log.info("neighbour %d %s", agent_id, "alive" if alive else "gone (liveliness withdrawn)")
+        parsed = keys.parse_agent_key(str(sample.key_expr))
+        if parsed is not None and parsed[0] != self.own_id:
+            self.token(parsed[0], parsed[1], sample.kind == put_kind())
 
     # -- plain API (also used by tests and in-process benchmarks) -------------------------------------------------
+    def token(self, agent_id: int, cell: keys.Cell, alive: bool) -> None:
+        """Agent ``agent_id``'s liveliness token in ``cell`` appeared (``alive``) or was withdrawn. An agent counts
+        as alive while one of its tokens is; when its last one goes it is gone (a crash, or it flew out of the cells
+        this table hears: either way no longer a neighbour) and its later samples are refused until a token is back."""
+        with self._lock:
+            held = self._tokens.setdefault(agent_id, set())
+            if alive:
+                held.add(cell)
+            else:
+                held.discard(cell)
+            was = self._alive.get(agent_id)
+            self._alive[agent_id] = bool(held)
+            if not held:
+                self._latest.pop(agent_id, None)
+        if was is not bool(held):
+            log.debug("neighbour %d %s", agent_id, "alive" if held else "gone (liveliness withdrawn or out of reach)")
+
+    def forget_cell(self, cell: keys.Cell) -> None:
+        """This table no longer hears ``cell``: agents known only by their token there become unknown (not dead:
+        when a token of theirs is heard again they count at once)."""
+        with self._lock:
+            for agent_id, held in list(self._tokens.items()):
+                if cell in held:
+                    held.discard(cell)
+                    if not held:
+                        del self._tokens[agent_id]
+                        self._alive.pop(agent_id, None)
+                        self._latest.pop(agent_id, None)
+
     def offer(self, key: str, payload: bytes) -> codec.AgentState | None:
         """Validate and store one sample; returns the stored state, or None (and logs) if it was rejected."""
         key_id = keys.agent_id_from_key(key)
@@ -147,17 +175,35 @@ class NeighbourTable:
         return [s.agent_id for s in self.present(now_sim)]
 
     @contextmanager
-    def attached(self, session: Any, fleet: str) -> Iterator[NeighbourTable]:
-        """Subscribe this table to the fleet's agent states and liveliness tokens for the block's duration."""
-        import zenoh
-
-        live = session.liveliness().declare_subscriber(keys.agent_alive_all(fleet), self.on_liveliness, history=True)
-        sub = session.declare_subscriber(keys.agent_state_all(fleet), self.on_sample, allowed_origin=zenoh.Locality.ANY)
+    def attached(self, session: Any, fleet: str, near: Sequence[float] | None = None, rho: float = 0.0,
+                 cell_m: float | None = None) -> Iterator[NeighbourTable]:  # fmt: skip
+        """Subscribe this table to agent states and liveliness tokens for the block's duration: of every cell
+        (``near`` None: the target, the view, recorders), or of the cells within ``rho`` of ``near`` (an agent;
+        cells of ``cell_m``, default rho), moved with :meth:`follow`."""
+        if near is None:
+            with cells.all_cells(session, fleet, self.on_sample, self.on_liveliness):
+                yield self
+            return
+        self._cell_m = float(cell_m or rho)
+        self._rho = float(rho)
+        self._cells = cells.CellSubscriptions(session, fleet, self.on_sample, self.on_liveliness, self.forget_cell)
+        self._followed = None
         try:
+            self.follow(near)
             yield self
         finally:
-            sub.undeclare()
-            live.undeclare()
+            self._cells.close()
+            self._cells = None
+
+    def follow(self, x: Sequence[float]) -> None:
+        """Move the subscriptions to the cells around ``x`` (own position); no-op when attached to every cell."""
+        if self._cells is not None and cells.moved(self._followed, x):
+            self._followed = (float(x[0]), float(x[1]), float(x[2]))
+            self._cells.move_to(cells.wanted_cells(x, self._rho, self._cell_m, self._cells.cells))
+
+    @property
+    def heard_cells(self) -> frozenset[keys.Cell]:
+        return frozenset() if self._cells is None else self._cells.cells
 
 
 class TargetWatch:
@@ -176,7 +222,7 @@ class TargetWatch:
         self.offer(str(sample.key_expr), sample.payload.to_bytes())
 
     def on_liveliness(self, sample: Any) -> None:
-        alive = sample.kind == _put_kind()
+        alive = sample.kind == put_kind()
         with self._lock:
             self._alive = alive
         log.info("target %s", "alive" if alive else "gone (liveliness withdrawn)")
@@ -216,7 +262,7 @@ class TargetWatch:
             live.undeclare()
 
 
-def _put_kind() -> Any:
+def put_kind() -> Any:
     import zenoh
 
     return zenoh.SampleKind.PUT

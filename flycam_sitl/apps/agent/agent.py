@@ -13,8 +13,9 @@ from __future__ import annotations
 import logging
 import signal
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from functools import partial
 
 import numpy as np
 
@@ -23,7 +24,8 @@ from flycam_sitl.adapters.mavlink.client import control
 from flycam_sitl.adapters.mavlink.client.flavour import LandedState, ModeKind
 from flycam_sitl.adapters.mavlink.client.link import VehicleLink
 from flycam_sitl.adapters.mavlink.geo import DEFAULT_HOME
-from flycam_sitl.adapters.zenoh_bus import codec, keys, session
+from flycam_sitl.adapters.zenoh_bus import codec
+from flycam_sitl.adapters.zenoh_bus.cells import CellPublisher
 from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, TargetWatch
 from flycam_sitl.apps.agent import phases as ph
 from flycam_sitl.apps.agent.connect import origin_from_home, origin_from_vehicle, request_streams
@@ -81,6 +83,7 @@ class Agent:
         self.stop = False
         self.ticks = 0
         self._ticking = False
+        self._follow: Callable[[Sequence[float]], None] = lambda _x: None  # moves the subscriptions (cells)
 
     @property
     def origin(self) -> np.ndarray:
@@ -114,9 +117,11 @@ class Agent:
             seq=self.seq,
         )
         try:
-            pub.put(codec.encode_agent(state))  # type: ignore[attr-defined]
+            pub.put(codec.encode_agent(state), state.x)  # type: ignore[attr-defined]
         except codec.PayloadError as exc:
             log.warning("agent %d: not publishing a bad own state: %s", self.cfg.agent_id, exc)
+            return
+        self._follow(state.x)  # move the subscriptions with the vehicle (cells within rho)
 
     def _on_sigterm(self, *_: object) -> None:
         self.stop = True
@@ -168,20 +173,21 @@ class Agent:
         cfg = self.cfg
         z = self.bus
         dk = self.law.dk
-        token: Any = z.liveliness().declare_token(keys.agent_alive(cfg.fleet, cfg.agent_id))  # type: ignore[attr-defined]
-        pub: Any = session.state_publisher(z, keys.agent_state(cfg.fleet, cfg.agent_id))  # type: ignore[arg-type]
+        pub = CellPublisher(z, cfg.fleet, cfg.agent_id, self.law.rho)  # states and liveliness by spatial cell
         try:
-            if self.feeds is not None:  # hosted: the host's one subscription feeds our own table
+            if self.feeds is not None:  # hosted: the host's subscriptions feed our own table
                 self._ticking = True
+                self._follow = partial(self.feeds.follow, cfg.agent_id)
                 return self._ticks(link, self.feeds.table(cfg.agent_id), self.feeds.watch, pub, dk)
             table = NeighbourTable(own_id=cfg.agent_id)
             watch = TargetWatch()
-            with table.attached(z, cfg.fleet), watch.attached(z, cfg.fleet):
+            with table.attached(z, cfg.fleet, near=link.tm.x + self.origin, rho=self.law.rho), \
+                    watch.attached(z, cfg.fleet):  # fmt: skip
                 self._ticking = True
+                self._follow = table.follow
                 return self._ticks(link, table, watch, pub, dk)
         finally:
-            pub.undeclare()
-            token.undeclare()
+            pub.close()
 
     def _ticks(self, link: VehicleLink, table: NeighbourTable, watch: TargetWatch, pub: object, dk: float) -> int:
         st = TickState(next_tick=link.tm.t, lost=ph.lost_wait(), ready=ph.ready_wait())

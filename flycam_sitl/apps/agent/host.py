@@ -44,7 +44,7 @@ def _run_one(agent: Agent, codes: dict[int, int]) -> None:
 
 def run_host(cfgs: list[AgentConfig], z: Any, fleet: str) -> int:
     """Run the agents ``cfgs`` (same fleet) on the open session ``z`` until all are done or a signal stops them."""
-    feeds = SharedFeeds([c.agent_id for c in cfgs])
+    feeds = SharedFeeds([c.agent_id for c in cfgs], rho=cfgs[0].mission.law.rho)
     agents = [Agent(c, z, feeds) for c in cfgs]
     codes: dict[int, int] = {}
     stopping = threading.Event()

@@ -1,62 +1,125 @@
-"""One zenoh subscription fanned out to the neighbour tables of several agents hosted in one process.
+"""One zenoh subscription per cell fanned out to the neighbour tables of the agents hosted in one process.
 
-A stand-alone agent attaches its own :class:`NeighbourTable` and :class:`TargetWatch` to its own session. Agents
-hosted together share one session, and zenoh-python's per-sample receive path (~75-100 us of CPU per sample and
-subscriber) is the cost that grows with the team: so the host declares ONE state subscriber and ONE liveliness
-subscriber for the fleet and offers every sample to each hosted agent's own table (each table still validates,
-drops its own id, tracks liveliness and staleness itself), and one TargetWatch serves all hosted agents (read-only
-snapshots). Samples published by the hosted agents themselves are delivered locally by the session
-(``Locality.ANY``), so hosted agents see each other like remote ones.
+A stand-alone agent attaches its own :class:`NeighbourTable` (to the cells around it) and :class:`TargetWatch` to its
+own session. Agents hosted together share one session, and zenoh-python's per-sample receive path (~75-100 us of CPU
+per sample and subscriber) is the cost that grows with the team: so the host declares ONE state subscriber and ONE
+liveliness subscriber per cell that any of its agents needs (the union of their cells, :func:`cells.wanted_cells`)
+and offers every sample of a cell only to the tables of the agents that need that cell (each table still validates,
+drops its own id, tracks liveliness and staleness itself); one TargetWatch serves all hosted agents (read-only
+snapshots). The host remembers the tokens of each cell, so an agent that starts needing a cell the host already
+hears is told the agents there at once. Samples published by the hosted agents themselves are delivered locally by
+the session (``Locality.ANY``), so hosted agents see each other like remote ones.
 """
 
 from __future__ import annotations
 
+import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
 
 from flycam_sitl.adapters.zenoh_bus import codec, keys
-from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, TargetWatch
+from flycam_sitl.adapters.zenoh_bus.cells import CellSubscriptions, moved, wanted_cells
+from flycam_sitl.adapters.zenoh_bus.keys import Cell
+from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, TargetWatch, put_kind
 
 
 class SharedFeeds:
-    """Neighbour tables of the hosted agents ``ids`` fed by one subscription, plus one shared TargetWatch."""
+    """Neighbour tables of the hosted agents ``ids`` fed by one subscription per cell, plus one TargetWatch."""
 
-    def __init__(self, ids: tuple[int, ...] | list[int], stale_after_s: float = 0.5, max_lag_s: float = 1.0,
+    def __init__(self, ids: tuple[int, ...] | list[int], rho: float, cell_m: float | None = None,
+                 stale_after_s: float = 0.5, max_lag_s: float = 1.0,
                  clock: Callable[[], float] = time.monotonic) -> None:  # fmt: skip
         self.tables = {i: NeighbourTable(own_id=i, stale_after_s=stale_after_s, max_lag_s=max_lag_s, clock=clock)
                        for i in ids}  # fmt: skip
-        self._fan = list(self.tables.values())
+        self.rho = float(rho)
+        self.cell_m = float(cell_m or rho)
         self.watch = TargetWatch(clock=clock)
         self.on_delivery: Callable[[int, codec.AgentState], None] | None = None  # (reader id, state): benchmarks
+        self._lock = threading.Lock()  # the tables below (zenoh callbacks take it too)
+        self._move_lock = threading.Lock()  # one move of the subscriptions at a time (callbacks never take it)
+        self._wants: dict[int, set[Cell]] = {i: set() for i in ids}  # cells each hosted agent needs
+        self._readers: dict[Cell, tuple[NeighbourTable, ...]] = {}  # tables fed by each cell
+        self._tokens: dict[Cell, set[int]] = {}  # live tokens heard per cell
+        self._subs: CellSubscriptions | None = None
+        self._followed: dict[int, tuple[float, float, float]] = {}  # position of each agent's last move
 
     def table(self, agent_id: int) -> NeighbourTable:
         return self.tables[agent_id]
 
     def on_sample(self, sample: Any) -> None:
         key = str(sample.key_expr)
+        parsed = keys.parse_agent_key(key)
+        readers = self._readers.get(parsed[1], ()) if parsed is not None else tuple(self.tables.values())
         payload = sample.payload.to_bytes()
         hook = self.on_delivery
-        for t in self._fan:
+        for t in readers:
             state = t.offer(key, payload)
             if hook is not None and state is not None:
                 hook(t.own_id, state)
 
     def on_liveliness(self, sample: Any) -> None:
-        for t in self._fan:
-            t.on_liveliness(sample)
+        parsed = keys.parse_agent_key(str(sample.key_expr))
+        if parsed is None:
+            return
+        agent_id, cell = parsed
+        alive = sample.kind == put_kind()
+        with self._lock:
+            held = self._tokens.setdefault(cell, set())
+            if alive:
+                held.add(agent_id)
+            else:
+                held.discard(agent_id)
+            readers = self._readers.get(cell, ())
+        for t in readers:
+            if agent_id != t.own_id:
+                t.token(agent_id, cell, alive)
+
+    def follow(self, agent_id: int, x: Sequence[float]) -> None:
+        """Agent ``agent_id`` is at ``x``: hear the cells it needs (and stop hearing those nobody needs)."""
+        if not moved(self._followed.get(agent_id), x):
+            return
+        self._followed[agent_id] = (float(x[0]), float(x[1]), float(x[2]))
+        with self._move_lock:
+            self._follow(agent_id, x)
+
+    def _follow(self, agent_id: int, x: Sequence[float]) -> None:
+        with self._lock:
+            old = self._wants[agent_id]
+            new = wanted_cells(x, self.rho, self.cell_m, old)
+            if new == old:
+                return
+            self._wants[agent_id] = new
+            union = set().union(*self._wants.values())
+            me = self.tables[agent_id]
+            for c in new - old:
+                self._readers[c] = (*self._readers.get(c, ()), me)
+            gained = {c: tuple(self._tokens.get(c, ())) for c in new - old}
+        if self._subs is not None:
+            self._subs.move_to(union)  # new cells first, then the old ones go (no gap)
+        for c, ids in gained.items():  # tokens the host already heard in cells new to this agent
+            for i in ids:
+                if i != agent_id:
+                    me.token(i, c, True)
+        with self._lock:
+            for c in old - new:
+                rest = tuple(t for t in self._readers.get(c, ()) if t is not me)
+                if rest:
+                    self._readers[c] = rest
+                else:
+                    self._readers.pop(c, None)
+                    self._tokens.pop(c, None)
+        for c in old - new:
+            me.forget_cell(c)
 
     @contextmanager
     def attached(self, session: Any, fleet: str) -> Iterator[SharedFeeds]:
-        """Subscribe (agent states, agent liveliness with history, and the target) for the block's duration."""
-        import zenoh
-
-        live = session.liveliness().declare_subscriber(keys.agent_alive_all(fleet), self.on_liveliness, history=True)
-        sub = session.declare_subscriber(keys.agent_state_all(fleet), self.on_sample, allowed_origin=zenoh.Locality.ANY)
+        """Subscribe (the cells of the hosted agents as they :meth:`follow`, and the target) for the block."""
+        self._subs = CellSubscriptions(session, fleet, self.on_sample, self.on_liveliness)
         try:
             with self.watch.attached(session, fleet):
                 yield self
         finally:
-            sub.undeclare()
-            live.undeclare()
+            self._subs.close()
+            self._subs = None
