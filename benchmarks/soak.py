@@ -34,8 +34,12 @@ import tempfile
 import time
 import tomllib
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from flycam_sitl.adapters.config.mission import Mission
 
 ROOT = Path(__file__).resolve().parents[1]
 FAULTS = ("kill", "mavlink-garbage", "zenoh-garbage")
@@ -101,8 +105,11 @@ def mavlink_garbage(out: Path, rng: random.Random) -> str:
     return f"200 datagrams to each of {len(ports)} agent ports"
 
 
-def zenoh_garbage(out: Path, fleet: str, cameras: int, rng: random.Random) -> str:
+def zenoh_garbage(out: Path, fleet: str, mission: Mission, rng: random.Random) -> str:
     from flycam_sitl.adapters.zenoh_bus import codec, keys, session
+
+    cameras, rho = mission.formation.cameras, mission.law.rho
+    slots = mission.formation.offsets()  # garbage in the cells of the slots around the target's start
 
     text = (out / "zenoh.json5").read_text()
     router = re.search(r'"(tcp/127\.0\.0\.1:\d+)"', text)
@@ -115,7 +122,8 @@ def zenoh_garbage(out: Path, fleet: str, cameras: int, rng: random.Random) -> st
         end = time.monotonic() + 1.0
         while time.monotonic() < end:
             for payload in bad:
-                for key in [keys.agent_state(fleet, i) for i in range(cameras)] + [keys.target_state(fleet)]:
+                for key in [keys.agent_state(fleet, keys.cell_of(slots[i], rho), i) for i in range(cameras)] + [
+                        keys.target_state(fleet)]:  # fmt: skip
                     z.put(key, payload)
                     sent += 1
             time.sleep(0.01)
@@ -171,7 +179,7 @@ def main() -> int:
             k += 1
             try:
                 what = (kill_agent(out, rng) if kind == "kill" else mavlink_garbage(out, rng)
-                        if kind == "mavlink-garbage" else zenoh_garbage(out, fleet, mission.formation.cameras, rng))
+                        if kind == "mavlink-garbage" else zenoh_garbage(out, fleet, mission, rng))
             except (OSError, ValueError) as exc:  # the run may be ending
                 what = f"not injected: {exc}"
             faults.append({"kind": kind, "mission_t_s": t, "what": what})

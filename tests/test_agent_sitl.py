@@ -114,12 +114,13 @@ def test_agents_fly_a_separate_sitl_and_survive_failures(tmp_path: Path) -> None
                 assert wait_for(lambda: bool(np.all(goal_errors() < np.minimum(0.5 * e_start, 2.0))), 30), (
                     e_start, goal_errors())
                 # garbage on every key the agents read: they keep flying, keep offboard, and say why they drop it
+                near0 = keys.cell_of(table.last_states()[0].x, mission.law.rho)  # a cell agent 0 hears
                 with zenoh.open(session.client_config(router)) as junk:
                     bad = [b"", b"\x00" * 7, os.urandom(codec.AGENT_SIZE), os.urandom(codec.TARGET_SIZE),
                            codec.encode_agent(codec.AgentState(5, 1.0, np.zeros(3), np.zeros(3)))]
                     for _ in range(60):
                         for payload in bad:
-                            for key in (keys.agent_state(FLEET, 1), keys.agent_state(FLEET, 9),
+                            for key in (keys.agent_state(FLEET, near0, 1), keys.agent_state(FLEET, near0, 9),
                                         keys.target_state(FLEET)):
                                 junk.put(key, payload)
                         time.sleep(0.005)

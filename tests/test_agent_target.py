@@ -101,8 +101,8 @@ def test_target_log_names_the_agents_it_waits_for(tmp_path: Path) -> None:
     zfile = session.write_client_config(tmp_path / "z.json5", router)
     log = tmp_path / "target.log"
     with zenoh.open(session.router_config(router)) as z:
-        pub = session.state_publisher(z, keys.agent_state("wt", 1))
-        token = z.liveliness().declare_token(keys.agent_alive("wt", 1))
+        pub = session.state_publisher(z, keys.agent_state("wt", (0, 0, -1), 1))
+        token = z.liveliness().declare_token(keys.agent_alive("wt", (0, 0, -1), 1))
         with open(log, "wb") as f:
             proc = subprocess.Popen([sys.executable, "-m", "flycam_sitl", "target", "--mission", str(MISSION),
                                      "--zenoh", str(zfile), "--fleet", "wt", "--wait-agents", "6"],

@@ -11,6 +11,7 @@ from flycam_sitl.adapters.zenoh_bus import codec, keys, session
 from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, TargetWatch
 
 FLEET = "t"
+CELL = (0, 0, -1)  # the cell of x = (i, 0, -7) with cells of 8 m
 
 
 def _state(i: int, t: float) -> bytes:
@@ -33,9 +34,9 @@ def test_neighbours_liveliness_and_garbage() -> None:
         with table.attached(me, FLEET):
             other = zenoh.open(session.client_config(ep))
             try:
-                tok = other.liveliness().declare_token(keys.agent_alive(FLEET, 1))
-                pub = other.declare_publisher(keys.agent_state(FLEET, 1))
-                raw = other.declare_publisher("flycam/t/agent/2/state")
+                tok = other.liveliness().declare_token(keys.agent_alive(FLEET, CELL, 1))
+                pub = other.declare_publisher(keys.agent_state(FLEET, CELL, 1))
+                raw = other.declare_publisher(keys.agent_state(FLEET, CELL, 2))
                 assert _wait(lambda: table._alive.get(1) is True)
                 t = 1.0
 
@@ -77,8 +78,8 @@ def test_neighbours_liveliness_and_garbage() -> None:
 def test_stale_neighbour_drops_out_without_liveliness() -> None:
     clock = [0.0]
     table = NeighbourTable(own_id=3, stale_after_s=0.5, max_lag_s=1.0, clock=lambda: clock[0])
-    assert table.offer(keys.agent_state(FLEET, 4), _state(4, 10.0))
-    assert not table.offer(keys.agent_state(FLEET, 3), _state(3, 10.0))  # own echo ignored
+    assert table.offer(keys.agent_state(FLEET, CELL, 4), _state(4, 10.0))
+    assert not table.offer(keys.agent_state(FLEET, CELL, 3), _state(3, 10.0))  # own echo ignored
     assert table.present_ids() == [4]
     assert table.present_ids(now_sim=11.5) == []  # lags our sim clock by more than max_lag_s
     clock[0] = 0.6

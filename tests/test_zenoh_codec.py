@@ -103,11 +103,20 @@ def test_encode_refuses_nonfinite() -> None:
 
 
 def test_keys() -> None:
-    assert keys.agent_state("fc6", 3) == "flycam/fc6/agent/3/state"
-    assert keys.agent_id_from_key("flycam/fc6/agent/3/state") == 3
-    assert keys.agent_id_from_key("@flycam/fc6/alive/agent/11") == 11
-    assert keys.agent_id_from_key("flycam/fc6/agent/x/state") is None
-    assert keys.agent_id_from_key("flycam/fc6/target/state") is None
+    assert keys.agent_state("fc6", (2, -1, -1), 3) == "flycam/fc6/cell/2/-1/-1/agent/3"
+    assert keys.parse_agent_key("flycam/fc6/cell/2/-1/-1/agent/3") == (3, (2, -1, -1))
+    assert keys.parse_agent_key("@flycam/fc6/alive/cell/0/0/-1/agent/11") == (11, (0, 0, -1))
+    assert keys.agent_id_from_key(keys.agent_alive("fc6", (5, 6, -2), 11)) == 11
+    for bad in ("flycam/fc6/cell/0/0/x/agent/3", "flycam/fc6/cell/0/0/0/agent/-3", "flycam/fc6/cell/0/0/agent/3",
+                "flycam/fc6/agent/3/state", "flycam/fc6/target/state", "flycam/fc6/cell/0/0/99999999/agent/3",
+                "flycam/fc6/cell/0/0/0/agent/--1", "flycam/fc6/cell/0/0/0/agent/"):
+        assert keys.parse_agent_key(bad) is None, bad
     assert keys.target_alive("fc6").startswith("@flycam/")
+    assert keys.cell_of((7.9, -0.1, -7.0), 8.0) == (0, -1, -1)
+    # the cells within a radius: the own cell and its face neighbours at 1 m from a face, never a far corner
+    near = keys.cells_near((1.0, 1.0, -4.0), 1.2, 8.0)
+    assert near == {(0, 0, -1), (-1, 0, -1), (0, -1, -1)}  # the corner cell (-1, -1, -1) is 1.41 m away
+    assert len(keys.cells_near((4.0, 4.0, -4.0), 8.0, 8.0)) == 27
+    assert keys.cell_distance((-1.0, 4.0, -4.0), (0, 0, -1), 8.0) == 1.0
     with pytest.raises(ValueError, match="fleet"):
-        keys.agent_state("a/b", 1)
+        keys.agent_state("a/b", (0, 0, 0), 1)

@@ -71,7 +71,8 @@ class NeighbourTable:
         self._lock = threading.RLock()
         self._latest: dict[int, Received] = {}
         self._alive: dict[int, bool] = {}
-        self._tokens: dict[int, set[keys.Cell]] = {}
+        self._tokens: dict[int, set[keys.Cell]] = {}  # cells of each agent's live tokens
+        self._gone: dict[int, set[keys.Cell]] = {}  # cells where each agent's token was withdrawn
         self._cells: CellSubscriptions | None = None
         self._rho = self._cell_m = 0.0
         self._followed: tuple[float, float, float] | None = None  # position of the last move of the subscriptions
@@ -92,13 +93,17 @@ class NeighbourTable:
     def token(self, agent_id: int, cell: keys.Cell, alive: bool) -> None:
         """Agent ``agent_id``'s liveliness token in ``cell`` appeared (``alive``) or was withdrawn. An agent counts
         as alive while one of its tokens is; when its last one goes it is gone (a crash, or it flew out of the cells
-        this table hears: either way no longer a neighbour) and its later samples are refused until a token is back."""
+        this table hears: either way no longer a neighbour) and its later samples from a cell whose token went are refused
+        until a token is back there (a sample from another cell means it flew there: its token there is on its way)."""
         with self._lock:
             held = self._tokens.setdefault(agent_id, set())
+            gone = self._gone.setdefault(agent_id, set())
             if alive:
                 held.add(cell)
+                gone.discard(cell)
             else:
                 held.discard(cell)
+                gone.add(cell)
             was = self._alive.get(agent_id)
             self._alive[agent_id] = bool(held)
             if not held:
@@ -115,6 +120,7 @@ class NeighbourTable:
                     held.discard(cell)
                     if not held:
                         del self._tokens[agent_id]
+                        self._gone.pop(agent_id, None)
                         self._alive.pop(agent_id, None)
                         self._latest.pop(agent_id, None)
 
@@ -134,8 +140,11 @@ class NeighbourTable:
         now = self._clock()
         with self._lock:
             if self._alive.get(state.agent_id) is False:
-                self._reject(key, f"sample from agent {state.agent_id} after its liveliness was withdrawn")
-                return None
+                parsed = keys.parse_agent_key(key)
+                if parsed is not None and parsed[1] in self._gone.get(state.agent_id, ()):
+                    self._reject(key, f"sample from agent {state.agent_id} after its liveliness was withdrawn")
+                    return None
+                del self._alive[state.agent_id]  # alive in a new cell (its token there not heard yet)
             prev = self._latest.get(state.agent_id)
             if prev is not None and state.t < prev.state.t:
                 self._reject(key, f"stale sample t={state.t:.3f} < {prev.state.t:.3f} on {key}")
