@@ -25,9 +25,10 @@ FAR = 4  # publishers flying 60 m away
 
 
 def _positions(k: int) -> tuple[np.ndarray, np.ndarray]:
-    """(reader position, (NEAR + FAR, 3) publisher positions) at step k: everybody flies 0.45 m per step north-east
-    (crossing several 8 m cells); the near ones circle the reader at 3-11 m, the far ones 60 m east."""
-    base = np.array([-20.0 + 0.45 * k, -10.0 + 0.3 * k, -7.0 + 2.0 * math.sin(0.1 * k)])
+    """(reader position, (NEAR + FAR, 3) publisher positions) at step k (25 Hz): the reader flies 0.25 m per step
+    (6 m/s, twice the law's approach speed) north-east across 8 m cells; the near publishers circle it at 3-11 m
+    (crossing cell borders all the time), the far ones 60 m east."""
+    base = np.array([-12.0 + 0.25 * k, -4.0 + 0.15 * k, -7.0 + 2.0 * math.sin(0.1 * k)])
     out = []
     for j in range(NEAR + FAR):
         ang = 0.15 * k + j * 2.0 * math.pi / NEAR
@@ -69,12 +70,12 @@ class Reader:
 @contextmanager
 def _reader(kind: str, z: zenoh.Session, x0: np.ndarray) -> Iterator[Reader]:
     if kind == "agent":
-        table = NeighbourTable(own_id=100, stale_after_s=5.0, max_lag_s=1e6)
+        table = NeighbourTable(own_id=100)
         reader = Reader(table, table.follow)
         with table.attached(z, FLEET, near=x0, rho=RHO):
             yield reader
     else:  # a multi-agent host: reader 100 flies with the group, reader 101 sits far away (west)
-        feeds = SharedFeeds([100, 101], rho=RHO, stale_after_s=5.0, max_lag_s=1e6)
+        feeds = SharedFeeds([100, 101], rho=RHO)
         reader = Reader(feeds.table(100), lambda x: feeds.follow(100, x))
         far_reader = Reader(feeds.table(101), lambda x: feeds.follow(101, x))
         with feeds.attached(z, FLEET):
@@ -98,7 +99,7 @@ def test_reader_hears_only_nearby_cells_and_misses_no_neighbour(kind: str) -> No
         for k in range(STEPS):
             x_r, xs = _positions(k)
             reader.follow(x_r)
-            time.sleep(0.005)  # the reader moved; its publishers' next samples follow (as at 25 Hz)
+            time.sleep(0.03)  # the reader moved its subscriptions; the publishers' next samples follow (25 Hz)
             for j, p in enumerate(pubs):
                 cell = p.cell
                 p.put(codec.encode_agent(codec.AgentState(j, float(k), xs[j], np.zeros(3))), xs[j])
@@ -106,10 +107,12 @@ def test_reader_hears_only_nearby_cells_and_misses_no_neighbour(kind: str) -> No
             within = {j for j in range(NEAR + FAR) if np.linalg.norm(xs[j] - x_r) <= RHO}
 
             def got_all(within: set[int] = within, k: int = k) -> bool:
-                latest = reader.table.last_states()
-                return all(j in latest and latest[j].t == float(k) for j in within)
+                # present (alive, fresh) with one of its last three samples: zenoh's DROP congestion control (the
+                # state publishers') may lose a sample, as the 25 Hz stream allows, but the neighbour is never lost
+                present = {s.agent_id: s.t for s in reader.table.present()}
+                return all(present.get(j, -1.0) >= k - 2 for j in within)
 
-            assert _wait(got_all), (k, within, {j: s.t for j, s in reader.table.last_states().items()})
+            assert _wait(got_all), (k, within, {s.agent_id: s.t for s in reader.table.present()})
             checked += len(within)
         assert crossings > 3 * NEAR  # everybody crossed cell borders, several times
         assert checked > STEPS * 2  # and neighbours were within rho most of the time

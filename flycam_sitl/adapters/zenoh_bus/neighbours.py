@@ -52,6 +52,7 @@ class RateLimitedLog:
 class Received:
     state: codec.AgentState
     wall: float  # time.monotonic() at reception
+    cell: keys.Cell | None = None  # the cell of the key it came on
 
 
 class NeighbourTable:
@@ -105,6 +106,12 @@ class NeighbourTable:
                 held.discard(cell)
                 gone.add(cell)
             was = self._alive.get(agent_id)
+            latest = self._latest.get(agent_id)
+            if not held and latest is not None and latest.cell not in gone:
+                # its newest sample came from a cell whose token we have not heard yet: it moved there (a token's
+                # declaration can arrive after the samples and after the old cell's withdrawal)
+                self._alive.pop(agent_id, None)
+                return
             self._alive[agent_id] = bool(held)
             if not held:
                 self._latest.pop(agent_id, None)
@@ -126,7 +133,8 @@ class NeighbourTable:
 
     def offer(self, key: str, payload: bytes) -> codec.AgentState | None:
         """Validate and store one sample; returns the stored state, or None (and logs) if it was rejected."""
-        key_id = keys.agent_id_from_key(key)
+        parsed = keys.parse_agent_key(key)
+        key_id, key_cell = (None, None) if parsed is None else parsed
         try:
             state = codec.decode_agent(payload)
         except codec.PayloadError as exc:
@@ -140,8 +148,7 @@ class NeighbourTable:
         now = self._clock()
         with self._lock:
             if self._alive.get(state.agent_id) is False:
-                parsed = keys.parse_agent_key(key)
-                if parsed is not None and parsed[1] in self._gone.get(state.agent_id, ()):
+                if key_cell in self._gone.get(state.agent_id, ()):
                     self._reject(key, f"sample from agent {state.agent_id} after its liveliness was withdrawn")
                     return None
                 del self._alive[state.agent_id]  # alive in a new cell (its token there not heard yet)
@@ -149,7 +156,7 @@ class NeighbourTable:
             if prev is not None and state.t < prev.state.t:
                 self._reject(key, f"stale sample t={state.t:.3f} < {prev.state.t:.3f} on {key}")
                 return None
-            self._latest[state.agent_id] = Received(state, now)
+            self._latest[state.agent_id] = Received(state, now, key_cell)
             self.accepted += 1
         return state
 
