@@ -3,8 +3,10 @@
 Each hosted agent is the stand-alone :class:`Agent` on its own thread: its own MAVLink link (the thread blocks on
 that socket), its own neighbour table, its own publisher and liveliness token, so it publishes exactly what a
 stand-alone agent publishes and the two kinds interoperate on the same keys. What is shared is the session and one
-subscription per key (:class:`SharedFeeds`): zenoh-python's per-sample receive path is the CPU cost that grows with
-the team, and one session pays it once per sample instead of once per sample and agent process.
+subscription per cell (:class:`SharedFeeds`): zenoh-python's per-sample receive path is the CPU cost that grows with
+the team, and one session pays it once per sample instead of once per sample and agent process. The hosted agents'
+law steps of one tick are evaluated in one batched call (:class:`host_batch.LawBatcher`), row for row identical to
+each agent's own call.
 
 SIGTERM/SIGINT stop every agent (each hands its vehicle to Hold, as a stand-alone agent does); agents still looking
 for their vehicle are abandoned. Killing the process (SIGKILL) closes the session's transport: the router withdraws
@@ -21,6 +23,7 @@ import time
 from typing import Any
 
 from flycam_sitl.apps.agent.agent import Agent, AgentConfig
+from flycam_sitl.apps.agent.host_batch import LawBatcher
 from flycam_sitl.apps.agent.phases import ExitCode
 from flycam_sitl.apps.agent.shared_bus import SharedFeeds
 
@@ -46,6 +49,9 @@ def run_host(cfgs: list[AgentConfig], z: Any, fleet: str) -> int:
     """Run the agents ``cfgs`` (same fleet) on the open session ``z`` until all are done or a signal stops them."""
     feeds = SharedFeeds([c.agent_id for c in cfgs], rho=cfgs[0].mission.law.rho)
     agents = [Agent(c, z, feeds) for c in cfgs]
+    batcher = LawBatcher(cfgs[0].mission.law)  # one batched law call per tick for all hosted agents
+    for a in agents:
+        a.setpoints.evaluate = batcher.for_agent(a.cfg.agent_id)
     codes: dict[int, int] = {}
     stopping = threading.Event()
 
@@ -56,7 +62,8 @@ def run_host(cfgs: list[AgentConfig], z: Any, fleet: str) -> int:
 
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
-    log.info("host: %d agents %s on one zenoh session", len(agents), [c.agent_id for c in cfgs])
+    log.info("host: %d agents %s on one zenoh session, one batched law call per tick", len(agents),
+             [c.agent_id for c in cfgs])  # fmt: skip
     with feeds.attached(z, fleet):
         threads = [threading.Thread(target=_run_one, args=(a, codes), name=f"agent{a.cfg.agent_id}", daemon=True)
                    for a in agents]  # fmt: skip
@@ -73,4 +80,5 @@ def run_host(cfgs: list[AgentConfig], z: Any, fleet: str) -> int:
                     log.warning("agent %d: abandoned (%s)", a.cfg.agent_id,
                                 "still connecting" if not a._ticking else "no exit within the grace period")
                     codes.setdefault(a.cfg.agent_id, ExitCode.OK if not a._ticking else ExitCode.ERROR)
+    log.info("host: %d law steps in %d batched calls", batcher.rows, batcher.calls)
     return max(codes.values(), default=0)

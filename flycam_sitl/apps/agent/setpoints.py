@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -12,7 +13,8 @@ from flycam_sitl.adapters.mavlink.client.link import VehicleLink
 from flycam_sitl.adapters.zenoh_bus import codec
 from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable
 from flycam_sitl.apps.agent.sensing import relative_neighbours, target_at
-from flycam_sitl.core.formation import formation_command, goal_kinematics
+from flycam_sitl.core.formation import FormationCommand, formation_command, goal_kinematics
+from flycam_sitl.core.formation_batch import LawInput
 
 MAX_LEAD_JERK = 50.0  # m/s^3, cap of the finite-difference jerk used by accel_lead_s
 
@@ -34,6 +36,8 @@ class Setpoints:
         self.hold_x: np.ndarray | None = None
         self.hold_yaw = 0.0
         self._a_prev: tuple[float, np.ndarray] | None = None
+        #: the law's evaluation; None: this agent's own call (a multi-agent host sets its batched one, host_batch.py)
+        self.evaluate: Callable[[LawInput], FormationCommand] | None = None
 
     def hold_at_altitude(self, link: VehicleLink, altitude_m: float) -> None:
         """Make the next holds keep the current horizontal position and yaw at ``altitude_m`` above home (what PX4's
@@ -50,18 +54,29 @@ class Setpoints:
             self.hold_yaw = link.tm.yaw
         control.send_setpoint(link, link.tm.t, self.hold_x, np.zeros(3), np.zeros(3), self.hold_yaw)
 
-    def formation(self, link: VehicleLink, table: NeighbourTable, target: codec.TargetState) -> None:
-        """One law step at the newest telemetry instant."""
+    def law_input(self, link: VehicleLink, table: NeighbourTable, target: codec.TargetState) -> LawInput:
+        """What the law needs at the newest telemetry instant (own state, sensed neighbours, target, goal)."""
         tm = link.tm
         t = tm.t
         x = tm.x + self.origin
         others = table.present(now_sim=t)
         nb = relative_neighbours(t, x, tm.v, others, self.law.rho, self.mission.sensing.range_noise_m, self.rng)
         ts = target_at(target, t)
-        goals = goal_kinematics(ts, self.offset)
-        cmd = formation_command(
-            t, x[None, None], tm.v[None, None], tm.R[None, None], goals, nb, ts.heading, self.law, t0=target.t0
-        )
+        return LawInput(t, target.t0, x[None, None], tm.v[None, None], tm.R[None, None],
+                        goal_kinematics(ts, self.offset), nb, ts.heading)  # fmt: skip
+
+    def formation(self, link: VehicleLink, table: NeighbourTable, target: codec.TargetState) -> None:
+        """One law step at the newest telemetry instant (through :attr:`evaluate`: a host batches its agents)."""
+        inp = self.law_input(link, table, target)
+        if self.evaluate is None:
+            cmd = formation_command(inp.t, inp.x, inp.v, inp.R, inp.goals, inp.neighbours, inp.target_heading,
+                                    self.law, t0=inp.t0)  # fmt: skip
+        else:
+            cmd = self.evaluate(inp)
+        self.send(link, inp.t, cmd)
+
+    def send(self, link: VehicleLink, t: float, cmd: FormationCommand) -> None:
+        """The law's command as SET_POSITION_TARGET_LOCAL_NED."""
         # "va" (default): velocity + acceleration only; the autopilot anchors the reference at its own position when
         # the setpoint arrives (x_d = x_i of eq. 9 at the freshest instant), so link latency cannot bias the position.
         # "pva": also the position x_d = x_i measured at the telemetry time stamp.
