@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from flycam_sitl.adapters.config.formation import FormationShape
 from flycam_sitl.adapters.config.mission import LAW_KEYS, LawKey, law_default, load_mission
 from flycam_sitl.adapters.config.toml_fields import ConfigError
 from flycam_sitl.adapters.config.world import WorldSpec
@@ -116,13 +117,18 @@ def test_every_mission_file_loads_exactly_as_before_the_law_table() -> None:
     """tests/data/missions_67c09b9.json: every Mission as the hand-written loader of commit 67c09b9 read it (dumped
     from that commit's mission.py), before the [law] table and the section loaders."""
     before = json.loads((ROOT / "tests" / "data" / "missions_67c09b9.json").read_text())
-    files = sorted((ROOT / "mission").glob("*.toml"))
+    files = sorted((ROOT / "mission").glob("fc*.toml"))  # Table I's eight (the N-camera missions came later)
     assert sorted(p.stem for p in files) == sorted(before) and len(files) == 8
     for p in files:
         got = _plain(load_mission(p))
         assert isinstance(got, dict)
         params = dict(got.pop("autopilot_params"))  # type: ignore[arg-type]  # added after that commit
         assert got.pop("world") == _plain(WorldSpec())  # no [world]: the perfect world
+        formation = got["formation"]
+        assert isinstance(formation, dict)
+        # the lattice fields came later: a Table I ring has their defaults
+        assert {k: formation.pop(k) for k in ("shape", "spacing_m", "columns", "layers", "layer_spacing_m")} == {
+            "shape": FormationShape.RING, "spacing_m": 0.0, "columns": 0, "layers": 1, "layer_spacing_m": 0.0}
         assert got == before[p.stem], p.name
         assert params["MPC_XY_P"] == 2.0 and params["MPC_XY_VEL_P_ACC"] == 5.0, p.name
 

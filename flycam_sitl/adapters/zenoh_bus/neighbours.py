@@ -94,8 +94,9 @@ class NeighbourTable:
     def token(self, agent_id: int, cell: keys.Cell, alive: bool) -> None:
         """Agent ``agent_id``'s liveliness token in ``cell`` appeared (``alive``) or was withdrawn. An agent counts
         as alive while one of its tokens is; when its last one goes it is gone (a crash, or it flew out of the cells
-        this table hears: either way no longer a neighbour) and its later samples from a cell whose token went are refused
-        until a token is back there (a sample from another cell means it flew there: its token there is on its way)."""
+        this table hears: either way no longer a neighbour) and its later samples from a cell whose token went are
+        refused until a token is back there (a sample from another cell means it flew there: its token is on its
+        way)."""
         with self._lock:
             held = self._tokens.setdefault(agent_id, set())
             gone = self._gone.setdefault(agent_id, set())
