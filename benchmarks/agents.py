@@ -232,6 +232,20 @@ def _neighbours_in_rho(n: int, spacing: float, rho: float) -> float:
     return float(np.mean(np.sum(d <= rho, axis=1) - 1))
 
 
+def in_cells_per_agent(n: int, spacing: float, rho: float) -> float:
+    """Mean number of other agents in the cells an agent hears (what it should receive, times the rate)."""
+    from flycam_sitl.adapters.zenoh_bus import keys
+    from flycam_sitl.adapters.zenoh_bus.cells import wanted_cells
+
+    x = positions(n, spacing)
+    cells = [keys.cell_of(p, rho) for p in x]
+    total = 0
+    for i in range(n):
+        heard = wanted_cells(x[i], rho, rho)
+        total += sum(1 for j in range(n) if j != i and cells[j] in heard)
+    return total / n
+
+
 def run_team(n: int, rate: float, seconds: float, hosts: int, spacing: float) -> dict[str, object]:
     """``hosts`` = 0: one process (session) per agent; K > 0: the agents spread over K host processes."""
     import zenoh
@@ -277,6 +291,8 @@ def run_team(n: int, rate: float, seconds: float, hosts: int, spacing: float) ->
         "spacing_m": spacing,
         "neighbours_in_rho": round(nb, 2),
         "received_per_agent_hz": round(received / n / seconds, 1),
+        # what the cells should deliver: the agents in an agent's cells x rate (flat once the team outgrows them)
+        "expected_per_agent_hz": round(in_cells_per_agent(n, spacing, float(results[0]["rho"])) * rate, 1),
         "flat_layout_per_agent_hz": round((n - 1) * rate, 1),  # what every agent received before the cells
         "delivery_in_rho": round(in_rho / (n * nb * rate * seconds), 3) if nb else None,
         "latency_ms_p50": round(float(np.percentile(lat, 50)), 3) if lat.size else None,
@@ -324,7 +340,8 @@ def main() -> int:
         print(json.dumps(res), flush=True)
         teams.append(res)
     out: dict[str, object] = {"benchmark": "agents", "cpus": os.cpu_count(), "teams": teams}
-    out["summary"] = {f"N={t['agents']}": {k: t[k] for k in ("received_per_agent_hz", "flat_layout_per_agent_hz",
+    out["summary"] = {f"N={t['agents']}": {k: t[k] for k in ("received_per_agent_hz", "expected_per_agent_hz",
+                                                            "flat_layout_per_agent_hz",
                                                             "neighbours_in_rho", "delivery_in_rho",
                                                             "cpu_per_agent_pct", "latency_ms_p99")}
                       for t in teams}  # fmt: skip
