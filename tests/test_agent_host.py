@@ -76,7 +76,10 @@ def test_hosted_and_standalone_agents_see_each_other_and_host_kill(tmp_path: Pat
                 # the stand-alone one, and the stand-alone agent sees both hosted agents (status line every 5 s)
                 def all_saw() -> bool:
                     return (_saw(host_log, 0, [1, 2, 3, 4]) and _saw(host_log, 1, [0, 2, 3, 4])
-                            and _saw(solo_log, 2, [0, 1, 3, 4]) and _saw(host2_log, 4, [0, 1, 2, 3]))
+                            and _saw(solo_log, 2, [0, 1, 3, 4])
+                            # agent 0 is 12 m from agent 4 (the spawn row is 3 m apart): beyond rho = 8 m, so agent
+                            # 4 hears it only while its cell is within reach of agent 4's (docs/zenoh.md)
+                            and (_saw(host2_log, 4, [0, 1, 2, 3]) or _saw(host2_log, 4, [1, 2, 3])))
 
                 assert wait_for(all_saw, 30, 0.2), (host_log.read_text()[-3000:], solo_log.read_text()[-1500:])
                 solo = solo_log.read_text()

@@ -117,7 +117,7 @@ class NeighbourTable:
             if not held:
                 self._latest.pop(agent_id, None)
         if was is not bool(held):
-            log.debug("neighbour %d %s", agent_id, "alive" if held else "gone (liveliness withdrawn or out of reach)")
+            log.info("neighbour %d %s", agent_id, "alive" if held else "gone (liveliness withdrawn or out of reach)")
 
     def forget_cell(self, cell: keys.Cell) -> None:
         """This table no longer hears ``cell``: agents known only by their token there become unknown (not dead:
