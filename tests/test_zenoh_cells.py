@@ -56,15 +56,16 @@ class Reader:
         self.table = table
         self.follow = follow
         self.heard: set[int] = set()
-        offer = table.offer
+        offer = table.offer_decoded  # what table.offer and a host's fan-out both end in
 
-        def recording_offer(key: str, payload: bytes) -> codec.AgentState | None:
-            state = offer(key, payload)
-            if state is not None:
-                self.heard.add(state.agent_id)
-            return state
+        def recording_offer(key: str, parsed: tuple[int, keys.Cell] | None,
+                            state: codec.AgentState) -> codec.AgentState | None:  # fmt: skip
+            stored = offer(key, parsed, state)
+            if stored is not None:
+                self.heard.add(stored.agent_id)
+            return stored
 
-        table.offer = recording_offer  # type: ignore[method-assign]
+        table.offer_decoded = recording_offer  # type: ignore[method-assign]
 
 
 @contextmanager

@@ -134,13 +134,18 @@ class NeighbourTable:
 
     def offer(self, key: str, payload: bytes) -> codec.AgentState | None:
         """Validate and store one sample; returns the stored state, or None (and logs) if it was rejected."""
-        parsed = keys.parse_agent_key(key)
-        key_id, key_cell = (None, None) if parsed is None else parsed
         try:
             state = codec.decode_agent(payload)
         except codec.PayloadError as exc:
             self._reject(key, f"malformed payload on {key}: {exc}")
             return None
+        return self.offer_decoded(key, keys.parse_agent_key(key), state)
+
+    def offer_decoded(self, key: str, parsed: tuple[int, keys.Cell] | None,
+                      state: codec.AgentState) -> codec.AgentState | None:  # fmt: skip
+        """:meth:`offer` for a payload already decoded (``state``) on ``key`` (``parsed``: its id and cell): a
+        multi-agent host decodes a sample once for all its agents' tables."""
+        key_id, key_cell = (None, None) if parsed is None else parsed
         if key_id is None or key_id != state.agent_id:
             self._reject(key, f"payload for agent {state.agent_id} arrived on key {key}")
             return None

@@ -53,9 +53,13 @@ class SharedFeeds:
         parsed = keys.parse_agent_key(key)
         readers = self._readers.get(parsed[1], ()) if parsed is not None else tuple(self.tables.values())
         payload = sample.payload.to_bytes()
+        try:
+            decoded = codec.decode_agent(payload)  # once for all the readers
+        except codec.PayloadError:
+            decoded = None
         hook = self.on_delivery
-        for t in readers:
-            state = t.offer(key, payload)
+        for t in readers:  # garbage: each table rejects (and logs) it itself
+            state = t.offer(key, payload) if decoded is None else t.offer_decoded(key, parsed, decoded)
             if hook is not None and state is not None:
                 hook(t.own_id, state)
 
