@@ -1,8 +1,9 @@
 """Publishing and subscribing by spatial cell (key layout: :mod:`keys`, docs/zenoh.md "Spatial cells").
 
 - :class:`CellPublisher`: an agent's state publisher and liveliness token, moved to the cell it flies into. The new
-  cell's token and publisher are declared before the old ones are undeclared, so a reader watching both never sees
-  the agent vanish. The agent keeps its cell until it is ``CELL_HYSTERESIS_M`` outside it (no churn at a border).
+  cell's token and publisher are declared before the old ones are undeclared (one state later, that state going
+  out in both cells), so a reader watching both never sees the agent vanish. The agent keeps its cell until it is
+  ``CELL_HYSTERESIS_M`` outside it (no churn at a border).
 - :class:`CellSubscriptions`: state + liveliness (history) subscribers for a set of cells, moved to a new set with
   the new subscribers declared before the old ones are undeclared (no gap).
 - :func:`wanted_cells`: the cells a reader at ``x`` must hear to miss no neighbour within ``rho``: every cell within
@@ -55,6 +56,7 @@ class CellPublisher:
         self.moves = 0
         self._pub: Any = None
         self._token: Any = None
+        self._old: tuple[Any, Any] | None = None  # the previous cell's publisher and token, for one more state
 
     def cell_for(self, x: Sequence[float]) -> Cell:
         """The cell to publish in at ``x``: the current one while within the hysteresis of it."""
@@ -63,24 +65,33 @@ class CellPublisher:
         return keys.cell_of(x, self.size)
 
     def put(self, payload: bytes, x: Sequence[float]) -> None:
-        """Publish ``payload`` (the agent's state at ``x``) in its cell, moving there first if needed."""
+        """Publish ``payload`` (the agent's state at ``x``) in its cell, moving there first if needed. The state that
+        moves it goes out in both cells; the old cell's publisher and token go with the next state: a just declared
+        publisher may not know its subscribers yet (its first samples could be lost)."""
+        if self._old is not None:
+            for entity in self._old:
+                entity.undeclare()
+            self._old = None
         cell = self.cell_for(x)
         if cell != self.cell:
             self._move(cell)
         self._pub.put(payload)
+        if self._old is not None:
+            self._old[0].put(payload)
 
     def _move(self, cell: Cell) -> None:
         token = self._z.liveliness().declare_token(keys.agent_alive(self.fleet, cell, self.agent_id))
         pub = session.state_publisher(self._z, keys.agent_state(self.fleet, cell, self.agent_id))
-        self._undeclare()
+        if self._pub is not None:
+            self._old = (self._pub, self._token)
         self._pub, self._token, self.cell = pub, token, cell
         self.moves += 1
 
     def _undeclare(self) -> None:
-        if self._pub is not None:
-            self._pub.undeclare()
-            self._token.undeclare()
-        self._pub = self._token = None
+        for entity in (*(self._old or ()), self._pub, self._token):
+            if entity is not None:
+                entity.undeclare()
+        self._pub = self._token = self._old = None
 
     def close(self) -> None:
         self._undeclare()
