@@ -23,6 +23,8 @@ from flycam_sitl.apps.cli import build_parser
 
 ROOT = Path(__file__).resolve().parents[1]
 MISSION = ROOT / "mission" / "fc6_straight.toml"  # 6 cameras
+#: the cell the test agents publish in (keys by spatial cell; the ACL allows an agent its key in any cell)
+CELL = (0, 0, 0)
 FLEET = "sec"
 PASSWORDS = {"agent0": "pw-a0", "agent1": "pw-a1", "target": "pw-t", "observer": "pw-o", "intruder": "pw-i"}
 
@@ -47,10 +49,10 @@ def test_acl_for_mission_gives_each_agent_only_its_own_keys() -> None:
     doc = acl.to_json()
     assert doc["default_permission"] == "deny" and doc["enabled"] is True
     rules = {r["id"]: r for r in doc["rules"]}
-    assert rules["publish agent0"]["key_exprs"] == [keys.agent_state(FLEET, 0)]
+    assert rules["publish agent0"]["key_exprs"] == [keys.agent_state_any_cell(FLEET, 0)]
     assert rules["publish agent0"]["flows"] == ["ingress"]
-    assert rules["token agent0"]["key_exprs"] == [keys.agent_alive(FLEET, 0)]
-    assert rules["publish hostB"]["key_exprs"] == [keys.agent_state(FLEET, 1), keys.agent_state(FLEET, 2)]
+    assert rules["token agent0"]["key_exprs"] == [keys.agent_alive_any_cell(FLEET, 0)]
+    assert rules["publish hostB"]["key_exprs"] == [keys.agent_state_any_cell(FLEET, i) for i in (1, 2)]
     assert rules["publish target"]["key_exprs"] == [keys.target_state(FLEET)]
     assert rules["token target"]["key_exprs"] == [keys.target_alive(FLEET)]
     assert "put" not in rules["read"]["messages"] and rules["read"]["flows"] == ["ingress"]
@@ -217,13 +219,13 @@ def _put_until_seen(pub: zenoh.Session, key: str, rec: Recorder, n: int = 5) -> 
 
 
 def test_agents_cannot_spoof_each_other_nor_the_target(pki: Pki, users: Path) -> None:
-    a0_key, a1_key, t_key = keys.agent_state(FLEET, 0), keys.agent_state(FLEET, 1), keys.target_state(FLEET)
+    a0_key, a1_key, t_key = keys.agent_state(FLEET, CELL, 0), keys.agent_state(FLEET, CELL, 1), keys.target_state(FLEET)
     with (secure_router(pki, users) as ep, zenoh.open(as_user(ep, pki, "agent0")) as a0,
           zenoh.open(as_user(ep, pki, "agent1")) as a1, zenoh.open(as_user(ep, pki, "target")) as tg,
           zenoh.open(as_user(ep, pki, "observer")) as ob,
           zenoh.open(as_user(ep, pki, "intruder")) as intr):  # fmt: skip
-        tokens = [a0.liveliness().declare_token(keys.agent_alive(FLEET, 0)),
-                  a0.liveliness().declare_token(keys.agent_alive(FLEET, 1)),  # spoofed token
+        tokens = [a0.liveliness().declare_token(keys.agent_alive(FLEET, CELL, 0)),
+                  a0.liveliness().declare_token(keys.agent_alive(FLEET, CELL, 1)),  # spoofed token
                   tg.liveliness().declare_token(keys.target_alive(FLEET))]  # fmt: skip
         rec, spy = Recorder(ob), Recorder(intr)  # ob declared after the tokens: sees them through history
         try:
@@ -240,7 +242,7 @@ def test_agents_cannot_spoof_each_other_nor_the_target(pki: Pki, users: Path) ->
             _put_until_seen(a0, a0_key, rec, 10)
             with rec.lock:
                 assert not [k for k in rec.data if k[1] == b"spoof"], rec.data
-                assert set(rec.alive) == {(keys.agent_alive(FLEET, 0), "PUT"), (keys.target_alive(FLEET), "PUT")}
+                assert set(rec.alive) == {(keys.agent_alive(FLEET, CELL, 0), "PUT"), (keys.target_alive(FLEET), "PUT")}
             with spy.lock:
                 assert not spy.data and not spy.alive  # the intruder cannot subscribe
         finally:
@@ -262,10 +264,10 @@ def test_mutual_tls_names_clients_by_certificate(pki: Pki, users: Path) -> None:
         with zenoh.open(with_cert("agent0")) as a0, zenoh.open(with_cert("observer")) as ob:
             rec = Recorder(ob)
             try:
-                a0.put(keys.agent_state(FLEET, 1), b"spoof")
-                _put_until_seen(a0, keys.agent_state(FLEET, 0), rec)
+                a0.put(keys.agent_state(FLEET, CELL, 1), b"spoof")
+                _put_until_seen(a0, keys.agent_state(FLEET, CELL, 0), rec)
                 with rec.lock:
-                    assert (keys.agent_state(FLEET, 1), b"spoof") not in rec.data
+                    assert (keys.agent_state(FLEET, CELL, 1), b"spoof") not in rec.data
             finally:
                 rec.close()
 
@@ -339,12 +341,12 @@ def test_two_linked_routers_enforce_the_acl_on_both_hosts(pki: Pki, users: Path,
               zenoh.open(client(b_ep, None, "observer", PASSWORDS["observer"])) as ob):  # fmt: skip
             rec = Recorder(ob)
             try:
-                _put_until_seen(a0, keys.agent_state(FLEET, 0), rec)  # A -> B
+                _put_until_seen(a0, keys.agent_state(FLEET, CELL, 0), rec)  # A -> B
                 for _ in range(5):
-                    b1.put(keys.agent_state(FLEET, 0), b"spoof")
-                _put_until_seen(b1, keys.agent_state(FLEET, 1), rec)
+                    b1.put(keys.agent_state(FLEET, CELL, 0), b"spoof")
+                _put_until_seen(b1, keys.agent_state(FLEET, CELL, 1), rec)
                 with rec.lock:
-                    assert (keys.agent_state(FLEET, 0), b"spoof") not in rec.data
+                    assert (keys.agent_state(FLEET, CELL, 0), b"spoof") not in rec.data
             finally:
                 rec.close()
 
@@ -363,11 +365,11 @@ def test_the_agents_bus_code_works_through_the_acl(pki: Pki, users: Path) -> Non
     with (secure_router(pki, users) as ep, zenoh.open(as_user(ep, pki, "agent0")) as a0,
           zenoh.open(as_user(ep, pki, "agent1")) as a1, zenoh.open(as_user(ep, pki, "observer")) as ob,
           NeighbourTable(own_id=-1, stale_after_s=5.0).attached(ob, FLEET) as table):  # fmt: skip
-        tokens = [a0.liveliness().declare_token(keys.agent_alive(FLEET, 0)),
-                  a1.liveliness().declare_token(keys.agent_alive(FLEET, 1))]  # fmt: skip
-        pubs = [session.state_publisher(a0, keys.agent_state(FLEET, 0)),
-                session.state_publisher(a1, keys.agent_state(FLEET, 1)),
-                session.state_publisher(a1, keys.agent_state(FLEET, 0))]  # agent 1's forgery of agent 0
+        tokens = [a0.liveliness().declare_token(keys.agent_alive(FLEET, CELL, 0)),
+                  a1.liveliness().declare_token(keys.agent_alive(FLEET, CELL, 1))]  # fmt: skip
+        pubs = [session.state_publisher(a0, keys.agent_state(FLEET, CELL, 0)),
+                session.state_publisher(a1, keys.agent_state(FLEET, CELL, 1)),
+                session.state_publisher(a1, keys.agent_state(FLEET, CELL, 0))]  # agent 1's forgery of agent 0
         try:
             for k in range(250):
                 t = 0.04 * k

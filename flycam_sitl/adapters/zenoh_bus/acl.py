@@ -143,7 +143,8 @@ def acl_for_mission(
         policies.append(AclPolicy(("read", "deliver", f"publish {user}", f"token {user}"), (f"user {user}",)))
 
     for user, ids in _agent_users(int(cameras), hosts).items():
-        own(user, [keys.agent_state(fleet, i) for i in ids], [keys.agent_alive(fleet, i) for i in ids], identity)
+        states = [keys.agent_state_any_cell(fleet, i) for i in ids]  # its own keys, in whichever cell it flies
+        own(user, states, [keys.agent_alive_any_cell(fleet, i) for i in ids], identity)
     own("target", [keys.target_state(fleet)], [keys.target_alive(fleet)], identity)
     if observers:
         subjects.append(AclSubject("observers", tuple(observers), identity))
