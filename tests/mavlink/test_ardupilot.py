@@ -239,8 +239,9 @@ def test_modes_by_number_and_refusals(ardupilot):
         c.m.set_mode(name)  # pymavlink's ArduCopter mode names, any mode while disarmed
         c.wait(lambda n=number: c.mode()[1] == n, 3, f"mode {name}")
         assert c.mode()[0] == 89
-    assert c.command(mavutil.mavlink.MAV_CMD_DO_SET_MODE, 1, AUTO) == 4  # known but not simulated: FAILED
-    assert any("Mode change to AUTO failed" in t for t in c.statustext)
+    assert c.command(mavutil.mavlink.MAV_CMD_DO_SET_MODE, 1, AUTO) == 0  # disarmed: AUTO even without a mission
+    assert c.command(mavutil.mavlink.MAV_CMD_DO_SET_MODE, 1, 7) == 4  # CIRCLE: known but not simulated: FAILED
+    assert any("Mode change to CIRCLE failed" in t for t in c.statustext)
     assert c.command(mavutil.mavlink.MAV_CMD_DO_SET_MODE, 1, 99) == 2  # no such mode
     assert c.command(mavutil.mavlink.MAV_CMD_DO_SET_MODE, 1, LAND) == 0
     c.wait(lambda: fleet.t > 2.2, 5, "pre-arm delay")

@@ -57,6 +57,9 @@ class VehicleView(Protocol):
     def heartbeat(self) -> mavlink.MAVLink_heartbeat_message:
         """HEARTBEAT of the vehicle's autopilot personality (mode numbering, base_mode, system_status)."""
 
+    def mission_current(self) -> mavlink.MAVLink_mission_current_message:
+        """MISSION_CURRENT of the vehicle's mission (current item, count, state, in mission mode)."""
+
 
 @dataclass
 class Snapshot:

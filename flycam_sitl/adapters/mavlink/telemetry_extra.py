@@ -54,7 +54,7 @@ def power_status(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message
 
 
 def mission_current(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
-    return mavlink.MAVLink_mission_current_message(0, 0, mavlink.MISSION_STATE_NO_MISSION, 0)
+    return v.mission_current()
 
 
 def nav_controller_output(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:

@@ -119,6 +119,9 @@ class Vehicle:
         """Preflight checks passed and not crashed (SYS_STATUS PREARM_CHECK health)."""
         return not self.crashed and self.personality.preflight_ok()
 
+    def mission_current(self) -> mavlink.MAVLink_mission_current_message:
+        return self.mission_protocol.current_message()
+
     def heartbeat(self) -> mavlink.MAVLink_heartbeat_message:
         return self.personality.heartbeat()
 

@@ -32,11 +32,11 @@ class ActionCapability(Capability):
     def _arm_disarm(self, c: cmds.Command) -> int:
         if not c.finite(1):
             return cmds.DENIED
-        force = c.param(2) == cmds.FORCE_MAGIC  # NaN (unused) is "not forced"
+        p = self.v.personality  # NaN (unused) is "not forced"
         if c.param(1) == 1.0:
-            return self.v.arm(force)
+            return self.v.arm(c.param(2) == p.force_arm_magic)
         if c.param(1) == 0.0:
-            return self.v.disarm(force, "external command")
+            return self.v.disarm(c.param(2) == p.force_disarm_magic, "external command")
         return cmds.DENIED
 
     def _takeoff(self, c: cmds.Command) -> int:

@@ -63,7 +63,7 @@ class MissionCapability(Capability):
     # ------------------------------------------------------------- progress messages
     def current_message(self) -> mavlink.MAVLink_mission_current_message:
         seq, state = self.v.personality.mission_status()
-        in_mode = 1 if getattr(self.v.mode, "name", "") == "MISSION" else 0
+        in_mode = 1 if getattr(self.v.mode, "name", "") in ("MISSION", "AUTO") else 0  # PX4 / ArduCopter
         return mavlink.MAVLink_mission_current_message(seq, self.store.count(MISSION), state, in_mode)
 
     def send_current(self) -> None:

@@ -18,10 +18,14 @@ class ModeCapability(Capability):
         router.on_command(mavlink.MAV_CMD_DO_SET_MODE, self._do_set_mode)
 
     def _on_set_mode(self, msg: mavlink.MAVLink_message, link_index: int) -> None:
-        mode = self.v.personality.mode_from_set_mode(int(msg.base_mode), int(msg.custom_mode))
+        p = self.v.personality
+        mode = p.mode_from_set_mode(int(msg.base_mode), int(msg.custom_mode))
+        result = cmds.FAILED if mode is None else self.v.set_mode(mode)
         if mode is not None:
-            self.v.set_mode(mode)
             self.v.announce()
+        if p.set_mode_acked:  # ArduCopter: COMMAND_ACK with command = the SET_MODE message id, on that link
+            ack = mavlink.MAVLink_command_ack_message(mavlink.MAVLINK_MSG_ID_SET_MODE, result, 0, 0, 0, 0)
+            self.v.links[link_index].queue(ack)
 
     def _do_set_mode(self, c: cmds.Command) -> int:
         mode = self.v.personality.mode_from_command(c)

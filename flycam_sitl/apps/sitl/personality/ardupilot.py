@@ -27,7 +27,8 @@ from flycam_sitl.adapters.mavlink.heartbeat import autopilot_version
 from flycam_sitl.adapters.mavlink.params import ParamSpec
 from flycam_sitl.adapters.mavlink.telemetry import BUILDERS, LINK_API, LINK_GCS, STREAM_INDEX
 from flycam_sitl.apps.sitl.parameters import airframe_specs
-from flycam_sitl.apps.sitl.personality.ardupilot_flight import ArduFlight, Guided, RtlPhase
+from flycam_sitl.apps.sitl.personality.ardupilot_auto import ArduAuto
+from flycam_sitl.apps.sitl.personality.ardupilot_flight import Guided, RtlPhase
 from flycam_sitl.apps.sitl.personality.ardupilot_params import COPTER_PARAMS, STREAM_RATE_PARAMS
 from flycam_sitl.core.airframe import Airframe
 
@@ -46,13 +47,14 @@ CAPABILITIES = (
 #: streams that run before anything is asked (the rest: REQUEST_DATA_STREAM, SRx_, SET_MESSAGE_INTERVAL)
 _QUIET = {"HEARTBEAT": 1.0, "TIMESYNC": 0.1}
 _ALWAYS_ON = [STREAM_INDEX[mavlink.MAVLINK_MSG_ID_HEARTBEAT], STREAM_INDEX[mavlink.MAVLINK_MSG_ID_TIMESYNC]]
+_FLOWN = FLOWN | {CopterMode.AUTO}
 _NOT_ARMABLE = (CopterMode.AUTO, CopterMode.RTL, CopterMode.LAND, CopterMode.BRAKE, CopterMode.CIRCLE,
                 CopterMode.SMART_RTL, CopterMode.THROW, CopterMode.AVOID_ADSB)  # fmt: skip
 #: the pre-arm failures ArduCopter SITL reports while its EKF starts, in order
 _PREARM = ("PreArm: Accels/Gyros inconsistent", "PreArm: AHRS: waiting for home", "PreArm: Need Position Estimate")
 
 
-class ArduCopter(ArduFlight):
+class ArduCopter(ArduAuto):
     name = "ardupilot"
     default_rates = {LINK_API: _QUIET, LINK_GCS: _QUIET}
     sysid_param = "SYSID_THISMAV"
@@ -63,6 +65,8 @@ class ArduCopter(ArduFlight):
     envelope_at_start = False
     mission_current_unasked = False  # MISSION_CURRENT comes with the EXTENDED_STATUS group only
     statustext_to_gcs_only = False  # ArduPilot sends STATUSTEXT to every link
+    set_mode_acked = True  # GCS_MAVLINK::handle_set_mode answers COMMAND_ACK(11) (ArduPilot 4.x)
+    force_arm_magic = 2989.0  # AP_Arming: magic_force_arm_value (4.0+); 21196 forces a disarm only
 
     @staticmethod
     def param_specs(airframe: Airframe) -> list[ParamSpec]:
@@ -100,8 +104,9 @@ class ArduCopter(ArduFlight):
 
     def set_mode(self, mode: enum.Enum) -> int:
         assert isinstance(mode, CopterMode)
-        if mode not in FLOWN:
-            self.v.say(mavlink.MAV_SEVERITY_WARNING, f"Mode change to {mode.name} failed: not simulated")
+        why = "not simulated" if mode not in _FLOWN else self.auto_refused() if mode is CopterMode.AUTO else None
+        if why is not None:
+            self.v.say(mavlink.MAV_SEVERITY_WARNING, f"Mode change to {mode.name} failed: {why}")
             return cmds.FAILED
         if mode is self.v.mode:
             return cmds.ACCEPTED
@@ -128,6 +133,7 @@ class ArduCopter(ArduFlight):
 
     def on_disarmed(self) -> None:
         self.guided = Guided.HOLD  # the mode stays (LAND after a landing, as ArduCopter)
+        super().on_disarmed()
 
     # -------------------------------------------------------------- timers
     def on_touchdown(self) -> None:
@@ -135,6 +141,7 @@ class ArduCopter(ArduFlight):
             return
         self.guided = Guided.HOLD
         self._idle_on_ground()
+        self.auto_touchdown()
 
     def tick(self, t: float, landed: bool) -> None:
         """GUID_TIMEOUT expiry (brake, stay GUIDED), RTL's loiter, disarm after LAND/RTL and DISARM_DELAY."""
@@ -143,12 +150,13 @@ class ArduCopter(ArduFlight):
         if v.mode is CopterMode.GUIDED and self.guided is Guided.VELOCITY and not v.setpoint_fresh():
             self.guided = Guided.HOLD
             self._brake()
-        if v.mode is CopterMode.RTL and self.rtl_phase is RtlPhase.LOITER and t >= self.loiter_until:
+        if self._rtl_on() and self.rtl_phase is RtlPhase.LOITER and t >= self.loiter_until:
             self._rtl_step()
-        if not landed or self.guided is Guided.TAKEOFF:
+        self.auto_tick(t)
+        if not landed or self.guided is Guided.TAKEOFF or not v.armed:
             return
         since = t - v.landed_since
-        if v.mode in (CopterMode.LAND, CopterMode.RTL):
+        if self._rtl_on() or self._land_on():
             if since >= LAND_DISARM_S:
                 v.disarm(False, "landing")
             return
@@ -161,8 +169,7 @@ class ArduCopter(ArduFlight):
             return int(mavlink.MAV_LANDED_STATE_TAKEOFF)
         if landed:
             return int(mavlink.MAV_LANDED_STATE_ON_GROUND)
-        mode = self.v.mode
-        if mode is CopterMode.LAND or (mode is CopterMode.RTL and self.rtl_phase is RtlPhase.LAND):
+        if self._land_on():
             return int(mavlink.MAV_LANDED_STATE_LANDING)
         return int(mavlink.MAV_LANDED_STATE_IN_AIR)
 

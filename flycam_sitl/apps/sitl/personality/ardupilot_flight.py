@@ -68,6 +68,20 @@ class ArduFlight(ArduMoves):
     def flying(self) -> bool:
         return not self.v.landed() or self.guided is Guided.TAKEOFF
 
+    def _rtl_on(self) -> bool:
+        """RTL is running (the RTL mode; AUTO's NAV_RETURN_TO_LAUNCH too, ardupilot_auto.py)."""
+        return self.v.mode is CopterMode.RTL
+
+    def _land_on(self) -> bool:
+        """A LAND descent is running (the LAND mode, RTL's last leg; AUTO's NAV_LAND too)."""
+        return self.v.mode is CopterMode.LAND or self.rtl_phase is RtlPhase.LAND
+
+    def _climb(self, alt: float) -> None:
+        """Take off vertically to ``alt`` m above home at TAKEOFF_FRACTION of WPNAV_SPEED_UP."""
+        a, b = self.v.arrays, self.v.index
+        x = a.position(b)
+        a.ramp(b, (x[0], x[1], min(x[2], 0.0)), (x[0], x[1], -alt), TAKEOFF_FRACTION * self._limits()[1])
+
     # ------------------------------------------------------------ takeoff
     def takeoff_command(self, c: Command) -> int:
         """param7 = altitude above home (m); GUIDED, armed and landed, else FAILED; NaN: DENIED (real ArduCopter
@@ -79,11 +93,8 @@ class ArduFlight(ArduMoves):
             return cmds.DENIED
         if v.mode is not CopterMode.GUIDED or not v.armed or not v.landed() or not (0.0 < alt <= MAX_ALTITUDE):
             return cmds.FAILED
-        a, b = v.arrays, v.index
-        x = a.position(b)
         self.guided = Guided.TAKEOFF
-        speed = TAKEOFF_FRACTION * self._limits()[1]
-        a.ramp(b, (x[0], x[1], min(x[2], 0.0)), (x[0], x[1], -alt), speed)
+        self._climb(alt)
         return cmds.ACCEPTED
 
     # --------------------------------------------------------- land, RTL
@@ -183,9 +194,18 @@ class ArduFlight(ArduMoves):
 
     def change_speed(self, c: Command) -> int:
         """DO_CHANGE_SPEED: param1 0/1 horizontal, 2 climb, 3 descent; param2 m/s (> 0)."""
-        kind, speed = c.param(1), c.param(2)
-        if not (math.isfinite(kind) and math.isfinite(speed) and 0.1 <= speed <= 20.0):
+        if not self.set_speed(c.param(1), c.param(2)):
             return cmds.FAILED
+        a, b = self.v.arrays, self.v.index
+        if self.guided is Guided.POSITION and a.ramp_active[b]:
+            t = a.ramp_target[b]
+            self._move((float(t[0]), float(t[1]), float(t[2])), yaw=float(a.yaw_ref[b]))
+        return cmds.ACCEPTED
+
+    def set_speed(self, kind: float, speed: float) -> bool:
+        """Speed override (also a mission's DO_CHANGE_SPEED): kind 0/1 horizontal, 2 climb, 3 descent; m/s."""
+        if not (math.isfinite(kind) and math.isfinite(speed) and 0.1 <= speed <= 20.0):
+            return False
         if kind in (0.0, 1.0):
             self.speed_xy = speed
         elif kind == 2.0:
@@ -193,12 +213,8 @@ class ArduFlight(ArduMoves):
         elif kind == 3.0:
             self.speed_dn = speed
         else:
-            return cmds.FAILED
-        a, b = self.v.arrays, self.v.index
-        if self.guided is Guided.POSITION and a.ramp_active[b]:
-            t = a.ramp_target[b]
-            self._move((float(t[0]), float(t[1]), float(t[2])), yaw=float(a.yaw_ref[b]))
-        return cmds.ACCEPTED
+            return False
+        return True
 
     def condition_yaw(self, c: Command) -> int:
         """CONDITION_YAW: param1 angle (deg), param3 direction (-1 ccw, 1 cw), param4 1 = relative; GUIDED flying."""
@@ -242,8 +258,8 @@ class ArduFlight(ArduMoves):
         self.profile = None
         if v.mode is CopterMode.GUIDED and self.guided in (Guided.TAKEOFF, Guided.POSITION):
             self.guided = Guided.HOLD
-        elif v.mode is CopterMode.RTL and self.rtl_phase in (RtlPhase.CLIMB, RtlPhase.RETURN):
+        elif self._rtl_on() and self.rtl_phase in (RtlPhase.CLIMB, RtlPhase.RETURN):
             self._rtl_step()
-        elif self.land_phase is LandPhase.HIGH and (v.mode is CopterMode.LAND or self.rtl_phase is RtlPhase.LAND):
+        elif self.land_phase is LandPhase.HIGH and self._land_on():
             self.land_phase = LandPhase.LOW
             self._land_step()

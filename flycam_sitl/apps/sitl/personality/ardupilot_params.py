@@ -23,6 +23,7 @@ COPTER_PARAMS = [
     ParamSpec("WPNAV_SPEED_UP", REAL32, 250.0, 10.0, 1000.0, "climb speed (cm/s)"),
     ParamSpec("WPNAV_SPEED_DN", REAL32, 150.0, 10.0, 500.0, "descent speed (cm/s)"),
     ParamSpec("WPNAV_ACCEL", REAL32, 250.0, 50.0, 500.0, "horizontal acceleration (cm/s/s)"),
+    ParamSpec("WPNAV_RADIUS", REAL32, 200.0, 5.0, 1000.0, "AUTO waypoint acceptance radius (cm)"),
     ParamSpec("ANGLE_MAX", INT16, 3000, 1000, 8000, "maximum lean angle (cdeg)"),
     ParamSpec("LAND_SPEED", INT16, 50, 30, 200, "final descent speed below LAND_ALT_LOW (cm/s)"),
     ParamSpec("LAND_SPEED_HIGH", INT16, 0, 0, 2500, "descent speed above LAND_ALT_LOW (cm/s); 0 = WPNAV_SPEED_DN"),

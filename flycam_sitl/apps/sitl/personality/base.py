@@ -44,6 +44,11 @@ class Personality(ABC):
     envelope_at_start: ClassVar[bool] = True
     #: MISSION_CURRENT at 1 Hz whatever the streams (PX4); False: only in a requested stream group (ArduCopter)
     mission_current_unasked: ClassVar[bool] = True
+    #: SET_MODE answered with a COMMAND_ACK (command 11) as recent ArduCopter does (PX4: no answer)
+    set_mode_acked: ClassVar[bool] = False
+    #: COMPONENT_ARM_DISARM param2 that forces an arm / a disarm (PX4: 21196 both; ArduPilot: 2989 / 21196)
+    force_arm_magic: ClassVar[float] = cmds.FORCE_MAGIC
+    force_disarm_magic: ClassVar[float] = cmds.FORCE_MAGIC
     #: STATUSTEXT only to links whose client said MAV_TYPE_GCS in its HEARTBEAT (PX4); False: every link (ArduPilot)
     statustext_to_gcs_only: ClassVar[bool] = True
 
