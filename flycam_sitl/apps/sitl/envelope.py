@@ -33,14 +33,20 @@ Axes = tuple[float | None, float | None, float | None]
 
 @dataclass(frozen=True)
 class EnvelopeBinding:
-    """An autopilot parameter feeding one envelope parameter: envelope value = parameter value * scale."""
+    """An autopilot parameter feeding envelope parameters: envelope value = parameter value * scale."""
 
     field: str  # PosControlParams attribute (PX4 name)
     scale: float = 1.0
+    also: tuple[str, ...] = ()  # further attributes fed the same value (ArduPilot's WPNAV_SPEED: cruise and limit)
 
     def __post_init__(self) -> None:
-        if self.field not in PARAM_NAMES:
-            raise ValueError(f"unknown envelope parameter {self.field!r}")
+        for name in self.fields:
+            if name not in PARAM_NAMES:
+                raise ValueError(f"unknown envelope parameter {name!r}")
+
+    @property
+    def fields(self) -> tuple[str, ...]:
+        return (self.field, *self.also)
 
 
 class FleetEnvelope:
@@ -90,6 +96,17 @@ class FleetEnvelope:
         return auto & np.all(m[:, M_TRAJ:M_TRAJ + 3] == c[:, 1:4], axis=1)  # type: ignore[no-any-return]
 
     # -------------------------------------------------------- parameters
+    def bind(self, b: int, binding: EnvelopeBinding, value: float) -> str | None:
+        """Write an autopilot parameter's value to every envelope parameter it feeds (all or none)."""
+        old = [float(getattr(self.params, name)[b]) for name in binding.fields]
+        for name in binding.fields:
+            problem = self.set_param(b, name, value * binding.scale)
+            if problem is not None:
+                for name_back, value_back in zip(binding.fields, old, strict=True):
+                    self.set_param(b, name_back, value_back)
+                return problem
+        return None
+
     def set_param(self, b: int, name: str, value: float) -> str | None:
         """Write one envelope parameter of vehicle b; an error text (value unchanged) if the set is unusable."""
         column = getattr(self.params, name)

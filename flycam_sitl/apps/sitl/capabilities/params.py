@@ -26,7 +26,7 @@ class ParamCapability(Capability):
         v.params.on_change.append(self._changed)
         for name, binding in v.personality.envelope_map.items():  # the table's values, not the stage's defaults
             if name in v.params:
-                problem = v.arrays.envelope.set_param(v.index, binding.field, v.params[name] * binding.scale)
+                problem = v.arrays.envelope.bind(v.index, binding, v.params[name])
                 if problem is not None:
                     raise ValueError(f"parameter {name}: {problem}")
         if SWITCH in v.params:
@@ -37,7 +37,7 @@ class ParamCapability(Capability):
         binding = self.v.personality.envelope_map.get(name)
         if binding is None:
             return None
-        problem = self.v.arrays.envelope.set_param(self.v.index, binding.field, value * binding.scale)
+        problem = self.v.arrays.envelope.bind(self.v.index, binding, value)
         return None if problem is None else f"{name}: {problem}"
 
     def _on_message(self, msg: mavlink.MAVLink_message, link_index: int) -> None:

@@ -26,10 +26,11 @@ from flycam_sitl.adapters.mavlink.copter_modes import (
 from flycam_sitl.adapters.mavlink.heartbeat import autopilot_version
 from flycam_sitl.adapters.mavlink.params import ParamSpec
 from flycam_sitl.adapters.mavlink.telemetry import BUILDERS, LINK_API, LINK_GCS, STREAM_INDEX
+from flycam_sitl.apps.sitl.envelope import SWITCH_SPEC
 from flycam_sitl.apps.sitl.parameters import airframe_specs
 from flycam_sitl.apps.sitl.personality.ardupilot_auto import ArduAuto
 from flycam_sitl.apps.sitl.personality.ardupilot_flight import Guided, RtlPhase
-from flycam_sitl.apps.sitl.personality.ardupilot_params import COPTER_PARAMS, STREAM_RATE_PARAMS
+from flycam_sitl.apps.sitl.personality.ardupilot_params import COPTER_PARAMS, ENVELOPE_MAP, STREAM_RATE_PARAMS
 from flycam_sitl.core.airframe import Airframe
 
 BOOT_S = 1.0  # s of MAV_STATE_BOOT after start
@@ -61,8 +62,9 @@ class ArduCopter(ArduAuto):
     bytewise_params = False
     stream_groups = STREAM_GROUPS
     origin_sent = False
-    # ArduCopter shapes its own moves (WPNAV profile, ardupilot_moves.py): PX4's envelope stage is off for it
-    envelope_at_start = False
+    # moves, brakes and setpoints go through the fleet's envelope stage with ArduCopter's limits (FC_ENVELOPE 0: off)
+    envelope_map = ENVELOPE_MAP
+    envelope_at_start = True
     mission_current_unasked = False  # MISSION_CURRENT comes with the EXTENDED_STATUS group only
     statustext_to_gcs_only = False  # ArduPilot sends STATUSTEXT to every link
     set_mode_acked = True  # GCS_MAVLINK::handle_set_mode answers COMMAND_ACK(11) (ArduPilot 4.x)
@@ -70,7 +72,7 @@ class ArduCopter(ArduAuto):
 
     @staticmethod
     def param_specs(airframe: Airframe) -> list[ParamSpec]:
-        return list(COPTER_PARAMS) + list(STREAM_RATE_PARAMS) + airframe_specs(airframe)
+        return list(COPTER_PARAMS) + list(STREAM_RATE_PARAMS) + airframe_specs(airframe) + [SWITCH_SPEC]
 
     @property
     def initial_mode(self) -> enum.Enum:
@@ -146,7 +148,6 @@ class ArduCopter(ArduAuto):
     def tick(self, t: float, landed: bool) -> None:
         """GUID_TIMEOUT expiry (brake, stay GUIDED), RTL's loiter, disarm after LAND/RTL and DISARM_DELAY."""
         v = self.v
-        self._shape(t)
         if v.mode is CopterMode.GUIDED and self.guided is Guided.VELOCITY and not v.setpoint_fresh():
             self.guided = Guided.HOLD
             self._brake()

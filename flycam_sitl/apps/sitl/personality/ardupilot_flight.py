@@ -1,5 +1,5 @@
 """ArduCopter's flight behaviours in the SITL: GUIDED takeoff and targets, LAND's two speeds, RTL legs, BRAKE/LOITER
-holds, DO_REPOSITION, DO_CHANGE_SPEED, CONDITION_YAW. Moves are shaped by ardupilot_moves.py.
+holds, DO_REPOSITION, DO_CHANGE_SPEED, CONDITION_YAW. Moves go through the envelope (ardupilot_moves.py).
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ IDLE_THRUST_FRACTION = 0.1  # of hover thrust, armed on the ground (MOT_SPIN_ARM
 TAKEOFF_FRACTION = 0.5  # takeoff climbs at this fraction of WPNAV_SPEED_UP (spool-up and the slow-down at the top)
 MAX_ALTITUDE = 1000.0  # m above home
 MAX_DISTANCE = 10_000.0  # m from home
+LAND_HIGH_MIN = 0.5  # m above LAND_ALT_LOW for a LAND_SPEED_HIGH leg (shorter: straight to LAND_SPEED)
 LAND_Z = 0.5  # m below the ground: a landing reference ends under the ground so the vehicle settles on it
 
 
@@ -111,7 +112,7 @@ class ArduFlight(ArduMoves):
             return
         x = self._reference() if self.rtl_phase is RtlPhase.LAND else v.arrays.position(v.index)
         low = -self._cms("LAND_ALT_LOW")
-        if self.land_phase is LandPhase.HIGH and x[2] < low:
+        if self.land_phase is LandPhase.HIGH and x[2] < low - LAND_HIGH_MIN:
             fast = self._cms("LAND_SPEED_HIGH") or self._cms("WPNAV_SPEED_DN")
             v.arrays.ramp(v.index, x, (x[0], x[1], low), fast)
             return
@@ -255,7 +256,6 @@ class ArduFlight(ArduMoves):
 
     def on_ramp_done(self) -> None:
         v = self.v
-        self.profile = None
         if v.mode is CopterMode.GUIDED and self.guided in (Guided.TAKEOFF, Guided.POSITION):
             self.guided = Guided.HOLD
         elif self._rtl_on() and self.rtl_phase in (RtlPhase.CLIMB, RtlPhase.RETURN):

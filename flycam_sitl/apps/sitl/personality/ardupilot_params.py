@@ -1,5 +1,6 @@
 """ArduCopter's parameters as the SITL exposes them: ArduPilot names, types (INT8/INT16/INT32/REAL32), defaults of
-copter.parm and units (cm, cm/s, cdeg as ArduPilot uses them), the SRx_ stream rates, and two SIM_ options."""
+copter.parm and units (cm, cm/s, cdeg as ArduPilot uses them), the SRx_ stream rates, two SIM_ options, and the mapping
+of ArduCopter's limits onto the fleet's position-control envelope (``ENVELOPE_MAP``)."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ from collections.abc import Mapping
 
 from flycam_sitl.adapters.mavlink.copter_modes import DataStream, stream_param
 from flycam_sitl.adapters.mavlink.params import INT8, INT16, INT32, REAL32, ParamSpec, ParamTable
+from flycam_sitl.apps.sitl.envelope import EnvelopeBinding
 
 COPTER_PARAMS = [
     ParamSpec("SYSID_THISMAV", INT16, 1, 1, 255, "MAVLink system id (takes effect after a restart)"),
@@ -25,6 +27,11 @@ COPTER_PARAMS = [
     ParamSpec("WPNAV_ACCEL", REAL32, 250.0, 50.0, 500.0, "horizontal acceleration (cm/s/s)"),
     ParamSpec("WPNAV_RADIUS", REAL32, 200.0, 5.0, 1000.0, "AUTO waypoint acceptance radius (cm)"),
     ParamSpec("ANGLE_MAX", INT16, 3000, 1000, 8000, "maximum lean angle (cdeg)"),
+    ParamSpec("PSC_POSXY_P", REAL32, 1.0, 0.5, 2.0, "horizontal position gain (1/s)"),
+    ParamSpec("PSC_VELXY_P", REAL32, 2.0, 1.2, 5.0, "horizontal velocity gain (1/s)"),
+    ParamSpec("PSC_VELXY_I", REAL32, 1.0, 0.0, 6.0, "horizontal velocity integral gain (1/s^2)"),
+    ParamSpec("PSC_VELXY_D", REAL32, 0.5, 0.0, 2.0, "horizontal velocity derivative gain"),
+    ParamSpec("PSC_JERK_XY", REAL32, 5.0, 1.0, 20.0, "horizontal jerk of position-target moves (m/s^3)"),
     ParamSpec("LAND_SPEED", INT16, 50, 30, 200, "final descent speed below LAND_ALT_LOW (cm/s)"),
     ParamSpec("LAND_SPEED_HIGH", INT16, 0, 0, 2500, "descent speed above LAND_ALT_LOW (cm/s); 0 = WPNAV_SPEED_DN"),
     ParamSpec("LAND_ALT_LOW", INT16, 1000, 100, 10000, "altitude of the switch to LAND_SPEED (cm)"),
@@ -41,20 +48,24 @@ STREAM_RATE_PARAMS = [
 ] + [ParamSpec(f"SR{link}_PARAMS", INT16, 0, 0, 50, "parameter stream rate (Hz)") for link in (0, 1)]
 
 
+CM = 0.01  # cm, cdeg -> m, deg
+#: ArduCopter's limits feeding the fleet's position-control envelope (core/pos_params.py, PX4's MPC_* names, SI units)
+ENVELOPE_MAP: dict[str, EnvelopeBinding] = {
+    "WPNAV_SPEED": EnvelopeBinding("MPC_XY_CRUISE", CM, ("MPC_XY_VEL_MAX",)),
+    "WPNAV_ACCEL": EnvelopeBinding("MPC_ACC_HOR", CM),
+    "WPNAV_SPEED_UP": EnvelopeBinding("MPC_Z_V_AUTO_UP", CM, ("MPC_Z_VEL_MAX_UP",)),
+    "WPNAV_SPEED_DN": EnvelopeBinding("MPC_Z_V_AUTO_DN", CM, ("MPC_Z_VEL_MAX_DN",)),
+    "ANGLE_MAX": EnvelopeBinding("MPC_TILTMAX_AIR", CM),
+    "LAND_SPEED": EnvelopeBinding("MPC_LAND_SPEED", CM),
+    "PSC_POSXY_P": EnvelopeBinding("MPC_XY_P"),
+    "PSC_VELXY_P": EnvelopeBinding("MPC_XY_VEL_P_ACC"),
+    "PSC_VELXY_I": EnvelopeBinding("MPC_XY_VEL_I_ACC"),
+    "PSC_VELXY_D": EnvelopeBinding("MPC_XY_VEL_D_ACC"),
+    "PSC_JERK_XY": EnvelopeBinding("MPC_JERK_AUTO"),
+}
+
+
 def envelope_overrides(params: Mapping[str, float] | ParamTable) -> dict[str, float]:
-    """ArduCopter's limits in the terms of the core position-control envelope (core/pos_params.py, PX4's MPC_*
-    names, SI units), for the fleet to pass to ``PosControlParams.for_airframe(..., **overrides)`` once it runs
-    that stage for an ArduCopter vehicle: WPNAV_SPEED/_UP/_DN/ACCEL, ANGLE_MAX, LAND_SPEED (cm, cdeg -> m, deg)."""
-    cm = 0.01
-    up, dn = params["WPNAV_SPEED_UP"] * cm, params["WPNAV_SPEED_DN"] * cm
-    return {
-        "MPC_XY_CRUISE": params["WPNAV_SPEED"] * cm,
-        "MPC_XY_VEL_MAX": params["WPNAV_SPEED"] * cm,
-        "MPC_ACC_HOR": params["WPNAV_ACCEL"] * cm,
-        "MPC_Z_V_AUTO_UP": up,
-        "MPC_Z_VEL_MAX_UP": up,
-        "MPC_Z_V_AUTO_DN": dn,
-        "MPC_Z_VEL_MAX_DN": dn,
-        "MPC_TILTMAX_AIR": params["ANGLE_MAX"] * cm,
-        "MPC_LAND_SPEED": params["LAND_SPEED"] * cm,
-    }
+    """ENVELOPE_MAP applied to a parameter table: the envelope parameters (``PosControlParams.for_airframe(...,
+    **overrides)``) that ArduCopter's WPNAV_SPEED/_UP/_DN/ACCEL, ANGLE_MAX, LAND_SPEED and PSC_* give."""
+    return {field: params[name] * b.scale for name, b in ENVELOPE_MAP.items() for field in b.fields}
