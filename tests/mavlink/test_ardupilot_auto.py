@@ -4,6 +4,7 @@ loops, LAND at the end disarms; AUTO refused without a mission; SET_MODE acknowl
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Iterator
 from typing import Any
@@ -12,7 +13,7 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mav20
 from sitl_gcs import fleet_ports
-from test_ardupilot import AUTO, GUIDED, APClient
+from test_ardupilot import AUTO, GUIDED, POS_MASK, APClient
 
 from flycam_sitl.adapters.mavlink.geo import offset_to_latlon
 from flycam_sitl.apps.sitl import Fleet, FleetConfig
@@ -180,3 +181,43 @@ def test_arm_and_mission_start_from_the_ground_rtl_in_auto(auto):
     assert c.reached() == [1, 2, 3] and c.mode()[1] == AUTO
     assert abs(c.local().x) < 1.0 and abs(c.local().y) < 1.0
     assert v.personality.mission_status() == (3, mav.MISSION_STATE_COMPLETE)
+
+
+def _tilt_deg(att: Any) -> float:
+    return math.degrees(math.acos(max(-1.0, min(1.0, math.cos(att.roll) * math.cos(att.pitch)))))
+
+
+@pytest.mark.parametrize(("angle_max", "wpnav_speed"), [(2000, 2000), (3000, 300)])
+def test_envelope_angle_max_caps_tilt_and_wpnav_speed_caps_speed_on_a_50_m_step(auto, angle_max, wpnav_speed):
+    """A 50 m GUIDED position step through the shared envelope: the tilt stays within ANGLE_MAX (20 deg, where
+    the step would otherwise lean further), the speed within WPNAV_SPEED (3 m/s)."""
+    fleet, c = auto(speed=3.0)
+    v = fleet.vehicles[0]
+    assert c.command(mav.MAV_CMD_DO_SET_MODE, 1, GUIDED) == 0
+    for name, value in (("ANGLE_MAX", angle_max), ("WPNAV_SPEED", wpnav_speed)):
+        c.m.mav.param_set_send(1, 1, name.encode(), value, mav.MAV_PARAM_TYPE_REAL32)
+        c.wait(lambda n=name, x=value: v.params[n] == x, 3, f"{name} set")
+    _armed(c)
+    assert c.command(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 10) == 0
+    c.wait(lambda: -c.local().z > 9.8, 30, "at 10 m")
+    time.sleep(0.5)
+    start = c.local()
+    tilts: list[float] = []
+    speeds: list[float] = []
+
+    def sample() -> bool:
+        att, q = c.get("ATTITUDE"), c.local()
+        tilts.append(_tilt_deg(att))
+        speeds.append(math.hypot(q.vx, q.vy))
+        return abs(q.x - start.x - 50.0) < 0.5 and speeds[-1] < 0.2
+
+    c.m.mav.set_position_target_local_ned_send(0, 1, 1, 1, POS_MASK, start.x + 50, start.y, -10, 0, 0, 0, 0, 0, 0,
+                                               0, 0)  # fmt: skip
+    c.wait(sample, 60, "at the 50 m target")
+    assert max(tilts) <= angle_max / 100 + 1.5  # the envelope's tilt limit (MPC_TILTMAX_AIR = ANGLE_MAX)
+    if wpnav_speed > 1000:  # the tilt is what limits this step (30 deg without the cap)
+        assert max(tilts) >= angle_max / 100 - 3.0
+    else:  # the speed is
+        assert max(speeds) >= wpnav_speed / 100 - 0.3
+    assert max(speeds) <= wpnav_speed / 100 + 0.3
+    assert abs(-c.local().z - 10.0) < 1.0

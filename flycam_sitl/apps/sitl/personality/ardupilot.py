@@ -148,6 +148,7 @@ class ArduCopter(ArduAuto):
     def tick(self, t: float, landed: bool) -> None:
         """GUID_TIMEOUT expiry (brake, stay GUIDED), RTL's loiter, disarm after LAND/RTL and DISARM_DELAY."""
         v = self.v
+        self._brake_tick()
         if v.mode is CopterMode.GUIDED and self.guided is Guided.VELOCITY and not v.setpoint_fresh():
             self.guided = Guided.HOLD
             self._brake()

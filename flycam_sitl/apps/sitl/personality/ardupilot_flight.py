@@ -153,6 +153,7 @@ class ArduFlight(ArduMoves):
         """Position-only targets fly there shaped (wpnav); position+velocity, velocity and acceleration targets are
         followed as given (velocity clamped to WPNAV_SPEED) and expire after GUID_TIMEOUT."""
         v = self.v
+        self.braking = False
         if target.kind == KIND_POSITION and not target.has_velocity and not target.has_acceleration:
             self.guided = Guided.POSITION
             self._move(target.position, yaw=target.yaw)

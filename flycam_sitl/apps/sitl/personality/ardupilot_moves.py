@@ -11,15 +11,20 @@ from __future__ import annotations
 
 import math
 
+from flycam_sitl.adapters.mavlink.offboard import KIND_VELOCITY, OffboardTarget
 from flycam_sitl.apps.sitl.personality.base import Personality
 from flycam_sitl.core import setpoint as spm
+from flycam_sitl.core.pos_arrays import EnvelopeMode
 from flycam_sitl.core.setpoint import Mode
+
+BRAKE_DONE = 0.2  # m/s: below this horizontal speed a brake becomes a position hold where the vehicle is
 
 
 class ArduMoves(Personality):
     speed_xy: float | None = None  # DO_CHANGE_SPEED overrides (m/s) until the next mode change
     speed_up: float | None = None
     speed_dn: float | None = None
+    braking = False  # a brake's zero-velocity target is running (``_brake_tick`` turns it into a hold)
 
     def _cms(self, name: str) -> float:
         return self.v.params[name] * 0.01
@@ -43,6 +48,7 @@ class ArduMoves(Personality):
         """Move the reference from start (default: where it is) to target: horizontally at xy_speed (default
         WPNAV_SPEED or the DO_CHANGE_SPEED override), a vertical move at the climb / descent speed."""
         a, b = self.v.arrays, self.v.index
+        self.braking = False
         start = self._reference() if start is None else start
         cap_xy, up, dn = self._limits()
         d = [t - s for t, s in zip(target, start, strict=True)]
@@ -55,6 +61,30 @@ class ArduMoves(Personality):
         a.ramp(b, start, target, max(speed, 0.05), yaw)
 
     def _brake(self) -> None:
-        """Decelerate to the stopping point (the envelope's, at WPNAV_ACCEL) and hold there."""
+        """Decelerate (the envelope's velocity loop, tilt within ANGLE_MAX) and hold where the vehicle stops, at the
+        current altitude, as ArduCopter's brake to its stopping point. Without the envelope: hold here at once."""
         a, b = self.v.arrays, self.v.index
-        a.hold(b, None, float(a.yaw_ref[b]))
+        vel = a.state.data[b, 3:6]
+        if not a.envelope.enabled[b] or math.hypot(float(vel[0]), float(vel[1])) < BRAKE_DONE or self.v.landed():
+            self._hold_here()
+            return
+        x = a.position(b)
+        stop = OffboardTarget(KIND_VELOCITY, position=(0.0, 0.0, x[2]), pos_used=(False, False, True),
+                              has_velocity=True, yaw=float(a.yaw_ref[b]))  # fmt: skip
+        a.offboard(b, stop, False)
+        self.braking = True
+
+    def _hold_here(self) -> None:
+        a, b = self.v.arrays, self.v.index
+        self.braking = False
+        a.hold(b, a.position(b), float(a.yaw_ref[b]))
+
+    def _brake_tick(self) -> None:
+        """10 Hz: a brake that has slowed below BRAKE_DONE holds there (a brake replaced by another row: forgotten)."""
+        if not self.braking:
+            return
+        a, b = self.v.arrays, self.v.index
+        if a.envelope.command.mode[b] != EnvelopeMode.OFFBOARD:
+            self.braking = False
+        elif math.hypot(float(a.state.data[b, 3]), float(a.state.data[b, 4])) < BRAKE_DONE:
+            self._hold_here()
