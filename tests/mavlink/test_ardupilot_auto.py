@@ -165,6 +165,7 @@ def test_arm_and_mission_start_from_the_ground_rtl_in_auto(auto):
     fleet, c = auto(speed=3.0)
     v = fleet.vehicles[0]
     assert v.params.set("RTL_LOIT_TIME", 0) is None
+    assert v.params.set("AUTO_OPTIONS", 0) is None  # ArduCopter's default: AUTO on the ground waits for throttle
     items = [home_item(v), item(v, 1, mav.MAV_CMD_NAV_TAKEOFF, alt=5.0, here=True),
              item(v, 2, mav.MAV_CMD_NAV_LOITER_TIME, 8.0, 0.0, 5.0, (2.0, 0.0, 0.0, 0.0)),
              item(v, 3, mav.MAV_CMD_NAV_RETURN_TO_LAUNCH, here=True)]  # fmt: skip
@@ -172,8 +173,8 @@ def test_arm_and_mission_start_from_the_ground_rtl_in_auto(auto):
     _armed(c)  # in STABILIZE, as MAVSDK's action.arm()
     c.m.set_mode("AUTO")  # armed on the ground with a NAV_TAKEOFF first: accepted, waits to be auto-armed
     c.wait(lambda: c.mode()[1] == AUTO, 3, "AUTO")
-    time.sleep(0.5)
-    assert v.landed() and v.armed
+    time.sleep(1.0)
+    assert v.landed() and v.armed and c.reached() == []
     assert c.command(mav.MAV_CMD_MISSION_START) == 0
     c.wait(lambda: -c.local().z > 4.0, 20, "AUTO takeoff")
     c.wait(lambda: c.reached()[:2] == [1, 2], 30, "takeoff and loiter reached")
@@ -221,3 +222,19 @@ def test_envelope_angle_max_caps_tilt_and_wpnav_speed_caps_speed_on_a_50_m_step(
         assert max(speeds) >= wpnav_speed / 100 - 0.3
     assert max(speeds) <= wpnav_speed / 100 + 0.3
     assert abs(-c.local().z - 10.0) < 1.0
+
+
+def test_arm_then_auto_takes_off_as_mavsdk_mission_ardupilot_does(auto):
+    """MAVSDK's mission_raw.start_mission on ArduPilot is DO_SET_MODE AUTO only: with AUTO_OPTIONS bit 1 (this
+    simulator's default, no throttle stick) the armed vehicle takes off at once; bit 0 allows arming in AUTO."""
+    fleet, c = auto(speed=3.0)
+    v = fleet.vehicles[0]
+    c.upload([home_item(v), item(v, 1, mav.MAV_CMD_NAV_TAKEOFF, alt=4.0, here=True),
+              item(v, 2, mav.MAV_CMD_NAV_LAND, here=True)])  # fmt: skip
+    _armed(c)
+    assert c.command(mav.MAV_CMD_DO_SET_MODE, 1, AUTO) == 0
+    c.wait(lambda: not v.armed, 40, "took off, landed, disarmed")
+    assert c.reached() == [1, 2]
+    assert v.params.set("AUTO_OPTIONS", 3) is None
+    c.wait(lambda: c.command(400, 1) == 0, 5, "armed in AUTO (bit 0)")
+    c.wait(lambda: -c.local().z > 1.0, 10, "the mission restarts from item 1")

@@ -126,7 +126,7 @@ class ArduCopter(ArduAuto):
             stage = min(len(_PREARM) - 1, int(len(_PREARM) * v.clock() / max(delay, 1e-6)))
             v.say(mavlink.MAV_SEVERITY_CRITICAL, _PREARM[stage])
             return cmds.FAILED
-        if v.mode in _NOT_ARMABLE:
+        if v.mode in _NOT_ARMABLE and not (v.mode is CopterMode.AUTO and int(v.params["AUTO_OPTIONS"]) & 1):
             v.say(mavlink.MAV_SEVERITY_CRITICAL, "Arm: Mode not armable")
             return cmds.FAILED
         if not v.landed():

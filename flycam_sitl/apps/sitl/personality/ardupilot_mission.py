@@ -10,8 +10,9 @@
   -1 forever); other DO_/CONDITION_ items are skipped.
 Each command started says "Mission: <seq> <type>"; a NAV item done sends MISSION_ITEM_REACHED (waypoints also
 "Reached command #<seq>"). End of the mission: hover where it is in AUTO, or, on the ground, disarm.
-On the ground AUTO waits (motors idle) until it is "auto-armed": MAV_CMD_MISSION_START, or a GUIDED takeoff earlier in
-the flight (ArduCopter also takes the pilot's throttle, which a simulator without RC has not).
+On the ground AUTO waits (motors idle) until it is "auto-armed": MAV_CMD_MISSION_START, a GUIDED takeoff earlier in
+the flight, or AUTO_OPTIONS bit 1 (take off without raising the throttle; set by default here, as the simulator has
+no throttle stick to raise). AUTO_OPTIONS bit 0 allows arming in AUTO.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ if TYPE_CHECKING:
     from flycam_sitl.apps.sitl.personality.ardupilot_auto import ArduAuto
 
 FIRST = 1  # AP_MISSION_FIRST_REAL_COMMAND: item 0 is home
+AUTO_ALLOW_ARMING, AUTO_TAKEOFF_NO_THROTTLE = 1, 2  # AUTO_OPTIONS bits
 MAX_DO_STEPS = 1000  # DO items followed in one go (a DO_JUMP loop without a NAV item stops there)
 _CMD = mavlink.enums["MAV_CMD"]
 #: AP_Mission's command names in "Mission: <seq> <type>"
@@ -114,7 +116,7 @@ class ArduMissionRunner:
     def start_or_resume(self) -> None:
         """Armed in AUTO: start (or, after a pause, resume at the current item; after completion, restart)."""
         v = self.v
-        if v.landed() and not self.auto_armed:
+        if v.landed() and not (self.auto_armed or int(v.params["AUTO_OPTIONS"]) & AUTO_TAKEOFF_NO_THROTTLE):
             self.phase = AutoPhase.IDLE
             self.p.hold_or_idle()
             return

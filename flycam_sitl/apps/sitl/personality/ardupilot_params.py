@@ -25,6 +25,8 @@ COPTER_PARAMS = [
     ParamSpec("WPNAV_SPEED_UP", REAL32, 250.0, 10.0, 1000.0, "climb speed (cm/s)"),
     ParamSpec("WPNAV_SPEED_DN", REAL32, 150.0, 10.0, 500.0, "descent speed (cm/s)"),
     ParamSpec("WPNAV_ACCEL", REAL32, 250.0, 50.0, 500.0, "horizontal acceleration (cm/s/s)"),
+    ParamSpec("AUTO_OPTIONS", INT32, 2, 0, 7, "AUTO: bit 0 allow arming, bit 1 take off without raising the throttle "
+              "(default 2 here: the simulator has no throttle stick; ArduCopter's default is 0)"),
     ParamSpec("WPNAV_RADIUS", REAL32, 200.0, 5.0, 1000.0, "AUTO waypoint acceptance radius (cm)"),
     ParamSpec("ANGLE_MAX", INT16, 3000, 1000, 8000, "maximum lean angle (cdeg)"),
     ParamSpec("PSC_POSXY_P", REAL32, 1.0, 0.5, 2.0, "horizontal position gain (1/s)"),
