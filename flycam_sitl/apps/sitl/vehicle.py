@@ -142,6 +142,9 @@ class Vehicle:
         gps = self.failure.state.gps
         return gps is None or gps.kind is not FailureType.OFF
 
+    def mission_current(self) -> mavlink.MAVLink_mission_current_message:
+        return self.mission_protocol.current_message()
+
     def heartbeat(self) -> mavlink.MAVLink_heartbeat_message:
         return self.personality.heartbeat()
 

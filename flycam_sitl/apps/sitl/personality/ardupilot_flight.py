@@ -1,5 +1,5 @@
 """ArduCopter's flight behaviours in the SITL: GUIDED takeoff and targets, LAND's two speeds, RTL legs, BRAKE/LOITER
-holds, DO_REPOSITION, DO_CHANGE_SPEED, CONDITION_YAW. Moves are shaped by ardupilot_moves.py.
+holds, DO_REPOSITION, DO_CHANGE_SPEED, CONDITION_YAW. Moves go through the envelope (ardupilot_moves.py).
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ IDLE_THRUST_FRACTION = 0.1  # of hover thrust, armed on the ground (MOT_SPIN_ARM
 TAKEOFF_FRACTION = 0.5  # takeoff climbs at this fraction of WPNAV_SPEED_UP (spool-up and the slow-down at the top)
 MAX_ALTITUDE = 1000.0  # m above home
 MAX_DISTANCE = 10_000.0  # m from home
+LAND_HIGH_MIN = 0.5  # m above LAND_ALT_LOW for a LAND_SPEED_HIGH leg (shorter: straight to LAND_SPEED)
 LAND_Z = 0.5  # m below the ground: a landing reference ends under the ground so the vehicle settles on it
 
 
@@ -68,6 +69,20 @@ class ArduFlight(ArduMoves):
     def flying(self) -> bool:
         return not self.v.landed() or self.guided is Guided.TAKEOFF
 
+    def _rtl_on(self) -> bool:
+        """RTL is running (the RTL mode; AUTO's NAV_RETURN_TO_LAUNCH too, ardupilot_auto.py)."""
+        return self.v.mode is CopterMode.RTL
+
+    def _land_on(self) -> bool:
+        """A LAND descent is running (the LAND mode, RTL's last leg; AUTO's NAV_LAND too)."""
+        return self.v.mode is CopterMode.LAND or self.rtl_phase is RtlPhase.LAND
+
+    def _climb(self, alt: float) -> None:
+        """Take off vertically to ``alt`` m above home at TAKEOFF_FRACTION of WPNAV_SPEED_UP."""
+        a, b = self.v.arrays, self.v.index
+        x = a.position(b)
+        a.ramp(b, (x[0], x[1], min(x[2], 0.0)), (x[0], x[1], -alt), TAKEOFF_FRACTION * self._limits()[1])
+
     # ------------------------------------------------------------ takeoff
     def takeoff_command(self, c: Command) -> int:
         """param7 = altitude above home (m); GUIDED, armed and landed, else FAILED; NaN: DENIED (real ArduCopter
@@ -79,11 +94,8 @@ class ArduFlight(ArduMoves):
             return cmds.DENIED
         if v.mode is not CopterMode.GUIDED or not v.armed or not v.landed() or not (0.0 < alt <= MAX_ALTITUDE):
             return cmds.FAILED
-        a, b = v.arrays, v.index
-        x = a.position(b)
         self.guided = Guided.TAKEOFF
-        speed = TAKEOFF_FRACTION * self._limits()[1]
-        a.ramp(b, (x[0], x[1], min(x[2], 0.0)), (x[0], x[1], -alt), speed)
+        self._climb(alt)
         return cmds.ACCEPTED
 
     # --------------------------------------------------------- land, RTL
@@ -100,7 +112,7 @@ class ArduFlight(ArduMoves):
             return
         x = self._reference() if self.rtl_phase is RtlPhase.LAND else v.arrays.position(v.index)
         low = -self._cms("LAND_ALT_LOW")
-        if self.land_phase is LandPhase.HIGH and x[2] < low:
+        if self.land_phase is LandPhase.HIGH and x[2] < low - LAND_HIGH_MIN:
             fast = self._cms("LAND_SPEED_HIGH") or self._cms("WPNAV_SPEED_DN")
             v.arrays.ramp(v.index, x, (x[0], x[1], low), fast)
             return
@@ -141,6 +153,7 @@ class ArduFlight(ArduMoves):
         """Position-only targets fly there shaped (wpnav); position+velocity, velocity and acceleration targets are
         followed as given (velocity clamped to WPNAV_SPEED) and expire after GUID_TIMEOUT."""
         v = self.v
+        self.braking = False
         if target.kind == KIND_POSITION and not target.has_velocity and not target.has_acceleration:
             self.guided = Guided.POSITION
             self._move(target.position, yaw=target.yaw)
@@ -183,9 +196,18 @@ class ArduFlight(ArduMoves):
 
     def change_speed(self, c: Command) -> int:
         """DO_CHANGE_SPEED: param1 0/1 horizontal, 2 climb, 3 descent; param2 m/s (> 0)."""
-        kind, speed = c.param(1), c.param(2)
-        if not (math.isfinite(kind) and math.isfinite(speed) and 0.1 <= speed <= 20.0):
+        if not self.set_speed(c.param(1), c.param(2)):
             return cmds.FAILED
+        a, b = self.v.arrays, self.v.index
+        if self.guided is Guided.POSITION and a.ramp_active[b]:
+            t = a.ramp_target[b]
+            self._move((float(t[0]), float(t[1]), float(t[2])), yaw=float(a.yaw_ref[b]))
+        return cmds.ACCEPTED
+
+    def set_speed(self, kind: float, speed: float) -> bool:
+        """Speed override (also a mission's DO_CHANGE_SPEED): kind 0/1 horizontal, 2 climb, 3 descent; m/s."""
+        if not (math.isfinite(kind) and math.isfinite(speed) and 0.1 <= speed <= 20.0):
+            return False
         if kind in (0.0, 1.0):
             self.speed_xy = speed
         elif kind == 2.0:
@@ -193,12 +215,8 @@ class ArduFlight(ArduMoves):
         elif kind == 3.0:
             self.speed_dn = speed
         else:
-            return cmds.FAILED
-        a, b = self.v.arrays, self.v.index
-        if self.guided is Guided.POSITION and a.ramp_active[b]:
-            t = a.ramp_target[b]
-            self._move((float(t[0]), float(t[1]), float(t[2])), yaw=float(a.yaw_ref[b]))
-        return cmds.ACCEPTED
+            return False
+        return True
 
     def condition_yaw(self, c: Command) -> int:
         """CONDITION_YAW: param1 angle (deg), param3 direction (-1 ccw, 1 cw), param4 1 = relative; GUIDED flying."""
@@ -239,11 +257,10 @@ class ArduFlight(ArduMoves):
 
     def on_ramp_done(self) -> None:
         v = self.v
-        self.profile = None
         if v.mode is CopterMode.GUIDED and self.guided in (Guided.TAKEOFF, Guided.POSITION):
             self.guided = Guided.HOLD
-        elif v.mode is CopterMode.RTL and self.rtl_phase in (RtlPhase.CLIMB, RtlPhase.RETURN):
+        elif self._rtl_on() and self.rtl_phase in (RtlPhase.CLIMB, RtlPhase.RETURN):
             self._rtl_step()
-        elif self.land_phase is LandPhase.HIGH and (v.mode is CopterMode.LAND or self.rtl_phase is RtlPhase.LAND):
+        elif self.land_phase is LandPhase.HIGH and self._land_on():
             self.land_phase = LandPhase.LOW
             self._land_step()
