@@ -143,7 +143,7 @@ def _check_ardupilot_tlog(msgs: list[mavlink.MAVLink_message]) -> float:
 def _kill_and_restart_ardupilot_agent(procs: dict[str, subprocess.Popen[bytes]], gcs_client: ArduGcs,
                                       table: NeighbourTable, goal_errors: object, tmp_path: Path, zfile: Path,
                                       url: str) -> None:  # fmt: skip
-    """ArduCopter's setpoint loss: a killed agent's vehicle keeps its last velocity GUID_TIMEOUT (3 s), then brakes
+    """ArduCopter's setpoint loss: a killed agent's vehicle keeps its last target GUID_TIMEOUT (3 s), then brakes
     and hovers, still GUIDED and armed; the same agent restarted finds it flying in GUIDED and flies the formation
     again."""
     gcs_client.stream_positions()
@@ -154,7 +154,10 @@ def _kill_and_restart_ardupilot_agent(procs: dict[str, subprocess.Popen[bytes]],
     # the SITL keeps a target GUID_TIMEOUT of sim *or* wall time (3 s wall = 6 s sim at --speed 2), then brakes
     assert wait_for(lambda: gcs_client.positions[-1][0] > t_kill + 10.0, 30)
     kept, stopped = gcs_client.speeds(t_kill + 0.5, t_kill + 2.4), gcs_client.speeds(t_kill + 9.0, t_kill + 10.0)
-    assert kept and min(kept) > 1.5, kept  # FC-6 follows the target at 2 m/s: the last velocity is kept
+    # the last target (position, velocity and acceleration) goes on being integrated, as ArduCopter's
+    # input_pos_vel_accel does with guided_vel/accel_target, so the speed drifts with the last acceleration: it is
+    # not a brake (which would be under 0.5 m/s within ~1.5 s of the kill)
+    assert kept and min(kept) > 0.6, kept
     assert stopped and max(stopped) < 0.2, stopped  # then braked and hovering
     assert gcs_client.modes.get(AP_SYSID) == GUIDED and gcs_client.armed.get(AP_SYSID)
     procs["agent1"] = spawn_cli(["agent", "--id", "1", "--mavlink", url,
