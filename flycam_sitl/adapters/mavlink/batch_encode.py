@@ -82,7 +82,8 @@ def layout(cls: type) -> Layout:
     """The :class:`Layout` of a pymavlink message class (cached)."""
     names: list[str] = list(cls.fieldnames)  # type: ignore[attr-defined]
     types = dict(zip(names, cls.fieldtypes, strict=True))  # type: ignore[attr-defined]
-    lengths = dict(zip(names, cls.array_lengths, strict=True))  # type: ignore[attr-defined]
+    # pymavlink lists fieldtypes in fieldnames order but array_lengths in wire (ordered_fieldnames) order
+    lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths, strict=True))  # type: ignore[attr-defined]
     fields = []
     offset = 0
     for name in cls.ordered_fieldnames:  # type: ignore[attr-defined]
