@@ -26,7 +26,7 @@ FLOAT_SPECIALS = [math.nan, -math.nan, math.inf, -math.inf, 0.0, -0.0, 3.4028234
 
 
 def _ints(ctype: str, shape: tuple[int, ...], rng: np.random.Generator) -> np.ndarray:
-    np_type, (lo, hi) = be._TYPES[ctype]
+    _, (lo, hi) = be._TYPES[ctype]
     dtype = np.uint64 if ctype == "uint64_t" else np.int64
     a = rng.integers(lo, hi, size=shape, dtype=dtype, endpoint=True)
     pick = rng.random(shape)
@@ -146,7 +146,6 @@ def test_input_forms_agree_and_defaults_apply() -> None:
     rng = np.random.default_rng(3)
     cols = random_columns(lay, 5, rng)
     ref = be.encode(cls, cols, 7, 9).data
-    flat = np.concatenate([cols[n].reshape(5, -1).astype(np.float64) for n in cls.fieldnames], axis=1)
     small = {n: np.clip(c, -(2**31), 2**31 - 1) for n, c in cols.items()}  # float64 holds these exactly
     flat = np.concatenate([small[n].reshape(5, -1).astype(np.float64) for n in cls.fieldnames], axis=1)
     assert be.encode(cls, flat, 7, 9).data == be.encode(cls, small, 7, 9).data

@@ -112,39 +112,74 @@ def layout(cls: type) -> Layout:
 
 
 # ------------------------------------------------------------------ payload (numpy)
-def _column(f: Field, value: Any, b: int, where: str) -> NDArray[Any]:
-    """One field's values as an array of shape (B,) or (B, count), checked as pymavlink's struct.pack checks."""
+@cache
+def _fits(dtype: np.dtype[Any], ctype: str) -> bool:
+    """Every value of integer ``dtype`` is in the range of ``ctype`` (no check needed)."""
+    lo, hi = _TYPES[ctype][1] or (0, 0)
+    if dtype.kind == "b":
+        return True
+    info = np.iinfo(dtype)
+    return bool(info.min >= lo and info.max <= hi)
+
+
+def _bad(where: str, f: Field, why: str) -> BatchEncodeError:
+    return BatchEncodeError(f"{where}.{f.name}: {why}")
+
+
+def _column(f: Field, value: Any, b: int, where: str, deferred: list[tuple[Field, NDArray[Any]]]) -> NDArray[Any]:
+    """One field's values, of shape (), (B,) or (B, count), checked as pymavlink's struct.pack checks them (int64
+    columns of shape (B,) are appended to ``deferred`` and range-checked together by :func:`_check_deferred`)."""
     a = np.asarray(value)
     shape = (b,) if f.count == 1 else (b, f.count)
-    try:
-        a = np.broadcast_to(a, shape)
-    except ValueError:
-        raise BatchEncodeError(f"{where}.{f.name}: shape {a.shape} does not fit {shape}") from None
+    if a.ndim and a.shape != shape:
+        try:
+            a = np.broadcast_to(a, shape)
+        except ValueError:
+            raise _bad(where, f, f"shape {a.shape} does not fit {shape}") from None
+    kind = a.dtype.kind
     np_type, bounds = _TYPES[f.ctype]
+    if kind not in "biuf":
+        raise _bad(where, f, f"{a.dtype} values for a {f.ctype} field")
     if bounds is None:
-        if a.dtype.kind not in "biuf":
-            raise BatchEncodeError(f"{where}.{f.name}: {a.dtype} values for a {f.ctype} field")
-        if np_type == "<f4" and a.dtype.kind == "f" and a.dtype.itemsize > 4:
+        if np_type == "<f4" and kind == "f" and a.dtype.itemsize > 4:
             with np.errstate(over="ignore", invalid="ignore"):
                 f32 = a.astype(np.float32)  # a C cast, as struct.pack("<f") rounds
-            if bool(np.any(np.isinf(f32) & np.isfinite(a))):
-                raise BatchEncodeError(f"{where}.{f.name}: value too large for a float")  # pymavlink: OverflowError
+            if np.isinf(f32).any() and bool(np.any(np.isinf(f32) & np.isfinite(a))):
+                raise _bad(where, f, "value too large for a float")  # pymavlink: OverflowError
             return f32
         return a
     lo, hi = bounds
-    if a.dtype.kind == "f":
-        if not bool(np.all(np.isfinite(a))) or not bool(np.all(a == np.trunc(a))):
-            raise BatchEncodeError(f"{where}.{f.name}: non-integral value for a {f.ctype} field")
-        if a.size and (float(a.min()) < lo or float(a.max()) > hi):
-            raise BatchEncodeError(f"{where}.{f.name}: value out of {f.ctype} range")
-        return a
-    if a.dtype.kind not in "biu":
-        raise BatchEncodeError(f"{where}.{f.name}: {a.dtype} values for a {f.ctype} field")
-    info = np.iinfo(a.dtype) if a.dtype.kind != "b" else None
-    if info is not None and a.size and (info.min < lo or info.max > hi):
-        if int(a.min()) < lo or int(a.max()) > hi:
-            raise BatchEncodeError(f"{where}.{f.name}: value out of {f.ctype} range")
+    if kind == "f":
+        with np.errstate(invalid="ignore"):
+            ok = bool(np.all((a == np.trunc(a)) & (a >= lo) & (a <= hi)))  # NaN and inf fail
+        if not ok:
+            raise _bad(where, f, f"non-integral or out-of-range value for a {f.ctype} field")
+    elif not _fits(a.dtype, f.ctype) and a.size:
+        if a.dtype == np.int64 and a.ndim == 1:
+            deferred.append((f, a))
+        elif int(a.min()) < lo or int(a.max()) > hi:
+            raise _bad(where, f, f"value out of {f.ctype} range")
     return a
+
+
+@cache
+def _int64_bounds(ctype: str) -> tuple[int, int]:
+    """The range of ``ctype`` clamped to int64 (an int64 column can hold no more)."""
+    lo, hi = _TYPES[ctype][1] or (0, 0)
+    return max(lo, -(2**63)), min(hi, 2**63 - 1)
+
+
+def _check_deferred(deferred: list[tuple[Field, NDArray[Any]]], where: str) -> None:
+    """Range check of several int64 columns in one reduction (a per-column min/max costs ~3 us each)."""
+    if not deferred:
+        return
+    stacked = np.concatenate([a for _, a in deferred]).reshape(len(deferred), -1)  # faster than np.stack
+    lo = np.array([_int64_bounds(f.ctype)[0] for f, _ in deferred])
+    hi = np.array([_int64_bounds(f.ctype)[1] for f, _ in deferred])
+    bad = (stacked < lo[:, None]) | (stacked > hi[:, None])
+    if bad.any():
+        f = deferred[int(np.argmax(bad.any(axis=1)))][0]
+        raise _bad(where, f, f"value out of {f.ctype} range")
 
 
 def _columns(lay: Layout, values: Any) -> tuple[dict[str, Any], int]:
@@ -152,7 +187,8 @@ def _columns(lay: Layout, values: Any) -> tuple[dict[str, Any], int]:
     if isinstance(values, np.ndarray) and values.dtype.names is not None:
         return {n: values[n] for n in values.dtype.names}, len(values)
     if isinstance(values, Mapping):
-        sizes = {np.shape(v)[0] for v in values.values() if np.ndim(v) > 0}
+        shapes = (v.shape if isinstance(v, np.ndarray) else np.shape(v) for v in values.values())
+        sizes = {shape[0] for shape in shapes if shape}
         if len(sizes) > 1:
             raise BatchEncodeError(f"{lay.name}: columns of different lengths {sorted(sizes)}")
         return dict(values), (sizes.pop() if sizes else 1)
@@ -178,14 +214,15 @@ def pack_payloads(lay: Layout, values: Any) -> NDArray[np.uint8]:
     if unknown:
         raise BatchEncodeError(f"{lay.name}: no field {sorted(unknown)[0]}")
     rec = np.zeros(b, dtype=lay.dtype)
+    deferred: list[tuple[Field, NDArray[Any]]] = []
     for f in lay.fields:
         if f.name in cols:
-            v = cols[f.name]
+            rec[f.name] = _column(f, cols[f.name], b, lay.name, deferred)
         elif f.name in lay.defaults:
-            v = lay.defaults[f.name]
+            rec[f.name] = lay.defaults[f.name]  # pymavlink's own default: valid
         else:
             raise BatchEncodeError(f"{lay.name}: field {f.name} missing (it has no default)")
-        rec[f.name] = _column(f, v, b, lay.name)
+    _check_deferred(deferred, lay.name)
     out: NDArray[np.uint8] = rec.view(np.uint8).reshape(b, lay.size)
     return out
 
@@ -276,8 +313,13 @@ class FrameBatch:
         return [m[o[i] : o[i + 1]] for i in range(len(o) - 1)]
 
 
-def _ids(x: ArrayLike, b: int) -> NDArray[np.int64]:
-    return np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=np.int64), (b,)))
+def _ids(x: ArrayLike, b: int, dtype: type[np.integer[Any]] = np.int64) -> NDArray[Any]:
+    """A per-row integer array of length ``b`` (contiguous, ``dtype``) from a scalar or a sequence."""
+    if isinstance(x, np.ndarray) and x.dtype == dtype and x.shape == (b,) and x.flags.c_contiguous:
+        return x
+    if isinstance(x, int | np.integer):
+        return np.full(b, x, dtype)
+    return np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=dtype), (b,)))
 
 
 def _sign(out: NDArray[np.uint8], offsets: NDArray[np.int64], key: bytes) -> None:
@@ -311,7 +353,7 @@ def encode(
         link_id, stamp = np.zeros(b, np.int64), np.zeros(b, np.uint64)
     else:
         link_id = _ids(signing.link_id, b)
-        stamp = np.ascontiguousarray(np.broadcast_to(np.asarray(signing.timestamp, dtype=np.uint64), (b,)))
+        stamp = _ids(signing.timestamp, b, np.uint64)
     out, offsets = _frames_kernel(
         payload, _ids(seq, b), _ids(sysid, b), _ids(compid, b), lay.msg_id, lay.crc_extra, signing is not None,
         link_id, stamp,
