@@ -183,3 +183,40 @@ def test_bad_shapes_and_missing_fields() -> None:
         be.encode(cls, np.zeros((2, 6)), 0, 1)
     with pytest.raises(be.BatchEncodeError, match="different lengths"):
         be.encode(cls, {"roll": [1.0, 2.0], "pitch": [1.0]}, 0, 1)
+
+
+@pytest.mark.parametrize("signed", [False, True], ids=["unsigned", "signed"])
+def test_encode_for_links_takes_and_advances_their_counters(signed: bool) -> None:
+    """Rows for pymavlink link objects (one listed twice): the same bytes as packing one message at a time the way
+    Link.queue does, and the links' seq / signing timestamps end where Link.queue leaves them."""
+    cls = mavlink.MAVLink_global_position_int_message
+    rng = np.random.default_rng(11)
+    cols = random_columns(be.layout(cls), 4, rng)
+
+    def links() -> list[mavlink.MAVLink]:
+        out = []
+        for i in range(3):
+            mav = mavlink.MAVLink(None, srcSystem=10 + i, srcComponent=1)
+            mav.seq = (254 + i) & 0xFF  # 254, 255, 0: wraps
+            if signed:
+                mav.signing.secret_key = KEY
+                mav.signing.sign_outgoing = True
+                mav.signing.link_id = i
+                mav.signing.timestamp = 5_000 * (i + 1)
+            out.append(mav)
+        return out
+
+    ours, theirs = links(), links()
+    rows = [ours[0], ours[1], ours[2], ours[0]]
+    got = be.encode_for(cls, cols, rows).frames()
+    want = []
+    for i, mav in enumerate([theirs[0], theirs[1], theirs[2], theirs[0]]):
+        want.append(cls(**{n: _python(c[i]) for n, c in cols.items()}).pack(mav))
+        mav.seq = (mav.seq + 1) & 0xFF
+    assert got == want
+    assert [m.seq for m in ours] == [m.seq for m in theirs] == [0, 0, 1]
+    assert [m.signing.timestamp for m in ours] == [m.signing.timestamp for m in theirs]
+    if signed:
+        ours[1].signing.secret_key = bytes(32)
+        with pytest.raises(be.BatchEncodeError, match="signing"):
+            be.encode_for(cls, cols, rows)

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import hashlib
 import inspect
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import cache
 from typing import Any
@@ -361,3 +361,31 @@ def encode(
     if signing is not None and b:
         _sign(out, offsets, signing.key)
     return FrameBatch(out.tobytes(), offsets)
+
+
+def encode_for(cls: type, values: Any, mavs: Sequence[Any]) -> FrameBatch:
+    """Frames of ``cls`` for the pymavlink ``MAVLink`` objects of B links (row i for ``mavs[i]``), taking each
+    link's seq, srcSystem, srcComponent and signing state and advancing them as ``Link.queue`` does (seq + 1, and
+    with signing timestamp + 1, per frame; a link listed twice gets consecutive numbers). The links of one batch
+    must agree on signing (all off, or all on with one key)."""
+    b = len(mavs)
+    seq = np.empty(b, np.int64)
+    sysid = np.empty(b, np.int64)
+    compid = np.empty(b, np.int64)
+    signed = bool(b) and bool(mavs[0].signing.sign_outgoing)
+    key = mavs[0].signing.secret_key if signed else None
+    link_id = np.zeros(b, np.int64)
+    stamp = np.zeros(b, np.uint64)
+    for i, mav in enumerate(mavs):
+        sg = mav.signing
+        if bool(sg.sign_outgoing) != signed or (signed and sg.secret_key != key):
+            raise BatchEncodeError("links of one batch differ in signing")
+        seq[i] = mav.seq
+        mav.seq = (mav.seq + 1) & 0xFF
+        sysid[i] = mav.srcSystem
+        compid[i] = mav.srcComponent
+        if signed:
+            link_id[i] = sg.link_id
+            stamp[i] = sg.timestamp
+            sg.timestamp += 1
+    return encode(cls, values, seq, sysid, compid, Signing(key, link_id, stamp) if key is not None else None)
