@@ -228,6 +228,20 @@ def pack_payloads(lay: Layout, values: Any) -> NDArray[np.uint8]:
 
 
 # ------------------------------------------------------------------ frames (numba)
+def _crc_table() -> NDArray[np.int64]:
+    """CRC-16/MCRF4XX (reflected 0x8408, pymavlink's x25crc) per byte: crc = (crc >> 8) ^ T[(crc ^ b) & 0xFF]."""
+    table = np.zeros(256, np.int64)
+    for i in range(256):
+        crc = i
+        for _ in range(8):
+            crc = (crc >> 1) ^ 0x8408 if crc & 1 else crc >> 1
+        table[i] = crc
+    return table
+
+
+_CRC_TABLE = _crc_table()  # a global: numba freezes it into the kernel
+
+
 @numba.njit(cache=True, nogil=True)
 def _frames_kernel(
     payload: NDArray[np.uint8],
@@ -268,11 +282,9 @@ def _frames_kernel(
         for k in range(n):
             out[o + HEADER_LEN + k] = payload[i, k]
         crc = 0xFFFF
-        for k in range(1, HEADER_LEN + n + 1):
-            byte = out[o + k] if k < HEADER_LEN + n else crc_extra
-            tmp = (byte ^ (crc & 0xFF)) & 0xFF
-            tmp = (tmp ^ (tmp << 4)) & 0xFF
-            crc = ((crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)) & 0xFFFF
+        for k in range(1, HEADER_LEN + n):
+            crc = (crc >> 8) ^ _CRC_TABLE[(crc ^ out[o + k]) & 0xFF]
+        crc = (crc >> 8) ^ _CRC_TABLE[(crc ^ crc_extra) & 0xFF]
         c = o + HEADER_LEN + n
         out[c] = crc & 0xFF
         out[c + 1] = crc >> 8
