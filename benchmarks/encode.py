@@ -42,7 +42,7 @@ def columns(cls: type, n: int, rng: np.random.Generator) -> dict[str, np.ndarray
     out = {}
     for f in lay.fields:
         shape = (n,) if f.count == 1 else (n, f.count)
-        is_float = be._TYPES[f.ctype][1] is None
+        is_float = be.C_TYPES[f.ctype][1] is None
         out[f.name] = rng.normal(0.0, 5.0, shape) if is_float else rng.integers(0, 100, shape)
     return out
 

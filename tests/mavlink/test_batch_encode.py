@@ -26,7 +26,7 @@ FLOAT_SPECIALS = [math.nan, -math.nan, math.inf, -math.inf, 0.0, -0.0, 3.4028234
 
 
 def _ints(ctype: str, shape: tuple[int, ...], rng: np.random.Generator) -> np.ndarray:
-    _, (lo, hi) = be._TYPES[ctype]
+    _, (lo, hi) = be.C_TYPES[ctype]
     dtype = np.uint64 if ctype == "uint64_t" else np.int64
     a = rng.integers(lo, hi, size=shape, dtype=dtype, endpoint=True)
     pick = rng.random(shape)
@@ -51,7 +51,7 @@ def random_columns(lay: be.Layout, b: int, rng: np.random.Generator) -> dict[str
     cols: dict[str, np.ndarray] = {}
     for f in lay.fields:
         shape = (b,) if f.count == 1 else (b, f.count)
-        cols[f.name] = _floats(shape, rng) if be._TYPES[f.ctype][1] is None else _ints(f.ctype, shape, rng)
+        cols[f.name] = _floats(shape, rng) if be.C_TYPES[f.ctype][1] is None else _ints(f.ctype, shape, rng)
     cut = rng.integers(0, len(lay.fields) + 1, size=b)  # row i: wire fields from cut[i] on are zero
     cut[0] = 0
     for j, f in enumerate(lay.fields):
@@ -81,7 +81,7 @@ def pymavlink_frames(cls: type, cols: dict[str, np.ndarray], seq: np.ndarray, sy
 
 
 def _same(decoded: Any, given: np.ndarray, ctype: str) -> bool:
-    if be._TYPES[ctype][1] is not None:
+    if be.C_TYPES[ctype][1] is not None:
         return bool(np.array_equal(np.asarray(decoded), given))
     want = given.astype(np.float32) if ctype == "float" else given
     return bool(np.array_equal(np.asarray(decoded, dtype=want.dtype), want, equal_nan=True))
