@@ -9,7 +9,7 @@ pymavlink stays the one source of message definitions (batch_payload.py reads ea
    (0xFD, len, incompat flags, compat flags, seq, sysid, compid, 24-bit msgid), CRC-16/MCRF4XX over the header after
    the magic + payload + CRC_EXTRA, and with signing the link id and 48-bit timestamp;
 3. with signing, computes the 6-byte signatures with hashlib (SHA-256 of key + frame up to the timestamp; one
-   ``copy()`` of the keyed hash per frame, ~1 us: SHA-256 across rows in numpy costs more than that).
+   ``copy()`` of the keyed hash per frame, ~0.7 us; a numba SHA-256 kernel measured no faster at B = 1000).
 
 The caller owns the per-link counters: it passes each row's sequence number (and signing timestamp) and advances
 them by one per frame, as pymavlink's ``MAVLink.seq`` and ``signing.timestamp`` advance per packed message.
