@@ -220,3 +220,22 @@ def test_encode_for_links_takes_and_advances_their_counters(signed: bool) -> Non
         ours[1].signing.secret_key = bytes(32)
         with pytest.raises(be.BatchEncodeError, match="signing"):
             be.encode_for(cls, cols, rows)
+
+
+def test_every_dialect_message_without_char_fields_matches_pymavlink() -> None:
+    """Beyond the streams: every ardupilotmega (and so common) message this encoder supports, B = 7, signed."""
+    rng = np.random.default_rng(5)
+    supported = 0
+    for cls in apm.mavlink_map.values():
+        if "char" in cls.fieldtypes:
+            with pytest.raises(be.BatchEncodeError, match="not supported"):
+                be.layout(cls)
+            continue
+        supported += 1
+        cols = random_columns(be.layout(cls), 7, rng)
+        seq, sysid, compid = rng.integers(0, 256, size=(3, 7))
+        signing = be.Signing(KEY, rng.integers(0, 256, size=7), rng.integers(0, 2**48, size=7, dtype=np.uint64))
+        assert be.encode(cls, cols, seq, sysid, compid, signing).frames() == pymavlink_frames(
+            cls, cols, seq, sysid, compid, signing
+        ), cls.msgname
+    assert supported > 200
