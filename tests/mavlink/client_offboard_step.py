@@ -1,0 +1,83 @@
+"""MAVSDK's offboard flow with a 50 m position step (as MAVSDK-Python's offboard_position_ned example flies it), in
+either flavour; prints one JSON line. Run by test_envelope_clients.py:
+
+    python client_offboard_step.py native UDP_PORT
+    python client_offboard_step.py grpc UDP_PORT GRPC_PORT
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import sys
+import time
+
+STEP_N, ALT = 50.0, 10.0
+
+
+def native(udp: int) -> dict[str, object]:
+    from mavsdk import ComponentType, Configuration, Mavsdk
+    from mavsdk.plugins.action import Action
+    from mavsdk.plugins.offboard import Offboard, PositionNedYaw
+    from mavsdk.plugins.telemetry import Telemetry
+
+    m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    m.add_any_connection(f"udpin://0.0.0.0:{udp}")
+    s = m.first_autopilot(10.0)
+    if s is None:
+        raise SystemExit("no autopilot")
+    tel, act, off = Telemetry(s), Action(s), Offboard(s)
+    deadline = time.monotonic() + 20
+    while not tel.health().is_armable and time.monotonic() < deadline:
+        time.sleep(0.1)
+    act.set_takeoff_altitude(ALT)
+    act.arm()
+    act.takeoff()
+    while tel.position_velocity_ned().position.down_m > -(ALT - 0.3):
+        time.sleep(0.1)
+    off.set_position_ned(PositionNedYaw(0.0, 0.0, -ALT, 0.0))
+    off.start()
+    off.set_position_ned(PositionNedYaw(STEP_N, 0.0, -ALT, 0.0))
+    t0 = time.monotonic()
+    while abs(tel.position_velocity_ned().position.north_m - STEP_N) > 0.5 and time.monotonic() - t0 < 60:
+        time.sleep(0.1)
+    return {"north": tel.position_velocity_ned().position.north_m, "mode": tel.flight_mode().name}
+
+
+async def grpc(udp: int, grpc_port: int) -> dict[str, object]:
+    from mavsdk_grpc import System
+    from mavsdk_grpc.offboard import PositionNedYaw
+
+    drone = System(port=grpc_port)
+    await drone.connect(system_address=f"udpin://0.0.0.0:{udp}")
+    async for h in drone.telemetry.health():
+        if h.is_armable and h.is_global_position_ok:
+            break
+    await drone.action.set_takeoff_altitude(ALT)
+    await drone.action.arm()
+    await drone.action.takeoff()
+    async for pv in drone.telemetry.position_velocity_ned():
+        if pv.position.down_m < -(ALT - 0.3):
+            break
+    await drone.offboard.set_position_ned(PositionNedYaw(0.0, 0.0, -ALT, 0.0))
+    await drone.offboard.start()
+    await drone.offboard.set_position_ned(PositionNedYaw(STEP_N, 0.0, -ALT, 0.0))
+    t0 = time.monotonic()
+    north = 0.0
+    async for pv in drone.telemetry.position_velocity_ned():
+        north = pv.position.north_m
+        if abs(north - STEP_N) <= 0.5 or time.monotonic() - t0 > 60:
+            break
+    async for fm in drone.telemetry.flight_mode():
+        return {"north": north, "mode": fm.name}
+    return {"north": north}
+
+
+def main() -> None:
+    flavour, udp = sys.argv[1], int(sys.argv[2])
+    out = native(udp) if flavour == "native" else asyncio.run(grpc(udp, int(sys.argv[3])))
+    print(json.dumps(out), flush=True)
+
+
+if __name__ == "__main__":
+    main()
