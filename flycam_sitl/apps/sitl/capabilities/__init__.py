@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from flycam_sitl.apps.sitl.capabilities.actions import ActionCapability
 from flycam_sitl.apps.sitl.capabilities.base import Capability
+from flycam_sitl.apps.sitl.capabilities.calibration import CalibrationCapability
 from flycam_sitl.apps.sitl.capabilities.commands import CommandCapability
 from flycam_sitl.apps.sitl.capabilities.datastreams import DataStreamCapability
 from flycam_sitl.apps.sitl.capabilities.failure import FailureCapability
@@ -36,6 +37,7 @@ CAPABILITIES: list[type[Capability]] = [
     TaskCapability,
     ManualControlCapability,
     FailureCapability,
+    CalibrationCapability,
 ]
 
 __all__ = ["CAPABILITIES", "Capability"]
