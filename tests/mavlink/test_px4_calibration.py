@@ -5,9 +5,12 @@ all zeros cancel; armed or busy: TEMPORARILY_REJECTED; baro: UNSUPPORTED."""
 
 from __future__ import annotations
 
+import math
+
 from pymavlink.dialects.v20 import common as mavlink
 from sitl_gcs import MockGCS
 
+NAN = math.nan
 CAL = mavlink.MAV_CMD_PREFLIGHT_CALIBRATION
 ACCEPTED, TEMPORARILY_REJECTED, DENIED, UNSUPPORTED = 0, 1, 2, 3
 
@@ -23,7 +26,7 @@ def _wait_text(gcs: MockGCS, text: str, timeout: float = 10.0) -> list[str]:
 def test_gyro_and_level_complete_busy_rejected_cancel(make_fleet) -> None:
     fleet, gcs, _ = make_fleet(1, speed=4.0)
     gcs.wait_heartbeat(1)
-    assert gcs.command(1, CAL, 1, 0, 0, 0, 0, 0, 0) == ACCEPTED
+    assert gcs.command(1, CAL, 1, 0, 0, 0, 0, NAN, NAN) == ACCEPTED  # as MAVSDK sends it
     assert gcs.command(1, CAL, 0, 0, 0, 0, 2, 0, 0) == TEMPORARILY_REJECTED  # one calibration at a time
     texts = _wait_text(gcs, "[cal] calibration done: gyro")
     assert texts[0] == "[cal] calibration started: 2 gyro"
@@ -35,7 +38,7 @@ def test_gyro_and_level_complete_busy_rejected_cancel(make_fleet) -> None:
     assert gcs.command(1, CAL, 0, 0, 0, 0, 0, 0, 0) == DENIED  # nothing to cancel
     gcs.statustext[1].clear()
     assert gcs.command(1, CAL, 0, 0, 0, 0, 2, 0, 0) == ACCEPTED
-    assert gcs.command(1, CAL, 0, 0, 0, 0, 0, 0, 0) == ACCEPTED  # all zeros: cancel
+    assert gcs.command(1, CAL, 0, 0, 0, 0, 0, NAN, NAN) == ACCEPTED  # all zeros: cancel
     _wait_text(gcs, "[cal] calibration cancelled")
     assert "[cal] calibration done: level" not in _cal(gcs)
     assert gcs.command(1, CAL, 0, 0, 1, 0, 0, 0, 0) == UNSUPPORTED  # ground pressure

@@ -10,13 +10,15 @@ ACCEPTED, then the "[cal] ..." STATUSTEXT protocol (version 2) that clients pars
   "timeout: no motion" (PX4's calibrate_from_orientation).
 - all parameters 0 while one runs: "[cal] calibration cancelled".
 
-Armed or already calibrating: TEMPORARILY_REJECTED; other calibrations (baro, radio, ESC, airspeed): UNSUPPORTED.
+NaN counts as 0 (MAVSDK sends param6/7 NaN). Armed or already calibrating: TEMPORARILY_REJECTED; other
+calibrations (baro, radio, ESC, airspeed): UNSUPPORTED.
 Only the PX4 personality has it (ArduPilot's calibration is another protocol).
 """
 
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -105,9 +107,7 @@ class CalibrationCapability(Capability):
         self.running = None
 
     def _command(self, c: cmds.Command) -> cmds.Result:
-        if not c.finite(1, 2, 3, 4, 5, 6, 7):
-            return cmds.DENIED
-        if all(p == 0 for p in c.params):
+        if all(p == 0 or math.isnan(p) for p in c.params):  # MAVSDK leaves param6/7 NaN
             if self.running is None:
                 return cmds.DENIED  # nothing to cancel
             self.running = None
