@@ -29,6 +29,7 @@ from flycam_sitl.adapters.mavlink.telemetry_battery import DISCONNECTED, Battery
 from flycam_sitl.apps.sitl.arrays import FleetArrays
 from flycam_sitl.apps.sitl.capabilities import CAPABILITIES
 from flycam_sitl.apps.sitl.capabilities.base import Capability, Router
+from flycam_sitl.apps.sitl.capabilities.calibration import CalibrationCapability
 from flycam_sitl.apps.sitl.capabilities.failure import FailureCapability
 from flycam_sitl.apps.sitl.capabilities.mission import MissionCapability
 from flycam_sitl.apps.sitl.capabilities.offboard import OffboardCapability
@@ -116,7 +117,8 @@ class Vehicle:
         self.offboard = next(c for c in caps if isinstance(c, OffboardCapability))
         self.peers = next(c for c in caps if isinstance(c, PeerCapability))
         self.failure = next(c for c in caps if isinstance(c, FailureCapability))
-        self._tickers = [c for c in caps if type(c).tick is not Capability.tick]  # 10 Hz timers (mission, logs)
+        self._tickers = [c for c in caps if type(c).tick is not Capability.tick]  # 10 Hz timers (mission, logs, cal)
+        self.calibration = next(c for c in caps if isinstance(c, CalibrationCapability))
         self._announced = self._status()
 
     # ================================================================ identity
