@@ -1,5 +1,9 @@
 """Full stack with ArduCopter vehicles: ``flycam-sitl fly mission/fc6_straight.toml --autopilot ardupilot|mixed``
-reaches the formation with the same agents; metrics.json records the autopilot of every camera."""
+reaches the formation with the same agents; metrics.json records the autopilot of every camera.
+
+ArduCopter's moves go through the shared envelope with ANGLE_MAX 30 deg and its PSC_* gains: its cameras reach
+epsilon (1 mm) at 17-22 s of mission time against PX4's 8-16 s, so the paper's 20 s mission is flown 30 s here
+(docs/ardupilot.md, "Figures")."""
 
 from __future__ import annotations
 
@@ -35,14 +39,14 @@ def test_fly_fc6_with_ardupilot_vehicles(tmp_path: Path, choice: str, expected: 
     out = tmp_path / choice
     proc = subprocess.run(
         [sys.executable, "-m", "flycam_sitl", "fly", str(ROOT / "mission" / "fc6_straight.toml"), "--out", str(out),
-         "--speed", "2", "--autopilot", choice, "--quiet"],
+         "--speed", "2", "--autopilot", choice, "--quiet", "--duration", "30"],
         capture_output=True, text=True, timeout=240,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     m = json.loads((out / "metrics.json").read_text())
     assert m["autopilot"] == expected
-    assert m["formation_reached"], m
-    assert all(t is not None and 0 < t < 20 for t in m["time_to_formation_s"]), m["time_to_formation_s"]
+    assert m["formation_reached"], (m["final_goal_error_m"], m["time_to_formation_s"], m["real_time_factor"])
+    assert all(t is not None and 0 < t < 30 for t in m["time_to_formation_s"]), m["time_to_formation_s"]
     assert all(e < m["epsilon_m"] for e in m["final_goal_error_m"]), m["final_goal_error_m"]
     assert m["collisions"] == [] and m["min_separation_m"] > m["safety_distance_m"]
     # no agent gave up (exit codes 1-5: no vehicle, take-off failed, left or refused OFFBOARD); a negative code is
