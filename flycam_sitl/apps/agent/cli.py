@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
+import threading
 from dataclasses import fields
 from typing import TYPE_CHECKING
 
@@ -134,10 +136,27 @@ def run(args: argparse.Namespace) -> int:
         from flycam_sitl.apps.agent.host import run_host
 
         with session.open_session(setup.zenoh_config) as z:
-            return run_host(cfgs, z, setup.fleet)
+            code = run_host(cfgs, z, setup.fleet)
+        _exit_now(code)
     try:
         with session.open_session(setup.zenoh_config) as z:
-            return Agent(cfgs[0], z).run()
+            code = Agent(cfgs[0], z).run()
     except (TimeoutError, ConnectionError) as exc:
         logging.getLogger("flycam_sitl.agent").error("agent %d: %s", cfgs[0].agent_id, exc)
-        return 1
+        code = 1
+    _exit_now(code)
+    return code
+
+
+def _exit_now(code: int) -> None:
+    """End the agent process once its session is closed, without the interpreter's finalization: zenoh's own threads
+    may still be delivering a last liveliness callback, and a thread that wants the GIL while Python finalizes is
+    unwound by pthread_exit through Rust frames ("FATAL: exception not rethrown", SIGABRT; seen once in ~10 runs of an
+    agent host). Only in the process's main thread (a ``flycam-sitl agent`` process, never a test calling in)."""
+    as_program = os.path.basename(sys.argv[0]) in ("__main__.py", "flycam-sitl")
+    if threading.current_thread() is not threading.main_thread() or not as_program:
+        return
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
