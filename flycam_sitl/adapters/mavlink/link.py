@@ -93,8 +93,22 @@ class Link:
         if self.muted:
             return
         mav = self.mav
-        buf = msg.pack(mav)
+        buf = msg.pack(mav)  # signed: advances mav.signing.timestamp
         mav.seq = (mav.seq + 1) & 0xFF
+        self._append(buf)
+
+    def queue_frame(self, buf: bytes) -> None:
+        """Queue a frame packed elsewhere (adapters/mavlink/batch_encode.py) with this link's current sequence number
+        and, signed, signing timestamp; advances both as :meth:`queue` does (dropped while ``muted``)."""
+        if self.muted:
+            return
+        mav = self.mav
+        mav.seq = (mav.seq + 1) & 0xFF
+        if mav.signing.sign_outgoing:
+            mav.signing.timestamp += 1
+        self._append(buf)
+
+    def _append(self, buf: bytes) -> None:
         n = len(buf)
         if self._out_len + n > MAX_DATAGRAM:
             self.flush()

@@ -19,6 +19,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from flycam_sitl.adapters.mavlink import telemetry_battery as battery
 from flycam_sitl.adapters.mavlink import telemetry_extra as extra
 from flycam_sitl.adapters.mavlink.geo import offset_to_latlon
+from flycam_sitl.adapters.mavlink.telemetry_arrays import SnapshotArrays
 from flycam_sitl.core.so3 import R_to_euler, R_to_quat
 
 # sensors reported present, enabled and healthy in SYS_STATUS (MAVSDK's health: gyro, accel, mag, GPS, prearm)
@@ -94,11 +95,13 @@ class Snapshot:
     groundspeed: list[float]
     cog_cdeg: list[int]
     gps: list[tuple[int, int, int, int]] | None = None  # per vehicle (fix type, eph, epv, satellites); None: ideal
+    arrays: SnapshotArrays | None = None  # the same values as numpy arrays (the batched encoder's columns)
 
 
-def _clip_int(a: np.ndarray, lo: float, hi: float) -> list[int]:
+def _clip_int(a: np.ndarray, lo: float, hi: float) -> np.ndarray:
     a = np.nan_to_num(a, nan=0.0, posinf=hi, neginf=lo)
-    return np.clip(np.rint(a), lo, hi).astype(np.int64).tolist()  # type: ignore[no-any-return]
+    out: np.ndarray = np.clip(np.rint(a), lo, hi).astype(np.int64)
+    return out
 
 
 def make_snapshot(
@@ -137,30 +140,28 @@ def make_snapshot(
     hdg = np.degrees(euler[:, 2]) % 360.0
     gs = np.hypot(v[:, 0], v[:, 1])
     cog = np.degrees(np.arctan2(v[:, 1], v[:, 0])) % 360.0
-    return Snapshot(
-        time_boot_ms=int(round(t_sim * 1000.0)) & 0xFFFFFFFF,  # rounded: sim times like 0.29 are 289.99.. ms
-        time_usec=int(round(t_sim * 1e6)),
-        time_unix_usec=int((unix_start + t_sim) * 1e6),
-        home_lat_e7=_clip_int(home_lat * 1e7, -900_000_000, 900_000_000),
-        home_lon_e7=_clip_int(home_lon * 1e7, -1_800_000_000, 1_800_000_000),
-        home_alt_mm=int(round(alt0 * 1000)),
-        load=int(min(max(load, 0.0), 1.0) * 1000),
-        pos=x.tolist(),
-        vel=v.tolist(),
-        euler=euler.tolist(),
-        quat=quat.tolist(),
-        omega=omega.tolist(),
-        accel=accel_body.tolist(),
+    a = SnapshotArrays(
+        pos=x, vel=v, euler=euler, quat=quat, omega=omega, accel=accel_body,
         lat=_clip_int(lat * 1e7, -900_000_000, 900_000_000),
         lon=_clip_int(lon * 1e7, -1_800_000_000, 1_800_000_000),
         alt_mm=_clip_int((alt0 - x[:, 2]) * 1000.0, -(2**31) + 1, 2**31 - 1),
         rel_alt_mm=_clip_int(-x[:, 2] * 1000.0, -(2**31) + 1, 2**31 - 1),
-        vel_cms=np.clip(np.rint(v * 100.0), -32767, 32767).astype(np.int64).tolist(),
-        hdg_cdeg=_clip_int(hdg * 100.0, 0, 35999),
-        groundspeed=gs.tolist(),
-        cog_cdeg=_clip_int(cog * 100.0, 0, 35999),
-        gps=gps,
-    )
+        vel_cms=np.clip(np.rint(v * 100.0), -32767, 32767).astype(np.int64),
+        hdg_cdeg=_clip_int(hdg * 100.0, 0, 35999), groundspeed=gs, cog_cdeg=_clip_int(cog * 100.0, 0, 35999),
+    )  # fmt: skip
+    return Snapshot(
+        time_boot_ms=int(round(t_sim * 1000.0)) & 0xFFFFFFFF,  # rounded: sim times like 0.29 are 289.99.. ms
+        time_usec=int(round(t_sim * 1e6)),
+        time_unix_usec=int((unix_start + t_sim) * 1e6),
+        home_lat_e7=_clip_int(home_lat * 1e7, -900_000_000, 900_000_000).tolist(),
+        home_lon_e7=_clip_int(home_lon * 1e7, -1_800_000_000, 1_800_000_000).tolist(),
+        home_alt_mm=int(round(alt0 * 1000)),
+        load=int(min(max(load, 0.0), 1.0) * 1000),
+        pos=x.tolist(), vel=v.tolist(), euler=euler.tolist(), quat=quat.tolist(), omega=omega.tolist(),
+        accel=accel_body.tolist(), lat=a.lat.tolist(), lon=a.lon.tolist(), alt_mm=a.alt_mm.tolist(),
+        rel_alt_mm=a.rel_alt_mm.tolist(), vel_cms=a.vel_cms.tolist(), hdg_cdeg=a.hdg_cdeg.tolist(),
+        groundspeed=gs.tolist(), cog_cdeg=a.cog_cdeg.tolist(), gps=gps, arrays=a,
+    )  # fmt: skip
 
 
 # ------------------------------------------------------------------ builders

@@ -10,7 +10,7 @@ from flycam_sitl.apps import cli_types as ct
 from flycam_sitl.apps.sitl.world_cli import add_world_arguments, world_spec
 
 if TYPE_CHECKING:
-    from flycam_sitl.apps.sitl.config import FleetConfig
+    from flycam_sitl.apps.sitl.config import FleetConfig, TelemetryEncoder
 
 _PORT = ct.integer(0, 65535, "a port number")
 
@@ -50,6 +50,15 @@ def _autopilot(text: str) -> tuple[str, ...]:
     if bad:
         raise argparse.ArgumentTypeError(f"expected {'|'.join(PERSONALITIES)} or a comma list of them, got {text!r}")
     return names
+
+
+def _encoder(text: str) -> TelemetryEncoder:
+    from flycam_sitl.apps.sitl.config import TelemetryEncoder
+
+    try:
+        return TelemetryEncoder(text.strip().lower())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected batched or pymavlink, got {text!r}") from None
 
 
 def _spawn(text: str) -> tuple[tuple[float, float], ...]:
@@ -117,6 +126,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="charge of every battery at start (%%; per vehicle: SIM_BAT_START)")
     p.add_argument("--battery-drain", type=ct.number(0.0, 86400.0, unit="s"), default=0.0, metavar="S",
                    help="a hover empties a full battery in S s of sim time (0: the physical rate; SIM_BAT_DRAIN)")
+    p.add_argument("--telemetry-encoder", type=_encoder, default="batched", metavar="batched|pymavlink",
+                   help="pack the periodic streams in one batched call per stream (default) or per message")
     p.add_argument("--log-level", default="info", choices=["debug", "info", "warning", "error"])
     add_world_arguments(p)
     p.set_defaults(_parser=p)
@@ -132,7 +143,7 @@ def _fleet_config(args: argparse.Namespace, key: bytes | None) -> FleetConfig:
         speed=args.speed, home=args.home or DEFAULT_HOME, bind=args.bind, tlog_dir=args.tlog, signing_key=key,
         seed=args.seed, physics_rate=args.physics_rate, frame_steps=args.frame_steps, spacing=args.spacing,
         truth_shm=_truth_name(args), spawn=args.spawn, autopilot=args.autopilot, world=world_spec(args),
-        battery_start=args.battery, battery_drain=args.battery_drain,
+        battery_start=args.battery, battery_drain=args.battery_drain, telemetry_encoder=args.telemetry_encoder,
     )  # fmt: skip
 
 

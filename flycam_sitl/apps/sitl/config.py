@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from enum import Enum
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +15,13 @@ from flycam_sitl.adapters.mavlink.addressing import VehicleAddress
 from flycam_sitl.adapters.mavlink.geo import DEFAULT_HOME
 
 DEFAULT_AIRFRAME = Path(__file__).resolve().parents[3] / "vehicles" / "x500.toml"
+
+
+class TelemetryEncoder(Enum):
+    """How the periodic telemetry is packed (apps/sitl/batch_streams.py): byte-identical either way."""
+
+    BATCHED = "batched"  # the streams of telemetry_arrays.BATCHED in one batch_encode call per stream and frame
+    PYMAVLINK = "pymavlink"  # every message built and packed by pymavlink
 
 
 @dataclass
@@ -42,6 +50,7 @@ class FleetConfig:
     world: WorldSpec = field(default_factory=WorldSpec)  # wind, estimate noise, link faults (docs/world.md)
     battery_start: float = 100.0  # % charge of every pack at start (SIM_BAT_START; apps/sitl/battery.py)
     battery_drain: float = 0.0  # s for a hover to empty a full pack, 0 = physical (SIM_BAT_DRAIN)
+    telemetry_encoder: TelemetryEncoder = TelemetryEncoder.BATCHED
 
     def validate(self) -> list[str]:
         p = addressing.check(self.vehicles, self)

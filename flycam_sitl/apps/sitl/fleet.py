@@ -31,9 +31,10 @@ from flycam_sitl.adapters.mavlink.geo import LocalFrame
 from flycam_sitl.adapters.mavlink.link import Link
 from flycam_sitl.adapters.mavlink.params import ParamTable
 from flycam_sitl.adapters.mavlink.signing import SigningConfig
-from flycam_sitl.adapters.mavlink.telemetry import BUILDERS, LINK_GCS, Snapshot, StreamTable, make_snapshot
+from flycam_sitl.adapters.mavlink.telemetry import LINK_GCS, Snapshot, StreamTable, make_snapshot
 from flycam_sitl.adapters.mavlink.tlog import TlogWriter
 from flycam_sitl.apps.sitl.arrays import FleetArrays
+from flycam_sitl.apps.sitl.batch_streams import StreamQueue
 from flycam_sitl.apps.sitl.battery import FleetBattery, sim_battery_params
 from flycam_sitl.apps.sitl.config import FleetConfig
 from flycam_sitl.apps.sitl.crash import CrashDetector
@@ -131,6 +132,7 @@ class Fleet:
         self._tick_every = every
         self._tick_groups = [list(range(k, n, every)) for k in range(every)]
         self._flush_groups = [self.links[k::FLUSH_EVERY] for k in range(FLUSH_EVERY)]
+        self.stream_queue = StreamQueue(self, config.telemetry_encoder)
 
     # ------------------------------------------------------------------ setup
     def _add_vehicle(self, i: int, signing: SigningConfig | None) -> None:
@@ -268,14 +270,8 @@ class Fleet:
         for b in self._tick_groups[self.frame % self._tick_every]:
             self.isolation.tick(self.vehicles[b])
         bs, ls, ss = self.streams.due(self.t)
-        if bs:
-            snap = self.telemetry_snapshot()
-            links = self.links
-            vehicles = self.vehicles
-            quiet = self.rebooting  # silent while rebooting
-            for b, li, s in zip(bs, ls, ss, strict=True):
-                if not (quiet and b in quiet):
-                    links[b][li].queue(BUILDERS[s](snap, b, vehicles[b]))
+        if bs:  # batch-encoded or pymavlink (batch_streams.py); vehicles in self.rebooting stay silent
+            self.stream_queue.queue(self.telemetry_snapshot(), bs, ls, ss)
         # telemetry datagrams go out every FLUSH_EVERY frames per vehicle (staggered): half the system calls for at
         # most one frame (10 ms) of extra latency; command answers are flushed at once in _poll
         for link, handler in self._pumps:  # datagrams the link fault models held back, now due

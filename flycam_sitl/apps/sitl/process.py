@@ -44,6 +44,7 @@ def cli_args(config: FleetConfig, key_file: str | None = None) -> list[str]:
         args += ["--autopilot", ",".join(c.autopilot)]
     if key_file:
         args += ["--signing-key", key_file]
+    args += ["--telemetry-encoder", c.telemetry_encoder.value]
     return args + world_args(c.world)
 
 
