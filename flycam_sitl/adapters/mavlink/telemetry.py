@@ -19,7 +19,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from flycam_sitl.adapters.mavlink import telemetry_battery as battery
 from flycam_sitl.adapters.mavlink import telemetry_extra as extra
 from flycam_sitl.adapters.mavlink.geo import offset_to_latlon
-from flycam_sitl.adapters.mavlink.telemetry_arrays import SnapshotArrays
+from flycam_sitl.adapters.mavlink.telemetry_arrays import ListViews, SnapshotArrays
 from flycam_sitl.core.so3 import R_to_euler, R_to_quat
 
 # sensors reported present, enabled and healthy in SYS_STATUS (MAVSDK's health: gyro, accel, mag, GPS, prearm)
@@ -70,8 +70,11 @@ class VehicleView(Protocol):
 
 
 @dataclass
-class Snapshot:
-    """Fleet telemetry of one frame, as Python lists indexed by vehicle (cheap to read per message)."""
+class Snapshot(ListViews):
+    """Fleet telemetry of one frame: numpy arrays (the batched encoder's columns) and, made on first use, the same
+    values as Python lists indexed by vehicle (cheap to read per message: ``pos``, ``vel``, ``euler``, ``quat``,
+    ``omega``, ``accel``, ``lat``, ``lon``, ``alt_mm``, ``rel_alt_mm``, ``vel_cms``, ``hdg_cdeg``, ``groundspeed``,
+    ``cog_cdeg``; telemetry_arrays.ListViews)."""
 
     time_boot_ms: int
     time_usec: int
@@ -80,22 +83,8 @@ class Snapshot:
     home_lon_e7: list[int]
     home_alt_mm: int
     load: int  # fleet loop load, 0..1000
-    pos: list[list[float]]
-    vel: list[list[float]]
-    euler: list[list[float]]  # roll, pitch, yaw
-    quat: list[list[float]]  # w, x, y, z
-    omega: list[list[float]]  # body rates p, q, r
-    accel: list[list[float]]  # specific force, body FRD, m/s^2
-    lat: list[int]
-    lon: list[int]
-    alt_mm: list[int]
-    rel_alt_mm: list[int]
-    vel_cms: list[list[int]]
-    hdg_cdeg: list[int]
-    groundspeed: list[float]
-    cog_cdeg: list[int]
+    arrays: SnapshotArrays
     gps: list[tuple[int, int, int, int]] | None = None  # per vehicle (fix type, eph, epv, satellites); None: ideal
-    arrays: SnapshotArrays | None = None  # the same values as numpy arrays (the batched encoder's columns)
 
 
 def _clip_int(a: np.ndarray, lo: float, hi: float) -> np.ndarray:
@@ -140,8 +129,9 @@ def make_snapshot(
     hdg = np.degrees(euler[:, 2]) % 360.0
     gs = np.hypot(v[:, 0], v[:, 1])
     cog = np.degrees(np.arctan2(v[:, 1], v[:, 0])) % 360.0
-    a = SnapshotArrays(
-        pos=x, vel=v, euler=euler, quat=quat, omega=omega, accel=accel_body,
+    arrays = SnapshotArrays(
+        pos=x, vel=v.copy(), euler=euler, quat=quat, omega=omega.copy(), accel=accel_body,  # copies: the fleet's
+        # state arrays advance in place, a snapshot keeps its frame's values
         lat=_clip_int(lat * 1e7, -900_000_000, 900_000_000),
         lon=_clip_int(lon * 1e7, -1_800_000_000, 1_800_000_000),
         alt_mm=_clip_int((alt0 - x[:, 2]) * 1000.0, -(2**31) + 1, 2**31 - 1),
@@ -157,10 +147,8 @@ def make_snapshot(
         home_lon_e7=_clip_int(home_lon * 1e7, -1_800_000_000, 1_800_000_000).tolist(),
         home_alt_mm=int(round(alt0 * 1000)),
         load=int(min(max(load, 0.0), 1.0) * 1000),
-        pos=x.tolist(), vel=v.tolist(), euler=euler.tolist(), quat=quat.tolist(), omega=omega.tolist(),
-        accel=accel_body.tolist(), lat=a.lat.tolist(), lon=a.lon.tolist(), alt_mm=a.alt_mm.tolist(),
-        rel_alt_mm=a.rel_alt_mm.tolist(), vel_cms=a.vel_cms.tolist(), hdg_cdeg=a.hdg_cdeg.tolist(),
-        groundspeed=gs.tolist(), cog_cdeg=a.cog_cdeg.tolist(), gps=gps, arrays=a,
+        arrays=arrays,
+        gps=gps,
     )  # fmt: skip
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Generic, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -19,6 +19,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 F64 = NDArray[np.float64]
 I64 = NDArray[np.int64]
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -41,6 +42,39 @@ class SnapshotArrays:
     groundspeed: F64
     cog_cdeg: I64
 
+
+class _AsList(Generic[T]):
+    """One field of ``obj.arrays`` as a Python list, made on first access and then kept in the instance (a non-data
+    descriptor: the instance's own attribute wins from then on)."""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def __get__(self, obj: ListViews, owner: type | None = None) -> T:
+        value: T = getattr(obj.arrays, self.name).tolist()
+        obj.__dict__[self.name] = value
+        return value
+
+
+class ListViews:
+    """The arrays as Python lists indexed by vehicle (what the pymavlink builders read), each made on its first use
+    in a frame: with the batched encoder most of them are never needed."""
+
+    arrays: SnapshotArrays
+    pos: _AsList[list[list[float]]] = _AsList()
+    vel: _AsList[list[list[float]]] = _AsList()
+    euler: _AsList[list[list[float]]] = _AsList()
+    quat: _AsList[list[list[float]]] = _AsList()
+    omega: _AsList[list[list[float]]] = _AsList()
+    accel: _AsList[list[list[float]]] = _AsList()
+    lat: _AsList[list[int]] = _AsList()
+    lon: _AsList[list[int]] = _AsList()
+    alt_mm: _AsList[list[int]] = _AsList()
+    rel_alt_mm: _AsList[list[int]] = _AsList()
+    vel_cms: _AsList[list[list[int]]] = _AsList()
+    hdg_cdeg: _AsList[list[int]] = _AsList()
+    groundspeed: _AsList[list[float]] = _AsList()
+    cog_cdeg: _AsList[list[int]] = _AsList()
 
 @dataclass(frozen=True)
 class Rows:

@@ -13,7 +13,6 @@ frame order, datagram boundaries and the link fault models see exactly what the 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -32,16 +31,6 @@ MIN_BATCH = 8
 KINDS = {NAMES.index(name): spec for name, spec in BATCHED.items()}
 
 
-@dataclass
-class _Batch:
-    """The due rows of one batched stream in one frame."""
-
-    index: list[int] = field(default_factory=list)  # position in the frame's row list
-    ids: list[tuple[int, int, int, int, int, int]] = field(default_factory=list)  # b, seq, sysid, compid, link, ts
-    boot: list[float] = field(default_factory=list)
-    keys: list[bytes | None] = field(default_factory=list)
-
-
 class StreamQueue:
     """Queues a frame's due telemetry on the fleet's links (see the module doc)."""
 
@@ -49,72 +38,86 @@ class StreamQueue:
         self.fleet = fleet
         self.kinds = KINDS if encoder is TelemetryEncoder.BATCHED else {}
         self.batched = np.zeros(len(BUILDERS), np.int64)  # frames built by the batched encoder, per stream
+        self._flat: list[Link] = []  # link of row key b * width + li
+        self._width = 1
+        self._ids = np.zeros((0, 2), np.int64)  # sysid, compid per key (fixed when the link is made)
 
     def queue(self, snap: Snapshot, bs: list[int], ls: list[int], ss: list[int]) -> None:
         kinds = self.kinds
         if kinds and snap.arrays is not None and len(bs) >= MIN_BATCH:
             counts = np.bincount(ss, minlength=len(BUILDERS))
-            use = {s for s in kinds if counts[s] >= MIN_BATCH}
-            if use:
-                self._queue_batched(snap, bs, ls, ss, use)
+            if any(counts[s] >= MIN_BATCH for s in kinds):
+                self._queue_batched(snap, bs, ls, ss)
                 return
         links, vehicles, quiet = self.fleet.links, self.fleet.vehicles, self.fleet.rebooting
         for b, li, s in zip(bs, ls, ss, strict=True):
             if not (quiet and b in quiet):
                 links[b][li].queue(BUILDERS[s](snap, b, vehicles[b]))
 
-    def _queue_batched(self, snap: Snapshot, bs: list[int], ls: list[int], ss: list[int], use: set[int]) -> None:
-        links, vehicles, quiet = self.fleet.links, self.fleet.vehicles, self.fleet.rebooting
-        batches = {s: _Batch() for s in use}
-        targets: list[Link | None] = []
-        prev: Link | None = None
-        k = 0  # rows already queued on this link in this frame (the rows come grouped by link)
-        for i, (b, li, s) in enumerate(zip(bs, ls, ss, strict=True)):
-            link = links[b][li]
-            if (quiet and b in quiet) or link.muted:
-                targets.append(None)
-                continue
-            k = k + 1 if link is prev else 0
-            prev = link
-            targets.append(link)
-            batch = batches.get(s)
-            if batch is not None:
-                mav = link.mav
-                sg = mav.signing
-                signed = bool(sg.sign_outgoing)
-                batch.index.append(i)
-                batch.ids.append((b, (mav.seq + k) & 0xFF, mav.srcSystem, mav.srcComponent,
-                                  sg.link_id if signed else 0, sg.timestamp + k if signed else 0))  # fmt: skip
-                batch.boot.append(vehicles[b].boot_time)
-                batch.keys.append(sg.secret_key if signed else None)
-        frames: list[bytes | None] = [None] * len(bs)
-        for s, batch in batches.items():
-            if batch.index:
-                self._encode(snap, s, batch, frames)
-        for i, link in enumerate(targets):
-            if link is not None:
-                f = frames[i]
-                if f is not None:
-                    link.queue_frame(f)
-                else:
-                    b = bs[i]
-                    link.queue(BUILDERS[ss[i]](snap, b, vehicles[b]))
+    def _links(self) -> list[Link]:
+        links = self.fleet.links
+        if len(self._flat) != sum(len(v) for v in links):
+            self._width = w = max(len(v) for v in links)
+            self._flat = [v[li] if li < len(v) else v[0] for v in links for li in range(w)]
+            self._ids = np.array([(lk.mav.srcSystem, lk.mav.srcComponent) for lk in self._flat], np.int64)
+        return self._flat
 
-    def _encode(self, snap: Snapshot, s: int, batch: _Batch, frames: list[bytes | None]) -> None:
+    def _queue_batched(self, snap: Snapshot, bs: list[int], ls: list[int], ss: list[int]) -> None:
+        flat = self._links()
+        b, s = np.asarray(bs), np.asarray(ss)
+        key = b * self._width + np.asarray(ls)
+        # rows a muted link or a rebooting vehicle drops (Link.queue drops them without advancing seq)
+        keep = ~np.fromiter((lk.muted for lk in flat), bool, len(flat))[key]
+        quiet = self.fleet.rebooting
+        if quiet:
+            keep &= ~np.isin(b, list(quiet))
+        kept = np.flatnonzero(keep)
+        k = key[kept]
+        # rank of a row among its link's rows of this frame (rows come grouped by link): its seq is the link's + rank
+        pos = np.arange(len(k))
+        rank = pos - np.maximum.accumulate(np.where(np.r_[True, k[1:] != k[:-1]], pos, 0))
+        frames: list[bytes | None] = [None] * len(bs)
+        uniq = np.unique(k)
+        state = np.zeros((len(flat), 2), np.int64)  # seq, signing timestamp
+        state[uniq] = [(flat[j].mav.seq, flat[j].mav.signing.timestamp) for j in uniq.tolist()]
+        for kind in self.kinds:
+            sel = np.flatnonzero(s[kept] == kind)
+            if len(sel) >= MIN_BATCH:
+                self._encode(snap, kind, kept[sel], k[sel], rank[sel], state, frames)
+        links_of = [flat[j] for j in k.tolist()]
+        vehicles = self.fleet.vehicles
+        for i, link in zip(kept.tolist(), links_of, strict=True):
+            f = frames[i]
+            if f is not None:
+                link.queue_frame(f)
+            else:
+                v = bs[i]
+                link.queue(BUILDERS[ss[i]](snap, v, vehicles[v]))
+
+    def _encode(self, snap: Snapshot, kind: int, rows_: np.ndarray, key: np.ndarray, rank: np.ndarray,
+                state: np.ndarray, frames: list[bytes | None]) -> None:  # fmt: skip
         """Encode one stream's rows (one call per signing key, nearly always one) into ``frames``."""
         assert snap.arrays is not None
-        cls, columns = KINDS[s]
-        ids = np.array(batch.ids, np.int64).reshape(-1, 6)
-        boot = np.array(batch.boot, np.float64)
-        for key in dict.fromkeys(batch.keys):
-            sel = np.arange(len(batch.keys)) if len(set(batch.keys)) == 1 else _where(batch.keys, key)
-            r = rows(ids[sel, 0], snap.time_boot_ms, snap.time_usec, boot[sel], snap.gps)
-            part = ids[sel]
-            sign = None if key is None else Signing(key, part[:, 4], part[:, 5].astype(np.uint64))
-            out = encode(cls, columns(snap.arrays, r), part[:, 1], part[:, 2], part[:, 3], sign).frames()
-            for j, f in zip(sel.tolist(), out, strict=True):
-                frames[batch.index[j]] = f
-            self.batched[s] += len(out)
+        cls, columns = KINDS[kind]
+        flat = self._flat
+        vehicles = self.fleet.vehicles
+        signs = [flat[j].mav.signing for j in key.tolist()]
+        keys = [sg.secret_key if sg.sign_outgoing else None for sg in signs]
+        b = key // self._width
+        boot = np.array([vehicles[v].boot_time for v in b.tolist()], np.float64)
+        seq = (state[key, 0] + rank) & 0xFF
+        for secret in dict.fromkeys(keys):
+            sel = np.arange(len(keys)) if len(keys) == keys.count(secret) else _where(keys, secret)
+            r = rows(b[sel], snap.time_boot_ms, snap.time_usec, boot[sel], snap.gps)
+            sign = None
+            if secret is not None:
+                link_id = np.array([signs[j].link_id for j in sel.tolist()], np.int64)
+                sign = Signing(secret, link_id, (state[key[sel], 1] + rank[sel]).astype(np.uint64))
+            ids = self._ids[key[sel]]
+            out = encode(cls, columns(snap.arrays, r), seq[sel], ids[:, 0], ids[:, 1], sign).frames()
+            for i, f in zip(rows_[sel].tolist(), out, strict=True):
+                frames[i] = f
+            self.batched[kind] += len(out)
 
 
 def _where(keys: Sequence[bytes | None], key: bytes | None) -> np.ndarray:
