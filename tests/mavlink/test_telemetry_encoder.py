@@ -19,13 +19,13 @@ from flycam_sitl.apps.sitl import Fleet, FleetConfig
 from flycam_sitl.apps.sitl.batch_streams import MIN_BATCH
 from flycam_sitl.apps.sitl.config import TelemetryEncoder
 
-N = 20  # > MIN_BATCH rows of the 50 Hz streams per frame, ~6 of the 30 Hz one: both paths in one frame
+N = 36  # > MIN_BATCH rows of the 50 Hz streams per frame; the 1-10 Hz ones stay on pymavlink, in the same datagrams
 FRAMES = 160
 KEY = bytes(range(32))
 WORLD = WorldSpec(wind=(2.0, 1.0, 0.0), gust_sigma=1.0, noise=NoisePreset.SIH,
                   link=LinkFaultSpec(loss_pct=10.0, latency_ms=20.0, jitter_ms=10.0, duplicate_pct=5.0,
                                      reorder_pct=5.0))  # fmt: skip
-FAST = ("VFR_HUD", "HIGHRES_IMU", "ALTITUDE", "GPS_RAW_INT")  # off or slow by default: every frame here
+FAST = ("LOCAL_POSITION_NED", "VFR_HUD", "HIGHRES_IMU", "ALTITUDE", "GPS_RAW_INT")  # every frame here
 
 
 class _Side:

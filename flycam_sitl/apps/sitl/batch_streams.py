@@ -26,8 +26,8 @@ from flycam_sitl.apps.sitl.config import TelemetryEncoder
 if TYPE_CHECKING:
     from flycam_sitl.apps.sitl.fleet import Fleet
 
-# rows of one stream below which pymavlink is cheaper than a batched call (~25-40 us a call; docs/mavlink.md)
-MIN_BATCH = 8
+# rows of one stream below which pymavlink is as cheap as a batched call (~25-40 us a call; measured: docs/mavlink.md)
+MIN_BATCH = 16
 KINDS = {NAMES.index(name): spec for name, spec in BATCHED.items()}
 
 
