@@ -37,6 +37,7 @@ CMD = [sys.executable, "-m", "flycam_sitl", "sitl"]
         (["--airframe", "/nonexistent/frame.toml"], "frame.toml"),
         (["--signing-key", "/nonexistent/key"], "/nonexistent/key"),
         (["--physics-rate", "nan"], "--physics-rate"),
+        (["--telemetry-encoder", "fast"], "--telemetry-encoder"),
     ],
 )
 def test_bad_arguments_one_line_exit_2(args, needle):
