@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from flycam_sitl.adapters.mavlink.batch_encode import Signing, encode
+from flycam_sitl.adapters.mavlink.batch_encode import BatchEncodeError, Signing, encode
 from flycam_sitl.adapters.mavlink.link import Link
 from flycam_sitl.adapters.mavlink.telemetry import BUILDERS, NAMES, Snapshot
 from flycam_sitl.adapters.mavlink.telemetry_arrays import BATCHED, rows
@@ -44,7 +44,7 @@ class StreamQueue:
 
     def queue(self, snap: Snapshot, bs: list[int], ls: list[int], ss: list[int]) -> None:
         kinds = self.kinds
-        if kinds and snap.arrays is not None and len(bs) >= MIN_BATCH:
+        if kinds and len(bs) >= MIN_BATCH:
             counts = np.bincount(ss, minlength=len(BUILDERS))
             if any(counts[s] >= MIN_BATCH for s in kinds):
                 self._queue_batched(snap, bs, ls, ss)
@@ -56,7 +56,7 @@ class StreamQueue:
 
     def _links(self) -> list[Link]:
         links = self.fleet.links
-        if len(self._flat) != sum(len(v) for v in links):
+        if links and len(self._flat) != sum(len(v) for v in links):
             self._width = w = max(len(v) for v in links)
             self._flat = [v[li] if li < len(v) else v[0] for v in links for li in range(w)]
             self._ids = np.array([(lk.mav.srcSystem, lk.mav.srcComponent) for lk in self._flat], np.int64)
@@ -97,7 +97,6 @@ class StreamQueue:
     def _encode(self, snap: Snapshot, kind: int, rows_: np.ndarray, key: np.ndarray, rank: np.ndarray,
                 state: np.ndarray, frames: list[bytes | None]) -> None:  # fmt: skip
         """Encode one stream's rows (one call per signing key, nearly always one) into ``frames``."""
-        assert snap.arrays is not None
         cls, columns = KINDS[kind]
         flat = self._flat
         vehicles = self.fleet.vehicles
@@ -114,7 +113,10 @@ class StreamQueue:
                 link_id = np.array([signs[j].link_id for j in sel.tolist()], np.int64)
                 sign = Signing(secret, link_id, (state[key[sel], 1] + rank[sel]).astype(np.uint64))
             ids = self._ids[key[sel]]
-            out = encode(cls, columns(snap.arrays, r), seq[sel], ids[:, 0], ids[:, 1], sign).frames()
+            try:
+                out = encode(cls, columns(snap.arrays, r), seq[sel], ids[:, 0], ids[:, 1], sign).frames()
+            except BatchEncodeError:  # a value pymavlink refuses too: its rows go to the builders, as without batching
+                continue
             for i, f in zip(rows_[sel].tolist(), out, strict=True):
                 frames[i] = f
             self.batched[kind] += len(out)
