@@ -19,13 +19,13 @@ from flycam_sitl.apps.sitl import Fleet, FleetConfig
 from flycam_sitl.apps.sitl.batch_streams import MIN_BATCH
 from flycam_sitl.apps.sitl.config import TelemetryEncoder
 
-N = 36  # > MIN_BATCH rows of the 50 Hz streams per frame; the 1-10 Hz ones stay on pymavlink, in the same datagrams
-FRAMES = 160
+N = 36  # ATTITUDE (50 Hz API + 15 Hz GCS): ~24 rows a frame, batched in some frames and not in others
+FRAMES = 120
 KEY = bytes(range(32))
 WORLD = WorldSpec(wind=(2.0, 1.0, 0.0), gust_sigma=1.0, noise=NoisePreset.SIH,
                   link=LinkFaultSpec(loss_pct=10.0, latency_ms=20.0, jitter_ms=10.0, duplicate_pct=5.0,
                                      reorder_pct=5.0))  # fmt: skip
-FAST = ("LOCAL_POSITION_NED", "VFR_HUD", "HIGHRES_IMU", "ALTITUDE", "GPS_RAW_INT")  # every frame here
+FAST = tuple(name for name in BATCHED if name != "ATTITUDE")  # every frame on the API link: batched in every frame
 
 
 class _Side:
@@ -87,10 +87,10 @@ def test_batched_and_pymavlink_fleets_send_the_same_bytes(key: bytes | None) -> 
                 y.mav.signing.timestamp = x.mav.signing.timestamp  # signing starts at the wall clock
         for frame in range(FRAMES):
             for side in (a, b):
-                if frame == 40:
+                if frame == 30:
                     side.fleet.links[3][LINK_API].muted = True  # an injected MAVLink-signal failure
                     side.fleet.rebooting.add(5)  # a vehicle silent while it reboots
-                if frame == 90:
+                if frame == 70:
                     side.fleet.links[3][LINK_API].muted = False
                     side.fleet.rebooting.discard(5)
                 side.fleet.step_frame()

@@ -27,7 +27,7 @@ if TYPE_CHECKING:
     from flycam_sitl.apps.sitl.fleet import Fleet
 
 # rows of one stream below which pymavlink is as cheap as a batched call (~25-40 us a call; measured: docs/mavlink.md)
-MIN_BATCH = 16
+MIN_BATCH = 24
 KINDS = {NAMES.index(name): spec for name, spec in BATCHED.items()}
 
 
