@@ -67,6 +67,7 @@ class Client:
         self.sel = selectors.DefaultSelector()
         # vehicle i's API port and (one per block of 250 vehicles) the GCS ports: the addressing rule
         self.socks = [self._listen(vehicle_address(i, plan).api_port, i) for i in range(n)]
+        self.sysid = [vehicle_address(i, plan).sysid for i in range(n)]  # repeats from block to block (past 250)
         self.gcs = [self._listen(plan.gcs_port + b, -1) for b in range(blocks(n))]
         self.addr: list[tuple[str, int] | None] = [None] * n
         self.mav = mavlink.MAVLink(None, srcSystem=245, srcComponent=190)
@@ -132,12 +133,12 @@ class Client:
         x, y = r * math.cos(ph), r * math.sin(ph)
         vx, vy = -r * w * math.sin(ph), r * w * math.cos(ph)
         return mavlink.MAVLink_set_position_target_local_ned_message(
-            0, i + 1, 1, 1, 2496, x, y, -5.0, vx, vy, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+            0, self.sysid[i], 1, 1, 2496, x, y, -5.0, vx, vy, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
         )
 
     def command(self, i: int, cmd: int, *p: float) -> None:
         q = list(p) + [0.0] * (7 - len(p))
-        self.send(i, mavlink.MAVLink_command_long_message(i + 1, 1, cmd, 0, *q))
+        self.send(i, mavlink.MAVLink_command_long_message(self.sysid[i], 1, cmd, 0, *q))
 
     def _listen(self, port: int, key: int) -> socket.socket:
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -292,7 +293,7 @@ def holds(r: dict[str, object]) -> bool:
 
 def ask_streams_and_take_off(client: Client, i: int) -> None:
     """ArduCopter: streams off until asked; GUIDED, arm, NAV_TAKEOFF to 5 m (repeating is harmless)."""
-    client.send(i, mavlink.MAVLink_request_data_stream_message(i + 1, 1, mavlink.MAV_DATA_STREAM_ALL, 10, 1))
+    client.send(i, mavlink.MAVLink_request_data_stream_message(client.sysid[i], 1, mavlink.MAV_DATA_STREAM_ALL, 10, 1))
     for mid in (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION):
         client.command(i, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, float(mid), 20_000.0)
     client.command(i, MAV_CMD_DO_SET_MODE, 1.0, float(COPTER_GUIDED))
