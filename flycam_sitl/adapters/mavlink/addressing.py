@@ -152,8 +152,9 @@ def vehicle_line(i: int, cfg: AddressFields, bind: str = "127.0.0.1", remote: st
     return s
 
 
-def block_line(b: int, n: int, cfg: AddressFields, remote: str = "127.0.0.1") -> str:
-    i0, i1 = b * BLOCK_SIZE, min(n, (b + 1) * BLOCK_SIZE) - 1
+def block_line(b: int, n: int, cfg: AddressFields, remote: str = "127.0.0.1", first: int = 0) -> str:
+    """Block b of the vehicles first .. n - 1."""
+    i0, i1 = max(first, b * BLOCK_SIZE), min(n, (b + 1) * BLOCK_SIZE) - 1
     first, last = vehicle_address(i0, cfg), vehicle_address(i1, cfg)
     s = (f"block {b}: vehicles {i0}..{i1} sysid {first.sysid}..{last.sysid} "
          f"api -> {remote}:{first.api_port}..{last.api_port}")  # fmt: skip
@@ -163,11 +164,13 @@ def block_line(b: int, n: int, cfg: AddressFields, remote: str = "127.0.0.1") ->
 
 
 def describe(n: int, cfg: AddressFields, bind: str = "127.0.0.1", remote: str = "127.0.0.1",
-             per_vehicle_up_to: int = 20) -> list[str]:  # fmt: skip
-    """The start-up lines of a fleet: the rule, then one line per vehicle (small fleets) or per block."""
+             per_vehicle_up_to: int = 20, first: int = 0) -> list[str]:  # fmt: skip
+    """The start-up lines of a fleet of n vehicles (vehicles first .. first + n - 1 of a larger one): the rule,
+    then one line per vehicle (small fleets) or per block."""
     lines = [rule_text(cfg, bind, remote)]
+    end = first + n
     if n <= per_vehicle_up_to:
-        lines += [vehicle_line(i, cfg, bind, remote) for i in range(n)]
+        lines += [vehicle_line(i, cfg, bind, remote) for i in range(first, end)]
     else:
-        lines += [block_line(b, n, cfg, remote) for b in range(blocks(n))]
+        lines += [block_line(b, end, cfg, remote, first) for b in range(block_of(first), blocks(end))]
     return lines

@@ -42,9 +42,23 @@ class FleetConfig:
     world: WorldSpec = field(default_factory=WorldSpec)  # wind, estimate noise, link faults (docs/world.md)
     battery_start: float = 100.0  # % charge of every pack at start (SIM_BAT_START; apps/sitl/battery.py)
     battery_drain: float = 0.0  # s for a hover to empty a full pack, 0 = physical (SIM_BAT_DRAIN)
+    # this fleet as vehicles first_vehicle .. first_vehicle + vehicles - 1 of a fleet of fleet_size (0: no larger
+    # fleet): addresses, spawn row, random streams and names are those of the big fleet's vehicles (apps/sitl/multi.py)
+    first_vehicle: int = 0
+    fleet_size: int = 0
+    processes: int = 0  # worker processes of `sitl --processes` (0: the default rule, multi.py); a Fleet is one
+
+    @property
+    def total(self) -> int:
+        """Vehicles of the whole fleet this one is a part of."""
+        return self.fleet_size or self.first_vehicle + self.vehicles
 
     def validate(self) -> list[str]:
+        if not (0 <= self.first_vehicle and self.first_vehicle + self.vehicles <= self.total):
+            return [f"first_vehicle: vehicles {self.first_vehicle}.. of {self.vehicles} leave a fleet of {self.total}"]
         p = addressing.check(self.vehicles, self)
+        if not p and self.total != self.vehicles:
+            p = addressing.check(self.total, self)
         if not (self.speed > 0 and not math.isnan(self.speed)):
             p.append(f"speed: must be > 0 or max, got {self.speed}")
         lat, lon, alt = self.home
@@ -77,12 +91,14 @@ class FleetConfig:
                          if math.dist(pts[i], pts[j]) < 0.5]  # fmt: skip
                 if close:
                     i, j = close[0]
-                    p.append(f"spawn: vehicles {j + 1} and {i + 1} closer than 0.5 m")
+                    k = self.first_vehicle + 1
+                    p.append(f"spawn: vehicles {j + k} and {i + k} closer than 0.5 m")
         return p + [f"world {q}" for q in self.world.validate()]
 
     def address(self, i: int) -> VehicleAddress:
-        """Block, sysid and ports of vehicle i (the one rule, adapters/mavlink/addressing.py)."""
-        return addressing.vehicle_address(i, self)
+        """Block, sysid and ports of vehicle i of this fleet (the one rule, adapters/mavlink/addressing.py), i.e. of
+        vehicle first_vehicle + i of the whole fleet."""
+        return addressing.vehicle_address(self.first_vehicle + i, self)
 
     @property
     def dt(self) -> float:
@@ -98,11 +114,13 @@ class FleetConfig:
 
     def spawn_points(self) -> np.ndarray:
         """(N, 3) ground positions of the vehicles in the fleet frame: ``spawn`` if given, else a row to the east
-        ``spacing`` apart with a seeded +-0.1 m scatter (distinct EKF origins, as PX4 instances)."""
+        ``spacing`` apart with a seeded +-0.1 m scatter (distinct EKF origins, as PX4 instances); a part of a larger
+        fleet gets its vehicles' points of the whole fleet's row (``spawn`` then lists this part's points only)."""
         rng = np.random.default_rng(self.seed)
-        spawn = np.zeros((self.vehicles, 3))
-        spawn[:, 1] = np.arange(self.vehicles) * self.spacing
-        spawn[:, :2] += rng.uniform(-0.1, 0.1, (self.vehicles, 2))
+        spawn = np.zeros((self.total, 3))
+        spawn[:, 1] = np.arange(self.total) * self.spacing
+        spawn[:, :2] += rng.uniform(-0.1, 0.1, (self.total, 2))
+        spawn = spawn[self.first_vehicle : self.first_vehicle + self.vehicles].copy()
         if self.spawn is not None:
             spawn[:, :2] = np.asarray(self.spawn, dtype=np.float64)
         return spawn

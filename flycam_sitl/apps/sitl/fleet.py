@@ -77,7 +77,7 @@ class Fleet:
         self.personality = self.personalities[0]
         self.crashes = CrashDetector(n)
         self.rebooting: set[int] = set()  # vehicles silent while they reboot (Vehicle.reboot)
-        self.world = World(config.world, n, config.seed)  # wind, estimate noise, link faults (docs/world.md)
+        self.world = World(config.world, n, config.seed, config.first_vehicle, config.total)  # docs/world.md
         self._drag = config.world.drag_for(self.airframe.linear_drag)
         self.arrays.params[:, P_DRAG] = self._drag
         self._handlers: list[tuple[Link, Callable[..., None]]] = []
@@ -140,7 +140,7 @@ class Fleet:
         sysid = addr.sysid
         tlog = None
         if config.tlog_dir is not None:  # named by index: sysids repeat from block to block
-            tlog = TlogWriter(Path(config.tlog_dir) / f"vehicle_{i + 1:03d}.tlog")
+            tlog = TlogWriter(Path(config.tlog_dir) / f"vehicle_{config.first_vehicle + i + 1:03d}.tlog")
             self.tlogs.append(tlog)
         links = [self._open(i, f"api{i}", sysid, addr.api_local, addr.api_port, signing, tlog)]
         if addr.gcs_port:
@@ -193,7 +193,7 @@ class Fleet:
     def describe(self) -> list[str]:
         """The address rule, then one line per vehicle (sysid and ports) or, for big fleets, per block."""
         cfg = self.config
-        return addressing.describe(len(self.vehicles), cfg, cfg.bind, cfg.remote_host)
+        return addressing.describe(len(self.vehicles), cfg, cfg.bind, cfg.remote_host, first=cfg.first_vehicle)
 
     def address(self, i: int) -> VehicleAddress:
         """Block, sysid and ports of vehicle i."""
@@ -348,7 +348,7 @@ class Fleet:
                 rejected += link.stats.bad_signature
             if rejected != last_sig[i]:
                 log.warning("vehicle %d: rejected %d frames with a missing or wrong signature (total %d)",
-                            i + 1, rejected - last_sig[i], rejected)  # fmt: skip
+                            self.config.first_vehicle + i + 1, rejected - last_sig[i], rejected)  # fmt: skip
                 last_sig[i] = rejected
         for t in self.tlogs:
             t.flush()

@@ -3,12 +3,16 @@
 Fleet-wide settings come from a :class:`~flycam_sitl.adapters.config.world.WorldSpec` (``sitl`` options or a
 mission file's ``[world]``); every vehicle's SIM_* parameters start at those values and a PARAM_SET changes that
 vehicle only. ``--seed`` drives everything: each process draws from its own generator seeded by ``(seed, stream,
-...)``, advanced by simulated time (once per frame), so the same seed gives the same world (docs/world.md).
+...)``, advanced by simulated time (once per frame), so the same seed gives the same world (docs/world.md). A fleet
+that is vehicles ``first`` .. ``first + n - 1`` of a larger fleet of ``total`` (``sitl --processes``) draws the
+whole fleet's numbers and keeps its vehicles' share: each vehicle sees the numbers it sees in one process.
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from typing import cast
 
 from flycam_sitl.adapters.config.world import NoisePreset, WorldSpec
 from flycam_sitl.adapters.mavlink.link import Link
@@ -42,25 +46,50 @@ def world_params(spec: WorldSpec) -> list[ParamSpec]:
     ]
 
 
-class World:
-    """Wind field, estimate noise and link fault settings of n vehicles."""
+class _Share:
+    """A generator's standard normal draws for the whole fleet, cut to vehicles first .. first + n - 1 (along
+    ``axis``): the numbers those vehicles get when the whole fleet runs in one process."""
 
-    def __init__(self, spec: WorldSpec, n: int, seed: int) -> None:
+    def __init__(self, rng: np.random.Generator, first: int, n: int, total: int, axis: int) -> None:
+        self.rng, self.rows, self.total, self.axis = rng, slice(first, first + n), total, axis
+
+    def standard_normal(self, shape: tuple[int, ...]) -> F64:
+        full = list(shape)
+        full[self.axis] = self.total
+        index = [slice(None)] * len(full)
+        index[self.axis] = self.rows
+        return self.rng.standard_normal(full)[tuple(index)]
+
+
+def _stream(seed: int, stream: int, first: int, n: int, total: int, axis: int) -> np.random.Generator:
+    rng = np.random.default_rng([seed, stream])
+    if first == 0 and n == total:
+        return rng
+    return cast(np.random.Generator, _Share(rng, first, n, total, axis))  # only standard_normal is drawn
+
+
+class World:
+    """Wind field, estimate noise and link fault settings of n vehicles (vehicles first .. first + n - 1 of a
+    fleet of total, default the n alone)."""
+
+    def __init__(self, spec: WorldSpec, n: int, seed: int, first: int = 0, total: int = 0) -> None:
         problems = spec.validate()
         if problems:
             raise ValueError("; ".join(problems))
         self.spec = spec
         self.seed = int(seed)
+        self.first = first
+        total = total or first + n
         mean = np.tile(np.asarray(spec.wind, dtype=np.float64), (n, 1))
         self.wind = WindField(mean, np.full(n, spec.gust_sigma), np.full(n, spec.gust_tau),
-                              np.random.default_rng([self.seed, _WIND]))  # fmt: skip
-        self.noise = EstimateNoise([spec.noise] * n, np.random.default_rng([self.seed, _NOISE]))
+                              _stream(self.seed, _WIND, first, n, total, 0))  # fmt: skip
+        self.noise = EstimateNoise([spec.noise] * n, _stream(self.seed, _NOISE, first, n, total, 1))
         self.links = [spec.link] * n
 
     def link_faults(self, vehicle: int, link_index: int) -> LinkFaults | None:
         """The fault model of one link of one vehicle (None for a perfect link)."""
         spec = self.links[vehicle]
-        return LinkFaults(spec, [self.seed, _LINK, vehicle, link_index]) if spec.active else None
+        return LinkFaults(spec, [self.seed, _LINK, self.first + vehicle, link_index]) if spec.active else None
 
     def step(self, dt: float) -> F64 | None:
         """Advance gusts and estimate errors by one frame; the (B, 3) wind for the physics (None: still air)."""
