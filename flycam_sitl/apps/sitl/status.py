@@ -4,7 +4,9 @@ The truth block (truth.py) carries the physical state only. This block adds what
 from the fleet's own vehicle objects (never from MAVLink): flight mode, armed, battery, failsafe, landed state and the
 link health (wall seconds since a client was last heard on any of the vehicle's links; -1 if none ever was).
 Layout (float64 words): [seq, t_sim, B, wall_time] then B rows of COLUMNS; ``seq`` is a seqlock like truth.py's.
-Written from the fleet loop by a fleet observer at 10 Hz of sim time (:func:`attach`).
+Written from the fleet loop by a fleet observer at 10 Hz of sim time (:func:`attach`). A fleet over K worker
+processes has one block of all B rows with K part seqlocks after them (shm_parts.py, as truth.py): worker k writes
+its rows (:class:`StatusPart`), a reader stitches them.
 """
 
 from __future__ import annotations
@@ -12,13 +14,13 @@ from __future__ import annotations
 import enum
 import time
 from dataclasses import dataclass
-from multiprocessing import resource_tracker, shared_memory
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from flycam_sitl.adapters.mavlink.copter_modes import CopterMode
 from flycam_sitl.adapters.mavlink.modes import FlightMode
+from flycam_sitl.apps.sitl import shm_parts
 from flycam_sitl.apps.sitl.truth import create_block, release_block
 
 if TYPE_CHECKING:
@@ -60,24 +62,35 @@ class Status:
         return [MODES[int(m)].name if 0 <= int(m) < len(MODES) else "?" for m in self.rows[:, Col.MODE]]
 
 
+_MODE_INDEX = {m: i for i, m in enumerate(MODES)}
+
+
+def _fill(r: np.ndarray, fleet: Fleet) -> None:
+    """The status rows of ``fleet``'s vehicles into ``r`` (n, COLUMNS)."""
+    now = time.monotonic()
+    for i, v in enumerate(fleet.vehicles):
+        seen = [s for link in v.links for s in link.remotes.values()]
+        r[i] = (_MODE_INDEX[v.mode], v.armed, v.battery_remaining, v.failsafe, v.landed_state,
+                now - max(seen) if seen else -1.0)  # fmt: skip
+
+
 class StatusWriter:
-    def __init__(self, truth_name: str, n: int) -> None:
-        self.shm = create_block(block_name(truth_name), _size(n))
-        self.buf = np.ndarray((_size(n) // 8,), dtype=np.float64, buffer=self.shm.buf)
+    """The block of n vehicles; with ``parts`` ((first, n) per worker) the workers write the rows (StatusPart)."""
+
+    def __init__(self, truth_name: str, n: int, parts: tuple[tuple[int, int], ...] = ()) -> None:
+        words = _size(n) // 8 + shm_parts.trailer_words(parts)
+        self.shm = create_block(block_name(truth_name), 8 * words)
+        self.buf = np.ndarray((words,), dtype=np.float64, buffer=self.shm.buf)
         self.buf[:] = 0.0
         self.buf[2] = n
+        shm_parts.write_trailer(self.buf, _size(n) // 8, parts)
         self.n = n
-        self._rows = self.buf[HEADER:].reshape(n, COLUMNS)
+        self._rows = self.buf[HEADER : HEADER + n * COLUMNS].reshape(n, COLUMNS)
         self._scratch = np.zeros((n, COLUMNS))
 
     def write(self, t: float, fleet: Fleet) -> None:
-        now = time.monotonic()
         r = self._scratch
-        index = {m: i for i, m in enumerate(MODES)}
-        for i, v in enumerate(fleet.vehicles):
-            seen = [s for link in v.links for s in link.remotes.values()]
-            r[i] = (index[v.mode], v.armed, v.battery_remaining, v.failsafe, v.landed_state,
-                    now - max(seen) if seen else -1.0)  # fmt: skip
+        _fill(r, fleet)
         b = self.buf
         b[0] += 1.0
         b[1] = t
@@ -91,20 +104,45 @@ class StatusWriter:
         release_block(self.shm)
 
 
+class StatusPart:
+    """Worker ``k``'s rows of the parent's status block beside truth block ``truth_name`` (sitl --processes)."""
+
+    def __init__(self, truth_name: str, k: int) -> None:
+        self.shm = shm_parts.attach(block_name(truth_name))
+        self.buf = np.ndarray((self.shm.size // 8,), dtype=np.float64, buffer=self.shm.buf)
+        self.slot = shm_parts.PartSlot(self.buf, _size(int(self.buf[2])) // 8, k)
+        f, m = self.slot.first, self.slot.n
+        self._rows = self.buf[HEADER + f * COLUMNS : HEADER + (f + m) * COLUMNS].reshape(m, COLUMNS)
+        self._scratch = np.zeros((m, COLUMNS))
+
+    def write(self, t: float, fleet: Fleet) -> None:
+        _fill(self._scratch, fleet)
+        self.slot.begin()
+        self._rows[:] = self._scratch
+        self.slot.end(t)
+
+    def close(self) -> None:
+        del self._rows
+        self.slot.release()
+        del self.buf
+        self.shm.close()
+
+
 class StatusReader:
     """Attach to a fleet's status block; raises FileNotFoundError if it does not exist (yet)."""
 
     def __init__(self, truth_name: str) -> None:
-        self.shm = shared_memory.SharedMemory(name=block_name(truth_name))
-        try:  # the writer owns the block
-            resource_tracker.unregister(self.shm._name, "shared_memory")  # type: ignore[attr-defined]
-        except Exception:  # noqa: BLE001
-            pass
+        self.shm = shm_parts.attach(block_name(truth_name))  # the writer owns the block
         self.buf = np.ndarray((self.shm.size // 8,), dtype=np.float64, buffer=self.shm.buf)
         self.n = int(self.buf[2])
+        self._at = _size(self.n) // 8
+        self.parts = shm_parts.parts_of(self.buf, self._at)  # [] : one writer
 
     def read(self) -> Status | None:
         n = self.n
+        if self.parts:
+            got = shm_parts.read_parts(self.buf, self._at, self._copy, tries=100)
+            return None if got is None else Status(got.t, got.wall, np.concatenate(got.rows))
         for _ in range(100):
             s0 = self.buf[0]
             if int(s0) % 2 == 0:
@@ -114,6 +152,9 @@ class StatusReader:
                     return Status(t, wall, rows)
             time.sleep(0.0002)
         return None
+
+    def _copy(self, first: int, n: int) -> np.ndarray:
+        return self.buf[HEADER + first * COLUMNS : HEADER + (first + n) * COLUMNS].copy().reshape(n, COLUMNS)
 
     def close(self) -> None:
         del self.buf

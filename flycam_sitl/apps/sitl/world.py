@@ -10,9 +10,9 @@ whole fleet's numbers and keeps its vehicles' share: each vehicle sees the numbe
 
 from __future__ import annotations
 
-import numpy as np
-
 from typing import cast
+
+import numpy as np
 
 from flycam_sitl.adapters.config.world import NoisePreset, WorldSpec
 from flycam_sitl.adapters.mavlink.link import Link
