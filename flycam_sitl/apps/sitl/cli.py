@@ -117,6 +117,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="charge of every battery at start (%%; per vehicle: SIM_BAT_START)")
     p.add_argument("--battery-drain", type=ct.number(0.0, 86400.0, unit="s"), default=0.0, metavar="S",
                    help="a hover empties a full battery in S s of sim time (0: the physical rate; SIM_BAT_DRAIN)")
+    p.add_argument("--processes", type=ct.integer(1, 1000, "a number of processes"), default=None, metavar="K",
+                   help="fly the fleet in K worker processes (default: 1 below 50 vehicles, else min(cores, N // 25))")
     p.add_argument("--log-level", default="info", choices=["debug", "info", "warning", "error"])
     add_world_arguments(p)
     p.set_defaults(_parser=p)
@@ -132,7 +134,7 @@ def _fleet_config(args: argparse.Namespace, key: bytes | None) -> FleetConfig:
         speed=args.speed, home=args.home or DEFAULT_HOME, bind=args.bind, tlog_dir=args.tlog, signing_key=key,
         seed=args.seed, physics_rate=args.physics_rate, frame_steps=args.frame_steps, spacing=args.spacing,
         truth_shm=_truth_name(args), spawn=args.spawn, autopilot=args.autopilot, world=world_spec(args),
-        battery_start=args.battery, battery_drain=args.battery_drain,
+        battery_start=args.battery, battery_drain=args.battery_drain, processes=args.processes or 0,
     )  # fmt: skip
 
 
@@ -175,6 +177,13 @@ def run(args: argparse.Namespace) -> int:
         airframe = load_airframe(cfg.airframe_path())
     except ConfigError as exc:
         return fail(str(exc))
+    from flycam_sitl.apps.sitl import multi
+
+    if args.processes is not None and args.processes > cfg.vehicles:
+        return fail(f"--processes {args.processes}: more than the {cfg.vehicles} vehicles")
+    k = args.processes or multi.default_processes(cfg.vehicles)
+    if k > 1:
+        return multi.run(cfg, airframe.name, k, args.view, args.log_level)
     try:
         fleet = Fleet(cfg, airframe)
     except OSError as exc:
@@ -190,9 +199,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         for line in fleet.describe():
             print(line)
-        speed = "max" if math.isinf(cfg.speed) else f"{cfg.speed:g}"
-        print(f"fleet ready: {cfg.vehicles} vehicles ({','.join(cfg.autopilot)}), airframe {airframe.name}, "
-              f"physics {cfg.physics_rate:g} Hz, frame {cfg.frame_dt * 1000:g} ms, speed {speed}", flush=True)
+        print(multi.ready_line(cfg, airframe.name), flush=True)
         # the loop allocates many short-lived, acyclic objects (messages): fewer gen-0 collections save ~7 % CPU
         gc.collect()
         gc.freeze()
@@ -200,8 +207,7 @@ def run(args: argparse.Namespace) -> int:
         w0 = time.monotonic()
         fleet.run()
         wall = time.monotonic() - w0
-        print(f"fleet stopped: sim {fleet.t:.2f} s in {wall:.2f} s wall (RTF {fleet.t / max(wall, 1e-9):.3f}), "
-              f"{fleet.overruns} overruns", flush=True)  # fmt: skip
+        print(multi.stopped_line(fleet.t, wall, fleet.overruns), flush=True)
     finally:
         extras.close()
         fleet.close()

@@ -42,6 +42,10 @@ def cli_args(config: FleetConfig, key_file: str | None = None) -> list[str]:
         args.append("--spawn=" + ";".join(f"{n!r},{e!r}" for n, e in c.spawn))
     if tuple(c.autopilot) != ("px4",):
         args += ["--autopilot", ",".join(c.autopilot)]
+    if c.battery_start != 100.0 or c.battery_drain:
+        args += ["--battery", repr(c.battery_start), "--battery-drain", repr(c.battery_drain)]
+    if c.processes:
+        args += ["--processes", str(c.processes)]
     if key_file:
         args += ["--signing-key", key_file]
     return args + world_args(c.world)

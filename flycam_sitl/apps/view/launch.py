@@ -25,6 +25,16 @@ def spawn_view(truth_shm: str, port: int) -> subprocess.Popen[bytes]:
     return subprocess.Popen(cmd, stdin=subprocess.DEVNULL)
 
 
+def stop_child(proc: subprocess.Popen[bytes], timeout: float = 10.0) -> None:
+    """Terminate a child (the view) and reap it; killed if it does not go within ``timeout``."""
+    proc.terminate()
+    try:
+        proc.wait(timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+
+
 class FleetExtras:
     """What ``flycam-sitl sitl`` adds to its fleet: the status block beside the truth (always, when the fleet has
     a truth block) and, with ``--view PORT``, the live view as a child process. ``close()`` ends both."""
@@ -38,12 +48,7 @@ class FleetExtras:
 
     def close(self) -> None:
         if self.view is not None:
-            self.view.terminate()
-            try:
-                self.view.wait(10)
-            except subprocess.TimeoutExpired:
-                self.view.kill()
-                self.view.wait()
+            stop_child(self.view)
             self.view = None
         if self.status is not None:
             self.status.close()
