@@ -25,7 +25,8 @@ from flycam_sitl.testing.waiting import wait_until
 F64 = NDArray[np.float64]
 
 #: FleetConfig fields the kit chooses itself (ports and the truth block are per fleet)
-_KIT_OWNED = ("vehicles", "speed", "truth_shm", *(f.name for f in dataclasses.fields(FleetPorts)))
+_KIT_OWNED = ("vehicles", "speed", "truth_shm", "first_vehicle", "fleet_size",
+              *(f.name for f in dataclasses.fields(FleetPorts)))  # fmt: skip
 
 
 @dataclass(frozen=True)
