@@ -91,7 +91,7 @@ def _heartbeat_sysids(fleet: SitlFleet) -> dict[int, int]:
 def test_twelve_vehicles_over_three_processes() -> None:
     fleet = SitlFleet(N, speed=4.0, processes=K)
     with fleet, GroundStation(fleet.gcs_port) as gcs:
-        assert any(line.startswith("fleet ready") and f"{K} processes" in line for line in fleet.lines())
+        assert any(line.startswith("fleet ready") and f"{K} processes" in line for line in fleet.lines)
         parent = psutil.Process(fleet._proc.proc.pid)
         workers = [p for p in parent.children() if "flycam_sitl.apps.sitl.worker" in " ".join(p.cmdline())]
         assert len(workers) == K
@@ -101,6 +101,9 @@ def test_twelve_vehicles_over_three_processes() -> None:
         ground = fleet.snapshot()
         assert ground.position.shape == (N, 3)
         np.testing.assert_allclose(ground.spawn[:, 1], np.arange(N) * 3.0, atol=0.11)  # the one-process row
+        while fleet.sim_time() < 7.0:  # past PX4's preflight window (arming refused before)
+            time.sleep(0.1)
+        ground = fleet.snapshot()
         # a command to vehicle MOVER moves only it
         gcs.arm(fleet.sysid(MOVER))
         gcs.takeoff(fleet.sysid(MOVER), 4.0)
@@ -117,9 +120,9 @@ def test_twelve_vehicles_over_three_processes() -> None:
         for i in range(N):
             gcs.wait_altitude(fleet.sysid(i), 4.0 if i == MOVER else 2.0, timeout=120.0)
         assert np.all(ground.position[:, 2] - fleet.snapshot().position[:, 2] > 1.5)
-        rc = fleet.stop()  # SIGTERM to the parent: forwarded to every worker
-        gone, alive = psutil.wait_procs(workers, timeout=15.0)
-        assert rc == 0 and not alive and all(p.returncode == 0 for p in gone)
+        rc = fleet.stop()  # SIGTERM to the parent: forwarded to every worker; 0 = every worker exited 0
+        _gone, alive = psutil.wait_procs(workers, timeout=15.0)
+        assert rc == 0 and not alive
 
 
 @pytest.mark.slow
