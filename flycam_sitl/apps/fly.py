@@ -49,6 +49,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--agent-hosts", type=ct.integer(0, 1000), default=0, metavar="K",
                    help="run the agents in K multi-agent processes sharing a zenoh session each "
                         "(0 = one process per drone, default; docs/agent.md)")
+    p.add_argument("--sitl-processes", type=ct.integer(0, 1000), default=0, metavar="K",
+                   help="fly the SITL fleet in K worker processes (0 = sitl's default: 1 below 50 drones; "
+                        "docs/mavlink.md \"Processes\")")
     p.add_argument("--view", nargs="?", type=ct.integer(1, 65535, "a port number"), const=8765, default=None,
                    metavar="PORT", help="serve the live view on http://127.0.0.1:PORT/ (default 8765; docs/view.md)")
     p.add_argument("--restart-agents", action="store_true",
@@ -86,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
 
     runner = Runner(mission, out, duration=args.duration or mission.duration_s, speed=args.speed,
                     startup_timeout=args.startup_timeout, progress=not args.quiet, setpoint=args.setpoint,
-                    accel_lead=args.accel_lead, agent_hosts=args.agent_hosts,
+                    accel_lead=args.accel_lead, agent_hosts=args.agent_hosts, sitl_processes=args.sitl_processes,
                     restart_agents=args.restart_agents, view_port=args.view,
                     autopilot=AUTOPILOTS[args.autopilot],
                     signing=None if key is None else (Path(args.signing_key), key))  # fmt: skip

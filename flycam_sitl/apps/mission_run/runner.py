@@ -59,8 +59,9 @@ class Runner:
                  startup_timeout: float = 120.0, progress: bool = True, setpoint: str = "va",
                  accel_lead: float = 0.2, agent_hosts: int = 0, restart_agents: bool = False,
                  view_port: int | None = None, autopilot: tuple[str, ...] = ("px4",),
-                 signing: tuple[Path, bytes] | None = None) -> None:  # fmt: skip
+                 signing: tuple[Path, bytes] | None = None, sitl_processes: int = 0) -> None:  # fmt: skip
         self.mission = mission
+        self.sitl_processes = sitl_processes  # the fleet's worker processes (0: sitl's default; apps/sitl/multi.py)
         self.out = out
         self.duration = duration
         self.speed = speed
@@ -134,6 +135,7 @@ class Runner:
             seed=m.seed,
             physics_rate=m.physics_rate_hz, spawn=tuple((float(q[0]), float(q[1])) for q in start), world=m.world,
             autopilot=self.autopilot, signing_key=None if self.signing is None else self.signing[1],
+            processes=self.sitl_processes,
         )
         self.flavours = [cfg.autopilot_of(i) for i in range(n)]
         self._say(f"fly {m.name}: {n} drones, speed x{self.speed:g}, {self.duration:g} s of mission -> {out}")
