@@ -3,7 +3,7 @@
 Measured from outside the fleet process:
 - real-time factor: advance of the vehicles' ATTITUDE.time_boot_ms (sim clock) over wall time;
 - delivered MAVLink messages per vehicle per second on the API link (and on the GCS link);
-- CPU % per vehicle and RSS of the fleet process (psutil);
+- CPU % per vehicle and RSS of the fleet process and its worker processes (psutil; `--processes K`);
 - setpoints sent per vehicle per second.
 Every vehicle is armed and switched to OFFBOARD first, then flies a slow circle at 5 m from position+velocity
 setpoints. Prints one JSON object per fleet size, and the summary JSON object on the last line.
@@ -207,9 +207,13 @@ class Snapshot:
 
     @classmethod
     def take(cls, client: Client, fleet: psutil.Process, me: psutil.Process) -> Snapshot:
-        f, c = fleet.cpu_times(), me.cpu_times()
-        return cls(time.monotonic(), client.api_frames, client.gcs_frames, client.sent, f.user + f.system,
-                   c.user + c.system, fleet.memory_info().rss / 2**20, dict(client.t_boot))
+        # the fleet process and its workers (`sitl --processes K`); the view, if any, is not started here
+        procs = [fleet, *fleet.children(recursive=True)]
+        cpu = sum(t.user + t.system for t in (q.cpu_times() for q in procs))
+        rss = sum(q.memory_info().rss for q in procs) / 2**20
+        c = me.cpu_times()
+        return cls(time.monotonic(), client.api_frames, client.gcs_frames, client.sent, cpu, c.user + c.system, rss,
+                   dict(client.t_boot))  # fmt: skip
 
 
 def start_fleet(n: int, ports: Ports, speed: str, extra: list[str]) -> subprocess.Popen[str]:
