@@ -152,9 +152,9 @@ def vehicle_line(i: int, cfg: AddressFields, bind: str = "127.0.0.1", remote: st
     return s
 
 
-def block_line(b: int, n: int, cfg: AddressFields, remote: str = "127.0.0.1", first: int = 0) -> str:
-    """Block b of the vehicles first .. n - 1."""
-    i0, i1 = max(first, b * BLOCK_SIZE), min(n, (b + 1) * BLOCK_SIZE) - 1
+def block_line(b: int, n: int, cfg: AddressFields, remote: str = "127.0.0.1", start: int = 0) -> str:
+    """Block b of the vehicles start .. n - 1."""
+    i0, i1 = max(start, b * BLOCK_SIZE), min(n, (b + 1) * BLOCK_SIZE) - 1
     first, last = vehicle_address(i0, cfg), vehicle_address(i1, cfg)
     s = (f"block {b}: vehicles {i0}..{i1} sysid {first.sysid}..{last.sysid} "
          f"api -> {remote}:{first.api_port}..{last.api_port}")  # fmt: skip
