@@ -158,3 +158,19 @@ def test_processes_one_is_one_process() -> None:
     finally:
         p.send_signal(signal.SIGTERM)
         assert p.wait(30) == 0
+
+
+def test_pacer_waits_for_the_slowest_worker_and_not_for_a_dead_one() -> None:
+    from flycam_sitl.apps.sitl.shm_parts import PART_WORDS, T, Pacer, trailer_words, write_trailer
+
+    parts = ((0, 4), (4, 4))
+    buf = np.zeros(10 + trailer_words(parts))
+    write_trailer(buf, 10, parts)
+    polls: list[float] = []
+    pacer = Pacer(buf, 10, 0, polls.append, slack=0.02, stalled=0.2)
+    buf[10 + 1 + PART_WORDS + T] = 1.0  # worker 1 at sim t = 1 s
+    pacer(1.01, None)  # within the slack: no wait
+    assert polls == []
+    pacer(1.5, None)  # 0.5 s ahead of a worker whose clock does not move: waits, serving its sockets, then gives up
+    assert len(polls) > 0 and pacer.waited >= 0.2
+    pacer.release()

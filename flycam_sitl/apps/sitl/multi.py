@@ -6,7 +6,8 @@ k is a one-process fleet of vehicles first_k .. first_k + n_k - 1 (FleetConfig `
 the ports, sysid, block, spawn point, random streams and tlog name it has in one process. The parent owns the truth
 and status blocks (one of each, all N rows, a seqlock per worker: shm_parts.py), prints the fleet's address lines
 and ``fleet ready`` once every worker is ready, then gives every worker the same start time, so their sim clocks run
-together (each paces itself against the wall clock; they are not lock-stepped). SIGINT/SIGTERM are forwarded; the
+together (each paces itself against the wall clock, and waits for the slowest when it is two frames ahead:
+shm_parts.Pacer, so an overloaded worker slows the whole fleet, as in one process). SIGINT/SIGTERM are forwarded; the
 parent exits when every worker has exited (0, or 1 if any failed; a failed worker stops the others).
 
 Default K (:func:`default_processes`): 1 below 50 vehicles, else ``min(cores, N // 25)``: one process holds 25
@@ -127,13 +128,13 @@ class Workers:
         from flycam_sitl.apps.sitl.truth import TruthWriter
 
         cfg = self.cfg
-        name, n = cfg.truth_shm, cfg.vehicles
-        if name:
-            self._blocks.append(TruthWriter(name, n, cfg.spawn_points(), cfg.sysid_base, self.parts))
-            self._blocks.append(StatusWriter(name, n, self.parts))
+        # the workers need the truth block (their clocks meet there): a private one without --truth-shm
+        name, n = cfg.truth_shm or f"flycam_sitl_{os.getpid()}", cfg.vehicles
+        self._blocks.append(TruthWriter(name, n, cfg.spawn_points(), cfg.sysid_base, self.parts))
+        self._blocks.append(StatusWriter(name, n, self.parts))
         cmd = [sys.executable, "-m", "flycam_sitl.apps.sitl.worker"]
         for k, (first, count) in enumerate(self.parts):
-            spec = WorkerSpec(part_config(cfg, first, count), k, cfg.truth_shm, self.log_level)
+            spec = WorkerSpec(part_config(cfg, first, count), k, name, self.log_level)
             proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE)
             w = Worker(k, first, count, proc)
             self.workers.append(w)
@@ -165,8 +166,9 @@ class Workers:
     def go(self) -> None:
         """Start every worker's loop at the same CLOCK_MONOTONIC instant."""
         t0 = time.monotonic() + START_DELAY_S
+        unix0 = time.time() + START_DELAY_S
         for w in self.workers:
-            self._send(w, f"go {t0!r}\n".encode())
+            self._send(w, f"go {t0!r} {unix0!r}\n".encode())
 
     def signal(self, signum: int) -> None:
         for w in self.workers:

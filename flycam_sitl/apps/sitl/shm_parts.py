@@ -103,3 +103,37 @@ def read_parts(buf: np.ndarray, at: int, copy: Callable[[int, int], np.ndarray],
         t_min, wall = min(t_min, t), max(wall, wk)
         out.append(rows)
     return Stitched(float(t_min), wall, out)
+
+
+class Pacer:
+    """Keeps worker k's sim clock within ``slack`` s of the slowest worker's (a fleet observer, every frame).
+
+    Each worker paces itself against the wall clock; when one falls behind (an overloaded core), the others wait for
+    it here, still serving their sockets through ``poll``, so the whole fleet slows down together as one process
+    does. A worker whose clock has not moved for ``stalled`` s of wall time (it died: the parent stops the fleet) is
+    no longer waited for."""
+
+    def __init__(self, buf: np.ndarray, at: int, k: int, poll: Callable[[float], None], slack: float,
+                 stalled: float = 1.0) -> None:  # fmt: skip
+        self._t = buf[at + 1 + T : at + 1 + PART_WORDS * len(parts_of(buf, at)) : PART_WORDS]
+        self._others = [j for j in range(self._t.size) if j != k]
+        self._poll, self.slack, self.stalled = poll, slack, stalled
+        self.waited = 0.0  # wall seconds spent waiting for other workers
+
+    def __call__(self, t: float, fleet: object) -> None:
+        if not self._others:
+            return
+        t0 = last_move = time.monotonic()
+        seen = self._t[self._others].copy()
+        while float(self._t[self._others].min()) < t - self.slack:
+            now = time.monotonic()
+            moved = self._t[self._others]
+            if np.any(moved != seen):
+                seen, last_move = moved.copy(), now
+            elif now - last_move > self.stalled:
+                break
+            self._poll(0.0005)
+        self.waited += time.monotonic() - t0
+
+    def release(self) -> None:
+        del self._t

@@ -93,7 +93,8 @@ class TruthPart:
         self.shm = shm_parts.attach(name)
         self.buf = np.ndarray((self.shm.size // 8,), dtype=np.float64, buffer=self.shm.buf)
         n = int(self.buf[2])
-        self.slot = shm_parts.PartSlot(self.buf, _size(n) // 8, k)
+        self.slot_at = _size(n) // 8  # where the part seqlocks start
+        self.slot = shm_parts.PartSlot(self.buf, self.slot_at, k)
         f, m = self.slot.first, self.slot.n
         if spawn.shape != (m, 3):
             raise ValueError(f"part {k} has {m} vehicles, got {spawn.shape[0]} spawn points")

@@ -1,12 +1,14 @@
 """One worker process of ``sitl --processes K`` (started by multi.py as ``python -m flycam_sitl.apps.sitl.worker``).
 
 Protocol over the worker's stdin and stdout (lines):
-- parent -> worker: the :class:`WorkerSpec` (pickled, hex), then ``go T0`` (a CLOCK_MONOTONIC time, shared by every
-  process of the machine) once every worker is ready; EOF on stdin (the parent closed it or died) stops the worker;
+- parent -> worker: the :class:`WorkerSpec` (pickled, hex), then ``go T0 UNIX0`` (a CLOCK_MONOTONIC time, shared by
+  every process of the machine, and the unix time of sim t = 0) once every worker is ready; EOF on stdin (the
+  parent closed it or died) stops the worker;
 - worker -> parent: ``ready`` once its vehicles' sockets are bound and its rows are in the truth block, ``stopped
   T_SIM WALL OVERRUNS`` when its loop ends. Errors go to stderr (inherited), with exit status 1.
 A worker is a plain :class:`~flycam_sitl.apps.sitl.fleet.Fleet` of vehicles first .. first + n - 1 (FleetConfig
-``first_vehicle``); it writes its rows of the parent's truth and status blocks (TruthPart, StatusPart).
+``first_vehicle``); it writes its rows of the parent's truth and status blocks (TruthPart, StatusPart) and keeps its
+sim clock within two frames of the slowest worker's (shm_parts.Pacer).
 """
 
 from __future__ import annotations
@@ -24,12 +26,14 @@ from typing import IO
 
 from flycam_sitl.apps.sitl.config import FleetConfig
 
+PACE_SLACK_FRAMES = 2  # a worker runs at most this many frames ahead of the slowest (shm_parts.Pacer)
+
 
 @dataclass(frozen=True)
 class WorkerSpec:
     config: FleetConfig  # this worker's part of the fleet (first_vehicle, fleet_size set; truth_shm None)
     part: int  # k: its part seqlock in the blocks
-    truth_shm: str | None  # the parent's truth block (and its status block beside it); None: no truth
+    truth_shm: str  # the parent's truth block (and its status block beside it)
     log_level: str = "info"
 
     def encode(self) -> bytes:
@@ -49,6 +53,7 @@ def serve(spec: WorkerSpec, stdin: IO[bytes], stop: threading.Event) -> int:
     from flycam_sitl.adapters.config.airframe import load_airframe
     from flycam_sitl.adapters.config.toml_fields import ConfigError
     from flycam_sitl.apps.sitl.fleet import Fleet
+    from flycam_sitl.apps.sitl.shm_parts import Pacer
     from flycam_sitl.apps.sitl.status import STATUS_PERIOD_S, StatusPart
     from flycam_sitl.apps.sitl.truth import TruthPart
 
@@ -66,18 +71,20 @@ def serve(spec: WorkerSpec, stdin: IO[bytes], stop: threading.Event) -> int:
     fleet._stop = stop  # the loop's stop flag is the signals' one
     closers = []
     try:
-        if spec.truth_shm:
-            truth = TruthPart(spec.truth_shm, spec.part, fleet.spawn)
-            status = StatusPart(spec.truth_shm, spec.part)
-            closers += [truth.close, status.close]
-            fleet.add_observer(lambda t, f: truth.write(t, f.arrays.state.data, f.crashes.count))
-            fleet.add_observer(status.write, every_frames=max(1, round(STATUS_PERIOD_S / fleet.frame_dt)))
-            truth.write(fleet.t, fleet.arrays.state.data, fleet.crashes.count)
-            status.write(fleet.t, fleet)
+        truth = TruthPart(spec.truth_shm, spec.part, fleet.spawn)
+        status = StatusPart(spec.truth_shm, spec.part)
+        pacer = Pacer(truth.buf, truth.slot_at, spec.part, fleet._poll, PACE_SLACK_FRAMES * fleet.frame_dt)
+        closers += [pacer.release, truth.close, status.close]
+        fleet.add_observer(lambda t, f: truth.write(t, f.arrays.state.data, f.crashes.count))
+        fleet.add_observer(pacer)  # after the truth write: the others see this frame's time
+        fleet.add_observer(status.write, every_frames=max(1, round(STATUS_PERIOD_S / fleet.frame_dt)))
+        truth.write(fleet.t, fleet.arrays.state.data, fleet.crashes.count)
+        status.write(fleet.t, fleet)
         print("ready", flush=True)
         go = stdin.readline().split()
-        if len(go) != 2 or go[0] != b"go":
+        if len(go) != 3 or go[0] != b"go":
             return 0  # the parent gave up before the start
+        fleet.unix_start = float(go[2])  # one unix time of sim t = 0 for every worker (SYSTEM_TIME, GPS time)
         threading.Thread(target=_watch_stdin, args=(stdin.fileno(), stop), daemon=True).start()
         gc.collect()
         gc.freeze()
