@@ -6,7 +6,7 @@ k is a one-process fleet of vehicles first_k .. first_k + n_k - 1 (FleetConfig `
 the ports, sysid, block, spawn point, random streams and tlog name it has in one process. The parent owns the truth
 and status blocks (one of each, all N rows, a seqlock per worker: shm_parts.py), prints the fleet's address lines
 and ``fleet ready`` once every worker is ready, then gives every worker the same start time, so their sim clocks run
-together (each paces itself against the wall clock, and waits for the slowest when it is two frames ahead:
+together (each paces itself against the wall clock, and waits for the slowest when it is a frame ahead:
 shm_parts.Pacer, so an overloaded worker slows the whole fleet, as in one process). SIGINT/SIGTERM are forwarded; the
 parent exits when every worker has exited (0, or 1 if any failed; a failed worker stops the others).
 

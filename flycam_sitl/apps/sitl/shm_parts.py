@@ -84,11 +84,25 @@ class Stitched:
     t: float
     wall: float
     rows: list[np.ndarray]
+    same_t: bool = True  # every part was at sim time t
 
 
-def read_parts(buf: np.ndarray, at: int, copy: Callable[[int, int], np.ndarray], tries: int = 1000) -> Stitched | None:
-    """Each part's ``copy(first, n)`` taken under its seqlock (None if a part kept changing for ``tries`` tries)."""
-    t_min, wall, out = np.inf, 0.0, []
+def read_parts(buf: np.ndarray, at: int, copy: Callable[[int, int], np.ndarray], tries: int = 1000,
+               same_t_within: float = 0.0) -> Stitched | None:  # fmt: skip
+    """Each part's ``copy(first, n)`` taken under its seqlock (None if a part kept changing for ``tries`` tries).
+
+    With ``same_t_within`` > 0, reads again for up to that many wall seconds until every part is at the same sim
+    time (the workers write each frame within a fraction of a frame of each other), then gives the last read."""
+    deadline = time.monotonic() + same_t_within
+    while True:
+        got = _read_once(buf, at, copy, tries)
+        if got is None or got.same_t or time.monotonic() >= deadline:
+            return got
+        time.sleep(0.0002)
+
+
+def _read_once(buf: np.ndarray, at: int, copy: Callable[[int, int], np.ndarray], tries: int) -> Stitched | None:
+    t_min, t_max, wall, out = np.inf, -np.inf, 0.0, []
     for k, (first, n) in enumerate(parts_of(buf, at)):
         w = at + 1 + PART_WORDS * k
         for _ in range(tries):
@@ -100,9 +114,9 @@ def read_parts(buf: np.ndarray, at: int, copy: Callable[[int, int], np.ndarray],
             time.sleep(0.0002)
         else:
             return None
-        t_min, wall = min(t_min, t), max(wall, wk)
+        t_min, t_max, wall = min(t_min, t), max(t_max, t), max(wall, wk)
         out.append(rows)
-    return Stitched(float(t_min), wall, out)
+    return Stitched(float(t_min), wall, out, bool(t_min == t_max))
 
 
 class Pacer:

@@ -9,8 +9,8 @@ Row i is vehicle i; ``TruthReader.sysid(i)`` / ``block(i)`` name it as MAVLink d
 a block written before sysid_base was stored reads as sysid_base 1).
 
 A fleet over K worker processes (``sitl --processes K``, multi.py) has one block of all B rows: the parent creates it
-with a trailer of K part seqlocks (shm_parts.py), worker k writes its rows under its own; ``read()`` stitches them
-and returns the earliest of the parts' sim times (the workers are not lock-stepped: see docs/mavlink.md).
+with a trailer of K part seqlocks (shm_parts.py), worker k writes its rows under its own; ``read()`` stitches rows of
+one sim time (waiting up to SAME_T_WAIT_S for the workers to meet; else the earliest of their times is returned).
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ from flycam_sitl.apps.sitl import shm_parts
 from flycam_sitl.core.state import STATE_SIZE
 
 HEADER = 4
+SAME_T_WAIT_S = 0.1  # wall s a read of a multi-process block waits for every worker's rows of one sim time
 
 
 def _size(n: int) -> int:
@@ -152,7 +153,7 @@ class TruthReader:
     def read(self) -> tuple[float, np.ndarray, np.ndarray]:
         n = self.n
         if self.parts:
-            got = shm_parts.read_parts(self.buf, self._at, self._copy)
+            got = shm_parts.read_parts(self.buf, self._at, self._copy, same_t_within=SAME_T_WAIT_S)
             if got is None:
                 raise TimeoutError("truth block kept changing")
             spawn = self.buf[HEADER + n * STATE_SIZE : HEADER + n * STATE_SIZE + 3 * n].copy().reshape(n, 3)

@@ -8,7 +8,7 @@ Protocol over the worker's stdin and stdout (lines):
   T_SIM WALL OVERRUNS`` when its loop ends. Errors go to stderr (inherited), with exit status 1.
 A worker is a plain :class:`~flycam_sitl.apps.sitl.fleet.Fleet` of vehicles first .. first + n - 1 (FleetConfig
 ``first_vehicle``); it writes its rows of the parent's truth and status blocks (TruthPart, StatusPart) and keeps its
-sim clock within two frames of the slowest worker's (shm_parts.Pacer).
+sim clock in step with the slowest worker's (shm_parts.Pacer).
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from typing import IO
 
 from flycam_sitl.apps.sitl.config import FleetConfig
 
-PACE_SLACK_FRAMES = 2  # a worker runs at most this many frames ahead of the slowest (shm_parts.Pacer)
+PACE_SLACK_FRAMES = 0  # frames a worker may run ahead of the slowest (0: none, lock-step; shm_parts.Pacer)
 
 
 @dataclass(frozen=True)
@@ -73,7 +73,7 @@ def serve(spec: WorkerSpec, stdin: IO[bytes], stop: threading.Event) -> int:
     try:
         truth = TruthPart(spec.truth_shm, spec.part, fleet.spawn)
         status = StatusPart(spec.truth_shm, spec.part)
-        pacer = Pacer(truth.buf, truth.slot_at, spec.part, fleet._poll, PACE_SLACK_FRAMES * fleet.frame_dt)
+        pacer = Pacer(truth.buf, truth.slot_at, spec.part, fleet._poll, (PACE_SLACK_FRAMES + 0.5) * fleet.frame_dt)
         closers += [pacer.release, truth.close, status.close]
         fleet.add_observer(lambda t, f: truth.write(t, f.arrays.state.data, f.crashes.count))
         fleet.add_observer(pacer)  # after the truth write: the others see this frame's time
