@@ -216,8 +216,18 @@ class Snapshot:
                    dict(client.t_boot))  # fmt: skip
 
 
+def _capped(extra: list[str], n: int) -> list[str]:
+    """``extra`` with ``--processes K`` lowered to n for fleets of fewer than K vehicles (the 1-vehicle reference)."""
+    out = list(extra)
+    for j, arg in enumerate(out[:-1]):
+        if arg == "--processes" and out[j + 1].isdigit():
+            out[j + 1] = str(min(int(out[j + 1]), n))
+    return out
+
+
 def start_fleet(n: int, ports: Ports, speed: str, extra: list[str]) -> subprocess.Popen[str]:
     """`flycam-sitl sitl` with ``n`` vehicles, returned once it printed "fleet ready"."""
+    extra = _capped(extra, n)
     cmd = [sys.executable, "-m", "flycam_sitl", "sitl", "--vehicles", str(n), "--base-port", str(ports.base),
            "--api-local-base", str(ports.api_local), "--gcs-local-base", str(ports.gcs_local),
            "--gcs-port", str(ports.gcs), "--speed", speed, "--log-level", "warning", *extra]  # fmt: skip
