@@ -43,7 +43,7 @@ import psutil
 from calibration import Basis, Calibration, normalised
 from pymavlink.dialects.v20 import common as mavlink
 
-from flycam_sitl.adapters.mavlink.addressing import AddressPlan, blocks, vehicle_address
+from flycam_sitl.adapters.mavlink.addressing import AddressPlan, blocks, sysid_of, vehicle_address
 from flycam_sitl.adapters.mavlink.tlog import split_frames
 from flycam_sitl.adapters.ports import free_address_plan
 
@@ -132,12 +132,12 @@ class Client:
         x, y = r * math.cos(ph), r * math.sin(ph)
         vx, vy = -r * w * math.sin(ph), r * w * math.cos(ph)
         return mavlink.MAVLink_set_position_target_local_ned_message(
-            0, i + 1, 1, 1, 2496, x, y, -5.0, vx, vy, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+            0, sysid_of(i), 1, 1, 2496, x, y, -5.0, vx, vy, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
         )
 
     def command(self, i: int, cmd: int, *p: float) -> None:
         q = list(p) + [0.0] * (7 - len(p))
-        self.send(i, mavlink.MAVLink_command_long_message(i + 1, 1, cmd, 0, *q))
+        self.send(i, mavlink.MAVLink_command_long_message(sysid_of(i), 1, cmd, 0, *q))
 
     def _listen(self, port: int, key: int) -> socket.socket:
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -306,7 +306,7 @@ def holds(r: dict[str, object]) -> bool:
 
 def ask_streams_and_take_off(client: Client, i: int) -> None:
     """ArduCopter: streams off until asked; GUIDED, arm, NAV_TAKEOFF to 5 m (repeating is harmless)."""
-    client.send(i, mavlink.MAVLink_request_data_stream_message(i + 1, 1, mavlink.MAV_DATA_STREAM_ALL, 10, 1))
+    client.send(i, mavlink.MAVLink_request_data_stream_message(sysid_of(i), 1, mavlink.MAV_DATA_STREAM_ALL, 10, 1))
     for mid in (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION):
         client.command(i, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, float(mid), 20_000.0)
     client.command(i, MAV_CMD_DO_SET_MODE, 1.0, float(COPTER_GUIDED))
