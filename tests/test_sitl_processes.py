@@ -23,6 +23,7 @@ from flycam_sitl.adapters.config.world import NoisePreset, WorldSpec
 from flycam_sitl.adapters.mavlink.link_faults import LinkFaultSpec
 from flycam_sitl.apps.sitl import multi
 from flycam_sitl.apps.sitl.config import FleetConfig
+from flycam_sitl.apps.sitl.status import Col, StatusReader
 from flycam_sitl.apps.sitl.world import World
 from flycam_sitl.testing import GroundStation, SitlFleet, fleet_ports
 
@@ -122,6 +123,12 @@ def test_twelve_vehicles_over_three_processes() -> None:
         for i in range(N):
             gcs.wait_altitude(fleet.sysid(i), 4.0 if i == MOVER else 2.0, timeout=120.0)
         assert np.all(ground.position[:, 2] - fleet.snapshot().position[:, 2] > 1.5)
+        status = StatusReader(fleet.config.truth_shm)  # the live view's block: all 12 rows, from 3 writers
+        try:
+            got = status.read()
+            assert got is not None and got.rows.shape == (N, len(Col)) and np.all(got.rows[:, Col.ARMED] == 1.0)
+        finally:
+            status.close()
         rc = fleet.stop()  # SIGTERM to the parent: forwarded to every worker; 0 = every worker exited 0
         _gone, alive = psutil.wait_procs(workers, timeout=15.0)
         assert rc == 0 and not alive
