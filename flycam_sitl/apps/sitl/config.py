@@ -55,7 +55,9 @@ class FleetConfig:
 
     def validate(self) -> list[str]:
         if not (0 <= self.first_vehicle and self.first_vehicle + self.vehicles <= self.total):
-            return [f"first_vehicle: vehicles {self.first_vehicle}.. of {self.vehicles} leave a fleet of {self.total}"]
+            last = self.first_vehicle + self.vehicles - 1
+            return [f"first_vehicle {self.first_vehicle}: vehicles {self.first_vehicle}..{last} outside a fleet of "
+                    f"{self.total} (0..{self.total - 1})"]  # fmt: skip
         p = addressing.check(self.vehicles, self)
         if not p and self.total != self.vehicles:
             p = addressing.check(self.total, self)
