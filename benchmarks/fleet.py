@@ -3,7 +3,7 @@
 Measured from outside the fleet process:
 - real-time factor: advance of the vehicles' ATTITUDE.time_boot_ms (sim clock) over wall time;
 - delivered MAVLink messages per vehicle per second on the API link (and on the GCS link);
-- CPU % per vehicle and RSS of the fleet process (psutil);
+- CPU % per vehicle and RSS of the fleet process and its worker processes (psutil; `--processes K`);
 - setpoints sent per vehicle per second.
 Every vehicle is armed and switched to OFFBOARD first, then flies a slow circle at 5 m from position+velocity
 setpoints. Prints one JSON object per fleet size, and the summary JSON object on the last line.
@@ -43,7 +43,7 @@ import psutil
 from calibration import Basis, Calibration, normalised
 from pymavlink.dialects.v20 import common as mavlink
 
-from flycam_sitl.adapters.mavlink.addressing import AddressPlan, blocks, vehicle_address
+from flycam_sitl.adapters.mavlink.addressing import AddressPlan, blocks, sysid_of, vehicle_address
 from flycam_sitl.adapters.mavlink.tlog import split_frames
 from flycam_sitl.adapters.ports import free_address_plan
 
@@ -133,12 +133,12 @@ class Client:
         x, y = r * math.cos(ph), r * math.sin(ph)
         vx, vy = -r * w * math.sin(ph), r * w * math.cos(ph)
         return mavlink.MAVLink_set_position_target_local_ned_message(
-            0, self.sysid[i], 1, 1, 2496, x, y, -5.0, vx, vy, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+            0, sysid_of(i), 1, 1, 2496, x, y, -5.0, vx, vy, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
         )
 
     def command(self, i: int, cmd: int, *p: float) -> None:
         q = list(p) + [0.0] * (7 - len(p))
-        self.send(i, mavlink.MAVLink_command_long_message(self.sysid[i], 1, cmd, 0, *q))
+        self.send(i, mavlink.MAVLink_command_long_message(sysid_of(i), 1, cmd, 0, *q))
 
     def _listen(self, port: int, key: int) -> socket.socket:
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -208,13 +208,27 @@ class Snapshot:
 
     @classmethod
     def take(cls, client: Client, fleet: psutil.Process, me: psutil.Process) -> Snapshot:
-        f, c = fleet.cpu_times(), me.cpu_times()
-        return cls(time.monotonic(), client.api_frames, client.gcs_frames, client.sent, f.user + f.system,
-                   c.user + c.system, fleet.memory_info().rss / 2**20, dict(client.t_boot))
+        # the fleet process and its workers (`sitl --processes K`); the view, if any, is not started here
+        procs = [fleet, *fleet.children(recursive=True)]
+        cpu = sum(t.user + t.system for t in (q.cpu_times() for q in procs))
+        rss = sum(q.memory_info().rss for q in procs) / 2**20
+        c = me.cpu_times()
+        return cls(time.monotonic(), client.api_frames, client.gcs_frames, client.sent, cpu, c.user + c.system, rss,
+                   dict(client.t_boot))  # fmt: skip
+
+
+def _capped(extra: list[str], n: int) -> list[str]:
+    """``extra`` with ``--processes K`` lowered to n for fleets of fewer than K vehicles (the 1-vehicle reference)."""
+    out = list(extra)
+    for j, arg in enumerate(out[:-1]):
+        if arg == "--processes" and out[j + 1].isdigit():
+            out[j + 1] = str(min(int(out[j + 1]), n))
+    return out
 
 
 def start_fleet(n: int, ports: Ports, speed: str, extra: list[str]) -> subprocess.Popen[str]:
     """`flycam-sitl sitl` with ``n`` vehicles, returned once it printed "fleet ready"."""
+    extra = _capped(extra, n)
     cmd = [sys.executable, "-m", "flycam_sitl", "sitl", "--vehicles", str(n), "--base-port", str(ports.base),
            "--api-local-base", str(ports.api_local), "--gcs-local-base", str(ports.gcs_local),
            "--gcs-port", str(ports.gcs), "--speed", speed, "--log-level", "warning", *extra]  # fmt: skip
@@ -293,7 +307,7 @@ def holds(r: dict[str, object]) -> bool:
 
 def ask_streams_and_take_off(client: Client, i: int) -> None:
     """ArduCopter: streams off until asked; GUIDED, arm, NAV_TAKEOFF to 5 m (repeating is harmless)."""
-    client.send(i, mavlink.MAVLink_request_data_stream_message(client.sysid[i], 1, mavlink.MAV_DATA_STREAM_ALL, 10, 1))
+    client.send(i, mavlink.MAVLink_request_data_stream_message(sysid_of(i), 1, mavlink.MAV_DATA_STREAM_ALL, 10, 1))
     for mid in (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION):
         client.command(i, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, float(mid), 20_000.0)
     client.command(i, MAV_CMD_DO_SET_MODE, 1.0, float(COPTER_GUIDED))
