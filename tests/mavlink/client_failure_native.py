@@ -7,23 +7,12 @@ from __future__ import annotations
 
 import json
 import sys
-import time
 
-from mavsdk import ComponentType, Configuration, Mavsdk
 from mavsdk.plugins.action import Action
 from mavsdk.plugins.failure import Failure, FailureError, FailureType, FailureUnit
 from mavsdk.plugins.param import Param
 from mavsdk.plugins.telemetry import Telemetry
-
-
-def until(pred, timeout: float, what: str):  # type: ignore[no-untyped-def]
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        r = pred()
-        if r:
-            return r
-        time.sleep(0.05)
-    raise SystemExit(f"timeout: {what}")
+from native_client import first_autopilot, until
 
 
 def inject(fail: Failure, unit: FailureUnit, ftype: FailureType, instance: int = 0) -> str:
@@ -37,11 +26,7 @@ def inject(fail: Failure, unit: FailureUnit, ftype: FailureType, instance: int =
 def main() -> None:
     port = int(sys.argv[1])
     out: dict[str, object] = {}
-    m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
-    m.add_any_connection(f"udpin://0.0.0.0:{port}")
-    s = m.first_autopilot(10.0)
-    if s is None:
-        raise SystemExit("no autopilot")
+    m, s = first_autopilot(port, 10.0)
     tel, act, par = Telemetry(s), Action(s), Param(s)
     until(lambda: tel.health().is_armable, 10, "armable")
     par.set_param_int("SYS_FAILURE_EN", 1)

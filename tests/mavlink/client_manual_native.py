@@ -9,10 +9,10 @@ import json
 import sys
 import time
 
-from mavsdk import ComponentType, Configuration, Mavsdk
 from mavsdk.plugins.action import Action
 from mavsdk.plugins.manual_control import ManualControl
 from mavsdk.plugins.telemetry import Telemetry
+from native_client import first_autopilot
 
 
 def sticks_until(mc: ManualControl, sticks: tuple[float, float, float, float], pred, timeout: float, what: str):  # type: ignore[no-untyped-def]
@@ -30,11 +30,7 @@ def sticks_until(mc: ManualControl, sticks: tuple[float, float, float, float], p
 def main() -> None:
     port = int(sys.argv[1])
     out: dict[str, object] = {}
-    m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
-    m.add_any_connection(f"udpin://0.0.0.0:{port}")
-    s = m.first_autopilot(10.0)
-    if s is None:
-        raise SystemExit("no autopilot")
+    m, s = first_autopilot(port, 10.0)
     tel, act, mc = Telemetry(s), Action(s), ManualControl(s)
     centre = (0.0, 0.0, 0.5, 0.0)
     sticks_until(mc, centre, lambda: tel.health().is_armable, 10, "armable")

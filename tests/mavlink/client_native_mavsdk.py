@@ -8,32 +8,17 @@ from __future__ import annotations
 import json
 import math
 import sys
-import time
 
-from mavsdk import ComponentType, Configuration, Mavsdk
 from mavsdk.plugins.action import Action
 from mavsdk.plugins.offboard import Offboard, PositionNedYaw, VelocityNedYaw
 from mavsdk.plugins.telemetry import Telemetry
-
-
-def until(pred, timeout: float, what: str):  # type: ignore[no-untyped-def]
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        r = pred()
-        if r:
-            return r
-        time.sleep(0.05)
-    raise SystemExit(f"timeout: {what}")
+from native_client import first_autopilot, until
 
 
 def main() -> None:
     port = int(sys.argv[1])
     out: dict[str, object] = {}
-    m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
-    m.add_any_connection(f"udpin://0.0.0.0:{port}")
-    s = m.first_autopilot(10.0)
-    if s is None:
-        raise SystemExit("no autopilot")
+    m, s = first_autopilot(port, 10.0)
     out["sysid"] = s.get_system_id()
     tel, act, off = Telemetry(s), Action(s), Offboard(s)
     h = until(lambda: (lambda h: h if h.is_global_position_ok and h.is_home_position_ok and h.is_armable else None)(

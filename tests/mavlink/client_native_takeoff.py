@@ -10,9 +10,9 @@ import json
 import sys
 import time
 
-from mavsdk import ComponentType, Configuration, Mavsdk
 from mavsdk.plugins.action import Action
 from mavsdk.plugins.telemetry import Telemetry
+from native_client import first_autopilot
 
 
 def until(pred, timeout: float, what: str):  # type: ignore[no-untyped-def]
@@ -27,11 +27,7 @@ def until(pred, timeout: float, what: str):  # type: ignore[no-untyped-def]
 
 def main() -> None:
     port = int(sys.argv[1])
-    m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
-    m.add_any_connection(f"udpin://0.0.0.0:{port}")
-    s = m.first_autopilot(120.0)
-    if s is None:
-        raise SystemExit("no autopilot")
+    m, s = first_autopilot(port, 120.0)
     out: dict[str, object] = {"sysid": s.get_system_id()}
     tel, act = Telemetry(s), Action(s)
     until(lambda: (lambda h: h.is_global_position_ok and h.is_home_position_ok and h.is_armable)(tel.health()), 60,

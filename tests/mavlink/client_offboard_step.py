@@ -16,16 +16,12 @@ STEP_N, ALT = 50.0, 10.0
 
 
 def native(udp: int) -> dict[str, object]:
-    from mavsdk import ComponentType, Configuration, Mavsdk
     from mavsdk.plugins.action import Action
     from mavsdk.plugins.offboard import Offboard, PositionNedYaw
     from mavsdk.plugins.telemetry import Telemetry
+    from native_client import first_autopilot
 
-    m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
-    m.add_any_connection(f"udpin://0.0.0.0:{udp}")
-    s = m.first_autopilot(10.0)
-    if s is None:
-        raise SystemExit("no autopilot")
+    m, s = first_autopilot(udp, 10.0)
     tel, act, off = Telemetry(s), Action(s), Offboard(s)
     deadline = time.monotonic() + 20
     while not tel.health().is_armable and time.monotonic() < deadline:

@@ -12,32 +12,19 @@ import math
 import sys
 import time
 
-from mavsdk import ComponentType, Configuration, Mavsdk
 from mavsdk.plugins.action import Action, OrbitYawBehavior
 from mavsdk.plugins.follow_me import Config, FollowMe, TargetLocation
 from mavsdk.plugins.telemetry import Telemetry
+from native_client import first_autopilot, until
 
 M_PER_DEG = 111_195.0
 
-
-def until(pred, timeout: float, what: str):  # type: ignore[no-untyped-def]
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        r = pred()
-        if r:
-            return r
-        time.sleep(0.05)
-    raise SystemExit(f"timeout: {what}")
 
 
 def main() -> None:
     port, speed = int(sys.argv[1]), float(sys.argv[2])
     out: dict[str, object] = {}
-    m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
-    m.add_any_connection(f"udpin://0.0.0.0:{port}")
-    s = m.first_autopilot(10.0)
-    if s is None:
-        raise SystemExit("no autopilot")
+    m, s = first_autopilot(port, 10.0)
     tel, act, fm = Telemetry(s), Action(s), FollowMe(s)
     until(lambda: (lambda h: h.is_global_position_ok and h.is_home_position_ok and h.is_armable)(tel.health()), 10,
           "health")

@@ -11,18 +11,14 @@ import sys
 import threading
 from pathlib import Path
 
-from mavsdk import ComponentType, Configuration, Mavsdk
 from mavsdk.plugins.log_files import LogFiles, LogFilesError, LogFilesResult
+from native_client import first_autopilot
 
 
 def main() -> None:
     port, out_dir = int(sys.argv[1]), Path(sys.argv[2])
     out: dict[str, object] = {}
-    m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
-    m.add_any_connection(f"udpin://0.0.0.0:{port}")
-    s = m.first_autopilot(10.0)
-    if s is None:
-        raise SystemExit("no autopilot")
+    m, s = first_autopilot(port, 10.0)
     logs = LogFiles(s)
     try:
         entries = logs.get_entries()

@@ -12,24 +12,15 @@ import math
 import sys
 import time
 
-from mavsdk import ComponentType, Configuration, Mavsdk
 from mavsdk.plugins.action import Action
 from mavsdk.plugins.mission import Mission, MissionItem, MissionPlan
 from mavsdk.plugins.mission_raw import MissionItem as RawItem
 from mavsdk.plugins.mission_raw import MissionRaw
 from mavsdk.plugins.telemetry import Telemetry
+from native_client import first_autopilot, until
 
 M_PER_DEG = 111_195.0
 
-
-def until(pred, timeout: float, what: str):  # type: ignore[no-untyped-def]
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        r = pred()
-        if r:
-            return r
-        time.sleep(0.05)
-    raise SystemExit(f"timeout: {what}")
 
 
 def item(lat0: float, lon0: float, north: float, east: float, alt: float) -> MissionItem:
@@ -42,11 +33,7 @@ def item(lat0: float, lon0: float, north: float, east: float, alt: float) -> Mis
 def main() -> None:
     port = int(sys.argv[1])
     out: dict[str, object] = {}
-    m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
-    m.add_any_connection(f"udpin://0.0.0.0:{port}")
-    s = m.first_autopilot(10.0)
-    if s is None:
-        raise SystemExit("no autopilot")
+    m, s = first_autopilot(port, 10.0)
     tel, act, mis, raw = Telemetry(s), Action(s), Mission(s), MissionRaw(s)
     until(lambda: (lambda h: h.is_global_position_ok and h.is_home_position_ok and h.is_armable)(tel.health()), 10,
           "health")
