@@ -343,8 +343,9 @@ def drive(n: int, client: Client, fleet: psutil.Process, duration: float, warmup
         elif phase is Phase.CONNECT and now - t_phase > CONNECT_TIMEOUT_S:
             raise RuntimeError(f"vehicles did not all speak within {CONNECT_TIMEOUT_S:g} s")
         elif phase is Phase.ARM and now - t_phase > 0.5:  # OFFBOARD needs setpoints already flowing
-            phase, t_phase = (Phase.GUIDED if arm_all(client, n) else Phase.WARMUP), now
-        elif phase is Phase.GUIDED and now - t_phase > 1.0:  # ArduCopter: pre-arm checks pass after 2 s
+            arm_all(client, n)
+            phase, t_phase = Phase.GUIDED, now
+        elif phase is Phase.GUIDED and now - t_phase > 1.0:  # pre-arm checks pass after a few s: ask again
             if client.offboard_sampled() == len(client.sample) or now - t_start > CONNECT_TIMEOUT_S:
                 phase, t_phase = Phase.WARMUP, now + 5.0  # + the climb to 5 m
             else:
