@@ -263,3 +263,49 @@ def test_the_fleet_setpoint_can_be_both_base_and_output() -> None:
     assert np.array_equal(separate.x[:, 0], aliased.x[:, 0])
     assert rigs[1].out.x_d[1, 0] == pytest.approx(2.0, abs=1e-9)  # the OFF ramp went on: 1 m/s for 2 s
     assert aliased.x[-1, 1, 0] > 1.5 and separate.x[-1, 1, 0] < 1.0  # a separate output restarts it each frame
+
+
+def _px4_velocity_loop(v_sp: float, drag: float, seconds: float) -> np.ndarray:
+    """PX4's horizontal velocity PID (MPC_XY_VEL_P/I/D_ACC defaults, derivative low-passed at MPC_VELD_LP, 100 Hz)
+    on a point mass with linear drag ``drag`` (1/s) and no attitude lag: the speed at the end of each frame."""
+    kp, ki, kd = PX4_DEFAULTS["MPC_XY_VEL_P_ACC"], PX4_DEFAULTS["MPC_XY_VEL_I_ACC"], PX4_DEFAULTS["MPC_XY_VEL_D_ACC"]
+    k_lp = FRAME / (FRAME + 1.0 / (2.0 * math.pi * PX4_DEFAULTS["MPC_VELD_LP"]))
+    v = v_prev = integral = v_dot = 0.0
+    sub = 10
+    out = []
+    for _ in range(round(seconds / FRAME)):
+        v_dot += k_lp * ((v - v_prev) / FRAME - v_dot)
+        v_prev = v
+        err = v_sp - v
+        acc = kp * err + integral - kd * v_dot
+        integral += ki * err * FRAME
+        for _ in range(sub):
+            v += (acc - drag * v) * FRAME / sub
+        out.append(v)
+    return np.array(out)
+
+
+@pytest.mark.parametrize(("airframe", "drag"), [(X500_SIH, 1.0), (X500, 0.0)], ids=["sih-drag", "no-drag"])
+@pytest.mark.parametrize("speed", [2.0, 5.0])
+def test_velocity_steps_follow_px4s_velocity_pid_against_the_drag(airframe, drag: float, speed: float) -> None:
+    """A velocity-only offboard step (MAVSDK's type_mask 2503) is PX4's PID on the velocity error, with no
+    feed-forward and no acceleration limit (MPC_ACC_HOR is for AUTO and POSCTL): against SIH's drag of 1/s the
+    proportional part settles at 1.8 / 2.8 of the setpoint at once and the integral (0.4/s^2) removes the rest with
+    a 6.5 s time constant, as on PX4 SIH (docs/physics.md, "Velocity steps")."""
+    rig = Rig(airframe, x0=(0.0, 0.0, -30.0))
+    rig.cmd.set_offboard(0, vel=(speed, 0.0, 0.0))
+    f = rig.fly(20.0)
+    vx = f.v[:, 0, 0]
+    model = _px4_velocity_loop(speed, drag, 20.0)
+    late = f.t >= 1.0  # once the attitude loop (which the model has not) has caught up: the same loop
+    assert np.abs(vx[late] - model[late]).max() < 0.04 * speed
+    assert np.abs(f.v[:, 0, 1]).max() < 0.01 and np.abs(f.x[:, 0, 2] + 30.0).max() < 0.15  # z: zero velocity
+    at = {s: float(vx[round(s / FRAME) - 1]) for s in (1.0, 1.5, 4.0, 20.0)}
+    if drag:
+        assert at[1.0] == pytest.approx(speed * 1.8 / 2.8, rel=0.05)  # the P part against the drag
+        assert 0.80 * speed < at[4.0] < 0.86 * speed  # MAVSDK's 4 s legs: 1.6-1.7 of 2 m/s
+        assert 0.94 * speed < at[20.0] < speed  # the integral gets there slowly and without overshoot
+    else:
+        assert at[1.5] == pytest.approx(speed, rel=0.05)  # no drag: there in 1.5 s...
+        assert speed * 1.05 < vx.max() < speed * 1.12  # ...but the integral wound up meanwhile overshoots it
+        assert at[20.0] == pytest.approx(speed, rel=0.02)
