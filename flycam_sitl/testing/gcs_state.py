@@ -12,6 +12,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.adapters.mavlink.client.flavour import Flavour, ModeKind, NoModeTable, UnknownFlavour, flavour_for
+from flycam_sitl.adapters.mavlink.statustext import StatustextAssembler
 
 _F = struct.Struct("<f")
 _I = struct.Struct("<i")
@@ -79,7 +80,8 @@ class VehicleView:
     altitude: float = math.nan  # m above the vehicle's home (-z of LOCAL_POSITION_NED, else relative_alt)
     position: tuple[float, float, float] = (math.nan, math.nan, math.nan)  # LOCAL_POSITION_NED, m
     landed_state: int = mavlink.MAV_LANDED_STATE_UNDEFINED
-    texts: list[str] = field(default_factory=list)
+    texts: list[str] = field(default_factory=list)  # whole texts (chunks reassembled)
+    chunks: StatustextAssembler = field(default_factory=StatustextAssembler)
     acks: dict[int, list[int]] = field(default_factory=lambda: defaultdict(list))  # command -> results, in order
     params: dict[str, ParamValue] = field(default_factory=dict)
     last: dict[str, Any] = field(default_factory=dict)  # newest message of each type
@@ -145,7 +147,9 @@ class VehicleView:
         elif t == "EXTENDED_SYS_STATE":
             self.landed_state = int(m.landed_state)
         elif t == "STATUSTEXT":
-            self.texts.append(str(m.text))
+            text = self.chunks.add(m)
+            if text is not None:
+                self.texts.append(text)
         elif t == "COMMAND_ACK":
             self.acks[int(m.command)].append(int(m.result))
         elif t == "PARAM_VALUE":

@@ -12,6 +12,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from flycam_sitl.adapters.mavlink.statustext import StatustextAssembler
 from flycam_sitl.adapters.ports import free_address_plan
 
 POS_YAW_MASK = 2552  # MAVSDK's position + yaw
@@ -45,7 +46,8 @@ class MockGCS:
         self.last: dict[tuple[int, str], Any] = {}
         self.counts: dict[tuple[int, str], int] = defaultdict(int)
         self.first_seen: dict[tuple[int, str], float] = {}
-        self.statustext: dict[int, list[str]] = defaultdict(list)
+        self.statustext: dict[int, list[str]] = defaultdict(list)  # whole texts (chunks reassembled)
+        self._chunks: dict[int, StatustextAssembler] = defaultdict(StatustextAssembler)
         self.acks: list[Any] = []
         self.params: dict[int, dict[str, Any]] = defaultdict(dict)
         self.messages: list[Any] = []
@@ -84,7 +86,8 @@ class MockGCS:
                     self.counts[key] += 1
                     self.first_seen.setdefault(key, now)
                     if t == "STATUSTEXT":
-                        self.statustext[sid].append(m.text)
+                        if (text := self._chunks[sid].add(m)) is not None:
+                            self.statustext[sid].append(text)
                     elif t == "COMMAND_ACK":
                         self.acks.append(m)
                     elif t == "PARAM_VALUE":

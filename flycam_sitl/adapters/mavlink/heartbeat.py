@@ -1,4 +1,4 @@
-"""HEARTBEAT, AUTOPILOT_VERSION and STATUSTEXT builders (identity of a PX4-like autopilot)."""
+"""HEARTBEAT and AUTOPILOT_VERSION builders (identity of a PX4-like autopilot); STATUSTEXT is statustext.py."""
 
 from __future__ import annotations
 
@@ -56,6 +56,3 @@ def autopilot_version(sysid: int, serial: int | None = None, capabilities: int =
         uid2,
     )
 
-
-def statustext(severity: int, text: str) -> mavlink.MAVLink_statustext_message:
-    return mavlink.MAVLink_statustext_message(severity, text.encode("ascii", "replace")[:50], 0, 0)

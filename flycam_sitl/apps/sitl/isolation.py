@@ -121,7 +121,7 @@ class Isolation:
                   v.sysid, reason, np.round(row[SL_X], 2).tolist())  # fmt: skip
         v.isolated = True
         try:
-            v.say(mavlink.MAV_SEVERITY_CRITICAL, f"Emergency: {reason}; frozen, reboot to fly"[:50])
+            v.say(mavlink.MAV_SEVERITY_CRITICAL, f"Emergency: {reason}; frozen, reboot to fly")
             v.disarm(True, "isolation")
             v.crashed = True  # EMERGENCY, arming refused until a reboot
             v.announce()

@@ -21,9 +21,9 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.adapters.mavlink import commands as cmds
 from flycam_sitl.adapters.mavlink.geo import LocalFrame
-from flycam_sitl.adapters.mavlink.heartbeat import statustext
 from flycam_sitl.adapters.mavlink.link import Link
 from flycam_sitl.adapters.mavlink.params import ParamTable
+from flycam_sitl.adapters.mavlink.statustext import StatustextSender
 from flycam_sitl.adapters.mavlink.telemetry import Snapshot, StreamTable
 from flycam_sitl.adapters.mavlink.telemetry_battery import DISCONNECTED, BatteryReading
 from flycam_sitl.apps.sitl.arrays import FleetArrays
@@ -104,6 +104,7 @@ class Vehicle:
         self.was_landed = True
         self.counts = {"ignored_target": 0, "bad_setpoint": 0}
         self.rlog = RateLimitedLog()
+        self.texts = StatustextSender()  # STATUSTEXT chunk ids (adapters/mavlink/statustext.py)
         self.snapshot_fn: Callable[[], Snapshot] | None = None
         self.on_reboot: list[Callable[[int], None]] = []  # called with the index when a reboot completes
         self.personality = personality(self)
@@ -163,10 +164,11 @@ class Vehicle:
         """STATUSTEXT on every link that takes it (PX4: links with a ground station, capabilities/peers.py;
         ArduCopter: every link), and the log."""
         log.info("vehicle %d: %s", self.sysid, text)
-        msg = statustext(severity, text)
+        chunks = self.texts.build(severity, text)
         for li, link in enumerate(self.links):
             if self._takes_statustext(li):
-                link.queue(msg)
+                for msg in chunks:
+                    link.queue(msg)
 
     def _takes_statustext(self, link_index: int) -> bool:
         return not self.personality.statustext_to_gcs_only or self.peers.has_gcs(link_index)
@@ -175,7 +177,8 @@ class Vehicle:
         """A rate-limited log line and a STATUSTEXT warning to the link that caused it (if a GCS is on it)."""
         self.rlog(f"{self.sysid}:{key}", f"vehicle {self.sysid}: {text}")
         if self._takes_statustext(link_index):
-            self.links[link_index].queue(statustext(mavlink.MAV_SEVERITY_WARNING, text))
+            for msg in self.texts.build(mavlink.MAV_SEVERITY_WARNING, text):
+                self.links[link_index].queue(msg)
 
     # ================================================================ messages
     def handle(self, msg: mavlink.MAVLink_message, link_index: int) -> None:

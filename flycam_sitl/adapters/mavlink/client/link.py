@@ -22,6 +22,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from flycam_sitl.adapters.mavlink.client.clock import VehicleClock
 from flycam_sitl.adapters.mavlink.client.flavour import PX4, Flavour, LandedState, ModeKind, flavour_for
 from flycam_sitl.adapters.mavlink.signing import SigningConfig
+from flycam_sitl.adapters.mavlink.statustext import StatustextAssembler
 from flycam_sitl.core.so3 import quat_to_R
 
 log = logging.getLogger(__name__)
@@ -105,6 +106,7 @@ class VehicleLink:
         self.sysid: int | None = None
         self.compid = 1
         self.tm = Telemetry()
+        self._texts = StatustextAssembler()  # long STATUSTEXTs come in chunks
         self.clock = VehicleClock()
         self.acks: dict[int, int] = {}  # command -> newest MAV_RESULT
         self.params: dict[str, float] = {}
@@ -217,7 +219,9 @@ class VehicleLink:
         elif mtype == "PARAM_VALUE":
             self.params[str(msg.param_id).rstrip("\x00")] = float(msg.param_value)
         elif mtype == "STATUSTEXT":
-            text = str(msg.text).rstrip("\x00")
+            text = self._texts.add(msg)
+            if text is None:
+                return
             tm.statustext.append(text)
             del tm.statustext[:-20]
             log.info("vehicle %d: %s", self.sysid, text)
