@@ -8,10 +8,14 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+import pytest
 from pymavlink.dialects.v20 import common as mavlink
-from sitl_gcs import POS_YAW_MASK
+from sitl_gcs import POS_YAW_MASK, VEL_YAW_MASK
 
+from flycam_sitl.adapters.config.airframe import load_airframe
 from flycam_sitl.adapters.mavlink.params import INT32, REAL32, decode_value, encode_value
+from flycam_sitl.apps.sitl.arrays import FleetArrays
+from flycam_sitl.core.state import VehicleState
 
 HOLD = 0x3040000
 OFFBOARD = 0x60000
@@ -121,3 +125,48 @@ def test_param_set_of_mpc_xy_vel_max_takes_effect(make_fleet):
     gcs.wait(lambda: any("MPC_THR_MIN" in s for s in gcs.statustext[1]), 5, "refusal of MPC_THR_MIN")
     assert abs(fleet.vehicles[0].params["MPC_THR_MIN"] - 0.12) < 1e-6
     assert abs(fleet.arrays.envelope.params.MPC_THR_MIN[0] - 0.12) < 1e-6
+
+
+def _px4_hold_point(x: np.ndarray, v: np.ndarray, acc_hor: float = 3.0) -> np.ndarray:
+    """PX4's Hold point in flight (Navigator's preproject_stop_point): ahead along the course over ground by
+    v (v / 2 MPC_ACC_HOR + 0.6 s), at the current altitude."""
+    speed = math.hypot(v[0], v[1])
+    return np.array([x[0] + v[0] * (speed / (2 * acc_hor) + 0.6), x[1] + v[1] * (speed / (2 * acc_hor) + 0.6), x[2]])
+
+
+def test_hold_point_is_px4s_preprojected_stop_point() -> None:
+    af = load_airframe("x500")
+    state = VehicleState.hovering(np.array([[1.0, 2.0, -10.0], [0.0, 0.0, -5.0]]), af.mass, af.gravity)
+    state.v[0] = (3.0, -4.0, -2.0)  # 5 m/s horizontally, climbing
+    arrays = FleetArrays(state, af)
+    arrays.hold(0)
+    arrays.hold(1)
+    held = arrays.envelope.command.pos
+    assert held[0] == pytest.approx(_px4_hold_point(state.x[0], state.v[0]), abs=1e-9)
+    assert held[0, 0] - 1.0 == pytest.approx(3.0 * (5.0 / 6.0 + 0.6))  # 7.2 m ahead at 5 m/s, along the course
+    assert held[1] == pytest.approx((0.0, 0.0, -5.0))  # at rest: here
+    arrays.envelope.params.MPC_ACC_HOR[0] = 6.0
+    arrays.hold(0)
+    assert held[0] == pytest.approx(_px4_hold_point(state.x[0], state.v[0], 6.0), abs=1e-9)
+
+
+def test_hold_in_flight_brakes_to_px4s_hold_point_and_stays(make_fleet):
+    fleet, gcs, _ = make_fleet(1, link="api", speed=4.0)
+    rec = _airborne_in_offboard(fleet, gcs)
+    t0 = fleet.t
+    gcs.stream(1, lambda: gcs.position_target(1, VEL_YAW_MASK, vel=(5.0, 0.0, 0.0)))
+    gcs.wait(lambda: fleet.t >= t0 + 8.0, 60, "8 s at 5 m/s north")
+    assert gcs.set_mode(1, 4, 3) == 0  # AUTO.LOITER (Hold), as MAVSDK's offboard.stop() / action.hold()
+    t_hold = fleet.t
+    gcs.stream(1, None)
+    hold = fleet.arrays.envelope.command.pos[0].copy()
+    t, x, v, _ = rec.since(t0)
+    before = (t >= t_hold - t0 - 0.3) & (t <= t_hold - t0)
+    assert min(np.linalg.norm(_px4_hold_point(a, b) - hold) for a, b in zip(x[before], v[before], strict=True)) < 0.1
+    assert 4.0 < v[before][-1, 0] < 5.0  # the velocity loop against SIH's drag (docs/physics.md)
+    gcs.wait(lambda: fleet.t >= t_hold + 15.0, 60, "15 s of Hold")
+    t, x, v, _ = rec.since(t_hold)
+    assert np.abs(x[:, 2] + ALT).max() < 0.3 and np.abs(x[:, 1]).max() < 0.1  # at its altitude, on its course
+    # the velocity integral holding the drag at 4-5 m/s carries the vehicle past the point before it comes back
+    assert 0.5 < x[:, 0].max() - hold[0] < 2.5
+    assert np.linalg.norm(x[-1] - hold) < 0.5 and np.linalg.norm(v[-1]) < 0.1

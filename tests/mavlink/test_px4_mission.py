@@ -103,7 +103,7 @@ def test_pause_resume_set_current_loiter_and_replace_in_flight(make_fleet) -> No
     assert gcs.set_mode(1, 4, 3) == 0  # pause = Hold
     gcs.wait(lambda: gcs.get(1, "MISSION_CURRENT").mission_state == mavlink.MISSION_STATE_PAUSED, 3, "paused")
     # braking on the envelope's jerk-limited profile (MPC_ACC_HOR, MPC_JERK_AUTO), then held: settled = it moves
-    # less than 5 cm in 0.5 s (docs/mavlink.md: our Hold point is the estimated stopping point; PX4: where it stops)
+    # less than 5 cm in 0.5 s (docs/mavlink.md: the Hold point is PX4's preprojected stop point)
     def settled() -> bool:
         before = fleet.arrays.position(0)
         time.sleep(0.5)

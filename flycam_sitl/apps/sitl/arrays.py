@@ -28,6 +28,9 @@ from flycam_sitl.core.setpoint import Mode, Setpoint
 from flycam_sitl.core.so3 import quat_to_R
 from flycam_sitl.core.state import SL_R, SL_V, SL_X, VehicleState
 
+#: PX4's braking delay in the Hold point: accel_delay_max / jerk = 0.6 MPC_JERK_AUTO / MPC_JERK_AUTO (navigator)
+BRAKE_DELAY_S = 0.6
+
 
 def yaw_of(R: np.ndarray) -> float:  # noqa: N803
     """Heading (rad) of a body-to-world rotation (3,3)."""
@@ -114,17 +117,17 @@ class FleetArrays:
         self._intent[b] = lambda: self.hold(b, here, heading)
 
     def _stopping_point(self, b: int) -> tuple[float, float, float]:
-        """Where vehicle b comes to rest braking on the envelope's jerk-limited AUTO profile (MPC_ACC_HOR,
-        MPC_ACC_UP_MAX / _DOWN_MAX, MPC_JERK_AUTO: v^2 / 2a + v a / 2j per axis); where it is without the envelope
-        (the Lee controller brakes at once)."""
+        """Where vehicle b is to hold, as PX4's Hold in flight (Navigator's preproject_stop_point): ahead along its
+        course over ground by PX4's braking distance v (v / 2 MPC_ACC_HOR + 0.6 s), at its current altitude; where
+        it is without the envelope (the Lee controller brakes at once)."""
         x, v = self.state.x[b], self.state.v[b]
-        if not self.envelope.enabled[b]:
-            return (float(x[0]), float(x[1]), float(x[2]))
-        p = self.envelope.params
-        acc = (float(p.MPC_ACC_HOR[b]),) * 2 + (float(p.MPC_ACC_DOWN_MAX[b] if v[2] > 0 else p.MPC_ACC_UP_MAX[b]),)
-        jerk = float(p.MPC_JERK_AUTO[b])
-        stop = [float(x[k] + v[k] * (abs(v[k]) / (2.0 * acc[k]) + acc[k] / (2.0 * jerk))) for k in range(3)]
-        return (stop[0], stop[1], stop[2])
+        here = (float(x[0]), float(x[1]), float(x[2]))
+        speed = math.hypot(float(v[0]), float(v[1]))
+        if not self.envelope.enabled[b] or speed < 1e-6:
+            return here
+        acc = float(self.envelope.params.MPC_ACC_HOR[b])
+        ahead = speed / (2.0 * acc) + BRAKE_DELAY_S  # braking distance per m/s of speed
+        return (here[0] + float(v[0]) * ahead, here[1] + float(v[1]) * ahead, here[2])
 
     def ramp(
         self,
