@@ -367,3 +367,24 @@ def test_envelope_overrides_map_ardupilot_limits_onto_the_core_stage():
     assert o["MPC_Z_VEL_MAX_DN"] == 1.5 and o["MPC_TILTMAX_AIR"] == 45.0 and o["MPC_LAND_SPEED"] == 0.5
     p = PosControlParams.for_airframe(load_airframe(FleetConfig().airframe_path()), 2, **o)
     assert not p.validate() and float(p.MPC_ACC_HOR[1]) == 2.5
+
+
+def test_home_position_only_once_home_is_set_and_on_get_home_position(ardupilot):
+    """ArduPilot sends HOME_POSITION when its home is set and when asked (REQUEST_MESSAGE 242, or MAVProxy's
+    MAV_CMD_GET_HOME_POSITION 410), never before: a request before that is ACCEPTED and answered by nothing."""
+    fleet, c = ardupilot(params={"SIM_ARM_DELAY": 3.0})
+    fleet.start()
+    c.heartbeat()
+    assert c.command(mavutil.mavlink.MAV_CMD_GET_HOME_POSITION) == 0
+    assert c.command(mavutil.mavlink.MAV_CMD_REQUEST_MESSAGE, mavutil.mavlink.MAVLINK_MSG_ID_HOME_POSITION) == 0
+    assert c.command(mavutil.mavlink.MAV_CMD_REQUEST_MESSAGE, mavutil.mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN) == 0
+    time.sleep(0.5)
+    assert fleet.t < 3.0 and c.count("HOME_POSITION") == 0 and c.count("GPS_GLOBAL_ORIGIN") == 0
+    c.wait(lambda: c.count("HOME_POSITION") == 1, 10, "home set (SIM_ARM_DELAY)")
+    assert c.count("GPS_GLOBAL_ORIGIN") == 1
+    assert c.command(mavutil.mavlink.MAV_CMD_GET_HOME_POSITION) == 0
+    c.wait(lambda: c.count("HOME_POSITION") == 2, 2, "HOME_POSITION for GET_HOME_POSITION")
+    assert c.command(mavutil.mavlink.MAV_CMD_REQUEST_MESSAGE, mavutil.mavlink.MAVLINK_MSG_ID_HOME_POSITION) == 0
+    c.wait(lambda: c.count("HOME_POSITION") == 3, 2, "HOME_POSITION for REQUEST_MESSAGE")
+    home = c.get("HOME_POSITION")
+    assert abs(home.latitude * 1e-7 - fleet.config.home[0]) < 1e-6

@@ -365,3 +365,15 @@ def test_auto_disarm_without_takeoff_and_ftp_nak(make_fleet):
     m = gcs.wait(lambda: [x for x in gcs.messages if x.get_type() == "FILE_TRANSFER_PROTOCOL"], 3, "ftp reply")[0]
     seq, _, opcode, size, req_op = struct.unpack_from("<HBBBB", bytes(m.payload))
     assert (seq, opcode, size, req_op, m.payload[12]) == (8, 129, 1, 4, 10)
+
+
+def test_get_home_position_is_answered_as_request_message_242(make_fleet):
+    fleet, gcs, _ = make_fleet(1)
+    gcs.wait_heartbeat(1)
+    assert gcs.command(1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_HOME_POSITION, -1) == 0
+    time.sleep(0.1)
+    n = gcs.counts[(1, "HOME_POSITION")]
+    time.sleep(2.5)  # the 0.5 Hz stream is off
+    assert gcs.counts[(1, "HOME_POSITION")] == n
+    assert gcs.command(1, mavlink.MAV_CMD_GET_HOME_POSITION) == mavlink.MAV_RESULT_ACCEPTED
+    gcs.wait(lambda: gcs.counts[(1, "HOME_POSITION")] > n, 2, "HOME_POSITION for MAV_CMD_GET_HOME_POSITION (410)")

@@ -1,4 +1,5 @@
-"""Telemetry requests: MAV_CMD_REQUEST_MESSAGE, REQUEST_AUTOPILOT_CAPABILITIES, SET_/GET_MESSAGE_INTERVAL.
+"""Telemetry requests: MAV_CMD_REQUEST_MESSAGE, GET_HOME_POSITION, REQUEST_AUTOPILOT_CAPABILITIES,
+SET_/GET_MESSAGE_INTERVAL.
 
 Answers and interval changes apply to the link the command came on (each link has its own stream rates).
 """
@@ -16,6 +17,7 @@ class StreamCapability(Capability):
     def register(self, router: Router) -> None:
         self.router = router
         router.on_command(mavlink.MAV_CMD_REQUEST_MESSAGE, self._request_message)
+        router.on_command(mavlink.MAV_CMD_GET_HOME_POSITION, self._get_home)
         router.on_command(mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, self._capabilities)
         router.on_command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, self._set_interval)
         router.on_command(mavlink.MAV_CMD_GET_MESSAGE_INTERVAL, self._get_interval)
@@ -30,11 +32,20 @@ class StreamCapability(Capability):
         mid = int(c.param(1))
         if mid == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             return self._send_version()
+        return self._send_once(mid)
+
+    def _get_home(self, c: cmds.Command) -> cmds.Result:
+        """MAV_CMD_GET_HOME_POSITION (410, MAVProxy's and older clients' request): as REQUEST_MESSAGE(242)."""
+        return self._send_once(mavlink.MAVLINK_MSG_ID_HOME_POSITION)
+
+    def _send_once(self, mid: int) -> cmds.Result:
         v = self.v
         s = STREAM_INDEX.get(mid)
         fn = v.snapshot_fn
         if s is None or fn is None:
             return cmds.DENIED
+        if not v.personality.message_ready(mid):
+            return cmds.ACCEPTED  # ArduPilot before its home is set: acknowledged, nothing sent
         link = v.links[self.router.command_link]
         return cmds.ACCEPTED, lambda: link.queue(BUILDERS[s](fn(), v.index, v))
 

@@ -48,6 +48,7 @@ CAPABILITIES = (
 #: streams that run before anything is asked (the rest: REQUEST_DATA_STREAM, SRx_, SET_MESSAGE_INTERVAL)
 _QUIET = {"HEARTBEAT": 1.0, "TIMESYNC": 0.1}
 _ALWAYS_ON = [STREAM_INDEX[mavlink.MAVLINK_MSG_ID_HEARTBEAT], STREAM_INDEX[mavlink.MAVLINK_MSG_ID_TIMESYNC]]
+_NEED_ORIGIN = frozenset({mavlink.MAVLINK_MSG_ID_HOME_POSITION, mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN})
 _FLOWN = FLOWN | {CopterMode.AUTO}
 _NOT_ARMABLE = (CopterMode.AUTO, CopterMode.RTL, CopterMode.LAND, CopterMode.BRAKE, CopterMode.CIRCLE,
                 CopterMode.SMART_RTL, CopterMode.THROW, CopterMode.AVOID_ADSB)  # fmt: skip
@@ -188,6 +189,11 @@ class ArduCopter(ArduAuto):
             msg = BUILDERS[STREAM_INDEX[mid]](snap, v.index, v)
             for link in v.links:
                 link.queue(msg)
+
+    def message_ready(self, msg_id: int) -> bool:
+        """ArduPilot sends HOME_POSITION and GPS_GLOBAL_ORIGIN only once home is set (a request before that is
+        ACCEPTED and answered by nothing)."""
+        return self.origin_sent or msg_id not in _NEED_ORIGIN
 
     # ---------------------------------------------------------- parameters
     def answers_params(self, link_index: int) -> bool:

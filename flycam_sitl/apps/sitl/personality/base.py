@@ -98,6 +98,11 @@ class Personality(ABC):
         """The preflight checks passed (arming possible); default: at once."""
         return True
 
+    def message_ready(self, msg_id: int) -> bool:
+        """Whether a requested message (REQUEST_MESSAGE, GET_HOME_POSITION) has content yet; default: always
+        (ArduCopter: no HOME_POSITION / GPS_GLOBAL_ORIGIN before its EKF has an origin)."""
+        return True
+
     @abstractmethod
     def autopilot_version(self) -> mavlink.MAVLink_autopilot_version_message: ...
 
