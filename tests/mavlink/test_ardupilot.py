@@ -372,16 +372,21 @@ def test_envelope_overrides_map_ardupilot_limits_onto_the_core_stage():
 def test_home_position_only_once_home_is_set_and_on_get_home_position(ardupilot):
     """ArduPilot sends HOME_POSITION when its home is set and when asked (REQUEST_MESSAGE 242, or MAVProxy's
     MAV_CMD_GET_HOME_POSITION 410), never before: a request before that is ACCEPTED and answered by nothing."""
-    fleet, c = ardupilot(params={"SIM_ARM_DELAY": 3.0})
+    fleet, c = ardupilot(params={"SIM_ARM_DELAY": 6.0})  # home set at 3 s (half of it, as ArduCopter's ~20 of ~41)
     fleet.start()
     c.heartbeat()
     assert c.command(mavutil.mavlink.MAV_CMD_GET_HOME_POSITION) == 0
     assert c.command(mavutil.mavlink.MAV_CMD_REQUEST_MESSAGE, mavutil.mavlink.MAVLINK_MSG_ID_HOME_POSITION) == 0
     assert c.command(mavutil.mavlink.MAV_CMD_REQUEST_MESSAGE, mavutil.mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN) == 0
     time.sleep(0.5)
+    c.wait(lambda: fleet.t >= 1.6, 5, "past the first pre-arm stage (a quarter of SIM_ARM_DELAY)")
     assert fleet.t < 3.0 and c.count("HOME_POSITION") == 0 and c.count("GPS_GLOBAL_ORIGIN") == 0
-    c.wait(lambda: c.count("HOME_POSITION") == 1, 10, "home set (SIM_ARM_DELAY)")
-    assert c.count("GPS_GLOBAL_ORIGIN") == 1
+    assert c.command(mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mavutil.mavlink.MAV_RESULT_FAILED
+    c.wait(lambda: c.count("HOME_POSITION") == 1, 10, "home set (SIM_ARM_DELAY / 2)")
+    assert c.count("GPS_GLOBAL_ORIGIN") == 1 and 3.0 <= fleet.t < 6.0
+    assert "PreArm: AHRS: waiting for home" in c.statustext and "EKF3 IMU0 is using GPS" not in c.statustext
+    assert c.command(mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mavutil.mavlink.MAV_RESULT_FAILED
+    c.wait(lambda: c.statustext[-1:] == ["PreArm: Need Position Estimate"], 2, "home set, no position estimate yet")
     assert c.command(mavutil.mavlink.MAV_CMD_GET_HOME_POSITION) == 0
     c.wait(lambda: c.count("HOME_POSITION") == 2, 2, "HOME_POSITION for GET_HOME_POSITION")
     assert c.command(mavutil.mavlink.MAV_CMD_REQUEST_MESSAGE, mavutil.mavlink.MAVLINK_MSG_ID_HOME_POSITION) == 0

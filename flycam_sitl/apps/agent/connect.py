@@ -15,7 +15,6 @@ from flycam_sitl.adapters.mavlink.geo import latlon_to_offset
 
 log = logging.getLogger("flycam_sitl.agent")
 
-HOME_TIMEOUT_S = 10.0  # wall s to wait for HOME_POSITION (outcome: give up, the agent exits 1)
 
 
 def request_streams(link: VehicleLink, agent_id: int) -> None:
@@ -52,10 +51,14 @@ def origin_from_home(home: tuple[float, float, float], geo_origin: tuple[float, 
 
 
 def origin_from_vehicle(link: VehicleLink, geo_origin: tuple[float, float, float]) -> np.ndarray:
-    """The LOCAL_NED origin from the vehicle's HOME_POSITION (asked for with REQUEST_MESSAGE if it did not come
-    within a second: ArduPilot sends it once, when its EKF origin is set); TimeoutError after HOME_TIMEOUT_S."""
-    deadline = time.monotonic() + HOME_TIMEOUT_S
+    """The LOCAL_NED origin from the vehicle's HOME_POSITION (asked for with REQUEST_MESSAGE every 2 s if it did not
+    come within a second: ArduPilot has none before its EKF origin is set, ~20 s after boot, and then sends it once);
+    TimeoutError after the flavour's ``home_wait_s`` (the agent exits 1)."""
+    wait_s = link.tm.flavour.home_wait_s
+    deadline = time.monotonic() + wait_s
     ask_at = time.monotonic() + 1.0
+    if link.tm.home_lat_lon_alt is None:
+        log.info("waiting up to %g s for the vehicle's HOME_POSITION (%s)", wait_s, link.tm.flavour.name)
     while link.tm.home_lat_lon_alt is None and time.monotonic() < deadline:
         link.poll(0.05)
         if link.tm.home_lat_lon_alt is None and time.monotonic() >= ask_at:
@@ -66,5 +69,5 @@ def origin_from_vehicle(link: VehicleLink, geo_origin: tuple[float, float, float
             except control.CommandFailed as exc:
                 log.debug("HOME_POSITION request: %s", exc)
     if link.tm.home_lat_lon_alt is None:
-        raise TimeoutError(f"no HOME_POSITION from the vehicle within {HOME_TIMEOUT_S:g} s: give --local-origin N,E,D")
+        raise TimeoutError(f"no HOME_POSITION from the vehicle within {wait_s:g} s: give --local-origin N,E,D")
     return origin_from_home(link.tm.home_lat_lon_alt, geo_origin, link.tm.home_local)

@@ -87,6 +87,11 @@ class Flavour(Protocol):
         clock ones included."""
         ...
 
+    @property
+    def home_wait_s(self) -> float:
+        """Wall seconds to wait for HOME_POSITION after connecting (ArduPilot has none before its EKF origin)."""
+        ...
+
     def kind(self, custom_mode: int) -> ModeKind: ...
 
     def mode_name(self, custom_mode: int) -> str: ...
@@ -106,6 +111,7 @@ class Px4Flavour:
     arm_mode: ModeKind | None = None
     offboard_stream_s: float = 1.3  # PX4 wants the setpoint stream present > 1 s before OFFBOARD
     quiet_until_asked: bool = False
+    home_wait_s: float = 10.0  # PX4 has its home from the first GPS fix
     #: parameter that sets the NAV_TAKEOFF altitude (NaN altitude in the command)
     takeoff_altitude_param: str = "MIS_TAKEOFF_ALT"
 
@@ -161,6 +167,7 @@ class ArduPilotFlavour:
     arm_mode: ModeKind | None = ModeKind.OFFBOARD
     offboard_stream_s: float = 0.0  # GUIDED takes targets at once (and is the take-off mode already)
     quiet_until_asked: bool = True
+    home_wait_s: float = 90.0  # HOME_POSITION only once the EKF has an origin (~20 s after boot, later with several)
 
     def kind(self, custom_mode: int) -> ModeKind:
         mode = copter_mode(custom_mode)
@@ -195,6 +202,7 @@ class UnknownFlavour:
     arm_mode: ModeKind | None = None
     offboard_stream_s: float = 1.3
     quiet_until_asked: bool = False
+    home_wait_s: float = 10.0
 
     def kind(self, custom_mode: int) -> ModeKind:
         return ModeKind.OTHER

@@ -34,6 +34,7 @@ from flycam_sitl.apps.sitl.personality.ardupilot_params import COPTER_PARAMS, EN
 from flycam_sitl.core.airframe import Airframe
 
 BOOT_S = 1.0  # s of MAV_STATE_BOOT after start
+ORIGIN_FRACTION = 0.5  # of SIM_ARM_DELAY, when the EKF origin and home are set (ArduCopter: ~20 s of ~41 s)
 LAND_DISARM_S = 1.0  # s from touchdown to the disarm in LAND/RTL (the land detector's trigger time)
 #: ArduCopter 4.6.0 official, encoded major << 24 | minor << 16 | patch << 8 | FIRMWARE_VERSION_TYPE_OFFICIAL
 FLIGHT_SW_VERSION = (4 << 24) | (6 << 16) | (0 << 8) | 255
@@ -63,6 +64,7 @@ class ArduCopter(ArduAuto):
     bytewise_params = False
     stream_groups = STREAM_GROUPS
     origin_sent = False
+    gps_said = False
     # moves, brakes and setpoints go through the fleet's envelope stage with ArduCopter's limits (FC_ENVELOPE 0: off)
     envelope_map = ENVELOPE_MAP
     envelope_at_start = True
@@ -125,7 +127,8 @@ class ArduCopter(ArduAuto):
             return None
         delay = v.params["SIM_ARM_DELAY"]
         if v.params["ARMING_CHECK"] != 0 and v.clock() < delay:
-            stage = min(len(_PREARM) - 1, int(len(_PREARM) * v.clock() / max(delay, 1e-6)))
+            # "waiting for home" until the EKF origin (home) is set, "Need Position Estimate" after
+            stage = 2 if self.origin_sent else (0 if v.clock() < 0.5 * ORIGIN_FRACTION * delay else 1)
             v.say(mavlink.MAV_SEVERITY_CRITICAL, _PREARM[stage])
             return cmds.FAILED
         if v.mode in _NOT_ARMABLE and not (v.mode is CopterMode.AUTO and int(v.params["AUTO_OPTIONS"]) & 1):
@@ -178,12 +181,16 @@ class ArduCopter(ArduAuto):
         return int(mavlink.MAV_LANDED_STATE_IN_AIR)
 
     def housekeeping(self, t: float) -> None:
-        """Once the simulated EKF has its origin (SIM_ARM_DELAY): GPS_GLOBAL_ORIGIN and HOME_POSITION, once."""
+        """Once the simulated EKF has its origin (half of SIM_ARM_DELAY, as ArduCopter's ~20 s of ~41 s): one
+        GPS_GLOBAL_ORIGIN and HOME_POSITION; at SIM_ARM_DELAY "EKF3 IMU0 is using GPS" (then it arms)."""
         v = self.v
-        if self.origin_sent or t < v.params["SIM_ARM_DELAY"] or v.snapshot_fn is None:
+        delay = v.params["SIM_ARM_DELAY"]
+        if not self.gps_said and t >= delay:
+            self.gps_said = True
+            v.say(mavlink.MAV_SEVERITY_INFO, "EKF3 IMU0 is using GPS")
+        if self.origin_sent or t < ORIGIN_FRACTION * delay or v.snapshot_fn is None:
             return
         self.origin_sent = True
-        v.say(mavlink.MAV_SEVERITY_INFO, "EKF3 IMU0 is using GPS")
         snap = v.snapshot_fn()
         for mid in (mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, mavlink.MAVLINK_MSG_ID_HOME_POSITION):
             msg = BUILDERS[STREAM_INDEX[mid]](snap, v.index, v)
