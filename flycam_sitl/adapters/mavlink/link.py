@@ -9,6 +9,12 @@ read several frames per datagram) so that the per-message cost is a pymavlink pa
 With ``faults`` (adapters/mavlink/link_faults.py) every datagram sent and received passes the seeded fault model on
 the link's ``clock``; held datagrams go out (or are handled) at the first :meth:`Link.pump` after they are due. The
 tlog records what the vehicle sent (before the faults) and what it received (after them).
+
+With a ``fast`` sink (the SITL fleet's batched inbound path, apps/sitl/inbound.py) a datagram made only of valid
+unsigned frames of the hot kinds (adapters/mavlink/batch_decode.py: setpoints, attitude targets, heartbeats) is
+handed to the sink, which decodes and applies the frames of many datagrams at once; every other datagram first
+makes the sink apply what it holds and then goes through pymavlink as before (bad frames counted, signatures
+checked). Counters, tlog and remotes are kept the same either way.
 """
 
 from __future__ import annotations
@@ -17,9 +23,11 @@ import socket
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Protocol
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from flycam_sitl.adapters.mavlink.batch_decode import Frame, split_frames
 from flycam_sitl.adapters.mavlink.link_faults import LinkFaults
 from flycam_sitl.adapters.mavlink.signing import SigningConfig
 from flycam_sitl.adapters.mavlink.tlog import TlogWriter
@@ -31,6 +39,14 @@ MAX_DATAGRAMS_PER_POLL = 64  # per socket and readiness event: a flood on one li
 
 Address = tuple[str, int]
 Handler = Callable[[mavlink.MAVLink_message], None]
+
+
+class FastSink(Protocol):
+    """Takes the datagrams of hot frames (batch_decode.split_frames) and applies them at its ``flush``."""
+
+    def take(self, link: Link, data: bytes, frames: list[Frame], handle: Handler) -> None: ...
+
+    def flush(self) -> None: ...
 
 
 @dataclass
@@ -86,6 +102,7 @@ class Link:
         self.faults = faults
         self.clock = clock
         self.muted = False  # an injected MAVLink-signal failure: the vehicle sends nothing
+        self.fast: FastSink | None = None  # the batched inbound path (unsigned links only)
 
     # ---------------------------------------------------------------- sending
     def queue(self, msg: mavlink.MAVLink_message) -> None:
@@ -155,6 +172,8 @@ class Link:
         for data, addr in self.faults.incoming.due(t):
             frames += self._deliver(data, addr, handle, now)
         self.stats.frames_in += frames
+        if self.fast is not None:
+            self.fast.flush()
         return frames
 
     # -------------------------------------------------------------- receiving
@@ -179,7 +198,16 @@ class Link:
         return frames
 
     def _deliver(self, data: bytes, addr: Address, handle: Handler, now: float) -> int:
-        """Parse one datagram and handle its valid frames; returns how many."""
+        """Parse one datagram and handle its valid frames (or hand them to the fast sink); returns how many."""
+        if self.fast is not None:
+            hot = split_frames(data)
+            if hot is not None:
+                if self.tlog is not None:
+                    self.tlog.write_frames(data)
+                self.fast.take(self, data, hot, handle)
+                self._add_remote(addr, now)
+                return len(hot)
+            self.fast.flush()  # what the sink holds is applied before this datagram's messages
         mav = self.mav
         # one datagram is one parse: a truncated frame must not glue onto the next sender's datagram
         mav.buf = bytearray()

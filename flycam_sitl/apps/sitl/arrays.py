@@ -20,6 +20,7 @@ from flycam_sitl.adapters.mavlink.offboard import (
     KIND_RATES,
     OffboardTarget,
 )
+from flycam_sitl.adapters.mavlink.offboard_batch import PositionTargets
 from flycam_sitl.apps.sitl.envelope import FleetEnvelope
 from flycam_sitl.apps.sitl.failures import GpsFault
 from flycam_sitl.core import setpoint as spm
@@ -233,6 +234,10 @@ class FleetArrays:
         v[spm.B1_D_DOT] = (-s_ * rate, c * rate, 0.0)
         self.yaw_ref[b] = yaw
         self.setpoint.data[b] = v
+
+    def replay_offboard(self, b: int, targets: PositionTargets, row: int, propagate_position: bool) -> None:
+        """Vehicle b's intent is row ``row`` of a batch of targets (apps/sitl/offboard_rows.py wrote it)."""
+        self._intent[b] = lambda: self.offboard(b, targets.target(row), propagate_position)
 
     def manual(self, b: int, t: OffboardTarget, free_xy: bool) -> None:
         """A stick-mode command (PX4 POSCTL / ALTCTL): written as an offboard target; ``free_xy``: no horizontal

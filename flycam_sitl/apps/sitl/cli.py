@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import argparse
 import math
+from collections.abc import Callable
+from enum import Enum
 from typing import TYPE_CHECKING
 
 from flycam_sitl.apps import cli_types as ct
 from flycam_sitl.apps.sitl.world_cli import add_world_arguments, world_spec
 
 if TYPE_CHECKING:
-    from flycam_sitl.apps.sitl.config import FleetConfig, TelemetryEncoder
+    from flycam_sitl.apps.sitl.config import FleetConfig
 
 _PORT = ct.integer(0, 65535, "a port number")
 
@@ -52,13 +54,18 @@ def _autopilot(text: str) -> tuple[str, ...]:
     return names
 
 
-def _encoder(text: str) -> TelemetryEncoder:
-    from flycam_sitl.apps.sitl.config import TelemetryEncoder
+def _batched_or_pymavlink(enum_name: str) -> Callable[[str], Enum]:
+    """Parser of a ``batched|pymavlink`` option into the enum ``enum_name`` of apps/sitl/config.py."""
 
-    try:
-        return TelemetryEncoder(text.strip().lower())
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected batched or pymavlink, got {text!r}") from None
+    def parse(text: str) -> Enum:
+        from flycam_sitl.apps.sitl import config
+
+        try:
+            return getattr(config, enum_name)(text.strip().lower())  # type: ignore[no-any-return]
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected batched or pymavlink, got {text!r}") from None
+
+    return parse
 
 
 def _spawn(text: str) -> tuple[tuple[float, float], ...]:
@@ -126,8 +133,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="charge of every battery at start (%%; per vehicle: SIM_BAT_START)")
     p.add_argument("--battery-drain", type=ct.number(0.0, 86400.0, unit="s"), default=0.0, metavar="S",
                    help="a hover empties a full battery in S s of sim time (0: the physical rate; SIM_BAT_DRAIN)")
-    p.add_argument("--telemetry-encoder", type=_encoder, default="batched", metavar="batched|pymavlink",
+    p.add_argument("--telemetry-encoder", type=_batched_or_pymavlink("TelemetryEncoder"), default="batched",
+                   metavar="batched|pymavlink",
                    help="pack the periodic streams in one batched call per stream (default) or per message")
+    p.add_argument("--inbound", type=_batched_or_pymavlink("InboundPath"), default="batched",
+                   metavar="batched|pymavlink", help="decode and apply the setpoints, attitude targets and heartbeats "
+                   "of one poll at once (default) or each message on its own through pymavlink")
     p.add_argument("--processes", type=ct.integer(1, 1000, "a number of processes"), default=None, metavar="K",
                    help="fly the fleet in K worker processes (default: 1 below 50 vehicles, else min(cores, N // 25))")
     p.add_argument("--log-level", default="info", choices=["debug", "info", "warning", "error"])
@@ -146,7 +157,7 @@ def _fleet_config(args: argparse.Namespace, key: bytes | None) -> FleetConfig:
         seed=args.seed, physics_rate=args.physics_rate, frame_steps=args.frame_steps, spacing=args.spacing,
         truth_shm=_truth_name(args), spawn=args.spawn, autopilot=args.autopilot, world=world_spec(args),
         battery_start=args.battery, battery_drain=args.battery_drain, telemetry_encoder=args.telemetry_encoder,
-        processes=args.processes or 0,
+        processes=args.processes or 0, inbound=args.inbound,
     )  # fmt: skip
 
 

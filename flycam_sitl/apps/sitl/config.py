@@ -24,6 +24,13 @@ class TelemetryEncoder(Enum):
     PYMAVLINK = "pymavlink"  # every message built and packed by pymavlink
 
 
+class InboundPath(Enum):
+    """How the hot inbound messages are decoded and applied (apps/sitl/inbound.py): the same results either way."""
+
+    BATCHED = "batched"  # setpoints, attitude targets, heartbeats of one poll decoded (and setpoints written) at once
+    PYMAVLINK = "pymavlink"  # every message parsed by pymavlink and handled on its own
+
+
 @dataclass
 class FleetConfig:
     vehicles: int = 1
@@ -51,6 +58,7 @@ class FleetConfig:
     battery_start: float = 100.0  # % charge of every pack at start (SIM_BAT_START; apps/sitl/battery.py)
     battery_drain: float = 0.0  # s for a hover to empty a full pack, 0 = physical (SIM_BAT_DRAIN)
     telemetry_encoder: TelemetryEncoder = TelemetryEncoder.BATCHED
+    inbound: InboundPath = InboundPath.BATCHED
     # this fleet as vehicles first_vehicle .. first_vehicle + vehicles - 1 of a fleet of fleet_size (0: no larger
     # fleet): addresses, spawn row, random streams and names are those of the big fleet's vehicles (apps/sitl/multi.py)
     first_vehicle: int = 0

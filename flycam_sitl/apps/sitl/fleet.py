@@ -39,6 +39,7 @@ from flycam_sitl.apps.sitl.battery import FleetBattery, sim_battery_params
 from flycam_sitl.apps.sitl.config import FleetConfig
 from flycam_sitl.apps.sitl.crash import CrashDetector
 from flycam_sitl.apps.sitl.failures import failed_estimate
+from flycam_sitl.apps.sitl.inbound import Inbound
 from flycam_sitl.apps.sitl.isolation import Isolation
 from flycam_sitl.apps.sitl.personality import PERSONALITIES, Personality
 from flycam_sitl.apps.sitl.truth import TruthWriter
@@ -114,6 +115,7 @@ class Fleet:
             for i in range(n):
                 self._add_vehicle(i, signing)
             self.isolation = Isolation(self.arrays, self.vehicles)  # a bad vehicle is frozen, the others fly on
+            self.inbound = Inbound(self)  # hot messages of a poll decoded and applied at once (inbound.py)
             if config.truth_shm:
                 self.truth = TruthWriter(config.truth_shm, n, spawn, config.sysid_base)
             self.battery = FleetBattery(self)  # the packs (apps/sitl/battery.py), stepped once per frame
@@ -294,6 +296,7 @@ class Fleet:
             link.receive(handler, now)
             if link.has_pending():
                 link.flush()
+        self.inbound.flush()
 
     def run(self) -> None:
         """Run until :meth:`stop` (or SIGINT/SIGTERM in the CLI)."""

@@ -87,12 +87,13 @@ class Isolation:
 
     # ------------------------------------------------------------------ vehicle calls
     def handle(self, v: Vehicle, msg: Any, link_index: int) -> None:
-        self._guarded(v, lambda: v.handle(msg, link_index), f"its {msg.get_type()} handler")
+        self.guard(v, lambda: v.handle(msg, link_index), f"its {msg.get_type()} handler")
 
     def tick(self, v: Vehicle) -> None:
-        self._guarded(v, v.tick, "its timers")
+        self.guard(v, v.tick, "its timers")
 
-    def _guarded(self, v: Vehicle, call: Callable[[], None], where: str) -> None:
+    def guard(self, v: Vehicle, call: Callable[[], None], where: str) -> None:
+        """Run ``call``; if it raises, isolate ``v`` (the error in ``where``)."""
         try:
             call()
         except Exception as exc:  # noqa: BLE001 - one vehicle's bug must not stop the fleet

@@ -48,7 +48,7 @@ def cli_args(config: FleetConfig, key_file: str | None = None) -> list[str]:
         args += ["--processes", str(c.processes)]
     if key_file:
         args += ["--signing-key", key_file]
-    args += ["--telemetry-encoder", c.telemetry_encoder.value]
+    args += ["--telemetry-encoder", c.telemetry_encoder.value, "--inbound", c.inbound.value]
     return args + world_args(c.world)
 
 

@@ -177,6 +177,13 @@ class Personality(ABC):
         v = self.v
         v.arrays.offboard(v.index, target, bool(v.params["FC_SP_PROPAGATE"]))
 
+    @classmethod
+    def setpoints_as_given(cls) -> bool:
+        """The accepted setpoints are written as they come (this base ``apply_setpoint``): the fleet may then write
+        many at once (apps/sitl/inbound.py). A personality with its own setpoint rules overrides ``apply_setpoint``
+        and so gets every setpoint through it, one at a time."""
+        return cls.apply_setpoint is Personality.apply_setpoint
+
     def housekeeping(self, t: float) -> None:
         """10 Hz, armed or not (boot-time events such as the EKF origin)."""
         return None
