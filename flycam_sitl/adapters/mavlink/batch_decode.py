@@ -108,7 +108,8 @@ def message(data: bytes, frame: Frame, row: tuple[Any, ...]) -> mavlink.MAVLink_
     built as pymavlink's ``MAVLink.decode`` builds it: fields, raw frame, payload, CRC and header."""
     cls = mavlink.mavlink_map[frame.msg_id]
     lay = LAYOUTS[frame.msg_id]
-    wire = dict(zip((f.name for f in lay.fields), row, strict=True))
+    values = (x.tolist() if isinstance(x, np.ndarray) else x for x in row)  # array fields (q) as lists
+    wire = dict(zip((f.name for f in lay.fields), values, strict=True))
     msg = cls(*(wire[name] for name in lay.names))
     buf = bytearray(data[frame.start : frame.end])
     header = frame.payload - frame.start
