@@ -20,7 +20,7 @@ from flycam_sitl.adapters.mavlink.offboard_batch import position_targets
 from flycam_sitl.apps.sitl import Fleet, FleetConfig
 from flycam_sitl.apps.sitl.config import InboundPath
 
-N = 8
+N = 12
 FRAMES = 160
 MASKS = [2496, 2496, 3576, 3527, 3064, 1991, 2503 & ~1024, 4088, 2496 | 512, 0xFFF]  # pos+vel+yaw, pos, vel, ...
 SPECIAL = [math.nan, math.inf, -math.inf, 1e5, -60.0]
@@ -97,7 +97,7 @@ def _traffic(rng: random.Random, frame: int, i: int, sysid: int, mav: mavlink.MA
         out.append(mavlink.MAVLink_command_long_message(sysid, 1, 22, 0, 0, 0, 0, 0, 0, 0, 3.0).pack(mav))
     if frame % 25 == 0:
         out.append(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(mav))
-    n = rng.choice([0, 1, 1, 1, 2, 3])
+    n = rng.choice([0, 1, 1, 1, 1, 1, 2, 3])
     frames = [_setpoint(rng, sysid).pack(mav, force_mavlink1=rng.random() < 0.1) for _ in range(n)]
     if rng.random() < 0.1:
         frames.append(mavlink.MAVLink_set_attitude_target_message(
@@ -113,6 +113,10 @@ def _traffic(rng: random.Random, frame: int, i: int, sysid: int, mav: mavlink.MA
     return out
 
 
+def _raise() -> bool:
+    raise RuntimeError("personality bug")
+
+
 def _arrays(f: Fleet) -> list[bytes]:
     a = f.arrays
     return [x.tobytes() for x in (a.state.data, a.setpoint.data, a.envelope.command.data, a.envelope.extrapolate,
@@ -125,6 +129,9 @@ def test_batched_and_pymavlink_inbound_paths_give_identical_fleets() -> None:
         mavs = [mavlink.MAVLink(None, srcSystem=245, srcComponent=190) for _ in range(N)]
         rng = random.Random(5)
         for frame in range(FRAMES):
+            if frame == 100:  # a personality bug in vehicle 2: isolated on either path, the others fly on
+                for side in (a, b):
+                    side.fleet.vehicles[2].personality.accepts_setpoints = _raise  # type: ignore[method-assign]
             for i in range(N):
                 px4 = a.fleet.vehicles[i].personality.name == "px4"
                 for data in _traffic(rng, frame, i, a.cfg.address(i).sysid, mavs[i], px4):
@@ -132,19 +139,19 @@ def test_batched_and_pymavlink_inbound_paths_give_identical_fleets() -> None:
                     b.send(i, data)
             for side in (a, b):
                 side.deliver()
-            assert _arrays(a.fleet) == _arrays(b.fleet), f"frame {frame}: the arrays differ"
-            for side in (a, b):
-                side.fleet.step_frame()
+                side.fleet.step_frame()  # the batched fleet applies what it read first
                 side.drain()
+            assert _arrays(a.fleet) == _arrays(b.fleet), f"frame {frame}: the arrays differ"
+        assert a.fleet.isolation.isolated == b.fleet.isolation.isolated == [2]
         for va, vb in zip(a.fleet.vehicles, b.fleet.vehicles, strict=True):
             assert (va.counts, va.mode, va.armed) == (vb.counts, vb.mode, vb.armed)
             assert va.offboard.last_target == vb.offboard.last_target
         for i in range(N):
             assert a.got[i] and a.got[i] == b.got[i], f"vehicle {i}: the datagrams sent differ"
-        px4 = [v for v in b.fleet.vehicles if v.personality.name == "px4"]
+        px4 = [v for v in b.fleet.vehicles if v.personality.name == "px4" and v.index != 2]
         assert all(v.armed and v.mode.name == "OFFBOARD" for v in px4)  # the setpoints were flown, not ignored
         assert sum(v.counts["bad_setpoint"] for v in px4) > 10 and sum(v.counts["ignored_target"] for v in px4) > 5
-        assert b.fleet.inbound.batched_rows > len(px4) * FRAMES // 2
+        assert b.fleet.inbound.batched_rows > 100  # rounds of >= MIN_BATCH setpoints; smaller ones via the router
         assert a.fleet.inbound.batched_rows == 0
         stats = [(link.stats.frames_in, link.stats.bad_frames) for f in (a, b) for link in f.fleet.links[0]]
         assert stats[0] == stats[1] and stats[0][1] > 0

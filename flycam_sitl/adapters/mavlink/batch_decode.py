@@ -15,6 +15,7 @@ on random, truncated, v1, corrupted and concatenated frames).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -55,10 +56,18 @@ class Frame(NamedTuple):
     payload: int
 
 
+_MCRF4XX: Callable[[bytes | memoryview, int], int] | None = getattr(mavlink, "mcrf4xx", None)  # fastcrc's C code
+
+
 def _crc_ok(data: bytes, start: int, end: int, msg_id: int) -> bool:
-    crc = mavlink.x25crc(data[start + 1 : end - 2])  # pymavlink's CRC (fastcrc's C code when installed)
-    crc.accumulate(_EXTRA[msg_id])
-    return int(crc.crc) == data[end - 2] | (data[end - 1] << 8)
+    """pymavlink's CRC-16/MCRF4XX over the frame after the magic, then CRC_EXTRA, against the frame's CRC."""
+    if _MCRF4XX is not None:  # what pymavlink's x25crc calls when fastcrc is installed, without its wrapper
+        crc = _MCRF4XX(_EXTRA[msg_id], _MCRF4XX(memoryview(data)[start + 1 : end - 2], 0xFFFF))
+    else:
+        acc = mavlink.x25crc(data[start + 1 : end - 2])
+        acc.accumulate(_EXTRA[msg_id])
+        crc = int(acc.crc)
+    return crc == data[end - 2] | (data[end - 1] << 8)
 
 
 def split_frames(data: bytes) -> list[Frame] | None:

@@ -32,6 +32,21 @@ def _within(values: NDArray[np.float64], used: NDArray[np.bool_], bound: float) 
     return ok
 
 
+_FLOAT_FIELDS = ("x", "y", "z", "vx", "vy", "vz", "afx", "afy", "afz", "yaw", "yaw_rate")
+
+
+def _floats(rows: NDArray[Any]) -> NDArray[np.float64]:
+    """(n, 11) float64 of the float fields (consecutive float32 in the wire order: one view, one conversion)."""
+    fields = rows.dtype.fields
+    assert fields is not None
+    first = int(fields["x"][1])
+    f32 = np.dtype("<f4")
+    if all(fields[name][1] == first + 4 * k and fields[name][0] == f32 for k, name in enumerate(_FLOAT_FIELDS)):
+        raw = np.ascontiguousarray(rows).view(np.uint8).reshape(len(rows), rows.dtype.itemsize)
+        return np.ascontiguousarray(raw[:, first : first + 44]).view("<f4").astype(np.float64)
+    return np.stack([rows[name].astype(np.float64) for name in _FLOAT_FIELDS], axis=1)
+
+
 @dataclass(frozen=True)
 class PositionTargets:
     """Validated LOCAL_NED targets, one row each (unused vectors zero, as in ``OffboardTarget``)."""
@@ -59,12 +74,10 @@ def position_targets(rows: NDArray[Any], limits: ob.Limits = ob.LIMITS) -> tuple
     ignore = (rows["type_mask"][:, None] & _BITS) != 0  # (n, 12)
     used = ~ignore[:, :9]
     pos_used, vel_used, acc_used = used[:, 0:3], used[:, 3:6], used[:, 6:9]
-    cols = np.stack([rows[name].astype(np.float64) for name in ("x", "y", "z", "vx", "vy", "vz", "afx", "afy", "afz")],
-                    axis=1)  # fmt: skip
-    values = np.where(used, cols, 0.0)
+    floats = _floats(rows)  # x, y, z, vx, vy, vz, afx, afy, afz, yaw, yaw_rate
+    values = np.where(used, floats[:, :9], 0.0)
     yaw_used, rate_used = ~ignore[:, 10], ~ignore[:, 11]
-    yaw = rows["yaw"].astype(np.float64)
-    rate = rows["yaw_rate"].astype(np.float64)
+    yaw, rate = floats[:, 9], floats[:, 10]
     ok = (rows["coordinate_frame"] == ob.FRAME_LOCAL_NED) & ((rows["type_mask"] & ob.FORCE_SET) == 0) & used.any(axis=1)
     ok &= _within(values[:, 0:3], pos_used, limits.position)
     ok &= _within(values[:, 3:6], vel_used, limits.velocity)

@@ -115,7 +115,7 @@ class Fleet:
             for i in range(n):
                 self._add_vehicle(i, signing)
             self.isolation = Isolation(self.arrays, self.vehicles)  # a bad vehicle is frozen, the others fly on
-            self.inbound = Inbound(self)  # hot messages of a poll decoded and applied at once (inbound.py)
+            self.inbound = Inbound(self)  # hot messages of a frame decoded and applied at once (inbound.py)
             if config.truth_shm:
                 self.truth = TruthWriter(config.truth_shm, n, spawn, config.sysid_base)
             self.battery = FleetBattery(self)  # the packs (apps/sitl/battery.py), stepped once per frame
@@ -261,6 +261,7 @@ class Fleet:
     # ------------------------------------------------------------------ loop
     def step_frame(self) -> None:
         """Advance one frame (physics, bookkeeping, telemetry); no I/O wait."""
+        self.inbound.flush()  # the hot messages read since the last frame, applied at once (inbound.py)
         self._physics()
         self.battery.step(self.frame_dt)
         a = self.arrays
@@ -296,7 +297,6 @@ class Fleet:
             link.receive(handler, now)
             if link.has_pending():
                 link.flush()
-        self.inbound.flush()
 
     def run(self) -> None:
         """Run until :meth:`stop` (or SIGINT/SIGTERM in the CLI)."""

@@ -40,10 +40,10 @@ from flycam_sitl.apps.sitl.offboard_rows import write_offboard_rows
 
 if TYPE_CHECKING:
     from flycam_sitl.apps.sitl.fleet import Fleet
-    from flycam_sitl.apps.sitl.vehicle import Vehicle
 
 log = logging.getLogger("flycam_sitl.sitl")
 _WHERE = "its SET_POSITION_TARGET_LOCAL_NED handler"  # as isolation.handle names it
+MIN_BATCH = 8  # setpoints of a round below which each goes through the router (benchmarks/inbound_cost.py)
 
 
 class _Entry(NamedTuple):
@@ -110,14 +110,19 @@ class Inbound:
 
     def _setpoints(self, entries: list[_Entry]) -> None:
         rows = unpack(SET_POSITION_TARGET, [payload_of(e.data, e.frame) for e in entries])
+        if len(entries) < MIN_BATCH:  # the columns would cost more than they save
+            self._one_by_one(entries, rows.tolist())
+            return
         ok, targets = position_targets(rows)
         rank = np.cumsum(ok).tolist()
         ok_list = ok.tolist()
         ts, tc = rows["target_system"].tolist(), rows["target_component"].tolist()
-        vehicles = self.fleet.vehicles
+        vehicles, isolation = self.fleet.vehicles, self.fleet.isolation
         wall = time.monotonic()
         slow: list[int] = []
-        write: tuple[list[int], list[int], list[bool]] = ([], [], [])
+        idx: list[int] = []
+        picked: list[int] = []
+        propagate: list[bool] = []
         for j, e in enumerate(entries):
             v = vehicles[e.vehicle]
             if not (ok_list[j] and (ts[j] == 0 or ts[j] == v.sysid) and tc[j] in (0, 1) and not v.offline
@@ -125,24 +130,17 @@ class Inbound:
                 slow.append(j)
                 continue
             r = rank[j] - 1
-            if self._take(v, targets, r, wall):
-                write[0].append(v.index)
-                write[1].append(r)
-                write[2].append(bool(v.params["FC_SP_PROPAGATE"]))
-        if write[0]:
-            self._write(targets, *write)
+            try:
+                if v.offboard.take_batched(targets, r, wall):
+                    idx.append(v.index)
+                    picked.append(r)
+                    propagate.append(bool(v.params["FC_SP_PROPAGATE"]))
+            except Exception as exc:  # noqa: BLE001 - as isolation.handle: this vehicle is isolated, the rest goes on
+                isolation.failed(v, exc, _WHERE)
+        if idx:
+            self._write(targets, idx, picked, propagate)
         if slow:
             self._one_by_one([entries[j] for j in slow], rows[slow].tolist())
-
-    def _take(self, v: Vehicle, targets: PositionTargets, r: int, wall: float) -> bool:
-        """The offboard capability takes row r (True: write it now), under the isolation guard."""
-        accepted = [False]
-
-        def call() -> None:
-            accepted[0] = v.offboard.take_batched(targets, r, wall)
-
-        self.fleet.isolation.guard(v, call, _WHERE)
-        return accepted[0]
 
     def _write(self, targets: PositionTargets, idx: list[int], rows: list[int], propagate: list[bool]) -> None:
         arrays = self.fleet.arrays

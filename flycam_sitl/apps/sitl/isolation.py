@@ -97,9 +97,13 @@ class Isolation:
         try:
             call()
         except Exception as exc:  # noqa: BLE001 - one vehicle's bug must not stop the fleet
-            if v.index not in self._frozen:
-                log.exception("vehicle %d: %s in %s", v.sysid, type(exc).__name__, where)
-                self.isolate(v.index, f"{type(exc).__name__} in {where}")
+            self.failed(v, exc, where)
+
+    def failed(self, v: Vehicle, exc: Exception, where: str) -> None:
+        """Vehicle ``v``'s code raised ``exc`` in ``where``: logged with its traceback and isolated (once)."""
+        if v.index not in self._frozen:
+            log.error("vehicle %d: %s in %s", v.sysid, type(exc).__name__, where, exc_info=exc)
+            self.isolate(v.index, f"{type(exc).__name__} in {where}")
 
     # ------------------------------------------------------------------ isolate / release
     def isolate(self, b: int, reason: str) -> None:

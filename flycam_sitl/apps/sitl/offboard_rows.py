@@ -70,20 +70,24 @@ def write_offboard_rows(a: FleetArrays, idx: list[int], t: PositionTargets, rows
     out[:, spm.V_D] = np.where(acc_only[:, None], state[b, SL_V], t.velocity[r])
     out[:, spm.A_D] = t.acceleration[r]
     out[:, spm.PROPAGATE] = (moving & extrapolate).astype(np.float64)
-    yaw_ref = a.yaw_ref
+    ref = a.yaw_ref[b].tolist()
+    heading, heading_dot, yaws = [], [], []
     for j, (bj, rj) in enumerate(zip(idx, rows, strict=True)):
         given, rate = t.yaw[rj], t.yaw_rate[rj]
         rate = rate if rate is not None else 0.0
         if given is not None:
             yaw = given
         else:
-            yaw = float(yaw_ref[bj])
-            if rate != 0.0:
+            yaw = ref[j]
+            if rate != 0.0:  # yaw ignored, yaw rate given: the heading integrates it (FleetArrays.integrate_yaw)
                 a.yaw_rate[bj] = rate
                 a.yaw_rate_active[bj] = True
         c, s_ = math.cos(yaw), math.sin(yaw)
-        out[j, spm.B1_D] = (c, s_, 0.0)
-        out[j, spm.B1_D_DOT] = (-s_ * rate, c * rate, 0.0)
-        yaw_ref[bj] = yaw
+        heading.append((c, s_, 0.0))
+        heading_dot.append((-s_ * rate, c * rate, 0.0))
+        yaws.append(yaw)
         a.replay_offboard(bj, t, rj, propagate[j])
+    out[:, spm.B1_D] = heading
+    out[:, spm.B1_D_DOT] = heading_dot
+    a.yaw_ref[b] = yaws
     a.setpoint.data[b] = out
