@@ -103,12 +103,16 @@ def test_propagation_flag_and_parameter(make_fleet):
     fleet, gcs = _airborne(make_fleet)
     gcs.stream(1, lambda: gcs.position_target(1, 2496, (0.0, 0.0, -2.5), vel=(0.5, 0.0, 0.0)))
     assert gcs.wait(lambda: gcs.offboard(1), 5)
-    gcs.wait(lambda: fleet.arrays.setpoint.data[0, spm.PROPAGATE] == 1.0, 3, "propagating")
+    # with the envelope (PX4's default) the OFFBOARD command is what propagates: envelope.extrapolate (the setpoint
+    # row's PROPAGATE is rewritten by the envelope every frame, so between frames it shows the message's flag only
+    # on the per-message inbound path)
+    extrapolating = fleet.arrays.envelope.extrapolate
+    gcs.wait(lambda: extrapolating[0], 3, "propagating")
     gcs.send(1, mavlink.MAVLink_param_set_message(1, 1, b"FC_SP_PROPAGATE", 0.0, 6))  # bytewise 0 == 0.0
-    gcs.wait(lambda: fleet.arrays.setpoint.data[0, spm.PROPAGATE] == 0.0, 3, "not propagating")
+    gcs.wait(lambda: not extrapolating[0], 3, "not propagating")
     # velocity-only always propagates (the reference must move)
     gcs.stream(1, lambda: gcs.position_target(1, 2503, vel=(0.5, 0.0, 0.0)))
-    gcs.wait(lambda: fleet.arrays.setpoint.data[0, spm.PROPAGATE] == 1.0, 3, "velocity propagates")
+    gcs.wait(lambda: extrapolating[0], 3, "velocity propagates")
     gcs.stream(1, None)
 
 
