@@ -1,26 +1,30 @@
-"""The fleet's batched inbound path (``FleetConfig.inbound`` BATCHED, the default): the hot messages of one poll
+"""The fleet's batched inbound path (``FleetConfig.inbound`` BATCHED, the default): the hot messages of one frame
 decoded and applied at once, with the results of the per-message path.
 
 Each unsigned link hands the datagrams made only of valid SET_POSITION_TARGET_LOCAL_NED, SET_ATTITUDE_TARGET and
-HEARTBEAT frames (adapters/mavlink/batch_decode.py) to :class:`Inbound`, which holds them until :meth:`Inbound.flush`
-(the end of the fleet's poll, before any other datagram is handled, after a fault model's held datagrams). Then:
+HEARTBEAT frames (adapters/mavlink/batch_decode.py) to :class:`Inbound`, which holds them until :meth:`Inbound.flush`:
+at the start of the next frame (``Fleet.step_frame``, before the physics), before any other datagram is handled (so
+a COMMAND_LONG or PARAM_SET still sees every setpoint that came before it), and after a fault model's held datagrams
+(``Link.pump``). Nothing reads the setpoint rows between two polls, so a setpoint written at the start of the frame
+flies exactly as one written when it was read. Then:
 
 1. the frames are put in rounds: round k holds the k-th frame of each vehicle, so that a vehicle's frames are still
-   applied in their order (a setpoint without yaw keeps the heading reference the one before it set; within the
-   poll the last valid setpoint of a vehicle is the one it flies, as before);
-2. per round, the setpoints are unpacked in one ``numpy.frombuffer`` and validated as columns
-   (adapters/mavlink/offboard_batch.py); a row takes the fast path if it is a valid LOCAL_NED setpoint, addressed
-   to the vehicle (target_system 0 or its sysid, target_component 0 or 1, the router's rule), the vehicle is not
-   rebooting and its personality writes setpoints as they come (``Personality.setpoints_as_given``: PX4; ArduCopter
-   has its own guided rules). The offboard capability remembers it (loss timer, last target) and, if the
-   personality accepts setpoints now (PX4: OFFBOARD and armed), it is written with the others of its round in one
-   call (apps/sitl/offboard_rows.py);
-3. every other row (another frame, a refused setpoint with its reason, wrong target ids, ArduCopter, attitude
-   targets, heartbeats) becomes the pymavlink message object that pymavlink would have decoded
+   applied in their order (a setpoint without yaw keeps the heading reference the one before it set; the last valid
+   setpoint of a vehicle in a frame is the one it flies, as before);
+2. per round, the setpoints are unpacked in one ``numpy.frombuffer``; if there are at least ``MIN_BATCH`` of them
+   they are validated as columns (adapters/mavlink/offboard_batch.py) and a row takes the fast path if it is a valid
+   LOCAL_NED setpoint addressed to the vehicle (target_system 0 or its sysid, target_component 0 or 1: the router's
+   rule), the vehicle is not rebooting and its personality writes setpoints as they come
+   (``Personality.setpoints_as_given``: PX4; ArduCopter has its own guided rules). The offboard capability remembers
+   it (loss timer, last target) and, if the personality accepts setpoints now (PX4: OFFBOARD and armed), it is
+   written with the others of its round in one call (apps/sitl/offboard_rows.py);
+3. every other row (a smaller round, another frame, a refused setpoint with its reason, wrong target ids,
+   ArduCopter, attitude targets, heartbeats) becomes the pymavlink message object that pymavlink would have decoded
    (batch_decode.message) and goes through the vehicle's router as before.
 
 A vehicle whose personality raises is isolated as before (isolation.py); if the batched writer itself raised, its
-rows are written again one by one, each under the isolation guard.
+rows are written again one by one, each under the isolation guard. One difference: the offboard capability's wall
+time of a setpoint (``last_wall``, half of the loss timer) is the flush's, at most a frame after it was read.
 """
 
 from __future__ import annotations
