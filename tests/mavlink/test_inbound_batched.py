@@ -6,6 +6,7 @@ batched one really wrote setpoints in batches."""
 
 from __future__ import annotations
 
+import argparse
 import math
 import random
 import socket
@@ -18,7 +19,9 @@ from flycam_sitl.adapters.mavlink import batch_decode as bd
 from flycam_sitl.adapters.mavlink.offboard import LIMITS, decode_position_target
 from flycam_sitl.adapters.mavlink.offboard_batch import position_targets
 from flycam_sitl.apps.sitl import Fleet, FleetConfig
+from flycam_sitl.apps.sitl.cli import _fleet_config, add_arguments
 from flycam_sitl.apps.sitl.config import InboundPath
+from flycam_sitl.apps.sitl.process import cli_args
 
 N = 12
 FRAMES = 160
@@ -182,3 +185,14 @@ def test_column_validation_equals_the_per_message_decoder() -> None:
             r += 1
     assert 1200 < int(ok.sum()) < 3900
 
+
+
+def test_the_cli_and_the_worker_processes_take_the_switch() -> None:
+    assert FleetConfig().inbound is InboundPath.BATCHED
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    for value, path in (("pymavlink", InboundPath.PYMAVLINK), ("Batched", InboundPath.BATCHED)):
+        cfg = _fleet_config(parser.parse_args(["--inbound", value]), None)
+        assert cfg.inbound is path
+        line = cli_args(cfg)
+        assert line[line.index("--inbound") + 1] == path.value

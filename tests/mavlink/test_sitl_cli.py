@@ -38,6 +38,7 @@ CMD = [sys.executable, "-m", "flycam_sitl", "sitl"]
         (["--signing-key", "/nonexistent/key"], "/nonexistent/key"),
         (["--physics-rate", "nan"], "--physics-rate"),
         (["--telemetry-encoder", "fast"], "--telemetry-encoder"),
+        (["--inbound", "numba"], "--inbound"),
     ],
 )
 def test_bad_arguments_one_line_exit_2(args, needle):
