@@ -88,7 +88,7 @@ def main() -> None:
                 fleet.close()
     cal = cal.again()
     print(cal.line())
-    durations = {f"us_per_setpoint_{p}_{r['vehicles']}_{r['batch']}": float(r["us_per_setpoint"][p]) * 1e-6  # type: ignore[index]
+    durations = {f"us_per_setpoint_{p}_{r['vehicles']}_{r['batch']}": float(r["us_per_setpoint"][p])  # type: ignore[index]
                  for r in rows for p in ("pymavlink", "batched")}  # fmt: skip
     print(json.dumps({"benchmark": "inbound_cost", "rows": rows, **normalised(cal, Basis.PYTHON, durations=durations)}))
 
