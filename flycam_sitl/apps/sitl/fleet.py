@@ -39,6 +39,7 @@ from flycam_sitl.apps.sitl.battery import FleetBattery, sim_battery_params
 from flycam_sitl.apps.sitl.config import FleetConfig
 from flycam_sitl.apps.sitl.crash import CrashDetector
 from flycam_sitl.apps.sitl.failures import failed_estimate
+from flycam_sitl.apps.sitl.inbound import Inbound
 from flycam_sitl.apps.sitl.isolation import Isolation
 from flycam_sitl.apps.sitl.personality import PERSONALITIES, Personality
 from flycam_sitl.apps.sitl.truth import TruthWriter
@@ -114,6 +115,7 @@ class Fleet:
             for i in range(n):
                 self._add_vehicle(i, signing)
             self.isolation = Isolation(self.arrays, self.vehicles)  # a bad vehicle is frozen, the others fly on
+            self.inbound = Inbound(self)  # hot messages of a frame decoded and applied at once (inbound.py)
             if config.truth_shm:
                 self.truth = TruthWriter(config.truth_shm, n, spawn, config.sysid_base)
             self.battery = FleetBattery(self)  # the packs (apps/sitl/battery.py), stepped once per frame
@@ -259,6 +261,7 @@ class Fleet:
     # ------------------------------------------------------------------ loop
     def step_frame(self) -> None:
         """Advance one frame (physics, bookkeeping, telemetry); no I/O wait."""
+        self.inbound.flush()  # the hot messages read since the last frame, applied at once (inbound.py)
         self._physics()
         self.battery.step(self.frame_dt)
         a = self.arrays

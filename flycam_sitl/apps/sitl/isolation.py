@@ -87,18 +87,23 @@ class Isolation:
 
     # ------------------------------------------------------------------ vehicle calls
     def handle(self, v: Vehicle, msg: Any, link_index: int) -> None:
-        self._guarded(v, lambda: v.handle(msg, link_index), f"its {msg.get_type()} handler")
+        self.guard(v, lambda: v.handle(msg, link_index), f"its {msg.get_type()} handler")
 
     def tick(self, v: Vehicle) -> None:
-        self._guarded(v, v.tick, "its timers")
+        self.guard(v, v.tick, "its timers")
 
-    def _guarded(self, v: Vehicle, call: Callable[[], None], where: str) -> None:
+    def guard(self, v: Vehicle, call: Callable[[], None], where: str) -> None:
+        """Run ``call``; if it raises, isolate ``v`` (the error in ``where``)."""
         try:
             call()
         except Exception as exc:  # noqa: BLE001 - one vehicle's bug must not stop the fleet
-            if v.index not in self._frozen:
-                log.exception("vehicle %d: %s in %s", v.sysid, type(exc).__name__, where)
-                self.isolate(v.index, f"{type(exc).__name__} in {where}")
+            self.failed(v, exc, where)
+
+    def failed(self, v: Vehicle, exc: Exception, where: str) -> None:
+        """Vehicle ``v``'s code raised ``exc`` in ``where``: logged with its traceback and isolated (once)."""
+        if v.index not in self._frozen:
+            log.error("vehicle %d: %s in %s", v.sysid, type(exc).__name__, where, exc_info=exc)
+            self.isolate(v.index, f"{type(exc).__name__} in {where}")
 
     # ------------------------------------------------------------------ isolate / release
     def isolate(self, b: int, reason: str) -> None:
