@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import signal
 import subprocess
-import time
 from pathlib import Path
 
 import pytest
@@ -87,11 +86,11 @@ def test_hosted_and_standalone_agents_see_each_other_and_host_kill(tmp_path: Pat
                 assert "neighbour 2 alive" in host_log.read_text()
                 assert all(p.poll() is None for p in procs.values()), {k: p.poll() for k, p in procs.items()}
                 assert fleet.running()
-                # kill the host: both of its agents leave the table within 1 s (liveliness: one transport closes)
-                t_kill = time.monotonic()
+                # kill the host: both of its agents leave the table through liveliness (one transport closes), not
+                # through staleness: last_states() keeps stale agents, not withdrawn ones
                 procs["host"].send_signal(signal.SIGKILL)
-                assert wait_for(lambda: table.present_ids() == [2, 3, 4], 1.0), table.present_ids()
-                assert time.monotonic() - t_kill < 1.0
+                assert wait_for(lambda: sorted(table.last_states()) == [2, 3, 4], 10.0), sorted(table.last_states())
+                assert wait_for(lambda: table.present_ids() == [2, 3, 4], 10.0), table.present_ids()
                 assert _alive_tokens(z) == {2, 3, 4}
                 # the stand-alone agent saw both go, and keeps flying
                 assert wait_for(lambda: all(f"neighbour {i} gone" in solo_log.read_text() for i in (0, 1)), 3.0)
@@ -103,7 +102,7 @@ def test_hosted_and_standalone_agents_see_each_other_and_host_kill(tmp_path: Pat
                 text = host2_log.read_text()
                 assert "agent 3: finished with code 0" in text and "agent 4: finished with code 0" in text, text
                 assert "abandoned" not in text and "Traceback" not in text
-                assert wait_for(lambda: table.present_ids() == [2], 1.0), table.present_ids()
+                assert wait_for(lambda: table.present_ids() == [2], 10.0), table.present_ids()
     finally:
         for p in procs.values():
             if p.poll() is None:

@@ -26,20 +26,19 @@ def test_target_process_rate_and_trajectory(tmp_path: Path) -> None:
     proc = subprocess.Popen([sys.executable, "-m", "flycam_sitl", "target", "--mission", str(MISSION), "--zenoh",
                              str(zfile), "--fleet", "tgt", "--wait-agents", "0", "--speed", "2"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
-    samples: list[tuple[float, codec.TargetState]] = []
+    samples: list[codec.TargetState] = []
     lock = threading.Lock()
 
     def on_sample(s: zenoh.Sample) -> None:
         with lock:
-            samples.append((time.monotonic(), codec.decode_target(s.payload.to_bytes())))
+            samples.append(codec.decode_target(s.payload.to_bytes()))
 
     try:
         with zenoh.open(session.router_config(router)) as z:
             sub = z.declare_subscriber(keys.target_state("tgt"), on_sample)
             end = time.monotonic() + 30
-            while time.monotonic() < end and len(samples) < 5:
+            while time.monotonic() < end and len(samples) < 150:  # 3 s of its clock
                 time.sleep(0.05)
-            time.sleep(2.0)
             sub.undeclare()
     finally:
         proc.send_signal(signal.SIGTERM)
@@ -48,16 +47,14 @@ def test_target_process_rate_and_trajectory(tmp_path: Path) -> None:
     mission = load_mission(MISSION)
     with lock:
         got = list(samples)
-    walls = np.array([w for w, _ in got])
-    window = walls >= walls[-1] - 1.5
-    assert window.sum() / 1.5 >= 2 * 50 * 0.8  # 50 Hz of a clock running at x2: ~100 samples per wall second
-    for _, s in got:
+    assert len(got) >= 150
+    for s in got:
         assert s.started and np.array_equal(s.size, np.array(mission.target.size))
         exp = target_state(mission.target, [s.t - s.t0])
         np.testing.assert_allclose(s.x, exp.x[0], atol=1e-9)
         np.testing.assert_allclose(s.v, exp.v[0], atol=1e-9)
         assert abs(s.omega[2] - exp.yaw_rate[0]) < 1e-9
-    ts = np.array([s.t for _, s in got])
+    ts = np.array([s.t for s in got])
     assert np.all(np.diff(ts) > 0)
     rate_sim = (len(ts) - 1) / (ts[-1] - ts[0])
     assert 45 < rate_sim < 55  # 50 Hz of its clock

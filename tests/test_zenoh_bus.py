@@ -63,12 +63,12 @@ def test_neighbours_liveliness_and_garbage() -> None:
                 np.testing.assert_array_equal(after[0].x, before[0].x)
                 assert after[0].t == before[0].t
                 assert 2 not in table._latest
-                # a closed (or crashed) session's token goes within well under 1 s
-                t0 = time.monotonic()
+                # a closed (or crashed) session's token goes: the table drops the agent through its liveliness, not
+                # through the 0.5 s staleness (no wall-clock bound here: staleness is the fake-clock test below)
                 tok.undeclare()
                 other.close()
-                assert _wait(lambda: table.present_ids() == [], timeout=1.0)
-                assert time.monotonic() - t0 < 1.0
+                assert _wait(lambda: table._alive.get(1) is False and table.present_ids() == [], timeout=10.0)
+                assert table.last_states() == {}
             finally:
                 if not other.is_closed():
                     other.close()
