@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import signal
+import subprocess
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
+from pathlib import Path
 
 from flycam_sitl.testing.process import spawn_cli
 
-__all__ = ["spawn_cli", "wait_for"]
+__all__ = ["pids_with", "spawn_cli", "stop_all", "wait_for"]
 
 
 def wait_for(pred: Callable[[], object], timeout: float, period: float = 0.02) -> bool:
@@ -18,3 +21,31 @@ def wait_for(pred: Callable[[], object], timeout: float, period: float = 0.02) -
             return True
         time.sleep(period)
     return False
+
+
+def stop_all(procs: Iterable[subprocess.Popen[bytes]], timeout: float = 10.0) -> None:
+    """SIGTERM every process still running (in the given order, all before waiting), then wait ``timeout`` s for
+    each and SIGKILL the ones that do not exit: a test's ``finally``."""
+    procs = list(procs)
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGTERM)
+    for p in procs:
+        try:
+            p.wait(timeout)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
+def pids_with(text: str) -> list[int]:
+    """Ids of the processes whose command line contains ``text`` (e.g. a test's output directory)."""
+    pids = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                if text in (d / "cmdline").read_bytes().decode(errors="replace"):
+                    pids.append(int(d.name))
+            except OSError:
+                continue
+    return pids

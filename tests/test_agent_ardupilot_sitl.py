@@ -10,14 +10,13 @@ from __future__ import annotations
 import math
 import signal
 import subprocess
-import threading
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 import zenoh
-from proc_helpers import spawn_cli, wait_for
+from gcs_watch import ModeWatch
+from proc_helpers import spawn_cli, stop_all, wait_for
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -33,48 +32,32 @@ MISSION = ROOT / "mission" / "fc6_straight.toml"
 FLEET = "aptest"
 AP_SYSID = 2  # vehicle 1 of "--autopilot px4,ardupilot"
 GUIDED, LOITER = 4, 5
-PX4_HOLD = (4 << 16) | (3 << 24)
 AGENT_SYSID = 250
 
 
-class ArduGcs:
-    """A GCS on the ArduPilot vehicle's GCS link (udpout; the vehicle answers the address we send from): switches
-    a stream group on so that parameters are answered (ArduPilot's rule), sets parameters, keeps the newest
-    heartbeat of every vehicle it hears."""
+class ArduGcs(ModeWatch):
+    """A GCS on the ArduPilot vehicle's GCS link: switches a stream group on so that parameters are answered
+    (ArduPilot's rule), sets parameters, keeps the newest heartbeat of every vehicle it hears."""
 
     def __init__(self, port: int) -> None:
-        self.m = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255)
-        self.modes: dict[int, int] = {}
         self.armed: dict[int, bool] = {}
         self.params: dict[str, float] = {}
         self.positions: list[tuple[float, float]] = []  # (time_boot s, horizontal speed m/s) of the ArduPilot one
-        self._lock = threading.Lock()
-        self._stop = False
-        self._t = threading.Thread(target=self._run, daemon=True)
-        self._t.start()
+        super().__init__([port], source_system=255)
+        self.m = self.conns[0]
 
-    def _run(self) -> None:
-        next_hb = 0.0
-        while not self._stop:
-            now = time.monotonic()
-            if now >= next_hb:
-                next_hb = now + 0.5
-                with self._lock:
-                    self.m.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 4)
-            msg = self.m.recv_match(blocking=True, timeout=0.02)
-            if msg is None or msg.get_srcComponent() != 1:
-                continue
-            if msg.get_type() == "HEARTBEAT":
-                self.modes[msg.get_srcSystem()] = int(msg.custom_mode)
-                self.armed[msg.get_srcSystem()] = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-            elif msg.get_type() == "LOCAL_POSITION_NED" and msg.get_srcSystem() == AP_SYSID:
-                self.positions.append((msg.time_boot_ms * 1e-3, math.hypot(msg.vx, msg.vy)))
-            elif msg.get_type() == "PARAM_VALUE":
-                self.params[str(msg.param_id).rstrip("\x00")] = float(msg.param_value)
+    def on_message(self, msg: mavlink.MAVLink_message) -> None:
+        super().on_message(msg)
+        if msg.get_type() == "HEARTBEAT":
+            self.armed[msg.get_srcSystem()] = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        elif msg.get_type() == "LOCAL_POSITION_NED" and msg.get_srcSystem() == AP_SYSID:
+            self.positions.append((msg.time_boot_ms * 1e-3, math.hypot(msg.vx, msg.vy)))
+        elif msg.get_type() == "PARAM_VALUE":
+            self.params[str(msg.param_id).rstrip("\x00")] = float(msg.param_value)
 
     def set_param(self, name: str, value: float) -> None:
         def echoed() -> bool:
-            with self._lock:
+            with self.lock:
                 self.m.mav.request_data_stream_send(AP_SYSID, 1, 12, 2, 1)  # EXTRA3 at 2 Hz: streams on
                 self.m.mav.param_set_send(AP_SYSID, 1, name.encode(), value, mavlink.MAV_PARAM_TYPE_REAL32)
             return wait_for(lambda: self.params.get(name) == value, 1.0)
@@ -82,17 +65,12 @@ class ArduGcs:
         assert wait_for(echoed, 20.0, period=0.0), f"{name} = {value} not echoed"
 
     def stream_positions(self) -> None:
-        with self._lock:
+        with self.lock:
             self.m.mav.command_long_send(AP_SYSID, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
                                          mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 1e5, 0, 0, 0, 0, 0)  # fmt: skip
 
     def speeds(self, t0: float, t1: float) -> list[float]:
         return [v for t, v in list(self.positions) if t0 <= t <= t1]
-
-    def close(self) -> None:
-        self._stop = True
-        self._t.join(2)
-        self.m.close()
 
 
 def _tlog(path: Path) -> list[mavlink.MAVLink_message]:
@@ -235,14 +213,7 @@ def test_one_agent_code_flies_px4_and_ardupilot(tmp_path: Path) -> None:
     finally:
         if gcs_client is not None:
             gcs_client.close()
-        for p in reversed(list(procs.values())):
-            if p.poll() is None:
-                p.send_signal(signal.SIGTERM)
-        for p in procs.values():
-            try:
-                p.wait(15)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        stop_all(reversed(list(procs.values())), timeout=15)
     alt = _check_ardupilot_tlog(_tlog(tmp_path / "tlogs" / "vehicle_002.tlog"))
     assert "take-off complete (landed state IN_AIR after TAKEOFF)" in (tmp_path / "agent1.log").read_text()
     px4 = [m for m in _tlog(tmp_path / "tlogs" / "vehicle_001.tlog") if m.get_srcSystem() == AGENT_SYSID]

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 import zenoh
-from proc_helpers import spawn_cli, wait_for
+from proc_helpers import spawn_cli, stop_all, wait_for
 
 from flycam_sitl.adapters.config.mission import load_mission
 from flycam_sitl.adapters.ports import free_udp_block
@@ -104,15 +104,7 @@ def test_hosted_and_standalone_agents_see_each_other_and_host_kill(tmp_path: Pat
                 assert "abandoned" not in text and "Traceback" not in text
                 assert wait_for(lambda: table.present_ids() == [2], 10.0), table.present_ids()
     finally:
-        for p in procs.values():
-            if p.poll() is None:
-                p.send_signal(signal.SIGTERM)
-        for p in procs.values():
-            try:
-                p.wait(10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        stop_all(procs.values())
 
 
 @pytest.mark.timeout(60)

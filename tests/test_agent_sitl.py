@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import zenoh
-from proc_helpers import spawn_cli, wait_for
-from pymavlink import mavutil
+from gcs_watch import OFFBOARD, RTL, ModeWatch
+from proc_helpers import spawn_cli, stop_all, wait_for
 
 from flycam_sitl.adapters.config.mission import load_mission
 from flycam_sitl.adapters.ports import free_udp_block
@@ -28,46 +28,6 @@ MISSION = ROOT / "mission" / "fc6_straight.toml"
 FLEET = "agenttest"
 N = 3
 SPEED = 2.0
-RTL = (4 << 16) | (5 << 24)  # PX4's offboard-loss failsafe without RC (COM_OBL_RC_ACT 0 falls back to Return)
-OFFBOARD = 6 << 16
-
-
-class ModeWatch:
-    """Talk to each vehicle's GCS link (plain pymavlink udpout; the vehicle answers the address we send from) and
-    keep every vehicle's newest custom_mode."""
-
-    def __init__(self, ports: list[int]) -> None:
-        self.conns = [mavutil.mavlink_connection(f"udpout:127.0.0.1:{p}", source_system=254) for p in ports]
-        self.modes: dict[int, int] = {}
-        self._stop = False
-        self._t = threading.Thread(target=self._run, daemon=True)
-        self._t.start()
-
-    def _run(self) -> None:
-        next_hb = 0.0
-        while not self._stop:
-            now = time.monotonic()
-            for c in self.conns:
-                if now >= next_hb:
-                    c.mav.heartbeat_send(6, 8, 0, 0, 4)  # a GCS heartbeat keeps us a remote of the link
-                msg = c.recv_match(type="HEARTBEAT", blocking=False)
-                while msg is not None:
-                    if msg.get_srcComponent() == 1:
-                        self.modes[msg.get_srcSystem()] = msg.custom_mode
-                    msg = c.recv_match(type="HEARTBEAT", blocking=False)
-            if now >= next_hb:
-                next_hb = now + 0.5
-            time.sleep(0.01)
-
-    def close(self) -> None:
-        self._stop = True
-        self._t.join(2)
-        for c in self.conns:
-            c.close()
-
-
-
-
 
 
 @pytest.mark.slow
@@ -154,15 +114,7 @@ def test_agents_fly_a_separate_sitl_and_survive_failures(tmp_path: Path) -> None
     finally:
         if watch_modes is not None:
             watch_modes.close()
-        for p in procs.values():
-            if p.poll() is None:
-                p.send_signal(signal.SIGTERM)
-        for p in procs.values():
-            try:
-                p.wait(10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        stop_all(procs.values())
 
 
 @pytest.mark.slow

@@ -15,6 +15,8 @@ from typing import IO
 
 import numpy as np
 import pytest
+from gcs_watch import OFFBOARD, ModeWatch
+from proc_helpers import pids_with, spawn_cli, stop_all, wait_for
 from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.adapters.mavlink.modes import FlightMode, base_mode
@@ -105,18 +107,6 @@ def test_modes_after_a_loss_come_from_the_vehicle_tlog(tmp_path: Path) -> None:
 
 
 # ------------------------------------------------------------------------------------------------ full stack
-def _pids_with(text: str) -> list[int]:
-    pids = []
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                if text in (d / "cmdline").read_bytes().decode(errors="replace"):
-                    pids.append(int(d.name))
-            except OSError:
-                continue
-    return pids
-
-
 def fly_until_mission(out: Path, *args: str) -> tuple[subprocess.Popen[bytes], Path]:
     """Start ``fly`` (speed 2) and return once it prints mission progress (the target started)."""
     stdout = out.with_suffix(".out")
@@ -131,7 +121,7 @@ def fly_until_mission(out: Path, *args: str) -> tuple[subprocess.Popen[bytes], P
 
 
 def kill_agent(out: Path, name: str = "agent_2") -> None:
-    pids = _pids_with(str(out / "agents" / f"{name}.toml"))
+    pids = pids_with(str(out / "agents" / f"{name}.toml"))
     assert len(pids) == 1, pids
     os.kill(pids[0], signal.SIGKILL)
 
@@ -167,7 +157,7 @@ def test_fly_flies_on_when_an_agent_is_killed(tmp_path: Path) -> None:
         assert z["x"].shape[1:] == (6, 3) and z["t"][-1] >= 11.9 and z["goal_error"].shape == (len(z["t"]), 6)
     for name in ("distance_to_goal.png", "views.png"):
         assert (out / name).stat().st_size > 10_000
-    assert _pids_with(str(out)) == []
+    assert pids_with(str(out)) == []
 
 
 @pytest.mark.slow
@@ -247,8 +237,6 @@ def test_agent_rides_out_a_link_drop_a_target_restart_and_a_router_restart(tmp_p
     import contextlib
 
     import zenoh
-    from proc_helpers import spawn_cli, wait_for
-    from test_agent_sitl import OFFBOARD, ModeWatch
 
     from flycam_sitl.adapters.config.mission import load_mission
     from flycam_sitl.adapters.ports import free_udp_block
@@ -335,20 +323,10 @@ def test_agent_rides_out_a_link_drop_a_target_restart_and_a_router_restart(tmp_p
         relay.close()
         if modes is not None:
             modes.close()
-        for p in procs.values():
-            if p.poll() is None:
-                p.send_signal(signal.SIGTERM)
-        for p in procs.values():
-            try:
-                p.wait(10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        stop_all(procs.values())
 
 
 def test_crew_reports_each_death_once_and_restarts_into_the_same_log(tmp_path: Path) -> None:
-    from proc_helpers import wait_for
-
     from flycam_sitl.apps.mission_run.children import Child, Crew
 
     crew = Crew()

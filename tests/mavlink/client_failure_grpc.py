@@ -4,10 +4,9 @@ line. Run as a subprocess by test_px4_manual_clients.py: ``python client_failure
 
 from __future__ import annotations
 
-import asyncio
-import json
 import sys
 
+from grpc_client import autopilot, print_result
 from mavsdk_grpc import System
 from mavsdk_grpc.failure import FailureError, FailureType, FailureUnit
 
@@ -22,15 +21,7 @@ async def inject(drone: System, unit: FailureUnit, ftype: FailureType, instance:
 
 async def fly(udp: int, grpc_port: int) -> dict[str, object]:
     out: dict[str, object] = {}
-    drone = System(port=grpc_port)
-    await drone.connect(system_address=f"udpin://0.0.0.0:{udp}")
-    try:
-        async for st in drone.core.connection_state():
-            if st.is_connected:
-                break
-        async for h in drone.telemetry.health():
-            if h.is_global_position_ok and h.is_armable:
-                break
+    async with autopilot(udp, grpc_port, home=False) as (drone, _):
         await drone.param.set_param_int("SYS_FAILURE_EN", 1)
         out["no_motor_9"] = await inject(drone, FailureUnit.SYSTEM_MOTOR, FailureType.OFF, 9)
         await drone.action.arm()
@@ -47,11 +38,8 @@ async def fly(udp: int, grpc_port: int) -> dict[str, object]:
         async for armed in drone.telemetry.armed():
             out["armed"] = armed
             break
-    finally:
-        drone._stop_mavsdk_server()
     return out
 
 
 if __name__ == "__main__":
-    result = asyncio.run(asyncio.wait_for(fly(int(sys.argv[1]), int(sys.argv[2])), 90))
-    print(json.dumps(result), flush=True)
+    print_result(fly(int(sys.argv[1]), int(sys.argv[2])), 90)

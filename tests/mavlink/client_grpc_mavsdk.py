@@ -5,33 +5,18 @@ Run as a subprocess by test_sitl_clients.py: ``python client_grpc_mavsdk.py UDP_
 
 from __future__ import annotations
 
-import asyncio
-import json
 import math
 import sys
 
-from mavsdk_grpc import System
+from grpc_client import autopilot, disarmed, first, mode_containing, print_result
 from mavsdk_grpc.offboard import PositionNedYaw, VelocityNedYaw
-
-
-async def first(gen):  # type: ignore[no-untyped-def]
-    async for x in gen:
-        return x
 
 
 async def fly(udp: int, grpc_port: int) -> dict[str, object]:
     out: dict[str, object] = {}
-    drone = System(port=grpc_port)
-    await drone.connect(system_address=f"udpin://0.0.0.0:{udp}")
-    try:
-        async for st in drone.core.connection_state():
-            if st.is_connected:
-                break
-        async for h in drone.telemetry.health():
-            if h.is_global_position_ok and h.is_home_position_ok and h.is_armable:
-                out["health"] = [h.is_gyrometer_calibration_ok, h.is_accelerometer_calibration_ok,
-                                 h.is_magnetometer_calibration_ok, h.is_local_position_ok]
-                break
+    async with autopilot(udp, grpc_port) as (drone, h):
+        out["health"] = [h.is_gyrometer_calibration_ok, h.is_accelerometer_calibration_ok,
+                         h.is_magnetometer_calibration_ok, h.is_local_position_ok]
         out["uid"] = (await drone.info.get_identification()).hardware_uid
         await drone.action.arm()
         await drone.action.takeoff()
@@ -51,36 +36,21 @@ async def fly(udp: int, grpc_port: int) -> dict[str, object]:
         async for att in drone.telemetry.attitude_euler():
             if abs(att.yaw_deg - 90.0) < 3.0:
                 break
-        async for fm in drone.telemetry.flight_mode():
-            if "OFFBOARD" in fm.name:
-                out["offboard_mode"] = fm.name
-                break
+        out["offboard_mode"] = await mode_containing(drone, "OFFBOARD")
         await drone.offboard.set_velocity_ned(VelocityNedYaw(0.0, 1.0, 0.0, 90.0))
         async for pv in drone.telemetry.position_velocity_ned():
             if abs(pv.velocity.east_m_s - 1.0) < 0.05:
                 out["velocity_east"] = pv.velocity.east_m_s
                 break
         await drone.offboard.stop()
-        async for fm in drone.telemetry.flight_mode():
-            if "HOLD" in fm.name:
-                out["after_stop"] = fm.name
-                break
+        out["after_stop"] = await mode_containing(drone, "HOLD")
         await drone.action.land()
-        async for armed in drone.telemetry.armed():
-            if not armed:
-                break
+        await disarmed(drone)
         pv = await first(drone.telemetry.position_velocity_ned())
         out["final_down"] = pv.position.down_m
         out["landed_state"] = (await first(drone.telemetry.landed_state())).name
-    finally:
-        drone._stop_mavsdk_server()
     return out
 
 
-def main() -> None:
-    out = asyncio.run(asyncio.wait_for(fly(int(sys.argv[1]), int(sys.argv[2])), 90))
-    print(json.dumps(out), flush=True)
-
-
 if __name__ == "__main__":
-    main()
+    print_result(fly(int(sys.argv[1]), int(sys.argv[2])), 90)

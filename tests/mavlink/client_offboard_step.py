@@ -41,32 +41,26 @@ def native(udp: int) -> dict[str, object]:
 
 
 async def grpc(udp: int, grpc_port: int) -> dict[str, object]:
-    from mavsdk_grpc import System
+    from grpc_client import autopilot, first
     from mavsdk_grpc.offboard import PositionNedYaw
 
-    drone = System(port=grpc_port)
-    await drone.connect(system_address=f"udpin://0.0.0.0:{udp}")
-    async for h in drone.telemetry.health():
-        if h.is_armable and h.is_global_position_ok:
-            break
-    await drone.action.set_takeoff_altitude(ALT)
-    await drone.action.arm()
-    await drone.action.takeoff()
-    async for pv in drone.telemetry.position_velocity_ned():
-        if pv.position.down_m < -(ALT - 0.3):
-            break
-    await drone.offboard.set_position_ned(PositionNedYaw(0.0, 0.0, -ALT, 0.0))
-    await drone.offboard.start()
-    await drone.offboard.set_position_ned(PositionNedYaw(STEP_N, 0.0, -ALT, 0.0))
-    t0 = time.monotonic()
-    north = 0.0
-    async for pv in drone.telemetry.position_velocity_ned():
-        north = pv.position.north_m
-        if abs(north - STEP_N) <= 0.5 or time.monotonic() - t0 > 60:
-            break
-    async for fm in drone.telemetry.flight_mode():
-        return {"north": north, "mode": fm.name}
-    return {"north": north}
+    async with autopilot(udp, grpc_port, home=False) as (drone, _):
+        await drone.action.set_takeoff_altitude(ALT)
+        await drone.action.arm()
+        await drone.action.takeoff()
+        async for pv in drone.telemetry.position_velocity_ned():
+            if pv.position.down_m < -(ALT - 0.3):
+                break
+        await drone.offboard.set_position_ned(PositionNedYaw(0.0, 0.0, -ALT, 0.0))
+        await drone.offboard.start()
+        await drone.offboard.set_position_ned(PositionNedYaw(STEP_N, 0.0, -ALT, 0.0))
+        t0 = time.monotonic()
+        north = 0.0
+        async for pv in drone.telemetry.position_velocity_ned():
+            north = pv.position.north_m
+            if abs(north - STEP_N) <= 0.5 or time.monotonic() - t0 > 60:
+                break
+        return {"north": north, "mode": (await first(drone.telemetry.flight_mode())).name}
 
 
 def main() -> None:

@@ -7,34 +7,20 @@ Same flow as client_orbit_follow_native.py (MAVSDK-Python's do_orbit and follow_
 from __future__ import annotations
 
 import asyncio
-import json
 import math
 import sys
 import time
 
-from mavsdk_grpc import System
+from grpc_client import autopilot, disarmed, first, print_result
 from mavsdk_grpc.action import OrbitYawBehavior
 from mavsdk_grpc.follow_me import Config, TargetLocation
 
 M_PER_DEG = 111_195.0
 
 
-async def first(gen):  # type: ignore[no-untyped-def]
-    async for x in gen:
-        return x
-
-
 async def fly(udp: int, grpc_port: int, speed: float) -> dict[str, object]:
     out: dict[str, object] = {}
-    drone = System(port=grpc_port)
-    await drone.connect(system_address=f"udpin://0.0.0.0:{udp}")
-    try:
-        async for st in drone.core.connection_state():
-            if st.is_connected:
-                break
-        async for h in drone.telemetry.health():
-            if h.is_global_position_ok and h.is_home_position_ok and h.is_armable:
-                break
+    async with autopilot(udp, grpc_port) as (drone, _):
         home = await first(drone.telemetry.home())
         lat0, lon0, alt0 = home.latitude_deg, home.longitude_deg, home.absolute_altitude_m
         await drone.follow_me.set_config(Config(8.0, 5.0, 0.1, Config.FollowAltitudeMode.CONSTANT, 5.0, 180.0))
@@ -72,19 +58,10 @@ async def fly(udp: int, grpc_port: int, speed: float) -> dict[str, object]:
         out["follow_mode"] = (await first(drone.telemetry.flight_mode())).name
         await drone.follow_me.stop()
         await drone.action.land()
-        async for armed in drone.telemetry.armed():
-            if not armed:
-                break
+        await disarmed(drone)
         out["final_down"] = (await first(drone.telemetry.position_velocity_ned())).position.down_m
-    finally:
-        drone._stop_mavsdk_server()
     return out
 
 
-def main() -> None:
-    out = asyncio.run(asyncio.wait_for(fly(int(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3])), 180))
-    print(json.dumps(out), flush=True)
-
-
 if __name__ == "__main__":
-    main()
+    print_result(fly(int(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3])), 180)

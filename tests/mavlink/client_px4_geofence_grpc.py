@@ -9,19 +9,14 @@ default), see PX4's STATUSTEXT, clear, download again.
 from __future__ import annotations
 
 import asyncio
-import json
 import math
 import sys
 
+from grpc_client import autopilot, first, print_result
 from mavsdk_grpc import System
 from mavsdk_grpc.geofence import Circle, FenceType, GeofenceData, Point, Polygon
 
 M_PER_DEG = 111_195.0
-
-
-async def first(gen):  # type: ignore[no-untyped-def]
-    async for x in gen:
-        return x
 
 
 async def texts(drone: System, seen: list[str]) -> None:
@@ -31,16 +26,8 @@ async def texts(drone: System, seen: list[str]) -> None:
 
 async def run(udp: int, grpc_port: int) -> dict[str, object]:
     out: dict[str, object] = {}
-    drone = System(port=grpc_port)
-    await drone.connect(system_address=f"udpin://0.0.0.0:{udp}")
     seen: list[str] = []
-    try:
-        async for st in drone.core.connection_state():
-            if st.is_connected:
-                break
-        async for h in drone.telemetry.health():
-            if h.is_global_position_ok and h.is_home_position_ok and h.is_armable:
-                break
+    async with autopilot(udp, grpc_port) as (drone, _):
         listener = asyncio.ensure_future(texts(drone, seen))
         home = await first(drone.telemetry.home())
         lat, lon = home.latitude_deg, home.longitude_deg
@@ -73,10 +60,8 @@ async def run(udp: int, grpc_port: int) -> dict[str, object]:
         after = await drone.geofence.download_geofence()
         out["after_clear"] = [len(after.polygons), len(after.circles)]
         listener.cancel()
-    finally:
-        drone._stop_mavsdk_server()
     return out
 
 
 if __name__ == "__main__":
-    print(json.dumps(asyncio.run(run(int(sys.argv[1]), int(sys.argv[2])))), flush=True)
+    print_result(run(int(sys.argv[1]), int(sys.argv[2])), 150)

@@ -4,20 +4,14 @@ JSON line. Run as a subprocess by test_px4_mission_clients.py: ``python client_p
 from __future__ import annotations
 
 import asyncio
-import json
 import math
 import sys
 
-from mavsdk_grpc import System
+from grpc_client import autopilot, disarmed, first, mode_containing, print_result
 from mavsdk_grpc.mission import MissionItem, MissionPlan
 from mavsdk_grpc.mission_raw import MissionItem as RawItem
 
 M_PER_DEG = 111_195.0
-
-
-async def first(gen):  # type: ignore[no-untyped-def]
-    async for x in gen:
-        return x
 
 
 def item(lat0: float, lon0: float, north: float, east: float, alt: float) -> MissionItem:
@@ -29,15 +23,7 @@ def item(lat0: float, lon0: float, north: float, east: float, alt: float) -> Mis
 
 async def fly(udp: int, grpc_port: int) -> dict[str, object]:
     out: dict[str, object] = {}
-    drone = System(port=grpc_port)
-    await drone.connect(system_address=f"udpin://0.0.0.0:{udp}")
-    try:
-        async for st in drone.core.connection_state():
-            if st.is_connected:
-                break
-        async for h in drone.telemetry.health():
-            if h.is_global_position_ok and h.is_home_position_ok and h.is_armable:
-                break
+    async with autopilot(udp, grpc_port) as (drone, _):
         home = await first(drone.telemetry.home())
         lat0, lon0 = home.latitude_deg, home.longitude_deg
         plan = MissionPlan([item(lat0, lon0, 10.0, 0.0, 5.0), item(lat0, lon0, 10.0, 10.0, 5.0)])
@@ -51,10 +37,7 @@ async def fly(udp: int, grpc_port: int) -> dict[str, object]:
             if p.current >= 1:
                 break
         await drone.mission.pause_mission()
-        async for fm in drone.telemetry.flight_mode():
-            if "HOLD" in fm.name:
-                out["paused_mode"] = fm.name
-                break
+        out["paused_mode"] = await mode_containing(drone, "HOLD")
         await asyncio.sleep(1.0)
         await drone.mission.start_mission()
         async for p in drone.mission.mission_progress():
@@ -62,9 +45,7 @@ async def fly(udp: int, grpc_port: int) -> dict[str, object]:
                 out["progress"] = [p.current, p.total]
                 break
         out["finished"] = await drone.mission.is_mission_finished()
-        async for armed in drone.telemetry.armed():
-            if not armed:
-                break
+        await disarmed(drone)
         pv = await first(drone.telemetry.position_velocity_ned())
         out["final_home_distance"] = math.hypot(pv.position.north_m, pv.position.east_m)
         await drone.mission.clear_mission()
@@ -80,20 +61,11 @@ async def fly(udp: int, grpc_port: int) -> dict[str, object]:
         async for p in drone.mission_raw.mission_progress():
             if p.current >= 2:
                 break
-        async for armed in drone.telemetry.armed():
-            if not armed:
-                break
+        await disarmed(drone)
         pv = await first(drone.telemetry.position_velocity_ned())
         out["raw_final"] = [pv.position.north_m, pv.position.east_m, pv.position.down_m]
-    finally:
-        drone._stop_mavsdk_server()
     return out
 
 
-def main() -> None:
-    out = asyncio.run(asyncio.wait_for(fly(int(sys.argv[1]), int(sys.argv[2])), 180))
-    print(json.dumps(out), flush=True)
-
-
 if __name__ == "__main__":
-    main()
+    print_result(fly(int(sys.argv[1]), int(sys.argv[2])), 180)

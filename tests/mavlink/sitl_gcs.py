@@ -139,6 +139,29 @@ class MockGCS:
     def send_raw(self, sysid: int, data: bytes) -> None:
         self.sock.sendto(data, self.addr[sysid])
 
+    def upload_items(self, sysid: int, items: list[Any], mission_type: int = 0, timeout: float = 10.0) -> int:
+        """The MAVLink mission protocol's upload of ``items`` (MISSION_ITEM_INT) of ``mission_type``: MISSION_COUNT,
+        answer every MISSION_REQUEST_INT (each of that type); the MISSION_ACK result."""
+        self.keep |= {"MISSION_REQUEST_INT", "MISSION_ACK"}
+        with self._lock:
+            self.messages.clear()
+        self.send(sysid, mavlink.MAVLink_mission_count_message(sysid, 1, len(items), mission_type))
+        sent: set[int] = set()
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            with self._lock:
+                msgs = list(self.messages)
+            for m in msgs:
+                if m.get_type() == "MISSION_ACK":
+                    assert m.mission_type == mission_type, m
+                    return int(m.type)
+                if m.get_type() == "MISSION_REQUEST_INT" and m.seq not in sent:
+                    assert m.mission_type == mission_type, m
+                    sent.add(m.seq)
+                    self.send(sysid, items[m.seq])
+            time.sleep(0.01)
+        raise AssertionError(f"upload of {len(items)} items (mission type {mission_type}) timed out")
+
     def command(self, sysid: int, cmd: int, *params: float, timeout: float = 2.0, target: int | None = None) -> int:
         p = list(params) + [0.0] * (7 - len(params))
         with self._lock:

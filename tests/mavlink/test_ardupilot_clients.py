@@ -3,52 +3,28 @@
 from __future__ import annotations
 
 import math
-import os
 import random
 import subprocess
 import sys
-import threading
 import time
 
 import numpy as np
 import pytest
+from clients import mavproxy_param_fetch, vehicles
 from pymavlink.dialects.v20 import common as mavlink
 from sitl_gcs import fleet_ports
 from test_ardupilot import GUIDED, POS_MASK, APClient
 from test_ardupilot import ardupilot as ardupilot  # noqa: F401 (the fixture)
 from test_sitl_protocol import _hostile_datagrams
 
-from flycam_sitl.apps.sitl import Fleet, FleetConfig
 from flycam_sitl.apps.sitl.process import wait_until
 
 
 @pytest.mark.slow
 def test_mavproxy_requests_streams_and_loads_all_parameters(tmp_path):
-    ports = fleet_ports(1)
-    with Fleet(FleetConfig(vehicles=1, autopilot=("ardupilot",), **ports)) as fleet:
-        cmd = ["mavproxy.py", f"--master=udpin:127.0.0.1:{ports['base_port']}", "--non-interactive",
-               f"--state-basedir={tmp_path}", "--cmd=param fetch"]  # fmt: skip
+    with vehicles(1, speed=1.0, autopilot=("ardupilot",)) as (fleet, port):
         n = len(fleet.vehicles[0].params.specs)
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
-        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path,
-                                stdin=subprocess.DEVNULL, env=env)  # fmt: skip
-        lines: list[str] = []
-        timer = threading.Timer(60.0, proc.kill)
-        timer.start()
-        try:
-            assert proc.stdout is not None
-            for line in proc.stdout:
-                lines.append(line)
-                if "parameters" in line and "Received" in line:
-                    break
-        finally:
-            timer.cancel()
-            proc.terminate()
-            try:
-                proc.wait(10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-        text = "".join(lines)
+        text = mavproxy_param_fetch(port, tmp_path)
         assert f"Received {n} parameters" in text, text[-3000:]
         assert "STABILIZE" in text  # MAVProxy names the mode from the Copter mode number
         # MAVProxy asked for its streams with REQUEST_DATA_STREAM (SR0_ parameters set), as it does with ArduCopter

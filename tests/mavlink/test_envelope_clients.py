@@ -5,11 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from sitl_gcs import fleet_ports
+from clients import free_tcp_port, run_client, vehicles
 from test_envelope_sitl import Recorder
-from test_sitl_clients import _free_tcp, _run_client
-
-from flycam_sitl.apps.sitl import Fleet, FleetConfig
 
 pytestmark = pytest.mark.slow
 ALT = 10.0
@@ -17,12 +14,11 @@ ALT = 10.0
 
 @pytest.mark.parametrize("flavour", ["native", "grpc"])
 def test_mavsdk_50m_offboard_step_stays_in_px4s_envelope(flavour: str) -> None:
-    ports = fleet_ports(1)
-    with Fleet(FleetConfig(vehicles=1, speed=2.0, **ports)) as fleet:
+    with vehicles(speed=2.0) as (fleet, port):
         rec = Recorder()
         fleet.add_observer(rec)
-        extra = [str(_free_tcp())] if flavour == "grpc" else []
-        r = _run_client(["client_offboard_step.py", flavour, str(ports["base_port"]), *extra], timeout=180)
+        extra = [free_tcp_port()] if flavour == "grpc" else []
+        r = run_client("client_offboard_step.py", flavour, port, *extra, timeout=180)
         assert abs(r["north"] - 50.0) <= 0.5 and "OFFBOARD" in str(r["mode"])
         t, x, v, tilt = rec.since(0.0)
     flying = x[:, 0] > 0.5  # from the start of the step

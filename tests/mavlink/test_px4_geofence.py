@@ -38,26 +38,8 @@ def square(v: Any, first: int, cmd: int, n0: float, e0: float, half: float) -> l
 
 
 def upload_fence(gcs: MockGCS, sysid: int, items: list[Any]) -> int:
-    """MISSION_COUNT (type FENCE), answer every MISSION_REQUEST_INT; the MISSION_ACK result."""
-    gcs.keep |= {"MISSION_REQUEST_INT", "MISSION_ACK"}
-    with gcs._lock:
-        gcs.messages.clear()
-    gcs.send(sysid, mavlink.MAVLink_mission_count_message(sysid, 1, len(items), FENCE))
-    sent: set[int] = set()
-    deadline = time.monotonic() + 10
-    while time.monotonic() < deadline:
-        with gcs._lock:
-            msgs = list(gcs.messages)
-        for m in msgs:
-            if m.get_type() == "MISSION_ACK":
-                assert m.mission_type == FENCE
-                return int(m.type)
-            if m.get_type() == "MISSION_REQUEST_INT" and m.seq not in sent:
-                assert m.mission_type == FENCE
-                sent.add(m.seq)
-                gcs.send(sysid, items[m.seq])
-        time.sleep(0.01)
-    raise AssertionError("fence upload timed out")
+    """Upload a fence; the MISSION_ACK result."""
+    return gcs.upload_items(sysid, items, FENCE)
 
 
 def set_param(gcs: MockGCS, fleet: Any, name: str, value: float) -> None:

@@ -4,19 +4,16 @@ clients)."""
 from __future__ import annotations
 
 import pytest
-from sitl_gcs import fleet_ports
-from test_sitl_clients import _free_tcp, _run_client
+from clients import free_tcp_port, run_client, vehicles
 
 from flycam_sitl.adapters.mavlink.fence import FENCE
-from flycam_sitl.apps.sitl import Fleet, FleetConfig
 
 pytestmark = pytest.mark.slow
 
 
 def test_native_mavsdk_geofence_upload_download_clear():
-    ports = fleet_ports(1)
-    with Fleet(FleetConfig(vehicles=1, speed=2.0, **ports)) as fleet:
-        r = _run_client(["client_px4_geofence_native.py", str(ports["base_port"])])
+    with vehicles(speed=2.0) as (fleet, port):
+        r = run_client("client_px4_geofence_native.py", port)
         assert r["downloaded"] == [1, 1, 4] and abs(r["circle_radius"] - 5.0) < 1e-6
         assert r["bad_upload"] != "accepted" and r["after_bad"] == 1  # a 2-vertex polygon: MISSION_ACK error
         assert r["after_clear"] == [0, 0]
@@ -24,9 +21,8 @@ def test_native_mavsdk_geofence_upload_download_clear():
 
 
 def test_grpc_mavsdk_geofence_flow_holds_at_the_fence():
-    ports = fleet_ports(1)
-    with Fleet(FleetConfig(vehicles=1, speed=2.0, **ports)) as fleet:
-        r = _run_client(["client_px4_geofence_grpc.py", str(ports["base_port"]), str(_free_tcp())], timeout=180)
+    with vehicles(speed=2.0) as (fleet, port):
+        r = run_client("client_px4_geofence_grpc.py", port, free_tcp_port(), timeout=180)
         assert r["downloaded"] == [1, 1, 4]
         assert "Geofence violation" in r["texts"] and "Failsafe activated: geofence breach, hold" in r["texts"]
         # the polygon ends 7.4 m east of home; Hold brakes from 5 m/s in about 6 m (PX4: v^2/2a + va/2j), short of 20 m
@@ -36,13 +32,11 @@ def test_grpc_mavsdk_geofence_flow_holds_at_the_fence():
 
 
 def test_native_mavsdk_log_download_with_and_without_tlog(tmp_path):
-    ports = fleet_ports(1)
-    with Fleet(FleetConfig(vehicles=1, speed=2.0, **ports)):
-        r = _run_client(["client_px4_logs_native.py", str(ports["base_port"]), str(tmp_path)])
+    with vehicles(speed=2.0) as (_, port):
+        r = run_client("client_px4_logs_native.py", port, tmp_path)
         assert "NO_LOGFILES" in r["error"]  # LOG_ENTRY num_logs 0 answered (no answer would be TIMEOUT)
-    ports = fleet_ports(1)
-    with Fleet(FleetConfig(vehicles=1, speed=2.0, tlog_dir=tmp_path / "tlogs", **ports)):
-        r = _run_client(["client_px4_logs_native.py", str(ports["base_port"]), str(tmp_path)])
+    with vehicles(speed=2.0, tlog_dir=tmp_path / "tlogs") as (_, port):
+        r = run_client("client_px4_logs_native.py", port, tmp_path)
         ((log_id, size),) = r["entries"]
         assert log_id == 0 and size > 1000 and r["results"] == ["SUCCESS"]
         got = (tmp_path / "log-0.bin").read_bytes()

@@ -25,25 +25,8 @@ def item(v: Any, seq: int, cmd: int, north: float = 0.0, east: float = 0.0, alt:
 
 
 def upload(gcs: MockGCS, sysid: int, items: list[Any]) -> None:
-    """MISSION_COUNT, answer every MISSION_REQUEST_INT, wait for MISSION_ACK ACCEPTED."""
-    gcs.keep |= {"MISSION_REQUEST_INT", "MISSION_ACK"}
-    with gcs._lock:
-        gcs.messages.clear()
-    gcs.send(sysid, mavlink.MAVLink_mission_count_message(sysid, 1, len(items), 0))
-    sent: set[int] = set()
-    deadline = time.monotonic() + 10
-    while time.monotonic() < deadline:
-        with gcs._lock:
-            msgs = list(gcs.messages)
-        for m in msgs:
-            if m.get_type() == "MISSION_ACK":
-                assert m.type == 0, m
-                return
-            if m.get_type() == "MISSION_REQUEST_INT" and m.seq not in sent:
-                sent.add(m.seq)
-                gcs.send(sysid, items[m.seq])
-        time.sleep(0.01)
-    raise AssertionError("mission upload timed out")
+    """Upload a mission; MISSION_ACK ACCEPTED."""
+    assert gcs.upload_items(sysid, items) == mavlink.MAV_MISSION_ACCEPTED
 
 
 def reached(gcs: MockGCS) -> list[int]:

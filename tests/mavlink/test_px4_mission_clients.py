@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import pytest
-from sitl_gcs import fleet_ports
-from test_sitl_clients import _free_tcp, _run_client
+from clients import free_tcp_port, run_client, vehicles
 
-from flycam_sitl.apps.sitl import Fleet, FleetConfig
+from flycam_sitl.apps.sitl import Fleet
 
 pytestmark = pytest.mark.slow
 
@@ -23,18 +22,16 @@ def _check(r: dict, fleet: Fleet, n_items: int) -> None:  # type: ignore[type-ar
 
 
 def test_native_mavsdk_mission_and_mission_raw():
-    ports = fleet_ports(1)
-    with Fleet(FleetConfig(vehicles=1, speed=3.0, **ports)) as fleet:
-        r = _run_client(["client_px4_mission_native.py", str(ports["base_port"])], timeout=240)
+    with vehicles(speed=3.0) as (fleet, port):
+        r = run_client("client_px4_mission_native.py", port, timeout=240)
         assert r["after_clear"] == 0
         _check(r, fleet, 3)
         assert abs(r["raw_final"][1] - 8.0) < 1.0
 
 
 def test_grpc_mavsdk_mission_and_mission_raw():
-    ports = fleet_ports(1)
-    with Fleet(FleetConfig(vehicles=1, speed=3.0, **ports)) as fleet:
-        r = _run_client(["client_px4_mission_grpc.py", str(ports["base_port"]), str(_free_tcp())], timeout=240)
+    with vehicles(speed=3.0) as (fleet, port):
+        r = run_client("client_px4_mission_grpc.py", port, free_tcp_port(), timeout=240)
         assert r["finished"] is True
         _check(r, fleet, 2)
         assert abs(r["raw_final"][1] - 6.0) < 1.0

@@ -4,10 +4,9 @@ MAVSDK-Python's do_orbit and follow_me examples."""
 from __future__ import annotations
 
 import pytest
-from sitl_gcs import fleet_ports
-from test_sitl_clients import _free_tcp, _run_client
+from clients import free_tcp_port, run_client, vehicles
 
-from flycam_sitl.apps.sitl import Fleet, FleetConfig
+from flycam_sitl.apps.sitl import Fleet
 
 pytestmark = pytest.mark.slow
 SPEED = 2.0
@@ -26,15 +25,12 @@ def _check(r: dict, fleet: Fleet) -> None:  # type: ignore[type-arg]
 
 
 def test_native_mavsdk_orbit_and_follow_me():
-    ports = fleet_ports(1)
-    with Fleet(FleetConfig(vehicles=1, speed=SPEED, **ports)) as fleet:
-        r = _run_client(["client_orbit_follow_native.py", str(ports["base_port"]), str(SPEED)], timeout=180)
+    with vehicles(speed=SPEED) as (fleet, port):
+        r = run_client("client_orbit_follow_native.py", port, SPEED, timeout=180)
         _check(r, fleet)
 
 
 def test_grpc_mavsdk_orbit_and_follow_me():
-    ports = fleet_ports(1)
-    with Fleet(FleetConfig(vehicles=1, speed=SPEED, **ports)) as fleet:
-        r = _run_client(["client_orbit_follow_grpc.py", str(ports["base_port"]), str(_free_tcp()), str(SPEED)],
-                        timeout=200)  # fmt: skip
+    with vehicles(speed=SPEED) as (fleet, port):
+        r = run_client("client_orbit_follow_grpc.py", port, free_tcp_port(), SPEED, timeout=200)
         _check(r, fleet)
