@@ -19,8 +19,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _fly(mission: Path, out: Path, *extra: str) -> dict[str, object]:
+    # --speed 2 as every other fly test: the faults are in sim time (gusts, noise) or per datagram (loss)
     proc = subprocess.run([sys.executable, "-m", "flycam_sitl", "fly", str(mission), "--out", str(out), "--quiet",
-                           *extra], capture_output=True, text=True, timeout=400)  # fmt: skip
+                           "--speed", "2", *extra], capture_output=True, text=True, timeout=400)  # fmt: skip
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     metrics: dict[str, object] = json.loads((out / "metrics.json").read_text())
     return metrics
