@@ -197,8 +197,9 @@ def test_fly_view_shows_the_target_slots_and_formation_errors(tmp_path: Path) ->
     port = free_tcp_port()
     log = tmp_path / "fly.log"
     root = Path(__file__).resolve().parents[1]
+    # the take-off at x2; the mission as long in wall time as before (8 s) for the page to be read
     proc = spawn_cli(["fly", str(root / "mission" / "fc6_straight.toml"), "--out", str(tmp_path / "out"),
-                      "--duration", "8", "--view", str(port)], log)  # fmt: skip
+                      "--duration", "16", "--speed", "2", "--view", str(port)], log)  # fmt: skip
     try:
         assert wait_for(lambda: "mission t=" in log.read_text(errors="replace"), 180), log.read_text()[-2000:]
         with Browser(f"http://127.0.0.1:{port}/") as b:
