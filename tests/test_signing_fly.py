@@ -1,6 +1,6 @@
-"""MAVLink 2 signing end to end (issue 11, section 2): ``fly --signing-key FILE`` signs every vehicle link, agent and
-the target's clock link and still reaches the formation; on a signed fleet a pymavlink client with the key commands
-a vehicle, one without (pymavlink or native MAVSDK) gets no answer, and the fleet counts the frames it refused."""
+"""MAVLink 2 signing end to end (issue 11, section 2): on a signed fleet a pymavlink client with the key commands
+a vehicle, one without (pymavlink or native MAVSDK) gets no answer, and the fleet counts the frames it refused.
+``fly --signing-key FILE`` signing every link and still reaching the formation is tests/test_fly_variants.py's."""
 
 from __future__ import annotations
 
@@ -110,21 +110,3 @@ def test_native_mavsdk_without_the_key_gets_no_answer(sitl: Any, gcs: Any, tmp_p
     signed = gcs(fleet, signing_key=key)
     signed.wait_heartbeat(fleet.sysid(0), 10.0)
     assert not signed.armed(fleet.sysid(0))
-
-
-@pytest.mark.slow
-@pytest.mark.timeout(240)
-def test_fly_with_a_signing_key_reaches_the_formation(tmp_path: Path) -> None:
-    path, _key_bytes = _key(tmp_path)
-    out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "flycam_sitl", "fly", str(MISSION), "--out", str(out), "--speed", "2",
-                           "--duration", "25", "--quiet", "--signing-key", str(path)],
-                          capture_output=True, text=True, timeout=220)  # fmt: skip
-    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
-    m = json.loads((out / "metrics.json").read_text())
-    assert m["signed"] is True and m["losses"] == []
-    assert m["formation_reached"], m["final_goal_error_m"]
-    assert m["collisions"] == []
-    assert m["signature_rejected_frames"] == 0  # every agent and the target signed every frame
-    agents = json.dumps(sorted((out / "agents").iterdir())[0].read_text())
-    assert "signing_key" in agents

@@ -6,13 +6,11 @@ pymavlink peers (one per vehicle's API port, a ground station on the GCS port) a
 
 from __future__ import annotations
 
-import json
 import signal
 import socket
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import psutil
@@ -183,19 +181,3 @@ def test_pacer_waits_for_the_slowest_worker_and_not_for_a_dead_one() -> None:
     pacer(1.5, None)  # 0.5 s ahead of a worker whose clock does not move: waits, serving its sockets, then gives up
     assert len(polls) > 0 and pacer.waited > 0.0
     pacer.release()
-
-
-@pytest.mark.slow
-@pytest.mark.timeout(240)
-def test_fly_fc6_over_two_sitl_processes(tmp_path: Path) -> None:
-    """`fly` with its fleet in 2 worker processes: the same mission as tests/test_fly_fc6.py, the same outcome."""
-    out = tmp_path / "fc6"
-    root = Path(__file__).resolve().parents[1]
-    proc = subprocess.run([sys.executable, "-m", "flycam_sitl", "fly", str(root / "mission" / "fc6_straight.toml"),
-                           "--out", str(out), "--speed", "2", "--sitl-processes", "2"],
-                          capture_output=True, text=True, timeout=220)  # fmt: skip
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    m = json.loads((out / "metrics.json").read_text())
-    assert m["formation_reached"] and m["losses"] == [], m
-    assert m["collisions"] == [] and m["min_separation_m"] > m["safety_distance_m"]
-    assert sorted(p.name for p in (out / "tlogs").iterdir()) == [f"vehicle_{i:03d}.tlog" for i in range(1, 7)]
