@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import signal
 import subprocess
 import time
@@ -10,7 +12,7 @@ from pathlib import Path
 
 from flycam_sitl.testing.process import spawn_cli
 
-__all__ = ["pids_with", "spawn_cli", "stop_all", "wait_for"]
+__all__ = ["cli_in_process", "pids_with", "spawn_cli", "stop_all", "wait_for"]
 
 
 def wait_for(pred: Callable[[], object], timeout: float, period: float = 0.02) -> bool:
@@ -49,3 +51,18 @@ def pids_with(text: str) -> list[int]:
             except OSError:
                 continue
     return pids
+
+
+def cli_in_process(*argv: str) -> subprocess.CompletedProcess[str]:
+    """``flycam-sitl ARGV`` run by this process's interpreter through the CLI's own ``main`` (what ``python -m
+    flycam_sitl`` runs), stdout and stderr captured: for command lines that must be refused before anything starts,
+    without a fresh interpreter's second or two of start-up each. An exception escapes (a traceback is a failure)."""
+    from flycam_sitl.apps.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main(list(argv))
+        except SystemExit as e:
+            code = e.code if isinstance(e.code, int) else (0 if e.code is None else 1)
+    return subprocess.CompletedProcess(["flycam-sitl", *argv], code, out.getvalue(), err.getvalue())

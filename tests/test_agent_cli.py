@@ -2,18 +2,13 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from proc_helpers import cli_in_process as _run
 
 ROOT = Path(__file__).resolve().parents[1]
 MISSION = str(ROOT / "mission" / "fc6_straight.toml")
-
-
-def _run(*argv: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "flycam_sitl", *argv], capture_output=True, text=True, timeout=60)
 
 
 @pytest.mark.parametrize(

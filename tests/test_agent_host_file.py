@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import dataclasses
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from proc_helpers import cli_in_process
 
 from flycam_sitl.adapters.config.agents import (
     AGENT_KEYS,
@@ -116,8 +116,7 @@ def test_bad_agent_files_name_file_and_field(tmp_path: Path, body: str, field: s
 
 
 def _run(*argv: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "flycam_sitl", "agent", *argv], capture_output=True, text=True,
-                          timeout=60)  # fmt: skip
+    return cli_in_process("agent", *argv)
 
 
 def test_the_agent_command_rejects_a_bad_file_in_one_line(tmp_path: Path) -> None:

@@ -1,4 +1,6 @@
-"""MAVSDK's own mission and mission_raw flows, unmodified, with both MAVSDK flavours (subprocess clients)."""
+"""MAVSDK's own mission and mission_raw flows, unmodified, with both MAVSDK flavours (subprocess clients). The fleet
+runs at x6: the clients only wait on telemetry and mission progress (their one pause is a Hold of any length), and
+nothing here asserts a client's timing."""
 
 from __future__ import annotations
 
@@ -22,7 +24,7 @@ def _check(r: dict, fleet: Fleet, n_items: int) -> None:  # type: ignore[type-ar
 
 
 def test_native_mavsdk_mission_and_mission_raw():
-    with vehicles(speed=3.0) as (fleet, port):
+    with vehicles(speed=6.0) as (fleet, port):
         r = run_client("client_px4_mission_native.py", port, timeout=240)
         assert r["after_clear"] == 0
         _check(r, fleet, 3)
@@ -30,7 +32,7 @@ def test_native_mavsdk_mission_and_mission_raw():
 
 
 def test_grpc_mavsdk_mission_and_mission_raw():
-    with vehicles(speed=3.0) as (fleet, port):
+    with vehicles(speed=6.0) as (fleet, port):
         r = run_client("client_px4_mission_grpc.py", port, free_tcp_port(), timeout=240)
         assert r["finished"] is True
         _check(r, fleet, 2)
