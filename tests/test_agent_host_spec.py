@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from proc_helpers import cli_in_process
 
 from flycam_sitl.apps.agent import hostspec as hs
 
@@ -72,8 +71,7 @@ def test_origin_triples() -> None:
     ],
 )
 def test_bad_host_arguments(argv: list[str], needle: str) -> None:
-    r = subprocess.run([sys.executable, "-m", "flycam_sitl", "agent", *argv, "--mission", MISSION],
-                       capture_output=True, text=True, timeout=60)  # fmt: skip
+    r = cli_in_process("agent", *argv, "--mission", MISSION)
     assert r.returncode == 2, (r.stdout, r.stderr)
     assert needle in r.stderr and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1, r.stderr

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from proc_helpers import cli_in_process
 from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.apps.mission_run.outputs import rejected_frames
@@ -42,14 +43,12 @@ def test_the_refused_frames_total_is_read_from_the_fleet_log(tmp_path: Path) -> 
 def test_a_bad_key_file_is_a_usage_error(tmp_path: Path) -> None:
     (tmp_path / "empty").write_text("  \n")
     for args in (["--signing-key", str(tmp_path / "missing")], ["--signing-key", str(tmp_path / "empty")]):
-        proc = subprocess.run([sys.executable, "-m", "flycam_sitl", "fly", str(MISSION), "--out", str(tmp_path / "out"),
-                               *args], capture_output=True, text=True, timeout=60)  # fmt: skip
+        proc = cli_in_process("fly", str(MISSION), "--out", str(tmp_path / "out"), *args)
         assert proc.returncode == 2, proc.stderr
         assert "signing key" in proc.stderr and "Traceback" not in proc.stderr
     for cmd in (["agent", "--id", "0", "--mavlink", "udpin:127.0.0.1:9", "--mission", str(MISSION)],
                 ["target", "--mission", str(MISSION)]):  # fmt: skip
-        proc = subprocess.run([sys.executable, "-m", "flycam_sitl", *cmd, "--signing-key", str(tmp_path / "missing")],
-                              capture_output=True, text=True, timeout=60)  # fmt: skip
+        proc = cli_in_process(*cmd, "--signing-key", str(tmp_path / "missing"))
         assert proc.returncode == 2 and "cannot read signing key" in proc.stderr, proc.stderr
 
 

@@ -15,6 +15,7 @@ import time
 import numpy as np
 import psutil
 import pytest
+from proc_helpers import cli_in_process
 from pymavlink import mavutil
 
 from flycam_sitl.adapters.config.world import NoisePreset, WorldSpec
@@ -62,8 +63,7 @@ def test_part_outside_its_fleet_is_refused() -> None:
 
 @pytest.mark.parametrize("value", ["0", "13", "two"])
 def test_bad_processes_is_a_one_line_error(value: str) -> None:
-    r = subprocess.run([sys.executable, "-m", "flycam_sitl", "sitl", "--vehicles", str(N), "--processes", value],
-                       capture_output=True, text=True, timeout=60)  # fmt: skip
+    r = cli_in_process("sitl", "--vehicles", str(N), "--processes", value)
     errors = [line for line in r.stderr.splitlines() if "error:" in line]
     assert r.returncode == 2 and r.stdout == "", r.stderr
     assert len(errors) == 1 and "--processes" in errors[0] and value in errors[0], r.stderr

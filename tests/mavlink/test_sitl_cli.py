@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from proc_helpers import cli_in_process
 from sitl_gcs import MockGCS, fleet_ports
 
 from flycam_sitl.apps.sitl import FleetConfig, FleetProcess
@@ -41,7 +42,7 @@ CMD = [sys.executable, "-m", "flycam_sitl", "sitl"]
     ],
 )
 def test_bad_arguments_one_line_exit_2(args, needle):
-    out = subprocess.run([*CMD, *args], capture_output=True, text=True, timeout=60)
+    out = cli_in_process("sitl", *args)
     assert out.returncode == 2
     err = out.stderr.strip().splitlines()
     assert len(err) == 1 and "error" in err[0] and needle in err[0], out.stderr
@@ -51,7 +52,7 @@ def test_bad_airframe_field_names_file_and_field(tmp_path):
     bad = tmp_path / "bad.toml"
     src = (Path(__file__).resolve().parents[2] / "vehicles" / "x500.toml").read_text()
     bad.write_text(src.replace("mass = 2.0", "mass = -1.0"))
-    out = subprocess.run([*CMD, "--airframe", str(bad)], capture_output=True, text=True, timeout=60)
+    out = cli_in_process("sitl", "--airframe", str(bad))
     assert out.returncode == 2 and "bad.toml" in out.stderr and "mass" in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1
 
