@@ -31,7 +31,8 @@ def test_fly_fc6_in_two_agent_hosts_over_two_sitl_processes_signed(tmp_path: Pat
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     m = json.loads((out / "metrics.json").read_text())
     # the formation, as with one process per agent and one SITL process
-    assert m["formation_reached"] and m["losses"] == [], m
+    why = {k: m[k] for k in ("time_to_formation_s", "final_goal_error_m", "real_time_factor", "losses")}
+    assert m["formation_reached"] and m["losses"] == [], why
     assert all(t is not None and 0 < t < 20 for t in m["time_to_formation_s"])
     assert all(e < m["epsilon_m"] for e in m["final_goal_error_m"])
     assert m["collisions"] == [] and m["min_separation_m"] > m["safety_distance_m"]
