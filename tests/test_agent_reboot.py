@@ -73,46 +73,41 @@ def test_agent_flies_back_to_its_slot_after_its_vehicle_reboots(sitl: Any, gcs: 
     assert log.count("READY -> FORMATION") == 2
 
 
-def _kill_and_restart(fleet: Any, station: Any, cam: Any) -> None:
-    """Once the agent is READY (holding in OFFBOARD): SIGKILL the SITL process, start a new one on the same ports."""
-    station.wait_mode(fleet.sysid(0), ModeKind.OFFBOARD, 120)
-    cam.wait_output("OFFBOARD -> READY", 30)
+@pytest.mark.timeout(400)
+def test_after_its_sitl_is_killed_and_restarted_the_agent_rearms_or_with_on_reboot_hold_stays_down(
+        sitl: Any, gcs: Any, zenoh_router: Any, agent: Any, tmp_path: Path) -> None:  # fmt: skip
+    """One SITL of two vehicles killed in flight and restarted on the same ports (every vehicle on the ground, boot
+    time 0): camera 0's agent (the default on_reboot) re-arms and is READY again; camera 1's, flying a mission with
+    ``on_reboot = "hold"``, stays on the ground. The two are on separate buses (fleet names): no neighbours."""
+    text = MISSION.read_text().replace("[mission]\n", '[mission]\non_reboot = "hold"\n', 1)
+    hold = tmp_path / "hold.toml"
+    hold.write_text(text.replace('"../vehicles/', f'"{ROOT / "vehicles"}/'))
+    fleet = sitl(vehicles=2, speed=2.0)
+    station = gcs(fleet)
+    rearm, stay = fleet.sysid(0), fleet.sysid(1)
+    cam = agent(fleet, 0, MISSION, fleet_name="rs", extra_args=["--takeoff-alt", "3"])
+    cam_hold = agent(fleet, 1, hold, fleet_name="rh", extra_args=["--takeoff-alt", "3"])
+    # once both agents are READY (holding in OFFBOARD): SIGKILL the SITL process, start a new one on the same ports
+    for sysid, c in ((rearm, cam), (stay, cam_hold)):
+        station.wait_mode(sysid, ModeKind.OFFBOARD, 120)
+        c.wait_output("OFFBOARD -> READY", 30)
     os.kill(fleet._proc.proc.pid, signal.SIGKILL)  # the SITL dies in flight ...
     fleet.stop()
     time.sleep(1.0)
-    fleet.start()  # ... and a new one comes up on the same ports: every vehicle on the ground, boot time 0
-    cam.wait_output("vehicle rebooted or its SITL restarted", 60)
-
-
-@pytest.mark.timeout(400)
-def test_agent_rearms_and_flies_after_its_sitl_is_killed_and_restarted(sitl: Any, gcs: Any, zenoh_router: Any,
-                                                                       agent: Any) -> None:  # fmt: skip
-    fleet = sitl(vehicles=1, speed=2.0)
-    station = gcs(fleet)
-    sysid = fleet.sysid(0)
-    cam = agent(fleet, 0, MISSION, fleet_name="rs", extra_args=["--takeoff-alt", "3"])
-    _kill_and_restart(fleet, station, cam)
-    wait_until(lambda: station.armed(sysid) or None, 60, "re-armed by the agent", cam.tail)
-    station.wait_altitude(sysid, 3.0, timeout=60, tolerance=0.5)
-    station.wait_mode(sysid, ModeKind.OFFBOARD, 60)
+    fleet.start()  # ... and a new one comes up on the same ports
+    for c in (cam, cam_hold):
+        c.wait_output("vehicle rebooted or its SITL restarted", 60)
+    cam_hold.wait_output("staying on the ground (mission on_reboot = hold)", 5)
+    # camera 0: armed again, up, in OFFBOARD and READY again
+    wait_until(lambda: station.armed(rearm) or None, 60, "re-armed by the agent", cam.tail)
+    station.wait_altitude(rearm, 3.0, timeout=60, tolerance=0.5)
+    station.wait_mode(rearm, ModeKind.OFFBOARD, 60)
     cam.wait_output("vehicle link lost", 1)
     wait_until(lambda: cam.output().count("OFFBOARD -> READY") == 2 or None, 60, "READY again", cam.tail)
     assert cam.running()
     assert -fleet.truth()[0, 2] > 2.0
-
-
-@pytest.mark.timeout(300)
-def test_with_on_reboot_hold_the_agent_stays_on_the_ground(sitl: Any, gcs: Any, zenoh_router: Any, agent: Any,
-                                                           tmp_path: Path) -> None:  # fmt: skip
-    text = MISSION.read_text().replace("[mission]\n", '[mission]\non_reboot = "hold"\n', 1)
-    mission = tmp_path / "hold.toml"
-    mission.write_text(text.replace('"../vehicles/', f'"{ROOT / "vehicles"}/'))
-    fleet = sitl(vehicles=1, speed=2.0)
-    station = gcs(fleet)
-    cam = agent(fleet, 0, mission, fleet_name="rh", extra_args=["--takeoff-alt", "3"])
-    _kill_and_restart(fleet, station, cam)
-    cam.wait_output("staying on the ground (mission on_reboot = hold)", 5)
-    time.sleep(3.0)  # 6 s of sim time: past PX4's preflight window, when the agent would have armed
-    assert cam.running() and not station.armed(fleet.sysid(0))
-    assert fleet.snapshot().landed[0]
-    assert cam.output().count("take-off complete") == 1
+    # camera 1 (on_reboot = hold): by now past PX4's preflight window, when its agent would have armed
+    assert fleet.sim_time() > 6.0
+    assert cam_hold.running() and not station.armed(stay)
+    assert fleet.snapshot().landed[1]
+    assert cam_hold.output().count("take-off complete") == 1
