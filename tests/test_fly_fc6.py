@@ -12,7 +12,7 @@ from pathlib import Path
 
 import psutil
 import pytest
-from proc_helpers import pids_with
+from proc_helpers import pids_with, wait_for
 from pymavlink import mavutil
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -106,7 +106,6 @@ def test_fly_fc6_straight(tmp_path: Path) -> None:
 @pytest.mark.timeout(360)
 def test_fly_sigterm_mid_run_stops_every_process_and_writes_the_outputs(tmp_path: Path) -> None:
     import signal
-    import time
 
     import numpy as np
 
@@ -135,5 +134,4 @@ def test_fly_sigterm_mid_run_stops_every_process_and_writes_the_outputs(tmp_path
         assert z["x"].shape == (len(z["t"]), 6, 3) and z["t"][-1] == m["duration_s"]
     assert (out / "distance_to_goal.png").stat().st_size > 10_000
     assert not list(out.glob(".*.tmp"))  # no temporary left by the atomic writes
-    time.sleep(0.5)
-    assert pids_with(str(out)) == []
+    assert wait_for(lambda: pids_with(str(out)) == [], 10.0), pids_with(str(out))  # (a zombie's /proc entry lingers)
