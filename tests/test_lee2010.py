@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+from proc_helpers import cli_in_process
 
 from flycam_sitl.apps.lee2010 import reference, simulate
 
@@ -45,7 +46,6 @@ def test_cli_writes_csv_plot_and_json(tmp_path) -> None:
 
 
 def test_cli_rejects_bad_arguments() -> None:
-    proc = subprocess.run([sys.executable, "-m", "flycam_sitl", "lee2010", "--case", "3"], capture_output=True,
-                          text=True, timeout=60)
+    proc = cli_in_process("lee2010", "--case", "3")
     assert proc.returncode == 2
     assert len(proc.stderr.strip().splitlines()) == 1 and "--case" in proc.stderr

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import time
 
 import numpy as np
 import pytest
+from proc_helpers import cli_in_process
 
 from flycam_sitl.apps.sitl import FleetConfig
 
@@ -55,7 +54,6 @@ def test_fleet_process_passes_negative_spawn_points() -> None:
 
 
 def test_cli_rejects_a_malformed_spawn_list() -> None:
-    proc = subprocess.run([sys.executable, "-m", "flycam_sitl", "sitl", "--vehicles", "2", "--spawn", "1,2;x,3"],
-                          capture_output=True, text=True, timeout=60)
+    proc = cli_in_process("sitl", "--vehicles", "2", "--spawn", "1,2;x,3")
     assert proc.returncode == 2
     assert len(proc.stderr.strip().splitlines()) == 1 and "--spawn" in proc.stderr
