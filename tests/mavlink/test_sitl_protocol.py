@@ -357,7 +357,8 @@ def test_auto_disarm_without_takeoff_and_ftp_nak(make_fleet):
     assert gcs.arm(1) == 0
     gcs.wait(lambda: not fleet.vehicles[0].armed, 5, "preflight auto-disarm")
     assert 2.0 <= fleet.vehicles[0].armed_total <= 2.15  # sim seconds armed (timers run at 10 Hz)
-    assert any("preflight" in t for t in gcs.statustext[1])
+    # the STATUSTEXT saying why is on its way over UDP when the in-process state already shows the disarm: wait for it
+    gcs.wait(lambda: any("preflight" in t for t in gcs.statustext[1]), 3, "the preflight auto-disarm STATUSTEXT")
     # MAVLink FTP: an OpenFileRO of the parameter file is NAKed at once (FileNotFound), not left to time out
     gcs.keep.add("FILE_TRANSFER_PROTOCOL")
     req = struct.pack("<HBBBBBBI", 7, 0, 4, 16, 0, 0, 0, 0) + b"@PARAM/param.pck"
