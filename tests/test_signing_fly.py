@@ -1,6 +1,6 @@
-"""MAVLink 2 signing end to end (issue 11, section 2): ``fly --signing-key FILE`` signs every vehicle link, agent and
-the target's clock link and still reaches the formation; on a signed fleet a pymavlink client with the key commands
-a vehicle, one without (pymavlink or native MAVSDK) gets no answer, and the fleet counts the frames it refused."""
+"""MAVLink 2 signing end to end (issue 11, section 2): on a signed fleet a pymavlink client with the key commands
+a vehicle, one without (pymavlink or native MAVSDK) gets no answer, and the fleet counts the frames it refused.
+``fly --signing-key FILE`` signing every link and still reaching the formation is tests/test_fly_variants.py's."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from proc_helpers import cli_in_process
 from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.apps.mission_run.outputs import rejected_frames
@@ -42,14 +43,12 @@ def test_the_refused_frames_total_is_read_from_the_fleet_log(tmp_path: Path) -> 
 def test_a_bad_key_file_is_a_usage_error(tmp_path: Path) -> None:
     (tmp_path / "empty").write_text("  \n")
     for args in (["--signing-key", str(tmp_path / "missing")], ["--signing-key", str(tmp_path / "empty")]):
-        proc = subprocess.run([sys.executable, "-m", "flycam_sitl", "fly", str(MISSION), "--out", str(tmp_path / "out"),
-                               *args], capture_output=True, text=True, timeout=60)  # fmt: skip
+        proc = cli_in_process("fly", str(MISSION), "--out", str(tmp_path / "out"), *args)
         assert proc.returncode == 2, proc.stderr
         assert "signing key" in proc.stderr and "Traceback" not in proc.stderr
     for cmd in (["agent", "--id", "0", "--mavlink", "udpin:127.0.0.1:9", "--mission", str(MISSION)],
                 ["target", "--mission", str(MISSION)]):  # fmt: skip
-        proc = subprocess.run([sys.executable, "-m", "flycam_sitl", *cmd, "--signing-key", str(tmp_path / "missing")],
-                              capture_output=True, text=True, timeout=60)  # fmt: skip
+        proc = cli_in_process(*cmd, "--signing-key", str(tmp_path / "missing"))
         assert proc.returncode == 2 and "cannot read signing key" in proc.stderr, proc.stderr
 
 
@@ -110,21 +109,3 @@ def test_native_mavsdk_without_the_key_gets_no_answer(sitl: Any, gcs: Any, tmp_p
     signed = gcs(fleet, signing_key=key)
     signed.wait_heartbeat(fleet.sysid(0), 10.0)
     assert not signed.armed(fleet.sysid(0))
-
-
-@pytest.mark.slow
-@pytest.mark.timeout(240)
-def test_fly_with_a_signing_key_reaches_the_formation(tmp_path: Path) -> None:
-    path, _key_bytes = _key(tmp_path)
-    out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "flycam_sitl", "fly", str(MISSION), "--out", str(out), "--speed", "2",
-                           "--duration", "25", "--quiet", "--signing-key", str(path)],
-                          capture_output=True, text=True, timeout=220)  # fmt: skip
-    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
-    m = json.loads((out / "metrics.json").read_text())
-    assert m["signed"] is True and m["losses"] == []
-    assert m["formation_reached"], m["final_goal_error_m"]
-    assert m["collisions"] == []
-    assert m["signature_rejected_frames"] == 0  # every agent and the target signed every frame
-    agents = json.dumps(sorted((out / "agents").iterdir())[0].read_text())
-    assert "signing_key" in agents
