@@ -136,6 +136,9 @@ def test_every_mission_file_loads_exactly_as_before_the_law_table() -> None:
         params = dict(got.pop("autopilot_params"))  # type: ignore[arg-type]  # added after that commit
         assert got.pop("world") == _plain(WorldSpec())  # no [world]: the perfect world
         assert got.pop("on_reboot") == RebootAction.REJOIN  # added after that commit: the default
+        init = got["init"]
+        assert isinstance(init, dict)
+        assert init.pop("ground_separation_m") == 0.0  # added after that commit: off, the Table I draw
         formation = got["formation"]
         assert isinstance(formation, dict)
         # the lattice fields came later: a Table I ring has their defaults

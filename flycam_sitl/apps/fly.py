@@ -70,9 +70,11 @@ def run(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.WARNING, format="%(name)s %(levelname)s %(message)s", stream=sys.stderr)
     from flycam_sitl.adapters.config.mission import load_mission
     from flycam_sitl.adapters.config.toml_fields import ConfigError
+    from flycam_sitl.apps.mission_run.spawn import check_ground_spots
 
     try:
         mission = load_mission(args.mission)
+        check_ground_spots(mission)  # two drones standing too close on the ground: a mission error, before any start
     except (ConfigError, OSError) as exc:
         sys.stderr.write(f"flycam-sitl fly: error: {exc}\n")
         return 2  # FlyExit.USAGE

@@ -51,6 +51,8 @@ class InitSpec:
     altitude_max_m: float
     min_separation_m: float  # rejection sampling: no two cameras start closer than this
     random_yaw: bool  # heading uniform in [-pi, pi) (else: along the target's course)
+    #: rejection sampling also on the horizontal distance (the drones' ground spots for `fly`); 0 = off (Table I)
+    ground_separation_m: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -232,6 +234,7 @@ def _init(root: Table) -> InitSpec:
         altitude_max_m=i.number("altitude_max_m", 8.0, gt=0.0),
         min_separation_m=i.number("min_separation_m", 2.0, ge=0.0),
         random_yaw=i.boolean("random_yaw", True),
+        ground_separation_m=i.number("ground_separation_m", 0.0, ge=0.0, le=100.0),
     )
     if init.altitude_max_m < init.altitude_min_m:
         raise i.error("altitude_max_m", f"must be >= altitude_min_m ({init.altitude_min_m:g})")
@@ -271,12 +274,12 @@ def _check_consistency(path: Path, general: _General, law: FormationParams, form
     steps = general.duration_s / law.dk
     if abs(steps - round(steps)) > 1e-6:
         raise ConfigError(path, "mission.duration_s", f"must be a multiple of law.dk_s ({law.dk:g} s)")
-    if formation.cameras > 1 and init.min_separation_m > 0:
+    for name, sep in (("min_separation_m", init.min_separation_m), ("ground_separation_m", init.ground_separation_m)):
         # the rejection sampler must be able to place N cameras in the box
         area = (2.0 * init.half_width_m) ** 2
-        if formation.cameras * init.min_separation_m ** 2 > 0.5 * area:
-            raise ConfigError(path, "init.min_separation_m",
-                              f"{formation.cameras} cameras {init.min_separation_m:g} m apart do not fit in a "
+        if formation.cameras > 1 and formation.cameras * sep**2 > 0.5 * area:
+            raise ConfigError(path, f"init.{name}",
+                              f"{formation.cameras} cameras {sep:g} m apart do not fit in a "
                               f"{2 * init.half_width_m:g} m square")
 
 

@@ -4,7 +4,9 @@ Every run draws from its own generator seeded by ``(seed, crc32(mission name), r
 is the same whatever the number of runs, the chunking or the number of workers. Distribution (docs/science.md,
 "Initial positions"): horizontal positions uniform in the square ``start +- half_width`` around the target's start,
 altitude uniform in ``[altitude_min, altitude_max]``, drawn camera after camera and redrawn while closer than
-``min_separation`` to an already placed camera; heading uniform in [-pi, pi). The cameras start hovering at rest.
+``min_separation`` to an already placed camera (and, when ``ground_separation`` is set, while closer than it
+horizontally: `fly` stands each drone on the ground below its point); heading uniform in [-pi, pi). The cameras
+start hovering at rest.
 """
 
 from __future__ import annotations
@@ -28,6 +30,14 @@ def run_rng(seed: int, mission: Mission, run: int, stream: int = STREAM_INIT) ->
     return np.random.default_rng(np.random.SeedSequence([int(seed), mission.key, int(run), int(stream)]))
 
 
+def _apart(placed: F64, p: F64, min_sep: float, ground_sep: float) -> bool:
+    """``p`` is at least ``min_sep`` from every placed point and (ground_sep > 0) ``ground_sep`` horizontally."""
+    d = placed - p
+    if np.min(np.sqrt(np.sum(d**2, axis=1))) < min_sep:
+        return False
+    return ground_sep <= 0 or bool(np.min(np.sqrt(np.sum(d[:, :2] ** 2, axis=1))) >= ground_sep)
+
+
 def initial_poses(mission: Mission, seed: int, run: int) -> tuple[F64, F64]:
     """(N, 3) initial positions (NED) and (N,) headings of one run."""
     n = mission.formation.cameras
@@ -42,7 +52,7 @@ def initial_poses(mission: Mission, seed: int, run: int) -> tuple[F64, F64]:
                 y0 + rng.uniform(-ini.half_width_m, ini.half_width_m),
                 -rng.uniform(ini.altitude_min_m, ini.altitude_max_m),
             ])
-            if i == 0 or np.min(np.sqrt(np.sum((pts[:i] - p) ** 2, axis=1))) >= ini.min_separation_m:
+            if i == 0 or _apart(pts[:i], p, ini.min_separation_m, ini.ground_separation_m):
                 pts[i] = p
                 break
         else:

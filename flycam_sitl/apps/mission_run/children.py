@@ -65,11 +65,7 @@ class Child:
         self._log.close()
 
     def tail(self, n: int = 5) -> str:
-        try:
-            lines = self.log_path.read_text(errors="replace").splitlines()
-        except OSError:
-            return ""
-        return " | ".join(lines[-n:])
+        return log_tail(self.log_path, n)
 
 
 class Crew:
@@ -105,6 +101,15 @@ class Crew:
             c.terminate()
         deadline = time.monotonic() + timeout
         return {c.name: c.stop(max(0.1, deadline - time.monotonic())) for c in self.children}
+
+
+def log_tail(path: Path, n: int = 5) -> str:
+    """The last ``n`` non-empty lines of a log file joined by " | " ("" when it cannot be read)."""
+    try:
+        lines = [ln.strip() for ln in path.read_text(errors="replace").splitlines() if ln.strip()]
+    except OSError:
+        return ""
+    return " | ".join(lines[-n:])
 
 
 def cpu_seconds(pid: int) -> float | None:

@@ -18,7 +18,7 @@ from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, TargetWatc
 from flycam_sitl.apps.mission_run import losses as ls
 from flycam_sitl.apps.mission_run import metrics as mx
 from flycam_sitl.apps.mission_run import outputs
-from flycam_sitl.apps.mission_run.children import Child, Crew, cpu_seconds
+from flycam_sitl.apps.mission_run.children import Child, Crew, cpu_seconds, log_tail
 from flycam_sitl.apps.mission_run.outputs import FlyExit
 from flycam_sitl.apps.mission_run.plots import plot_all
 from flycam_sitl.apps.mission_run.startup import HOLDUP_AFTER_S, HOLDUP_EVERY_S, describe, holdups
@@ -31,6 +31,7 @@ if TYPE_CHECKING:
     from flycam_sitl.apps.sitl.config import FleetConfig
 
 MAX_RESTARTS = 3  # --restart-agents: restarts of one agent process per run
+SITL_ERROR_LINES = 3  # lines of logs/sitl.log quoted when the fleet does not start
 
 
 @dataclass
@@ -143,7 +144,7 @@ class Runner:
         fleet = FleetProcess(cfg, stderr=sitl_log.fileno())
         self.fleet = fleet
         try:
-            fleet.start()
+            self._start_fleet(fleet, out / "logs" / "sitl.log")
             _t, _rows, spawn = fleet.truth()
             mpath = str(m.path)
             if self.view_port is not None:
@@ -173,6 +174,16 @@ class Runner:
             self._stop_children(fleet)
             fleet.stop()
             sitl_log.close()
+
+    @staticmethod
+    def _start_fleet(fleet: Any, log: Path) -> None:
+        """Start the SITL fleet; if it does not start, fail with the SITL's own error (the last lines of its
+        stderr, logs/sitl.log), or with what it printed when its stderr is silent."""
+        try:
+            fleet.start()
+        except RuntimeError as exc:
+            said = log_tail(log, SITL_ERROR_LINES) or str(exc)
+            raise RuntimeError(f"the SITL fleet did not start: {said}; see {log}") from exc
 
     def _key_args(self) -> list[str]:
         return [] if self.signing is None else ["--signing-key", str(self.signing[0].resolve())]

@@ -15,6 +15,7 @@ from flycam_sitl.adapters.mavlink.addressing import VehicleAddress
 from flycam_sitl.adapters.mavlink.geo import DEFAULT_HOME
 
 DEFAULT_AIRFRAME = Path(__file__).resolve().parents[3] / "vehicles" / "x500.toml"
+MIN_SPAWN_SEPARATION_M = 0.5  # two vehicles' spawn points (ground spots) must be at least this far apart
 
 
 class TelemetryEncoder(Enum):
@@ -99,11 +100,11 @@ class FleetConfig:
                 p.append("spawn: every point must be two finite numbers (north, east) within 100 km")
             else:
                 close = [(i, j) for i in range(len(pts)) for j in range(i)
-                         if math.dist(pts[i], pts[j]) < 0.5]  # fmt: skip
+                         if math.dist(pts[i], pts[j]) < MIN_SPAWN_SEPARATION_M]  # fmt: skip
                 if close:
                     i, j = close[0]
                     k = self.first_vehicle + 1
-                    p.append(f"spawn: vehicles {j + k} and {i + k} closer than 0.5 m")
+                    p.append(f"spawn: vehicles {j + k} and {i + k} closer than {MIN_SPAWN_SEPARATION_M:g} m")
         return p + [f"world {q}" for q in self.world.validate()]
 
     def address(self, i: int) -> VehicleAddress:
