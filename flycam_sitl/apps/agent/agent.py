@@ -43,6 +43,9 @@ log = logging.getLogger("flycam_sitl.agent")
 TICK_TOLERANCE_S = 1e-3  # a stamp this close before a tick counts (stamps are truncated to whole us / ms)
 COMMAND_RETRY_S = 1.0  # vehicle s between tries of a refused arm/take-off (PX4 refuses arming for ~5 s after boot)
 STATUS_PERIOD_S = 5.0  # wall s between status lines
+#: wall s the tick loop waits for telemetry before it checks the link, the stop flag and the heartbeat again (any
+#: datagram ends the wait at once: the loop runs at the telemetry's rate, not at this one's)
+POLL_S = 0.05
 
 
 @dataclass(frozen=True)
@@ -146,7 +149,7 @@ class Agent:
             deadline = time.monotonic() + cfg.connect_timeout_s
             link.wait_vehicle(cfg.connect_timeout_s, need_position=False)
             # ask before waiting: ArduPilot streams nothing until asked (PX4 streams these anyway)
-            request_streams(link, cfg.agent_id)
+            request_streams(link, cfg.agent_id, 1.0 / self.law.dk)
             link.wait_vehicle(max(deadline - time.monotonic(), 0.0))
             self._set_autopilot_params(link)
             self._resolve_origin(link)
@@ -199,7 +202,7 @@ class Agent:
         st = TickState(next_tick=link.tm.t, lost=ph.lost_wait(), ready=ph.ready_wait())
         code: ExitCode | None = None
         while not self.stop:
-            link.poll(0.005)
+            link.poll(POLL_S)
             now_w = time.monotonic()
             if not link_ok(self.cfg.agent_id, link, st, now_w):
                 continue
@@ -242,7 +245,7 @@ class Agent:
         log.warning("agent %d: vehicle rebooted or its SITL restarted (boot time went back from %.2f s to %.2f s; "
                     "reboot %d): %s; %s", cfg.agent_id, self.boot.before, tm.t_boot, self.boot.reboots,
                     ph.vehicle_values(tm), then)  # fmt: skip
-        request_streams(link, cfg.agent_id)
+        request_streams(link, cfg.agent_id, 1.0 / self.law.dk)
         self._set_autopilot_params(link)
         self.setpoints.hold_x = None
         self._set_phase(Phase.CONNECT)

@@ -18,20 +18,31 @@ log = logging.getLogger("flycam_sitl.agent")
 HOME_TIMEOUT_S = 10.0  # wall s to wait for HOME_POSITION (outcome: give up, the agent exits 1)
 
 
-def request_streams(link: VehicleLink, agent_id: int) -> None:
-    """SET_MESSAGE_INTERVAL for what the agent reads (a refusal keeps the default rate, logged). Sent before the
-    agent waits for telemetry: ArduPilot streams nothing until asked (and ATTITUDE_QUATERNION is in none of its
-    REQUEST_DATA_STREAM groups), PX4 streams these anyway and takes the rates."""
-    # 50 Hz position/attitude; HIGHRES_IMU (microsecond stamps) at 100 Hz so that every position, stamped in
-    # whole milliseconds, has a same-instant microsecond stamp (0.5 ms of error is 1 mm at 2 m/s); the landed
-    # state (EXTENDED_SYS_STATE) for the take-off; streams the agent does not read are switched off on this (its
-    # own) link: less parsing per tick
-    for mid, hz in ((mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 50.0),
-                    (mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, 50.0),
-                    (mavlink.MAVLINK_MSG_ID_HIGHRES_IMU, 100.0),
-                    (mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 5.0),
-                    (mavlink.MAVLINK_MSG_ID_ATTITUDE, 0.0),
-                    (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 0.0)):  # fmt: skip
+#: the streams the agent reads at the law's rate: position and velocity, attitude, and the microsecond stamp of
+#: the same instant (HIGHRES_IMU; the SITL puts the streams of one vehicle and one rate in the same frames)
+TICK_STREAMS = (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
+                mavlink.MAVLINK_MSG_ID_HIGHRES_IMU)  # fmt: skip
+LANDED_STATE_HZ = 5.0  # EXTENDED_SYS_STATE, for the take-off
+#: PX4's default API-link streams the agent does not read: switched off on its (own) link, less to parse per tick
+#: (HEARTBEAT stays; HOME_POSITION keeps its 0.5 Hz: the origin and the hold altitude come from it)
+UNUSED_STREAMS = (mavlink.MAVLINK_MSG_ID_ATTITUDE, mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+                  mavlink.MAVLINK_MSG_ID_SYS_STATUS, mavlink.MAVLINK_MSG_ID_GPS_RAW_INT,
+                  mavlink.MAVLINK_MSG_ID_SYSTEM_TIME, mavlink.MAVLINK_MSG_ID_BATTERY_STATUS)  # fmt: skip
+
+
+def stream_rates(tick_hz: float) -> tuple[tuple[int, float], ...]:
+    """(message id, Hz; 0 = off) the agent asks for: what it reads, at the rate it reads it (one law tick per
+    position), and nothing else."""
+    return (*((mid, tick_hz) for mid in TICK_STREAMS), (mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, LANDED_STATE_HZ),
+            *((mid, 0.0) for mid in UNUSED_STREAMS))  # fmt: skip
+
+
+def request_streams(link: VehicleLink, agent_id: int, tick_hz: float) -> None:
+    """SET_MESSAGE_INTERVAL for what the agent reads, at ``tick_hz`` (the law's 1/dk), and off for the rest (a
+    refusal keeps the default rate, logged). Sent before the agent waits for telemetry: ArduPilot streams nothing
+    until asked (and ATTITUDE_QUATERNION is in none of its REQUEST_DATA_STREAM groups), PX4 streams its defaults
+    anyway and takes the rates."""
+    for mid, hz in stream_rates(tick_hz):
         try:
             control.set_message_rate(link, mid, hz)
         except control.CommandFailed as exc:

@@ -31,6 +31,7 @@ os.environ.setdefault("MAVLINK20", "1")
 SOURCE_SYSTEM = 250  # not 255 (some stacks treat 255 as "the GCS") and not an autopilot id
 SOURCE_COMPONENT = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
 F64 = npt.NDArray[np.float64]
+WAIT_SLICE_S = 0.05  # longest single wait for a datagram in poll() (a datagram ends it at once; heartbeats at 1 Hz)
 
 
 def _bind_loopback(conn: object, url: str) -> None:
@@ -159,14 +160,14 @@ class VehicleLink:
             remaining = deadline - time.monotonic()
             if remaining <= 0 or n:
                 return n  # drained: return at once so the caller reacts to fresh telemetry without delay
-            self._wait(min(remaining, 0.01))
+            self._wait(min(remaining, WAIT_SLICE_S))
 
     def _wait(self, timeout: float) -> None:
         import select
 
         fd = self.fileno()
-        if fd is None:
-            time.sleep(timeout)
+        if fd is None:  # no descriptor to wait on (a link pymavlink cannot select): poll every 10 ms
+            time.sleep(min(timeout, 0.01))
             return
         try:
             select.select([fd], [], [], timeout)
