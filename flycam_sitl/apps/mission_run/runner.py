@@ -177,12 +177,17 @@ class Runner:
 
     @staticmethod
     def _start_fleet(fleet: Any, log: Path) -> None:
-        """Start the SITL fleet; if it does not start, fail with the SITL's own error (the last lines of its
-        stderr, logs/sitl.log), or with what it printed when its stderr is silent."""
+        """Start the SITL fleet; if it exits before it is ready, fail with its own error (the last lines of its
+        stderr, logs/sitl.log); if it is not ready in time, say so."""
+        from flycam_sitl.apps.sitl.process import FleetStartError
+
         try:
             fleet.start()
-        except RuntimeError as exc:
-            said = log_tail(log, SITL_ERROR_LINES) or str(exc)
+        except FleetStartError as exc:
+            if exc.exit_code is None:  # killed after the timeout: its stderr says nothing of why
+                said = f"not ready within {exc.timeout:g} s"
+            else:
+                said = log_tail(log, SITL_ERROR_LINES) or f"exited with code {exc.exit_code}"
             raise RuntimeError(f"the SITL fleet did not start: {said}; see {log}") from exc
 
     def _key_args(self) -> list[str]:

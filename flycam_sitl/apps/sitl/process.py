@@ -52,6 +52,17 @@ def cli_args(config: FleetConfig, key_file: str | None = None) -> list[str]:
     return args + world_args(c.world)
 
 
+class FleetStartError(RuntimeError):
+    """The fleet process exited before it was ready (``exit_code``), or was not ready within ``timeout`` s (then
+    stopped; ``exit_code`` None); ``lines``: the last lines it printed on stdout."""
+
+    def __init__(self, exit_code: int | None, timeout: float, lines: list[str]) -> None:
+        self.exit_code = exit_code
+        self.timeout = timeout
+        why = f"exited with code {exit_code}" if exit_code is not None else f"not ready within {timeout:g} s"
+        super().__init__(f"fleet did not start ({why}): {' | '.join(lines)}")
+
+
 class FleetProcess:
     """``with FleetProcess(cfg) as p: t, data, spawn = p.truth()``; ``p.lines`` holds the fleet's stdout lines."""
 
@@ -79,8 +90,9 @@ class FleetProcess:
         threading.Thread(target=self._pump, daemon=True).start()
         ok = self._ready.wait(self.ready_timeout) and any(x.startswith("fleet ready") for x in self.lines)
         if not ok or self.proc.poll() is not None:
+            code = self.proc.poll()
             self.stop()
-            raise RuntimeError(f"fleet did not start: {' | '.join(self.lines[-5:])}")
+            raise FleetStartError(code, self.ready_timeout, self.lines[-5:])
         self._reader = TruthReader(self.config.truth_shm or "", timeout=self.ready_timeout)
         return self
 
