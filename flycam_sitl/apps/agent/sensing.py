@@ -28,10 +28,12 @@ def relative_neighbours(
     m = len(others)
     rel = np.zeros((1, 1, m, 3))
     rel_v = np.zeros((1, 1, m, 3))
-    for k, s in enumerate(others):
-        dt = min(max(t - s.t, -MAX_EXTRAPOLATION_S), MAX_EXTRAPOLATION_S)
-        rel[0, 0, k] = s.x + s.v * dt - x
-        rel_v[0, 0, k] = s.v - v
+    if m:  # one array operation over the neighbours (element for element what a loop over them computes)
+        xs = np.array([s.x for s in others], dtype=np.float64)
+        vs = np.array([s.v for s in others], dtype=np.float64)
+        dt = np.clip(t - np.array([s.t for s in others], dtype=np.float64), -MAX_EXTRAPOLATION_S, MAX_EXTRAPOLATION_S)
+        rel[0, 0] = xs + vs * dt[:, None] - x
+        rel_v[0, 0] = vs - v
     if noise_std > 0.0 and m:
         rel = rel + rng.normal(0.0, noise_std, rel.shape)
     valid = np.sum(rel * rel, axis=-1) <= rho * rho
