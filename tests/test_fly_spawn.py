@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import re
 import subprocess
 import sys
@@ -127,3 +128,27 @@ def test_a_fleet_not_ready_in_time_says_so() -> None:
         FleetProcess(FleetConfig(vehicles=1, speed=float("inf")), ready_timeout=0.05).start()
     assert err.value.exit_code is None
     assert str(FleetStartError(2, 60.0, ["a", "b"])) == "fleet did not start (exited with code 2): a | b"
+
+
+def test_cpu_seconds_count_the_descendants() -> None:
+    """fly's process_cpu_s of the SITL includes its worker processes (sitl --processes K)."""
+    import time
+
+    from flycam_sitl.apps.mission_run import children
+
+    inner = "s = 0\nfor i in range(10**9): s += i"
+    outer = f"import subprocess, sys; subprocess.run([sys.executable, '-c', {inner!r}])"
+    p = subprocess.Popen([sys.executable, "-c", outer])
+    try:
+        kids: list[int] = []
+        while not kids or (children._own_cpu_seconds(kids[0]) or 0.0) < 0.2:
+            assert p.poll() is None
+            time.sleep(0.05)
+            kids = children._children(p.pid)
+        own = children._own_cpu_seconds(p.pid) or 0.0
+        assert (children.cpu_seconds(p.pid) or 0.0) >= own + 0.2
+    finally:
+        for k in children._children(p.pid):  # before the parent: an orphan would not be found
+            os.kill(k, 9)
+        p.kill()
+        p.wait()

@@ -113,10 +113,28 @@ def log_tail(path: Path, n: int = 5) -> str:
 
 
 def cpu_seconds(pid: int) -> float | None:
-    import os
+    """User + system CPU time of process ``pid`` and of its live descendants (e.g. the SITL's worker processes,
+    ``sitl --processes K``) so far, in s (Linux /proc; None elsewhere or once ``pid`` exited)."""
+    own = _own_cpu_seconds(pid)
+    if own is None:
+        return None
+    return own + sum(cpu_seconds(c) or 0.0 for c in _children(pid))
 
+
+def _own_cpu_seconds(pid: int) -> float | None:
     try:
         fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     except (OSError, IndexError):
         return None
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _children(pid: int) -> list[int]:
+    """Child pids of ``pid`` over all its threads (/proc/PID/task/*/children; [] where not available)."""
+    out: list[int] = []
+    try:
+        for task in Path(f"/proc/{pid}/task").iterdir():
+            out += [int(c) for c in (task / "children").read_text().split()]
+    except (OSError, ValueError):
+        return out
+    return out
