@@ -13,10 +13,13 @@ each ONE zenoh session subscribing the union of its agents' cells and fanning ea
 (apps/agent/shared_bus.py), one thread per agent, the law of a tick in one batched call (apps/agent/host_batch.py).
 ``--hosts 0``: one process (session) per agent.
 
-Optionally (``--mission``) flies ``fly mission/fc12_straight.toml --speed 1`` and reports its real-time factor.
+Optionally (``--mission``) flies ``fly mission/fc12_straight.toml --speed 1`` and reports its real-time factor,
+and (``--fly M1,M2``) flies those missions by the full stack with ``--agent-hosts`` = ``--hosts``: real-time
+factor, formation, collisions, final error and the CPU per camera of the agents, the SITL and the target (% of a
+core: CPU time over simulated time, take-off included).
 
-    python benchmarks/agents.py [--agents 6,12,24,48,96] [--hosts 2] [--spacing 7.5] [--rate 25] [--seconds 6]
-                                [--mission]
+    python benchmarks/agents.py [--agents 6,12,24,48,100] [--hosts 2] [--spacing 7.5] [--rate 25] [--seconds 6]
+                                [--mission] [--fly mission/lattice48_straight.toml,mission/lattice100_straight.toml]
 
 Last line: one JSON object, with the calibration of benchmarks/calibration.py (pure-Python loop basis, measured
 before and after) and the CPU per agent of every team in calibration units.
@@ -304,17 +307,29 @@ def run_team(n: int, rate: float, seconds: float, hosts: int, spacing: float) ->
     }
 
 
-def run_mission() -> dict[str, object]:
+def run_mission(mission: Path = MISSION, agent_hosts: int = 0) -> dict[str, object]:
+    """Fly ``mission`` with the full stack (``fly --agent-hosts K``) and report its figures, with the CPU of each
+    part per camera and per second of simulated time (process_cpu_s of metrics.json over take-off and mission)."""
     with tempfile.TemporaryDirectory() as d:
         t = time.monotonic()
-        r = subprocess.run([sys.executable, "-m", "flycam_sitl", "fly", str(MISSION), "--out", d, "--speed", "1",
-                            "--quiet"], capture_output=True, text=True, timeout=600)  # fmt: skip
-        if r.returncode != 0:
-            return {"mission": MISSION.stem, "error": r.stderr[-500:]}
-        m = json.loads((Path(d) / "metrics.json").read_text())
+        r = subprocess.run([sys.executable, "-m", "flycam_sitl", "fly", str(mission), "--out", d, "--speed", "1",
+                            "--agent-hosts", str(agent_hosts), "--quiet"], capture_output=True, text=True,
+                           timeout=900)  # fmt: skip
+        m = json.loads((Path(d) / "metrics.json").read_text()) if (Path(d) / "metrics.json").exists() else {}
     wall = round(time.monotonic() - t, 1)
-    return {"mission": m["mission"], "real_time_factor": m["real_time_factor"], "wall_s": wall,
-            "formation_reached": m["formation_reached"], "collisions": len(m["collisions"])}  # fmt: skip
+    if r.returncode != 0 or not m.get("started"):
+        return {"mission": mission.stem, "agent_hosts": agent_hosts, "error": r.stderr[-500:], "wall_s": wall}
+    n, cpu = int(m["cameras"]), m["process_cpu_s"]
+    sim_s = float(m["target_t0_sim_s"] or 0.0) + float(m["duration_s"])
+    agents = sum(v for k, v in cpu.items() if k.startswith("agent"))
+    per_cam = {"agents": agents / n, "sitl": cpu.get("sitl", 0.0) / n, "target": cpu.get("target", 0.0) / n}
+    return {"mission": m["mission"], "cameras": n, "agent_hosts": agent_hosts,
+            "real_time_factor": m["real_time_factor"], "wall_s": wall, "formation_reached": m["formation_reached"],
+            "collisions": len(m["collisions"]), "min_separation_m": round(m["min_separation_m"], 3),
+            "final_goal_error_max_mm": round(1e3 * max(m["final_goal_error_m"]), 3),
+            # % of a core per camera while flying: each part's CPU time over the simulated time, per camera
+            "cpu_per_camera_pct": {k: round(100 * v / sim_s, 2) for k, v in per_cam.items()} |
+                                  {"total": round(100 * sum(per_cam.values()) / sim_s, 2)}}  # fmt: skip
 
 
 def _cpu_shares(teams: list[dict[str, object]]) -> dict[str, float]:
@@ -325,12 +340,16 @@ def _cpu_shares(teams: list[dict[str, object]]) -> dict[str, float]:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--agents", default="6,12,24,48,96")
+    ap.add_argument("--agents", default="6,12,24,48,100")
     ap.add_argument("--hosts", type=int, default=2, help="K host processes per team (0: one process per agent)")
     ap.add_argument("--spacing", type=float, default=7.5, help="lattice spacing (m)")
     ap.add_argument("--rate", type=float, default=25.0)
     ap.add_argument("--seconds", type=float, default=6.0)
     ap.add_argument("--mission", action="store_true", help="also fly fc12_straight at --speed 1")
+    ap.add_argument("--fly", default="", metavar="MISSION,...",
+                    help="also fly these missions by the full stack with --agent-hosts --hosts (e.g. "
+                         "mission/lattice48_straight.toml,mission/lattice100_straight.toml): RTF, formation, "
+                         "collisions, final error, CPU per camera")
     args = ap.parse_args()
     cal = Calibration.measure()
     print(cal.line(), file=sys.stderr, flush=True)
@@ -349,6 +368,11 @@ def main() -> int:
         mission = run_mission()
         print(json.dumps(mission), flush=True)
         out["fc12_mission"] = mission
+    flown = [run_mission(Path(f), args.hosts) for f in args.fly.split(",") if f]
+    for f in flown:
+        print(json.dumps(f), flush=True)
+    if flown:
+        out["fly"] = flown
     cal = cal.again()
     print(cal.line(), file=sys.stderr)
     out.update(normalised(cal, Basis.PYTHON, shares=_cpu_shares(teams)))

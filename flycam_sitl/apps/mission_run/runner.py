@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import random
 import time
 from dataclasses import dataclass, field
@@ -89,6 +90,7 @@ class Runner:
         self.cpu: dict[str, float] = {}
         self.agent_logs: dict[int, Path] = {}  # agent id -> the log of the process that runs it
         self._holdup_said = -HOLDUP_EVERY_S  # start-up wall time at which fly last named the cameras not READY
+        self._hearing_agents = True  # fly still subscribes to the agents' states (_record)
 
     def _say(self, text: str) -> None:
         if self.progress:
@@ -166,8 +168,9 @@ class Runner:
                 watch = TargetWatch(stale_after_s=2.0)
                 agents = NeighbourTable(own_id=-1, stale_after_s=2.0)
                 try:
-                    with watch.attached(z, fleet_name), agents.attached(z, fleet_name):
-                        self._record(fleet, watch, agents)
+                    with watch.attached(z, fleet_name), contextlib.ExitStack() as hearing:
+                        hearing.enter_context(agents.attached(z, fleet_name))
+                        self._record(fleet, watch, agents, hearing)
                 finally:
                     self._stop_children(fleet)  # while the router still runs: their zenoh sessions close at once
         finally:
@@ -204,6 +207,7 @@ class Runner:
         cpu = {c.name: c.cpu_seconds() for c in self.crew.children}
         if fleet.proc is not None:
             cpu["sitl"] = cpu_seconds(fleet.proc.pid)
+        cpu["fly"] = time.process_time()  # this process: the zenoh router, the truth sampling, the progress
         self.cpu = {k: round(v, 2) for k, v in cpu.items() if v is not None}
         self._codes = self.crew.stop()
 
@@ -229,9 +233,12 @@ class Runner:
             out.append((name, log_name, AgentHost(mission=self.mission.path, agents=agents, zenoh=zfile, fleet=fleet)))
         return out
 
-    def _record(self, fleet: Any, watch: TargetWatch, agents: NeighbourTable) -> None:
+    def _record(self, fleet: Any, watch: TargetWatch, agents: NeighbourTable, hearing: contextlib.ExitStack) -> None:
         """Sample ground truth every dk of sim time until ``duration`` of mission time; on the way, record (and with
-        --restart-agents restart) every process that dies, print progress and watch the start-up."""
+        --restart-agents restart) every process that dies, print progress and watch the start-up. ``hearing``: the
+        subscription to the agents' states, closed once the target started unless a restarted agent may have to
+        be seen rejoin (--restart-agents): fly needs them for the start-up only, and they are every agent's
+        state at 1/dk (N / dk samples per second through the router into this process)."""
         dk = self.mission.dk
         rec = self.rec
         rec.wall0 = time.monotonic()
@@ -251,6 +258,9 @@ class Runner:
                 tgt = watch.latest()
                 if tgt is not None and tgt.started:
                     rec.t0, rec.started_wall = tgt.t0, now
+                    if not self.restart_agents:
+                        hearing.close()
+                        self._hearing_agents = False
                     self._say(f"  target started at sim t={rec.t0:.2f} s (take-off and offboard took "
                               f"{now - rec.wall0:.1f} s wall)")  # fmt: skip
                 else:
@@ -334,7 +344,8 @@ class Runner:
         err = s.goal_error[0]
         rtf = tm / max(time.monotonic() - (started_wall or wall0), 1e-6)
         self._say(f"  mission t={tm:6.2f}/{self.duration:g} s  goal error mean {err.mean():.4f} max {err.max():.4f} m"
-                  f"  min sep {s.separation[0]:.2f} m  agents {len(present)}  speed x{rtf:.2f}")  # fmt: skip
+                  f"  min sep {s.separation[0]:.2f} m{f'  agents {len(present)}' if self._hearing_agents else ''}"
+                  f"  speed x{rtf:.2f}")  # fmt: skip
 
     def _finish(self) -> dict[str, Any]:
         """metrics.json and truth.npz (atomically), then the plots; of whatever was recorded."""
