@@ -322,7 +322,8 @@ def run_mission(mission: Path = MISSION, agent_hosts: int = 0) -> dict[str, obje
     n, cpu = int(m["cameras"]), m["process_cpu_s"]
     sim_s = float(m["target_t0_sim_s"] or 0.0) + float(m["duration_s"])
     agents = sum(v for k, v in cpu.items() if k.startswith("agent"))
-    per_cam = {"agents": agents / n, "sitl": cpu.get("sitl", 0.0) / n, "target": cpu.get("target", 0.0) / n}
+    per_cam = {"agents": agents / n, "sitl": cpu.get("sitl", 0.0) / n, "target": cpu.get("target", 0.0) / n,
+               "fly": cpu.get("fly", 0.0) / n}  # fly: the zenoh router, the truth sampling, the progress
     return {"mission": m["mission"], "cameras": n, "agent_hosts": agent_hosts,
             "real_time_factor": m["real_time_factor"], "wall_s": wall, "formation_reached": m["formation_reached"],
             "collisions": len(m["collisions"]), "min_separation_m": round(m["min_separation_m"], 3),
