@@ -84,3 +84,34 @@ def test_host_batcher_evaluates_a_tick_of_its_agents_in_one_call() -> None:
     assert batcher.rows == 16
     for i in range(8):
         _assert_same(_own(inputs[i]), got[i])
+
+
+def test_a_failed_batch_wakes_every_agent_of_it_with_an_error() -> None:
+    import dataclasses
+
+    inputs = _inputs(2, seed=7)
+    batcher = LawBatcher(P, window_s=0.01, active_s=60.0)
+    for i in range(2):  # the batcher learns its two agents (one call each: agent 1 waits out the window)
+        batcher.evaluate(i, inputs[i])
+    batcher.window_s = 10.0  # from now on a batch is completed by its last agent
+    broken = dataclasses.replace(inputs[1], x=np.zeros((1, 1, 2)))  # a position of the wrong shape
+    errors: dict[int, BaseException] = {}
+
+    def agent(i: int, inp: LawInput) -> None:
+        try:
+            batcher.evaluate(i, inp)
+        except Exception as exc:  # noqa: BLE001 - recorded for the assertion
+            errors[i] = exc
+
+    first = threading.Thread(target=agent, args=(0, inputs[0]))
+    first.start()
+    while not batcher._pending:  # agent 0 waits for its batch
+        threading.Event().wait(0.005)
+    second = threading.Thread(target=agent, args=(1, broken))
+    second.start()  # completes the batch, runs it, the law fails
+    for th in (first, second):
+        th.join(30)
+        assert not th.is_alive()  # nobody hangs on a batch that failed
+    assert isinstance(errors[0], RuntimeError) and "batched law evaluation" in str(errors[0])
+    assert 1 in errors and not isinstance(errors[1], RuntimeError)  # the runner gets the law's own error
+    assert batcher.rows == 2  # the failed call counted no rows

@@ -22,15 +22,19 @@ WINDOW_S = 0.004  # wall s: the longest an agent waits for the others of its bat
 
 
 class _Slot:
-    __slots__ = ("inp", "cmd")
+    __slots__ = ("inp", "cmd", "done")
 
     def __init__(self, inp: LawInput) -> None:
         self.inp = inp
         self.cmd: FormationCommand | None = None
+        self.done = threading.Event()  # set when ``cmd`` is there (or its batch failed)
 
 
 class LawBatcher:
-    """Combines the law steps of a host's agents into one :func:`formation_rows` call per tick."""
+    """Combines the law steps of a host's agents into one :func:`formation_rows` call per tick. Each waiting agent
+    waits on its own slot (woken alone when its row is there), not on one condition shared by the host's agents:
+    a shared condition wakes every waiter to re-take one lock in turn, which cost a quarter of a 24-agent host's
+    GIL time (py-spy, docs/agent.md "The full stack")."""
 
     def __init__(self, params: FormationParams, window_s: float = WINDOW_S, active_s: float = ACTIVE_S,
                  clock: Callable[[], float] = time.monotonic) -> None:  # fmt: skip
@@ -38,7 +42,7 @@ class LawBatcher:
         self.window_s = window_s
         self.active_s = active_s
         self._clock = clock
-        self._cv = threading.Condition()
+        self._lock = threading.Lock()
         self._pending: list[_Slot] = []
         self._seen: dict[int, float] = {}
         self.calls = 0  # batched calls made
@@ -50,30 +54,36 @@ class LawBatcher:
 
     def evaluate(self, agent_id: int, inp: LawInput) -> FormationCommand:
         slot = _Slot(inp)
-        with self._cv:
+        with self._lock:
             now = self._clock()
             self._seen[agent_id] = now
             self._pending.append(slot)
             expected = sum(1 for t in self._seen.values() if now - t <= self.active_s)
-            if len(self._pending) >= expected:
-                self._run()
-            deadline = now + self.window_s
-            while slot.cmd is None:
-                left = deadline - self._clock()
-                if left <= 0.0:
-                    self._run()
-                    break
-                self._cv.wait(left)
-        assert slot.cmd is not None
+            batch = self._take() if len(self._pending) >= expected else None
+        if batch is None and not slot.done.wait(self.window_s):
+            with self._lock:  # the window passed: run what is pending, unless another agent already took it
+                batch = self._take() if any(s is slot for s in self._pending) else None
+        if batch is not None:
+            self._run(batch)
+        slot.done.wait()
+        if slot.cmd is None:
+            raise RuntimeError("the batched law evaluation of this tick failed (see the agent that ran it)")
         return slot.cmd
 
-    def _run(self) -> None:
-        """Evaluate the pending batch (the lock is held) and wake its agents."""
+    def _take(self) -> list[_Slot]:
+        """The pending batch (the lock is held)."""
         batch, self._pending = self._pending, []
-        if not batch:
-            return
-        for s, cmd in zip(batch, formation_rows([s.inp for s in batch], self.params), strict=True):
-            s.cmd = cmd
-        self.calls += 1
-        self.rows += len(batch)
-        self._cv.notify_all()
+        return batch
+
+    def _run(self, batch: list[_Slot]) -> None:
+        """Evaluate ``batch`` (outside the lock: the next tick's posts go on) and wake each of its agents."""
+        try:
+            cmds = formation_rows([s.inp for s in batch], self.params)
+            for s, cmd in zip(batch, cmds, strict=True):
+                s.cmd = cmd
+            with self._lock:
+                self.calls += 1
+                self.rows += len(batch)
+        finally:
+            for s in batch:
+                s.done.set()
