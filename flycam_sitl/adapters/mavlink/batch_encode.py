@@ -36,6 +36,7 @@ __all__ = [
     "Layout",
     "Signing",
     "encode",
+    "encode_array",
     "encode_for",
     "layout",
     "pack_payloads",
@@ -177,6 +178,20 @@ def encode(
 ) -> FrameBatch:
     """B MAVLink 2 frames of message class ``cls`` (see :func:`pack_payloads` for ``values``); ``seq``, ``sysid``,
     ``compid`` are per row (or scalars); the frames equal ``cls(...).pack(mav)`` byte for byte."""
+    out, offsets = encode_array(cls, values, seq, sysid, compid, signing)
+    return FrameBatch(out.tobytes(), offsets)
+
+
+def encode_array(
+    cls: type,
+    values: Any,
+    seq: ArrayLike,
+    sysid: ArrayLike,
+    compid: ArrayLike = 1,
+    signing: Signing | None = None,
+) -> tuple[NDArray[np.uint8], NDArray[np.int64]]:
+    """:func:`encode` without the copy into ``bytes``: the frames back to back in one uint8 array, and the offsets
+    (frame i is ``out[offsets[i]:offsets[i + 1]]``)."""
     lay = layout(cls)
     payload = np.ascontiguousarray(pack_payloads(lay, values))
     b = payload.shape[0]
@@ -191,7 +206,7 @@ def encode(
     )  # fmt: skip
     if signing is not None and b:
         _sign(out, offsets, signing.key)
-    return FrameBatch(out.tobytes(), offsets)
+    return out, offsets
 
 
 def encode_for(cls: type, values: Any, mavs: Sequence[Any]) -> FrameBatch:

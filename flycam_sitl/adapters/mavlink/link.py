@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import socket
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -107,6 +107,27 @@ class Link:
         if mav.signing.sign_outgoing:
             mav.signing.timestamp += 1
         self._append(buf)
+
+    def queue_frames(self, data: bytes, offsets: Sequence[int], first: int, last: int) -> None:
+        """Queue frames ``first`` .. ``last - 1`` of a buffer of frames packed elsewhere, back to back (frame i is
+        ``data[offsets[i]:offsets[i + 1]]``, numbered from this link's current seq and signing timestamp): the same
+        as :meth:`queue_frame` for each in turn, datagram boundaries included, in one call when they fit the
+        datagram being filled."""
+        if self.muted:
+            return
+        n = last - first
+        mav = self.mav
+        mav.seq = (mav.seq + n) & 0xFF
+        if mav.signing.sign_outgoing:
+            mav.signing.timestamp += n
+        a, e = offsets[first], offsets[last]
+        if self._out_len + e - a <= MAX_DATAGRAM:
+            self._out.append(data[a:e])
+            self._out_len += e - a
+            self.stats.frames_out += n
+            return
+        for i in range(first, last):
+            self._append(data[offsets[i] : offsets[i + 1]])
 
     def _append(self, buf: bytes) -> None:
         n = len(buf)

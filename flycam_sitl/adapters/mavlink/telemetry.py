@@ -345,16 +345,26 @@ class StreamTable:
 
     def due(self, t: float) -> tuple[list[int], list[int], list[int]]:
         """Streams due at time t, as (vehicle, link, stream) index lists; advances their due times."""
-        mask = self.next_due <= t + 1e-9
-        b, link, s = np.nonzero(mask)
-        if b.size:
-            nd = self.next_due[mask] + self.interval[mask]
-            # a stream that fell behind (rate raised, loop overrun) restarts from now instead of bursting
-            late = nd <= t
-            if late.any():
-                nd[late] = t + self.interval[mask][late]
-            self.next_due[mask] = nd
+        b, link, s = self.due_rows(t)
         return b.tolist(), link.tolist(), s.tolist()
+
+    def due_rows(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`due` as int64 arrays (vehicle, link, stream), grouped by vehicle and link, streams in order."""
+        if not (self.next_due.flags.c_contiguous and self.interval.flags.c_contiguous):
+            self.next_due, self.interval = np.ascontiguousarray(self.next_due), np.ascontiguousarray(self.interval)
+        nd = self.next_due.reshape(-1)  # a view: written back in place
+        idx = np.flatnonzero(nd <= t + 1e-9)
+        if idx.size:
+            step = self.interval.reshape(-1)[idx]
+            due = nd[idx] + step
+            # a stream that fell behind (rate raised, loop overrun) restarts from now instead of bursting
+            late = due <= t
+            if late.any():
+                due[late] = t + step[late]
+            nd[idx] = due
+        b, rest = np.divmod(idx, self.next_due.shape[1] * self.next_due.shape[2])
+        link, s = np.divmod(rest, self.next_due.shape[2])
+        return b, link, s
 
     def set_interval(self, vehicle: int, link: int, msg_id: int, interval_us: float, t: float) -> bool:
         s = STREAM_INDEX.get(msg_id)

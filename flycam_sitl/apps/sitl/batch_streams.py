@@ -1,23 +1,25 @@
 """The fleet's due telemetry onto its links: the periodic streams batch-encoded, the rest through pymavlink.
 
-``Fleet.step_frame`` hands the (vehicle, link, stream) rows the StreamTable says are due to :meth:`StreamQueue.queue`.
-With the batched encoder (``FleetConfig.telemetry_encoder``, default) every stream of
-adapters/mavlink/telemetry_arrays.BATCHED that is due on at least ``MIN_BATCH`` rows is built for all of them in one
-``batch_encode.encode`` call, straight from the snapshot's arrays; the frames then go to their links with
-``Link.queue_frame`` in the rows' original order, interleaved with the pymavlink-built messages (HEARTBEAT,
-SYS_STATUS, MISSION_CURRENT, ... read per-vehicle Python state). Each row's sequence number and signing timestamp is
-its link's current one plus the rows queued on that link before it in this frame, so sequence numbers, signatures,
-frame order, datagram boundaries and the link fault models see exactly what the pymavlink path produces.
+``Fleet.step_frame`` hands the (vehicle, link, stream) rows the StreamTable says are due (grouped by vehicle and
+link, streams in column order) to :meth:`StreamQueue.queue`. With the batched encoder (``FleetConfig.
+telemetry_encoder``, default) every stream of adapters/mavlink/telemetry_arrays.BATCHED that is due on at least
+``MIN_BATCH`` rows is built for all of them in one ``batch_encode.encode_array`` call, straight from the snapshot's
+arrays; the other rows (HEARTBEAT, SYS_STATUS, MISSION_CURRENT, ... read per-vehicle Python state) are packed by
+pymavlink. Each row's sequence number and signing timestamp is its link's current one plus its rank among the
+link's rows of this frame. One numba gather then lays every frame out in the rows' order in one buffer, and each
+link queues its contiguous run of it with one ``Link.queue_frames`` call. Sequence numbers, signatures, frame order,
+datagram boundaries and the link fault models see exactly what the pymavlink path (``Link.queue`` per row) produces.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
+import numba
 import numpy as np
+from numpy.typing import NDArray
 
-from flycam_sitl.adapters.mavlink.batch_encode import BatchEncodeError, Signing, encode
+from flycam_sitl.adapters.mavlink.batch_encode import BatchEncodeError, Signing, encode_array
 from flycam_sitl.adapters.mavlink.link import Link
 from flycam_sitl.adapters.mavlink.telemetry import BUILDERS, NAMES, Snapshot
 from flycam_sitl.adapters.mavlink.telemetry_arrays import BATCHED, rows
@@ -29,6 +31,46 @@ if TYPE_CHECKING:
 # rows of one stream below which pymavlink is as cheap as a batched call (~25-40 us a call; measured: docs/mavlink.md)
 MIN_BATCH = 24
 KINDS = {NAMES.index(name): spec for name, spec in BATCHED.items()}
+I64 = NDArray[np.int64]
+
+
+@numba.njit(cache=True, nogil=True)
+def _gather(src: NDArray[np.uint8], start: I64, length: I64) -> tuple[NDArray[np.uint8], I64]:
+    """Frames ``src[start[i]:start[i] + length[i]]`` back to back in row order, and their offsets."""
+    n = len(start)
+    offsets = np.empty(n + 1, np.int64)
+    offsets[0] = 0
+    for i in range(n):
+        offsets[i + 1] = offsets[i] + length[i]
+    out = np.empty(offsets[n], np.uint8)
+    for i in range(n):
+        o, s = offsets[i], start[i]
+        for k in range(length[i]):
+            out[o + k] = src[s + k]
+    return out, offsets
+
+
+class _Frame:
+    """The kept rows of one frame: per row its link group, rank in the group, seq and signing timestamp; per group
+    its link, signing key and counters before the frame."""
+
+    def __init__(self, key: I64, flat: list[Link], signed: bool) -> None:
+        n = len(key)
+        new = np.ones(n, bool)
+        new[1:] = key[1:] != key[:-1]
+        self.starts = np.flatnonzero(new)  # first row of each link's run (rows come grouped by link)
+        self.group = np.cumsum(new) - 1
+        self.rank = np.arange(n) - self.starts[self.group]
+        self.links = links = [flat[j] for j in key[self.starts].tolist()]
+        self.seq0 = np.fromiter((lk.mav.seq for lk in links), np.int64, len(links))
+        self.seq = (self.seq0[self.group] + self.rank) & 0xFF
+        self.stamp0 = np.zeros(len(links), np.uint64)
+        self.keys: list[bytes | None] = [None] * len(links)
+        if signed:
+            signs = [lk.mav.signing for lk in links]
+            self.keys = [sg.secret_key if sg.sign_outgoing else None for sg in signs]
+            self.stamp0 = np.array([sg.timestamp for sg in signs], np.uint64)
+        self.stamp = self.stamp0[self.group] + self.rank.astype(np.uint64)
 
 
 class StreamQueue:
@@ -40,19 +82,29 @@ class StreamQueue:
         self.batched = np.zeros(len(BUILDERS), np.int64)  # frames built by the batched encoder, per stream
         self._flat: list[Link] = []  # link of row key b * width + li
         self._width = 1
+        self._signed = False
         self._ids = np.zeros((0, 2), np.int64)  # sysid, compid per key (fixed when the link is made)
+        self.boot = np.array([v.boot_time for v in fleet.vehicles], np.float64)  # kept by the reboot hook
+        for v in fleet.vehicles:
+            v.on_reboot.append(self._rebooted)
+        if self.kinds:  # load the compiled kernels now (numba cache), not in the first frame of the real-time loop
+            _gather(np.zeros(1, np.uint8), np.zeros(1, np.int64), np.ones(1, np.int64))
 
-    def queue(self, snap: Snapshot, bs: list[int], ls: list[int], ss: list[int]) -> None:
+    def _rebooted(self, b: int) -> None:
+        self.boot[b] = self.fleet.vehicles[b].boot_time
+
+    def queue(self, snap: Snapshot, b: I64, li: I64, s: I64) -> None:
+        """Queue the rows (vehicle ``b``, link ``li``, stream ``s``; arrays grouped by vehicle and link)."""
         kinds = self.kinds
-        if kinds and len(bs) >= MIN_BATCH:
-            counts = np.bincount(ss, minlength=len(BUILDERS))
-            if any(counts[s] >= MIN_BATCH for s in kinds):
-                self._queue_batched(snap, bs, ls, ss)
+        if kinds and len(b) >= MIN_BATCH:
+            counts = np.bincount(s, minlength=len(BUILDERS))
+            if any(counts[k] >= MIN_BATCH for k in kinds):
+                self._queue_batched(snap, b, li, s)
                 return
         links, vehicles, quiet = self.fleet.links, self.fleet.vehicles, self.fleet.rebooting
-        for b, li, s in zip(bs, ls, ss, strict=True):
-            if not (quiet and b in quiet):
-                links[b][li].queue(BUILDERS[s](snap, b, vehicles[b]))
+        for v, lk, st in zip(b.tolist(), li.tolist(), s.tolist(), strict=True):
+            if not (quiet and v in quiet):
+                links[v][lk].queue(BUILDERS[st](snap, v, vehicles[v]))
 
     def _links(self) -> list[Link]:
         links = self.fleet.links
@@ -60,67 +112,91 @@ class StreamQueue:
             self._width = w = max(len(v) for v in links)
             self._flat = [v[li] if li < len(v) else v[0] for v in links for li in range(w)]
             self._ids = np.array([(lk.mav.srcSystem, lk.mav.srcComponent) for lk in self._flat], np.int64)
+            self._signed = any(lk.mav.signing.sign_outgoing for lk in self._flat)
         return self._flat
 
-    def _queue_batched(self, snap: Snapshot, bs: list[int], ls: list[int], ss: list[int]) -> None:
+    def _queue_batched(self, snap: Snapshot, b: I64, li: I64, s: I64) -> None:
         flat = self._links()
-        b, s = np.asarray(bs), np.asarray(ss)
-        key = b * self._width + np.asarray(ls)
+        key = b * self._width + li
         # rows a muted link or a rebooting vehicle drops (Link.queue drops them without advancing seq)
         keep = ~np.fromiter((lk.muted for lk in flat), bool, len(flat))[key]
         quiet = self.fleet.rebooting
         if quiet:
             keep &= ~np.isin(b, list(quiet))
         kept = np.flatnonzero(keep)
-        k = key[kept]
-        # rank of a row among its link's rows of this frame (rows come grouped by link): its seq is the link's + rank
-        pos = np.arange(len(k))
-        rank = pos - np.maximum.accumulate(np.where(np.r_[True, k[1:] != k[:-1]], pos, 0))
-        frames: list[bytes | None] = [None] * len(bs)
-        uniq = np.unique(k)
-        state = np.zeros((len(flat), 2), np.int64)  # seq, signing timestamp
-        state[uniq] = [(flat[j].mav.seq, flat[j].mav.signing.timestamp) for j in uniq.tolist()]
+        if not len(kept):
+            return
+        k, s, b = key[kept], s[kept], b[kept]
+        fr = _Frame(k, flat, self._signed)
+        n = len(k)
+        start = np.zeros(n, np.int64)
+        length = np.zeros(n, np.int64)
+        done = np.zeros(n, bool)
+        parts: list[NDArray[np.uint8]] = []
+        size = 0
         for kind in self.kinds:
-            sel = np.flatnonzero(s[kept] == kind)
+            sel = np.flatnonzero(s == kind)
             if len(sel) >= MIN_BATCH:
-                self._encode(snap, kind, kept[sel], k[sel], rank[sel], state, frames)
-        links_of = [flat[j] for j in k.tolist()]
-        vehicles = self.fleet.vehicles
-        for i, link in zip(kept.tolist(), links_of, strict=True):
-            f = frames[i]
-            if f is not None:
-                link.queue_frame(f)
-            else:
-                v = bs[i]
-                link.queue(BUILDERS[ss[i]](snap, v, vehicles[v]))
+                for sub, out, offsets in self._encode(snap, kind, sel, b, k, fr):
+                    start[sub] = size + offsets[:-1]
+                    length[sub] = np.diff(offsets)
+                    done[sub] = True
+                    parts.append(out)
+                    size += len(out)
+        rest = np.flatnonzero(~done)
+        if len(rest):
+            packed = self._pack(snap, rest, b, s, fr)
+            lens = np.fromiter((len(p) for p in packed), np.int64, len(packed))
+            start[rest] = size + np.cumsum(lens) - lens
+            length[rest] = lens
+            parts.append(np.frombuffer(b"".join(packed), np.uint8))
+        out, offsets = _gather(np.concatenate(parts), start, length)
+        data, off = out.tobytes(), offsets.tolist()
+        bounds = [*fr.starts.tolist(), n]
+        for g, link in enumerate(fr.links):
+            link.queue_frames(data, off, bounds[g], bounds[g + 1])
 
-    def _encode(self, snap: Snapshot, kind: int, rows_: np.ndarray, key: np.ndarray, rank: np.ndarray,
-                state: np.ndarray, frames: list[bytes | None]) -> None:  # fmt: skip
-        """Encode one stream's rows (one call per signing key, nearly always one) into ``frames``."""
-        cls, columns = KINDS[kind]
-        flat = self._flat
+    def _pack(self, snap: Snapshot, rest: I64, b: I64, s: I64, fr: _Frame) -> list[bytes]:
+        """pymavlink frames of the rows ``rest``, each with its row's seq and signing timestamp (the links' own
+        counters are put back after: ``Link.queue_frames`` advances them)."""
         vehicles = self.fleet.vehicles
-        signs = [flat[j].mav.signing for j in key.tolist()]
-        keys = [sg.secret_key if sg.sign_outgoing else None for sg in signs]
-        b = key // self._width
-        boot = np.array([vehicles[v].boot_time for v in b.tolist()], np.float64)
-        seq = (state[key, 0] + rank) & 0xFF
+        touched = set()
+        packed = []
+        for v, st, g, sq, ts in zip(b[rest].tolist(), s[rest].tolist(), fr.group[rest].tolist(),
+                                    fr.seq[rest].tolist(), fr.stamp[rest].tolist(), strict=True):  # fmt: skip
+            mav = fr.links[g].mav
+            touched.add(g)
+            mav.seq = sq
+            if fr.keys[g] is not None:
+                mav.signing.timestamp = ts
+            packed.append(BUILDERS[st](snap, v, vehicles[v]).pack(mav))
+        for g in touched:
+            mav = fr.links[g].mav
+            mav.seq = int(fr.seq0[g])
+            if fr.keys[g] is not None:
+                mav.signing.timestamp = int(fr.stamp0[g])
+        return packed
+
+    def _encode(self, snap: Snapshot, kind: int, sel: I64, b: I64, k: I64, fr: _Frame
+                ) -> list[tuple[I64, NDArray[np.uint8], I64]]:  # fmt: skip
+        """One stream's rows ``sel`` encoded (one call per signing key, nearly always one): (rows, frames,
+        offsets) per call; rows whose values pymavlink refuses too are left out (they go to the builders)."""
+        cls, columns = KINDS[kind]
+        g = fr.group[sel]
+        keys = [fr.keys[j] for j in g.tolist()] if self._signed else [None]
+        out = []
         for secret in dict.fromkeys(keys):
-            sel = np.arange(len(keys)) if len(keys) == keys.count(secret) else _where(keys, secret)
-            r = rows(b[sel], snap.time_boot_ms, snap.time_usec, boot[sel], snap.gps)
+            sub = sel if len(keys) == keys.count(secret) or not self._signed else sel[[x == secret for x in keys]]
+            r = rows(b[sub], snap.time_boot_ms, snap.time_usec, self.boot[b[sub]], snap.gps)
             sign = None
             if secret is not None:
-                link_id = np.array([signs[j].link_id for j in sel.tolist()], np.int64)
-                sign = Signing(secret, link_id, (state[key[sel], 1] + rank[sel]).astype(np.uint64))
-            ids = self._ids[key[sel]]
+                link_id = np.array([fr.links[j].mav.signing.link_id for j in fr.group[sub].tolist()], np.int64)
+                sign = Signing(secret, link_id, fr.stamp[sub])
+            ids = self._ids[k[sub]]
             try:
-                out = encode(cls, columns(snap.arrays, r), seq[sel], ids[:, 0], ids[:, 1], sign).frames()
+                frames, offsets = encode_array(cls, columns(snap.arrays, r), fr.seq[sub], ids[:, 0], ids[:, 1], sign)
             except BatchEncodeError:  # a value pymavlink refuses too: its rows go to the builders, as without batching
                 continue
-            for i, f in zip(rows_[sel].tolist(), out, strict=True):
-                frames[i] = f
-            self.batched[kind] += len(out)
-
-
-def _where(keys: Sequence[bytes | None], key: bytes | None) -> np.ndarray:
-    return np.array([j for j, k in enumerate(keys) if k == key], np.intp)
+            out.append((sub, frames, offsets))
+            self.batched[kind] += len(sub)
+        return out

@@ -67,11 +67,14 @@ class EstimateNoise:
         self._sig = np.zeros((4, b, 3))  # pos, vel, att sigmas; [3, :, 0] satellites sigma
         self._tau = np.ones((4, b, 1))
         self.presets = list(presets)
+        self._noisy = 0  # vehicles whose preset is not NONE (``active`` without a scan of the fleet)
         for i, p in enumerate(presets):
+            self._noisy += p is not NoisePreset.NONE
             self.set_preset(i, p)
 
     def set_preset(self, b: int, preset: NoisePreset) -> None:
         """Vehicle b's preset from now on (its errors decay or grow towards the new level)."""
+        self._noisy += (preset is not NoisePreset.NONE) - (self.presets[b] is not NoisePreset.NONE)
         self.presets[b] = preset
         spec = PRESETS[preset]
         if spec is None:
@@ -85,7 +88,7 @@ class EstimateNoise:
 
     @property
     def active(self) -> bool:
-        return any(p is not NoisePreset.NONE for p in self.presets)
+        return self._noisy > 0
 
     def step(self, dt: float) -> None:
         """Advance every error process by dt (one fleet frame)."""

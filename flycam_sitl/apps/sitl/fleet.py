@@ -269,8 +269,8 @@ class Fleet:
         a.integrate_yaw(self.frame_dt)
         for b in self._tick_groups[self.frame % self._tick_every]:
             self.isolation.tick(self.vehicles[b])
-        bs, ls, ss = self.streams.due(self.t)
-        if bs:  # batch-encoded or pymavlink (batch_streams.py); vehicles in self.rebooting stay silent
+        bs, ls, ss = self.streams.due_rows(self.t)
+        if len(bs):  # batch-encoded or pymavlink (batch_streams.py); vehicles in self.rebooting stay silent
             self.stream_queue.queue(self.telemetry_snapshot(), bs, ls, ss)
         # telemetry datagrams go out every FLUSH_EVERY frames per vehicle (staggered): half the system calls for at
         # most one frame (10 ms) of extra latency; command answers are flushed at once in _poll
