@@ -13,7 +13,13 @@ A size *holds* when its RTF >= 0.98 with >= 115 API messages/s per vehicle. The 
 (``--all-sizes``: run them all). The summary gives the largest size that held, the vehicles held in real time per
 core of CPU the fleet process used there (at least one core counted), the CPU per vehicle of every size as a ratio
 to the 1-vehicle fleet, and the calibration of benchmarks/calibration.py (pure-Python loop basis, measured before
-and after) with the CPU figures in calibration units. The default sweep takes 2-3 minutes on the 2-core dev machine.
+and after) with the CPU figures in calibration units, and a one-line ``verdict``: whether issue 12's bar (300
+vehicles held) and goal (1000) are met in this run. The default sweep takes 2-3 minutes on the 2-core dev machine.
+
+The client itself must not be the limit: setpoints go out in 5 ms slots, each slot's due vehicles encoded in one
+``batch_encode.encode`` call (the bytes pymavlink packs) and sent one datagram per vehicle; datagrams of the
+vehicles not sampled are only counted (their frames walked by one numba call per 512 datagrams), the sampled tenth
+is parsed by pymavlink (RTF, mode and arming). ``client_cpu_percent`` says what it cost.
 
 With ``--autopilot ardupilot`` (or a comma list, as the CLI takes it) each ArduCopter vehicle is first asked for its
 streams the way a GCS and the agent do (REQUEST_DATA_STREAM ALL at 10 Hz, SET_MESSAGE_INTERVAL 50 Hz for
@@ -28,7 +34,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import selectors
 import shlex
@@ -39,17 +44,20 @@ import time
 from dataclasses import dataclass
 from enum import Enum
 
+import numba
+import numpy as np
 import psutil
 from calibration import Basis, Calibration, normalised
 from pymavlink.dialects.v20 import common as mavlink
 
-from flycam_sitl.adapters.mavlink.addressing import AddressPlan, blocks, sysid_of, vehicle_address
-from flycam_sitl.adapters.mavlink.tlog import split_frames
+from flycam_sitl.adapters.mavlink.addressing import BLOCK_SIZE, AddressPlan, blocks, sysid_of, vehicle_address
+from flycam_sitl.adapters.mavlink.batch_encode import encode
 from flycam_sitl.adapters.ports import free_address_plan
 
 SP_RATE = 20.0
 HOLD = {"rtf": 0.98, "api_msgs_per_vehicle": 115.0}  # a size "holds" in real time
-BAR = {"vehicles": 300, **HOLD}  # issue 12's bar on the 2-core dev machine (goal: 1000)
+BAR = {"vehicles": 300, **HOLD}  # issue 12's bar on the 2-core dev machine
+GOAL = {"vehicles": 1000, **HOLD}  # and its goal
 DEFAULT_SIZES = "1,10,25,50,100,200"
 CONNECT_TIMEOUT_S = 30.0
 MAV_CMD_COMPONENT_ARM_DISARM = 400
@@ -57,6 +65,23 @@ MAV_CMD_DO_SET_MODE = 176
 PX4_OFFBOARD = 0x60000  # custom_mode of PX4's OFFBOARD main mode
 COPTER_GUIDED = 4  # custom_mode of ArduCopter's GUIDED
 ARMED = 128  # MAV_MODE_FLAG_SAFETY_ARMED
+SP_SLOT = 0.005  # s: setpoints go out in slots of this length, all due ones of a slot encoded in one batch
+COUNT_EVERY = 512  # datagrams of the non-sampled vehicles kept before their frames are counted (in one kernel call)
+
+
+@numba.njit(cache=True)
+def count_frames(data: np.ndarray) -> int:
+    """MAVLink 2/1 frames in a buffer of whole frames (our fleet's datagrams, concatenated)."""
+    i, n, c = 0, len(data), 0
+    while i + 2 < n:
+        if data[i] == 0xFD:
+            i += 12 + data[i + 1] + (13 if data[i + 2] & 1 else 0)
+        elif data[i] == 0xFE:
+            i += 8 + data[i + 1]
+        else:
+            break
+        c += 1
+    return c
 
 
 class Client:
@@ -83,6 +108,8 @@ class Client:
         self.recording = False
         self.track: dict[int, list[tuple[float, float]]] = {}  # vehicle -> (wall, sim) samples in the window
         self.sample = set(range(0, n, max(1, n // 10)))  # vehicles whose frames are fully decoded
+        self._held: list[bytes] = []  # the other vehicles' datagrams, their frames not counted yet
+        self._held_gcs: list[bytes] = []  # the same on the GCS ports
 
     def send(self, i: int, msg: mavlink.MAVLink_message) -> None:
         a = self.addr[i]
@@ -90,6 +117,9 @@ class Client:
             return
         buf = msg.pack(self.mav)
         self.mav.seq = (self.mav.seq + 1) & 0xFF
+        self._sendto(i, buf, a)
+
+    def _sendto(self, i: int, buf: bytes, a: tuple[str, int]) -> None:
         try:
             self.socks[i].sendto(buf, a)
             self.sent += 1
@@ -100,41 +130,70 @@ class Client:
         for key, _ in self.sel.select(timeout):
             i = key.data
             sock = key.fileobj
+            sampled = i in self.sample
             for _ in range(256):
                 try:
+                    if i < 0:
+                        self._held_gcs.append(sock.recv(65535))  # type: ignore[union-attr]
+                        continue
+                    if self.addr[i] is not None and not sampled:
+                        self._held.append(sock.recv(65535))  # type: ignore[union-attr]
+                        continue
                     data, addr = sock.recvfrom(65535)  # type: ignore[union-attr]
                 except (BlockingIOError, InterruptedError):
                     break
                 except OSError:
                     continue
-                if i < 0:
-                    self.gcs_frames += len(split_frames(data))
-                    continue
                 self.addr[i] = addr
-                if i in self.sample:
-                    msgs = self.dec.parse_buffer(data) or []
-                    self.api_frames += len(msgs)
-                    for m in msgs:
-                        t = m.get_type()
-                        if t == "ATTITUDE":
-                            self.t_boot[i] = m.time_boot_ms
-                            if self.recording:
-                                self.track.setdefault(i, []).append((time.monotonic(), m.time_boot_ms / 1000.0))
-                        elif t == "HEARTBEAT":
-                            self.custom_mode[i] = m.custom_mode
-                            self.armed[i] = bool(m.base_mode & ARMED)
+                if sampled:
+                    self._decode(i, data)
                 else:
-                    self.api_frames += len(split_frames(data))
+                    self._held.append(data)
+        if len(self._held) + len(self._held_gcs) >= COUNT_EVERY:
+            self.count_held()
 
-    def setpoint(self, i: int, t: float) -> mavlink.MAVLink_message:
-        w = 0.2
-        r = 3.0
+    def count_held(self) -> None:
+        """Count the frames of the datagrams kept since the last count (one kernel call per port kind)."""
+        for held, api in ((self._held, True), (self._held_gcs, False)):
+            if held:
+                c = count_frames(np.frombuffer(b"".join(held), np.uint8))
+                held.clear()
+                if api:
+                    self.api_frames += c
+                else:
+                    self.gcs_frames += c
+
+    def _decode(self, i: int, data: bytes) -> None:
+        msgs = self.dec.parse_buffer(data) or []
+        self.api_frames += len(msgs)
+        for m in msgs:
+            t = m.get_type()
+            if t == "ATTITUDE":
+                self.t_boot[i] = m.time_boot_ms
+                if self.recording:
+                    self.track.setdefault(i, []).append((time.monotonic(), m.time_boot_ms / 1000.0))
+            elif t == "HEARTBEAT":
+                self.custom_mode[i] = m.custom_mode
+                self.armed[i] = bool(m.base_mode & ARMED)
+
+    def send_setpoints(self, idx: list[int], t: float) -> None:
+        """The circle's position+velocity setpoints of vehicles ``idx`` at time ``t``, encoded in one batch
+        (batch_encode: the same bytes pymavlink packs) and sent one datagram per vehicle."""
+        known = [i for i in idx if self.addr[i] is not None]
+        if not known:
+            return
+        w, r = 0.2, 3.0
+        i = np.array(known, np.int64)
         ph = t * w + i
-        x, y = r * math.cos(ph), r * math.sin(ph)
-        vx, vy = -r * w * math.sin(ph), r * w * math.cos(ph)
-        return mavlink.MAVLink_set_position_target_local_ned_message(
-            0, sysid_of(i), 1, 1, 2496, x, y, -5.0, vx, vy, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-        )
+        c, s = np.cos(ph), np.sin(ph)
+        cols = {"time_boot_ms": 0, "target_system": 1 + i % BLOCK_SIZE, "target_component": 1,
+                "coordinate_frame": 1, "type_mask": 2496, "x": r * c, "y": r * s, "z": -5.0, "vx": -r * w * s,
+                "vy": r * w * c, "vz": 0.0, "afx": 0.0, "afy": 0.0, "afz": 0.0, "yaw": 0.0, "yaw_rate": 0.0}
+        seq = (self.mav.seq + np.arange(len(known))) & 0xFF
+        self.mav.seq = (self.mav.seq + len(known)) & 0xFF
+        frames = encode(mavlink.MAVLink_set_position_target_local_ned_message, cols, seq, 245, 190).frames()
+        for k, buf in zip(known, frames, strict=True):
+            self._sendto(k, buf, self.addr[k])  # type: ignore[arg-type]
 
     def command(self, i: int, cmd: int, *p: float) -> None:
         q = list(p) + [0.0] * (7 - len(p))
@@ -208,6 +267,7 @@ class Snapshot:
 
     @classmethod
     def take(cls, client: Client, fleet: psutil.Process, me: psutil.Process) -> Snapshot:
+        client.count_held()
         # the fleet process and its workers (`sitl --processes K`); the view, if any, is not started here
         procs = [fleet, *fleet.children(recursive=True)]
         cpu = sum(t.user + t.system for t in (q.cpu_times() for q in procs))
@@ -255,21 +315,37 @@ def stop_fleet(proc: subprocess.Popen[str], n: int) -> None:
 
 
 class Schedule:
-    """Setpoints at SP_RATE per vehicle, spread evenly over the period."""
+    """Setpoints at SP_RATE per vehicle, spread evenly over the period in slots of SP_SLOT: vehicle i is due at
+    t_start + (cycle + i / n) / SP_RATE; each slot's due vehicles go out in one batch. A client that fell more than a
+    period behind restarts the cycle from now (no burst)."""
 
     def __init__(self, n: int, t_start: float) -> None:
+        self.n = n
         self.t_start = t_start
         self.period = 1.0 / SP_RATE
-        self.next = [t_start + k / (SP_RATE * n) for k in range(n)]
+        self.cycle_start = t_start
+        self.k = 0  # next vehicle due
+
+    def _due_time(self) -> float:
+        return self.cycle_start + self.k * self.period / self.n
 
     def send_due(self, client: Client, now: float) -> None:
-        for i, due in enumerate(self.next):
-            if due <= now:
-                client.send(i, client.setpoint(i, now - self.t_start))
-                self.next[i] = due + self.period if due + self.period >= now else now + self.period
+        if self._due_time() > now:
+            return
+        if now - self._due_time() > self.period:
+            self.cycle_start, self.k = now, 0
+        idx: list[int] = []
+        horizon = now + SP_SLOT  # the slot's later vehicles go out with this batch
+        while self._due_time() <= horizon and len(idx) < self.n:
+            idx.append(self.k)
+            self.k += 1
+            if self.k == self.n:
+                self.cycle_start += self.period
+                self.k = 0
+        client.send_setpoints(idx, now - self.t_start)
 
     def wait(self) -> float:
-        return max(0.0, min(min(self.next) - time.monotonic(), 0.005))
+        return max(0.0, min(self._due_time() - time.monotonic(), SP_SLOT))
 
 
 def measured(n: int, client: Client, s0: Snapshot, s1: Snapshot) -> dict[str, object]:
@@ -413,9 +489,29 @@ def summarise(results: list[dict[str, object]], cal: Calibration) -> dict[str, o
         "cpu_per_vehicle_vs_1": {str(r["vehicles"]): r["cpu_per_vehicle_vs_1"] for r in results},
         "hold": HOLD,
         "bar": BAR,
-        "bar_met": any(int(r["vehicles"]) >= BAR["vehicles"] and r["holds"] for r in results),  # type: ignore[call-overload]
+        "bar_met": met(results, BAR),
+        "goal": GOAL,
+        "goal_met": met(results, GOAL),
+        "verdict": verdict(results, top),
         **normalised(cal, Basis.PYTHON, rates={"vehicles_held_per_core": per_core}, shares=shares),
     }
+
+
+def met(results: list[dict[str, object]], bar: dict[str, float]) -> bool:
+    """Some size of at least ``bar["vehicles"]`` held (RTF and messages per vehicle)."""
+    return any(int(r["vehicles"]) >= bar["vehicles"] and r["holds"] for r in results)  # type: ignore[call-overload]
+
+
+def verdict(results: list[dict[str, object]], top: dict[str, object] | None) -> str:
+    """One line: the largest size held and whether issue 12's bar and goal are met in this run."""
+    held = int(top["vehicles"]) if top else 0  # type: ignore[call-overload]
+    starved = [r["vehicles"] for r in results if r["cpu_starved"]]
+    words = [f"largest size held: {held} vehicles",
+             f"bar ({BAR['vehicles']:g} vehicles): {'met' if met(results, BAR) else 'NOT met'}",
+             f"goal ({GOAL['vehicles']:g} vehicles): {'met' if met(results, GOAL) else 'NOT met'}"]  # fmt: skip
+    if starved:
+        words.append(f"starved of CPU by other work at {starved} (not the fleet's limit)")
+    return "; ".join(words)
 
 
 def main() -> int:
