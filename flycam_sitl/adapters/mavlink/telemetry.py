@@ -19,7 +19,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from flycam_sitl.adapters.mavlink import telemetry_battery as battery
 from flycam_sitl.adapters.mavlink import telemetry_extra as extra
 from flycam_sitl.adapters.mavlink.geo import offset_to_latlon
-from flycam_sitl.adapters.mavlink.telemetry_arrays import ListViews, SnapshotArrays
+from flycam_sitl.adapters.mavlink.telemetry_arrays import BATCHED, ListViews, SnapshotArrays
 from flycam_sitl.core.so3 import R_to_euler, R_to_quat
 
 # sensors reported present, enabled and healthy in SYS_STATUS (MAVSDK's health: gyro, accel, mag, GPS, prearm)
@@ -42,6 +42,8 @@ SENSORS = (
 
 LINK_API = 0
 LINK_GCS = 1
+ALIGN_ROWS = 24  # rows of a stream per frame from which one batched encode pays (apps/sitl/batch_streams.MIN_BATCH)
+ALIGN_SLOTS = 4  # at least this many distinct frames per period for the aligned rows of a stream
 
 
 class VehicleView(Protocol):
@@ -319,9 +321,25 @@ class StreamTable:
         self.interval = self.vehicle_default.copy()
         # spread vehicles over the period (golden-ratio phases) so a frame's work is even
         self.phase = (np.arange(n_vehicles) * 0.6180339887) % 1.0
-        finite = np.where(np.isfinite(self.interval), self.interval, 0.0)
-        self.next_due = t0 + self.phase[:, None, None] * finite
-        self.next_due[~np.isfinite(self.interval)] = np.inf
+        self.aligned = np.array([name in BATCHED for name in NAMES])  # streams whose phases may be aligned
+        self.next_due = self._first_due(t0, self.interval, self.phase)
+
+    def _first_due(self, t: float, periods: np.ndarray, phase: np.ndarray) -> np.ndarray:
+        """First due times from ``t`` of streams with ``periods`` ((..., L, S)) for vehicles of ``phase`` ((...)).
+
+        A batch-encodable stream (``aligned``) due on fewer than ALIGN_ROWS vehicles a frame has its phases rounded
+        down to slots of q frames, q = ceil(ALIGN_ROWS x period in frames / vehicles), so that its rows come due
+        together in one frame of q (and are encoded in one batch) instead of a few in every frame; only when that
+        leaves at least ALIGN_SLOTS slots per period (big fleets), so small fleets keep the even spread."""
+        finite = np.where(np.isfinite(periods), periods, 0.0)
+        off = np.asarray(phase)[..., None, None] * finite
+        frames = finite / self.frame_dt
+        q = np.ceil(ALIGN_ROWS * frames / max(len(self.phase), 1))
+        ok = self.aligned & (finite > 0) & (frames / ALIGN_ROWS < len(self.phase)) & (frames >= ALIGN_SLOTS * q)
+        slot = np.where(ok, q * self.frame_dt, 1.0)
+        due: np.ndarray = t + np.where(ok, np.floor(off / slot) * slot, off)
+        due[~np.isfinite(periods)] = np.inf
+        return due
 
     def periods(self, rates: Mapping[int, Mapping[str, float]]) -> np.ndarray:
         """(links, streams) periods in s of a rate table in Hz (0 or missing = off; HEARTBEAT at the table's period)."""
@@ -339,9 +357,7 @@ class StreamTable:
         per = self.periods(rates)
         self.vehicle_default[vehicle] = per
         self.interval[vehicle] = per
-        nd = t + self.phase[vehicle] * np.where(np.isfinite(per), per, 0.0)
-        nd[~np.isfinite(per)] = np.inf
-        self.next_due[vehicle] = nd
+        self.next_due[vehicle] = self._first_due(t, per, self.phase[vehicle])
 
     def due(self, t: float) -> tuple[list[int], list[int], list[int]]:
         """Streams due at time t, as (vehicle, link, stream) index lists; advances their due times."""

@@ -78,20 +78,25 @@ class ListViews:
 
 @dataclass(frozen=True)
 class Rows:
-    """The due rows of one stream: vehicle index, time since the vehicle's boot (ms, us), GPS quality."""
+    """The due rows of one stream: vehicle index, time since the vehicle's boot (ms, us), GPS quality; and what the
+    streams of :data:`VEHICLE_FIELDS` read besides the snapshot arrays (given for those streams only)."""
 
     b: NDArray[np.intp]
     ms: I64
     us: I64
     gps: Sequence[tuple[int, int, int, int]] | None  # per vehicle (the snapshot's), None: ideal
+    unix_usec: int = 0  # the snapshot's time_unix_usec (SYSTEM_TIME)
+    home: tuple[I64, I64, int] | None = None  # per row home latitude, longitude (1e-7 deg); altitude mm (HOME_POSITION)
+    landed: I64 | None = None  # per row the vehicle's landed_state (EXTENDED_SYS_STATE)
 
 
 def rows(b: NDArray[np.intp], time_boot_ms: int, time_usec: int, boot_time: F64,
-         gps: Sequence[tuple[int, int, int, int]] | None) -> Rows:  # fmt: skip
-    """``boot_time`` (sim s, per row) as the builders' ``_ms``/``_us``: max(0, t - int(boot_time * 1e3))."""
+         gps: Sequence[tuple[int, int, int, int]] | None, **extra: Any) -> Rows:  # fmt: skip
+    """``boot_time`` (sim s, per row) as the builders' ``_ms``/``_us``: max(0, t - int(boot_time * 1e3)); ``extra``:
+    the optional fields of :class:`Rows`."""
     ms = np.maximum(0, time_boot_ms - (boot_time * 1e3).astype(np.int64))
     us = np.maximum(0, time_usec - (boot_time * 1e6).astype(np.int64))
-    return Rows(b, ms, us, gps)
+    return Rows(b, ms, us, gps, **extra)
 
 
 Columns = dict[str, Any]
@@ -165,6 +170,25 @@ def _gps_raw_int(a: SnapshotArrays, r: Rows) -> Columns:
             "alt_ellipsoid": alt, "h_acc": h_acc, "v_acc": v_acc, "vel_acc": 200, "hdg_acc": 0, "yaw": 0}  # fmt: skip
 
 
+def _system_time(a: SnapshotArrays, r: Rows) -> Columns:
+    return {"time_unix_usec": r.unix_usec, "time_boot_ms": r.ms}
+
+
+def _home_position(a: SnapshotArrays, r: Rows) -> Columns:
+    assert r.home is not None
+    lat, lon, alt = r.home
+    q = np.broadcast_to(np.array([1.0, 0.0, 0.0, 0.0]), (len(r.b), 4))
+    return {"latitude": lat, "longitude": lon, "altitude": alt, "x": 0.0, "y": 0.0, "z": 0.0, "q": q,
+            "approach_x": 0.0, "approach_y": 0.0, "approach_z": 0.0, "time_usec": r.us}  # fmt: skip
+
+
+def _extended_sys_state(a: SnapshotArrays, r: Rows) -> Columns:
+    return {"vtol_state": mavlink.MAV_VTOL_STATE_UNDEFINED, "landed_state": r.landed}
+
+
+# the optional Rows field each of these streams needs (filled by the caller from the snapshot or the vehicles)
+VEHICLE_FIELDS = {"SYSTEM_TIME": "unix_usec", "HOME_POSITION": "home", "EXTENDED_SYS_STATE": "landed"}
+
 # stream name (telemetry.STREAMS) -> its pymavlink class and the columns of its due rows
 BATCHED: dict[str, tuple[type, Callable[[SnapshotArrays, Rows], Columns]]] = {
     "ATTITUDE": (mavlink.MAVLink_attitude_message, _attitude),
@@ -175,4 +199,7 @@ BATCHED: dict[str, tuple[type, Callable[[SnapshotArrays, Rows], Columns]]] = {
     "HIGHRES_IMU": (mavlink.MAVLink_highres_imu_message, _highres_imu),
     "ALTITUDE": (mavlink.MAVLink_altitude_message, _altitude),
     "GPS_RAW_INT": (mavlink.MAVLink_gps_raw_int_message, _gps_raw_int),
+    "SYSTEM_TIME": (mavlink.MAVLink_system_time_message, _system_time),
+    "HOME_POSITION": (mavlink.MAVLink_home_position_message, _home_position),
+    "EXTENDED_SYS_STATE": (mavlink.MAVLink_extended_sys_state_message, _extended_sys_state),
 }

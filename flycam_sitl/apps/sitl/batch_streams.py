@@ -21,15 +21,16 @@ from numpy.typing import NDArray
 
 from flycam_sitl.adapters.mavlink.batch_encode import BatchEncodeError, Signing, encode_array
 from flycam_sitl.adapters.mavlink.link import Link
-from flycam_sitl.adapters.mavlink.telemetry import BUILDERS, NAMES, Snapshot
-from flycam_sitl.adapters.mavlink.telemetry_arrays import BATCHED, rows
+from flycam_sitl.adapters.mavlink.telemetry import ALIGN_ROWS, BUILDERS, NAMES, Snapshot
+from flycam_sitl.adapters.mavlink.telemetry_arrays import BATCHED, VEHICLE_FIELDS, rows
 from flycam_sitl.apps.sitl.config import TelemetryEncoder
 
 if TYPE_CHECKING:
     from flycam_sitl.apps.sitl.fleet import Fleet
 
-# rows of one stream below which pymavlink is as cheap as a batched call (~25-40 us a call; measured: docs/mavlink.md)
-MIN_BATCH = 24
+# rows of one stream below which pymavlink is as cheap as a batched call (~25-40 us a call; measured: docs/mavlink.md);
+# the StreamTable aligns the phases of batch-encodable streams of big fleets to reach it
+MIN_BATCH = ALIGN_ROWS
 KINDS = {NAMES.index(name): spec for name, spec in BATCHED.items()}
 I64 = NDArray[np.int64]
 
@@ -177,6 +178,18 @@ class StreamQueue:
                 mav.signing.timestamp = int(fr.stamp0[g])
         return packed
 
+    def _vehicle_fields(self, snap: Snapshot, kind: int, b: I64) -> dict[str, object]:
+        """The optional ``Rows`` field stream ``kind`` reads (telemetry_arrays.VEHICLE_FIELDS), for rows ``b``."""
+        need = VEHICLE_FIELDS.get(NAMES[kind])
+        if need == "unix_usec":
+            return {"unix_usec": snap.time_unix_usec}
+        if need == "home":
+            return {"home": (np.asarray(snap.home_lat_e7)[b], np.asarray(snap.home_lon_e7)[b], snap.home_alt_mm)}
+        if need == "landed":
+            vehicles = self.fleet.vehicles
+            return {"landed": np.fromiter((vehicles[v].landed_state for v in b.tolist()), np.int64, len(b))}
+        return {}
+
     def _encode(self, snap: Snapshot, kind: int, sel: I64, b: I64, k: I64, fr: _Frame
                 ) -> list[tuple[I64, NDArray[np.uint8], I64]]:  # fmt: skip
         """One stream's rows ``sel`` encoded (one call per signing key, nearly always one): (rows, frames,
@@ -187,7 +200,8 @@ class StreamQueue:
         out = []
         for secret in dict.fromkeys(keys):
             sub = sel if len(keys) == keys.count(secret) or not self._signed else sel[[x == secret for x in keys]]
-            r = rows(b[sub], snap.time_boot_ms, snap.time_usec, self.boot[b[sub]], snap.gps)
+            r = rows(b[sub], snap.time_boot_ms, snap.time_usec, self.boot[b[sub]], snap.gps,
+                     **self._vehicle_fields(snap, kind, b[sub]))  # fmt: skip
             sign = None
             if secret is not None:
                 link_id = np.array([fr.links[j].mav.signing.link_id for j in fr.group[sub].tolist()], np.int64)
