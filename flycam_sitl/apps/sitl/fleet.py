@@ -39,6 +39,7 @@ from flycam_sitl.apps.sitl.battery import FleetBattery, sim_battery_params
 from flycam_sitl.apps.sitl.config import FleetConfig
 from flycam_sitl.apps.sitl.crash import CrashDetector
 from flycam_sitl.apps.sitl.failures import failed_estimate
+from flycam_sitl.apps.sitl.flush import FlushPlan
 from flycam_sitl.apps.sitl.isolation import Isolation
 from flycam_sitl.apps.sitl.personality import PERSONALITIES, Personality
 from flycam_sitl.apps.sitl.truth import TruthWriter
@@ -52,7 +53,6 @@ log = logging.getLogger("flycam_sitl.sitl")
 
 MAX_LAG = 1.0  # s of wall time the loop may fall behind (a stall on a busy machine) before it stops catching up
 TICK_PERIOD = 0.1  # s, vehicle timers
-FLUSH_EVERY = 2  # frames between telemetry datagrams of one vehicle
 Observer = Callable[[float, "Fleet"], None]
 
 
@@ -131,7 +131,7 @@ class Fleet:
         every = max(1, round(TICK_PERIOD / self.frame_dt))
         self._tick_every = every
         self._tick_groups = [list(range(k, n, every)) for k in range(every)]
-        self._flush_groups = [self.links[k::FLUSH_EVERY] for k in range(FLUSH_EVERY)]
+        self._flush = FlushPlan(self.links)  # when each link's telemetry goes out (flush.py)
         self.stream_queue = StreamQueue(self, config.telemetry_encoder)
 
     # ------------------------------------------------------------------ setup
@@ -272,14 +272,11 @@ class Fleet:
         bs, ls, ss = self.streams.due_rows(self.t)
         if len(bs):  # batch-encoded or pymavlink (batch_streams.py); vehicles in self.rebooting stay silent
             self.stream_queue.queue(self.telemetry_snapshot(), bs, ls, ss)
-        # telemetry datagrams go out every FLUSH_EVERY frames per vehicle (staggered): half the system calls for at
-        # most one frame (10 ms) of extra latency; command answers are flushed at once in _poll
         for link, handler in self._pumps:  # datagrams the link fault models held back, now due
             link.pump(handler)
-        for vehicle_links in self._flush_groups[self.frame % FLUSH_EVERY]:
-            for link in vehicle_links:
-                if link.has_pending():
-                    link.flush()
+        for link in self._flush.due(self.frame):  # telemetry every 2 (API) / 5 (GCS) frames, staggered (flush.py)
+            if link.has_pending():
+                link.flush()
         if self.truth is not None:
             self.truth.write(self.t, a.state.data, self.crashes.count)
         for fn, every in self._observers:

@@ -79,12 +79,13 @@ def battery_failsafe(p: PX4Failsafe) -> None:
     if bat is None or not bat.connected[v.index]:
         return
     i = v.index
-    level = BatteryLevel(int(bat.level[i]))
+    level = int(bat.level[i])  # the BatteryLevel enum only when something is to be done (a 10 Hz hot path)
     if bat.armed_at[i] != v.armed_time:  # a new arming (NaN after a boot)
         bat.armed_at[i] = v.armed_time
         bat.at_arming[i] = level
     if level <= bat.announced[i]:
         return
+    level = BatteryLevel(level)
     bat.announced[i] = level
     severity, text, cause = _TEXTS[level]
     v.say(severity, text)

@@ -137,6 +137,9 @@ class GeofenceMonitor:
 
     def tick(self) -> None:
         """10 Hz while armed: act once per breach."""
+        if self.areas.empty and self._param("GF_MAX_HOR_DIST", 0) <= 0 and self._param("GF_MAX_VER_DIST", 0) <= 0:
+            self.breached = False  # nothing to check (the default): what check() would find, without the action
+            return
         action = self.action()
         if action is GeofenceAction.NONE:
             self.breached = False
