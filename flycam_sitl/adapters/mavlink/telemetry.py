@@ -170,16 +170,25 @@ def _heartbeat(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
     return v.heartbeat()
 
 
-def _sys_status(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
+PRESENT = SENSORS | mavlink.MAV_SYS_STATUS_SENSOR_BATTERY  # SYS_STATUS sensors present and enabled
+
+
+def sys_status_row(v: VehicleView) -> tuple[int, int, int, int]:
+    """SYS_STATUS's per-vehicle fields: sensors health, voltage_battery mV, current_battery cA, battery_remaining %
+    (the builder's, and the batched encoder's column twin's: telemetry_arrays._sys_status)."""
     r = v.battery_reading()
     health = SENSORS if v.prearm_ok else SENSORS & ~mavlink.MAV_SYS_STATUS_PREARM_CHECK
     if not v.gps_ok:
         health &= ~mavlink.MAV_SYS_STATUS_SENSOR_GPS
     if battery.healthy(r):
         health |= mavlink.MAV_SYS_STATUS_SENSOR_BATTERY
-    present = SENSORS | mavlink.MAV_SYS_STATUS_SENSOR_BATTERY
     mv, ca, pct = battery.sys_status_fields(r)
-    return mavlink.MAVLink_sys_status_message(present, present, health, s.load, mv, ca, pct, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+    return health, mv, ca, pct
+
+
+def _sys_status(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
+    health, mv, ca, pct = sys_status_row(v)
+    return mavlink.MAVLink_sys_status_message(PRESENT, PRESENT, health, s.load, mv, ca, pct, 0, 0, 0, 0, 0, 0, 0, 0, 0)
 
 
 def _system_time(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:

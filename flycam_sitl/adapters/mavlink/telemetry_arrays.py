@@ -88,6 +88,9 @@ class Rows:
     unix_usec: int = 0  # the snapshot's time_unix_usec (SYSTEM_TIME)
     home: tuple[I64, I64, int] | None = None  # per row home latitude, longitude (1e-7 deg); altitude mm (HOME_POSITION)
     landed: I64 | None = None  # per row the vehicle's landed_state (EXTENDED_SYS_STATE)
+    status: I64 | None = None  # per row (health, mV, cA, %) of telemetry.sys_status_row; load, present (SYS_STATUS)
+    load: int = 0
+    present: int = 0
 
 
 def rows(b: NDArray[np.intp], time_boot_ms: int, time_usec: int, boot_time: F64,
@@ -182,12 +185,24 @@ def _home_position(a: SnapshotArrays, r: Rows) -> Columns:
             "approach_x": 0.0, "approach_y": 0.0, "approach_z": 0.0, "time_usec": r.us}  # fmt: skip
 
 
+def _sys_status(a: SnapshotArrays, r: Rows) -> Columns:
+    assert r.status is not None
+    st = r.status
+    return {"onboard_control_sensors_present": r.present, "onboard_control_sensors_enabled": r.present,
+            "onboard_control_sensors_health": st[:, 0], "load": r.load, "voltage_battery": st[:, 1],
+            "current_battery": st[:, 2], "battery_remaining": st[:, 3], "drop_rate_comm": 0, "errors_comm": 0,
+            "errors_count1": 0, "errors_count2": 0, "errors_count3": 0, "errors_count4": 0,
+            "onboard_control_sensors_present_extended": 0, "onboard_control_sensors_enabled_extended": 0,
+            "onboard_control_sensors_health_extended": 0}  # fmt: skip
+
+
 def _extended_sys_state(a: SnapshotArrays, r: Rows) -> Columns:
     return {"vtol_state": mavlink.MAV_VTOL_STATE_UNDEFINED, "landed_state": r.landed}
 
 
 # the optional Rows field each of these streams needs (filled by the caller from the snapshot or the vehicles)
-VEHICLE_FIELDS = {"SYSTEM_TIME": "unix_usec", "HOME_POSITION": "home", "EXTENDED_SYS_STATE": "landed"}
+VEHICLE_FIELDS = {"SYSTEM_TIME": "unix_usec", "HOME_POSITION": "home", "EXTENDED_SYS_STATE": "landed",
+                  "SYS_STATUS": "status"}
 
 # stream name (telemetry.STREAMS) -> its pymavlink class and the columns of its due rows
 BATCHED: dict[str, tuple[type, Callable[[SnapshotArrays, Rows], Columns]]] = {
@@ -202,4 +217,5 @@ BATCHED: dict[str, tuple[type, Callable[[SnapshotArrays, Rows], Columns]]] = {
     "SYSTEM_TIME": (mavlink.MAVLink_system_time_message, _system_time),
     "HOME_POSITION": (mavlink.MAVLink_home_position_message, _home_position),
     "EXTENDED_SYS_STATE": (mavlink.MAVLink_extended_sys_state_message, _extended_sys_state),
+    "SYS_STATUS": (mavlink.MAVLink_sys_status_message, _sys_status),
 }

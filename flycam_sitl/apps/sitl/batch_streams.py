@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 
 from flycam_sitl.adapters.mavlink.batch_encode import BatchEncodeError, Signing, encode_array
 from flycam_sitl.adapters.mavlink.link import Link
-from flycam_sitl.adapters.mavlink.telemetry import ALIGN_ROWS, BUILDERS, NAMES, Snapshot
+from flycam_sitl.adapters.mavlink.telemetry import ALIGN_ROWS, BUILDERS, NAMES, PRESENT, Snapshot, sys_status_row
 from flycam_sitl.adapters.mavlink.telemetry_arrays import BATCHED, VEHICLE_FIELDS, rows
 from flycam_sitl.apps.sitl.config import TelemetryEncoder
 
@@ -185,9 +185,12 @@ class StreamQueue:
             return {"unix_usec": snap.time_unix_usec}
         if need == "home":
             return {"home": (np.asarray(snap.home_lat_e7)[b], np.asarray(snap.home_lon_e7)[b], snap.home_alt_mm)}
+        vehicles = self.fleet.vehicles
         if need == "landed":
-            vehicles = self.fleet.vehicles
             return {"landed": np.fromiter((vehicles[v].landed_state for v in b.tolist()), np.int64, len(b))}
+        if need == "status":
+            status = np.array([sys_status_row(vehicles[v]) for v in b.tolist()], np.int64).reshape(-1, 4)
+            return {"status": status, "load": snap.load, "present": PRESENT}
         return {}
 
     def _encode(self, snap: Snapshot, kind: int, sel: I64, b: I64, k: I64, fr: _Frame
