@@ -354,14 +354,18 @@ def measured(n: int, client: Client, s0: Snapshot, s1: Snapshot) -> dict[str, ob
     rtfs = [slope(pts) for pts in client.track.values() if len(pts) > 10]
     ends = [(s1.t_boot[i] - s0.t_boot[i]) / 1000.0 / wall for i in s0.t_boot if i in s1.t_boot]
     cpu = (s1.fleet_cpu - s0.fleet_cpu) / wall
+    rtf = round(sum(rtfs) / max(len(rtfs), 1), 4)
     r: dict[str, object] = {
         "vehicles": n,
-        "rtf": round(sum(rtfs) / max(len(rtfs), 1), 4),
+        "rtf": rtf,
         "rtf_endpoints": round(sum(ends) / max(len(ends), 1), 4),
         "api_msgs_per_vehicle": round((s1.api - s0.api) / wall / n, 1),
         "gcs_msgs_per_vehicle": round((s1.gcs - s0.gcs) / wall / n, 1),
         "setpoints_per_vehicle": round((s1.sent - s0.sent) / wall / n, 1),
         "cpu_percent_per_vehicle": round(100.0 * cpu / n, 3),
+        # CPU per vehicle per simulated second (% of a core at RTF 1): comparable between runs that a busy machine
+        # slowed down differently (the fleet's work is paced by sim time; only the 20 Hz setpoints are wall-paced)
+        "cpu_percent_per_vehicle_per_rtf": round(100.0 * cpu / n / max(float(rtf), 1e-3), 3),
         "cpu_percent_total": round(100.0 * cpu, 1),
         "rss_mb": round(s1.rss_mb, 1),
         "rss_mb_per_vehicle": round(s1.rss_mb / n, 3),

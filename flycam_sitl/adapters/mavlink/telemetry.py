@@ -337,16 +337,15 @@ class StreamTable:
         """First due times from ``t`` of streams with ``periods`` ((..., L, S)) for vehicles of ``phase`` ((...)).
 
         A batch-encodable stream (``aligned``) due on fewer than ALIGN_ROWS vehicles a frame has its phases rounded
-        down to slots of q frames, q = ceil(ALIGN_ROWS x period in frames / vehicles), so that its rows come due
-        together in one frame of q (and are encoded in one batch) instead of a few in every frame; only when that
-        leaves at least ALIGN_SLOTS slots per period (big fleets), so small fleets keep the even spread."""
+        down to m = vehicles // ALIGN_ROWS evenly spaced slots of its period, so that its rows come due together,
+        about ALIGN_ROWS in one frame of P / m (and are encoded in one batch), instead of a few in every frame; only
+        when m >= ALIGN_SLOTS (big fleets), so small fleets keep the even spread."""
         finite = np.where(np.isfinite(periods), periods, 0.0)
-        off = np.asarray(phase)[..., None, None] * finite
-        frames = finite / self.frame_dt
-        q = np.ceil(ALIGN_ROWS * frames / max(len(self.phase), 1))
-        ok = self.aligned & (finite > 0) & (frames / ALIGN_ROWS < len(self.phase)) & (frames >= ALIGN_SLOTS * q)
-        slot = np.where(ok, q * self.frame_dt, 1.0)
-        due: np.ndarray = t + np.where(ok, np.floor(off / slot) * slot, off)
+        p = np.asarray(phase)[..., None, None]
+        m = len(self.phase) // ALIGN_ROWS
+        ok = self.aligned & (finite > 0) & (m >= ALIGN_SLOTS) & (finite / self.frame_dt > m)
+        slotted = np.floor(p * m) / max(m, 1)
+        due: np.ndarray = t + np.where(ok, slotted, p) * finite
         due[~np.isfinite(periods)] = np.inf
         return due
 
