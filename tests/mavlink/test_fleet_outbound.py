@@ -13,7 +13,8 @@ from sitl_gcs import fleet_ports
 
 from flycam_sitl.adapters.mavlink.link import MAX_DATAGRAM, Link
 from flycam_sitl.adapters.mavlink.signing import SigningConfig
-from flycam_sitl.adapters.mavlink.telemetry import ALIGN_ROWS, ALIGN_SLOTS, LINK_API, LINK_GCS, NAMES, StreamTable
+from flycam_sitl.adapters.mavlink.stream_phases import ALIGN_ROWS, ALIGN_SLOTS
+from flycam_sitl.adapters.mavlink.telemetry import LINK_API, LINK_GCS, NAMES, StreamTable
 from flycam_sitl.adapters.mavlink.telemetry_arrays import BATCHED
 from flycam_sitl.adapters.ports import free_udp_block
 from flycam_sitl.apps.sitl import Fleet, FleetConfig

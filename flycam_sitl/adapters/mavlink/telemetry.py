@@ -19,6 +19,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from flycam_sitl.adapters.mavlink import telemetry_battery as battery
 from flycam_sitl.adapters.mavlink import telemetry_extra as extra
 from flycam_sitl.adapters.mavlink.geo import offset_to_latlon
+from flycam_sitl.adapters.mavlink.stream_phases import first_due
 from flycam_sitl.adapters.mavlink.telemetry_arrays import BATCHED, ListViews, SnapshotArrays
 from flycam_sitl.core.so3 import R_to_euler, R_to_quat
 
@@ -42,8 +43,6 @@ SENSORS = (
 
 LINK_API = 0
 LINK_GCS = 1
-ALIGN_ROWS = 24  # rows of a stream per frame from which one batched encode pays (apps/sitl/batch_streams.MIN_BATCH)
-ALIGN_SLOTS = 4  # at least this many distinct frames per period for the aligned rows of a stream
 
 
 class VehicleView(Protocol):
@@ -331,23 +330,8 @@ class StreamTable:
         # spread vehicles over the period (golden-ratio phases) so a frame's work is even
         self.phase = (np.arange(n_vehicles) * 0.6180339887) % 1.0
         self.aligned = np.array([name in BATCHED for name in NAMES])  # streams whose phases may be aligned
-        self.next_due = self._first_due(t0, self.interval, self.phase)
-
-    def _first_due(self, t: float, periods: np.ndarray, phase: np.ndarray) -> np.ndarray:
-        """First due times from ``t`` of streams with ``periods`` ((..., L, S)) for vehicles of ``phase`` ((...)).
-
-        A batch-encodable stream (``aligned``) due on fewer than ALIGN_ROWS vehicles a frame has its phases rounded
-        down to m = vehicles // ALIGN_ROWS evenly spaced slots of its period, so that its rows come due together,
-        about ALIGN_ROWS in one frame of P / m (and are encoded in one batch), instead of a few in every frame; only
-        when m >= ALIGN_SLOTS (big fleets), so small fleets keep the even spread."""
-        finite = np.where(np.isfinite(periods), periods, 0.0)
-        p = np.asarray(phase)[..., None, None]
-        m = len(self.phase) // ALIGN_ROWS
-        ok = self.aligned & (finite > 0) & (m >= ALIGN_SLOTS) & (finite / self.frame_dt > m)
-        slotted = np.floor(p * m) / max(m, 1)
-        due: np.ndarray = t + np.where(ok, slotted, p) * finite
-        due[~np.isfinite(periods)] = np.inf
-        return due
+        # the low-rate batch-encodable streams of big fleets aligned (stream_phases.py)
+        self.next_due = first_due(t0, self.interval, self.phase, self.aligned, frame_dt, n_vehicles)
 
     def periods(self, rates: Mapping[int, Mapping[str, float]]) -> np.ndarray:
         """(links, streams) periods in s of a rate table in Hz (0 or missing = off; HEARTBEAT at the table's period)."""
@@ -365,7 +349,7 @@ class StreamTable:
         per = self.periods(rates)
         self.vehicle_default[vehicle] = per
         self.interval[vehicle] = per
-        self.next_due[vehicle] = self._first_due(t, per, self.phase[vehicle])
+        self.next_due[vehicle] = first_due(t, per, self.phase[vehicle], self.aligned, self.frame_dt, len(self.phase))
 
     def due(self, t: float) -> tuple[list[int], list[int], list[int]]:
         """Streams due at time t, as (vehicle, link, stream) index lists; advances their due times."""

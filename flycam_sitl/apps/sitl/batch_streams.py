@@ -21,7 +21,8 @@ from numpy.typing import NDArray
 
 from flycam_sitl.adapters.mavlink.batch_encode import BatchEncodeError, Signing, encode_array
 from flycam_sitl.adapters.mavlink.link import Link
-from flycam_sitl.adapters.mavlink.telemetry import ALIGN_ROWS, BUILDERS, NAMES, PRESENT, Snapshot, sys_status_row
+from flycam_sitl.adapters.mavlink.stream_phases import ALIGN_ROWS
+from flycam_sitl.adapters.mavlink.telemetry import BUILDERS, NAMES, PRESENT, Snapshot, sys_status_row
 from flycam_sitl.adapters.mavlink.telemetry_arrays import BATCHED, VEHICLE_FIELDS, rows
 from flycam_sitl.apps.sitl.config import TelemetryEncoder
 
