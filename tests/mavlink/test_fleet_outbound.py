@@ -137,6 +137,7 @@ def test_flush_plan_staggers_api_every_2_and_gcs_every_5_frames() -> None:
 def test_a_big_fleet_batches_its_aligned_low_rate_streams_byte_identically() -> None:
     n, frames = 120, 100
     sides = []
+    cfgs: list[FleetConfig] = []
     for enc in (TelemetryEncoder.PYMAVLINK, TelemetryEncoder.BATCHED):
         cfg = FleetConfig(vehicles=n, **fleet_ports(n), seed=3, telemetry_encoder=enc)
         ports = sorted({p for i in range(n) for p in (cfg.address(i).api_port, cfg.address(i).gcs_port)})
@@ -150,6 +151,7 @@ def test_a_big_fleet_batches_its_aligned_low_rate_streams_byte_identically() -> 
         fleet = Fleet(cfg)
         fleet.unix_start = 1.7e9
         sides.append((fleet, socks, {p: [] for p in ports}))
+        cfgs.append(cfg)
     try:
         for _ in range(frames):
             for fleet, socks, got in sides:
@@ -157,7 +159,10 @@ def test_a_big_fleet_batches_its_aligned_low_rate_streams_byte_identically() -> 
                 for p, s in socks.items():
                     got[p] += _drain(s)
         (a, _, got_a), (b, _, got_b) = sides
-        assert got_a == got_b and sum(len(v) for v in got_a.values()) > n
+        for i in range(n):  # every API link's port, and the GCS port
+            for role in ("api_port", "gcs_port"):
+                one, two = got_a[getattr(cfgs[0].address(i), role)], got_b[getattr(cfgs[1].address(i), role)]
+                assert one and one == two, f"vehicle {i}, {role}: the encoders' datagrams differ"
         made = b.stream_queue.batched
         for name in ("VFR_HUD", "ALTITUDE", "SYS_STATUS", "SYSTEM_TIME", "EXTENDED_SYS_STATE", "GPS_RAW_INT"):
             assert made[NAMES.index(name)] > 0, name  # a few rows a frame each, batched once aligned
