@@ -19,7 +19,8 @@ from pymavlink.dialects.v20 import common as mavlink
 from flycam_sitl.adapters.mavlink import telemetry_battery as battery
 from flycam_sitl.adapters.mavlink import telemetry_extra as extra
 from flycam_sitl.adapters.mavlink.geo import offset_to_latlon
-from flycam_sitl.adapters.mavlink.telemetry_arrays import ListViews, SnapshotArrays
+from flycam_sitl.adapters.mavlink.stream_phases import first_due
+from flycam_sitl.adapters.mavlink.telemetry_arrays import BATCHED, ListViews, SnapshotArrays
 from flycam_sitl.core.so3 import R_to_euler, R_to_quat
 
 # sensors reported present, enabled and healthy in SYS_STATUS (MAVSDK's health: gyro, accel, mag, GPS, prearm)
@@ -168,16 +169,25 @@ def _heartbeat(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
     return v.heartbeat()
 
 
-def _sys_status(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
+PRESENT = SENSORS | mavlink.MAV_SYS_STATUS_SENSOR_BATTERY  # SYS_STATUS sensors present and enabled
+
+
+def sys_status_row(v: VehicleView) -> tuple[int, int, int, int]:
+    """SYS_STATUS's per-vehicle fields: sensors health, voltage_battery mV, current_battery cA, battery_remaining %
+    (the builder's, and the batched encoder's column twin's: telemetry_arrays._sys_status)."""
     r = v.battery_reading()
     health = SENSORS if v.prearm_ok else SENSORS & ~mavlink.MAV_SYS_STATUS_PREARM_CHECK
     if not v.gps_ok:
         health &= ~mavlink.MAV_SYS_STATUS_SENSOR_GPS
     if battery.healthy(r):
         health |= mavlink.MAV_SYS_STATUS_SENSOR_BATTERY
-    present = SENSORS | mavlink.MAV_SYS_STATUS_SENSOR_BATTERY
     mv, ca, pct = battery.sys_status_fields(r)
-    return mavlink.MAVLink_sys_status_message(present, present, health, s.load, mv, ca, pct, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+    return health, mv, ca, pct
+
+
+def _sys_status(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
+    health, mv, ca, pct = sys_status_row(v)
+    return mavlink.MAVLink_sys_status_message(PRESENT, PRESENT, health, s.load, mv, ca, pct, 0, 0, 0, 0, 0, 0, 0, 0, 0)
 
 
 def _system_time(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
@@ -319,9 +329,9 @@ class StreamTable:
         self.interval = self.vehicle_default.copy()
         # spread vehicles over the period (golden-ratio phases) so a frame's work is even
         self.phase = (np.arange(n_vehicles) * 0.6180339887) % 1.0
-        finite = np.where(np.isfinite(self.interval), self.interval, 0.0)
-        self.next_due = t0 + self.phase[:, None, None] * finite
-        self.next_due[~np.isfinite(self.interval)] = np.inf
+        self.aligned = np.array([name in BATCHED for name in NAMES])  # streams whose phases may be aligned
+        # the low-rate batch-encodable streams of big fleets aligned (stream_phases.py)
+        self.next_due = first_due(t0, self.interval, self.phase, self.aligned, frame_dt, n_vehicles)
 
     def periods(self, rates: Mapping[int, Mapping[str, float]]) -> np.ndarray:
         """(links, streams) periods in s of a rate table in Hz (0 or missing = off; HEARTBEAT at the table's period)."""
@@ -339,22 +349,30 @@ class StreamTable:
         per = self.periods(rates)
         self.vehicle_default[vehicle] = per
         self.interval[vehicle] = per
-        nd = t + self.phase[vehicle] * np.where(np.isfinite(per), per, 0.0)
-        nd[~np.isfinite(per)] = np.inf
-        self.next_due[vehicle] = nd
+        self.next_due[vehicle] = first_due(t, per, self.phase[vehicle], self.aligned, self.frame_dt, len(self.phase))
 
     def due(self, t: float) -> tuple[list[int], list[int], list[int]]:
         """Streams due at time t, as (vehicle, link, stream) index lists; advances their due times."""
-        mask = self.next_due <= t + 1e-9
-        b, link, s = np.nonzero(mask)
-        if b.size:
-            nd = self.next_due[mask] + self.interval[mask]
-            # a stream that fell behind (rate raised, loop overrun) restarts from now instead of bursting
-            late = nd <= t
-            if late.any():
-                nd[late] = t + self.interval[mask][late]
-            self.next_due[mask] = nd
+        b, link, s = self.due_rows(t)
         return b.tolist(), link.tolist(), s.tolist()
+
+    def due_rows(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`due` as int64 arrays (vehicle, link, stream), grouped by vehicle and link, streams in order."""
+        if not (self.next_due.flags.c_contiguous and self.interval.flags.c_contiguous):
+            self.next_due, self.interval = np.ascontiguousarray(self.next_due), np.ascontiguousarray(self.interval)
+        nd = self.next_due.reshape(-1)  # a view: written back in place
+        idx = np.flatnonzero(nd <= t + 1e-9)
+        if idx.size:
+            step = self.interval.reshape(-1)[idx]
+            due = nd[idx] + step
+            # a stream that fell behind (rate raised, loop overrun) restarts from now instead of bursting
+            late = due <= t
+            if late.any():
+                due[late] = t + step[late]
+            nd[idx] = due
+        b, rest = np.divmod(idx, self.next_due.shape[1] * self.next_due.shape[2])
+        link, s = np.divmod(rest, self.next_due.shape[2])
+        return b, link, s
 
     def set_interval(self, vehicle: int, link: int, msg_id: int, interval_us: float, t: float) -> bool:
         s = STREAM_INDEX.get(msg_id)
