@@ -10,12 +10,14 @@ vehicle's phase moves by less than P / m.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 ALIGN_ROWS = 24  # rows of a stream per frame from which one batched encode pays (apps/sitl/batch_streams.MIN_BATCH)
 ALIGN_SLOTS = 4  # at least this many distinct frames per period for the aligned rows of a stream
 
-__all__ = ["ALIGN_ROWS", "ALIGN_SLOTS", "first_due"]
+__all__ = ["ALIGN_ROWS", "ALIGN_SLOTS", "first_due", "next_on_grid"]
 
 
 def first_due(t: float, periods: np.ndarray, phase: np.ndarray, aligned: np.ndarray, frame_dt: float,
@@ -30,3 +32,14 @@ def first_due(t: float, periods: np.ndarray, phase: np.ndarray, aligned: np.ndar
     due: np.ndarray = t + np.where(ok, slotted, p) * finite
     due[~np.isfinite(periods)] = np.inf
     return due
+
+
+def next_on_grid(phase: float, period: float, t: float) -> float:
+    """The first due time after ``t`` on a vehicle's grid of this period (its phase x period + k period): the streams
+    of one vehicle set to the same rate (SET_MESSAGE_INTERVAL) come due in the same frames, so a client that asks for
+    several at one rate gets them in one datagram per period (the agent: position, attitude and the microsecond stamp
+    of the same instant), whatever the order and time of its requests; inf for a stream switched off."""
+    if not math.isfinite(period):
+        return math.inf
+    base = phase * period
+    return base + (math.floor((t - base) / period + 1e-9) + 1) * period

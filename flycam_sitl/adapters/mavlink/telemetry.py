@@ -19,7 +19,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from flycam_sitl.adapters.mavlink import telemetry_battery as battery
 from flycam_sitl.adapters.mavlink import telemetry_extra as extra
 from flycam_sitl.adapters.mavlink.geo import offset_to_latlon
-from flycam_sitl.adapters.mavlink.stream_phases import first_due
+from flycam_sitl.adapters.mavlink.stream_phases import first_due, next_on_grid
 from flycam_sitl.adapters.mavlink.telemetry_arrays import BATCHED, ListViews, SnapshotArrays
 from flycam_sitl.core.so3 import R_to_euler, R_to_quat
 
@@ -387,18 +387,8 @@ class StreamTable:
         else:
             period = max(interval_us * 1e-6, self.frame_dt)
         self.interval[vehicle, link, s] = period
-        self.next_due[vehicle, link, s] = self._aligned(vehicle, period, t)
+        self.next_due[vehicle, link, s] = next_on_grid(float(self.phase[vehicle]), period, t)
         return True
-
-    def _aligned(self, vehicle: int, period: float, t: float) -> float:
-        """The first due time after ``t`` on the vehicle's grid of this period (its phase x period + k period):
-        the streams of one vehicle set to the same rate come due in the same frames, so a client that asks for
-        several at one rate gets them in one datagram per period (the agent: position, attitude and the
-        microsecond stamp of the same instant), whatever the order and time of its requests."""
-        if not math.isfinite(period):
-            return math.inf
-        base = float(self.phase[vehicle]) * period
-        return base + (math.floor((t - base) / period + 1e-9) + 1) * period
 
     def interval_us(self, vehicle: int, link: int, msg_id: int) -> int:
         s = STREAM_INDEX.get(msg_id)
