@@ -4,8 +4,8 @@ through pymavlink on the wire, our ground stations' reassembly, and MAVSDK's own
 from __future__ import annotations
 
 import pytest
+from clients import run_client
 from pymavlink.dialects.v20 import common as mavlink
-from test_sitl_clients import _run_client
 
 from flycam_sitl.adapters.mavlink.follow import EST_VEL
 from flycam_sitl.adapters.mavlink.statustext import CHUNK, MAX_TEXT, StatustextAssembler, StatustextSender
@@ -93,6 +93,6 @@ def test_native_mavsdk_delivers_long_texts_whole() -> None:
                 fl.vehicles[0].say(mavlink.MAV_SEVERITY_INFO, HUNDRED)
 
         fleet.add_observer(say_often)
-        r = _run_client(["client_statustext_native.py", str(ports["base_port"]), "4"])
+        r = run_client("client_statustext_native.py", ports["base_port"], 4)
     assert LONG in r["texts"] and HUNDRED in r["texts"]
     assert not [t for t in r["texts"] if t in (LONG[:50], HUNDRED[:50], HUNDRED[50:])]  # no chunk on its own
