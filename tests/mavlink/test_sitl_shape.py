@@ -168,6 +168,7 @@ def test_vehicle_routing_table_and_personality():
             mavlink.MAV_CMD_MISSION_START, mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, mavlink.MAV_CMD_DO_ORBIT,
             mavlink.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, mavlink.MAV_CMD_INJECT_FAILURE,
             mavlink.MAV_CMD_PREFLIGHT_CALIBRATION,  # PX4 only (capabilities/calibration.py)
+            mavlink.MAV_CMD_GET_HOME_POSITION,  # MAVProxy's request, answered as REQUEST_MESSAGE(HOME_POSITION)
         }  # fmt: skip
         hb = v.heartbeat()
         assert hb.autopilot == mavlink.MAV_AUTOPILOT_PX4 and hb.custom_mode == (4 << 16) | (3 << 24)

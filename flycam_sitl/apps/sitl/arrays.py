@@ -110,14 +110,14 @@ class FleetArrays:
         current); through the envelope, an AUTO trajectory to x."""
         row = self._clear(b)
         row[spm.MODE] = Mode.POSITION
-        here = self._stopping_point(b) if x is None else x
+        here = self.hold_point(b) if x is None else x
         heading = self.yaw(b) if yaw is None else yaw
         row[spm.X_D] = here
         self._set_heading(row, b, heading)
         self.envelope.auto(b, here)
         self._intent[b] = lambda: self.hold(b, here, heading)
 
-    def _stopping_point(self, b: int) -> tuple[float, float, float]:
+    def hold_point(self, b: int) -> tuple[float, float, float]:
         """Where vehicle b is to hold, as PX4's Hold in flight (Navigator's preproject_stop_point): ahead along its
         course over ground by PX4's braking distance v (v / 2 MPC_ACC_HOR + 0.6 s), at its current altitude; where
         it is without the envelope (the Lee controller brakes at once)."""

@@ -156,6 +156,23 @@ class GeofenceMonitor:
         if failsafe is not None:
             self.p.leave_mission(FlightMode.HOLD)
             self.p.failsafe_action(failsafe, f"Failsafe activated: geofence breach, {action.name.lower()}")
+            if action is GeofenceAction.HOLD and self.p.v.arrays.envelope.enabled[self.p.v.index]:
+                self._hold_inside()
+
+    def _hold_inside(self) -> None:
+        """A geofence Hold loiters inside the fence (PX4's GeofenceBreachAvoidance loiter point for multicopters),
+        not at Hold's usual point ahead along the course: that point pulled back radially to GF_MAX_HOR_DIST, or,
+        if it lies outside an inclusion/exclusion area, the current position."""
+        v = self.p.v
+        a, b = v.arrays, v.index
+        x, y, z = a.hold_point(b)
+        limit = self._param("GF_MAX_HOR_DIST", 0)
+        dist = math.hypot(x, y)
+        if 0 < limit < dist:
+            x, y = x * limit / dist, y * limit / dist
+        if not self.areas.empty and fence_breached(np.array([[x, y]]), self.areas)[0]:
+            x, y, z = (float(c) for c in a.position(b))
+        a.hold(b, (x, y, z))
 
     def _report(self, found: Breach) -> None:
         v = self.p.v
