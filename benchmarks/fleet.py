@@ -229,7 +229,7 @@ def slope(pts: list[tuple[float, float]]) -> float:
 class Phase(Enum):
     CONNECT = "connect"  # waiting for every vehicle's first datagram
     ARM = "arm"  # setpoints flowing, arm + OFFBOARD after 0.5 s of them
-    GUIDED = "guided"  # ArduCopter: streams asked, GUIDED, arm and takeoff repeated until the sampled ones are armed
+    GUIDED = "guided"  # arm + flying mode (ArduCopter: streams, GUIDED, takeoff) repeated until the sampled ones fly
     WARMUP = "warmup"
     MEASURE = "measure"
     DONE = "done"
@@ -395,17 +395,14 @@ def ask_streams_and_take_off(client: Client, i: int) -> None:
     client.command(i, mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5.0)
 
 
-def arm_all(client: Client, n: int) -> bool:
-    """Arm every vehicle and put it in its flying mode; True if some are ArduCopters (to be asked again)."""
-    copters = False
+def arm_all(client: Client, n: int) -> None:
+    """Arm every vehicle and put it in its flying mode (repeated by ``drive`` until the sampled ones fly)."""
     for i in range(n):
         if client.flying_mode[i] == COPTER_GUIDED:
             ask_streams_and_take_off(client, i)
-            copters = True
         else:
             client.command(i, MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
             client.command(i, MAV_CMD_DO_SET_MODE, 1.0, 6.0, 0.0)  # custom, PX4 main mode 6 = OFFBOARD
-    return copters
 
 
 def drive(n: int, client: Client, fleet: psutil.Process, duration: float, warmup: float) -> dict[str, object]:

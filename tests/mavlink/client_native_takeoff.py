@@ -8,21 +8,10 @@ from __future__ import annotations
 
 import json
 import sys
-import time
 
 from mavsdk.plugins.action import Action
 from mavsdk.plugins.telemetry import Telemetry
-from native_client import first_autopilot
-
-
-def until(pred, timeout: float, what: str):  # type: ignore[no-untyped-def]
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        r = pred()
-        if r:
-            return r
-        time.sleep(0.1)
-    raise SystemExit(f"timeout: {what}")
+from native_client import first_autopilot, until
 
 
 def main() -> None:
