@@ -109,8 +109,10 @@ def draw_trajectories(f: Flight, path: Path) -> Path:
     ax.legend(fontsize=7, loc="best")
     for i in range(n):
         ax_alt.plot(f.t, -f.x[:, i, 2], color=cols[i], lw=1.0)
-    h = m.formation.altitude_m
-    ax_alt.axhline(h, color="k", ls="--", lw=0.8, label=f"slot altitude {h:g} m")
+    layers = np.unique(np.round(-slots[-1, :, 2], 2))  # the slots' altitudes (a lattice has several layers)
+    for k, h in enumerate(layers):
+        label = f"slot altitude{'s' if len(layers) > 1 else ''} {', '.join(f'{v:g}' for v in layers)} m"
+        ax_alt.axhline(h, color="k", ls="--", lw=0.8, label=label if k == 0 else None)
     ax_alt.set_xlabel("time since the target started (s)")
     ax_alt.set_ylabel("altitude (m)")
     ax_alt.grid(True, alpha=0.3)
