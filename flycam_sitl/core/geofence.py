@@ -11,7 +11,6 @@ every point.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -112,15 +111,89 @@ def cylinder_breached(offsets: Floats, max_hor: float, max_ver: float) -> tuple[
     return np.asarray(hor_bad, dtype=np.bool_), np.asarray(ver_bad, dtype=np.bool_)
 
 
-def braking_points(position: Floats, velocity: Floats, acc_hor: float, acc_ver: float,
-                   jerk: float = math.inf) -> Floats:
-    """(B, 3): where a vehicle at ``position`` moving at ``velocity`` (NED) comes to rest braking at ``acc_hor``
-    (along its horizontal velocity) and ``acc_ver`` with the deceleration ramped up at ``jerk``:
-    v |v| / 2a + v a / 2j, the stopping point of a jerk-limited brake (PX4's Hold) and the test point of GF_PREDICT."""
-    a_h, a_v = max(acc_hor, 1e-3), max(acc_ver, 1e-3)
-    j = max(jerk, 1e-3)
-    speed = np.hypot(velocity[:, 0], velocity[:, 1])
+@dataclass(frozen=True)
+class BrakeLimits:
+    """PX4's limits its geofence prediction brakes with (MPC_ACC_HOR, MPC_ACC_HOR_MAX, MPC_ACC_UP_MAX,
+    MPC_ACC_DOWN_MAX in m/s^2, MPC_JERK_AUTO in m/s^3); PX4's defaults."""
+
+    acc_hor: float = 3.0
+    acc_hor_max: float = 5.0
+    acc_up: float = 4.0
+    acc_down: float = 3.0
+    jerk: float = 4.0
+
+
+#: PX4's geofence check interval (GEOFENCE_CHECK_INTERVAL_US): the prediction adds the distance flown in it
+CHECK_INTERVAL_S = 0.2
+
+
+def stop_distance(speed: Floats, a0: float, acc: float, jerk: float) -> Floats:
+    """(B,): distance flown from ``speed`` (>= 0) and an acceleration ``a0`` (>= 0, along the motion) to rest by the
+    time-optimal jerk-limited profile (PX4's VelocitySmoothing towards 0): the jerk -``jerk`` turns the acceleration
+    into a deceleration up to ``acc``, held, then released at +``jerk`` to end at rest with zero acceleration."""
+    v = np.maximum(np.asarray(speed, dtype=np.float64), 0.0)
+    j, a = max(jerk, 1e-3), max(acc, 1e-3)
+    a_p = np.minimum(np.sqrt(j * v + 0.5 * a0 * a0), a)  # peak deceleration (below acc: no constant phase)
+    t1, t3 = (a0 + a_p) / j, a_p / j
+    x1 = v * t1 + a0 * t1**2 / 2.0 - j * t1**3 / 6.0
+    v1 = v + a0 * t1 - j * t1**2 / 2.0
+    t2 = np.maximum(v1 - a_p**2 / (2.0 * j), 0.0) / np.maximum(a_p, 1e-9)
+    x2 = v1 * t2 - a_p * t2**2 / 2.0
+    v2 = v1 - a_p * t2
+    x3 = v2 * t3 - a_p * t3**2 / 2.0 + j * t3**3 / 6.0
+    return np.asarray(x1 + x2 + x3, dtype=np.float64)
+
+
+def braking_offsets(velocity: Floats, lim: BrakeLimits) -> tuple[Floats, Floats]:
+    """PX4's GF_PREDICT distances for velocities ``(B, 3)`` NED (GeofenceBreachAvoidance): (horizontal (B,) >= 0
+    along the course over ground, vertical (B,) signed, up positive) = the stop of a profile that starts at the
+    largest acceleration along the motion (max(MPC_ACC_HOR, MPC_ACC_HOR_MAX); vertically max(up, down)), brakes at
+    MPC_ACC_HOR (a climb at MPC_ACC_DOWN_MAX, a descent at MPC_ACC_UP_MAX) with MPC_JERK_AUTO, plus one check
+    interval of flight."""
+    hor_speed = np.hypot(velocity[:, 0], velocity[:, 1])
+    hor = stop_distance(hor_speed, max(lim.acc_hor, lim.acc_hor_max), lim.acc_hor, lim.jerk)
+    climb = -velocity[:, 2]
+    a0_v = max(lim.acc_up, lim.acc_down)
+    ver_up = stop_distance(np.abs(climb), a0_v, lim.acc_down, lim.jerk)
+    ver_down = stop_distance(np.abs(climb), a0_v, lim.acc_up, lim.jerk)
+    ver = np.where(climb > 0, ver_up, ver_down) + CHECK_INTERVAL_S * np.abs(climb)
+    return hor + CHECK_INTERVAL_S * hor_speed, np.sign(climb) * ver
+
+
+def fence_margins(lim: BrakeLimits) -> tuple[float, float]:
+    """PX4's minimum distances a multicopter's geofence loiter point keeps from the fence (horizontal, vertical):
+    twice the stop of the prediction's profile from rest."""
+    zero = np.zeros(1)
+    hor = stop_distance(zero, max(lim.acc_hor, lim.acc_hor_max), lim.acc_hor, lim.jerk)
+    ver = stop_distance(zero, max(lim.acc_up, lim.acc_down), lim.acc_down, lim.jerk)
+    return 2.0 * float(hor[0]), 2.0 * float(ver[0])
+
+
+def course_units(velocity: Floats) -> Floats:
+    """(B, 2) unit course over ground (north, east); north for a vehicle at rest (PX4's atan2(0, 0) = 0)."""
+    bearing = np.arctan2(velocity[:, 1], velocity[:, 0])
+    return np.stack([np.cos(bearing), np.sin(bearing)], axis=1)
+
+
+def predicted_points(position: Floats, velocity: Floats, lim: BrakeLimits) -> Floats:
+    """(B, 3) NED: the GF_PREDICT test points, ``braking_offsets`` ahead along the course and vertically."""
+    hor, ver = braking_offsets(velocity, lim)
     out = position.astype(np.float64, copy=True)
-    out[:, :2] += velocity[:, :2] * (speed / (2.0 * a_h) + a_h / (2.0 * j))[:, None]
-    out[:, 2] += velocity[:, 2] * (np.abs(velocity[:, 2]) / (2.0 * a_v) + a_v / (2.0 * j))
+    out[:, :2] += course_units(velocity) * hor[:, None]
+    out[:, 2] -= ver
     return out
+
+
+def distance_to_fence(position: Floats, units: Floats, reach: Floats, areas: FenceAreas) -> Floats:
+    """(B,): PX4's bisection for the fence along ``units`` (B, 2) from ``position`` (B, 2) within ``reach`` (B,),
+    to 0.5 m: the last midpoint tried (``reach`` / 2 first; an outside point halves towards the vehicle)."""
+    lo, hi = np.zeros(len(position)), np.asarray(reach, dtype=np.float64).copy()
+    cur = hi / 2.0
+    active = (hi - lo) > 0.5
+    while active.any():
+        outside = fence_breached(position + units * cur[:, None], areas)
+        hi = np.where(active & outside, cur, hi)
+        lo = np.where(active & ~outside, cur, lo)
+        cur = np.where(active, (hi + lo) / 2.0, cur)
+        active = (hi - lo) > 0.5
+    return cur

@@ -176,8 +176,10 @@ def test_fence_areas_hold_at_the_boundary(make_fleet, shape: str) -> None:
     gcs.wait(lambda: texts(gcs, "Geofence violation"), 15, "area STATUSTEXT")
     assert 6.8 <= east_at_text(gcs, "Geofence violation") < 7.5
     gcs.wait(lambda: gcs.mode(1) == HOLD and v.failsafe, 5, "hold")
-    time.sleep(1.0)
-    assert fleet.arrays.position(0)[1] < 10.0  # stopped, the goto target was 16 m
+    # PX4's breach avoidance: the fence is already behind (bisection to 0.5 m), so the loiter point is PX4's fence
+    # margin (2 x 5.40 m) short of it, back along the course: about 7 - 10.6 east
+    gcs.wait(lambda: abs(fleet.arrays.state.v[0, 1]) < 0.05 and -4.5 < fleet.arrays.position(0)[1] < -2.5, 30,
+             "loiter point inside the fence")  # fmt: skip
     assert len(texts(gcs, "Failsafe activated: geofence breach, hold")) == 1
 
 
@@ -208,8 +210,10 @@ def test_gf_predict_breaches_at_the_braking_point_and_stops_inside(make_fleet) -
     set_param(gcs, fleet, "GF_MAX_HOR_DIST", 12.0)
     fly_east(gcs, fleet, 30.0, speed=5.0)
     gcs.wait(lambda: texts(gcs, "Maximum distance from home reached"), 20, "predicted breach")
-    assert east_at_text(gcs, "Maximum distance from home reached") < 9.0  # at 5 m/s it stops 6 m on: breached early
+    # PX4's test point at 2 m/s is already 11.8 m ahead (a jerk-limited stop from +MPC_ACC_HOR_MAX): seen early
+    assert east_at_text(gcs, "Maximum distance from home reached") < 3.0
     gcs.wait(lambda: fleet.vehicles[0].failsafe, 5, "hold")
-    # Hold settles about at the limit (PX4's GF_PREDICT intent; without it 16.5 m, tests above)
-    gcs.wait(lambda: abs(fleet.arrays.state.v[0, 1]) < 0.05 and 10.0 < fleet.arrays.position(0)[1] < 12.5, 30,
-             "held at the limit")  # fmt: skip
+    # Hold loiters on the line home -> test point at GF_MAX_HOR_DIST less PX4's fence margin (2 x 5.40 m from rest)
+    margin = 2 * 5.403646
+    gcs.wait(lambda: abs(fleet.arrays.state.v[0, 1]) < 0.05 and abs(fleet.arrays.position(0)[1] - (12.0 - margin))
+             < 0.3, 30, "held at the limit less the margin")  # fmt: skip

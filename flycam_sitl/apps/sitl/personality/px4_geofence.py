@@ -1,22 +1,20 @@
 """PX4's geofence in the SITL: the uploaded fence (inclusion/exclusion polygons and circles) and the failsafe cylinder
 around home (GF_MAX_HOR_DIST, GF_MAX_VER_DIST), enforced with GF_ACTION through PX4Failsafe.failsafe_action.
 
-As PX4's navigator (geofence.cpp) and commander: the check runs at 10 Hz (the vehicle's timers; PX4 every 200 ms)
-on the position (GF_PREDICT = 1: on the point where the vehicle would stop braking at MPC_ACC_HOR / MPC_ACC_DOWN_MAX
-and MPC_JERK_AUTO, where Hold stops it)
-and only while GF_ACTION is not None; a breach while armed says why (critical STATUSTEXT "Maximum distance from home
-reached (GF_MAX_HOR_DIST)", "Maximum altitude above home reached (GF_MAX_VER_DIST)", "Geofence violation" for an
-area) and takes the action once: Warning nothing more, Hold / Return / Land switch mode with the failsafe flag,
-Terminate stops the motors. The action fires again only after the vehicle was back inside. Arming is refused while
-the vehicle is outside ("Preflight Fail: Vehicle outside geofence"). An uploaded area that does not contain home
-(an exclusion area that does) or, in flight, the vehicle is dropped with PX4's STATUSTEXT; the upload itself is
-acknowledged (as PX4). The batched geometry is core/geofence.py.
+As PX4's navigator (geofence.cpp) and commander: the check runs at 10 Hz (the vehicle's timers; PX4 every 200 ms) on
+the position (GF_PREDICT = 1: on PX4's predicted test point, GeofenceBreachAvoidance's jerk-limited stop from the
+largest acceleration, core/geofence.py:predicted_points) and only while GF_ACTION is not None; a breach while armed
+says why (critical STATUSTEXT "Maximum distance from home reached (GF_MAX_HOR_DIST)", "Maximum altitude above home
+reached (GF_MAX_VER_DIST)", "Geofence violation" for an area) and takes the action once: Warning nothing more, Hold
+/ Return / Land switch mode with the failsafe flag, Terminate stops the motors. The action fires again only after
+the vehicle was back inside. Arming is refused while the vehicle is outside ("Preflight Fail: Vehicle outside
+geofence"). An uploaded area that does not contain home (an exclusion area that does) or, in flight, the vehicle is
+dropped with PX4's STATUSTEXT; the upload itself is acknowledged (as PX4). The batched geometry is core/geofence.py.
 """
 
 from __future__ import annotations
 
 import enum
-import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -29,7 +27,18 @@ from flycam_sitl.adapters.mavlink.fence import FENCE, Area, decode_areas, pack
 from flycam_sitl.adapters.mavlink.modes import FlightMode
 from flycam_sitl.adapters.mavlink.params import INT32, REAL32, ParamSpec
 from flycam_sitl.apps.sitl.personality.px4_failsafe import OffboardLossAction
-from flycam_sitl.core.geofence import FenceAreas, area_breached, braking_points, cylinder_breached, fence_breached
+from flycam_sitl.core.geofence import (
+    BrakeLimits,
+    FenceAreas,
+    area_breached,
+    braking_offsets,
+    course_units,
+    cylinder_breached,
+    distance_to_fence,
+    fence_breached,
+    fence_margins,
+    predicted_points,
+)
 
 if TYPE_CHECKING:
     from flycam_sitl.apps.sitl.personality.px4_auto import PX4Mission
@@ -119,6 +128,12 @@ class GeofenceMonitor:
         poly, circle = area_breached(points, pack([area]))
         return bool(poly.any() or circle.any())
 
+    def _limits(self) -> BrakeLimits:
+        d = BrakeLimits()
+        return BrakeLimits(self._param("MPC_ACC_HOR", d.acc_hor), self._param("MPC_ACC_HOR_MAX", d.acc_hor_max),
+                           self._param("MPC_ACC_UP_MAX", d.acc_up), self._param("MPC_ACC_DOWN_MAX", d.acc_down),
+                           self._param("MPC_JERK_AUTO", d.jerk))  # fmt: skip
+
     # ------------------------------------------------------------ checks
     def check(self) -> Breach:
         """Breaches of the test point (the position, or the braking point with GF_PREDICT) now."""
@@ -129,8 +144,7 @@ class GeofenceMonitor:
         b = v.index
         x = st.x[b : b + 1]
         if self._param("GF_PREDICT", 0) >= 1:
-            acc_hor, acc_down = self._param("MPC_ACC_HOR", 3.0), self._param("MPC_ACC_DOWN_MAX", 3.0)
-            x = braking_points(x, st.v[b : b + 1], acc_hor, acc_down, self._param("MPC_JERK_AUTO", math.inf))
+            x = predicted_points(x, st.v[b : b + 1], self._limits())
         hor, ver = cylinder_breached(x, self._param("GF_MAX_HOR_DIST", 0), self._param("GF_MAX_VER_DIST", 0))
         area = fence_breached(x[:, :2], self.areas) if not self.areas.empty else np.zeros(1, dtype=bool)
         return Breach(bool(hor[0]), bool(ver[0]), bool(area[0]))
@@ -157,22 +171,40 @@ class GeofenceMonitor:
             self.p.leave_mission(FlightMode.HOLD)
             self.p.failsafe_action(failsafe, f"Failsafe activated: geofence breach, {action.name.lower()}")
             if action is GeofenceAction.HOLD and self.p.v.arrays.envelope.enabled[self.p.v.index]:
-                self._hold_inside()
+                self._hold_inside(found)
 
-    def _hold_inside(self) -> None:
-        """A geofence Hold loiters inside the fence (PX4's GeofenceBreachAvoidance loiter point for multicopters),
-        not at Hold's usual point ahead along the course: that point pulled back radially to GF_MAX_HOR_DIST, or,
-        if it lies outside an inclusion/exclusion area, the current position."""
+    def _hold_inside(self, found: Breach) -> None:
+        """A geofence Hold loiters where PX4's GeofenceBreachAvoidance puts a multicopter (generateLoiterPoint/
+        AltitudeForMulticopter), not at Hold's usual point: for an area, the braking point along the course unless
+        the fence (bisected to 0.5 m along it) is nearer than that plus the fence margin, then the margin short of
+        the fence; for GF_MAX_HOR_DIST, on the line from home through the test point at the limit less the margin;
+        otherwise the braking point (above 0.5 m/s) or here. For GF_MAX_VER_DIST the altitude is the current one
+        plus the signed vertical braking distance less the vertical margin (kept >= 1 m above home: a difference
+        from PX4, which would accept a loiter point under ground)."""
         v = self.p.v
         a, b = v.arrays, v.index
-        x, y, z = a.hold_point(b)
-        limit = self._param("GF_MAX_HOR_DIST", 0)
-        dist = math.hypot(x, y)
-        if 0 < limit < dist:
-            x, y = x * limit / dist, y * limit / dist
-        if not self.areas.empty and fence_breached(np.array([[x, y]]), self.areas)[0]:
-            x, y, z = (float(c) for c in a.position(b))
-        a.hold(b, (x, y, z))
+        pos, vel = a.state.x[b : b + 1], a.state.v[b : b + 1]
+        lim = self._limits()
+        brake, brake_up = braking_offsets(vel, lim)
+        margin, margin_up = fence_margins(lim)
+        unit = course_units(vel)[0]
+        here = pos[0, :2]
+        if found.area:
+            to_fence = float(distance_to_fence(pos[:, :2], unit[None, :], brake, self.areas)[0])
+            ahead = to_fence - margin if brake[0] > to_fence - margin else float(brake[0])
+            xy = here + unit * ahead
+        elif found.horizontal:
+            test = here + unit * brake[0]
+            out = float(np.hypot(*test))
+            toward = test / out if out > 1e-9 else unit
+            xy = toward * max(self._param("GF_MAX_HOR_DIST", 0) - margin, 0.0)
+        else:
+            speed = float(np.hypot(vel[0, 0], vel[0, 1]))
+            xy = here + unit * brake[0] if speed > 0.5 else here
+        up = -float(pos[0, 2])
+        if found.vertical:
+            up = max(up + float(brake_up[0]) - margin_up, 1.0)
+        a.hold(b, (float(xy[0]), float(xy[1]), -up))
 
     def _report(self, found: Breach) -> None:
         v = self.p.v
