@@ -1,0 +1,217 @@
+"""Offline trace of the full stack's separation margin (issue 12 section 3): the formation law in closed loop with
+the vehicle the way `fly` flies it, without the transport's real-time noise.
+
+Per law step (dk) the law sees the cameras' states (optionally ``--lag`` seconds old for the neighbours and/or the own
+state, what the agents' telemetry and Zenoh ages give), and its command goes either straight to the Lee controller
+(``--loop lee``: the campaign kernel) or through PX4's position-control envelope (``--loop px4``: core/pos_control.py
+with the mission's [autopilot_params], the "va" setpoint the agents send: velocity + acceleration, propagated) at the
+fleet's 100 Hz frame in front of Lee. Starts from the campaign's draw of run ``--run`` (hovering at rest) or from a
+`fly` truth.npz at the target's start (``--truth DIR``). Prints the closest pass: time, pair, distance, closing speed.
+
+    python benchmarks/separation.py mission/lattice48_straight.toml --loop px4
+    python benchmarks/separation.py mission/lattice48_straight.toml --loop px4 --truth out/lattice48_straight
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections import deque
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from flycam_sitl.adapters.config.airframe import load_airframe
+from flycam_sitl.adapters.config.mission import Mission, load_mission
+from flycam_sitl.apps.campaign.engine import Reference, initial_state
+from flycam_sitl.core.formation import Neighbours, formation_command
+from flycam_sitl.core.metrics import pair_distances
+from flycam_sitl.core.pos_arrays import EnvelopeCommand, EnvelopeMemory, EnvelopeMode
+from flycam_sitl.core.pos_control import pos_control_inplace
+from flycam_sitl.core.pos_params import PosControlParams
+from flycam_sitl.core.setpoint import Setpoint
+from flycam_sitl.core.sim import advance_inplace
+from flycam_sitl.core.state import VehicleState
+
+F64 = NDArray[np.float64]
+FRAME_DT = 0.01  # the SITL fleet's frame (envelope rate)
+
+
+@dataclass(frozen=True)
+class Closest:
+    t: float
+    i: int
+    j: int
+    dist: float
+    closing: float  # m/s, > 0 approaching
+
+
+def state_from_truth(truth: Path, mission: Mission, t0: float | None) -> tuple[VehicleState, float]:
+    """The vehicles' state in truth.npz at the first sample at or after the target's start."""
+    z = np.load(truth / "truth.npz")
+    t = z["t"]
+    k = int(np.searchsorted(t, 0.0 if t0 is None else t0))  # truth's t is mission time (0: the target starts)
+    x = z["x"][k]
+    lo = max(k - 1, 0)
+    v = (z["x"][k + 1] - z["x"][lo]) / (t[k + 1] - t[lo])
+    st = VehicleState.hovering(x, 4.34, 9.81)
+    st.v[:] = v
+    if "R" in z:
+        st.R[:] = z["R"][k]
+    return st, float(t[k])
+
+
+def envelope_params(mission: Mission, af: object, n: int) -> F64:
+    p = PosControlParams.for_airframe(af, n)  # type: ignore[arg-type]
+    for name, value in mission.autopilot_params:
+        getattr(p, name)[:] = value
+    return p.packed()
+
+
+@dataclass(frozen=True)
+class Transport:
+    """What the full stack adds between the law and the vehicle: the age of the neighbours' states (s), of the own
+    state at the instant the setpoint takes effect (s: telemetry age + setpoint latency), and the share of law ticks
+    an agent misses (its vehicle keeps the last setpoint, propagated)."""
+
+    lag_nb: float = 0.0
+    delay: float = 0.0
+    drop: float = 0.0
+    seed: int = 0
+    predict: str = "none"  # what the agent moves to the effect time: "none", "pos" (x += v d), "full" (+ v += a d)
+
+
+def _law(mission: Mission, ref: Reference, k: int, own: tuple[F64, F64, F64], nb: tuple[F64, F64],
+         lag_nb: float) -> tuple[F64, F64, Setpoint]:
+    """The law at step k from the own state ``own`` and the neighbours' ``nb`` states ``lag_nb`` old."""
+    xo, vo, ro = own
+    xn, vn = nb
+    n = xo.shape[0]
+    rel_pos = (xn + vn * lag_nb)[None, None, :, :] - xo[None, :, None, :]  # extrapolated to now (sensing.py)
+    rel_vel = vn[None, None, :, :] - vo[None, :, None, :]
+    d2 = np.sum(rel_pos * rel_pos, axis=-1)
+    valid = (d2 <= mission.law.rho ** 2) & ~np.eye(n, dtype=bool)[None]
+    c = formation_command(k * mission.dk, xo[None], vo[None], ro[None], ref.goals_at(k, 1),
+                          Neighbours(rel_pos, rel_vel, valid), ref.heading[k][None], mission.law)
+    return c.v_d[0], c.a_d[0], c.setpoint()
+
+
+def _ahead(now: tuple[F64, F64, F64], prev: tuple[F64, F64, F64], h: float, dk: float,
+           kind: str) -> tuple[F64, F64]:
+    if kind == "none" or h <= 0.0:
+        return now[0], now[1]
+    if kind == "pos":
+        return now[0] + now[1] * h, now[1]
+    a = (now[1] - prev[1]) / dk
+    return now[0] + now[1] * h + 0.5 * a * h * h, now[1] + a * h
+
+
+def _predicted_law(mission: Mission, ref: Reference, k: int, tr: Transport, own: tuple[tuple[F64, F64, F64], ...],
+                   nb: tuple[tuple[F64, F64, F64], ...]) -> tuple[F64, F64, Setpoint]:
+    dk = mission.dk
+    if tr.predict == "none":
+        return _law(mission, ref, k, own[0], nb[0][:2], tr.lag_nb)
+    xo, vo = _ahead(own[0], own[1], tr.delay, dk, tr.predict)
+    xn, vn = _ahead(nb[0], nb[1], tr.lag_nb + tr.delay, dk, tr.predict)
+    return _law(mission, ref, k, (xo, vo, own[0][2]), (xn, vn), 0.0)
+
+
+def fly(mission: Mission, state: VehicleState, loop: str, tr: Transport,
+        duration: float) -> tuple[Closest, F64, F64]:
+    af = load_airframe(mission.airframe_path)
+    packed = af.packed()
+    n = mission.formation.cameras
+    ref = Reference.of(mission)
+    dk = mission.dk
+    steps = min(mission.steps, int(round(duration / dk)))
+    frames = int(round(dk / FRAME_DT))
+    sub = int(round(FRAME_DT / mission.dt))
+    delay_f = int(round(tr.delay / FRAME_DT))
+    cmd_env = EnvelopeCommand.create(n)
+    cmd_env.mode[:] = EnvelopeMode.OFFBOARD
+    cmd_env.pos[:] = np.nan
+    cmd_env.vel_used[:] = 1.0
+    mem = EnvelopeMemory.create(n)
+    prm = envelope_params(mission, af, n)
+    sp = Setpoint.zeros(n)
+    rng = np.random.default_rng(tr.seed)
+    hist: deque[tuple[F64, F64, F64]] = deque(maxlen=64)
+    pending: deque[tuple[int, NDArray[np.bool_], F64, F64, Setpoint]] = deque()
+    best = Closest(0.0, 0, 0, np.inf, 0.0)
+    min_sep = np.empty(steps * frames)
+    iu = np.triu_indices(n, 1)
+    xs = np.empty((steps + 1, n, 3))
+    xs[0] = state.x
+    for f in range(steps * frames):
+        hist.append((state.x.copy(), state.v.copy(), state.R.copy()))
+        if f % frames == 0:
+            k = f // frames
+            q = min(int(round(tr.lag_nb / FRAME_DT)), len(hist) - 1)
+            nb, nb_prev = hist[-1 - q], hist[-1 - min(q + frames, len(hist) - 1)]
+            own, own_prev = hist[-1], hist[-1 - min(frames, len(hist) - 1)]
+            fresh = rng.random(n) >= tr.drop if k > 0 else np.ones(n, bool)
+            pending.append((f + delay_f, fresh, *_predicted_law(mission, ref, k, tr, (own, own_prev), (nb, nb_prev))))
+        while pending and pending[0][0] <= f:
+            _, fresh, v_d, a_d, lee = pending.popleft()
+            sp.data[fresh] = lee.data[fresh]
+            if loop == "lee":  # x_d = x_i where it takes effect (the "va" anchoring)
+                sp.x_d[fresh] = state.x[fresh]
+            cmd_env.vel[fresh] = v_d[fresh]
+            cmd_env.acc[fresh] = a_d[fresh]
+        if loop == "px4":
+            cmd_env.vel[:] += cmd_env.acc * FRAME_DT  # the fleet propagates before each frame
+            pos_control_inplace(state, cmd_env, sp, prm, mem, FRAME_DT, sp)
+        advance_inplace(state, sp, packed, mission.dt, sub, True)
+        dd = pair_distances(state.x[None])[0][iu]
+        a = int(np.argmin(dd))
+        min_sep[f] = dd[a]
+        if dd[a] < best.dist:
+            i, j = int(iu[0][a]), int(iu[1][a])
+            u = (state.x[j] - state.x[i]) / dd[a]
+            best = Closest((f + 1) * FRAME_DT, i, j, float(dd[a]), float(-np.dot(u, state.v[j] - state.v[i])))
+        if (f + 1) % frames == 0:
+            xs[(f + 1) // frames] = state.x
+    return best, min_sep, xs
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("mission")
+    ap.add_argument("--loop", choices=("lee", "px4"), default="lee")
+    ap.add_argument("--lag", type=float, default=0.0, help="age of the neighbours' states (s)")
+    ap.add_argument("--delay", type=float, default=0.0, help="own state age when its setpoint takes effect (s)")
+    ap.add_argument("--drop", type=float, default=0.0, help="share of law ticks an agent misses")
+    ap.add_argument("--predict", choices=("none", "pos", "full"), default="none",
+                    help="the agent moves its inputs to the instant its setpoint takes effect")
+    ap.add_argument("--run", type=int, default=0)
+    ap.add_argument("--truth", type=Path, default=None)
+    ap.add_argument("--t0", type=float, default=None, help="target start in truth time (default: metrics.json)")
+    ap.add_argument("--duration", type=float, default=25.0)
+    ap.add_argument("--law", action="append", default=[], help="NAME=VALUE override of FormationParams")
+    ap.add_argument("--save", type=Path, default=None, help="write the positions (t, x) at each law step here")
+    a = ap.parse_args(argv)
+    m = load_mission(a.mission)
+    if a.law:
+        law = replace(m.law, **{kv.split("=")[0]: float(kv.split("=")[1]) for kv in a.law})
+        m = replace(m, law=law)
+    af = load_airframe(m.airframe_path)
+    if a.truth is not None:
+        st, tt = state_from_truth(a.truth, m, a.t0)
+        print(f"start from {a.truth}/truth.npz at t={tt:.2f} s", file=sys.stderr)
+    else:
+        st = initial_state(m, af, m.seed, a.run, 1)
+    tr = Transport(a.lag, a.delay, a.drop, a.run, a.predict)
+    best, _sep, xs = fly(m, st, a.loop, tr, a.duration)
+    print(json.dumps({"benchmark": "separation", "loop": a.loop, "lag": a.lag, "delay": a.delay, "drop": a.drop, "predict": a.predict, "run": a.run,
+                      "law": a.law, "min_sep": round(best.dist, 3), "t": round(best.t, 2), "pair": [best.i, best.j],
+                      "closing_mps": round(best.closing, 2)}))
+    if a.save is not None:
+        np.savez_compressed(a.save, t=np.arange(len(xs)) * m.dk, x=xs)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
