@@ -205,7 +205,8 @@ def main(argv: list[str] | None = None) -> int:
         st = initial_state(m, af, m.seed, a.run, 1)
     tr = Transport(a.lag, a.delay, a.drop, a.run, a.predict)
     best, _sep, xs = fly(m, st, a.loop, tr, a.duration)
-    print(json.dumps({"benchmark": "separation", "loop": a.loop, "lag": a.lag, "delay": a.delay, "drop": a.drop, "predict": a.predict, "run": a.run,
+    print(json.dumps({"benchmark": "separation", "loop": a.loop, "lag": a.lag, "delay": a.delay, "drop": a.drop,
+                      "predict": a.predict, "run": a.run,
                       "law": a.law, "min_sep": round(best.dist, 3), "t": round(best.t, 2), "pair": [best.i, best.j],
                       "closing_mps": round(best.closing, 2)}))
     if a.save is not None:

@@ -62,6 +62,7 @@ class AgentConfig:
     connect_timeout_s: float = 60.0
     setpoint_kind: str = "va"  # "va": velocity + acceleration + yaw; "pva": plus position
     accel_lead_s: float = 0.0  # s: send a_d + lead * (da_d/dt), a stand-in for the jerk feed-forward MAVLink lacks
+    compensate_latency: bool = True  # evaluate the law at the instant its setpoint takes effect (docs/agent.md)
     takeoff_timeout_s: float = 60.0  # vehicle s for arm + take-off accepted, and again for the climb
     offboard_timeout_s: float = 30.0  # vehicle s for OFFBOARD to show in the heartbeat
     signing_key: Path | None = None  # MAVLink 2 signing key file: sign every frame, drop unsigned ones
@@ -84,7 +85,8 @@ class Agent:
         else:
             self.takeoff_alt = float(self.rng.uniform(m.init.altitude_min_m, m.init.altitude_max_m))
         self.phase = Phase.CONNECT
-        self.setpoints = Setpoints(m, cfg.agent_id, self.rng, cfg.setpoint_kind, cfg.accel_lead_s)
+        self.setpoints = Setpoints(m, cfg.agent_id, self.rng, cfg.setpoint_kind, cfg.accel_lead_s,
+                                   cfg.compensate_latency)  # fmt: skip
         self.seq = 0
         self.stop = False
         self.ticks = 0
@@ -222,9 +224,11 @@ class Agent:
             self._publish(pub, link)
             if now_w - st.last_status > STATUS_PERIOD_S:
                 st.last_status = now_w
-                log.info("agent %d: t=%.2f phase=%s %s neighbours=%s rejected=%d", self.cfg.agent_id, t,
-                         self.phase.name, ph.vehicle_values(link.tm), table.present_ids(t),
-                         table.rejected + watch.rejected)  # fmt: skip
+                sp = self.setpoints
+                log.info("agent %d: t=%.2f phase=%s %s neighbours=%s rejected=%d lead=%.0f ms (mean %.0f)",
+                         self.cfg.agent_id, t, self.phase.name, ph.vehicle_values(link.tm), table.present_ids(t),
+                         table.rejected + watch.rejected, 1e3 * sp.lead_s,
+                         1e3 * sp.lead_sum_s / max(sp.lead_count, 1))  # fmt: skip
         if code is ExitCode.LEFT_OFFBOARD:
             return int(code)  # the autopilot (pilot, failsafe) has the vehicle: do not fight it
         # stopped or giving up: hand the vehicle to the autopilot's Hold explicitly rather than wait for the failsafe

@@ -1,5 +1,6 @@
 """What an agent senses: neighbours' relative vectors L_ij (from their Zenoh states, as a stand-in for the paper's
-proximity sensor) and the target state extrapolated to the agent's own time."""
+proximity sensor) and the target state extrapolated to the agent's own time; and the motion estimates with which it
+moves every input to the instant its setpoint takes effect (latency compensation, docs/agent.md)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,44 @@ from flycam_sitl.core.formation import Neighbours
 from flycam_sitl.core.target import TargetState
 
 MAX_EXTRAPOLATION_S = 0.5  # never extrapolate a sample further than this (s of vehicle time)
+MAX_DIFF_S = 0.25  # s: two velocity samples further apart than this give no acceleration estimate
+MAX_ACCEL = 20.0  # m/s^2: cap of a finite-difference acceleration (a T/W 2.5 airframe gives ~22 m/s^2)
+
+
+class MotionEstimate:
+    """Acceleration of each tracked body (the own vehicle, every neighbour) from the finite difference of its last
+    two velocity samples (stamped in vehicle time), capped at MAX_ACCEL; zero until two samples MAX_DIFF_S apart at
+    most were seen. A sample with the stamp already held changes nothing."""
+
+    def __init__(self) -> None:
+        self._last: dict[int, tuple[float, np.ndarray, np.ndarray]] = {}  # key -> (t, v, a)
+
+    def update(self, key: int, t: float, v: np.ndarray) -> np.ndarray:
+        """The acceleration estimate of ``key`` after its sample (t, v)."""
+        last = self._last.get(key)
+        if last is not None and t <= last[0]:
+            return last[2]
+        a = np.zeros(3)
+        if last is not None and t - last[0] <= MAX_DIFF_S:
+            a = (np.asarray(v, dtype=np.float64) - last[1]) / (t - last[0])
+            n = float(np.sqrt(a @ a))
+            if not math.isfinite(n):
+                a = np.zeros(3)
+            elif n > MAX_ACCEL:
+                a *= MAX_ACCEL / n
+        self._last[key] = (t, np.array(v, dtype=np.float64), a)
+        return a
+
+    def forget(self, keep: set[int]) -> None:
+        """Drop the bodies not in ``keep`` (neighbours gone out of range)."""
+        for key in [k for k in self._last if k not in keep]:
+            del self._last[key]
+
+
+def ahead(x: np.ndarray, v: np.ndarray, a: np.ndarray, h: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Position and velocity ``h`` seconds on at constant acceleration ``a`` (arrays of (..., 3); ``h`` a scalar or
+    broadcastable, e.g. (M, 1))."""
+    return x + v * h + (0.5 * h * h) * a, v + a * h
 
 
 def relative_neighbours(
@@ -22,9 +61,11 @@ def relative_neighbours(
     rho: float,
     noise_std: float,
     rng: np.random.Generator,
+    accel: np.ndarray | None = None,
 ) -> Neighbours:
-    """L_ij = x_j - x_i for each neighbour, each sample moved to time ``t`` with its velocity, plus Gaussian noise
-    (``noise_std`` per component), sensed only within ``rho`` of the measured distance. Shapes (1, 1, M, ...)."""
+    """L_ij = x_j - x_i for each neighbour, each sample moved to time ``t`` with its velocity (and, given ``accel``
+    (M, 3), its acceleration: velocity too), plus Gaussian noise (``noise_std`` per component), sensed only within
+    ``rho`` of the measured distance. Shapes (1, 1, M, ...)."""
     m = len(others)
     rel = np.zeros((1, 1, m, 3))
     rel_v = np.zeros((1, 1, m, 3))
@@ -32,8 +73,13 @@ def relative_neighbours(
         xs = np.array([s.x for s in others], dtype=np.float64)
         vs = np.array([s.v for s in others], dtype=np.float64)
         dt = np.clip(t - np.array([s.t for s in others], dtype=np.float64), -MAX_EXTRAPOLATION_S, MAX_EXTRAPOLATION_S)
-        rel[0, 0] = xs + vs * dt[:, None] - x
-        rel_v[0, 0] = vs - v
+        if accel is None:
+            rel[0, 0] = xs + vs * dt[:, None] - x
+            rel_v[0, 0] = vs - v
+        else:
+            xs, vs = ahead(xs, vs, accel, dt[:, None])
+            rel[0, 0] = xs - x
+            rel_v[0, 0] = vs - v
     if noise_std > 0.0 and m:
         rel = rel + rng.normal(0.0, noise_std, rel.shape)
     valid = np.sum(rel * rel, axis=-1) <= rho * rho

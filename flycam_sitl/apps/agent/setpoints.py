@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 
 import numpy as np
@@ -12,20 +13,26 @@ from flycam_sitl.adapters.mavlink.client import control
 from flycam_sitl.adapters.mavlink.client.link import VehicleLink
 from flycam_sitl.adapters.zenoh_bus import codec
 from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable
-from flycam_sitl.apps.agent.sensing import relative_neighbours, target_at
+from flycam_sitl.apps.agent.sensing import MotionEstimate, ahead, relative_neighbours, target_at
 from flycam_sitl.core.formation import FormationCommand, formation_command, goal_kinematics
 from flycam_sitl.core.formation_batch import LawInput
 
 MAX_LEAD_JERK = 50.0  # m/s^3, cap of the finite-difference jerk used by accel_lead_s
+#: s of vehicle time from the setpoint's arrival to its use: the autopilot's next position-control cycle (the SITL's
+#: 100 Hz frame; PX4's mc_pos_control runs with the estimator, 50-250 Hz)
+EFFECT_S = 0.01
+MAX_LEAD_S = 0.25  # s: the look-ahead never exceeds this (a starved agent does not extrapolate further)
+OWN = -1  # the own vehicle's key in the motion estimate (neighbours are keyed by agent id >= 0)
 
 
 class Setpoints:
     """SET_POSITION_TARGET_LOCAL_NED for one agent. ``origin``: mission-frame position of the vehicle's LOCAL_NED
     origin; ``setpoint_kind`` "va" (velocity + acceleration + yaw) or "pva" (plus position); ``accel_lead_s``: see
-    docs/agent.md."""
+    docs/agent.md; ``compensate_latency``: evaluate the law at the instant the setpoint takes effect (docs/agent.md,
+    "Latency compensation")."""
 
     def __init__(self, mission: Mission, agent_id: int, rng: np.random.Generator, setpoint_kind: str = "va",
-                 accel_lead_s: float = 0.0) -> None:  # fmt: skip
+                 accel_lead_s: float = 0.0, compensate_latency: bool = True) -> None:  # fmt: skip
         self.mission = mission
         self.law = mission.law
         self.offset = mission.formation.offsets()[agent_id : agent_id + 1]  # (1, 3)
@@ -36,6 +43,11 @@ class Setpoints:
         self.hold_x: np.ndarray | None = None
         self.hold_yaw = 0.0
         self._a_prev: tuple[float, np.ndarray] | None = None
+        self.compensate_latency = compensate_latency
+        self.motion = MotionEstimate()
+        self.lead_s = 0.0  #: the last law step's look-ahead (s of vehicle time)
+        self.lead_sum_s = 0.0  # and their sum over ``lead_count`` law steps (the mean, for the status lines)
+        self.lead_count = 0
         #: the law's evaluation; None: this agent's own call (a multi-agent host sets its batched one, host_batch.py)
         self.evaluate: Callable[[LawInput], FormationCommand] | None = None
 
@@ -54,15 +66,36 @@ class Setpoints:
             self.hold_yaw = link.tm.yaw
         control.send_setpoint(link, link.tm.t, self.hold_x, np.zeros(3), np.zeros(3), self.hold_yaw)
 
+    def lead(self, link: VehicleLink) -> float:
+        """Vehicle seconds from the newest telemetry stamp to the instant a setpoint sent now takes effect: the
+        stamp's age on the vehicle clock estimated from the stamps (clock.py), plus EFFECT_S, at most MAX_LEAD_S;
+        0 when not compensating."""
+        if not self.compensate_latency or not link.clock.valid:
+            return 0.0
+        age = link.clock.now(time.monotonic()) - link.tm.t
+        return min(max(age, 0.0) + EFFECT_S, MAX_LEAD_S)
+
     def law_input(self, link: VehicleLink, table: NeighbourTable, target: codec.TargetState) -> LawInput:
-        """What the law needs at the newest telemetry instant (own state, sensed neighbours, target, goal)."""
+        """What the law needs (own state, sensed neighbours, target, goal) at the instant the setpoint takes effect:
+        the newest telemetry instant moved on by :meth:`lead`, every input extrapolated to it with its velocity and
+        its finite-difference acceleration (compensating the age of the own and the neighbours' states)."""
         tm = link.tm
         t = tm.t
-        x = tm.x + self.origin
         others = table.present(now_sim=t)
-        nb = relative_neighbours(t, x, tm.v, others, self.law.rho, self.mission.sensing.range_noise_m, self.rng)
-        ts = target_at(target, t)
-        return LawInput(t, target.t0, x[None, None], tm.v[None, None], tm.R[None, None],
+        h = self.lead(link)
+        x, v = tm.x + self.origin, tm.v
+        accel = None
+        if self.compensate_latency:
+            x, v = ahead(x, v, self.motion.update(OWN, t, tm.v), h)
+            accel = np.array([self.motion.update(s.agent_id, s.t, s.v) for s in others]).reshape(-1, 3)
+            self.motion.forget({OWN, *(s.agent_id for s in others)})
+            self.lead_s = h
+            self.lead_sum_s += h
+            self.lead_count += 1
+        nb = relative_neighbours(t + h, x, v, others, self.law.rho, self.mission.sensing.range_noise_m, self.rng,
+                                 accel)  # fmt: skip
+        ts = target_at(target, t + h)
+        return LawInput(t + h, target.t0, x[None, None], v[None, None], tm.R[None, None],
                         goal_kinematics(ts, self.offset), nb, ts.heading)  # fmt: skip
 
     def formation(self, link: VehicleLink, table: NeighbourTable, target: codec.TargetState) -> None:
@@ -73,7 +106,7 @@ class Setpoints:
                                     self.law, t0=inp.t0)  # fmt: skip
         else:
             cmd = self.evaluate(inp)
-        self.send(link, inp.t, cmd)
+        self.send(link, link.tm.t, cmd)
 
     def send(self, link: VehicleLink, t: float, cmd: FormationCommand) -> None:
         """The law's command as SET_POSITION_TARGET_LOCAL_NED."""
