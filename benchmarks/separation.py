@@ -81,6 +81,8 @@ class Transport:
     delay: float = 0.0
     drop: float = 0.0
     seed: int = 0
+    stall: float = 0.0  # per law tick, the chance that a host (half the cameras, like --agent-hosts 2) stalls
+    stall_ticks: int = 8  # for up to this many ticks (uniform 2..stall_ticks): no setpoint from any of its agents
     predict: str = "none"  # what the agent moves to the effect time: "none", "pos" (x += v d), "full" (+ v += a d)
 
 
@@ -138,6 +140,7 @@ def fly(mission: Mission, state: VehicleState, loop: str, tr: Transport,
     prm = envelope_params(mission, af, n)
     sp = Setpoint.zeros(n)
     rng = np.random.default_rng(tr.seed)
+    stalled = [0, 0]
     hist: deque[tuple[F64, F64, F64]] = deque(maxlen=64)
     pending: deque[tuple[int, NDArray[np.bool_], F64, F64, Setpoint]] = deque()
     best = Closest(0.0, 0, 0, np.inf, 0.0)
@@ -153,6 +156,13 @@ def fly(mission: Mission, state: VehicleState, loop: str, tr: Transport,
             nb, nb_prev = hist[-1 - q], hist[-1 - min(q + frames, len(hist) - 1)]
             own, own_prev = hist[-1], hist[-1 - min(frames, len(hist) - 1)]
             fresh = rng.random(n) >= tr.drop if k > 0 else np.ones(n, bool)
+            for host in range(2):
+                if stalled[host] > 0:
+                    stalled[host] -= 1
+                elif k > 0 and rng.random() < tr.stall:
+                    stalled[host] = int(rng.integers(2, tr.stall_ticks + 1))
+                if stalled[host] > 0:
+                    fresh[host * n // 2:(host + 1) * n // 2] = False
             pending.append((f + delay_f, fresh, *_predicted_law(mission, ref, k, tr, (own, own_prev), (nb, nb_prev))))
         while pending and pending[0][0] <= f:
             _, fresh, v_d, a_d, lee = pending.popleft()
@@ -184,6 +194,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--lag", type=float, default=0.0, help="age of the neighbours' states (s)")
     ap.add_argument("--delay", type=float, default=0.0, help="own state age when its setpoint takes effect (s)")
     ap.add_argument("--drop", type=float, default=0.0, help="share of law ticks an agent misses")
+    ap.add_argument("--stall", type=float, default=0.0, help="chance per tick that a host of half the agents stalls")
+    ap.add_argument("--stall-ticks", type=int, default=8, help="longest stall (law ticks)")
     ap.add_argument("--predict", choices=("none", "pos", "full"), default="none",
                     help="the agent moves its inputs to the instant its setpoint takes effect")
     ap.add_argument("--run", type=int, default=0)
@@ -203,10 +215,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"start from {a.truth}/truth.npz at t={tt:.2f} s", file=sys.stderr)
     else:
         st = initial_state(m, af, m.seed, a.run, 1)
-    tr = Transport(a.lag, a.delay, a.drop, a.run, a.predict)
+    tr = Transport(a.lag, a.delay, a.drop, a.run, a.stall, a.stall_ticks, a.predict)
     best, _sep, xs = fly(m, st, a.loop, tr, a.duration)
     print(json.dumps({"benchmark": "separation", "loop": a.loop, "lag": a.lag, "delay": a.delay, "drop": a.drop,
-                      "predict": a.predict, "run": a.run,
+                      "stall": a.stall, "predict": a.predict, "run": a.run,
                       "law": a.law, "min_sep": round(best.dist, 3), "t": round(best.t, 2), "pair": [best.i, best.j],
                       "closing_mps": round(best.closing, 2)}))
     if a.save is not None:
