@@ -10,6 +10,8 @@ fleet's 100 Hz frame in front of Lee. Starts from the campaign's draw of run ``-
 
     python benchmarks/separation.py mission/lattice48_straight.toml --loop px4
     python benchmarks/separation.py mission/lattice48_straight.toml --loop px4 --truth out/lattice48_straight
+    python benchmarks/separation.py mission/lattice48_straight.toml --loop px4 --delay 0.06 --lag 0.08 --predict full
+    python benchmarks/separation.py mission/lattice48_straight.toml --stop   # T and A of each loop (docs/science.md)
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from numpy.typing import NDArray
 
 from flycam_sitl.adapters.config.airframe import load_airframe
 from flycam_sitl.adapters.config.mission import Mission, load_mission
+from flycam_sitl.apps.agent.sensing import ahead
 from flycam_sitl.apps.campaign.engine import Reference, initial_state
 from flycam_sitl.core.formation import Neighbours, formation_command
 from flycam_sitl.core.metrics import pair_distances
@@ -107,8 +110,7 @@ def _ahead(now: tuple[F64, F64, F64], prev: tuple[F64, F64, F64], h: float, dk: 
         return now[0], now[1]
     if kind == "pos":
         return now[0] + now[1] * h, now[1]
-    a = (now[1] - prev[1]) / dk
-    return now[0] + now[1] * h + 0.5 * a * h * h, now[1] + a * h
+    return ahead(now[0], now[1], (now[1] - prev[1]) / dk, h)  # the agent's rule (sensing.py), exact states
 
 
 def _predicted_law(mission: Mission, ref: Reference, k: int, tr: Transport, own: tuple[tuple[F64, F64, F64], ...],
@@ -187,6 +189,47 @@ def fly(mission: Mission, state: VehicleState, loop: str, tr: Transport,
     return best, min_sep, xs
 
 
+def stop_distance(mission: Mission, loop: str, s0: float, v_cmd: float) -> tuple[float, float]:
+    """One vehicle flying at s0 m/s (north) commanded to v_cmd: (speed when commanded, distance to standstill)."""
+    af = load_airframe(mission.airframe_path)
+    packed = af.packed()
+    st = VehicleState.hovering(np.array([[0.0, 0.0, -10.0]]), af.mass, af.gravity)
+    env = EnvelopeCommand.create(1)
+    env.mode[:] = EnvelopeMode.OFFBOARD
+    env.pos[:] = np.nan
+    env.vel_used[:] = 1.0
+    mem = EnvelopeMemory.create(1)
+    prm = envelope_params(mission, af, 1)
+    sp = Setpoint.position(st.x.copy(), np.zeros((1, 3)), np.zeros((1, 3)), np.array([[1.0, 0.0, 0.0]]),
+                           propagate=True)
+    sub = int(round(FRAME_DT / mission.dt))
+    law_frames = int(round(mission.dk / FRAME_DT))
+    x0 = v0 = 0.0
+    for f in range(800):
+        if f == 400:
+            x0, v0 = float(st.x[0, 0]), float(st.v[0, 0])
+        if f % law_frames == 0:  # the law re-anchors its reference at the camera every dk (x_d = x_i)
+            v = s0 if f < 400 else v_cmd
+            env.vel[:] = sp.v_d[:] = [v, 0.0, 0.0]
+            sp.x_d[:] = st.x
+            sp.a_d[:] = 0.0
+        if loop == "px4":
+            pos_control_inplace(st, env, sp, prm, mem, FRAME_DT, sp)
+        advance_inplace(st, sp, packed, mission.dt, sub, True)
+        if f >= 400 and st.v[0, 0] <= 0.0:
+            break
+    return v0, float(st.x[0, 0]) - x0
+
+
+def stop_fit(mission: Mission, loop: str, v_cmd: float) -> tuple[float, float]:
+    """Reaction lag T (s) and deceleration A (m/s^2) of one camera fitted to d = s T + s^2 / 2A over s = 1..4 m/s
+    (what forces.braking_velocity assumes of a pair with the pair's 2A)."""
+    rows = np.array([stop_distance(mission, loop, s, v_cmd) for s in (1.0, 2.0, 3.0, 4.0)])
+    v, d = rows[:, 0], rows[:, 1]
+    t_lag, inv_a = np.linalg.lstsq(np.stack([v, 0.5 * v * v], axis=1), d, rcond=None)[0]
+    return float(t_lag), float(1.0 / inv_a)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("mission")
@@ -204,8 +247,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=25.0)
     ap.add_argument("--law", action="append", default=[], help="NAME=VALUE override of FormationParams")
     ap.add_argument("--save", type=Path, default=None, help="write the positions (t, x) at each law step here")
+    ap.add_argument("--stop", action="store_true", help="only fit the reaction lag and deceleration of each loop")
     a = ap.parse_args(argv)
     m = load_mission(a.mission)
+    if a.stop:
+        for loop in ("lee", "px4"):
+            for v_cmd in (-3.0, -8.0):
+                t_lag, acc = stop_fit(m, loop, v_cmd)
+                print(json.dumps({"benchmark": "separation-stop", "loop": loop, "v_cmd": v_cmd,
+                                  "T_s": round(t_lag, 3), "A_mps2": round(acc, 2)}))
+        return 0
     if a.law:
         law = replace(m.law, **{kv.split("=")[0]: float(kv.split("=")[1]) for kv in a.law})
         m = replace(m, law=law)
