@@ -172,8 +172,12 @@ def fly(mission: Mission, state: VehicleState, loop: str, tr: Transport,
             if loop == "lee":  # x_d = x_i where it takes effect (the "va" anchoring)
                 sp.x_d[fresh] = state.x[fresh]
             cmd_env.vel[fresh] = v_d[fresh]
+            if loop == "px4-pva":  # "pva": the position x_d too (the law's x_i, as old as the state it came from)
+                cmd_env.pos[fresh] = lee.x_d[fresh]
+                cmd_env.pos_used[fresh] = 1.0
             cmd_env.acc[fresh] = a_d[fresh]
-        if loop == "px4":
+        if loop != "lee":
+            cmd_env.pos[:] += cmd_env.vel * FRAME_DT + 0.5 * cmd_env.acc * FRAME_DT**2  # NaN (unused) stays NaN
             cmd_env.vel[:] += cmd_env.acc * FRAME_DT  # the fleet propagates before each frame
             pos_control_inplace(state, cmd_env, sp, prm, mem, FRAME_DT, sp)
         advance_inplace(state, sp, packed, mission.dt, sub, True)
@@ -233,7 +237,7 @@ def stop_fit(mission: Mission, loop: str, v_cmd: float) -> tuple[float, float]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("mission")
-    ap.add_argument("--loop", choices=("lee", "px4"), default="lee")
+    ap.add_argument("--loop", choices=("lee", "px4", "px4-pva"), default="lee")
     ap.add_argument("--lag", type=float, default=0.0, help="age of the neighbours' states (s)")
     ap.add_argument("--delay", type=float, default=0.0, help="own state age when its setpoint takes effect (s)")
     ap.add_argument("--drop", type=float, default=0.0, help="share of law ticks an agent misses")

@@ -19,7 +19,7 @@ import pytest
 from flycam_sitl.adapters.config.airframe import load_airframe
 from flycam_sitl.adapters.config.mission import load_mission
 from flycam_sitl.adapters.zenoh_bus.codec import AgentState
-from flycam_sitl.apps.agent.sensing import MAX_ACCEL, MotionEstimate, ahead, relative_neighbours
+from flycam_sitl.apps.agent.sensing import MAX_ACCEL, MotionEstimate, StampAge, ahead, relative_neighbours
 from flycam_sitl.core.formation import Goals, formation_command
 from flycam_sitl.core.pos_arrays import EnvelopeCommand, EnvelopeMemory, EnvelopeMode
 from flycam_sitl.core.pos_control import pos_control_inplace
@@ -132,3 +132,17 @@ def test_neighbours_are_moved_with_their_acceleration_when_it_is_given() -> None
     plain = relative_neighbours(10.1, me, np.zeros(3), [s], 8.0, 0.0, np.random.default_rng(0))
     np.testing.assert_allclose(plain.rel_pos[0, 0, 0], [4.1, 0.0, 0.0])
     np.testing.assert_allclose(plain.rel_vel[0, 0, 0], [1.0, 0.0, 0.0])
+
+
+def test_stamp_age_counts_the_time_a_datagram_waited_to_be_read() -> None:
+    age = StampAge(window_s=0.5)
+    assert age.age(10.00, 10.00, 100.000, 1.0, 100.004) == pytest.approx(0.004)
+    assert age.age(10.04, 10.04, 100.040, 1.0, 100.045) == pytest.approx(0.005)  # read on time: only the law's time
+    # the next stamp sat 70 ms in the buffer (read at 100.150 with the agent's thread starved): 72 ms old, not 2
+    assert age.age(10.08, 10.08, 100.150, 1.0, 100.152) == pytest.approx(0.072)
+    # at --speed 2 the vehicle clock runs twice as fast
+    fast = StampAge()
+    fast.age(5.0, 5.0, 50.0, 2.0, 50.0)
+    assert fast.age(5.08, 5.08, 50.06, 2.0, 50.07) == pytest.approx(0.06)
+    # pairs older than the window no longer count (a rate error cannot build up)
+    assert age.age(11.00, 11.00, 101.5, 1.0, 101.5) == pytest.approx(0.0)

@@ -5,6 +5,7 @@ moves every input to the instant its setpoint takes effect (latency compensation
 from __future__ import annotations
 
 import math
+from collections import deque
 
 import numpy as np
 
@@ -45,6 +46,33 @@ class MotionEstimate:
         """Drop the bodies not in ``keep`` (neighbours gone out of range)."""
         for key in [k for k in self._last if k not in keep]:
             del self._last[key]
+
+
+class StampAge:
+    """How old a telemetry stamp is on the vehicle clock now, counting the time its datagram waited to be read.
+
+    The vehicle clock seen from the agent is ``stamp + rate (wall - arrival)``, but "arrival" is when the agent
+    *read* the datagram: a stamp that sat in the socket buffer while the agent's thread was starved looks fresh.
+    Every reading lags the true clock, so the tightest of them is the largest: the vehicle time now is taken as the
+    maximum of ``stamp_k + rate (wall_now - wall_k)`` over the (stamp, read time) pairs of the last ``window_s``
+    (the best-delivered one bounds the others; a rate error adds at most rate error x window)."""
+
+    def __init__(self, window_s: float = 0.5) -> None:
+        self.window_s = window_s
+        self._pts: deque[tuple[float, float]] = deque()
+
+    def age(self, t: float, stamp: float, read_wall: float, rate: float, wall_now: float) -> float:
+        """Vehicle seconds since stamp ``t`` at ``wall_now``, after the reading (``stamp``, ``read_wall``)."""
+        pts = self._pts
+        if not pts or stamp > pts[-1][0]:
+            pts.append((stamp, read_wall))
+        while len(pts) > 1 and wall_now - pts[0][1] > self.window_s:
+            pts.popleft()
+        now = max(s + rate * max(wall_now - w, 0.0) for s, w in pts)
+        return max(now - t, 0.0)
+
+    def reset(self) -> None:
+        self._pts.clear()
 
 
 def ahead(x: np.ndarray, v: np.ndarray, a: np.ndarray, h: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -13,7 +13,7 @@ from flycam_sitl.adapters.mavlink.client import control
 from flycam_sitl.adapters.mavlink.client.link import VehicleLink
 from flycam_sitl.adapters.zenoh_bus import codec
 from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable
-from flycam_sitl.apps.agent.sensing import MotionEstimate, ahead, relative_neighbours, target_at
+from flycam_sitl.apps.agent.sensing import MotionEstimate, StampAge, ahead, relative_neighbours, target_at
 from flycam_sitl.core.formation import FormationCommand, formation_command, goal_kinematics
 from flycam_sitl.core.formation_batch import LawInput
 
@@ -45,6 +45,7 @@ class Setpoints:
         self._a_prev: tuple[float, np.ndarray] | None = None
         self.compensate_latency = compensate_latency
         self.motion = MotionEstimate()
+        self.stamp_age = StampAge()
         self.lead_s = 0.0  #: the last law step's look-ahead (s of vehicle time)
         self.lead_sum_s = 0.0  # and their sum over ``lead_count`` law steps (the mean, for the status lines)
         self.lead_count = 0
@@ -68,12 +69,13 @@ class Setpoints:
 
     def lead(self, link: VehicleLink) -> float:
         """Vehicle seconds from the newest telemetry stamp to the instant a setpoint sent now takes effect: the
-        stamp's age on the vehicle clock estimated from the stamps (clock.py), plus EFFECT_S, at most MAX_LEAD_S;
-        0 when not compensating."""
-        if not self.compensate_latency or not link.clock.valid:
+        stamp's age on the vehicle clock (:class:`sensing.StampAge` over the link's clock readings, clock.py), plus
+        EFFECT_S, at most MAX_LEAD_S; 0 when not compensating."""
+        c = link.clock
+        if not self.compensate_latency or not c.valid:
             return 0.0
-        age = link.clock.now(time.monotonic()) - link.tm.t
-        return min(max(age, 0.0) + EFFECT_S, MAX_LEAD_S)
+        age = self.stamp_age.age(link.tm.t, c.continued(c.last_stamp), c.last_wall, c.rate, time.monotonic())
+        return min(age + EFFECT_S, MAX_LEAD_S)
 
     def law_input(self, link: VehicleLink, table: NeighbourTable, target: codec.TargetState) -> LawInput:
         """What the law needs (own state, sensed neighbours, target, goal) at the instant the setpoint takes effect:
