@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 from flycam_sitl.adapters.config.airframe import load_airframe
 from flycam_sitl.adapters.config.mission import Mission, load_mission
 from flycam_sitl.apps.agent.sensing import ahead
-from flycam_sitl.apps.campaign.engine import Reference, initial_state
+from flycam_sitl.apps.campaign.engine import Reference, initial_state, team_goals
 from flycam_sitl.core.formation import Neighbours, formation_command
 from flycam_sitl.core.metrics import pair_distances
 from flycam_sitl.core.pos_arrays import EnvelopeCommand, EnvelopeMemory, EnvelopeMode
@@ -38,6 +38,7 @@ from flycam_sitl.core.pos_params import PosControlParams
 from flycam_sitl.core.setpoint import Setpoint
 from flycam_sitl.core.sim import advance_inplace
 from flycam_sitl.core.state import VehicleState
+from flycam_sitl.core.target import target_state
 
 F64 = NDArray[np.float64]
 FRAME_DT = 0.01  # the SITL fleet's frame (envelope rate)
@@ -90,8 +91,9 @@ class Transport:
 
 
 def _law(mission: Mission, ref: Reference, k: int, own: tuple[F64, F64, F64], nb: tuple[F64, F64],
-         lag_nb: float) -> tuple[F64, F64, Setpoint]:
-    """The law at step k from the own state ``own`` and the neighbours' ``nb`` states ``lag_nb`` old."""
+         lag_nb: float, h: float = 0.0) -> tuple[F64, F64, Setpoint]:
+    """The law at step k (evaluated at t_k + h) from the own state ``own`` and the neighbours' ``nb`` states
+    ``lag_nb`` old."""
     xo, vo, ro = own
     xn, vn = nb
     n = xo.shape[0]
@@ -99,8 +101,10 @@ def _law(mission: Mission, ref: Reference, k: int, own: tuple[F64, F64, F64], nb
     rel_vel = vn[None, None, :, :] - vo[None, :, None, :]
     d2 = np.sum(rel_pos * rel_pos, axis=-1)
     valid = (d2 <= mission.law.rho ** 2) & ~np.eye(n, dtype=bool)[None]
-    c = formation_command(k * mission.dk, xo[None], vo[None], ro[None], ref.goals_at(k, 1),
-                          Neighbours(rel_pos, rel_vel, valid), ref.heading[k][None], mission.law)
+    t = k * mission.dk + h
+    tgt = target_state(mission.target, np.array([t]))
+    c = formation_command(t, xo[None], vo[None], ro[None], team_goals(mission, tgt),
+                          Neighbours(rel_pos, rel_vel, valid), tgt.heading, mission.law)
     return c.v_d[0], c.a_d[0], c.setpoint()
 
 
@@ -120,7 +124,7 @@ def _predicted_law(mission: Mission, ref: Reference, k: int, tr: Transport, own:
         return _law(mission, ref, k, own[0], nb[0][:2], tr.lag_nb)
     xo, vo = _ahead(own[0], own[1], tr.delay, dk, tr.predict)
     xn, vn = _ahead(nb[0], nb[1], tr.lag_nb + tr.delay, dk, tr.predict)
-    return _law(mission, ref, k, (xo, vo, own[0][2]), (xn, vn), 0.0)
+    return _law(mission, ref, k, (xo, vo, own[0][2]), (xn, vn), 0.0, tr.delay)
 
 
 def fly(mission: Mission, state: VehicleState, loop: str, tr: Transport,
