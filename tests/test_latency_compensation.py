@@ -34,7 +34,7 @@ AF = load_airframe(MISSION.airframe_path)
 FRAME_S = 0.01  # the SITL fleet's frame
 DELAY_S = 0.12  # own state -> setpoint in effect
 AGE_S = 0.20  # age of the neighbour's state when the agent reads it
-OWN = -1
+OWN = 7  # the own vehicle's key in the tests' motion estimates (the neighbours: 0 and 1)
 
 
 def _goal(g: np.ndarray) -> Goals:
@@ -119,7 +119,12 @@ def test_motion_estimate_is_a_capped_finite_difference_per_body() -> None:
     np.testing.assert_allclose(a, [0.0, MAX_ACCEL, 0.0])
     assert m.update(3, 2.5, np.array([0.0, 0.0, 0.0])) @ np.ones(3) == 0.0  # samples too far apart: no estimate
     m.forget({3})
-    np.testing.assert_array_equal(m.update(OWN, 3.0, np.array([7.0, 0.0, 0.0])), 0.0)  # forgotten: starts afresh
+    np.testing.assert_array_equal(m.update(OWN, 1.08, np.array([7.0, 0.0, 0.0])), 0.0)  # forgotten: starts afresh
+    np.testing.assert_allclose(m.update_many([OWN, 3], np.array([1.12, 2.54]), np.array([[7.4, 0.0, 0.0],
+                                                                                       [0.0, 0.0, 0.2]])),
+                               [[10.0, 0.0, 0.0], [0.0, 0.0, 5.0]])  # several bodies in one call
+    with pytest.raises(ValueError):
+        m.update(-1, 3.0, np.zeros(3))
 
 
 def test_neighbours_are_moved_with_their_acceleration_when_it_is_given() -> None:

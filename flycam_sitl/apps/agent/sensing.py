@@ -19,33 +19,55 @@ MAX_ACCEL = 20.0  # m/s^2: cap of a finite-difference acceleration (a T/W 2.5 ai
 
 
 class MotionEstimate:
-    """Acceleration of each tracked body (the own vehicle, every neighbour) from the finite difference of its last
-    two velocity samples (stamped in vehicle time), capped at MAX_ACCEL; zero until two samples MAX_DIFF_S apart at
-    most were seen. A sample with the stamp already held changes nothing."""
+    """Acceleration of tracked bodies (keys: small non-negative ints, the agent ids) from the finite difference of
+    each one's last two velocity samples (stamped in vehicle time), capped at MAX_ACCEL; zero until two samples
+    MAX_DIFF_S apart at most were seen. A sample with the stamp already held changes nothing. Arrays indexed by key,
+    so an agent's tens of neighbours per law tick are one array pass."""
 
     def __init__(self) -> None:
-        self._last: dict[int, tuple[float, np.ndarray, np.ndarray]] = {}  # key -> (t, v, a)
+        self._t = np.full(0, -np.inf)  # stamp of each key's last sample (-inf: none)
+        self._v = np.zeros((0, 3))
+        self._a = np.zeros((0, 3))
+
+    def _grow(self, size: int) -> None:
+        k = len(self._t)
+        if size > k:
+            self._t = np.concatenate([self._t, np.full(size - k, -np.inf)])
+            self._v = np.concatenate([self._v, np.zeros((size - k, 3))])
+            self._a = np.concatenate([self._a, np.zeros((size - k, 3))])
 
     def update(self, key: int, t: float, v: np.ndarray) -> np.ndarray:
         """The acceleration estimate of ``key`` after its sample (t, v)."""
-        last = self._last.get(key)
-        if last is not None and t <= last[0]:
-            return last[2]
-        a = np.zeros(3)
-        if last is not None and t - last[0] <= MAX_DIFF_S:
-            a = (np.asarray(v, dtype=np.float64) - last[1]) / (t - last[0])
-            n = float(np.sqrt(a @ a))
-            if not math.isfinite(n):
-                a = np.zeros(3)
-            elif n > MAX_ACCEL:
-                a *= MAX_ACCEL / n
-        self._last[key] = (t, np.array(v, dtype=np.float64), a)
+        one = self.update_many([key], np.array([t], dtype=np.float64), np.asarray(v, np.float64)[None])
+        out: np.ndarray = one[0].copy()
+        return out
+
+    def update_many(self, keys: list[int], t: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """:meth:`update` for M distinct bodies at once: ``t`` (M,), ``v`` (M, 3) -> (M, 3)."""
+        if not keys:
+            return np.zeros((0, 3))
+        k = np.asarray(keys, dtype=np.int64)
+        if k.min() < 0:
+            raise ValueError(f"motion keys must be >= 0, got {keys}")
+        self._grow(int(k.max()) + 1)
+        t_prev, a_prev = self._t[k], self._a[k]
+        new = t > t_prev
+        dt = t - t_prev
+        ok = new & (dt <= MAX_DIFF_S)
+        a = np.where(ok[:, None], (v - self._v[k]) / np.where(ok, dt, 1.0)[:, None], 0.0)
+        n = np.sqrt(np.sum(a * a, axis=1))
+        a = np.where(np.isfinite(n)[:, None], a * np.minimum(1.0, MAX_ACCEL / np.maximum(n, 1e-300))[:, None], 0.0)
+        a = np.where(new[:, None], a, a_prev)
+        kn = k[new]
+        self._t[kn], self._v[kn], self._a[kn] = t[new], v[new], a[new]
         return a
 
     def forget(self, keep: set[int]) -> None:
-        """Drop the bodies not in ``keep`` (neighbours gone out of range)."""
-        for key in [k for k in self._last if k not in keep]:
-            del self._last[key]
+        """Drop the bodies not in ``keep`` (neighbours gone out of range): their next sample starts afresh."""
+        gone = np.ones(len(self._t), dtype=bool)
+        gone[[k for k in keep if 0 <= k < len(self._t)]] = False
+        self._t[gone] = -np.inf
+        self._a[gone] = 0.0
 
 
 class StampAge:

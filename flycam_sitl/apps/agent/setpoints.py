@@ -22,7 +22,6 @@ MAX_LEAD_JERK = 50.0  # m/s^3, cap of the finite-difference jerk used by accel_l
 #: 100 Hz frame; PX4's mc_pos_control runs with the estimator, 50-250 Hz)
 EFFECT_S = 0.01
 MAX_LEAD_S = 0.25  # s: the look-ahead never exceeds this (a starved agent does not extrapolate further)
-OWN = -1  # the own vehicle's key in the motion estimate (neighbours are keyed by agent id >= 0)
 
 
 class Setpoints:
@@ -44,7 +43,8 @@ class Setpoints:
         self.hold_yaw = 0.0
         self._a_prev: tuple[float, np.ndarray] | None = None
         self.compensate_latency = compensate_latency
-        self.motion = MotionEstimate()
+        self.motion = MotionEstimate()  # the neighbours', by agent id
+        self.own_motion = MotionEstimate()  # the own vehicle's (key 0)
         self.stamp_age = StampAge()
         self.lead_s = 0.0  #: the last law step's look-ahead (s of vehicle time)
         self.lead_sum_s = 0.0  # and their sum over ``lead_count`` law steps (the mean, for the status lines)
@@ -88,9 +88,10 @@ class Setpoints:
         x, v = tm.x + self.origin, tm.v
         accel = None
         if self.compensate_latency:
-            x, v = ahead(x, v, self.motion.update(OWN, t, tm.v), h)
-            accel = np.array([self.motion.update(s.agent_id, s.t, s.v) for s in others]).reshape(-1, 3)
-            self.motion.forget({OWN, *(s.agent_id for s in others)})
+            x, v = ahead(x, v, self.own_motion.update(0, t, tm.v), h)
+            accel = self.motion.update_many([s.agent_id for s in others], np.array([s.t for s in others], dtype=float),
+                                            np.array([s.v for s in others], dtype=float).reshape(-1, 3))
+            self.motion.forget({s.agent_id for s in others})
             self.lead_s = h
             self.lead_sum_s += h
             self.lead_count += 1
