@@ -12,6 +12,7 @@ fleet's 100 Hz frame in front of Lee. Starts from the campaign's draw of run ``-
     python benchmarks/separation.py mission/lattice48_straight.toml --loop px4 --truth out/lattice48_straight
     python benchmarks/separation.py mission/lattice48_straight.toml --loop px4 --delay 0.06 --lag 0.08 --predict full
     python benchmarks/separation.py mission/lattice48_straight.toml --stop   # T and A of each loop (docs/science.md)
+    python benchmarks/separation.py mission/lattice48_straight.toml --tlogs out/lattice48_straight  # setpoint timing
 """
 
 from __future__ import annotations
@@ -238,6 +239,30 @@ def stop_fit(mission: Mission, loop: str, v_cmd: float) -> tuple[float, float]:
     return float(t_lag), float(1.0 / inv_a)
 
 
+def setpoint_timing(out: Path, ids: list[int]) -> list[dict[str, float]]:
+    """From a `fly` output's tlogs (the vehicle side): per vehicle, how late each SET_POSITION_TARGET_LOCAL_NED of
+    the mission came (the vehicle time of the last LOCAL_POSITION_NED it had sent before the setpoint arrived minus
+    the setpoint's stamp: a multiple of the telemetry period) and the share of law ticks with a setpoint."""
+    from pymavlink import mavutil
+
+    t0 = float(json.loads((out / "metrics.json").read_text())["target_t0_sim_s"])
+    rows = []
+    for i in ids:
+        log = mavutil.mavlink_connection(str(out / "tlogs" / f"vehicle_{i + 1:03d}.tlog"))
+        sent, late, stamps = 0.0, [], []
+        while (msg := log.recv_match(type=["LOCAL_POSITION_NED", "SET_POSITION_TARGET_LOCAL_NED"])) is not None:
+            if msg.get_type() == "LOCAL_POSITION_NED":
+                sent = msg.time_boot_ms / 1000.0
+            elif msg.time_boot_ms / 1000.0 > t0:
+                stamps.append(msg.time_boot_ms / 1000.0)
+                late.append(sent - stamps[-1])
+        lat, gaps = np.array(late), np.diff(stamps)
+        rows.append({"vehicle": i, "late_median_s": float(np.median(lat)), "late_p99_s": float(np.percentile(lat, 99)),
+                     "late_max_s": float(lat.max()), "gap_max_s": float(gaps.max()),
+                     "ticks_with_setpoint": len(set(np.round(np.array(stamps) / 0.04))) / (np.ptp(stamps) / 0.04 + 1)})
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("mission")
@@ -256,7 +281,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--law", action="append", default=[], help="NAME=VALUE override of FormationParams")
     ap.add_argument("--save", type=Path, default=None, help="write the positions (t, x) at each law step here")
     ap.add_argument("--stop", action="store_true", help="only fit the reaction lag and deceleration of each loop")
+    ap.add_argument("--tlogs", type=Path, default=None, help="only print the setpoint timing of this fly output")
+    ap.add_argument("--ids", default="0,12,24,36", help="vehicles for --tlogs (comma list)")
     a = ap.parse_args(argv)
+    if a.tlogs is not None:
+        for row in setpoint_timing(a.tlogs, [int(i) for i in a.ids.split(",")]):
+            print(json.dumps({"benchmark": "separation-timing", **{k: round(v, 3) for k, v in row.items()}}))
+        return 0
     m = load_mission(a.mission)
     if a.stop:
         for loop in ("lee", "px4"):
