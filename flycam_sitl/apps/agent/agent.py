@@ -17,6 +17,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -30,11 +31,15 @@ from flycam_sitl.adapters.zenoh_bus import codec
 from flycam_sitl.adapters.zenoh_bus.cells import CellPublisher
 from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, TargetWatch
 from flycam_sitl.apps.agent import phases as ph
-from flycam_sitl.apps.agent.connect import origin_from_home, origin_from_vehicle, request_streams
+from flycam_sitl.apps.agent.connect import origin_from_home, request_streams, resolve_origin, set_autopilot_params
 from flycam_sitl.apps.agent.phases import AIRBORNE_M, ExitCode, Outcome, Phase, TakeoffSignal, TakeoffWatch, TickState
 from flycam_sitl.apps.agent.riding import BootEvent, BootWatch, link_ok
 from flycam_sitl.apps.agent.setpoints import Setpoints
 from flycam_sitl.apps.agent.shared_bus import SharedFeeds
+from flycam_sitl.apps.agent.ticking import Handback, TickRun, steady
+
+if TYPE_CHECKING:
+    from flycam_sitl.apps.agent.host_loop import HostLoop
 
 __all__ = ["Agent", "AgentConfig", "origin_from_home"]
 
@@ -92,6 +97,7 @@ class Agent:
         self.boot = BootWatch()
         self.grounded = False  # after a reboot with the mission's on_reboot = "hold": stay on the ground
         self._follow: Callable[[Sequence[float]], None] = lambda _x: None  # moves the subscriptions (cells)
+        self.loop: HostLoop | None = None  # a multi-agent host's I/O loop (READY/FORMATION ticks; host_loop.py)
 
     @property
     def origin(self) -> np.ndarray:
@@ -151,32 +157,9 @@ class Agent:
             # ask before waiting: ArduPilot streams nothing until asked (PX4 streams these anyway)
             request_streams(link, cfg.agent_id, 1.0 / self.law.dk)
             link.wait_vehicle(max(deadline - time.monotonic(), 0.0))
-            self._set_autopilot_params(link)
-            self._resolve_origin(link)
+            set_autopilot_params(link, cfg.mission, cfg.agent_id)
+            self.origin = resolve_origin(link, cfg.local_origin, cfg.geo_origin, cfg.agent_id)
             return self._loop(link)
-
-    def _set_autopilot_params(self, link: VehicleLink) -> None:
-        """The mission's [autopilot_params] by PARAM_SET, as a PX4 user tunes for a job (a refusal is logged).
-        They are PX4 names (MPC_*): an autopilot of another flavour never gets them."""
-        params = self.cfg.mission.autopilot_params
-        if params and link.tm.flavour.name != "PX4":
-            log.info("agent %d: [autopilot_params] are PX4 parameters: not sent to this %s vehicle",
-                     self.cfg.agent_id, link.tm.flavour.name)  # fmt: skip
-            return
-        for name, value in params:
-            try:
-                control.set_param(link, name, value)
-            except control.CommandFailed as exc:
-                log.warning("agent %d: %s", self.cfg.agent_id, exc)
-
-    def _resolve_origin(self, link: VehicleLink) -> None:
-        cfg = self.cfg
-        if cfg.local_origin is not None:
-            self.origin = np.array(cfg.local_origin, dtype=np.float64)
-            return
-        self.origin = origin_from_vehicle(link, cfg.geo_origin)
-        log.info("agent %d: local origin at %s m in the mission frame (from HOME_POSITION)", cfg.agent_id,
-                 np.round(self.origin, 3).tolist())  # fmt: skip
 
     def _loop(self, link: VehicleLink) -> int:
         cfg = self.cfg
@@ -198,33 +181,22 @@ class Agent:
         finally:
             pub.close()
 
-    def _ticks(self, link: VehicleLink, table: NeighbourTable, watch: TargetWatch, pub: object, dk: float) -> int:
-        st = TickState(next_tick=link.tm.t, lost=ph.lost_wait(), ready=ph.ready_wait())
-        code: ExitCode | None = None
-        while not self.stop:
+    def _ticks(self, link: VehicleLink, table: NeighbourTable, watch: TargetWatch, pub: CellPublisher,
+               dk: float) -> int:  # fmt: skip
+        run = TickRun(link, table, watch, pub, dk, TickState(next_tick=link.tm.t, lost=ph.lost_wait(),
+                                                            ready=ph.ready_wait()))  # fmt: skip
+        while not self.stop and run.code is None:
+            if self.loop is not None and steady(self, run):  # hosted: the host's I/O loop ticks READY/FORMATION
+                self.loop.serve(self, run)  # until it hands us back (ticking.Handback)
+                if run.handback is Handback.FAILED and run.error is not None:
+                    raise run.error
+                if run.handback is Handback.REBOOTED:  # the rest of that tick, here, where waiting is fine
+                    run.st = self._after_reboot(link, run.st)
+                    self._tick_due(run, time.monotonic())
+                continue
             link.poll(POLL_S)
-            now_w = time.monotonic()
-            if not link_ok(self.cfg.agent_id, link, st, now_w):
-                continue
-            t = link.tm.t
-            boot = self.boot.update(link.tm.t_boot, link.clock.resets)
-            if boot is BootEvent.PENDING:
-                continue
-            if boot is BootEvent.REBOOTED:
-                st = self._after_reboot(link, st)
-            if t < st.next_tick - TICK_TOLERANCE_S:
-                continue
-            st.next_tick = max(st.next_tick + dk, t - dk)  # keep the 1/dk grid; never burst to catch up
-            self.ticks += 1
-            code = self._step(link, table, watch, st)
-            if code is not None:
-                break
-            self._publish(pub, link)
-            if now_w - st.last_status > STATUS_PERIOD_S:
-                st.last_status = now_w
-                log.info("agent %d: t=%.2f phase=%s %s neighbours=%s rejected=%d", self.cfg.agent_id, t,
-                         self.phase.name, ph.vehicle_values(link.tm), table.present_ids(t),
-                         table.rejected + watch.rejected)  # fmt: skip
+            self.tick(run, time.monotonic())
+        code = run.code
         if code is ExitCode.LEFT_OFFBOARD:
             return int(code)  # the autopilot (pilot, failsafe) has the vehicle: do not fight it
         # stopped or giving up: hand the vehicle to the autopilot's Hold explicitly rather than wait for the failsafe
@@ -233,6 +205,38 @@ class Agent:
         except control.CommandFailed as exc:
             log.warning("agent %d: %s", self.cfg.agent_id, exc)
         return int(ExitCode.OK if code is None else code)
+
+    def tick(self, run: TickRun, now_w: float, hosted: bool = False) -> None:
+        """What the loop does with fresh telemetry (or none within POLL_S): check the link and the boot, and tick
+        if due. ``hosted``: on a host's I/O loop, which never waits: a reboot is handed back (``run.handback``)."""
+        link, st = run.link, run.st
+        if not link_ok(self.cfg.agent_id, link, st, now_w):
+            return
+        boot = self.boot.update(link.tm.t_boot, link.clock.resets)
+        if boot is BootEvent.PENDING:
+            return
+        if boot is BootEvent.REBOOTED:
+            if hosted:
+                run.handback = Handback.REBOOTED
+                return
+            run.st = self._after_reboot(link, st)
+        self._tick_due(run, now_w)
+
+    def _tick_due(self, run: TickRun, now_w: float) -> None:
+        link, st, t = run.link, run.st, run.link.tm.t
+        if t < st.next_tick - TICK_TOLERANCE_S:
+            return
+        st.next_tick = max(st.next_tick + run.dk, t - run.dk)  # keep the 1/dk grid; never burst to catch up
+        self.ticks += 1
+        run.code = self._step(link, run.table, run.watch, st)
+        if run.code is not None:
+            return
+        self._publish(run.pub, link)
+        if now_w - st.last_status > STATUS_PERIOD_S:
+            st.last_status = now_w
+            log.info("agent %d: t=%.2f phase=%s %s neighbours=%s rejected=%d", self.cfg.agent_id, t,
+                     self.phase.name, ph.vehicle_values(link.tm), run.table.present_ids(t),
+                     run.table.rejected + run.watch.rejected)  # fmt: skip
 
     def _after_reboot(self, link: VehicleLink, st: TickState) -> TickState:
         """The vehicle rebooted (or its SITL restarted): it is on the ground at its spawn point, disarmed, with its
@@ -246,7 +250,7 @@ class Agent:
                     "reboot %d): %s; %s", cfg.agent_id, self.boot.before, tm.t_boot, self.boot.reboots,
                     ph.vehicle_values(tm), then)  # fmt: skip
         request_streams(link, cfg.agent_id, 1.0 / self.law.dk)
-        self._set_autopilot_params(link)
+        set_autopilot_params(link, self.cfg.mission, self.cfg.agent_id)
         self.setpoints.hold_x = None
         self._set_phase(Phase.CONNECT)
         return TickState(next_tick=link.tm.t, lost=ph.lost_wait(), ready=ph.ready_wait(), last_status=st.last_status)

@@ -9,13 +9,12 @@ import time
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
+from flycam_sitl.adapters.config.mission import Mission
 from flycam_sitl.adapters.mavlink.client import control
 from flycam_sitl.adapters.mavlink.client.link import VehicleLink
 from flycam_sitl.adapters.mavlink.geo import latlon_to_offset
 
 log = logging.getLogger("flycam_sitl.agent")
-
-
 
 #: the streams the agent reads at the law's rate: position and velocity, attitude, and the microsecond stamp of
 #: the same instant (HIGHRES_IMU; the SITL puts the streams of one vehicle and one rate in the same frames)
@@ -82,3 +81,29 @@ def origin_from_vehicle(link: VehicleLink, geo_origin: tuple[float, float, float
     if link.tm.home_lat_lon_alt is None:
         raise TimeoutError(f"no HOME_POSITION from the vehicle within {wait_s:g} s: give --local-origin N,E,D")
     return origin_from_home(link.tm.home_lat_lon_alt, geo_origin, link.tm.home_local)
+
+
+def set_autopilot_params(link: VehicleLink, mission: Mission, agent_id: int) -> None:
+    """The mission's [autopilot_params] by PARAM_SET, as a PX4 user tunes for a job (a refusal is logged).
+    They are PX4 names (MPC_*): an autopilot of another flavour never gets them."""
+    params = mission.autopilot_params
+    if params and link.tm.flavour.name != "PX4":
+        log.info("agent %d: [autopilot_params] are PX4 parameters: not sent to this %s vehicle", agent_id,
+                 link.tm.flavour.name)  # fmt: skip
+        return
+    for name, value in params:
+        try:
+            control.set_param(link, name, value)
+        except control.CommandFailed as exc:
+            log.warning("agent %d: %s", agent_id, exc)
+
+
+def resolve_origin(link: VehicleLink, local_origin: tuple[float, float, float] | None,
+                   geo_origin: tuple[float, float, float], agent_id: int) -> np.ndarray:  # fmt: skip
+    """The vehicle's LOCAL_NED origin in the mission frame: ``local_origin`` if given, else from HOME_POSITION."""
+    if local_origin is not None:
+        return np.array(local_origin, dtype=np.float64)
+    origin = origin_from_vehicle(link, geo_origin)
+    log.info("agent %d: local origin at %s m in the mission frame (from HOME_POSITION)", agent_id,
+             np.round(origin, 3).tolist())  # fmt: skip
+    return origin

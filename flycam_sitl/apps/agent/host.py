@@ -1,12 +1,13 @@
 """A multi-agent host: several formation agents in one process, sharing ONE zenoh session.
 
-Each hosted agent is the stand-alone :class:`Agent` on its own thread: its own MAVLink link (the thread blocks on
-that socket), its own neighbour table, its own publisher and liveliness token, so it publishes exactly what a
-stand-alone agent publishes and the two kinds interoperate on the same keys. What is shared is the session and one
-subscription per cell (:class:`SharedFeeds`): zenoh-python's per-sample receive path is the CPU cost that grows with
-the team, and one session pays it once per sample instead of once per sample and agent process. The hosted agents'
-law steps of one tick are evaluated in one batched call (:class:`host_batch.LawBatcher`), row for row identical to
-each agent's own call.
+Each hosted agent is the stand-alone :class:`Agent`: its own MAVLink link, its own phases, neighbour table,
+publisher and liveliness token, so it publishes exactly what a stand-alone agent publishes and the two kinds
+interoperate on the same keys. It starts on its own thread (the start-up's commands wait for their acknowledgements)
+and flies READY/FORMATION on the host's ONE I/O loop (:class:`host_loop.HostLoop`: one selector over the flying
+agents' sockets, their ticks in turn, the law steps of a wake-up in one batched call, row for row identical to each
+agent's own call: :mod:`host_batch`). What is shared besides is the session and one subscription per cell
+(:class:`SharedFeeds`): zenoh-python's per-sample receive path is paid once per sample and host instead of once per
+sample and agent process.
 
 SIGTERM/SIGINT stop every agent (each hands its vehicle to Hold, as a stand-alone agent does); agents still looking
 for their vehicle are abandoned. Killing the process (SIGKILL) closes the session's transport: the router withdraws
@@ -23,7 +24,8 @@ import time
 from typing import Any
 
 from flycam_sitl.apps.agent.agent import Agent, AgentConfig
-from flycam_sitl.apps.agent.host_batch import LawBatcher
+from flycam_sitl.apps.agent.host_batch import BatchedSetpoints
+from flycam_sitl.apps.agent.host_loop import HostLoop
 from flycam_sitl.apps.agent.phases import ExitCode
 from flycam_sitl.apps.agent.shared_bus import SharedFeeds
 
@@ -49,9 +51,10 @@ def run_host(cfgs: list[AgentConfig], z: Any, fleet: str) -> int:
     """Run the agents ``cfgs`` (same fleet) on the open session ``z`` until all are done or a signal stops them."""
     feeds = SharedFeeds([c.agent_id for c in cfgs], rho=cfgs[0].mission.law.rho)
     agents = [Agent(c, z, feeds) for c in cfgs]
-    batcher = LawBatcher(cfgs[0].mission.law)  # one batched law call per tick for all hosted agents
+    loop = HostLoop(cfgs[0].mission.law)  # READY/FORMATION of every hosted agent, one batched law call per wake-up
     for a in agents:
-        a.setpoints.evaluate = batcher.for_agent(a.cfg.agent_id)
+        a.setpoints = BatchedSetpoints.like(a.setpoints, a.cfg.agent_id)
+        a.loop = loop
     codes: dict[int, int] = {}
     stopping = threading.Event()
 
@@ -62,9 +65,10 @@ def run_host(cfgs: list[AgentConfig], z: Any, fleet: str) -> int:
 
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
-    log.info("host: %d agents %s on one zenoh session, one batched law call per tick", len(agents),
+    log.info("host: %d agents %s on one zenoh session and one I/O loop", len(agents),
              [c.agent_id for c in cfgs])  # fmt: skip
     with feeds.attached(z, fleet):
+        loop.start()
         threads = [threading.Thread(target=_run_one, args=(a, codes), name=f"agent{a.cfg.agent_id}", daemon=True)
                    for a in agents]  # fmt: skip
         for t in threads:
@@ -80,5 +84,7 @@ def run_host(cfgs: list[AgentConfig], z: Any, fleet: str) -> int:
                     log.warning("agent %d: abandoned (%s)", a.cfg.agent_id,
                                 "still connecting" if not a._ticking else "no exit within the grace period")
                     codes.setdefault(a.cfg.agent_id, ExitCode.OK if not a._ticking else ExitCode.ERROR)
-    log.info("host: %d law steps in %d batched calls", batcher.rows, batcher.calls)
+    loop.close()
+    log.info("host: %d law steps in %d batched calls, %d loop wake-ups", loop.batch.rows, loop.batch.calls,
+             loop.wakeups)  # fmt: skip
     return max(codes.values(), default=0)
