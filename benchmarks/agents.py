@@ -10,7 +10,8 @@ their samples, CPU per agent = process CPU time (all threads) / wall time / agen
 
 Hosted mode (default, what ``flycam-sitl agent --id A-B`` does): the agents spread over K processes (``--hosts``),
 each ONE zenoh session subscribing the union of its agents' cells and fanning each cell out to the agents needing it
-(apps/agent/shared_bus.py), one thread per agent, the law of a tick in one batched call (apps/agent/host_batch.py).
+(apps/agent/shared_bus.py), one loop ticking all its agents (apps/agent/host_loop.py), the law of a tick in one
+batched call (apps/agent/host_batch.py).
 ``--hosts 0``: one process (session) per agent.
 
 Optionally (``--mission``) flies ``fly mission/fc12_straight.toml --speed 1`` and reports its real-time factor,
@@ -36,7 +37,7 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -93,43 +94,76 @@ class Counter:
         self.lat.clear()
 
 
-def _ticks(agent_id: int, n: int, spacing: float, table: object, pub: object, rate: float, start_at: float,
-           seconds: float, evaluate: Callable[[object], object] | None = None) -> int:
-    """An agent's ticks minus MAVLink from ``start_at`` for 1 + ``seconds`` s; returns the number of states sent."""
-    from flycam_sitl.adapters.zenoh_bus import codec
+def _law_input(c: dict[str, object], table: object, now: float) -> object:
+    """What an agent's tick prepares for the law (the agent's Setpoints.law_input minus MAVLink)."""
     from flycam_sitl.apps.agent.sensing import relative_neighbours, target_at
-    from flycam_sitl.core.formation import formation_command, goal_kinematics
+    from flycam_sitl.core.formation import goal_kinematics
     from flycam_sitl.core.formation_batch import LawInput
 
-    c = _setup(agent_id, n, spacing)
     law, offset, rng, x, tgt = c["law"], c["offset"], c["rng"], c["x"], c["tgt"]
-    period = 1.0 / rate
-    while time.monotonic() < start_at:
-        time.sleep(0.01)
-    t_next = start_at  # every agent on one grid: the fleet sends all vehicles' telemetry of a frame together
-    end = start_at + 1.0 + seconds
-    seq = 0
+    others = table.present()  # type: ignore[attr-defined]
+    nb = relative_neighbours(now, x, np.zeros(3), others, law.rho, 0.0, rng)  # type: ignore[arg-type, attr-defined]
+    ts = target_at(tgt, 0.0)  # type: ignore[arg-type]
+    return LawInput(now, 0.0, x[None, None], np.zeros((1, 1, 3)), np.eye(3)[None, None],  # type: ignore[index]
+                    goal_kinematics(ts, offset), nb, ts.heading)  # type: ignore[arg-type]  # fmt: skip
+
+
+def _grid(start_at: float, seconds: float, rate: float) -> Iterator[float]:
+    """The tick instants from ``start_at`` for 1 + ``seconds`` s on one grid (the fleet sends all vehicles'
+    telemetry of a frame together), sleeping until each."""
+    period, t_next, end = 1.0 / rate, start_at, start_at + 1.0 + seconds
     while True:
         now = time.monotonic()
         if now >= end:
-            break
+            return
         if now < t_next:
             time.sleep(t_next - now)
             continue
         t_next += period
-        others = table.present()  # type: ignore[attr-defined]
-        nb = relative_neighbours(now, x, np.zeros(3), others, law.rho, 0.0, rng)  # type: ignore[arg-type, attr-defined]
-        ts = target_at(tgt, 0.0)  # type: ignore[arg-type]
-        inp = LawInput(now, 0.0, x[None, None], np.zeros((1, 1, 3)), np.eye(3)[None, None],  # type: ignore[index]
-                       goal_kinematics(ts, offset), nb, ts.heading)  # type: ignore[arg-type]  # fmt: skip
-        if evaluate is None:
-            formation_command(inp.t, inp.x, inp.v, inp.R, inp.goals, inp.neighbours, inp.target_heading, law)  # type: ignore[arg-type]
-        else:
-            evaluate(inp)
+        yield now
+
+
+def _publish(agent_id: int, x: object, seq: int, pub: object) -> None:
+    from flycam_sitl.adapters.zenoh_bus import codec
+
+    state = codec.AgentState(agent_id, time.monotonic(), x, np.zeros(3), seq=seq)  # type: ignore[arg-type]
+    pub.put(codec.encode_agent(state), state.x)  # type: ignore[attr-defined]
+
+
+def _ticks(agent_id: int, n: int, spacing: float, table: object, pub: object, rate: float, start_at: float,
+           seconds: float) -> int:
+    """A stand-alone agent's ticks minus MAVLink from ``start_at`` for 1 + ``seconds`` s; returns the states sent."""
+    from flycam_sitl.core.formation import formation_command
+
+    c = _setup(agent_id, n, spacing)
+    law = c["law"]
+    while time.monotonic() < start_at:
+        time.sleep(0.01)
+    seq = 0
+    for now in _grid(start_at, seconds, rate):
+        inp = _law_input(c, table, now)
+        formation_command(inp.t, inp.x, inp.v, inp.R, inp.goals, inp.neighbours, inp.target_heading, law)  # type: ignore[attr-defined, arg-type]
         seq += 1
-        state = codec.AgentState(agent_id, time.monotonic(), x, np.zeros(3), seq=seq)  # type: ignore[arg-type]
-        pub.put(codec.encode_agent(state), state.x)  # type: ignore[attr-defined]
+        _publish(agent_id, c["x"], seq, pub)
     return seq
+
+
+def _host_ticks(setups: dict[int, dict[str, object]], feeds: object, pubs: dict[int, object], rate: float,
+                start_at: float, seconds: float, batch: list[int]) -> int:
+    """A host's ticks minus MAVLink on its ONE loop (apps/agent/host_loop.py): every agent's law input, the law of
+    all of them in one batched call, every agent's state; ``batch`` gets the rows per call. Returns states sent."""
+    from flycam_sitl.core.formation_batch import formation_rows
+
+    law = next(iter(setups.values()))["law"]
+    seq = 0
+    for now in _grid(start_at, seconds, rate):
+        inputs = [_law_input(c, feeds.table(i), now) for i, c in setups.items()]  # type: ignore[attr-defined]
+        formation_rows(inputs, law)  # type: ignore[arg-type]
+        batch.append(len(inputs))
+        seq += 1
+        for i, c in setups.items():
+            _publish(i, c["x"], seq, pubs[i])
+    return seq * len(setups)
 
 
 def _wait_start(start: object) -> float:
@@ -175,12 +209,11 @@ def _agent(agent_id: int, n: int, spacing: float, router: str, rate: float, seco
 def _host(ids: list[int], n: int, spacing: float, router: str, rate: float, seconds: float, start: object,
           q: mp.Queue) -> None:
     """Several agents in one process on ONE session (``flycam-sitl agent --id A-B``): the cells they need, fanned
-    out to their tables, one thread per agent, the law of a tick in one batched call."""
+    out to their tables, one loop ticking them all, the law of a tick in one batched call."""
     import zenoh
 
     from flycam_sitl.adapters.zenoh_bus import session
     from flycam_sitl.adapters.zenoh_bus.cells import CellPublisher
-    from flycam_sitl.apps.agent.host_batch import LawBatcher
     from flycam_sitl.apps.agent.shared_bus import SharedFeeds
 
     fleet = "bench"
@@ -189,38 +222,32 @@ def _host(ids: list[int], n: int, spacing: float, router: str, rate: float, seco
     counts = {i: Counter(setups[i]["x"], law.rho) for i in ids}  # type: ignore[arg-type, attr-defined]
     feeds = SharedFeeds(ids, rho=law.rho, stale_after_s=0.5)  # type: ignore[attr-defined]
     feeds.on_delivery = lambda reader, state: counts[reader].add(state)
-    batcher = LawBatcher(law)  # type: ignore[arg-type]
-    sent: dict[int, int] = {}
+    rows: list[int] = []
     with zenoh.open(session.client_config(router)) as z, feeds.attached(z, fleet):
         pubs = {i: CellPublisher(z, fleet, i, law.rho) for i in ids}  # type: ignore[attr-defined]
         for i in ids:
             feeds.follow(i, setups[i]["x"])  # type: ignore[arg-type]
         q.put({"ready": ids})
         start_at = _wait_start(start)
+        out: dict[str, float] = {}
 
-        def one(i: int) -> None:
-            sent[i] = _ticks(i, n, spacing, feeds.table(i), pubs[i], rate, start_at, seconds,
-                             batcher.for_agent(i))  # type: ignore[arg-type]  # fmt: skip
+        def measure() -> None:  # from 1 s after the start: CPU and counts of the measured seconds
+            out["cpu0"], out["calls0"] = time.process_time(), len(rows)
+            for cnt in counts.values():
+                cnt.reset()
 
-        threads = [threading.Thread(target=one, args=(i,)) for i in ids]
-        for t in threads:
-            t.start()
-        while time.monotonic() < start_at + 1.0:
-            time.sleep(0.005)
-        cpu0, calls0, rows0 = time.process_time(), batcher.calls, batcher.rows
-        for cnt in counts.values():
-            cnt.reset()
-        for t in threads:
-            t.join()
-        cpu = time.process_time() - cpu0
+        threading.Timer(max(0.0, start_at + 1.0 - time.monotonic()), measure).start()
+        sent = _host_ticks(setups, feeds, pubs, rate, start_at, seconds, rows)
+        cpu = time.process_time() - out["cpu0"]
         for p in pubs.values():
             p.close()
+    measured = rows[int(out["calls0"]):]
     rejected = sum(t.rejected for t in feeds.tables.values())
     q.put({"ids": ids, "rho": law.rho, "lat": [v for c in counts.values() for v in c.lat], "cpu_s": cpu,  # type: ignore[attr-defined]
-           "sent": sum(sent.values()),
-           "rejected": rejected, "received": sum(c.received for c in counts.values()),
-           "in_rho": sum(c.in_rho for c in counts.values()), "law_rows_per_call": (batcher.rows - rows0) / max(
-               batcher.calls - calls0, 1), "cells": len(feeds._subs.cells) if feeds._subs else 0})
+           "sent": sent, "rejected": rejected, "received": sum(c.received for c in counts.values()),
+           "in_rho": sum(c.in_rho for c in counts.values()),
+           "law_rows_per_call": float(np.mean(measured)) if measured else 0.0,
+           "cells": len(feeds._subs.cells) if feeds._subs else 0})
 
 
 def _chunks(n: int, hosts: int) -> list[list[int]]:

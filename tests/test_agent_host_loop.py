@@ -1,0 +1,251 @@
+"""A multi-agent host's one I/O loop: the law steps of a wake-up in one batched call send, byte for byte, what each
+agent's own step sends; the loop ticks flying agents and hands them back to their threads for what may wait."""
+
+from __future__ import annotations
+
+import dataclasses
+import socket
+import threading
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+import pytest
+import zenoh
+from pymavlink.dialects.v20 import common as mavlink
+
+from flycam_sitl.adapters.config.mission import load_mission
+from flycam_sitl.adapters.mavlink.client.link import VehicleLink
+from flycam_sitl.adapters.mavlink.modes import MAIN_OFFBOARD
+from flycam_sitl.adapters.zenoh_bus import codec, keys, session
+from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable
+from flycam_sitl.apps.agent.host_batch import BatchedSetpoints, TickBatch
+from flycam_sitl.apps.agent.setpoints import Setpoints
+
+ROOT = Path(__file__).resolve().parents[1]
+MISSION = load_mission(ROOT / "mission" / "fc6_straight.toml")
+
+
+@contextmanager
+def _peer_link() -> Iterator[tuple[VehicleLink, socket.socket]]:
+    """A VehicleLink talking to a plain UDP socket on loopback (the 'vehicle' that records what it gets)."""
+    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rx.bind(("127.0.0.1", 0))
+    rx.settimeout(5.0)
+    link = VehicleLink(f"udpout:127.0.0.1:{rx.getsockname()[1]}")
+    link.sysid, link.compid = 1, 1
+    try:
+        yield link, rx
+    finally:
+        link.close()
+        rx.close()
+
+
+def _telemetry(link: VehicleLink, i: int) -> None:
+    rng = np.random.default_rng(10 + i)
+    tm = link.tm
+    tm.t, tm.x, tm.v = 3.0 + 0.01 * i, rng.normal(0, 4, 3), rng.normal(0, 1, 3)
+    q = rng.normal(0, 1, 4)
+    tm.q = q / np.linalg.norm(q)
+
+
+def _table(i: int) -> NeighbourTable:
+    """Agent i's table holding two neighbours near it (one within rho)."""
+    table = NeighbourTable(own_id=i)
+    for j, off in ((i + 10, (3.0, 1.0, 0.0)), (i + 20, (2.0, -2.0, 1.0))):
+        x = np.array(off) + 0.5 * i
+        state = codec.AgentState(agent_id=j, t=3.0, x=x, v=np.array([0.5, 0, 0]), q=np.array([1.0, 0, 0, 0]),
+                                 flags=codec.FLAG_READY, seq=1)  # fmt: skip
+        cell = keys.cell_of(x, MISSION.law.rho)
+        assert table.offer(keys.agent_state("t", cell, j), codec.encode_agent(state)) is not None
+    return table
+
+
+TARGET = codec.TargetState(t=2.9, x=np.array([1.0, 2.0, 0.0]), v=np.array([2.0, 0.0, 0.0]), a=np.zeros(3),
+                           q=np.array([1.0, 0, 0, 0]), omega=np.zeros(3), size=np.array([4.0, 2.0, 1.5]), t0=1.0,
+                           flags=codec.TARGET_STARTED)  # fmt: skip
+
+
+def _setpoints(i: int, kind: str) -> Setpoints:
+    sp = Setpoints(MISSION, i, np.random.default_rng([MISSION.seed, i]), kind, accel_lead_s=0.02)
+    sp.origin = np.array([0.5, -0.25, 0.0])
+    return sp
+
+
+@pytest.mark.parametrize("kind", ["va", "pva"])
+def test_a_batched_wakeup_sends_byte_for_byte_what_each_agents_own_step_sends(kind: str) -> None:
+    n = 4
+    batch = TickBatch(MISSION.law)
+    with _peer_link() as (l0, r0), _peer_link() as (l1, r1), _peer_link() as (l2, r2), _peer_link() as (l3, r3), \
+            _peer_link() as (m0, s0), _peer_link() as (m1, s1), _peer_link() as (m2, s2), \
+            _peer_link() as (m3, s3):  # fmt: skip
+        own, batched = [(l0, r0), (l1, r1), (l2, r2), (l3, r3)], [(m0, s0), (m1, s1), (m2, s2), (m3, s3)]
+        hosted, owns = [], [_setpoints(i, kind) for i in range(n)]
+        for i in range(n):
+            for link, _ in (own[i], batched[i]):
+                _telemetry(link, i)
+            owns[i].formation(own[i][0], _table(i), TARGET)  # the stand-alone agent's own step
+            sp = BatchedSetpoints.like(_setpoints(i, kind), key=i)
+            sp.batch = batch
+            sp.formation(batched[i][0], _table(i), TARGET)  # posted, not sent
+            hosted.append(sp)
+        assert len(batch) == n
+        assert batch.run() == {}
+        assert (batch.calls, batch.rows, len(batch)) == (1, n, 0)
+        for i in range(n):
+            mine, theirs = own[i][1].recv(512), batched[i][1].recv(512)
+            assert mine == theirs  # the same SET_POSITION_TARGET_LOCAL_NED, byte for byte (same seq, same values)
+            msg = mavlink.MAVLink(None).decode(bytearray(theirs))
+            assert msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED"
+            assert hosted[i].hold_x is None  # the send's bookkeeping ran on the hosted setpoints
+        # and the next step of the same agents: the acceleration lead uses the previous sent step on both paths
+        for i in range(n):
+            for link, _ in (own[i], batched[i]):
+                link.tm.t += 0.04
+        for i in range(n):
+            owns[i].formation(own[i][0], _table(i), TARGET)
+            hosted[i].formation(batched[i][0], _table(i), TARGET)
+        assert batch.run() == {}
+        assert batch.calls == 2
+        for i in range(n):
+            assert own[i][1].recv(512) == batched[i][1].recv(512)
+
+
+def test_a_failed_batch_fails_every_agent_of_it_and_sends_nothing() -> None:
+    batch = TickBatch(MISSION.law)
+    with _peer_link() as (l0, r0), _peer_link() as (l1, r1):
+        sps = [BatchedSetpoints.like(_setpoints(i, "va"), key=i) for i in range(2)]
+        for i, (sp, link) in enumerate(zip(sps, (l0, l1), strict=True)):
+            _telemetry(link, i)
+            sp.batch = batch
+        sps[0].formation(l0, _table(0), TARGET)
+        inp = sps[1].law_input(l1, _table(1), TARGET)
+        batch.post(1, sps[1], l1, dataclasses.replace(inp, x=np.zeros((1, 1, 2))))  # a position of the wrong shape
+        failed = batch.run()
+        assert sorted(failed) == [0, 1] and failed[0] is failed[1]
+        assert (batch.calls, batch.rows) == (0, 0)
+        for r in (r0, r1):
+            r.settimeout(0.2)
+            with pytest.raises(TimeoutError):
+                r.recv(512)
+
+
+def test_a_failed_send_fails_only_its_agent() -> None:
+    batch = TickBatch(MISSION.law)
+    with _peer_link() as (l0, r0), _peer_link() as (l1, r1):
+        sps = [BatchedSetpoints.like(_setpoints(i, "pva"), key=i) for i in range(2)]
+        for i, (sp, link) in enumerate(zip(sps, (l0, l1), strict=True)):
+            _telemetry(link, i)
+            sp.batch = batch
+            sp.formation(link, _table(i), TARGET)
+        sps[1].origin = np.array([np.nan, 0.0, 0.0])  # its position setpoint goes non-finite: refused
+        failed = batch.run()
+        assert list(failed) == [1] and "non-finite" in str(failed[1])
+        assert batch.rows == 2
+        assert mavlink.MAVLink(None).decode(bytearray(r0.recv(512))).get_type() == "SET_POSITION_TARGET_LOCAL_NED"
+
+
+def test_batched_setpoints_without_a_batch_are_the_agents_own_call() -> None:
+    with _peer_link() as (l0, r0), _peer_link() as (l1, r1):
+        for link in (l0, l1):
+            _telemetry(link, 0)
+        _setpoints(0, "va").formation(l0, _table(0), TARGET)
+        BatchedSetpoints.like(_setpoints(0, "va"), key=0).formation(l1, _table(0), TARGET)
+        assert r0.recv(512) == r1.recv(512)
+
+
+class _Vehicle:
+    """A PX4-like peer on loopback: HEARTBEAT (armed, in ``custom_mode``) and LOCAL_POSITION_NED +
+    ATTITUDE_QUATERNION at 25 Hz of its own clock into an agent's udpin port; records what it hears."""
+
+    def __init__(self, port: int, sysid: int) -> None:
+        from pymavlink import mavutil
+
+        self.conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=sysid, source_component=1)
+        self.custom_mode = MAIN_OFFBOARD << 16
+        self.heard: list[str] = []
+        self.t_ms = 1000
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        next_hb = 0.0
+        while not self._stop.is_set():
+            mav, now = self.conn.mav, time.monotonic()
+            if now >= next_hb:
+                next_hb = now + 0.2
+                mav.heartbeat_send(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4,
+                                   mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_SAFETY_ARMED,
+                                   self.custom_mode, mavlink.MAV_STATE_ACTIVE)  # fmt: skip
+            self.t_ms += 40
+            mav.local_position_ned_send(self.t_ms, 0.0, 0.0, -5.0, 0.0, 0.0, 0.0)
+            mav.attitude_quaternion_send(self.t_ms, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            while (msg := self.conn.recv_match(blocking=False)) is not None:
+                self.heard.append(msg.get_type())
+            self._stop.wait(0.04)
+
+    def __enter__(self) -> _Vehicle:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self._stop.set()
+        self._thread.join(5)
+        self.conn.close()
+
+
+@pytest.mark.timeout(90)
+def test_the_loop_flies_ready_agents_and_hands_them_back_to_stop_or_leave(tmp_path: Path) -> None:
+    """Two agents in READY (no target: holding) are ticked by the host's loop, not their threads; a stopped agent
+    goes back to its thread, which commands Hold and exits 0; a vehicle leaving OFFBOARD ends its agent with
+    LEFT_OFFBOARD (no Hold) while the other stays on the loop."""
+    from proc_helpers import wait_for
+
+    from flycam_sitl.adapters.ports import free_udp_block
+    from flycam_sitl.apps.agent.agent import Agent, AgentConfig
+    from flycam_sitl.apps.agent.host_loop import HostLoop
+    from flycam_sitl.apps.agent.phases import ExitCode, Phase
+    from flycam_sitl.apps.agent.shared_bus import SharedFeeds
+
+    base = free_udp_block(2)
+    cfgs = [AgentConfig(i, f"udpin:127.0.0.1:{base + i}", MISSION, "loop", sysid=i + 1,
+                        local_origin=(0.0, 3.0 * i, 0.0)) for i in range(2)]  # fmt: skip
+    feeds = SharedFeeds([0, 1], rho=MISSION.law.rho)
+    codes: dict[int, int] = {}
+    router = f"tcp/127.0.0.1:{session.free_tcp_port()}"
+    with zenoh.open(session.router_config(router)) as z, feeds.attached(z, "loop"), \
+            _Vehicle(base, 1) as v0, _Vehicle(base + 1, 2) as v1:  # fmt: skip
+        loop = HostLoop(MISSION.law).start()
+        agents = [Agent(c, z, feeds) for c in cfgs]
+        links = [VehicleLink(c.mavlink_url, c.sysid) for c in cfgs]
+
+        def fly(a: Agent, link: VehicleLink) -> None:
+            with link:
+                link.wait_vehicle(20.0)
+                a.origin = np.array(a.cfg.local_origin)
+                a.phase, a.loop = Phase.READY, loop  # as after the start-up on its own thread
+                a.setpoints = BatchedSetpoints.like(a.setpoints, a.cfg.agent_id)
+                codes[a.cfg.agent_id] = a._loop(link)
+
+        threads = [threading.Thread(target=fly, args=(a, ln), daemon=True) for a, ln in zip(agents, links, strict=True)]
+        for th in threads:
+            th.start()
+        assert wait_for(lambda: len(loop._served) == 2 and all(a.ticks > 50 for a in agents), 30), loop._served
+        assert loop.wakeups > 0
+        assert wait_for(lambda: all("SET_POSITION_TARGET_LOCAL_NED" in v.heard for v in (v0, v1)), 10)
+        assert all(th.is_alive() for th in threads)  # parked in serve() while the loop ticks them
+        assert wait_for(lambda: feeds.table(1).present_ids() == [0], 10)  # they publish: hosted agents see each other
+        agents[0].stop = True
+        threads[0].join(20)
+        assert not threads[0].is_alive() and codes[0] == ExitCode.OK
+        assert "COMMAND_LONG" in v0.heard  # its own thread commanded Hold (DO_SET_MODE), as a stand-alone agent does
+        assert list(loop._served) == [1]
+        ticks = agents[1].ticks
+        assert wait_for(lambda: agents[1].ticks > ticks + 10, 10)  # the other one still flies on the loop
+        v1.custom_mode = (4 << 16) | (3 << 24)  # AUTO.LOITER: the vehicle left OFFBOARD (a pilot, a failsafe)
+        threads[1].join(20)
+        assert not threads[1].is_alive() and codes[1] == ExitCode.LEFT_OFFBOARD
+        assert loop._served == {}
+        loop.close()
