@@ -15,7 +15,7 @@ on random, truncated, v1, corrupted and concatenated frames).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -59,19 +59,20 @@ class Frame(NamedTuple):
 _MCRF4XX: Callable[[bytes | memoryview, int], int] | None = getattr(mavlink, "mcrf4xx", None)  # fastcrc's C code
 
 
-def _crc_ok(data: bytes, start: int, end: int, msg_id: int) -> bool:
+def _crc_ok(data: bytes, start: int, end: int, extra: bytes) -> bool:
     """pymavlink's CRC-16/MCRF4XX over the frame after the magic, then CRC_EXTRA, against the frame's CRC."""
     if _MCRF4XX is not None:  # what pymavlink's x25crc calls when fastcrc is installed, without its wrapper
-        crc = _MCRF4XX(_EXTRA[msg_id], _MCRF4XX(memoryview(data)[start + 1 : end - 2], 0xFFFF))
+        crc = _MCRF4XX(extra, _MCRF4XX(memoryview(data)[start + 1 : end - 2], 0xFFFF))
     else:
         acc = mavlink.x25crc(data[start + 1 : end - 2])
-        acc.accumulate(_EXTRA[msg_id])
+        acc.accumulate(extra)
         crc = int(acc.crc)
     return crc == data[end - 2] | (data[end - 1] << 8)
 
 
-def split_frames(data: bytes) -> list[Frame] | None:
-    """The frames of one datagram if it is nothing but valid unsigned frames of the fast kinds, else None."""
+def split_frames(data: bytes, extras: Mapping[int, bytes] = _EXTRA) -> list[Frame] | None:
+    """The frames of one datagram if it is nothing but valid unsigned frames of the fast kinds (``extras``: their
+    CRC_EXTRA bytes by message id; default: the vehicle's hot inbound kinds), else None."""
     frames: list[Frame] = []
     i, n = 0, len(data)
     while i < n:
@@ -90,16 +91,16 @@ def split_frames(data: bytes) -> list[Frame] | None:
         else:
             return None
         end = i + header + length + 2
-        if end > n or msg_id not in _EXTRA or not _crc_ok(data, i, end, msg_id):
+        if end > n or msg_id not in extras or not _crc_ok(data, i, end, extras[msg_id]):
             return None
         frames.append(Frame(msg_id, i, end, i + header))
         i = end
     return frames or None
 
 
-def payload_of(data: bytes, frame: Frame) -> bytes:
+def payload_of(data: bytes, frame: Frame, layouts: Mapping[int, Layout] = LAYOUTS) -> bytes:
     """The payload of ``frame`` at its message's full length: zero-extended (truncated MAVLink 2) or cut."""
-    size = LAYOUTS[frame.msg_id].size
+    size = layouts[frame.msg_id].size
     body = data[frame.payload : frame.end - 2]
     if len(body) < size:
         return body + bytes(size - len(body))

@@ -19,11 +19,11 @@ import numpy.typing as npt
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
+from flycam_sitl.adapters.mavlink.client import fast_rx
 from flycam_sitl.adapters.mavlink.client.clock import VehicleClock
 from flycam_sitl.adapters.mavlink.client.flavour import PX4, Flavour, LandedState, ModeKind, flavour_for
 from flycam_sitl.adapters.mavlink.signing import SigningConfig
 from flycam_sitl.adapters.mavlink.statustext import StatustextAssembler
-from flycam_sitl.core.so3 import quat_to_R
 
 log = logging.getLogger(__name__)
 
@@ -81,7 +81,14 @@ class Telemetry:
 
     @property
     def R(self) -> F64:  # noqa: N802
-        return quat_to_R(self.q)
+        """Body-to-NED rotation of ``q``: core.so3.quat_to_R's operations in its order on Python floats, so bit for
+        bit its result (tests/test_agent_link_fast.py) at a fifth of its cost for one quaternion."""
+        w, x, y, z = (float(c) for c in self.q)
+        n = math.sqrt(w * w + x * x + y * y + z * z)
+        w, x, y, z = w / n, x / n, y / n, z / n
+        return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])  # fmt: skip
 
     @property
     def yaw(self) -> float:
@@ -114,6 +121,7 @@ class VehicleLink:
         self._next_hb = 0.0
         self._t_us = -1.0
         self.bad = 0
+        self._udp = fast_rx.UdpReader(self.conn)
 
     def close(self) -> None:
         try:
@@ -150,19 +158,42 @@ class VehicleLink:
         while True:
             self.heartbeat_due(time.monotonic())
             try:
-                msg = self.conn.recv_match(blocking=False)
+                got = self._receive()
             except (OSError, ValueError) as exc:
                 self.bad += 1
                 log.debug("receive error: %s", exc)
-                msg = None
-            if msg is not None:
-                n += 1
-                self._handle(msg)
+                got = 0
+            if got:
+                n += got
                 continue
             remaining = deadline - time.monotonic()
             if remaining <= 0 or n:
                 return n  # drained: return at once so the caller reacts to fresh telemetry without delay
             self._wait(min(remaining, WAIT_SLICE_S))
+
+    def _receive(self) -> int:
+        """Handle the next datagram's messages (pymavlink: the next message); how many (0: nothing waiting). The
+        hot telemetry is decoded by :mod:`.fast_rx` (message for message pymavlink's decode), the rest by pymavlink
+        as it always was; pymavlink's per-connection bookkeeping of messages (``conn.messages``, loss counts) then
+        misses the hot kinds, which nothing here reads."""
+        if self._udp.usable:
+            data = self._udp.recv()
+            if not data:
+                return 0
+            msgs = fast_rx.decode(data)
+            if msgs is not None:
+                for m in msgs:
+                    self._handle(m)
+                return len(msgs)
+            msg = self.conn.mav.parse_char(data)  # what pymavlink's recv_msg does with the datagram it read
+            if msg is not None:
+                self.conn.post_message(msg)
+        else:
+            msg = self.conn.recv_match(blocking=False)
+        if msg is None:
+            return 0
+        self._handle(msg)
+        return 1
 
     def _wait(self, timeout: float) -> None:
         import select
@@ -176,7 +207,7 @@ class VehicleLink:
         except (OSError, ValueError):
             time.sleep(timeout)
 
-    def _handle(self, msg: mavlink.MAVLink_message) -> None:
+    def _handle(self, msg: mavlink.MAVLink_message | fast_rx.HotMessage) -> None:
         mtype = msg.get_type()
         if mtype == "BAD_DATA":
             self.bad += 1
@@ -227,7 +258,7 @@ class VehicleLink:
             del tm.statustext[:-20]
             log.info("vehicle %d: %s", self.sysid, text)
 
-    def _from_vehicle(self, msg: mavlink.MAVLink_message, mtype: str) -> bool:
+    def _from_vehicle(self, msg: mavlink.MAVLink_message | fast_rx.HotMessage, mtype: str) -> bool:
         """Whether ``msg`` comes from our autopilot; the first autopilot HEARTBEAT (compid 1, ``sysid`` if given)
         picks it."""
         src, comp = msg.get_srcSystem(), msg.get_srcComponent()
@@ -240,7 +271,7 @@ class VehicleLink:
             log.info("vehicle sysid %d found on %s (autopilot %d)", src, self.url, msg.autopilot)
         return bool(src == self.sysid and comp == self.compid)
 
-    def _on_position(self, msg: mavlink.MAVLink_message, now: float) -> None:
+    def _on_position(self, msg: mavlink.MAVLink_message | fast_rx.HotMessage, now: float) -> None:
         tm = self.tm
         vals = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
         if all(math.isfinite(v) for v in vals):
