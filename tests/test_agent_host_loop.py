@@ -249,3 +249,25 @@ def test_the_loop_flies_ready_agents_and_hands_them_back_to_stop_or_leave(tmp_pa
         assert not threads[1].is_alive() and codes[1] == ExitCode.LEFT_OFFBOARD
         assert loop._served == {}
         loop.close()
+
+
+def test_a_hosts_subscriptions_are_the_union_of_its_agents_cells_as_they_fly() -> None:
+    """The host counts the agents needing each cell instead of re-building the union on every move: after any walk
+    of its agents (and for agents that followed before the subscriptions existed) it hears exactly the union."""
+    from flycam_sitl.apps.agent.shared_bus import SharedFeeds
+
+    rng = np.random.default_rng(4)
+    feeds = SharedFeeds([0, 1, 2], rho=8.0)
+    pos = {i: rng.normal(0, 10, 3) for i in range(3)}
+    feeds.follow(0, pos[0])  # before attaching
+    router = f"tcp/127.0.0.1:{session.free_tcp_port()}"
+    with zenoh.open(session.router_config(router)) as z, feeds.attached(z, "union"):
+        assert feeds._subs is not None
+        for step in range(300):
+            i = step % 3
+            pos[i] = pos[i] + rng.normal(0, 1.5, 3)
+            feeds.follow(i, pos[i])
+            union = set().union(*feeds._wants.values())
+            assert feeds._subs.cells == union and set(feeds._needed) == union
+            assert all(k == sum(c in w for w in feeds._wants.values()) for c, k in feeds._needed.items())
+        assert len(feeds._subs.cells) > 20

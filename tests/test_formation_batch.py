@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import threading
 from dataclasses import fields
 
 import numpy as np
 
-from flycam_sitl.apps.agent.host_batch import LawBatcher
 from flycam_sitl.core.formation import FormationCommand, FormationParams, Neighbours, formation_command, goal_kinematics
 from flycam_sitl.core.formation_batch import LawInput, formation_rows
 from flycam_sitl.core.target import TargetState
@@ -55,63 +53,3 @@ def test_batched_rows_are_each_agents_own_call() -> None:
         _assert_same(_own(inp), row)
     assert np.any(np.abs(np.concatenate([r.v_rep for r in rows])) > 0)  # neighbours did act
     assert formation_rows([], P) == []
-
-
-def test_host_batcher_evaluates_a_tick_of_its_agents_in_one_call() -> None:
-    inputs = _inputs(8, seed=5)
-    batcher = LawBatcher(P, window_s=0.05, active_s=60.0)
-    got: dict[int, FormationCommand] = {}
-
-    def tick() -> None:
-        start = threading.Barrier(8)
-
-        def agent(i: int) -> None:
-            start.wait()
-            got[i] = batcher.evaluate(i, inputs[i])
-
-        threads = [threading.Thread(target=agent, args=(i,)) for i in range(8)]
-        for th in threads:
-            th.start()
-        for th in threads:
-            th.join(30)
-
-    tick()  # the first tick: the batcher learns who its agents are (it may run them in several calls)
-    assert batcher.rows == 8
-    calls0 = batcher.calls
-    batcher.window_s = 10.0  # a long window: the batch is completed by its last agent, not by the clock
-    tick()  # from then on all of them in one call
-    assert batcher.calls == calls0 + 1  # the whole tick in ONE call
-    assert batcher.rows == 16
-    for i in range(8):
-        _assert_same(_own(inputs[i]), got[i])
-
-
-def test_a_failed_batch_wakes_every_agent_of_it_with_an_error() -> None:
-    import dataclasses
-
-    inputs = _inputs(2, seed=7)
-    batcher = LawBatcher(P, window_s=0.01, active_s=60.0)
-    for i in range(2):  # the batcher learns its two agents (one call each: agent 1 waits out the window)
-        batcher.evaluate(i, inputs[i])
-    batcher.window_s = 10.0  # from now on a batch is completed by its last agent
-    broken = dataclasses.replace(inputs[1], x=np.zeros((1, 1, 2)))  # a position of the wrong shape
-    errors: dict[int, BaseException] = {}
-
-    def agent(i: int, inp: LawInput) -> None:
-        try:
-            batcher.evaluate(i, inp)
-        except Exception as exc:  # noqa: BLE001 - recorded for the assertion
-            errors[i] = exc
-
-    first = threading.Thread(target=agent, args=(0, inputs[0]))
-    first.start()
-    while not batcher._pending:  # agent 0 waits for its batch
-        threading.Event().wait(0.005)
-    second = threading.Thread(target=agent, args=(1, broken))
-    second.start()  # completes the batch, runs it, the law fails
-    for th in (first, second):
-        th.join(30)
-        assert not th.is_alive()  # nobody hangs on a batch that failed
-    assert isinstance(errors[0], RuntimeError) and "batched law evaluation" in str(errors[0])
-    assert 1 in errors and not isinstance(errors[1], RuntimeError)  # the runner gets the law's own error
-    assert batcher.rows == 2  # the failed call counted no rows

@@ -57,10 +57,19 @@ def cell_distance(x: Sequence[float], cell: Cell, size: float) -> float:
 
 def cells_near(x: Sequence[float], radius: float, size: float) -> set[Cell]:
     """Every cell with a point within ``radius`` of ``x``."""
-    lo = [math.floor((x[k] - radius) / size) for k in range(3)]
-    hi = [math.floor((x[k] + radius) / size) for k in range(3)]
-    return {(i, j, k) for i in range(lo[0], hi[0] + 1) for j in range(lo[1], hi[1] + 1)
-            for k in range(lo[2], hi[2] + 1) if cell_distance(x, (i, j, k), size) <= radius}  # fmt: skip
+    # cell_distance's terms are per axis: the same squares, summed in its order, without a call per cell
+    gaps = []
+    for k in range(3):
+        lo, hi = math.floor((x[k] - radius) / size), math.floor((x[k] + radius) / size)
+        gaps.append([(c, _gap2(x[k], c, size)) for c in range(lo, hi + 1)])
+    return {(i, j, k) for i, gi in gaps[0] for j, gj in gaps[1] for k, gk in gaps[2]
+            if math.sqrt(0.0 + gi + gj + gk) <= radius}  # fmt: skip
+
+
+def _gap2(xk: float, c: int, size: float) -> float:
+    lo = c * size
+    gap = max(lo - xk, 0.0, xk - (lo + size))
+    return gap * gap
 
 
 def agent_state(fleet: str, cell: Cell, agent_id: int) -> str:

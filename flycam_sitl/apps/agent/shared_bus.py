@@ -40,6 +40,7 @@ class SharedFeeds:
         self._lock = threading.Lock()  # the tables below (zenoh callbacks take it too)
         self._move_lock = threading.Lock()  # one move of the subscriptions at a time (callbacks never take it)
         self._wants: dict[int, set[Cell]] = {i: set() for i in ids}  # cells each hosted agent needs
+        self._needed: dict[Cell, int] = {}  # the union of those: how many hosted agents need each cell
         self._readers: dict[Cell, tuple[NeighbourTable, ...]] = {}  # tables fed by each cell
         self._tokens: dict[Cell, set[int]] = {}  # live tokens heard per cell
         self._subs: CellSubscriptions | None = None
@@ -95,12 +96,13 @@ class SharedFeeds:
             if new == old:
                 return
             self._wants[agent_id] = new
-            union = set().union(*self._wants.values())
+            changed = self._count_cells(new - old, old - new)  # the union of the agents' cells changed
+            union = frozenset(self._needed) if changed else None
             me = self.tables[agent_id]
             for c in new - old:
                 self._readers[c] = (*self._readers.get(c, ()), me)
             gained = {c: tuple(self._tokens.get(c, ())) for c in new - old}
-        if self._subs is not None:
+        if self._subs is not None and union is not None:
             self._subs.move_to(union)  # new cells first, then the old ones go (no gap)
         for c, ids in gained.items():  # tokens the host already heard in cells new to this agent
             for i in ids:
@@ -117,10 +119,32 @@ class SharedFeeds:
         for c in old - new:
             me.forget_cell(c)
 
+    def _count_cells(self, added: set[Cell], dropped: set[Cell]) -> bool:
+        """Count the hosted agents needing each cell (the lock is held); True if a cell became or stopped being
+        needed by any of them (the subscriptions must move: the union of every agent's cells, kept as counts
+        instead of re-built from all of them on every move of one)."""
+        changed = False
+        for c in added:
+            k = self._needed.get(c, 0)
+            self._needed[c] = k + 1
+            changed |= k == 0
+        for c in dropped:
+            k = self._needed[c] - 1
+            if k:
+                self._needed[c] = k
+            else:
+                del self._needed[c]
+                changed = True
+        return changed
+
     @contextmanager
     def attached(self, session: Any, fleet: str) -> Iterator[SharedFeeds]:
         """Subscribe (the cells of the hosted agents as they :meth:`follow`, and the target) for the block."""
         self._subs = CellSubscriptions(session, fleet, self.on_sample, self.on_liveliness)
+        with self._move_lock, self._lock:
+            needed = frozenset(self._needed)
+        if needed:  # agents that followed before the subscriptions existed
+            self._subs.move_to(needed)
         try:
             with self.watch.attached(session, fleet):
                 yield self
