@@ -145,7 +145,9 @@ def test_a_link_through_the_fast_path_ends_where_pymavlink_alone_ends() -> None:
                 pass
         a, b = fast.tm, slow.tm
         assert fast.sysid == slow.sysid == 42
-        for name in ("t", "t_ms", "t_boot", "armed", "custom_mode", "autopilot", "landed_state", "have_position"):
+        # (not ``t``: the random frames' time stamps jump back and forth, and the time continued across those
+        # "reboots" depends on the wall time each link read them at)
+        for name in ("t_ms", "t_boot", "armed", "custom_mode", "autopilot", "landed_state", "have_position"):
             assert _same(getattr(a, name), getattr(b, name)), name
         for name in ("x", "v", "q", "omega"):
             np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)

@@ -42,6 +42,7 @@ class _Served:
     agent: Agent
     run: TickRun
     done: threading.Event = field(default_factory=threading.Event)  # set when handed back
+    seen: float = 0.0  # wall time of its last tick on the loop
 
 
 class HostLoop:
@@ -101,11 +102,14 @@ class HostLoop:
                 events = self._sel.select(self.poll_s)
                 self._take_incoming()
                 now = time.monotonic()
-                if now >= next_sweep:  # every agent, data or not (an agent's own loop: after each POLL_S wait)
-                    due = list(self._served.values())
+                due = [key.data for key, _ in events if key.data is not None]
+                if now >= next_sweep:  # and the agents silent for poll_s (an agent's own loop: after its wait)
+                    seen = {id(s) for s in due}
+                    due += [s for s in self._served.values() if now - s.seen >= self.poll_s and id(s) not in seen]
                     next_sweep = now + self.poll_s
-                else:
-                    due = [key.data for key, _ in events if key.data is not None]
+                    for s in list(self._served.values()):  # a stop flag set meanwhile (signal)
+                        if not steady(s.agent, s.run):
+                            self._give_back(s, Handback.PHASE)
                 if due:
                     self._pass(due)
         except Exception:  # a bug of the loop itself: every agent goes on on its own thread
@@ -166,10 +170,11 @@ class HostLoop:
     @staticmethod
     def _tick(s: _Served) -> None:
         if s.run.handback is not Handback.NONE or not steady(s.agent, s.run):
-            return  # failed, or left the steady phases earlier in this pass: handed back at its end
+            return  # failed, or left the steady phases earlier in this pass (or a sweep): handed back at its end
         try:
             s.run.link.poll(0.0)
-            s.agent.tick(s.run, time.monotonic(), hosted=True)
+            s.seen = time.monotonic()
+            s.agent.tick(s.run, s.seen, hosted=True)
         except Exception as exc:  # noqa: BLE001 - this agent's failure; its thread re-raises it
             s.run.error, s.run.handback = exc, Handback.FAILED
 

@@ -226,8 +226,9 @@ class VehicleLink:
             self._on_position(msg, now)
         elif mtype == "ATTITUDE_QUATERNION":
             q = np.array((msg.q1, msg.q2, msg.q3, msg.q4), dtype=np.float64)
-            if np.all(np.isfinite(q)) and 0.5 < np.linalg.norm(q) < 1.5:
-                tm.q = q / np.linalg.norm(q)
+            norm = np.linalg.norm(q) if all(map(math.isfinite, (msg.q1, msg.q2, msg.q3, msg.q4))) else math.nan
+            if 0.5 < norm < 1.5:
+                tm.q = q / norm
                 tm.omega = np.array([msg.rollspeed, msg.pitchspeed, msg.yawspeed], dtype=np.float64)
                 tm.have_attitude = True
                 self.clock.update(msg.time_boot_ms / 1000.0, now)
