@@ -10,6 +10,7 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -184,6 +185,10 @@ class _Vehicle:
             mav.attitude_quaternion_send(self.t_ms, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
             while (msg := self.conn.recv_match(blocking=False)) is not None:
                 self.heard.append(msg.get_type())
+                if msg.get_type() == "COMMAND_LONG":  # accepted, as PX4 accepts stream rates and modes
+                    mav.command_ack_send(msg.command, mavlink.MAV_RESULT_ACCEPTED)
+                elif msg.get_type() == "PARAM_SET":
+                    mav.param_value_send(msg.param_id.encode(), msg.param_value, msg.param_type, 1, 0)
             self._stop.wait(0.04)
 
     def __enter__(self) -> _Vehicle:
@@ -196,6 +201,29 @@ class _Vehicle:
         self.conn.close()
 
 
+def _start_hosted(z: Any, feeds: Any, loop: Any, base: int, n: int,
+                  codes: dict[int, int]) -> tuple[list[Any], list[threading.Thread]]:  # fmt: skip
+    """n hosted agents on ``loop``, each on its own thread from READY on (as after its start-up)."""
+    from flycam_sitl.apps.agent.agent import Agent, AgentConfig
+    from flycam_sitl.apps.agent.phases import Phase
+
+    agents = [Agent(AgentConfig(i, f"udpin:127.0.0.1:{base + i}", MISSION, "loop", sysid=i + 1,
+                                local_origin=(0.0, 3.0 * i, 0.0)), z, feeds) for i in range(n)]  # fmt: skip
+
+    def fly(a: Agent) -> None:
+        with VehicleLink(a.cfg.mavlink_url, a.cfg.sysid) as link:
+            link.wait_vehicle(20.0)
+            a.origin = np.array(a.cfg.local_origin)
+            a.phase, a.loop = Phase.READY, loop
+            a.setpoints = BatchedSetpoints.like(a.setpoints, a.cfg.agent_id)
+            codes[a.cfg.agent_id] = a._loop(link)
+
+    threads = [threading.Thread(target=fly, args=(a,), daemon=True) for a in agents]
+    for th in threads:
+        th.start()
+    return agents, threads
+
+
 @pytest.mark.timeout(90)
 def test_the_loop_flies_ready_agents_and_hands_them_back_to_stop_or_leave(tmp_path: Path) -> None:
     """Two agents in READY (no target: holding) are ticked by the host's loop, not their threads; a stopped agent
@@ -204,34 +232,18 @@ def test_the_loop_flies_ready_agents_and_hands_them_back_to_stop_or_leave(tmp_pa
     from proc_helpers import wait_for
 
     from flycam_sitl.adapters.ports import free_udp_block
-    from flycam_sitl.apps.agent.agent import Agent, AgentConfig
     from flycam_sitl.apps.agent.host_loop import HostLoop
-    from flycam_sitl.apps.agent.phases import ExitCode, Phase
+    from flycam_sitl.apps.agent.phases import ExitCode
     from flycam_sitl.apps.agent.shared_bus import SharedFeeds
 
     base = free_udp_block(2)
-    cfgs = [AgentConfig(i, f"udpin:127.0.0.1:{base + i}", MISSION, "loop", sysid=i + 1,
-                        local_origin=(0.0, 3.0 * i, 0.0)) for i in range(2)]  # fmt: skip
-    feeds = SharedFeeds([0, 1], rho=MISSION.law.rho)
     codes: dict[int, int] = {}
     router = f"tcp/127.0.0.1:{session.free_tcp_port()}"
+    feeds = SharedFeeds([0, 1], rho=MISSION.law.rho)
     with zenoh.open(session.router_config(router)) as z, feeds.attached(z, "loop"), \
             _Vehicle(base, 1) as v0, _Vehicle(base + 1, 2) as v1:  # fmt: skip
         loop = HostLoop(MISSION.law).start()
-        agents = [Agent(c, z, feeds) for c in cfgs]
-        links = [VehicleLink(c.mavlink_url, c.sysid) for c in cfgs]
-
-        def fly(a: Agent, link: VehicleLink) -> None:
-            with link:
-                link.wait_vehicle(20.0)
-                a.origin = np.array(a.cfg.local_origin)
-                a.phase, a.loop = Phase.READY, loop  # as after the start-up on its own thread
-                a.setpoints = BatchedSetpoints.like(a.setpoints, a.cfg.agent_id)
-                codes[a.cfg.agent_id] = a._loop(link)
-
-        threads = [threading.Thread(target=fly, args=(a, ln), daemon=True) for a, ln in zip(agents, links, strict=True)]
-        for th in threads:
-            th.start()
+        agents, threads = _start_hosted(z, feeds, loop, base, 2, codes)
         assert wait_for(lambda: len(loop._served) == 2 and all(a.ticks > 50 for a in agents), 30), loop._served
         assert loop.wakeups > 0
         assert wait_for(lambda: all("SET_POSITION_TARGET_LOCAL_NED" in v.heard for v in (v0, v1)), 10)
@@ -271,3 +283,34 @@ def test_a_hosts_subscriptions_are_the_union_of_its_agents_cells_as_they_fly() -
             assert feeds._subs.cells == union and set(feeds._needed) == union
             assert all(k == sum(c in w for w in feeds._wants.values()) for c, k in feeds._needed.items())
         assert len(feeds._subs.cells) > 20
+
+
+@pytest.mark.timeout(90)
+def test_a_reboot_goes_back_to_the_agents_thread_and_the_agent_comes_back_to_the_loop() -> None:
+    """The vehicle's boot time goes back: the loop hands the agent back (it may wait there), its thread asks for the
+    streams again and takes the still-flying vehicle back into OFFBOARD, then READY is ticked by the loop again."""
+    from proc_helpers import wait_for
+
+    from flycam_sitl.adapters.ports import free_udp_block
+    from flycam_sitl.apps.agent.host_loop import HostLoop
+    from flycam_sitl.apps.agent.phases import ExitCode, Phase
+    from flycam_sitl.apps.agent.shared_bus import SharedFeeds
+
+    base = free_udp_block(1)
+    codes: dict[int, int] = {}
+    feeds = SharedFeeds([0], rho=MISSION.law.rho)
+    router = f"tcp/127.0.0.1:{session.free_tcp_port()}"
+    with zenoh.open(session.router_config(router)) as z, feeds.attached(z, "loop"), _Vehicle(base, 1) as v0:
+        loop = HostLoop(MISSION.law).start()
+        (agent,), (thread,) = _start_hosted(z, feeds, loop, base, 1, codes)
+        assert wait_for(lambda: list(loop._served) == [0] and agent.ticks > 20, 30)
+        asked = v0.heard.count("COMMAND_LONG")
+        v0.t_ms = 200  # rebooted
+        assert wait_for(lambda: agent.boot.reboots == 1, 10)
+        assert wait_for(lambda: agent.phase is Phase.READY and list(loop._served) == [0], 30), agent.phase
+        assert v0.heard.count("COMMAND_LONG") > asked + 5  # stream rates again, and DO_SET_MODE OFFBOARD
+        assert thread.is_alive()
+        agent.stop = True
+        thread.join(20)
+        assert codes[0] == ExitCode.OK
+        loop.close()

@@ -73,9 +73,10 @@ class HostLoop:
         s = _Served(agent, run)
         run.handback, run.error = Handback.NONE, None
         with self._lock:
-            if not self._closed:
+            closed = self._closed
+            if not closed:
                 self._incoming.append(s)
-        if self._closed:
+        if closed:
             agent.loop, run.handback = None, Handback.CLOSED
             return
         self._wake_w.send(b"\0")
@@ -179,7 +180,9 @@ class HostLoop:
             s.run.error, s.run.handback = exc, Handback.FAILED
 
     def _give_back(self, s: _Served, why: Handback) -> None:
-        self._served.pop(s.agent.cfg.agent_id, None)
+        if self._served.get(s.agent.cfg.agent_id) is not s:
+            return  # already given back (its thread may be serving a new run of it)
+        del self._served[s.agent.cfg.agent_id]
         fd = s.run.link.fileno()
         if fd is not None:
             try:
