@@ -314,3 +314,24 @@ def test_a_reboot_goes_back_to_the_agents_thread_and_the_agent_comes_back_to_the
         thread.join(20)
         assert codes[0] == ExitCode.OK
         loop.close()
+
+
+def test_a_bad_sample_offered_to_every_table_of_a_host_is_logged_once(caplog: pytest.LogCaptureFixture) -> None:
+    import logging
+
+    from flycam_sitl.apps.agent.shared_bus import SharedFeeds
+
+    feeds = SharedFeeds([0, 1, 2], rho=8.0)
+    x = np.array([1.0, 2.0, -7.0])
+    key = keys.agent_state("f", keys.cell_of(x, 8.0), 9)
+
+    def payload(t: float) -> bytes:
+        return codec.encode_agent(codec.AgentState(agent_id=9, t=t, x=x, v=np.zeros(3), q=np.array([1.0, 0, 0, 0]),
+                                                   seq=int(t * 100)))  # fmt: skip
+
+    with caplog.at_level(logging.WARNING):
+        for table in feeds.tables.values():
+            assert table.offer(key, payload(2.0)) is not None
+            assert table.offer(key, payload(1.5)) is None  # older than the newest: stale
+    assert [t.rejected for t in feeds.tables.values()] == [1, 1, 1]  # each table still counts its own
+    assert sum("stale sample" in r.getMessage() for r in caplog.records) == 1

@@ -64,7 +64,10 @@ class NeighbourTable:
         stale_after_s: float = 0.5,
         max_lag_s: float = 1.0,
         clock: Callable[[], float] = time.monotonic,
+        rejections: RateLimitedLog | None = None,
     ) -> None:
+        """``rejections``: where rejected samples are logged (rate-limited per key); tables of one host share one,
+        so a bad sample offered to all of them is logged once."""
         self.own_id = own_id
         self.stale_after_s = stale_after_s
         self.max_lag_s = max_lag_s
@@ -79,7 +82,7 @@ class NeighbourTable:
         self._followed: tuple[float, float, float] | None = None  # position of the last move of the subscriptions
         self.rejected = 0
         self.accepted = 0
-        self._rl = RateLimitedLog(log)
+        self._rl = rejections if rejections is not None else RateLimitedLog(log)
 
     # -- zenoh callbacks (run on zenoh threads: keep them tiny) --------------------------------------------------
     def on_sample(self, sample: Any) -> None:

@@ -13,6 +13,7 @@ the session (``Locality.ANY``), so hosted agents see each other like remote ones
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -22,7 +23,7 @@ from typing import Any
 from flycam_sitl.adapters.zenoh_bus import codec, keys
 from flycam_sitl.adapters.zenoh_bus.cells import CellSubscriptions, moved, wanted_cells
 from flycam_sitl.adapters.zenoh_bus.keys import Cell
-from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, TargetWatch, put_kind
+from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, RateLimitedLog, TargetWatch, put_kind
 
 
 class SharedFeeds:
@@ -31,8 +32,9 @@ class SharedFeeds:
     def __init__(self, ids: tuple[int, ...] | list[int], rho: float, cell_m: float | None = None,
                  stale_after_s: float = 0.5, max_lag_s: float = 1.0,
                  clock: Callable[[], float] = time.monotonic) -> None:  # fmt: skip
-        self.tables = {i: NeighbourTable(own_id=i, stale_after_s=stale_after_s, max_lag_s=max_lag_s, clock=clock)
-                       for i in ids}  # fmt: skip
+        rejections = RateLimitedLog(logging.getLogger(NeighbourTable.__module__))  # one line per bad sample and host
+        self.tables = {i: NeighbourTable(own_id=i, stale_after_s=stale_after_s, max_lag_s=max_lag_s, clock=clock,
+                                         rejections=rejections) for i in ids}  # fmt: skip
         self.rho = float(rho)
         self.cell_m = float(cell_m or rho)
         self.watch = TargetWatch(clock=clock)
