@@ -335,3 +335,34 @@ def test_a_bad_sample_offered_to_every_table_of_a_host_is_logged_once(caplog: py
             assert table.offer(key, payload(1.5)) is None  # older than the newest: stale
     assert [t.rejected for t in feeds.tables.values()] == [1, 1, 1]  # each table still counts its own
     assert sum("stale sample" in r.getMessage() for r in caplog.records) == 1
+
+
+def test_a_hosts_mover_moves_the_subscriptions_off_the_callers_thread() -> None:
+    """With a mover, follow() only records the newest position; the mover's thread catches the subscriptions up to
+    the union of the agents' cells at their newest positions."""
+    from proc_helpers import wait_for
+
+    from flycam_sitl.adapters.zenoh_bus.cells import wanted_cells
+    from flycam_sitl.apps.agent.shared_bus import SharedFeeds
+
+    rng = np.random.default_rng(8)
+    feeds = SharedFeeds([0, 1], rho=8.0)
+    router = f"tcp/127.0.0.1:{session.free_tcp_port()}"
+    with zenoh.open(session.router_config(router)) as z, feeds.attached(z, "mover", mover=True):
+        assert feeds._mover is not None and feeds._mover.is_alive()
+        pos = {i: rng.normal(0, 10, 3) for i in range(2)}
+        for step in range(100):
+            i = step % 2
+            pos[i] = pos[i] + rng.normal(0, 2.0, 3)
+            feeds.follow(i, pos[i])
+        assert feeds._subs is not None
+
+        def caught_up() -> bool:
+            # at the newest position each agent followed (a step under half the margin moves nothing)
+            want = {i: wanted_cells(feeds._followed[i], 8.0, 8.0, feeds._wants[i]) for i in range(2)}
+            return all(feeds._wants[i] == want[i] for i in range(2)) and \
+                feeds._subs is not None and feeds._subs.cells == set().union(*want.values())  # fmt: skip
+
+        assert wait_for(caught_up, 10)
+        mover = feeds._mover
+    assert not mover.is_alive() and feeds._mover is None and feeds._subs is None

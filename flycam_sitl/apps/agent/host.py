@@ -67,7 +67,7 @@ def run_host(cfgs: list[AgentConfig], z: Any, fleet: str) -> int:
     signal.signal(signal.SIGINT, on_signal)
     log.info("host: %d agents %s on one zenoh session and one I/O loop", len(agents),
              [c.agent_id for c in cfgs])  # fmt: skip
-    with feeds.attached(z, fleet):
+    with feeds.attached(z, fleet, mover=True):  # the loop never waits on zenoh's declares
         loop.start()
         threads = [threading.Thread(target=_run_one, args=(a, codes), name=f"agent{a.cfg.agent_id}", daemon=True)
                    for a in agents]  # fmt: skip

@@ -25,6 +25,8 @@ from flycam_sitl.adapters.zenoh_bus.cells import CellSubscriptions, moved, wante
 from flycam_sitl.adapters.zenoh_bus.keys import Cell
 from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, RateLimitedLog, TargetWatch, put_kind
 
+log = logging.getLogger("flycam_sitl.agent.host")
+
 
 class SharedFeeds:
     """Neighbour tables of the hosted agents ``ids`` fed by one subscription per cell, plus one TargetWatch."""
@@ -47,6 +49,10 @@ class SharedFeeds:
         self._tokens: dict[Cell, set[int]] = {}  # live tokens heard per cell
         self._subs: CellSubscriptions | None = None
         self._followed: dict[int, tuple[float, float, float]] = {}  # position of each agent's last move
+        self._mover: threading.Thread | None = None  # attached(mover=True): moves the subscriptions (follow)
+        self._due: dict[int, tuple[float, float, float]] = {}  # moves for the mover: newest position per agent
+        self._due_cv = threading.Condition()
+        self._stopping = False
 
     def table(self, agent_id: int) -> NeighbourTable:
         return self.tables[agent_id]
@@ -84,12 +90,35 @@ class SharedFeeds:
                 t.token(agent_id, cell, alive)
 
     def follow(self, agent_id: int, x: Sequence[float]) -> None:
-        """Agent ``agent_id`` is at ``x``: hear the cells it needs (and stop hearing those nobody needs)."""
+        """Agent ``agent_id`` is at ``x``: hear the cells it needs (and stop hearing those nobody needs); with a
+        mover (``attached(..., mover=True)``) on the mover's thread: the caller never waits on zenoh's declares."""
         if not moved(self._followed.get(agent_id), x):
             return
-        self._followed[agent_id] = (float(x[0]), float(x[1]), float(x[2]))
-        with self._move_lock:
-            self._follow(agent_id, x)
+        at = (float(x[0]), float(x[1]), float(x[2]))
+        self._followed[agent_id] = at
+        if self._mover is None:
+            with self._move_lock:
+                self._follow(agent_id, at)
+            return
+        with self._due_cv:
+            self._due[agent_id] = at  # the newest position of each agent: older moves are superseded
+            self._due_cv.notify()
+
+    def _move_forever(self) -> None:
+        """The mover's thread: the due moves, the newest position of each agent, one at a time."""
+        while True:
+            with self._due_cv:
+                while not self._due and not self._stopping:
+                    self._due_cv.wait()
+                if self._stopping:
+                    return
+                due, self._due = self._due, {}
+            for agent_id, at in due.items():
+                try:
+                    with self._move_lock:
+                        self._follow(agent_id, at)
+                except Exception:  # a failed declare must not end the mover (the next move retries)
+                    log.exception("host: moving the subscriptions of agent %d failed", agent_id)
 
     def _follow(self, agent_id: int, x: Sequence[float]) -> None:
         with self._lock:
@@ -140,16 +169,28 @@ class SharedFeeds:
         return changed
 
     @contextmanager
-    def attached(self, session: Any, fleet: str) -> Iterator[SharedFeeds]:
-        """Subscribe (the cells of the hosted agents as they :meth:`follow`, and the target) for the block."""
+    def attached(self, session: Any, fleet: str, mover: bool = False) -> Iterator[SharedFeeds]:
+        """Subscribe (the cells of the hosted agents as they :meth:`follow`, and the target) for the block;
+        ``mover``: move the subscriptions on a thread of their own (a host's I/O loop must not wait on them)."""
         self._subs = CellSubscriptions(session, fleet, self.on_sample, self.on_liveliness)
         with self._move_lock, self._lock:
             needed = frozenset(self._needed)
         if needed:  # agents that followed before the subscriptions existed
             self._subs.move_to(needed)
+        if mover:
+            self._stopping = False
+            self._mover = threading.Thread(target=self._move_forever, name="cell-mover", daemon=True)
+            self._mover.start()
         try:
             with self.watch.attached(session, fleet):
                 yield self
         finally:
-            self._subs.close()
-            self._subs = None
+            if self._mover is not None:
+                with self._due_cv:
+                    self._stopping = True
+                    self._due_cv.notify()
+                self._mover.join(5.0)
+                self._mover = None
+            with self._move_lock:
+                self._subs.close()
+                self._subs = None
