@@ -34,6 +34,7 @@ if TYPE_CHECKING:
 log = logging.getLogger("flycam_sitl.agent.host")
 
 DRAIN_ROUNDS = 4  # looks for more datagrams before a wake-up's law steps run (none waits)
+BATCH_WINDOW_S = 0.005  # wall s: the longest a posted law step waits for the others of its wake-up
 POLL_S = 0.05  # wall s between ticks of the agents whose link stayed silent (an agent's own loop: agent.POLL_S)
 
 
@@ -147,26 +148,37 @@ class HostLoop:
 
     def _pass(self, due: list[_Served]) -> None:
         """Read and tick ``due`` and those whose datagrams came meanwhile (the fleet sends a frame's telemetry of
-        all vehicles together: they come while the first are ticked; up to DRAIN_ROUNDS looks, none waits), run
-        their batched law steps, hand back those that left the steady phases."""
+        all vehicles together: they come while the first are ticked; up to DRAIN_ROUNDS looks, none waits), each
+        agent once per pass; run their batched law steps at the end, or as soon as the first posted step waited
+        BATCH_WINDOW_S (a loaded machine: no setpoint waits for a whole pass); hand back those that left."""
         self.wakeups += 1
         ticked: dict[int, _Served] = {}
+        first_post = 0.0
         for _ in range(DRAIN_ROUNDS):
             for s in due:
+                if id(s) in ticked:
+                    continue  # its next datagram already: the next pass ticks it (an agent once per pass)
                 ticked[id(s)] = s
                 self._tick(s)
-            due = [key.data for key, _ in self._sel.select(0.0) if key.data is not None]
+                if len(self.batch) and not first_post:
+                    first_post = time.monotonic()
+                elif first_post and time.monotonic() - first_post > BATCH_WINDOW_S:
+                    self._run_batch()
+                    first_post = 0.0
+            due = [key.data for key, _ in self._sel.select(0.0) if key.data is not None and id(key.data) not in ticked]
             if not due:
                 break
-        due = list(ticked.values())
-        for key, failure in self.batch.run().items():
-            run = self._served[key].run
-            run.error, run.handback = failure, Handback.FAILED
-        for s in due:
+        self._run_batch()
+        for s in ticked.values():
             if s.run.handback is not Handback.NONE:
                 self._give_back(s, s.run.handback)
             elif not steady(s.agent, s.run):
                 self._give_back(s, Handback.PHASE)
+
+    def _run_batch(self) -> None:
+        for key, failure in self.batch.run().items():
+            run = self._served[key].run
+            run.error, run.handback = failure, Handback.FAILED
 
     @staticmethod
     def _tick(s: _Served) -> None:
