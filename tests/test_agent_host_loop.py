@@ -4,17 +4,15 @@ agent's own step sends; the loop ticks flying agents and hands them back to thei
 from __future__ import annotations
 
 import dataclasses
-import socket
 import threading
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 import zenoh
+from link_helpers import peer_link as _peer_link
 from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.adapters.config.mission import load_mission
@@ -27,21 +25,6 @@ from flycam_sitl.apps.agent.setpoints import Setpoints
 
 ROOT = Path(__file__).resolve().parents[1]
 MISSION = load_mission(ROOT / "mission" / "fc6_straight.toml")
-
-
-@contextmanager
-def _peer_link() -> Iterator[tuple[VehicleLink, socket.socket]]:
-    """A VehicleLink talking to a plain UDP socket on loopback (the 'vehicle' that records what it gets)."""
-    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    rx.bind(("127.0.0.1", 0))
-    rx.settimeout(5.0)
-    link = VehicleLink(f"udpout:127.0.0.1:{rx.getsockname()[1]}")
-    link.sysid, link.compid = 1, 1
-    try:
-        yield link, rx
-    finally:
-        link.close()
-        rx.close()
 
 
 def _telemetry(link: VehicleLink, i: int) -> None:

@@ -377,8 +377,8 @@ class Agent:
             log.warning("agent %d: vehicle left OFFBOARD (%s); stopping (exit %s)", cfg.agent_id, tm.mode_name,
                         ExitCode.LEFT_OFFBOARD.name)  # fmt: skip
             return ExitCode.LEFT_OFFBOARD
-        if target is None or not target.started:
-            self.setpoints.hold(link)
+        if target is None or not target.started:  # hold; a lost target's formation still avoids its neighbours
+            self.setpoints.hold(link, table if self.phase is Phase.FORMATION else None)
             last = "no fresh target sample" if target is None else f"target at rest (its t={target.t:.2f} s)"
             if self.phase is Phase.FORMATION and st.target_lost_since is None:  # target died or restarted: hold
                 log.warning("agent %d: target lost (%s); holding position until it is back", cfg.agent_id, last)

@@ -16,6 +16,7 @@ from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable
 from flycam_sitl.apps.agent.sensing import MotionEstimate, StampAge, ahead, relative_neighbours, target_at
 from flycam_sitl.core.formation import FormationCommand, formation_command, goal_kinematics
 from flycam_sitl.core.formation_batch import LawInput
+from flycam_sitl.core.target import TargetState
 
 MAX_LEAD_JERK = 50.0  # m/s^3, cap of the finite-difference jerk used by accel_lead_s
 #: s of vehicle time from the setpoint's arrival to its use: the autopilot's next position-control cycle (the SITL's
@@ -59,13 +60,17 @@ class Setpoints:
         self.hold_x = np.array([link.tm.x[0], link.tm.x[1], home_z - altitude_m])
         self.hold_yaw = link.tm.yaw
 
-    def hold(self, link: VehicleLink) -> None:
+    def hold(self, link: VehicleLink, avoid: NeighbourTable | None = None) -> bool:
         """Hold the position (and yaw) of the first call since the last formation setpoint (or the one of
-        :meth:`hold_at_altitude`)."""
+        :meth:`hold_at_altitude`); with ``avoid``, still avoiding those neighbours (:meth:`_avoiding`). True when
+        the setpoint avoided."""
         if self.hold_x is None:
             self.hold_x = link.tm.x.copy()
             self.hold_yaw = link.tm.yaw
+        if avoid is not None and self._avoiding(link, avoid):
+            return True
         control.send_setpoint(link, link.tm.t, self.hold_x, np.zeros(3), np.zeros(3), self.hold_yaw)
+        return False
 
     def lead(self, link: VehicleLink) -> float:
         """Vehicle seconds from the newest telemetry stamp to the instant a setpoint sent now takes effect: the
@@ -77,7 +82,8 @@ class Setpoints:
         age = self.stamp_age.age(link.tm.t, c.continued(c.last_stamp), c.last_wall, c.rate, time.monotonic())
         return min(age + EFFECT_S, MAX_LEAD_S)
 
-    def law_input(self, link: VehicleLink, table: NeighbourTable, target: codec.TargetState) -> LawInput:
+    def law_input(self, link: VehicleLink, table: NeighbourTable, target: codec.TargetState | None,
+                  rest: TargetState | None = None) -> LawInput:  # fmt: skip
         """What the law needs (own state, sensed neighbours, target, goal) at the instant the setpoint takes effect:
         the newest telemetry instant moved on by :meth:`lead`, every input extrapolated to it with its velocity and
         its finite-difference acceleration (compensating the age of the own and the neighbours' states)."""
@@ -97,9 +103,28 @@ class Setpoints:
             self.lead_count += 1
         nb = relative_neighbours(t + h, x, v, others, self.law.rho, self.mission.sensing.range_noise_m, self.rng,
                                  accel)  # fmt: skip
-        ts = target_at(target, t + h)
-        return LawInput(t + h, target.t0, x[None, None], v[None, None], tm.R[None, None],
-                        goal_kinematics(ts, self.offset), nb, ts.heading)  # fmt: skip
+        if target is not None:
+            ts, offset, t0 = target_at(target, t + h), self.offset, target.t0
+        else:  # a goal at rest (hold_avoiding): the ramp long done
+            assert rest is not None
+            ts, offset, t0 = rest, np.zeros((1, 3)), t + h - 1e3
+        return LawInput(t + h, t0, x[None, None], v[None, None], tm.R[None, None],
+                        goal_kinematics(ts, offset), nb, ts.heading)  # fmt: skip
+
+    def _avoiding(self, link: VehicleLink, table: NeighbourTable) -> bool:
+        """The hold that still avoids (the target is lost in FORMATION): the law with the hold point as a goal at
+        rest gives the neighbour part of the velocity (eq. 5 and the closing-speed brake, which the law never
+        ramps). Zero (no neighbour inside L_r, none closing too fast): False, the plain hold goes out; otherwise the
+        law's step (towards the hold point, away from the neighbours) is sent at the hold's heading: True."""
+        assert self.hold_x is not None
+        rest = TargetState.from_arrays(self.hold_x + self.origin, np.zeros(3), np.zeros(3), self.hold_yaw, 0.0, 0.0)
+        inp = self.law_input(link, table, None, rest)
+        cmd = formation_command(inp.t, inp.x, inp.v, inp.R, inp.goals, inp.neighbours, inp.target_heading,
+                                self.law, t0=inp.t0)  # fmt: skip
+        if not np.any(cmd.v_rep):
+            return False
+        control.send_setpoint(link, link.tm.t, None, cmd.v_d[0, 0], cmd.a_d[0, 0], self.hold_yaw)
+        return True
 
     def formation(self, link: VehicleLink, table: NeighbourTable, target: codec.TargetState) -> None:
         """One law step at the newest telemetry instant (through :attr:`evaluate`: a host batches its agents)."""
