@@ -17,9 +17,10 @@ and after) with the CPU figures in calibration units, and a one-line ``verdict``
 vehicles held) and goal (1000) are met in this run. The default sweep takes 2-3 minutes on the 2-core dev machine.
 
 The client itself must not be the limit: setpoints go out in 5 ms slots, each slot's due vehicles encoded in one
-``batch_encode.encode`` call (the bytes pymavlink packs) and sent one datagram per vehicle; datagrams of the
-vehicles not sampled are only counted (their frames walked by one numba call per 512 datagrams), the sampled tenth
-is parsed by pymavlink (RTF, mode and arming). ``client_cpu_percent`` says what it cost.
+``batch_encode.encode`` call (the bytes pymavlink packs) and sent one datagram per vehicle from its own socket, the
+system calls made by one compiled loop (adapters/mavlink/batch_udp.send_each); the sockets of the vehicles not
+sampled are drained and their frames counted by one compiled loop per poll (batch_udp.drain_count), the sampled
+tenth is parsed by pymavlink (RTF, mode and arming). ``client_cpu_percent`` says what it cost.
 
 With ``--autopilot ardupilot`` (or a comma list, as the CLI takes it) each ArduCopter vehicle is first asked for its
 streams the way a GCS and the agent do (REQUEST_DATA_STREAM ALL at 10 Hz, SET_MESSAGE_INTERVAL 50 Hz for
@@ -52,6 +53,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.adapters.mavlink.addressing import BLOCK_SIZE, AddressPlan, blocks, sysid_of, vehicle_address
 from flycam_sitl.adapters.mavlink.batch_encode import encode
+from flycam_sitl.adapters.mavlink.batch_udp import SOCKADDR_LEN, drain_count, scratch_buffer, send_each, sockaddr
 from flycam_sitl.adapters.ports import free_address_plan
 
 SP_RATE = 20.0
@@ -66,7 +68,6 @@ PX4_OFFBOARD = 0x60000  # custom_mode of PX4's OFFBOARD main mode
 COPTER_GUIDED = 4  # custom_mode of ArduCopter's GUIDED
 ARMED = 128  # MAV_MODE_FLAG_SAFETY_ARMED
 SP_SLOT = 0.005  # s: setpoints go out in slots of this length, all due ones of a slot encoded in one batch
-COUNT_EVERY = 512  # datagrams of the non-sampled vehicles kept before their frames are counted (in one kernel call)
 
 
 @numba.njit(cache=True)
@@ -108,8 +109,9 @@ class Client:
         self.recording = False
         self.track: dict[int, list[tuple[float, float]]] = {}  # vehicle -> (wall, sim) samples in the window
         self.sample = set(range(0, n, max(1, n // 10)))  # vehicles whose frames are fully decoded
-        self._held: list[bytes] = []  # the other vehicles' datagrams, their frames not counted yet
-        self._held_gcs: list[bytes] = []  # the same on the GCS ports
+        self._scratch = scratch_buffer()  # drain_count's receive buffer
+        self._fds = np.array([s.fileno() for s in self.socks], np.int32)
+        self._sockaddr = np.zeros((n, SOCKADDR_LEN), np.uint8)  # each vehicle's address, once it spoke
 
     def send(self, i: int, msg: mavlink.MAVLink_message) -> None:
         a = self.addr[i]
@@ -127,41 +129,38 @@ class Client:
             pass
 
     def poll(self, timeout: float) -> None:
+        """Read what arrived: the sampled vehicles' datagrams parsed by pymavlink (and every vehicle's first, for its
+        address), the others only counted, their sockets drained in one compiled loop (batch_udp.drain_count)."""
+        api_fds: list[int] = []
+        gcs_fds: list[int] = []
         for key, _ in self.sel.select(timeout):
             i = key.data
-            sock = key.fileobj
-            sampled = i in self.sample
-            for _ in range(256):
-                try:
-                    if i < 0:
-                        self._held_gcs.append(sock.recv(65535))  # type: ignore[union-attr]
-                        continue
-                    if self.addr[i] is not None and not sampled:
-                        self._held.append(sock.recv(65535))  # type: ignore[union-attr]
-                        continue
-                    data, addr = sock.recvfrom(65535)  # type: ignore[union-attr]
-                except (BlockingIOError, InterruptedError):
-                    break
-                except OSError:
-                    continue
-                self.addr[i] = addr
-                if sampled:
-                    self._decode(i, data)
-                else:
-                    self._held.append(data)
-        if len(self._held) + len(self._held_gcs) >= COUNT_EVERY:
-            self.count_held()
+            if i < 0:
+                gcs_fds.append(key.fd)
+            elif self.addr[i] is not None and i not in self.sample:
+                api_fds.append(key.fd)
+            else:
+                self._read(i, key.fileobj)  # type: ignore[arg-type]
+        if api_fds:
+            self.api_frames += drain_count(np.array(api_fds, np.int32), self._scratch)[1]
+        if gcs_fds:
+            self.gcs_frames += drain_count(np.array(gcs_fds, np.int32), self._scratch)[1]
 
-    def count_held(self) -> None:
-        """Count the frames of the datagrams kept since the last count (one kernel call per port kind)."""
-        for held, api in ((self._held, True), (self._held_gcs, False)):
-            if held:
-                c = count_frames(np.frombuffer(b"".join(held), np.uint8))
-                held.clear()
-                if api:
-                    self.api_frames += c
-                else:
-                    self.gcs_frames += c
+    def _read(self, i: int, sock: socket.socket) -> None:
+        for _ in range(256):
+            try:
+                data, addr = sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                continue
+            if self.addr[i] is None:
+                self.addr[i] = addr
+                self._sockaddr[i] = sockaddr(*addr)
+            if i in self.sample:
+                self._decode(i, data)
+            else:
+                self.api_frames += count_frames(np.frombuffer(data, np.uint8))
 
     def _decode(self, i: int, data: bytes) -> None:
         msgs = self.dec.parse_buffer(data) or []
@@ -191,9 +190,9 @@ class Client:
                 "vy": r * w * c, "vz": 0.0, "afx": 0.0, "afy": 0.0, "afz": 0.0, "yaw": 0.0, "yaw_rate": 0.0}
         seq = (self.mav.seq + np.arange(len(known))) & 0xFF
         self.mav.seq = (self.mav.seq + len(known)) & 0xFF
-        frames = encode(mavlink.MAVLink_set_position_target_local_ned_message, cols, seq, 245, 190).frames()
-        for k, buf in zip(known, frames, strict=True):
-            self._sendto(k, buf, self.addr[k])  # type: ignore[arg-type]
+        batch = encode(mavlink.MAVLink_set_position_target_local_ned_message, cols, seq, 245, 190)
+        sent = send_each(self._fds[i], np.frombuffer(batch.data, np.uint8), batch.offsets, self._sockaddr[i])
+        self.sent += int(np.count_nonzero(sent >= 0))
 
     def command(self, i: int, cmd: int, *p: float) -> None:
         q = list(p) + [0.0] * (7 - len(p))
@@ -267,7 +266,6 @@ class Snapshot:
 
     @classmethod
     def take(cls, client: Client, fleet: psutil.Process, me: psutil.Process) -> Snapshot:
-        client.count_held()
         # the fleet process and its workers (`sitl --processes K`); the view, if any, is not started here
         procs = [fleet, *fleet.children(recursive=True)]
         cpu = sum(t.user + t.system for t in (q.cpu_times() for q in procs))

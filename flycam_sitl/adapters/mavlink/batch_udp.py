@@ -1,0 +1,92 @@
+"""UDP system calls of many sockets in one compiled loop: libc ``sendto`` / ``recvfrom`` called from numba.
+
+A Python ``sock.sendto`` costs ~2.3 us on the 2-core dev machine where the system call itself (a loopback delivery
+included) costs ~1.7; a Python ``recv`` loop ~2.3 us per datagram (the ``BlockingIOError`` that ends it included)
+where the call costs ~0.8. For a fleet of hundreds of sockets that difference is the per-datagram Python, so the
+fleet's telemetry flush (adapters/mavlink/link_out.py) and the fleet benchmark's client call libc directly, on the
+same non-blocking file descriptors the ``socket`` objects own (nothing is re-opened, bound or connected here).
+
+- :func:`send_each`: datagram i = ``data[offsets[i]:offsets[i + 1]]`` to the IPv4 address ``addrs[i]`` (a 16-byte
+  ``sockaddr_in``, :func:`sockaddr`) from ``fds[i]``; returns per datagram the bytes sent or -1 (an error: the
+  caller counts it, as ``Link._sendto`` counts an ``OSError``).
+- :func:`drain_count`: reads every datagram waiting on each fd (until ``EAGAIN``) and counts the MAVLink frames of
+  our fleet's datagrams (whole frames back to back), discarding the bytes: the benchmark client's non-sampled peers.
+
+Linux (and any libc with BSD sockets): ``sendto`` and ``recvfrom`` are found by name in the running process.
+"""
+
+from __future__ import annotations
+
+import socket
+
+import numba
+import numpy as np
+from numba import types
+from numpy.typing import NDArray
+
+__all__ = ["SOCKADDR_LEN", "drain_count", "send_each", "sockaddr"]
+
+SOCKADDR_LEN = 16  # sizeof(struct sockaddr_in)
+_MAX_DATAGRAM = 65536
+
+# resolved by symbol name when the kernels are linked (libc is loaded in every CPython process): cacheable, unlike
+# ctypes function pointers; pointers are passed as 64-bit integers (the x86-64 / aarch64 calling conventions agree)
+_sendto = types.ExternalFunction(
+    "sendto", types.intp(types.int32, types.uintp, types.uintp, types.int32, types.uintp, types.uint32))
+_recvfrom = types.ExternalFunction(
+    "recvfrom", types.intp(types.int32, types.uintp, types.uintp, types.int32, types.uintp, types.uintp))
+
+def sockaddr(host: str, port: int) -> NDArray[np.uint8]:
+    """The 16 bytes of ``struct sockaddr_in`` for an IPv4 ``host`` (dotted quad) and ``port``."""
+    out = np.zeros(SOCKADDR_LEN, np.uint8)
+    out[0:2] = np.frombuffer(socket.AF_INET.to_bytes(2, "little"), np.uint8)  # sa_family: host order (Linux LE)
+    out[2:4] = np.frombuffer(int(port).to_bytes(2, "big"), np.uint8)
+    out[4:8] = np.frombuffer(socket.inet_aton(host), np.uint8)
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def send_each(fds: NDArray[np.int32], data: NDArray[np.uint8], offsets: NDArray[np.int64],
+              addrs: NDArray[np.uint8]) -> NDArray[np.int64]:  # fmt: skip
+    """Datagram i from ``fds[i]`` to ``addrs[i]``; bytes sent per datagram, -1 on an error."""
+    n = len(fds)
+    sent = np.empty(n, np.int64)
+    base = data.ctypes.data
+    for i in range(n):
+        sent[i] = _sendto(fds[i], base + offsets[i], offsets[i + 1] - offsets[i], 0, addrs[i].ctypes.data,
+                          SOCKADDR_LEN)  # fmt: skip
+    return sent
+
+
+@numba.njit(cache=True, nogil=True)
+def _frames_in(buf: NDArray[np.uint8], n: int) -> int:
+    i, c = 0, 0
+    while i + 2 < n:
+        if buf[i] == 0xFD:
+            i += 12 + buf[i + 1] + (13 if buf[i + 2] & 1 else 0)
+        elif buf[i] == 0xFE:
+            i += 8 + buf[i + 1]
+        else:
+            break
+        c += 1
+    return c
+
+
+@numba.njit(cache=True, nogil=True)
+def drain_count(fds: NDArray[np.int32], scratch: NDArray[np.uint8]) -> tuple[int, int]:
+    """Read every waiting datagram of every fd (discarded); (datagrams, MAVLink frames in them)."""
+    datagrams, frames = 0, 0
+    base = scratch.ctypes.data
+    for i in range(len(fds)):
+        for _ in range(4096):  # bounded: a flood on one socket cannot hold the loop forever
+            r = _recvfrom(fds[i], base, _MAX_DATAGRAM, 0, 0, 0)
+            if r < 0:
+                break
+            datagrams += 1
+            frames += _frames_in(scratch, r)
+    return datagrams, frames
+
+
+def scratch_buffer() -> NDArray[np.uint8]:
+    """A receive buffer for :func:`drain_count` (one datagram at a time)."""
+    return np.zeros(_MAX_DATAGRAM, np.uint8)
