@@ -18,23 +18,27 @@ Linux (and any libc with BSD sockets): ``sendto`` and ``recvfrom`` are found by 
 from __future__ import annotations
 
 import socket
+from typing import Any
 
 import numba
 import numpy as np
 from numba import types
 from numpy.typing import NDArray
 
-__all__ = ["SOCKADDR_LEN", "drain_count", "send_each", "sockaddr"]
+__all__ = ["SOCKADDR_LEN", "drain_count", "recvfrom", "scratch_buffer", "send_each", "sendto", "sockaddr"]
 
 SOCKADDR_LEN = 16  # sizeof(struct sockaddr_in)
 _MAX_DATAGRAM = 65536
 
 # resolved by symbol name when the kernels are linked (libc is loaded in every CPython process): cacheable, unlike
 # ctypes function pointers; pointers are passed as 64-bit integers (the x86-64 / aarch64 calling conventions agree)
-_sendto = types.ExternalFunction(
-    "sendto", types.intp(types.int32, types.uintp, types.uintp, types.int32, types.uintp, types.uint32))
-_recvfrom = types.ExternalFunction(
-    "recvfrom", types.intp(types.int32, types.uintp, types.uintp, types.int32, types.uintp, types.uintp))
+sendto: Any = types.ExternalFunction(
+    "sendto", types.intp(types.int32, types.uintp, types.uintp, types.int32, types.uintp, types.uint32)
+)
+recvfrom: Any = types.ExternalFunction(
+    "recvfrom", types.intp(types.int32, types.uintp, types.uintp, types.int32, types.uintp, types.uintp)
+)
+
 
 def sockaddr(host: str, port: int) -> NDArray[np.uint8]:
     """The 16 bytes of ``struct sockaddr_in`` for an IPv4 ``host`` (dotted quad) and ``port``."""
@@ -53,7 +57,7 @@ def send_each(fds: NDArray[np.int32], data: NDArray[np.uint8], offsets: NDArray[
     sent = np.empty(n, np.int64)
     base = data.ctypes.data
     for i in range(n):
-        sent[i] = _sendto(fds[i], base + offsets[i], offsets[i + 1] - offsets[i], 0, addrs[i].ctypes.data,
+        sent[i] = sendto(fds[i], base + offsets[i], offsets[i + 1] - offsets[i], 0, addrs[i].ctypes.data,
                           SOCKADDR_LEN)  # fmt: skip
     return sent
 
@@ -79,7 +83,7 @@ def drain_count(fds: NDArray[np.int32], scratch: NDArray[np.uint8]) -> tuple[int
     base = scratch.ctypes.data
     for i in range(len(fds)):
         for _ in range(4096):  # bounded: a flood on one socket cannot hold the loop forever
-            r = _recvfrom(fds[i], base, _MAX_DATAGRAM, 0, 0, 0)
+            r = recvfrom(fds[i], base, _MAX_DATAGRAM, 0, 0, 0)
             if r < 0:
                 break
             datagrams += 1

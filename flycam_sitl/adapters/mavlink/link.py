@@ -29,10 +29,12 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.adapters.mavlink.batch_decode import Frame, split_frames
 from flycam_sitl.adapters.mavlink.link_faults import LinkFaults
+from flycam_sitl.adapters.mavlink.link_out import MAX_DATAGRAM, OutStage, StagedMAVLink
 from flycam_sitl.adapters.mavlink.signing import SigningConfig
 from flycam_sitl.adapters.mavlink.tlog import TlogWriter
 
-MAX_DATAGRAM = 1400  # bytes; MAVSDK's UDP receive buffer is 2 kB
+__all__ = ["MAX_DATAGRAM", "MAX_REMOTES", "REMOTE_TTL", "FastSink", "Handler", "Link", "LinkStats"]
+# MAX_DATAGRAM (link_out.py): 1400 bytes; MAVSDK's UDP receive buffer is 2 kB
 REMOTE_TTL = 10.0  # s (wall) a replying client stays a remote without sending anything
 MAX_REMOTES = 4
 MAX_DATAGRAMS_PER_POLL = 64  # per socket and readiness event: a flood on one link cannot starve the others
@@ -90,19 +92,69 @@ class Link:
         except OSError:
             self.sock.close()
             raise
-        self.mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self.mav = StagedMAVLink(None, srcSystem=sysid, srcComponent=compid)
         self.mav.robust_parsing = True
         self.signing = signing
         if signing is not None:
             signing.apply(self.mav)
         self.tlog = tlog
-        self.stats = LinkStats()
+        self._stats = LinkStats()
         self._out: list[bytes] = []
         self._out_len = 0
-        self.faults = faults
+        self._stage: OutStage | None = None  # the fleet's staged outgoing arrays (link_out.py), if attached
+        self._row = -1
+        self._faults = faults
         self.clock = clock
         self.muted = False  # an injected MAVLink-signal failure: the vehicle sends nothing
         self.fast: FastSink | None = None  # the batched inbound path (unsigned links only)
+
+    @property
+    def faults(self) -> LinkFaults | None:
+        return self._faults
+
+    @faults.setter
+    def faults(self, faults: LinkFaults | None) -> None:
+        self._faults = faults
+        if self._stage is not None:
+            self._stage.plain[self._row] = faults is None and self.tlog is None
+
+    @property
+    def stats(self) -> LinkStats:
+        """The counters (those of the staged sends folded in)."""
+        st, r = self._stage, self._row
+        if st is not None:
+            self._stats.frames_out += int(st.frames_out[r])
+            self._stats.datagrams_out += int(st.datagrams_out[r])
+            self._stats.send_errors += int(st.send_errors[r])
+            st.frames_out[r] = st.datagrams_out[r] = st.send_errors[r] = 0
+        return self._stats
+
+    def attach(self, stage: OutStage) -> int:
+        """Keep this link's seq, datagram being filled and out-counters in ``stage`` (unsigned links only); its row,
+        or -1 when signed (pymavlink keeps a signed link's state)."""
+        if self.signing is not None or self._stage is not None:
+            return self._row
+        self.flush()
+        self._stage, self._row = stage, stage.add(self.mav, self.sock)
+        self.faults = self._faults
+        self._peer_changed()
+        return self._row
+
+    def _peer_changed(self) -> None:
+        if self._stage is not None:
+            remotes = self.remotes
+            self._stage.set_peer(self._row, next(iter(remotes)) if len(remotes) == 1 else
+                                 None if remotes else self.default_remote)  # fmt: skip
+
+    def _pending_len(self) -> int:
+        st = self._stage
+        return self._out_len if st is None else self._out_len + int(st.size[self._row])
+
+    def _keep(self, buf: bytes, n: int) -> None:
+        self._out.append(buf)
+        self._out_len += n
+        if self._stage is not None:
+            self._stage.py[self._row] = True
 
     # ---------------------------------------------------------------- sending
     def queue(self, msg: mavlink.MAVLink_message) -> None:
@@ -138,30 +190,35 @@ class Link:
         if mav.signing.sign_outgoing:
             mav.signing.timestamp += n
         a, e = offsets[first], offsets[last]
-        if self._out_len + e - a <= MAX_DATAGRAM:
-            self._out.append(data[a:e])
-            self._out_len += e - a
-            self.stats.frames_out += n
+        if self._pending_len() + e - a <= MAX_DATAGRAM:
+            self._keep(data[a:e], e - a)
+            self._stats.frames_out += n
             return
         for i in range(first, last):
             self._append(data[offsets[i] : offsets[i + 1]])
 
     def _append(self, buf: bytes) -> None:
         n = len(buf)
-        if self._out_len + n > MAX_DATAGRAM:
+        if self._pending_len() + n > MAX_DATAGRAM:
             self.flush()
-        self._out.append(buf)
-        self._out_len += n
-        self.stats.frames_out += 1
+        self._keep(buf, n)
+        self._stats.frames_out += 1
 
     def has_pending(self) -> bool:
         """Frames are queued and not yet sent."""
-        return bool(self._out)
+        return bool(self._out) or (self._stage is not None and bool(self._stage.size[self._row]))
 
     def flush(self) -> None:
-        if not self._out:
-            return
-        data = b"".join(self._out)
+        st = self._stage
+        if st is None:
+            if not self._out:
+                return
+            data = b"".join(self._out)
+        else:
+            if not self._out and not st.size[self._row]:
+                return
+            data = st.take(self._row) + b"".join(self._out)
+            st.py[self._row] = False
         self._out.clear()
         self._out_len = 0
         if self.tlog is not None:
@@ -177,9 +234,9 @@ class Link:
         for addr in targets:
             try:
                 self.sock.sendto(data, addr)
-                self.stats.datagrams_out += 1
+                self._stats.datagrams_out += 1
             except OSError:  # ECONNREFUSED from an earlier ICMP, ENOBUFS, ...: UDP is best effort
-                self.stats.send_errors += 1
+                self._stats.send_errors += 1
 
     def pump(self, handle: Handler, now_wall: float | None = None) -> int:
         """Send and handle the held datagrams of the fault model that are due; returns the frames handled."""
@@ -192,7 +249,7 @@ class Link:
         frames = 0
         for data, addr in self.faults.incoming.due(t):
             frames += self._deliver(data, addr, handle, now)
-        self.stats.frames_in += frames
+        self._stats.frames_in += frames
         if self.fast is not None:
             self.fast.flush()
         return frames
@@ -209,13 +266,13 @@ class Link:
                 break
             except OSError:  # ICMP port unreachable reported on this socket: ignore
                 continue
-            self.stats.datagrams_in += 1
+            self._stats.datagrams_in += 1
             if self.faults is None:
                 frames += self._deliver(data, addr, handle, now)
                 continue
             for held, src in self.faults.incoming.push(data, self.clock(), addr):
                 frames += self._deliver(held, src, handle, now)
-        self.stats.frames_in += frames
+        self._stats.frames_in += frames
         return frames
 
     def _deliver(self, data: bytes, addr: Address, handle: Handler, now: float) -> int:
@@ -238,14 +295,14 @@ class Link:
         try:
             msgs = mav.parse_buffer(data) or []
         except Exception:  # noqa: BLE001 - hostile bytes must never take the vehicle down
-            self.stats.bad_frames += 1
+            self._stats.bad_frames += 1
             return 0
         frames = 0
         for msg in msgs:
             if isinstance(msg, mavlink.MAVLink_bad_data) or isinstance(msg, mavlink.MAVLink_unknown):
-                self.stats.bad_frames += 1
+                self._stats.bad_frames += 1
                 if getattr(msg, "reason", "") == "Invalid signature":
-                    self.stats.bad_signature += 1
+                    self._stats.bad_signature += 1
                 continue
             frames += 1
             if self.tlog is not None:
@@ -253,7 +310,7 @@ class Link:
             try:
                 handle(msg)
             except Exception:  # noqa: BLE001 - a handler bug on one message never stops the vehicle
-                self.stats.bad_frames += 1
+                self._stats.bad_frames += 1
         if frames:
             self._add_remote(addr, now)
         return frames
@@ -267,12 +324,14 @@ class Link:
             oldest = min(remotes, key=remotes.__getitem__)
             del remotes[oldest]
         remotes[addr] = now
+        self._peer_changed()
 
     def expire_remotes(self, now_wall: float) -> None:
         if self.remotes:
             for addr, seen in list(self.remotes.items()):
                 if now_wall - seen > REMOTE_TTL:
                     del self.remotes[addr]
+                    self._peer_changed()
 
     def close(self) -> None:
         self.flush()

@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 
 from flycam_sitl.adapters.mavlink.batch_encode import BatchEncodeError, Signing, encode_array
 from flycam_sitl.adapters.mavlink.link import Link
+from flycam_sitl.adapters.mavlink.link_out import OutStage
 from flycam_sitl.adapters.mavlink.stream_phases import ALIGN_ROWS
 from flycam_sitl.adapters.mavlink.telemetry import BUILDERS, NAMES, PRESENT, Snapshot, sys_status_row
 from flycam_sitl.adapters.mavlink.telemetry_arrays import BATCHED, VEHICLE_FIELDS, rows
@@ -56,7 +57,7 @@ class _Frame:
     """The kept rows of one frame: per row its link group, rank in the group, seq and signing timestamp; per group
     its link, signing key and counters before the frame."""
 
-    def __init__(self, key: I64, flat: list[Link], signed: bool) -> None:
+    def __init__(self, key: I64, flat: list[Link], signed: bool, stage: OutStage, rowkey: I64) -> None:
         n = len(key)
         new = np.ones(n, bool)
         new[1:] = key[1:] != key[:-1]
@@ -64,7 +65,11 @@ class _Frame:
         self.group = np.cumsum(new) - 1
         self.rank = np.arange(n) - self.starts[self.group]
         self.links = links = [flat[j] for j in key[self.starts].tolist()]
-        self.seq0 = np.fromiter((lk.mav.seq for lk in links), np.int64, len(links))
+        self.rows = rowkey[key[self.starts]]  # each group's row in the fleet's OutStage (-1: signed, not staged)
+        if signed:
+            self.seq0 = np.fromiter((lk.mav.seq for lk in links), np.int64, len(links))
+        else:  # every unsigned link keeps its seq in the stage
+            self.seq0 = stage.seq[self.rows]
         self.seq = (self.seq0[self.group] + self.rank) & 0xFF
         self.stamp0 = np.zeros(len(links), np.uint64)
         self.keys: list[bytes | None] = [None] * len(links)
@@ -86,6 +91,8 @@ class StreamQueue:
         self._width = 1
         self._signed = False
         self._ids = np.zeros((0, 2), np.int64)  # sysid, compid per key (fixed when the link is made)
+        self._stage: OutStage = fleet._flush.stage  # the links' staged outgoing arrays (flush.py, link_out.py)
+        self._rowkey = np.zeros(0, np.int64)  # stage row per key
         self.boot = np.array([v.boot_time for v in fleet.vehicles], np.float64)  # kept by the reboot hook
         for v in fleet.vehicles:
             v.on_reboot.append(self._rebooted)
@@ -115,6 +122,8 @@ class StreamQueue:
             self._flat = [v[li] if li < len(v) else v[0] for v in links for li in range(w)]
             self._ids = np.array([(lk.mav.srcSystem, lk.mav.srcComponent) for lk in self._flat], np.int64)
             self._signed = any(lk.mav.signing.sign_outgoing for lk in self._flat)
+            rows = self.fleet._flush.row
+            self._rowkey = np.array([rows.get(lk, -1) for lk in self._flat], np.int64)
         return self._flat
 
     def _queue_batched(self, snap: Snapshot, b: I64, li: I64, s: I64) -> None:
@@ -129,7 +138,7 @@ class StreamQueue:
         if not len(kept):
             return
         k, s, b = key[kept], s[kept], b[kept]
-        fr = _Frame(k, flat, self._signed)
+        fr = _Frame(k, flat, self._signed, self._stage, self._rowkey)
         n = len(k)
         start = np.zeros(n, np.int64)
         length = np.zeros(n, np.int64)
@@ -153,10 +162,14 @@ class StreamQueue:
             length[rest] = lens
             parts.append(np.frombuffer(b"".join(packed), np.uint8))
         out, offsets = _gather(np.concatenate(parts), start, length)
-        data, off = out.tobytes(), offsets.tolist()
-        bounds = [*fr.starts.tolist(), n]
-        for g, link in enumerate(fr.links):
-            link.queue_frames(data, off, bounds[g], bounds[g + 1])
+        first, last = fr.starts, np.append(fr.starts[1:], n)
+        staged = self._stage.fits(fr.rows, offsets[last] - offsets[first])
+        self._stage.queue_runs(fr.rows[staged], out, offsets, first[staged], last[staged])  # one compiled call
+        rest = np.flatnonzero(~staged)
+        if len(rest):  # a signed link, bytes of the link's own queued before, a run past the datagram limit
+            data, off = out.tobytes(), offsets.tolist()
+            for g, a, e in zip(rest.tolist(), first[rest].tolist(), last[rest].tolist(), strict=True):
+                fr.links[g].queue_frames(data, off, a, e)
 
     def _pack(self, snap: Snapshot, rest: I64, b: I64, s: I64, fr: _Frame) -> list[bytes]:
         """pymavlink frames of the rows ``rest``, each with its row's seq and signing timestamp (the links' own

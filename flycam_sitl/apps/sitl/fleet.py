@@ -133,7 +133,7 @@ class Fleet:
         every = max(1, round(TICK_PERIOD / self.frame_dt))
         self._tick_every = every
         self._tick_groups = [list(range(k, n, every)) for k in range(every)]
-        self._flush = FlushPlan(self.links)  # when each link's telemetry goes out (flush.py)
+        self._flush = FlushPlan(self.links, staged=True)  # when each link's telemetry goes out (flush.py)
         self.stream_queue = StreamQueue(self, config.telemetry_encoder)
 
     # ------------------------------------------------------------------ setup
@@ -277,9 +277,7 @@ class Fleet:
             self.stream_queue.queue(self.telemetry_snapshot(), bs, ls, ss)
         for link, handler in self._pumps:  # datagrams the link fault models held back, now due
             link.pump(handler)
-        for link in self._flush.due(self.frame):  # telemetry every 2 (API) / 5 (GCS) frames, staggered (flush.py)
-            if link.has_pending():
-                link.flush()
+        self._flush.flush(self.frame)  # telemetry every 2 (API) / 5 (GCS) frames, staggered (flush.py)
         if self.truth is not None:
             self.truth.write(self.t, a.state.data, self.crashes.count)
         for fn, every in self._observers:
