@@ -144,3 +144,28 @@ def test_libc_send_and_drain_count_frames() -> None:
     finally:
         rx.close()
         tx.close()
+
+
+def test_recv_many_reads_each_socket_in_order_with_its_source() -> None:
+    from flycam_sitl.adapters.mavlink.batch_udp import address, recv_many
+
+    a, b, tx = _rx(), _rx(), _rx()
+    try:
+        for k in range(5):
+            tx.sendto(bytes([k]) * (k + 1), a.getsockname())
+        tx.sendto(b"b0", b.getsockname())
+        buf = np.empty(1 << 18, np.uint8)
+        idx, start, length, src = recv_many(np.array([a.fileno(), b.fileno()], np.int32), buf, 3)
+        assert idx.tolist() == [0, 0, 0, 1]  # at most 3 per socket and call: the rest waits for the next
+        got = [buf[s : s + n].tobytes() for s, n in zip(start.tolist(), length.tolist(), strict=True)]
+        assert got == [b"\x00", b"\x01\x01", b"\x02\x02\x02", b"b0"]
+        assert {address(s) for s in src} == {tx.getsockname()}
+        idx, start, length, _ = recv_many(np.array([a.fileno(), b.fileno()], np.int32), buf, 3)
+        assert idx.tolist() == [0, 0] and length.tolist() == [4, 5]
+        small = np.empty(1000, np.uint8)  # less room than one maximal datagram: reads nothing, loses nothing
+        tx.sendto(b"x", a.getsockname())
+        assert len(recv_many(np.array([a.fileno()], np.int32), small, 3)[0]) == 0
+        assert a.recv(10) == b"x"
+    finally:
+        for s in (a, b, tx):
+            s.close()

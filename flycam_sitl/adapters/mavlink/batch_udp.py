@@ -9,6 +9,10 @@ same non-blocking file descriptors the ``socket`` objects own (nothing is re-ope
 - :func:`send_each`: datagram i = ``data[offsets[i]:offsets[i + 1]]`` to the IPv4 address ``addrs[i]`` (a 16-byte
   ``sockaddr_in``, :func:`sockaddr`) from ``fds[i]``; returns per datagram the bytes sent or -1 (an error: the
   caller counts it, as ``Link._sendto`` counts an ``OSError``).
+- :func:`recv_many`: reads up to ``per_fd`` waiting datagrams of each fd (until ``EAGAIN`` or an error, e.g. an
+  ICMP error reported on the socket: what is left waits for the next readiness event) into one buffer; per datagram
+  its fd's index, offset, length and source (IPv4 address and port), so that the caller hands each one on as a
+  ``recvfrom`` would have returned it.
 - :func:`drain_count`: reads every datagram waiting on each fd (until ``EAGAIN``) and counts the MAVLink frames of
   our fleet's datagrams (whole frames back to back), discarding the bytes: the benchmark client's non-sampled peers.
 
@@ -25,7 +29,17 @@ import numpy as np
 from numba import types
 from numpy.typing import NDArray
 
-__all__ = ["SOCKADDR_LEN", "drain_count", "recvfrom", "scratch_buffer", "send_each", "sendto", "sockaddr"]
+__all__ = [
+    "SOCKADDR_LEN",
+    "address",
+    "drain_count",
+    "recv_many",
+    "recvfrom",
+    "scratch_buffer",
+    "send_each",
+    "sendto",
+    "sockaddr",
+]
 
 SOCKADDR_LEN = 16  # sizeof(struct sockaddr_in)
 _MAX_DATAGRAM = 65536
@@ -89,6 +103,36 @@ def drain_count(fds: NDArray[np.int32], scratch: NDArray[np.uint8]) -> tuple[int
             datagrams += 1
             frames += _frames_in(scratch, r)
     return datagrams, frames
+
+
+@numba.njit(cache=True, nogil=True)
+def recv_many(fds: NDArray[np.int32], buf: NDArray[np.uint8], per_fd: int
+              ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], NDArray[np.uint8]]:  # fmt: skip
+    """Datagrams of ``fds`` into ``buf`` (stops when less than one maximal datagram of room is left): per datagram
+    (index into ``fds``, offset, length) and its 16-byte source ``sockaddr_in``."""
+    cap = len(fds) * per_fd
+    meta = np.empty((cap, 3), np.int64)
+    src = np.empty((cap, SOCKADDR_LEN), np.uint8)
+    alen = np.empty(1, np.uint32)
+    base = buf.ctypes.data
+    used, k = 0, 0
+    for i in range(len(fds)):
+        for _ in range(per_fd):
+            if len(buf) - used < _MAX_DATAGRAM:
+                return meta[:k, 0].copy(), meta[:k, 1].copy(), meta[:k, 2].copy(), src[:k].copy()
+            alen[0] = SOCKADDR_LEN
+            r = recvfrom(fds[i], base + used, _MAX_DATAGRAM, 0, src[k].ctypes.data, alen.ctypes.data)
+            if r < 0:
+                break
+            meta[k, 0], meta[k, 1], meta[k, 2] = i, used, r
+            used += r
+            k += 1
+    return meta[:k, 0].copy(), meta[:k, 1].copy(), meta[:k, 2].copy(), src[:k].copy()
+
+
+def address(src: NDArray[np.uint8]) -> tuple[str, int]:
+    """The (host, port) of a ``sockaddr_in`` as ``socket.recvfrom`` gives it."""
+    return socket.inet_ntoa(src[4:8].tobytes()), int(src[2]) << 8 | int(src[3])
 
 
 def scratch_buffer() -> NDArray[np.uint8]:

@@ -15,6 +15,11 @@ unsigned frames of the hot kinds (adapters/mavlink/batch_decode.py: setpoints, a
 handed to the sink, which decodes and applies the frames of many datagrams at once; every other datagram first
 makes the sink apply what it holds and then goes through pymavlink as before (bad frames counted, signatures
 checked). Counters, tlog and remotes are kept the same either way.
+
+An unsigned link can be attached to an ``OutStage`` (adapters/mavlink/link_out.py, the SITL fleet's): its sequence
+number, the start of the datagram being filled, its out-counters, its muted flag and its one peer then live in the
+stage's arrays, so that a fleet stages many links' telemetry and sends their due datagrams in compiled loops; what the
+link queues itself goes behind the staged bytes, and :meth:`Link.flush` sends both as one datagram, as before.
 """
 
 from __future__ import annotations
@@ -105,7 +110,7 @@ class Link:
         self._row = -1
         self._faults = faults
         self.clock = clock
-        self.muted = False  # an injected MAVLink-signal failure: the vehicle sends nothing
+        self._muted = False  # an injected MAVLink-signal failure: the vehicle sends nothing
         self.fast: FastSink | None = None  # the batched inbound path (unsigned links only)
 
     @property
@@ -117,6 +122,17 @@ class Link:
         self._faults = faults
         if self._stage is not None:
             self._stage.plain[self._row] = faults is None and self.tlog is None
+
+    @property
+    def muted(self) -> bool:
+        """An injected MAVLink-signal failure: the link sends nothing (queued frames are dropped)."""
+        return self._muted
+
+    @muted.setter
+    def muted(self, on: bool) -> None:
+        self._muted = on
+        if self._stage is not None:
+            self._stage.muted[self._row] = on
 
     @property
     def stats(self) -> LinkStats:
@@ -137,6 +153,7 @@ class Link:
         self.flush()
         self._stage, self._row = stage, stage.add(self.mav, self.sock)
         self.faults = self._faults
+        self.muted = self._muted
         self._peer_changed()
         return self._row
 
@@ -159,7 +176,7 @@ class Link:
     # ---------------------------------------------------------------- sending
     def queue(self, msg: mavlink.MAVLink_message) -> None:
         """Pack ``msg`` (sequence number, signature) and queue it for the next flush (dropped while ``muted``)."""
-        if self.muted:
+        if self._muted:
             return
         mav = self.mav
         buf = msg.pack(mav)  # signed: advances mav.signing.timestamp
@@ -169,7 +186,7 @@ class Link:
     def queue_frame(self, buf: bytes) -> None:
         """Queue a frame packed elsewhere (adapters/mavlink/batch_encode.py) with this link's current sequence number
         and, signed, signing timestamp; advances both as :meth:`queue` does (dropped while ``muted``)."""
-        if self.muted:
+        if self._muted:
             return
         mav = self.mav
         mav.seq = (mav.seq + 1) & 0xFF
@@ -182,7 +199,7 @@ class Link:
         ``data[offsets[i]:offsets[i + 1]]``, numbered from this link's current seq and signing timestamp): the same
         as :meth:`queue_frame` for each in turn, datagram boundaries included, in one call when they fit the
         datagram being filled."""
-        if self.muted:
+        if self._muted:
             return
         n = last - first
         mav = self.mav
@@ -266,13 +283,26 @@ class Link:
                 break
             except OSError:  # ICMP port unreachable reported on this socket: ignore
                 continue
-            self._stats.datagrams_in += 1
-            if self.faults is None:
-                frames += self._deliver(data, addr, handle, now)
-                continue
-            for held, src in self.faults.incoming.push(data, self.clock(), addr):
-                frames += self._deliver(held, src, handle, now)
+            frames += self._datagram(data, addr, handle, now)
         self._stats.frames_in += frames
+        return frames
+
+    def received(self, datagrams: Sequence[tuple[bytes, Address]], handle: Handler, now_wall: float) -> int:
+        """Handle datagrams read from this link's socket elsewhere (batch_udp.recv_many), in their order, as
+        :meth:`receive` handles what it reads; returns the frames handled."""
+        frames = 0
+        for data, addr in datagrams:
+            frames += self._datagram(data, addr, handle, now_wall)
+        self._stats.frames_in += frames
+        return frames
+
+    def _datagram(self, data: bytes, addr: Address, handle: Handler, now: float) -> int:
+        self._stats.datagrams_in += 1
+        if self.faults is None:
+            return self._deliver(data, addr, handle, now)
+        frames = 0
+        for held, src in self.faults.incoming.push(data, self.clock(), addr):
+            frames += self._deliver(held, src, handle, now)
         return frames
 
     def _deliver(self, data: bytes, addr: Address, handle: Handler, now: float) -> int:

@@ -8,6 +8,7 @@ row per link; unsigned links only: a signed frame's timestamp lives in pymavlink
 - ``buf[row, :size[row]]``: the start of the datagram being filled, bytes queued by :meth:`OutStage.queue_runs` in
   one compiled call for many links; whatever the link queues itself afterwards (``Link.queue``, a run that does
   not fit) goes to its own list behind these bytes (``py[row]`` set), so the order is the order of queueing;
+- ``muted``: ``Link.muted`` mirrored (the stream queue drops such a link's rows without a Python call per link);
 - ``frames_out``, ``datagrams_out``, ``send_errors``: counters folded into ``link.stats`` when it is read;
 - ``fd``, ``addr``: the socket and the one peer to send to (``single``: the link has at most one remote, else it
   sends to each of its remotes as before); ``plain``: no fault model and no tlog (those see every datagram in
@@ -99,6 +100,7 @@ class OutStage:
         self.datagrams_out = np.zeros(n, np.int64)
         self.send_errors = np.zeros(n, np.int64)
         self.py = np.zeros(n, bool)  # the link queued bytes of its own behind the staged ones
+        self.muted = np.zeros(n, bool)  # Link.muted
         self.plain = np.zeros(n, bool)
         self.single = np.zeros(n, bool)
         self.fd = np.full(n, -1, np.int32)

@@ -93,6 +93,7 @@ class StreamQueue:
         self._ids = np.zeros((0, 2), np.int64)  # sysid, compid per key (fixed when the link is made)
         self._stage: OutStage = fleet._flush.stage  # the links' staged outgoing arrays (flush.py, link_out.py)
         self._rowkey = np.zeros(0, np.int64)  # stage row per key
+        self._vehicles = 0  # vehicles whose links _flat holds
         self.boot = np.array([v.boot_time for v in fleet.vehicles], np.float64)  # kept by the reboot hook
         for v in fleet.vehicles:
             v.on_reboot.append(self._rebooted)
@@ -117,20 +118,24 @@ class StreamQueue:
 
     def _links(self) -> list[Link]:
         links = self.fleet.links
-        if links and len(self._flat) != sum(len(v) for v in links):
+        if links and self._vehicles != len(links):  # a vehicle's links are fixed when it is made
             self._width = w = max(len(v) for v in links)
             self._flat = [v[li] if li < len(v) else v[0] for v in links for li in range(w)]
             self._ids = np.array([(lk.mav.srcSystem, lk.mav.srcComponent) for lk in self._flat], np.int64)
             self._signed = any(lk.mav.signing.sign_outgoing for lk in self._flat)
             rows = self.fleet._flush.row
             self._rowkey = np.array([rows.get(lk, -1) for lk in self._flat], np.int64)
+            self._vehicles = len(links)
         return self._flat
 
     def _queue_batched(self, snap: Snapshot, b: I64, li: I64, s: I64) -> None:
         flat = self._links()
         key = b * self._width + li
         # rows a muted link or a rebooting vehicle drops (Link.queue drops them without advancing seq)
-        keep = ~np.fromiter((lk.muted for lk in flat), bool, len(flat))[key]
+        if self._signed:
+            keep = ~np.fromiter((lk.muted for lk in flat), bool, len(flat))[key]
+        else:  # every unsigned link is staged: Link.muted mirrored in the stage
+            keep = ~self._stage.muted[self._rowkey[key]]
         quiet = self.fleet.rebooting
         if quiet:
             keep &= ~np.isin(b, list(quiet))

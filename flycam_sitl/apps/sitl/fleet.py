@@ -43,6 +43,7 @@ from flycam_sitl.apps.sitl.flush import FlushPlan
 from flycam_sitl.apps.sitl.inbound import Inbound
 from flycam_sitl.apps.sitl.isolation import Isolation
 from flycam_sitl.apps.sitl.personality import PERSONALITIES, Personality
+from flycam_sitl.apps.sitl.poll import Poller
 from flycam_sitl.apps.sitl.truth import TruthWriter
 from flycam_sitl.apps.sitl.vehicle import Vehicle
 from flycam_sitl.apps.sitl.world import World, world_params
@@ -106,6 +107,7 @@ class Fleet:
         self.links: list[list[Link]] = []
         self.tlogs: list[TlogWriter] = []
         self.selector = selectors.DefaultSelector()
+        self._poller = Poller(self.selector)
         self.truth: TruthWriter | None = None
         signing = SigningConfig(config.signing_key) if config.signing_key else None
         world = world_params(config.world) + sim_battery_params(config)
@@ -285,13 +287,7 @@ class Fleet:
                 fn(self.t, self)
 
     def _poll(self, timeout: float) -> None:
-        events = self.selector.select(timeout)
-        now = time.monotonic()
-        for key, _ in events:
-            link, handler = key.data
-            link.receive(handler, now)
-            if link.has_pending():
-                link.flush()
+        self._poller.poll(timeout)  # ready sockets read in one compiled loop, then handled per link (poll.py)
 
     def run(self) -> None:
         """Run until :meth:`stop` (or SIGINT/SIGTERM in the CLI)."""

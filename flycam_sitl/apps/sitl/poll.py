@@ -1,0 +1,55 @@
+"""The fleet's receive side: one selector over every socket, the ready sockets read by one compiled loop.
+
+``Fleet._poll`` waits on the selector; the sockets it reports ready are read by ``batch_udp.recv_many`` (libc
+``recvfrom`` in numba, up to ``MAX_DATAGRAMS_PER_POLL`` per socket and event, as ``Link.receive`` reads them), then
+each link handles its datagrams in the order they came (``Link.received``: the fault model, the batched inbound
+path or pymavlink, exactly as after a ``recvfrom``) and is flushed if that queued an answer. What a socket holds
+beyond the datagrams read stays for the next poll (the selector is level-triggered).
+"""
+
+from __future__ import annotations
+
+import selectors
+import time
+
+import numpy as np
+
+from flycam_sitl.adapters.mavlink.batch_udp import address, recv_many
+from flycam_sitl.adapters.mavlink.link import MAX_DATAGRAMS_PER_POLL, Address
+
+BUFFER = 1 << 20  # bytes read per poll at most (then the next poll goes on)
+MAX_ADDRESSES = 4096  # cached source addresses (bytes of a sockaddr -> (host, port))
+
+
+class Poller:
+    """Reads the ready sockets of ``selector`` (registered with ``(link, handler)`` as data)."""
+
+    def __init__(self, selector: selectors.BaseSelector) -> None:
+        self.selector = selector
+        self.buf = np.empty(BUFFER, np.uint8)
+        self._addresses: dict[bytes, Address] = {}
+
+    def poll(self, timeout: float) -> None:
+        events = self.selector.select(timeout)
+        if not events:
+            return
+        now = time.monotonic()
+        fds = np.fromiter((key.fd for key, _ in events), np.int32, len(events))
+        idx, start, length, src = recv_many(fds, self.buf, MAX_DATAGRAMS_PER_POLL)
+        raw = self.buf[: int(start[-1] + length[-1])].tobytes() if len(idx) else b""
+        per: list[list[tuple[bytes, Address]]] = [[] for _ in events]
+        addresses = self._addresses
+        if len(addresses) > MAX_ADDRESSES:
+            addresses.clear()
+        for i, a, n, s in zip(idx.tolist(), start.tolist(), length.tolist(), src, strict=True):
+            key = s.tobytes()
+            addr = addresses.get(key)
+            if addr is None:
+                addr = addresses[key] = address(s)
+            per[i].append((raw[a : a + n], addr))
+        for (key, _), datagrams in zip(events, per, strict=True):
+            link, handler = key.data
+            if datagrams:
+                link.received(datagrams, handler, now)
+            if link.has_pending():
+                link.flush()
