@@ -84,11 +84,19 @@ class Client:
             s.close()
 
 
-def _fleet(n: int, extra: dict[str, object]) -> Fleet:
-    plan = free_address_plan(n)
-    cfg = FleetConfig(vehicles=n, base_port=plan.base_port, gcs_port=plan.gcs_port, api_local_base=plan.api_local_base,
-                      gcs_local_base=plan.gcs_local_base, speed=math.inf, **extra)  # type: ignore[arg-type]  # fmt: skip
-    return Fleet(cfg)
+def _fleet(n: int, extra: dict[str, object], tries: int = 5) -> Fleet:
+    """A fleet on a free block of ports (another job may take a port between the check and the bind: try again)."""
+    for k in range(tries):
+        plan = free_address_plan(n)
+        cfg = FleetConfig(vehicles=n, base_port=plan.base_port, gcs_port=plan.gcs_port,
+                          api_local_base=plan.api_local_base, gcs_local_base=plan.gcs_local_base, speed=math.inf,
+                          **extra)  # type: ignore[arg-type]  # fmt: skip
+        try:
+            return Fleet(cfg)
+        except OSError:
+            if k == tries - 1:
+                raise
+    raise AssertionError("unreachable")
 
 
 def _chunk(fleet: Fleet, client: Client, frames: int) -> tuple[float, float]:
