@@ -10,7 +10,12 @@ came back. The fleet's CPU (``time.thread_time`` around its two calls) and the c
 and as % of a core per vehicle at real time (frame = 10 ms of sim time), best of ``--chunks`` chunks of
 ``--frames`` frames after a warm-up; plus the calibration of benchmarks/calibration.py before and after.
 
-    python benchmarks/frame_cost.py [--sizes 1,300,700,1000] [--frames 100] [--chunks 5]
+With ``--trees A,B`` each size runs in one process per source tree (``PYTHONPATH`` = the tree), their chunks
+alternated, the order flipped every round: both trees meet the same machine, which a shared machine's load changes
+from minute to minute; it prints per tree the median fleet and client CPU per frame and the median of the per-round
+ratios to the first tree.
+
+    python benchmarks/frame_cost.py [--sizes 1,300,700,1000] [--frames 100] [--chunks 5] [--trees BEFORE,AFTER]
 """
 
 from __future__ import annotations
@@ -18,8 +23,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import socket
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 from calibration import Basis, Calibration, normalised
@@ -116,15 +125,20 @@ def _chunk(fleet: Fleet, client: Client, frames: int) -> tuple[float, float]:
     return cf, cc
 
 
-def measure(n: int, frames: int, chunks: int, warm: int) -> dict[str, object]:
+def _ready(n: int, warm: int) -> tuple[Fleet, Client]:
     fleet = _fleet(n, {})
     client = Client(fleet)
+    _chunk(fleet, client, 120)  # preflight checks pass after 1 s of sim time; peers learned
+    for v in fleet.vehicles:
+        v.armed = True
+        v.mode = FlightMode.OFFBOARD
+    _chunk(fleet, client, warm)
+    return fleet, client
+
+
+def measure(n: int, frames: int, chunks: int, warm: int) -> dict[str, object]:
+    fleet, client = _ready(n, warm)
     try:
-        _chunk(fleet, client, 120)  # preflight checks pass after 1 s of sim time; peers learned
-        for v in fleet.vehicles:
-            v.armed = True
-            v.mode = FlightMode.OFFBOARD
-        _chunk(fleet, client, warm)
         best_f = best_c = math.inf
         for _ in range(chunks):
             cf, cc = _chunk(fleet, client, frames)
@@ -139,15 +153,80 @@ def measure(n: int, frames: int, chunks: int, warm: int) -> dict[str, object]:
         fleet.close()
 
 
+def serve(n: int, frames: int, warm: int) -> None:
+    """``--serve``: one fleet, a chunk per "chunk" line on stdin, its fleet and client us per frame on stdout."""
+    fleet, client = _ready(n, warm)
+    try:
+        print("ready", flush=True)
+        for line in sys.stdin:
+            if line.strip() != "chunk":
+                break
+            cf, cc = _chunk(fleet, client, frames)
+            print(json.dumps([cf / frames * 1e6, cc / frames * 1e6]), flush=True)
+    finally:
+        client.close()
+        fleet.close()
+
+
+def paired(trees: list[str], n: int, frames: int, chunks: int, warm: int) -> dict[str, object]:
+    """The same size in one ``--serve`` process per tree, their chunks alternated (the order flipped every round),
+    so that both trees meet the same machine; per tree the median fleet and client us per frame, and the median of
+    the per-round ratios tree / first tree."""
+    procs = []
+    for tree in trees:
+        cmd = [sys.executable, str(Path(tree) / "benchmarks" / "frame_cost.py"), "--serve", str(n), "--frames",
+               str(frames), "--warm", str(warm)]  # fmt: skip
+        env = {**os.environ, "PYTHONPATH": tree}
+        procs.append(subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env))
+    try:
+        for p in procs:
+            assert p.stdout is not None and p.stdout.readline().strip() == "ready", "a --serve process failed"
+        got: list[list[list[float]]] = [[] for _ in trees]
+        for c in range(chunks):
+            order = range(len(trees)) if c % 2 == 0 else reversed(range(len(trees)))
+            for k in order:
+                p = procs[k]
+                assert p.stdin is not None and p.stdout is not None
+                p.stdin.write("chunk\n")
+                p.stdin.flush()
+                got[k].append(json.loads(p.stdout.readline()))
+    finally:
+        for p in procs:
+            if p.stdin is not None:
+                p.stdin.close()
+            p.wait(60)
+    fleet = [np.array([g[0] for g in runs]) for runs in got]
+    client = [np.array([g[1] for g in runs]) for runs in got]
+    return {"vehicles": n, "trees": trees, "chunks": chunks,
+            "fleet_us_per_frame_median": [round(float(np.median(f)), 1) for f in fleet],
+            "fleet_pct_core_per_vehicle_median": [round(float(np.median(f)) / 1e4 / 1e-2 / n, 4) for f in fleet],
+            "client_us_per_frame_median": [round(float(np.median(c)), 1) for c in client],
+            "fleet_ratio_to_first": [round(float(np.median(f / fleet[0])), 3) for f in fleet],
+            "loadavg_1min": round(os.getloadavg()[0], 2)}  # fmt: skip
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sizes", default="1,300,700,1000")
     ap.add_argument("--frames", type=int, default=100)
     ap.add_argument("--chunks", type=int, default=5)
     ap.add_argument("--warm", type=int, default=100)
+    ap.add_argument("--serve", type=int, default=0, help=argparse.SUPPRESS)
+    ap.add_argument("--trees", default="", help="comma list of source trees: each size run in one process per "
+                    "tree, their chunks alternated (before/after comparisons on a busy machine)")  # fmt: skip
     args = ap.parse_args()
+    if args.serve:
+        serve(args.serve, args.frames, args.warm)
+        return
     cal = Calibration.measure()
-    rows = [measure(int(s), args.frames, args.chunks, args.warm) for s in args.sizes.split(",")]
+    sizes = [int(s) for s in args.sizes.split(",")]
+    if args.trees:
+        trees = [str(Path(t).resolve()) for t in args.trees.split(",")]
+        for n in sizes:
+            print(json.dumps(paired(trees, n, args.frames, args.chunks, args.warm)), flush=True)
+        print(cal.again().line())
+        return
+    rows = [measure(n, args.frames, args.chunks, args.warm) for n in sizes]
     for r in rows:
         print(json.dumps(r), flush=True)
     cal = cal.again()
