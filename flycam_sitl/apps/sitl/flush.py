@@ -24,6 +24,7 @@ from flycam_sitl.adapters.mavlink.link_out import OutStage
 
 API_EVERY = 2
 GCS_EVERY = 5
+FEW = 8  # due staged links below which each is flushed by Link.flush
 
 
 class FlushPlan:
@@ -52,7 +53,13 @@ class FlushPlan:
     def flush(self, frame: int) -> None:
         """Send what the links due in ``frame`` hold (staged telemetry in one compiled loop, the rest per link)."""
         k = frame % self.period
-        self.stage.flush_rows(self.rows[k], self._flush_row)
+        if len(self.rows[k]) >= FEW:
+            self.stage.flush_rows(self.rows[k], self._flush_row)
+        else:  # a small fleet: the compiled call's fixed cost is more than a few Link.flush
+            for link in self.groups[k]:
+                if link.has_pending():
+                    link.flush()
+            return
         for link in self.unstaged[k]:
             if link.has_pending():
                 link.flush()

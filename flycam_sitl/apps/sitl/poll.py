@@ -3,7 +3,8 @@
 ``Fleet._poll`` waits on the selector; the sockets it reports ready are read by ``batch_udp.recv_many`` (libc
 ``recvfrom`` in numba, up to ``MAX_DATAGRAMS_PER_POLL`` per socket and event, as ``Link.receive`` reads them), then
 each link handles its datagrams in the order they came (``Link.received``: the fault model, the batched inbound
-path or pymavlink, exactly as after a ``recvfrom``) and is flushed if that queued an answer. What a socket holds
+path or pymavlink, exactly as after a ``recvfrom``) and is flushed if that queued an answer; fewer than ``FEW``
+ready sockets are read by ``Link.receive`` as before (small fleets). What a socket holds
 beyond the datagrams read stays for the next poll (the selector is level-triggered).
 """
 
@@ -18,6 +19,7 @@ from flycam_sitl.adapters.mavlink.batch_udp import address, recv_many
 from flycam_sitl.adapters.mavlink.link import MAX_DATAGRAMS_PER_POLL, Address
 
 BUFFER = 1 << 20  # bytes read per poll at most (then the next poll goes on)
+FEW = 8  # ready sockets below which each is read by Link.receive (the compiled call's fixed cost is ~10-20 us)
 MAX_ADDRESSES = 4096  # cached source addresses (bytes of a sockaddr -> (host, port))
 
 
@@ -34,6 +36,13 @@ class Poller:
         if not events:
             return
         now = time.monotonic()
+        if len(events) < FEW:
+            for key, _ in events:
+                link, handler = key.data
+                link.receive(handler, now)
+                if link.has_pending():
+                    link.flush()
+            return
         fds = np.fromiter((key.fd for key, _ in events), np.int32, len(events))
         idx, start, length, src = recv_many(fds, self.buf, MAX_DATAGRAMS_PER_POLL)
         raw = self.buf[: int(start[-1] + length[-1])].tobytes() if len(idx) else b""
