@@ -125,9 +125,16 @@ def _chunk(fleet: Fleet, client: Client, frames: int) -> tuple[float, float]:
     return cf, cc
 
 
-def _ready(n: int, warm: int) -> tuple[Fleet, Client]:
-    fleet = _fleet(n, {})
-    client = Client(fleet)
+def _ready(n: int, warm: int, tries: int = 5) -> tuple[Fleet, Client]:
+    for k in range(tries):  # another job may take one of the client's ports too
+        fleet = _fleet(n, {})
+        try:
+            client = Client(fleet)
+            break
+        except OSError:
+            fleet.close()
+            if k == tries - 1:
+                raise
     _chunk(fleet, client, 120)  # preflight checks pass after 1 s of sim time; peers learned
     for v in fleet.vehicles:
         v.armed = True
@@ -178,9 +185,9 @@ def paired(trees: list[str], n: int, frames: int, chunks: int, warm: int) -> dic
                str(frames), "--warm", str(warm)]  # fmt: skip
         env = {**os.environ, "PYTHONPATH": tree}
         procs.append(subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env))
+        out = procs[-1].stdout
+        assert out is not None and out.readline().strip() == "ready", "a --serve process failed"  # then the next
     try:
-        for p in procs:
-            assert p.stdout is not None and p.stdout.readline().strip() == "ready", "a --serve process failed"
         got: list[list[list[float]]] = [[] for _ in trees]
         for c in range(chunks):
             order = range(len(trees)) if c % 2 == 0 else reversed(range(len(trees)))
