@@ -57,7 +57,7 @@ class _Frame:
     """The kept rows of one frame: per row its link group, rank in the group, seq and signing timestamp; per group
     its link, signing key and counters before the frame."""
 
-    def __init__(self, key: I64, flat: list[Link], signed: bool, stage: OutStage, rowkey: I64) -> None:
+    def __init__(self, key: I64, flat: list[Link], signed: bool, stage: OutStage | None, rowkey: I64) -> None:
         n = len(key)
         new = np.ones(n, bool)
         new[1:] = key[1:] != key[:-1]
@@ -66,9 +66,9 @@ class _Frame:
         self.rank = np.arange(n) - self.starts[self.group]
         self.links = links = [flat[j] for j in key[self.starts].tolist()]
         self.rows = rowkey[key[self.starts]]  # each group's row in the fleet's OutStage (-1: signed, not staged)
-        if signed:
+        if stage is None:
             self.seq0 = np.fromiter((lk.mav.seq for lk in links), np.int64, len(links))
-        else:  # every unsigned link keeps its seq in the stage
+        else:  # every link keeps its seq in the stage
             self.seq0 = stage.seq[self.rows]
         self.seq = (self.seq0[self.group] + self.rank) & 0xFF
         self.stamp0 = np.zeros(len(links), np.uint64)
@@ -94,6 +94,7 @@ class StreamQueue:
         self._stage: OutStage = fleet._flush.stage  # the links' staged outgoing arrays (flush.py, link_out.py)
         self._rowkey = np.zeros(0, np.int64)  # stage row per key
         self._vehicles = 0  # vehicles whose links _flat holds
+        self._all_staged = False
         self.boot = np.array([v.boot_time for v in fleet.vehicles], np.float64)  # kept by the reboot hook
         for v in fleet.vehicles:
             v.on_reboot.append(self._rebooted)
@@ -126,16 +127,18 @@ class StreamQueue:
             rows = self.fleet._flush.row
             self._rowkey = np.array([rows.get(lk, -1) for lk in self._flat], np.int64)
             self._vehicles = len(links)
+            self._all_staged = bool(np.all(self._rowkey >= 0))  # unsigned links: always (Fleet's FlushPlan)
         return self._flat
 
     def _queue_batched(self, snap: Snapshot, b: I64, li: I64, s: I64) -> None:
         flat = self._links()
         key = b * self._width + li
         # rows a muted link or a rebooting vehicle drops (Link.queue drops them without advancing seq)
-        if self._signed:
+        stage = self._stage if self._all_staged else None
+        if stage is None:
             keep = ~np.fromiter((lk.muted for lk in flat), bool, len(flat))[key]
-        else:  # every unsigned link is staged: Link.muted mirrored in the stage
-            keep = ~self._stage.muted[self._rowkey[key]]
+        else:  # Link.muted mirrored in the stage
+            keep = ~stage.muted[self._rowkey[key]]
         quiet = self.fleet.rebooting
         if quiet:
             keep &= ~np.isin(b, list(quiet))
@@ -143,7 +146,7 @@ class StreamQueue:
         if not len(kept):
             return
         k, s, b = key[kept], s[kept], b[kept]
-        fr = _Frame(k, flat, self._signed, self._stage, self._rowkey)
+        fr = _Frame(k, flat, self._signed, stage, self._rowkey)
         n = len(k)
         start = np.zeros(n, np.int64)
         length = np.zeros(n, np.int64)
