@@ -43,6 +43,7 @@ from flycam_sitl.apps.sitl.flush import FlushPlan
 from flycam_sitl.apps.sitl.inbound import Inbound
 from flycam_sitl.apps.sitl.isolation import Isolation
 from flycam_sitl.apps.sitl.personality import PERSONALITIES, Personality
+from flycam_sitl.apps.sitl.poll import Poller
 from flycam_sitl.apps.sitl.truth import TruthWriter
 from flycam_sitl.apps.sitl.vehicle import Vehicle
 from flycam_sitl.apps.sitl.world import World, world_params
@@ -106,6 +107,7 @@ class Fleet:
         self.links: list[list[Link]] = []
         self.tlogs: list[TlogWriter] = []
         self.selector = selectors.DefaultSelector()
+        self._poller = Poller(self.selector)
         self.truth: TruthWriter | None = None
         signing = SigningConfig(config.signing_key) if config.signing_key else None
         world = world_params(config.world) + sim_battery_params(config)
@@ -133,7 +135,7 @@ class Fleet:
         every = max(1, round(TICK_PERIOD / self.frame_dt))
         self._tick_every = every
         self._tick_groups = [list(range(k, n, every)) for k in range(every)]
-        self._flush = FlushPlan(self.links)  # when each link's telemetry goes out (flush.py)
+        self._flush = FlushPlan(self.links, staged=True)  # when each link's telemetry goes out (flush.py)
         self.stream_queue = StreamQueue(self, config.telemetry_encoder)
 
     # ------------------------------------------------------------------ setup
@@ -277,9 +279,7 @@ class Fleet:
             self.stream_queue.queue(self.telemetry_snapshot(), bs, ls, ss)
         for link, handler in self._pumps:  # datagrams the link fault models held back, now due
             link.pump(handler)
-        for link in self._flush.due(self.frame):  # telemetry every 2 (API) / 5 (GCS) frames, staggered (flush.py)
-            if link.has_pending():
-                link.flush()
+        self._flush.flush(self.frame)  # telemetry every 2 (API) / 5 (GCS) frames, staggered (flush.py)
         if self.truth is not None:
             self.truth.write(self.t, a.state.data, self.crashes.count)
         for fn, every in self._observers:
@@ -287,13 +287,7 @@ class Fleet:
                 fn(self.t, self)
 
     def _poll(self, timeout: float) -> None:
-        events = self.selector.select(timeout)
-        now = time.monotonic()
-        for key, _ in events:
-            link, handler = key.data
-            link.receive(handler, now)
-            if link.has_pending():
-                link.flush()
+        self._poller.poll(timeout)  # ready sockets read in one compiled loop, then handled per link (poll.py)
 
     def run(self) -> None:
         """Run until :meth:`stop` (or SIGINT/SIGTERM in the CLI)."""
