@@ -13,7 +13,7 @@ import pytest
 from flycam_sitl.adapters.mavlink import addressing as ad
 from flycam_sitl.adapters.mavlink.addressing import AddressPlan, vehicle_address
 from flycam_sitl.adapters.mavlink.heartbeat import UID_BASE, autopilot_version
-from flycam_sitl.adapters.ports import free_address_plan
+from flycam_sitl.adapters.ports import _search_high, ephemeral_low, free_address_plan, free_udp_block
 from flycam_sitl.apps.agent import hostspec as hs
 from flycam_sitl.apps.sitl import FleetConfig
 from flycam_sitl.apps.sitl.truth import TruthReader, TruthWriter
@@ -108,6 +108,20 @@ def test_free_address_plan_ports_are_free_and_valid() -> None:
         finally:
             for s in held:
                 s.close()
+
+
+def test_free_ports_stay_below_the_ephemeral_range_when_they_fit() -> None:
+    """A port of the kernel's ephemeral range found free can be taken by any process's unbound socket before the
+    fleet binds it (a test run saw "Address already in use"): fleets are placed below it when they fit there twice over,
+    else in the whole range."""
+    eph = ephemeral_low()
+    assert 1024 < eph <= 65535
+    for n in (1, 6, 260):
+        plan = free_address_plan(n)
+        assert max(port for port, _ in ad.ports_of(n, plan)) < eph, (n, plan)
+    assert free_udp_block(10) + 10 <= eph
+    # the whole range (the caller's hi) where a block does not fit twice below the ephemeral range
+    assert _search_high(100, 20000, 60000) == eph and _search_high(eph, 20000, 60000) == 60000
 
 
 def test_agent_templates_apply_the_rule() -> None:
