@@ -1,10 +1,15 @@
 """Shared fixtures. Every network test binds 127.0.0.1 only.
 
-Parallel runs (pytest-xdist, the README's command ``python3 -m pytest -q -n 4 --dist loadgroup``): every port is
-searched free at start (adapters/ports.py, ``free_tcp_port``), every file goes to ``tmp_path`` (one base directory
-per worker), so workers do not collide. Under xdist the ``slow`` tests are collected first, so the longest waits
-start first and the short tests fill the gaps at the end (longest-first scheduling); a serial run keeps the files'
-order. Tests that must not overlap each other carry ``@pytest.mark.xdist_group(...)`` (docs/testing.md).
+Parallel runs (pytest-xdist; the README's command ``python3 -m pytest -q -n 5 --dist loadgroup``, docs/testing.md):
+every port is searched free at start (adapters/ports.py, ``free_tcp_port``) and every file goes to ``tmp_path`` (one
+base directory per worker), so workers do not collide. Under xdist:
+
+- the ``slow`` tests are collected first: the longest waits start first and the short tests fill the gaps at the end;
+- the ``fullstack`` tests (a whole team of processes flying in real time, CPU-hungry and sensitive to a starved
+  real-time factor) go into ``STACK_LANES`` xdist groups, alternating in collection order: each group runs on one
+  worker, so at most ``STACK_LANES`` of them fly at the same time (``--dist loadgroup`` starts the groups first).
+
+A serial run (no ``-n``) keeps the files' order and ignores the groups.
 """
 
 from __future__ import annotations
@@ -14,6 +19,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+STACK_LANES = 2
 
 # the test kit's fixtures (sitl, gcs, zenoh_router, agent, target); a no-op where the pytest11 entry point is installed
 pytest_plugins = ["flycam_sitl.testing.plugin"]
@@ -25,9 +31,13 @@ def _parallel(config: pytest.Config) -> bool:
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Under xdist, ``slow`` tests first (stable: same order in every worker, as xdist requires)."""
-    if _parallel(config):
-        items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+    """Under xdist: ``slow`` first, ``fullstack`` into lanes (deterministic: every worker must collect the same)."""
+    if not _parallel(config):
+        return
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+    stacks = [item for item in items if item.get_closest_marker("fullstack") is not None]
+    for i, item in enumerate(stacks):
+        item.add_marker(pytest.mark.xdist_group(f"stack{i % STACK_LANES}"))
 
 
 @pytest.fixture(scope="session")

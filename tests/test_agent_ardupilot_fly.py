@@ -29,6 +29,7 @@ def _sent_by_agent(tlog: Path) -> list[mavutil.mavlink.MAVLink_message]:
     return out
 
 
+@pytest.mark.fullstack
 @pytest.mark.slow
 @pytest.mark.timeout(260)
 @pytest.mark.parametrize(("choice", "expected"), [

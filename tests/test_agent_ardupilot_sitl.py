@@ -152,6 +152,7 @@ def _kill_and_restart_ardupilot_agent(procs: dict[str, subprocess.Popen[bytes]],
     assert "CONNECT -> OFFBOARD" in log and "OFFBOARD -> READY" in log and "-> TAKEOFF" not in log
 
 
+@pytest.mark.fullstack
 @pytest.mark.slow
 @pytest.mark.timeout(300)
 def test_one_agent_code_flies_px4_and_ardupilot(tmp_path: Path) -> None:

@@ -44,6 +44,7 @@ def _saw(log: Path, agent: int, neighbours: list[int]) -> bool:
     return any(want in line and f"neighbours={neighbours} rejected=" in line for line in log.read_text().splitlines())
 
 
+@pytest.mark.fullstack
 @pytest.mark.slow
 @pytest.mark.timeout(120)
 def test_hosted_and_standalone_agents_see_each_other_and_host_kill(tmp_path: Path, sitl) -> None:

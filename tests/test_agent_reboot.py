@@ -38,6 +38,7 @@ def _slot_error(fleet: Any, watch: TargetWatch) -> float | None:
     return float(np.linalg.norm(snap.position[0] - g.g[0, 0]))
 
 
+@pytest.mark.fullstack
 @pytest.mark.timeout(400)
 def test_agent_flies_back_to_its_slot_after_its_vehicle_reboots(sitl: Any, gcs: Any, zenoh_router: Any,
                                                                 agent: Any, target: Any) -> None:  # fmt: skip
@@ -73,6 +74,7 @@ def test_agent_flies_back_to_its_slot_after_its_vehicle_reboots(sitl: Any, gcs: 
     assert log.count("READY -> FORMATION") == 2
 
 
+@pytest.mark.fullstack
 @pytest.mark.timeout(400)
 def test_after_its_sitl_is_killed_and_restarted_the_agent_rearms_or_with_on_reboot_hold_stays_down(
         sitl: Any, gcs: Any, zenoh_router: Any, agent: Any, tmp_path: Path) -> None:  # fmt: skip

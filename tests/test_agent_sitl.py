@@ -30,6 +30,7 @@ N = 3
 SPEED = 2.0
 
 
+@pytest.mark.fullstack
 @pytest.mark.slow
 @pytest.mark.timeout(150)
 def test_agents_fly_a_separate_sitl_and_survive_failures(tmp_path: Path) -> None:
@@ -117,6 +118,7 @@ def test_agents_fly_a_separate_sitl_and_survive_failures(tmp_path: Path) -> None
         stop_all(procs.values())
 
 
+@pytest.mark.fullstack
 @pytest.mark.slow
 @pytest.mark.timeout(150)
 def test_agent_named_timeouts_against_the_sitl(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:

@@ -111,6 +111,7 @@ def _arrays(out: Path, mission: str) -> dict[str, np.ndarray]:
     return {k: np.concatenate([c[k] for c in chunks]) for k in chunks[0]}
 
 
+@pytest.mark.slow
 def test_cli_campaign_writes_summary_figures_report_and_redraws(tmp_path: Path,
                                                                 capsys: pytest.CaptureFixture[str]) -> None:
     files = [_write(tmp_path, "fc6_straight", 3.0), _write(tmp_path, "fc8_sinusoid", 3.0)]

@@ -43,6 +43,7 @@ def _executed(dask_worker: Any) -> int:
     return int(dask_worker.state.executed_count)
 
 
+@pytest.mark.slow
 def test_two_worker_processes_give_the_local_summary(tmp_path: Path) -> None:
     missions = [_mission("fc6_straight", 1.0), _mission("fc8_sinusoid", 1.0)]
     tasks = len(plan(missions, RUNS, None, CHUNK_RUNS))

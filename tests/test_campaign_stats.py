@@ -179,6 +179,7 @@ def _without_wall_clock(summary: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+@pytest.mark.slow
 def test_the_same_campaign_gives_the_same_report(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     files = [str(_mission_file(tmp_path, n, 13.0)) for n in ("fc6_straight", "fc8_straight")]
     a, b = tmp_path / "a", tmp_path / "b"

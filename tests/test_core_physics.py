@@ -62,6 +62,7 @@ def _momentum_energy(st: VehicleState) -> tuple[np.ndarray, np.ndarray]:
     return h, e
 
 
+@pytest.mark.slow
 def test_torque_free_tumbling_conserves_momentum_and_energy() -> None:
     st = _tumbling(4)
     h0, e0 = _momentum_energy(st)

@@ -53,6 +53,7 @@ def _check_loopback_only(seen: dict[tuple[str, str], set[tuple[str, int]]]) -> N
     assert counts.get(("target", "udp"), 0) >= 1, counts
 
 
+@pytest.mark.fullstack
 @pytest.mark.slow
 @pytest.mark.timeout(240)
 def test_fly_fc6_straight(tmp_path: Path) -> None:
@@ -102,6 +103,7 @@ def test_fly_fc6_straight(tmp_path: Path) -> None:
     assert counts["SET_POSITION_TARGET_LOCAL_NED"] >= 0.95 * 25 * 20, counts
 
 
+@pytest.mark.fullstack
 @pytest.mark.slow
 @pytest.mark.timeout(360)
 def test_fly_sigterm_mid_run_stops_every_process_and_writes_the_outputs(tmp_path: Path) -> None:

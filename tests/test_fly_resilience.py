@@ -126,6 +126,7 @@ def kill_agent(out: Path, name: str = "agent_2") -> None:
     os.kill(pids[0], signal.SIGKILL)
 
 
+@pytest.mark.fullstack
 @pytest.mark.slow
 @pytest.mark.timeout(420)
 def test_fly_flies_on_when_an_agent_is_killed(tmp_path: Path) -> None:
@@ -160,6 +161,7 @@ def test_fly_flies_on_when_an_agent_is_killed(tmp_path: Path) -> None:
     assert pids_with(str(out)) == []
 
 
+@pytest.mark.fullstack
 @pytest.mark.slow
 @pytest.mark.timeout(420)
 def test_fly_restarts_a_killed_agent_which_re_reaches_its_slot(tmp_path: Path) -> None:
@@ -228,6 +230,7 @@ class Relay:
         self.b.close()
 
 
+@pytest.mark.fullstack
 @pytest.mark.slow
 @pytest.mark.timeout(400)
 def test_agent_rides_out_a_link_drop_a_target_restart_and_a_router_restart(tmp_path: Path) -> None:

@@ -19,6 +19,7 @@ ROOT = Path(__file__).resolve().parents[1]
 MISSION = ROOT / "mission" / "fc6_straight.toml"
 
 
+@pytest.mark.fullstack
 @pytest.mark.slow
 @pytest.mark.timeout(240)
 def test_fly_fc6_in_two_agent_hosts_over_two_sitl_processes_signed(tmp_path: Path) -> None:

@@ -13,6 +13,7 @@ from proc_helpers import cli_in_process
 from flycam_sitl.apps.lee2010 import reference, simulate
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", [1, 2])
 def test_both_cases_converge_at_10_s(case: int) -> None:
     res = simulate(case)
@@ -33,6 +34,7 @@ def test_reference_derivatives_are_consistent() -> None:
         np.testing.assert_allclose(np.gradient(lo, t, axis=0)[5:-5], hi[5:-5], atol=2e-3)
 
 
+@pytest.mark.slow
 def test_cli_writes_csv_plot_and_json(tmp_path) -> None:
     out = tmp_path / "lee"
     proc = subprocess.run([sys.executable, "-m", "flycam_sitl", "lee2010", "--case", "2", "--out", str(out)],

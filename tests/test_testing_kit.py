@@ -50,6 +50,7 @@ def test_importing_the_plugin_imports_nothing_heavy() -> None:
     assert out.stdout.strip() == "[]"
 
 
+@pytest.mark.slow
 def test_entry_point_registers_fixtures_without_conftest_and_costs_nothing_unused(tmp_path: Path) -> None:
     env = _site_with_entry_point(tmp_path)
     work = tmp_path / "user"
@@ -225,6 +226,7 @@ def test_ardupilot_fleet_with_the_kit(sitl, gcs) -> None:
     assert any(t.startswith("PreArm:") for t in station.statustexts(s))
 
 
+@pytest.mark.fullstack
 @pytest.mark.slow
 @pytest.mark.timeout(240)
 def test_router_agent_and_target_fixtures_fly_one_camera(sitl, gcs, zenoh_router, agent, target) -> None:

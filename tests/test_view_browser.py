@@ -191,6 +191,7 @@ def test_replay_files_open_in_chromium(tmp_path: Path) -> None:
     assert frames == n_frames  # Chromium's own GIF decoder sees every frame
 
 
+@pytest.mark.fullstack
 def test_fly_view_shows_the_target_slots_and_formation_errors(tmp_path: Path) -> None:
     from flycam_sitl.adapters.zenoh_bus.session import free_tcp_port
 

@@ -27,6 +27,7 @@ def _fly(mission: Path, out: Path, *extra: str) -> dict[str, object]:
     return metrics
 
 
+@pytest.mark.fullstack
 @pytest.mark.slow
 @pytest.mark.timeout(420)
 def test_fc6_team_takes_off_and_reaches_ready_with_sih_estimate_noise(tmp_path: Path) -> None:
@@ -43,6 +44,7 @@ def test_fc6_team_takes_off_and_reaches_ready_with_sih_estimate_noise(tmp_path: 
     assert "non-finite" not in sitl
 
 
+@pytest.mark.fullstack
 @pytest.mark.slow
 @pytest.mark.timeout(420)
 def test_fc6_keeps_the_formation_in_wind_with_5_percent_loss(tmp_path: Path) -> None:

@@ -254,6 +254,7 @@ def _wait_alt(c: APClient, alt: float, timeout: float) -> Any:
     return c.wait(lambda: (p := c.get("LOCAL_POSITION_NED")) is not None and -p.z >= alt and p, timeout, f"{alt} m")
 
 
+@pytest.mark.slow
 def test_guided_flight_like_a_dronekit_script(ardupilot):
     fleet, c = ardupilot()
     fleet.start()
@@ -311,6 +312,7 @@ def test_guided_flight_like_a_dronekit_script(ardupilot):
     assert c.local().z > -0.05 and fleet.vehicles[0].landed()
 
 
+@pytest.mark.slow
 def test_rtl_climbs_to_rtl_alt_and_lands_at_home(ardupilot):
     fleet, c = ardupilot(speed=2.0)
     v = fleet.vehicles[0]

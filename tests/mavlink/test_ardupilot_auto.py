@@ -126,6 +126,7 @@ def test_auto_refused_without_a_mission_set_mode_acked_and_takeoff_needed(auto):
     assert c.command(400, 1, 2989) == 0 and v.armed  # 2989 forces an arm
 
 
+@pytest.mark.slow
 def test_guided_takeoff_then_auto_waypoints_jump_and_land(auto):
     fleet, c = auto(speed=3.0)
     v = fleet.vehicles[0]
@@ -161,6 +162,7 @@ def test_guided_takeoff_then_auto_waypoints_jump_and_land(auto):
     assert abs(c.local().x - 10.0) < 1.0 and abs(c.local().y - 10.0) < 1.0  # landed at the last waypoint
 
 
+@pytest.mark.slow
 def test_arm_and_mission_start_from_the_ground_rtl_in_auto(auto):
     fleet, c = auto(speed=3.0)
     v = fleet.vehicles[0]

@@ -57,6 +57,7 @@ def test_mixed_fleet_px4_and_ardupilot(ardupilot):
     assert np.isfinite(state.data).all()
 
 
+@pytest.mark.slow
 def test_hostile_input_never_breaks_an_ardupilot_vehicle(ardupilot):
     fleet, c = ardupilot(2, link="gcs", params={"SIM_ARM_DELAY": 0.0})
     fleet.start()
@@ -108,6 +109,7 @@ def test_hostile_input_never_breaks_an_ardupilot_vehicle(ardupilot):
     assert fleet.links[1][1].stats.datagrams_in == v2_in and not fleet.vehicles[1].armed
 
 
+@pytest.mark.slow
 def test_cli_autopilot_option():
     bad = subprocess.run([sys.executable, "-m", "flycam_sitl", "sitl", "--autopilot", "px4,apm"],
                          capture_output=True, text=True, timeout=60)  # fmt: skip

@@ -134,6 +134,7 @@ def test_flush_plan_staggers_api_every_2_and_gcs_every_5_frames() -> None:
         assert seen[f"gcs{i}"] == [f for f in range(20) if f % GCS_EVERY == i % GCS_EVERY]
 
 
+@pytest.mark.slow
 def test_a_big_fleet_batches_its_aligned_low_rate_streams_byte_identically() -> None:
     n, frames = 120, 100
     sides = []

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 import struct
 
+import pytest
 from pymavlink.dialects.v20 import common as mavlink
 from sitl_gcs import MockGCS
 
@@ -47,6 +48,7 @@ def test_sticks_decode_as_px4_reads_them() -> None:
     assert abs(expo_deadzone(0.55, 0.0, 0.1) - 0.5) < 1e-12 and expo_deadzone(-1.0, 0.6, 0.1) == -1.0
 
 
+@pytest.mark.slow
 def test_posctl_needs_manual_control_then_sticks_fly_it(make_fleet) -> None:
     fleet, gcs, _ = make_fleet(1, speed=5.0)
     gcs.wait_heartbeat(1)

@@ -6,6 +6,7 @@ import math
 import time
 from typing import Any
 
+import pytest
 from pymavlink.dialects.v20 import common as mavlink
 from sitl_gcs import MockGCS
 
@@ -34,6 +35,7 @@ def reached(gcs: MockGCS) -> list[int]:
         return [m.seq for m in gcs.messages if m.get_type() == "MISSION_ITEM_REACHED"]
 
 
+@pytest.mark.slow
 def test_mission_takeoff_waypoints_speed_jump_land(make_fleet) -> None:
     fleet, gcs, _ = make_fleet(1, speed=4.0)
     gcs.wait_heartbeat(1)
@@ -71,6 +73,7 @@ def test_mission_takeoff_waypoints_speed_jump_land(make_fleet) -> None:
     assert not v.crashed
 
 
+@pytest.mark.slow
 def test_pause_resume_set_current_loiter_and_replace_in_flight(make_fleet) -> None:
     fleet, gcs, _ = make_fleet(1, speed=4.0)
     gcs.wait_heartbeat(1)

@@ -109,6 +109,7 @@ def check_circle(fleet: Any, centre: tuple[float, float], radius: float, speed: 
     return np.asarray(np.remainder(np.arctan2(-rel[:, 1], -rel[:, 0]) - yaw + np.pi, 2 * np.pi) - np.pi)
 
 
+@pytest.mark.slow
 def test_orbit_radius_speed_direction_status_and_bad_params(make_fleet) -> None:
     fleet, gcs, _ = make_fleet(1, speed=4.0)
     v = fleet.vehicles[0]
@@ -170,6 +171,7 @@ def target(v: Any, t0: float, start: tuple[float, float], vel: tuple[float, floa
                                                  [0.0] * 3, [0.0] * 3, 0)  # fmt: skip
 
 
+@pytest.mark.slow
 def test_follow_target_keeps_distance_height_angle_and_holds_on_timeout(make_fleet) -> None:
     fleet, gcs, _ = make_fleet(1, speed=4.0)
     v = fleet.vehicles[0]

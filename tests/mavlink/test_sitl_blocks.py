@@ -25,6 +25,7 @@ def _systems(gcs: MockGCS) -> set[int]:
         return {sid for (sid, t) in gcs.counts if t == "HEARTBEAT"}
 
 
+@pytest.mark.fullstack
 @pytest.mark.slow
 @pytest.mark.timeout(900)
 def test_260_vehicles_two_networks_and_mavsdk_beyond_254() -> None:

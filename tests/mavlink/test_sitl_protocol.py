@@ -11,6 +11,7 @@ import sys
 import time
 
 import numpy as np
+import pytest
 from pymavlink.dialects.v20 import common as mavlink
 from sitl_gcs import POS_YAW_MASK, MockGCS, fleet_ports
 
@@ -283,6 +284,7 @@ def _hostile_datagrams(rng: random.Random, good: list[bytes], sysid: int) -> lis
     return out
 
 
+@pytest.mark.slow
 def test_hostile_input_never_breaks_a_vehicle(make_fleet):
     fleet, gcs, _ = make_fleet(2, link="gcs")
     for s in (1, 2):
