@@ -5,21 +5,22 @@ every port is searched free at start (adapters/ports.py, ``free_tcp_port``) and 
 base directory per worker), so workers do not collide. Under xdist:
 
 - the ``slow`` tests are collected first: the longest waits start first and the short tests fill the gaps at the end;
-- the ``fullstack`` tests (a whole team of processes flying in real time, CPU-hungry and sensitive to a starved
-  real-time factor) go into ``STACK_LANES`` xdist groups, alternating in collection order: each group runs on one
-  worker, so at most ``STACK_LANES`` of them fly at the same time (``--dist loadgroup`` starts the groups first).
+- the ``fullstack`` tests (a whole team of processes flying in real time: a ``fly --speed 2`` of FC-6 takes about
+  0.8 of a core, and a starved real-time factor misses the formation) go into ``stack_lanes()`` xdist groups,
+  alternating in collection order: each group runs on one worker, so at most that many fly at the same time
+  (``--dist loadgroup`` starts the groups first). One lane per 2 cores; ``FLYCAM_TEST_STACKS=K`` overrides.
 
 A serial run (no ``-n``) keeps the files' order and ignores the groups.
 """
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-STACK_LANES = 2
 
 # the test kit's fixtures (sitl, gcs, zenoh_router, agent, target); a no-op where the pytest11 entry point is installed
 pytest_plugins = ["flycam_sitl.testing.plugin"]
@@ -30,14 +31,25 @@ def _parallel(config: pytest.Config) -> bool:
     return hasattr(config, "workerinput") or bool(getattr(config.option, "numprocesses", 0))
 
 
+def stack_lanes() -> int:
+    """How many ``fullstack`` tests may fly at once under xdist: ``FLYCAM_TEST_STACKS``, else one per 2 cores."""
+    given = os.environ.get("FLYCAM_TEST_STACKS", "").strip()
+    if given:
+        if not given.isdigit() or int(given) < 1:
+            raise pytest.UsageError(f"FLYCAM_TEST_STACKS must be a whole number >= 1, got {given!r}")
+        return int(given)
+    return max(1, (os.cpu_count() or 2) // 2)
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """Under xdist: ``slow`` first, ``fullstack`` into lanes (deterministic: every worker must collect the same)."""
     if not _parallel(config):
         return
     items.sort(key=lambda item: item.get_closest_marker("slow") is None)
     stacks = [item for item in items if item.get_closest_marker("fullstack") is not None]
+    lanes = stack_lanes()
     for i, item in enumerate(stacks):
-        item.add_marker(pytest.mark.xdist_group(f"stack{i % STACK_LANES}"))
+        item.add_marker(pytest.mark.xdist_group(f"stack{i % lanes}"))
 
 
 @pytest.fixture(scope="session")

@@ -55,6 +55,7 @@ def test_holdups_name_every_camera_not_ready_with_truth_and_log(tmp_path: Path) 
     assert holdups(2, present[:2], None, None, {})[0].altitude_m is None
 
 
+@pytest.mark.fullstack
 @pytest.mark.slow
 @pytest.mark.timeout(200)
 def test_fly_names_the_cameras_not_ready_when_the_start_times_out(tmp_path: Path) -> None:
