@@ -1,6 +1,6 @@
 """Shared fixtures. Every network test binds 127.0.0.1 only.
 
-Parallel runs (pytest-xdist; the README's command ``python3 -m pytest -q -n 5 --dist loadgroup``, docs/testing.md):
+Parallel runs (pytest-xdist; the README's command ``python3 -m pytest -q -n 4 --dist loadgroup``, docs/testing.md):
 every port is searched free at start (adapters/ports.py, ``free_tcp_port``) and every file goes to ``tmp_path`` (one
 base directory per worker), so workers do not collide. Under xdist:
 
