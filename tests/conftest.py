@@ -8,7 +8,7 @@ base directory per worker), so workers do not collide. Under xdist:
 - the ``fullstack`` tests (a whole team of processes flying in real time: a ``fly --speed 2`` of FC-6 takes about
   0.8 of a core, and a starved real-time factor misses the formation) go into ``stack_lanes()`` xdist groups,
   alternating in collection order: each group runs on one worker, so at most that many fly at the same time
-  (``--dist loadgroup`` starts the groups first). One lane per 2 cores; ``FLYCAM_TEST_STACKS=K`` overrides.
+  (``--dist loadgroup`` starts the groups first). Two lanes, or one per 2 cores; ``FLYCAM_TEST_STACKS=K`` overrides.
 
 A serial run (no ``-n``) keeps the files' order and ignores the groups.
 """
@@ -32,13 +32,14 @@ def _parallel(config: pytest.Config) -> bool:
 
 
 def stack_lanes() -> int:
-    """How many ``fullstack`` tests may fly at once under xdist: ``FLYCAM_TEST_STACKS``, else one per 2 cores."""
+    """How many ``fullstack`` tests may fly at once under xdist: ``FLYCAM_TEST_STACKS``, else 2 (one per 2 cores on
+    bigger machines). One lane on 2 cores left the whole suite waiting 21 min on it (docs/testing.md)."""
     given = os.environ.get("FLYCAM_TEST_STACKS", "").strip()
     if given:
         if not given.isdigit() or int(given) < 1:
             raise pytest.UsageError(f"FLYCAM_TEST_STACKS must be a whole number >= 1, got {given!r}")
         return int(given)
-    return max(1, (os.cpu_count() or 2) // 2)
+    return max(2, (os.cpu_count() or 2) // 2)
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:

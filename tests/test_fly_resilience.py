@@ -166,7 +166,9 @@ def test_fly_flies_on_when_an_agent_is_killed(tmp_path: Path) -> None:
 @pytest.mark.timeout(420)
 def test_fly_restarts_a_killed_agent_which_re_reaches_its_slot(tmp_path: Path) -> None:
     out = tmp_path / "restart"
-    proc, stdout = fly_until_mission(out, "--duration", "16", "--restart-agents")
+    # 24 s of mission: the new agent process starts in wall time (a few s of imports on a busy machine, x2 in sim
+    # time), then flies back from where the vehicle's offboard-loss failsafe took it
+    proc, stdout = fly_until_mission(out, "--duration", "24", "--restart-agents")
     time.sleep(1.0)
     kill_agent(out)
     assert proc.wait(timeout=360) == FlyExit.DEGRADED, stdout.read_text()[-3000:]
