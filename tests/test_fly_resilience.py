@@ -166,9 +166,9 @@ def test_fly_flies_on_when_an_agent_is_killed(tmp_path: Path) -> None:
 @pytest.mark.timeout(420)
 def test_fly_restarts_a_killed_agent_which_re_reaches_its_slot(tmp_path: Path) -> None:
     out = tmp_path / "restart"
-    # 24 s of mission: the new agent process starts in wall time (a few s of imports on a busy machine, x2 in sim
-    # time), then flies back from where the vehicle's offboard-loss failsafe took it
-    proc, stdout = fly_until_mission(out, "--duration", "24", "--restart-agents")
+    # 32 s of mission: the new agent process starts in wall time (6 s of imports on a busy machine, x2 in sim time)
+    # while the vehicle's offboard-loss failsafe flies RTL (climbing to 23 m); then it comes back down to its slot
+    proc, stdout = fly_until_mission(out, "--duration", "32", "--restart-agents")
     time.sleep(1.0)
     kill_agent(out)
     assert proc.wait(timeout=360) == FlyExit.DEGRADED, stdout.read_text()[-3000:]
