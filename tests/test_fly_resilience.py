@@ -126,6 +126,7 @@ def kill_agent(out: Path, name: str = "agent_2") -> None:
     os.kill(pids[0], signal.SIGKILL)
 
 
+@pytest.mark.fullstack
 @pytest.mark.slow
 @pytest.mark.timeout(420)
 def test_fly_flies_on_when_an_agent_is_killed(tmp_path: Path) -> None:
@@ -160,11 +161,14 @@ def test_fly_flies_on_when_an_agent_is_killed(tmp_path: Path) -> None:
     assert pids_with(str(out)) == []
 
 
+@pytest.mark.fullstack
 @pytest.mark.slow
 @pytest.mark.timeout(420)
 def test_fly_restarts_a_killed_agent_which_re_reaches_its_slot(tmp_path: Path) -> None:
     out = tmp_path / "restart"
-    proc, stdout = fly_until_mission(out, "--duration", "16", "--restart-agents")
+    # 32 s of mission: the new agent process starts in wall time (6 s of imports on a busy machine, x2 in sim time)
+    # while the vehicle's offboard-loss failsafe flies RTL (climbing to 23 m); then it comes back down to its slot
+    proc, stdout = fly_until_mission(out, "--duration", "32", "--restart-agents")
     time.sleep(1.0)
     kill_agent(out)
     assert proc.wait(timeout=360) == FlyExit.DEGRADED, stdout.read_text()[-3000:]
@@ -228,6 +232,7 @@ class Relay:
         self.b.close()
 
 
+@pytest.mark.fullstack
 @pytest.mark.slow
 @pytest.mark.timeout(400)
 def test_agent_rides_out_a_link_drop_a_target_restart_and_a_router_restart(tmp_path: Path) -> None:
