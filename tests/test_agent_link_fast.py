@@ -9,9 +9,9 @@ import math
 import random
 import socket
 import struct
-from typing import Any
 
 import numpy as np
+from link_helpers import pymavlink_decode, same_values
 from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.adapters.mavlink.client import fast_rx
@@ -66,20 +66,6 @@ def _datagram(rng: random.Random, mav: mavlink.MAVLink) -> bytes:
     return bytes(data)
 
 
-def _pymavlink(data: bytes) -> list[Any]:
-    mav = mavlink.MAVLink(None)
-    mav.robust_parsing = True
-    return mav.parse_buffer(data) or []
-
-
-def _same(a: Any, b: Any) -> bool:
-    if isinstance(a, float) and isinstance(b, float):
-        return (math.isnan(a) and math.isnan(b)) or (a == b and math.copysign(1, a) == math.copysign(1, b))
-    if isinstance(a, list):
-        return isinstance(b, list) and len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
-    return type(a) is type(b) and a == b
-
-
 def test_fast_decode_equals_pymavlink_or_leaves_the_datagram_to_it() -> None:
     rng = random.Random(7)
     mav = mavlink.MAVLink(None, srcSystem=42, srcComponent=1)
@@ -87,7 +73,7 @@ def test_fast_decode_equals_pymavlink_or_leaves_the_datagram_to_it() -> None:
     for _ in range(3000):
         mav.seq = rng.randrange(256)
         data = _datagram(rng, mav)
-        ref = _pymavlink(data)
+        ref = pymavlink_decode(data)
         good = [m for m in ref if m.get_type() not in ("BAD_DATA", "UNKNOWN")]
         whole = len(good) == len(ref) and sum(len(m.get_msgbuf()) for m in good) == len(data)
         hot = all(m.get_msgId() in fast_rx.HOT_IDS and m.get_header().incompat_flags == 0 for m in good)
@@ -102,7 +88,7 @@ def test_fast_decode_equals_pymavlink_or_leaves_the_datagram_to_it() -> None:
             assert (g.get_type(), g.get_msgId(), g.get_srcSystem(), g.get_srcComponent()) == \
                 (m.get_type(), m.get_msgId(), m.get_srcSystem(), m.get_srcComponent())  # fmt: skip
             for name in m.get_fieldnames():
-                assert _same(getattr(g, name), getattr(m, name)), (m.get_type(), name)
+                assert same_values(getattr(g, name), getattr(m, name)), (m.get_type(), name)
     assert accepted > 1000 and refused > 500
 
 
@@ -148,7 +134,7 @@ def test_a_link_through_the_fast_path_ends_where_pymavlink_alone_ends() -> None:
         # (not ``t``: the random frames' time stamps jump back and forth, and the time continued across those
         # "reboots" depends on the wall time each link read them at)
         for name in ("t_ms", "t_boot", "armed", "custom_mode", "autopilot", "landed_state", "have_position"):
-            assert _same(getattr(a, name), getattr(b, name)), name
+            assert same_values(getattr(a, name), getattr(b, name)), name
         for name in ("x", "v", "q", "omega"):
             np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
         assert fast.acks == slow.acks and fast.bad == slow.bad

@@ -7,10 +7,10 @@ from __future__ import annotations
 import math
 import random
 import struct
-from typing import Any
 
 import numpy as np
 import pytest
+from link_helpers import pymavlink_decode, same_values
 from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.adapters.mavlink import batch_decode as bd
@@ -67,20 +67,6 @@ def _datagram(rng: random.Random, mav: mavlink.MAVLink) -> tuple[bytes, bool]:
     return bytes(data), damage
 
 
-def _pymavlink(data: bytes) -> list[Any]:
-    mav = mavlink.MAVLink(None)
-    mav.robust_parsing = True
-    return mav.parse_buffer(data) or []
-
-
-def _same(a: Any, b: Any) -> bool:
-    if isinstance(a, float) and isinstance(b, float):
-        return (math.isnan(a) and math.isnan(b)) or (a == b and math.copysign(1, a) == math.copysign(1, b))
-    if isinstance(a, list):
-        return isinstance(b, list) and len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
-    return type(a) is type(b) and a == b
-
-
 def test_batched_decoder_equals_pymavlink_on_random_datagrams() -> None:
     rng = random.Random(12)
     mav = mavlink.MAVLink(None, srcSystem=17, srcComponent=190)
@@ -89,7 +75,7 @@ def test_batched_decoder_equals_pymavlink_on_random_datagrams() -> None:
     for _ in range(3000):
         mav.seq = rng.randrange(256)
         data, damaged = _datagram(rng, mav)
-        ref = _pymavlink(data)
+        ref = pymavlink_decode(data)
         good = [m for m in ref if m.get_type() not in ("BAD_DATA", "UNKNOWN")]
         hot = all(m.get_msgId() in bd.FAST_IDS for m in good)
         whole = len(good) == len(ref) and sum(len(m.get_msgbuf()) for m in good) == len(data)
@@ -109,7 +95,8 @@ def test_batched_decoder_equals_pymavlink_on_random_datagrams() -> None:
             row = bd.unpack(f.msg_id, [bd.payload_of(data, f)]).tolist()[0]
             built = bd.message(data, f, row)
             for name in m.get_fieldnames():
-                assert _same(getattr(built, name), getattr(m, name)), (name, getattr(built, name), getattr(m, name))
+                mine, ref = getattr(built, name), getattr(m, name)
+                assert same_values(mine, ref), (name, mine, ref)
             assert (built.get_srcSystem(), built.get_srcComponent(), built.get_seq()) == \
                 (m.get_srcSystem(), m.get_srcComponent(), m.get_seq())
             assert built.get_msgbuf() == m.get_msgbuf() and built.get_payload() == m.get_payload()
@@ -123,7 +110,7 @@ def test_batched_decoder_equals_pymavlink_on_random_datagrams() -> None:
 
 
 @pytest.mark.parametrize("keep", [0, 1, 20, 53, 60])
-def test_truncated_and_overlong_payloads_zero_extend_or_cut_as_pymavlink(keep: int) -> None:
+def test_truncated_and_overlong_payloads_zero_extend_or_cut_aspymavlink_decode(keep: int) -> None:
     mav = mavlink.MAVLink(None, srcSystem=3)
     m = mavlink.MAVLink_set_position_target_local_ned_message(1, 2, 1, 1, 2496, *([1.5] * 11))
     full = bytes(m.pack(mav, force_mavlink1=True))[6:-2]  # the untruncated payload
@@ -132,16 +119,16 @@ def test_truncated_and_overlong_payloads_zero_extend_or_cut_as_pymavlink(keep: i
     crc = mavlink.x25crc(head[1:] + body)
     crc.accumulate(bytes([m.crc_extra]))
     data = head + body + struct.pack("<H", crc.crc)
-    ref = _pymavlink(data)
+    ref = pymavlink_decode(data)
     frames = bd.split_frames(data)
     assert frames is not None and len(ref) == 1 and ref[0].get_type() == "SET_POSITION_TARGET_LOCAL_NED"
     row = bd.unpack(84, [bd.payload_of(data, frames[0])]).tolist()[0]
     built = bd.message(data, frames[0], row)
-    assert all(_same(getattr(built, n), getattr(ref[0], n)) for n in ref[0].get_fieldnames())
+    assert all(same_values(getattr(built, n), getattr(ref[0], n)) for n in ref[0].get_fieldnames())
     assert built.x == (1.5 if keep >= 8 else 0.0)
 
 
-def test_signed_frames_and_other_kinds_go_to_pymavlink() -> None:
+def test_signed_frames_and_other_kinds_go_topymavlink_decode() -> None:
     mav = mavlink.MAVLink(None, srcSystem=3)
     mav.signing.secret_key = bytes(32)
     mav.signing.sign_outgoing = True
