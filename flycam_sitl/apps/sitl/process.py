@@ -63,6 +63,9 @@ class FleetStartError(RuntimeError):
         super().__init__(f"fleet did not start ({why}): {' | '.join(lines)}")
 
 
+EXIT_WAIT_S = 10.0  # s a fleet whose stdout closed may take to exit
+
+
 class FleetProcess:
     """``with FleetProcess(cfg) as p: t, data, spawn = p.truth()``; ``p.lines`` holds the fleet's stdout lines."""
 
@@ -90,11 +93,21 @@ class FleetProcess:
         threading.Thread(target=self._pump, daemon=True).start()
         ok = self._ready.wait(self.ready_timeout) and any(x.startswith("fleet ready") for x in self.lines)
         if not ok or self.proc.poll() is not None:
-            code = self.proc.poll()
+            code = self._exit_code(ended=self._ready.is_set())
             self.stop()
             raise FleetStartError(code, self.ready_timeout, self.lines[-5:])
         self._reader = TruthReader(self.config.truth_shm or "", timeout=self.ready_timeout)
         return self
+
+    def _exit_code(self, ended: bool) -> int | None:
+        """The exit code of a fleet that did not get ready; ``ended``: its stdout closed, so it is exiting: wait
+        for it (closing stdout comes before the process is gone; a loaded machine widens the gap, and a poll then
+        would call an exit a timeout). None: still running (a timeout)."""
+        assert self.proc is not None
+        try:
+            return self.proc.wait(timeout=EXIT_WAIT_S) if ended else self.proc.poll()
+        except subprocess.TimeoutExpired:
+            return None
 
     def _pump(self) -> None:
         assert self.proc is not None and self.proc.stdout is not None
