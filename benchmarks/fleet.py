@@ -45,7 +45,6 @@ import time
 from dataclasses import dataclass
 from enum import Enum
 
-import numba
 import numpy as np
 import psutil
 from calibration import Basis, Calibration, normalised
@@ -53,7 +52,14 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.adapters.mavlink.addressing import BLOCK_SIZE, AddressPlan, blocks, sysid_of, vehicle_address
 from flycam_sitl.adapters.mavlink.batch_encode import encode
-from flycam_sitl.adapters.mavlink.batch_udp import SOCKADDR_LEN, drain_count, scratch_buffer, send_each, sockaddr
+from flycam_sitl.adapters.mavlink.batch_udp import (
+    SOCKADDR_LEN,
+    drain_count,
+    frames_in,
+    scratch_buffer,
+    send_each,
+    sockaddr,
+)
 from flycam_sitl.adapters.ports import free_address_plan
 
 SP_RATE = 20.0
@@ -68,21 +74,6 @@ PX4_OFFBOARD = 0x60000  # custom_mode of PX4's OFFBOARD main mode
 COPTER_GUIDED = 4  # custom_mode of ArduCopter's GUIDED
 ARMED = 128  # MAV_MODE_FLAG_SAFETY_ARMED
 SP_SLOT = 0.005  # s: setpoints go out in slots of this length, all due ones of a slot encoded in one batch
-
-
-@numba.njit(cache=True)
-def count_frames(data: np.ndarray) -> int:
-    """MAVLink 2/1 frames in a buffer of whole frames (our fleet's datagrams, concatenated)."""
-    i, n, c = 0, len(data), 0
-    while i + 2 < n:
-        if data[i] == 0xFD:
-            i += 12 + data[i + 1] + (13 if data[i + 2] & 1 else 0)
-        elif data[i] == 0xFE:
-            i += 8 + data[i + 1]
-        else:
-            break
-        c += 1
-    return c
 
 
 class Client:
@@ -160,7 +151,7 @@ class Client:
             if i in self.sample:
                 self._decode(i, data)
             else:
-                self.api_frames += count_frames(np.frombuffer(data, np.uint8))
+                self.api_frames += frames_in(np.frombuffer(data, np.uint8), len(data))
 
     def _decode(self, i: int, data: bytes) -> None:
         msgs = self.dec.parse_buffer(data) or []

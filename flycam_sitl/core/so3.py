@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -72,6 +73,17 @@ def quat_to_R(q: F64) -> F64:  # noqa: N802
         ],
         -2,
     )
+
+
+def quat_to_R_one(q: Sequence[float] | F64) -> F64:  # noqa: N802
+    """One quaternion (w, x, y, z) -> (3, 3): :func:`quat_to_R`'s operations in its order on Python floats, so bit
+    for bit its result at a fraction of its cost for a single quaternion (an agent reads one per telemetry tick)."""
+    w, x, y, z = (float(c) for c in q)
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w / n, x / n, y / n, z / n
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])  # fmt: skip
 
 
 def R_to_quat(R: F64) -> F64:  # noqa: N802, N803

@@ -33,6 +33,7 @@ __all__ = [
     "SOCKADDR_LEN",
     "address",
     "drain_count",
+    "frames_in",
     "recv_many",
     "recvfrom",
     "scratch_buffer",
@@ -77,7 +78,8 @@ def send_each(fds: NDArray[np.int32], data: NDArray[np.uint8], offsets: NDArray[
 
 
 @numba.njit(cache=True, nogil=True)
-def _frames_in(buf: NDArray[np.uint8], n: int) -> int:
+def frames_in(buf: NDArray[np.uint8], n: int) -> int:
+    """MAVLink 2/1 frames in the first ``n`` bytes of ``buf`` (whole frames back to back: our fleet's datagrams)."""
     i, c = 0, 0
     while i + 2 < n:
         if buf[i] == 0xFD:
@@ -101,7 +103,7 @@ def drain_count(fds: NDArray[np.int32], scratch: NDArray[np.uint8]) -> tuple[int
             if r < 0:
                 break
             datagrams += 1
-            frames += _frames_in(scratch, r)
+            frames += frames_in(scratch, r)
     return datagrams, frames
 
 

@@ -47,17 +47,12 @@ def cell_of(x: Sequence[float], size: float) -> Cell:
 
 def cell_distance(x: Sequence[float], cell: Cell, size: float) -> float:
     """Distance (m) from ``x`` to the nearest point of ``cell`` (0 inside it)."""
-    d2 = 0.0
-    for k in range(3):
-        lo = cell[k] * size
-        gap = max(lo - x[k], 0.0, x[k] - (lo + size))
-        d2 += gap * gap
-    return math.sqrt(d2)
+    return math.sqrt(0.0 + _gap2(x[0], cell[0], size) + _gap2(x[1], cell[1], size) + _gap2(x[2], cell[2], size))
 
 
 def cells_near(x: Sequence[float], radius: float, size: float) -> set[Cell]:
     """Every cell with a point within ``radius`` of ``x``."""
-    # cell_distance's terms are per axis: the same squares, summed in its order, without a call per cell
+    # cell_distance's per-axis squares (_gap2) summed in its order, each computed once per axis, not per cell
     gaps = []
     for k in range(3):
         lo, hi = math.floor((x[k] - radius) / size), math.floor((x[k] + radius) / size)
@@ -67,6 +62,7 @@ def cells_near(x: Sequence[float], radius: float, size: float) -> set[Cell]:
 
 
 def _gap2(xk: float, c: int, size: float) -> float:
+    """Squared gap along one axis from coordinate ``xk`` to cell index ``c`` of ``size`` (0 inside it)."""
     lo = c * size
     gap = max(lo - xk, 0.0, xk - (lo + size))
     return gap * gap

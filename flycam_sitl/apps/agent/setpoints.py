@@ -23,6 +23,7 @@ MAX_LEAD_JERK = 50.0  # m/s^3, cap of the finite-difference jerk used by accel_l
 #: 100 Hz frame; PX4's mc_pos_control runs with the estimator, 50-250 Hz)
 EFFECT_S = 0.01
 MAX_LEAD_S = 0.25  # s: the look-ahead never exceeds this (a starved agent does not extrapolate further)
+RAMP_DONE_S = 1e3  # s: a hold's goal at rest is given a t0 this long ago (the eq. 8 ramp at 1)
 
 
 class Setpoints:
@@ -82,11 +83,15 @@ class Setpoints:
         age = self.stamp_age.age(link.tm.t, c.continued(c.last_stamp), c.last_wall, c.rate, time.monotonic())
         return min(age + EFFECT_S, MAX_LEAD_S)
 
-    def law_input(self, link: VehicleLink, table: NeighbourTable, target: codec.TargetState | None,
-                  rest: TargetState | None = None) -> LawInput:  # fmt: skip
+    def law_input(self, link: VehicleLink, table: NeighbourTable, target: codec.TargetState) -> LawInput:
         """What the law needs (own state, sensed neighbours, target, goal) at the instant the setpoint takes effect:
         the newest telemetry instant moved on by :meth:`lead`, every input extrapolated to it with its velocity and
         its finite-difference acceleration (compensating the age of the own and the neighbours' states)."""
+        return self._input(link, table, lambda t: (target_at(target, t), self.offset, target.t0))
+
+    def _input(self, link: VehicleLink, table: NeighbourTable,
+               goal: Callable[[float], tuple[TargetState, np.ndarray, float]]) -> LawInput:  # fmt: skip
+        """:meth:`law_input` for ``goal(t)`` = (target state at t, formation offset, the ramp's t0)."""
         tm = link.tm
         t = tm.t
         others = table.present(now_sim=t)
@@ -103,11 +108,7 @@ class Setpoints:
             self.lead_count += 1
         nb = relative_neighbours(t + h, x, v, others, self.law.rho, self.mission.sensing.range_noise_m, self.rng,
                                  accel)  # fmt: skip
-        if target is not None:
-            ts, offset, t0 = target_at(target, t + h), self.offset, target.t0
-        else:  # a goal at rest (hold_avoiding): the ramp long done
-            assert rest is not None
-            ts, offset, t0 = rest, np.zeros((1, 3)), t + h - 1e3
+        ts, offset, t0 = goal(t + h)
         return LawInput(t + h, t0, x[None, None], v[None, None], tm.R[None, None],
                         goal_kinematics(ts, offset), nb, ts.heading)  # fmt: skip
 
@@ -118,7 +119,7 @@ class Setpoints:
         law's step (towards the hold point, away from the neighbours) is sent at the hold's heading: True."""
         assert self.hold_x is not None
         rest = TargetState.from_arrays(self.hold_x + self.origin, np.zeros(3), np.zeros(3), self.hold_yaw, 0.0, 0.0)
-        inp = self.law_input(link, table, None, rest)
+        inp = self._input(link, table, lambda t: (rest, np.zeros((1, 3)), t - RAMP_DONE_S))
         cmd = formation_command(inp.t, inp.x, inp.v, inp.R, inp.goals, inp.neighbours, inp.target_heading,
                                 self.law, t0=inp.t0)  # fmt: skip
         if not np.any(cmd.v_rep):

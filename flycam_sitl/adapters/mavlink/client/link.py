@@ -24,6 +24,7 @@ from flycam_sitl.adapters.mavlink.client.clock import VehicleClock
 from flycam_sitl.adapters.mavlink.client.flavour import PX4, Flavour, LandedState, ModeKind, flavour_for
 from flycam_sitl.adapters.mavlink.signing import SigningConfig
 from flycam_sitl.adapters.mavlink.statustext import StatustextAssembler
+from flycam_sitl.core.so3 import quat_to_R_one
 
 log = logging.getLogger(__name__)
 
@@ -81,14 +82,8 @@ class Telemetry:
 
     @property
     def R(self) -> F64:  # noqa: N802
-        """Body-to-NED rotation of ``q``: core.so3.quat_to_R's operations in its order on Python floats, so bit for
-        bit its result (tests/test_agent_link_fast.py) at a fifth of its cost for one quaternion."""
-        w, x, y, z = (float(c) for c in self.q)
-        n = math.sqrt(w * w + x * x + y * y + z * z)
-        w, x, y, z = w / n, x / n, y / n, z / n
-        return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])  # fmt: skip
+        """Body-to-NED rotation of ``q`` (core.so3.quat_to_R_one: bit for bit quat_to_R, cheaper for one)."""
+        return quat_to_R_one(self.q)
 
     @property
     def yaw(self) -> float:
