@@ -10,8 +10,8 @@ import pytest
 from flycam_sitl.adapters.config.airframe import load_airframe
 from flycam_sitl.adapters.config.toml_fields import ConfigError
 from flycam_sitl.apps.sitl.battery import BatteryLevel
-from flycam_sitl.apps.sitl.personality.px4_battery import battery_action
-from flycam_sitl.apps.sitl.personality.px4_failsafe import OffboardLossAction
+from flycam_sitl.apps.sitl.personality.px4.battery import battery_action
+from flycam_sitl.apps.sitl.personality.px4.failsafe import OffboardLossAction
 from flycam_sitl.core.battery import BatterySpec, BatteryState, hover_endurance_s, motor_current_max, ocv_cell
 
 X500 = load_airframe("x500")

@@ -359,7 +359,7 @@ def test_rtl_climbs_to_rtl_alt_and_lands_at_home(ardupilot):
 def test_envelope_overrides_map_ardupilot_limits_onto_the_core_stage():
     from flycam_sitl.adapters.mavlink.params import ParamTable
     from flycam_sitl.apps.sitl.fleet import load_airframe
-    from flycam_sitl.apps.sitl.personality.ardupilot_params import COPTER_PARAMS, envelope_overrides
+    from flycam_sitl.apps.sitl.personality.ardupilot.params import COPTER_PARAMS, envelope_overrides
     from flycam_sitl.core.pos_params import PosControlParams
 
     table = ParamTable(COPTER_PARAMS, bytewise=False)

@@ -7,7 +7,7 @@ import time
 from sitl_gcs import MockGCS, fleet_ports
 
 from flycam_sitl.apps.sitl import Fleet, FleetConfig
-from flycam_sitl.apps.sitl.personality.px4_failsafe import OffboardLossAction, loss_action
+from flycam_sitl.apps.sitl.personality.px4.failsafe import OffboardLossAction, loss_action
 
 
 def test_loss_action_falls_back_to_return_without_rc() -> None:

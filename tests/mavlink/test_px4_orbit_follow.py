@@ -14,8 +14,8 @@ from sitl_gcs import MockGCS
 
 from flycam_sitl.adapters.mavlink.follow import FollowTargetError, TargetFix, decode_follow_target
 from flycam_sitl.adapters.mavlink.geo import LocalFrame, offset_to_latlon
-from flycam_sitl.apps.sitl.personality.px4_follow import TargetEstimator
-from flycam_sitl.apps.sitl.personality.px4_orbit import sanitize
+from flycam_sitl.apps.sitl.personality.px4.follow import TargetEstimator
+from flycam_sitl.apps.sitl.personality.px4.orbit import sanitize
 
 ORBIT, FOLLOW, HOLD = 0x1030000, 0x8040000, 0x3040000
 DENIED, TEMP_REJECTED = 2, 1

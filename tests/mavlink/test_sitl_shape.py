@@ -21,11 +21,11 @@ from flycam_sitl.apps.sitl.battery import sim_battery_params
 from flycam_sitl.apps.sitl.capabilities.base import Router, Target
 from flycam_sitl.apps.sitl.parameters import AIRFRAME_PARAMS
 from flycam_sitl.apps.sitl.personality import PERSONALITIES, PX4
-from flycam_sitl.apps.sitl.personality.px4_battery import battery_specs
-from flycam_sitl.apps.sitl.personality.px4_flight import RtlPhase
-from flycam_sitl.apps.sitl.personality.px4_geofence import GEOFENCE_PARAMS
-from flycam_sitl.apps.sitl.personality.px4_manual import MANUAL_PARAMS
-from flycam_sitl.apps.sitl.personality.px4_params import PX4_PARAMS
+from flycam_sitl.apps.sitl.personality.px4.battery import battery_specs
+from flycam_sitl.apps.sitl.personality.px4.flight import RtlPhase
+from flycam_sitl.apps.sitl.personality.px4.geofence import GEOFENCE_PARAMS
+from flycam_sitl.apps.sitl.personality.px4.manual import MANUAL_PARAMS
+from flycam_sitl.apps.sitl.personality.px4.params import PX4_PARAMS
 from flycam_sitl.apps.sitl.world import world_params
 from flycam_sitl.core.pos_params import PARAM_NAMES
 from flycam_sitl.core.so3 import R_to_euler, R_to_quat, euler_to_R, quat_to_R, rot_z, rotate_z
@@ -174,11 +174,11 @@ def test_vehicle_routing_table_and_personality():
         assert hb.autopilot == mavlink.MAV_AUTOPILOT_PX4 and hb.custom_mode == (4 << 16) | (3 << 24)
         assert v.personality.rtl_phase is RtlPhase.START and v.mode.name == "HOLD"
         names = {s.name for s in v.params.specs}
-        envelope = set(PARAM_NAMES) | {"FC_ENVELOPE"}  # personality/px4_envelope.py
+        envelope = set(PARAM_NAMES) | {"FC_ENVELOPE"}  # personality/px4/envelope.py
         world = {s.name for s in world_params(WorldSpec())}  # SIM_*: the vehicle's world (docs/world.md)
         battery = {s.name for s in battery_specs(fleet.airframe) + sim_battery_params(fleet.config)}  # BAT1_*
-        manual = {s.name for s in MANUAL_PARAMS}  # personality/px4_manual.py (sticks, RC loss, SYS_FAILURE_EN)
-        fence = {s.name for s in GEOFENCE_PARAMS}  # personality/px4_geofence.py
+        manual = {s.name for s in MANUAL_PARAMS}  # personality/px4/manual.py (sticks, RC loss, SYS_FAILURE_EN)
+        fence = {s.name for s in GEOFENCE_PARAMS}  # personality/px4/geofence.py
         features = world | battery | manual | fence
         assert names == {s.name for s in PX4_PARAMS} | envelope | set(AIRFRAME_PARAMS) | features
         assert "COM_OF_LOSS_T" in names

@@ -11,7 +11,7 @@ from flycam_sitl.adapters.mavlink.follow import EST_VEL
 from flycam_sitl.adapters.mavlink.statustext import CHUNK, MAX_TEXT, StatustextAssembler, StatustextSender
 from flycam_sitl.apps.sitl import Fleet, FleetConfig
 
-LONG = "RTL: start return at 548 m (60 m above destination)"  # 51 characters, as px4_flight.py says it
+LONG = "RTL: start return at 548 m (60 m above destination)"  # 51 characters, as px4/flight.py says it
 HUNDRED = "".join(chr(ord("a") + i % 26) for i in range(100))
 
 

@@ -1,5 +1,5 @@
 """Mission protocol (mission, fence, rally): list, upload, download, clear; decoded mission items for the autopilot
-that flies them (apps/sitl/personality/px4_mission.py).
+that flies them (apps/sitl/personality/px4/mission.py).
 
 MISSION_REQUEST_LIST -> MISSION_COUNT (0 when empty, same mission_type). Upload: MISSION_COUNT ->
 MISSION_REQUEST_INT(seq) for every item -> MISSION_ACK. MISSION_CLEAR_ALL -> MISSION_ACK ACCEPTED. Every completed

@@ -3,7 +3,7 @@ battery parameters of each vehicle mapped onto its pack, the warning levels, the
 battery failure of MAV_CMD_INJECT_FAILURE.
 
 Parameters: PX4's BAT1_CAPACITY, BAT1_N_CELLS, BAT1_V_CHARGED, BAT1_V_EMPTY, BAT1_R_INTERNAL, BAT_LOW_THR,
-BAT_CRIT_THR, BAT_EMERGEN_THR (personality/px4_battery.py, px4_params.py; a personality without them flies the
+BAT_CRIT_THR, BAT_EMERGEN_THR (personality/px4/battery.py, px4/params.py; a personality without them flies the
 airframe's pack) and, on every vehicle, the simulator's SIM_BAT_START (charge at boot, %; setting it swaps in a pack at
 that charge), SIM_BAT_DRAIN (s: a hover empties a full pack in that time; 0 = the physical rate) and SIM_BAT_MIN_PCT
 (the charge never falls below it, as PX4 SIH's). The warning level only rises, as PX4's battery library; a new pack
@@ -74,7 +74,7 @@ class FleetBattery:
         self.thresholds = np.tile([THRESHOLDS["BAT_LOW_THR"], THRESHOLDS["BAT_CRIT_THR"],
                                    THRESHOLDS["BAT_EMERGEN_THR"]], (n, 1))  # fmt: skip
         self.level = np.zeros(n, dtype=np.int64)  # warning level (only rises)
-        self.announced = np.zeros(n, dtype=np.int64)  # the level the autopilot last acted on (px4_battery.py)
+        self.announced = np.zeros(n, dtype=np.int64)  # the level the autopilot last acted on (px4/battery.py)
         self.at_arming = np.zeros(n, dtype=np.int64)  # the level when the vehicle was armed
         self.armed_at = np.full(n, math.nan)  # armed_time of that arming
         self.connected = np.ones(n, dtype=bool)

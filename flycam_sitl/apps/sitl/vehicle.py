@@ -36,7 +36,7 @@ from flycam_sitl.apps.sitl.capabilities.offboard import OffboardCapability
 from flycam_sitl.apps.sitl.capabilities.peers import PeerCapability
 from flycam_sitl.apps.sitl.failures import FailureType
 from flycam_sitl.apps.sitl.personality.base import Personality
-from flycam_sitl.apps.sitl.personality.px4 import PX4
+from flycam_sitl.apps.sitl.personality.px4.personality import PX4
 from flycam_sitl.core.state import S_LANDED, VehicleState
 
 if TYPE_CHECKING:

@@ -1,6 +1,6 @@
 """MANUAL_CONTROL (69): the sticks of a joystick or of MAVSDK's manual_control plugin, for the vehicle whose system
 id is the message's target (others are dropped, as PX4 does). Decoded and validated by adapters/mavlink/manual.py;
-what the sticks do is the personality's (PX4: POSCTL/ALTCTL, personality/px4_manual.py). A malformed message is
+what the sticks do is the personality's (PX4: POSCTL/ALTCTL, personality/px4/manual.py). A malformed message is
 counted and logged (rate-limited) and changes nothing."""
 
 from __future__ import annotations

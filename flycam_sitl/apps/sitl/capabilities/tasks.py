@@ -1,7 +1,7 @@
 """PX4 flight-task messages: MAV_CMD_DO_ORBIT (34) and FOLLOW_TARGET (144, a target report from a ground station).
 
 The decoding and range checks are here (adapters/mavlink/follow.py for FOLLOW_TARGET); what the vehicle does is the
-personality's (PX4: px4_orbit.py, px4_follow.py). A malformed FOLLOW_TARGET is dropped with a rate-limited warning.
+personality's (PX4: px4/orbit.py, px4/follow.py). A malformed FOLLOW_TARGET is dropped with a rate-limited warning.
 """
 
 from __future__ import annotations

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from flycam_sitl.apps.sitl.personality.ardupilot import ArduCopter
+from flycam_sitl.apps.sitl.personality.ardupilot.personality import ArduCopter
 from flycam_sitl.apps.sitl.personality.base import Personality
-from flycam_sitl.apps.sitl.personality.px4 import PX4
+from flycam_sitl.apps.sitl.personality.px4.personality import PX4
 
 PERSONALITIES: dict[str, type[Personality]] = {PX4.name: PX4, ArduCopter.name: ArduCopter}
 

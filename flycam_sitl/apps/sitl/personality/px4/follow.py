@@ -20,10 +20,10 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from flycam_sitl.adapters.mavlink.follow import TargetFix
-from flycam_sitl.apps.sitl.personality.px4_orbit import track
+from flycam_sitl.apps.sitl.personality.px4.orbit import track
 
 if TYPE_CHECKING:
-    from flycam_sitl.apps.sitl.personality.px4_flight import PX4Flight
+    from flycam_sitl.apps.sitl.personality.px4.flight import PX4Flight
 
 Vec3 = tuple[float, float, float]
 

@@ -1,5 +1,5 @@
 """The AUTO hooks of the ArduCopter personality: the mode's entry rules, MAV_CMD_MISSION_START, MISSION_SET_CURRENT,
-MISSION_CURRENT's state, and the flight primitives the mission runner (ardupilot_mission.py) flies with."""
+MISSION_CURRENT's state, and the flight primitives the mission runner (ardupilot/mission.py) flies with."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ from pymavlink.dialects.v20 import common as mavlink
 from flycam_sitl.adapters.mavlink import commands as cmds
 from flycam_sitl.adapters.mavlink.copter_modes import CopterMode
 from flycam_sitl.adapters.mavlink.mission import MISSION
-from flycam_sitl.apps.sitl.personality.ardupilot_flight import ArduFlight, Guided, LandPhase, RtlPhase
-from flycam_sitl.apps.sitl.personality.ardupilot_mission import ArduMissionRunner, AutoPhase
+from flycam_sitl.apps.sitl.personality.ardupilot.flight import ArduFlight, Guided, LandPhase, RtlPhase
+from flycam_sitl.apps.sitl.personality.ardupilot.mission import ArduMissionRunner, AutoPhase
 
 if TYPE_CHECKING:
     from flycam_sitl.apps.sitl.vehicle import Vehicle

@@ -23,10 +23,10 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.adapters.mavlink.mission import MissionItem
 from flycam_sitl.adapters.mavlink.modes import FlightMode
-from flycam_sitl.apps.sitl.personality.px4_flight import LAND_Z
+from flycam_sitl.apps.sitl.personality.px4.flight import LAND_Z
 
 if TYPE_CHECKING:
-    from flycam_sitl.apps.sitl.personality.px4_auto import PX4Mission
+    from flycam_sitl.apps.sitl.personality.px4.auto import PX4Mission
     from flycam_sitl.apps.sitl.vehicle import Vehicle
 
 YAW_RATE_DEG_S = 45.0  # heading slew of mission items (PX4's MPC_YAWRAUTO_MAX default); a yaw step upsets the

@@ -1,4 +1,4 @@
-"""PX4's flight tasks that track something every tick: orbit (px4_orbit.py) and follow-me (px4_follow.py).
+"""PX4's flight tasks that track something every tick: orbit (px4/orbit.py) and follow-me (px4/follow.py).
 
 Part of the PX4 personality: the modes POSCTL.ORBIT and AUTO.FOLLOW_TARGET enter their task (apply_mode), the
 10 Hz tick runs it, any other mode leaves it.
@@ -13,9 +13,9 @@ from typing import TYPE_CHECKING
 from flycam_sitl.adapters.mavlink.commands import Command
 from flycam_sitl.adapters.mavlink.follow import TargetFix
 from flycam_sitl.adapters.mavlink.modes import FlightMode
-from flycam_sitl.apps.sitl.personality.px4_auto import PX4Mission
-from flycam_sitl.apps.sitl.personality.px4_follow import FollowTask
-from flycam_sitl.apps.sitl.personality.px4_orbit import OrbitTask
+from flycam_sitl.apps.sitl.personality.px4.auto import PX4Mission
+from flycam_sitl.apps.sitl.personality.px4.follow import FollowTask
+from flycam_sitl.apps.sitl.personality.px4.orbit import OrbitTask
 
 if TYPE_CHECKING:
     from flycam_sitl.apps.sitl.vehicle import Vehicle

@@ -26,7 +26,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from flycam_sitl.adapters.mavlink.mission import MissionItem
 
 if TYPE_CHECKING:
-    from flycam_sitl.apps.sitl.personality.ardupilot_auto import ArduAuto
+    from flycam_sitl.apps.sitl.personality.ardupilot.auto import ArduAuto
 
 FIRST = 1  # AP_MISSION_FIRST_REAL_COMMAND: item 0 is home
 AUTO_ALLOW_ARMING, AUTO_TAKEOFF_NO_THROTTLE = 1, 2  # AUTO_OPTIONS bits

@@ -18,7 +18,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from flycam_sitl.adapters.mavlink.modes import FlightMode
 from flycam_sitl.adapters.mavlink.params import INT32, REAL32, ParamSpec
 from flycam_sitl.apps.sitl.battery import BatteryLevel
-from flycam_sitl.apps.sitl.personality.px4_failsafe import OffboardLossAction, PX4Failsafe
+from flycam_sitl.apps.sitl.personality.px4.failsafe import OffboardLossAction, PX4Failsafe
 from flycam_sitl.core.airframe import Airframe
 
 

@@ -1,5 +1,5 @@
 """ArduCopter's flight behaviours in the SITL: GUIDED takeoff and targets, LAND's two speeds, RTL legs, BRAKE/LOITER
-holds, DO_REPOSITION, DO_CHANGE_SPEED, CONDITION_YAW. Moves go through the envelope (ardupilot_moves.py).
+holds, DO_REPOSITION, DO_CHANGE_SPEED, CONDITION_YAW. Moves go through the envelope (ardupilot/moves.py).
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from flycam_sitl.adapters.mavlink import commands as cmds
 from flycam_sitl.adapters.mavlink.commands import Command
 from flycam_sitl.adapters.mavlink.copter_modes import CopterMode
 from flycam_sitl.adapters.mavlink.offboard import KIND_POSITION, OffboardTarget
-from flycam_sitl.apps.sitl.personality.ardupilot_moves import ArduMoves
+from flycam_sitl.apps.sitl.personality.ardupilot.moves import ArduMoves
 from flycam_sitl.core import setpoint as spm
 
 IDLE_THRUST_FRACTION = 0.1  # of hover thrust, armed on the ground (MOT_SPIN_ARM)
@@ -70,7 +70,7 @@ class ArduFlight(ArduMoves):
         return not self.v.landed() or self.guided is Guided.TAKEOFF
 
     def _rtl_on(self) -> bool:
-        """RTL is running (the RTL mode; AUTO's NAV_RETURN_TO_LAUNCH too, ardupilot_auto.py)."""
+        """RTL is running (the RTL mode; AUTO's NAV_RETURN_TO_LAUNCH too, ardupilot/auto.py)."""
         return self.v.mode is CopterMode.RTL
 
     def _land_on(self) -> bool:

@@ -14,7 +14,7 @@ import time
 from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.adapters.mavlink.modes import FlightMode
-from flycam_sitl.apps.sitl.personality.px4_flight import PX4Flight, RtlPhase
+from flycam_sitl.apps.sitl.personality.px4.flight import PX4Flight, RtlPhase
 
 #: s after COM_OF_LOSS_T until PX4 SIH reacts (commander and failsafe update rates): measured 1.25-2.07 s in all
 FAILSAFE_LATENCY_S = 0.25
@@ -67,7 +67,7 @@ class PX4Failsafe(PX4Flight):
         self.rtl_phase = RtlPhase.START
 
     def rc_available(self) -> bool:
-        """Manual control (RC) is present (personality/px4_manual.py); the RC loss actions need it."""
+        """Manual control (RC) is present (personality/px4/manual.py); the RC loss actions need it."""
         return False
 
     def preflight_ok(self) -> bool:

@@ -1,8 +1,8 @@
 """The PX4 personality: HEARTBEAT identity and mode numbering (adapters/mavlink/modes.py), mode rules, arming
 checks, auto-disarm, the parameter table and default streams.
 
-Flight behaviours (takeoff, land, RTL legs, goto) are in px4_flight.py, failsafes (offboard loss, preflight,
-crash) in px4_failsafe.py, missions in px4_auto.py and px4_mission.py; this class combines them.
+Flight behaviours (takeoff, land, RTL legs, goto) are in px4/flight.py, failsafes (offboard loss, preflight,
+crash) in px4/failsafe.py, missions in px4/auto.py and px4/mission.py; this class combines them.
 """
 
 from __future__ import annotations
@@ -19,14 +19,14 @@ from flycam_sitl.adapters.mavlink.modes import FlightMode, mode_from_custom, mod
 from flycam_sitl.adapters.mavlink.params import ParamSpec
 from flycam_sitl.adapters.mavlink.telemetry import DEFAULT_RATES
 from flycam_sitl.apps.sitl.parameters import airframe_specs
-from flycam_sitl.apps.sitl.personality.px4_battery import battery_failsafe, battery_specs
-from flycam_sitl.apps.sitl.personality.px4_envelope import PX4_ENVELOPE_MAP, envelope_specs
-from flycam_sitl.apps.sitl.personality.px4_flight import RtlPhase
-from flycam_sitl.apps.sitl.personality.px4_geofence import GEOFENCE_PARAMS
-from flycam_sitl.apps.sitl.personality.px4_manual import MANUAL_PARAMS, PX4Manual
-from flycam_sitl.apps.sitl.personality.px4_mission import MissionPhase
-from flycam_sitl.apps.sitl.personality.px4_params import PX4_PARAMS
-from flycam_sitl.apps.sitl.personality.px4_tasks import TASK_MODES, PX4Tasks
+from flycam_sitl.apps.sitl.personality.px4.battery import battery_failsafe, battery_specs
+from flycam_sitl.apps.sitl.personality.px4.envelope import PX4_ENVELOPE_MAP, envelope_specs
+from flycam_sitl.apps.sitl.personality.px4.flight import RtlPhase
+from flycam_sitl.apps.sitl.personality.px4.geofence import GEOFENCE_PARAMS
+from flycam_sitl.apps.sitl.personality.px4.manual import MANUAL_PARAMS, PX4Manual
+from flycam_sitl.apps.sitl.personality.px4.mission import MissionPhase
+from flycam_sitl.apps.sitl.personality.px4.params import PX4_PARAMS
+from flycam_sitl.apps.sitl.personality.px4.tasks import TASK_MODES, PX4Tasks
 from flycam_sitl.core.airframe import Airframe
 
 #: modes a disarm or an arm on the ground leaves for Hold (PX4 does not stay in a finished flight task)
@@ -147,7 +147,7 @@ class PX4(PX4Manual, PX4Tasks):
     def tick(self, t: float, landed: bool) -> None:
         """Offboard loss (COM_OF_LOSS_T -> COM_OBL_RC_ACT, failsafe flag) and auto-disarm (COM_DISARM_LAND/_PRFLT)."""
         v = self.v
-        battery_failsafe(self)  # COM_LOW_BAT_ACT (px4_battery.py)
+        battery_failsafe(self)  # COM_LOW_BAT_ACT (px4/battery.py)
         self.manual_tick(t)  # RC loss (NAV_RCL_ACT), stick modes
         self.position_loss()  # injected GPS failure
         self.geofence.tick()

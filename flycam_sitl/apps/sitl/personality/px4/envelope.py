@@ -3,7 +3,7 @@
 Names, defaults and units are PX4's (core/pos_params.py); ranges are PX4's @min/@max, narrowed where the envelope
 needs a value > 0 (core ``PosControlParams.validate``). MPC_THR_HOVER defaults to the airframe's hover thrust
 (PX4 estimates it in flight). The switch FC_ENVELOPE (apps/sitl/envelope.py) turns the whole stage off.
-MPC_TKO_SPEED, MPC_LAND_SPEED, MPC_XY_CRUISE and MPC_Z_VEL_MAX_UP were already in px4_params.py and stay there.
+MPC_TKO_SPEED, MPC_LAND_SPEED, MPC_XY_CRUISE and MPC_Z_VEL_MAX_UP were already in px4/params.py and stay there.
 """
 
 from __future__ import annotations

@@ -29,7 +29,7 @@ from flycam_sitl.adapters.mavlink.manual import Sticks, expo_deadzone
 from flycam_sitl.adapters.mavlink.modes import FlightMode
 from flycam_sitl.adapters.mavlink.offboard import KIND_VELOCITY, OffboardTarget
 from flycam_sitl.adapters.mavlink.params import INT32, REAL32, ParamSpec
-from flycam_sitl.apps.sitl.personality.px4_failsafe import OffboardLossAction, PX4Failsafe
+from flycam_sitl.apps.sitl.personality.px4.failsafe import OffboardLossAction, PX4Failsafe
 
 if TYPE_CHECKING:
     from flycam_sitl.apps.sitl.vehicle import Vehicle

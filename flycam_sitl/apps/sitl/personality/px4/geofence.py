@@ -26,7 +26,7 @@ from flycam_sitl.adapters.mavlink import commands as cmds
 from flycam_sitl.adapters.mavlink.fence import FENCE, Area, decode_areas, pack
 from flycam_sitl.adapters.mavlink.modes import FlightMode
 from flycam_sitl.adapters.mavlink.params import INT32, REAL32, ParamSpec
-from flycam_sitl.apps.sitl.personality.px4_failsafe import OffboardLossAction
+from flycam_sitl.apps.sitl.personality.px4.failsafe import OffboardLossAction
 from flycam_sitl.core.geofence import (
     BrakeLimits,
     FenceAreas,
@@ -41,7 +41,7 @@ from flycam_sitl.core.geofence import (
 )
 
 if TYPE_CHECKING:
-    from flycam_sitl.apps.sitl.personality.px4_auto import PX4Mission
+    from flycam_sitl.apps.sitl.personality.px4.auto import PX4Mission
 
 
 class GeofenceAction(enum.IntEnum):

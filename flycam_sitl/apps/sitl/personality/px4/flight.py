@@ -1,6 +1,6 @@
 """PX4's flight behaviours in the SITL: takeoff, land, RTL legs, goto (DO_REPOSITION) and what each mode holds.
 
-Part of the PX4 personality (personality/px4.py), kept apart so that file stays the identity and the rules.
+Part of the PX4 personality (personality/px4/personality.py), kept apart so that file stays the identity and the rules.
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ class PX4Flight(Personality):
         a.idle(b, IDLE_THRUST_FRACTION * a.hover_thrust(b))
 
     def leave_mission(self, mode: FlightMode) -> None:
-        """Before a switch to ``mode``: a running mission pauses (px4_auto.py); nothing without missions."""
+        """Before a switch to ``mode``: a running mission pauses (px4/auto.py); nothing without missions."""
         return None
 
     def _switch(self, mode: FlightMode) -> None:

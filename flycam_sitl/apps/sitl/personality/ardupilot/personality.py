@@ -2,7 +2,7 @@
 system_status BOOT/STANDBY/ACTIVE), mode rules, pre-arm checks with a configurable EKF wait, GUIDED setpoint expiry,
 LAND/RTL auto-disarm, ArduPilot's parameters (C-cast) and streams that stay off until asked.
 
-Flight behaviours (takeoff, GUIDED targets, LAND, RTL, BRAKE) are in ardupilot_flight.py.
+Flight behaviours (takeoff, GUIDED targets, LAND, RTL, BRAKE) are in ardupilot/flight.py.
 """
 
 from __future__ import annotations
@@ -28,9 +28,9 @@ from flycam_sitl.adapters.mavlink.params import ParamSpec
 from flycam_sitl.adapters.mavlink.telemetry import BUILDERS, LINK_API, LINK_GCS, STREAM_INDEX
 from flycam_sitl.apps.sitl.envelope import SWITCH_SPEC
 from flycam_sitl.apps.sitl.parameters import airframe_specs
-from flycam_sitl.apps.sitl.personality.ardupilot_auto import ArduAuto
-from flycam_sitl.apps.sitl.personality.ardupilot_flight import Guided, RtlPhase
-from flycam_sitl.apps.sitl.personality.ardupilot_params import COPTER_PARAMS, ENVELOPE_MAP, STREAM_RATE_PARAMS
+from flycam_sitl.apps.sitl.personality.ardupilot.auto import ArduAuto
+from flycam_sitl.apps.sitl.personality.ardupilot.flight import Guided, RtlPhase
+from flycam_sitl.apps.sitl.personality.ardupilot.params import COPTER_PARAMS, ENVELOPE_MAP, STREAM_RATE_PARAMS
 from flycam_sitl.core.airframe import Airframe
 
 BOOT_S = 1.0  # s of MAV_STATE_BOOT after start

@@ -28,7 +28,7 @@ from flycam_sitl.adapters.mavlink.modes import FlightMode
 from flycam_sitl.adapters.mavlink.offboard import KIND_POSITION, OffboardTarget
 
 if TYPE_CHECKING:
-    from flycam_sitl.apps.sitl.personality.px4_flight import PX4Flight
+    from flycam_sitl.apps.sitl.personality.px4.flight import PX4Flight
 
 Vec3 = tuple[float, float, float]
 

@@ -12,10 +12,10 @@ from flycam_sitl.adapters.mavlink import commands as cmds
 from flycam_sitl.adapters.mavlink.fence import FENCE
 from flycam_sitl.adapters.mavlink.mission import MISSION
 from flycam_sitl.adapters.mavlink.modes import FlightMode
-from flycam_sitl.apps.sitl.personality.px4_failsafe import PX4Failsafe
-from flycam_sitl.apps.sitl.personality.px4_flight import RtlPhase
-from flycam_sitl.apps.sitl.personality.px4_geofence import GeofenceMonitor
-from flycam_sitl.apps.sitl.personality.px4_mission import MissionRunner
+from flycam_sitl.apps.sitl.personality.px4.failsafe import PX4Failsafe
+from flycam_sitl.apps.sitl.personality.px4.flight import RtlPhase
+from flycam_sitl.apps.sitl.personality.px4.geofence import GeofenceMonitor
+from flycam_sitl.apps.sitl.personality.px4.mission import MissionRunner
 
 if TYPE_CHECKING:
     from flycam_sitl.apps.sitl.vehicle import Vehicle
