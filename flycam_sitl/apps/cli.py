@@ -7,7 +7,9 @@ Each sub-command lives in its own module exposing ``HELP`` (one line), ``add_arg
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import signal
 import sys
 from collections.abc import Sequence
 
@@ -54,12 +56,31 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    try:
-        return int(args._run(args) or 0)
-    except KeyboardInterrupt:
-        return 130
+    """Run one sub-command. SIGINT/SIGTERM are handled from the first line on (apps/stopping.py): one during the
+    start-up (the parser imports every command module) stops the command at once, with 128 + the signal's number."""
+    from flycam_sitl.apps import parent_death, stopping
+
+    with stopping.installed(PROG):
+        try:
+            parent_death.watch_parent()  # started by fly or a test kit: end when that parent dies
+            parser = build_parser()
+            args = parser.parse_args(argv)
+            return int(args._run(args) or 0)
+        except KeyboardInterrupt as exc:
+            signum = exc.signum if isinstance(exc, stopping.Interrupted) else 2
+            command = f"{PROG} {argv[0] if argv else _command_of(sys.argv)}".rstrip()
+            _say_stopped(f"{command}: stopped by {signal.Signals(signum).name} during start-up\n")
+            return stopping.exit_code(signum)
+
+
+def _command_of(argv: list[str]) -> str:
+    return next((a for a in argv[1:] if a in COMMANDS), "")
+
+
+def _say_stopped(text: str) -> None:
+    with contextlib.suppress(OSError, ValueError):
+        sys.stderr.write(text)
+        sys.stderr.flush()
 
 
 if __name__ == "__main__":

@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import signal
 import sys
 from pathlib import Path
 
@@ -95,17 +94,8 @@ def run(args: argparse.Namespace) -> int:
                     restart_agents=args.restart_agents, view_port=args.view,
                     autopilot=AUTOPILOTS[args.autopilot],
                     signing=None if key is None else (Path(args.signing_key), key))  # fmt: skip
-    stopping: list[int] = []
-
-    def _stop(signum: int, _frame: object) -> None:
-        if stopping or runner.unwinding:  # already unwinding: let the runner stop its processes, write the outputs
-            sys.stderr.write("flycam-sitl fly: stopping, writing the outputs\n")
-            return
-        stopping.append(signum)
-        raise KeyboardInterrupt(signal.Signals(signum).name)  # unwinds through the runner's cleanup
-
-    signal.signal(signal.SIGTERM, _stop)
-    signal.signal(signal.SIGINT, _stop)
+    # SIGINT/SIGTERM (apps/stopping.py): the first raises KeyboardInterrupt, which unwinds through the runner's
+    # cleanup (every process stopped, the outputs written); once the runner unwinds, signals are only noted
     try:
         metrics = runner.run()
     except OSError as exc:  # the output directory itself cannot be written

@@ -12,9 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import signal
 import sys
-import threading
 from typing import TYPE_CHECKING
 
 from flycam_sitl.apps.bus_setup import add_security_arguments, security_from_args
@@ -126,12 +124,12 @@ def run(args: argparse.Namespace) -> int:
     if args.print_acl and rules is not None:
         print(json.dumps({"access_control": rules.to_json()}, indent=2))
         return 0
-    done = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: done.set())
-    signal.signal(signal.SIGINT, lambda *_: done.set())
+    from flycam_sitl.apps import stopping
+
     log = logging.getLogger("flycam_sitl.router")
     try:
-        with session.open_session(cfg) as z:
+        with session.open_session(cfg) as z:  # a SIGINT/SIGTERM before the session is open: KeyboardInterrupt
+            done = stopping.stop_event()  # from here the first SIGINT/SIGTERM closes the session
             log.info("zenoh router %s listening on %s%s%s", z.zid(), cfg.get_json("listen/endpoints"),
                      f", users of {args.users}" if args.users else "",
                      f", access control of {args.acl_mission} ({len(rules.subjects)} subjects)" if rules else "")
@@ -140,4 +138,6 @@ def run(args: argparse.Namespace) -> int:
     except ConnectionError as exc:
         log.error("%s", exc)
         return 1
+    finally:
+        stopping.on_stop(None)
     return 0

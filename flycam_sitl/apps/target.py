@@ -12,7 +12,6 @@ import argparse
 import contextlib
 import logging
 import math
-import signal
 import sys
 import threading
 import time
@@ -25,6 +24,7 @@ from flycam_sitl.adapters.config.mission import Mission
 from flycam_sitl.adapters.zenoh_bus import codec, keys, session
 from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable
 from flycam_sitl.apps import cli_types as ct
+from flycam_sitl.apps import stopping
 from flycam_sitl.apps.bus_setup import add_security_arguments, configure_logging, load_bus_setup
 from flycam_sitl.core.target import TargetTrajectory, target_state
 
@@ -91,8 +91,9 @@ class _Clock:
         self.link.poll(0.0)
         return self.link.clock.now(time.monotonic())
 
-    def wait_until(self, t: float) -> None:
-        while True:
+    def wait_until(self, t: float, stop: threading.Event | None = None) -> None:
+        """Until the clock reads ``t``, or ``stop`` is set (a vehicle clock stands still when its SITL is gone)."""
+        while stop is None or not stop.is_set():
             now = self.now()
             if now >= t:
                 return
@@ -193,7 +194,7 @@ def _publish(args: argparse.Namespace, mission: Mission, fleet: str, z: Any, clo
             log.info("target %s on %s: waiting for %d READY agents", traj.kind, keys.target_state(fleet), wait_n)
             seq, last_log = 0, 0.0
             while not stop.is_set():
-                clock.wait_until(t_next)
+                clock.wait_until(t_next, stop)
                 t = max(clock.now(), t_next)
                 t_next = max(t_next + period, t - period)
                 if gate.check(t, agents):
@@ -227,16 +228,16 @@ def run(args: argparse.Namespace) -> int:
     except SigningKeyError as exc:
         sys.stderr.write(f"flycam-sitl target: error: {exc}\n")
         return 2
-    stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
     clock = _Clock(args.clock, args.speed, key)
     try:
-        clock.start()
+        clock.start()  # a SIGINT/SIGTERM until the publishing loop runs raises KeyboardInterrupt (apps/stopping.py)
         with session.open_session(setup.zenoh_config) as z:
+            stop = stopping.stop_event()  # from here the first SIGINT/SIGTERM ends the loop
             _publish(args, setup.mission, setup.fleet, z, clock, wait_n, stop)
     except (TimeoutError, ConnectionError) as exc:
         log.error("target: %s", exc)
         return 1
     finally:
+        stopping.on_stop(None)
         clock.close()
     return 0

@@ -24,9 +24,17 @@ def spawn_cli(argv: Sequence[str], log: Path) -> subprocess.Popen[bytes]:
     """``python -m flycam_sitl ARGV`` with stdout and stderr to ``log`` (fork+exec: no zenoh session is inherited)."""
     f = open(log, "wb")  # noqa: SIM115 - the child owns it
     try:
-        return subprocess.Popen(cli_command(argv), stdout=f, stderr=subprocess.STDOUT)
+        return subprocess.Popen(cli_command(argv), stdout=f, stderr=subprocess.STDOUT, env=_bound_env())
     finally:
         f.close()
+
+
+def _bound_env() -> dict[str, str]:
+    """This process's environment for a child that ends when this process dies (apps/parent_death.py; imported
+    here, not at the top: the plugin imports nothing of the apps until a fixture is used)."""
+    from flycam_sitl.apps import parent_death
+
+    return parent_death.child_env()
 
 
 class StartStop:
@@ -65,7 +73,8 @@ class ManagedProcess(StartStop):
     def start(self) -> ManagedProcess:
         self.log.parent.mkdir(parents=True, exist_ok=True)
         self._log_file = open(self.log, "wb")  # noqa: SIM115 - closed in stop()
-        self.proc = subprocess.Popen(self.command, stdout=self._log_file, stderr=subprocess.STDOUT)
+        env = _bound_env()  # a flycam-sitl command ends with the test
+        self.proc = subprocess.Popen(self.command, stdout=self._log_file, stderr=subprocess.STDOUT, env=env)
         return self
 
     def output(self) -> str:

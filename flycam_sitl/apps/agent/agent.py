@@ -11,7 +11,6 @@ second, and a silent or dead vehicle link gets none: the autopilot's offboard-lo
 from __future__ import annotations
 
 import logging
-import signal
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -30,6 +29,7 @@ from flycam_sitl.adapters.mavlink.signing import load_key
 from flycam_sitl.adapters.zenoh_bus import codec
 from flycam_sitl.adapters.zenoh_bus.cells import CellPublisher
 from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, TargetWatch
+from flycam_sitl.apps import parent_death, stopping
 from flycam_sitl.apps.agent import phases as ph
 from flycam_sitl.apps.agent.connect import origin_from_home, request_streams, resolve_origin, set_autopilot_params
 from flycam_sitl.apps.agent.phases import AIRBORNE_M, ExitCode, Outcome, Phase, TakeoffSignal, TakeoffWatch, TickState
@@ -95,6 +95,7 @@ class Agent:
         self.seq = 0
         self.stop = False
         self.ticks = 0
+        self._own_signals = False  # run(handle_signals=True): the process's SIGINT/SIGTERM stop this agent
         self._ticking = False
         self.boot = BootWatch()
         self.grounded = False  # after a reboot with the mission's on_reboot = "hold": stay on the ground
@@ -139,18 +140,23 @@ class Agent:
             return
         self._follow(state.x)  # move the subscriptions with the vehicle (cells within rho)
 
-    def _on_sigterm(self, *_: object) -> None:
+    def _on_stop(self, _signum: int) -> None:
         self.stop = True
-        if not self._ticking:  # still discovering the vehicle: nothing to hand over, leave at once
-            raise KeyboardInterrupt("SIGTERM")
+
+    def _start_ticking(self) -> None:
+        """Ticking from now on: a SIGINT/SIGTERM ends the loop, which hands the vehicle to Hold. Before (still
+        discovering the vehicle: nothing to hand over) the first one raises KeyboardInterrupt and the agent leaves
+        at once (apps/stopping.py)."""
+        self._ticking = True
+        if self._own_signals:
+            stopping.on_stop(self._on_stop)
 
     # --------------------------------------------------------------------- run
     def run(self, handle_signals: bool = True) -> int:
         """Fly until stopped; ``handle_signals=False`` when hosted (a thread: the host handles SIGTERM and sets
         ``stop``)."""
         cfg = self.cfg
-        if handle_signals:
-            signal.signal(signal.SIGTERM, self._on_sigterm)
+        self._own_signals = handle_signals
         key = None if cfg.signing_key is None else load_key(cfg.signing_key)
         with VehicleLink(cfg.mavlink_url, cfg.sysid, key) as link:
             log.info("agent %d: waiting for a vehicle on %s", cfg.agent_id, cfg.mavlink_url)
@@ -170,14 +176,14 @@ class Agent:
         pub = CellPublisher(z, cfg.fleet, cfg.agent_id, self.law.rho)  # states and liveliness by spatial cell
         try:
             if self.feeds is not None:  # hosted: the host's subscriptions feed our own table
-                self._ticking = True
+                self._start_ticking()
                 self._follow = partial(self.feeds.follow, cfg.agent_id)
                 return self._ticks(link, self.feeds.table(cfg.agent_id), self.feeds.watch, pub, dk)
             table = NeighbourTable(own_id=cfg.agent_id)
             watch = TargetWatch()
             with table.attached(z, cfg.fleet, near=link.tm.x + self.origin, rho=self.law.rho), \
                     watch.attached(z, cfg.fleet):  # fmt: skip
-                self._ticking = True
+                self._start_ticking()
                 self._follow = table.follow
                 return self._ticks(link, table, watch, pub, dk)
         finally:
@@ -201,7 +207,10 @@ class Agent:
         code = run.code
         if code is ExitCode.LEFT_OFFBOARD:
             return int(code)  # the autopilot (pilot, failsafe) has the vehicle: do not fight it
-        # stopped or giving up: hand the vehicle to the autopilot's Hold explicitly rather than wait for the failsafe
+        # stopped or giving up: hand the vehicle to the autopilot's Hold explicitly rather than wait for the failsafe;
+        # not when the parent died (fly killed): its SITL is going too, and the Hold would wait 2 s for no answer
+        if parent_death.orphaned():
+            return int(ExitCode.OK if code is None else code)
         try:
             control.hold(link)
         except control.CommandFailed as exc:

@@ -113,6 +113,7 @@ def agent_configs(host: AgentHost, mission: Mission, fleet: str) -> list[AgentCo
 
 def run(args: argparse.Namespace) -> int:
     from flycam_sitl.adapters.zenoh_bus import session
+    from flycam_sitl.apps import stopping
     from flycam_sitl.apps.agent.agent import Agent
     from flycam_sitl.apps.bus_setup import configure_logging, load_bus
 
@@ -132,18 +133,22 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.write(f"flycam-sitl agent: error: {exc}\n")
         return 2
     cfgs = agent_configs(host, setup.mission, setup.fleet)
-    if len(cfgs) > 1:
-        from flycam_sitl.apps.agent.host import run_host
-
-        with session.open_session(setup.zenoh_config) as z:
-            code = run_host(cfgs, z, setup.fleet)
-        _exit_now(code)
     try:
-        with session.open_session(setup.zenoh_config) as z:
-            code = Agent(cfgs[0], z).run()
+        if len(cfgs) > 1:
+            from flycam_sitl.apps.agent.host import run_host
+
+            with session.open_session(setup.zenoh_config) as z:
+                code = run_host(cfgs, z, setup.fleet)
+        else:
+            with session.open_session(setup.zenoh_config) as z:
+                code = Agent(cfgs[0], z).run()
     except (TimeoutError, ConnectionError) as exc:
         logging.getLogger("flycam_sitl.agent").error("agent %d: %s", cfgs[0].agent_id, exc)
         code = 1
+    except KeyboardInterrupt as exc:  # the first SIGINT/SIGTERM before the agents fly (apps/stopping.py)
+        signum = exc.signum if isinstance(exc, stopping.Interrupted) else 2
+        logging.getLogger("flycam_sitl.agent").info("agent: stopped by %s during start-up", exc)
+        code = stopping.exit_code(signum)
     _exit_now(code)
     return code
 

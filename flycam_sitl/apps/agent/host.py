@@ -18,11 +18,11 @@ all are done).
 from __future__ import annotations
 
 import logging
-import signal
 import threading
 import time
 from typing import Any
 
+from flycam_sitl.apps import stopping as stop_signals
 from flycam_sitl.apps.agent.agent import Agent, AgentConfig
 from flycam_sitl.apps.agent.host_batch import BatchedSetpoints
 from flycam_sitl.apps.agent.host_loop import HostLoop
@@ -58,13 +58,12 @@ def run_host(cfgs: list[AgentConfig], z: Any, fleet: str) -> int:
     codes: dict[int, int] = {}
     stopping = threading.Event()
 
-    def on_signal(*_: object) -> None:
+    def on_signal(_signum: int) -> None:
         stopping.set()
         for a in agents:
             a.stop = True
 
-    signal.signal(signal.SIGTERM, on_signal)
-    signal.signal(signal.SIGINT, on_signal)
+    stop_signals.on_stop(on_signal)  # the first SIGINT/SIGTERM stops every agent; later ones are noted only
     log.info("host: %d agents %s on one zenoh session and one I/O loop", len(agents),
              [c.agent_id for c in cfgs])  # fmt: skip
     with feeds.attached(z, fleet, mover=True):  # the loop never waits on zenoh's declares

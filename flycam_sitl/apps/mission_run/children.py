@@ -12,9 +12,15 @@ import sys
 from pathlib import Path
 from typing import IO
 
+from flycam_sitl.apps import parent_death
+
 #: environment variables of the bus security options (adapters/zenoh_bus/security.py); fly's children talk to fly's
 #: own loopback router, which has no users file: credentials exported in the user's shell would get them refused
 BUS_SECURITY_PREFIX = "FLYCAM_ZENOH_"
+
+STOP_GRACE_S = 5.0  # s every child may take to exit after SIGTERM
+STOP_CAP_S = 30.0  # s a child that keeps working may take at most
+STUCK_WINDOW_S = 1.0  # s without CPU use after the grace: the child is stuck, SIGKILL
 
 
 def child_env() -> dict[str, str]:
@@ -35,7 +41,7 @@ class Child:
         self._terminated = False
         self._log: IO[bytes] = open(log_path, "ab" if append else "wb")  # noqa: SIM115 - closed in stop()
         self.proc = subprocess.Popen(self.argv, stdout=self._log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                     env=child_env())
+                                     env=parent_death.child_env(child_env()))  # it ends when fly dies
 
     @property
     def alive(self) -> bool:
@@ -93,14 +99,31 @@ class Crew:
         self.children[self.children.index(child)] = new
         return new
 
-    def stop(self, timeout: float = 5.0) -> dict[str, int]:
-        """SIGTERM to every child at once, then each gets what is left of ``timeout`` before SIGKILL."""
+    def stop(self, grace: float = STOP_GRACE_S, cap: float = STOP_CAP_S) -> dict[str, int]:
+        """SIGTERM to every child at once; each may take ``grace`` s to exit, and longer while it is still working
+        (its CPU time grows: on a loaded machine an agent commanding Hold and closing its zenoh session just runs
+        slowly), up to ``cap`` s; a child that is idle after the grace (stuck) or still running at the cap gets
+        SIGKILL. Returns every child's exit code."""
         import time
 
         for c in self.children:
             c.terminate()
-        deadline = time.monotonic() + timeout
-        return {c.name: c.stop(max(0.1, deadline - time.monotonic())) for c in self.children}
+        t0 = time.monotonic()
+        cpu = {id(c): c.cpu_seconds() for c in self.children}
+        checked = t0
+        while any(c.alive for c in self.children):
+            time.sleep(0.05)
+            now = time.monotonic()
+            if now - t0 >= cap:
+                break
+            if now - t0 >= grace and now - checked >= STUCK_WINDOW_S:
+                for c in self.children:
+                    used = c.cpu_seconds()
+                    if c.alive and used is not None and used == cpu[id(c)]:
+                        c.proc.kill()  # no CPU used over the last window: stuck, not slow
+                    cpu[id(c)] = used
+                checked = now
+        return {c.name: c.stop(0.0) for c in self.children}
 
 
 def log_tail(path: Path, n: int = 5) -> str:

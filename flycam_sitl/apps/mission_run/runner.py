@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import os
 import random
 import time
 from dataclasses import dataclass, field
@@ -16,6 +17,7 @@ from flycam_sitl.adapters.config.mission import Mission
 from flycam_sitl.adapters.ports import free_address_plan
 from flycam_sitl.adapters.zenoh_bus import codec, keys, session
 from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, TargetWatch
+from flycam_sitl.apps import stopping
 from flycam_sitl.apps.mission_run import losses as ls
 from flycam_sitl.apps.mission_run import metrics as mx
 from flycam_sitl.apps.mission_run import outputs
@@ -101,16 +103,28 @@ class Runner:
         fails) and set ``exit``. Returns the metrics."""
         (self.out / "logs").mkdir(parents=True, exist_ok=True)
         try:
-            self._run()
-            self.completed = True
-        except KeyboardInterrupt as exc:
-            self.reason, self.exit = f"interrupted ({exc or 'SIGINT'})", FlyExit.INTERRUPTED
-        except Exception as exc:  # noqa: BLE001 - a start-up or SITL failure: written into the outputs
-            self.reason, self.exit = str(exc) if isinstance(exc, RuntimeError) else repr(exc), FlyExit.FAILED
+            try:
+                self._run()
+                self.completed = True
+            except KeyboardInterrupt as exc:  # the first SIGINT/SIGTERM (apps/stopping.py), at any instant
+                self.reason, self.exit = f"interrupted ({exc or 'SIGINT'})", FlyExit.INTERRUPTED
+            except Exception as exc:  # noqa: BLE001 - a start-up or SITL failure: written into the outputs
+                self.reason, self.exit = str(exc) if isinstance(exc, RuntimeError) else repr(exc), FlyExit.FAILED
+            self._unwind()
+            if self.completed:
+                self.exit = FlyExit.DEGRADED if self.losses else FlyExit.OK
+            return self._finish()
+        finally:
+            stopping.on_stop(None)
+
+    def _unwind(self) -> None:
+        """From now on a SIGINT/SIGTERM never interrupts: the processes are being stopped, the outputs written."""
         self.unwinding = True
-        if self.completed:
-            self.exit = FlyExit.DEGRADED if self.losses else FlyExit.OK
-        return self._finish()
+        stopping.on_stop(self._signal_while_unwinding)
+
+    def _signal_while_unwinding(self, _signum: int) -> None:
+        with contextlib.suppress(OSError):
+            os.write(2, b"flycam-sitl fly: stopping, writing the outputs\n")
 
     def _run(self) -> None:
         from flycam_sitl.apps.sitl import FleetConfig, FleetProcess
@@ -200,7 +214,7 @@ class Runner:
         """Stop every child (once; a SIGINT/SIGTERM from now on is ignored by fly's handler)."""
         if self.unwinding:
             return
-        self.unwinding = True
+        self._unwind()
         self._lost_at_end = {i for c in self.crew.children if not c.alive for i in c.agent_ids}
         self._lost_at_end |= {i for loss in self.losses if loss.restarted_sim_t_s is not None
                               and loss.rejoined_mission_t_s is None for i in loss.agent_ids}  # fmt: skip

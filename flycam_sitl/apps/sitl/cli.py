@@ -164,13 +164,13 @@ def _fleet_config(args: argparse.Namespace, key: bytes | None) -> FleetConfig:
 def run(args: argparse.Namespace) -> int:
     import gc
     import logging
-    import signal
     import sys
     import time
     from pathlib import Path
 
     from flycam_sitl.adapters.config.toml_fields import ConfigError
     from flycam_sitl.adapters.mavlink.signing import SigningKeyError, load_key
+    from flycam_sitl.apps import stopping
     from flycam_sitl.apps.sitl.fleet import Fleet, load_airframe
     from flycam_sitl.apps.view.launch import FleetExtras
 
@@ -214,12 +214,10 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         return fail(str(exc))
 
-    def on_signal(signum: int, frame: object) -> None:
-        fleet._stop.set()
-
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    extras = FleetExtras(fleet, args.view)  # status block beside the truth; the live view with --view
+    extras: FleetExtras | None = None
     try:
+        extras = FleetExtras(fleet, args.view)  # status block beside the truth; the live view with --view
+        stopping.on_stop(lambda _signum: fleet._stop.set())  # from here a signal ends fleet.run() (or never starts it)
         for line in fleet.describe():
             print(line)
         print(multi.ready_line(cfg, airframe.name), flush=True)
@@ -230,10 +228,10 @@ def run(args: argparse.Namespace) -> int:
         w0 = time.monotonic()
         fleet.run()
         wall = time.monotonic() - w0
-        print(multi.stopped_line(fleet.t, wall, fleet.overruns), flush=True)
+        stopping.say(multi.stopped_line(fleet.t, wall, fleet.overruns))  # a parent that died: no broken pipe
     finally:
-        extras.close()
+        stopping.on_stop(None)
+        if extras is not None:
+            extras.close()
         fleet.close()
-        for s, h in old.items():
-            signal.signal(s, h)
     return 0

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 from typing import IO, TYPE_CHECKING
 
 from flycam_sitl.adapters.mavlink import addressing
+from flycam_sitl.apps import parent_death
 from flycam_sitl.apps.sitl.config import FleetConfig
 from flycam_sitl.apps.sitl.worker import WorkerSpec
 
@@ -135,7 +136,7 @@ class Workers:
         cmd = [sys.executable, "-m", "flycam_sitl.apps.sitl.worker"]
         for k, (first, count) in enumerate(self.parts):
             spec = WorkerSpec(part_config(cfg, first, count), k, name, self.log_level)
-            proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+            proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=parent_death.child_env())
             w = Worker(k, first, count, proc)
             self.workers.append(w)
             threading.Thread(target=w.pump, daemon=True).start()
@@ -212,14 +213,10 @@ class Workers:
 
 def run(cfg: FleetConfig, airframe: str, k: int, view_port: int | None, log_level: str) -> int:
     """The parent of ``sitl --processes K`` (K > 1): the CLI's ``run`` after the configuration was checked."""
+    from flycam_sitl.apps import stopping
     from flycam_sitl.apps.view.launch import spawn_view, stop_child
 
-    stop = threading.Event()
-
-    def on_signal(signum: int, frame: object) -> None:
-        stop.set()
-
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    stop = stopping.stop_event()  # the first SIGINT/SIGTERM: the workers are told to stop (start-up included)
     workers = Workers(cfg, k, log_level)
     view = None
     try:
@@ -236,11 +233,10 @@ def run(cfg: FleetConfig, airframe: str, k: int, view_port: int | None, log_leve
         view = spawn_view(cfg.truth_shm, view_port) if view_port is not None and cfg.truth_shm else None
         workers.go()
         code = workers.wait(stop)
-        print(workers.summary(), flush=True)
+        stopping.say(workers.summary())
         return code
     finally:
         if view is not None:
             stop_child(view)
         workers.close()
-        for s, h in old.items():
-            signal.signal(s, h)
+        stopping.on_stop(None)

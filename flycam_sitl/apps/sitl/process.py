@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from flycam_sitl.apps import parent_death
 from flycam_sitl.apps.sitl.config import FleetConfig
 from flycam_sitl.apps.sitl.truth import TruthReader
 from flycam_sitl.apps.sitl.world_cli import world_args
@@ -89,7 +90,8 @@ class FleetProcess:
             os.write(fd, self.config.signing_key.hex().encode())
             os.close(fd)
         cmd = [sys.executable, "-m", "flycam_sitl", "sitl", *cli_args(self.config, self._key_file), *self._extra_args]
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self._stderr, text=True, bufsize=1)
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self._stderr, text=True, bufsize=1,
+                                     env=parent_death.child_env())  # it ends when this process dies
         threading.Thread(target=self._pump, daemon=True).start()
         ok = self._ready.wait(self.ready_timeout) and any(x.startswith("fleet ready") for x in self.lines)
         if not ok or self.proc.poll() is not None:

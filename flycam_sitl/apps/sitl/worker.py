@@ -24,6 +24,7 @@ import time
 from dataclasses import dataclass
 from typing import IO
 
+from flycam_sitl.apps import parent_death, stopping
 from flycam_sitl.apps.sitl.config import FleetConfig
 
 PACE_SLACK_FRAMES = 0  # frames a worker may run ahead of the slowest (0: none, lock-step; shm_parts.Pacer)
@@ -80,7 +81,7 @@ def serve(spec: WorkerSpec, stdin: IO[bytes], stop: threading.Event) -> int:
         fleet.add_observer(status.write, every_frames=max(1, round(STATUS_PERIOD_S / fleet.frame_dt)))
         truth.write(fleet.t, fleet.arrays.state.data, fleet.crashes.count)
         status.write(fleet.t, fleet)
-        print("ready", flush=True)
+        stopping.say("ready")
         go = stdin.readline().split()
         if len(go) != 3 or go[0] != b"go":
             return 0  # the parent gave up before the start
@@ -92,7 +93,7 @@ def serve(spec: WorkerSpec, stdin: IO[bytes], stop: threading.Event) -> int:
         time.sleep(max(0.0, float(go[1]) - time.monotonic()))  # every worker's clock starts at T0
         w0 = time.monotonic()
         fleet.run()
-        print(f"stopped {fleet.t!r} {time.monotonic() - w0!r} {fleet.overruns}", flush=True)
+        stopping.say(f"stopped {fleet.t!r} {time.monotonic() - w0!r} {fleet.overruns}")  # the parent may be gone
     finally:
         fleet.close()
         for close in closers:
@@ -104,7 +105,11 @@ def main() -> int:
     stop = threading.Event()  # first of all: a SIGTERM during the start-up is a clean stop, not a kill
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, lambda signum, frame: stop.set())
-    spec = pickle.loads(bytes.fromhex(sys.stdin.buffer.readline().decode()))  # from our own parent (multi.py)
+    parent_death.watch_parent()  # SIGTERM (stop) when the sitl parent dies, however it dies
+    line = sys.stdin.buffer.readline()
+    if not line.strip() or stop.is_set():  # the parent died (EOF) or stopped us before it sent the spec
+        return 0
+    spec = pickle.loads(bytes.fromhex(line.decode()))  # from our own parent (multi.py)
     if not isinstance(spec, WorkerSpec):
         sys.stderr.write("flycam-sitl sitl worker: expected a WorkerSpec on stdin\n")
         return 2

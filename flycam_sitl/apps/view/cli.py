@@ -26,9 +26,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     import logging
-    import signal
     import sys
-    import threading
 
     from flycam_sitl.adapters.config.mission import load_mission
     from flycam_sitl.adapters.config.toml_fields import ConfigError
@@ -49,9 +47,9 @@ def run(args: argparse.Namespace) -> int:
     if args.zenoh and not fleet_name:
         sys.stderr.write("flycam-sitl view: error: --zenoh needs --fleet NAME or --mission FILE\n")
         return 2
-    stop = threading.Event()
-    for s in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(s, lambda *_: stop.set())
+    from flycam_sitl.apps import stopping
+
+    stop = stopping.stop_event()  # the first SIGINT/SIGTERM stops the server; earlier: KeyboardInterrupt (main)
     source = FleetSource(args.truth_shm)
     seq = [0]
     try:
@@ -74,5 +72,6 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.write(f"flycam-sitl view: error: {exc}\n")
         return 1
     finally:
+        stopping.on_stop(None)
         source.close()
     return 0

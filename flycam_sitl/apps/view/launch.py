@@ -6,6 +6,8 @@ import subprocess
 import sys
 from typing import TYPE_CHECKING
 
+from flycam_sitl.apps import parent_death
+
 if TYPE_CHECKING:
     from flycam_sitl.apps.sitl.fleet import Fleet
 
@@ -22,7 +24,7 @@ def view_argv(truth_shm: str, port: int, zenoh: str | None = None, fleet: str | 
 def spawn_view(truth_shm: str, port: int) -> subprocess.Popen[bytes]:
     """The view of a bare fleet (no Zenoh); it prints its URL on the inherited stdout. Terminate it when done."""
     cmd = [sys.executable, "-m", "flycam_sitl", *view_argv(truth_shm, port)]
-    return subprocess.Popen(cmd, stdin=subprocess.DEVNULL)
+    return subprocess.Popen(cmd, stdin=subprocess.DEVNULL, env=parent_death.child_env())  # ends with the fleet
 
 
 def stop_child(proc: subprocess.Popen[bytes], timeout: float = 10.0) -> None:
