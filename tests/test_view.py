@@ -107,6 +107,32 @@ def test_source_notices_a_stopped_fleet_and_attaches_to_the_next(
         tw.close()
 
 
+def test_a_fleet_that_stalls_and_moves_on_is_the_same_session(shm_name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A loaded machine may hold a fleet's clock still for longer than STALE_S: stale, then live again, same fleet
+    (its own truth block), so the same session; a new block under the name is a new session even at a later t."""
+    monkeypatch.setattr(src, "STALE_S", 0.2)
+    source = FleetSource(shm_name)
+    tw = TruthWriter(shm_name, 2, np.zeros((2, 3)))
+    try:
+        tw.write(5.0, np.zeros((2, STATE_SIZE)))
+        assert source.poll() is not None and source.session == 1
+        time.sleep(0.3)
+        assert source.poll() is None and source.state == "stale"
+        tw.write(5.5, np.zeros((2, STATE_SIZE)))  # it moves on
+        assert source.poll() is not None and source.state == "live" and source.session == 1
+        time.sleep(0.3)
+        assert source.poll() is None and source.state == "stale"
+    finally:
+        tw.close()
+    tw = TruthWriter(shm_name, 2, np.zeros((2, 3)))  # a new fleet, its clock already past the old one's
+    try:
+        tw.write(9.0, np.zeros((2, STATE_SIZE)))
+        assert source.poll() is not None and source.session == 2
+    finally:
+        source.close()
+        tw.close()
+
+
 def test_formation_slots_turn_with_the_target_and_errors_are_distances() -> None:
     offsets = np.array([[6.0, 0.0, -7.0], [0.0, 6.0, -7.0]])
     f = Formation(offsets)

@@ -9,6 +9,7 @@ state received over Zenoh into the slots g_i and every vehicle's formation error
 from __future__ import annotations
 
 import json
+import os
 import time
 from dataclasses import asdict, dataclass, field, fields
 
@@ -32,7 +33,8 @@ class Snapshot:
 class FleetSource:
     def __init__(self, truth_name: str) -> None:
         self.name = truth_name
-        self.session = 0  # how many times a fleet was attached
+        self.session = 0  # how many fleets were attached (a stalled fleet that moves on again is the same one)
+        self._block: tuple[int, int] | None = None  # identity of the attached fleet's truth block
         self.state = "waiting"  # waiting | live | stale
         self._truth: TruthReader | None = None
         self._status: StatusReader | None = None
@@ -52,8 +54,11 @@ class FleetSource:
             self._status = StatusReader(self.name)
         except FileNotFoundError:
             self._status = None
-        self.session += 1
-        self._last_t = -1.0
+        block = _identity(truth)
+        if block is None or block != self._block:  # a new fleet; the same block again: a fleet that had stalled
+            self.session += 1
+            self._last_t = -1.0
+        self._block = block
         self._last_move = time.monotonic()
         return True
 
@@ -76,6 +81,7 @@ class FleetSource:
         now = time.monotonic()
         if t < self._last_t - 1e-9:  # a new fleet under the same name: start again
             self._detach()
+            self._block = None
             return self.poll()
         if t > self._last_t:
             self._last_t, self._last_move = t, now
@@ -186,3 +192,16 @@ def vehicle_columns(frame: Frame, snap: Snapshot) -> None:
         frame.battery = s[:, Col.BATTERY].astype(int).tolist()
         frame.failsafe = s[:, Col.FAILSAFE].astype(int).tolist()
         frame.link_age = _r(s[:, Col.LINK_AGE], 1)
+
+
+def _identity(truth: TruthReader) -> tuple[int, int] | None:
+    """(device, inode) of the truth block: a restarted fleet creates a new block under the same name, a fleet whose
+    clock stood still for a while (a loaded machine) keeps its own. None where the block has no file descriptor."""
+    fd = getattr(truth.shm, "_fd", -1)
+    if fd < 0:
+        return None
+    try:
+        st = os.fstat(fd)
+    except OSError:
+        return None
+    return st.st_dev, st.st_ino
