@@ -3,7 +3,6 @@ one datagram per law tick carrying the position, the attitude and the microsecon
 
 from __future__ import annotations
 
-import time
 from collections import Counter
 
 import numpy as np
@@ -12,9 +11,9 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.adapters.mavlink.client.link import VehicleLink
 from flycam_sitl.adapters.mavlink.telemetry import STREAM_INDEX, StreamTable
-from flycam_sitl.adapters.ports import free_udp_block
 from flycam_sitl.apps.agent.connect import TICK_STREAMS, request_streams, stream_rates
 from flycam_sitl.apps.sitl import FleetConfig, FleetProcess
+from flycam_sitl.testing.ports import fleet_ports
 
 SPEED = 4.0
 
@@ -47,12 +46,12 @@ def test_stream_rates_are_what_the_agent_reads() -> None:
     assert mavlink.MAVLINK_MSG_ID_HEARTBEAT not in rates and mavlink.MAVLINK_MSG_ID_HOME_POSITION not in rates
 
 
-@pytest.mark.timeout(120)
+@pytest.mark.timeout(600)
 @pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
 def test_a_vehicle_sends_the_agent_one_datagram_per_tick(autopilot: str) -> None:
-    base = free_udp_block(4)
-    cfg = FleetConfig(vehicles=1, base_port=base, gcs_port=base + 2, speed=SPEED, autopilot=(autopilot,))
-    with FleetProcess(cfg), VehicleLink(f"udpin:127.0.0.1:{base}", 1) as link:
+    ports = fleet_ports(1)  # every port of the fleet searched free (the vehicle's own sockets too, not 14580/18570)
+    cfg = FleetConfig(vehicles=1, speed=SPEED, autopilot=(autopilot,), **ports.as_dict())
+    with FleetProcess(cfg, ready_timeout=240), VehicleLink(f"udpin:127.0.0.1:{ports.base_port}", 1) as link:
         link.wait_vehicle(30.0, need_position=False)
         request_streams(link, 0, 25.0)
         link.wait_vehicle(30.0)
@@ -78,8 +77,9 @@ def test_a_vehicle_sends_the_agent_one_datagram_per_tick(autopilot: str) -> None
                 refined += link.tm.t_boot == msg.time_usec * 1e-6
 
         link._handle = counting_handle  # type: ignore[method-assign]
-        time.sleep(0.5 / SPEED)  # the rates of before the requests are gone
-        link.poll(0.0)
+        t_asked = link.tm.t
+        while link.tm.t - t_asked < 0.5:  # 0.5 s of vehicle time: the rates of before the requests are gone
+            link.poll(0.05)
         kinds.clear()
         datagrams, t0, refined = 0, link.tm.t, 0
         while link.tm.t - t0 < 4.0:  # 4 s of vehicle time

@@ -123,9 +123,11 @@ def test_log_tail_skips_blank_lines(tmp_path: Path) -> None:
 def test_a_fleet_not_ready_in_time_says_so() -> None:
     from flycam_sitl.apps.sitl import FleetConfig, FleetProcess
     from flycam_sitl.apps.sitl.process import FleetStartError
+    from flycam_sitl.testing.ports import fleet_ports
 
     with pytest.raises(FleetStartError, match=r"fleet did not start \(not ready within 0\.05 s\)") as err:
-        FleetProcess(FleetConfig(vehicles=1, speed=float("inf")), ready_timeout=0.05).start()
+        cfg = FleetConfig(vehicles=1, speed=float("inf"), **fleet_ports(1).as_dict())  # never the default ports
+        FleetProcess(cfg, ready_timeout=0.05).start()
     assert err.value.exit_code is None
     assert str(FleetStartError(2, 60.0, ["a", "b"])) == "fleet did not start (exited with code 2): a | b"
 
