@@ -107,21 +107,24 @@ def test_offboard_needs_stream_and_loss_triggers_rtl(make_fleet):
     gcs.wait_heartbeat(1)
     assert gcs.arm(1) == 0
     assert gcs.command(1, 22, *NAN7) == 0
-    gcs.wait(lambda: gcs.mode(1) == HOLD and gcs.local(1)[2] < -2.3, 15, "takeoff")
+    # the waits' timeouts (wall s) bound a hang only: what is asserted is in sim time
+    gcs.wait(lambda: gcs.mode(1) == HOLD and gcs.local(1)[2] < -2.3, 60, "takeoff")
     assert gcs.set_mode(1, 6) == 0  # no setpoint stream: ACCEPTED (as PX4), but the mode stays Hold
-    gcs.wait(lambda: any("Offboard is currently not available" in t for t in gcs.statustext[1]), 2, "text")
+    gcs.wait(lambda: any("Offboard is currently not available" in t for t in gcs.statustext[1]), 30, "text")
     assert gcs.mode(1) == HOLD
     gcs.stream(1, lambda: gcs.position_target(1, POS_YAW_MASK, (1.0, 1.0, -3.0)))
-    gcs.wait(lambda: gcs.offboard(1), 5, "offboard")
-    gcs.wait(lambda: _dist(gcs.local(1), (1, 1, -3)) < 0.2 and gcs.mode(1) == OFFBOARD, 10, "offboard target")
+    gcs.wait(lambda: gcs.offboard(1), 30, "offboard")
+    gcs.wait(lambda: _dist(gcs.local(1), (1, 1, -3)) < 0.2 and gcs.mode(1) == OFFBOARD, 60, "offboard target")
     v = fleet.vehicles[0]
     entered: list[float] = []  # sim time the vehicle entered RTL, recorded by the fleet loop itself
     fleet.add_observer(lambda t, f: entered.append(t) if not entered and v.mode.name == "RTL" else None)
     gcs.stream(1, None)
-    gcs.wait(lambda: gcs.mode(1) == RTL, 5.0, "failsafe to RTL after COM_OF_LOSS_T (COM_OBL_RC_ACT 0, no RC)")
+    # both: the GCS hears RTL in a HEARTBEAT the loop sent before it ran its observers for that frame
+    gcs.wait(lambda: gcs.mode(1) == RTL and bool(entered), 60,
+             "failsafe to RTL after COM_OF_LOSS_T (COM_OBL_RC_ACT 0, no RC)")  # fmt: skip
     assert 1.25 <= entered[0] - v.last_sp_sim <= 2.1  # sim s after the last setpoint: PX4 SIH's measured window
     assert any(t.startswith("Failsafe activated") for t in gcs.statustext[1])
-    gcs.wait(lambda: any(t.startswith("RTL: start return") for t in gcs.statustext[1]), 2, "RTL text")
+    gcs.wait(lambda: any(t.startswith("RTL: start return") for t in gcs.statustext[1]), 30, "RTL text")
     assert gcs.get(1, "HEARTBEAT").system_status == 5  # CRITICAL after a failsafe
     assert gcs.armed(1) and v.failsafe
 
