@@ -91,6 +91,16 @@ def sample(fleet: Any, seconds: float) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return np.array(xs), np.array(vs), np.array(yaws)
 
 
+def sim_sleep(fleet: Any, seconds: float) -> None:
+    """Wait ``seconds`` of vehicle 0's sim time (the fleet runs at speed 4 when it can; a loaded machine slows it,
+    and what follows is asserted about sim time). The wall bound only catches a fleet that stopped."""
+    clock = fleet.vehicles[0].clock
+    end, wall_end = clock() + seconds, time.monotonic() + 60.0 + 10.0 * seconds
+    while clock() < end:
+        assert time.monotonic() < wall_end, f"the fleet's clock stands still at {clock():.2f} s"
+        time.sleep(0.01)
+
+
 def orbit(gcs: MockGCS, radius: float, speed: float, yaw: float, lat: float, lon: float, alt: float) -> int:
     return gcs.command(1, mavlink.MAV_CMD_DO_ORBIT, radius, speed, yaw, math.nan, lat, lon, alt)
 
@@ -133,31 +143,31 @@ def test_orbit_radius_speed_direction_status_and_bad_params(make_fleet) -> None:
     assert abs(s.x - lat * 1e7) <= 1 and abs(s.y - lon * 1e7) <= 1 and abs(s.z - (v.home_alt + 8.0)) < 0.01
     gcs.wait(lambda: abs(math.hypot(gcs.local(1)[0] - 12.0, gcs.local(1)[1]) - 6.0) < 0.5 and
              abs(gcs.local(1)[2] + 8.0) < 0.3, 30, "on the circle")  # fmt: skip
-    time.sleep(1.0)  # settle (4 s of sim time)
+    sim_sleep(fleet, 4.0)  # settle
     err = check_circle(fleet, (12.0, 0.0), 6.0, 3.0, 1.0)
     assert np.all(np.abs(err) < math.radians(15))  # front to the centre
     # counter-clockwise (negative radius), speed kept, heading held
     assert orbit(gcs, -5.0, math.nan, 1, math.nan, math.nan, math.nan) == 0
     gcs.wait(lambda: gcs.get(1, "ORBIT_EXECUTION_STATUS").radius == -5.0, 3, "status radius -5")
-    time.sleep(2.5)
+    sim_sleep(fleet, 10.0)
     check_circle(fleet, (12.0, 0.0), 5.0, 3.0, -1.0)
     # too fast for the radius: PX4 lowers the speed to sqrt(2 r)
     assert orbit(gcs, 4.0, 9.0, 0, math.nan, math.nan, math.nan) == 0
-    time.sleep(4.0)
+    sim_sleep(fleet, 16.0)
     check_circle(fleet, (12.0, 0.0), 4.0, math.sqrt(8.0), 1.0)
     # leaving: any other mode; the status stops
     assert gcs.set_mode(1, 4, 3) == 0
     gcs.wait(lambda: gcs.mode(1) == HOLD, 2, "hold")
-    time.sleep(0.5)
+    sim_sleep(fleet, 2.0)
     with gcs._lock:
         gcs.messages.clear()
-    time.sleep(1.0)
+    sim_sleep(fleet, 4.0)
     assert not any(m.get_type() == "ORBIT_EXECUTION_STATUS" for m in gcs.messages)
     # DO_SET_MODE POSCTL.ORBIT: PX4's defaults, 1 m around where the vehicle is, 1 m/s
     here = gcs.local(1)
     assert gcs.set_mode(1, 3, 1) == 0
     gcs.wait(lambda: gcs.mode(1) == ORBIT and gcs.get(1, "ORBIT_EXECUTION_STATUS").radius == 1.0, 3, "default orbit")
-    time.sleep(2.0)
+    sim_sleep(fleet, 8.0)
     assert math.dist(gcs.local(1)[:2], here[:2]) < 2.0
     assert np.all(np.isfinite(fleet.arrays.state.x[0])) and not v.crashed
 
@@ -181,18 +191,18 @@ def test_follow_target_keeps_distance_height_angle_and_holds_on_timeout(make_fle
     assert gcs.set_mode(1, 4, 8) == 0
     gcs.wait(lambda: gcs.mode(1) == FOLLOW, 2, "follow mode")
     x0 = gcs.local(1)
-    time.sleep(0.5)  # no target yet: holds
+    sim_sleep(fleet, 2.0)  # no target yet: holds
     assert math.dist(gcs.local(1), x0) < 0.3
     # malformed reports are refused, the vehicle stays where it is
     bad = target(v, v.clock(), (10.0, 0.0), (0.0, 0.0))
     bad.lat = 95 * 10**7
     gcs.send(1, bad)
-    time.sleep(0.3)
+    sim_sleep(fleet, 1.2)
     assert math.dist(gcs.local(1), x0) < 0.3 and gcs.mode(1) == FOLLOW
     # a target walking north at 1.5 m/s from 10 m north: the vehicle keeps 8 m behind it, 8 m up
     t0 = v.clock()
     gcs.stream(1, lambda: target(v, t0, (10.0, 0.0), (1.5, 0.0)))
-    time.sleep(6.0)  # 24 s of sim time
+    sim_sleep(fleet, 24.0)
     x, vel, yaw = sample(fleet, 6.0)
     tgt_n = 10.0 + 1.5 * (v.clock() - t0)
     gap = tgt_n - x[-1, 0]
@@ -203,13 +213,13 @@ def test_follow_target_keeps_distance_height_angle_and_holds_on_timeout(make_fle
     # FLW_TGT_FA 90: to the target's right (east of a target walking north), turning round it
     gcs.send(1, mavlink.MAVLink_param_set_message(1, 1, b"FLW_TGT_FA", 90.0, 9))
     gcs.wait(lambda: v.params["FLW_TGT_FA"] == 90.0, 2, "FLW_TGT_FA set")
-    time.sleep(3.0)  # 12 s of sim time
+    sim_sleep(fleet, 12.0)
     x = fleet.arrays.state.x[0]
     tgt_n = 10.0 + 1.5 * (v.clock() - t0)
     assert abs(x[1] - 8.0) < 1.5 and abs(x[0] - tgt_n) < 2.0, (x, tgt_n)
     # the reports stop: after 3 s the estimate stops and the vehicle holds
     gcs.stream(1, None)
-    time.sleep(2.0)
+    sim_sleep(fleet, 8.0)
     x, vel, _ = sample(fleet, 3.0)
     assert np.all(np.hypot(vel[:, 0], vel[:, 1]) < 0.3) and np.ptp(x[:, 0]) < 0.5
     assert gcs.mode(1) == FOLLOW and np.all(np.isfinite(x)) and not v.crashed
