@@ -122,9 +122,13 @@ def test_cli_autopilot_option():
     proc = subprocess.Popen([sys.executable, "-m", "flycam_sitl", "sitl", *args], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)  # fmt: skip
     try:
+        assert proc.stdout is not None
+        # the start-up's outcome first (seconds to a minute on a loaded machine), then the heartbeats
+        ready = next((line for line in proc.stdout if line.startswith("fleet ready")), "")
+        assert ready.startswith("fleet ready: 2 vehicles (ardupilot,px4)"), (ready, proc.poll())
         assert [c.heartbeat(s).autopilot for s in (1, 2)] == [3, 12]
     finally:
         proc.terminate()
-        out, _ = proc.communicate(timeout=20)
+        _out, err = proc.communicate(timeout=60)
         c.close()
-    assert "fleet ready: 2 vehicles (ardupilot,px4)" in out
+    assert proc.returncode == 0, err[-2000:]
