@@ -15,6 +15,8 @@ import urllib.request
 from pathlib import Path
 from typing import Any
 
+from proc_helpers import PATIENCE
+
 FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
          "--disable-background-networking", "--disable-component-update", "--disable-sync",
          "--disable-dev-shm-usage", "--window-size=1400,900"]  # fmt: skip
@@ -137,8 +139,9 @@ class Browser:
         return res["result"].get("value")
 
     def wait_for(self, expression: str, timeout: float, period: float = 0.25) -> Any:
-        """Poll ``expression`` until it is truthy; returns its value (raises AssertionError on timeout)."""
-        deadline = time.monotonic() + timeout
+        """Poll ``expression`` until it is truthy; returns its value (raises AssertionError after ``PATIENCE *
+        timeout`` s: a bound on a hang, proc_helpers.PATIENCE)."""
+        deadline = time.monotonic() + PATIENCE * timeout
         value: Any = None
         while time.monotonic() < deadline:
             try:

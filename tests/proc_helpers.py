@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import os
 import signal
 import subprocess
 import time
@@ -12,12 +13,18 @@ from pathlib import Path
 
 from flycam_sitl.testing.process import spawn_cli
 
-__all__ = ["cli_in_process", "pids_with", "spawn_cli", "stop_all", "wait_for"]
+__all__ = ["PATIENCE", "cli_in_process", "pids_with", "spawn_cli", "stop_all", "wait_for"]
+
+#: The suite's wall-clock waits bound a hang, never a speed: each returns as soon as its outcome is seen, and its
+#: timeout (what the wait takes on a quiet machine, with a margin) is stretched by this factor, so a machine loaded
+#: 8-16 on 2 cores (a starved real-time factor, slow process start-up) still sees the outcome. What a test asserts
+#: about timing is in sim time or a count, never in these timeouts (docs/testing.md). FLYCAM_TEST_PATIENCE=K sets it.
+PATIENCE = float(os.environ.get("FLYCAM_TEST_PATIENCE", "") or 4.0)
 
 
 def wait_for(pred: Callable[[], object], timeout: float, period: float = 0.02) -> bool:
-    """Poll ``pred`` until it is truthy or ``timeout`` seconds pass; returns whether it became truthy."""
-    end = time.monotonic() + timeout
+    """Poll ``pred`` until it is truthy or ``PATIENCE * timeout`` seconds pass; returns whether it became truthy."""
+    end = time.monotonic() + PATIENCE * timeout
     while time.monotonic() < end:
         if pred():
             return True

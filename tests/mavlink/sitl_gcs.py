@@ -10,6 +10,7 @@ from collections import defaultdict
 from collections.abc import Callable
 from typing import Any
 
+from proc_helpers import PATIENCE
 from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.adapters.mavlink.statustext import StatustextAssembler
@@ -104,13 +105,15 @@ class MockGCS:
             return self.counts.get((sysid, mtype), 0)
 
     def wait(self, pred: Callable[[], Any], timeout: float = 10.0, what: str = "condition") -> Any:
-        deadline = time.monotonic() + timeout
+        """``pred()`` once truthy; AssertionError after ``PATIENCE * timeout`` wall s (a bound on a hang: the
+        timeouts are written for a quiet machine, proc_helpers.PATIENCE)."""
+        deadline = time.monotonic() + PATIENCE * timeout
         while time.monotonic() < deadline:
             r = pred()
             if r:
                 return r
             time.sleep(0.02)
-        raise AssertionError(f"timeout waiting for {what}")
+        raise AssertionError(f"timeout waiting for {what} ({PATIENCE * timeout:g} s)")
 
     def wait_heartbeat(self, sysid: int, timeout: float = 10.0) -> Any:
         """The first HEARTBEAT of sysid that says its preflight checks passed (system_status not UNINIT)."""

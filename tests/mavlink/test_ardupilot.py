@@ -12,6 +12,7 @@ from collections.abc import Callable, Iterator
 from typing import Any
 
 import pytest
+from proc_helpers import PATIENCE
 from pymavlink import mavutil
 from sitl_gcs import fleet_ports
 
@@ -82,13 +83,14 @@ class APClient:
             return self.counts.get((sysid, mtype), 0)
 
     def wait(self, pred: Callable[[], Any], timeout: float = 10.0, what: str = "condition") -> Any:
-        deadline = time.monotonic() + timeout
+        """``pred()`` once truthy; AssertionError after ``PATIENCE * timeout`` wall s (proc_helpers.PATIENCE)."""
+        deadline = time.monotonic() + PATIENCE * timeout
         while time.monotonic() < deadline:
             r = pred()
             if r:
                 return r
             time.sleep(0.02)
-        raise AssertionError(f"timeout waiting for {what}")
+        raise AssertionError(f"timeout waiting for {what} ({PATIENCE * timeout:g} s)")
 
     def heartbeat(self, sysid: int = 1) -> Any:
         hb = self.wait(lambda: self.get("HEARTBEAT", sysid), 10, f"heartbeat of {sysid}")
