@@ -259,8 +259,9 @@ def test_router_agent_and_target_fixtures_fly_one_camera(sitl, gcs, zenoh_router
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(300)
+@pytest.mark.timeout(900)
 def test_worked_example_passes_through_the_entry_point(tmp_path: Path) -> None:
-    """examples/square, run as a user runs it: plain pytest, fixtures from the entry point, no conftest."""
-    run = _pytest(["-q", "examples/square"], ROOT, _site_with_entry_point(tmp_path), timeout=280)
+    """examples/square, run as a user runs it: plain pytest, fixtures from the entry point, no conftest (the
+    timeouts bound a hang: about 20 s quiet, minutes on a loaded machine)."""
+    run = _pytest(["-q", "examples/square"], ROOT, _site_with_entry_point(tmp_path), timeout=840)
     assert run.returncode == 0 and "1 passed" in run.stdout, run.stdout[-3000:] + run.stderr[-2000:]

@@ -61,7 +61,7 @@ class Companion:
 
     def command(self, cmd: int, *params: float) -> None:
         p = list(params) + [0.0] * (7 - len(params))
-        for _ in range(6):
+        for _ in range(20):  # 10 s: a loaded machine answers late
             self.conn.mav.command_long_send(self.conn.target_system, 1, cmd, 0, *p)
             ack = self.conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.5)
             if ack is not None and ack.command == cmd:

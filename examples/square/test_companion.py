@@ -18,11 +18,11 @@ def test_companion_flies_a_square_and_lands(sitl, gcs):
     fleet = sitl(vehicles=1, speed=3.0)  # 3 simulated seconds per wall second
     station = gcs(fleet)  # a ground station on the fleet's GCS port, watching what the script does
     sysid = fleet.sysid(0)
-    station.wait_heartbeat(sysid)
+    station.wait_heartbeat(sysid, timeout=60)  # generous: the timeouts bound a hang, a loaded machine is slow
     script = subprocess.Popen([sys.executable, str(COMPANION), "--connect", f"udpin:127.0.0.1:{fleet.api_port(0)}",
                                "--altitude", str(ALTITUDE), "--side", str(SIDE)])
     track, modes = [], []
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + 600  # bounds a hang only: the script gives up on its own waits (it says which)
     while script.poll() is None and time.monotonic() < deadline:
         track.append(fleet.truth()[0])  # ground truth, fleet frame (NED, m)
         if not modes or modes[-1] != station.mode(sysid):
@@ -31,7 +31,7 @@ def test_companion_flies_a_square_and_lands(sitl, gcs):
     if script.poll() is None:
         script.kill()
     assert script.wait() == 0
-    station.wait_disarmed(sysid, timeout=10)
+    station.wait_disarmed(sysid, timeout=60)
     assert modes[:5] == ["HOLD", "TAKEOFF", "HOLD", "OFFBOARD", "LAND"], modes  # PX4 holds after take-off
     # the square's corners, relative to where the vehicle took off, at the flight altitude
     path = np.array(track) - fleet.snapshot().spawn[0]
