@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import time
 
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
@@ -53,7 +52,8 @@ def test_battery_failsafes_fire_once_per_level_with_each_com_low_bat_act():
                 _takeoff(gcs, sysid)
             texts = gcs.statustext
             gcs.wait(lambda: all(EMERG in texts[s] for s in (1, 2, 3, 4)), 20, "emergency level on every vehicle")
-            time.sleep(0.5)  # 2.5 s of sim time more: nothing fires twice
+            t_emerg = fleet.t
+            gcs.wait(lambda: fleet.t - t_emerg >= 2.5, 5, "2.5 s of sim time more")  # nothing fires twice
             for s in (1, 2, 3):
                 assert [texts[s].count(t) for t in (LOW, CRIT, EMERG)] == [1, 1, 1], texts[s]
                 assert fleet.battery.remaining_pct(s - 1) < 5
@@ -113,7 +113,8 @@ def test_battery_telemetry_start_charge_params_reboot_and_failure():
             gcs.wait(lambda: not gcs.armed(1), 30, "landed and disarmed")
             before = fleet.battery.remaining_pct(0)
             assert gcs.command(1, mavlink.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1) == 0
-            time.sleep(1.0)  # 4 s of sim time: rebooted
+            t_reboot = fleet.t
+            gcs.wait(lambda: fleet.t - t_reboot >= 4.0, 5, "4 s of sim time: rebooted")
             gcs.wait_heartbeat(1)
             assert fleet.battery.remaining_pct(0) == before  # the pack stays in (docs/mavlink.md)
             # the battery failure (MAV_CMD_INJECT_FAILURE, unit BATTERY): OFF = no battery reported
