@@ -320,9 +320,12 @@ def test_agent_rides_out_a_link_drop_a_target_restart_and_a_router_restart(tmp_p
             assert wait_for(lambda: in_slot(table, target), 60.0), text()[-2000:]
             assert modes.modes.get(1) == OFFBOARD and procs["agent"].poll() is None
             out = text()  # (before this router closes too)
-        # each transition logged once
-        assert out.count("vehicle link lost") == 1 and out.count("vehicle link back after") == 1, out
-        assert out.count("taking it back into OFFBOARD") == 1 and "LEFT_OFFBOARD" not in out
+        # each transition logged once per occurrence: the 10 s drop is one loss; a loaded machine may add short ones
+        # (LINK_LOST_S is 1 s of wall time without telemetry: a SITL loop starved that long is silent too), so the
+        # counts are not fixed, only paired and never a give-up
+        lost, back = out.count("vehicle link lost"), out.count("vehicle link back after")
+        assert lost >= 1 and back == lost, out
+        assert out.count("taking it back into OFFBOARD") >= 1 and "LEFT_OFFBOARD" not in out
         assert out.count("target lost") == out.count("target back") and out.count("target lost") in (1, 2), out
     finally:
         relay.close()
