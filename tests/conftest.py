@@ -43,7 +43,9 @@ def stack_lanes() -> int:
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Under xdist: ``slow`` first, ``fullstack`` into lanes (deterministic: every worker must collect the same)."""
+    """Every test's timeout (its ``timeout`` marker, else the ini's) times ``PATIENCE``, like the waits inside it;
+    under xdist: ``slow`` first, ``fullstack`` into lanes (deterministic: every worker must collect the same)."""
+    _stretch_timeouts(config, items)
     if not _parallel(config):
         return
     items.sort(key=lambda item: item.get_closest_marker("slow") is None)
@@ -51,6 +53,23 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     lanes = stack_lanes()
     for i, item in enumerate(stacks):
         item.add_marker(pytest.mark.xdist_group(f"stack{i % lanes}"))
+
+
+def _stretch_timeouts(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """A test's timeout bounds a hang, like its waits (proc_helpers.PATIENCE): a loaded machine gets the same
+    factor on both. Tests without a marker get the ini's ``timeout`` stretched (pytest-timeout reads the closest
+    marker)."""
+    from proc_helpers import PATIENCE
+
+    try:
+        default = float(config.getini("timeout") or 0)
+    except ValueError:  # pytest-timeout not installed: nothing to stretch
+        return
+    for item in items:
+        marker = item.get_closest_marker("timeout")
+        given = float(marker.args[0]) if marker is not None and marker.args else default
+        if given > 0:
+            item.add_marker(pytest.mark.timeout(given * PATIENCE), append=False)
 
 
 @pytest.fixture(scope="session")
