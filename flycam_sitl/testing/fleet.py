@@ -49,6 +49,9 @@ def autopilot_option(autopilot: str | Sequence[str]) -> list[str]:
     return [] if all(n == "px4" for n in names) else ["--autopilot", ",".join(names)]
 
 
+PORT_ATTEMPTS = 3  # starts on new free ports when one was taken between the search and the bind
+
+
 class SitlFleet(StartStop):
     """N simulated vehicles (``flycam-sitl sitl``) on free ports; a context manager, or ``start()``/``stop()``.
 
@@ -81,6 +84,7 @@ class SitlFleet(StartStop):
         self.log = Path(log_dir or tempfile.mkdtemp(prefix="flycam_kit_")) / "sitl.log"
         self.ready_timeout = ready_timeout
         self._proc: Any = None  # FleetProcess, imported when started
+        self._started = False  # started once: its ports are in use by the code under test
         self._log_file: IO[bytes] | None = None
 
     # ------------------------------------------------------------------ addresses
@@ -121,16 +125,30 @@ class SitlFleet(StartStop):
         if self._proc is not None:
             raise RuntimeError("fleet already started")
         self.log.parent.mkdir(parents=True, exist_ok=True)
-        self._log_file = open(self.log, "wb")  # noqa: SIM115 - closed in stop()
-        self._proc = FleetProcess(self.config, ready_timeout=self.ready_timeout, stderr=self._log_file.fileno(),
-                                  extra_args=self.extra_args)  # fmt: skip
-        try:
-            self._proc.start()
-        except RuntimeError as exc:
-            self.stop()
-            raise RuntimeError(f"{exc} (waited up to {self.ready_timeout:g} s: a first run also compiles the physics "
-                               f"kernels); stderr: {self._stderr_tail()}") from None
+        for attempt in range(1, PORT_ATTEMPTS + 1):
+            self._log_file = open(self.log, "wb")  # noqa: SIM115 - closed in stop()
+            self._proc = FleetProcess(self.config, ready_timeout=self.ready_timeout, stderr=self._log_file.fileno(),
+                                      extra_args=self.extra_args)  # fmt: skip
+            try:
+                self._proc.start()
+            except RuntimeError as exc:
+                self.stop()
+                tail = self._stderr_tail()
+                # the search and the bind are not atomic: a port taken meanwhile is searched again (first start
+                # only: a restart keeps the ports the code under test already uses)
+                if "Address already in use" in tail and not self._started and attempt < PORT_ATTEMPTS:
+                    self._new_ports()
+                    continue
+                raise RuntimeError(f"{exc} (waited up to {self.ready_timeout:g} s: a first run also compiles the "
+                                   f"physics kernels); stderr: {tail}") from None
+            break
+        self._started = True
         return self
+
+    def _new_ports(self) -> None:
+        self.ports = p = fleet_ports(self.vehicles)
+        self.config = dataclasses.replace(self.config, base_port=p.base_port, api_local_base=p.api_local_base,
+                                          gcs_local_base=p.gcs_local_base, gcs_port=p.gcs_port)  # fmt: skip
 
     def _stderr_tail(self) -> str:
         text = self.log.read_text(errors="replace") if self.log.exists() else ""
