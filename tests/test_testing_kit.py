@@ -183,6 +183,47 @@ def test_sitl_and_gcs_fixtures_fly_a_vehicle(sitl, gcs) -> None:
     assert fleet.stop() == 0 and not fleet.running()
 
 
+@pytest.mark.timeout(300)
+def test_the_obvious_test_passes(sitl, gcs) -> None:
+    """docs/testing.md's first example, as a newcomer writes it: a fleet, a ground station, a parameter, arm at once.
+    PX4 refuses arming in its first second ("Resolve system health failures first", TEMPORARILY_REJECTED): the
+    kit's arm waits until the vehicle is armable instead of failing the test."""
+    fleet = sitl(vehicles=2)
+    g = gcs(fleet)
+    s = fleet.sysid(1)
+    g.wait_heartbeat(s)
+    assert g.set_param(s, "MIS_TAKEOFF_ALT", 3.0) == 3.0 and g.get_param(s, "MIS_TAKEOFF_ALT") == pytest.approx(3.0)
+    g.arm(s)
+    g.wait_armed(s)
+    ready = g.wait_ready(fleet.sysid(0), timeout=30)
+    assert ready.missing() == [] and ready.home_position_ok and ready.armable
+    g.disarm(s)
+    g.wait_disarmed(s, timeout=10)
+
+
+@pytest.mark.timeout(300)
+def test_arm_retries_not_ready_and_raises_refusals_for_good(sitl, gcs) -> None:
+    """Before its preflight checks pass (1 s here; set long with a slow fleet) PX4 says not armable in SYS_STATUS and
+    refuses with TEMPORARILY_REJECTED: arm retries until its timeout and then says so, with the vehicle's text
+    (a refusal for good raises at once: test_ardupilot_fleet_with_the_kit)."""
+    fleet = sitl(vehicles=1, speed=0.1)  # 1 s of preflight checks = 10 s of wall time
+    g = gcs(fleet)
+    s = fleet.sysid(0)
+    g.wait_heartbeat(s)
+    g.wait(s, lambda v: v.sensors, "SYS_STATUS", timeout=10)
+    assert not g.health(s).armable and "armable" in g.health(s).missing()
+    with pytest.raises(CommandRefused, match=r"refused arm for 1 s: MAV_RESULT_TEMPORARILY_REJECTED.*"
+                                             r"Resolve system health failures first"):  # fmt: skip
+        g.arm(s, timeout=1.0)
+    with pytest.raises(WaitTimeout, match=r"vehicle 1 ready \(still missing: .*armable"):
+        g.wait_ready(s, timeout=1.0)
+    assert g.wait_ready(s, timeout=60).armable
+    g.arm(s, timeout=5)
+    g.wait_armed(s)
+    g.takeoff(s, 2.0)  # the same retries; accepted at once here
+    g.wait(s, lambda v: v.altitude > 0.5 or None, "climbing", timeout=120)
+
+
 def test_ardupilot_modes_until_the_client_has_its_flavour() -> None:
     from flycam_sitl.adapters.mavlink.client.flavour import NoModeTable
     from flycam_sitl.testing.gcs_state import ArduCopterModes, VehicleView
@@ -212,12 +253,18 @@ def test_ardupilot_fleet_with_the_kit(sitl, gcs) -> None:
     s = fleet.sysid(0)
     assert station.wait_heartbeat(s).autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
     assert station.get_param(s, "RTL_ALT") == 1500.0  # answered: the station asked for the data streams
+    station.set_param(s, "SIM_ARM_DELAY", 30.0)  # 10 s of wall time of PreArm refusals (real ArduCopter: ~40 s)
+    station.wait(s, lambda v: v.sensors, "SYS_STATUS", timeout=10)
+    assert not station.health(s).armable  # SYS_STATUS PREARM_CHECK unhealthy until its EKF is ready
+    station.set_mode(s, ModeKind.LAND)
+    with pytest.raises(CommandRefused, match=r"vehicle 1 refused arm: MAV_RESULT_FAILED.*Arm: Mode not armable"):
+        station.arm(s, timeout=60)  # FAILED with PreArm texts while not armable: retried; then refused for good
+    texts = station.statustexts(s)
+    assert any(t.startswith("PreArm:") for t in texts) and texts.count("Arm: Mode not armable") == 1
+    assert station.health(s).armable and station.wait_ready(s, timeout=10).home_position_ok
     station.set_mode(s, ModeKind.OFFBOARD)
     station.wait_mode(s, "GUIDED")
-    deadline = time.monotonic() + 60
-    while station.command(s, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) != mavlink.MAV_RESULT_ACCEPTED:
-        assert time.monotonic() < deadline, station.statustexts(s)[-3:]  # pre-arm checks pass after a delay
-        time.sleep(0.5)
+    station.arm(s)
     station.takeoff(s, 5.0)
     assert station.wait_altitude(s, 5.0, timeout=60, tolerance=0.3) == pytest.approx(-fleet.truth()[0, 2], abs=0.3)
     station.land(s)

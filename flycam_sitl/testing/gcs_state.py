@@ -63,6 +63,27 @@ class ArduCopterModes:
         return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, float(altitude_m))
 
 
+_GPS = mavlink.MAV_SYS_STATUS_SENSOR_GPS
+_PREARM = mavlink.MAV_SYS_STATUS_PREARM_CHECK
+
+
+@dataclass(frozen=True)
+class Health:
+    """A vehicle's readiness as a ground station reads it, the way of MAVSDK's Telemetry.health: from SYS_STATUS (GPS
+    present and healthy = global position; PREARM_CHECK healthy = armable), LOCAL_POSITION_NED and HOME_POSITION."""
+
+    heartbeat: bool = False
+    local_position_ok: bool = False  # global position ok, or a LOCAL_POSITION_NED received
+    global_position_ok: bool = False  # SYS_STATUS: GPS present, enabled and healthy
+    home_position_ok: bool = False  # a HOME_POSITION received
+    armable: bool = False  # SYS_STATUS: PREARM_CHECK healthy (PX4 after its preflight checks, ArduCopter's pre-arm)
+
+    def missing(self) -> list[str]:
+        """Names of what is not ready yet ([] = ready to arm and fly)."""
+        names = ("heartbeat", "local_position_ok", "global_position_ok", "home_position_ok", "armable")
+        return [n for n in names if not getattr(self, n)]
+
+
 @dataclass
 class ParamValue:
     value: float
@@ -87,6 +108,8 @@ class VehicleView:
     last: dict[str, Any] = field(default_factory=dict)  # newest message of each type
     counts: dict[str, int] = field(default_factory=lambda: defaultdict(int))
     streams_requested: bool = False
+    sensors: tuple[int, int, int] | None = None  # newest SYS_STATUS (present, enabled, health) bits
+    home: Any = None  # newest HOME_POSITION
 
     # ------------------------------------------------------------------ decoding
     @property
@@ -108,6 +131,14 @@ class VehicleView:
     @property
     def armed(self) -> bool:
         return bool(self.heartbeat is not None and self.heartbeat.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    def health(self) -> Health:
+        """Readiness as MAVSDK reads it (:class:`Health`)."""
+        present, enabled, healthy = self.sensors or (0, 0, 0)
+        gps = bool(present & enabled & healthy & _GPS)
+        return Health(heartbeat=self.heartbeat is not None, local_position_ok=gps or "LOCAL_POSITION_NED" in self.last,
+                      global_position_ok=gps, home_position_ok=self.home is not None,
+                      armable=bool(present & healthy & _PREARM))  # fmt: skip
 
     def mode_name(self) -> str:
         if self.heartbeat is None:
@@ -144,6 +175,11 @@ class VehicleView:
             self.altitude = -float(m.z)
         elif t == "GLOBAL_POSITION_INT" and "LOCAL_POSITION_NED" not in self.last:
             self.altitude = m.relative_alt / 1000.0
+        elif t == "SYS_STATUS":
+            self.sensors = (int(m.onboard_control_sensors_present), int(m.onboard_control_sensors_enabled),
+                            int(m.onboard_control_sensors_health))  # fmt: skip
+        elif t == "HOME_POSITION":
+            self.home = m
         elif t == "EXTENDED_SYS_STATE":
             self.landed_state = int(m.landed_state)
         elif t == "STATUSTEXT":

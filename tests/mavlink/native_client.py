@@ -2,20 +2,17 @@
 
 from __future__ import annotations
 
-import time
-
 from mavsdk import ComponentType, Configuration, Mavsdk
+
+from flycam_sitl.testing.waiting import WaitTimeout, wait_until
 
 
 def until(pred, timeout: float, what: str):  # type: ignore[no-untyped-def]
     """Poll ``pred`` every 50 ms until it returns something truthy (returned); exit the script on the timeout."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        r = pred()
-        if r:
-            return r
-        time.sleep(0.05)
-    raise SystemExit(f"timeout: {what}")
+    try:
+        return wait_until(pred, timeout, what, lambda: "(not met)", period=0.05)
+    except WaitTimeout:
+        raise SystemExit(f"timeout: {what}") from None
 
 
 def first_autopilot(port: int, timeout: float = 10.0):  # type: ignore[no-untyped-def]

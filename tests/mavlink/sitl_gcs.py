@@ -13,7 +13,8 @@ from typing import Any
 from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.adapters.mavlink.statustext import StatustextAssembler
-from flycam_sitl.adapters.ports import free_address_plan
+from flycam_sitl.testing.ports import fleet_ports as kit_fleet_ports
+from flycam_sitl.testing.waiting import wait_until
 
 POS_YAW_MASK = 2552  # MAVSDK's position + yaw
 VEL_YAW_MASK = 2503  # MAVSDK's velocity + yaw
@@ -21,10 +22,26 @@ POS_VEL_YAW_MASK = 2496
 
 
 def fleet_ports(n: int) -> dict[str, int]:
-    """Free ports for a fleet of n vehicles under the addressing rule (base, gcs, api/gcs local bases)."""
-    plan = free_address_plan(n)
-    return {"base_port": plan.base_port, "api_local_base": plan.api_local_base, "gcs_local_base": plan.gcs_local_base,
-            "gcs_port": plan.gcs_port}  # fmt: skip
+    """Free ports for a fleet of n vehicles under the addressing rule (base, gcs, api/gcs local bases): the test
+    kit's, as FleetConfig keyword arguments."""
+    return kit_fleet_ports(n).as_dict()
+
+
+def wait(pred: Callable[[], Any], timeout: float = 10.0, what: str = "condition") -> Any:
+    """The kit's wait (flycam_sitl.testing.waiting): ``pred``'s first truthy value, else WaitTimeout naming ``what``."""
+    return wait_until(pred, timeout, what, lambda: "(not met)")
+
+
+def flood(send: Callable[[bytes], Any], datagrams: list[bytes], received: Callable[[], int]) -> None:
+    """Send every datagram, flow-controlled: every 100, wait (up to 2 s) until the vehicle has read all but 300
+    (``received()`` counts its datagrams in since the start), so the kernel does not drop what it has not read."""
+    in0 = received()
+    for k, d in enumerate(datagrams):
+        send(d)
+        if k % 100 == 99:
+            deadline = time.monotonic() + 2.0
+            while received() - in0 < k - 300 and time.monotonic() < deadline:
+                time.sleep(0.001)
 
 
 class MockGCS:
@@ -104,13 +121,7 @@ class MockGCS:
             return self.counts.get((sysid, mtype), 0)
 
     def wait(self, pred: Callable[[], Any], timeout: float = 10.0, what: str = "condition") -> Any:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            r = pred()
-            if r:
-                return r
-            time.sleep(0.02)
-        raise AssertionError(f"timeout waiting for {what}")
+        return wait(pred, timeout, what)
 
     def wait_heartbeat(self, sysid: int, timeout: float = 10.0) -> Any:
         """The first HEARTBEAT of sysid that says its preflight checks passed (system_status not UNINIT)."""

@@ -13,7 +13,7 @@ from typing import Any
 
 import pytest
 from pymavlink import mavutil
-from sitl_gcs import fleet_ports
+from sitl_gcs import fleet_ports, wait
 
 from flycam_sitl.apps.sitl import Fleet, FleetConfig
 
@@ -82,13 +82,7 @@ class APClient:
             return self.counts.get((sysid, mtype), 0)
 
     def wait(self, pred: Callable[[], Any], timeout: float = 10.0, what: str = "condition") -> Any:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            r = pred()
-            if r:
-                return r
-            time.sleep(0.02)
-        raise AssertionError(f"timeout waiting for {what}")
+        return wait(pred, timeout, what)
 
     def heartbeat(self, sysid: int = 1) -> Any:
         hb = self.wait(lambda: self.get("HEARTBEAT", sysid), 10, f"heartbeat of {sysid}")

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from clients import mavproxy_param_fetch, vehicles
 from pymavlink.dialects.v20 import common as mavlink
-from sitl_gcs import fleet_ports
+from sitl_gcs import fleet_ports, flood
 from test_ardupilot import GUIDED, POS_MASK, APClient
 from test_ardupilot import ardupilot as ardupilot  # noqa: F401 (the fixture)
 from test_sitl_protocol import _hostile_datagrams
@@ -91,12 +91,7 @@ def test_hostile_input_never_breaks_an_ardupilot_vehicle(ardupilot):
     v2_in = fleet.links[1][1].stats.datagrams_in
     hb0 = c.count("HEARTBEAT", 1)
     sock, addr = c.m.port, c.addr[1]
-    for k, d in enumerate(datagrams):
-        sock.sendto(d, addr)
-        if k % 100 == 99:
-            deadline = time.monotonic() + 2.0
-            while st.datagrams_in - in0 < k - 300 and time.monotonic() < deadline:
-                time.sleep(0.001)
+    flood(lambda d: sock.sendto(d, addr), datagrams, lambda: st.datagrams_in)
     time.sleep(1.5)
     assert st.datagrams_in - in0 >= 10_000 and st.bad_frames > 1000
     assert fleet.vehicles[0].counts["bad_setpoint"] > 500

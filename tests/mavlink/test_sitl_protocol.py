@@ -13,7 +13,7 @@ import time
 import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
-from sitl_gcs import POS_YAW_MASK, MockGCS, fleet_ports
+from sitl_gcs import POS_YAW_MASK, MockGCS, fleet_ports, flood
 
 from flycam_sitl.adapters.mavlink.params import decode_value, encode_value
 from flycam_sitl.apps.sitl import Fleet, FleetConfig
@@ -313,12 +313,7 @@ def test_hostile_input_never_breaks_a_vehicle(make_fleet):
     v2_in = fleet.links[1][1].stats.datagrams_in
     st = fleet.links[0][1].stats
     in0 = st.datagrams_in
-    for k, d in enumerate(datagrams):
-        gcs.send_raw(1, d)
-        if k % 100 == 99:  # flow control: do not let the kernel drop what the vehicle has not read yet
-            deadline = time.monotonic() + 2.0
-            while st.datagrams_in - in0 < k - 300 and time.monotonic() < deadline:
-                time.sleep(0.001)
+    flood(lambda d: gcs.send_raw(1, d), datagrams, lambda: st.datagrams_in)
     time.sleep(1.5)
     assert st.datagrams_in - in0 >= 10_000 and st.bad_frames > 1000
     assert fleet.vehicles[0].counts["bad_setpoint"] > 500

@@ -121,12 +121,18 @@ class ArduCopter(ArduAuto):
         return cmds.ACCEPTED
 
     # -------------------------------------------------------------- arming
+    def preflight_ok(self) -> bool:
+        """ArduCopter's pre-arm checks pass once its EKF is ready (SIM_ARM_DELAY; ARMING_CHECK 0 skips them):
+        SYS_STATUS's PREARM_CHECK health bit says so (AP_Arming's last pre-arm result), as MAVSDK's is_armable reads."""
+        v = self.v
+        return bool(v.params["ARMING_CHECK"] == 0 or v.clock() >= v.params["SIM_ARM_DELAY"])
+
     def arming_refused(self, force: bool) -> int | None:
         v = self.v
         if force:
             return None
-        delay = v.params["SIM_ARM_DELAY"]
-        if v.params["ARMING_CHECK"] != 0 and v.clock() < delay:
+        if not self.preflight_ok():
+            delay = v.params["SIM_ARM_DELAY"]
             # "waiting for home" until the EKF origin (home) is set, "Need Position Estimate" after
             stage = 2 if self.origin_sent else (0 if v.clock() < 0.5 * ORIGIN_FRACTION * delay else 1)
             v.say(mavlink.MAV_SEVERITY_CRITICAL, _PREARM[stage])
@@ -212,4 +218,3 @@ class ArduCopter(ArduAuto):
         row = v.streams.interval[v.index, link_index].copy()
         row[_ALWAYS_ON] = math.inf
         return bool(np.isfinite(row).any())
-
