@@ -14,7 +14,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.adapters.mavlink.statustext import StatustextAssembler
 from flycam_sitl.testing.ports import fleet_ports as kit_fleet_ports
-from flycam_sitl.testing.waiting import wait_until
+from flycam_sitl.testing.waiting import WaitTimeout, wait_until
 
 POS_YAW_MASK = 2552  # MAVSDK's position + yaw
 VEL_YAW_MASK = 2503  # MAVSDK's velocity + yaw
@@ -28,8 +28,12 @@ def fleet_ports(n: int) -> dict[str, int]:
 
 
 def wait(pred: Callable[[], Any], timeout: float = 10.0, what: str = "condition") -> Any:
-    """The kit's wait (flycam_sitl.testing.waiting): ``pred``'s first truthy value, else WaitTimeout naming ``what``."""
-    return wait_until(pred, timeout, what, lambda: "(not met)")
+    """The kit's wait (flycam_sitl.testing.waiting): ``pred``'s first truthy value, else AssertionError naming
+    ``what`` (the SITL tests catch it where a silence is the expected answer)."""
+    try:
+        return wait_until(pred, timeout, what, lambda: "(not met)")
+    except WaitTimeout:
+        raise AssertionError(f"timeout waiting for {what}") from None
 
 
 def flood(send: Callable[[bytes], Any], datagrams: list[bytes], received: Callable[[], int]) -> None:
