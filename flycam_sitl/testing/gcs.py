@@ -25,15 +25,13 @@ from typing import Any, TypeVar
 from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.adapters.mavlink.client.flavour import ModeKind, NoModeTable
+from flycam_sitl.testing import gcs_ready as ready
 from flycam_sitl.testing.gcs_state import Health, ParamValue, VehicleView, command_name, result_name
 from flycam_sitl.testing.waiting import CommandRefused, WaitTimeout, wait_until
 
 T = TypeVar("T")
 _RESEND_S = 0.5
 _STREAM_HZ = 10.0
-_RETRY_S = 0.5  # between attempts of an arm or take-off the vehicle is not ready for
-#: what a vehicle says when it refuses to arm for now (PX4 commander; ArduCopter AP_Arming's pre-arm checks)
-_NOT_READY_TEXTS = ("PreArm:", "Arming denied: Resolve system health failures first")
 
 
 class GroundStation:
@@ -202,32 +200,8 @@ class GroundStation:
     def wait_ready(self, sysid: int, timeout: float = 60.0, *, home: bool = True) -> Health:
         """Until the vehicle is ready to fly, as MAVSDK's health says it: a HEARTBEAT, a position (local and global),
         a home (``home=False`` skips it) and armable (SYS_STATUS PREARM_CHECK healthy: PX4 after its first second
-        of preflight checks, ArduCopter once its EKF is ready, SIM_ARM_DELAY). Asks once a second for SYS_STATUS and
-        HOME_POSITION while they are missing (ArduCopter sends its home once). Returns the Health."""
-        self.wait_heartbeat(sysid, timeout)
-        deadline = time.monotonic() + timeout
-        need = [n for n in ("local_position_ok", "global_position_ok", "home_position_ok", "armable")
-                if home or n != "home_position_ok"]  # fmt: skip
-
-        def ready(v: VehicleView) -> Health | None:
-            h = v.health()
-            return h if all(getattr(h, n) for n in need) else None
-
-        while True:
-            h = self.health(sysid)
-            for wanted, msg_id in ((h.armable or h.global_position_ok, mavlink.MAVLINK_MSG_ID_SYS_STATUS),
-                                   (h.home_position_ok or not home, mavlink.MAVLINK_MSG_ID_HOME_POSITION)):  # fmt: skip
-                if not wanted:
-                    self.send(sysid, mavlink.MAVLink_command_long_message(
-                        sysid, 1, mavlink.MAV_CMD_REQUEST_MESSAGE, 0, msg_id, 0, 0, 0, 0, 0, 0))  # fmt: skip
-            left = deadline - time.monotonic()
-            try:
-                return self.wait(sysid, ready, f"vehicle {sysid} ready ({', '.join(need)})", min(1.0, max(0.0, left)))
-            except WaitTimeout:
-                if time.monotonic() >= deadline:
-                    missing = [n for n in self.health(sysid).missing() if n in need]
-                    raise WaitTimeout(f"vehicle {sysid} ready (still missing: {', '.join(missing)})", timeout,
-                                      self.describe(sysid)) from None  # fmt: skip
+        of preflight checks, ArduCopter once its EKF is ready, SIM_ARM_DELAY). Returns the Health."""
+        return ready.wait_ready(self, sysid, timeout, home)
 
     def wait_mode(self, sysid: int, name: str | ModeKind, timeout: float = 10.0) -> None:
         """Until the vehicle's mode is ``name`` (as :meth:`mode` spells it, any case) or of ModeKind ``name``."""
@@ -288,40 +262,13 @@ class GroundStation:
         """``command`` again every 0.5 s while the vehicle refuses it for now (``not_ready(result, texts said since
         the request)``), up to ``timeout``; CommandRefused at once for a refusal for good, or with the last refusal
         when time runs out, each with what the vehicle said (its STATUSTEXTs)."""
-        deadline = time.monotonic() + timeout
-        while True:
-            n0 = len(self.statustexts(sysid))
-            left = deadline - time.monotonic()
-            result = self.command(sysid, command_id, *params, timeout=min(3.0, max(_RESEND_S, left)))
-            if result == mavlink.MAV_RESULT_ACCEPTED:
-                return
-            time.sleep(0.05)  # a STATUSTEXT sent with the ACK may trail it
-            said = self.statustexts(sysid)[n0:]
-            retry = not_ready(result, said)
-            if not retry or time.monotonic() + _RETRY_S >= deadline:
-                texts = said or self.statustexts(sysid)[-3:]
-                how_long = f" for {timeout:g} s" if retry else ""
-                raise CommandRefused(f"vehicle {sysid} refused {what}{how_long}: {result_name(result)}; STATUSTEXT: "
-                                     f"{texts}; {self.describe(sysid)}")  # fmt: skip
-            time.sleep(_RETRY_S)
-
-    def _arm_not_ready(self, sysid: int) -> Callable[[int, list[str]], bool]:
-        """An arming refusal for now: TEMPORARILY_REJECTED (PX4's first second), a PreArm text (ArduCopter's EKF),
-        or any refusal while SYS_STATUS says not armable."""
-
-        def not_ready(result: int, said: list[str]) -> bool:
-            if result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED or any(t.startswith(_NOT_READY_TEXTS) for t in said):
-                return True
-            h = self.health(sysid)
-            return self._read(sysid, lambda v: v.sensors is not None, False) and not h.armable
-
-        return not_ready
+        ready.until_accepted(self, sysid, command_id, params, what, timeout, not_ready)
 
     def arm(self, sysid: int, force: bool = False, timeout: float = 30.0) -> None:
         """COMPONENT_ARM_DISARM, retried while the vehicle is not ready to arm (up to ``timeout``); CommandRefused
         with the vehicle's STATUSTEXTs if it refuses for good (not landed, mode not armable, ...)."""
         self.until_accepted(sysid, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 21196.0 if force else 0.0, what="arm",
-                            timeout=timeout, not_ready=self._arm_not_ready(sysid))  # fmt: skip
+                            timeout=timeout, not_ready=ready.arm_not_ready(self, sysid))  # fmt: skip
 
     def disarm(self, sysid: int, force: bool = False) -> None:
         self.require(sysid, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, 21196.0 if force else 0.0, what="disarm")

@@ -62,19 +62,31 @@ def run(args: argparse.Namespace) -> int:
         return 2
 
     from flycam_sitl.apps.campaign.report import build_report
-    from flycam_sitl.apps.campaign.runner import Progress, SchedulerUnreachable, run_campaign
+    from flycam_sitl.apps.campaign.runner import SchedulerUnreachable, run_campaign
+    from flycam_sitl.apps.console import Reporter
 
-    bar = None if args.quiet else Progress(args.runs * len(missions))
+    total = args.runs * len(missions)
+    done = [0]
+    bar = Reporter(sys.stderr)
+
+    def progress(runs: int, label: str) -> None:  # one line per chunk off a terminal, a bar on one
+        done[0] += runs
+        bar.status("campaign", done[0], total, f"campaign: {done[0]}/{total} runs ({label})", force=True)
+
     try:
         meta = run_campaign(missions, args.runs, args.out, seed=args.seed, workers=args.workers,
                             scheduler=args.scheduler, chunk_runs=args.chunk_runs, threads=args.threads,
-                            progress=None if bar is None else bar.update)
+                            progress=None if args.quiet else progress)  # fmt: skip
     except SchedulerUnreachable as exc:
+        bar.close()
         sys.stderr.write(f"flycam-sitl campaign: error: {exc}\n")
         return 1
+    bar.close()
     summary = build_report(args.out)
-    for c in summary["configs"]:
-        print(f"{c['mission']:>16}: reached {c['reached_fraction']:.2f}, min separation {c['min_separation_m']:.2f} m,"
-              f" collisions {c['collisions']}, mean views {sum(c['mean_vertices_in_view']) / c['cameras']:.2f}")
-    print(f"wall {meta['wall_s']:.1f} s, {meta['vehicle_steps_per_s'] / 1e6:.2f} M vehicle-steps/s -> {args.out}")
+    out = Reporter()
+    out.grid(f"campaign: {total} runs in {meta['wall_s']:.1f} s, {meta['vehicle_steps_per_s'] / 1e6:.2f} M "
+             f"vehicle-steps/s -> {args.out}",
+             ["mission", "reached", "min separation", "collisions", "mean views"],
+             [[c["mission"], f"{c['reached_fraction']:.2f}", f"{c['min_separation_m']:.2f} m", str(c["collisions"]),
+               f"{sum(c['mean_vertices_in_view']) / c['cameras']:.2f}"] for c in summary["configs"]])  # fmt: skip
     return 0

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import socket
-import sys
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -97,28 +96,6 @@ def _dask(tasks: list[Task], address: str) -> Iterator[tuple[int, ChunkResult, f
         for fut in as_completed(futures):
             yield fut.result()
             fut.release()
-
-
-class Progress:
-    def __init__(self, total_runs: int, stream: Any = sys.stderr) -> None:
-        self.total = total_runs
-        self.done = 0
-        self.t0 = time.perf_counter()
-        self.stream = stream
-        self.tty = bool(getattr(stream, "isatty", lambda: False)())
-
-    def update(self, runs: int, label: str) -> None:
-        self.done += runs
-        el = time.perf_counter() - self.t0
-        eta = el / self.done * (self.total - self.done) if self.done else 0.0
-        width = 30
-        fill = int(width * self.done / max(self.total, 1))
-        line = (f"campaign [{'#' * fill}{'.' * (width - fill)}] {self.done}/{self.total} runs "
-                f"{el:6.1f} s elapsed, ETA {eta:5.1f} s ({label})")
-        self.stream.write(("\r" + line) if self.tty else (line + "\n"))
-        if self.tty and self.done >= self.total:
-            self.stream.write("\n")
-        self.stream.flush()
 
 
 def run_campaign(

@@ -16,12 +16,14 @@ from flycam_sitl.adapters.config.mission import Mission
 from flycam_sitl.adapters.ports import free_address_plan
 from flycam_sitl.adapters.zenoh_bus import codec, keys, session
 from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, TargetWatch
+from flycam_sitl.apps.console import Reporter
 from flycam_sitl.apps.mission_run import losses as ls
 from flycam_sitl.apps.mission_run import metrics as mx
 from flycam_sitl.apps.mission_run import outputs
 from flycam_sitl.apps.mission_run.children import Child, Crew, cpu_seconds, log_tail
 from flycam_sitl.apps.mission_run.outputs import FlyExit
 from flycam_sitl.apps.mission_run.plots import plot_all
+from flycam_sitl.apps.mission_run.report import holdup_lines, mission_text, startup_text, summary_rows
 from flycam_sitl.apps.mission_run.startup import HOLDUP_AFTER_S, HOLDUP_EVERY_S, describe, holdups
 from flycam_sitl.apps.replay.draw import Flight
 from flycam_sitl.apps.replay.render import draw_flight
@@ -69,6 +71,7 @@ class Runner:
         self.speed = speed
         self.startup_timeout = startup_timeout
         self.progress = progress
+        self.console = Reporter() if progress else None  # people's console (apps/console.py)
         self.setpoint = setpoint
         self.accel_lead = accel_lead
         self.agent_hosts = agent_hosts  # 0: one agent process per drone; K: the agents in K hosts (docs/agent.md)
@@ -92,9 +95,9 @@ class Runner:
         self._holdup_said = -HOLDUP_EVERY_S  # start-up wall time at which fly last named the cameras not READY
         self._hearing_agents = True  # fly still subscribes to the agents' states (_record)
 
-    def _say(self, text: str) -> None:
-        if self.progress:
-            print(text, flush=True)
+    def _say(self, *lines: str) -> None:
+        if self.console is not None:
+            self.console.events(lines)
 
     def run(self) -> dict[str, Any]:
         """Fly the mission; always write the outputs (also when a part dies, on SIGINT/SIGTERM and when the start
@@ -110,7 +113,11 @@ class Runner:
         self.unwinding = True
         if self.completed:
             self.exit = FlyExit.DEGRADED if self.losses else FlyExit.OK
-        return self._finish()
+        try:
+            return self._finish()
+        finally:
+            if self.console is not None:
+                self.console.close()
 
     def _run(self) -> None:
         from flycam_sitl.apps.sitl import FleetConfig, FleetProcess
@@ -261,8 +268,10 @@ class Runner:
                     if not self.restart_agents:
                         hearing.close()
                         self._hearing_agents = False
-                    self._say(f"  target started at sim t={rec.t0:.2f} s (take-off and offboard took "
-                              f"{now - rec.wall0:.1f} s wall)")  # fmt: skip
+                    if self.console is not None:
+                        self.console.finish("start-up")
+                    self._say(f"  target started at sim t={rec.t0:.1f} s (take-off and offboard took "
+                              f"{now - rec.wall0:.0f} s wall)")  # fmt: skip
                 else:
                     self._watch_start(now - rec.wall0, rows, agents)
             if t >= t_next:
@@ -324,7 +333,7 @@ class Runner:
             raise RuntimeError(f"the target did not start within {self.startup_timeout:g} s: {describe(waiting)}; "
                                f"see {self.out / 'logs'}")  # fmt: skip
         self._holdup_said = waited
-        self._say(f"  after {waited:.0f} s {describe(waiting)}")
+        self._say(*holdup_lines(waited, waiting))
 
     def _progress(self, t: float, t0: float | None, xs: list[np.ndarray], agents: NeighbourTable, wall0: float,
                   started_wall: float | None) -> None:  # fmt: skip
@@ -333,19 +342,20 @@ class Runner:
         m = self.mission
         present = agents.present()
         ready = {s.agent_id for s in present if s.flags & codec.FLAG_READY}
+        assert self.console is not None
+        n = m.formation.cameras
         if t0 is None:
             alt = -np.array(xs[-1])[:, 2] if xs else np.zeros(0)
-            waiting = sorted(set(range(m.formation.cameras)) - ready)
-            self._say(f"  t={t:6.2f} s  start-up: {len(ready)}/{m.formation.cameras} agents ready (waiting for "
-                      f"{waiting}), altitudes {np.round(alt, 1).tolist()}")  # fmt: skip
+            waiting = sorted(set(range(n)) - ready)
+            self.console.status("start-up", len(ready), n, startup_text(t, len(ready), n, waiting, alt))
             return
         tm = t - t0
         s = mx.series(m, np.array([tm]), np.array(xs[-1:]), np.eye(3)[None, None].repeat(len(xs[-1]), 1))
         err = s.goal_error[0]
         rtf = tm / max(time.monotonic() - (started_wall or wall0), 1e-6)
-        self._say(f"  mission t={tm:6.2f}/{self.duration:g} s  goal error mean {err.mean():.4f} max {err.max():.4f} m"
-                  f"  min sep {s.separation[0]:.2f} m{f'  agents {len(present)}' if self._hearing_agents else ''}"
-                  f"  speed x{rtf:.2f}")  # fmt: skip
+        text = mission_text(tm, self.duration, err, float(s.separation[0]),
+                            len(present) if self._hearing_agents else None, rtf)  # fmt: skip
+        self.console.status("mission", min(tm, self.duration), self.duration, text)
 
     def _finish(self) -> dict[str, Any]:
         """metrics.json and truth.npz (atomically), then the plots; of whatever was recorded."""
@@ -385,8 +395,6 @@ class Runner:
                          mission=str(m.path.resolve()))  # fmt: skip
         plot_all(s, self.out, m.name, m.epsilon_m)
         draw_flight(Flight(m, t, x, R, s.views, label=m.name), self.out)  # trajectories.png, flight.gif (replay)
-        self._say(f"  formation reached: {metrics['formation_reached']} (cameras flying {metrics['cameras_flying']})"
-                  f"  time to formation {metrics['time_to_formation_s']}  min separation "
-                  f"{metrics['min_separation_m']:.2f} m  collisions {len(metrics['collisions'])}  views "
-                  f"{np.round(metrics['mean_vertices_in_view'], 2)}")  # fmt: skip
+        if self.console is not None:
+            self.console.table(f"fly {m.name}", summary_rows(metrics, str(self.out)))
         return metrics
