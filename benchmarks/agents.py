@@ -42,6 +42,7 @@ from pathlib import Path
 
 import numpy as np
 from calibration import Basis, Calibration, normalised
+from progress import steps
 
 ROOT = Path(__file__).resolve().parents[1]
 MISSION = ROOT / "mission" / "fc12_straight.toml"
@@ -382,7 +383,7 @@ def main() -> int:
     cal = Calibration.measure()
     print(cal.line(), file=sys.stderr, flush=True)
     teams = []
-    for n in (int(v) for v in args.agents.split(",")):
+    for n in steps([int(v) for v in args.agents.split(",")], "agents", "N = "):
         res = run_team(n, args.rate, args.seconds, args.hosts, args.spacing)
         print(json.dumps(res), flush=True)
         teams.append(res)

@@ -38,6 +38,7 @@ def main() -> int:
     from flycam_sitl.apps.campaign.engine import simulate
     from flycam_sitl.apps.campaign.report import build_report
     from flycam_sitl.apps.campaign.runner import run_campaign
+    from flycam_sitl.apps.console import Reporter
 
     cal = Calibration.measure()
     print(cal.line(), file=sys.stderr, flush=True)
@@ -46,7 +47,15 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         out = args.out or Path(tmp)
         t0 = time.perf_counter()
-        meta = run_campaign(missions, args.runs, out, workers=args.workers, threads=args.threads)
+        total, done = args.runs * len(missions), [0]
+        with Reporter(sys.stderr) as bar:
+
+            def progress(runs: int, label: str) -> None:
+                done[0] += runs
+                bar.status("campaign", done[0], total, f"campaign: {done[0]}/{total} runs ({label})", force=True)
+
+            meta = run_campaign(missions, args.runs, out, workers=args.workers, threads=args.threads,
+                                progress=progress)  # fmt: skip
         wall = time.perf_counter() - t0
         t1 = time.perf_counter()
         summary = build_report(out)

@@ -48,6 +48,7 @@ from enum import Enum
 import numpy as np
 import psutil
 from calibration import Basis, Calibration, normalised
+from progress import steps
 from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.adapters.mavlink.addressing import BLOCK_SIZE, AddressPlan, blocks, sysid_of, vehicle_address
@@ -447,7 +448,7 @@ def run_size(n: int, duration: float, warmup: float, speed: str, extra: list[str
 def sweep(sizes: list[int], args: argparse.Namespace) -> list[dict[str, object]]:
     """The sizes in order, the 1-vehicle reference first; stops after the first size that does not hold."""
     results = []
-    for n in [1, *(s for s in sizes if s != 1)]:
+    for n in steps([1, *(s for s in sizes if s != 1)], "fleet", "vehicles "):
         r = run_size(n, args.duration, args.warmup, args.speed, shlex.split(args.sitl_args), args.autopilot)
         print(json.dumps(r), flush=True)
         results.append(r)

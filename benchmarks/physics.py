@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 from calibration import Basis, Calibration, normalised
+from progress import steps
 
 from flycam_sitl.adapters.config.airframe import load_airframe
 from flycam_sitl.core.setpoint import Setpoint
@@ -68,7 +69,7 @@ def main() -> None:
     af = load_airframe(args.airframe)
     packed = af.packed()
     per_batch: dict[str, dict[str, float]] = {}
-    for batch in BATCHES:
+    for batch in steps(BATCHES, "physics", "batch "):
         one = measure(batch, 1, args.seconds, packed, af.mass, af.gravity)
         twenty = measure(batch, 20, args.seconds, packed, af.mass, af.gravity)
         per_batch[str(batch)] = {

@@ -23,6 +23,8 @@ from typing import Any
 import numpy as np
 from calibration import Basis, Calibration, normalised
 
+from flycam_sitl.apps.console import Reporter
+
 ROOT = Path(__file__).resolve().parent.parent
 
 # (question, mission, law overrides, target overrides, init overrides, airframe overrides)
@@ -113,8 +115,11 @@ def main() -> int:
     cal = Calibration.measure()
     print(cal.line(), file=sys.stderr, flush=True)
     t0 = time.perf_counter()
-    with mp.get_context("spawn").Pool(args.workers) as pool:
-        rows = pool.map(_row, jobs)
+    with mp.get_context("spawn").Pool(args.workers) as pool, Reporter(sys.stderr) as bar:
+        rows = []
+        for k, row in enumerate(pool.imap(_row, jobs)):
+            rows.append(row)
+            bar.status("sweep", k + 1, len(jobs), f"sensitivity: {k + 1}/{len(jobs)} rows", force=True)
     wall = time.perf_counter() - t0
     cal = cal.again()
     print(cal.line(), file=sys.stderr)
