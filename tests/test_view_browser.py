@@ -1,4 +1,4 @@
-"""The live view and the replay files in a real headless Chromium (DevTools protocol over a stdlib WebSocket)."""
+"""The live view and the replay files in a real headless Chromium (Selenium WebDriver, Debian's chromium-driver)."""
 
 from __future__ import annotations
 
