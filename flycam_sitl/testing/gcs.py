@@ -7,6 +7,9 @@ waited for and the vehicle's last state.
 
     with SitlFleet(vehicles=1) as fleet, GroundStation(fleet.gcs_port) as gcs:
         gcs.wait_heartbeat(1); gcs.arm(1); gcs.takeoff(1, 5.0); gcs.wait_altitude(1, 5.0)
+
+``arm`` and ``takeoff`` wait until the vehicle can (PX4 refuses arming in its first second, ArduCopter until its
+EKF is ready); ``wait_ready`` waits for what MAVSDK's health calls ready (position, home, armable).
 """
 
 from __future__ import annotations
@@ -22,7 +25,8 @@ from typing import Any, TypeVar
 from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.adapters.mavlink.client.flavour import ModeKind, NoModeTable
-from flycam_sitl.testing.gcs_state import ParamValue, VehicleView, command_name, result_name
+from flycam_sitl.testing import gcs_ready as ready
+from flycam_sitl.testing.gcs_state import Health, ParamValue, VehicleView, command_name, result_name
 from flycam_sitl.testing.waiting import CommandRefused, WaitTimeout, wait_until
 
 T = TypeVar("T")
@@ -179,6 +183,10 @@ class GroundStation:
         """Every STATUSTEXT the vehicle sent us, oldest first."""
         return self._read(sysid, lambda v: list(v.texts), [])
 
+    def health(self, sysid: int) -> Health:
+        """Readiness as MAVSDK's Telemetry.health reads it (SYS_STATUS bits, LOCAL_POSITION_NED, HOME_POSITION)."""
+        return self._read(sysid, VehicleView.health, Health())
+
     # ------------------------------------------------------------------ waits
     def wait(self, sysid: int, pred: Callable[[VehicleView], T | None], what: str, timeout: float) -> T:
         """Wait until ``pred(view)`` is truthy (read under the lock); WaitTimeout names ``what`` and the state."""
@@ -188,6 +196,12 @@ class GroundStation:
         """The vehicle's first (or newest) autopilot HEARTBEAT."""
         return self.wait(sysid, lambda v: v.heartbeat, f"a HEARTBEAT from vehicle {sysid} on port {self.port}",
                          timeout)  # fmt: skip
+
+    def wait_ready(self, sysid: int, timeout: float = 60.0, *, home: bool = True) -> Health:
+        """Until the vehicle is ready to fly, as MAVSDK's health says it: a HEARTBEAT, a position (local and global),
+        a home (``home=False`` skips it) and armable (SYS_STATUS PREARM_CHECK healthy: PX4 after its first second
+        of preflight checks, ArduCopter once its EKF is ready, SIM_ARM_DELAY). Returns the Health."""
+        return ready.wait_ready(self, sysid, timeout, home)
 
     def wait_mode(self, sysid: int, name: str | ModeKind, timeout: float = 10.0) -> None:
         """Until the vehicle's mode is ``name`` (as :meth:`mode` spells it, any case) or of ModeKind ``name``."""
@@ -243,8 +257,18 @@ class GroundStation:
             raise CommandRefused(f"vehicle {sysid} refused {what}: {result_name(result)}; recent STATUSTEXT: {texts}; "
                                  f"{self.describe(sysid)}")  # fmt: skip
 
-    def arm(self, sysid: int, force: bool = False) -> None:
-        self.require(sysid, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 21196.0 if force else 0.0, what="arm")
+    def until_accepted(self, sysid: int, command_id: int, *params: float, what: str, timeout: float,
+                       not_ready: Callable[[int, list[str]], bool]) -> None:  # fmt: skip
+        """``command`` again every 0.5 s while the vehicle refuses it for now (``not_ready(result, texts said since
+        the request)``), up to ``timeout``; CommandRefused at once for a refusal for good, or with the last refusal
+        when time runs out, each with what the vehicle said (its STATUSTEXTs)."""
+        ready.until_accepted(self, sysid, command_id, params, what, timeout, not_ready)
+
+    def arm(self, sysid: int, force: bool = False, timeout: float = 30.0) -> None:
+        """COMPONENT_ARM_DISARM, retried while the vehicle is not ready to arm (up to ``timeout``); CommandRefused
+        with the vehicle's STATUSTEXTs if it refuses for good (not landed, mode not armable, ...)."""
+        self.until_accepted(sysid, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 21196.0 if force else 0.0, what="arm",
+                            timeout=timeout, not_ready=ready.arm_not_ready(self, sysid))  # fmt: skip
 
     def disarm(self, sysid: int, force: bool = False) -> None:
         self.require(sysid, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, 21196.0 if force else 0.0, what="disarm")
@@ -259,8 +283,9 @@ class GroundStation:
         base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if v.armed else 0)
         self.require(sysid, mavlink.MAV_CMD_DO_SET_MODE, base, p2, p3, what=f"mode {kind.name}")
 
-    def takeoff(self, sysid: int, altitude: float) -> None:
-        """Climb to ``altitude`` m above home the autopilot's way (PX4: MIS_TAKEOFF_ALT + NAV_TAKEOFF with NaN)."""
+    def takeoff(self, sysid: int, altitude: float, timeout: float = 30.0) -> None:
+        """Climb to ``altitude`` m above home the autopilot's way (PX4: MIS_TAKEOFF_ALT + NAV_TAKEOFF with NaN);
+        TEMPORARILY_REJECTED (not armed yet, not ready) is retried up to ``timeout``, other refusals raise."""
         flavour = self._view(sysid).flavour
         try:
             cmd = flavour.takeoff_command(altitude)
@@ -268,7 +293,9 @@ class GroundStation:
             raise CommandRefused(str(exc)) from exc
         for name, value in flavour.takeoff_params(altitude):
             self.set_param(sysid, name, value)
-        self.require(sysid, mavlink.MAV_CMD_NAV_TAKEOFF, *cmd, what=f"takeoff to {altitude:g} m")
+        later = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+        self.until_accepted(sysid, mavlink.MAV_CMD_NAV_TAKEOFF, *cmd, what=f"takeoff to {altitude:g} m",
+                            timeout=timeout, not_ready=lambda result, said: result == later)  # fmt: skip
 
     def land(self, sysid: int) -> None:
         """NAV_LAND where the vehicle is."""

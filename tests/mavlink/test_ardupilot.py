@@ -12,9 +12,8 @@ from collections.abc import Callable, Iterator
 from typing import Any
 
 import pytest
-from proc_helpers import PATIENCE
 from pymavlink import mavutil
-from sitl_gcs import fleet_ports
+from sitl_gcs import fleet_ports, wait
 
 from flycam_sitl.apps.sitl import Fleet, FleetConfig
 
@@ -83,14 +82,7 @@ class APClient:
             return self.counts.get((sysid, mtype), 0)
 
     def wait(self, pred: Callable[[], Any], timeout: float = 10.0, what: str = "condition") -> Any:
-        """``pred()`` once truthy; AssertionError after ``PATIENCE * timeout`` wall s (proc_helpers.PATIENCE)."""
-        deadline = time.monotonic() + PATIENCE * timeout
-        while time.monotonic() < deadline:
-            r = pred()
-            if r:
-                return r
-            time.sleep(0.02)
-        raise AssertionError(f"timeout waiting for {what} ({PATIENCE * timeout:g} s)")
+        return wait(pred, timeout, what)
 
     def heartbeat(self, sysid: int = 1) -> Any:
         hb = self.wait(lambda: self.get("HEARTBEAT", sysid), 10, f"heartbeat of {sysid}")
