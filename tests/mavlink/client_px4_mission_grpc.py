@@ -10,15 +10,11 @@ import sys
 from grpc_client import autopilot, disarmed, first, mode_containing, print_result
 from mavsdk_grpc.mission import MissionItem, MissionPlan
 from mavsdk_grpc.mission_raw import MissionItem as RawItem
-
-M_PER_DEG = 111_195.0
+from mission_geo import M_PER_DEG, mission_item
 
 
 def item(lat0: float, lon0: float, north: float, east: float, alt: float) -> MissionItem:
-    lat = lat0 + north / M_PER_DEG
-    lon = lon0 + east / (M_PER_DEG * math.cos(math.radians(lat0)))
-    return MissionItem(lat, lon, alt, 5.0, True, math.nan, math.nan, MissionItem.CameraAction.NONE, math.nan,
-                       math.nan, 1.0, math.nan, math.nan, MissionItem.VehicleAction.NONE)
+    return mission_item(MissionItem, lat0, lon0, north, east, alt)  # type: ignore[no-any-return]
 
 
 async def fly(udp: int, grpc_port: int) -> dict[str, object]:

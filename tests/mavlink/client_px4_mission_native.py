@@ -17,17 +17,12 @@ from mavsdk.plugins.mission import Mission, MissionItem, MissionPlan
 from mavsdk.plugins.mission_raw import MissionItem as RawItem
 from mavsdk.plugins.mission_raw import MissionRaw
 from mavsdk.plugins.telemetry import Telemetry
+from mission_geo import M_PER_DEG, mission_item
 from native_client import first_autopilot, until
-
-M_PER_DEG = 111_195.0
-
 
 
 def item(lat0: float, lon0: float, north: float, east: float, alt: float) -> MissionItem:
-    lat = lat0 + north / M_PER_DEG
-    lon = lon0 + east / (M_PER_DEG * math.cos(math.radians(lat0)))
-    return MissionItem(lat, lon, alt, 5.0, True, math.nan, math.nan, MissionItem.CameraAction.NONE, math.nan,
-                       math.nan, 1.0, math.nan, math.nan, MissionItem.VehicleAction.NONE)
+    return mission_item(MissionItem, lat0, lon0, north, east, alt)  # type: ignore[no-any-return]
 
 
 def main() -> None:
