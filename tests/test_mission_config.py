@@ -134,6 +134,8 @@ def test_every_mission_file_loads_exactly_as_before_the_law_table() -> None:
         got = _plain(load_mission(p))
         assert isinstance(got, dict)
         params = dict(got.pop("autopilot_params"))  # type: ignore[arg-type]  # added after that commit
+        ardu = dict(got.pop("ardupilot_params"))  # type: ignore[arg-type]  # added later still
+        assert ardu == {"PSC_VELXY_P": 5.0, "PSC_VELXY_I": 5.0}, p.name
         assert got.pop("world") == _plain(WorldSpec())  # no [world]: the perfect world
         assert got.pop("on_reboot") == RebootAction.REJOIN  # added after that commit: the default
         init = got["init"]
@@ -146,6 +148,14 @@ def test_every_mission_file_loads_exactly_as_before_the_law_table() -> None:
             "shape": FormationShape.RING, "spacing_m": 0.0, "columns": 0, "layers": 1, "layer_spacing_m": 0.0}
         assert got == before[p.stem], p.name
         assert params["MPC_XY_P"] == 2.0 and params["MPC_XY_VEL_P_ACC"] == 5.0, p.name
+
+
+def test_ardupilot_params_are_their_own_table(tmp_path: Path) -> None:
+    m = load_mission(_variant(tmp_path, r"^\[ardupilot_params\]\n(.*\n)*", "[ardupilot_params]\nPSC_POSXY_P = 1.5\n"))
+    assert m.ardupilot_params == (("PSC_POSXY_P", 1.5),)
+    assert dict(m.autopilot_params)["MPC_XY_P"] == 2.0  # PX4's stay apart
+    with pytest.raises(ConfigError, match=r"ardupilot_params\.psc: not a MAVLink parameter name"):
+        load_mission(_variant(tmp_path, r"^\[ardupilot_params\]", "[ardupilot_params]\npsc = 1.0"))
 
 
 def test_autopilot_params_are_read_as_names_and_numbers(tmp_path: Path) -> None:

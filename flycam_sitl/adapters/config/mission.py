@@ -75,6 +75,8 @@ class Mission:
     law: FormationParams
     #: autopilot parameters each agent sets by PARAM_SET before flying ([autopilot_params]; name, value)
     autopilot_params: tuple[tuple[str, float], ...] = ()
+    #: the same for ArduCopter vehicles ([ardupilot_params]; [autopilot_params] are PX4's)
+    ardupilot_params: tuple[tuple[str, float], ...] = ()
     world: WorldSpec = WorldSpec()  # the SITL's world for `fly` (docs/world.md); the campaign ignores it
     on_reboot: RebootAction = RebootAction.REJOIN  # what an agent does after a vehicle reboot (docs/agent.md)
 
@@ -252,9 +254,10 @@ def _law(root: Table, rho: float) -> FormationParams:
     return FormationParams(rho=rho, **values)
 
 
-def _autopilot_params(root: Table) -> tuple[tuple[str, float], ...]:
-    """``[autopilot_params]``: NAME = number, MAVLink parameter names (<= 16 of A-Z, 0-9, _)."""
-    t = root.table("autopilot_params", required=False)
+def _autopilot_params(root: Table, table: str = "autopilot_params") -> tuple[tuple[str, float], ...]:
+    """``[autopilot_params]`` (PX4) or ``[ardupilot_params]``: NAME = number, MAVLink parameter names (<= 16 of
+    A-Z, 0-9, _)."""
+    t = root.table(table, required=False)
     out = []
     for key in t.keys():
         if not (0 < len(key) <= 16 and all(ch.isupper() or ch.isdigit() or ch == "_" for ch in key)):
@@ -295,6 +298,7 @@ def load_mission(path: str | Path) -> Mission:
     init = _init(root)
     law = _law(root, rho)
     autopilot_params = _autopilot_params(root)
+    ardupilot_params = _autopilot_params(root, "ardupilot_params")
     world = world_section(root)
     root.finish()
     _check_consistency(path, general, law, formation, init)
@@ -308,6 +312,7 @@ def load_mission(path: str | Path) -> Mission:
         physics_rate_hz=general.physics_rate_hz, seed=general.seed, airframe_path=general.airframe_path,
         epsilon_m=general.epsilon_m, converge_m=general.converge_m,
         collision_distance_m=general.collision_distance_m, formation=formation, target=target, camera=camera,
-        sensing=sensing, init=init, law=law, autopilot_params=autopilot_params, world=world,
+        sensing=sensing, init=init, law=law, autopilot_params=autopilot_params,
+        ardupilot_params=ardupilot_params, world=world,
         on_reboot=general.on_reboot,
     )

@@ -84,12 +84,12 @@ def origin_from_vehicle(link: VehicleLink, geo_origin: tuple[float, float, float
 
 
 def set_autopilot_params(link: VehicleLink, mission: Mission, agent_id: int) -> None:
-    """The mission's [autopilot_params] by PARAM_SET, as a PX4 user tunes for a job (a refusal is logged).
-    They are PX4 names (MPC_*): an autopilot of another flavour never gets them."""
-    params = mission.autopilot_params
-    if params and link.tm.flavour.name != "PX4":
-        log.info("agent %d: [autopilot_params] are PX4 parameters: not sent to this %s vehicle", agent_id,
-                 link.tm.flavour.name)  # fmt: skip
+    """The mission's parameters for this vehicle's autopilot by PARAM_SET, as a user tunes for a job (a refusal is
+    logged): [autopilot_params] (PX4 names, MPC_*) to a PX4 vehicle, [ardupilot_params] to an ArduPilot one."""
+    flavour = link.tm.flavour.name
+    params = {"PX4": mission.autopilot_params, "ArduPilot": mission.ardupilot_params}.get(flavour, ())
+    if not params and (mission.autopilot_params or mission.ardupilot_params):
+        log.info("agent %d: the mission has no parameters for this %s vehicle", agent_id, flavour)
         return
     for name, value in params:
         try:

@@ -14,11 +14,11 @@ from flycam_sitl.adapters.mavlink.client.link import VehicleLink
 from flycam_sitl.adapters.zenoh_bus import codec
 from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable
 from flycam_sitl.apps.agent.sensing import MotionEstimate, StampAge, ahead, relative_neighbours, target_at
+from flycam_sitl.core.accel_lead import lead_acceleration
 from flycam_sitl.core.formation import FormationCommand, formation_command, goal_kinematics
 from flycam_sitl.core.formation_batch import LawInput
 from flycam_sitl.core.target import TargetState
 
-MAX_LEAD_JERK = 50.0  # m/s^3, cap of the finite-difference jerk used by accel_lead_s
 #: s of vehicle time from the setpoint's arrival to its use: the autopilot's next position-control cycle (the SITL's
 #: 100 Hz frame; PX4's mc_pos_control runs with the estimator, 50-250 Hz)
 EFFECT_S = 0.01
@@ -148,14 +148,9 @@ class Setpoints:
         yaw_rate = float(b1[0] * b1_dot[1] - b1[1] * b1_dot[0])
         a_d = cmd.a_d[0, 0]
         a_sent = a_d
-        lead = self.accel_lead_s
-        if lead > 0.0 and self._a_prev is not None and t - self._a_prev[0] > 1e-6:
+        if self._a_prev is not None:
             # MAVLink carries no jerk: lead the acceleration by the attitude loop's lag instead (docs/agent.md)
-            jerk = (a_d - self._a_prev[1]) / (t - self._a_prev[0])
-            n = float(np.linalg.norm(jerk))
-            if n > MAX_LEAD_JERK:
-                jerk *= MAX_LEAD_JERK / n
-            a_sent = a_d + lead * jerk
+            a_sent = lead_acceleration(a_d, self._a_prev[1], t - self._a_prev[0], self.accel_lead_s)
         self._a_prev = (t, a_d.copy())
         control.send_setpoint(link, t, x_d, cmd.v_d[0, 0], a_sent, yaw, yaw_rate)
         self.hold_x = None

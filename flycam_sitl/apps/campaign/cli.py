@@ -21,6 +21,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="Dask distributed scheduler address (e.g. tcp://10.0.0.5:8786) instead of local workers")
     parser.add_argument("--chunk-runs", type=int, default=100,
                         help="runs simulated together in one batch (default 100; bounds memory)")
+    parser.add_argument("--autopilot", choices=["lee", "px4", "ardupilot"], default="lee",
+                        help="lee: the law's reference straight into the Lee controller (the paper, default); px4, "
+                             "ardupilot: through that autopilot's position-control envelope as the SITL flies it, "
+                             "fed as an agent feeds it (docs/reproduction.md, \"On PX4 and ArduCopter\")")
+    parser.add_argument("--setpoint", choices=["va", "pva"], default="va",
+                        help="with --autopilot px4|ardupilot: the agents' setpoint kind (as fly --setpoint)")
+    parser.add_argument("--accel-lead", type=float, default=0.2, metavar="S",
+                        help="with --autopilot px4|ardupilot: the agents' acceleration lead in s (as fly "
+                             "--accel-lead; default 0.2, 0 = off)")
     parser.add_argument("--out", required=True, type=Path, help="output directory")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.set_defaults(_parser=parser)
@@ -38,21 +47,28 @@ def run(args: argparse.Namespace) -> int:
         parser.error(f"--chunk-runs must be >= 1, got {args.chunk_runs}")
     if args.seed is not None and args.seed < 0:
         parser.error(f"--seed must be >= 0, got {args.seed}")
+    if not (0.0 <= args.accel_lead <= 2.0):
+        parser.error(f"--accel-lead must be in [0, 2] s, got {args.accel_lead:g}")
     if args.out.exists() and not args.out.is_dir():
         parser.error(f"--out {args.out}: exists and is not a directory")
 
+    from flycam_sitl.adapters.config.agents import SetpointKind
     from flycam_sitl.adapters.config.airframe import load_airframe
     from flycam_sitl.adapters.config.mission import load_mission
     from flycam_sitl.adapters.config.toml_fields import ConfigError
+    from flycam_sitl.apps.campaign.autopilot import Autopilot, Feeding, frames_per_law_step
 
+    feeding = Feeding(Autopilot(args.autopilot), SetpointKind(args.setpoint), args.accel_lead)
     # every mission (and its airframe) is validated before any work starts
     missions = []
     try:
         for path in args.missions:
             m = load_mission(path)
             load_airframe(m.airframe_path)
+            if feeding.autopilot is not Autopilot.LEE:
+                frames_per_law_step(m)
             missions.append(m)
-    except ConfigError as exc:
+    except (ConfigError, ValueError) as exc:
         sys.stderr.write(f"flycam-sitl campaign: error: {exc}\n")
         return 2
     names = [m.name for m in missions]
@@ -67,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
     bar = None if args.quiet else Progress(args.runs * len(missions))
     try:
         meta = run_campaign(missions, args.runs, args.out, seed=args.seed, workers=args.workers,
-                            scheduler=args.scheduler, chunk_runs=args.chunk_runs, threads=args.threads,
+                            scheduler=args.scheduler, chunk_runs=args.chunk_runs, threads=args.threads, feeding=feeding,
                             progress=None if bar is None else bar.update)
     except SchedulerUnreachable as exc:
         sys.stderr.write(f"flycam-sitl campaign: error: {exc}\n")

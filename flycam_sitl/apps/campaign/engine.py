@@ -4,7 +4,8 @@ Per law update (every dk) the whole batch goes through exactly the code the agen
 ``core.formation`` (the law, batched over runs and cameras), one ``core.sim.advance_inplace`` call (Lee controller,
 mixer, rigid body at the mission's physics rate, n = physics_rate * dk steps with the setpoint propagated),
 ``core.target`` (the target), ``core.camera`` (the view metric) and ``core.metrics`` (goal error, settle time,
-separation). Nothing here re-implements any of them.
+separation). Nothing here re-implements any of them. With an autopilot (``Feeding``, apps/campaign/autopilot.py)
+the law's step goes through the SITL fleet's envelope and frame loop instead of straight into the Lee controller.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from numpy.typing import NDArray
 
 from flycam_sitl.adapters.config.airframe import load_airframe
 from flycam_sitl.adapters.config.mission import Mission
+from flycam_sitl.apps.campaign.autopilot import Autopilot, EnvelopeFeed, Feeding
 from flycam_sitl.apps.campaign.initial import STREAM_NOISE, initial_poses, run_rng
 from flycam_sitl.core.airframe import Airframe
 from flycam_sitl.core.camera import camera_axes_body, vertices_in_view
@@ -145,9 +147,11 @@ class _Recorder:
 
 
 class _Batch:
-    """The vehicles of ``count`` runs flown together, with their setpoints, step buffers and range-noise streams."""
+    """The vehicles of ``count`` runs flown together, with their setpoints, step buffers and range-noise streams;
+    with an autopilot, the envelope the agents' setpoints go through (apps/campaign/autopilot.py)."""
 
-    def __init__(self, mission: Mission, af: Airframe, seed: int, run_start: int, count: int) -> None:
+    def __init__(self, mission: Mission, af: Airframe, seed: int, run_start: int, count: int,
+                 feeding: Feeding) -> None:  # fmt: skip
         n = mission.formation.cameras
         self.mission = mission
         self.runs = count
@@ -159,6 +163,8 @@ class _Batch:
         self.sat_buf = np.empty(count * n, dtype=np.bool_)
         self.sat_count = np.zeros((count, n))
         self.noise_rngs = [run_rng(seed, mission, run, STREAM_NOISE) for run in range(run_start, run_start + count)]
+        self.feed = None if feeding.autopilot is Autopilot.LEE else EnvelopeFeed(feeding, mission, af, count * n)
+        self.frame_sat = np.empty(count * n, dtype=np.bool_)
 
     def _range_noise(self) -> F64 | None:
         sd = self.mission.sensing.range_noise_m
@@ -177,9 +183,14 @@ class _Batch:
         neigh = Neighbours.from_states(x, v, m.law.rho, noise)
         cmd = formation_command(k * m.dk, x, v, self.state.R.reshape(r, n, 3, 3), ref.goals_at(k, r), neigh,
                                 np.broadcast_to(ref.heading[k], (r, 3)), m.law)
-        self.sp.data[:] = cmd.setpoint().data
-        advance_inplace(self.state, self.sp, self.packed, m.dt, m.substeps, True, parallel, self.cmd_buf,
-                        self.wr_buf, self.sat_buf)
+        if self.feed is None:
+            self.sp.data[:] = cmd.setpoint().data
+            advance_inplace(self.state, self.sp, self.packed, m.dt, m.substeps, True, parallel, self.cmd_buf,
+                            self.wr_buf, self.sat_buf)
+        else:
+            self.feed.send(k * m.dk, cmd, self.state, self.sp)
+            self.feed.fly(self.state, self.sp, self.packed, parallel, self.cmd_buf, self.wr_buf, self.frame_sat,
+                          self.sat_buf)
         self.sat_count += self.sat_buf.reshape(r, n)
 
 
@@ -191,12 +202,14 @@ def simulate(
     airframe: Airframe | None = None,
     record_positions: bool = False,
     parallel: bool | None = False,
+    feeding: Feeding | None = None,
 ) -> ChunkResult:
-    """Fly runs ``run_start .. run_start + count - 1`` of ``mission`` as one batch and measure them."""
+    """Fly runs ``run_start .. run_start + count - 1`` of ``mission`` as one batch and measure them (``feeding``:
+    the paper's Lee controller alone, or an autopilot's envelope fed as the agents feed it)."""
     seed = mission.seed if seed is None else seed
     af = load_airframe(mission.airframe_path) if airframe is None else airframe
     ref = Reference.of(mission)
-    batch = _Batch(mission, af, seed, run_start, count)
+    batch = _Batch(mission, af, seed, run_start, count, feeding or Feeding())
     rec = _Recorder(mission, count, record_positions)
     rec.measure(0, batch.state, ref)
     for k in range(mission.steps):

@@ -56,10 +56,22 @@ def power_table(claims: list[Claim], runs: int, total_runs: int) -> list[dict[st
     return rows
 
 
-def build_report(out: Path, power: bool = False) -> dict[str, Any]:
-    """(Re)compute DIR/summary.json, DIR/fig*.png and DIR/report.md; returns the summary.
+@dataclasses.dataclass(frozen=True)
+class Results:
+    """A campaign directory's statistics: its meta, per mission (info, stats), the summaries and the claims."""
 
-    With ``power`` the summary and report also say how many runs each claim needs (``power`` key)."""
+    meta: dict[str, Any]
+    entries: list[tuple[dict[str, Any], MissionStats]]
+    configs: list[dict[str, Any]]
+    claims: list[Claim]
+
+    @property
+    def autopilot(self) -> str:
+        return str(self.meta.get("autopilot", "lee"))
+
+
+def campaign_results(out: Path) -> Results:
+    """Read a campaign directory's runs and decide the paper's claims on them."""
     meta = read_meta(out)
     entries: list[tuple[dict[str, Any], MissionStats]] = []
     configs = []
@@ -69,7 +81,17 @@ def build_report(out: Path, power: bool = False) -> dict[str, Any]:
         entries.append((info, st))
         configs.append(mission_summary(st, info))
         samples.append(config_samples(st, info))
-    claims = decide(samples)
+    return Results(meta, entries, configs, decide(samples))
+
+
+def build_report(out: Path, power: bool = False, compare: list[Path] | None = None) -> dict[str, Any]:
+    """(Re)compute DIR/summary.json, DIR/fig*.png and DIR/report.md; returns the summary.
+
+    With ``power`` the summary and report also say how many runs each claim needs (``power`` key); with
+    ``compare`` (other campaign directories, e.g. the same missions on other autopilots) the report gains them side
+    by side (apps/campaign/compare.py; ``comparison`` key)."""
+    res = campaign_results(out)
+    meta, entries, configs, claims = res.meta, res.entries, res.configs, res.claims
     summary: dict[str, Any] = {
         "configs": configs,
         "claims": _jsonable(claims),
@@ -82,12 +104,13 @@ def build_report(out: Path, power: bool = False) -> dict[str, Any]:
         "workers": meta.get("workers"),
         "scheduler": meta.get("scheduler"),
         "chunk_runs": meta.get("chunk_runs"),
+        "autopilot": meta.get("autopilot", "lee"),
+        "setpoint": meta.get("setpoint"),
+        "accel_lead_s": meta.get("accel_lead_s"),
     }
     if power:
         summary["power"] = _jsonable(power_table(claims, min(c["runs"] for c in configs),
                                                   sum(c["runs"] for c in configs)))
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
-
     made = {
         figures.FIG3: figures.fig3_distance(entries, out / figures.FIG3),
         figures.FIG4: figures.fig4_stabilization(configs, out / figures.FIG4),
@@ -95,6 +118,11 @@ def build_report(out: Path, power: bool = False) -> dict[str, Any]:
         figures.FIG6: figures.fig_views(entries, "sinusoid", out / figures.FIG6),
     }
     (out / "report.md").write_text(_markdown(summary, made) + verdict_markdown(summary))
+    if compare:
+        from flycam_sitl.apps.campaign.compare import build_comparison
+
+        summary["comparison"] = _jsonable(build_comparison(out, compare))
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
     return summary
 
 
@@ -109,7 +137,9 @@ def _markdown(summary: dict[str, Any], made: dict[str, bool]) -> str:
         "",
         f"Physics at {rate_txt} Hz, seed {', '.join(map(str, seeds))}, {summary.get('runs')} runs per mission; "
         f"wall {summary.get('wall_s')} s, {(vsps or 0) / 1e6:.2f} M vehicle-steps/s "
-        f"({summary.get('workers')} workers{sched}).",
+        f"({summary.get('workers')} workers{sched}); autopilot {summary.get('autopilot')}"
+        + ("" if summary.get("autopilot") == "lee" else
+           f" (setpoint {summary.get('setpoint')}, acceleration lead {summary.get('accel_lead_s')} s)") + ".",
         "Readings of the paper behind these numbers: docs/science.md; comparison with its claims: "
         "docs/reproduction.md.",
         "",

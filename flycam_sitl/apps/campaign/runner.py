@@ -18,6 +18,7 @@ from typing import Any
 
 from flycam_sitl.adapters.config.airframe import load_airframe
 from flycam_sitl.adapters.config.mission import Mission
+from flycam_sitl.apps.campaign.autopilot import Feeding
 from flycam_sitl.apps.campaign.engine import ChunkResult, simulate
 from flycam_sitl.apps.campaign.store import write_chunk, write_meta
 from flycam_sitl.core.airframe import Airframe
@@ -38,6 +39,8 @@ class Task:
     airframe: Airframe
     #: numba threads for the physics kernel of this chunk (1: the serial kernel; >1: prange over the batch)
     threads: int = 1
+    #: the paper's Lee controller alone, or an autopilot's envelope fed as the agents feed it
+    feeding: Feeding = Feeding()
 
 
 def run_task(task: Task) -> tuple[int, ChunkResult, float]:
@@ -48,17 +51,18 @@ def run_task(task: Task) -> tuple[int, ChunkResult, float]:
 
         numba.set_num_threads(min(task.threads, numba.config.NUMBA_NUM_THREADS))
     chunk = simulate(task.mission, seed=task.seed, run_start=task.run_start, count=task.count,
-                     airframe=task.airframe, parallel=task.threads > 1)
+                     airframe=task.airframe, parallel=task.threads > 1, feeding=task.feeding)
     return task.index, chunk, time.perf_counter() - t0
 
 
-def plan(missions: list[Mission], runs: int, seed: int | None, chunk_runs: int, threads: int = 1) -> list[Task]:
+def plan(missions: list[Mission], runs: int, seed: int | None, chunk_runs: int, threads: int = 1,
+         feeding: Feeding | None = None) -> list[Task]:  # fmt: skip
     tasks = []
     for i, m in enumerate(missions):
         s = m.seed if seed is None else seed
         af = load_airframe(m.airframe_path)
         for start in range(0, runs, chunk_runs):
-            tasks.append(Task(i, m, s, start, min(chunk_runs, runs - start), af, threads))
+            tasks.append(Task(i, m, s, start, min(chunk_runs, runs - start), af, threads, feeding or Feeding()))
     # biggest chunks first: better load balance
     return sorted(tasks, key=lambda t: -(t.count * t.mission.formation.cameras * t.mission.steps))
 
@@ -131,13 +135,15 @@ def run_campaign(
     chunk_runs: int = 100,
     progress: Callable[[int, str], None] | None = None,
     threads: int = 1,
+    feeding: Feeding | None = None,
 ) -> dict[str, Any]:
     """Run every mission ``runs`` times, stream the chunks to ``out`` and write ``out/campaign.json``."""
     out.mkdir(parents=True, exist_ok=True)
     for m in missions:  # a re-run into the same directory must not mix in chunks of an earlier campaign
         for old in (out / "runs" / m.name).glob("chunk_*.npz"):
             old.unlink()
-    tasks = plan(missions, runs, seed, chunk_runs, threads)
+    feeding = feeding or Feeding()
+    tasks = plan(missions, runs, seed, chunk_runs, threads, feeding)
     mission_wall = [0.0] * len(missions)
     t0 = time.perf_counter()
     source = _dask(tasks, scheduler) if scheduler else _local(tasks, workers)
@@ -156,6 +162,9 @@ def run_campaign(
         "threads": threads,
         "scheduler": scheduler,
         "chunk_runs": chunk_runs,
+        "autopilot": feeding.autopilot.value,
+        "setpoint": feeding.setpoint.value,
+        "accel_lead_s": feeding.accel_lead_s,
         "wall_s": round(wall_s, 3),
         "vehicle_steps": vehicle_steps,
         "vehicle_steps_per_s": round(vehicle_steps / wall_s, 1) if wall_s > 0 else None,

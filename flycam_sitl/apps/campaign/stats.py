@@ -33,6 +33,8 @@ class MissionStats:
     saturated: list[F64] = field(default_factory=list)
     views_run: list[F64] = field(default_factory=list)  # (R, N) mean over the flight, per run and camera
     views_run_2nd: list[F64] = field(default_factory=list)  # (R, N) mean over the second half
+    team_views_sum: F64 | None = None  # (K+1,) sum over runs of the team's mean vertices in view
+    team_views_sq: F64 | None = None
 
     def add(self, chunk: dict[str, np.ndarray]) -> None:
         views = chunk["views"].astype(np.float64)
@@ -56,6 +58,13 @@ class MissionStats:
         self.saturated.append(chunk["saturated_frac"])
         self.views_run.append(views.mean(axis=1))
         self.views_run_2nd.append(views[:, views.shape[1] // 2:].mean(axis=1))
+        team = views.mean(axis=2)  # (R, K+1)
+        if self.team_views_sum is None:
+            self.team_views_sum = np.zeros(team.shape[1])
+            self.team_views_sq = np.zeros(team.shape[1])
+        assert self.team_views_sq is not None
+        self.team_views_sum += team.sum(axis=0)
+        self.team_views_sq += (team * team).sum(axis=0)
 
     # -- derived -----------------------------------------------------------------------------------------------
     def _mean_std(self, s: F64 | None, sq: F64 | None) -> tuple[F64, F64]:
@@ -67,6 +76,10 @@ class MissionStats:
     def views_mean_std(self) -> tuple[F64, F64]:
         """(K+1, N) mean and standard deviation over runs of the vertices in view."""
         return self._mean_std(self.views_sum, self.views_sq)
+
+    def team_views_mean_std(self) -> tuple[F64, F64]:
+        """(K+1,) mean and standard deviation over runs of the team's mean vertices in view (one value per run)."""
+        return self._mean_std(self.team_views_sum, self.team_views_sq)
 
     def dist_mean_std(self) -> tuple[F64, F64]:
         return self._mean_std(self.dist_sum, self.dist_sq)
