@@ -5,9 +5,11 @@ physics at the missions' rate (500 Hz: 10 000 RK4 steps of the Lee-controlled qu
 law at 1/dk = 25 Hz. Neither rate nor duration is shortened. Prints one line per mission and, on the last line, one
 JSON object with the wall time and vehicle-steps/s, and the calibration of benchmarks/calibration.py (numba kernel
 basis) measured before and after with the same figures in calibration units. Bar: <= 60 s on the 2-core dev
-machine, goal 20 s.
+machine, goal 20 s. ``--autopilots lee,px4`` runs the campaign once per autopilot (``flycam-sitl campaign
+--autopilot``), one after the other in this process, and adds each one's wall time and its ratio to the first's
+(issue 27's bar: px4 within 3x of lee on 2 cores).
 
-    python benchmarks/campaign.py [--workers 2] [--threads 1] [--runs 100] [--out DIR]
+    python benchmarks/campaign.py [--workers 2] [--threads 1] [--runs 100] [--out DIR] [--autopilots lee,px4]
 """
 
 from __future__ import annotations
@@ -32,7 +34,9 @@ def main() -> int:
     ap.add_argument("--threads", type=int, default=1, help="numba threads per worker (try --workers 1 --threads 2)")
     ap.add_argument("--runs", type=int, default=100)
     ap.add_argument("--out", type=Path, default=None, help="keep the campaign directory here")
+    ap.add_argument("--autopilots", default="lee", help="comma-separated: lee, px4, ardupilot (default lee)")
     args = ap.parse_args()
+    autopilots = args.autopilots.split(",")
 
     from flycam_sitl.adapters.config.mission import load_mission
     from flycam_sitl.apps.campaign.engine import simulate
@@ -43,11 +47,19 @@ def main() -> int:
     print(cal.line(), file=sys.stderr, flush=True)
     missions = [load_mission(ROOT / "mission" / m) for m in MISSIONS]
     simulate(missions[0], count=1)  # JIT / cache warm-up in this process (workers load the on-disk cache)
+    from flycam_sitl.apps.campaign.autopilot import Autopilot, Feeding
+
+    walls: dict[str, float] = {}
     with tempfile.TemporaryDirectory() as tmp:
-        out = args.out or Path(tmp)
-        t0 = time.perf_counter()
-        meta = run_campaign(missions, args.runs, out, workers=args.workers, threads=args.threads)
-        wall = time.perf_counter() - t0
+        for name in autopilots:
+            feeding = Feeding(Autopilot(name))
+            simulate(missions[0], count=1, feeding=feeding)  # this path's kernels compiled or loaded
+            out = (args.out or Path(tmp)) / name if len(autopilots) > 1 else (args.out or Path(tmp))
+            t0 = time.perf_counter()
+            meta = run_campaign(missions, args.runs, out, workers=args.workers, threads=args.threads,
+                                feeding=feeding)  # fmt: skip
+            walls[name] = wall = time.perf_counter() - t0
+            print(f"{name}: wall {wall:.1f} s (load {os.getloadavg()[0]:.1f})", file=sys.stderr, flush=True)
         t1 = time.perf_counter()
         summary = build_report(out)
         report_s = time.perf_counter() - t1
@@ -73,8 +85,12 @@ def main() -> int:
         "bar_s": 60.0,
         "goal_s": 20.0,
         "within_bar": wall <= 60.0,
+        "autopilots": autopilots,
+        "wall_s_per_autopilot": {k: round(v, 2) for k, v in walls.items()},
+        "ratio_to_first": {k: round(v / walls[autopilots[0]], 2) for k, v in walls.items()},
+        "loadavg_1min_end": round(os.getloadavg()[0], 2),
         **normalised(cal, Basis.NUMBA, rates={"vehicle_steps": meta["vehicle_steps"] / wall},
-                     durations={"wall_s": wall}),
+                     durations={"wall_s": wall, **{f"wall_s_{k}": v for k, v in walls.items()}}),
     }
     print(json.dumps(result))
     return 0
