@@ -35,7 +35,8 @@ def test_parameters_are_those_the_vehicles_fly_with() -> None:
     m = _mission("fc6_straight", 1.0)
     af = load_airframe(m.airframe_path)
     px4 = envelope_overrides(Autopilot.PX4, m, af)
-    assert px4["MPC_XY_P"] == 2.0 and px4["MPC_XY_VEL_P_ACC"] == 5.0 and px4["MPC_Z_VEL_P_ACC"] == 15.0  # PARAM_SET
+    assert px4["MPC_XY_P"] == 2.0 and px4["MPC_XY_VEL_P_ACC"] == 5.0 and px4["MPC_Z_VEL_I_ACC"] == 3.0  # PARAM_SET
+    assert px4["MPC_Z_VEL_P_ACC"] == 4.0  # not in the mission: PX4's default
     assert px4["MPC_TILTMAX_AIR"] == 45.0 and px4["MPC_XY_VEL_MAX"] == 12.0  # PX4's defaults
     assert px4["MPC_THR_HOVER"] == pytest.approx(1.0 / af.thrust_to_weight)
     ardu = envelope_overrides(Autopilot.ARDUPILOT, m, af)
@@ -44,7 +45,7 @@ def test_parameters_are_those_the_vehicles_fly_with() -> None:
     assert ardu["MPC_XY_P"] == 1.0 and ardu["MPC_XY_VEL_D_ACC"] == 0.5
     # ... with the mission's [ardupilot_params], never its PX4 [autopilot_params]
     assert ardu["MPC_XY_VEL_P_ACC"] == 5.0 and ardu["MPC_XY_VEL_I_ACC"] == 5.0
-    assert "MPC_Z_VEL_P_ACC" not in ardu
+    assert "MPC_Z_VEL_I_ACC" not in ardu  # ArduCopter's map has no vertical gains: PX4's defaults stay
     # a PARAM_SET outside the parameter's range is refused, as the SITL refuses it: the default stays
     odd = dataclasses.replace(m, autopilot_params=(("MPC_XY_VEL_P_ACC", 50.0), ("MPC_TILTMAX_AIR", 35.0)))
     got = envelope_overrides(Autopilot.PX4, odd, af)
