@@ -135,7 +135,9 @@ def test_every_mission_file_loads_exactly_as_before_the_law_table() -> None:
         assert isinstance(got, dict)
         params = dict(got.pop("autopilot_params"))  # type: ignore[arg-type]  # added after that commit
         ardu = dict(got.pop("ardupilot_params"))  # type: ignore[arg-type]  # added later still
-        assert ardu == {"PSC_VELXY_P": 5.0, "PSC_VELXY_I": 5.0}, p.name
+        assert ardu["PSC_VELXY_P"] == 5.0 and ardu["PSC_VELXY_I"] == 5.0, p.name
+        if p.stem.endswith("sinusoid"):  # the weave's tilt (docs/reproduction.md, "On PX4 and ArduCopter")
+            assert params["MPC_TILTMAX_AIR"] == 60.0 and ardu["ANGLE_MAX"] == 6000.0, p.name
         assert got.pop("world") == _plain(WorldSpec())  # no [world]: the perfect world
         assert got.pop("on_reboot") == RebootAction.REJOIN  # added after that commit: the default
         init = got["init"]
