@@ -107,12 +107,15 @@ def test_the_feed_flies_exactly_as_the_sitl_fleet_writes_and_flies_offboard_targ
 
 def test_runs_are_independent_of_the_batch_and_the_envelope_limits_are_felt() -> None:
     """A run flies the same alone and in a batch; through ArduCopter's envelope no camera tilts past ANGLE_MAX
-    (30 deg) while the Lee controller alone tilts far past it on the weave."""
-    m = _mission("fc6_sinusoid", 6.0)
+    (its default 30 deg; the sinusoid missions' 60 deg), while the Lee controller alone tilts far past it on the
+    weave."""
+    shipped = _mission("fc6_sinusoid", 6.0)
+    m = dataclasses.replace(shipped, ardupilot_params=())  # ArduCopter's defaults
     ardu = Feeding(Autopilot.ARDUPILOT)
     two = simulate(m, count=2, feeding=ardu, record_positions=True)
     one = simulate(m, run_start=1, count=1, feeding=ardu)
     np.testing.assert_array_equal(two.dist[1:], one.dist)
+    wide = simulate(shipped, count=2, feeding=ardu, record_positions=True)
     lee = simulate(m, count=2, record_positions=True)
 
     def max_tilt(r: object) -> float:
@@ -120,7 +123,8 @@ def test_runs_are_independent_of_the_batch_and_the_envelope_limits_are_felt() ->
         return float(np.degrees(np.arccos(np.clip(att[..., 2, 2], -1.0, 1.0))).max())
 
     assert max_tilt(two) < 31.0, max_tilt(two)
-    assert max_tilt(lee) > 40.0, max_tilt(lee)
+    assert 45.0 < max_tilt(wide) < 61.0, max_tilt(wide)
+    assert max_tilt(lee) > 61.0, max_tilt(lee)
 
 
 def test_pva_gives_the_envelope_the_position_and_va_does_not() -> None:

@@ -30,7 +30,7 @@ def _kind(entries: Entries, kind: str) -> Entries:
 
 def fig3(sides: Sides, path: Path) -> bool:
     """Fig. 3 per campaign (rows) and team size (columns): each camera's mean distance to goal, 95 % t band."""
-    rows = [(label, _kind(e, "straight")) for label, e in sides]
+    rows = [(label, sel) for label, e in sides if (sel := _kind(e, "straight"))]  # campaigns with straight runs
     cols = max((len(r) for _, r in rows), default=0)
     if cols == 0:
         return False
