@@ -58,7 +58,8 @@ def test_fly_fc6_with_ardupilot_vehicles(tmp_path: Path, choice: str, expected: 
         params = [str(p.param_id) for p in sent if p.get_type() == "PARAM_SET"]
         takeoff = [c for c in sent if c.get_type() == "COMMAND_LONG" and c.command == 22]
         assert len(takeoff) >= 1
-        if kind == "ardupilot":  # no PX4 parameter, no NaN: the altitude is in param7
-            assert params == [] and all(math.isfinite(c.param7) and c.param7 > 2.0 for c in takeoff)
+        if kind == "ardupilot":  # no PX4 parameter (the mission's [ardupilot_params] only), no NaN: param7
+            assert set(params) <= {"PSC_VELXY_P", "PSC_VELXY_I"} and all(math.isfinite(c.param7) and c.param7 > 2.0
+                                                                        for c in takeoff)  # fmt: skip
         else:
             assert "MIS_TAKEOFF_ALT" in params and all(math.isnan(c.param7) for c in takeoff)

@@ -88,10 +88,12 @@ def _command_params(msg: mavlink.MAVLink_message) -> list[float]:
 
 
 def _check_ardupilot_tlog(msgs: list[mavlink.MAVLink_message]) -> float:
-    """What the agent sent the ArduPilot vehicle: finite commands only, no parameter, GUIDED before an accepted
-    ARM that followed refusals, NAV_TAKEOFF with the altitude; returns that altitude."""
+    """What the agent sent the ArduPilot vehicle: finite commands only, no parameter but the mission's
+    [ardupilot_params] (no PX4 one), GUIDED before an accepted ARM that followed refusals, NAV_TAKEOFF with the
+    altitude; returns that altitude."""
     sent = [m for m in msgs if m.get_srcSystem() == AGENT_SYSID]
-    assert not [m for m in sent if m.get_type() == "PARAM_SET"]
+    names = {str(m.param_id) for m in sent if m.get_type() == "PARAM_SET"}
+    assert names == {name for name, _ in load_mission(MISSION).ardupilot_params}, names
     cmds = [m for m in sent if m.get_type() in ("COMMAND_LONG", "COMMAND_INT")]
     assert cmds and all(math.isfinite(p) for m in cmds for p in _command_params(m))
     setpoints = [m for m in sent if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"]
