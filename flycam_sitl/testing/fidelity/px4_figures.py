@@ -114,6 +114,7 @@ def measure(trace: Trace) -> dict[str, float]:
         put("step", "time to within 1 m", t[near] - t[istep])
     put("step", "overshoot beyond 40 m", float(np.max(pos[st, 0] - target[0])))
 
+    _first(trace, "orbit")
     ob = trace.rows("orbit")
     last = ob & (t >= t[ob][-1] - ORBIT_FIT_S)
     _, _, radius, radius_std = _fit_circle(pos[last, :2])
