@@ -36,7 +36,8 @@ C_POS_USED = slice(10, 13)  # OFFBOARD: 1 where the axis is position-controlled
 C_VEL_USED = slice(13, 16)  # OFFBOARD: 1 where the axis has a velocity setpoint
 C_SPEED_XY, C_SPEED_UP, C_SPEED_DN = 16, 17, 18  # AUTO speeds; NaN or <= 0 = MPC_XY_CRUISE / MPC_Z_V_AUTO_UP / _DN
 C_FREE = slice(19, 22)  # OFFBOARD: 1 where the axis is acceleration-only (no velocity loop: PX4's NaN velocity)
-COMMAND_SIZE = 22
+C_TKO_RAMP = 22  # AUTO: > 0 = a takeoff, its MPC_TKO_RAMP_T (s): the climb-speed limit ramps up (PX4's Takeoff)
+COMMAND_SIZE = 23
 CP0, CV0, CA0, CPU0, CVU0 = C_POS.start, C_VEL.start, C_ACC.start, C_POS_USED.start, C_VEL_USED.start
 CF0 = C_FREE.start
 
@@ -47,7 +48,8 @@ M_TRAJ = 18  # AUTO reference p, v, a and the last desired velocity (TRAJ_SIZE)
 M_ACTIVE = M_TRAJ + TRAJ_SIZE  # mode of the last frame (0 = inactive: the next active frame starts afresh)
 M_HOLD = M_ACTIVE + 1  # last finite vehicle position
 M_VEL_SP = M_HOLD + 3  # the limited velocity setpoint of the last frame (for POSITION_TARGET_LOCAL_NED)
-MEMORY_SIZE = M_VEL_SP + 3
+M_TKO = M_VEL_SP + 3  # takeoff ramp progress (< 0 while spooling up, 1 = done)
+MEMORY_SIZE = M_TKO + 1
 
 def _column(index: int | slice) -> property:
     return property(lambda self: self.data[:, index])
@@ -84,6 +86,7 @@ class EnvelopeCommand(_Packed):
         """Every vehicle OFF (pass-through), AUTO speeds at their parameter defaults."""
         data = np.zeros((batch, COMMAND_SIZE))
         data[:, C_SPEED_XY:C_SPEED_DN + 1] = np.nan
+        data[:, C_TKO_RAMP] = np.nan
         return cls(data)
 
     mode = _column(C_MODE)
@@ -96,6 +99,7 @@ class EnvelopeCommand(_Packed):
     speed_up = _column(C_SPEED_UP)
     speed_dn = _column(C_SPEED_DN)
     free = _column(C_FREE)
+    takeoff_ramp = _column(C_TKO_RAMP)
 
     def set_offboard(self, b: int, pos: tuple[float | None, float | None, float | None] = (None, None, None),
                      vel: tuple[float | None, float | None, float | None] = (None, None, None),
@@ -113,12 +117,14 @@ class EnvelopeCommand(_Packed):
         row[C_ACC] = acc
 
     def set_auto(self, b: int, target: tuple[float, float, float], speed_xy: float = math.nan,
-                 speed_up: float = math.nan, speed_dn: float = math.nan) -> None:
-        """Vehicle b in AUTO toward ``target`` (NED); speeds NaN = the MPC_* defaults."""
+                 speed_up: float = math.nan, speed_dn: float = math.nan, takeoff_ramp: float = math.nan) -> None:
+        """Vehicle b in AUTO toward ``target`` (NED); speeds NaN = the MPC_* defaults; ``takeoff_ramp`` > 0: a
+        takeoff whose climb-speed limit ramps up over that many seconds (the memory's M_TKO is its progress)."""
         row = self.data[b]
         row[C_MODE] = EnvelopeMode.AUTO
         row[C_POS] = target
         row[C_SPEED_XY], row[C_SPEED_UP], row[C_SPEED_DN] = speed_xy, speed_up, speed_dn
+        row[C_TKO_RAMP] = takeoff_ramp
 
 
 @dataclass
@@ -134,3 +140,4 @@ class EnvelopeMemory(_Packed):
     integral = _column(slice(M_INT, M_INT + 3))
     trajectory = _column(slice(M_TRAJ, M_TRAJ + TRAJ_SIZE))
     velocity_setpoint = _column(slice(M_VEL_SP, M_VEL_SP + 3))
+    takeoff_progress = _column(M_TKO)

@@ -35,6 +35,7 @@ from flycam_sitl.core.pos_arrays import (
     C_SPEED_DN,
     C_SPEED_UP,
     C_SPEED_XY,
+    C_TKO_RAMP,
     CA0,
     CF0,
     CP0,
@@ -47,6 +48,7 @@ from flycam_sitl.core.pos_arrays import (
     M_INT,
     M_POS,
     M_PREV_V,
+    M_TKO,
     M_TRAJ,
     M_VDOT,
     M_VEL,
@@ -83,7 +85,9 @@ def _activate(m: F64, x: F64, v: F64, fresh: bool) -> None:
     """Enter a mode: hold here, AUTO reference from the current state; ``fresh`` also clears the loops' memory
     (integral, derivative), which a switch between two active modes keeps, as PX4's controller does."""
     if fresh:
+        tko = m[M_TKO]  # a takeoff's ramp progress is the caller's (set with the command)
         m[:] = 0.0
+        m[M_TKO] = tko
         m[M_PREV_V:M_PREV_V + 3] = v
     for i in range(3):
         m[M_POS + i], m[M_VEL + i], m[M_ACC + i] = x[i], 0.0, 0.0
@@ -127,8 +131,9 @@ def _auto_reference(m: F64, c: F64, p: F64, x: F64, dt: float) -> None:
 
 @inline_jit
 def _velocity_setpoint(p: F64, x: F64, sp: tuple[float, float, float], used: tuple[bool, bool, bool],
-                       ff: tuple[float, float, float]) -> tuple[float, float, float]:
-    """Position P-loop plus feed-forward, horizontal norm limited with the P part first, vertical clamped."""
+                       ff: tuple[float, float, float], up_max: float) -> tuple[float, float, float]:
+    """Position P-loop plus feed-forward, horizontal norm limited with the P part first, vertical clamped (upward to
+    ``up_max``, which a takeoff ramp may make negative: a downward push)."""
     px = p[pp.P_XY_P] * (sp[0] - x[0]) if used[0] else 0.0
     py = p[pp.P_XY_P] * (sp[1] - x[1]) if used[1] else 0.0
     pz = p[pp.P_Z_P] * (sp[2] - x[2]) if used[2] else 0.0
@@ -143,8 +148,24 @@ def _velocity_setpoint(p: F64, x: F64, sp: tuple[float, float, float], used: tup
             b = px * ff[0] + py * ff[1]
             s = (-b + math.sqrt(b * b + a * (vmax * vmax - npos * npos))) / a
             sx, sy = px + s * ff[0], py + s * ff[1]
-    sz = min(max(pz + ff[2], -p[pp.P_Z_VEL_MAX_UP]), p[pp.P_Z_VEL_MAX_DN])
+    sz = min(max(pz + ff[2], -up_max), p[pp.P_Z_VEL_MAX_DN])
     return sx, sy, sz
+
+
+@inline_jit
+def _takeoff_up_limit(m: F64, c: F64, p: F64, dt: float) -> float:
+    """PX4's takeoff ramp (mc_pos_control Takeoff): the upward velocity limit starts at -g / MPC_Z_VEL_P_ACC (the
+    vehicle pressed onto the ground while spooling up: progress < 0) and rises linearly to the takeoff climb speed
+    over C_TKO_RAMP seconds; without a takeoff, MPC_Z_VEL_MAX_UP."""
+    up = p[pp.P_Z_VEL_MAX_UP]
+    ramp = c[C_TKO_RAMP]
+    if not (math.isfinite(ramp) and ramp > 0.0) or m[M_TKO] >= 1.0:
+        return up
+    m[M_TKO] = min(m[M_TKO] + dt / ramp, 1.0)
+    climb = min(_speed(c[C_SPEED_UP], p[pp.P_Z_V_AUTO_UP]), up)
+    start = -G / max(p[pp.P_Z_VEL_P], 0.01)
+    progress = max(m[M_TKO], 0.0)
+    return min(start + progress * (climb - start), up)
 
 
 @inline_jit
@@ -237,7 +258,8 @@ def _vehicle(s: F64, c: F64, p: F64, m: F64, base: F64, out: F64, lay: NDArray[n
     for i in range(3):
         m[M_VDOT + i] += k * ((v[i] - m[M_PREV_V + i]) / dt - m[M_VDOT + i])
         m[M_PREV_V + i] = v[i]
-    vsp = _velocity_setpoint(p, x, sp, used, ff)
+    up_max = _takeoff_up_limit(m, c, p, dt) if mode == EnvelopeMode.AUTO else p[pp.P_Z_VEL_MAX_UP]
+    vsp = _velocity_setpoint(p, x, sp, used, ff, up_max)
     m[M_VEL_SP], m[M_VEL_SP + 1], m[M_VEL_SP + 2] = vsp
     free_xy = mode == EnvelopeMode.OFFBOARD and c[CF0] > 0.5 and c[CF0 + 1] > 0.5
     a = _velocity_control(p, m, v, vsp, acc_ff, dt, free_xy)

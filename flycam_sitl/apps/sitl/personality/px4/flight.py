@@ -14,6 +14,7 @@ from flycam_sitl.adapters.mavlink import commands as cmds
 from flycam_sitl.adapters.mavlink.commands import Command
 from flycam_sitl.adapters.mavlink.modes import FlightMode
 from flycam_sitl.apps.sitl.personality.base import Personality
+from flycam_sitl.apps.sitl.personality.px4.rtl import descent_speed, return_altitude
 
 IDLE_THRUST_FRACTION = 0.1  # of hover thrust, armed on the ground
 MAX_ALTITUDE = 1000.0  # m above home for takeoff and goto targets
@@ -25,13 +26,17 @@ class RtlPhase(enum.Enum):
     """The legs of PX4's RTL, in order."""
 
     START = 0  # not begun (RTL entered; landed: nothing to do)
-    CLIMB = 1  # to RTL_RETURN_ALT if lower
+    CLIMB = 1  # straight up to the return altitude (px4/rtl.py) if lower, at MPC_Z_V_AUTO_UP
     RETURN = 2  # fly home at MPC_XY_CRUISE
-    LAND = 3  # descend on home at MPC_LAND_SPEED
+    DESCEND = 4  # down to RTL_DESCEND_ALT over home, then wait RTL_LAND_DELAY
+    LAND = 3  # descend on home, slowing down near the ground (MPC_LAND_ALT1/2, MPC_LAND_SPEED)
 
 
 class PX4Flight(Personality):
     rtl_phase = RtlPhase.START
+    takeoff_target: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rtl_alt = 0.0  # m above home: the return altitude of this RTL
+    rtl_descended = math.inf  # sim time RTL reached RTL_DESCEND_ALT over home
 
     # ----------------------------------------------------------- helpers
     def _idle_on_ground(self) -> None:
@@ -73,8 +78,23 @@ class PX4Flight(Personality):
         self._switch(FlightMode.TAKEOFF)
         v.say(mavlink.MAV_SEVERITY_INFO, f"Takeoff to {rel_alt:.1f} m")
         start = (x[0], x[1], min(x[2], 0.0))
+        on_ground = v.landed()
         a.ramp(b, start, (x[0], x[1], -rel_alt), v.params["MPC_TKO_SPEED"], yaw)
+        if on_ground and a.envelope.active(b):  # PX4's Takeoff: spool-up, then the climb-speed ramp
+            spool_left = v.params["COM_SPOOLUP_TIME"] - (v.clock() - v.armed_time)
+            a.envelope.start_takeoff(b, v.params["MPC_TKO_RAMP_T"], spool_left)
+        self.takeoff_target = (x[0], x[1], -rel_alt)
         return cmds.ACCEPTED
+
+    def takeoff_reached(self) -> bool:
+        """PX4's navigator: a multicopter takeoff is reached on altitude alone, NAV_MC_ALT_RAD below the target
+        (half the takeoff altitude when that is smaller)."""
+        v = self.v
+        target = self.takeoff_target[2]
+        accept = v.params["NAV_MC_ALT_RAD"]
+        if -target < accept:
+            accept = -target / 2.0
+        return v.arrays.position(v.index)[2] < target + accept
 
     # --------------------------------------------------------- land, RTL
     def land(self) -> int:
@@ -89,11 +109,42 @@ class PX4Flight(Personality):
             self._idle_on_ground()
             return
         x = v.arrays.position(v.index)
-        v.arrays.ramp(v.index, x, (x[0], x[1], LAND_Z), v.params["MPC_LAND_SPEED"])
+        self._descend(x, (x[0], x[1], LAND_Z))
         v.say(mavlink.MAV_SEVERITY_INFO, "Landing at current position")
 
+    def _descend(self, start: tuple[float, float, float], target: tuple[float, float, float]) -> None:
+        """An AUTO descent whose speed limit follows the altitude (``landing_tick``)."""
+        v = self.v
+        v.arrays.ramp(v.index, start, target, self._descent_limit())
+
+    def _descent_limit(self) -> float:
+        v = self.v
+        return descent_speed(-v.arrays.position(v.index)[2], v.params)
+
+    def landing_tick(self, t: float) -> None:
+        """10 Hz: an AUTO landing's (Land, RTL's descent and landing) descent speed follows the altitude; RTL waits
+        RTL_LAND_DELAY over home before landing (< 0: for ever)."""
+        v = self.v
+        rtl = v.mode is FlightMode.RTL
+        if rtl and self.rtl_phase is RtlPhase.DESCEND and not v.arrays.ramp_active[v.index]:
+            delay = v.params["RTL_LAND_DELAY"]
+            if delay >= 0 and t - self.rtl_descended >= delay:
+                self._rtl_land()
+        if (rtl and self.rtl_phase in (RtlPhase.DESCEND, RtlPhase.LAND)) or v.mode is FlightMode.LAND:
+            env = v.arrays.envelope
+            if env.active(v.index) and v.arrays.ramp_active[v.index]:
+                env.command.speed_dn[v.index] = min(self._descent_limit(), v.params["MPC_Z_VEL_MAX_DN"])
+
+    def _rtl_land(self) -> None:
+        v = self.v
+        self.rtl_phase = RtlPhase.LAND  # descend on the home position (the reference, not where the vehicle lags)
+        x = v.arrays.position(v.index)
+        self._descend((0.0, 0.0, x[2]), (0.0, 0.0, LAND_Z))
+        v.say(mavlink.MAV_SEVERITY_INFO, "RTL: land at destination")
+
     def _rtl_step(self) -> None:
-        """Start the next RTL leg: climb to RTL_RETURN_ALT (if lower), fly home at MPC_XY_CRUISE, land."""
+        """Start the next RTL leg: climb to the return altitude (cone, px4/rtl.py) if lower, fly home at
+        MPC_XY_CRUISE, descend to RTL_DESCEND_ALT, land after RTL_LAND_DELAY."""
         v = self.v
         a, b = v.arrays, v.index
         x = a.position(b)
@@ -102,18 +153,32 @@ class PX4Flight(Personality):
             if v.landed():
                 self._idle_on_ground()
                 return
-            down = min(x[2], -v.params["RTL_RETURN_ALT"])
-            v.say(mavlink.MAV_SEVERITY_INFO, f"RTL: start return at {v.home_alt - down:.0f} m ({-down:.0f} m above "
-                                             "destination)")  # fmt: skip
-            self.rtl_phase = RtlPhase.CLIMB
-            a.ramp(b, x, (x[0], x[1], down), v.params["MPC_Z_VEL_MAX_UP"])
+            alt = return_altitude(math.hypot(x[0], x[1]), -x[2], v.params)
+            self.rtl_alt = alt
+            v.say(mavlink.MAV_SEVERITY_INFO, f"RTL: start return at {math.ceil(v.home_alt + alt)} m "
+                                             f"({math.ceil(alt)} m above destination)")  # fmt: skip
+            if alt > -x[2] + 0.05:
+                self.rtl_phase = RtlPhase.CLIMB
+                a.ramp(b, x, (x[0], x[1], -alt), v.params["MPC_Z_V_AUTO_UP"])
+            else:
+                self.rtl_phase = RtlPhase.CLIMB
+                self._rtl_step()
         elif phase is RtlPhase.CLIMB:
             self.rtl_phase = RtlPhase.RETURN
-            a.ramp(b, x, (0.0, 0.0, x[2]), v.params["MPC_XY_CRUISE"])
+            a.ramp(b, x, (0.0, 0.0, -self.rtl_alt), v.params["MPC_XY_CRUISE"])
+        elif phase is RtlPhase.RETURN and v.params["RTL_LAND_DELAY"] == 0:
+            self._rtl_land()  # no wait over home: straight into the landing (PX4 reports LANDING from here)
         elif phase is RtlPhase.RETURN:
-            self.rtl_phase = RtlPhase.LAND  # descend on the home position (the reference, not where the vehicle lags)
-            a.ramp(b, (0.0, 0.0, x[2]), (0.0, 0.0, LAND_Z), v.params["MPC_LAND_SPEED"])
-            v.say(mavlink.MAV_SEVERITY_INFO, "RTL: land at destination")
+            down = -min(v.params["RTL_DESCEND_ALT"], self.rtl_alt)
+            self.rtl_phase = RtlPhase.DESCEND
+            self.rtl_descended = math.inf
+            if x[2] < down - 0.05:
+                self._descend((0.0, 0.0, x[2]), (0.0, 0.0, down))
+            else:
+                self.on_ramp_done()
+        elif phase is RtlPhase.DESCEND:
+            self.rtl_descended = v.clock()
+            a.hold(b, (0.0, 0.0, min(x[2], -0.5)), float(a.yaw_ref[b]))
 
     # --------------------------------------------------------------- goto
     def reposition(self, c: Command) -> int:
@@ -166,10 +231,16 @@ class PX4Flight(Personality):
         else:
             a.hold(b)
 
+    def takeoff_done(self) -> None:
+        """TAKEOFF -> Hold (PX4: AUTO.LOITER at the takeoff point, so the climb goes on to its altitude)."""
+        v = self.v
+        self._switch(FlightMode.HOLD)
+        v.arrays.hold(v.index, self.takeoff_target, float(v.arrays.yaw_ref[v.index]))
+        v.say(mavlink.MAV_SEVERITY_INFO, "Takeoff complete, holding")
+
     def on_ramp_done(self) -> None:
         v = self.v
         if v.mode is FlightMode.TAKEOFF:
-            v.mode = FlightMode.HOLD
-            v.say(mavlink.MAV_SEVERITY_INFO, "Takeoff complete, holding")
-        elif v.mode is FlightMode.RTL and self.rtl_phase in (RtlPhase.CLIMB, RtlPhase.RETURN):
+            self.takeoff_done()
+        elif v.mode is FlightMode.RTL and self.rtl_phase in (RtlPhase.CLIMB, RtlPhase.RETURN, RtlPhase.DESCEND):
             self._rtl_step()

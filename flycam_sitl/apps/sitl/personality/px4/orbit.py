@@ -6,10 +6,9 @@ value (entering the mode: radius 1 m, 1 m/s, centre = where the vehicle is, yaw 
 radius is clamped to [1, MC_ORBIT_RAD_MAX], the speed to 10 m/s and to sqrt(2 m/s^2 * radius) (centripetal limit).
 
 The vehicle first flies (an AUTO trajectory at MPC_XY_CRUISE) to the nearest point of the circle at the centre's
-altitude; within 2 m of the circle and NAV_MC_ALT_RAD of its altitude it orbits: every tick a position on the circle,
-the tangential velocity and the centripetal acceleration go to the fleet's
-envelope as an extrapolated position+velocity+acceleration setpoint (with integrals of the speed and radius errors
-in the orbit's frame, see ``OrbitTask._circle``). ORBIT_EXECUTION_STATUS at 2 Hz while in orbit.
+altitude; within 2 m of the circle and NAV_MC_ALT_RAD of its altitude it orbits as PX4: every tick a horizontal velocity
+(tangent plus radial correction) and the centripetal acceleration go to the fleet's envelope as an extrapolated
+velocity+acceleration setpoint with the altitude held (``OrbitTask._circle``). ORBIT_EXECUTION_STATUS at 2 Hz.
 """
 
 from __future__ import annotations
@@ -39,7 +38,6 @@ ON_CIRCLE_XY = 2.0  # m: horizontal acceptance of the circle
 MAX_DISTANCE = 10_000.0  # m from home for the centre
 MAX_ALTITUDE = 1000.0  # m above home
 STATUS_PERIOD = 0.5  # s: ORBIT_EXECUTION_STATUS at 2 Hz
-ORBIT_I = 0.5  # 1/s: integral gain of the orbit's speed and radius corrections
 
 
 class OrbitYaw(enum.IntEnum):
@@ -67,9 +65,6 @@ class OrbitState:
     initial_heading: float = 0.0
     phase: OrbitPhase = OrbitPhase.APPROACH
     last_status: float = -math.inf
-    speed_i: float = 0.0  # tangential-speed and radius integrals in the orbit's frame (m/s, m)
-    radius_i: float = 0.0
-    last_tick: float = math.nan
 
 
 def sanitize(radius: float, velocity: float, radius_max: float) -> tuple[float, float]:
@@ -167,7 +162,6 @@ class OrbitTask:
                 s.yaw = self._default_yaw()
         s.initial_heading = v.arrays.yaw(v.index)
         s.centre = centre
-        s.speed_i = s.radius_i = 0.0
         if not self._on_circle():
             self._approach()
 
@@ -207,34 +201,33 @@ class OrbitTask:
         elif s.phase is OrbitPhase.CIRCLE and not on:
             self._approach()
         if s.phase is OrbitPhase.CIRCLE:
-            self._circle(t - s.last_tick if math.isfinite(s.last_tick) else 0.0)
-        s.last_tick = t
+            self._circle()
         if t - s.last_status >= STATUS_PERIOD - 1e-6:
             s.last_status = t
             msg = self.status()
             for link in v.links:
                 link.queue(msg)
 
-    def _circle(self, dt: float) -> None:
-        """Position on the circle (the vehicle's projection), tangential velocity and centripetal acceleration.
+    def _circle(self) -> None:
+        """PX4's circle (FlightTaskOrbit): horizontally a velocity setpoint only (no position), the tangent at the
+        orbit's speed plus a radial correction of 1 m/s per m of radius error, with the centripetal acceleration of
+        the requested circle as feed-forward; the altitude held at the centre's.
 
-        The envelope's velocity integral works in the world frame and cannot follow the drag of a circling vehicle
-        (a disturbance that turns with it): left alone the vehicle flies slower and wider than asked. So the task
-        keeps its own integrals of the speed and radius errors in the orbit's frame and adds them to the commands."""
+        The horizontal loop is then the envelope's world-frame velocity PID alone: its integral cannot follow the
+        drag of a circling vehicle (a disturbance that turns with it), so the vehicle flies slower than asked, and
+        the feed-forward sized for the requested speed pulls it less inward than the radial correction pushes it out
+        at that speed, so wider: as PX4 flies (10.75 m at 2.3 m/s for 10 m at 3 m/s, docs/fidelity.md)."""
         v, s = self.p.v, self.s
         un, ue, d = self._unit_out()
         r, vel = s.radius, s.velocity
-        vv = v.arrays.state.v[v.index]
-        tangential = (-ue * float(vv[0]) + un * float(vv[1])) * (1.0 if vel > 0 else -1.0)
-        k = ORBIT_I * min(max(dt, 0.0), 1.0)
-        s.speed_i = min(max(s.speed_i + k * (abs(vel) - tangential), 0.0), abs(vel))
-        s.radius_i = min(max(s.radius_i + k * (r - d), -r / 2), r / 2)
-        rc, vc = r + s.radius_i, math.copysign(abs(vel) + s.speed_i, vel)
-        pos = (s.centre[0] + rc * un, s.centre[1] + rc * ue, s.centre[2])
-        tangent = (-ue * vc, un * vc, 0.0)
+        radial = r - d
+        velocity = (-ue * vel + radial * un, un * vel + radial * ue, 0.0)
         acc = (-un * vel * vel / r, -ue * vel * vel / r, 0.0)
         yaw, rate = self._heading(un, ue)
-        track(self.p, pos, tangent, acc, yaw, rate)
+        x = v.arrays.position(v.index)
+        t = OffboardTarget(KIND_POSITION, (x[0], x[1], s.centre[2]), velocity, acc, (False, False, True), True, True,
+                           yaw, rate)  # fmt: skip
+        v.arrays.offboard(v.index, t, True)
 
     def _heading(self, un: float, ue: float) -> tuple[float | None, float | None]:
         s = self.s

@@ -156,6 +156,9 @@ class PX4(PX4Manual, PX4Tasks):
         elif v.mode is FlightMode.MISSION:
             self.mission_runner.tick(t)
         self.task_tick(t)  # orbit, follow-me
+        self.landing_tick(t)  # Land / RTL descent speeds, RTL_LAND_DELAY
+        if v.mode is FlightMode.TAKEOFF and not landed and self.takeoff_reached():
+            self.takeoff_done()
         if not landed:
             return
         if v.has_flown:
