@@ -157,7 +157,7 @@ def _takeoff_up_limit(m: F64, c: F64, p: F64, dt: float) -> float:
     """PX4's takeoff ramp (mc_pos_control Takeoff): the upward velocity limit starts at -g / MPC_Z_VEL_P_ACC (the
     vehicle pressed onto the ground while spooling up: progress < 0) and rises linearly to the takeoff climb speed
     over C_TKO_RAMP seconds; without a takeoff, MPC_Z_VEL_MAX_UP."""
-    up = p[pp.P_Z_VEL_MAX_UP]
+    up: float = p[pp.P_Z_VEL_MAX_UP]
     ramp = c[C_TKO_RAMP]
     if not (math.isfinite(ramp) and ramp > 0.0) or m[M_TKO] >= 1.0:
         return up
