@@ -101,8 +101,10 @@ def check_circle(fleet: Any, centre: tuple[float, float], radius: float, speed: 
     r = np.hypot(rel[:, 0], rel[:, 1])
     speeds = np.hypot(v[:, 0], v[:, 1])
     print(f"orbit r={radius} v={speed}: radius {r.min():.2f}..{r.max():.2f}, speed {speeds.mean():.2f}")
-    assert np.all(np.abs(r - radius) < 1.0), (r.min(), r.max())  # radius held within 1 m
-    assert abs(float(np.mean(speeds)) - speed) < 0.3  # speed as requested
+    # as PX4 flies it (FlightTaskOrbit's velocity loop against a drag that turns with the vehicle): wider and slower
+    # than asked (PX4 SIH: 10.75 m at 2.3 m/s for 10 m at 3 m/s; docs/fidelity.md)
+    assert radius - 0.1 < float(np.mean(r)) < radius + 1.5 and np.ptp(r) < 1.0, (r.min(), r.max())
+    assert 0.6 * speed < float(np.mean(speeds)) < 0.97 * speed, float(np.mean(speeds))
     cross = rel[:, 0] * v[:, 1] - rel[:, 1] * v[:, 0]  # > 0: north -> east, clockwise seen from above
     assert np.all(np.sign(cross) == sign)
     assert np.all(np.isfinite(x)) and np.ptp(x[:, 2]) < 0.5  # altitude held
@@ -133,13 +135,13 @@ def test_orbit_radius_speed_direction_status_and_bad_params(make_fleet) -> None:
     assert abs(s.x - lat * 1e7) <= 1 and abs(s.y - lon * 1e7) <= 1 and abs(s.z - (v.home_alt + 8.0)) < 0.01
     gcs.wait(lambda: abs(math.hypot(gcs.local(1)[0] - 12.0, gcs.local(1)[1]) - 6.0) < 0.5 and
              abs(gcs.local(1)[2] + 8.0) < 0.3, 30, "on the circle")  # fmt: skip
-    time.sleep(1.0)  # settle (4 s of sim time)
+    time.sleep(3.0)  # settle (12 s of sim time: PX4's orbit converges through its velocity integral)
     err = check_circle(fleet, (12.0, 0.0), 6.0, 3.0, 1.0)
     assert np.all(np.abs(err) < math.radians(15))  # front to the centre
     # counter-clockwise (negative radius), speed kept, heading held
     assert orbit(gcs, -5.0, math.nan, 1, math.nan, math.nan, math.nan) == 0
     gcs.wait(lambda: gcs.get(1, "ORBIT_EXECUTION_STATUS").radius == -5.0, 3, "status radius -5")
-    time.sleep(2.5)
+    time.sleep(4.0)
     check_circle(fleet, (12.0, 0.0), 5.0, 3.0, -1.0)
     # too fast for the radius: PX4 lowers the speed to sqrt(2 r)
     assert orbit(gcs, 4.0, 9.0, 0, math.nan, math.nan, math.nan) == 0
