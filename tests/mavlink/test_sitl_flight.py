@@ -119,6 +119,7 @@ def test_offboard_needs_stream_and_loss_triggers_rtl(make_fleet):
     fleet.add_observer(lambda t, f: entered.append(t) if not entered and v.mode.name == "RTL" else None)
     gcs.stream(1, None)
     gcs.wait(lambda: gcs.mode(1) == RTL, 5.0, "failsafe to RTL after COM_OF_LOSS_T (COM_OBL_RC_ACT 0, no RC)")
+    gcs.wait(lambda: entered, 2.0, "the fleet loop's observer saw RTL")  # it runs after the frame's HEARTBEAT
     assert 1.25 <= entered[0] - v.last_sp_sim <= 2.1  # sim s after the last setpoint: PX4 SIH's measured window
     assert any(t.startswith("Failsafe activated") for t in gcs.statustext[1])
     gcs.wait(lambda: any(t.startswith("RTL: start return") for t in gcs.statustext[1]), 2, "RTL text")
