@@ -63,6 +63,9 @@ def _airborne_in_offboard(fleet, gcs) -> Recorder:  # type: ignore[no-untyped-de
     gcs.stream(1, lambda: gcs.position_target(1, POS_YAW_MASK, (0.0, 0.0, -ALT)))
     # PX4 ACCEPTs OFFBOARD at once but switches only once the setpoint stream is older than 1 s: ask until it shows
     gcs.wait(lambda: gcs.set_mode(1, 6) == 0 and gcs.mode(1) == OFFBOARD, 10, "OFFBOARD in the heartbeat")
+    # PX4's TAKEOFF hands over to Hold NAV_MC_ALT_RAD below the altitude, still climbing: settle before going on
+    gcs.wait(lambda: abs(float(fleet.arrays.state.v[0, 2])) < 0.03 and abs(fleet.arrays.position(0)[2] + ALT) < 0.05,
+             30, "settled at 10 m in OFFBOARD")  # fmt: skip
     return rec
 
 
