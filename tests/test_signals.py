@@ -75,6 +75,11 @@ def _commands(router: ZenohRouter) -> dict[str, Command]:
         return ["agent", "--id", "0", "--mavlink", f"udpin:127.0.0.1:{free_udp_block(1)}", "--mission", str(MISSION),
                 "--zenoh", zfile, "--fleet", "sigtest"]  # fmt: skip
 
+    def host(_tmp: Path) -> list[str]:  # a multi-agent host: its handler is the host's from the start
+        ports = free_udp_block(2)
+        return ["agent", "--id", "0-1", "--mavlink", f"udpin:127.0.0.1:{ports},udpin:127.0.0.1:{ports + 1}",
+                "--sysid", "1,2", "--mission", str(MISSION), "--zenoh", zfile, "--fleet", "sigtest"]  # fmt: skip
+
     def target(_tmp: Path) -> list[str]:  # waits for its agents: the publishing loop runs
         return ["target", "--mission", str(MISSION), "--zenoh", zfile, "--fleet", "sigtest", "--wait-agents", "6"]
 
@@ -84,6 +89,7 @@ def _commands(router: ZenohRouter) -> dict[str, Command]:
         "router": Command("router", lambda _t: ["router", "--listen", f"tcp/127.0.0.1:{session.free_tcp_port()}"],
                           "router ready", 0),  # fmt: skip
         "agent": Command("agent", agent, "waiting for a vehicle", None),
+        "agent-host": Command("agent-host", host, "waiting for a vehicle", 0),
         "target": Command("target", target, "waiting for 6 READY agents", 0),
         "view": Command("view", lambda t: ["view", "--truth-shm", f"nofleet_{os.getpid()}", "--port",
                                            str(session.free_tcp_port())], "view: http", 0),  # fmt: skip
@@ -95,9 +101,14 @@ def _start(argv: list[str], log: Path) -> subprocess.Popen[bytes]:
         return subprocess.Popen([sys.executable, "-m", "flycam_sitl", *argv], stdout=f, stderr=subprocess.STDOUT)
 
 
-def _stop_and_time(proc: subprocess.Popen[bytes], sig: int) -> float:
+def _stop_and_time(proc: subprocess.Popen[bytes], sig: int, again: int | None = None) -> float:
+    """Stop time after ``sig``; ``again``: a second signal 0.05 s later, while it shuts down."""
     proc.send_signal(sig)
     t0 = time.monotonic()
+    if again is not None:
+        time.sleep(0.05)
+        if proc.poll() is None:
+            proc.send_signal(again)
     try:
         proc.wait(STOP_DEADLINE_S)
     except subprocess.TimeoutExpired:
@@ -122,7 +133,7 @@ CASES = [(signal.SIGINT, "handler"), (signal.SIGTERM, "handler"), (signal.SIGTER
 @pytest.mark.slow
 @pytest.mark.timeout(600)
 @pytest.mark.parametrize(("sig", "instant"), CASES, ids=[f"{s.name}-{i}" for s, i in CASES])
-@pytest.mark.parametrize("name", ["sitl", "sitl-processes", "router", "agent", "target", "view"])
+@pytest.mark.parametrize("name", ["sitl", "sitl-processes", "router", "agent", "agent-host", "target", "view"])
 def test_the_first_signal_stops_a_command_at_any_instant(name: str, sig: int, instant: str, router: ZenohRouter,
                                                           tmp_path: Path) -> None:  # fmt: skip
     cmd = _commands(router)[name]
@@ -138,7 +149,8 @@ def test_the_first_signal_stops_a_command_at_any_instant(name: str, sig: int, in
                           READY_DEADLINE_S, 0.05)  # fmt: skip
             assert ok and proc.poll() is None, log.read_text()[-2000:]
         kids = _tree_gone(proc.pid)
-        took = _stop_and_time(proc, sig)
+        other = signal.SIGTERM if sig == signal.SIGINT else signal.SIGINT
+        took = _stop_and_time(proc, sig, other if instant == "running" else None)  # running: a second one too
     finally:
         if proc.poll() is None:
             proc.kill()

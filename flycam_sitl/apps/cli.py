@@ -60,17 +60,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     start-up (the parser imports every command module) stops the command at once, with 128 + the signal's number."""
     from flycam_sitl.apps import parent_death, stopping
 
-    with stopping.installed(PROG):
+    program = argv is None  # the flycam-sitl program (else a caller's process: a test, cli_in_process)
+    with stopping.installed(PROG, restore=not program):  # a program keeps the handler to its very end
         try:
             parent_death.watch_parent()  # started by fly or a test kit: end when that parent dies
             parser = build_parser()
             args = parser.parse_args(argv)
-            return int(args._run(args) or 0)
+            code = int(args._run(args) or 0)
         except KeyboardInterrupt as exc:
             signum = exc.signum if isinstance(exc, stopping.Interrupted) else 2
             command = f"{PROG} {argv[0] if argv else _command_of(sys.argv)}".rstrip()
             _say_stopped(f"{command}: stopped by {signal.Signals(signum).name} during start-up\n")
-            return stopping.exit_code(signum)
+            code = stopping.exit_code(signum)
+        if program:
+            stopping.exit_now(code)
+        return code
 
 
 def _command_of(argv: list[str]) -> str:

@@ -91,9 +91,11 @@ def stop_event() -> threading.Event:
 
 
 @contextlib.contextmanager
-def installed(prog: str = "flycam-sitl") -> Iterator[None]:
-    """The handler for SIGINT and SIGTERM while the body runs, then the previous handlers again (the CLI's ``main``
-    may be called in a test's process). Only in the main thread (elsewhere signals cannot be handled): a no-op."""
+def installed(prog: str = "flycam-sitl", restore: bool = True) -> Iterator[None]:
+    """The handler for SIGINT and SIGTERM while the body runs; then, with ``restore``, the previous handlers again
+    (the CLI's ``main`` called in a test's process). A program keeps it to its end (``restore=False``): a signal
+    while the interpreter finalizes (zenoh's threads, the last flushes) must not find the defaults again. Only in
+    the main thread (elsewhere signals cannot be handled): a no-op."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -102,9 +104,14 @@ def installed(prog: str = "flycam-sitl") -> Iterator[None]:
     try:
         yield
     finally:
-        for s, h in old.items():
-            signal.signal(s, h)
-        _state.callback = None
+        _state.callback = None if restore else _exiting  # exiting: a first signal now has nothing left to stop
+        if restore:
+            for s, h in old.items():
+                signal.signal(s, h)
+
+
+def _exiting(_signum: int) -> None:
+    pass
 
 
 def exit_code(signum: int) -> int:
@@ -124,3 +131,22 @@ def say(line: str) -> None:
             devnull = os.open(os.devnull, os.O_WRONLY)
             os.dup2(devnull, sys.stdout.fileno())
             os.close(devnull)
+
+
+def exit_now(code: int) -> None:
+    """End the program with ``code`` once its work is done: flush the logs and stdio, run the atexit handlers,
+    then ``os._exit``, skipping the interpreter's finalization. Python resets the signal handlers to the defaults
+    there, so a second SIGTERM arriving while a process with zenoh threads finalizes (a second or more on a loaded
+    machine) would kill it (exit -15 instead of its code); and a zenoh thread wanting the GIL during finalization
+    can abort the process (agent/cli.py)."""
+    import atexit
+    import logging
+    import sys
+
+    logging.shutdown()
+    with contextlib.suppress(Exception):
+        atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError, ValueError):
+            stream.flush()
+    os._exit(code)
