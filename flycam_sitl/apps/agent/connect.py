@@ -63,13 +63,17 @@ def origin_from_home(home: tuple[float, float, float], geo_origin: tuple[float, 
 def origin_from_vehicle(link: VehicleLink, geo_origin: tuple[float, float, float]) -> np.ndarray:
     """The LOCAL_NED origin from the vehicle's HOME_POSITION (asked for with REQUEST_MESSAGE every 2 s if it did not
     come within a second: ArduPilot has none before its EKF origin is set, ~20 s after boot, and then sends it once);
-    TimeoutError after the flavour's ``home_wait_s`` (the agent exits 1)."""
+    TimeoutError after the flavour's ``home_wait_s`` of the *vehicle's* time (the EKF's wait is in its time: a SITL
+    sped up, or slowed by a loaded machine, takes that much less or more wall time), or once the link has been
+    silent that long (the agent exits 1)."""
     wait_s = link.tm.flavour.home_wait_s
-    deadline = time.monotonic() + wait_s
+    deadline = link.clock.now(time.monotonic()) + wait_s
     ask_at = time.monotonic() + 1.0
     if link.tm.home_lat_lon_alt is None:
-        log.info("waiting up to %g s for the vehicle's HOME_POSITION (%s)", wait_s, link.tm.flavour.name)
-    while link.tm.home_lat_lon_alt is None and time.monotonic() < deadline:
+        log.info("waiting up to %g s of vehicle time for the vehicle's HOME_POSITION (%s)", wait_s,
+                 link.tm.flavour.name)  # fmt: skip
+    while link.tm.home_lat_lon_alt is None and link.clock.now(time.monotonic()) < deadline \
+            and link.link_age() < wait_s:  # fmt: skip
         link.poll(0.05)
         if link.tm.home_lat_lon_alt is None and time.monotonic() >= ask_at:
             ask_at = time.monotonic() + 2.0
