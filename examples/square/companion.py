@@ -19,6 +19,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 POSITION_ONLY = 0b0000_1101_1111_1000  # SET_POSITION_TARGET_LOCAL_NED type_mask: x, y, z and yaw
 OFFBOARD = 6  # PX4 main mode
+AUTO, LOITER = 4, 3  # PX4 main mode AUTO, sub mode LOITER: Hold (where PX4 goes once a take-off is complete)
 ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 
 
@@ -28,6 +29,8 @@ class Companion:
         self.pos = (math.nan, math.nan, math.nan)
         self.armed = False
         self.main_mode = 0
+        self.sub_mode = 0
+        self.t = 0.0  # the vehicle's time (time_boot_ms of its LOCAL_POSITION_NED), s
         self.setpoint: tuple[float, float, float] | None = None
         self.next_setpoint = 0.0
 
@@ -45,9 +48,11 @@ class Companion:
             if m is not None and m.get_srcSystem() == self.conn.target_system:
                 if m.get_type() == "LOCAL_POSITION_NED":
                     self.pos = (m.x, m.y, m.z)
+                    self.t = m.time_boot_ms / 1000.0
                 elif m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1:
                     self.armed = bool(m.base_mode & ARMED)
                     self.main_mode = (m.custom_mode >> 16) & 0xFF
+                    self.sub_mode = (m.custom_mode >> 24) & 0xFF
             if now >= end:
                 return
 
@@ -85,8 +90,10 @@ def fly(url: str, altitude: float, side: float) -> None:
     c.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
     c.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
     c.until(f"take-off to {altitude:g} m", lambda: abs(-c.pos[2] - altitude) < 0.3, 60)
+    c.until("take-off complete (Hold)", lambda: (c.main_mode, c.sub_mode) == (AUTO, LOITER), 30)
     c.setpoint = (x0, y0, -altitude)  # stream for > 1 s before asking for OFFBOARD (PX4 refuses it otherwise)
-    c.pump(1.5)
+    t_stream = c.t
+    c.until("1.5 s of setpoints", lambda: c.t - t_stream >= 1.5, 30)  # of the vehicle's time: a SITL may run fast
     c.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | ARMED, OFFBOARD, 0)
     c.until("OFFBOARD", lambda: c.main_mode == OFFBOARD, 10)
     for i, (dx, dy) in enumerate([(side, 0.0), (side, side), (0.0, side), (0.0, 0.0)], start=1):
