@@ -86,13 +86,18 @@ def _commands(router: ZenohRouter) -> dict[str, Command]:
     return {
         "sitl": Command("sitl", sitl(1), "fleet ready", 0),
         "sitl-processes": Command("sitl-processes", sitl(2), "fleet ready", 0),
-        "router": Command("router", lambda _t: ["router", "--listen", f"tcp/127.0.0.1:{session.free_tcp_port()}"],
-                          "router ready", 0),  # fmt: skip
+        "router": Command(
+            "router", lambda _t: ["router", "--listen", f"tcp/127.0.0.1:{session.free_tcp_port()}"], "router ready", 0
+        ),  # fmt: skip
         "agent": Command("agent", agent, "waiting for a vehicle", None),
         "agent-host": Command("agent-host", host, "waiting for a vehicle", 0),
         "target": Command("target", target, "waiting for 6 READY agents", 0),
-        "view": Command("view", lambda t: ["view", "--truth-shm", f"nofleet_{os.getpid()}", "--port",
-                                           str(session.free_tcp_port())], "view: http", 0),  # fmt: skip
+        "view": Command(
+            "view",
+            lambda t: ["view", "--truth-shm", f"nofleet_{os.getpid()}", "--port", str(session.free_tcp_port())],
+            "view: http",
+            0,
+        ),  # fmt: skip
     }
 
 
@@ -289,6 +294,7 @@ def test_signals_during_fly_s_shutdown_are_noted_and_the_outputs_are_whole(hosts
         proc = subprocess.Popen([sys.executable, "-m", "flycam_sitl", "fly", str(MISSION), "--out", str(out),
                                  "--speed", "2", *extra], stdout=fh, stderr=subprocess.STDOUT)  # fmt: skip
     try:
+
         def agents_up() -> bool:  # every child runs our code (an agent looks for its vehicle, the target for time)
             logs = {p: p.stem.split("_")[0] for p in (out / "logs").glob("*.log") if p.stem.startswith(("agent", "t"))}
             said = [name in p.read_text(errors="replace") for p, name in logs.items()]
