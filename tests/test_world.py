@@ -85,25 +85,29 @@ def test_gusts_have_their_sigma_and_correlation_time_and_follow_the_seed() -> No
 
 
 def test_sih_noise_wanders_like_a_real_px4_sih_hover_and_leaves_the_truth_alone() -> None:
-    """Issue 16: relative altitude within about +-1 m, vertical speed noise of a few dm/s; NONE vehicles exact."""
+    """Real PX4 SIH (tests/data/reference/px4): estimate against truth RMS 0.12-0.19 m horizontally, 0.34-0.50 m
+    vertically; relative altitude within about +-1 m, vertical speed noise of a few dm/s; NONE vehicles exact."""
     n, dt = 40, 0.01
     noise = EstimateNoise([NoisePreset.SIH] * (n - 1) + [NoisePreset.NONE], np.random.default_rng(3))
     x = np.tile([0.0, 0.0, -7.0], (n, 1))
     v = np.zeros((n, 3))
     R = np.tile(np.eye(3), (n, 1, 1))  # noqa: N806
-    alt, vz = [], []
+    alt, vz, hor = [], [], []
     for k in range(12_000):  # 120 s
         noise.step(dt)
         if k % 10 == 0:
             xr, vr, rr = noise.apply(x, v, R)
             alt.append(-xr[:, 2])
             vz.append(vr[:, 2])
+            hor.append(xr[:, :2])
     alt_a, vz_a = np.array(alt), np.array(vz)
+    hor_rms = float(np.sqrt(np.mean(np.sum(np.array(hor)[:, :-1] ** 2, axis=2))))
+    assert 0.12 < hor_rms < 0.19
     assert np.array_equal(x, np.tile([0.0, 0.0, -7.0], (n, 1))) and not v.any()  # the truth is untouched
     assert np.all(alt_a[:, -1] == 7.0) and np.all(vz_a[:, -1] == 0.0)  # NONE: exactly the truth
     err = alt_a[:, :-1] - 7.0
-    assert 0.35 < np.std(err) < 0.65  # +-1 m is about 2 sigma
-    assert 0.9 < np.mean(np.abs(err) < 1.0) < 0.98
+    assert 0.34 < np.sqrt(np.mean(err**2)) < 0.50
+    assert 0.9 < np.mean(np.abs(err) < 1.0) < 0.995  # +-1 m is about 2.4 sigma
     assert 0.12 < np.std(vz_a[:, :-1]) < 0.3  # a few dm/s
     assert np.max(np.abs(vz_a)) < 1.5
     att = np.degrees(np.abs(noise.att[:-1, :2]))
@@ -153,8 +157,12 @@ def test_world_section_of_a_mission_and_its_errors(tmp_path: Path) -> None:
     assert m.world.wind == (0.0, 3.0, 0.0) and m.world.gust_sigma == 1.0 and m.world.link.loss_pct == 5.0
     assert load_mission(ROOT / "mission" / "fc6_straight.toml").world == WorldSpec()
     text = (ROOT / "mission" / "fc6_straight.toml").read_text().replace("../vehicles", str(ROOT / "vehicles"))
-    for body, field in (('noise = "loud"', "world.noise"), ("link_loss_pct = 120.0", "world.link_loss_pct"),
-                        ("wind_mps = [1.0, 2.0]", "world.wind_mps"), ("gusts = 1.0", "world.gusts")):
+    for body, field in (
+        ('noise = "loud"', "world.noise"),
+        ("link_loss_pct = 120.0", "world.link_loss_pct"),
+        ("wind_mps = [1.0, 2.0]", "world.wind_mps"),
+        ("gusts = 1.0", "world.gusts"),
+    ):
         path = tmp_path / "m.toml"
         path.write_text(text + f"\n[world]\n{body}\n")
         with pytest.raises(ConfigError, match=field.replace(".", r"\.")):

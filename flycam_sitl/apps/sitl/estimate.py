@@ -4,7 +4,9 @@ Each error is a first-order Gauss-Markov process per vehicle and axis (core/wind
 slowly wandering position error (an EKF following GPS and baro drift), a faster velocity error, a small attitude
 error, all seeded and advanced once per fleet frame whatever telemetry is sent, so the same seed gives the same
 reported flight. The presets (:data:`PRESETS`) are numbers chosen to match what real firmware shows; ``sih``
-reproduces a real PX4 SIH hover (issue 16: relative altitude wandering +-1 m, vertical speed noise of a few dm/s).
+reproduces what a real PX4 SIH + EKF2 reports (recorded flights, tests/data/reference/px4: estimate against truth
+RMS 0.12-0.19 m horizontally, 0.34-0.50 m vertically; relative altitude wandering about +-1 m, vertical speed noise
+of a few dm/s). The position sigmas are per axis: a horizontal RMS h needs h / sqrt(2) on north and on east.
 """
 
 from __future__ import annotations
@@ -43,12 +45,27 @@ class NoiseSpec:
 PRESETS: dict[NoisePreset, NoiseSpec | None] = {
     NoisePreset.NONE: None,
     NoisePreset.SIH: NoiseSpec(
-        pos_sigma=(0.25, 0.25, 0.5), pos_tau=8.0, vel_sigma=(0.06, 0.06, 0.2), vel_tau=0.6,
-        att_sigma=(0.005, 0.005, 0.01), att_tau=1.0, satellites=12, eph_cm=80, epv_cm=120,
+        pos_sigma=(0.11, 0.11, 0.42),
+        pos_tau=8.0,
+        vel_sigma=(0.06, 0.06, 0.2),
+        vel_tau=0.6,
+        att_sigma=(0.005, 0.005, 0.01),
+        att_tau=1.0,
+        satellites=12,
+        eph_cm=80,
+        epv_cm=120,
     ),
     NoisePreset.POOR: NoiseSpec(
-        pos_sigma=(0.6, 0.6, 1.0), pos_tau=10.0, vel_sigma=(0.15, 0.15, 0.35), vel_tau=0.8,
-        att_sigma=(0.01, 0.01, 0.03), att_tau=1.0, satellites=7, eph_cm=250, epv_cm=400, fix_2d_below=1.5,
+        pos_sigma=(0.6, 0.6, 1.0),
+        pos_tau=10.0,
+        vel_sigma=(0.15, 0.15, 0.35),
+        vel_tau=0.8,
+        att_sigma=(0.01, 0.01, 0.03),
+        att_tau=1.0,
+        satellites=7,
+        eph_cm=250,
+        epv_cm=400,
+        fix_2d_below=1.5,
     ),
 }
 SAT_TAU = 20.0  # s, correlation time of the satellite count
