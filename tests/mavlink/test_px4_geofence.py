@@ -24,8 +24,9 @@ CIRCLE_IN, CIRCLE_OUT = 5003, 5004
 def fence_item(v: Any, seq: int, cmd: int, north: float, east: float, p1: float, frame: int = GLOBAL) -> Any:
     f = v.local_frame
     lat, lon = offset_to_latlon(f.lat0, f.lon0, f.north0 + north, f.east0 + east)
-    return mavlink.MAVLink_mission_item_int_message(v.sysid, 1, seq, frame, cmd, 0, 1, p1, 0.0, 0.0, 0.0,
-                                                    int(round(lat * 1e7)), int(round(lon * 1e7)), 0.0, FENCE)
+    return mavlink.MAVLink_mission_item_int_message(
+        v.sysid, 1, seq, frame, cmd, 0, 1, p1, 0.0, 0.0, 0.0, int(round(lat * 1e7)), int(round(lon * 1e7)), 0.0, FENCE
+    )
 
 
 def polygon(v: Any, first: int, cmd: int, corners: list[tuple[float, float]]) -> list[Any]:
@@ -33,8 +34,9 @@ def polygon(v: Any, first: int, cmd: int, corners: list[tuple[float, float]]) ->
 
 
 def square(v: Any, first: int, cmd: int, n0: float, e0: float, half: float) -> list[Any]:
-    return polygon(v, first, cmd, [(n0 - half, e0 - half), (n0 + half, e0 - half), (n0 + half, e0 + half),
-                                   (n0 - half, e0 + half)])
+    return polygon(
+        v, first, cmd, [(n0 - half, e0 - half), (n0 + half, e0 - half), (n0 + half, e0 + half), (n0 - half, e0 + half)]
+    )
 
 
 def upload_fence(gcs: MockGCS, sysid: int, items: list[Any]) -> int:
@@ -95,11 +97,14 @@ def test_bad_fence_items_are_rejected_and_good_ones_kept(make_fleet) -> None:
     cases = [
         ([fence_item(v, 0, 16, 0, 0, 0)], mavlink.MAV_MISSION_UNSUPPORTED),  # a NAV_WAYPOINT in a fence
         (polygon(v, 0, POLY_IN, [(0, 0), (5, 0)]), mavlink.MAV_MISSION_INVALID_PARAM1),  # 2 vertices
-        ([fence_item(v, 0, CIRCLE_IN, 0, 0, -3.0)], mavlink.MAV_MISSION_INVALID_PARAM1),  # negative radius
-        ([fence_item(v, 0, CIRCLE_IN, 0, 0, 5.0, frame=mavlink.MAV_FRAME_LOCAL_NED)],
-         mavlink.MAV_MISSION_UNSUPPORTED_FRAME),
-        (square(v, 0, POLY_IN, 0, 0, 5)[:3] + [fence_item(v, 3, CIRCLE_IN, 0, 0, 5.0)],
-         mavlink.MAV_MISSION_INVALID_SEQUENCE),  # a 4-vertex polygon cut short by a circle
+        (
+            [fence_item(v, 0, CIRCLE_IN, 0, 0, 5.0, frame=mavlink.MAV_FRAME_LOCAL_NED)],
+            mavlink.MAV_MISSION_UNSUPPORTED_FRAME,
+        ),
+        (
+            square(v, 0, POLY_IN, 0, 0, 5)[:3] + [fence_item(v, 3, CIRCLE_IN, 0, 0, 5.0)],
+            mavlink.MAV_MISSION_INVALID_SEQUENCE,
+        ),  # a 4-vertex polygon cut short by a circle
     ]
     for items, result in cases:
         assert upload_fence(gcs, 1, items) == result
@@ -113,6 +118,30 @@ def test_bad_fence_items_are_rejected_and_good_ones_kept(make_fleet) -> None:
     assert v.personality.geofence.areas.empty
     gcs.send(1, mavlink.MAVLink_mission_clear_all_message(1, 1, FENCE))
     gcs.wait(lambda: v.mission.count(FENCE) == 0, 3, "fence cleared")
+
+
+def test_a_circle_of_any_radius_is_stored_and_checked_as_px4_does(make_fleet) -> None:
+    """MAVSDK's geofence example uploads ``Circle(Point(0, 0), 0, INCLUSION)`` beside its polygon: PX4 stores it (no
+    radius check at upload), and its navigator drops the inclusion circle (it cannot contain home); the polygon
+    stays. A radius-0 exclusion circle is kept and never breached; a negative radius acts as its absolute value."""
+    fleet, gcs, _ = make_fleet(1, speed=4.0)
+    gcs.wait_heartbeat(1)
+    v = fleet.vehicles[0]
+    zero = fence_item(v, 4, CIRCLE_IN, 0.0, 0.0, 0.0)
+    zero.x = zero.y = 0  # Point(0, 0): latitude 0, longitude 0
+    assert upload_fence(gcs, 1, square(v, 0, POLY_IN, 0.0, 0.0, 20.0) + [zero]) == mavlink.MAV_MISSION_ACCEPTED
+    assert v.mission.count(FENCE) == 5 and v.mission.items[FENCE][4].param1 == 0.0  # stored as uploaded
+    gcs.wait(lambda: texts(gcs, "doesn't contain Home position"), 3, "the radius-0 inclusion circle dropped")
+    areas = v.personality.geofence.areas
+    assert len(areas.counts) == 1 and len(areas.radii) == 0  # the polygon is the fence
+    assert not v.personality.geofence.check().any  # home is inside: no breach
+    cases = [(CIRCLE_OUT, 0.0, 0.0, 1), (CIRCLE_OUT, float("nan"), 0.0, 1), (CIRCLE_IN, -7.0, 7.0, 1)]
+    for cmd, radius, kept_radius, n in cases:
+        gcs.statustext[1].clear()
+        assert upload_fence(gcs, 1, [fence_item(v, 0, cmd, 0.0, 0.0, radius)]) == mavlink.MAV_MISSION_ACCEPTED
+        gcs.wait(lambda n=n: len(v.personality.geofence.areas.radii) == n, 3, f"circle {radius} kept")
+        assert v.personality.geofence.areas.radii.tolist() == [kept_radius] and not v.personality.geofence.check().any
+        assert not texts(gcs, "doesn't contain Home position")
 
 
 @pytest.mark.parametrize(

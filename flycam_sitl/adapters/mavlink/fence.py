@@ -5,9 +5,15 @@ Items: MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION / _EXCLUSION (5001/5002, param
 item per vertex, consecutive), NAV_FENCE_CIRCLE_INCLUSION / _EXCLUSION (5003/5004, param1 = radius in m) and
 NAV_FENCE_RETURN_POINT (5000, stored, not used: PX4 ignores it too). Global frames only (GLOBAL, GLOBAL_INT and their
 relative-altitude forms). A bad item ends the upload with a MISSION_ACK error: unknown command MAV_MISSION_UNSUPPORTED,
-other frame MAV_MISSION_UNSUPPORTED_FRAME, vertex count < 3 or radius <= 0 MAV_MISSION_INVALID_PARAM1, latitude or
-longitude out of range MAV_MISSION_INVALID_PARAM5_X / _PARAM6_Y; a polygon whose vertices do not come as a run of
-param1 items of one command MAV_MISSION_INVALID_SEQUENCE.
+other frame MAV_MISSION_UNSUPPORTED_FRAME, vertex count < 3 MAV_MISSION_INVALID_PARAM1, latitude or longitude out
+of range MAV_MISSION_INVALID_PARAM5_X / _PARAM6_Y; a polygon whose vertices do not come as a run of param1 items of
+one command MAV_MISSION_INVALID_SEQUENCE. A circle's radius is not checked (PX4's mavlink_mission.cpp copies param1
+as it comes): it is stored and downloaded as uploaded, and checked as PX4's geofence.cpp does, inside when the
+squared distance is less than the squared radius, so a radius of 0 (MAVSDK sends ``Circle(Point(0, 0), 0)`` when
+a client gives no circle) or NaN contains no point and a negative radius acts as its absolute value. PX4 drops an
+inclusion area that does not contain home when it loads the fence (personality/px4/geofence.py): a radius-0
+inclusion circle is dropped with "Geofence invalid, doesn't contain Home position"; a radius-0 exclusion circle is
+kept and never breached.
 """
 
 from __future__ import annotations
@@ -49,8 +55,6 @@ def check_item(it: Item) -> int:
         return int(mavlink.MAV_MISSION_UNSUPPORTED_FRAME)
     p1 = float(it.param1)
     if cmd in _POLYGONS and not (math.isfinite(p1) and p1 >= 3 and p1 == int(p1)):
-        return int(mavlink.MAV_MISSION_INVALID_PARAM1)
-    if cmd in _CIRCLES and not (math.isfinite(p1) and p1 > 0):
         return int(mavlink.MAV_MISSION_INVALID_PARAM1)
     if not -90e7 <= int(it.x) <= 90e7:
         return int(mavlink.MAV_MISSION_INVALID_PARAM5_X)
@@ -118,5 +122,6 @@ def pack(areas: Sequence[Area]) -> FenceAreas:
     circles = [a for a in areas if a.is_circle]
     vertices, counts, poly_in = polygon_areas([a.points for a in polys], [a.inclusion for a in polys])
     centres = np.array([a.points[0] for a in circles], dtype=np.float64).reshape(-1, 2)
-    radii = np.array([a.radius for a in circles], dtype=np.float64)
+    # d^2 < r^2 as PX4: the sign of r does not matter and NaN contains nothing (0 here keeps the geometry finite)
+    radii = np.nan_to_num(np.abs(np.array([a.radius for a in circles], dtype=np.float64)), nan=0.0)
     return FenceAreas(vertices, counts, poly_in, centres, radii, np.array([a.inclusion for a in circles], dtype=bool))
