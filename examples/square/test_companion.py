@@ -32,7 +32,8 @@ def test_companion_flies_a_square_and_lands(sitl, gcs):
         script.kill()
     assert script.wait() == 0
     station.wait_disarmed(sysid, timeout=10)
-    assert modes[:5] == ["HOLD", "TAKEOFF", "HOLD", "OFFBOARD", "LAND"], modes  # PX4 holds after take-off
+    # PX4 holds after take-off; its HEARTBEAT comes at 1 Hz, so a Hold shorter than a second may not show in one
+    assert modes[0] == "HOLD" and [m for m in modes if m != "HOLD"][:3] == ["TAKEOFF", "OFFBOARD", "LAND"], modes
     # the square's corners, relative to where the vehicle took off, at the flight altitude
     path = np.array(track) - fleet.snapshot().spawn[0]
     for north, east in [(SIDE, 0.0), (SIDE, SIDE), (0.0, SIDE)]:

@@ -27,6 +27,7 @@ from flycam_sitl.testing.waiting import CommandRefused, WaitTimeout, wait_until
 
 T = TypeVar("T")
 _RESEND_S = 0.5
+_SECOND_ACK_S = 1.0  # PX4's commander ACKs DO_SET_MODE after its MAVLink receiver did (ms later): wait this long
 _STREAM_HZ = 10.0
 
 
@@ -209,7 +210,9 @@ class GroundStation:
     # ------------------------------------------------------------------ commands
     def command(self, sysid: int, command_id: int, *params: float, timeout: float = 3.0) -> int:
         """COMMAND_LONG (params 1..7, missing ones 0) resent every 0.5 s until its COMMAND_ACK; returns MAV_RESULT.
-        IN_PROGRESS answers extend the wait; WaitTimeout if no final ACK within ``timeout``."""
+        IN_PROGRESS answers extend the wait; WaitTimeout if no final ACK within ``timeout``. PX4 acknowledges
+        DO_SET_MODE twice, its MAVLink receiver ACCEPTED at once, then the commander with the real result: for a PX4
+        vehicle the commander's (second) ACK is returned, or the first if no second one came within 1 s."""
         if len(params) > 7:
             raise ValueError(f"COMMAND_LONG has 7 parameters, got {len(params)}")
         p = [float(x) for x in params] + [0.0] * (7 - len(params))
@@ -227,13 +230,23 @@ class GroundStation:
                     results = list(v.acks.get(command_id, ()))
                 final = [r for r in results if r != mavlink.MAV_RESULT_IN_PROGRESS]
                 if final:
-                    return final[0]
+                    return self._commander_result(v, command_id, final)
                 if len(results) > progress:  # a new IN_PROGRESS: the vehicle works on it; wait (do not resend)
                     progress = len(results)
                     resend = deadline = time.monotonic() + timeout
                 time.sleep(0.01)
         raise WaitTimeout(f"COMMAND_ACK of {command_name(command_id)} from vehicle {sysid}", timeout,
                           self.describe(sysid))  # fmt: skip
+
+    def _commander_result(self, v: VehicleView, command_id: int, final: list[int]) -> int:
+        if command_id != mavlink.MAV_CMD_DO_SET_MODE or v.flavour.name != "PX4":
+            return final[0]
+        end = time.monotonic() + _SECOND_ACK_S
+        while len(final) < 2 and time.monotonic() < end:
+            time.sleep(0.01)
+            with self._lock:
+                final = [r for r in v.acks.get(command_id, ()) if r != mavlink.MAV_RESULT_IN_PROGRESS]
+        return final[min(1, len(final) - 1)]
 
     def require(self, sysid: int, command_id: int, *params: float, what: str, timeout: float = 3.0) -> None:
         """command(), raising CommandRefused (with the vehicle's recent STATUSTEXTs) unless ACCEPTED."""

@@ -93,6 +93,7 @@ class MockGCS:
                     elif t == "PARAM_VALUE":
                         self.params[sid][m.param_id] = m
                     if t in self.keep:
+                        m._rx_monotonic = now  # arrival time (wall clock, monotonic)
                         self.messages.append(m)
 
     def get(self, sysid: int, mtype: str) -> Any:
@@ -129,9 +130,25 @@ class MockGCS:
         except OSError:
             pass
 
-    def offboard(self, sysid: int) -> bool:
-        """DO_SET_MODE OFFBOARD accepted and the vehicle switched (PX4 accepts without switching when no stream)."""
-        return self.set_mode(sysid, 6) == 0 and self.mode(sysid) == 0x60000
+    def offboard(self, sysid: int, settle: float = 2.0) -> bool:
+        """DO_SET_MODE OFFBOARD accepted and the vehicle switched (PX4 accepts without switching when no stream);
+        the switch shows in the next 1 Hz HEARTBEAT, so it is waited for up to ``settle`` s."""
+        return self.set_mode(sysid, 6) == 0 and self.mode_within(sysid, 0x60000, settle)
+
+    def mode_within(self, sysid: int, custom_mode: int, timeout: float = 3.0) -> bool:
+        """Whether a HEARTBEAT of sysid shows ``custom_mode`` within ``timeout`` s (PX4's HEARTBEAT comes at 1 Hz:
+        a mode change shows in the next one, not at once)."""
+        deadline = time.monotonic() + timeout
+        while self.mode(sysid) != custom_mode:
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.02)
+        return True
+
+    def wait_mode(self, sysid: int, custom_mode: int, timeout: float = 5.0) -> None:
+        """Until a HEARTBEAT of sysid shows ``custom_mode``; AssertionError naming the mode last seen."""
+        if not self.mode_within(sysid, custom_mode, timeout):
+            raise AssertionError(f"timeout waiting for mode {custom_mode:#x} of {sysid}: last {self.mode(sysid):#x}")
 
     # --------------------------------------------------------------- send
     def send(self, sysid: int, msg: Any) -> None:
@@ -176,11 +193,24 @@ class MockGCS:
             t_resend = time.monotonic() + 0.5
             while time.monotonic() < min(t_resend, deadline):
                 with self._lock:
-                    for a in self.acks:
-                        if a.command == cmd and a.get_srcSystem() == sysid:
-                            return int(a.result)
+                    got = [int(a.result) for a in self.acks if a.command == cmd and a.get_srcSystem() == sysid]
+                if got:
+                    return self._commander_result(sysid, cmd, got)
                 time.sleep(0.01)
         raise AssertionError(f"no COMMAND_ACK for {cmd} from {sysid}")
+
+    def _commander_result(self, sysid: int, cmd: int, got: list[int]) -> int:
+        """PX4 ACKs DO_SET_MODE twice: its MAVLink receiver ACCEPTED at once, then the commander's result (ms later):
+        for a PX4 vehicle the second ACK (waited for up to 1 s), else the first."""
+        hb = self.get(sysid, "HEARTBEAT")
+        if cmd != mavlink.MAV_CMD_DO_SET_MODE or hb is None or hb.autopilot != mavlink.MAV_AUTOPILOT_PX4:
+            return got[0]
+        end = time.monotonic() + 1.0
+        while len(got) < 2 and time.monotonic() < end:
+            time.sleep(0.01)
+            with self._lock:
+                got = [int(a.result) for a in self.acks if a.command == cmd and a.get_srcSystem() == sysid]
+        return got[min(1, len(got) - 1)]
 
     def arm(self, sysid: int, arm: bool = True, force: bool = False) -> int:
         return self.command(sysid, 400, 1.0 if arm else 0.0, 21196.0 if force else 0.0)

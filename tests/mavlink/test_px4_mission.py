@@ -55,7 +55,7 @@ def test_mission_takeoff_waypoints_speed_jump_land(make_fleet) -> None:
     gcs.wait(lambda: gcs.get(1, "MISSION_CURRENT") and gcs.get(1, "MISSION_CURRENT").total == 6, 3, "current")
     assert gcs.get(1, "MISSION_CURRENT").mission_state == mavlink.MISSION_STATE_NOT_STARTED
     assert gcs.command(1, mavlink.MAV_CMD_MISSION_START, 0, 0) == 0
-    assert gcs.mode(1) == MISSION
+    gcs.wait_mode(1, MISSION)  # in the next 1 Hz HEARTBEAT
     assert gcs.arm(1) == 0  # armed in AUTO.MISSION: the mission starts
     gcs.wait(lambda: reached(gcs)[:1] == [0], 20, "takeoff item reached")
     gcs.wait(lambda: 1 in reached(gcs), 20, "waypoint 1")
@@ -125,7 +125,13 @@ def test_pause_resume_set_current_loiter_and_replace_in_flight(make_fleet) -> No
     assert v.personality.mission_runner.phase.name == "LOITER"  # unlimited: stays
     assert math.dist(fleet.arrays.position(0), (0.0, 10.0, -6.0)) < 1.0
     assert gcs.command(1, mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH) == 0
-    gcs.wait(lambda: not gcs.armed(1), 60, "RTL lands")
+    t_rtl = v.clock()
+    try:  # RTL climbs to RTL_RETURN_ALT (60 m) first: about 2 min of sim time; the wall time depends on the load
+        gcs.wait(lambda: not gcs.armed(1), 180, "RTL lands")
+    except AssertionError as exc:
+        raise AssertionError(f"{exc}: {v.clock() - t_rtl:.1f} s of sim time after RTL, at {fleet.arrays.position(0)}, "
+                             f"mode {v.mode}, armed {v.armed}") from None
+    print(f"RTL landed and disarmed {v.clock() - t_rtl:.1f} s of sim time after the command")
 
 
 def test_mission_end_loiters_or_returns(make_fleet) -> None:

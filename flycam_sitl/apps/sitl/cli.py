@@ -117,6 +117,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--home", type=_home, default=None, help="LAT,LON,ALT of the fleet origin")
     p.add_argument("--bind", default="127.0.0.1", help="local address of every socket (default 127.0.0.1)")
     p.add_argument("--tlog", default=None, metavar="DIR", help="write DIR/vehicle_NNN.tlog per vehicle")
+    p.add_argument("--flight-log", type=ct.number(0.0, 1440.0, unit="minutes"), default=60.0, metavar="MINUTES",
+                   help="minutes of flight log each vehicle keeps in memory for log download (default 60, at most "
+                        "128 MiB for the fleet; 0: none). With --tlog the tlog is the log")
     p.add_argument("--seed", type=int, default=0, help="seed of the spawn jitter, wind, estimate noise and link faults")
     p.add_argument("--signing-key", default=None, metavar="FILE", help="MAVLink 2 signing key file")
     p.add_argument("--physics-rate", type=ct.positive(), default=500.0, help="physics steps per sim second")
@@ -154,6 +157,7 @@ def _fleet_config(args: argparse.Namespace, key: bytes | None) -> FleetConfig:
         vehicles=args.vehicles, airframe=args.airframe, base_port=args.base_port, gcs_port=args.gcs_port,
         api_local_base=args.api_local_base, gcs_local_base=args.gcs_local_base, sysid_base=args.sysid_base,
         speed=args.speed, home=args.home or DEFAULT_HOME, bind=args.bind, tlog_dir=args.tlog, signing_key=key,
+        flight_log_min=args.flight_log,
         seed=args.seed, physics_rate=args.physics_rate, frame_steps=args.frame_steps, spacing=args.spacing,
         truth_shm=_truth_name(args), spawn=args.spawn, autopilot=args.autopilot, world=world_spec(args),
         battery_start=args.battery, battery_drain=args.battery_drain, telemetry_encoder=args.telemetry_encoder,

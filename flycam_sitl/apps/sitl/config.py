@@ -47,6 +47,7 @@ class FleetConfig:
     bind: str = "127.0.0.1"
     remote_host: str = "127.0.0.1"
     tlog_dir: str | Path | None = None
+    flight_log_min: float = 60.0  # minutes of flight log each vehicle keeps in memory (0: none; flight_log.py)
     signing_key: bytes | None = None
     seed: int = 0
     physics_rate: float = 500.0  # Hz, core step dt = 1 / physics_rate
@@ -87,6 +88,8 @@ class FleetConfig:
             p.append(f"home: need lat in [-89, 89], lon in [-180, 180], alt in [-500, 9000] m, got {self.home}")
         if not (50 <= self.physics_rate <= 5000):
             p.append(f"physics_rate: must be 50..5000 Hz, got {self.physics_rate}")
+        if not (0.0 <= self.flight_log_min <= 1440.0):
+            p.append(f"flight_log_min: must be 0..1440 minutes, got {self.flight_log_min}")
         if not (1 <= self.frame_steps <= 100):
             p.append(f"frame_steps: must be 1..100, got {self.frame_steps}")
         if not (0.0 <= self.battery_start <= 100.0):

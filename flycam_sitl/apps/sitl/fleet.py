@@ -39,6 +39,7 @@ from flycam_sitl.apps.sitl.battery import FleetBattery, sim_battery_params
 from flycam_sitl.apps.sitl.config import FleetConfig
 from flycam_sitl.apps.sitl.crash import CrashDetector
 from flycam_sitl.apps.sitl.failures import failed_estimate
+from flycam_sitl.apps.sitl.flight_log import FleetFlightLog, rows_for
 from flycam_sitl.apps.sitl.flush import FlushPlan
 from flycam_sitl.apps.sitl.inbound import Inbound
 from flycam_sitl.apps.sitl.isolation import Isolation
@@ -106,6 +107,10 @@ class Fleet:
         self._params_version = 0
         self.links: list[list[Link]] = []
         self.tlogs: list[TlogWriter] = []
+        # the in-memory flight log (flight_log.py); with --tlog the tlog files are the logs
+        rows = rows_for(config.flight_log_min, n) if config.tlog_dir is None else 0
+        sysids = [config.address(i).sysid for i in range(n)]
+        self.flight_log = FleetFlightLog(n, rows, self.unix_start, sysids) if rows else None
         self.selector = selectors.DefaultSelector()
         self._poller = Poller(self.selector)
         self.truth: TruthWriter | None = None
@@ -157,6 +162,7 @@ class Fleet:
                             bytewise=kind.bytewise_params)
         v = Vehicle(i, sysid, self.arrays, self.streams, params, links, self._clock, config.home[2], kind)
         v.snapshot_fn = self.telemetry_snapshot
+        v.flight_log = self.flight_log
         if not kind.envelope_at_start:
             self.arrays.set_envelope(i, False)
         v.on_reboot.append(self.crashes.reset)
@@ -280,6 +286,8 @@ class Fleet:
         for link, handler in self._pumps:  # datagrams the link fault models held back, now due
             link.pump(handler)
         self._flush.flush(self.frame)  # telemetry every 2 (API) / 5 (GCS) frames, staggered (flush.py)
+        if self.flight_log is not None and self.flight_log.due(self.t):
+            self.flight_log.record(self.t, self.telemetry_snapshot())
         if self.truth is not None:
             self.truth.write(self.t, a.state.data, self.crashes.count)
         for fn, every in self._observers:

@@ -35,6 +35,8 @@ def cli_args(config: FleetConfig, key_file: str | None = None) -> list[str]:
         args += ["--airframe", str(c.airframe)]
     if c.tlog_dir is not None:
         args += ["--tlog", str(c.tlog_dir)]
+    if c.flight_log_min != 60.0:
+        args += ["--flight-log", repr(c.flight_log_min)]
     if c.truth_shm:
         args += ["--truth-shm", c.truth_shm]
     if c.spawn is not None:

@@ -41,6 +41,7 @@ from flycam_sitl.core.state import S_LANDED, VehicleState
 
 if TYPE_CHECKING:
     from flycam_sitl.apps.sitl.battery import FleetBattery
+    from flycam_sitl.apps.sitl.flight_log import FleetFlightLog
 
 log = logging.getLogger("flycam_sitl.sitl")
 
@@ -106,6 +107,7 @@ class Vehicle:
         self.rlog = RateLimitedLog()
         self.texts = StatustextSender()  # STATUSTEXT chunk ids (adapters/mavlink/statustext.py)
         self.snapshot_fn: Callable[[], Snapshot] | None = None
+        self.flight_log: FleetFlightLog | None = None  # the fleet's in-memory log (flight_log.py), set by the fleet
         self.on_reboot: list[Callable[[int], None]] = []  # called with the index when a reboot completes
         self.personality = personality(self)
         self.mode: enum.Enum = self.personality.initial_mode
@@ -152,11 +154,16 @@ class Vehicle:
         return self.personality.heartbeat()
 
     def announce(self) -> None:
-        """Send a HEARTBEAT at once when mode, arming or failsafe changed (clients see it without a 1 s lag)."""
+        """Send a HEARTBEAT at once when mode, arming or failsafe changed, where the autopilot does so
+        (``Personality.heartbeat_on_change``; PX4 does not: its next 1 Hz HEARTBEAT shows the change)."""
         now = self._status()
-        if now != self._announced:
-            self._announced = now
-            msg = self.heartbeat()
+        if now == self._announced:
+            return
+        self._announced = now
+        msg = self.heartbeat()
+        if self.flight_log is not None:
+            self.flight_log.event(self.index, self.clock(), msg)
+        if self.personality.heartbeat_on_change:
             for link in self.links:
                 link.queue(msg)
 
@@ -165,6 +172,9 @@ class Vehicle:
         ArduCopter: every link), and the log."""
         log.info("vehicle %d: %s", self.sysid, text)
         chunks = self.texts.build(severity, text)
+        if self.flight_log is not None:
+            for msg in chunks:
+                self.flight_log.event(self.index, self.clock(), msg)
         for li, link in enumerate(self.links):
             if self._takes_statustext(li):
                 for msg in chunks:

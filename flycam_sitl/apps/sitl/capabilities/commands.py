@@ -1,5 +1,6 @@
 """COMMAND_LONG / COMMAND_INT: decoded, validated and acknowledged by the dispatcher the other capabilities
-registered their MAV_CMDs with; a command may change mode or arming, so a HEARTBEAT follows at once if it did."""
+registered their MAV_CMDs with; a command may change mode or arming, so a HEARTBEAT follows at once if it did and
+the autopilot does that (``Personality.heartbeat_on_change``; not PX4)."""
 
 from __future__ import annotations
 

@@ -48,6 +48,12 @@ class Personality(ABC):
     mission_current_unasked: ClassVar[bool] = True
     #: SET_MODE answered with a COMMAND_ACK (command 11) as recent ArduCopter does (PX4: no answer)
     set_mode_acked: ClassVar[bool] = False
+    #: MAV_CMD_DO_SET_MODE acknowledged ACCEPTED by the MAVLink receiver as it forwards the command, before the
+    #: mode logic's own ACK (PX4 main of 2026-03: two ACKs, the first always ACCEPTED; capabilities/modes.py)
+    set_mode_receiver_ack: ClassVar[bool] = False
+    #: a HEARTBEAT goes out at once when mode, arming or failsafe change (True), or only in the regular 1 Hz stream
+    #: (PX4: a new mode shows in the next heartbeat, 0-1 s after its COMMAND_ACK)
+    heartbeat_on_change: ClassVar[bool] = True
     #: COMPONENT_ARM_DISARM param2 that forces an arm / a disarm (PX4: 21196 both; ArduPilot: 2989 / 21196)
     force_arm_magic: ClassVar[float] = cmds.FORCE_MAGIC
     force_disarm_magic: ClassVar[float] = cmds.FORCE_MAGIC

@@ -37,6 +37,8 @@ class PX4(PX4Manual, PX4Tasks):
     name = "px4"
     default_rates = DEFAULT_RATES
     envelope_map = PX4_ENVELOPE_MAP
+    set_mode_receiver_ack = True  # mavlink_receiver forwards DO_SET_MODE and ACKs it; Commander ACKs it again
+    heartbeat_on_change = False  # HEARTBEAT only in its 1 Hz stream (no extra one on a mode change)
 
     @staticmethod
     def param_specs(airframe: Airframe) -> list[ParamSpec]:
