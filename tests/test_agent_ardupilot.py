@@ -46,7 +46,7 @@ def test_ardupilot_mode_kinds_and_requests() -> None:
     assert ARDUPILOT.mode_name(4) == "GUIDED" and ARDUPILOT.mode_name(99) == "MODE99"
     # DO_SET_MODE param2 = Copter mode number, param3 = 0 (finite)
     assert ARDUPILOT.set_mode_params(ModeKind.OFFBOARD) == (4.0, 0.0)
-    assert ARDUPILOT.set_mode_params(ModeKind.HOLD) == (5.0, 0.0)
+    assert ARDUPILOT.set_mode_params(ModeKind.HOLD) == (17.0, 0.0)  # BRAKE: LOITER lands without RC sticks
     assert ARDUPILOT.set_mode_params(ModeKind.LAND) == (9.0, 0.0)
     assert ARDUPILOT.set_mode_params(ModeKind.RTL) == (6.0, 0.0)
     for kind in (ModeKind.TAKEOFF, ModeKind.READY, ModeKind.OTHER):  # ArduCopter has no such mode

@@ -1,7 +1,7 @@
 """One agent code for PX4 and ArduPilot: agents fly a mixed ``flycam-sitl sitl --autopilot px4,ardupilot`` fleet
 (real UDP, real zenoh, separate processes). The ArduPilot agent asks for its streams before waiting for them,
 selects GUIDED before arming, retries arming through the pre-arm checks, takes off with the altitude in param7,
-flies the formation in GUIDED and hands the vehicle to LOITER when stopped; no PX4-only parameter and no NaN ever
+flies the formation in GUIDED and hands the vehicle to BRAKE when stopped (LOITER would land it without RC); no PX4-only parameter and no NaN ever
 goes to the ArduPilot vehicle (read back from its tlog). The target's clock follows the ArduPilot vehicle. Killed,
 the ArduPilot agent's vehicle keeps its velocity, then brakes and hovers in GUIDED; restarted, the agent flies on."""
 
@@ -31,7 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 MISSION = ROOT / "mission" / "fc6_straight.toml"
 FLEET = "aptest"
 AP_SYSID = 2  # vehicle 1 of "--autopilot px4,ardupilot"
-GUIDED, LOITER = 4, 5
+GUIDED, BRAKE = 4, 17
 AGENT_SYSID = 250
 
 
@@ -210,7 +210,7 @@ def test_one_agent_code_flies_px4_and_ardupilot(tmp_path: Path) -> None:
         for i in range(2):  # stopped: each agent hands its vehicle to its autopilot's hold mode and exits 0
             procs[f"agent{i}"].send_signal(signal.SIGTERM)
         assert [procs[f"agent{i}"].wait(30) for i in range(2)] == [0, 0]
-        assert wait_for(lambda: gcs_client is not None and gcs_client.modes.get(AP_SYSID) == LOITER, 10)
+        assert wait_for(lambda: gcs_client is not None and gcs_client.modes.get(AP_SYSID) == BRAKE, 10)
     finally:
         if gcs_client is not None:
             gcs_client.close()

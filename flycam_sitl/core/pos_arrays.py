@@ -36,7 +36,10 @@ C_POS_USED = slice(10, 13)  # OFFBOARD: 1 where the axis is position-controlled
 C_VEL_USED = slice(13, 16)  # OFFBOARD: 1 where the axis has a velocity setpoint
 C_SPEED_XY, C_SPEED_UP, C_SPEED_DN = 16, 17, 18  # AUTO speeds; NaN or <= 0 = MPC_XY_CRUISE / MPC_Z_V_AUTO_UP / _DN
 C_FREE = slice(19, 22)  # OFFBOARD: 1 where the axis is acceleration-only (no velocity loop: PX4's NaN velocity)
-COMMAND_SIZE = 22
+#: AUTO: > 0 = ArduPilot's position-controller command model (core/ap_shaper.py) with these jerks (m/s^3), horizontal
+#: and vertical; 0 = PX4's jerk-limited smoothing (core/trajectory.py)
+C_AP_JERK_XY, C_AP_JERK_Z = 22, 23
+COMMAND_SIZE = 24
 CP0, CV0, CA0, CPU0, CVU0 = C_POS.start, C_VEL.start, C_ACC.start, C_POS_USED.start, C_VEL_USED.start
 CF0 = C_FREE.start
 
@@ -113,12 +116,15 @@ class EnvelopeCommand(_Packed):
         row[C_ACC] = acc
 
     def set_auto(self, b: int, target: tuple[float, float, float], speed_xy: float = math.nan,
-                 speed_up: float = math.nan, speed_dn: float = math.nan) -> None:
-        """Vehicle b in AUTO toward ``target`` (NED); speeds NaN = the MPC_* defaults."""
+                 speed_up: float = math.nan, speed_dn: float = math.nan,
+                 ap_jerk: tuple[float, float] = (0.0, 0.0)) -> None:  # fmt: skip
+        """Vehicle b in AUTO toward ``target`` (NED); speeds NaN = the MPC_* defaults; ``ap_jerk`` (horizontal,
+        vertical m/s^3) > 0: ArduPilot's position-controller command model instead of PX4's smoothing."""
         row = self.data[b]
         row[C_MODE] = EnvelopeMode.AUTO
         row[C_POS] = target
         row[C_SPEED_XY], row[C_SPEED_UP], row[C_SPEED_DN] = speed_xy, speed_up, speed_dn
+        row[C_AP_JERK_XY], row[C_AP_JERK_Z] = ap_jerk
 
 
 @dataclass

@@ -2,7 +2,8 @@
 
 Per vehicle and per frame (100 Hz in the fleet), after PX4's mc_pos_control (written independently):
 
-    AUTO only:  target -> jerk-limited trajectory (core/trajectory.py)     -> pos_sp, vel_ff, acc_ff
+    AUTO only:  target -> jerk-limited trajectory (core/trajectory.py; ArduPilot's command model core/ap_shaper.py
+                when the command carries its jerks)                          -> pos_sp, vel_ff, acc_ff
     position:   vel_sp = vel_ff + P (pos_sp - x), horizontal |vel_sp| <= MPC_XY_VEL_MAX with the P part first,
                 vertical in [-MPC_Z_VEL_MAX_UP, MPC_Z_VEL_MAX_DN]
     velocity:   acc_sp = acc_ff + P_v (vel_sp - v) + integral - D_v dv/dt (low-passed at MPC_VELD_LP)
@@ -30,7 +31,10 @@ from flycam_sitl.core import pos_params as pp
 from flycam_sitl.core import setpoint as spm
 from flycam_sitl.core import state as stm
 from flycam_sitl.core._jit import inline_jit, kernel_jit
+from flycam_sitl.core.ap_shaper import ap_shape_step
 from flycam_sitl.core.pos_arrays import (
+    C_AP_JERK_XY,
+    C_AP_JERK_Z,
     C_MODE,
     C_SPEED_DN,
     C_SPEED_UP,
@@ -113,6 +117,11 @@ def _auto_reference(m: F64, c: F64, p: F64, x: F64, dt: float) -> None:
         p[pp.P_JERK_AUTO],
     )
     tr = m[M_TRAJ:M_TRAJ + TRAJ_SIZE]
+    target = (m[M_POS], m[M_POS + 1], m[M_POS + 2])
+    jxy, jz = c[C_AP_JERK_XY], c[C_AP_JERK_Z]
+    if jxy > 0.0 and jz > 0.0:  # ArduPilot's command model: no time stretch (AC_PosControl has none)
+        ap_shape_step(tr, target, (lim[0], lim[1], lim[2], lim[3], lim[4], lim[5]), jxy, jz, dt)
+        return
     stretch = 1.0
     vxy = math.hypot(tr[3], tr[4])
     if p[pp.P_XY_ERR_MAX] > 0.0 and vxy > 1e-3:  # horizontal lag of the vehicle behind the reference
@@ -122,7 +131,7 @@ def _auto_reference(m: F64, c: F64, p: F64, x: F64, dt: float) -> None:
         lag = (tr[2] - x[2]) * (1.0 if tr[5] > 0.0 else -1.0)
         stretch = min(stretch, 1.0 - min(max(lag / p[pp.P_Z_ERR_MAX], 0.0), 1.0))
     if stretch > 0.0:
-        smooth_step(tr, (m[M_POS], m[M_POS + 1], m[M_POS + 2]), lim, dt * stretch)
+        smooth_step(tr, target, lim, dt * stretch)
 
 
 @inline_jit

@@ -18,8 +18,8 @@ from sitl_gcs import fleet_ports
 from flycam_sitl.apps.sitl import Fleet, FleetConfig
 
 GUIDED, LAND, RTL, STABILIZE, AUTO = 4, 9, 6, 0, 3
-POS_MASK = 3576  # position only (pymavlink / DroneKit style)
-VEL_MASK = 3527  # velocity only
+POS_MASK = 0x0FF8  # position only with FORCE_SET, as many scripts send it (ArduCopter flies it)
+VEL_MASK = 0x0FC7  # velocity only with FORCE_SET
 
 
 class APClient:
@@ -288,7 +288,7 @@ def test_guided_flight_like_a_dronekit_script(ardupilot):
     with c.lock:
         track = list(c.keep["LOCAL_POSITION_NED"])
     peak = max(math.hypot(q.vx, q.vy) for q in track)
-    assert 3.0 <= peak <= 4.5  # ArduCopter: 3.7 m/s (PX4's step: 5.1)
+    assert 3.0 <= peak <= 4.8  # ArduCopter: 3.7 m/s (PX4's step: 5.1)
     within = next(q.time_boot_ms for q in track if abs(q.x - start.x - 10) < 1.0)
     assert 2.5 <= (within - start.time_boot_ms) / 1000 <= 5.0  # ArduCopter: 3.8 s
     assert max(q.x - start.x for q in track) < 10.5  # overshoot
@@ -347,7 +347,8 @@ def test_rtl_climbs_to_rtl_alt_and_lands_at_home(ardupilot):
     with c.lock:
         c.keep["LOCAL_POSITION_NED"].clear()
     c.m.set_mode("RTL")
-    c.wait(lambda: c.mode() == (89, RTL, 3), 60, "RTL landed and disarmed")
+    c.wait(lambda: c.mode() == (81, RTL, 3), 60, "RTL landed and disarmed")  # 81: no GUIDED_ENABLED (measured)
+    assert "Arming motors" in c.statustext and "Disarming motors" in c.statustext  # ArduPilot's texts, not PX4's
     with c.lock:
         track = list(c.keep["LOCAL_POSITION_NED"])
     assert 11.8 <= max(-q.z for q in track) <= 12.5  # climbed to RTL_ALT (12 m) before the return

@@ -76,6 +76,20 @@ def test_malformed_position_targets_refused(msg, why):
         decode_position_target(msg, lambda: ((0.0, 0.0, 0.0), 0.0))
 
 
+def test_force_set_as_arducopter_takes_it():
+    """ArduCopter's GCS_Mavlink.cpp refuses FORCE_SET only together with an acceleration; PX4 always."""
+    pose = lambda: ((0.0, 0.0, 0.0), 0.0)  # noqa: E731
+    t = decode_position_target(_pt(0x0FF8), pose, force_set_ok=True)  # position only, FORCE_SET (scripts send it)
+    assert t.kind == KIND_POSITION and not t.has_velocity and not t.has_acceleration
+    t = decode_position_target(_pt(0x0FC7), pose, force_set_ok=True)  # velocity only, FORCE_SET
+    assert t.kind == KIND_VELOCITY and t.velocity == (0.5, -0.5, 0.1) and not t.has_acceleration
+    with pytest.raises(SetpointError, match="with an acceleration"):
+        decode_position_target(_pt(0x0FF8 & ~IGN_ACC), pose, force_set_ok=True)
+    for mask in (0x0FF8, 0x0FC7):
+        with pytest.raises(SetpointError, match="FORCE_SET not supported"):
+            decode_position_target(_pt(mask), pose)
+
+
 def _att(mask, q=(1.0, 0.0, 0.0, 0.0), rates=(0.0, 0.0, 0.0), thrust=0.5):
     return mavlink.MAVLink_set_attitude_target_message(0, 1, 1, mask, list(q), *rates, thrust)
 

@@ -35,6 +35,13 @@ class RebootAction(StrEnum):
     HOLD = "hold"  # stay on the ground, disarmed, and say so
 
 
+class EndAction(StrEnum):
+    """``[mission] on_end``: what each agent hands its vehicle to when it stops (end of the mission, a signal)."""
+
+    HOLD = "hold"  # the autopilot's hover that needs no RC (PX4 Hold; ArduCopter BRAKE, not LOITER: docs/agent.md)
+    LAND = "land"  # land where it is (LAND mode)
+
+
 @dataclass(frozen=True)
 class SensingSpec:
     """The proximity sensor giving L_ij: range rho (in FormationParams) and optional Gaussian noise."""
@@ -77,6 +84,7 @@ class Mission:
     autopilot_params: tuple[tuple[str, float], ...] = ()
     world: WorldSpec = WorldSpec()  # the SITL's world for `fly` (docs/world.md); the campaign ignores it
     on_reboot: RebootAction = RebootAction.REJOIN  # what an agent does after a vehicle reboot (docs/agent.md)
+    on_end: EndAction = EndAction.HOLD  # what an agent hands its vehicle to when it stops (docs/agent.md)
 
     @property
     def dk(self) -> float:
@@ -164,6 +172,7 @@ class _General:
     converge_m: float
     collision_distance_m: float
     on_reboot: RebootAction
+    on_end: EndAction
 
 
 def _general(root: Table) -> _General:
@@ -182,6 +191,7 @@ def _general(root: Table) -> _General:
         converge_m=m.number("converge_m", 0.25, gt=0.0),
         collision_distance_m=m.number("collision_distance_m", 1.0, gt=0.0),
         on_reboot=RebootAction(m.string("on_reboot", RebootAction.REJOIN.value, choices=list(RebootAction))),
+        on_end=EndAction(m.string("on_end", EndAction.HOLD.value, choices=list(EndAction))),
     )
     if not general.airframe_path.is_file():
         raise m.error("airframe", f"file {str(general.airframe_path)!r} not found")
@@ -309,5 +319,5 @@ def load_mission(path: str | Path) -> Mission:
         epsilon_m=general.epsilon_m, converge_m=general.converge_m,
         collision_distance_m=general.collision_distance_m, formation=formation, target=target, camera=camera,
         sensing=sensing, init=init, law=law, autopilot_params=autopilot_params, world=world,
-        on_reboot=general.on_reboot,
+        on_reboot=general.on_reboot, on_end=general.on_end,
     )

@@ -52,15 +52,19 @@ def copter_mode_name(custom_mode: int) -> str:
     return m.name if m is not None else f"MODE{custom_mode}"
 
 
-# ArduCopter SITL's HEARTBEAT base_mode, measured: 89 disarmed and 217 armed in every mode (CUSTOM_MODE_ENABLED |
-# GUIDED_ENABLED | STABILIZE_ENABLED | MANUAL_INPUT_ENABLED, + SAFETY_ARMED)
+# ArduCopter SITL's HEARTBEAT base_mode, measured: 89 disarmed and 217 armed (CUSTOM_MODE_ENABLED | GUIDED_ENABLED |
+# STABILIZE_ENABLED | MANUAL_INPUT_ENABLED, + SAFETY_ARMED), except 81 (no GUIDED_ENABLED) once an RTL has landed and
+# disarmed (ArduCopter V4.7.0-dev, tests/data/reference/ardupilot/)
 BASE_MODE_DISARMED = (
     mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
     | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED | mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
 )  # fmt: skip
 
 
-def copter_base_mode(armed: bool) -> int:
+def copter_base_mode(armed: bool, rtl_landed: bool = False) -> int:
+    """HEARTBEAT base_mode; ``rtl_landed``: disarmed in RTL after its landing (81)."""
+    if rtl_landed and not armed:
+        return int(BASE_MODE_DISARMED & ~mavlink.MAV_MODE_FLAG_GUIDED_ENABLED)
     return int(BASE_MODE_DISARMED | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0))
 
 

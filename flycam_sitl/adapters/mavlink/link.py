@@ -2,7 +2,9 @@
 
 A link sends from a fixed local port to a default remote (the client's listening port) until a client speaks; from
 then on it answers every address that sent it a valid MAVLink frame in the last ``REMOTE_TTL`` seconds (at most
-``MAX_REMOTES``), as PX4 does with the address a client replies from. Outgoing frames of one loop iteration are
+``MAX_REMOTES``), as PX4 does with the address a client replies from. A ``fixed_peer`` link (ArduCopter's
+``--serial0 udpclient``) keeps sending to the default remote whoever speaks, and answers the other speakers too.
+Outgoing frames of one loop iteration are
 concatenated into datagrams of at most ``MAX_DATAGRAM`` bytes (MAVLink parsers in MAVSDK, pymavlink and MAVProxy
 read several frames per datagram) so that the per-message cost is a pymavlink pack, not a system call.
 
@@ -112,6 +114,22 @@ class Link:
         self.clock = clock
         self._muted = False  # an injected MAVLink-signal failure: the vehicle sends nothing
         self.fast: FastSink | None = None  # the batched inbound path (unsigned links only)
+        self._fixed_peer = False
+
+    @property
+    def fixed_peer(self) -> bool:
+        """Always send to the default remote (ArduCopter's UDP client serial), plus any client that spoke."""
+        return self._fixed_peer
+
+    @fixed_peer.setter
+    def fixed_peer(self, on: bool) -> None:
+        self._fixed_peer = on
+        self._peer_changed()
+
+    def _targets(self) -> list[Address]:
+        if self._fixed_peer:
+            return [self.default_remote, *(r for r in self.remotes if r != self.default_remote)]
+        return list(self.remotes) if self.remotes else [self.default_remote]
 
     @property
     def faults(self) -> LinkFaults | None:
@@ -159,9 +177,8 @@ class Link:
 
     def _peer_changed(self) -> None:
         if self._stage is not None:
-            remotes = self.remotes
-            self._stage.set_peer(self._row, next(iter(remotes)) if len(remotes) == 1 else
-                                 None if remotes else self.default_remote)  # fmt: skip
+            targets = self._targets()
+            self._stage.set_peer(self._row, targets[0] if len(targets) == 1 else None)
 
     def _pending_len(self) -> int:
         st = self._stage
@@ -247,8 +264,7 @@ class Link:
             self._sendto(out)
 
     def _sendto(self, data: bytes) -> None:
-        targets = list(self.remotes) if self.remotes else [self.default_remote]
-        for addr in targets:
+        for addr in self._targets():
             try:
                 self.sock.sendto(data, addr)
                 self._stats.datagrams_out += 1

@@ -8,7 +8,8 @@ Semantics (PX4 flavour):
 - yaw ignored and yaw rate given -> heading integrates yaw_rate; both ignored -> keep the current heading.
 - frames: LOCAL_NED (1), LOCAL_OFFSET_NED (7, position relative to the vehicle), BODY_NED (8, velocity/acceleration
   rotated by the vehicle's heading), BODY_OFFSET_NED (9, both). Others are refused.
-- FORCE_SET (bit 9) is refused, as PX4 does.
+- FORCE_SET (bit 9) is refused, as PX4 does; with ``force_set_ok`` (ArduCopter's GCS_Mavlink.cpp) only together
+  with an acceleration (force inputs are not supported), else ignored.
 - SET_ATTITUDE_TARGET: attitude quaternion (+ optional body-rate feed-forward) + thrust, or body rates + thrust.
 Any non-finite or out-of-range field makes the whole message invalid: it is refused, never partly applied.
 """
@@ -106,14 +107,17 @@ def decode_position_target(
     msg: mavlink.MAVLink_set_position_target_local_ned_message,
     pose: Pose,
     limits: Limits = LIMITS,
+    force_set_ok: bool = False,
 ) -> OffboardTarget:
-    """Decode and validate; ``pose()`` -> (current local position, current yaw), called only for offset/body frames."""
+    """Decode and validate; ``pose()`` -> (current local position, current yaw), called only for offset/body frames.
+    ``force_set_ok``: the FORCE_SET bit is refused only with an acceleration (ArduCopter), else always (PX4)."""
     mask = int(msg.type_mask)
     frame = int(msg.coordinate_frame)
     if frame not in SUPPORTED_FRAMES:
         raise SetpointError(f"coordinate_frame {frame} not supported")
-    if mask & FORCE_SET:
-        raise SetpointError("FORCE_SET not supported")
+    if mask & FORCE_SET and not (force_set_ok and (mask & ACC_MASK) == ACC_MASK):
+        raise SetpointError("FORCE_SET with an acceleration not supported" if force_set_ok else
+                            "FORCE_SET not supported")  # fmt: skip
     pos_used = (not mask & PX_IGNORE, not mask & PY_IGNORE, not mask & PZ_IGNORE)
     vel_used = (not mask & VX_IGNORE, not mask & VY_IGNORE, not mask & VZ_IGNORE)
     acc_used = (not mask & AX_IGNORE, not mask & AY_IGNORE, not mask & AZ_IGNORE)
@@ -167,6 +171,7 @@ def decode_global_target(
     pose: Pose,
     frame_of: LocalFrame,
     limits: Limits = LIMITS,
+    force_set_ok: bool = False,
 ) -> OffboardTarget:
     """SET_POSITION_TARGET_GLOBAL_INT: lat/lon (degE7) and altitude (AMSL for GLOBAL_INT, above home for the
     relative/terrain frames: the ground is flat at home altitude) -> a local target; same type_mask semantics."""
@@ -183,7 +188,7 @@ def decode_global_target(
         msg.time_boot_ms, msg.target_system, msg.target_component, FRAME_LOCAL_NED, msg.type_mask, n, e, d,
         msg.vx, msg.vy, msg.vz, msg.afx, msg.afy, msg.afz, msg.yaw, msg.yaw_rate,
     )  # fmt: skip
-    return decode_position_target(local, pose, limits)
+    return decode_position_target(local, pose, limits, force_set_ok)
 
 
 def decode_attitude_target(msg: mavlink.MAVLink_set_attitude_target_message, limits: Limits = LIMITS) -> OffboardTarget:

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from flycam_sitl.adapters.config.mission import Mission, RebootAction
+from flycam_sitl.adapters.config.mission import EndAction, Mission, RebootAction
 from flycam_sitl.adapters.mavlink.client import control
 from flycam_sitl.adapters.mavlink.client.flavour import LandedState, ModeKind
 from flycam_sitl.adapters.mavlink.client.link import VehicleLink
@@ -201,9 +201,11 @@ class Agent:
         code = run.code
         if code is ExitCode.LEFT_OFFBOARD:
             return int(code)  # the autopilot (pilot, failsafe) has the vehicle: do not fight it
-        # stopped or giving up: hand the vehicle to the autopilot's Hold explicitly rather than wait for the failsafe
+        # stopped or giving up: hand the vehicle to the autopilot's Hold explicitly rather than wait for the failsafe;
+        # at a clean stop the mission file may say land instead ([mission] on_end)
+        land = code in (None, ExitCode.OK) and self.cfg.mission.on_end is EndAction.LAND
         try:
-            control.hold(link)
+            control.set_mode(link, ModeKind.LAND if land else ModeKind.HOLD)
         except control.CommandFailed as exc:
             log.warning("agent %d: %s", self.cfg.agent_id, exc)
         return int(ExitCode.OK if code is None else code)

@@ -77,12 +77,13 @@ class FleetEnvelope:
         return True
 
     def auto(self, b: int, target: Vec3, speed_xy: float = math.nan, speed_up: float = math.nan,
-             speed_dn: float = math.nan) -> bool:  # fmt: skip
-        """AUTO trajectory to target (NED); NaN speeds = the AUTO defaults. False (and OFF) when switched off."""
+             speed_dn: float = math.nan, ap_jerk: tuple[float, float] = (0.0, 0.0)) -> bool:  # fmt: skip
+        """AUTO trajectory to target (NED); NaN speeds = the AUTO defaults; ``ap_jerk`` > 0: ArduPilot's
+        position-controller command model with these jerks (core/ap_shaper.py). False (and OFF) when switched off."""
         if not self.enabled[b]:
             self.off(b)
             return False
-        self.command.set_auto(b, target, speed_xy=speed_xy, speed_up=speed_up, speed_dn=speed_dn)
+        self.command.set_auto(b, target, speed_xy=speed_xy, speed_up=speed_up, speed_dn=speed_dn, ap_jerk=ap_jerk)
         self.extrapolate[b] = False
         return True
 

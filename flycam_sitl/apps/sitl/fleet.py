@@ -153,6 +153,8 @@ class Fleet:
             links.append(self._open(i, f"gcs{i}", sysid, addr.gcs_local, addr.gcs_port, signing, tlog))
         self.links.append(links)
         kind = self.personalities[i]
+        for link in links:
+            link.fixed_peer = kind.link_fixed_peer
         params = ParamTable(self._specs[kind], {kind.sysid_param: sysid, "FC_DRAG": self._drag},
                             bytewise=kind.bytewise_params)
         v = Vehicle(i, sysid, self.arrays, self.streams, params, links, self._clock, config.home[2], kind)

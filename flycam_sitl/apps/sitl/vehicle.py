@@ -123,8 +123,9 @@ class Vehicle:
         self._announced = self._status()
 
     # ================================================================ identity
-    def _status(self) -> tuple[enum.Enum, bool, bool, bool, bool]:
-        return (self.mode, self.armed, self.failsafe, self.crashed, self.personality.preflight_ok())
+    def _status(self) -> tuple[enum.Enum, bool | None, bool, bool, bool]:
+        armed = self.armed if self.personality.announce_arming else None
+        return (self.mode, armed, self.failsafe, self.crashed, self.personality.preflight_ok())
 
     @property
     def battery_remaining(self) -> int:
@@ -152,7 +153,8 @@ class Vehicle:
         return self.personality.heartbeat()
 
     def announce(self) -> None:
-        """Send a HEARTBEAT at once when mode, arming or failsafe changed (clients see it without a 1 s lag)."""
+        """Send a HEARTBEAT at once when mode, arming (personality.announce_arming) or failsafe changed (clients see it
+        without a 1 s lag)."""
         now = self._status()
         if now != self._announced:
             self._announced = now
@@ -205,7 +207,7 @@ class Vehicle:
         self.armed_time = self.clock()
         self.has_flown = not self.landed()
         self.landed_since = self.clock()
-        self.say(mavlink.MAV_SEVERITY_INFO, "Armed by external command")
+        self.say(mavlink.MAV_SEVERITY_INFO, self.personality.arm_text)
         self.personality.apply_mode()
         return cmds.ACCEPTED
 
@@ -220,7 +222,7 @@ class Vehicle:
         self.armed = False
         self.failsafe = False
         self.personality.on_disarmed()
-        self.say(mavlink.MAV_SEVERITY_INFO, f"Disarmed by {why}" if why else "Disarmed")
+        self.say(mavlink.MAV_SEVERITY_INFO, self.personality.disarm_statustext(why))
         self.personality.apply_mode()
         return cmds.ACCEPTED
 

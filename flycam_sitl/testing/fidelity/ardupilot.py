@@ -42,7 +42,18 @@ STEP_RESEND = 1.0  # s
 STEP_MASK = 0x0DF8  # 3576: position only (the recorded script's)
 RTL_TIMEOUT = 150.0  # s of vehicle time for RTL to land and disarm
 END_ROWS = 10  # rows recorded after the disarm
-WALL_MARGIN = 4.0  # wall-clock deadlines: this many times the vehicle time the step needs at the requested speed
+#: N per m/s: the airframe drag of the comparison, fitted. The reference flew ArduPilot SITL's own ``quad`` frame;
+#: the x500's linear 2 N per m/s (matched to PX4 SIH) caps the speed at 5.7 m/s at ArduCopter's ANGLE_MAX 30 deg of
+#: tilt, below the real 7.7 m/s. 1.4 N per m/s is the linear drag at which our airframe reproduces the real 40 m
+#: step (peak, overshoot, settling): docs/fidelity.md.
+QUAD_DRAG = 1.4
+WALL_MARGIN = 4.0
+#: figures outside their box, each with the bounds our flight stays in and its reason in docs/fidelity.md
+KNOWN_OUT: dict[tuple[str, str], tuple[float, float]] = {
+    # RTL's return is ArduCopter's S-curve (AC_WPNav, WPNAV_JERK 1 m/s^3), flown here by the position controller's
+    # command model (PSC_JERK_XY 5 m/s^3): it peaks higher over 40 m
+    ("rtl", "max speed"): (6.17, 8.6),
+}  # wall-clock deadlines: this many times the vehicle time the step needs at the requested speed
 
 
 class ScriptError(RuntimeError):
@@ -200,9 +211,10 @@ class Script:
         return trace_from_rows(self.rows, self.events)
 
 
-def fly(noise: str = "none", speed: float = 2.0, out_dir: Path | None = None) -> Trace:
-    """Fly the recorded script against one ``--autopilot ardupilot`` vehicle; ``out_dir``: write the trace there."""
-    world = WorldSpec(noise=NoisePreset.parse(noise))
+def fly(noise: str = "none", speed: float = 2.0, out_dir: Path | None = None, drag: float = QUAD_DRAG) -> Trace:
+    """Fly the recorded script against one ``--autopilot ardupilot`` vehicle (default airframe, ``drag`` N per m/s);
+    ``out_dir``: write the trace there."""
+    world = WorldSpec(noise=NoisePreset.parse(noise), drag=drag)
     with SitlFleet(vehicles=1, speed=speed, autopilot="ardupilot", world=world) as fleet:
         conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{fleet.gcs_port}", source_system=255,
                                           source_component=190, dialect="ardupilotmega")  # fmt: skip

@@ -150,15 +150,17 @@ _PX4_AUTO_KINDS = {SUB_LOITER: ModeKind.HOLD, SUB_TAKEOFF: ModeKind.TAKEOFF, SUB
 _COPTER_KINDS = {CopterMode.GUIDED: ModeKind.OFFBOARD, CopterMode.LOITER: ModeKind.HOLD,
                  CopterMode.BRAKE: ModeKind.HOLD, CopterMode.LAND: ModeKind.LAND, CopterMode.RTL: ModeKind.RTL,
                  CopterMode.SMART_RTL: ModeKind.RTL}  # fmt: skip
-#: the mode requested for each kind (BRAKE and SMART_RTL are only recognised)
-_COPTER_REQUEST = {ModeKind.OFFBOARD: CopterMode.GUIDED, ModeKind.HOLD: CopterMode.LOITER,
+#: the mode requested for each kind (LOITER and SMART_RTL are only recognised): HOLD is BRAKE, which holds position
+#: and altitude without RC; LOITER reads the throttle stick, at its minimum without RC, and lands (measured)
+_COPTER_REQUEST = {ModeKind.OFFBOARD: CopterMode.GUIDED, ModeKind.HOLD: CopterMode.BRAKE,
                    ModeKind.LAND: CopterMode.LAND, ModeKind.RTL: CopterMode.RTL}  # fmt: skip
 
 
 @dataclass(frozen=True)
 class ArduPilotFlavour:
     """ArduCopter (ArduCopter/mode.h): custom_mode = Copter mode number; GUIDED (4) is the companion-control mode
-    (ModeKind.OFFBOARD), LOITER (5) / BRAKE (17) are HOLD. No take-off mode: GUIDED, arm, NAV_TAKEOFF with the
+    (ModeKind.OFFBOARD), LOITER (5) / BRAKE (17) are HOLD, BRAKE is the one requested (LOITER without RC sticks
+    descends and lands: the throttle is at its minimum). No take-off mode: GUIDED, arm, NAV_TAKEOFF with the
     altitude in param7 (a NaN altitude crashes real ArduCopter SITL: never sent), no parameter. Streams are off until
     asked (SET_MESSAGE_INTERVAL). Setpoint loss: GUIDED keeps a velocity/acceleration target GUID_TIMEOUT (3 s), then
     brakes and hovers, staying in GUIDED (no failsafe mode change, unlike PX4's offboard loss)."""

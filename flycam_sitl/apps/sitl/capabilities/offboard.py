@@ -59,9 +59,11 @@ class OffboardCapability(Capability):
         a, b = v.arrays, v.index
         mid = msg.get_msgId()
         if mid == mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED:
-            return decode_position_target(msg, lambda: (a.position(b), a.yaw(b)))
+            return decode_position_target(msg, lambda: (a.position(b), a.yaw(b)),
+                                          force_set_ok=v.personality.force_set_ok)  # fmt: skip
         if mid == mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_GLOBAL_INT:
-            return decode_global_target(msg, lambda: (a.position(b), a.yaw(b)), v.local_frame)
+            return decode_global_target(msg, lambda: (a.position(b), a.yaw(b)), v.local_frame,
+                                        force_set_ok=v.personality.force_set_ok)  # fmt: skip
         return decode_attitude_target(msg)
 
     def _on_setpoint(self, msg: mavlink.MAVLink_message, link_index: int) -> None:

@@ -53,9 +53,22 @@ class Personality(ABC):
     force_disarm_magic: ClassVar[float] = cmds.FORCE_MAGIC
     #: STATUSTEXT only to links whose client said MAV_TYPE_GCS in its HEARTBEAT (PX4); False: every link (ArduPilot)
     statustext_to_gcs_only: ClassVar[bool] = True
+    #: SET_POSITION_TARGET_* with FORCE_SET accepted when no acceleration is used (ArduCopter); False: refused (PX4)
+    force_set_ok: ClassVar[bool] = False
+    #: a HEARTBEAT at once when the arming state changes (PX4); False: the next periodic one shows it (ArduCopter)
+    announce_arming: ClassVar[bool] = True
+    #: the links keep sending to their configured port when a client speaks from elsewhere (ArduCopter's UDP client
+    #: serial); False: they answer the clients that spoke (PX4, adapters/mavlink/link.py)
+    link_fixed_peer: ClassVar[bool] = False
+    #: STATUSTEXT on arming (disarming: disarm_statustext)
+    arm_text: ClassVar[str] = "Armed by external command"
 
     def __init__(self, vehicle: Vehicle) -> None:
         self.v = vehicle
+
+    def disarm_statustext(self, why: str) -> str:
+        """STATUSTEXT on disarming, ``why`` the reason ("landing", "auto disarm", "" for a command)."""
+        return f"Disarmed by {why}" if why else "Disarmed"
 
     # ------------------------------------------------------------ identity
     @staticmethod

@@ -14,15 +14,18 @@ from flycam_sitl.adapters.mavlink import commands as cmds
 from flycam_sitl.adapters.mavlink.commands import Command
 from flycam_sitl.adapters.mavlink.copter_modes import CopterMode
 from flycam_sitl.adapters.mavlink.offboard import KIND_POSITION, OffboardTarget
-from flycam_sitl.apps.sitl.personality.ardupilot.moves import ArduMoves
+from flycam_sitl.apps.sitl.personality.ardupilot.moves import LAND_Z, ArduMoves
 from flycam_sitl.core import setpoint as spm
 
 IDLE_THRUST_FRACTION = 0.1  # of hover thrust, armed on the ground (MOT_SPIN_ARM)
-TAKEOFF_FRACTION = 0.5  # takeoff climbs at this fraction of WPNAV_SPEED_UP (spool-up and the slow-down at the top)
+SPOOL_THRUST_FRACTION = 0.5  # of hover thrust while the take-off spools up (the vehicle stays on the ground)
+#: s from an accepted NAV_TAKEOFF to the start of the climb: ArduCopter spools the motors up (MOT_SPOOL_TIME) and
+#: raises the throttle until its land detector sees the climb; measured ~2.9 s to the first 5 cm on ArduCopter SITL
+TAKEOFF_SPOOL_S = 2.6
 MAX_ALTITUDE = 1000.0  # m above home
 MAX_DISTANCE = 10_000.0  # m from home
 LAND_HIGH_MIN = 0.5  # m above LAND_ALT_LOW for a LAND_SPEED_HIGH leg (shorter: straight to LAND_SPEED)
-LAND_Z = 0.5  # m below the ground: a landing reference ends under the ground so the vehicle settles on it
+LAND_SWITCH_M = 1.0  # m above LAND_ALT_LOW where the vehicle changes to LAND_SPEED (a climb-rate change, no stop)
 
 
 class Guided(enum.Enum):
@@ -52,6 +55,10 @@ class ArduFlight(ArduMoves):
     rtl_phase = RtlPhase.START
     land_phase = LandPhase.HIGH
     loiter_until = 0.0
+    rtl_landed = False  # an RTL landed and disarmed (HEARTBEAT base_mode 81 until the next mode change)
+    rtl_z = 0.0  # NED z of RTL's return leg (RTL_ALT, or higher if the vehicle was higher)
+    takeoff_at = math.inf  # clock of the end of the take-off spool-up (then the climb to takeoff_alt starts)
+    takeoff_alt = 0.0
 
     # ----------------------------------------------------------- helpers
     def _idle_on_ground(self) -> None:
@@ -61,6 +68,7 @@ class ArduFlight(ArduMoves):
     def _set_mode_now(self, mode: CopterMode) -> None:
         self.v.mode = mode
         self.v.failsafe = False
+        self.rtl_landed = False
         self.guided = Guided.HOLD
         self.rtl_phase = RtlPhase.START
         self.land_phase = LandPhase.HIGH
@@ -78,10 +86,17 @@ class ArduFlight(ArduMoves):
         return self.v.mode is CopterMode.LAND or self.rtl_phase is RtlPhase.LAND
 
     def _climb(self, alt: float) -> None:
-        """Take off vertically to ``alt`` m above home at TAKEOFF_FRACTION of WPNAV_SPEED_UP."""
+        """Take off vertically to ``alt`` m above home: the position controller's command model at WPNAV_SPEED_UP,
+        WPNAV_ACCEL_Z, PSC_JERK_Z (a smooth stop at the altitude, no overshoot of the reference)."""
         a, b = self.v.arrays, self.v.index
         x = a.position(b)
-        a.ramp(b, (x[0], x[1], min(x[2], 0.0)), (x[0], x[1], -alt), TAKEOFF_FRACTION * self._limits()[1])
+        self.takeoff_at = math.inf
+        self._move((x[0], x[1], -alt), start=(x[0], x[1], min(x[2], 0.0)), guided=True)
+
+    def _takeoff_tick(self) -> None:
+        """10 Hz: the spool-up is over, climb."""
+        if self.guided is Guided.TAKEOFF and self.v.clock() >= self.takeoff_at:
+            self._climb(self.takeoff_alt)
 
     # ------------------------------------------------------------ takeoff
     def takeoff_command(self, c: Command) -> int:
@@ -95,7 +110,8 @@ class ArduFlight(ArduMoves):
         if v.mode is not CopterMode.GUIDED or not v.armed or not v.landed() or not (0.0 < alt <= MAX_ALTITUDE):
             return cmds.FAILED
         self.guided = Guided.TAKEOFF
-        self._climb(alt)
+        self.takeoff_at, self.takeoff_alt = v.clock() + TAKEOFF_SPOOL_S, alt
+        v.arrays.idle(v.index, SPOOL_THRUST_FRACTION * v.arrays.hover_thrust(v.index))
         return cmds.ACCEPTED
 
     # --------------------------------------------------------- land, RTL
@@ -113,11 +129,24 @@ class ArduFlight(ArduMoves):
         x = self._reference() if self.rtl_phase is RtlPhase.LAND else v.arrays.position(v.index)
         low = -self._cms("LAND_ALT_LOW")
         if self.land_phase is LandPhase.HIGH and x[2] < low - LAND_HIGH_MIN:
+            # a climb-rate descent: aimed at the ground, changed to LAND_SPEED near LAND_ALT_LOW by _land_tick
             fast = self._cms("LAND_SPEED_HIGH") or self._cms("WPNAV_SPEED_DN")
-            v.arrays.ramp(v.index, x, (x[0], x[1], low), fast)
+            self._ramp_z(x, (x[0], x[1], LAND_Z), fast)
             return
         self.land_phase = LandPhase.LOW
-        v.arrays.ramp(v.index, x, (x[0], x[1], LAND_Z), self._cms("LAND_SPEED"))
+        self._ramp_z(x, (x[0], x[1], LAND_Z), self._cms("LAND_SPEED"))
+
+    def _land_tick(self) -> None:
+        """10 Hz: a LAND_SPEED_HIGH descent changes to LAND_SPEED LAND_SWITCH_M above LAND_ALT_LOW; an RTL leg whose
+        reference has (nearly) arrived is complete."""
+        v = self.v
+        if self._land_on() and self.land_phase is LandPhase.HIGH and v.arrays.ramp_active[v.index]:
+            if -v.arrays.position(v.index)[2] <= self._cms("LAND_ALT_LOW") + LAND_SWITCH_M:
+                self.land_phase = LandPhase.LOW
+                self._land_step()
+        elif self._rtl_on() and self.rtl_phase in (RtlPhase.CLIMB, RtlPhase.RETURN) and self._leg_nearly_done():
+            v.arrays.ramp_active[v.index] = False
+            self._rtl_step()
 
     def _rtl_step(self) -> None:
         v = self.v
@@ -128,10 +157,11 @@ class ArduFlight(ArduMoves):
                 self._idle_on_ground()
                 return
             self.rtl_phase = RtlPhase.CLIMB
-            self._move((x[0], x[1], min(x[2], -self._cms("RTL_ALT"))), start=a.position(b))
+            self.rtl_z = min(x[2], -self._cms("RTL_ALT"))
+            self._move((x[0], x[1], self.rtl_z), start=a.position(b), guided=True)
         elif self.rtl_phase is RtlPhase.CLIMB:
             self.rtl_phase = RtlPhase.RETURN
-            self._move((0.0, 0.0, x[2]), self._cms("RTL_SPEED") or None)
+            self._move((0.0, 0.0, self.rtl_z), self._cms("RTL_SPEED") or None, guided=True)
         elif self.rtl_phase is RtlPhase.RETURN:
             self.rtl_phase = RtlPhase.LOITER
             self.loiter_until = v.clock() + v.params["RTL_LOIT_TIME"] * 1e-3
@@ -156,7 +186,7 @@ class ArduFlight(ArduMoves):
         self.braking = False
         if target.kind == KIND_POSITION and not target.has_velocity and not target.has_acceleration:
             self.guided = Guided.POSITION
-            self._move(target.position, yaw=target.yaw)
+            self._move(target.position, yaw=target.yaw, guided=True)
             return
         cap = self._limits()[0]
         speed = math.sqrt(sum(c * c for c in target.velocity))
@@ -191,7 +221,7 @@ class ArduFlight(ArduMoves):
             return cmds.DENIED
         speed = c.param(1) if math.isfinite(c.param(1)) and c.param(1) > 0 else None
         self.guided = Guided.POSITION
-        self._move(target, speed)
+        self._move(target, speed, guided=True)
         return cmds.ACCEPTED
 
     def change_speed(self, c: Command) -> int:
@@ -201,7 +231,7 @@ class ArduFlight(ArduMoves):
         a, b = self.v.arrays, self.v.index
         if self.guided is Guided.POSITION and a.ramp_active[b]:
             t = a.ramp_target[b]
-            self._move((float(t[0]), float(t[1]), float(t[2])), yaw=float(a.yaw_ref[b]))
+            self._move((float(t[0]), float(t[1]), float(t[2])), yaw=float(a.yaw_ref[b]), guided=True)
         return cmds.ACCEPTED
 
     def set_speed(self, kind: float, speed: float) -> bool:

@@ -11,13 +11,19 @@ from __future__ import annotations
 
 import math
 
+from flycam_sitl.adapters.mavlink.copter_modes import CopterMode
 from flycam_sitl.adapters.mavlink.offboard import KIND_VELOCITY, OffboardTarget
 from flycam_sitl.apps.sitl.personality.base import Personality
 from flycam_sitl.core import setpoint as spm
 from flycam_sitl.core.pos_arrays import EnvelopeMode
 from flycam_sitl.core.setpoint import Mode
 
+LAND_Z = 0.5  # m below the ground: a descent's reference ends under the ground so the vehicle settles on it
 BRAKE_DONE = 0.2  # m/s: below this horizontal speed a brake becomes a position hold where the vehicle is
+#: an RTL leg (climb, return) is complete once its reference is this close to the target and this slow: ArduCopter's
+#: S-curve ends in finite time (AC_WPNav reached_wp_destination), the command model flown here has a slow tail
+LEG_DONE_M = 0.5
+LEG_DONE_SPEED = 0.5  # m/s
 
 
 class ArduMoves(Personality):
@@ -44,9 +50,11 @@ class ArduMoves(Personality):
         return a.position(b)
 
     def _move(self, target: tuple[float, float, float], xy_speed: float | None = None, yaw: float | None = None,
-              start: tuple[float, float, float] | None = None) -> None:  # fmt: skip
+              start: tuple[float, float, float] | None = None, guided: bool = False) -> None:  # fmt: skip
         """Move the reference from start (default: where it is) to target: horizontally at xy_speed (default
-        WPNAV_SPEED or the DO_CHANGE_SPEED override), a vertical move at the climb / descent speed."""
+        WPNAV_SPEED or the DO_CHANGE_SPEED override), a vertical move at the climb / descent speed. ``guided``: a
+        GUIDED position target or take-off, shaped by the position controller's command model (PSC_JERK_XY,
+        PSC_JERK_Z); else a waypoint leg (RTL, AUTO, LAND: WPNAV_JERK)."""
         a, b = self.v.arrays, self.v.index
         self.braking = False
         start = self._reference() if start is None else start
@@ -58,7 +66,23 @@ class ArduMoves(Personality):
             speed = xy_speed or cap_xy
             if not a.envelope.enabled[b] and abs(d[2]) > 1e-6:  # unshaped: keep the vertical part in its limits
                 speed = min(speed, (dn if d[2] > 0 else up) * math.hypot(d[0], d[1]) / abs(d[2]))
-        a.ramp(b, start, target, max(speed, 0.05), yaw)
+        jerk = (self.v.params["PSC_JERK_XY"], self.v.params["PSC_JERK_Z"]) if guided else (0.0, 0.0)
+        a.ramp(b, start, target, max(speed, 0.05), yaw, jerk)
+
+    def _ramp_z(self, start: tuple[float, float, float], target: tuple[float, float, float], speed: float) -> None:
+        """A vertical move at ``speed`` shaped by the position controller (LAND's descent: a climb-rate target)."""
+        jerk = (self.v.params["PSC_JERK_XY"], self.v.params["PSC_JERK_Z"])
+        self.braking = False
+        self.v.arrays.ramp(self.v.index, start, target, max(speed, 0.05), None, jerk)
+
+    def _leg_nearly_done(self) -> bool:
+        """The running waypoint leg's reference is within LEG_DONE_M of its target and slower than LEG_DONE_SPEED."""
+        a, b = self.v.arrays, self.v.index
+        if not a.ramp_active[b] or not a.envelope.enabled[b]:
+            return False
+        tr = a.envelope.memory.trajectory[b]
+        d = a.ramp_target[b] - tr[0:3]
+        return bool(math.sqrt(float(d @ d)) < LEG_DONE_M and math.sqrt(float(tr[3:6] @ tr[3:6])) < LEG_DONE_SPEED)
 
     def _brake(self) -> None:
         """Decelerate (the envelope's velocity loop, tilt within ANGLE_MAX) and hold where the vehicle stops, at the
@@ -77,7 +101,21 @@ class ArduMoves(Personality):
     def _hold_here(self) -> None:
         a, b = self.v.arrays, self.v.index
         self.braking = False
+        if self._throttle_descends():
+            self._pilot_descend()
+            return
         a.hold(b, a.position(b), float(a.yaw_ref[b]))
+
+    def _throttle_descends(self) -> bool:
+        """LOITER and ALT_HOLD read the throttle stick; without RC it is at its minimum (ArduPilot SITL's RC3 1000):
+        the pilot's climb rate is -PILOT_SPEED_DN, so the vehicle descends and lands (measured)."""
+        return self.v.armed and self.v.mode in (CopterMode.LOITER, CopterMode.ALT_HOLD) and not self.v.landed()
+
+    def _pilot_descend(self) -> None:
+        """Descend to the ground at PILOT_SPEED_DN (0: PILOT_SPEED_UP), holding the horizontal position."""
+        a, b = self.v.arrays, self.v.index
+        x = a.position(b)
+        self._ramp_z(x, (x[0], x[1], LAND_Z), self._cms("PILOT_SPEED_DN") or self._cms("PILOT_SPEED_UP"))
 
     def _brake_tick(self) -> None:
         """10 Hz: a brake that has slowed below BRAKE_DONE holds there (a brake replaced by another row: forgotten)."""

@@ -25,6 +25,8 @@ COPTER_PARAMS = [
     ParamSpec("WPNAV_SPEED_UP", REAL32, 250.0, 10.0, 1000.0, "climb speed (cm/s)"),
     ParamSpec("WPNAV_SPEED_DN", REAL32, 150.0, 10.0, 500.0, "descent speed (cm/s)"),
     ParamSpec("WPNAV_ACCEL", REAL32, 250.0, 50.0, 500.0, "horizontal acceleration (cm/s/s)"),
+    ParamSpec("WPNAV_ACCEL_Z", REAL32, 100.0, 50.0, 500.0, "vertical acceleration (cm/s/s)"),
+    ParamSpec("WPNAV_JERK", REAL32, 1.0, 1.0, 20.0, "horizontal jerk of waypoint (RTL, AUTO, LAND) legs (m/s^3)"),
     ParamSpec("AUTO_OPTIONS", INT32, 2, 0, 7, "AUTO: bit 0 allow arming, bit 1 take off without raising the throttle "
               "(default 2 here: the simulator has no throttle stick; ArduCopter's default is 0)"),
     ParamSpec("WPNAV_RADIUS", REAL32, 200.0, 5.0, 1000.0, "AUTO waypoint acceptance radius (cm)"),
@@ -33,7 +35,11 @@ COPTER_PARAMS = [
     ParamSpec("PSC_VELXY_P", REAL32, 2.0, 1.2, 5.0, "horizontal velocity gain (1/s)"),
     ParamSpec("PSC_VELXY_I", REAL32, 1.0, 0.0, 6.0, "horizontal velocity integral gain (1/s^2)"),
     ParamSpec("PSC_VELXY_D", REAL32, 0.5, 0.0, 2.0, "horizontal velocity derivative gain"),
-    ParamSpec("PSC_JERK_XY", REAL32, 5.0, 1.0, 20.0, "horizontal jerk of position-target moves (m/s^3)"),
+    ParamSpec("PSC_JERK_XY", REAL32, 5.0, 1.0, 20.0, "horizontal jerk of GUIDED position targets (m/s^3)"),
+    ParamSpec("PSC_JERK_Z", REAL32, 5.0, 5.0, 50.0, "vertical jerk of GUIDED position targets and take-off (m/s^3)"),
+    ParamSpec("PILOT_SPEED_UP", INT16, 250, 50, 500, "pilot's maximum climb rate (cm/s)"),
+    ParamSpec("PILOT_SPEED_DN", INT16, 0, 0, 500, "pilot's maximum descent rate (cm/s); 0 = PILOT_SPEED_UP: LOITER and "
+              "ALT_HOLD descend at it without RC (throttle at its minimum)"),
     ParamSpec("LAND_SPEED", INT16, 50, 30, 200, "final descent speed below LAND_ALT_LOW (cm/s)"),
     ParamSpec("LAND_SPEED_HIGH", INT16, 0, 0, 2500, "descent speed above LAND_ALT_LOW (cm/s); 0 = WPNAV_SPEED_DN"),
     ParamSpec("LAND_ALT_LOW", INT16, 1000, 100, 10000, "altitude of the switch to LAND_SPEED (cm)"),
@@ -63,7 +69,8 @@ ENVELOPE_MAP: dict[str, EnvelopeBinding] = {
     "PSC_VELXY_P": EnvelopeBinding("MPC_XY_VEL_P_ACC"),
     "PSC_VELXY_I": EnvelopeBinding("MPC_XY_VEL_I_ACC"),
     "PSC_VELXY_D": EnvelopeBinding("MPC_XY_VEL_D_ACC"),
-    "PSC_JERK_XY": EnvelopeBinding("MPC_JERK_AUTO"),
+    "WPNAV_JERK": EnvelopeBinding("MPC_JERK_AUTO"),
+    "WPNAV_ACCEL_Z": EnvelopeBinding("MPC_ACC_UP_MAX", CM, ("MPC_ACC_DOWN_MAX",)),
 }
 
 

@@ -35,7 +35,7 @@ from flycam_sitl.core.airframe import Airframe
 
 BOOT_S = 1.0  # s of MAV_STATE_BOOT after start
 ORIGIN_FRACTION = 0.5  # of SIM_ARM_DELAY, when the EKF origin and home are set (ArduCopter: ~20 s of ~41 s)
-LAND_DISARM_S = 1.0  # s from touchdown to the disarm in LAND/RTL (the land detector's trigger time)
+LAND_DISARM_S = 2.0  # s from touchdown to the disarm in LAND/RTL (the land detector, then the disarm: 2.07 s measured)
 #: ArduCopter 4.6.0 official, encoded major << 24 | minor << 16 | patch << 8 | FIRMWARE_VERSION_TYPE_OFFICIAL
 FLIGHT_SW_VERSION = (4 << 24) | (6 << 16) | (0 << 8) | 255
 CAPABILITIES = (
@@ -72,6 +72,13 @@ class ArduCopter(ArduAuto):
     statustext_to_gcs_only = False  # ArduPilot sends STATUSTEXT to every link
     set_mode_acked = True  # GCS_MAVLINK::handle_set_mode answers COMMAND_ACK(11) (ArduPilot 4.x)
     force_arm_magic = 2989.0  # AP_Arming: magic_force_arm_value (4.0+); 21196 forces a disarm only
+    force_set_ok = True  # GCS_Mavlink.cpp: FORCE_SET refused only together with an acceleration
+    announce_arming = False  # the arming state shows in the next 1 Hz HEARTBEAT (0.56 s after the ACK, measured)
+    link_fixed_peer = True  # a --serial0 udpclient link always sends to its configured port
+    arm_text = "Arming motors"  # AP_Arming (ArduPilot's texts, measured)
+
+    def disarm_statustext(self, why: str) -> str:
+        return "Disarming motors"
 
     @staticmethod
     def param_specs(airframe: Airframe) -> list[ParamSpec]:
@@ -91,7 +98,8 @@ class ArduCopter(ArduAuto):
         status = copter_system_status(v.clock() < BOOT_S, v.failsafe, v.landed() and self.guided is not Guided.TAKEOFF)
         status = int(mavlink.MAV_STATE_EMERGENCY) if v.isolated else status  # frozen by the fleet (isolation.py)
         return mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
-                                                 copter_base_mode(v.armed), self._mode().value, status, 3)  # fmt: skip
+                                                 copter_base_mode(v.armed, self.rtl_landed),
+                                                 self._mode().value, status, 3)  # fmt: skip
 
     def autopilot_version(self) -> mavlink.MAVLink_autopilot_version_message:
         return autopilot_version(self.v.sysid, self.v.index + 1, CAPABILITIES, FLIGHT_SW_VERSION)
@@ -154,6 +162,8 @@ class ArduCopter(ArduAuto):
         """GUID_TIMEOUT expiry (brake, stay GUIDED), RTL's loiter, disarm after LAND/RTL and DISARM_DELAY."""
         v = self.v
         self._brake_tick()
+        self._takeoff_tick()
+        self._land_tick()
         if v.mode is CopterMode.GUIDED and self.guided is Guided.VELOCITY and not v.setpoint_fresh():
             self.guided = Guided.HOLD
             self._brake()
@@ -165,6 +175,7 @@ class ArduCopter(ArduAuto):
         since = t - v.landed_since
         if self._rtl_on() or self._land_on():
             if since >= LAND_DISARM_S:
+                self.rtl_landed = self._rtl_on()  # base_mode 81 from now on (measured), until the next mode change
                 v.disarm(False, "landing")
             return
         delay = v.params["DISARM_DELAY"]
