@@ -1,9 +1,10 @@
 """One agent code for PX4 and ArduPilot: agents fly a mixed ``flycam-sitl sitl --autopilot px4,ardupilot`` fleet
 (real UDP, real zenoh, separate processes). The ArduPilot agent asks for its streams before waiting for them,
 selects GUIDED before arming, retries arming through the pre-arm checks, takes off with the altitude in param7,
-flies the formation in GUIDED and hands the vehicle to BRAKE when stopped (LOITER would land it without RC); no PX4-only parameter and no NaN ever
-goes to the ArduPilot vehicle (read back from its tlog). The target's clock follows the ArduPilot vehicle. Killed,
-the ArduPilot agent's vehicle keeps its velocity, then brakes and hovers in GUIDED; restarted, the agent flies on."""
+flies the formation in GUIDED and hands the vehicle to BRAKE when stopped (LOITER would land it without RC sticks);
+no PX4-only parameter and no NaN ever goes to the ArduPilot vehicle (read back from its tlog). The target's clock
+follows the ArduPilot vehicle. Killed, the ArduPilot agent's vehicle keeps its velocity, then brakes and hovers in
+GUIDED; restarted, the agent flies on."""
 
 from __future__ import annotations
 

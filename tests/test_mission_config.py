@@ -12,7 +12,14 @@ import numpy as np
 import pytest
 
 from flycam_sitl.adapters.config.formation import FormationShape
-from flycam_sitl.adapters.config.mission import LAW_KEYS, LawKey, RebootAction, law_default, load_mission
+from flycam_sitl.adapters.config.mission import (
+    LAW_KEYS,
+    EndAction,
+    LawKey,
+    RebootAction,
+    law_default,
+    load_mission,
+)
 from flycam_sitl.adapters.config.toml_fields import ConfigError
 from flycam_sitl.adapters.config.world import WorldSpec
 from flycam_sitl.core.formation import FormationParams
@@ -124,6 +131,19 @@ def test_on_reboot_is_rejoin_or_hold(tmp_path: Path) -> None:
         load_mission(tmp_path / "bad.toml")
 
 
+def test_on_end_is_hold_or_land(tmp_path: Path) -> None:
+    text = (ROOT / "mission" / "fc6_straight.toml").read_text()
+    airframe = (ROOT / "vehicles" / "lee2010.toml").resolve()
+    text = text.replace("../vehicles/", str(airframe.parent) + "/")
+    (tmp_path / "m.toml").write_text(text)
+    assert load_mission(tmp_path / "m.toml").on_end is EndAction.HOLD
+    (tmp_path / "land.toml").write_text(text.replace("[mission]\n", '[mission]\non_end = "land"\n', 1))
+    assert load_mission(tmp_path / "land.toml").on_end is EndAction.LAND
+    (tmp_path / "bad.toml").write_text(text.replace("[mission]\n", '[mission]\non_end = "loiter"\n', 1))
+    with pytest.raises(ConfigError, match="mission.on_end"):
+        load_mission(tmp_path / "bad.toml")
+
+
 def test_every_mission_file_loads_exactly_as_before_the_law_table() -> None:
     """tests/data/missions_67c09b9.json: every Mission as the hand-written loader of commit 67c09b9 read it (dumped
     from that commit's mission.py), before the [law] table and the section loaders."""
@@ -136,6 +156,7 @@ def test_every_mission_file_loads_exactly_as_before_the_law_table() -> None:
         params = dict(got.pop("autopilot_params"))  # type: ignore[arg-type]  # added after that commit
         assert got.pop("world") == _plain(WorldSpec())  # no [world]: the perfect world
         assert got.pop("on_reboot") == RebootAction.REJOIN  # added after that commit: the default
+        assert got.pop("on_end") == EndAction.HOLD  # added after that commit: the default
         init = got["init"]
         assert isinstance(init, dict)
         assert init.pop("ground_separation_m") == 0.0  # added after that commit: off, the Table I draw

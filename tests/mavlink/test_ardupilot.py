@@ -396,3 +396,54 @@ def test_home_position_only_once_home_is_set_and_on_get_home_position(ardupilot)
     c.wait(lambda: c.count("HOME_POSITION") == 3, 2, "HOME_POSITION for REQUEST_MESSAGE")
     home = c.get("HOME_POSITION")
     assert abs(home.latitude * 1e-7 - fleet.config.home[0]) < 1e-6
+
+
+def test_link_keeps_sending_to_its_configured_port_when_another_client_speaks(ardupilot):
+    """ArduCopter's ``--serial0 udpclient`` link sends to its configured port whoever speaks: a second client talking
+    to the vehicle's port from elsewhere is answered too, and the configured listener never goes deaf (PX4's links
+    follow the client that replies)."""
+    fleet, c = ardupilot()
+    fleet.start()
+    c.heartbeat()
+    other = mavutil.mavlink_connection(f"udpout:127.0.0.1:{fleet.config.api_local_base}", source_system=200,
+                                       dialect="ardupilotmega")  # fmt: skip
+    try:
+        seen_by_other = 0
+        before = c.count("HEARTBEAT")
+        deadline = time.monotonic() + 3.5  # three 1 Hz heartbeats at least, whatever the load
+        while time.monotonic() < deadline:
+            other.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            msg = other.recv_match(type="HEARTBEAT", blocking=True, timeout=0.3)
+            seen_by_other += msg is not None
+        assert seen_by_other >= 1  # the second client is answered
+        assert c.count("HEARTBEAT") - before >= 2  # and the configured listener still hears the vehicle
+    finally:
+        other.close()
+
+
+@pytest.mark.slow
+def test_loiter_without_rc_lands_and_disarms(ardupilot):
+    """Without RC the throttle stick is at its minimum: LOITER descends at PILOT_SPEED_UP (PILOT_SPEED_DN 0), lands
+    and disarms DISARM_DELAY later, as real ArduCopter SITL does (landed ~5 s, disarmed ~16 s after LOITER)."""
+    fleet, c = ardupilot(speed=2.0)
+    v = fleet.vehicles[0]
+    for name, value in (("SIM_ARM_DELAY", 0.5), ("DISARM_DELAY", 4)):
+        assert v.params.set(name, value) is None
+    fleet.start()
+    c.heartbeat()
+    c.m.mav.request_data_stream_send(1, 1, mavutil.mavlink.MAV_DATA_STREAM_POSITION, 10, 1)
+    assert c.command(mavutil.mavlink.MAV_CMD_DO_SET_MODE, 1, GUIDED) == 0
+    c.wait(lambda: c.command(400, 1) == 0, 10, "armable")
+    assert c.command(mavutil.mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 6) == 0
+    _wait_alt(c, 5.8, 30)
+    with c.lock:
+        c.keep["LOCAL_POSITION_NED"].clear()
+    assert c.command(mavutil.mavlink.MAV_CMD_DO_SET_MODE, 1, 5) == 0  # LOITER
+    c.wait(lambda: v.landed() and c.local().z > -0.1, 30, "landed in LOITER")
+    with c.lock:
+        track = list(c.keep["LOCAL_POSITION_NED"])
+    assert 1.2 <= max(q.vz for q in track) <= 2.6  # PILOT_SPEED_UP 250 cm/s within the descent limit (1.5 m/s)
+    landed = (track[-1].time_boot_ms - track[0].time_boot_ms) / 1000
+    assert 2.5 <= landed <= 8.0  # real ArduCopter: landed ~5 s after LOITER
+    c.wait(lambda: c.mode()[0] == 89 and c.mode()[1] == 5, 20, "disarmed, still LOITER")
+    assert "Disarming motors" in c.statustext

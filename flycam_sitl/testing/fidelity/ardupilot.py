@@ -47,7 +47,7 @@ END_ROWS = 10  # rows recorded after the disarm
 #: tilt, below the real 7.7 m/s. 1.4 N per m/s is the linear drag at which our airframe reproduces the real 40 m
 #: step (peak, overshoot, settling): docs/fidelity.md.
 QUAD_DRAG = 1.4
-WALL_MARGIN = 4.0
+WALL_MARGIN = 20.0
 #: figures outside their box, each with the bounds our flight stays in and its reason in docs/fidelity.md
 KNOWN_OUT: dict[tuple[str, str], tuple[float, float]] = {
     # RTL's return is ArduCopter's S-curve (AC_WPNav, WPNAV_JERK 1 m/s^3), flown here by the position controller's
@@ -126,10 +126,13 @@ class Script:
                               "armed": str(int(self.armed))})  # fmt: skip
 
     def until(self, pred: Callable[..., bool], vehicle_s: float, what: str) -> None:
-        """Pump until pred() (wall deadline: WALL_MARGIN x vehicle_s / speed, at least 30 s)."""
-        deadline = time.monotonic() + max(30.0, WALL_MARGIN * vehicle_s / self.speed)
+        """Pump until pred(): an error once ``vehicle_s`` (+ 2) s of vehicle time have passed without it, or, should
+        the vehicle clock stall, after WALL_MARGIN x that at the requested speed (at least 60 s of wall time)."""
+        t0 = self.t_boot
+        deadline = time.monotonic() + max(60.0, WALL_MARGIN * (vehicle_s + 2.0) / self.speed)
         while not pred():
-            if time.monotonic() > deadline:
+            late = math.isfinite(t0) and self.t_boot > t0 + vehicle_s + 2.0
+            if late or time.monotonic() > deadline:
                 raise ScriptError(f"{what}: not within {vehicle_s:g} s (phase {self.phase}, mode {self.mode}, armed "
                                   f"{self.armed}, last position {self.last_pos}, t_boot {self.t_boot})")  # fmt: skip
             self.pump()

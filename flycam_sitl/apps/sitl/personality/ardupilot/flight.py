@@ -25,7 +25,7 @@ TAKEOFF_SPOOL_S = 2.6
 MAX_ALTITUDE = 1000.0  # m above home
 MAX_DISTANCE = 10_000.0  # m from home
 LAND_HIGH_MIN = 0.5  # m above LAND_ALT_LOW for a LAND_SPEED_HIGH leg (shorter: straight to LAND_SPEED)
-LAND_SWITCH_M = 1.0  # m above LAND_ALT_LOW where the vehicle changes to LAND_SPEED (a climb-rate change, no stop)
+LAND_SWITCH_M = 0.5  # m above LAND_ALT_LOW where the vehicle changes to LAND_SPEED (a climb-rate change, no stop)
 
 
 class Guided(enum.Enum):

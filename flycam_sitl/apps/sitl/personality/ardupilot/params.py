@@ -11,7 +11,7 @@ from flycam_sitl.adapters.mavlink.params import INT8, INT16, INT32, REAL32, Para
 from flycam_sitl.apps.sitl.envelope import EnvelopeBinding
 
 COPTER_PARAMS = [
-    ParamSpec("SYSID_THISMAV", INT16, 1, 1, 255, "MAVLink system id (takes effect after a restart)"),
+    ParamSpec("SYSID_THISMAV", INT16, 1, 1, 255, "MAVLink system id, 4.6's name (4.7: MAV_SYSID); after a restart"),
     ParamSpec("SYSID_MYGCS", INT16, 255, 1, 255, "system id of the GCS"),
     ParamSpec("FRAME_CLASS", INT8, 1, 1, 1, "1 = quad (read-only)"),
     ParamSpec("FRAME_TYPE", INT8, 1, 1, 1, "1 = X (read-only)"),
