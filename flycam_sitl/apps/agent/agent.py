@@ -201,11 +201,9 @@ class Agent:
         code = run.code
         if code is ExitCode.LEFT_OFFBOARD:
             return int(code)  # the autopilot (pilot, failsafe) has the vehicle: do not fight it
-        # stopped or giving up: hand the vehicle to the autopilot's Hold explicitly rather than wait for the failsafe;
-        # at a clean stop the mission file may say land instead ([mission] on_end)
-        land = code in (None, ExitCode.OK) and self.cfg.mission.on_end is EndAction.LAND
+        # stopped or giving up: hand the vehicle to Hold explicitly (a clean stop: LAND if [mission] on_end says so)
         try:
-            control.set_mode(link, ModeKind.LAND if land else ModeKind.HOLD)
+            control.hand_over(link, land=code in (None, ExitCode.OK) and self.cfg.mission.on_end is EndAction.LAND)
         except control.CommandFailed as exc:
             log.warning("agent %d: %s", self.cfg.agent_id, exc)
         return int(ExitCode.OK if code is None else code)

@@ -139,6 +139,11 @@ def hold(link: VehicleLink) -> None:
     set_mode(link, ModeKind.HOLD)
 
 
+def hand_over(link: VehicleLink, land: bool = False) -> None:
+    """Give the vehicle back to its autopilot: the hover that needs no RC (PX4 Hold, ArduCopter BRAKE), or LAND."""
+    set_mode(link, ModeKind.LAND if land else ModeKind.HOLD)
+
+
 def send_setpoint(link: VehicleLink, t_s: float, x: F64 | None, v: F64 | None = None,
                   a: F64 | None = None, yaw: float = 0.0, yaw_rate: float | None = None) -> None:  # fmt: skip
     """SET_POSITION_TARGET_LOCAL_NED in MAV_FRAME_LOCAL_NED: position + velocity + acceleration + yaw (rad), and the
