@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from flycam_sitl.adapters.config.mission import Mission, RebootAction
+from flycam_sitl.adapters.config.mission import EndAction, Mission, RebootAction
 from flycam_sitl.adapters.mavlink.client import control
 from flycam_sitl.adapters.mavlink.client.flavour import LandedState, ModeKind
 from flycam_sitl.adapters.mavlink.client.link import VehicleLink
@@ -207,12 +207,12 @@ class Agent:
         code = run.code
         if code is ExitCode.LEFT_OFFBOARD:
             return int(code)  # the autopilot (pilot, failsafe) has the vehicle: do not fight it
-        # stopped or giving up: hand the vehicle to the autopilot's Hold explicitly rather than wait for the failsafe;
+        # stopped or giving up: hand the vehicle to Hold explicitly (a clean stop: LAND if [mission] on_end says so);
         # not when the parent died (fly killed): its SITL is going too, and the Hold would wait 2 s for no answer
         if parent_death.orphaned():
             return int(ExitCode.OK if code is None else code)
         try:
-            control.hold(link)
+            control.hand_over(link, land=code in (None, ExitCode.OK) and self.cfg.mission.on_end is EndAction.LAND)
         except control.CommandFailed as exc:
             log.warning("agent %d: %s", self.cfg.agent_id, exc)
         return int(ExitCode.OK if code is None else code)
