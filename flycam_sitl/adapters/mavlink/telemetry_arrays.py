@@ -86,7 +86,7 @@ class Rows:
     us: I64
     gps: Sequence[tuple[int, int, int, int]] | None  # per vehicle (the snapshot's), None: ideal
     unix_usec: int = 0  # the snapshot's time_unix_usec (SYSTEM_TIME)
-    home: tuple[I64, I64, int] | None = None  # per row home latitude, longitude (1e-7 deg); altitude mm (HOME_POSITION)
+    home: tuple[I64, I64, I64] | None = None  # per row home latitude, longitude (1e-7 deg), altitude mm (HOME_POSITION)
     landed: I64 | None = None  # per row the vehicle's landed_state (EXTENDED_SYS_STATE)
     status: I64 | None = None  # per row (health, mV, cA, %) of telemetry.sys_status_row; load, present (SYS_STATUS)
     load: int = 0
@@ -94,11 +94,19 @@ class Rows:
 
 
 def rows(b: NDArray[np.intp], time_boot_ms: int, time_usec: int, boot_time: F64,
-         gps: Sequence[tuple[int, int, int, int]] | None, **extra: Any) -> Rows:  # fmt: skip
-    """``boot_time`` (sim s, per row) as the builders' ``_ms``/``_us``: max(0, t - int(boot_time * 1e3)); ``extra``:
-    the optional fields of :class:`Rows`."""
+         gps: Sequence[tuple[int, int, int, int]] | None, clock_rate: F64 | None = None,
+         **extra: Any) -> Rows:  # fmt: skip
+    """``boot_time`` (sim s, per row) as the builders' ``_ms``/``_us``: max(0, t - int(boot_time * 1e3)), and with a
+    ``clock_rate`` (boot s per sim s, per row) other than 1 the drifting boot clock's microseconds (and their whole
+    milliseconds); ``extra``: the optional fields of :class:`Rows`."""
     ms = np.maximum(0, time_boot_ms - (boot_time * 1e3).astype(np.int64))
     us = np.maximum(0, time_usec - (boot_time * 1e6).astype(np.int64))
+    if clock_rate is not None:
+        drift = clock_rate != 1.0
+        if drift.any():
+            us_d = np.maximum(0, ((time_usec - (boot_time * 1e6).astype(np.int64)) * clock_rate).astype(np.int64))
+            us = np.where(drift, us_d, us)
+            ms = np.where(drift, us_d // 1000, ms)
     return Rows(b, ms, us, gps, **extra)
 
 

@@ -93,4 +93,4 @@ def vibration(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
 
 
 def gps_global_origin(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:
-    return mavlink.MAVLink_gps_global_origin_message(s.home_lat_e7[b], s.home_lon_e7[b], s.home_alt_mm, s.time_usec)
+    return mavlink.MAVLink_gps_global_origin_message(s.home_lat_e7[b], s.home_lon_e7[b], s.home_alt_mm[b], s.time_usec)

@@ -96,6 +96,7 @@ class StreamQueue:
         self._vehicles = 0  # vehicles whose links _flat holds
         self._all_staged = False
         self.boot = np.array([v.boot_time for v in fleet.vehicles], np.float64)  # kept by the reboot hook
+        self.rate = np.array([v.clock_rate for v in fleet.vehicles], np.float64)  # boot-clock drift (fixed)
         for v in fleet.vehicles:
             v.on_reboot.append(self._rebooted)
         if self.kinds:  # load the compiled kernels now (numba cache), not in the first frame of the real-time loop
@@ -206,7 +207,13 @@ class StreamQueue:
         if need == "unix_usec":
             return {"unix_usec": snap.time_unix_usec}
         if need == "home":
-            return {"home": (np.asarray(snap.home_lat_e7)[b], np.asarray(snap.home_lon_e7)[b], snap.home_alt_mm)}
+            return {
+                "home": (
+                    np.asarray(snap.home_lat_e7)[b],
+                    np.asarray(snap.home_lon_e7)[b],
+                    np.asarray(snap.home_alt_mm)[b],
+                )
+            }
         vehicles = self.fleet.vehicles
         if need == "landed":
             return {"landed": np.fromiter((vehicles[v].landed_state for v in b.tolist()), np.int64, len(b))}
@@ -225,7 +232,7 @@ class StreamQueue:
         out = []
         for secret in dict.fromkeys(keys):
             sub = sel if len(keys) == keys.count(secret) or not self._signed else sel[[x == secret for x in keys]]
-            r = rows(b[sub], snap.time_boot_ms, snap.time_usec, self.boot[b[sub]], snap.gps,
+            r = rows(b[sub], snap.time_boot_ms, snap.time_usec, self.boot[b[sub]], snap.gps, self.rate[b[sub]],
                      **self._vehicle_fields(snap, kind, b[sub]))  # fmt: skip
             sign = None
             if secret is not None:

@@ -141,6 +141,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    "of one poll at once (default) or each message on its own through pymavlink")
     p.add_argument("--processes", type=ct.integer(1, 1000, "a number of processes"), default=None, metavar="K",
                    help="fly the fleet in K worker processes (default: 1 below 50 vehicles, else min(cores, N // 25))")
+    p.add_argument("--utc-start", type=ct.number(1e9, 4e9, unit="s"), default=None, metavar="UNIX_S",
+                   help="unix time (UTC) of sim t = 0 in SYSTEM_TIME and GPS time (default: the start's wall clock)")
     p.add_argument("--log-level", default="info", choices=["debug", "info", "warning", "error"])
     add_world_arguments(p)
     p.set_defaults(_parser=p)
@@ -157,7 +159,7 @@ def _fleet_config(args: argparse.Namespace, key: bytes | None) -> FleetConfig:
         seed=args.seed, physics_rate=args.physics_rate, frame_steps=args.frame_steps, spacing=args.spacing,
         truth_shm=_truth_name(args), spawn=args.spawn, autopilot=args.autopilot, world=world_spec(args),
         battery_start=args.battery, battery_drain=args.battery_drain, telemetry_encoder=args.telemetry_encoder,
-        processes=args.processes or 0, inbound=args.inbound,
+        processes=args.processes or 0, inbound=args.inbound, utc_start=args.utc_start,
     )  # fmt: skip
 
 

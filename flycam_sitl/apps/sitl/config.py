@@ -65,6 +65,7 @@ class FleetConfig:
     first_vehicle: int = 0
     fleet_size: int = 0
     processes: int = 0  # worker processes of `sitl --processes` (0: the default rule, multi.py); a Fleet is one
+    utc_start: float | None = None  # unix time (UTC) of sim t = 0 in SYSTEM_TIME and GPS time; None: the start's
 
     @property
     def total(self) -> int:
@@ -89,6 +90,8 @@ class FleetConfig:
             p.append(f"physics_rate: must be 50..5000 Hz, got {self.physics_rate}")
         if not (1 <= self.frame_steps <= 100):
             p.append(f"frame_steps: must be 1..100, got {self.frame_steps}")
+        if self.utc_start is not None and not (math.isfinite(self.utc_start) and 1e9 <= self.utc_start <= 4e9):
+            p.append(f"utc_start: must be a unix time in 1e9..4e9 s, got {self.utc_start}")
         if not (0.0 <= self.battery_start <= 100.0):
             p.append(f"battery_start: must be 0..100 %, got {self.battery_start}")
         if not (0.0 <= self.battery_drain <= 86400.0):

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from flycam_sitl.adapters.config.airframe import load_airframe
+from flycam_sitl.adapters.config.world import FailsafeClock
 from flycam_sitl.adapters.mavlink import addressing
 from flycam_sitl.adapters.mavlink.addressing import VehicleAddress
 from flycam_sitl.adapters.mavlink.geo import LocalFrame
@@ -93,7 +94,7 @@ class Fleet:
         self.t = 0.0
         self.frame = 0
         self.wall_start = 0.0
-        self.unix_start = time.time()
+        self.unix_start = time.time() if config.utc_start is None else config.utc_start
         self.overruns = 0
         self.load = 0.0
         self._snap: Snapshot | None = None
@@ -155,14 +156,20 @@ class Fleet:
         kind = self.personalities[i]
         params = ParamTable(self._specs[kind], {kind.sysid_param: sysid, "FC_DRAG": self._drag},
                             bytewise=kind.bytewise_params)
-        v = Vehicle(i, sysid, self.arrays, self.streams, params, links, self._clock, config.home[2], kind)
+        lat0, lon0, alt0 = config.home
+        home_alt = alt0 + float(self.world.home_alt_bias[i])  # the vehicle's own idea of its origin's altitude
+        v = Vehicle(i, sysid, self.arrays, self.streams, params, links, self._clock, home_alt, kind)
+        v.boot_time = -float(self.world.clock_offset[i])  # its boot clock started this long before sim t = 0
+        v.clock_rate = float(self.world.clock_rate[i])
+        if config.world.failsafe_clock is FailsafeClock.WALL and math.isfinite(config.speed):
+            v.failsafe_wall_rate = config.speed
+        v.personality.configure(config.world)
         v.snapshot_fn = self.telemetry_snapshot
         if not kind.envelope_at_start:
             self.arrays.set_envelope(i, False)
         v.on_reboot.append(self.crashes.reset)
         v.rebooting = self.rebooting
-        lat0, lon0, alt0 = config.home
-        v.local_frame = LocalFrame(lat0, lon0, alt0, float(self.spawn[i, 0]), float(self.spawn[i, 1]))
+        v.local_frame = LocalFrame(lat0, lon0, home_alt, float(self.spawn[i, 0]), float(self.spawn[i, 1]))
         params.on_change.append(self._param_changed)
         params.on_change.append(lambda name, value: self._world_param(i, name, value))
         self.vehicles.append(v)
@@ -227,7 +234,8 @@ class Fleet:
             x, v, R = noise.apply(st.x, st.v, st.R)  # noqa: N806
             x, gps = failed_estimate(a.gps_faults, x, noise.gps(), self.t)  # injected GPS failures (failures.py)
             self._snap = make_snapshot(self.t, self.unix_start, self.config.home, x, v, R, st.omega, accel, self.spawn,
-                                       self.load, gravity=a.params[:, P_GRAVITY], gps=gps)  # fmt: skip
+                                       self.load, gravity=a.params[:, P_GRAVITY], gps=gps,
+                                       alt_bias=self.world.home_alt_bias)  # fmt: skip
             self._snap_frame = self.frame
         return self._snap
 

@@ -166,7 +166,7 @@ class Workers:
     def go(self) -> None:
         """Start every worker's loop at the same CLOCK_MONOTONIC instant."""
         t0 = time.monotonic() + START_DELAY_S
-        unix0 = time.time() + START_DELAY_S
+        unix0 = time.time() + START_DELAY_S if self.cfg.utc_start is None else self.cfg.utc_start
         for w in self.workers:
             self._send(w, f"go {t0!r} {unix0!r}\n".encode())
 

@@ -46,6 +46,8 @@ def cli_args(config: FleetConfig, key_file: str | None = None) -> list[str]:
         args += ["--battery", repr(c.battery_start), "--battery-drain", repr(c.battery_drain)]
     if c.processes:
         args += ["--processes", str(c.processes)]
+    if c.utc_start is not None:
+        args += ["--utc-start", repr(c.utc_start)]
     if key_file:
         args += ["--signing-key", key_file]
     args += ["--telemetry-encoder", c.telemetry_encoder.value, "--inbound", c.inbound.value]

@@ -91,7 +91,11 @@ class Vehicle:
         self.failsafe = False
         self.crashed = False  # set by the fleet's crash detector; cleared by a reboot
         self.isolated = False  # frozen by the fleet's isolation guard (isolation.py); cleared by a reboot
-        self.boot_time = 0.0  # sim time of the (last) boot
+        self.boot_time = 0.0  # sim time of the (last) boot (the first one may precede sim t = 0: world clocks)
+        self.clock_rate = 1.0  # boot-clock s per sim s (a drifting crystal; docs/world.md "Clocks and origins")
+        #: None: the failsafe timers expire once sim AND wall time passed them; a number (the fleet's --speed): they
+        #: count wall time x that, as real firmware counts real time (--failsafe-clock wall)
+        self.failsafe_wall_rate: float | None = None
         self.offline_until = -math.inf  # sim time a reboot ends (silent until then)
         self.rebooting: set[int] = set()  # indices of rebooting vehicles (the fleet shares one set among all)
         self.crashes = 0
@@ -189,6 +193,15 @@ class Vehicle:
     def last_sp_sim(self) -> float:
         """Sim time of the last valid offboard setpoint (-inf: none yet)."""
         return self.offboard.last_sim
+
+    def timer_elapsed(self, last_sim: float, last_wall: float) -> float:
+        """Seconds a failsafe timer counts since (``last_sim``, ``last_wall``): the smaller of sim and wall time
+        (by default: neither a speed-up nor a starved fleet fires it), or wall time x --speed (failsafe_wall_rate,
+        --failsafe-clock wall: as real firmware, whose timers run on real time)."""
+        wall = time.monotonic() - last_wall
+        if self.failsafe_wall_rate is not None:
+            return wall * self.failsafe_wall_rate
+        return min(self.clock() - last_sim, wall)
 
     def setpoint_fresh(self) -> bool:
         return self.offboard.fresh()

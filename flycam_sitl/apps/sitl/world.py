@@ -23,7 +23,7 @@ from flycam_sitl.core.wind import WindField
 
 F64 = np.ndarray
 # RNG stream numbers under the fleet seed (the fleet's own spawn jitter draws from default_rng(seed))
-_WIND, _NOISE, _LINK = 101, 102, 103
+_WIND, _NOISE, _LINK, _CLOCK, _DRIFT, _HOME_ALT = 101, 102, 103, 104, 105, 106
 _LINK_FIELDS = {"SIM_LINK_LOSS": "loss_pct", "SIM_LINK_LAT": "latency_ms", "SIM_LINK_JIT": "jitter_ms",
                 "SIM_LINK_DUP": "duplicate_pct", "SIM_LINK_REORD": "reorder_pct"}  # fmt: skip
 
@@ -68,6 +68,16 @@ def _stream(seed: int, stream: int, first: int, n: int, total: int, axis: int) -
     return cast(np.random.Generator, _Share(rng, first, n, total, axis))  # only standard_normal is drawn
 
 
+def _uniform(seed: int, stream: int, first: int, n: int, total: int, lo: float, hi: float) -> F64:
+    """Vehicles first .. first + n - 1's share of one U(lo, hi) draw per vehicle of the whole fleet (zeros when
+    lo = hi = 0, without drawing)."""
+    if lo == hi == 0.0:
+        return np.zeros(n)
+    full = np.random.default_rng([seed, stream]).uniform(lo, hi, total)
+    out: F64 = full[first : first + n]
+    return out
+
+
 class World:
     """Wind field, estimate noise and link fault settings of n vehicles (vehicles first .. first + n - 1 of a
     fleet of total, default the n alone)."""
@@ -85,6 +95,11 @@ class World:
                               _stream(self.seed, _WIND, first, n, total, 0))  # fmt: skip
         self.noise = EstimateNoise([spec.noise] * n, _stream(self.seed, _NOISE, first, n, total, 1))
         self.links = [spec.link] * n
+        # the vehicles' own clocks and origins (docs/world.md "Clocks and origins"): seeded, fixed for the run
+        off, ppm, bias = spec.clock_offset_s, spec.clock_drift_ppm, spec.home_alt_bias_m
+        self.clock_offset = _uniform(self.seed, _CLOCK, first, n, total, 0.0, off)  # s the boot precedes sim t = 0
+        self.clock_rate = 1.0 + 1e-6 * _uniform(self.seed, _DRIFT, first, n, total, -ppm, ppm)  # boot s per sim s
+        self.home_alt_bias = _uniform(self.seed, _HOME_ALT, first, n, total, -bias, bias)  # m added to home alt
 
     def link_faults(self, vehicle: int, link_index: int) -> LinkFaults | None:
         """The fault model of one link of one vehicle (None for a perfect link)."""

@@ -91,4 +91,4 @@ class OffboardCapability(Capability):
         """A valid setpoint arrived within the personality's timeout (PX4: COM_OF_LOSS_T), in sim time or in wall
         time (so speed-ups do not starve)."""
         timeout = self.v.personality.setpoint_timeout()
-        return (self.v.clock() - self.last_sim <= timeout) or (time.monotonic() - self.last_wall <= timeout)
+        return self.v.timer_elapsed(self.last_sim, self.last_wall) <= timeout

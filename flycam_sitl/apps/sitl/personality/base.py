@@ -26,6 +26,7 @@ from flycam_sitl.apps.sitl.envelope import EnvelopeBinding
 from flycam_sitl.core.airframe import Airframe
 
 if TYPE_CHECKING:
+    from flycam_sitl.adapters.config.world import WorldSpec
     from flycam_sitl.apps.sitl.vehicle import Vehicle
 
 
@@ -56,6 +57,11 @@ class Personality(ABC):
 
     def __init__(self, vehicle: Vehicle) -> None:
         self.v = vehicle
+
+    def configure(self, world: WorldSpec) -> None:
+        """The fleet's world settings this autopilot's own behaviour follows (PX4: its navigator's parameter lag);
+        nothing by default."""
+        return None
 
     # ------------------------------------------------------------ identity
     @staticmethod

@@ -9,7 +9,6 @@ has none, so they become Return, as on a real PX4 without RC.
 from __future__ import annotations
 
 import enum
-import time
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -82,11 +81,12 @@ class PX4Failsafe(PX4Flight):
         return normal
 
     def offboard_lost(self) -> bool:
-        """No valid setpoint for COM_OF_LOSS_T plus PX4's reaction time, in sim and in wall time."""
+        """No valid setpoint for COM_OF_LOSS_T plus PX4's reaction time, in sim and in wall time (or in wall time
+        alone: --failsafe-clock wall, Vehicle.timer_elapsed)."""
         v = self.v
         limit = v.params["COM_OF_LOSS_T"] + FAILSAFE_LATENCY_S
         off = v.offboard
-        return v.clock() - off.last_sim > limit and time.monotonic() - off.last_wall > limit
+        return v.timer_elapsed(off.last_sim, off.last_wall) > limit
 
     def offboard_failsafe(self) -> None:
         """COM_OBL_RC_ACT: switch to Return / Land / Hold, or terminate / disarm (the vehicle falls)."""

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import enum
 import math
+from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -14,6 +15,11 @@ from flycam_sitl.adapters.mavlink import commands as cmds
 from flycam_sitl.adapters.mavlink.commands import Command
 from flycam_sitl.adapters.mavlink.modes import FlightMode
 from flycam_sitl.apps.sitl.personality.base import Personality
+from flycam_sitl.apps.sitl.personality.px4.navigator_params import NavigatorParams
+
+if TYPE_CHECKING:
+    from flycam_sitl.adapters.config.world import WorldSpec
+    from flycam_sitl.apps.sitl.vehicle import Vehicle
 
 IDLE_THRUST_FRACTION = 0.1  # of hover thrust, armed on the ground
 MAX_ALTITUDE = 1000.0  # m above home for takeoff and goto targets
@@ -33,6 +39,17 @@ class RtlPhase(enum.Enum):
 class PX4Flight(Personality):
     rtl_phase = RtlPhase.START
 
+    def __init__(self, vehicle: Vehicle) -> None:
+        super().__init__(vehicle)
+        params = vehicle.params
+        self.navigator = NavigatorParams(params["MIS_TAKEOFF_ALT"])  # its parameter lag (navigator_params.py)
+        params.on_change.append(
+            lambda _name, _value: self.navigator.changed(params["MIS_TAKEOFF_ALT"], vehicle.clock())
+        )
+
+    def configure(self, world: WorldSpec) -> None:
+        self.navigator.interval_s = world.px4_param_interval_s
+
     # ----------------------------------------------------------- helpers
     def _idle_on_ground(self) -> None:
         a, b = self.v.arrays, self.v.index
@@ -51,8 +68,9 @@ class PX4Flight(Personality):
         """param7 = altitude AMSL (NaN: MIS_TAKEOFF_ALT above home), param4 = yaw deg (NaN: keep)."""
         v = self.v
         alt_amsl = c.param(7)
-        if math.isnan(alt_amsl):
-            rel = v.params["MIS_TAKEOFF_ALT"]
+        default = math.isnan(alt_amsl)
+        if default:
+            rel = self.navigator.refresh(v.clock())  # the navigator's copy of MIS_TAKEOFF_ALT
         elif math.isfinite(alt_amsl):
             rel = alt_amsl - v.home_alt
         else:
@@ -64,6 +82,8 @@ class PX4Flight(Personality):
             return cmds.DENIED
         if not v.armed:
             return cmds.TEMPORARILY_REJECTED
+        if default:
+            v.say(mavlink.MAV_SEVERITY_INFO, f"Using default takeoff altitude: {rel:.1f} m")
         return self.takeoff(rel, math.radians(yaw) if math.isfinite(yaw) else None)
 
     def takeoff(self, rel_alt: float, yaw: float | None = None) -> int:

@@ -82,9 +82,6 @@ class RcState:
         self.last_wall = time.monotonic()
         self.lost = False
 
-    def fresh(self, now: float, timeout: float) -> bool:
-        return now - self.last_sim <= timeout or time.monotonic() - self.last_wall <= timeout
-
     def reset_locks(self) -> None:
         self.velocity = (0.0, 0.0)
         self.lock_xy = None
@@ -120,7 +117,8 @@ class PX4Manual(PX4Failsafe):
 
     def rc_available(self) -> bool:
         """MANUAL_CONTROL arrived within COM_RC_LOSS_T (sim or wall time)."""
-        return self.rc.fresh(self.v.clock(), self.v.params["COM_RC_LOSS_T"])
+        rc = self.rc
+        return self.v.timer_elapsed(rc.last_sim, rc.last_wall) <= self.v.params["COM_RC_LOSS_T"]
 
     # --------------------------------------------------------------- rules
     def manual_mode_refused(self, mode: enum.Enum) -> int | None:
