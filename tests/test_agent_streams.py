@@ -13,7 +13,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from flycam_sitl.adapters.mavlink.client.link import VehicleLink
 from flycam_sitl.adapters.mavlink.telemetry import STREAM_INDEX, StreamTable
 from flycam_sitl.adapters.ports import free_udp_block
-from flycam_sitl.apps.agent.connect import TICK_STREAMS, request_streams, stream_rates
+from flycam_sitl.apps.agent.connect import TICK_STREAMS, request_streams, stream_rates, wait_team_clock
 from flycam_sitl.apps.sitl import FleetConfig, FleetProcess
 
 SPEED = 4.0
@@ -40,10 +40,11 @@ def test_stream_rates_are_what_the_agent_reads() -> None:
     rates = dict(stream_rates(25.0))
     assert {m: rates[m] for m in TICK_STREAMS} == dict.fromkeys(TICK_STREAMS, 25.0)
     assert rates[mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE] == 5.0
+    assert rates[mavlink.MAVLINK_MSG_ID_SYSTEM_TIME] == 1.0  # the team clock's samples (UTC and boot time)
     off = {m for m, hz in rates.items() if hz == 0.0}
     assert off == {mavlink.MAVLINK_MSG_ID_ATTITUDE, mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
                    mavlink.MAVLINK_MSG_ID_SYS_STATUS, mavlink.MAVLINK_MSG_ID_GPS_RAW_INT,
-                   mavlink.MAVLINK_MSG_ID_SYSTEM_TIME, mavlink.MAVLINK_MSG_ID_BATTERY_STATUS}  # fmt: skip
+                   mavlink.MAVLINK_MSG_ID_BATTERY_STATUS}  # fmt: skip
     assert mavlink.MAVLINK_MSG_ID_HEARTBEAT not in rates and mavlink.MAVLINK_MSG_ID_HOME_POSITION not in rates
 
 
@@ -56,6 +57,7 @@ def test_a_vehicle_sends_the_agent_one_datagram_per_tick(autopilot: str) -> None
         link.wait_vehicle(30.0, need_position=False)
         request_streams(link, 0, 25.0)
         link.wait_vehicle(30.0)
+        assert wait_team_clock(link, 0, 30.0)  # stamps on UTC from here on (no jump inside the measurement)
         kinds: Counter[str] = Counter()
         datagrams = 0
         recv = link.conn.recv
@@ -90,5 +92,7 @@ def test_a_vehicle_sends_the_agent_one_datagram_per_tick(autopilot: str) -> None
     assert kinds["EXTENDED_SYS_STATE"] / sim == pytest.approx(5.0, rel=0.3), kinds
     assert not {"ATTITUDE", "GLOBAL_POSITION_INT", "SYS_STATUS", "GPS_RAW_INT", "BATTERY_STATUS"} & set(kinds)
     assert refined >= 0.9 * kinds["LOCAL_POSITION_NED"]
-    # the three at 25 Hz share a datagram: about one per tick (+ landed state, heartbeat, home where not aligned)
-    assert datagrams / sim < 25.0 + 5.0 + 1.0 + 1.0, (datagrams, sim, kinds)
+    assert kinds["SYSTEM_TIME"] / sim == pytest.approx(1.0, abs=0.5), kinds
+    # the three at 25 Hz share a datagram: about one per tick (+ landed state, heartbeat, home, system time where
+    # not aligned)
+    assert datagrams / sim < 25.0 + 5.0 + 1.0 + 1.0 + 1.0, (datagrams, sim, kinds)

@@ -18,12 +18,14 @@ part fails").
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import signal
 import sys
 from pathlib import Path
 
+from flycam_sitl.adapters.config.world import Realism, WorldSpec
 from flycam_sitl.apps import cli_types as ct
 
 _SECONDS = ct.number(0.0, 3600.0, lo_open=True, unit="s")
@@ -63,7 +65,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--signing-key", default=None, metavar="FILE",
                    help="MAVLink 2 signing key file: every vehicle link, agent and the target's clock link sign, "
                         "unsigned frames are refused and counted (docs/mavlink.md, Signing)")
+    p.add_argument("--realism", type=_realism, default=Realism.NONE, metavar="none|px4|ardupilot",
+                   help="the SITL's realism preset (docs/world.md): what real PX4 SIH / ArduCopter SITL showed; the "
+                        "mission's [world] keys win; implies --origin home")
+    p.add_argument("--origin", choices=["spawn", "home"], default=None,
+                   help="the agents' local origins: given exactly (spawn, the default) or found from each vehicle's "
+                        "HOME_POSITION as on a real drone (home; the default with --realism)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+
+
+def _realism(text: str) -> Realism:
+    try:
+        return Realism.parse(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def run(args: argparse.Namespace) -> int:
@@ -74,6 +89,10 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         mission = load_mission(args.mission)
+        if args.realism is not Realism.NONE:  # the mission's own [world] values win over the preset
+            given = {f.name for f in dataclasses.fields(WorldSpec)
+                     if getattr(mission.world, f.name) != getattr(WorldSpec(), f.name)}  # fmt: skip
+            mission = dataclasses.replace(mission, world=mission.world.with_realism(args.realism, given))
         check_ground_spots(mission)  # two drones standing too close on the ground: a mission error, before any start
     except (ConfigError, OSError) as exc:
         sys.stderr.write(f"flycam-sitl fly: error: {exc}\n")
@@ -94,6 +113,7 @@ def run(args: argparse.Namespace) -> int:
                     accel_lead=args.accel_lead, agent_hosts=args.agent_hosts, sitl_processes=args.sitl_processes,
                     restart_agents=args.restart_agents, view_port=args.view,
                     autopilot=AUTOPILOTS[args.autopilot],
+                    origin_from_home=(args.origin or ("spawn" if args.realism is Realism.NONE else "home")) == "home",
                     signing=None if key is None else (Path(args.signing_key), key))  # fmt: skip
     stopping: list[int] = []
 

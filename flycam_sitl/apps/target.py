@@ -1,8 +1,12 @@
 """``flycam-sitl target``: publish the mission's target (pose, velocity, acceleration, size) on Zenoh at >= 25 Hz.
 
-Clock: ``--clock wall`` (default) counts wall seconds x ``--speed``; ``--clock mavlink:URL`` follows a vehicle's
-clock (time stamps of its telemetry, e.g. a SITL's GCS port ``udpin:127.0.0.1:14550``), so a SITL at --speed K
-and the target agree on time. The target rests at its start pose until ``--wait-agents`` agents report READY (or
+Clock: ``--clock wall`` (default) counts wall seconds x ``--speed``; ``--clock utc`` is this host's UTC (a host
+whose clock is disciplined by NTP or GPS, like the vehicles' GPS time); ``--clock mavlink:URL`` follows the team
+clock through a vehicle's link: the UTC its SYSTEM_TIME reports (the clock every vehicle of the team shares; the
+agents stamp on it too), extrapolated between samples with the time stamps of its telemetry (e.g. a SITL's GCS port
+``udpin:127.0.0.1:14550``), so a SITL at --speed K and the target agree on time; a vehicle that reports no UTC
+leaves the target on that vehicle's boot clock (logged).
+The target rests at its start pose until ``--wait-agents`` agents report READY (or
 ``--start-timeout`` s of that clock passed), then runs its trajectory from t0 = that instant.
 """
 
@@ -37,16 +41,17 @@ LOG_PERIOD_S = 5.0  # wall s between progress lines
 
 
 def _clock(text: str) -> str:
-    if text == "wall" or (text.startswith("mavlink:") and len(text) > len("mavlink:")):
+    if text in ("wall", "utc") or (text.startswith("mavlink:") and len(text) > len("mavlink:")):
         return text
-    raise argparse.ArgumentTypeError(f"expected 'wall' or 'mavlink:URL', got {text!r}")
+    raise argparse.ArgumentTypeError(f"expected 'wall', 'utc' or 'mavlink:URL', got {text!r}")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mission", required=True, metavar="FILE", help="mission file (mission/*.toml)")
     p.add_argument("--zenoh", metavar="CONFIG", default=None, help="zenoh config file (default: loopback peer)")
     p.add_argument("--fleet", default=None, help="fleet name in the zenoh keys (default: the mission name)")
-    p.add_argument("--clock", type=_clock, default="wall", help="'wall' or 'mavlink:URL' (follow a vehicle's clock)")
+    p.add_argument("--clock", type=_clock, default="wall",
+                   help="'wall', 'utc' (this host's) or 'mavlink:URL' (the team clock: a vehicle's UTC)")
     p.add_argument("--speed", type=ct.number(0.0), default=1.0, help="wall clock speed-up (with --clock wall)")
     p.add_argument("--rate", type=_RATE, default=50.0, help="publication rate in Hz of the clock (25..1000)")
     p.add_argument("--wait-agents", type=int, default=None, metavar="N",
@@ -65,6 +70,9 @@ class _Clock:
         self.link = None
         self.speed = speed
         self.w0 = time.monotonic()
+        self.utc = spec == "utc"
+        if self.utc:
+            self.speed = 1.0
         if spec.startswith("mavlink:"):
             from flycam_sitl.adapters.mavlink.client.link import VehicleLink
 
@@ -84,9 +92,21 @@ class _Clock:
                 self.link.poll(0.05)
             if not self.link.clock.valid:
                 raise TimeoutError(f"no time stamps from {self.link.url}")
+            wait_s = self.link.tm.flavour.home_wait_s  # SYSTEM_TIME: PX4 streams it at 1 Hz, ArduPilot when asked
+            deadline = time.monotonic() + min(wait_s, timeout)
+            while not self.link.clock.team.valid and time.monotonic() < deadline:
+                self.link.poll(0.05)
+            if self.link.clock.team.valid:
+                log.info("target clock: the team clock (UTC from %s's SYSTEM_TIME)", self.link.url)
+            else:
+                log.warning("target clock: no SYSTEM_TIME with a UTC from %s within %g s: following that "
+                            "vehicle's boot clock (agents on other vehicles' clocks will disagree)", self.link.url,
+                            wait_s)  # fmt: skip
 
     def now(self) -> float:
         if self.link is None:
+            if self.utc:
+                return time.time()
             return (time.monotonic() - self.w0) * self.speed
         self.link.poll(0.0)
         return self.link.clock.now(time.monotonic())

@@ -48,6 +48,9 @@ class AgentSettings:
     setpoint_kind: SetpointKind = SetpointKind.VA
     accel_lead_s: float = 0.0  # s, acceleration lead standing in for the jerk feed-forward
     signing_key: Path | None = None  # MAVLink 2 signing key file (adapters/mavlink/signing.py); None: no signing
+    #: vehicle s without a setpoint after which the setpoint repeater resends the last one (apps/agent/repeater.py);
+    #: 0: no repeater
+    setpoint_repeat_s: float = 0.25
 
 
 @dataclass(frozen=True)
@@ -100,6 +103,7 @@ AGENT_KEYS: tuple[AgentKey, ...] = (
     AgentKey("setpoint", "setpoint_kind", lambda t, k: SetpointKind(t.string(k, choices=list(SetpointKind)))),
     AgentKey("accel_lead_s", "accel_lead_s", lambda t, k: t.number(k, ge=0.0, le=2.0)),
     AgentKey("signing_key", "signing_key", _path),
+    AgentKey("setpoint_repeat_s", "setpoint_repeat_s", lambda t, k: t.number(k, ge=0.0, le=0.5)),
 )
 
 

@@ -46,6 +46,8 @@ PHASE_SHIFT = 8  # agent: bits 8-11 of flags carry its AgentPhase (0 = not told;
 PHASE_MASK = 0xF << PHASE_SHIFT
 TARGET_STARTED = 1  # target: moving along its trajectory since t0 (else at rest at its start pose)
 MAX_ABS = 1.0e6  # metres, m/s, ...: anything larger is not a plausible state
+#: s: times are the team clock's (UTC from the vehicles' SYSTEM_TIME, ~1.8e9 s) or a boot clock's: up to 2096
+MAX_TIME_S = 4.0e9
 
 F64 = npt.NDArray[np.float64]
 
@@ -123,6 +125,12 @@ def _check_finite(values: tuple[float, ...] | list[float], what: str) -> None:
             raise PayloadError(f"{what}: non-finite or out-of-range value {value!r}")
 
 
+def _check_times(values: list[float], what: str) -> None:
+    for value in values:
+        if not math.isfinite(value) or abs(value) > MAX_TIME_S:
+            raise PayloadError(f"{what}: non-finite or out-of-range time {value!r}")
+
+
 def _check_quat(q: tuple[float, ...], what: str) -> None:
     n = math.sqrt(sum(c * c for c in q))
     if not 0.9 < n < 1.1:
@@ -133,7 +141,8 @@ def encode_agent(s: AgentState) -> bytes:
     if not 0 <= s.agent_id <= 0xFFFF:
         raise ValueError(f"agent_id {s.agent_id} out of range 0..65535")
     vals = [float(s.t), *map(float, _vec(s.x, 3)), *map(float, _vec(s.v, 3)), *map(float, _vec(s.q, 4))]
-    _check_finite(vals, "AgentState")
+    _check_times(vals[:1], "AgentState")
+    _check_finite(vals[1:], "AgentState")
     return _AGENT.pack(
         MAGIC, VERSION, KIND_AGENT, s.seq & 0xFFFFFFFF, vals[0], s.agent_id, s.flags & 0xFFFF, *vals[1:]
     )
@@ -143,7 +152,8 @@ def encode_target(s: TargetState) -> bytes:
     parts = [_vec(s.x, 3), _vec(s.v, 3), _vec(s.a, 3), _vec(s.q, 4), _vec(s.omega, 3), _vec(s.alpha, 3),
              _vec(s.size, 3)]
     vals = [float(s.t0), *(float(v) for p in parts for v in p)]
-    _check_finite([float(s.t), *vals], "TargetState")
+    _check_times([float(s.t), vals[0]], "TargetState")
+    _check_finite(vals[1:], "TargetState")
     return _TARGET.pack(MAGIC, VERSION, KIND_TARGET, s.seq & 0xFFFFFFFF, float(s.t), s.flags & 0xFFFFFFFF, *vals)
 
 
@@ -165,7 +175,8 @@ def decode_agent(buf: bytes) -> AgentState:
     buf = bytes(buf)
     _header(buf, KIND_AGENT, AGENT_SIZE)
     _m, _v, _k, seq, t, agent_id, flags, *vals = _AGENT.unpack(buf)
-    _check_finite([t, *vals], "AgentState")
+    _check_times([t], "AgentState")
+    _check_finite(vals, "AgentState")
     if t < 0.0:
         raise PayloadError(f"AgentState: negative time {t}")
     q = tuple(vals[6:10])
@@ -179,7 +190,8 @@ def decode_target(buf: bytes) -> TargetState:
     buf = bytes(buf)
     _header(buf, KIND_TARGET, TARGET_SIZE)
     _m, _v, _k, seq, t, flags, t0, *vals = _TARGET.unpack(buf)
-    _check_finite([t, t0, *vals], "TargetState")
+    _check_times([t, t0], "TargetState")
+    _check_finite(vals, "TargetState")
     if t < 0.0 or t0 < 0.0 or t0 > t + 1e-9:
         raise PayloadError(f"TargetState: times must satisfy 0 <= t0 <= t, got t0={t0} t={t}")
     q = tuple(vals[9:13])

@@ -31,8 +31,16 @@ from flycam_sitl.adapters.zenoh_bus import codec
 from flycam_sitl.adapters.zenoh_bus.cells import CellPublisher
 from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, TargetWatch
 from flycam_sitl.apps.agent import phases as ph
-from flycam_sitl.apps.agent.connect import origin_from_home, request_streams, resolve_origin, set_autopilot_params
+from flycam_sitl.apps.agent.connect import (
+    clock_report,
+    origin_from_home,
+    request_streams,
+    resolve_origin,
+    set_autopilot_params,
+    wait_team_clock,
+)
 from flycam_sitl.apps.agent.phases import AIRBORNE_M, ExitCode, Outcome, Phase, TakeoffSignal, TakeoffWatch, TickState
+from flycam_sitl.apps.agent.repeater import SetpointRepeater
 from flycam_sitl.apps.agent.riding import BootEvent, BootWatch, link_ok
 from flycam_sitl.apps.agent.setpoints import Setpoints
 from flycam_sitl.apps.agent.shared_bus import SharedFeeds
@@ -71,6 +79,7 @@ class AgentConfig:
     takeoff_timeout_s: float = 60.0  # vehicle s for arm + take-off accepted, and again for the climb
     offboard_timeout_s: float = 30.0  # vehicle s for OFFBOARD to show in the heartbeat
     signing_key: Path | None = None  # MAVLink 2 signing key file: sign every frame, drop unsigned ones
+    setpoint_repeat_s: float = 0.25  # vehicle s without a setpoint before the repeater resends it (0: none; repeater.py)
 
 
 class Agent:
@@ -159,6 +168,7 @@ class Agent:
             # ask before waiting: ArduPilot streams nothing until asked (PX4 streams these anyway)
             request_streams(link, cfg.agent_id, 1.0 / self.law.dk)
             link.wait_vehicle(max(deadline - time.monotonic(), 0.0))
+            wait_team_clock(link, cfg.agent_id, link.tm.flavour.home_wait_s)  # before any wait on vehicle time
             set_autopilot_params(link, cfg.mission, cfg.agent_id)
             self.origin = resolve_origin(link, cfg.local_origin, cfg.geo_origin, cfg.agent_id)
             return self._loop(link)
@@ -168,6 +178,9 @@ class Agent:
         z = self.bus
         dk = self.law.dk
         pub = CellPublisher(z, cfg.fleet, cfg.agent_id, self.law.rho)  # states and liveliness by spatial cell
+        repeater = SetpointRepeater.shared() if cfg.setpoint_repeat_s > 0.0 else None
+        if repeater is not None:  # keeps the setpoint stream going while the law is late (repeater.py)
+            repeater.add(link, cfg.setpoint_repeat_s)
         try:
             if self.feeds is not None:  # hosted: the host's subscriptions feed our own table
                 self._ticking = True
@@ -182,6 +195,9 @@ class Agent:
                 return self._ticks(link, table, watch, pub, dk)
         finally:
             pub.close()
+            if repeater is not None:
+                repeater.remove(link)
+            log.info("agent %d: setpoint stream: %s", cfg.agent_id, link.stream.summary())
 
     def _ticks(self, link: VehicleLink, table: NeighbourTable, watch: TargetWatch, pub: CellPublisher,
                dk: float) -> int:  # fmt: skip
@@ -237,10 +253,10 @@ class Agent:
         if now_w - st.last_status > STATUS_PERIOD_S:
             st.last_status = now_w
             sp = self.setpoints
-            log.info("agent %d: t=%.2f phase=%s %s neighbours=%s rejected=%d lead=%.0f ms (mean %.0f)",
+            log.info("agent %d: t=%.2f phase=%s %s neighbours=%s rejected=%d lead=%.0f ms (mean %.0f) %s",
                      self.cfg.agent_id, t, self.phase.name, ph.vehicle_values(link.tm), run.table.present_ids(t),
                      run.table.rejected + run.watch.rejected, 1e3 * sp.lead_s,
-                     1e3 * sp.lead_sum_s / max(sp.lead_count, 1))  # fmt: skip
+                     1e3 * sp.lead_sum_s / max(sp.lead_count, 1), clock_report(link))  # fmt: skip
 
     def _after_reboot(self, link: VehicleLink, st: TickState) -> TickState:
         """The vehicle rebooted (or its SITL restarted): it is on the ground at its spawn point, disarmed, with its
@@ -297,6 +313,7 @@ class Agent:
             st.takeoff = TakeoffWatch(self.takeoff_alt)
             st.wait = ph.climb_wait(self.takeoff_alt, cfg.takeoff_timeout_s).start(t)
             return None
+        ph.check_announced(cfg.agent_id, tm, self.takeoff_alt, st.takeoff)
         signal_ = st.takeoff.update(tm.mode, tm.landed_state, -tm.x[2])
         if signal_ is not TakeoffSignal.NONE:
             log.info("agent %d: take-off complete (%s): %s", cfg.agent_id, signal_.value, ph.vehicle_values(link.tm))

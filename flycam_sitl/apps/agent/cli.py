@@ -27,7 +27,8 @@ HELP = "run one formation agent: fly a PX4 or ArduCopter vehicle (MAVLink) in fo
 DESCRIBING = {"--id": "id", "--mavlink": "mavlink", "--mission": "mission", "--zenoh": "zenoh", "--fleet": "fleet",
               "--sysid": "sysid", "--local-origin": "local_origin", "--geo-origin": "geo_origin",
               "--takeoff-alt": "takeoff_alt", "--duration": "duration", "--setpoint": "setpoint",
-              "--accel-lead": "accel_lead", "--signing-key": "signing_key"}  # fmt: skip
+              "--accel-lead": "accel_lead", "--signing-key": "signing_key",
+              "--setpoint-repeat": "setpoint_repeat"}  # fmt: skip
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -67,6 +68,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--signing-key", default=None, metavar="FILE",
                    help="MAVLink 2 signing key file (as the vehicle's --signing-key): sign every frame, drop "
                         "unsigned ones")
+    p.add_argument("--setpoint-repeat", type=ct.number(0.0, 0.5, unit="s"), default=None, metavar="S",
+                   help="resend the last setpoint when the law sent none for S s of vehicle time (a thread of its own; "
+                        "docs/agent.md \"A host that never stalls its vehicles\"); 0: off (default 0.25)")
     p.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     from flycam_sitl.apps.bus_setup import add_security_arguments
 

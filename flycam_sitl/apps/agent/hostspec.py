@@ -229,7 +229,7 @@ def host_from_args(args: argparse.Namespace) -> AgentHost:
     ids = as_ids(args.id)
     common: dict[str, Any] = {"geo_origin": args.geo_origin, "duration_s": args.duration,
                               "setpoint_kind": None if args.setpoint is None else SetpointKind(args.setpoint),
-                              "accel_lead_s": args.accel_lead,
+                              "accel_lead_s": args.accel_lead, "setpoint_repeat_s": args.setpoint_repeat,
                               "signing_key": None if args.signing_key is None else Path(args.signing_key)}  # fmt: skip
     common = {k: v for k, v in common.items() if v is not None}
     per_id = zip(ids, mavlink_urls(args.mavlink, ids), sysids(args.sysid, ids), as_origins(args.local_origin, len(ids)),

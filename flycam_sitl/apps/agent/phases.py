@@ -8,12 +8,14 @@ with a named :class:`ExitCode`). The table is in docs/agent.md ("Waits and timeo
 from __future__ import annotations
 
 import enum
+import logging
 from dataclasses import dataclass
 
 from flycam_sitl.adapters.mavlink.client.flavour import LandedState, ModeKind
 from flycam_sitl.adapters.mavlink.client.link import Telemetry
 from flycam_sitl.adapters.zenoh_bus.codec import AgentPhase
 
+log = logging.getLogger("flycam_sitl.agent")
 Phase = AgentPhase  # the agent's phases are the ones it publishes (bits 8-11 of its state flags)
 
 TAKEOFF_MIN_TOLERANCE_M = 1.5  # altitude fallback: within max(1.5 m, 30 %) of the take-off altitude
@@ -94,6 +96,7 @@ class TakeoffWatch:
 
     altitude_m: float
     seen_takeoff: bool = False
+    announced: float | None = None  # the take-off altitude the autopilot announced (checked once)
 
     def update(self, mode: ModeKind, landed: LandedState, altitude: float) -> TakeoffSignal:
         if mode is ModeKind.TAKEOFF or landed is LandedState.TAKEOFF:
@@ -107,6 +110,26 @@ class TakeoffWatch:
         if altitude >= self.altitude_m - takeoff_tolerance(self.altitude_m):
             return TakeoffSignal.ALTITUDE
         return TakeoffSignal.NONE
+
+
+ANNOUNCED_TOLERANCE_M = 0.15  # an announced take-off altitude this far from ours is logged (texts say 0.1 m)
+
+
+def check_announced(agent_id: int, tm: Telemetry, altitude_m: float, watch: TakeoffWatch) -> bool | None:
+    """Check, once, the take-off altitude the autopilot announced (``Telemetry.announced_takeoff_alt``: PX4's
+    "Using default takeoff altitude: 2.5 m" when it took MIS_TAKEOFF_ALT, the SITL's "Takeoff to 7.0 m") against
+    ours; a mismatch is logged (the hold after the take-off, at our altitude, climbs the rest). True: it agrees,
+    False: it does not, None: nothing announced (yet)."""
+    said = tm.announced_takeoff_alt
+    if said is None or watch.announced is not None:
+        return None
+    watch.announced = said
+    if abs(said - altitude_m) <= ANNOUNCED_TOLERANCE_M:
+        log.info("agent %d: the autopilot announced a take-off to %.1f m, as asked", agent_id, said)
+        return True
+    log.warning("agent %d: the autopilot announced a take-off to %.1f m, not the %.2f m asked (a stale take-off "
+                "parameter?); the hold after the take-off climbs the rest", agent_id, said, altitude_m)  # fmt: skip
+    return False
 
 
 @dataclass

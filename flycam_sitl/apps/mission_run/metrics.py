@@ -8,7 +8,9 @@ are core.metrics, the same functions the campaign engine uses):
 - min_separation_m: smallest centre distance between any two drones over the mission;
 - collisions: pairs ever closer than the mission's collision_distance_m (centre to centre);
 - vertices in view: core.camera.vertices_in_view with the cameras mounted by core.camera.camera_axes_body;
-- crashes: per drone, hard touchdowns the SITL counted in its ground truth (apps/sitl/crash.py), whole flight.
+- crashes: per drone, hard touchdowns the SITL counted in its ground truth (apps/sitl/crash.py), whole flight;
+- goal_error_last5_m / goal_error_last5_max_m: per camera, the mean / largest goal error over the last LAST_S of the
+  mission (the hold of the formation, where estimate noise sets the floor).
 """
 
 from __future__ import annotations
@@ -19,10 +21,21 @@ from typing import Any
 import numpy as np
 
 from flycam_sitl.adapters.config.mission import Mission
+from flycam_sitl.adapters.config.world import WorldSpec
 from flycam_sitl.core.camera import camera_axes_body, vertices_in_view
 from flycam_sitl.core.formation import goal_kinematics
 from flycam_sitl.core.metrics import goal_error, min_separation, pair_distances, settle_times
 from flycam_sitl.core.target import target_state, target_vertices
+
+LAST_S = 5.0  # s at the end of the mission of goal_error_last5_m
+
+
+def world_summary(w: WorldSpec) -> dict[str, Any]:
+    """The world settings a run's numbers depend on (metrics.json ``world``)."""
+    return {"noise": w.noise.name.lower(), "clock_offset_s": w.clock_offset_s, "clock_drift_ppm": w.clock_drift_ppm,
+            "home_alt_bias_m": w.home_alt_bias_m, "failsafe_clock": w.failsafe_clock.value,
+            "px4_param_interval_s": w.px4_param_interval_s, "windy": w.windy,
+            "link_loss_pct": w.link.loss_pct}  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -64,6 +77,7 @@ def summarize(mission: Mission, s: Series, x: np.ndarray, extra: dict[str, Any] 
                 if len(close):
                     k = int(close[np.argmin(d[close, i, j])])
                     collisions.append({"pair": [i, j], "t_s": float(s.t[k]), "distance_m": float(d[k, i, j])})
+    last = s.t >= (s.t[-1] - LAST_S if len(s.t) else 0.0)
     out: dict[str, Any] = {
         "mission": mission.name,
         "cameras": n,
@@ -75,6 +89,8 @@ def summarize(mission: Mission, s: Series, x: np.ndarray, extra: dict[str, Any] 
         "converge_m": mission.converge_m,
         "time_to_converge_s": conv,
         "final_goal_error_m": [float(v) for v in s.goal_error[-1]] if len(s.t) else [],
+        "goal_error_last5_m": [float(v) for v in s.goal_error[last].mean(axis=0)] if len(s.t) else [],
+        "goal_error_last5_max_m": [float(v) for v in s.goal_error[last].max(axis=0)] if len(s.t) else [],
         "min_separation_m": float(np.min(s.separation)) if len(s.t) else None,
         "safety_distance_m": mission.collision_distance_m,
         "collisions": collisions,

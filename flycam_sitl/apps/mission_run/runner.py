@@ -61,8 +61,13 @@ class Runner:
                  startup_timeout: float = 120.0, progress: bool = True, setpoint: str = "va",
                  accel_lead: float = 0.2, agent_hosts: int = 0, restart_agents: bool = False,
                  view_port: int | None = None, autopilot: tuple[str, ...] = ("px4",),
-                 signing: tuple[Path, bytes] | None = None, sitl_processes: int = 0) -> None:  # fmt: skip
+                 signing: tuple[Path, bytes] | None = None, sitl_processes: int = 0,
+                 origin_from_home: bool = False) -> None:  # fmt: skip
         self.mission = mission
+        #: the agents find their local origins from HOME_POSITION (as on real drones) instead of being given them
+        self.origin_from_home = origin_from_home
+        #: UTC of sim t = 0 (the fleet's SYSTEM_TIME): the team clock's time of sim time t is t + utc_start
+        self.utc_start = float(int(time.time()))
         self.sitl_processes = sitl_processes  # the fleet's worker processes (0: sitl's default; apps/sitl/multi.py)
         self.out = out
         self.duration = duration
@@ -138,7 +143,7 @@ class Runner:
             seed=m.seed,
             physics_rate=m.physics_rate_hz, spawn=tuple((float(q[0]), float(q[1])) for q in start), world=m.world,
             autopilot=self.autopilot, signing_key=None if self.signing is None else self.signing[1],
-            processes=self.sitl_processes,
+            processes=self.sitl_processes, utc_start=self.utc_start,
         )
         self.flavours = [cfg.autopilot_of(i) for i in range(n)]
         self._say(f"fly {m.name}: {n} drones, speed x{self.speed:g}, {self.duration:g} s of mission -> {out}")
@@ -223,7 +228,9 @@ class Runner:
         for g in groups:
             agents = tuple(AgentSettings(
                 agent_id=i, mavlink_url=f"udpin:127.0.0.1:{cfg.address(i).api_port}", sysid=cfg.address(i).sysid,
-                local_origin=(float(spawn[i][0]), float(spawn[i][1]), float(spawn[i][2])),
+                local_origin=None if self.origin_from_home else (float(spawn[i][0]), float(spawn[i][1]),
+                                                                 float(spawn[i][2])),
+                geo_origin=cfg.home,
                 takeoff_altitude=float(-start[i, 2]), duration_s=self.duration + 5.0,
                 setpoint_kind=SetpointKind(self.setpoint), accel_lead_s=self.accel_lead,
                 signing_key=None if self.signing is None else self.signing[0].resolve(),
@@ -257,7 +264,7 @@ class Runner:
             if rec.t0 is None:
                 tgt = watch.latest()
                 if tgt is not None and tgt.started:
-                    rec.t0, rec.started_wall = tgt.t0, now
+                    rec.t0, rec.started_wall = tgt.t0 - self.utc_start, now  # team clock (UTC) -> sim time
                     if not self.restart_agents:
                         hearing.close()
                         self._hearing_agents = False
@@ -304,7 +311,7 @@ class Runner:
         ready = {}
         for s in agents.present():
             if s.flags & codec.FLAG_READY:
-                ready[s.agent_id] = s.t
+                ready[s.agent_id] = s.t - self.utc_start  # team clock (UTC) -> sim time
         for loss in pending:
             restarted = loss.restarted_sim_t_s or 0.0
             if all(ready.get(i, -1.0) > restarted for i in loss.agent_ids):
@@ -359,6 +366,7 @@ class Runner:
             "speed": self.speed, "setpoint": self.setpoint, "accel_lead_s": self.accel_lead,
             "wall_s": round(time.monotonic() - rec.wall0, 2), "target_t0_sim_s": rec.t0, "exit_codes": self._codes,
             "process_cpu_s": self.cpu, "autopilot": self.flavours, "signed": self.signing is not None,
+            "world": mx.world_summary(m.world), "origin": "home" if self.origin_from_home else "spawn",
             "signature_rejected_frames": outputs.rejected_frames(self.out / "logs" / "sitl.log"),
         }  # fmt: skip
         n = m.formation.cameras

@@ -10,11 +10,18 @@ stamp's arrival (last old stamp + rate x the wall seconds since it) minus the ne
 ``continued(stamp)`` never go back across reboots (off by the wall-clock jitter of that one arrival x the rate:
 a few ms of vehicle time). ``to_boot`` turns a continued time back into the current boot's time (what a setpoint's
 time_boot_ms carries).
+
+The team clock: once ``sync`` got a SYSTEM_TIME sample with a UTC (:mod:`.timebase`), ``continued``, ``now`` and
+``to_boot`` are on UTC as the autopilot reports it (``team``: the fit of UTC against this boot), the one clock all
+vehicles of a team share (docs/agent.md "Time"); until then, and across a reboot until the new boot's first
+sample, on the continued boot clock.
 """
 
 from __future__ import annotations
 
 from collections import deque
+
+from flycam_sitl.adapters.mavlink.client.timebase import TimeBase
 
 BOOT_BACK_S = 1.0  # a stamp this much older than the newest one: the vehicle's boot time restarted
 
@@ -28,6 +35,7 @@ class VehicleClock:
         self._last_out = 0.0
         self.resets = 0
         self.offset = 0.0  # s added to the current boot's stamps to continue the clock across reboots
+        self.team = TimeBase()  # UTC against this boot (SYSTEM_TIME); valid: every time here is UTC
 
     @property
     def valid(self) -> bool:
@@ -45,7 +53,8 @@ class VehicleClock:
         pts = self._pts
         if pts and t_vehicle < pts[-1][0] - BOOT_BACK_S:  # the vehicle restarted: continue the clock
             t_old, w_old = pts[-1]
-            self.offset += t_old + self.rate * max(t_wall - w_old, 0.0) - t_vehicle
+            self.offset = self.continued(t_old) + self.rate * max(t_wall - w_old, 0.0) - t_vehicle
+            self.team.reset()  # the new boot's UTC fit starts with its first SYSTEM_TIME
             pts.clear()
             self.resets += 1
         if pts and t_vehicle <= pts[-1][0]:
@@ -59,12 +68,23 @@ class VehicleClock:
             if dw > 0.05 and dv > 0:
                 self.rate = dv / dw
 
+    def sync(self, boot_s: float, utc_s: float) -> bool:
+        """A SYSTEM_TIME sample (its boot time, centre of the millisecond, and its UTC); False: no UTC in it."""
+        if self._pts and boot_s < self._pts[-1][0] - BOOT_BACK_S:
+            return False  # a sample of the new boot before its first stamp reached update(): wait for that
+        return self.team.add(boot_s, utc_s)
+
     def continued(self, stamp: float) -> float:
-        """A stamp of the current boot on the clock continued across reboots."""
+        """A stamp of the current boot on the team clock (UTC) if synced, else on the clock continued across
+        reboots."""
+        if self.team.valid:
+            return self.team.to_utc(stamp)
         return stamp + self.offset
 
     def to_boot(self, t: float) -> float:
-        """A continued time as a stamp of the current boot."""
+        """A continued (or team) time as a stamp of the current boot."""
+        if self.team.valid:
+            return self.team.to_boot(t)
         return t - self.offset
 
     def now(self, t_wall: float) -> float:
@@ -73,6 +93,6 @@ class VehicleClock:
             return 0.0
         t_v, w = self._pts[-1]
         ahead = min(max(t_wall - w, 0.0), self.max_extrapolation_s)
-        out = max(t_v + self.offset + self.rate * ahead, self._last_out)
+        out = max(self.continued(t_v) + self.rate * ahead, self._last_out)
         self._last_out = out
         return out

@@ -18,6 +18,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.adapters.mavlink.client.flavour import ModeKind, NoModeTable
 from flycam_sitl.adapters.mavlink.client.link import F64, VehicleLink
+from flycam_sitl.adapters.mavlink.client.setpoint_stream import Fields
 
 log = logging.getLogger(__name__)
 
@@ -109,11 +110,15 @@ def request_clock(link: VehicleLink, hz: float = 20.0) -> None:
 
 
 def takeoff(link: VehicleLink, altitude_m: float) -> None:
-    """Climb to ``altitude_m`` above home the flavour's way (PX4: PARAM_SET MIS_TAKEOFF_ALT, NAV_TAKEOFF with NaN
-    altitude; ArduCopter: NAV_TAKEOFF with the altitude in param7, no parameter)."""
+    """Climb to ``altitude_m`` above home the flavour's way (PX4: PARAM_SET MIS_TAKEOFF_ALT and NAV_TAKEOFF with
+    param7 = the altitude AMSL from the vehicle's own HOME_POSITION, NaN without one; ArduCopter: NAV_TAKEOFF with
+    the altitude in param7, no parameter). The altitude the vehicle announces (STATUSTEXT) lands in
+    ``link.tm.announced_takeoff_alt``."""
     flavour = link.tm.flavour
+    home = link.tm.home_lat_lon_alt
+    link.tm.announced_takeoff_alt = None
     try:
-        cmd_params = flavour.takeoff_command(altitude_m)
+        cmd_params = flavour.takeoff_command(altitude_m, None if home is None else home[2])
     except NoModeTable as exc:
         raise CommandFailed(str(exc)) from exc
     for name, value in flavour.takeoff_params(altitude_m):
@@ -128,6 +133,8 @@ def set_mode(link: VehicleLink, kind: ModeKind) -> None:
     except NoModeTable as exc:
         raise CommandFailed(str(exc)) from exc
     base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if link.tm.armed else 0)
+    if kind is not ModeKind.OFFBOARD:
+        link.stream.stop()  # handed over: the repeater must not keep the vehicle in OFFBOARD
     require(command(link, mavlink.MAV_CMD_DO_SET_MODE, base, p2, p3), f"mode {kind.name} ({p2:g}.{p3:g})")
 
 
@@ -160,8 +167,21 @@ def send_setpoint(link: VehicleLink, t_s: float, x: F64 | None, v: F64 | None = 
     if not np.all(np.isfinite(vals)):
         raise ValueError(f"refusing to send a non-finite setpoint {vals.tolist()}")
     t_boot_ms = int(max(link.clock.to_boot(t_s), 0.0) * 1000) & 0xFFFFFFFF
+    fields: Fields = (t_boot_ms, mask, np.array(x, dtype=float), np.array(v, dtype=float), np.array(a, dtype=float),
+                      float(yaw), rate)  # fmt: skip
+    stream = link.stream
+    with stream.lock:  # the repeater (apps/agent/repeater.py) sends on this link too
+        send_fields(link, fields)
+        stream.sent(time.monotonic(), fields, link.tm.x)
+
+
+def send_fields(link: VehicleLink, f: Fields) -> None:
+    """One SET_POSITION_TARGET_LOCAL_NED in MAV_FRAME_LOCAL_NED from its fields (the caller holds the stream's
+    lock)."""
+    assert link.sysid is not None
+    t_boot_ms, mask, x, v, a, yaw, rate = f
     link.conn.mav.set_position_target_local_ned_send(
         t_boot_ms, link.sysid, link.compid, mavlink.MAV_FRAME_LOCAL_NED, mask,
         float(x[0]), float(x[1]), float(x[2]), float(v[0]), float(v[1]), float(v[2]),
-        float(a[0]), float(a[1]), float(a[2]), float(yaw), rate,
+        float(a[0]), float(a[1]), float(a[2]), float(yaw), float(rate),
     )

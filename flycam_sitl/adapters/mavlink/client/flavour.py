@@ -98,9 +98,14 @@ class Flavour(Protocol):
 
     def set_mode_params(self, kind: ModeKind) -> tuple[float, float]: ...
 
+    @property
+    def takeoff_uses_home(self) -> bool:
+        """NAV_TAKEOFF's altitude is AMSL: the agent waits for HOME_POSITION before the take-off."""
+        ...
+
     def takeoff_params(self, altitude_m: float) -> list[tuple[str, float]]: ...
 
-    def takeoff_command(self, altitude_m: float) -> tuple[float, ...]: ...
+    def takeoff_command(self, altitude_m: float, home_amsl_m: float | None = None) -> tuple[float, ...]: ...
 
 
 @dataclass(frozen=True)
@@ -114,6 +119,7 @@ class Px4Flavour:
     home_wait_s: float = 10.0  # PX4 has its home from the first GPS fix
     #: parameter that sets the NAV_TAKEOFF altitude (NaN altitude in the command)
     takeoff_altitude_param: str = "MIS_TAKEOFF_ALT"
+    takeoff_uses_home: bool = True  # NAV_TAKEOFF param7 is AMSL: the agent needs the home altitude first
 
     def kind(self, custom_mode: int) -> ModeKind:
         main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
@@ -138,8 +144,13 @@ class Px4Flavour:
     def takeoff_params(self, altitude_m: float) -> list[tuple[str, float]]:
         return [(self.takeoff_altitude_param, altitude_m)]
 
-    def takeoff_command(self, altitude_m: float) -> tuple[float, ...]:
-        """NAV_TAKEOFF params 1-7: PX4 climbs to MIS_TAKEOFF_ALT when the altitude (param7) is NaN."""
+    def takeoff_command(self, altitude_m: float, home_amsl_m: float | None = None) -> tuple[float, ...]:
+        """NAV_TAKEOFF params 1-7: param7 = the altitude AMSL (home's + ``altitude_m``) when the home altitude is
+        known: PX4 then reads no parameter (Takeoff::set_takeoff_position); else NaN, and PX4 climbs to its
+        navigator's copy of MIS_TAKEOFF_ALT, which lags a PARAM_SET by up to 1 s (personality/px4/navigator_params.py
+        reproduces it)."""
+        if home_amsl_m is not None and math.isfinite(home_amsl_m) and math.isfinite(altitude_m):
+            return (0.0, 0.0, 0.0, math.nan, math.nan, math.nan, float(home_amsl_m + altitude_m))
         return (0.0, 0.0, 0.0, math.nan, math.nan, math.nan, math.nan)
 
 
@@ -168,6 +179,7 @@ class ArduPilotFlavour:
     offboard_stream_s: float = 0.0  # GUIDED takes targets at once (and is the take-off mode already)
     quiet_until_asked: bool = True
     home_wait_s: float = 90.0  # HOME_POSITION only once the EKF has an origin (~20 s after boot, later with several)
+    takeoff_uses_home: bool = False  # param7 is relative to home
 
     def kind(self, custom_mode: int) -> ModeKind:
         mode = copter_mode(custom_mode)
@@ -186,7 +198,7 @@ class ArduPilotFlavour:
     def takeoff_params(self, altitude_m: float) -> list[tuple[str, float]]:
         return []
 
-    def takeoff_command(self, altitude_m: float) -> tuple[float, ...]:
+    def takeoff_command(self, altitude_m: float, home_amsl_m: float | None = None) -> tuple[float, ...]:
         """NAV_TAKEOFF params 1-7: every one finite, param7 = altitude above home (m)."""
         if not (math.isfinite(altitude_m) and altitude_m > 0.0):
             raise NoModeTable(f"ArduCopter needs a finite positive take-off altitude, got {altitude_m}")
@@ -203,6 +215,7 @@ class UnknownFlavour:
     offboard_stream_s: float = 1.3
     quiet_until_asked: bool = False
     home_wait_s: float = 10.0
+    takeoff_uses_home: bool = False
 
     def kind(self, custom_mode: int) -> ModeKind:
         return ModeKind.OTHER
@@ -216,7 +229,7 @@ class UnknownFlavour:
     def takeoff_params(self, altitude_m: float) -> list[tuple[str, float]]:
         return []
 
-    def takeoff_command(self, altitude_m: float) -> tuple[float, ...]:
+    def takeoff_command(self, altitude_m: float, home_amsl_m: float | None = None) -> tuple[float, ...]:
         raise NoModeTable(f"autopilot type {self.autopilot}: take-off not implemented (PX4 and ArduPilot are)")
 
 

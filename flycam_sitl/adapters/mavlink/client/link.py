@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import math
 import os
+import re
 import time
 from dataclasses import dataclass, field
 
@@ -22,6 +23,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from flycam_sitl.adapters.mavlink.client import fast_rx
 from flycam_sitl.adapters.mavlink.client.clock import VehicleClock
 from flycam_sitl.adapters.mavlink.client.flavour import PX4, Flavour, LandedState, ModeKind, flavour_for
+from flycam_sitl.adapters.mavlink.client.setpoint_stream import SetpointStream
 from flycam_sitl.adapters.mavlink.signing import SigningConfig
 from flycam_sitl.adapters.mavlink.statustext import StatustextAssembler
 from flycam_sitl.core.so3 import quat_to_R_one
@@ -33,6 +35,8 @@ os.environ.setdefault("MAVLINK20", "1")
 SOURCE_SYSTEM = 250  # not 255 (some stacks treat 255 as "the GCS") and not an autopilot id
 SOURCE_COMPONENT = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
 F64 = npt.NDArray[np.float64]
+#: PX4's "Using default takeoff altitude: 2.5 m" (a NaN NAV_TAKEOFF), our SITL's and ArduPilot-style "Takeoff to 7.0 m"
+_TAKEOFF_ALT_TEXT = re.compile(r"(?:takeoff altitude:|takeoff to)\s*(-?[0-9]+(?:\.[0-9]+)?)\s*m", re.IGNORECASE)
 WAIT_SLICE_S = 0.05  # longest single wait for a datagram in poll() (a datagram ends it at once; heartbeats at 1 Hz)
 
 
@@ -51,7 +55,8 @@ def _bind_loopback(conn: object, url: str) -> None:
 class Telemetry:
     """Newest values from the vehicle (local NED frame of the autopilot, SI units)."""
 
-    t: float = 0.0  # vehicle time of the newest LOCAL_POSITION_NED, s, continued across reboots (clock.py)
+    t: float = 0.0  # time of the newest LOCAL_POSITION_NED, s: UTC once synced, else continued boot time (clock.py)
+    on_team_clock: bool = False  # ``t`` is on the team clock (UTC from SYSTEM_TIME)
     t_ms: int = 0  # its raw time_boot_ms (restarts at a reboot)
     t_boot: float = 0.0  # its time in the current boot, s
     x: F64 = field(default_factory=lambda: np.zeros(3))
@@ -69,6 +74,7 @@ class Telemetry:
     home_local: F64 | None = None
     last_heartbeat_wall: float = 0.0
     statustext: list[str] = field(default_factory=list)
+    announced_takeoff_alt: float | None = None  # m: a take-off altitude the autopilot announced (STATUSTEXT)
 
     @property
     def mode(self) -> ModeKind:
@@ -117,8 +123,10 @@ class VehicleLink:
         self._t_us = -1.0
         self.bad = 0
         self._udp = fast_rx.UdpReader(self.conn)
+        self.stream = SetpointStream()  # the setpoints sent (control.send_setpoint) and repeated (agent/repeater.py)
 
     def close(self) -> None:
+        self.stream.stop()
         try:
             self.conn.close()
         except OSError:
@@ -227,7 +235,12 @@ class VehicleLink:
                 tm.omega = np.array([msg.rollspeed, msg.pitchspeed, msg.yawspeed], dtype=np.float64)
                 tm.have_attitude = True
                 self.clock.update(msg.time_boot_ms / 1000.0, now)
-        elif mtype in ("ATTITUDE", "SYSTEM_TIME", "GLOBAL_POSITION_INT"):
+        elif mtype == "SYSTEM_TIME":
+            boot = msg.time_boot_ms / 1000.0
+            self.clock.update(boot, now)
+            # UTC and boot time of one instant: the team's clock (timebase.py); the centre of the millisecond
+            self.clock.sync(boot + 0.0005, msg.time_unix_usec * 1e-6)
+        elif mtype in ("ATTITUDE", "GLOBAL_POSITION_INT"):
             self.clock.update(msg.time_boot_ms / 1000.0, now)
         elif mtype == "HIGHRES_IMU":
             # microsecond stamp of the same instant as a position stamped in whole ms: refine the position's time
@@ -252,6 +265,9 @@ class VehicleLink:
                 return
             tm.statustext.append(text)
             del tm.statustext[:-20]
+            said = _TAKEOFF_ALT_TEXT.search(text)
+            if said is not None:
+                tm.announced_takeoff_alt = float(said.group(1))
             log.info("vehicle %d: %s", self.sysid, text)
 
     def _from_vehicle(self, msg: mavlink.MAVLink_message | fast_rx.HotMessage, mtype: str) -> bool:
@@ -280,6 +296,7 @@ class VehicleLink:
             tm.have_position = True
             self.clock.update(t, now)
             tm.t_boot, tm.t = t, self.clock.continued(t)
+            tm.on_team_clock = self.clock.team.valid
 
     # ------------------------------------------------------------ discovery
     def wait_vehicle(self, timeout: float = 30.0, need_position: bool = True) -> None:
