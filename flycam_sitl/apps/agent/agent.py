@@ -79,7 +79,7 @@ class AgentConfig:
     takeoff_timeout_s: float = 60.0  # vehicle s for arm + take-off accepted, and again for the climb
     offboard_timeout_s: float = 30.0  # vehicle s for OFFBOARD to show in the heartbeat
     signing_key: Path | None = None  # MAVLink 2 signing key file: sign every frame, drop unsigned ones
-    setpoint_repeat_s: float = 0.25  # vehicle s without a setpoint before the repeater resends it (0: none; repeater.py)
+    setpoint_repeat_s: float = 0.25  # vehicle s without a setpoint: the repeater resends it (0: none; repeater.py)
 
 
 class Agent:

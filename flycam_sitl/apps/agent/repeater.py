@@ -9,7 +9,8 @@ timeout), then a position hold where that setpoint would have taken the vehicle 
 + the commanded velocity x AS_IS_S; velocity and acceleration zero: the autopilot brakes and holds), and after MAX_S
 nothing: an agent whose law is gone that long is treated as dead and the autopilot's failsafe takes over, as it
 would without a repeater. Ages are vehicle seconds: wall seconds x the link's measured clock rate (1 on a real
-vehicle; K for a SITL at --speed K, less for a SITL that cannot keep up: a slow SITL is no late law). A stream stops being repeated when the
+vehicle; K for a SITL at --speed K, less for a SITL that cannot keep up: a slow SITL is no late law).
+A stream stops being repeated when the
 agent hands the vehicle over (control.set_mode to anything but OFFBOARD) or closes the link. Costs one wake-up
 every ``period_s`` per process and a comparison per link; it sends nothing while the law keeps up.
 """
