@@ -16,9 +16,9 @@ UTC0 = 1.8e9  # UTC of sim t = 0
 
 def _system_time(offset_s: float, rate: float, t_sim: float) -> tuple[float, float]:
     """SYSTEM_TIME of a vehicle booted ``offset_s`` before sim t = 0 with a boot clock of ``rate``: (time_boot_ms
-    as the agent reads it, centre of the millisecond; UTC s)."""
+    in s, truncated as PX4's; UTC s)."""
     boot_ms = math.floor((t_sim + offset_s) * rate * 1000.0)
-    return boot_ms / 1000.0 + 0.0005, UTC0 + t_sim
+    return boot_ms / 1000.0, UTC0 + t_sim
 
 
 def test_fit_recovers_offset_and_drift_within_the_millisecond() -> None:
@@ -29,9 +29,21 @@ def test_fit_recovers_offset_and_drift_within_the_millisecond() -> None:
     assert abs(tb.drift_ppm + ppm) < 2.0  # utc - boot shrinks as a fast boot clock gains on UTC
     for t_sim in (5.0, 20.0, 41.5):
         boot = (t_sim + offset) * (1 + ppm * 1e-6)
-        assert abs(tb.to_utc(boot) - (UTC0 + t_sim)) < 0.6e-3
+        assert -1e-3 < tb.to_utc(boot) - (UTC0 + t_sim) < 0.1e-3  # at most the truncated millisecond late
         assert abs(tb.to_boot(tb.to_utc(boot)) - boot) < 1e-6
     assert tb.residual_s < 1e-3
+
+
+def test_samples_at_other_fractions_of_the_millisecond_tighten_the_offset() -> None:
+    tb = TimeBase()
+    rng = np.random.default_rng(1)
+    for t_sim in np.sort(rng.uniform(1.0, 30.0, 30)):  # a real autopilot: SYSTEM_TIME at arbitrary microseconds
+        tb.add(*_system_time(0.3734, 1.0, float(t_sim)))
+    assert abs(tb.to_utc(10.3734) - (UTC0 + 10.0)) < 0.1e-3
+    whole = TimeBase()
+    for k in range(5):  # whole-millisecond stamps (a SITL frame grid, no fractional offset): exact
+        whole.add(*_system_time(0.25, 1.0, 1.0 + k))
+    assert whole.to_utc(5.25) == pytest.approx(UTC0 + 5.0, abs=1e-9)
 
 
 def test_two_vehicles_agree_on_an_instant_their_boot_clocks_do_not() -> None:
@@ -58,17 +70,17 @@ def test_vehicle_clock_moves_to_the_team_clock_and_back_to_boot() -> None:
     c = VehicleClock()
     c.update(10.0, 100.0)
     assert c.continued(10.0) == pytest.approx(10.0)
-    assert c.sync(10.0005, UTC0 + 9.6)
-    assert c.continued(10.0) == pytest.approx(UTC0 + 9.5995, abs=1e-6)
+    assert c.sync(10.0, UTC0 + 9.6)
+    assert c.continued(10.0) == pytest.approx(UTC0 + 9.6, abs=1e-6)
     assert c.to_boot(c.continued(12.0)) == pytest.approx(12.0, abs=1e-6)
-    assert c.now(100.0) == pytest.approx(UTC0 + 9.5995, abs=1e-6)
+    assert c.now(100.0) == pytest.approx(UTC0 + 9.6, abs=1e-6)
     # a reboot: the clock continues on the old fit, then the new boot's SYSTEM_TIME takes over
     c.update(10.9, 100.9)
     c.update(0.2, 103.0)
     assert c.resets == 1 and not c.team.valid
-    assert c.continued(0.2) == pytest.approx(UTC0 + 9.5995 + 0.9 + 2.1, abs=0.05)
-    assert c.sync(0.2005, UTC0 + 12.7)
-    assert c.continued(0.2) == pytest.approx(UTC0 + 12.6995, abs=1e-6)
+    assert c.continued(0.2) == pytest.approx(UTC0 + 9.6 + 0.9 + 2.1, abs=0.05)
+    assert c.sync(0.2, UTC0 + 12.7)
+    assert c.continued(0.2) == pytest.approx(UTC0 + 12.7, abs=1e-6)
 
 
 def test_float_resolution_of_utc_stamps_is_far_below_the_law() -> None:

@@ -69,7 +69,7 @@ class VehicleClock:
                 self.rate = dv / dw
 
     def sync(self, boot_s: float, utc_s: float) -> bool:
-        """A SYSTEM_TIME sample (its boot time, centre of the millisecond, and its UTC); False: no UTC in it."""
+        """A SYSTEM_TIME sample (its boot time and its UTC, s); False: no UTC in it."""
         if self._pts and boot_s < self._pts[-1][0] - BOOT_BACK_S:
             return False  # a sample of the new boot before its first stamp reached update(): wait for that
         return self.team.add(boot_s, utc_s)

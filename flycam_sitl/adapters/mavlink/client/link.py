@@ -238,8 +238,8 @@ class VehicleLink:
         elif mtype == "SYSTEM_TIME":
             boot = msg.time_boot_ms / 1000.0
             self.clock.update(boot, now)
-            # UTC and boot time of one instant: the team's clock (timebase.py); the centre of the millisecond
-            self.clock.sync(boot + 0.0005, msg.time_unix_usec * 1e-6)
+            # UTC and boot time of one instant: the team's clock (timebase.py; the ms truncated, as PX4's)
+            self.clock.sync(boot, msg.time_unix_usec * 1e-6)
         elif mtype in ("ATTITUDE", "GLOBAL_POSITION_INT"):
             self.clock.update(msg.time_boot_ms / 1000.0, now)
         elif mtype == "HIGHRES_IMU":

@@ -4,10 +4,14 @@ Every vehicle counts ``time_boot_ms`` from its own boot, so two vehicles' stamps
 difference of their boot instants (and drift apart at their crystals' rates). SYSTEM_TIME carries, in one message,
 the boot time and the UTC the autopilot keeps from its GPS (``time_unix_usec``; 0 until it has one): the same
 clock on every vehicle of a team. :class:`TimeBase` fits ``utc - boot = offset + drift (boot - ref)`` over the
-SYSTEM_TIME samples of the last ``window_s`` of boot time (least squares; the drift only once they span
+SYSTEM_TIME samples of the last ``window_s`` of boot time (the drift by least squares, once they span
 ``min_span_s``), and maps boot stamps to UTC and back. A boot time that jumps back (a reboot) starts a new fit.
-``time_boot_ms`` counts whole milliseconds: the caller passes the centre of the millisecond (+0.5 ms), which leaves
-each vehicle within +-0.5 ms of the true UTC (PX4 truncates ``hrt_absolute_time() / 1000``).
+``time_boot_ms`` counts whole milliseconds, truncated (PX4: ``hrt_absolute_time() / 1000``): each sample's
+``utc - boot_ms`` is the true offset plus the truncated fraction, 0..1 ms. The offset is the fit's lower envelope
+(the smallest sample about the drift line), so it tends to the true offset as samples with other fractions come
+(a real autopilot samples at arbitrary microseconds) and is exact when the stamps are whole milliseconds; a boot
+clock whose SYSTEM_TIME always falls at the same fraction (a SITL frame grid with a fractional boot offset) stays
+up to 1 ms late.
 """
 
 from __future__ import annotations
@@ -67,8 +71,9 @@ class TimeBase:
         if pts[-1][0] - pts[0][0] >= self.min_span_s and sxx > 0.0:
             slope = sum((x - mx) * (y - my) for x, y in zip(xs, ys, strict=True)) / sxx
         self.ref_s, self.drift = ref, slope
-        self.offset_s = my - slope * mx  # the fit at boot = ref (the newest sample)
-        self.residual_s = math.sqrt(sum((y - self.offset_s - slope * x) ** 2 for x, y in zip(xs, ys, strict=True)) / n)
+        line = my - slope * mx  # the least-squares fit at boot = ref (the newest sample)
+        self.residual_s = math.sqrt(sum((y - line - slope * x) ** 2 for x, y in zip(xs, ys, strict=True)) / n)
+        self.offset_s = min(y - slope * x for x, y in zip(xs, ys, strict=True))  # the lower envelope
 
     def to_utc(self, boot_s: float) -> float:
         return boot_s + self.offset_s + self.drift * (boot_s - self.ref_s)
