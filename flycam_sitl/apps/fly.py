@@ -71,6 +71,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--origin", choices=["spawn", "home"], default=None,
                    help="the agents' local origins: given exactly (spawn, the default) or found from each vehicle's "
                         "HOME_POSITION as on a real drone (home; the default with --realism)")
+    p.add_argument("--setpoint-repeat", type=ct.number(0.0, 0.5, unit="s"), default=0.25, metavar="S",
+                   help="the agents' setpoint repeater: resend the last setpoint after S s without one (0: off; "
+                        "docs/agent.md)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
 
 
@@ -113,6 +116,7 @@ def run(args: argparse.Namespace) -> int:
                     accel_lead=args.accel_lead, agent_hosts=args.agent_hosts, sitl_processes=args.sitl_processes,
                     restart_agents=args.restart_agents, view_port=args.view,
                     autopilot=AUTOPILOTS[args.autopilot],
+                    setpoint_repeat_s=args.setpoint_repeat,
                     origin_from_home=(args.origin or ("spawn" if args.realism is Realism.NONE else "home")) == "home",
                     signing=None if key is None else (Path(args.signing_key), key))  # fmt: skip
     stopping: list[int] = []

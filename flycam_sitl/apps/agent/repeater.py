@@ -8,8 +8,10 @@ law's last one (the vehicle flies on as the law asked, as an autopilot does with
 timeout), then a position hold where that setpoint would have taken the vehicle (its position when the law sent it
 + the commanded velocity x AS_IS_S; velocity and acceleration zero: the autopilot brakes and holds), and after MAX_S
 nothing: an agent whose law is gone that long is treated as dead and the autopilot's failsafe takes over, as it
-would without a repeater. Ages are vehicle seconds: wall seconds x the link's measured clock rate (1 on a real
-vehicle; K for a SITL at --speed K, less for a SITL that cannot keep up: a slow SITL is no late law).
+would without a repeater. A repeat is due after ``repeat_s`` of wall time x the link's measured clock rate, or of
+wall time alone where that is less than real time (1 on a real vehicle; K for a SITL at --speed K; a SITL that cannot
+keep up counts wall time, as its --failsafe-clock wall timer does); AS_IS_S and MAX_S are vehicle seconds (wall x
+the rate: a slow SITL is no late law, its stream is repeated as it was).
 A stream stops being repeated when the
 agent hands the vehicle over (control.set_mode to anything but OFFBOARD) or closes the link. Costs one wake-up
 every ``period_s`` per process and a comparison per link; it sends nothing while the law keeps up.
@@ -93,7 +95,7 @@ class SetpointRepeater:
         s = link.stream
         rate = min(max(link.clock.rate, RATE_LIMITS[0]), RATE_LIMITS[1])
         with s.lock:
-            if s.fields is None or link.sysid is None or (now - s.sent_wall) * rate < repeat_s:
+            if s.fields is None or link.sysid is None or (now - s.sent_wall) * max(rate, 1.0) < repeat_s:
                 return False
             since = (now - s.law_wall) * rate
             if since > MAX_S:

@@ -62,10 +62,11 @@ class Runner:
                  accel_lead: float = 0.2, agent_hosts: int = 0, restart_agents: bool = False,
                  view_port: int | None = None, autopilot: tuple[str, ...] = ("px4",),
                  signing: tuple[Path, bytes] | None = None, sitl_processes: int = 0,
-                 origin_from_home: bool = False) -> None:  # fmt: skip
+                 origin_from_home: bool = False, setpoint_repeat_s: float = 0.25) -> None:  # fmt: skip
         self.mission = mission
         #: the agents find their local origins from HOME_POSITION (as on real drones) instead of being given them
         self.origin_from_home = origin_from_home
+        self.setpoint_repeat_s = setpoint_repeat_s  # the agents' setpoint repeater (apps/agent/repeater.py)
         #: UTC of sim t = 0 (the fleet's SYSTEM_TIME): the team clock's time of sim time t is t + utc_start
         self.utc_start = float(int(time.time()))
         self.sitl_processes = sitl_processes  # the fleet's worker processes (0: sitl's default; apps/sitl/multi.py)
@@ -234,6 +235,7 @@ class Runner:
                 takeoff_altitude=float(-start[i, 2]), duration_s=self.duration + 5.0,
                 setpoint_kind=SetpointKind(self.setpoint), accel_lead_s=self.accel_lead,
                 signing_key=None if self.signing is None else self.signing[0].resolve(),
+                setpoint_repeat_s=self.setpoint_repeat_s,
             ) for i in g)  # fmt: skip
             a, b = g[0], g[-1]
             name, log_name = (f"agent{a}", f"agent_{a}") if len(g) == 1 else (f"agents{a}-{b}", f"agents_{a}-{b}")
@@ -367,6 +369,7 @@ class Runner:
             "wall_s": round(time.monotonic() - rec.wall0, 2), "target_t0_sim_s": rec.t0, "exit_codes": self._codes,
             "process_cpu_s": self.cpu, "autopilot": self.flavours, "signed": self.signing is not None,
             "world": mx.world_summary(m.world), "origin": "home" if self.origin_from_home else "spawn",
+            "setpoint_repeat_s": self.setpoint_repeat_s,
             "signature_rejected_frames": outputs.rejected_frames(self.out / "logs" / "sitl.log"),
         }  # fmt: skip
         n = m.formation.cameras
