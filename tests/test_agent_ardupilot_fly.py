@@ -61,4 +61,5 @@ def test_fly_fc6_with_ardupilot_vehicles(tmp_path: Path, choice: str, expected: 
         if kind == "ardupilot":  # no PX4 parameter, no NaN: the altitude is in param7
             assert params == [] and all(math.isfinite(c.param7) and c.param7 > 2.0 for c in takeoff)
         else:
-            assert "MIS_TAKEOFF_ALT" in params and all(math.isnan(c.param7) for c in takeoff)
+            # PX4: MIS_TAKEOFF_ALT still set, but the altitude goes AMSL in param7 (home 488 m + the take-off's)
+            assert "MIS_TAKEOFF_ALT" in params and all(math.isfinite(c.param7) and c.param7 > 488.0 for c in takeoff)

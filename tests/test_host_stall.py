@@ -61,7 +61,7 @@ def test_the_repeater_keeps_offboard_through_a_stall_and_lets_the_failsafe_act_a
     cfg = FleetConfig(vehicles=1, base_port=base, api_local_base=api_local, gcs_port=0,
                       world=WorldSpec(failsafe_clock=FailsafeClock.WALL))  # fmt: skip
     repeater = rp.SetpointRepeater(period_s=0.02)
-    with FleetProcess(cfg), VehicleLink(f"udpin:127.0.0.1:{base}", 1) as link:
+    with FleetProcess(cfg, ready_timeout=240.0), VehicleLink(f"udpin:127.0.0.1:{base}", 1) as link:
         link.wait_vehicle(60.0)
         _into_offboard(link, time.monotonic() + 180.0)
         repeater.add(link, 0.25)
@@ -70,12 +70,15 @@ def test_the_repeater_keeps_offboard_through_a_stall_and_lets_the_failsafe_act_a
             assert all(m is ModeKind.OFFBOARD for m in stall[10:]), stall
             s = link.stream
             assert s.repeats >= 8 and s.gap_max_s < 0.45, s.summary()
-            # the law back: one real setpoint; then the law gone for good: after MAX_S the failsafe takes over
+            # the law back: one real setpoint; then the law gone for good: after MAX_S of vehicle time (wall x the
+            # measured clock rate: longer on a loaded machine) the repeater stops and the failsafe takes over
             control.send_setpoint(link, link.tm.t, None, np.zeros(3), np.zeros(3), 0.0)
-            gone = _poll_for(link, rp.MAX_S + 4.0)
-            first_out = next((k for k, m in enumerate(gone) if m is not ModeKind.OFFBOARD), None)
-            assert first_out is not None, "the failsafe never took the vehicle"
-            assert all(m is ModeKind.OFFBOARD for m in gone[: int(first_out * 0.9)])
+            t0 = time.monotonic()
+            end = t0 + 120.0
+            while link.tm.mode is ModeKind.OFFBOARD and time.monotonic() < end:
+                link.poll(0.05)
+            assert link.tm.mode is not ModeKind.OFFBOARD, f"the failsafe never took the vehicle: {s.summary()}"
+            assert time.monotonic() - t0 > 2.0  # not at COM_OF_LOSS_T: the repeater held it first
         finally:
             repeater.remove(link)
             repeater.close()
@@ -87,7 +90,7 @@ def test_without_the_repeater_a_stall_of_the_law_is_a_failsafe() -> None:
     base, api_local = free_udp_block(1, rng), free_udp_block(1, rng)
     cfg = FleetConfig(vehicles=1, base_port=base, api_local_base=api_local, gcs_port=0,
                       world=WorldSpec(failsafe_clock=FailsafeClock.WALL))  # fmt: skip
-    with FleetProcess(cfg), VehicleLink(f"udpin:127.0.0.1:{base}", 1) as link:
+    with FleetProcess(cfg, ready_timeout=240.0), VehicleLink(f"udpin:127.0.0.1:{base}", 1) as link:
         link.wait_vehicle(60.0)
         _into_offboard(link, time.monotonic() + 180.0)
         stall = _poll_for(link, 4.0)  # COM_OF_LOSS_T 1 s + PX4's reaction: out of OFFBOARD

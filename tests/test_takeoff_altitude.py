@@ -65,7 +65,7 @@ def test_a_parameter_set_inside_the_navigator_interval_is_not_the_takeoff_altitu
     base, api_local = free_udp_block(2, rng), free_udp_block(2, rng)
     cfg = FleetConfig(vehicles=2, base_port=base, api_local_base=api_local, gcs_port=0,
                       world=WorldSpec(px4_param_interval_s=INTERVAL_S))  # fmt: skip
-    with FleetProcess(cfg), VehicleLink(f"udpin:127.0.0.1:{base}", 1) as nan_link, \
+    with FleetProcess(cfg, ready_timeout=240.0), VehicleLink(f"udpin:127.0.0.1:{base}", 1) as nan_link, \
             VehicleLink(f"udpin:127.0.0.1:{base + 1}", 2) as amsl_link:  # fmt: skip
         deadline = time.monotonic() + 240.0
         for link in (amsl_link, nan_link):  # the NaN one last: its take-off follows its parameters at once

@@ -78,8 +78,9 @@ def test_draws_are_seeded_in_range_and_the_same_in_a_part_of_the_fleet() -> None
     assert np.all((0 <= w.clock_offset) & (w.clock_offset <= 0.5)) and np.ptp(w.clock_offset) > 0.1
     assert np.all(np.abs(w.clock_rate - 1) <= 20e-6) and np.all(np.abs(w.home_alt_bias) <= 0.6)
     part = World(spec, 3, seed=3, first=4, total=8)  # `sitl --processes`: a worker's share of the fleet
-    assert np.array_equal(part.clock_offset, w.clock_offset[4:7]) and np.array_equal(part.home_alt_bias,
-                                                                                     w.home_alt_bias[4:7])
+    assert np.array_equal(part.clock_offset, w.clock_offset[4:7]) and np.array_equal(
+        part.home_alt_bias, w.home_alt_bias[4:7]
+    )
     assert not np.array_equal(World(spec, 8, seed=4).clock_offset, w.clock_offset)
     still = World(WorldSpec(), 8, seed=3)
     assert not still.clock_offset.any() and np.all(still.clock_rate == 1.0) and not still.home_alt_bias.any()

@@ -117,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
                     restart_agents=args.restart_agents, view_port=args.view,
                     autopilot=AUTOPILOTS[args.autopilot],
                     setpoint_repeat_s=args.setpoint_repeat,
-                    origin_from_home=(args.origin or ("spawn" if args.realism is Realism.NONE else "home")) == "home",
+                    origin=args.origin or ("spawn" if args.realism is Realism.NONE else "home"),
                     signing=None if key is None else (Path(args.signing_key), key))  # fmt: skip
     stopping: list[int] = []
 

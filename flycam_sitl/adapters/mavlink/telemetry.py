@@ -109,7 +109,7 @@ def make_snapshot(
     *,
     gravity: float | np.ndarray,
     gps: list[tuple[int, int, int, int]] | None = None,
-    alt_bias: np.ndarray | None = None,
+    alt_bias: np.ndarray | float = 0.0,
 ) -> Snapshot:
     """Telemetry for the whole fleet from the core state arrays (NED, FRD).
 
@@ -117,11 +117,9 @@ def make_snapshot(
     own EKF origin); ``spawn`` (B,3) places those origins in the fleet frame whose origin is ``home``. ``gravity``
     (scalar or (B,)) is the g of the simulated physics (the airframe's), so HIGHRES_IMU reports the specific force the
     model produces: at rest exactly -g along body z. ``x``, ``v``, ``R`` are what the vehicle reports (the truth, or
-    the estimate of apps/sitl/estimate.py), ``gps`` its GPS fix quality, ``alt_bias`` (B,) the error of each
-    vehicle's origin altitude (m, added to every altitude it reports: HOME_POSITION, GLOBAL_POSITION_INT, GPS).
+    the estimate of apps/sitl/estimate.py), ``gps`` its GPS fix quality, ``alt_bias`` (B,) each origin's altitude error.
     """
     lat0, lon0, alt0 = home
-    bias = np.zeros(len(x)) if alt_bias is None else np.asarray(alt_bias, dtype=np.float64)
     # the fleet's finite guard keeps the state finite; clipping keeps the integer fields in range
     x = np.clip(x, -1e9, 1e9)
     home_lat, home_lon = offset_to_latlon(lat0, lon0, spawn[:, 0], spawn[:, 1])
@@ -139,7 +137,7 @@ def make_snapshot(
         # state arrays advance in place, a snapshot keeps its frame's values
         lat=_clip_int(lat * 1e7, -900_000_000, 900_000_000),
         lon=_clip_int(lon * 1e7, -1_800_000_000, 1_800_000_000),
-        alt_mm=_clip_int((alt0 + bias - x[:, 2]) * 1000.0, -(2**31) + 1, 2**31 - 1),
+        alt_mm=_clip_int((alt0 + alt_bias - x[:, 2]) * 1000.0, -(2**31) + 1, 2**31 - 1),
         rel_alt_mm=_clip_int(-x[:, 2] * 1000.0, -(2**31) + 1, 2**31 - 1),
         vel_cms=np.clip(np.rint(v * 100.0), -32767, 32767).astype(np.int64),
         hdg_cdeg=_clip_int(hdg * 100.0, 0, 35999), groundspeed=gs, cog_cdeg=_clip_int(cog * 100.0, 0, 35999),
@@ -150,7 +148,7 @@ def make_snapshot(
         time_unix_usec=int((unix_start + t_sim) * 1e6),
         home_lat_e7=_clip_int(home_lat * 1e7, -900_000_000, 900_000_000).tolist(),
         home_lon_e7=_clip_int(home_lon * 1e7, -1_800_000_000, 1_800_000_000).tolist(),
-        home_alt_mm=np.rint((alt0 + bias) * 1000.0).astype(np.int64).tolist(),
+        home_alt_mm=np.rint((alt0 + alt_bias + np.zeros(len(x))) * 1000.0).astype(np.int64).tolist(),
         load=int(min(max(load, 0.0), 1.0) * 1000),
         arrays=arrays,
         gps=gps,
@@ -161,16 +159,12 @@ def make_snapshot(
 Builder = Callable[[Snapshot, int, VehicleView], mavlink.MAVLink_message]
 
 
-def _ms(s: Snapshot, v: VehicleView) -> int:
-    if v.clock_rate != 1.0:
-        return _us(s, v) // 1000
-    return max(0, s.time_boot_ms - int(v.boot_time * 1e3))
+def _ms(s: Snapshot, v: VehicleView) -> int:  # a drifting boot clock: its microseconds' whole ms
+    return _us(s, v) // 1000 if v.clock_rate != 1.0 else max(0, s.time_boot_ms - int(v.boot_time * 1e3))
 
 
-def _us(s: Snapshot, v: VehicleView) -> int:
-    if v.clock_rate != 1.0:  # a drifting boot clock (docs/world.md "Clocks and origins")
-        return max(0, int((s.time_usec - int(v.boot_time * 1e6)) * v.clock_rate))
-    return max(0, s.time_usec - int(v.boot_time * 1e6))
+def _us(s: Snapshot, v: VehicleView) -> int:  # clock_rate: a drifting boot clock (1.0: the integers exactly)
+    return max(0, int((s.time_usec - int(v.boot_time * 1e6)) * v.clock_rate))
 
 
 def _heartbeat(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:

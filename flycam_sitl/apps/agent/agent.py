@@ -30,17 +30,11 @@ from flycam_sitl.adapters.mavlink.signing import load_key
 from flycam_sitl.adapters.zenoh_bus import codec
 from flycam_sitl.adapters.zenoh_bus.cells import CellPublisher
 from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, TargetWatch
+from flycam_sitl.apps.agent import connect as cn
 from flycam_sitl.apps.agent import phases as ph
-from flycam_sitl.apps.agent.connect import (
-    clock_report,
-    origin_from_home,
-    request_streams,
-    resolve_origin,
-    set_autopilot_params,
-    wait_team_clock,
-)
+from flycam_sitl.apps.agent.connect import origin_from_home, request_streams, resolve_origin, set_autopilot_params
 from flycam_sitl.apps.agent.phases import AIRBORNE_M, ExitCode, Outcome, Phase, TakeoffSignal, TakeoffWatch, TickState
-from flycam_sitl.apps.agent.repeater import SetpointRepeater
+from flycam_sitl.apps.agent.repeater import repeated
 from flycam_sitl.apps.agent.riding import BootEvent, BootWatch, link_ok
 from flycam_sitl.apps.agent.setpoints import Setpoints
 from flycam_sitl.apps.agent.shared_bus import SharedFeeds
@@ -124,23 +118,11 @@ class Agent:
             log.info("agent %d: %s -> %s", self.cfg.agent_id, self.phase.name, phase.name)
             self.phase = phase
 
-    def _flags(self, link: VehicleLink) -> int:
-        f = 0
-        if link.tm.landed_state is LandedState.IN_AIR or -link.tm.x[2] > AIRBORNE_M:
-            f |= codec.FLAG_AIRBORNE
-        if link.tm.mode is ModeKind.OFFBOARD:
-            f |= codec.FLAG_OFFBOARD
-        if self.phase in (Phase.READY, Phase.FORMATION):
-            f |= codec.FLAG_READY
-        return codec.with_phase(f, self.phase)
-
     def _publish(self, pub: object, link: VehicleLink) -> None:
         tm = link.tm
         self.seq += 1
-        state = codec.AgentState(
-            agent_id=self.cfg.agent_id, t=tm.t, x=tm.x + self.origin, v=tm.v, q=tm.q, flags=self._flags(link),
-            seq=self.seq,
-        )
+        state = codec.AgentState(agent_id=self.cfg.agent_id, t=tm.t, x=tm.x + self.origin, v=tm.v, q=tm.q,
+                                 flags=ph.state_flags(self.phase, tm), seq=self.seq)  # fmt: skip
         try:
             pub.put(codec.encode_agent(state), state.x)  # type: ignore[attr-defined]
         except codec.PayloadError as exc:
@@ -168,7 +150,7 @@ class Agent:
             # ask before waiting: ArduPilot streams nothing until asked (PX4 streams these anyway)
             request_streams(link, cfg.agent_id, 1.0 / self.law.dk)
             link.wait_vehicle(max(deadline - time.monotonic(), 0.0))
-            wait_team_clock(link, cfg.agent_id, link.tm.flavour.home_wait_s)  # before any wait on vehicle time
+            cn.wait_team_clock(link, cfg.agent_id, link.tm.flavour.home_wait_s)  # before any wait on vehicle time
             set_autopilot_params(link, cfg.mission, cfg.agent_id)
             self.origin = resolve_origin(link, cfg.local_origin, cfg.geo_origin, cfg.agent_id)
             return self._loop(link)
@@ -178,9 +160,7 @@ class Agent:
         z = self.bus
         dk = self.law.dk
         pub = CellPublisher(z, cfg.fleet, cfg.agent_id, self.law.rho)  # states and liveliness by spatial cell
-        repeater = SetpointRepeater.shared() if cfg.setpoint_repeat_s > 0.0 else None
-        if repeater is not None:  # keeps the setpoint stream going while the law is late (repeater.py)
-            repeater.add(link, cfg.setpoint_repeat_s)
+        repeating = repeated(link, cfg.setpoint_repeat_s, cfg.agent_id)  # while the law is late (repeater.py)
         try:
             if self.feeds is not None:  # hosted: the host's subscriptions feed our own table
                 self._ticking = True
@@ -195,9 +175,7 @@ class Agent:
                 return self._ticks(link, table, watch, pub, dk)
         finally:
             pub.close()
-            if repeater is not None:
-                repeater.remove(link)
-            log.info("agent %d: setpoint stream: %s", cfg.agent_id, link.stream.summary())
+            repeating.close()
 
     def _ticks(self, link: VehicleLink, table: NeighbourTable, watch: TargetWatch, pub: CellPublisher,
                dk: float) -> int:  # fmt: skip
@@ -256,7 +234,7 @@ class Agent:
             log.info("agent %d: t=%.2f phase=%s %s neighbours=%s rejected=%d lead=%.0f ms (mean %.0f) %s",
                      self.cfg.agent_id, t, self.phase.name, ph.vehicle_values(link.tm), run.table.present_ids(t),
                      run.table.rejected + run.watch.rejected, 1e3 * sp.lead_s,
-                     1e3 * sp.lead_sum_s / max(sp.lead_count, 1), clock_report(link))  # fmt: skip
+                     1e3 * sp.lead_sum_s / max(sp.lead_count, 1), cn.clock_report(link))  # fmt: skip
 
     def _after_reboot(self, link: VehicleLink, st: TickState) -> TickState:
         """The vehicle rebooted (or its SITL restarted): it is on the ground at its spawn point, disarmed, with its

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 from flycam_sitl.adapters.mavlink.client.flavour import LandedState, ModeKind
 from flycam_sitl.adapters.mavlink.client.link import Telemetry
-from flycam_sitl.adapters.zenoh_bus.codec import AgentPhase
+from flycam_sitl.adapters.zenoh_bus.codec import FLAG_AIRBORNE, FLAG_OFFBOARD, FLAG_READY, AgentPhase, with_phase
 
 log = logging.getLogger("flycam_sitl.agent")
 Phase = AgentPhase  # the agent's phases are the ones it publishes (bits 8-11 of its state flags)
@@ -110,6 +110,18 @@ class TakeoffWatch:
         if altitude >= self.altitude_m - takeoff_tolerance(self.altitude_m):
             return TakeoffSignal.ALTITUDE
         return TakeoffSignal.NONE
+
+
+def state_flags(phase: Phase, tm: Telemetry) -> int:
+    """The flags of the agent's published state: airborne, in OFFBOARD, READY, and the phase (bits 8-11)."""
+    f = 0
+    if tm.landed_state is LandedState.IN_AIR or -tm.x[2] > AIRBORNE_M:
+        f |= FLAG_AIRBORNE
+    if tm.mode is ModeKind.OFFBOARD:
+        f |= FLAG_OFFBOARD
+    if phase in (Phase.READY, Phase.FORMATION):
+        f |= FLAG_READY
+    return with_phase(f, phase)
 
 
 ANNOUNCED_TOLERANCE_M = 0.15  # an announced take-off altitude this far from ours is logged (texts say 0.1 m)

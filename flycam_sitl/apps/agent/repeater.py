@@ -19,6 +19,7 @@ every ``period_s`` per process and a comparison per link; it sends nothing while
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import threading
 import time
@@ -103,3 +104,15 @@ class SetpointRepeater:
             control.send_fields(link, s.fields if since <= AS_IS_S else hold_fields(s.fields, s.at_x))
             s.sent(now)
             return True
+
+
+def repeated(link: VehicleLink, repeat_s: float, agent_id: int) -> contextlib.ExitStack:
+    """The process's repeater serving ``link`` until the returned stack is closed (then the stream's summary is
+    logged); ``repeat_s`` 0: no repeater."""
+    stack = contextlib.ExitStack()
+    stack.callback(lambda: log.info("agent %d: setpoint stream: %s", agent_id, link.stream.summary()))
+    if repeat_s > 0.0:
+        rep = SetpointRepeater.shared()
+        rep.add(link, repeat_s)
+        stack.callback(rep.remove, link)
+    return stack

@@ -62,13 +62,11 @@ class Runner:
                  accel_lead: float = 0.2, agent_hosts: int = 0, restart_agents: bool = False,
                  view_port: int | None = None, autopilot: tuple[str, ...] = ("px4",),
                  signing: tuple[Path, bytes] | None = None, sitl_processes: int = 0,
-                 origin_from_home: bool = False, setpoint_repeat_s: float = 0.25) -> None:  # fmt: skip
+                 origin: str = "spawn", setpoint_repeat_s: float = 0.25) -> None:  # fmt: skip
         self.mission = mission
-        #: the agents find their local origins from HOME_POSITION (as on real drones) instead of being given them
-        self.origin_from_home = origin_from_home
+        self.origin = origin  # "spawn": given exactly; "home": the agents find them from HOME_POSITION (real drones)
         self.setpoint_repeat_s = setpoint_repeat_s  # the agents' setpoint repeater (apps/agent/repeater.py)
-        #: UTC of sim t = 0 (the fleet's SYSTEM_TIME): the team clock's time of sim time t is t + utc_start
-        self.utc_start = float(int(time.time()))
+        self.utc_start = float(int(time.time()))  # UTC of sim t = 0 (SYSTEM_TIME): sim t is team time - this
         self.sitl_processes = sitl_processes  # the fleet's worker processes (0: sitl's default; apps/sitl/multi.py)
         self.out = out
         self.duration = duration
@@ -229,7 +227,7 @@ class Runner:
         for g in groups:
             agents = tuple(AgentSettings(
                 agent_id=i, mavlink_url=f"udpin:127.0.0.1:{cfg.address(i).api_port}", sysid=cfg.address(i).sysid,
-                local_origin=None if self.origin_from_home else (float(spawn[i][0]), float(spawn[i][1]),
+                local_origin=None if self.origin == "home" else (float(spawn[i][0]), float(spawn[i][1]),
                                                                  float(spawn[i][2])),
                 geo_origin=cfg.home,
                 takeoff_altitude=float(-start[i, 2]), duration_s=self.duration + 5.0,
@@ -365,11 +363,10 @@ class Runner:
         extra: dict[str, Any] = {
             "completed": self.completed, "reason": self.reason, "exit": self.exit.name, "exit_code": int(self.exit),
             "losses": [loss.as_dict() for loss in self.losses], "restart_agents": self.restart_agents,
-            "speed": self.speed, "setpoint": self.setpoint, "accel_lead_s": self.accel_lead,
+            "speed": self.speed, "setpoint": self.setpoint, "accel_lead_s": self.accel_lead, "origin": self.origin,
             "wall_s": round(time.monotonic() - rec.wall0, 2), "target_t0_sim_s": rec.t0, "exit_codes": self._codes,
             "process_cpu_s": self.cpu, "autopilot": self.flavours, "signed": self.signing is not None,
-            "world": mx.world_summary(m.world), "origin": "home" if self.origin_from_home else "spawn",
-            "setpoint_repeat_s": self.setpoint_repeat_s,
+            "world": mx.world_summary(m.world), "setpoint_repeat_s": self.setpoint_repeat_s,
             "signature_rejected_frames": outputs.rejected_frames(self.out / "logs" / "sitl.log"),
         }  # fmt: skip
         n = m.formation.cameras

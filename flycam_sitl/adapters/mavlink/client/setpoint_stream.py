@@ -54,5 +54,7 @@ class SetpointStream:
             self.sent_wall = self.law_wall = -math.inf
 
     def summary(self) -> str:
-        return (f"{self.law_count} law setpoints, {self.repeats} repeated; largest gap {1e3 * self.gap_max_s:.0f} ms "
-                f"on the wire, {1e3 * self.law_gap_max_s:.0f} ms between the law's")
+        return (
+            f"{self.law_count} law setpoints, {self.repeats} repeated; largest gap {1e3 * self.gap_max_s:.0f} ms "
+            f"on the wire, {1e3 * self.law_gap_max_s:.0f} ms between the law's"
+        )
