@@ -34,7 +34,7 @@ def _slot_error(fleet: Any, watch: TargetWatch) -> float | None:
         return None
     snap = fleet.snapshot()
     mission = load_mission(MISSION)
-    g = goal_kinematics(target_state(mission.target, [snap.t - tgt.t0]), mission.formation.offsets())
+    g = goal_kinematics(target_state(mission.target, [snap.utc - tgt.t0]), mission.formation.offsets())  # team clock
     return float(np.linalg.norm(snap.position[0] - g.g[0, 0]))
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import tempfile
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,6 +39,7 @@ class TruthSnapshot:
     velocity: F64  # (N, 3) m/s
     landed: NDArray[np.bool_]  # (N,) resting on the ground
     spawn: F64  # (N, 3) each vehicle's spawn point = the origin of its MAVLink LOCAL_NED frame
+    utc: float = 0.0  # the team clock (UTC of SYSTEM_TIME: what agents and target stamp on) at ``t``
 
 
 def autopilot_option(autopilot: str | Sequence[str]) -> list[str]:
@@ -71,6 +73,7 @@ class SitlFleet(StartStop):
         self.speed = float(speed)
         self.ports = fleet_ports(self.vehicles)
         p = self.ports
+        sitl_options.setdefault("utc_start", float(int(time.time())))  # known: truth <-> the team clock
         self.config = FleetConfig(vehicles=self.vehicles, speed=self.speed, base_port=p.base_port,
                                   api_local_base=p.api_local_base, gcs_local_base=p.gcs_local_base,
                                   gcs_port=p.gcs_port, **sitl_options)  # fmt: skip
@@ -165,7 +168,8 @@ class SitlFleet(StartStop):
                                     "the fleet's first ground-truth frame", lambda: self._stderr_tail())  # fmt: skip
         s = VehicleState(np.array(data, dtype=np.float64))
         return TruthSnapshot(t=float(t), position=s.x.copy(), velocity=s.v.copy(), landed=s.landed.copy(),
-                             spawn=np.array(spawn, dtype=np.float64))  # fmt: skip
+                             spawn=np.array(spawn, dtype=np.float64),
+                             utc=float(t) + (self.config.utc_start or 0.0))  # fmt: skip
 
     def truth(self) -> F64:
         """(N, 3) NED positions (m) of every vehicle in the fleet frame (origin at home, on the ground)."""
