@@ -24,7 +24,8 @@ FRAMES = 120
 KEY = bytes(range(32))
 WORLD = WorldSpec(wind=(2.0, 1.0, 0.0), gust_sigma=1.0, noise=NoisePreset.SIH,
                   link=LinkFaultSpec(loss_pct=10.0, latency_ms=20.0, jitter_ms=10.0, duplicate_pct=5.0,
-                                     reorder_pct=5.0))  # fmt: skip
+                                     reorder_pct=5.0),
+                  clock_offset_s=0.5, clock_drift_ppm=50.0, home_alt_bias_m=0.6)  # fmt: skip
 FAST = tuple(name for name in BATCHED if name != "ATTITUDE")  # every frame on the API link: batched in every frame
 
 
