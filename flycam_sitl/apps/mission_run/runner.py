@@ -65,8 +65,12 @@ class Runner:
                  startup_timeout: float = 120.0, progress: bool = True, setpoint: str = "va",
                  accel_lead: float = 0.2, agent_hosts: int = 0, restart_agents: bool = False,
                  view_port: int | None = None, autopilot: tuple[str, ...] = ("px4",),
-                 signing: tuple[Path, bytes] | None = None, sitl_processes: int = 0) -> None:  # fmt: skip
+                 signing: tuple[Path, bytes] | None = None, sitl_processes: int = 0,
+                 origin: str = "spawn", setpoint_repeat_s: float = 0.25) -> None:  # fmt: skip
         self.mission = mission
+        self.origin = origin  # "spawn": given exactly; "home": the agents find them from HOME_POSITION (real drones)
+        self.setpoint_repeat_s = setpoint_repeat_s  # the agents' setpoint repeater (apps/agent/repeater.py)
+        self.utc_start = float(int(time.time()))  # UTC of sim t = 0 (SYSTEM_TIME): sim t is team time - this
         self.sitl_processes = sitl_processes  # the fleet's worker processes (0: sitl's default; apps/sitl/multi.py)
         self.out = out
         self.duration = duration
@@ -157,7 +161,7 @@ class Runner:
             seed=m.seed,
             physics_rate=m.physics_rate_hz, spawn=tuple((float(q[0]), float(q[1])) for q in start), world=m.world,
             autopilot=self.autopilot, signing_key=None if self.signing is None else self.signing[1],
-            processes=self.sitl_processes,
+            processes=self.sitl_processes, utc_start=self.utc_start,
         )
         self.flavours = [cfg.autopilot_of(i) for i in range(n)]
         self._say(f"fly {m.name}: {n} drones, speed x{self.speed:g}, {self.duration:g} s of mission -> {out}")
@@ -242,10 +246,13 @@ class Runner:
         for g in groups:
             agents = tuple(AgentSettings(
                 agent_id=i, mavlink_url=f"udpin:127.0.0.1:{cfg.address(i).api_port}", sysid=cfg.address(i).sysid,
-                local_origin=(float(spawn[i][0]), float(spawn[i][1]), float(spawn[i][2])),
+                local_origin=None if self.origin == "home" else (float(spawn[i][0]), float(spawn[i][1]),
+                                                                 float(spawn[i][2])),
+                geo_origin=cfg.home,
                 takeoff_altitude=float(-start[i, 2]), duration_s=self.duration + 5.0,
                 setpoint_kind=SetpointKind(self.setpoint), accel_lead_s=self.accel_lead,
                 signing_key=None if self.signing is None else self.signing[0].resolve(),
+                setpoint_repeat_s=self.setpoint_repeat_s,
             ) for i in g)  # fmt: skip
             a, b = g[0], g[-1]
             name, log_name = (f"agent{a}", f"agent_{a}") if len(g) == 1 else (f"agents{a}-{b}", f"agents_{a}-{b}")
@@ -276,7 +283,7 @@ class Runner:
             if rec.t0 is None:
                 tgt = watch.latest()
                 if tgt is not None and tgt.started:
-                    rec.t0, rec.started_wall = tgt.t0, now
+                    rec.t0, rec.started_wall = tgt.t0 - self.utc_start, now  # team clock (UTC) -> sim time
                     if not self.restart_agents:
                         hearing.close()
                         self._hearing_agents = False
@@ -325,7 +332,7 @@ class Runner:
         ready = {}
         for s in agents.present():
             if s.flags & codec.FLAG_READY:
-                ready[s.agent_id] = s.t
+                ready[s.agent_id] = s.t - self.utc_start  # team clock (UTC) -> sim time
         for loss in pending:
             restarted = loss.restarted_sim_t_s or 0.0
             if all(ready.get(i, -1.0) > restarted for i in loss.agent_ids):
@@ -378,9 +385,10 @@ class Runner:
         extra: dict[str, Any] = {
             "completed": self.completed, "reason": self.reason, "exit": self.exit.name, "exit_code": int(self.exit),
             "losses": [loss.as_dict() for loss in self.losses], "restart_agents": self.restart_agents,
-            "speed": self.speed, "setpoint": self.setpoint, "accel_lead_s": self.accel_lead,
+            "speed": self.speed, "setpoint": self.setpoint, "accel_lead_s": self.accel_lead, "origin": self.origin,
             "wall_s": round(time.monotonic() - rec.wall0, 2), "target_t0_sim_s": rec.t0, "exit_codes": self._codes,
             "process_cpu_s": self.cpu, "autopilot": self.flavours, "signed": self.signing is not None,
+            "world": mx.world_summary(m.world), "setpoint_repeat_s": self.setpoint_repeat_s,
             "signature_rejected_frames": outputs.rejected_frames(self.out / "logs" / "sitl.log"),
         }  # fmt: skip
         n = m.formation.cameras
