@@ -13,18 +13,15 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from functools import partial
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from flycam_sitl.adapters.config.mission import EndAction, Mission, RebootAction
+from flycam_sitl.adapters.config.mission import EndAction, RebootAction
 from flycam_sitl.adapters.mavlink.client import control
 from flycam_sitl.adapters.mavlink.client.flavour import LandedState, ModeKind
 from flycam_sitl.adapters.mavlink.client.link import VehicleLink
-from flycam_sitl.adapters.mavlink.geo import DEFAULT_HOME
 from flycam_sitl.adapters.mavlink.signing import load_key
 from flycam_sitl.adapters.zenoh_bus import codec
 from flycam_sitl.adapters.zenoh_bus.cells import CellPublisher
@@ -32,6 +29,7 @@ from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, TargetWatc
 from flycam_sitl.apps import parent_death, stopping
 from flycam_sitl.apps.agent import connect as cn
 from flycam_sitl.apps.agent import phases as ph
+from flycam_sitl.apps.agent.agent_config import AgentConfig
 from flycam_sitl.apps.agent.connect import origin_from_home, request_streams, resolve_origin, set_autopilot_params
 from flycam_sitl.apps.agent.phases import AIRBORNE_M, ExitCode, Outcome, Phase, TakeoffSignal, TakeoffWatch, TickState
 from flycam_sitl.apps.agent.repeater import repeated
@@ -53,27 +51,6 @@ STATUS_PERIOD_S = 5.0  # wall s between status lines
 #: wall s the tick loop waits for telemetry before it checks the link, the stop flag and the heartbeat again (any
 #: datagram ends the wait at once: the loop runs at the telemetry's rate, not at this one's)
 POLL_S = 0.05
-
-
-@dataclass(frozen=True)
-class AgentConfig:
-    agent_id: int
-    mavlink_url: str
-    mission: Mission
-    fleet: str
-    sysid: int | None = None
-    local_origin: tuple[float, float, float] | None = None  # position of the vehicle's LOCAL_NED origin (m)
-    geo_origin: tuple[float, float, float] = DEFAULT_HOME  # origin of the mission frame
-    takeoff_altitude: float | None = None  # m; default: seeded draw in the mission's [init] altitude range
-    duration_s: float | None = None  # stop after this much mission time (None: run until signalled)
-    connect_timeout_s: float = 60.0
-    setpoint_kind: str = "va"  # "va": velocity + acceleration + yaw; "pva": plus position
-    accel_lead_s: float = 0.0  # s: send a_d + lead * (da_d/dt), a stand-in for the jerk feed-forward MAVLink lacks
-    compensate_latency: bool = True  # evaluate the law at the instant its setpoint takes effect (docs/agent.md)
-    takeoff_timeout_s: float = 60.0  # vehicle s for arm + take-off accepted, and again for the climb
-    offboard_timeout_s: float = 30.0  # vehicle s for OFFBOARD to show in the heartbeat
-    signing_key: Path | None = None  # MAVLink 2 signing key file: sign every frame, drop unsigned ones
-    setpoint_repeat_s: float = 0.25  # vehicle s without a setpoint: the repeater resends it (0: none; repeater.py)
 
 
 class Agent:

@@ -14,6 +14,7 @@ A frame is ``frame_steps`` physics steps (default 5 x 2 ms = 10 ms of sim time).
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import selectors
@@ -204,7 +205,7 @@ class Fleet:
     def _handler(self, v: Vehicle, li: int) -> Callable[..., None]:
         return lambda msg: self.isolation.handle(v, msg, li)
 
-    def _clock(self) -> float:
+    def _clock(self) -> float:  # the links' time stamps (tlog): sim time
         return self.t
 
     def _param_changed(self, name: str, value: float) -> None:
@@ -304,8 +305,8 @@ class Fleet:
             if self.frame % every == 0:
                 fn(self.t, self)
 
-    def _poll(self, timeout: float) -> None:
-        self._poller.poll(timeout)  # ready sockets read in one compiled loop, then handled per link (poll.py)
+    def _poll(self, timeout: float) -> None:  # ready sockets: one compiled read, then per link (poll.py)
+        self._poller.poll(timeout)
 
     def run(self) -> None:
         """Run until :meth:`stop` (or SIGINT/SIGTERM in the CLI)."""
@@ -344,9 +345,8 @@ class Fleet:
                     next_housekeeping = now + 1.0
                     self._housekeeping(now, last_sig)
         finally:
-            for links in self.links:
-                for link in links:
-                    link.flush()
+            for link in (link for links in self.links for link in links):
+                link.flush()
 
     def _housekeeping(self, now: float, last_sig: list[int]) -> None:
         for i, links in enumerate(self.links):
@@ -361,9 +361,7 @@ class Fleet:
         for t in self.tlogs:
             t.flush()
 
-    # --------------------------------------------------------------- control
-    def start(self) -> Fleet:
-        """Run the loop in a background thread."""
+    def start(self) -> Fleet:  # the loop in a background thread
         if self._thread is None:
             self._stop.clear()
             self._thread = threading.Thread(target=self.run, name="flycam-sitl-fleet", daemon=True)
@@ -380,10 +378,8 @@ class Fleet:
         self.stop()
         for links in self.links:
             for link in links:
-                try:
+                with contextlib.suppress(KeyError, ValueError):
                     self.selector.unregister(link.sock)
-                except (KeyError, ValueError):
-                    pass
                 link.close()
         self.links = []
         self.selector.close()
@@ -401,5 +397,4 @@ class Fleet:
 
     @property
     def real_time_factor(self) -> float:
-        wall = time.monotonic() - self.wall_start
-        return self.t / wall if wall > 0 else 0.0
+        return self.t / (time.monotonic() - self.wall_start or math.inf)
