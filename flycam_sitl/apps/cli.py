@@ -19,6 +19,7 @@ COMMANDS: dict[str, str] = {
     "sitl": "flycam_sitl.apps.sitl.cli",
     "agent": "flycam_sitl.apps.agent.cli",
     "target": "flycam_sitl.apps.target",
+    "traffic": "flycam_sitl.apps.traffic.cli",
     "campaign": "flycam_sitl.apps.campaign.cli",
     "report": "flycam_sitl.apps.campaign.report_cli",
     "lee2010": "flycam_sitl.apps.lee2010",

@@ -6,6 +6,8 @@ that, through that router:
 - agent ``i`` (user ``agent<i>``, or the user of the multi-agent host that flies it) may publish only
   ``flycam/<fleet>/agent/<i>/state`` and declare only the liveliness token ``@flycam/<fleet>/alive/agent/<i>``;
 - the target (user ``target``) may publish only ``flycam/<fleet>/target/state`` and its token;
+- the traffic bridge (user ``traffic``) may publish only traffic states, ``flycam/<fleet>/cell/*/*/*/traffic/*``
+  (its own key space: no agent may publish there), and declares no token;
 - every one of them, and the read-only ``observer`` users (a viewer, a logger), may subscribe to the fleet's keys and
   liveliness tokens;
 - linked routers (user ``router``, or the common names of their TLS certificates) may exchange everything of the fleet;
@@ -138,14 +140,18 @@ def acl_for_mission(
 
     def own(user: str, states: list[str], tokens: list[str], who: AclIdentity) -> None:
         rules.append(AclRule(f"publish {user}", ("put", "delete"), (Flow.INGRESS,), tuple(states)))
-        rules.append(AclRule(f"token {user}", ("liveliness_token",), (Flow.INGRESS,), tuple(tokens)))
+        granted = ["read", "deliver", f"publish {user}"]
+        if tokens:
+            rules.append(AclRule(f"token {user}", ("liveliness_token",), (Flow.INGRESS,), tuple(tokens)))
+            granted.append(f"token {user}")
         subjects.append(AclSubject(f"user {user}", (user,), who))
-        policies.append(AclPolicy(("read", "deliver", f"publish {user}", f"token {user}"), (f"user {user}",)))
+        policies.append(AclPolicy(tuple(granted), (f"user {user}",)))
 
     for user, ids in _agent_users(int(cameras), hosts).items():
         states = [keys.agent_state_any_cell(fleet, i) for i in ids]  # its own keys, in whichever cell it flies
         own(user, states, [keys.agent_alive_any_cell(fleet, i) for i in ids], identity)
     own("target", [keys.target_state(fleet)], [keys.target_alive(fleet)], identity)
+    own("traffic", [keys.traffic_state_all(fleet)], [], identity)
     if observers:
         subjects.append(AclSubject("observers", tuple(observers), identity))
         policies.append(AclPolicy(("read", "deliver"), ("observers",)))

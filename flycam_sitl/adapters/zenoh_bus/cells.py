@@ -45,10 +45,12 @@ def moved(last: Sequence[float] | None, x: Sequence[float]) -> bool:
 
 
 class CellPublisher:
-    """Agent ``agent_id``'s states under the key of its cell, with a liveliness token per cell."""
+    """Agent ``agent_id``'s states under the key of its cell, with a liveliness token per cell; ``traffic``: the
+    traffic states of camera ``agent_id``'s vehicle instead (a bridge's, :func:`keys.traffic_state`), no token."""
 
-    def __init__(self, z: Any, fleet: str, agent_id: int, size: float) -> None:
+    def __init__(self, z: Any, fleet: str, agent_id: int, size: float, traffic: bool = False) -> None:
         self._z = z
+        self.traffic = traffic
         self.fleet = keys.check_fleet(fleet)
         self.agent_id = int(agent_id)
         self.size = float(size)
@@ -70,7 +72,8 @@ class CellPublisher:
         publisher may not know its subscribers yet (its first samples could be lost)."""
         if self._old is not None:
             for entity in self._old:
-                entity.undeclare()
+                if entity is not None:
+                    entity.undeclare()
             self._old = None
         cell = self.cell_for(x)
         if cell != self.cell:
@@ -80,8 +83,12 @@ class CellPublisher:
             self._old[0].put(payload)
 
     def _move(self, cell: Cell) -> None:
-        token = self._z.liveliness().declare_token(keys.agent_alive(self.fleet, cell, self.agent_id))
-        pub = session.state_publisher(self._z, keys.agent_state(self.fleet, cell, self.agent_id))
+        if self.traffic:
+            token = None
+            pub = session.state_publisher(self._z, keys.traffic_state(self.fleet, cell, self.agent_id))
+        else:
+            token = self._z.liveliness().declare_token(keys.agent_alive(self.fleet, cell, self.agent_id))
+            pub = session.state_publisher(self._z, keys.agent_state(self.fleet, cell, self.agent_id))
         if self._pub is not None:
             self._old = (self._pub, self._token)
         self._pub, self._token, self.cell = pub, token, cell
@@ -105,7 +112,8 @@ class CellPublisher:
 
 
 class CellSubscriptions:
-    """State and liveliness subscribers of a set of cells of ``fleet``; ``on_dropped(cell)`` after one is left."""
+    """State (agents' and traffic: :func:`keys.cell_states_in`) and liveliness subscribers of a set of cells of
+    ``fleet``; ``on_dropped(cell)`` after one is left."""
 
     def __init__(self, z: Any, fleet: str, on_sample: Callback, on_liveliness: Callback,
                  on_dropped: Callable[[Cell], None] | None = None) -> None:  # fmt: skip
@@ -127,7 +135,7 @@ class CellSubscriptions:
         for c in cells - self._subs.keys():
             live = self._z.liveliness().declare_subscriber(keys.agent_alive_in(self.fleet, c), self._on_liveliness,
                                                            history=True)  # fmt: skip
-            sub = self._z.declare_subscriber(keys.agent_state_in(self.fleet, c), self._on_sample,
+            sub = self._z.declare_subscriber(keys.cell_states_in(self.fleet, c), self._on_sample,
                                              allowed_origin=zenoh.Locality.ANY)  # fmt: skip
             self._subs[c] = (sub, live)
         for c in self._subs.keys() - cells:

@@ -5,7 +5,7 @@ Every payload starts with the same 16-byte little-endian header::
     offset size type   field
     0      2    bytes  magic  b"FZ"
     2      1    u8     version (VERSION = 1)
-    3      1    u8     kind    (1 = AgentState, 2 = TargetState)
+    3      1    u8     kind    (1 = AgentState, 2 = TargetState, 3 = TrafficState)
     4      4    u32    seq     publisher's sample counter (wraps)
     8      8    f64    t       simulation (or vehicle) time, s
 
@@ -27,6 +27,7 @@ MAGIC = b"FZ"
 VERSION = 1
 KIND_AGENT = 1
 KIND_TARGET = 2
+KIND_TRAFFIC = 3
 
 _HEADER = struct.Struct("<2sBBId")
 # agent: id u16, flags u16, x[3] f64, v[3] f64, q[4] f32 (w, x, y, z; body-to-NED)
@@ -34,9 +35,13 @@ _AGENT = struct.Struct("<2sBBId HH 3d 3d 4f")
 # target: flags u32, t0 f64 (time the trajectory started), x[3], v[3], a[3] f64 (NED), q[4] f64,
 # omega[3], alpha[3] f64 (world frame angular velocity and acceleration, rad/s, rad/s^2), size[3] f64 (m, b1 b2 b3)
 _TARGET = struct.Struct("<2sBBId Id 3d 3d 3d 4d 3d 3d 3d")
+# traffic: id u16 (the camera whose agent is gone), flags u16, sysid u8, autopilot u8 (MAV_AUTOPILOT), x[3] f64,
+# v[3] f64, q[4] f32: a vehicle's own estimate as it reports it to a ground station
+_TRAFFIC = struct.Struct("<2sBBId HH BB 3d 3d 4f")
 
 AGENT_SIZE = _AGENT.size
 TARGET_SIZE = _TARGET.size
+TRAFFIC_SIZE = _TRAFFIC.size
 HEADER_SIZE = _HEADER.size
 
 FLAG_AIRBORNE = 1
@@ -44,6 +49,8 @@ FLAG_OFFBOARD = 2
 FLAG_READY = 4  # agent: airborne in offboard, waiting for (or flying) the mission
 PHASE_SHIFT = 8  # agent: bits 8-11 of flags carry its AgentPhase (0 = not told; the layout is unchanged)
 PHASE_MASK = 0xF << PHASE_SHIFT
+TRAFFIC_AIRBORNE = 1  # traffic: the vehicle reports itself in the air (or more than AIRBORNE above home)
+TRAFFIC_ARMED = 2  # traffic: its HEARTBEAT says armed
 TARGET_STARTED = 1  # target: moving along its trajectory since t0 (else at rest at its start pose)
 MAX_ABS = 1.0e6  # metres, m/s, ...: anything larger is not a plausible state
 
@@ -117,6 +124,27 @@ class TargetState:
         return bool(self.flags & TARGET_STARTED)
 
 
+@dataclass(frozen=True)
+class TrafficState:
+    """A vehicle flying without its agent on the bus, as a ground station sees it (its own estimate, mission frame
+    NED, SI units). ``agent_id`` is the camera whose agent is gone (the vehicle it flew), so a reader keeps the same
+    identity (and motion estimate) for the vehicle before and after its agent died."""
+
+    agent_id: int
+    t: float  # the vehicle's own time of the position (its telemetry stamps, continued across reboots)
+    x: F64
+    v: F64
+    q: F64 = field(default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0]))
+    flags: int = 0
+    sysid: int = 0
+    autopilot: int = 0  # MAV_AUTOPILOT of its HEARTBEAT (12 PX4, 3 ArduPilot)
+    seq: int = 0
+
+    @property
+    def airborne(self) -> bool:
+        return bool(self.flags & TRAFFIC_AIRBORNE)
+
+
 def _check_finite(values: tuple[float, ...] | list[float], what: str) -> None:
     for value in values:
         if not math.isfinite(value) or abs(value) > MAX_ABS:
@@ -145,6 +173,17 @@ def encode_target(s: TargetState) -> bytes:
     vals = [float(s.t0), *(float(v) for p in parts for v in p)]
     _check_finite([float(s.t), *vals], "TargetState")
     return _TARGET.pack(MAGIC, VERSION, KIND_TARGET, s.seq & 0xFFFFFFFF, float(s.t), s.flags & 0xFFFFFFFF, *vals)
+
+
+def encode_traffic(s: TrafficState) -> bytes:
+    if not 0 <= s.agent_id <= 0xFFFF:
+        raise ValueError(f"agent_id {s.agent_id} out of range 0..65535")
+    if not 0 <= s.sysid <= 0xFF or not 0 <= s.autopilot <= 0xFF:
+        raise ValueError(f"sysid {s.sysid} / autopilot {s.autopilot} out of range 0..255")
+    vals = [float(s.t), *map(float, _vec(s.x, 3)), *map(float, _vec(s.v, 3)), *map(float, _vec(s.q, 4))]
+    _check_finite(vals, "TrafficState")
+    return _TRAFFIC.pack(MAGIC, VERSION, KIND_TRAFFIC, s.seq & 0xFFFFFFFF, vals[0], s.agent_id, s.flags & 0xFFFF,
+                         s.sysid, s.autopilot, *vals[1:])  # fmt: skip
 
 
 def _header(buf: bytes, kind: int, size: int) -> None:
@@ -200,3 +239,16 @@ def decode_target(buf: bytes) -> TargetState:
         flags=flags,
         seq=seq,
     )
+
+
+def decode_traffic(buf: bytes) -> TrafficState:
+    buf = bytes(buf)
+    _header(buf, KIND_TRAFFIC, TRAFFIC_SIZE)
+    _m, _v, _k, seq, t, agent_id, flags, sysid, autopilot, *vals = _TRAFFIC.unpack(buf)
+    _check_finite([t, *vals], "TrafficState")
+    if t < 0.0:
+        raise PayloadError(f"TrafficState: negative time {t}")
+    q = tuple(vals[6:10])
+    _check_quat(q, "TrafficState")
+    return TrafficState(agent_id=agent_id, t=t, x=np.array(vals[0:3]), v=np.array(vals[3:6]), q=np.array(q),
+                        flags=flags, sysid=sysid, autopilot=autopilot, seq=seq)  # fmt: skip

@@ -5,6 +5,8 @@ camera's neighbours are in the <= 27 cells around it); cell ``(ix, iy, iz) = flo
 carry the binary payloads of :mod:`flycam_sitl.adapters.zenoh_bus.codec`)::
 
     flycam/<fleet>/cell/<ix>/<iy>/<iz>/agent/<id>     AgentState of agent <id> (0-based camera index), ~1/dk Hz
+    flycam/<fleet>/cell/<ix>/<iy>/<iz>/traffic/<id>   TrafficState of the vehicle of camera <id> while its agent is
+                                                      gone, from a traffic bridge (its GCS link), ~10 Hz
     flycam/<fleet>/target/state                       TargetState of the tracked target, >= 25 Hz
 
 Liveliness tokens (a leading ``@`` keeps them out of ``*``/``**`` matches on data keys)::
@@ -13,7 +15,8 @@ Liveliness tokens (a leading ``@`` keeps them out of ``*``/``**`` matches on dat
     @flycam/<fleet>/alive/target                           declared by the target process
 
 ``<fleet>`` is one key chunk: letters, digits, ``_`` and ``-`` only. Cell indices are integers (``-3`` is one chunk).
-An agent subscribes to the cells within rho (plus a margin) of itself: :func:`cells_near`.
+An agent subscribes to the cells within rho (plus a margin) of itself (:func:`cells_near`), agents and traffic of a
+cell in one subscription (:func:`cell_states_in`).
 """
 
 from __future__ import annotations
@@ -77,6 +80,20 @@ def agent_state_in(fleet: str, cell: Cell) -> str:
     return f"flycam/{check_fleet(fleet)}/cell/{_cell_chunks(cell)}/agent/*"
 
 
+def cell_states_in(fleet: str, cell: Cell) -> str:
+    """Every state published in ``cell``: agents' and traffic."""
+    return f"flycam/{check_fleet(fleet)}/cell/{_cell_chunks(cell)}/*/*"
+
+
+def traffic_state(fleet: str, cell: Cell, agent_id: int) -> str:
+    return f"flycam/{check_fleet(fleet)}/cell/{_cell_chunks(cell)}/traffic/{int(agent_id)}"
+
+
+def traffic_state_all(fleet: str) -> str:
+    """Every traffic state, whatever its cell (the traffic bridge's own key space in the access control)."""
+    return f"flycam/{check_fleet(fleet)}/cell/*/*/*/traffic/*"
+
+
 def agent_state_all(fleet: str) -> str:
     """Every agent's state, whatever its cell (the target, the view, `fly`'s recorder)."""
     return f"flycam/{check_fleet(fleet)}/cell/*/*/*/agent/*"
@@ -121,11 +138,21 @@ def _int_chunk(chunk: str, bound: int) -> int | None:
 
 def parse_agent_key(key: str) -> tuple[int, Cell] | None:
     """(agent id, cell) of an agent state or liveliness key, or None if ``key`` is not one."""
+    return _parse_cell_key(key, "agent")
+
+
+def parse_traffic_key(key: str) -> tuple[int, Cell] | None:
+    """(agent id, cell) of a traffic state key, or None if ``key`` is not one."""
     parts = str(key).split("/")
-    if len(parts) == 8 and parts[0] == "flycam" and parts[2] == "cell" and parts[6] == "agent":
+    return _parse_cell_key(key, "traffic") if len(parts) == 8 else None
+
+
+def _parse_cell_key(key: str, kind: str) -> tuple[int, Cell] | None:
+    parts = str(key).split("/")
+    if len(parts) == 8 and parts[0] == "flycam" and parts[2] == "cell" and parts[6] == kind:
         rest = parts[3:6] + parts[7:]
     elif len(parts) == 9 and parts[0] == "@flycam" and parts[2] == "alive" and parts[3] == "cell" \
-            and parts[7] == "agent":  # fmt: skip
+            and parts[7] == kind:  # fmt: skip
         rest = parts[4:7] + parts[8:]
     else:
         return None

@@ -9,6 +9,11 @@ snapshot. A neighbour counts as present while
 - (if the reader passes its own simulation time) the sample's time lags it by at most ``max_lag_s``.
 Malformed payloads, payloads whose id disagrees with the key, and samples older than the newest one of the same
 publisher are counted, logged (rate-limited) and ignored.
+
+Traffic (a vehicle whose agent is gone, published by a traffic bridge from its GCS link: docs/zenoh.md "Traffic")
+arrives on the same cell subscriptions and follows the same staleness rules; it has no liveliness token, and a
+vehicle's traffic counts only while its own agent is not present (the agent's state supersedes it).
+:meth:`NeighbourTable.obstacles` is what the law's repulsion reads: the present agents and the traffic.
 """
 
 from __future__ import annotations
@@ -55,6 +60,13 @@ class Received:
     cell: keys.Cell | None = None  # the cell of the key it came on
 
 
+@dataclass(frozen=True)
+class ReceivedTraffic:
+    state: codec.TrafficState
+    wall: float
+    cell: keys.Cell | None = None
+
+
 class NeighbourTable:
     """Newest AgentState per neighbour id, with liveliness and staleness."""
 
@@ -77,16 +89,22 @@ class NeighbourTable:
         self._alive: dict[int, bool] = {}
         self._tokens: dict[int, set[keys.Cell]] = {}  # cells of each agent's live tokens
         self._gone: dict[int, set[keys.Cell]] = {}  # cells where each agent's token was withdrawn
+        self._traffic: dict[int, ReceivedTraffic] = {}  # newest traffic state per camera id
         self._cells: CellSubscriptions | None = None
         self._rho = self._cell_m = 0.0
         self._followed: tuple[float, float, float] | None = None  # position of the last move of the subscriptions
         self.rejected = 0
         self.accepted = 0
+        self.traffic_accepted = 0
         self._rl = rejections if rejections is not None else RateLimitedLog(log)
 
     # -- zenoh callbacks (run on zenoh threads: keep them tiny) --------------------------------------------------
     def on_sample(self, sample: Any) -> None:
-        self.offer(str(sample.key_expr), sample.payload.to_bytes())
+        key = str(sample.key_expr)
+        if keys.parse_traffic_key(key) is not None:
+            self.offer_traffic(key, sample.payload.to_bytes())
+        else:
+            self.offer(key, sample.payload.to_bytes())
 
     def on_liveliness(self, sample: Any) -> None:
         parsed = keys.parse_agent_key(str(sample.key_expr))
@@ -134,6 +152,37 @@ class NeighbourTable:
                         self._gone.pop(agent_id, None)
                         self._alive.pop(agent_id, None)
                         self._latest.pop(agent_id, None)
+            for agent_id, rec in list(self._traffic.items()):
+                if rec.cell == cell:
+                    del self._traffic[agent_id]
+
+    def offer_traffic(self, key: str, payload: bytes) -> codec.TrafficState | None:
+        """Validate and store one traffic sample; returns the stored state, or None (and logs) if it was rejected."""
+        try:
+            state = codec.decode_traffic(payload)
+        except codec.PayloadError as exc:
+            self._reject(key, f"malformed traffic payload on {key}: {exc}")
+            return None
+        return self.offer_traffic_decoded(key, keys.parse_traffic_key(key), state)
+
+    def offer_traffic_decoded(self, key: str, parsed: tuple[int, keys.Cell] | None,
+                              state: codec.TrafficState) -> codec.TrafficState | None:  # fmt: skip
+        """:meth:`offer_traffic` of a payload already decoded. Its own vehicle as traffic (the bridge has not seen
+        this agent's token yet) is ignored; a sample older than a fresh one of the same vehicle is refused."""
+        if parsed is None or parsed[0] != state.agent_id:
+            self._reject(key, f"traffic payload for vehicle {state.agent_id} arrived on key {key}")
+            return None
+        if state.agent_id == self.own_id:
+            return None
+        now = self._clock()
+        with self._lock:
+            prev = self._traffic.get(state.agent_id)
+            if prev is not None and state.t < prev.state.t and now - prev.wall <= self.stale_after_s:
+                self._reject(key, f"stale traffic sample t={state.t:.3f} < {prev.state.t:.3f} on {key}")
+                return None
+            self._traffic[state.agent_id] = ReceivedTraffic(state, now, parsed[1])
+            self.traffic_accepted += 1
+        return state
 
     def offer(self, key: str, payload: bytes) -> codec.AgentState | None:
         """Validate and store one sample; returns the stored state, or None (and logs) if it was rejected."""
@@ -189,6 +238,25 @@ class NeighbourTable:
             if now_sim is not None and now_sim - rec.state.t > self.max_lag_s:
                 continue
             out.append(rec.state)
+        return out
+
+    def traffic(self, now_sim: float | None = None) -> list[codec.TrafficState]:
+        """Traffic that counts now (the staleness rules of :meth:`present`), sorted by id: vehicles whose agent is
+        not present."""
+        now = self._clock()
+        with self._lock:
+            items = sorted(self._traffic.items())
+        if not items:
+            return []
+        agents = set(self.present_ids(now_sim))
+        return [rec.state for agent_id, rec in items
+                if agent_id not in agents and now - rec.wall <= self.stale_after_s
+                and (now_sim is None or now_sim - rec.state.t <= self.max_lag_s)]  # fmt: skip
+
+    def obstacles(self, now_sim: float | None = None) -> list[codec.AgentState | codec.TrafficState]:
+        """What the repulsion avoids: the present neighbours and the traffic, sorted by id (one entry per vehicle)."""
+        out: list[codec.AgentState | codec.TrafficState] = [*self.present(now_sim), *self.traffic(now_sim)]
+        out.sort(key=lambda s: s.agent_id)
         return out
 
     def last_states(self) -> dict[int, codec.AgentState]:

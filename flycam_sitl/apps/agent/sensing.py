@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -107,15 +108,15 @@ def relative_neighbours(
     t: float,
     x: np.ndarray,
     v: np.ndarray,
-    others: list[codec.AgentState],
+    others: Sequence[codec.AgentState | codec.TrafficState],
     rho: float,
     noise_std: float,
     rng: np.random.Generator,
     accel: np.ndarray | None = None,
 ) -> Neighbours:
-    """L_ij = x_j - x_i for each neighbour, each sample moved to time ``t`` with its velocity (and, given ``accel``
-    (M, 3), its acceleration: velocity too), plus Gaussian noise (``noise_std`` per component), sensed only within
-    ``rho`` of the measured distance. Shapes (1, 1, M, ...)."""
+    """L_ij = x_j - x_i for each neighbour (an agent or traffic), each sample moved to time ``t`` with its velocity
+    (and, given ``accel`` (M, 3), its acceleration: velocity too), plus Gaussian noise (``noise_std`` per component),
+    sensed only within ``rho`` of the measured distance. Shapes (1, 1, M, ...)."""
     m = len(others)
     rel = np.zeros((1, 1, m, 3))
     rel_v = np.zeros((1, 1, m, 3))

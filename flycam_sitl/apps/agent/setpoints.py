@@ -94,7 +94,7 @@ class Setpoints:
         """:meth:`law_input` for ``goal(t)`` = (target state at t, formation offset, the ramp's t0)."""
         tm = link.tm
         t = tm.t
-        others = table.present(now_sim=t)
+        others = table.obstacles(now_sim=t)  # neighbours and traffic (vehicles whose agent is gone)
         h = self.lead(link)
         x, v = tm.x + self.origin, tm.v
         accel = None

@@ -59,6 +59,10 @@ class SharedFeeds:
 
     def on_sample(self, sample: Any) -> None:
         key = str(sample.key_expr)
+        traffic = keys.parse_traffic_key(key)
+        if traffic is not None:
+            self._on_traffic(key, traffic, sample.payload.to_bytes())
+            return
         parsed = keys.parse_agent_key(key)
         readers = self._readers.get(parsed[1], ()) if parsed is not None else tuple(self.tables.values())
         payload = sample.payload.to_bytes()
@@ -71,6 +75,18 @@ class SharedFeeds:
             state = t.offer(key, payload) if decoded is None else t.offer_decoded(key, parsed, decoded)
             if hook is not None and state is not None:
                 hook(t.own_id, state)
+
+    def _on_traffic(self, key: str, parsed: tuple[int, Cell], payload: bytes) -> None:
+        """A traffic sample of a cell: decoded once, offered to the tables that hear that cell."""
+        try:
+            decoded = codec.decode_traffic(payload)
+        except codec.PayloadError:
+            decoded = None
+        for t in self._readers.get(parsed[1], ()):
+            if decoded is None:
+                t.offer_traffic(key, payload)
+            else:
+                t.offer_traffic_decoded(key, parsed, decoded)
 
     def on_liveliness(self, sample: Any) -> None:
         parsed = keys.parse_agent_key(str(sample.key_expr))

@@ -8,6 +8,9 @@ are core.metrics, the same functions the campaign engine uses):
 - min_separation_m: smallest centre distance between any two drones over the mission;
 - collisions: pairs ever closer than the mission's collision_distance_m (centre to centre);
 - vertices in view: core.camera.vertices_in_view with the cameras mounted by core.camera.camera_axes_body;
+- traffic passes: per camera whose agent died, its closest approach to any other camera while it flew without its
+  agent (traffic: from its loss to its agent's rejoin or the end), and how many of those were under the collision
+  distance (``traffic_passes``);
 - crashes: per drone, hard touchdowns the SITL counted in its ground truth (apps/sitl/crash.py), whole flight.
 """
 
@@ -84,3 +87,27 @@ def summarize(mission: Mission, s: Series, x: np.ndarray, extra: dict[str, Any] 
     if extra:
         out.update(extra)
     return out
+
+
+def traffic_passes(losses: list[Any], t: np.ndarray, x: np.ndarray, collision_m: float,
+                   t0_sim: float) -> dict[str, Any]:  # fmt: skip
+    """The closest pass of every lost camera (traffic) to another camera while it flew without its agent: ``losses``
+    (mission_run.losses.Loss), ``t`` (K,) mission time, ``x`` (K, N, 3); ``t0_sim`` maps a loss's sim time to
+    mission time. ``collisions`` counts the passes under ``collision_m``."""
+    passes = []
+    n = x.shape[1] if x.ndim == 3 else 0
+    for loss in losses:
+        start = loss.sim_t_s - t0_sim
+        end = loss.rejoined_mission_t_s if loss.rejoined_mission_t_s is not None else np.inf
+        k = np.flatnonzero((t >= start) & (t <= end))
+        for i in loss.agent_ids:
+            if not len(k) or n < 2:
+                continue
+            d = np.linalg.norm(x[k] - x[k, i : i + 1], axis=-1)  # (K', N)
+            d[:, i] = np.inf
+            kk, j = np.unravel_index(int(np.argmin(d)), d.shape)
+            passes.append({"camera": int(i), "other": int(j), "mission_t_s": round(float(t[k[kk]]), 3),
+                           "distance_m": round(float(d[kk, j]), 3), "from_mission_t_s": round(float(t[k[0]]), 3),
+                           "to_mission_t_s": round(float(t[k[-1]]), 3)})  # fmt: skip
+    return {"passes": passes, "collision_distance_m": collision_m,
+            "collisions": sum(1 for p in passes if p["distance_m"] < collision_m)}  # fmt: skip
