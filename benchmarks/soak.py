@@ -1,22 +1,32 @@
 """Soak: ``fly --restart-agents`` under faults injected on a schedule; resources, exceptions, samples, recovery.
 
-Runs ``flycam-sitl fly MISSION --restart-agents`` for ``--duration`` s of mission time (default 60 s of FC-6 at
-speed 2, a few minutes; the hour of the issue: ``--mission mission/fc12_straight.toml --duration 3600 --speed K``)
-and injects one fault every ``--fault-every`` s of mission time (none in the last ``--settle`` s), in turn:
+Runs ``flycam-sitl fly MISSION --restart-agents`` for ``--minutes`` of wall time (default 30; fly's ``--duration``
+is set so that it cannot end first, and the soak stops it with SIGINT, as a user would: its outputs must still be
+written), or for ``--duration`` s of mission time if given, and injects one fault every ``--fault-every`` s of
+mission time (none in the last ``--settle`` s), in turn:
 
-- ``kill``: SIGKILL of a random agent process (fly restarts it; it re-finds its vehicle in Hold);
+- ``kill``: SIGKILL of a random agent process (fly restarts it; it re-finds its vehicle in Hold or RTL; meanwhile
+  fly's traffic bridge publishes the vehicle for the others' repulsion);
 - ``mavlink-garbage``: 200 random datagrams to every agent's MAVLink port (its ``udpin``);
-- ``zenoh-garbage``: 1 s of random / wrong-id / truncated payloads on every agent-state key and the target key.
+- ``zenoh-garbage``: 1 s of random / wrong-id / truncated payloads on every agent-state and traffic key and the
+  target key;
+- ``link-loss``: a random vehicle's MAVLink signal lost for ``--link-loss-s`` (MAV_CMD_INJECT_FAILURE
+  SYSTEM_MAVLINK_SIGNAL OFF then OK on its GCS socket, after SYS_FAILURE_EN = 1: the vehicle sends nothing on any
+  link; PX4 vehicles only, as the parameter is PX4's).
 
-Not injected here (tested in tests/test_fly_resilience.py instead): MAVLink link drops (need a relay between the
-SITL and an agent) and router restarts (fly hosts the router in its own process).
+Not injected (fly cannot survive them by design, so a soak of fly cannot either): a router restart (fly hosts the
+router in its own process) and a SITL restart (fly ends FAILED when its SITL dies; an agent riding out its
+vehicle's reboot and its SITL's restart is tests/test_agent_reboot.py; PX4 refuses a reboot while armed).
 
-Every ``--sample-every`` s it prints the RSS (MB) and open file descriptors summed over fly and its processes,
-and at the end: the exceptions in every log (``Traceback``), the truth samples lost (expected duration / dk + 1 vs
-recorded), the losses and rejoin times fly recorded, and the worst goal error over the cameras flying
-``--settle`` s of mission time after each fault and at the end. Last line: one JSON object.
+Every ``--sample-every`` s it samples the RSS (MB) of every process (fly, sitl, target, each agent; a restarted
+agent is a new process) and the open file descriptors, and at the end reports: per process the RSS first / last /
+max and its slope (MB per minute, least squares over the samples after the first minute; "flat" below
+``--flat-mb-per-min``), the exceptions in every log (``Traceback``), the truth samples lost, the outputs missing or
+unreadable, the processes of the run still alive 10 s after fly exited (orphans), the losses and rejoin times fly
+recorded, the traffic it published, and the worst goal error over the cameras flying ``--settle`` s of mission time
+after each fault. Last line: one JSON object.
 
-    python benchmarks/soak.py [--mission FILE] [--duration S] [--speed K] [--fault-every S] [--out DIR]
+    python benchmarks/soak.py [--minutes M] [--mission FILE] [--duration S] [--speed K] [--fault-every S] [--out DIR]
 """
 
 from __future__ import annotations
@@ -42,7 +52,8 @@ if TYPE_CHECKING:
     from flycam_sitl.adapters.config.mission import Mission
 
 ROOT = Path(__file__).resolve().parents[1]
-FAULTS = ("kill", "mavlink-garbage", "zenoh-garbage")
+FAULTS = ("kill", "mavlink-garbage", "zenoh-garbage", "link-loss")
+OUTPUTS = ("metrics.json", "truth.npz", "distance_to_goal.png", "views.png", "trajectories.png", "flight.gif")
 
 
 def pids_of(out: Path) -> list[int]:
@@ -69,6 +80,112 @@ def resources(pids: list[int]) -> tuple[float, int]:
         except OSError:
             continue
     return rss, fds
+
+
+def role_of(pid: int, fly_pid: int) -> str:
+    """fly, sitl, target, view or the agent file's name (agent_2, agents_0-5) of a process of the run."""
+    if pid == fly_pid:
+        return "fly"
+    try:
+        argv = Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace").split("\0")
+    except OSError:
+        return "gone"
+    for a in argv:
+        if a.endswith(".toml") and "/agents/" in a:
+            return Path(a).stem
+    for name in ("sitl", "target", "view"):
+        if name in argv:
+            return name
+    return "other"
+
+
+def rss_mb(pid: int) -> float | None:
+    try:
+        m = re.search(r"VmRSS:\s+(\d+) kB", Path(f"/proc/{pid}/status").read_text())
+    except OSError:
+        return None
+    return int(m.group(1)) / 1024 if m else None
+
+
+def rss_figures(series: dict[tuple[str, int], list[tuple[float, float]]], skip_s: float) -> dict[str, object]:
+    """Per process (role and pid): samples, RSS first / last / max (MB) and the least-squares slope (MB/min) over
+    the samples after ``skip_s`` of its life (start-up growth is not a leak)."""
+    out: dict[str, object] = {}
+    for (role, pid), pts in sorted(series.items()):
+        w = np.array([p[0] for p in pts])
+        r = np.array([p[1] for p in pts])
+        late = w >= w[0] + skip_s
+        slope = None
+        if late.sum() >= 3 and np.ptp(w[late]) > 0:
+            slope = round(float(np.polyfit(w[late] / 60.0, r[late], 1)[0]), 3)
+        out[f"{role}[{pid}]"] = {"samples": len(pts), "life_s": round(float(w[-1] - w[0]), 1),
+                                 "first_mb": round(float(r[0]), 1), "last_mb": round(float(r[-1]), 1),
+                                 "max_mb": round(float(r.max()), 1), "slope_mb_per_min": slope}  # fmt: skip
+    return out
+
+
+def gcs_sockets(out: Path) -> dict[int, tuple[int, int]]:
+    """vehicle index -> (sysid, GCS socket port), from the fleet's start-up lines in logs/sitl.log."""
+    found = re.findall(r"vehicle (\d+): sysid (\d+) .*? gcs 127\.0\.0\.1:(\d+) ->",
+                       (out / "logs" / "sitl.log").read_text(errors="replace"))  # fmt: skip
+    return {int(i): (int(s), int(p)) for i, s, p in found}
+
+
+def link_loss(out: Path, rng: random.Random, seconds: float) -> str:
+    """A random vehicle's MAVLink signal off for ``seconds`` (wall), then on again."""
+    from pymavlink.dialects.v20 import common as mavlink
+
+    socks = gcs_sockets(out)
+    if not socks:
+        return "no vehicle GCS socket in logs/sitl.log"
+    i = rng.choice(sorted(socks))
+    sysid, port = socks[i]
+    mav = mavlink.MAVLink(None, srcSystem=254, srcComponent=190)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+
+        def send(msg: mavlink.MAVLink_message) -> None:
+            s.sendto(msg.pack(mav), ("127.0.0.1", port))
+
+        send(mavlink.MAVLink_param_set_message(sysid, 1, b"SYS_FAILURE_EN", 1.0, mavlink.MAV_PARAM_TYPE_INT32))
+        time.sleep(0.2)
+        unit = mavlink.FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL
+        send(mavlink.MAVLink_command_long_message(sysid, 1, mavlink.MAV_CMD_INJECT_FAILURE, 0, unit,
+                                                  mavlink.FAILURE_TYPE_OFF, 0, 0, 0, 0, 0))  # fmt: skip
+        time.sleep(seconds)
+        for _ in range(3):  # the answer is muted too: say it three times
+            send(mavlink.MAVLink_command_long_message(sysid, 1, mavlink.MAV_CMD_INJECT_FAILURE, 0, unit,
+                                                      mavlink.FAILURE_TYPE_OK, 0, 0, 0, 0, 0))  # fmt: skip
+            time.sleep(0.05)
+    return f"vehicle {i} (sysid {sysid}) silent for {seconds:g} s"
+
+
+def missing_outputs(out: Path) -> list[str]:
+    bad = []
+    for name in OUTPUTS:
+        p = out / name
+        if not p.exists() or p.stat().st_size == 0:
+            bad.append(f"{name}: missing")
+            continue
+        try:
+            if name.endswith(".json"):
+                json.loads(p.read_text())
+            elif name.endswith(".npz"):
+                with np.load(p) as z:
+                    _ = z["t"]
+        except (ValueError, OSError, KeyError) as exc:
+            bad.append(f"{name}: unreadable ({exc})")
+    return bad
+
+
+def orphans(out: Path, wait_s: float = 10.0) -> list[str]:
+    """The processes of the run (their command line names ``out``) still alive ``wait_s`` after fly exited."""
+    end = time.monotonic() + wait_s
+    left = [p for p in pids_of(out) if p != os.getpid()]
+    while left and time.monotonic() < end:
+        time.sleep(0.5)
+        left = [p for p in pids_of(out) if p != os.getpid()]
+    return [f"{p}: {role_of(p, -1)}" for p in left]
 
 
 def mission_time(stdout: Path) -> float | None:
@@ -122,7 +239,9 @@ def zenoh_garbage(out: Path, fleet: str, mission: Mission, rng: random.Random) -
         end = time.monotonic() + 1.0
         while time.monotonic() < end:
             for payload in bad:
-                for key in [keys.agent_state(fleet, keys.cell_of(slots[i], rho), i) for i in range(cameras)] + [
+                cells = [keys.cell_of(slots[i], rho) for i in range(cameras)]
+                for key in [keys.agent_state(fleet, c, i) for i, c in enumerate(cells)] + [
+                        keys.traffic_state(fleet, c, i) for i, c in enumerate(cells)] + [
                         keys.target_state(fleet)]:  # fmt: skip
                     z.put(key, payload)
                     sent += 1
@@ -133,7 +252,11 @@ def zenoh_garbage(out: Path, fleet: str, mission: Mission, rng: random.Random) -
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--mission", default=str(ROOT / "mission" / "fc6_straight.toml"))
-    ap.add_argument("--duration", type=float, default=60.0, help="mission seconds (3600: the hour)")
+    ap.add_argument("--minutes", type=float, default=30.0, help="wall minutes of soak (default 30)")
+    ap.add_argument("--duration", type=float, default=None,
+                    help="mission seconds instead (fly ends by itself; default: run --minutes of wall time)")
+    ap.add_argument("--link-loss-s", type=float, default=3.0, help="wall s of a link-loss fault")
+    ap.add_argument("--flat-mb-per-min", type=float, default=0.5, help="RSS slope below which a process is flat")
     ap.add_argument("--speed", type=float, default=2.0)
     ap.add_argument("--fault-every", type=float, default=12.0, metavar="S", help="mission seconds between faults")
     ap.add_argument("--sample-every", type=float, default=5.0, metavar="S")
@@ -149,12 +272,20 @@ def main() -> int:
     out = Path(args.out or tempfile.mkdtemp(prefix="soak_"))
     stdout = out.with_suffix(".out")
     rng = random.Random(args.seed)
+    from calibration import Calibration
+
+    args.calibration = Calibration.measure()  # the same-run calibration (benchmarks/calibration.py)
+    print(f"soak: calibration {args.calibration.line()}, load {os.getloadavg()}", flush=True)
+    by_wall = args.duration is None
+    duration = args.minutes * 60.0 * args.speed * 4 if by_wall else args.duration  # fly must not end first
+    args.mission_duration = duration
     with open(stdout, "wb") as fh:
         fly = subprocess.Popen([sys.executable, "-m", "flycam_sitl", "fly", args.mission, "--out", str(out),
-                                "--duration", str(args.duration), "--speed", str(args.speed), "--restart-agents"],
-                               stdout=fh, stderr=subprocess.STDOUT)  # fmt: skip
-    print(f"soak: {mission.name}, {args.duration:g} s of mission at speed {args.speed:g}, a fault every "
-          f"{args.fault_every:g} s of mission -> {out}", flush=True)  # fmt: skip
+                                "--duration", str(duration), "--speed", str(args.speed), "--restart-agents",
+                                "--startup-timeout", "900"], stdout=fh, stderr=subprocess.STDOUT)  # fmt: skip
+    what = f"{args.minutes:g} min of wall time" if by_wall else f"{duration:g} s of mission"
+    print(f"soak: {mission.name}, {what} at speed {args.speed:g}, a fault every {args.fault_every:g} s of mission "
+          f"-> {out}", flush=True)  # fmt: skip
     while mission_time(stdout) is None:
         if fly.poll() is not None:
             print(stdout.read_text()[-3000:])
@@ -162,40 +293,68 @@ def main() -> int:
         time.sleep(0.5)
     faults: list[dict[str, object]] = []
     usage: list[dict[str, float]] = []
+    per_process: dict[tuple[str, int], list[tuple[float, float]]] = {}
     wall0 = time.monotonic()
+    stop_at = wall0 + args.minutes * 60.0 if by_wall else float("inf")
+    interrupted = False
     next_fault, next_sample, k = args.fault_every, wall0, 0
     while fly.poll() is None:
         now = time.monotonic()
+        if now >= stop_at and not interrupted:
+            fly.send_signal(signal.SIGINT)  # the end of the soak: fly writes its outputs and stops its processes
+            interrupted = True
         if now >= next_sample:
             next_sample += args.sample_every
-            rss, fds = resources(sorted({fly.pid, *pids_of(out)} - {os.getpid()}))
+            pids = sorted({fly.pid, *pids_of(out)} - {os.getpid()})
+            rss, fds = resources(pids)
+            for pid in pids:
+                mb = rss_mb(pid)
+                if mb is not None:
+                    per_process.setdefault((role_of(pid, fly.pid), pid), []).append((now - wall0, mb))
             usage.append({"wall_s": round(now - wall0, 1), "rss_mb": round(rss, 1), "fds": fds})
             print(f"  wall {now - wall0:7.1f} s  mission t={mission_time(stdout)}  RSS {rss:7.1f} MB  fds {fds}",
                   flush=True)  # fmt: skip
         t = mission_time(stdout)
-        if t is not None and t >= next_fault and t < args.duration - args.settle:
+        if (t is not None and t >= next_fault and t < duration - args.settle and not interrupted
+                and now < stop_at - 60.0):  # fmt: skip
             next_fault += args.fault_every
             kind = FAULTS[k % len(FAULTS)]
             k += 1
             try:
                 what = (kill_agent(out, rng) if kind == "kill" else mavlink_garbage(out, rng)
-                        if kind == "mavlink-garbage" else zenoh_garbage(out, fleet, mission, rng))
+                        if kind == "mavlink-garbage" else link_loss(out, rng, args.link_loss_s)
+                        if kind == "link-loss" else zenoh_garbage(out, fleet, mission, rng))
             except (OSError, ValueError) as exc:  # the run may be ending
                 what = f"not injected: {exc}"
             faults.append({"kind": kind, "mission_t_s": t, "what": what})
             print(f"  fault {kind} at mission t={t}: {what}", flush=True)
         time.sleep(0.2)
-    return report(args, mission, out, fly.returncode, faults, usage)
+    left = orphans(out)
+    return report(args, mission, out, fly.returncode, faults, usage, per_process, left, interrupted,
+                  time.monotonic() - wall0)  # fmt: skip
 
 
 def report(args: argparse.Namespace, mission: object, out: Path, code: int, faults: list[dict[str, object]],
-           usage: list[dict[str, float]]) -> int:  # fmt: skip
-    m = json.loads((out / "metrics.json").read_text())
+           usage: list[dict[str, float]], per_process: dict[tuple[str, int], list[tuple[float, float]]],
+           left: list[str], interrupted: bool, wall_s: float) -> int:  # fmt: skip
+    lost_outputs = missing_outputs(out)
+    if (out / "metrics.json").exists() and "metrics.json: missing" not in lost_outputs:
+        m = json.loads((out / "metrics.json").read_text())
+    else:
+        m = {"mission": getattr(mission, "name", "?"), "losses": []}
+    rss = rss_figures(per_process, skip_s=60.0)
+    slopes = {k: v["slope_mb_per_min"] for k, v in rss.items()  # type: ignore[index]
+              if v["slope_mb_per_min"] is not None and v["life_s"] >= 300}  # type: ignore[index]  # fmt: skip
+    not_flat = {k: s for k, s in slopes.items() if abs(s) >= args.flat_mb_per_min}
     exceptions = {p.name: p.read_text(errors="replace").count("Traceback") for p in (out / "logs").glob("*.log")}
     dk = mission.dk  # type: ignore[attr-defined]
-    expected = int(args.duration / dk) + 1
-    with np.load(out / "truth.npz") as z:
-        t, err = z["t"], z["goal_error"]
+    flown = float(m.get("duration_s") or 0.0)
+    expected = int((flown if interrupted else args.mission_duration) / dk) + 1
+    t, err = np.zeros(0), np.zeros((0, 1))
+    if (out / "truth.npz").exists():
+        with np.load(out / "truth.npz") as z:
+            if "goal_error" in z:
+                t, err = z["t"], z["goal_error"]
     flying = m.get("cameras_flying", list(range(err.shape[1])))
     for f in faults:
         tf = f["mission_t_s"]
@@ -208,11 +367,16 @@ def report(args: argparse.Namespace, mission: object, out: Path, code: int, faul
         "samples_lost": max(0, expected - int(m.get("samples", 0))), "exceptions": exceptions,
         "losses": [{k: x[k] for k in ("process", "mission_t_s", "exit", "rejoined_mission_t_s")} for x in m["losses"]],
         "faults": faults, "final_goal_error_flying_max_m": m.get("final_goal_error_flying_max_m"),
-        "collisions": len(m.get("collisions", [])), "rss_mb": [u["rss_mb"] for u in usage],
-        "fds": [u["fds"] for u in usage],
+        "collisions": len(m.get("collisions", [])), "traffic": m.get("traffic"),
+        "wall_s": round(wall_s, 1), "ended_by": "soak's SIGINT" if interrupted else "fly's --duration",
+        "lost_outputs": lost_outputs, "orphans": left, "rss_per_process": rss, "rss_not_flat": not_flat,
+        "rss_total_mb": [u["rss_mb"] for u in usage], "fds": [u["fds"] for u in usage],
+        "calibration": args.calibration.again().as_dict(),
+        "load_avg_at_end": list(os.getloadavg()),
     }  # fmt: skip
     print(json.dumps(summary))
-    return 0 if m.get("completed") else 1
+    ok = not lost_outputs and not left and (m.get("completed") or interrupted)
+    return 0 if ok else 1
 
 
 if __name__ == "__main__":

@@ -21,11 +21,14 @@ import numpy as np
 import pytest
 import zenoh
 
+from flycam_sitl.adapters.mavlink.client import control
 from flycam_sitl.adapters.mavlink.client.gcs_links import GcsLinks
+from flycam_sitl.adapters.mavlink.client.link import VehicleLink
 from flycam_sitl.adapters.mavlink.geo import DEFAULT_HOME
 from flycam_sitl.adapters.zenoh_bus import acl, codec, keys, session
 from flycam_sitl.adapters.zenoh_bus.cells import CellPublisher
 from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable
+from flycam_sitl.apps.agent.connect import request_streams
 from flycam_sitl.apps.traffic.bridge import BridgeThread, TrafficBridge
 from flycam_sitl.testing.fleet import SitlFleet
 
@@ -220,8 +223,9 @@ def _cells_reader(z: zenoh.Session, x: np.ndarray, own_id: int = 99) -> tuple[Ne
 @pytest.mark.timeout(240)
 @pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
 def test_bridge_publishes_a_vehicle_whose_agent_is_gone(autopilot: str) -> None:
-    """Vehicle 1 has no agent on the bus: the bridge publishes it (from its GCS link, at the traffic rate) in its
-    cell; vehicle 0's agent holds its token: never published. Agent 1 appearing ends vehicle 1's traffic; agent 1
+    """Vehicle 1 has no agent on the bus: on the ground and disarmed it is no traffic; armed and taking off the
+    bridge publishes it (from its GCS link, at the traffic rate) in its cell; vehicle 0's agent holds its token:
+    never published. Agent 1 appearing ends vehicle 1's traffic; agent 1
     vanishing (its token withdrawn) brings it back. Garbage on a traffic key changes nothing."""
     ep = f"tcp/127.0.0.1:{session.free_tcp_port()}"
     with SitlFleet(vehicles=2, speed=1.0, autopilot=autopilot) as fleet, ExitStack() as st:
@@ -237,6 +241,18 @@ def test_bridge_publishes_a_vehicle_whose_agent_is_gone(autopilot: str) -> None:
         links = st.enter_context(GcsLinks([fleet.ports.gcs_port], DEFAULT_HOME))
         bridge = TrafficBridge(zb, FLEET, 2, links, RHO)
         st.enter_context(BridgeThread(bridge))
+        _wait(lambda: len(links.vehicles) == 2, 60.0, lambda: links.vehicles)  # their heartbeats (ArduPilot: nothing
+        # else until asked)
+        time.sleep(1.0)  # past the token grace: vehicle 1 is judged, on the ground and disarmed
+        assert bridge.stats.published == {} and table.traffic() == []
+        # a pilot (a GCS, a script) arms vehicle 1 and takes off: it flies without an agent on the bus
+        link = st.enter_context(VehicleLink(f"udpin:127.0.0.1:{fleet.config.address(1).api_port}"))
+        link.wait_vehicle(60.0, need_position=False)
+        request_streams(link, 1, 10.0)  # ArduPilot streams nothing until asked
+        link.wait_vehicle(60.0)
+        _arm(link)
+        control.takeoff(link, 3.0)  # flying (PX4 disarms a vehicle left armed on the ground)
+        control.takeoff(link, 3.0)
         stamps: list[float] = []
 
         def heard_traffic() -> bool:
@@ -247,8 +263,8 @@ def test_bridge_publishes_a_vehicle_whose_agent_is_gone(autopilot: str) -> None:
 
         _wait(heard_traffic, 120.0, lambda: (bridge.stats.as_dict(), len(links.vehicles), stamps))
         (s,) = table.traffic()
-        assert s.agent_id == 1 and s.sysid == fleet.config.address(1).sysid and not s.airborne
-        assert np.linalg.norm(s.x - fleet.truth()[1]) < 0.5, (s.x, fleet.truth()[1])
+        assert s.agent_id == 1 and s.sysid == fleet.config.address(1).sysid and s.flags & codec.TRAFFIC_ARMED
+        assert np.linalg.norm(s.x - fleet.truth()[1]) < 1.0, (s.x, fleet.truth()[1])  # its estimate, climbing
         assert s.autopilot == (12 if autopilot == "px4" else 3)
         # the rate asked of a vehicle without its agent: ~10 Hz of its own clock (the GCS link's default is <= 5)
         assert float(np.median(np.diff(stamps[-10:]))) == pytest.approx(0.1, abs=0.03), stamps
@@ -278,7 +294,18 @@ def test_bridge_publishes_a_vehicle_whose_agent_is_gone(autopilot: str) -> None:
         assert bridge.stats.published.get(0, 0) == 0
 
 
-@pytest.mark.timeout(120)
+def _arm(link: VehicleLink) -> None:
+    end = time.monotonic() + 60.0
+    while True:  # PX4 refuses to arm for a few seconds after boot
+        try:
+            control.arm_for_takeoff(link)
+            return
+        except control.CommandFailed:
+            assert time.monotonic() < end, "the vehicle never armed"
+            link.poll(0.5)
+
+
+@pytest.mark.timeout(240)
 def test_traffic_command_starts_bridges_and_stops_on_sigterm(tmp_path: Path) -> None:
     """``flycam-sitl traffic`` on a GCS port: publishes a vehicle without agent; SIGTERM ends it with exit 0; bad
     arguments are one error line and exit 2."""
@@ -291,6 +318,10 @@ def test_traffic_command_starts_bridges_and_stops_on_sigterm(tmp_path: Path) -> 
     with SitlFleet(vehicles=1) as fleet, ExitStack() as st:
         st.enter_context(zenoh.open(session.router_config(ep)))
         z = st.enter_context(zenoh.open(session.client_config(ep)))
+        link = st.enter_context(VehicleLink(f"udpin:127.0.0.1:{fleet.config.address(0).api_port}"))
+        link.wait_vehicle(60.0)
+        _arm(link)
+        control.takeoff(link, 3.0)  # flying (PX4 disarms a vehicle left armed on the ground)
         got: list[bytes] = []
         sub = z.declare_subscriber(keys.traffic_state_all("fc6_straight"), lambda s: got.append(s.payload.to_bytes()))
         log = open(tmp_path / "traffic.log", "wb")  # noqa: SIM115 - closed below

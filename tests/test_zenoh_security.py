@@ -26,7 +26,8 @@ MISSION = ROOT / "mission" / "fc6_straight.toml"  # 6 cameras
 #: the cell the test agents publish in (keys by spatial cell; the ACL allows an agent its key in any cell)
 CELL = (0, 0, 0)
 FLEET = "sec"
-PASSWORDS = {"agent0": "pw-a0", "agent1": "pw-a1", "target": "pw-t", "observer": "pw-o", "intruder": "pw-i"}
+PASSWORDS = {"agent0": "pw-a0", "agent1": "pw-a1", "target": "pw-t", "observer": "pw-o", "intruder": "pw-i",
+             "traffic": "pw-tr"}
 
 
 @pytest.fixture(scope="module")
@@ -56,7 +57,7 @@ def test_acl_for_mission_gives_each_agent_only_its_own_keys() -> None:
     assert rules["publish target"]["key_exprs"] == [keys.target_state(FLEET)]
     assert rules["token target"]["key_exprs"] == [keys.target_alive(FLEET)]
     assert "put" not in rules["read"]["messages"] and rules["read"]["flows"] == ["ingress"]
-    assert sorted(acl.users()) == ["agent0", "hostB", "observer", "router", "target"]
+    assert sorted(acl.users()) == ["agent0", "hostB", "observer", "router", "target", "traffic"]
     policies = {tuple(p["subjects"]): p["rules"] for p in doc["policies"]}
     assert policies[("user agent0",)] == ["read", "deliver", "publish agent0", "token agent0"]
     assert policies[("observers",)] == ["read", "deliver"]
@@ -250,6 +251,29 @@ def test_agents_cannot_spoof_each_other_nor_the_target(pki: Pki, users: Path) ->
             spy.close()
             for t in tokens:
                 t.undeclare()
+
+
+def test_the_traffic_bridge_publishes_traffic_only_and_nobody_else_can(pki: Pki, users: Path) -> None:
+    """User ``traffic`` (the bridge) may publish traffic states and nothing else; no agent may publish traffic."""
+    tr_key, a0_key = keys.traffic_state(FLEET, CELL, 1), keys.agent_state(FLEET, CELL, 0)
+    with (secure_router(pki, users) as ep, zenoh.open(as_user(ep, pki, "agent0")) as a0,
+          zenoh.open(as_user(ep, pki, "traffic")) as tr, zenoh.open(as_user(ep, pki, "observer")) as ob):  # fmt: skip
+        rec = Recorder(ob)
+        try:
+            _put_until_seen(tr, tr_key, rec)
+            for _ in range(5):
+                a0.put(keys.traffic_state(FLEET, CELL, 0), b"spoof")  # an agent as traffic (even its own vehicle)
+                tr.put(a0_key, b"spoof")  # the bridge as an agent
+                tr.put(keys.target_state(FLEET), b"spoof")  # the bridge as the target
+            token = tr.liveliness().declare_token(keys.agent_alive(FLEET, CELL, 1))  # the bridge as agent 1: denied
+            _put_until_seen(a0, a0_key, rec)
+            _put_until_seen(tr, tr_key, rec, 10)
+            with rec.lock:
+                assert not [k for k in rec.data if k[1] == b"spoof"], rec.data
+                assert (keys.agent_alive(FLEET, CELL, 1), "PUT") not in rec.alive
+            token.undeclare()
+        finally:
+            rec.close()
 
 
 def test_mutual_tls_names_clients_by_certificate(pki: Pki, users: Path) -> None:

@@ -47,6 +47,11 @@ class AgentTokens:
         with self._lock:
             return bool(self._cells.get(agent_id))
 
+    def seen(self, agent_id: int) -> bool:
+        """Agent i held a token at some time since this table was attached."""
+        with self._lock:
+            return agent_id in self._cells
+
     def alive_ids(self) -> set[int]:
         with self._lock:
             return {i for i, held in self._cells.items() if held}

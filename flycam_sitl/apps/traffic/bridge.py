@@ -3,8 +3,9 @@
 A formation agent publishes its own vehicle's state; when the agent dies (or stops) its vehicle flies on under its
 autopilot (PX4's offboard-loss failsafe: Hold or RTL, climbing; ArduCopter: it brakes) and nobody else would
 publish it. The bridge holds the fleet's GCS links (:class:`GcsLinks`: the vehicle's own estimate, never ground
-truth) and the agents' liveliness tokens (:class:`AgentTokens`), and publishes a TrafficState of every vehicle
-whose agent holds no token under ``flycam/<fleet>/cell/<ix>/<iy>/<iz>/traffic/<id>`` (its cell, as an agent's state
+truth) and the agents' liveliness tokens (:class:`AgentTokens`), and publishes a TrafficState of every vehicle that
+flies (armed, or above home) while its agent holds no token (at once when the agent left; after NEVER_SEEN_GRACE_S
+for an agent never seen) under ``flycam/<fleet>/cell/<ix>/<iy>/<iz>/traffic/<id>`` (its cell, as an agent's state
 is keyed), at ``rate_hz``: it asks that vehicle for GLOBAL_POSITION_INT at that rate (and for its default rate again
 when the agent is back). Agents keep traffic in their repulsion, without a formation slot (docs/agent.md).
 
@@ -30,6 +31,9 @@ log = logging.getLogger("flycam_sitl.traffic")
 
 TRAFFIC_HZ = 10.0  # GLOBAL_POSITION_INT asked of a vehicle without its agent (s of its clock^-1)
 TOKEN_GRACE_S = 0.5  # wall s after subscribing before an absent token counts (the declared ones arrive first)
+#: wall s a vehicle whose agent was never on the bus must fly before it counts as traffic: an agent arms its vehicle
+#: a moment before its first state (and token) goes out; an agent that was on the bus and left counts at once
+NEVER_SEEN_GRACE_S = 2.0
 ASK_EVERY_S = 2.0  # wall s between two rate requests to one vehicle (they are fire and forget)
 AIRBORNE_M = 0.5  # m above home: the airborne flag (the agent's threshold, apps/agent/phases.py)
 POLL_S = 0.05
@@ -40,7 +44,7 @@ class TrafficStats:
     """What the bridge published: samples per camera id, and when each camera first became traffic (wall)."""
 
     published: dict[int, int] = field(default_factory=dict)
-    episodes: dict[int, int] = field(default_factory=dict)  # times each camera became traffic (while flying)
+    episodes: dict[int, int] = field(default_factory=dict)  # times each camera became traffic
     bad_datagrams: int = 0
 
     def as_dict(self) -> dict[str, Any]:
@@ -54,6 +58,7 @@ class _Watch:
     fast: bool = False  # GLOBAL_POSITION_INT asked at the traffic rate
     asked_wall: float = -1e9
     traffic: bool = False  # published as traffic now
+    flying_since: float | None = None  # wall time it was first seen flying (armed or above home), None: not flying
     seq: int = 0
 
 
@@ -99,11 +104,17 @@ class TrafficBridge:
             if i is None:
                 continue
             w = self._watch.setdefault(i, _Watch())
-            orphan = judging and not self.tokens.alive(i)
+            flying = veh.armed or veh.relative_alt > AIRBORNE_M  # a disarmed vehicle on the ground is no traffic
+            if not flying:
+                w.flying_since = None
+            elif w.flying_since is None:
+                w.flying_since = now
+            lost = self.tokens.seen(i) or (w.flying_since is not None and now - w.flying_since >= NEVER_SEEN_GRACE_S)
+            orphan = judging and flying and lost and not self.tokens.alive(i)
             self._rates(veh, w, orphan, now)
             if orphan != w.traffic:
                 w.traffic = orphan
-                if orphan and veh.armed:
+                if orphan:
                     self.stats.episodes[i] = self.stats.episodes.get(i, 0) + 1
                 log.info(
                     "vehicle %d (sysid %d): %s",
