@@ -125,10 +125,21 @@ def rss_figures(series: dict[tuple[str, int], list[tuple[float, float]]], skip_s
 
 
 def gcs_sockets(out: Path) -> dict[int, tuple[int, int]]:
-    """vehicle index -> (sysid, GCS socket port), from the fleet's start-up lines in logs/sitl.log."""
-    found = re.findall(r"vehicle (\d+): sysid (\d+) .*? gcs 127\.0\.0\.1:(\d+) ->",
-                       (out / "logs" / "sitl.log").read_text(errors="replace"))  # fmt: skip
-    return {int(i): (int(s), int(p)) for i, s, p in found}
+    """vehicle index -> (sysid, GCS socket port), by the addressing rule from the SITL's command line (fly passes
+    it its bases: --vehicles, --sysid-base, --gcs-local-base)."""
+    from flycam_sitl.adapters.mavlink.addressing import port_offset, sysid_of
+
+    for pid in pids_of(out):
+        try:
+            argv = Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace").split("\0")
+        except OSError:
+            continue
+        if "sitl" in argv and "--gcs-local-base" in argv:
+            opt = {argv[k]: argv[k + 1] for k in range(len(argv) - 1) if argv[k].startswith("--")}
+            n, base = int(opt.get("--vehicles", "1")), int(opt["--gcs-local-base"])
+            sysid_base = int(opt.get("--sysid-base", "1"))
+            return {i: (sysid_of(i, sysid_base), base + port_offset(i)) for i in range(n)}
+    return {}
 
 
 def link_loss(out: Path, rng: random.Random, seconds: float) -> str:
@@ -178,13 +189,26 @@ def missing_outputs(out: Path) -> list[str]:
     return bad
 
 
+def _ancestors() -> set[int]:
+    """This process and its parents (a ``timeout`` or shell that started the soak names ``out`` too)."""
+    out, pid = set(), os.getpid()
+    while pid > 1:
+        out.add(pid)
+        try:
+            pid = int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
+        except (OSError, ValueError, IndexError):
+            break
+    return out
+
+
 def orphans(out: Path, wait_s: float = 10.0) -> list[str]:
     """The processes of the run (their command line names ``out``) still alive ``wait_s`` after fly exited."""
     end = time.monotonic() + wait_s
-    left = [p for p in pids_of(out) if p != os.getpid()]
+    mine = _ancestors()
+    left = [p for p in pids_of(out) if p not in mine]
     while left and time.monotonic() < end:
         time.sleep(0.5)
-        left = [p for p in pids_of(out) if p != os.getpid()]
+        left = [p for p in pids_of(out) if p not in mine]
     return [f"{p}: {role_of(p, -1)}" for p in left]
 
 
@@ -291,6 +315,7 @@ def main() -> int:
             print(stdout.read_text()[-3000:])
             return 1
         time.sleep(0.5)
+    mine = _ancestors()
     faults: list[dict[str, object]] = []
     usage: list[dict[str, float]] = []
     per_process: dict[tuple[str, int], list[tuple[float, float]]] = {}
@@ -303,9 +328,9 @@ def main() -> int:
         if now >= stop_at and not interrupted:
             fly.send_signal(signal.SIGINT)  # the end of the soak: fly writes its outputs and stops its processes
             interrupted = True
-        if now >= next_sample:
+        if now >= next_sample and not interrupted:  # the soak's figures: the run, not fly's closing plots
             next_sample += args.sample_every
-            pids = sorted({fly.pid, *pids_of(out)} - {os.getpid()})
+            pids = sorted({fly.pid, *pids_of(out)} - mine)
             rss, fds = resources(pids)
             for pid in pids:
                 mb = rss_mb(pid)
