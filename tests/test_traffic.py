@@ -149,6 +149,51 @@ def test_acl_gives_the_bridge_its_own_key_space_only() -> None:
                    for e in rules[f"publish agent{i}"].key_exprs)  # fmt: skip
 
 
+def test_gcs_fast_read_matches_pymavlink_or_declines() -> None:
+    """read_frames: the HEARTBEAT and GLOBAL_POSITION_INT of a datagram, field for field what pymavlink decodes, the
+    other frames skipped; a datagram with anything invalid (truncated, corrupted, junk, signed) is declined."""
+    from pymavlink.dialects.v20 import common as mavlink
+
+    from flycam_sitl.adapters.mavlink.client.gcs_links import read_frames
+
+    rng = random.Random(7)
+    mav = mavlink.MAVLink(None, srcSystem=3, srcComponent=1)
+
+    def frames() -> list[bytes]:
+        return [mavlink.MAVLink_heartbeat_message(2, 12, rng.randrange(256), rng.randrange(2**32), 4, 3).pack(mav),
+                mavlink.MAVLink_global_position_int_message(rng.randrange(2**32), rng.randrange(-2**31, 2**31),
+                                                            rng.randrange(-2**31, 2**31), rng.randrange(-2**31, 2**31),
+                                                            rng.randrange(-2**31, 2**31), rng.randrange(-2**15, 2**15),
+                                                            0, -3, rng.randrange(2**16)).pack(mav),
+                mavlink.MAVLink_attitude_message(1, 0.1, 0.2, 0.3, 0.0, 0.0, 0.0).pack(mav),
+                mavlink.MAVLink_sys_status_message(1, 1, 1, 500, 12000, -1, 80, 0, 0, 0, 0, 0, 0).pack(mav),
+                ]  # fmt: skip
+
+    declined = 0
+    for _ in range(400):
+        data = b"".join(rng.sample(frames(), rng.randint(1, 4)))
+        if rng.random() < 0.5:
+            b = bytearray(data)
+            for _ in range(rng.randint(1, 3)):
+                b[rng.randrange(len(b))] = rng.randrange(256)
+            data = bytes(b[: rng.randint(1, len(b))]) if rng.random() < 0.3 else bytes(b)
+        got = read_frames(data)
+        ref = mavlink.MAVLink(None)
+        ref.robust_parsing = True
+        want = [m for m in (ref.parse_buffer(data) or []) if m.get_type() in ("HEARTBEAT", "GLOBAL_POSITION_INT")]
+        if got is None:
+            declined += 1
+            continue
+        assert [g[0] for g in got] == [m.get_type() for m in want]
+        for (_kind, src, comp, fields), m in zip(got, want, strict=True):
+            assert (src, comp) == (m.get_srcSystem(), m.get_srcComponent())
+            assert {k: getattr(fields, k) for k in m.fieldnames} == {k: getattr(m, k) for k in m.fieldnames}
+    assert 100 < declined < 400  # the intact datagrams are read, the damaged ones declined
+    signer = mavlink.MAVLink(None, srcSystem=3, srcComponent=1)
+    signer.signing.secret_key, signer.signing.sign_outgoing = bytes(32), True
+    assert read_frames(mavlink.MAVLink_heartbeat_message(2, 12, 0, 0, 4, 3).pack(signer)) is None
+
+
 # ------------------------------------------------------------------------------------------------ the reader
 class Clock:
     def __init__(self) -> None:

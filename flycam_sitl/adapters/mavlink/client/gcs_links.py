@@ -9,6 +9,11 @@ position and velocity estimate) turned into the mission frame (NED around the ge
 of :mod:`geo`), stamped with the vehicle's clock continued across reboots (:mod:`clock`). :meth:`GcsLinks.set_rate`
 asks one vehicle for GLOBAL_POSITION_INT at a rate (SET_MESSAGE_INTERVAL, fire and forget; 0 Hz: its default).
 Only frames of component 1 (the autopilot) count; anything unparsable is counted in ``bad`` and dropped.
+
+A GCS link carries ~46 messages/s per PX4 vehicle and the bridge reads two kinds: a datagram of valid unsigned frames
+(batch_decode.split_frames: magic, length and CRC of every frame) has only its HEARTBEAT and GLOBAL_POSITION_INT
+frames unpacked (pymavlink's own struct unpacker, zero-extended as pymavlink does); any other datagram (signed,
+truncated, junk) goes through pymavlink's parser, which decides and counts.
 """
 
 from __future__ import annotations
@@ -19,11 +24,15 @@ import select
 import socket
 import time
 from dataclasses import dataclass, field
+from types import SimpleNamespace
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 from pymavlink.dialects.v20 import common as mavlink
 
+from flycam_sitl.adapters.mavlink.batch_decode import payload_of, split_frames
+from flycam_sitl.adapters.mavlink.batch_payload import layout
 from flycam_sitl.adapters.mavlink.client.clock import VehicleClock
 from flycam_sitl.adapters.mavlink.geo import latlon_to_offset
 from flycam_sitl.adapters.mavlink.signing import SigningConfig
@@ -37,6 +46,31 @@ HEARTBEAT_PERIOD_S = 1.0
 AUTOPILOT_COMPID = 1
 
 Address = tuple[str, int]
+
+_READ = {int(mavlink.MAVLINK_MSG_ID_HEARTBEAT): mavlink.MAVLink_heartbeat_message,
+         int(mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT): mavlink.MAVLink_global_position_int_message}  # fmt: skip
+_LAYOUTS = {mid: layout(cls) for mid, cls in _READ.items()}
+_NAMES = {mid: tuple(f.name for f in lay.fields) for mid, lay in _LAYOUTS.items()}
+#: CRC_EXTRA of every message of the dialect: split_frames checks every frame of a datagram
+_EXTRAS = {int(mid): bytes([cls.crc_extra]) for mid, cls in mavlink.mavlink_map.items()}
+
+
+def read_frames(data: bytes) -> list[tuple[str, int, int, Any]] | None:
+    """(type, sysid, compid, fields) of the HEARTBEAT and GLOBAL_POSITION_INT frames of one datagram of valid
+    unsigned frames (the others skipped), or None for any other datagram (pymavlink's parser then reads it)."""
+    frames = split_frames(data, _EXTRAS)
+    if frames is None:
+        return None
+    out = []
+    for f in frames:
+        cls = _READ.get(f.msg_id)
+        if cls is None:
+            continue
+        v2 = f.payload - f.start == 10
+        src, comp = (data[f.start + 5], data[f.start + 6]) if v2 else (data[f.start + 3], data[f.start + 4])
+        values = cls.unpacker.unpack(payload_of(data, f, _LAYOUTS))
+        out.append((cls.msgname, src, comp, SimpleNamespace(**dict(zip(_NAMES[f.msg_id], values, strict=True)))))
+    return out
 
 
 @dataclass
@@ -86,6 +120,7 @@ class GcsLinks:
             mav.robust_parsing = True
             if signing_key is not None:
                 SigningConfig(signing_key).apply(mav)
+        self.signed = signing_key is not None
         self.vehicles: dict[tuple[int, int], GcsVehicle] = {}  # (block, sysid) -> vehicle
         self.bad = 0
         self._next_hb = 0.0
@@ -131,24 +166,17 @@ class GcsLinks:
         return list(fresh.values())
 
     def _datagram(self, block: int, data: bytes, addr: Address, fresh: dict[tuple[int, int], GcsVehicle]) -> None:
-        mav = self.mavs[block]
-        # one datagram is one parse: a truncated frame must not glue onto the next datagram
-        mav.buf, mav.buf_index, mav.have_prefix_error = bytearray(), 0, False
-        mav.expected_length = mavlink.HEADER_LEN_V1 + 2
-        try:
-            msgs = mav.parse_buffer(data) or []
-        except Exception:  # noqa: BLE001 - a listener must survive any datagram
-            self.bad += 1
-            return
+        msgs = None if self.signed else read_frames(data)  # signed links: pymavlink checks every signature
+        if msgs is None:
+            msgs = self._parse(block, data)
         now = time.monotonic()
-        for m in msgs:
-            kind = m.get_type()
+        for kind, src, comp, m in msgs:
             if kind == "BAD_DATA":
                 self.bad += 1
                 continue
-            if m.get_srcComponent() != AUTOPILOT_COMPID:
+            if comp != AUTOPILOT_COMPID:
                 continue
-            key = (block, m.get_srcSystem())
+            key = (block, src)
             if kind == "HEARTBEAT":
                 if m.type == mavlink.MAV_TYPE_GCS:
                     continue
@@ -164,7 +192,19 @@ class GcsLinks:
                 if veh is not None and self._position(veh, m, now):
                     fresh[key] = veh
 
-    def _position(self, veh: GcsVehicle, m: mavlink.MAVLink_global_position_int_message, now: float) -> bool:
+    def _parse(self, block: int, data: bytes) -> list[tuple[str, int, int, Any]]:
+        """pymavlink's reading of a datagram (signed frames, junk): (type, sysid, compid, message) of each."""
+        mav = self.mavs[block]
+        # one datagram is one parse: a truncated frame must not glue onto the next datagram
+        mav.buf, mav.buf_index, mav.have_prefix_error = bytearray(), 0, False
+        mav.expected_length = mavlink.HEADER_LEN_V1 + 2
+        try:
+            msgs = mav.parse_buffer(data) or []
+        except Exception:  # noqa: BLE001 - a listener must survive any datagram
+            return [("BAD_DATA", 0, 0, None)]
+        return [(m.get_type(), m.get_srcSystem(), m.get_srcComponent(), m) for m in msgs]
+
+    def _position(self, veh: GcsVehicle, m: Any, now: float) -> bool:
         lat, lon, alt = m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3
         values = (lat, lon, alt, m.vx, m.vy, m.vz, m.relative_alt)
         if not all(math.isfinite(float(v)) for v in values) or abs(lat) > 90.0 or abs(lon) > 180.0:
