@@ -301,7 +301,8 @@ def main() -> int:
     args.calibration = Calibration.measure()  # the same-run calibration (benchmarks/calibration.py)
     print(f"soak: calibration {args.calibration.line()}, load {os.getloadavg()}", flush=True)
     by_wall = args.duration is None
-    duration = args.minutes * 60.0 * args.speed * 4 if by_wall else args.duration  # fly must not end first
+    # fly must not end first (its --duration is at most 3600 s: at speed K that is 3600 / K s of wall time at best)
+    duration = min(3600.0, args.minutes * 60.0 * args.speed * 4) if by_wall else args.duration
     args.mission_duration = duration
     with open(stdout, "wb") as fh:
         fly = subprocess.Popen([sys.executable, "-m", "flycam_sitl", "fly", args.mission, "--out", str(out),
