@@ -239,9 +239,8 @@ class Agent:
             sp = self.setpoints
             log.info("agent %d: t=%.2f phase=%s %s neighbours=%s traffic=%s rejected=%d lead=%.0f ms (mean %.0f)",
                      self.cfg.agent_id, t, self.phase.name, ph.vehicle_values(link.tm), run.table.present_ids(t),
-                     [s.agent_id for s in run.table.traffic(t)],
-                     run.table.rejected + run.watch.rejected, 1e3 * sp.lead_s,
-                     1e3 * sp.lead_sum_s / max(sp.lead_count, 1))  # fmt: skip
+                     [s.agent_id for s in run.table.traffic(t)], run.table.rejected + run.watch.rejected,
+                     1e3 * sp.lead_s, 1e3 * sp.lead_sum_s / max(sp.lead_count, 1))  # fmt: skip
 
     def _after_reboot(self, link: VehicleLink, st: TickState) -> TickState:
         """The vehicle rebooted (or its SITL restarted): it is on the ground at its spawn point, disarmed, with its

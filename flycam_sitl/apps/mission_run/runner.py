@@ -23,14 +23,13 @@ from flycam_sitl.apps.mission_run.children import Child, Crew, cpu_seconds, log_
 from flycam_sitl.apps.mission_run.outputs import FlyExit
 from flycam_sitl.apps.mission_run.plots import plot_all
 from flycam_sitl.apps.mission_run.startup import HOLDUP_AFTER_S, HOLDUP_EVERY_S, describe, holdups
+from flycam_sitl.apps.mission_run.traffic import fleet_traffic
 from flycam_sitl.apps.replay.draw import Flight
 from flycam_sitl.apps.replay.render import draw_flight
 from flycam_sitl.apps.view.launch import view_argv
 from flycam_sitl.core.state import VehicleState
 
 if TYPE_CHECKING:
-    from collections.abc import Iterator
-
     from flycam_sitl.apps.sitl.config import FleetConfig
     from flycam_sitl.apps.traffic.bridge import TrafficBridge
 
@@ -94,7 +93,7 @@ class Runner:
         self.agent_logs: dict[int, Path] = {}  # agent id -> the log of the process that runs it
         self._holdup_said = -HOLDUP_EVERY_S  # start-up wall time at which fly last named the cameras not READY
         self._hearing_agents = True  # fly still subscribes to the agents' states (_record)
-        self.traffic: TrafficBridge | None = None  # publishes the vehicles whose agent is gone (_traffic)
+        self.traffic: TrafficBridge | None = None  # vehicles whose agent is gone, on the bus (mission_run/traffic.py)
 
     def _say(self, text: str) -> None:
         if self.progress:
@@ -172,8 +171,8 @@ class Runner:
                 watch = TargetWatch(stale_after_s=2.0)
                 agents = NeighbourTable(own_id=-1, stale_after_s=2.0)
                 try:
-                    with watch.attached(z, fleet_name), contextlib.ExitStack() as hearing, \
-                            self._traffic(z, cfg, fleet_name):  # fmt: skip
+                    with watch.attached(z, fleet_name), contextlib.ExitStack() as hearing, fleet_traffic(
+                            z, cfg, fleet_name, n, m.law.rho, self.signing and self.signing[1]) as self.traffic:
                         hearing.enter_context(agents.attached(z, fleet_name))
                         self._record(fleet, watch, agents, hearing)
                 finally:
@@ -182,24 +181,6 @@ class Runner:
             self._stop_children(fleet)
             fleet.stop()
             sitl_log.close()
-
-    @contextlib.contextmanager
-    def _traffic(self, z: Any, cfg: FleetConfig, fleet_name: str) -> Iterator[None]:
-        """The traffic bridge (apps/traffic/bridge.py) on every GCS link of the fleet, on a thread, for the block:
-        a vehicle whose agent is gone stays on the bus."""
-        from flycam_sitl.adapters.mavlink.addressing import blocks
-        from flycam_sitl.adapters.mavlink.client.gcs_links import GcsLinks
-        from flycam_sitl.apps.traffic.bridge import BridgeThread, TrafficBridge
-
-        n = self.mission.formation.cameras
-        key = None if self.signing is None else self.signing[1]
-        with GcsLinks([cfg.gcs_port + b for b in range(blocks(n))], cfg.home, signing_key=key) as links:
-            for i in range(n):
-                a = cfg.address(i)
-                links.expect(a.block, a.sysid, ("127.0.0.1", a.gcs_local))
-            self.traffic = TrafficBridge(z, fleet_name, n, links, self.mission.law.rho, cfg.sysid_base)
-            with BridgeThread(self.traffic):
-                yield
 
     @staticmethod
     def _start_fleet(fleet: Any, log: Path) -> None:
