@@ -217,10 +217,10 @@ class Agent:
         if now_w - st.last_status > STATUS_PERIOD_S:
             st.last_status = now_w
             sp = self.setpoints
-            log.info("agent %d: t=%.2f phase=%s %s neighbours=%s rejected=%d lead=%.0f ms (mean %.0f) %s",
+            log.info("agent %d: t=%.2f phase=%s %s neighbours=%s traffic=%s rejected=%d lead=%.0f ms (mean %.0f) %s",
                      self.cfg.agent_id, t, self.phase.name, ph.vehicle_values(link.tm), run.table.present_ids(t),
-                     run.table.rejected + run.watch.rejected, 1e3 * sp.lead_s,
-                     1e3 * sp.lead_sum_s / max(sp.lead_count, 1), cn.clock_report(link))  # fmt: skip
+                     [s.agent_id for s in run.table.traffic(t)], run.table.rejected + run.watch.rejected,
+                     1e3 * sp.lead_s, 1e3 * sp.lead_sum_s / max(sp.lead_count, 1), cn.clock_report(link))  # fmt: skip
 
     def _after_reboot(self, link: VehicleLink, st: TickState) -> TickState:
         """The vehicle rebooted (or its SITL restarted): it is on the ground at its spawn point, disarmed, with its

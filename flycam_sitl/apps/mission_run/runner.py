@@ -27,6 +27,7 @@ from flycam_sitl.apps.mission_run.outputs import FlyExit
 from flycam_sitl.apps.mission_run.plots import plot_all
 from flycam_sitl.apps.mission_run.report import holdup_lines, mission_text, startup_text, summary_rows
 from flycam_sitl.apps.mission_run.startup import HOLDUP_AFTER_S, HOLDUP_EVERY_S, describe, holdups
+from flycam_sitl.apps.mission_run.traffic import fleet_traffic
 from flycam_sitl.apps.replay.draw import Flight
 from flycam_sitl.apps.replay.render import draw_flight
 from flycam_sitl.apps.view.launch import view_argv
@@ -34,6 +35,7 @@ from flycam_sitl.core.state import VehicleState
 
 if TYPE_CHECKING:
     from flycam_sitl.apps.sitl.config import FleetConfig
+    from flycam_sitl.apps.traffic.bridge import TrafficBridge
 
 MAX_RESTARTS = 3  # --restart-agents: restarts of one agent process per run
 SITL_ERROR_LINES = 3  # lines of logs/sitl.log quoted when the fleet does not start
@@ -100,6 +102,7 @@ class Runner:
         self.agent_logs: dict[int, Path] = {}  # agent id -> the log of the process that runs it
         self._holdup_said = -HOLDUP_EVERY_S  # start-up wall time at which fly last named the cameras not READY
         self._hearing_agents = True  # fly still subscribes to the agents' states (_record)
+        self.traffic: TrafficBridge | None = None  # vehicles whose agent is gone, on the bus (mission_run/traffic.py)
 
     def _say(self, *lines: str) -> None:
         if self.console is not None:
@@ -191,7 +194,8 @@ class Runner:
                 watch = TargetWatch(stale_after_s=2.0)
                 agents = NeighbourTable(own_id=-1, stale_after_s=2.0)
                 try:
-                    with watch.attached(z, fleet_name), contextlib.ExitStack() as hearing:
+                    with watch.attached(z, fleet_name), contextlib.ExitStack() as hearing, fleet_traffic(
+                            z, cfg, fleet_name, n, m.law.rho, self.signing and self.signing[1]) as self.traffic:
                         hearing.enter_context(agents.attached(z, fleet_name))
                         self._record(fleet, watch, agents, hearing)
                 finally:
@@ -410,6 +414,8 @@ class Runner:
         metrics = mx.summarize(m, s, x, extra, crashes=rec.crashes)
         metrics["started"] = True
         metrics |= ls.over_flying(metrics, n, self._lost_at_end)
+        metrics["traffic"] = mx.traffic_passes(self.losses, t, x, m.collision_distance_m, rec.t0 or 0.0)
+        metrics["traffic"]["bridge"] = None if self.traffic is None else self.traffic.stats.as_dict()
         outputs.write_json(self.out / "metrics.json", metrics)
         outputs.save_npz(self.out / "truth.npz", t=t, x=x, R=R, goal_error=s.goal_error, views=s.views,
                          mission=str(m.path.resolve()))  # fmt: skip
