@@ -3,12 +3,17 @@ cameras that hold up the start (one line each) and the final summary table (apps
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-from flycam_sitl.apps.console import short, spread
+from flycam_sitl.adapters.config.mission import Mission
+from flycam_sitl.adapters.zenoh_bus import codec
+from flycam_sitl.adapters.zenoh_bus.codec import AgentState
+from flycam_sitl.apps.console import Reporter, short, spread
+from flycam_sitl.apps.mission_run import metrics as mx
 from flycam_sitl.apps.mission_run.startup import Holdup
 
 HOLDUP_LINES = 8  # cameras named one per line; the rest counted
@@ -73,3 +78,21 @@ def summary_rows(metrics: dict[str, Any], out: str) -> list[tuple[str, str]]:
         ("outputs", out),
     ]
     return rows
+
+
+def show_progress(console: Reporter, m: Mission, duration: float, t: float, t0: float | None, xs: list[np.ndarray],
+                  present: list[AgentState], hearing: bool, wall0: float,
+                  started_wall: float | None) -> None:  # fmt: skip
+    """fly's status line: agents READY while the target waits, then mission time, goal errors, separation, speed."""
+    ready = {s.agent_id for s in present if s.flags & codec.FLAG_READY}
+    n = m.formation.cameras
+    if t0 is None:
+        alt = -np.array(xs[-1])[:, 2] if xs else np.zeros(0)
+        waiting = sorted(set(range(n)) - ready)
+        console.status("start-up", len(ready), n, startup_text(t, len(ready), n, waiting, alt))
+        return
+    tm = t - t0
+    s = mx.series(m, np.array([tm]), np.array(xs[-1:]), np.eye(3)[None, None].repeat(len(xs[-1]), 1))
+    rtf = tm / max(time.monotonic() - (started_wall or wall0), 1e-6)
+    text = mission_text(tm, duration, s.goal_error[0], float(s.separation[0]), len(present) if hearing else None, rtf)
+    console.status("mission", min(tm, duration), duration, text)

@@ -6,7 +6,6 @@ import contextlib
 import os
 import random
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -25,7 +24,8 @@ from flycam_sitl.apps.mission_run import outputs
 from flycam_sitl.apps.mission_run.children import Child, Crew, cpu_seconds, log_tail
 from flycam_sitl.apps.mission_run.outputs import FlyExit
 from flycam_sitl.apps.mission_run.plots import plot_all
-from flycam_sitl.apps.mission_run.report import holdup_lines, mission_text, startup_text, summary_rows
+from flycam_sitl.apps.mission_run.recording import Recording
+from flycam_sitl.apps.mission_run.report import holdup_lines, show_progress, summary_rows
 from flycam_sitl.apps.mission_run.startup import HOLDUP_AFTER_S, HOLDUP_EVERY_S, describe, holdups
 from flycam_sitl.apps.mission_run.traffic import fleet_traffic
 from flycam_sitl.apps.replay.draw import Flight
@@ -39,27 +39,6 @@ if TYPE_CHECKING:
 
 MAX_RESTARTS = 3  # --restart-agents: restarts of one agent process per run
 SITL_ERROR_LINES = 3  # lines of logs/sitl.log quoted when the fleet does not start
-
-
-@dataclass
-class Recording:
-    """Ground truth sampled every dk of sim time (kept on the runner so that an interrupted run still has it)."""
-
-    ts: list[float] = field(default_factory=list)  # sim time
-    walls: list[float] = field(default_factory=list)  # time.time() of each sample (maps tlog stamps to sim time)
-    xs: list[np.ndarray] = field(default_factory=list)
-    Rs: list[np.ndarray] = field(default_factory=list)  # noqa: N815
-    t0: float | None = None  # sim time at which the target started
-    wall0: float = field(default_factory=time.monotonic)
-    started_wall: float | None = None
-    crashes: list[int] | None = None  # per vehicle, read at the end of the recording (apps/sitl/crash.py)
-
-    def mission_t(self, wall: float) -> float | None:
-        """Mission time at wall time ``wall`` (time.time()), from the samples; None before the target started."""
-        if self.t0 is None or not self.ts:
-            return None
-        t = float(np.interp(wall, self.walls, self.ts)) - self.t0
-        return round(t, 3) if t >= 0 else None
 
 
 class Runner:
@@ -309,7 +288,9 @@ class Runner:
                 break
             if self.progress and now - last_print >= 1.0:
                 last_print = now
-                self._progress(rec.ts[-1] if rec.ts else t, rec.t0, rec.xs, agents, rec.wall0, rec.started_wall)
+                assert self.console is not None
+                show_progress(self.console, self.mission, self.duration, rec.ts[-1] if rec.ts else t, rec.t0,
+                              rec.xs, agents.present(), self._hearing_agents, rec.wall0, rec.started_wall)  # fmt: skip
 
     def _on_death(self, child: Child, t: float, rows: np.ndarray) -> None:
         """Record a dead child as a :class:`losses.Loss`, fly on without it, restart it if asked (agents only)."""
@@ -357,28 +338,6 @@ class Runner:
                                f"see {self.out / 'logs'}")  # fmt: skip
         self._holdup_said = waited
         self._say(*holdup_lines(waited, waiting))
-
-    def _progress(self, t: float, t0: float | None, xs: list[np.ndarray], agents: NeighbourTable, wall0: float,
-                  started_wall: float | None) -> None:  # fmt: skip
-        from flycam_sitl.adapters.zenoh_bus import codec
-
-        m = self.mission
-        present = agents.present()
-        ready = {s.agent_id for s in present if s.flags & codec.FLAG_READY}
-        assert self.console is not None
-        n = m.formation.cameras
-        if t0 is None:
-            alt = -np.array(xs[-1])[:, 2] if xs else np.zeros(0)
-            waiting = sorted(set(range(n)) - ready)
-            self.console.status("start-up", len(ready), n, startup_text(t, len(ready), n, waiting, alt))
-            return
-        tm = t - t0
-        s = mx.series(m, np.array([tm]), np.array(xs[-1:]), np.eye(3)[None, None].repeat(len(xs[-1]), 1))
-        err = s.goal_error[0]
-        rtf = tm / max(time.monotonic() - (started_wall or wall0), 1e-6)
-        text = mission_text(tm, self.duration, err, float(s.separation[0]),
-                            len(present) if self._hearing_agents else None, rtf)  # fmt: skip
-        self.console.status("mission", min(tm, self.duration), self.duration, text)
 
     def _finish(self) -> dict[str, Any]:
         """metrics.json and truth.npz (atomically), then the plots; of whatever was recorded."""
