@@ -57,7 +57,8 @@ def _handler(signum: int, _frame: FrameType | None) -> None:
     callback = st.callback
     if callback is None:
         raise Interrupted(signum)
-    callback(signum)
+    with contextlib.suppress(OSError):  # a note on a closed stderr
+        callback(signum)
 
 
 def requested() -> int | None:

@@ -95,7 +95,6 @@ class Agent:
         self.seq = 0
         self.stop = False
         self.ticks = 0
-        self._own_signals = False  # run(handle_signals=True): the process's SIGINT/SIGTERM stop this agent
         self._ticking = False
         self.boot = BootWatch()
         self.grounded = False  # after a reboot with the mission's on_reboot = "hold": stay on the ground
@@ -140,23 +139,17 @@ class Agent:
             return
         self._follow(state.x)  # move the subscriptions with the vehicle (cells within rho)
 
-    def _on_stop(self, _signum: int) -> None:
-        self.stop = True
-
     def _start_ticking(self) -> None:
-        """Ticking from now on: a SIGINT/SIGTERM ends the loop, which hands the vehicle to Hold. Before (still
-        discovering the vehicle: nothing to hand over) the first one raises KeyboardInterrupt and the agent leaves
-        at once (apps/stopping.py)."""
+        """From now on a SIGINT/SIGTERM ends the loop (then Hold); before, it raises KeyboardInterrupt (stopping.py)."""
         self._ticking = True
         if self._own_signals:
-            stopping.on_stop(self._on_stop)
+            stopping.on_stop(lambda _signum: setattr(self, "stop", True))
 
     # --------------------------------------------------------------------- run
     def run(self, handle_signals: bool = True) -> int:
-        """Fly until stopped; ``handle_signals=False`` when hosted (a thread: the host handles SIGTERM and sets
-        ``stop``)."""
+        """Fly until stopped; ``handle_signals=False`` when hosted (a thread: the host's signals set ``stop``)."""
         cfg = self.cfg
-        self._own_signals = handle_signals
+        self._own_signals = handle_signals  # the process's SIGINT/SIGTERM stop this agent (else the host's do)
         key = None if cfg.signing_key is None else load_key(cfg.signing_key)
         with VehicleLink(cfg.mavlink_url, cfg.sysid, key) as link:
             log.info("agent %d: waiting for a vehicle on %s", cfg.agent_id, cfg.mavlink_url)
@@ -207,12 +200,10 @@ class Agent:
         code = run.code
         if code is ExitCode.LEFT_OFFBOARD:
             return int(code)  # the autopilot (pilot, failsafe) has the vehicle: do not fight it
-        # stopped or giving up: hand the vehicle to the autopilot's Hold explicitly rather than wait for the failsafe;
-        # not when the parent died (fly killed): its SITL is going too, and the Hold would wait 2 s for no answer
-        if parent_death.orphaned():
-            return int(ExitCode.OK if code is None else code)
+        # stopped or giving up: Hold rather than wait for the failsafe (not if fly died: no SITL left to answer)
         try:
-            control.hold(link)
+            if not parent_death.orphaned():
+                control.hold(link)
         except control.CommandFailed as exc:
             log.warning("agent %d: %s", self.cfg.agent_id, exc)
         return int(ExitCode.OK if code is None else code)

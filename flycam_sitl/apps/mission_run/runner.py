@@ -103,28 +103,21 @@ class Runner:
         fails) and set ``exit``. Returns the metrics."""
         (self.out / "logs").mkdir(parents=True, exist_ok=True)
         try:
-            try:
-                self._run()
-                self.completed = True
-            except KeyboardInterrupt as exc:  # the first SIGINT/SIGTERM (apps/stopping.py), at any instant
-                self.reason, self.exit = f"interrupted ({exc or 'SIGINT'})", FlyExit.INTERRUPTED
-            except Exception as exc:  # noqa: BLE001 - a start-up or SITL failure: written into the outputs
-                self.reason, self.exit = str(exc) if isinstance(exc, RuntimeError) else repr(exc), FlyExit.FAILED
-            self._unwind()
-            if self.completed:
-                self.exit = FlyExit.DEGRADED if self.losses else FlyExit.OK
-            return self._finish()
-        finally:
-            stopping.on_stop(None)
+            self._run()
+            self.completed = True
+        except KeyboardInterrupt as exc:  # the first SIGINT/SIGTERM (apps/stopping.py), at any instant
+            self.reason, self.exit = f"interrupted ({exc or 'SIGINT'})", FlyExit.INTERRUPTED
+        except Exception as exc:  # noqa: BLE001 - a start-up or SITL failure: written into the outputs
+            self.reason, self.exit = str(exc) if isinstance(exc, RuntimeError) else repr(exc), FlyExit.FAILED
+        self._unwind()  # signals only noted from here on (fly exits after the outputs)
+        if self.completed:
+            self.exit = FlyExit.DEGRADED if self.losses else FlyExit.OK
+        return self._finish()
 
     def _unwind(self) -> None:
         """From now on a SIGINT/SIGTERM never interrupts: the processes are being stopped, the outputs written."""
         self.unwinding = True
-        stopping.on_stop(self._signal_while_unwinding)
-
-    def _signal_while_unwinding(self, _signum: int) -> None:
-        with contextlib.suppress(OSError):
-            os.write(2, b"flycam-sitl fly: stopping, writing the outputs\n")
+        stopping.on_stop(lambda _signum: os.write(2, b"flycam-sitl fly: stopping, writing the outputs\n"))
 
     def _run(self) -> None:
         from flycam_sitl.apps.sitl import FleetConfig, FleetProcess
