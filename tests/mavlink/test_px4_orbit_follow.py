@@ -209,7 +209,8 @@ def test_follow_target_keeps_distance_height_angle_and_holds_on_timeout(make_fle
     assert abs(x[1] - 8.0) < 1.5 and abs(x[0] - tgt_n) < 2.0, (x, tgt_n)
     # the reports stop: after 3 s the estimate stops and the vehicle holds
     gcs.stream(1, None)
-    time.sleep(2.0)
+    t_stop = v.clock()  # 8 s of sim time (2 s of wall time at speed 4 when the machine keeps up): stopped, braked
+    gcs.wait(lambda: v.clock() - t_stop >= 8.0, 60, "8 s of sim time after the last report")
     x, vel, _ = sample(fleet, 3.0)
     assert np.all(np.hypot(vel[:, 0], vel[:, 1]) < 0.3) and np.ptp(x[:, 0]) < 0.5
     assert gcs.mode(1) == FOLLOW and np.all(np.isfinite(x)) and not v.crashed
