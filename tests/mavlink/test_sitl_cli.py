@@ -40,6 +40,9 @@ CMD = [sys.executable, "-m", "flycam_sitl", "sitl"]
         (["--physics-rate", "nan"], "--physics-rate"),
         (["--telemetry-encoder", "fast"], "--telemetry-encoder"),
         (["--inbound", "numba"], "--inbound"),
+        (["--flight-log", "-1"], "--flight-log"),
+        (["--flight-log", "1e9"], "--flight-log"),
+        (["--flight-log", "nan"], "--flight-log"),
     ],
 )
 def test_bad_arguments_one_line_exit_2(args, needle):
