@@ -45,7 +45,11 @@ async def fly(udp: int, grpc_port: int, speed: float) -> dict[str, object]:
         out["orbit_speed"] = sum(speeds) / len(speeds)
         out["orbit_mode"] = (await first(drone.telemetry.flight_mode())).name
         await drone.follow_me.start()
-        out["follow_active"] = await drone.follow_me.is_active()
+        # MAVSDK calls follow-me active once a HEARTBEAT shows the mode: PX4's next one, within a second
+        deadline = time.monotonic() + 5.0
+        while not (active := await drone.follow_me.is_active()) and time.monotonic() < deadline:
+            await asyncio.sleep(0.05)
+        out["follow_active"] = active
         t0 = time.monotonic()
         for _ in range(60):  # a target walking east at 1 m/s of sim time, 10 m north of home, 10 Hz for 6 s
             e = speed * (time.monotonic() - t0)
