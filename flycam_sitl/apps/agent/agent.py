@@ -237,9 +237,9 @@ class Agent:
         if now_w - st.last_status > STATUS_PERIOD_S:
             st.last_status = now_w
             sp = self.setpoints
-            log.info("agent %d: t=%.2f phase=%s %s neighbours=%s traffic=%s rejected=%d lead=%.0f ms (mean %.0f)",
+            log.info("agent %d: t=%.2f phase=%s %s neighbours=%s rejected=%d traffic=%s lead=%.0f ms (mean %.0f)",
                      self.cfg.agent_id, t, self.phase.name, ph.vehicle_values(link.tm), run.table.present_ids(t),
-                     [s.agent_id for s in run.table.traffic(t)], run.table.rejected + run.watch.rejected,
+                     run.table.rejected + run.watch.rejected, [s.agent_id for s in run.table.traffic(t)],
                      1e3 * sp.lead_s, 1e3 * sp.lead_sum_s / max(sp.lead_count, 1))  # fmt: skip
 
     def _after_reboot(self, link: VehicleLink, st: TickState) -> TickState:
