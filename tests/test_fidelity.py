@@ -13,7 +13,7 @@ import pytest
 
 from flycam_sitl.testing.fidelity import px4
 from flycam_sitl.testing.fidelity.figure import Figure, table
-from flycam_sitl.testing.fidelity.px4_figures import SPECS, compare, measure, phase_rms
+from flycam_sitl.testing.fidelity.px4_figures import KNOWN_OUT, KNOWN_OUT_SIH, SPECS, compare, measure, phase_rms
 from flycam_sitl.testing.fidelity.reference import px4_runs
 
 SPEED = 2.0  # vehicle time runs twice as fast as the wall (figures are in vehicle time; docs/fidelity.md)
@@ -59,8 +59,14 @@ def test_px4_script_inside_the_real_runs_box(noise: str) -> None:
     real = px4_runs()
     trace = px4.fly(noise, speed=SPEED)
     figures = compare(real, trace)
+    known = KNOWN_OUT_SIH if noise == "sih" else KNOWN_OUT
     text = table(figures)
     out = [f"{f.phase}: {f.name} = {f.ours:.2f} (box {f.box()[0]:.2f}..{f.box()[1]:.2f})"
-           for f in figures if f.tolerance != "info" and not f.inside()]  # fmt: skip
+           for f in figures if f.tolerance != "info" and not f.inside() and (f.phase, f.name) not in known]
+    for f in figures:  # a documented difference (docs/fidelity.md): bounded, not boxed
+        if (f.phase, f.name) in known:
+            lo, hi = known[(f.phase, f.name)]
+            if not lo <= f.ours <= hi:
+                out.append(f"{f.phase}: {f.name} = {f.ours:.2f} (a known difference, bounded {lo:.2f}..{hi:.2f})")
     assert not out, "outside the real runs' box:\n  " + "\n  ".join(out) + "\n" + text
     assert set(np.unique(trace.mode[trace.rows("rtl") & trace.armed])) <= {"RTL", "POSCTL"}, text

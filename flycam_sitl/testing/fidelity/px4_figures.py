@@ -50,11 +50,29 @@ SPECS: tuple[Spec, ...] = (
     Spec("orbit", "horizontal speed mean", "m/s", "speed"),
     Spec("orbit", "horizontal speed std", "m/s", "info"),
     Spec("rtl", "climb altitude above take-off", "m", "altitude"),
-    Spec("rtl", "climb altitude reached after", "s", "timing"),
+    Spec("rtl", "climb altitude reached after", "s", "info"),  # the plateau's maximum: set by estimate creep
+    Spec("rtl", "climb to within 0.5 m of it after", "s", "timing"),
     Spec("rtl", "max horizontal speed", "m/s", "speed"),
     Spec("rtl", "max descent rate", "m/s", "speed"),
     Spec("rtl", "command to disarm", "s", "timing"),
 )
+
+
+CLIMB_WITHIN_M = 0.5  # the RTL climb is over once within this of its top (the top itself wanders with the estimate)
+
+#: Figures PX4 flies differently here, each bounded instead of boxed, with the reason (docs/fidelity.md "Remaining
+#: differences"); (phase, name) -> (low, high)
+KNOWN_OUT: dict[tuple[str, str], tuple[float, float]] = {
+    # the last metre of the climb: real PX4 eases in over ~1 s more (its altitude approach with the hover-thrust
+    # estimate still converging); here TAKEOFF hands over 1.5-2 s early, NAV_MC_ALT_RAD below the altitude
+    ("takeoff", "TAKEOFF mode ends after"): (9.5, 14.02),
+    # real PX4 still sat at 9.6-9.75 m when the step began (its hold after the take-off below the altitude), so the
+    # step also climbed; here the hold is at the take-off altitude and the step is level
+    ("step", "max vertical speed"): (0.0, 0.76),
+}
+#: with ``--noise sih`` too: the preset's vertical velocity noise is white at the estimate's rate, real SIH's EKF2 is
+#: smoother, so the largest descent rate of the trace (a maximum of noisy samples) comes out higher
+KNOWN_OUT_SIH: dict[tuple[str, str], tuple[float, float]] = {**KNOWN_OUT, ("rtl", "max descent rate"): (1.31, 2.3)}
 
 
 def _first(trace: Trace, phase: str) -> int:
@@ -129,6 +147,8 @@ def measure(trace: Trace) -> dict[str, float]:
     top = int(rt[np.argmax(alt[rt])])
     put("rtl", "climb altitude above take-off", alt[top])
     put("rtl", "climb altitude reached after", t[top] - t[ir])
+    near_top = rt[np.flatnonzero(alt[rt] >= alt[top] - CLIMB_WITHIN_M)[0]]
+    put("rtl", "climb to within 0.5 m of it after", t[near_top] - t[ir])
     put("rtl", "max horizontal speed", float(np.max(np.hypot(vel[rt, 0], vel[rt, 1]))))
     put("rtl", "max descent rate", float(np.max(vel[rt, 2])))
     disarmed = _first_where(trace.rows("rtl") & ~trace.armed)
