@@ -163,6 +163,7 @@ class _Vehicle:
                 mav.heartbeat_send(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4,
                                    mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_SAFETY_ARMED,
                                    self.custom_mode, mavlink.MAV_STATE_ACTIVE)  # fmt: skip
+                mav.system_time_send(int(time.time() * 1e6), self.t_ms)  # UTC, as PX4 with GPS (the team clock)
             self.t_ms += 40
             mav.local_position_ned_send(self.t_ms, 0.0, 0.0, -5.0, 0.0, 0.0, 0.0)
             mav.attitude_quaternion_send(self.t_ms, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)

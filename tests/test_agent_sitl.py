@@ -123,8 +123,8 @@ def test_agents_fly_a_separate_sitl_and_survive_failures(tmp_path: Path) -> None
 @pytest.mark.timeout(150)
 def test_agent_named_timeouts_against_the_sitl(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
     """Only the agents' thresholds are perturbed: agent 0 gives OFFBOARD 0.5 s (less than the 1.3 s setpoint stream
-    PX4 wants first) and gives up with OFFBOARD_REFUSED; agent 1 gives a 20 m take-off 3 s, goes on airborne and
-    reaches READY."""
+    PX4 wants first) and gives up with OFFBOARD_REFUSED; agent 1 gives a 20 m take-off 6 s (PX4 leaves the ground
+    3.5-4.5 s after NAV_TAKEOFF, then climbs at 1.5 m/s), goes on airborne and reaches READY."""
     import logging
 
     from flycam_sitl.apps.agent.agent import Agent, AgentConfig
@@ -145,7 +145,7 @@ def test_agent_named_timeouts_against_the_sitl(tmp_path: Path, caplog: pytest.Lo
                                   local_origin=(0.0, 0.0, 0.0), offboard_timeout_s=0.5), z),
                 Agent(AgentConfig(agent_id=1, mavlink_url=f"udpin:127.0.0.1:{base + 1}", mission=mission,
                                   fleet="tmo", local_origin=(0.0, 3.0, 0.0), takeoff_altitude=20.0,
-                                  takeoff_timeout_s=3.0), z),
+                                  takeoff_timeout_s=6.0), z),
             ]  # fmt: skip
 
             def fly(a: Agent) -> None:

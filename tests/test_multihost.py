@@ -49,6 +49,7 @@ def test_fc12_across_three_hosts_reaches_the_formation_and_rides_out_a_cut_link(
     mission = load_mission(MISSION)
     n = mission.formation.cameras
     shm = f"fcs_mh_{uuid.uuid4().hex[:10]}"
+    utc_start = float(int(time.time()))  # the team clock (UTC of SYSTEM_TIME) at sim t = 0: truth <-> mission time
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]).rstrip(":")}
     procs = []
     names: list[str] = []
@@ -71,7 +72,8 @@ def test_fc12_across_three_hosts_reaches_the_formation_and_rides_out_a_cut_link(
             start("a", "router_a", cli("router", "--listen", "tcp/127.0.0.1:7447", "--listen", f"tcp/{a_b}:7447",
                                        "--listen", f"tcp/{a_c}:7447"), ready="router ready")  # fmt: skip
             start("a", "sitl", cli("sitl", "--vehicles", str(n), "--bind", "0.0.0.0", "--airframe",
-                                   "vehicles/lee2010.toml", "--truth-shm", shm), ready="fleet ready")  # fmt: skip
+                                   "vehicles/lee2010.toml", "--truth-shm", shm, "--utc-start", str(utc_start)),
+                  ready="fleet ready")  # fmt: skip
             start("a", "target", cli("target", "--mission", str(MISSION), "--zenoh", str(client),
                                      "--clock", "mavlink:udpin:127.0.0.1:14550"))  # fmt: skip
             # hosts B and C: a router linked to A's, an agent host for half the cameras, MAVLink to A's vehicles
@@ -100,8 +102,8 @@ def test_fc12_across_three_hosts_reaches_the_formation_and_rides_out_a_cut_link(
                 stall_deadline = time.monotonic() + 600.0  # a starved SITL still moves; a dead one does not
                 while True:
                     t, rows, _spawn = truth.read()
-                    tm = t - t0
-                    if not ts or t >= ts[-1] + mission.dk - 1e-9:
+                    tm = utc_start + t - t0  # the target's t0 is on the team clock
+                    if not ts or tm >= ts[-1] + mission.dk - 1e-9:
                         ts.append(tm)
                         xs.append(VehicleState(rows).x.copy())
                     if not cut_done and tm >= CUT_AT_S:

@@ -105,7 +105,7 @@ def test_a_bad_vehicle_is_frozen_and_the_others_fly_on_bit_identically(
         faulty, fleet, heard = _fly(fault, peer)
     others = [i for i in range(N) if i != BAD]
     assert np.array_equal(faulty[:, others], clean[:, others])  # bit for bit, every frame
-    assert -clean[-1, others, SL_X.start + 2].min() > 2.0  # ... and they were flying: climbing past 2 m
+    assert -clean[-1, others, SL_X.start + 2].min() > 0.5  # ... and they were flying: off the ground, climbing
     assert np.isfinite(faulty).all()
     after = faulty[FAULT_FRAME:, BAD]
     assert np.array_equal(after, np.repeat(after[:1], len(after), axis=0))  # frozen from the fault on

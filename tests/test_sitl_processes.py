@@ -133,8 +133,11 @@ def test_twelve_vehicles_over_three_processes() -> None:
 
 
 @pytest.mark.slow
-def test_a_worker_that_cannot_bind_fails_the_start() -> None:
+def test_a_worker_that_cannot_bind_fails_the_start(monkeypatch: pytest.MonkeyPatch) -> None:
     """A worker that cannot bind its ports fails the start-up: the parent reports it and exits 1."""
+    import flycam_sitl.testing.fleet as kit_fleet
+
+    monkeypatch.setattr(kit_fleet, "PORT_ATTEMPTS", 1)  # the kit would start again on new ports: here the taken one
     fleet = SitlFleet(4, processes=2)
     blocker = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # on vehicle 3's API socket (worker 1's)
     blocker.bind(("127.0.0.1", fleet.api_local_port(3)))

@@ -14,7 +14,8 @@ SPEED = 2.0
 
 def _check(r: dict, fleet: Fleet) -> None:  # type: ignore[type-arg]
     lo, hi = r["orbit_radius"]
-    assert 5.0 < lo and hi < 7.0 and abs(r["orbit_speed"] - 2.0) < 0.4  # 6 m circle at 2 m/s
+    # a 6 m circle at 2 m/s, flown as PX4 flies it: slower than asked (real PX4: 2.3 m/s for 3 m/s at 10 m)
+    assert 5.0 < lo and hi < 7.0 and 1.2 < r["orbit_speed"] < 2.1
     assert r["follow_active"] is True and r["follow_mode"] == "FOLLOW_ME"
     north, east, down = r["follow_position"]
     assert abs(north - 10.0) < 1.5 and abs(down + 8.0) < 0.7  # on the target's line, FLW_TGT_HT (set_config: 8 m)
