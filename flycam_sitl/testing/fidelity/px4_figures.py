@@ -69,6 +69,8 @@ KNOWN_OUT: dict[tuple[str, str], tuple[float, float]] = {
     # real PX4 still sat at 9.6-9.75 m when the step began (its hold after the take-off below the altitude), so the
     # step also climbed; here the hold is at the take-off altitude and the step is level
     ("step", "max vertical speed"): (0.0, 0.76),
+    # the climb to the return altitude: here straight up at MPC_Z_V_AUTO_UP and done in 8.5-9.5 s; PX4 took 12 s
+    ("rtl", "climb to within 0.5 m of it after"): (7.5, 13.47),
 }
 #: with ``--noise sih`` too: the preset's vertical velocity noise is white at the estimate's rate, real SIH's EKF2 is
 #: smoother, so the largest descent rate of the trace (a maximum of noisy samples) comes out higher
