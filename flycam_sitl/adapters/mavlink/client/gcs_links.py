@@ -48,8 +48,7 @@ AUTOPILOT_COMPID = 1
 Address = tuple[str, int]
 
 _READ = {int(mavlink.MAVLINK_MSG_ID_HEARTBEAT): mavlink.MAVLink_heartbeat_message,
-         int(mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT): mavlink.MAVLink_global_position_int_message,
-         int(mavlink.MAVLINK_MSG_ID_SYSTEM_TIME): mavlink.MAVLink_system_time_message}  # fmt: skip
+         int(mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT): mavlink.MAVLink_global_position_int_message}  # fmt: skip
 _LAYOUTS = {mid: layout(cls) for mid, cls in _READ.items()}
 _NAMES = {mid: tuple(f.name for f in lay.fields) for mid, lay in _LAYOUTS.items()}
 #: CRC_EXTRA of every message of the dialect: split_frames checks every frame of a datagram
@@ -192,11 +191,6 @@ class GcsLinks:
                 veh = self.vehicles.get(key)
                 if veh is not None and self._position(veh, m, now):
                     fresh[key] = veh
-            elif kind == "SYSTEM_TIME":  # the team clock (UTC), as the agents stamp their own states
-                veh = self.vehicles.get(key)
-                if veh is not None and m.time_unix_usec > 0:
-                    veh.clock.update(m.time_boot_ms * 1e-3, now)
-                    veh.clock.sync(m.time_boot_ms * 1e-3, m.time_unix_usec * 1e-6)
 
     def _parse(self, block: int, data: bytes) -> list[tuple[str, int, int, Any]]:
         """pymavlink's reading of a datagram (signed frames, junk): (type, sysid, compid, message) of each."""
