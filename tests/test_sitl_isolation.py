@@ -23,7 +23,7 @@ from flycam_sitl.testing import fleet_ports
 N = 3
 BAD = 1  # index of the vehicle that goes bad
 BOOT_FRAMES = 600  # 6 s: past PX4's preflight window (arming refused before)
-FAULT_FRAME = BOOT_FRAMES + 250  # climbing
+FAULT_FRAME = BOOT_FRAMES + 700  # climbing (PX4 sits 3.5-4.5 s on the ground after NAV_TAKEOFF: spool-up, ramp)
 FRAMES = FAULT_FRAME + 250
 Fault = Callable[[Fleet], None]
 
@@ -105,7 +105,7 @@ def test_a_bad_vehicle_is_frozen_and_the_others_fly_on_bit_identically(
         faulty, fleet, heard = _fly(fault, peer)
     others = [i for i in range(N) if i != BAD]
     assert np.array_equal(faulty[:, others], clean[:, others])  # bit for bit, every frame
-    assert -clean[-1, others, SL_X.start + 2].min() > 0.5  # ... and they were flying: off the ground, climbing
+    assert -clean[-1, others, SL_X.start + 2].min() > 1.0  # ... and they were flying: past 1 m (take-offs to 2, 6 m)
     assert np.isfinite(faulty).all()
     after = faulty[FAULT_FRAME:, BAD]
     assert np.array_equal(after, np.repeat(after[:1], len(after), axis=0))  # frozen from the fault on

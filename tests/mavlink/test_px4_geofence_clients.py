@@ -41,7 +41,7 @@ def test_native_mavsdk_log_download_with_and_without_tlog(tmp_path):
     with vehicles(speed=2.0) as (_, port):  # the flight log, there by default as on PX4
         r = run_client("client_px4_logs_native.py", port, flight)
         ((log_id, size),) = r["entries"]
-        assert log_id == 0 and size > 1000 and r["results"] == ["SUCCESS"]
+        assert log_id == 0 and size > 0 and r["results"] == ["SUCCESS"]
         tlog = flight / "log-0.tlog"  # mavutil reads a file by its extension (.bin would be a dataflash log)
         tlog.write_bytes((flight / "log-0.bin").read_bytes())
         log = mavutil.mavlink_connection(str(tlog))

@@ -74,7 +74,9 @@ KNOWN_OUT: dict[tuple[str, str], tuple[float, float]] = {
 }
 #: with ``--noise sih`` too: the preset's vertical velocity noise is white at the estimate's rate, real SIH's EKF2 is
 #: smoother, so the largest descent rate of the trace (a maximum of noisy samples) comes out higher
-KNOWN_OUT_SIH: dict[tuple[str, str], tuple[float, float]] = {**KNOWN_OUT, ("rtl", "max descent rate"): (1.31, 2.3)}
+#: and the lift-off (0.1 m above the ground) can be a noise sample
+KNOWN_OUT_SIH: dict[tuple[str, str], tuple[float, float]] = {
+    **KNOWN_OUT, ("rtl", "max descent rate"): (1.31, 2.3), ("takeoff", "on the ground after NAV_TAKEOFF"): (0.0, 5.6)}
 
 
 def _first(trace: Trace, phase: str) -> int:
