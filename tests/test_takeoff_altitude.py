@@ -82,7 +82,7 @@ def test_a_parameter_set_inside_the_navigator_interval_is_not_the_takeoff_altitu
                                         math.nan, math.nan), "takeoff")  # fmt: skip
         nan_alt = _climb(nan_link, deadline)
         assert nan_link.tm.announced_takeoff_alt == pytest.approx(2.5)
-        assert nan_alt == pytest.approx(2.5, abs=0.4)
+        assert nan_alt == pytest.approx(2.5, abs=0.9)  # TAKEOFF hands over NAV_MC_ALT_RAD (0.8 m) below it
         watch = TakeoffWatch(ASKED_M)
         assert check_announced(0, nan_link.tm, ASKED_M, watch) is False  # the agent notices the mismatch
         # the agent's take-off: param7 = home AMSL + the altitude; no parameter read
@@ -92,6 +92,6 @@ def test_a_parameter_set_inside_the_navigator_interval_is_not_the_takeoff_altitu
         _gcs_heartbeat(amsl_link)
         control.takeoff(amsl_link, ASKED_M)
         amsl_alt = _climb(amsl_link, deadline)
-        assert amsl_alt == pytest.approx(ASKED_M, abs=0.4)
+        assert amsl_alt == pytest.approx(ASKED_M, abs=0.9)  # TAKEOFF hands over NAV_MC_ALT_RAD (0.8 m) below it
         watch = TakeoffWatch(ASKED_M)
         assert check_announced(1, amsl_link.tm, ASKED_M, watch) is True  # "Takeoff to 6.0 m"
