@@ -3,6 +3,7 @@ applies it (agent templates, free port plans, start-up lines, truth block, AUTOP
 
 from __future__ import annotations
 
+import errno
 import socket
 import uuid
 from multiprocessing import resource_tracker
@@ -97,17 +98,22 @@ def test_bad_ports_and_collisions() -> None:
 
 def test_free_address_plan_ports_are_free_and_valid() -> None:
     for n in (3, 12, 260):
-        plan = free_address_plan(n)
-        assert ad.check(n, plan) == []
-        held = []
-        try:
-            for port, _ in ad.ports_of(n, plan):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                held.append(s)
-                s.bind(("127.0.0.1", port))  # every port of the plan was free (and stays so here)
-        finally:
-            for s in held:
-                s.close()
+        for attempt in range(3):  # the search and the binds are not atomic: another job may take a port between
+            plan = free_address_plan(n)
+            assert ad.check(n, plan) == []
+            held = []
+            try:
+                for port, _ in ad.ports_of(n, plan):
+                    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                    held.append(s)
+                    s.bind(("127.0.0.1", port))  # every port of the plan was free (and stays so here)
+                break
+            except OSError as exc:
+                if exc.errno != errno.EADDRINUSE or attempt == 2:
+                    raise
+            finally:
+                for s in held:
+                    s.close()
 
 
 def test_free_ports_stay_below_the_ephemeral_range_when_they_fit() -> None:
