@@ -26,11 +26,6 @@ from proc_helpers import pids_with
 
 from flycam_sitl.apps.mission_run.outputs import FlyExit
 
-TEAM_CLOCK_XFAIL = pytest.mark.xfail(strict=False, reason=(
-    'open after merging the team clock (issue 23): the agents stamp and extrapolate on UTC, the traffic b'
-    "ridge on each vehicle's boot clock, so traffic drops out of the repulsion; the bridge must move onto"
-    ' the team clock'))
-
 ROOT = Path(__file__).resolve().parents[1]
 KILL_AT_S = 12.0  # mission s: the formation reached (the slots 4 m apart, every neighbour within rho)
 DURATION_S = 30.0
@@ -146,7 +141,6 @@ def _check_common(m: dict, text: str) -> dict:  # type: ignore[type-arg]
 @pytest.mark.fullstack
 @pytest.mark.slow
 @pytest.mark.timeout(3000)
-@TEAM_CLOCK_XFAIL
 def test_px4_rtl_climb_through_the_top_layer_is_avoided(tmp_path: Path) -> None:
     m, t, x, text = fly_and_kill(tmp_path, "px4")
     p = _check_common(m, text)
@@ -166,7 +160,6 @@ def test_px4_rtl_climb_through_the_top_layer_is_avoided(tmp_path: Path) -> None:
 @pytest.mark.fullstack
 @pytest.mark.slow
 @pytest.mark.timeout(3000)
-@TEAM_CLOCK_XFAIL
 def test_ardupilot_brake_in_the_path_of_the_rear_row_is_avoided(tmp_path: Path) -> None:
     m, t, x, text = fly_and_kill(tmp_path, "ardupilot")
     p = _check_common(m, text)

@@ -63,6 +63,11 @@ def test_traffic_round_trip() -> None:
     np.testing.assert_array_equal(d.v, s.v)
     np.testing.assert_allclose(d.q, s.q, atol=1e-7)
     assert d.airborne
+    # a stamp on the team clock (UTC, as the agents stamp) travels to the microsecond; past the codec's range: refused
+    utc = 1798171527.671234
+    assert codec.decode_traffic(codec.encode_traffic(_traffic(t=utc))).t == utc
+    with pytest.raises(codec.PayloadError, match="out-of-range time"):
+        codec.encode_traffic(_traffic(t=5e9))
 
 
 @pytest.mark.parametrize(
@@ -311,6 +316,8 @@ def test_bridge_publishes_a_vehicle_whose_agent_is_gone(autopilot: str) -> None:
         assert s.agent_id == 1 and s.sysid == fleet.config.address(1).sysid and s.flags & codec.TRAFFIC_ARMED
         assert np.linalg.norm(s.x - fleet.truth()[1]) < 1.0, (s.x, fleet.truth()[1])  # its estimate, climbing
         assert s.autopilot == (12 if autopilot == "px4" else 3)
+        # stamped on the team clock (UTC from SYSTEM_TIME) as the agents stamp, never on the vehicle's boot clock
+        assert abs(s.t - ((fleet.config.utc_start or 0.0) + fleet.sim_time())) < 2.0, (s.t, fleet.sim_time())
         # the rate asked of a vehicle without its agent: ~10 Hz of its own clock (the GCS link's default is <= 5)
         assert float(np.median(np.diff(stamps[-10:]))) == pytest.approx(0.1, abs=0.03), stamps
         assert 0 not in bridge.stats.published  # vehicle 0's agent is on the bus

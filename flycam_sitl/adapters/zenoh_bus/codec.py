@@ -191,7 +191,8 @@ def encode_traffic(s: TrafficState) -> bytes:
     if not 0 <= s.sysid <= 0xFF or not 0 <= s.autopilot <= 0xFF:
         raise ValueError(f"sysid {s.sysid} / autopilot {s.autopilot} out of range 0..255")
     vals = [float(s.t), *map(float, _vec(s.x, 3)), *map(float, _vec(s.v, 3)), *map(float, _vec(s.q, 4))]
-    _check_finite(vals, "TrafficState")
+    _check_times(vals[:1], "TrafficState")  # the team clock's UTC, as an agent's stamp
+    _check_finite(vals[1:], "TrafficState")
     return _TRAFFIC.pack(MAGIC, VERSION, KIND_TRAFFIC, s.seq & 0xFFFFFFFF, vals[0], s.agent_id, s.flags & 0xFFFF,
                          s.sysid, s.autopilot, *vals[1:])  # fmt: skip
 
@@ -257,7 +258,8 @@ def decode_traffic(buf: bytes) -> TrafficState:
     buf = bytes(buf)
     _header(buf, KIND_TRAFFIC, TRAFFIC_SIZE)
     _m, _v, _k, seq, t, agent_id, flags, sysid, autopilot, *vals = _TRAFFIC.unpack(buf)
-    _check_finite([t, *vals], "TrafficState")
+    _check_times([t], "TrafficState")
+    _check_finite(vals, "TrafficState")
     if t < 0.0:
         raise PayloadError(f"TrafficState: negative time {t}")
     q = tuple(vals[6:10])

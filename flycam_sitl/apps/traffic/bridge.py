@@ -1,13 +1,15 @@
 """The traffic bridge: every vehicle whose agent is gone stays on the bus, as its ground station sees it.
 
 A formation agent publishes its own vehicle's state; when the agent dies (or stops) its vehicle flies on under its
-autopilot (PX4's offboard-loss failsafe: Hold or RTL, climbing; ArduCopter: it brakes) and nobody else would
-publish it. The bridge holds the fleet's GCS links (:class:`GcsLinks`: the vehicle's own estimate, never ground
-truth) and the agents' liveliness tokens (:class:`AgentTokens`), and publishes a TrafficState of every vehicle that
-flies (armed, or above home) while its agent holds no token (at once when the agent left; after NEVER_SEEN_GRACE_S
-for an agent never seen) under ``flycam/<fleet>/cell/<ix>/<iy>/<iz>/traffic/<id>`` (its cell, as an agent's state
-is keyed), at ``rate_hz``: it asks that vehicle for GLOBAL_POSITION_INT at that rate (and for its default rate again
-when the agent is back). Agents keep traffic in their repulsion, without a formation slot (docs/agent.md).
+autopilot (PX4's offboard-loss failsafe: Hold or RTL, climbing; ArduCopter: it brakes) and nobody else would publish it.
+The bridge holds the fleet's GCS links (:class:`GcsLinks`: the vehicle's own estimate, never ground truth) and the
+agents' liveliness tokens (:class:`AgentTokens`), and publishes a TrafficState of every vehicle that flies (armed, or
+above home) while its agent holds no token (at once when the agent left; after NEVER_SEEN_GRACE_S for an agent never
+seen) under ``flycam/<fleet>/cell/<ix>/<iy>/<iz>/traffic/<id>`` (its cell, as an agent's state is keyed), stamped on the
+team clock (UTC from the vehicle's SYSTEM_TIME, as the agents stamp their own states; asked at 1 Hz of a flying vehicle
+that sends none, and nothing published before it came), at ``rate_hz``: it asks that vehicle for GLOBAL_POSITION_INT at
+that rate (and for its default rate again when the agent is back). Agents keep traffic in their repulsion, without a
+formation slot (docs/agent.md).
 
 Vehicle ``id`` (the camera index) is ``block * 250 + sysid - sysid_base`` (adapters/mavlink/addressing.py: block b is
 the b-th GCS port); a vehicle outside ``0 .. cameras - 1`` is ignored.
@@ -20,6 +22,8 @@ import threading
 import time
 from dataclasses import dataclass, field
 from typing import Any
+
+from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.adapters.mavlink.addressing import BLOCK_SIZE
 from flycam_sitl.adapters.mavlink.client.gcs_links import GcsLinks, GcsVehicle
@@ -35,6 +39,7 @@ TOKEN_GRACE_S = 0.5  # wall s after subscribing before an absent token counts (t
 #: a moment before its first state (and token) goes out; an agent that was on the bus and left counts at once
 NEVER_SEEN_GRACE_S = 2.0
 ASK_EVERY_S = 2.0  # wall s between two rate requests to one vehicle (they are fire and forget)
+CLOCK_HZ = 1.0  # SYSTEM_TIME asked of a flying vehicle whose UTC is not known yet (ArduPilot sends none unasked)
 AIRBORNE_M = 0.5  # m above home: the airborne flag (the agent's threshold, apps/agent/phases.py)
 POLL_S = 0.05
 
@@ -57,6 +62,7 @@ class TrafficStats:
 class _Watch:
     fast: bool = False  # GLOBAL_POSITION_INT asked at the traffic rate
     asked_wall: float = -1e9
+    clock_asked_wall: float = -1e9  # SYSTEM_TIME last asked (until the vehicle's UTC is known)
     traffic: bool = False  # published as traffic now
     flying_since: float | None = None  # wall time it was first seen flying (armed or above home), None: not flying
     seq: int = 0
@@ -112,6 +118,9 @@ class TrafficBridge:
             lost = self.tokens.seen(i) or (w.flying_since is not None and now - w.flying_since >= NEVER_SEEN_GRACE_S)
             orphan = judging and flying and lost and not self.tokens.alive(i)
             self._rates(veh, w, orphan, now)
+            if flying and not veh.clock.team.valid and now - w.clock_asked_wall >= ASK_EVERY_S:
+                self.links.set_rate(veh, CLOCK_HZ, mavlink.MAVLINK_MSG_ID_SYSTEM_TIME)
+                w.clock_asked_wall = now
             if orphan != w.traffic:
                 w.traffic = orphan
                 if orphan:
@@ -122,8 +131,8 @@ class TrafficBridge:
                     veh.sysid,
                     "agent gone: publishing it as traffic" if orphan else "agent back: traffic ends",
                 )
-            if orphan and id(veh) in fresh:
-                self._publish(i, veh, w)
+            if orphan and id(veh) in fresh and veh.clock.team.valid:
+                self._publish(i, veh, w)  # stamped on the team clock, as the agents stamp (never a boot clock)
 
     def _rates(self, veh: GcsVehicle, w: _Watch, orphan: bool, now: float) -> None:
         if orphan:

@@ -1,19 +1,20 @@
 """A ground station's view of many vehicles: one UDP socket per GCS port, each vehicle's own estimate as it reports it.
 
-What a GCS (QGroundControl, MAVProxy) sees of a fleet: every vehicle of a MAVLink network sends its GCS link to one
-port (``udpin:HOST:PORT``, one network per block of 250 vehicles: adapters/mavlink/addressing.py). :class:`GcsLinks`
-binds those ports, answers every vehicle from the port it heard it on with a 1 Hz HEARTBEAT as MAV_TYPE_GCS (a PX4
-link then keeps sending to it, as to any client that speaks: docs/mavlink.md), and keeps per vehicle
-(:class:`GcsVehicle`) its HEARTBEAT (autopilot, armed) and its newest GLOBAL_POSITION_INT (the autopilot's own
-position and velocity estimate) turned into the mission frame (NED around the geographic origin, the one geodesy
-of :mod:`geo`), stamped with the vehicle's clock continued across reboots (:mod:`clock`). :meth:`GcsLinks.set_rate`
-asks one vehicle for GLOBAL_POSITION_INT at a rate (SET_MESSAGE_INTERVAL, fire and forget; 0 Hz: its default).
-Only frames of component 1 (the autopilot) count; anything unparsable is counted in ``bad`` and dropped.
+What a GCS (QGroundControl, MAVProxy) sees of a fleet: every vehicle of a MAVLink network sends its GCS link to one port
+(``udpin:HOST:PORT``, one network per block of 250 vehicles: adapters/mavlink/addressing.py). :class:`GcsLinks` binds
+those ports, answers every vehicle from the port it heard it on with a 1 Hz HEARTBEAT as MAV_TYPE_GCS (a PX4 link then
+keeps sending to it, as to any client that speaks: docs/mavlink.md), and keeps per vehicle (:class:`GcsVehicle`) its
+HEARTBEAT (autopilot, armed) and its newest GLOBAL_POSITION_INT (the autopilot's own position and velocity estimate)
+turned into the mission frame (NED around the geographic origin, the one geodesy of :mod:`geo`), stamped with the
+vehicle's clock (:mod:`clock`): on the team clock (UTC) once its SYSTEM_TIME came, as an agent stamps its own vehicle's
+state, and on its boot clock continued across reboots until then. :meth:`GcsLinks.set_rate` asks one vehicle for
+GLOBAL_POSITION_INT at a rate (SET_MESSAGE_INTERVAL, fire and forget; 0 Hz: its default). Only frames of component 1
+(the autopilot) count; anything unparsable is counted in ``bad`` and dropped.
 
 A GCS link carries ~46 messages/s per PX4 vehicle and the bridge reads two kinds: a datagram of valid unsigned frames
-(batch_decode.split_frames: magic, length and CRC of every frame) has only its HEARTBEAT and GLOBAL_POSITION_INT
-frames unpacked (pymavlink's own struct unpacker, zero-extended as pymavlink does); any other datagram (signed,
-truncated, junk) goes through pymavlink's parser, which decides and counts.
+(batch_decode.split_frames: magic, length and CRC of every frame) has only its HEARTBEAT, GLOBAL_POSITION_INT and
+SYSTEM_TIME frames unpacked (pymavlink's own struct unpacker, zero-extended as pymavlink does); any other datagram
+(signed, truncated, junk) goes through pymavlink's parser, which decides and counts.
 """
 
 from __future__ import annotations
@@ -48,7 +49,8 @@ AUTOPILOT_COMPID = 1
 Address = tuple[str, int]
 
 _READ = {int(mavlink.MAVLINK_MSG_ID_HEARTBEAT): mavlink.MAVLink_heartbeat_message,
-         int(mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT): mavlink.MAVLink_global_position_int_message}  # fmt: skip
+         int(mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT): mavlink.MAVLink_global_position_int_message,
+         int(mavlink.MAVLINK_MSG_ID_SYSTEM_TIME): mavlink.MAVLink_system_time_message}  # fmt: skip
 _LAYOUTS = {mid: layout(cls) for mid, cls in _READ.items()}
 _NAMES = {mid: tuple(f.name for f in lay.fields) for mid, lay in _LAYOUTS.items()}
 #: CRC_EXTRA of every message of the dialect: split_frames checks every frame of a datagram
@@ -56,8 +58,8 @@ _EXTRAS = {int(mid): bytes([cls.crc_extra]) for mid, cls in mavlink.mavlink_map.
 
 
 def read_frames(data: bytes) -> list[tuple[str, int, int, Any]] | None:
-    """(type, sysid, compid, fields) of the HEARTBEAT and GLOBAL_POSITION_INT frames of one datagram of valid
-    unsigned frames (the others skipped), or None for any other datagram (pymavlink's parser then reads it)."""
+    """(type, sysid, compid, fields) of the HEARTBEAT, GLOBAL_POSITION_INT and SYSTEM_TIME frames of one datagram of
+    valid unsigned frames (the others skipped), or None for any other datagram (pymavlink's parser then reads it)."""
     frames = split_frames(data, _EXTRAS)
     if frames is None:
         return None
@@ -191,6 +193,10 @@ class GcsLinks:
                 veh = self.vehicles.get(key)
                 if veh is not None and self._position(veh, m, now):
                     fresh[key] = veh
+            elif kind == "SYSTEM_TIME":
+                veh = self.vehicles.get(key)
+                if veh is not None:
+                    self._system_time(veh, m, now)
 
     def _parse(self, block: int, data: bytes) -> list[tuple[str, int, int, Any]]:
         """pymavlink's reading of a datagram (signed frames, junk): (type, sysid, compid, message) of each."""
@@ -224,6 +230,15 @@ class GcsLinks:
         veh.positions += 1
         return True
 
+    @staticmethod
+    def _system_time(veh: GcsVehicle, m: Any, now: float) -> None:
+        """The vehicle's UTC against its boot clock: its positions are stamped on the team clock from then on."""
+        boot, utc = m.time_boot_ms * 1e-3, m.time_unix_usec * 1e-6
+        if not (math.isfinite(boot) and math.isfinite(utc)):
+            return
+        veh.clock.update(boot, now)
+        veh.clock.sync(boot, utc)
+
     # ------------------------------------------------------------------ sending
     def _send(self, veh: GcsVehicle, msg: mavlink.MAVLink_message) -> None:
         try:
@@ -240,10 +255,11 @@ class GcsLinks:
         for veh in self.vehicles.values():
             self._send(veh, hb)
 
-    def set_rate(self, veh: GcsVehicle, hz: float) -> None:
-        """SET_MESSAGE_INTERVAL of GLOBAL_POSITION_INT on this vehicle's GCS link (``hz`` 0: its default rate)."""
+    def set_rate(self, veh: GcsVehicle, hz: float, msg_id: int = mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT) -> None:
+        """SET_MESSAGE_INTERVAL of ``msg_id`` (GLOBAL_POSITION_INT) on this vehicle's GCS link (``hz`` 0: its default
+        rate)."""
         interval = 0.0 if hz <= 0 else 1e6 / hz
         cmd = mavlink.MAVLink_command_long_message(
             veh.sysid, AUTOPILOT_COMPID, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
-            float(mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT), interval, 0, 0, 0, 0, 0)  # fmt: skip
+            float(msg_id), interval, 0, 0, 0, 0, 0)  # fmt: skip
         self._send(veh, cmd)
