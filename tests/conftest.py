@@ -6,21 +6,27 @@ base directory per worker), so workers do not collide. Under xdist:
 
 - the ``slow`` tests are collected first: the longest waits start first and the short tests fill the gaps at the end;
 - the ``fullstack`` tests (a whole team of processes flying in real time: a ``fly --speed 2`` of FC-6 takes about
-  0.8 of a core, and a starved real-time factor misses the formation) go into ``stack_lanes()`` xdist groups,
-  alternating in collection order: each group runs on one worker, so at most that many fly at the same time
-  (``--dist loadgroup`` starts the groups first). Two lanes, or one per 2 cores; ``FLYCAM_TEST_STACKS=K`` overrides.
+  0.8 of a core, and a starved real-time factor misses the formation) go into ``stack_lanes()`` xdist groups: each
+  group runs on one worker, so at most that many fly at the same time (``--dist loadgroup`` starts the groups
+  first). Two lanes, or one per 2 cores; ``FLYCAM_TEST_STACKS=K`` overrides. The lanes are balanced by the tests'
+  measured durations (``tests/durations.json``, longest first into the lane with the least so far; a test not in the
+  file counts DEFAULT_STACK_S); ``FLYCAM_RECORD_DURATIONS=FILE`` writes a run's durations (setup + call + teardown
+  per test id) to FILE, the way that file is made.
 
 A serial run (no ``-n``) keeps the files' order and ignores the groups.
 """
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+DURATIONS = Path(__file__).resolve().parent / "durations.json"
+DEFAULT_STACK_S = 60.0  # s a fullstack test not in DURATIONS counts for when the lanes are balanced
 
 # the test kit's fixtures (sitl, gcs, zenoh_router, agent, target); a no-op where the pytest11 entry point is installed
 pytest_plugins = ["flycam_sitl.testing.plugin"]
@@ -50,9 +56,47 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         return
     items.sort(key=lambda item: item.get_closest_marker("slow") is None)
     stacks = [item for item in items if item.get_closest_marker("fullstack") is not None]
-    lanes = stack_lanes()
-    for i, item in enumerate(stacks):
-        item.add_marker(pytest.mark.xdist_group(f"stack{i % lanes}"))
+    for item, lane in zip(stacks, balanced_lanes([item.nodeid for item in stacks], stack_lanes()), strict=True):
+        item.add_marker(pytest.mark.xdist_group(f"stack{lane}"))
+
+
+def measured_durations() -> dict[str, float]:
+    """Test id -> seconds from ``tests/durations.json`` (empty if absent or unreadable: the lanes then alternate)."""
+    try:
+        data = json.loads(DURATIONS.read_text())
+    except (OSError, ValueError):
+        return {}
+    return {str(k): float(v) for k, v in data.items() if isinstance(v, (int, float))} if isinstance(data, dict) else {}
+
+
+def balanced_lanes(ids: list[str], lanes: int, durations: dict[str, float] | None = None) -> list[int]:
+    """The lane of each test: longest first into the lane with the least time so far (ties: the lower lane, the
+    earlier test), deterministic for every worker."""
+    known = measured_durations() if durations is None else durations
+    cost = [known.get(i, DEFAULT_STACK_S) for i in ids]
+    load = [0.0] * max(1, lanes)
+    out = [0] * len(ids)
+    for k in sorted(range(len(ids)), key=lambda k: (-cost[k], k)):
+        lane = min(range(len(load)), key=lambda j: (load[j], j))
+        out[k] = lane
+        load[lane] += cost[k]
+    return out
+
+
+_recorded: dict[str, float] = {}
+
+
+def pytest_runtest_logreport(report: pytest.TestReport) -> None:
+    """Add up setup, call and teardown per test id when ``FLYCAM_RECORD_DURATIONS`` is set (the controller of an
+    xdist run sees every worker's reports)."""
+    if os.environ.get("FLYCAM_RECORD_DURATIONS"):
+        _recorded[report.nodeid] = _recorded.get(report.nodeid, 0.0) + float(report.duration)
+
+
+def pytest_sessionfinish(session: pytest.Session) -> None:
+    out = os.environ.get("FLYCAM_RECORD_DURATIONS")
+    if out and _recorded and not hasattr(session.config, "workerinput"):
+        Path(out).write_text(json.dumps({k: round(v, 1) for k, v in sorted(_recorded.items())}, indent=0) + "\n")
 
 
 def _stretch_timeouts(config: pytest.Config, items: list[pytest.Item]) -> None:
