@@ -55,6 +55,17 @@ def test_holdups_name_every_camera_not_ready_with_truth_and_log(tmp_path: Path) 
     assert holdups(2, present[:2], None, None, {})[0].altitude_m is None
 
 
+def test_the_startup_timeout_counts_simulation_time() -> None:
+    """A fleet at a real-time factor of 0.15 (a loaded machine) gets its 120 s of vehicle time (over the speed), not
+    120 s of wall; one that hardly moves is given up after STARTUP_WALL_FACTOR times the timeout of wall time."""
+    from flycam_sitl.apps.mission_run.startup import STARTUP_WALL_FACTOR, startup_over
+
+    assert not startup_over(wall_s=300.0, sim_s=45.0, timeout_s=120.0)  # RTF 0.15: 45 s of the 120
+    assert startup_over(wall_s=121.0, sim_s=120.5, timeout_s=120.0)  # RTF 1: as a wall timeout
+    assert startup_over(wall_s=STARTUP_WALL_FACTOR * 120.0 + 1.0, sim_s=10.0, timeout_s=120.0)
+    assert not startup_over(wall_s=STARTUP_WALL_FACTOR * 120.0 - 1.0, sim_s=10.0, timeout_s=120.0)
+
+
 @pytest.mark.fullstack
 @pytest.mark.slow
 @pytest.mark.timeout(200)
@@ -65,7 +76,8 @@ def test_fly_names_the_cameras_not_ready_when_the_start_times_out(tmp_path: Path
                           timeout=180)  # fmt: skip
     assert proc.returncode == 1, proc.stdout[-2000:] + proc.stderr[-2000:]
     err = proc.stderr.strip().splitlines()[-1]
-    m = re.search(r"the target did not start within 3 s: start held up by camera\(s\) \[([0-9, ]+)\]: ", err)
+    m = re.search(r"the target did not start within 3 s \(sim [0-9]+ s, wall [0-9]+ s\): start held up by camera\(s\) "
+                  r"\[([0-9, ]+)\]: ", err)
     assert m is not None, err
     ids = [int(i) for i in m.group(1).split(",")]
     assert ids and set(ids) <= set(range(6)) and ids == sorted(ids)
@@ -77,7 +89,8 @@ def test_fly_names_the_cameras_not_ready_when_the_start_times_out(tmp_path: Path
     # and wrote its outputs anyway: "completed": false with the reason, the take-off part of the truth in sim time
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["completed"] is False and metrics["started"] is False and metrics["exit"] == "FAILED"
-    assert metrics["reason"].startswith("the target did not start within 3 s: start held up by camera(s)")
+    assert re.match(r"the target did not start within 3 s \(sim [0-9]+ s, wall [0-9]+ s\): start held up by camera",
+                    metrics["reason"]), metrics["reason"]
     with np.load(out / "truth.npz") as z:
         assert z["x"].shape == (len(z["t_sim"]), 6, 3) and len(z["t_sim"]) == metrics["samples"]
 

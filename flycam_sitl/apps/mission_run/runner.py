@@ -26,7 +26,13 @@ from flycam_sitl.apps.mission_run.outputs import FlyExit
 from flycam_sitl.apps.mission_run.plots import plot_all
 from flycam_sitl.apps.mission_run.recording import Recording
 from flycam_sitl.apps.mission_run.report import holdup_lines, show_progress, summary_rows
-from flycam_sitl.apps.mission_run.startup import HOLDUP_AFTER_S, HOLDUP_EVERY_S, describe, holdups
+from flycam_sitl.apps.mission_run.startup import (
+    HOLDUP_AFTER_S,
+    HOLDUP_EVERY_S,
+    describe,
+    holdups,
+    startup_over,
+)
 from flycam_sitl.apps.mission_run.traffic import fleet_traffic
 from flycam_sitl.apps.replay.draw import Flight
 from flycam_sitl.apps.replay.render import draw_flight
@@ -247,6 +253,7 @@ class Runner:
         rec = self.rec
         rec.wall0 = time.monotonic()
         t_next = 0.0
+        sim0: float | None = None  # sim time at the first truth sample: the start-up's own clock
         last_print = 0.0
         poll = min(0.01, dk / self.speed / 4)
         while True:
@@ -255,6 +262,7 @@ class Runner:
             if fleet.proc is not None and fleet.proc.poll() is not None:
                 raise RuntimeError(f"the SITL fleet exited with code {fleet.proc.returncode}; see {self.out / 'logs'}")
             t, rows, _spawn = fleet.truth()
+            sim0 = t if sim0 is None else sim0
             for c in self.crew.deaths():
                 self._on_death(c, t, rows)
             self._check_rejoined(agents)
@@ -270,7 +278,7 @@ class Runner:
                     self._say(f"  target started at sim t={rec.t0:.1f} s (take-off and offboard took "
                               f"{now - rec.wall0:.0f} s wall)")  # fmt: skip
                 else:
-                    self._watch_start(now - rec.wall0, rows, agents)
+                    self._watch_start(now - rec.wall0, (t - sim0) / self.speed, rows, agents)
             if t >= t_next:
                 st = VehicleState(rows)
                 rec.ts.append(t)
@@ -320,17 +328,20 @@ class Runner:
                 loss.rejoined_mission_t_s = None if self.rec.t0 is None else round(t - self.rec.t0, 3)
                 self._say(f"  {loss.process} rejoined the formation (mission t={loss.rejoined_mission_t_s} s)")
 
-    def _watch_start(self, waited: float, rows: np.ndarray, agents: NeighbourTable) -> None:
-        """While the target waits for its agents: name the cameras not READY (after HOLDUP_AFTER_S, then every
-        HOLDUP_EVERY_S), and fail with them named once the start-up timeout expires."""
+    def _watch_start(self, waited: float, sim_waited: float, rows: np.ndarray, agents: NeighbourTable) -> None:
+        """While the target waits for its agents: name the cameras not READY (after HOLDUP_AFTER_S of wall time,
+        then every HOLDUP_EVERY_S), and fail with them named once the start-up timeout expires (``startup_over``:
+        simulation time over the speed, so a fleet slowed by a loaded machine gets the vehicle time it needs)."""
         due = waited >= HOLDUP_AFTER_S and waited - self._holdup_said >= HOLDUP_EVERY_S
-        if not due and waited <= self.startup_timeout:
+        over = startup_over(waited, sim_waited, self.startup_timeout)
+        if not due and not over:
             return
         st = VehicleState(rows)
         waiting = holdups(self.mission.formation.cameras, agents.present(), st.x, st.v, self.agent_logs)
-        if waited > self.startup_timeout:
-            raise RuntimeError(f"the target did not start within {self.startup_timeout:g} s: {describe(waiting)}; "
-                               f"see {self.out / 'logs'}")  # fmt: skip
+        if over:
+            raise RuntimeError(f"the target did not start within {self.startup_timeout:g} s (sim "
+                               f"{sim_waited * self.speed:.0f} s, wall {waited:.0f} s): {describe(waiting)}; see "
+                               f"{self.out / 'logs'}")  # fmt: skip
         self._holdup_said = waited
         self._say(*holdup_lines(waited, waiting))
 

@@ -21,6 +21,15 @@ from flycam_sitl.adapters.zenoh_bus import codec
 
 HOLDUP_AFTER_S = 15.0  # wall seconds of start-up after which fly names the cameras not READY
 HOLDUP_EVERY_S = 10.0  # ... and names them again this often
+#: the start-up timeout counts simulation time (over the speed); a fleet that hardly moves gets this many times it in
+#: wall time before fly gives up (a real-time factor under 1 / STARTUP_WALL_FACTOR)
+STARTUP_WALL_FACTOR = 10.0
+
+
+def startup_over(wall_s: float, sim_s: float, timeout_s: float) -> bool:
+    """The start-up timed out: ``timeout_s`` of ``sim_s`` (simulation seconds over the speed: wall seconds at a
+    real-time factor of 1), or STARTUP_WALL_FACTOR times it of ``wall_s``."""
+    return sim_s > timeout_s or wall_s > STARTUP_WALL_FACTOR * timeout_s
 LOG_TAIL_BYTES = 65536  # how much of the end of an agent log is searched for its last line
 
 
