@@ -336,13 +336,20 @@ class TargetWatch:
             self._latest = (state, self._clock())
         return True
 
-    def latest(self) -> codec.TargetState | None:
-        """The newest target state if it is fresh and the target is alive, else None."""
+    def latest(self, now_sim: float | None = None) -> codec.TargetState | None:
+        """The newest target state if it is fresh and the target is alive, else None.
+
+        Fresh: with ``now_sim`` (the reader's own vehicle time on the team clock, the clock the target's ``t`` is
+        on) the sample's time lags it by at most ``stale_after_s``: a simulation running slower than real time
+        (fly at a real-time factor of 0.15 on a loaded machine) delivers the 50 Hz target seconds of wall time
+        apart while only a law step of its time passes. Without ``now_sim`` (a reader with no vehicle clock: the
+        recorder, the view) it arrived less than ``stale_after_s`` of wall time ago."""
         with self._lock:
             latest, alive = self._latest, self._alive
-        if latest is None or alive is False or self._clock() - latest[1] > self.stale_after_s:
+        if latest is None or alive is False:
             return None
-        return latest[0]
+        age = self._clock() - latest[1] if now_sim is None else now_sim - latest[0].t
+        return None if age > self.stale_after_s else latest[0]
 
     @contextmanager
     def attached(self, session: Any, fleet: str) -> Iterator[TargetWatch]:

@@ -343,7 +343,7 @@ class Agent:
                       st: TickState) -> ExitCode | None:  # fmt: skip
         """READY (hold until the target starts; logs every READY_LOG_S, outcome retry) and FORMATION."""
         tm, t, cfg = link.tm, link.tm.t, self.cfg
-        target = watch.latest()
+        target = watch.latest(t if tm.on_team_clock else None)  # staleness on the vehicle's (the target's) clock
         if st.link_back_wall is not None and self._resume_after_link_loss(link, st):
             return None
         if tm.mode is not ModeKind.OFFBOARD and tm.last_heartbeat_wall > 0:
