@@ -23,10 +23,6 @@ from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable
 from flycam_sitl.apps.agent.host_batch import BatchedSetpoints, TickBatch
 from flycam_sitl.apps.agent.setpoints import Setpoints
 
-TEAM_CLOCK_XFAIL = pytest.mark.xfail(strict=False, reason=(
-    "open after merging the team clock (issue 23): the hosted agents of this test's scripted vehicle are "
-    "not served by the loop; fly's agent hosts against the SITL fly (tests/test_team_fly.py, test_fly_*)"))
-
 ROOT = Path(__file__).resolve().parents[1]
 MISSION = load_mission(ROOT / "mission" / "fc6_straight.toml")
 
@@ -189,9 +185,10 @@ class _Vehicle:
         self.conn.close()
 
 
-def _start_hosted(z: Any, feeds: Any, loop: Any, base: int, n: int,
-                  codes: dict[int, int]) -> tuple[list[Any], list[threading.Thread]]:  # fmt: skip
-    """n hosted agents on ``loop``, each on its own thread from READY on (as after its start-up)."""
+def _start_hosted(z: Any, feeds: Any, loop: Any, base: int, n: int, codes: dict[int, int],
+                  errors: dict[int, BaseException]) -> tuple[list[Any], list[threading.Thread]]:  # fmt: skip
+    """n hosted agents on ``loop``, each on its own thread from READY on (as after its start-up); what a thread
+    raised is in ``errors`` (the waits' messages show it)."""
     from flycam_sitl.apps.agent.agent import Agent, AgentConfig
     from flycam_sitl.apps.agent.connect import wait_team_clock
     from flycam_sitl.apps.agent.phases import Phase
@@ -200,13 +197,19 @@ def _start_hosted(z: Any, feeds: Any, loop: Any, base: int, n: int,
                                 local_origin=(0.0, 3.0 * i, 0.0)), z, feeds) for i in range(n)]  # fmt: skip
 
     def fly(a: Agent) -> None:
-        with VehicleLink(a.cfg.mavlink_url, a.cfg.sysid) as link:
-            link.wait_vehicle(20.0)
-            wait_team_clock(link, a.cfg.agent_id, 20.0)  # as Agent.run: on the team clock before the first tick
-            a.origin = np.array(a.cfg.local_origin)
-            a.phase, a.loop = Phase.READY, loop
-            a.setpoints = BatchedSetpoints.like(a.setpoints, a.cfg.agent_id)
-            codes[a.cfg.agent_id] = a._loop(link)
+        try:
+            with VehicleLink(a.cfg.mavlink_url, a.cfg.sysid) as link:
+                link.wait_vehicle(20.0)
+                # as Agent.run: on the team clock before the first tick (the scripted vehicle sends UTC)
+                if not wait_team_clock(link, a.cfg.agent_id, 20.0):
+                    raise TimeoutError("no SYSTEM_TIME with a UTC from the scripted vehicle")
+                a.origin = np.array(a.cfg.local_origin)
+                a.phase, a.loop = Phase.READY, loop
+                a.setpoints = BatchedSetpoints.like(a.setpoints, a.cfg.agent_id)
+                codes[a.cfg.agent_id] = a._loop(link)
+        except BaseException as exc:
+            errors[a.cfg.agent_id] = exc
+            raise
 
     threads = [threading.Thread(target=fly, args=(a,), daemon=True) for a in agents]
     for th in threads:
@@ -214,7 +217,6 @@ def _start_hosted(z: Any, feeds: Any, loop: Any, base: int, n: int,
     return agents, threads
 
 
-@TEAM_CLOCK_XFAIL
 @pytest.mark.timeout(90)
 def test_the_loop_flies_ready_agents_and_hands_them_back_to_stop_or_leave(tmp_path: Path) -> None:
     """Two agents in READY (no target: holding) are ticked by the host's loop, not their threads; a stopped agent
@@ -229,13 +231,15 @@ def test_the_loop_flies_ready_agents_and_hands_them_back_to_stop_or_leave(tmp_pa
 
     base = free_udp_block(2)
     codes: dict[int, int] = {}
+    errors: dict[int, BaseException] = {}
     router = f"tcp/127.0.0.1:{session.free_tcp_port()}"
     feeds = SharedFeeds([0, 1], rho=MISSION.law.rho)
     with zenoh.open(session.router_config(router)) as z, feeds.attached(z, "loop"), \
             _Vehicle(base, 1) as v0, _Vehicle(base + 1, 2) as v1:  # fmt: skip
         loop = HostLoop(MISSION.law).start()
-        agents, threads = _start_hosted(z, feeds, loop, base, 2, codes)
-        assert wait_for(lambda: len(loop._served) == 2 and all(a.ticks > 50 for a in agents), 30), loop._served
+        agents, threads = _start_hosted(z, feeds, loop, base, 2, codes, errors)
+        assert wait_for(lambda: len(loop._served) == 2 and all(a.ticks > 50 for a in agents), 30), \
+            (loop._served, [a.ticks for a in agents], errors)  # fmt: skip
         assert loop.wakeups > 0
         assert wait_for(lambda: all("SET_POSITION_TARGET_LOCAL_NED" in v.heard for v in (v0, v1)), 10)
         assert all(th.is_alive() for th in threads)  # parked in serve() while the loop ticks them
@@ -276,7 +280,6 @@ def test_a_hosts_subscriptions_are_the_union_of_its_agents_cells_as_they_fly() -
         assert len(feeds._subs.cells) > 20
 
 
-@TEAM_CLOCK_XFAIL
 @pytest.mark.timeout(90)
 def test_a_reboot_goes_back_to_the_agents_thread_and_the_agent_comes_back_to_the_loop() -> None:
     """The vehicle's boot time goes back: the loop hands the agent back (it may wait there), its thread asks for the
@@ -290,12 +293,14 @@ def test_a_reboot_goes_back_to_the_agents_thread_and_the_agent_comes_back_to_the
 
     base = free_udp_block(1)
     codes: dict[int, int] = {}
+    errors: dict[int, BaseException] = {}
     feeds = SharedFeeds([0], rho=MISSION.law.rho)
     router = f"tcp/127.0.0.1:{session.free_tcp_port()}"
     with zenoh.open(session.router_config(router)) as z, feeds.attached(z, "loop"), _Vehicle(base, 1) as v0:
         loop = HostLoop(MISSION.law).start()
-        (agent,), (thread,) = _start_hosted(z, feeds, loop, base, 1, codes)
-        assert wait_for(lambda: list(loop._served) == [0] and agent.ticks > 20, 30)
+        (agent,), (thread,) = _start_hosted(z, feeds, loop, base, 1, codes, errors)
+        assert wait_for(lambda: list(loop._served) == [0] and agent.ticks > 20, 30), (loop._served, agent.ticks,
+                                                                                       errors)  # fmt: skip
         asked = v0.heard.count("COMMAND_LONG")
         v0.t_ms = 200  # rebooted
         assert wait_for(lambda: agent.boot.reboots == 1, 10)

@@ -76,6 +76,7 @@ class Agent:
         self.stop = False
         self.ticks = 0
         self._ticking = False
+        self._own_signals = False  # the process's SIGINT/SIGTERM stop this agent: run(handle_signals=True) says so
         self.boot = BootWatch()
         self.grounded = False  # after a reboot with the mission's on_reboot = "hold": stay on the ground
         self._follow: Callable[[Sequence[float]], None] = lambda _x: None  # moves the subscriptions (cells)
@@ -117,7 +118,7 @@ class Agent:
     def run(self, handle_signals: bool = True) -> int:
         """Fly until stopped; ``handle_signals=False`` when hosted (a thread: the host's signals set ``stop``)."""
         cfg = self.cfg
-        self._own_signals = handle_signals  # the process's SIGINT/SIGTERM stop this agent (else the host's do)
+        self._own_signals = handle_signals  # else the host's signals set ``stop``
         key = None if cfg.signing_key is None else load_key(cfg.signing_key)
         with VehicleLink(cfg.mavlink_url, cfg.sysid, key) as link:
             log.info("agent %d: waiting for a vehicle on %s", cfg.agent_id, cfg.mavlink_url)
