@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import dataclasses
 import threading
-import time
 from pathlib import Path
 from typing import Any
 
@@ -14,10 +13,10 @@ import pytest
 import zenoh
 from link_helpers import peer_link as _peer_link
 from pymavlink.dialects.v20 import common as mavlink
+from scripted_vehicle import ScriptedVehicle
 
 from flycam_sitl.adapters.config.mission import load_mission
 from flycam_sitl.adapters.mavlink.client.link import VehicleLink
-from flycam_sitl.adapters.mavlink.modes import MAIN_OFFBOARD
 from flycam_sitl.adapters.zenoh_bus import codec, keys, session
 from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable
 from flycam_sitl.apps.agent.host_batch import BatchedSetpoints, TickBatch
@@ -140,51 +139,6 @@ def test_batched_setpoints_without_a_batch_are_the_agents_own_call() -> None:
         assert r0.recv(512) == r1.recv(512)
 
 
-class _Vehicle:
-    """A PX4-like peer on loopback: HEARTBEAT (armed, in ``custom_mode``) and LOCAL_POSITION_NED +
-    ATTITUDE_QUATERNION at 25 Hz of its own clock into an agent's udpin port; records what it hears."""
-
-    def __init__(self, port: int, sysid: int) -> None:
-        from pymavlink import mavutil
-
-        self.conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=sysid, source_component=1)
-        self.custom_mode = MAIN_OFFBOARD << 16
-        self.heard: list[str] = []
-        self.t_ms = 1000
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-
-    def _run(self) -> None:
-        next_hb = 0.0
-        while not self._stop.is_set():
-            mav, now = self.conn.mav, time.monotonic()
-            if now >= next_hb:
-                next_hb = now + 0.2
-                mav.heartbeat_send(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4,
-                                   mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_SAFETY_ARMED,
-                                   self.custom_mode, mavlink.MAV_STATE_ACTIVE)  # fmt: skip
-                mav.system_time_send(int(time.time() * 1e6), self.t_ms)  # UTC, as PX4 with GPS (the team clock)
-            self.t_ms += 40
-            mav.local_position_ned_send(self.t_ms, 0.0, 0.0, -5.0, 0.0, 0.0, 0.0)
-            mav.attitude_quaternion_send(self.t_ms, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-            while (msg := self.conn.recv_match(blocking=False)) is not None:
-                self.heard.append(msg.get_type())
-                if msg.get_type() == "COMMAND_LONG":  # accepted, as PX4 accepts stream rates and modes
-                    mav.command_ack_send(msg.command, mavlink.MAV_RESULT_ACCEPTED)
-                elif msg.get_type() == "PARAM_SET":
-                    mav.param_value_send(msg.param_id.encode(), msg.param_value, msg.param_type, 1, 0)
-            self._stop.wait(0.04)
-
-    def __enter__(self) -> _Vehicle:
-        self._thread.start()
-        return self
-
-    def __exit__(self, *_: object) -> None:
-        self._stop.set()
-        self._thread.join(5)
-        self.conn.close()
-
-
 def _start_hosted(z: Any, feeds: Any, loop: Any, base: int, n: int, codes: dict[int, int],
                   errors: dict[int, BaseException]) -> tuple[list[Any], list[threading.Thread]]:  # fmt: skip
     """n hosted agents on ``loop``, each on its own thread from READY on (as after its start-up); what a thread
@@ -235,7 +189,7 @@ def test_the_loop_flies_ready_agents_and_hands_them_back_to_stop_or_leave(tmp_pa
     router = f"tcp/127.0.0.1:{session.free_tcp_port()}"
     feeds = SharedFeeds([0, 1], rho=MISSION.law.rho)
     with zenoh.open(session.router_config(router)) as z, feeds.attached(z, "loop"), \
-            _Vehicle(base, 1) as v0, _Vehicle(base + 1, 2) as v1:  # fmt: skip
+            ScriptedVehicle(base, 1) as v0, ScriptedVehicle(base + 1, 2) as v1:  # fmt: skip
         loop = HostLoop(MISSION.law).start()
         agents, threads = _start_hosted(z, feeds, loop, base, 2, codes, errors)
         assert wait_for(lambda: len(loop._served) == 2 and all(a.ticks > 50 for a in agents), 30), \
@@ -296,7 +250,7 @@ def test_a_reboot_goes_back_to_the_agents_thread_and_the_agent_comes_back_to_the
     errors: dict[int, BaseException] = {}
     feeds = SharedFeeds([0], rho=MISSION.law.rho)
     router = f"tcp/127.0.0.1:{session.free_tcp_port()}"
-    with zenoh.open(session.router_config(router)) as z, feeds.attached(z, "loop"), _Vehicle(base, 1) as v0:
+    with zenoh.open(session.router_config(router)) as z, feeds.attached(z, "loop"), ScriptedVehicle(base, 1) as v0:
         loop = HostLoop(MISSION.law).start()
         (agent,), (thread,) = _start_hosted(z, feeds, loop, base, 1, codes, errors)
         assert wait_for(lambda: list(loop._served) == [0] and agent.ticks > 20, 30), (loop._served, agent.ticks,

@@ -71,6 +71,7 @@ class _Clock:
         self.speed = speed
         self.w0 = time.monotonic()
         self.utc = spec == "utc"
+        self._moved0 = 0.0
         if self.utc:
             self.speed = 1.0
         if spec.startswith("mavlink:"):
@@ -92,16 +93,21 @@ class _Clock:
                 self.link.poll(0.05)
             if not self.link.clock.valid:
                 raise TimeoutError(f"no time stamps from {self.link.url}")
-            wait_s = self.link.tm.flavour.home_wait_s  # SYSTEM_TIME: PX4 streams it at 1 Hz, ArduPilot when asked
-            deadline = time.monotonic() + min(wait_s, timeout)
-            while not self.link.clock.team.valid and time.monotonic() < deadline:
-                self.link.poll(0.05)
-            if self.link.clock.team.valid:
+            # SYSTEM_TIME: PX4 streams it at 1 Hz (of the vehicle's time), ArduPilot when asked
+            wait_s = min(self.link.tm.flavour.home_wait_s, timeout)
+            if self.link.poll_until(lambda: self.link is not None and self.link.clock.team.valid, wait_s):
                 log.info("target clock: the team clock (UTC from %s's SYSTEM_TIME)", self.link.url)
             else:
-                log.warning("target clock: no SYSTEM_TIME with a UTC from %s within %g s: following that "
+                log.warning("target clock: no SYSTEM_TIME with a UTC from %s within %g s of its time: following that "
                             "vehicle's boot clock (agents on other vehicles' clocks will disagree)", self.link.url,
                             wait_s)  # fmt: skip
+            self._moved0 = self.link.clock.moved_s
+
+    @property
+    def moved_s(self) -> float:
+        """How far the clock moved onto the team clock since it started (client/clock.py ``moved_s``; a vehicle's
+        UTC that came late)."""
+        return 0.0 if self.link is None else self.link.clock.moved_s - self._moved0
 
     def now(self) -> float:
         if self.link is None:
@@ -156,6 +162,15 @@ class StartGate:
     t_first: float
     t0: float | None = None
     last_log: float = 0.0
+
+    def moved(self, dt: float, t_next: float) -> float:
+        """The clock moved by ``dt`` (onto the team clock): its times here move with it; the moved ``t_next``."""
+        self.t_first += dt
+        if self.t0 is not None:
+            self.t0 += dt
+        log.warning("target clock: the vehicle's UTC came after the start on its boot clock: now on the team clock "
+                    "(moved %+.3f s; t0 and the start timeout with it)", dt)  # fmt: skip
+        return t_next + dt
 
     def check(self, t: float, agents: NeighbourTable) -> bool:
         """True on the instant the target starts (then t0 = t)."""
@@ -212,9 +227,11 @@ def _publish(args: argparse.Namespace, mission: Mission, fleet: str, z: Any, clo
             t_next = clock.now()
             gate = StartGate(wait_n, mission.formation.cameras, args.start_timeout, t_next)
             log.info("target %s on %s: waiting for %d READY agents", traj.kind, keys.target_state(fleet), wait_n)
-            seq, last_log = 0, 0.0
+            seq, last_log, moved = 0, 0.0, clock.moved_s
             while not stop.is_set():
                 clock.wait_until(t_next, stop)
+                if clock.moved_s != moved:  # the vehicle's UTC came late: t0, the start timeout move with the clock
+                    t_next, moved = gate.moved(clock.moved_s - moved, t_next), clock.moved_s
                 t = max(clock.now(), t_next)
                 t_next = max(t_next + period, t - period)
                 if gate.check(t, agents):

@@ -157,7 +157,8 @@ class Agent:
     def _ticks(self, link: VehicleLink, table: NeighbourTable, watch: TargetWatch, pub: CellPublisher,
                dk: float) -> int:  # fmt: skip
         run = TickRun(link, table, watch, pub, dk, TickState(next_tick=link.tm.t, lost=ph.lost_wait(),
-                                                            ready=ph.ready_wait()))  # fmt: skip
+                                                            ready=ph.ready_wait(),
+                                                            clock_moved_s=link.clock.moved_s))  # fmt: skip
         while not self.stop and run.code is None:
             if self.loop is not None and steady(self, run):  # hosted: the host's I/O loop ticks READY/FORMATION
                 self.loop.serve(self, run)  # until it hands us back (ticking.Handback)
@@ -187,6 +188,8 @@ class Agent:
         link, st = run.link, run.st
         if not link_ok(self.cfg.agent_id, link, st, now_w):
             return
+        if link.clock.moved_s != st.clock_moved_s:
+            self._clock_moved(link, st)
         boot = self.boot.update(link.tm.t_boot, link.clock.resets)
         if boot is BootEvent.PENDING:
             return
@@ -215,6 +218,16 @@ class Agent:
                      run.table.rejected + run.watch.rejected, [s.agent_id for s in run.table.traffic(t)],
                      1e3 * sp.lead_s, 1e3 * sp.lead_sum_s / max(sp.lead_count, 1), cn.clock_report(link))  # fmt: skip
 
+    def _clock_moved(self, link: VehicleLink, st: TickState) -> None:
+        """The vehicle's clock moved onto the team clock under the running loop (its first UTC came late, or a
+        reboot's new fit): the loop's vehicle times move with it (no wait expires, no tick bursts, for that)."""
+        dt = link.clock.moved_s - st.clock_moved_s
+        st.move_times(dt)
+        if abs(dt) > 1.0:  # not a reboot's new fit (ms): the UTC came after the agent started on the boot clock
+            log.warning("agent %d: the vehicle's UTC came (SYSTEM_TIME) after the start on its boot clock: now on "
+                        "the team clock (its clock moved %+.3f s; the waits moved with it)", self.cfg.agent_id,
+                        dt)  # fmt: skip
+
     def _after_reboot(self, link: VehicleLink, st: TickState) -> TickState:
         """The vehicle rebooted (or its SITL restarted): it is on the ground at its spawn point, disarmed, with its
         stream rates (and, a new SITL process, its parameters) forgotten. Ask for them again and start over from
@@ -230,7 +243,8 @@ class Agent:
         set_autopilot_params(link, self.cfg.mission, self.cfg.agent_id)
         self.setpoints.hold_x = None
         self._set_phase(Phase.CONNECT)
-        return TickState(next_tick=link.tm.t, lost=ph.lost_wait(), ready=ph.ready_wait(), last_status=st.last_status)
+        return TickState(next_tick=link.tm.t, lost=ph.lost_wait(), ready=ph.ready_wait(), last_status=st.last_status,
+                         clock_moved_s=link.clock.moved_s)  # fmt: skip
 
     def _step(self, link: VehicleLink, table: NeighbourTable, watch: TargetWatch, st: TickState) -> ExitCode | None:
         if self.grounded:

@@ -53,14 +53,13 @@ def request_streams(link: VehicleLink, agent_id: int, tick_hz: float) -> None:
 def wait_team_clock(link: VehicleLink, agent_id: int, timeout_s: float) -> bool:
     """Wait until the vehicle's telemetry is stamped on the team clock (UTC from SYSTEM_TIME, client/timebase.py)
     and log the boot clock's offset; False (logged: the agent then stamps on its vehicle's boot clock, which agrees
-    with no other vehicle's) if no SYSTEM_TIME with a UTC came within ``timeout_s``."""
-    deadline = time.monotonic() + timeout_s
-    while not (link.tm.on_team_clock and link.tm.have_position) and time.monotonic() < deadline:
-        link.poll(0.05)
+    with no other vehicle's, until a UTC comes: the agent's waits then move with its clock) if no SYSTEM_TIME with a
+    UTC came within ``timeout_s`` of the vehicle's time (SYSTEM_TIME comes at 1 Hz of it)."""
+    link.poll_until(lambda: link.tm.on_team_clock and link.tm.have_position, timeout_s)
     tb = link.clock.team
     if not link.tm.on_team_clock:
-        log.warning("agent %d: no SYSTEM_TIME with a UTC from the vehicle within %g s: stamping on its boot "
-                    "clock (the team's clocks then disagree by the vehicles' boot instants)", agent_id,
+        log.warning("agent %d: no SYSTEM_TIME with a UTC from the vehicle within %g s of its time: stamping on its "
+                    "boot clock (the team's clocks then disagree by the vehicles' boot instants)", agent_id,
                     timeout_s)  # fmt: skip
         return False
     log.info("agent %d: team clock = UTC from SYSTEM_TIME: the vehicle booted at UTC %.6f (boot clock offset "

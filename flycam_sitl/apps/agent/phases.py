@@ -160,6 +160,20 @@ class TickState:
     lost_since: float = 0.0  # wall time the vehicle link was found lost
     target_lost_since: float | None = None  # vehicle time the target was lost in FORMATION (until it is back)
     link_back_wall: float | None = None  # wall time the vehicle link came back after a loss (until a heartbeat)
+    clock_moved_s: float = 0.0  # the vehicle clock's moved_s these times are on (client/clock.py)
+
+    def move_times(self, dt: float) -> None:
+        """The vehicle clock moved by ``dt`` (onto the team clock): every vehicle time kept here moves with it, so
+        a wait keeps the time it has left and the tick grid its phase (wall times stay)."""
+        self.next_tick += dt
+        for w in (self.wait, self.ready):
+            if w is not None:
+                w.since += dt
+        self.retry_at += dt
+        self.stream_since += dt
+        if self.target_lost_since is not None:
+            self.target_lost_since += dt
+        self.clock_moved_s += dt
 
 
 def vehicle_values(tm: Telemetry) -> str:

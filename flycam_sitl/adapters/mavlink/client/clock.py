@@ -14,7 +14,10 @@ time_boot_ms carries).
 The team clock: once ``sync`` got a SYSTEM_TIME sample with a UTC (:mod:`.timebase`), ``continued``, ``now`` and
 ``to_boot`` are on UTC as the autopilot reports it (``team``: the fit of UTC against this boot), the one clock all
 vehicles of a team share (docs/agent.md "Time"); until then, and across a reboot until the new boot's first
-sample, on the continued boot clock.
+sample, on the continued boot clock. Each move onto a (new) fit counts in ``switches``; ``jump_s`` says how far the
+last one moved the clock at the newest stamp (~1.8e9 s when the UTC comes after stamps on the boot clock: a vehicle
+whose GPS time came late; a few ms after a reboot, the continued clock being on the old fit) and ``moved_s`` sums
+them: whoever keeps times of this clock (an agent's waits) moves them by what ``moved_s`` grew since.
 """
 
 from __future__ import annotations
@@ -36,6 +39,9 @@ class VehicleClock:
         self.resets = 0
         self.offset = 0.0  # s added to the current boot's stamps to continue the clock across reboots
         self.team = TimeBase()  # UTC against this boot (SYSTEM_TIME); valid: every time here is UTC
+        self.switches = 0  # moves onto a (new) team fit: the first SYSTEM_TIME with a UTC of each boot
+        self.jump_s = 0.0  # how far the last switch moved the clock (at the newest stamp), s
+        self.moved_s = 0.0  # the sum of the switches' jumps, s
 
     @property
     def valid(self) -> bool:
@@ -72,7 +78,14 @@ class VehicleClock:
         """A SYSTEM_TIME sample (its boot time and its UTC, s); False: no UTC in it."""
         if self._pts and boot_s < self._pts[-1][0] - BOOT_BACK_S:
             return False  # a sample of the new boot before its first stamp reached update(): wait for that
-        return self.team.add(boot_s, utc_s)
+        before = self.continued(self.last_stamp) if self._pts and not self.team.valid else None
+        if not self.team.add(boot_s, utc_s):
+            return False
+        if before is not None:  # the clock moved from the continued boot clock onto the fit
+            self.jump_s = self.continued(self.last_stamp) - before
+            self.moved_s += self.jump_s
+            self.switches += 1
+        return True
 
     def continued(self, stamp: float) -> float:
         """A stamp of the current boot on the team clock (UTC) if synced, else on the clock continued across

@@ -13,6 +13,7 @@ import math
 import os
 import re
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -308,6 +309,15 @@ class VehicleLink:
                 return
         what = "heartbeat" if self.sysid is None else "LOCAL_POSITION_NED / ATTITUDE_QUATERNION"
         raise TimeoutError(f"no {what} from a vehicle on {self.url} within {timeout:g} s")
+
+    def poll_until(self, done: Callable[[], bool], vehicle_s: float) -> bool:
+        """Poll until ``done()``, for up to ``vehicle_s`` of the *vehicle's* time (a SITL slowed by a loaded machine
+        takes that much more wall time; its streams come at rates of its time) or until the link was silent that
+        long (wall); whether ``done()``. Needs the clock started (a first stamp)."""
+        deadline = self.clock.now(time.monotonic()) + vehicle_s
+        while not done() and self.clock.now(time.monotonic()) < deadline and self.link_age() < vehicle_s:
+            self.poll(0.05)
+        return done()
 
     def link_age(self, now: float | None = None) -> float:
         """Wall seconds since the newest position/attitude stamp (inf before the first)."""

@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 from collections import deque
 
-MIN_UTC_S = 1e9  # a time_unix_usec before 2001: the autopilot has no UTC yet (PX4 sends 0 without GPS time)
+MIN_UTC_S = 1e9  # before 2001: no UTC yet (ArduPilot sends 0 without GPS time; PX4 sends no SYSTEM_TIME then)
 
 
 class TimeBase:
