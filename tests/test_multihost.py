@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from flycam_sitl.adapters.config.mission import load_mission
+from flycam_sitl.adapters.mavlink.team_time import mission_time
 from flycam_sitl.adapters.zenoh_bus import session
 from flycam_sitl.apps.mission_run import metrics as mx
 from flycam_sitl.apps.sitl.truth import TruthReader
@@ -44,8 +45,6 @@ def cli(*argv: str) -> list[str]:
     return [sys.executable, "-m", "flycam_sitl", *argv]
 
 
-@pytest.mark.xfail(strict=False, reason="open after merging the team clock (issue 23): the test maps the SITL's truth "
-                   "time to the target's UTC t0 wrongly (150 m of goal error while every agent logs FORMATION)")
 @pytest.mark.timeout(1800)
 def test_fc12_across_three_hosts_reaches_the_formation_and_rides_out_a_cut_link(tmp_path: Path) -> None:
     mission = load_mission(MISSION)
@@ -104,7 +103,7 @@ def test_fc12_across_three_hosts_reaches_the_formation_and_rides_out_a_cut_link(
                 stall_deadline = time.monotonic() + 600.0  # a starved SITL still moves; a dead one does not
                 while True:
                     t, rows, _spawn = truth.read()
-                    tm = utc_start + t - t0  # the target's t0 is on the team clock
+                    tm = mission_time(t, t0, utc_start)  # the target's t0 is on the team clock (fly's rule)
                     if not ts or tm >= ts[-1] + mission.dk - 1e-9:
                         ts.append(tm)
                         xs.append(VehicleState(rows).x.copy())

@@ -59,7 +59,7 @@ def test_two_vehicles_agree_on_an_instant_their_boot_clocks_do_not() -> None:
 
 def test_no_utc_is_ignored_and_a_reboot_starts_a_new_fit() -> None:
     tb = TimeBase()
-    assert not tb.add(3.0, 0.0) and not tb.valid  # PX4 without GPS time sends time_unix_usec = 0
+    assert not tb.add(3.0, 0.0) and not tb.valid  # ArduPilot without GPS time sends time_unix_usec = 0
     assert not tb.add(3.0, math.nan)
     tb.add(100.0, UTC0 + 100.0)
     tb.add(0.5, UTC0 + 101.0)  # boot time went back: rebooted
@@ -86,3 +86,12 @@ def test_vehicle_clock_moves_to_the_team_clock_and_back_to_boot() -> None:
 def test_float_resolution_of_utc_stamps_is_far_below_the_law() -> None:
     t = UTC0 + 1234.567
     assert np.spacing(t) < 1e-6  # 0.24 us at 1.8e9 s: the law's 1 mm at 2 m/s is 500 us
+
+
+def test_the_sitl_truth_and_the_team_clock_map_by_one_rule() -> None:
+    from flycam_sitl.adapters.mavlink.team_time import mission_time, sim_of, utc_of
+
+    utc_start, t0_sim = 1798172156.0, 21.78
+    t0 = utc_of(t0_sim, utc_start)  # the target's t0, published on the team clock
+    assert sim_of(t0, utc_start) == pytest.approx(t0_sim, abs=1e-6)
+    assert mission_time(t0_sim + 30.0, t0, utc_start) == pytest.approx(30.0, abs=1e-6)

@@ -19,6 +19,7 @@ from typing import IO, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from flycam_sitl.adapters.mavlink.team_time import utc_of
 from flycam_sitl.testing.ports import FleetPorts, fleet_ports, sysid
 from flycam_sitl.testing.process import StartStop, close_log
 from flycam_sitl.testing.waiting import wait_until
@@ -187,7 +188,7 @@ class SitlFleet(StartStop):
         s = VehicleState(np.array(data, dtype=np.float64))
         return TruthSnapshot(t=float(t), position=s.x.copy(), velocity=s.v.copy(), landed=s.landed.copy(),
                              spawn=np.array(spawn, dtype=np.float64),
-                             utc=float(t) + (self.config.utc_start or 0.0))  # fmt: skip
+                             utc=utc_of(float(t), self.config.utc_start or 0.0))  # fmt: skip
 
     def truth(self) -> F64:
         """(N, 3) NED positions (m) of every vehicle in the fleet frame (origin at home, on the ground)."""

@@ -145,7 +145,7 @@ def make_snapshot(
     return Snapshot(
         time_boot_ms=int(round(t_sim * 1000.0)) & 0xFFFFFFFF,  # rounded: sim times like 0.29 are 289.99.. ms
         time_usec=int(round(t_sim * 1e6)),
-        time_unix_usec=int((unix_start + t_sim) * 1e6),
+        time_unix_usec=int((unix_start + t_sim) * 1e6),  # the team clock: team_time.utc_of
         home_lat_e7=_clip_int(home_lat * 1e7, -900_000_000, 900_000_000).tolist(),
         home_lon_e7=_clip_int(home_lon * 1e7, -1_800_000_000, 1_800_000_000).tolist(),
         home_alt_mm=np.rint((alt0 + alt_bias + np.zeros(len(x))) * 1000.0).astype(np.int64).tolist(),

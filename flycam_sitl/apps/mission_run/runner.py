@@ -13,6 +13,7 @@ import numpy as np
 
 from flycam_sitl.adapters.config.agents import AgentHost, AgentSettings, SetpointKind, dump_agent_host
 from flycam_sitl.adapters.config.mission import Mission
+from flycam_sitl.adapters.mavlink.team_time import sim_of
 from flycam_sitl.adapters.ports import free_address_plan
 from flycam_sitl.adapters.zenoh_bus import codec, keys, session
 from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, TargetWatch
@@ -261,7 +262,7 @@ class Runner:
             if rec.t0 is None:
                 tgt = watch.latest()
                 if tgt is not None and tgt.started:
-                    rec.t0, rec.started_wall = tgt.t0 - self.utc_start, now  # team clock (UTC) -> sim time
+                    rec.t0, rec.started_wall = sim_of(tgt.t0, self.utc_start), now  # team clock (UTC) -> sim time
                     if not self.restart_agents:
                         hearing.close()
                         self._hearing_agents = False
@@ -312,7 +313,7 @@ class Runner:
         ready = {}
         for s in agents.present():
             if s.flags & codec.FLAG_READY:
-                ready[s.agent_id] = s.t - self.utc_start  # team clock (UTC) -> sim time
+                ready[s.agent_id] = sim_of(s.t, self.utc_start)  # team clock (UTC) -> sim time
         for loss in pending:
             restarted = loss.restarted_sim_t_s or 0.0
             if all(ready.get(i, -1.0) > restarted for i in loss.agent_ids):
