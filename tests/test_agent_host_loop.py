@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import dataclasses
 import threading
-import time
 from pathlib import Path
 from typing import Any
 
@@ -14,18 +13,14 @@ import pytest
 import zenoh
 from link_helpers import peer_link as _peer_link
 from pymavlink.dialects.v20 import common as mavlink
+from scripted_vehicle import ScriptedVehicle
 
 from flycam_sitl.adapters.config.mission import load_mission
 from flycam_sitl.adapters.mavlink.client.link import VehicleLink
-from flycam_sitl.adapters.mavlink.modes import MAIN_OFFBOARD
 from flycam_sitl.adapters.zenoh_bus import codec, keys, session
 from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable
 from flycam_sitl.apps.agent.host_batch import BatchedSetpoints, TickBatch
 from flycam_sitl.apps.agent.setpoints import Setpoints
-
-TEAM_CLOCK_XFAIL = pytest.mark.xfail(strict=False, reason=(
-    "open after merging the team clock (issue 23): the hosted agents of this test's scripted vehicle are "
-    "not served by the loop; fly's agent hosts against the SITL fly (tests/test_team_fly.py, test_fly_*)"))
 
 ROOT = Path(__file__).resolve().parents[1]
 MISSION = load_mission(ROOT / "mission" / "fc6_straight.toml")
@@ -144,54 +139,10 @@ def test_batched_setpoints_without_a_batch_are_the_agents_own_call() -> None:
         assert r0.recv(512) == r1.recv(512)
 
 
-class _Vehicle:
-    """A PX4-like peer on loopback: HEARTBEAT (armed, in ``custom_mode``) and LOCAL_POSITION_NED +
-    ATTITUDE_QUATERNION at 25 Hz of its own clock into an agent's udpin port; records what it hears."""
-
-    def __init__(self, port: int, sysid: int) -> None:
-        from pymavlink import mavutil
-
-        self.conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=sysid, source_component=1)
-        self.custom_mode = MAIN_OFFBOARD << 16
-        self.heard: list[str] = []
-        self.t_ms = 1000
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-
-    def _run(self) -> None:
-        next_hb = 0.0
-        while not self._stop.is_set():
-            mav, now = self.conn.mav, time.monotonic()
-            if now >= next_hb:
-                next_hb = now + 0.2
-                mav.heartbeat_send(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4,
-                                   mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_SAFETY_ARMED,
-                                   self.custom_mode, mavlink.MAV_STATE_ACTIVE)  # fmt: skip
-                mav.system_time_send(int(time.time() * 1e6), self.t_ms)  # UTC, as PX4 with GPS (the team clock)
-            self.t_ms += 40
-            mav.local_position_ned_send(self.t_ms, 0.0, 0.0, -5.0, 0.0, 0.0, 0.0)
-            mav.attitude_quaternion_send(self.t_ms, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-            while (msg := self.conn.recv_match(blocking=False)) is not None:
-                self.heard.append(msg.get_type())
-                if msg.get_type() == "COMMAND_LONG":  # accepted, as PX4 accepts stream rates and modes
-                    mav.command_ack_send(msg.command, mavlink.MAV_RESULT_ACCEPTED)
-                elif msg.get_type() == "PARAM_SET":
-                    mav.param_value_send(msg.param_id.encode(), msg.param_value, msg.param_type, 1, 0)
-            self._stop.wait(0.04)
-
-    def __enter__(self) -> _Vehicle:
-        self._thread.start()
-        return self
-
-    def __exit__(self, *_: object) -> None:
-        self._stop.set()
-        self._thread.join(5)
-        self.conn.close()
-
-
-def _start_hosted(z: Any, feeds: Any, loop: Any, base: int, n: int,
-                  codes: dict[int, int]) -> tuple[list[Any], list[threading.Thread]]:  # fmt: skip
-    """n hosted agents on ``loop``, each on its own thread from READY on (as after its start-up)."""
+def _start_hosted(z: Any, feeds: Any, loop: Any, base: int, n: int, codes: dict[int, int],
+                  errors: dict[int, BaseException]) -> tuple[list[Any], list[threading.Thread]]:  # fmt: skip
+    """n hosted agents on ``loop``, each on its own thread from READY on (as after its start-up); what a thread
+    raised is in ``errors`` (the waits' messages show it)."""
     from flycam_sitl.apps.agent.agent import Agent, AgentConfig
     from flycam_sitl.apps.agent.connect import wait_team_clock
     from flycam_sitl.apps.agent.phases import Phase
@@ -200,13 +151,19 @@ def _start_hosted(z: Any, feeds: Any, loop: Any, base: int, n: int,
                                 local_origin=(0.0, 3.0 * i, 0.0)), z, feeds) for i in range(n)]  # fmt: skip
 
     def fly(a: Agent) -> None:
-        with VehicleLink(a.cfg.mavlink_url, a.cfg.sysid) as link:
-            link.wait_vehicle(20.0)
-            wait_team_clock(link, a.cfg.agent_id, 20.0)  # as Agent.run: on the team clock before the first tick
-            a.origin = np.array(a.cfg.local_origin)
-            a.phase, a.loop = Phase.READY, loop
-            a.setpoints = BatchedSetpoints.like(a.setpoints, a.cfg.agent_id)
-            codes[a.cfg.agent_id] = a._loop(link)
+        try:
+            with VehicleLink(a.cfg.mavlink_url, a.cfg.sysid) as link:
+                link.wait_vehicle(20.0)
+                # as Agent.run: on the team clock before the first tick (the scripted vehicle sends UTC)
+                if not wait_team_clock(link, a.cfg.agent_id, 20.0):
+                    raise TimeoutError("no SYSTEM_TIME with a UTC from the scripted vehicle")
+                a.origin = np.array(a.cfg.local_origin)
+                a.phase, a.loop = Phase.READY, loop
+                a.setpoints = BatchedSetpoints.like(a.setpoints, a.cfg.agent_id)
+                codes[a.cfg.agent_id] = a._loop(link)
+        except BaseException as exc:
+            errors[a.cfg.agent_id] = exc
+            raise
 
     threads = [threading.Thread(target=fly, args=(a,), daemon=True) for a in agents]
     for th in threads:
@@ -214,7 +171,6 @@ def _start_hosted(z: Any, feeds: Any, loop: Any, base: int, n: int,
     return agents, threads
 
 
-@TEAM_CLOCK_XFAIL
 @pytest.mark.timeout(90)
 def test_the_loop_flies_ready_agents_and_hands_them_back_to_stop_or_leave(tmp_path: Path) -> None:
     """Two agents in READY (no target: holding) are ticked by the host's loop, not their threads; a stopped agent
@@ -229,13 +185,15 @@ def test_the_loop_flies_ready_agents_and_hands_them_back_to_stop_or_leave(tmp_pa
 
     base = free_udp_block(2)
     codes: dict[int, int] = {}
+    errors: dict[int, BaseException] = {}
     router = f"tcp/127.0.0.1:{session.free_tcp_port()}"
     feeds = SharedFeeds([0, 1], rho=MISSION.law.rho)
     with zenoh.open(session.router_config(router)) as z, feeds.attached(z, "loop"), \
-            _Vehicle(base, 1) as v0, _Vehicle(base + 1, 2) as v1:  # fmt: skip
+            ScriptedVehicle(base, 1) as v0, ScriptedVehicle(base + 1, 2) as v1:  # fmt: skip
         loop = HostLoop(MISSION.law).start()
-        agents, threads = _start_hosted(z, feeds, loop, base, 2, codes)
-        assert wait_for(lambda: len(loop._served) == 2 and all(a.ticks > 50 for a in agents), 30), loop._served
+        agents, threads = _start_hosted(z, feeds, loop, base, 2, codes, errors)
+        assert wait_for(lambda: len(loop._served) == 2 and all(a.ticks > 50 for a in agents), 30), \
+            (loop._served, [a.ticks for a in agents], errors)  # fmt: skip
         assert loop.wakeups > 0
         assert wait_for(lambda: all("SET_POSITION_TARGET_LOCAL_NED" in v.heard for v in (v0, v1)), 10)
         assert all(th.is_alive() for th in threads)  # parked in serve() while the loop ticks them
@@ -276,7 +234,6 @@ def test_a_hosts_subscriptions_are_the_union_of_its_agents_cells_as_they_fly() -
         assert len(feeds._subs.cells) > 20
 
 
-@TEAM_CLOCK_XFAIL
 @pytest.mark.timeout(90)
 def test_a_reboot_goes_back_to_the_agents_thread_and_the_agent_comes_back_to_the_loop() -> None:
     """The vehicle's boot time goes back: the loop hands the agent back (it may wait there), its thread asks for the
@@ -290,12 +247,14 @@ def test_a_reboot_goes_back_to_the_agents_thread_and_the_agent_comes_back_to_the
 
     base = free_udp_block(1)
     codes: dict[int, int] = {}
+    errors: dict[int, BaseException] = {}
     feeds = SharedFeeds([0], rho=MISSION.law.rho)
     router = f"tcp/127.0.0.1:{session.free_tcp_port()}"
-    with zenoh.open(session.router_config(router)) as z, feeds.attached(z, "loop"), _Vehicle(base, 1) as v0:
+    with zenoh.open(session.router_config(router)) as z, feeds.attached(z, "loop"), ScriptedVehicle(base, 1) as v0:
         loop = HostLoop(MISSION.law).start()
-        (agent,), (thread,) = _start_hosted(z, feeds, loop, base, 1, codes)
-        assert wait_for(lambda: list(loop._served) == [0] and agent.ticks > 20, 30)
+        (agent,), (thread,) = _start_hosted(z, feeds, loop, base, 1, codes, errors)
+        assert wait_for(lambda: list(loop._served) == [0] and agent.ticks > 20, 30), (loop._served, agent.ticks,
+                                                                                       errors)  # fmt: skip
         asked = v0.heard.count("COMMAND_LONG")
         v0.t_ms = 200  # rebooted
         assert wait_for(lambda: agent.boot.reboots == 1, 10)
