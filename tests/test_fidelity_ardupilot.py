@@ -6,18 +6,20 @@ function, never written here."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
+import numpy as np
 import pytest
 
 from flycam_sitl.testing.fidelity.ardupilot import KNOWN_OUT, fly
-from flycam_sitl.testing.fidelity.ardupilot_trace import (
-    figures,
-    landed_base_mode,
-    load_trace,
-    statustexts,
-    trace_from_rows,
-)
+from flycam_sitl.testing.fidelity.ardupilot_figures import figures, landed_base_mode, statustexts
 from flycam_sitl.testing.fidelity.figure import table
+from flycam_sitl.testing.fidelity.reference import Trace, ardupilot_runs, from_rows, load
+
+
+def load_trace() -> Trace:
+    (run,) = ardupilot_runs()  # the one recorded ArduCopter run
+    return run
 
 
 def test_reference_figures_are_measured_from_the_recorded_files() -> None:
@@ -31,8 +33,24 @@ def test_reference_figures_are_measured_from_the_recorded_files() -> None:
     assert landed_base_mode(load_trace()) == 81
 
 
+def test_one_loader_reads_the_recorded_run_and_our_saved_trace(tmp_path: Path) -> None:
+    """reference.load reads ArduCopter's CSV (its own column order) as it reads PX4's, and what Trace.save wrote."""
+    real = load_trace()
+    assert {"GUIDED", "RTL"} <= set(real.mode) and real.armed.any() and not real.armed[-1]
+    assert real.phase_start("rtl") == pytest.approx(float(real.t[real.rows("rtl")][0]), abs=0.2)
+    real.save(tmp_path, "copy")
+    back = load(tmp_path / "copy.csv")
+    assert np.array_equal(back.pos, real.pos) and np.array_equal(back.t, real.t)
+    assert list(back.phase) == list(real.phase)
+    assert [e.text for e in back.events] == [e.text for e in real.events]
+    assert figures(back) == figures(real)
+    (tmp_path / "bad.csv").write_text("t,t_boot,phase,x,y,z,vx,vy,vz,mode\n1,2,rtl,0,0,0,0,0,0,RTL\n")
+    with pytest.raises(ValueError, match=r"bad\.csv: missing column\(s\) armed"):
+        load(tmp_path / "bad.csv")
+
+
 def test_trace_without_rows_of_a_phase_is_an_error() -> None:
-    empty = trace_from_rows([], [])
+    empty = from_rows([], [])
     with pytest.raises(ValueError, match="takeoff"):
         figures(empty)
 

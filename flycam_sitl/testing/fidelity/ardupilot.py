@@ -4,9 +4,10 @@
 port as the real script listened on the port of ArduCopter's ``--serial0 udpclient`` and flies the same script with
 pymavlink: ask for streams, GUIDED, ARM (retried while PreArm refuses), NAV_TAKEOFF 10 m and 15 s, a position-only
 SET_POSITION_TARGET_LOCAL_NED 40 m north re-sent at 1 Hz for 20 s, RTL until disarmed. It records the reference's
-trace (ardupilot_trace.py), with one difference: the client clock ``t`` is an estimate of vehicle time (the last
-LOCAL_POSITION_NED's time_boot_ms plus the wall time since, times the requested speed), so that a SITL run faster or
-slower than real time gives the same figures. :func:`measure` compares every figure with the real run's.
+trace (reference.py, the one format of both autopilots), with one difference: the client clock ``t`` is an estimate
+of vehicle time (the last LOCAL_POSITION_NED's time_boot_ms plus the wall time since, times the requested speed), so
+that a SITL run faster or slower than real time gives the same figures. :func:`measure` compares every figure with
+the real run's.
 """
 
 from __future__ import annotations
@@ -22,17 +23,9 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from flycam_sitl.adapters.config.world import NoisePreset, WorldSpec
 from flycam_sitl.adapters.mavlink.copter_modes import CopterMode, copter_mode_name
-from flycam_sitl.testing.fidelity.ardupilot_trace import (
-    RUNS,
-    STEP_NORTH,
-    Event,
-    Trace,
-    figures,
-    load_trace,
-    phase_rms,
-    write_trace,
-)
+from flycam_sitl.testing.fidelity.ardupilot_figures import STEP_NORTH, figures, phase_rms
 from flycam_sitl.testing.fidelity.figure import Figure
+from flycam_sitl.testing.fidelity.reference import Event, Trace, ardupilot_runs, from_rows
 from flycam_sitl.testing.fleet import SitlFleet
 
 TAKEOFF_ALT = 10.0  # m
@@ -208,10 +201,8 @@ class Script:
         self.until(lambda: len(self.rows) >= n + END_ROWS, 2.0, "rows after the disarm")
         self.log(f"disarmed=True mode={self.mode}")
 
-    def trace(self) -> Trace:
-        from flycam_sitl.testing.fidelity.ardupilot_trace import trace_from_rows
-
-        return trace_from_rows(self.rows, self.events)
+    def trace(self, name: str = "ours") -> Trace:
+        return from_rows(self.rows, self.events, name=name)
 
 
 def fly(noise: str = "none", speed: float = 2.0, out_dir: Path | None = None, drag: float = QUAD_DRAG) -> Trace:
@@ -227,7 +218,7 @@ def fly(noise: str = "none", speed: float = 2.0, out_dir: Path | None = None, dr
         finally:
             conn.close()
             if out_dir is not None:
-                write_trace(script.trace(), out_dir, f"ours_{noise}")
+                script.trace().save(out_dir, f"ours_{noise}")
     return script.trace()
 
 
@@ -246,4 +237,4 @@ def compare(ours: Trace, real: list[Trace]) -> list[Figure]:
 
 def measure(noise: str = "none", speed: float = 2.0, out_dir: Path | None = None) -> list[Figure]:
     """Fly the ArduCopter script on the SITL (``noise``: the ``--noise`` preset) and compare with the real run."""
-    return compare(fly(noise, speed, out_dir), [load_trace(run) for run in RUNS])
+    return compare(fly(noise, speed, out_dir), ardupilot_runs())

@@ -1,8 +1,10 @@
 """A recorded flight as a typed trace: the CSV rows and the events log of tests/data/reference/ (README there).
 
-The same format holds the real firmware's flights and ours (:mod:`.px4` writes it), so one figure function reads
-both. CSV columns: ``t`` (client wall s), ``t_boot`` (vehicle s), ``phase``, ``mode``, ``armed``, ``x y z vx vy vz``
-(local NED). Events lines: ``<wall s> [<phase>] <text>``; ``PHASE <name>`` marks a phase start.
+One format and one loader for both autopilots' flights, real and ours (:mod:`.px4` and :mod:`.ardupilot` record it),
+so one figure function reads both. CSV columns, in any order: ``t`` (client s), ``t_boot`` (vehicle s), ``phase``,
+``mode``, ``armed``, ``x y z vx vy vz`` (local NED). Events lines: ``<client s> [<phase>] <text>``; ``PHASE <name>``
+marks a phase start. The client clock is the recording script's: wall time in the PX4 script, vehicle time
+estimated from the last position's stamp in the ArduCopter one (ardupilot.py).
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ _EVENT = re.compile(r"^\s*([0-9.]+)\s+\[([^\]]*)\]\s+(.*)$")
 
 @dataclass(frozen=True)
 class Event:
-    wall: float  # client wall s since start
+    wall: float  # client s since start (the rows' ``t``)
     phase: str
     text: str
 
@@ -34,7 +36,7 @@ class Event:
 class Trace:
     """One flight: per LOCAL_POSITION_NED row (arrays of equal length) and the client's events."""
 
-    wall: F64  # client wall s
+    wall: F64  # client s (the CSV's ``t``)
     t: F64  # vehicle s (time_boot_ms / 1000)
     phase: NDArray[np.str_]
     mode: NDArray[np.str_]
@@ -80,14 +82,36 @@ class Trace:
     def events_text(self) -> str:
         return "".join(f"{e.wall:8.3f} [{e.phase}] {e.text}\n" for e in self.events)
 
+    def save(self, directory: Path, stem: str) -> None:
+        """``<stem>.csv`` and ``<stem>_events.txt`` under ``directory`` (the reference's files; :func:`load`)."""
+        directory.mkdir(parents=True, exist_ok=True)
+        self.to_csv(directory / f"{stem}.csv")
+        (directory / f"{stem}_events.txt").write_text(self.events_text())
+
 
 def parse_events(text: str) -> list[Event]:
     out = []
     for line in text.splitlines():
         m = _EVENT.match(line)
         if m:
-            out.append(Event(float(m.group(1)), m.group(2), m.group(3)))
+            out.append(Event(float(m.group(1)), m.group(2), m.group(3).strip()))
     return out
+
+
+def from_rows(rows: list[dict[str, str]], events: list[Event], name: str = "") -> Trace:
+    """A trace from CSV rows as strings by column name (the reader's dicts, or a script's own rows)."""
+
+    def col(key: str) -> F64:
+        try:
+            return np.array([float(r[key]) for r in rows], dtype=np.float64)
+        except ValueError as exc:
+            raise ValueError(f"column {key}: {exc}") from None
+
+    return Trace(wall=col("t"), t=col("t_boot"), phase=np.array([r["phase"] for r in rows], dtype=np.str_),
+                 mode=np.array([r["mode"] for r in rows], dtype=np.str_), armed=col("armed") > 0.5,
+                 pos=np.stack([col("x"), col("y"), col("z")], axis=1).reshape(-1, 3),
+                 vel=np.stack([col("vx"), col("vy"), col("vz")], axis=1).reshape(-1, 3), events=list(events),
+                 name=name)  # fmt: skip
 
 
 def load(csv_path: Path, events_path: Path | None = None) -> Trace:
@@ -101,20 +125,12 @@ def load(csv_path: Path, events_path: Path | None = None) -> Trace:
         rows = list(reader)
     if not rows:
         raise ValueError(f"{csv_path}: no rows")
-
-    def col(name: str) -> F64:
-        try:
-            return np.array([float(r[name]) for r in rows])
-        except ValueError as exc:
-            raise ValueError(f"{csv_path}: column {name}: {exc}") from None
-
     ev = Path(events_path) if events_path is not None else csv_path.with_name(csv_path.stem + "_events.txt")
     events = parse_events(ev.read_text()) if ev.exists() else []
-    return Trace(wall=col("t"), t=col("t_boot"), phase=np.array([r["phase"] for r in rows]),
-                 mode=np.array([r["mode"] for r in rows]), armed=col("armed") > 0.5,
-                 pos=np.stack([col("x"), col("y"), col("z")], axis=1),
-                 vel=np.stack([col("vx"), col("vy"), col("vz")], axis=1), events=events,
-                 name=csv_path.stem)  # fmt: skip
+    try:
+        return from_rows(rows, events, name=csv_path.stem)
+    except ValueError as exc:
+        raise ValueError(f"{csv_path}: {exc}") from None
 
 
 def px4_runs(directory: Path = REFERENCE_DIR) -> list[Trace]:
@@ -122,4 +138,12 @@ def px4_runs(directory: Path = REFERENCE_DIR) -> list[Trace]:
     paths = sorted((directory / "px4").glob("px4_sih_run[0-9]*.csv"))
     if not paths:
         raise FileNotFoundError(f"no px4_sih_runN.csv under {directory / 'px4'}")
+    return [load(p) for p in paths]
+
+
+def ardupilot_runs(directory: Path = REFERENCE_DIR) -> list[Trace]:
+    """The real ArduCopter SITL runs (ardupilot/arducopter_runN.csv), in run order."""
+    paths = sorted((directory / "ardupilot").glob("arducopter_run[0-9]*.csv"))
+    if not paths:
+        raise FileNotFoundError(f"no arducopter_runN.csv under {directory / 'ardupilot'}")
     return [load(p) for p in paths]

@@ -1,108 +1,32 @@
-"""The ArduCopter reference flight as data, and its figures.
+"""The figures of the ArduCopter script (tests/data/reference/ardupilot/README.md), measured on a trace.
 
-A :class:`Trace` is what the scripted flight records (tests/data/reference/ardupilot/README.md): one row per
-LOCAL_POSITION_NED (client time ``t``, vehicle time ``t_boot``, phase, local NED position and velocity, mode, armed)
-and the client's event log (ACKs, HEARTBEAT changes, STATUSTEXTs). :func:`load_trace` reads the recorded files of the
-real ArduCopter; flycam_sitl/testing/fidelity/ardupilot.py records the same trace from our SITL; :func:`figures`
-measures both with the same code (vehicle time from the phase's command, positions relative to the phase start).
+The trace is :class:`~.reference.Trace`, read from the recorded files by :func:`~.reference.ardupilot_runs` and
+recorded from our SITL by flycam_sitl/testing/fidelity/ardupilot.py; :func:`figures` measures both with the same code
+(vehicle time from the phase's first row, positions relative to the phase start; the events on the client clock).
 """
 
 from __future__ import annotations
 
-import csv
 import math
 import re
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
-from numpy.typing import NDArray
 
-F64 = NDArray[np.float64]
+from flycam_sitl.testing.fidelity.reference import F64, Event, Trace
 
-REFERENCE_DIR = Path(__file__).resolve().parents[3] / "tests" / "data" / "reference" / "ardupilot"
-RUNS = ("arducopter_run1",)  # the recorded runs (CSV + _events.txt)
-COLUMNS = ("t", "t_boot", "phase", "x", "y", "z", "vx", "vy", "vz", "mode", "armed")
 STEP_NORTH = 40.0  # m: the step phase's target, north of the phase-start position
 LIFT_M = 0.05  # m above the phase-start altitude: the vehicle has left the ground
 SETTLE_M = 1.0  # m: "within 1 m for good"
-_EVENT = re.compile(r"^\s*(?P<t>-?\d+(?:\.\d+)?)\s+\[(?P<phase>[^\]]*)\]\s+(?P<text>.*)$")
 _HEARTBEAT = re.compile(r"HEARTBEAT mode=(?P<mode>\S+) armed=(?P<armed>True|False) base_mode=(?P<base>\d+)")
 
 
-@dataclass(frozen=True)
-class Event:
-    t: float  # client s (the same clock as the rows' ``t``)
-    phase: str
-    text: str
-
-
-@dataclass(frozen=True)
-class Trace:
-    """One scripted flight: rows as columns (numpy arrays of equal length) and the event log."""
-
-    t: F64
-    t_boot: F64
-    phase: tuple[str, ...]
-    pos: F64  # (n, 3) local NED m
-    vel: F64  # (n, 3) m/s
-    mode: tuple[str, ...]
-    armed: NDArray[np.bool_]
-    events: tuple[Event, ...]
-
-    def rows(self, phase: str) -> NDArray[np.bool_]:
-        return np.array([p == phase for p in self.phase], dtype=bool)
-
-    def phase_start(self, phase: str) -> int:
-        """Index of the phase's first row (the row after its command)."""
-        idx = np.flatnonzero(self.rows(phase))
-        if idx.size == 0:
-            raise ValueError(f"trace has no {phase!r} rows")
-        return int(idx[0])
-
-
-def trace_from_rows(rows: list[dict[str, str]], events: list[Event]) -> Trace:
-    def col(name: str) -> F64:
-        return np.array([float(r[name]) for r in rows], dtype=np.float64)
-
-    return Trace(t=col("t"), t_boot=col("t_boot"), phase=tuple(r["phase"] for r in rows),
-                 pos=np.stack([col("x"), col("y"), col("z")], axis=1).reshape(-1, 3),
-                 vel=np.stack([col("vx"), col("vy"), col("vz")], axis=1).reshape(-1, 3),
-                 mode=tuple(r["mode"] for r in rows), armed=col("armed") != 0.0, events=tuple(events))  # fmt: skip
-
-
-def parse_events(lines: list[str]) -> list[Event]:
-    out = []
-    for line in lines:
-        m = _EVENT.match(line)
-        if m:
-            out.append(Event(float(m["t"]), m["phase"], m["text"].strip()))
-    return out
-
-
-def load_trace(run: str = RUNS[0], directory: Path = REFERENCE_DIR) -> Trace:
-    """A recorded run: ``<run>.csv`` and ``<run>_events.txt``."""
-    with open(directory / f"{run}.csv", newline="") as f:
-        rows = list(csv.DictReader(f))
-    missing = [c for c in COLUMNS if rows and c not in rows[0]]
-    if not rows or missing:
-        raise ValueError(f"{directory / run}.csv: no rows or missing columns {missing}")
-    events = parse_events((directory / f"{run}_events.txt").read_text().splitlines())
-    return trace_from_rows(rows, events)
-
-
-def write_trace(trace: Trace, directory: Path, run: str) -> None:
-    """The trace in the reference's formats (for a look at our flight beside the real one)."""
-    directory.mkdir(parents=True, exist_ok=True)
-    with open(directory / f"{run}.csv", "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(COLUMNS)
-        for i in range(trace.t.size):
-            p, v = trace.pos[i], trace.vel[i]
-            w.writerow([f"{trace.t[i]:.3f}", f"{trace.t_boot[i]:.3f}", trace.phase[i], *(f"{c:.3f}" for c in p),
-                        *(f"{c:.3f}" for c in v), trace.mode[i], int(trace.armed[i])])  # fmt: skip
-    text = "".join(f"{e.t:8.2f} [{e.phase}] {e.text}\n" for e in trace.events)
-    (directory / f"{run}_events.txt").write_text(text)
+def _first_row(tr: Trace, phase: str) -> int:
+    """Index of the phase's first row (the row after its command)."""
+    idx = np.flatnonzero(tr.rows(phase))
+    if idx.size == 0:
+        raise ValueError(f"trace {tr.name} has no {phase!r} rows")
+    return int(idx[0])
 
 
 # ------------------------------------------------------------------ figures
@@ -132,8 +56,8 @@ def _at(t: F64, y: F64, when: float) -> float:
 
 def takeoff_figures(tr: Trace) -> list[FigureValue]:
     m = tr.rows("takeoff")
-    i0 = tr.phase_start("takeoff")
-    t = tr.t_boot[m] - tr.t_boot[i0]
+    i0 = _first_row(tr, "takeoff")
+    t = tr.t[m] - tr.t[i0]
     alt = -tr.pos[m, 2]
     alt0 = -float(tr.pos[i0, 2])
     rise = alt - alt0
@@ -150,8 +74,8 @@ def takeoff_figures(tr: Trace) -> list[FigureValue]:
 
 def step_figures(tr: Trace) -> list[FigureValue]:
     m = tr.rows("step")
-    i0 = tr.phase_start("step")
-    t = tr.t_boot[m] - tr.t_boot[i0]
+    i0 = _first_row(tr, "step")
+    t = tr.t[m] - tr.t[i0]
     goal = tr.pos[i0, :2] + np.array([STEP_NORTH, 0.0])
     d = tr.pos[m, :2] - goal
     dist = np.hypot(d[:, 0], d[:, 1])
@@ -172,8 +96,8 @@ def step_figures(tr: Trace) -> list[FigureValue]:
 
 def rtl_figures(tr: Trace) -> list[FigureValue]:
     m = tr.rows("rtl") | tr.rows("end")
-    i0 = tr.phase_start("rtl")
-    t = tr.t_boot[m] - tr.t_boot[i0]
+    i0 = _first_row(tr, "rtl")
+    t = tr.t[m] - tr.t[i0]
     disarmed = np.flatnonzero(~tr.armed[m])
     f = "rtl"
     return [
@@ -195,15 +119,15 @@ def _heartbeats(tr: Trace) -> list[tuple[Event, bool, int]]:
 
 def arm_figures(tr: Trace) -> list[FigureValue]:
     """ARM: from the accepted COMMAND_ACK to the first HEARTBEAT saying armed (client time)."""
-    ack = next((e.t for e in tr.events if e.text.startswith("COMMAND_ACK command=400 result=0")), math.nan)
-    hb = next((e.t for e, armed, _ in _heartbeats(tr) if armed and e.t >= ack), math.nan)
+    ack = next((e.wall for e in tr.events if e.text.startswith("COMMAND_ACK command=400 result=0")), math.nan)
+    hb = next((e.wall for e, armed, _ in _heartbeats(tr) if armed and e.wall >= ack), math.nan)
     return [FigureValue("arm", "ACK to HEARTBEAT armed", "s", hb - ack, "timing")]
 
 
 def landed_base_mode(tr: Trace) -> int:
     """base_mode of the last disarmed HEARTBEAT after the RTL command (-1: none)."""
-    t_rtl = next((e.t for e in tr.events if e.phase == "rtl"), math.inf)
-    modes = [base for e, armed, base in _heartbeats(tr) if not armed and e.t >= t_rtl]
+    t_rtl = next((e.wall for e in tr.events if e.phase == "rtl"), math.inf)
+    modes = [base for e, armed, base in _heartbeats(tr) if not armed and e.wall >= t_rtl]
     return modes[-1] if modes else -1
 
 
@@ -230,8 +154,8 @@ def phase_rms(ours: Trace, real: Trace, phase: str) -> float:
     out = []
     for tr in (ours, real):
         m = tr.rows(phase)
-        i0 = tr.phase_start(phase)
-        out.append((tr.t_boot[m] - tr.t_boot[i0], tr.pos[m] - tr.pos[i0]))
+        i0 = _first_row(tr, phase)
+        out.append((tr.t[m] - tr.t[i0], tr.pos[m] - tr.pos[i0]))
     (to, po), (tr_, pr) = out
     end = min(float(to[-1]), float(tr_[-1]))
     keep = to <= end
