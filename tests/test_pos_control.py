@@ -27,7 +27,7 @@ from flycam_sitl.core.pos_params import PARAM_NAMES, PX4_DEFAULTS, PosControlPar
 from flycam_sitl.core.setpoint import Mode, Setpoint
 from flycam_sitl.core.sim import advance_inplace
 from flycam_sitl.core.state import VehicleState
-from flycam_sitl.core.trajectory import stop_speed
+from flycam_sitl.core.trajectory import max_speed_from_distance, stop_speed
 
 X500 = dataclasses.replace(load_airframe("x500"), linear_drag=0.0)  # x500.toml carries SIH's drag; this is without
 X500_SIH = dataclasses.replace(X500, linear_drag=1.0 * X500.mass)  # SIH_KDV / SIH_MASS = 1/s
@@ -250,6 +250,56 @@ def test_stop_speed_stops_exactly_within_the_distance(dist: float) -> None:
     t = acc / jerk
     covered = v ** 1.5 / math.sqrt(jerk) if v <= acc * t else v * v / (2 * acc) + v * t / 2
     assert covered == pytest.approx(dist, rel=1e-9)
+
+
+@pytest.mark.parametrize(("jerk", "acc", "dist", "final"), [(4.0, 4.0, 5.7, 0.0), (4.0, 0.5, 2.0, 0.0),
+                                                         (4.0, 3.0, 0.2, 0.0), (4.0, 4.0, 3.0, 1.0)])
+def test_px4_vertical_braking_speed_solves_its_equation(jerk: float, acc: float, dist: float, final: float) -> None:
+    """computeMaxSpeedFromDistance: v^2 = final^2 + 2 acc (dist - 2 v acc / jerk); near the point v ~ jerk d / 2 acc."""
+    v = max_speed_from_distance(jerk, acc, dist, final)
+    assert v * v == pytest.approx(final * final + 2.0 * acc * (dist - 2.0 * v * acc / jerk), rel=1e-9)
+    assert max_speed_from_distance(jerk, acc, 1e-6) == pytest.approx(jerk * 1e-6 / (2.0 * acc), rel=1e-3)
+    assert max_speed_from_distance(jerk, acc, 0.0, final) == final  # never below the speed to pass at
+    assert max_speed_from_distance(jerk, acc, dist) < stop_speed(jerk, acc, dist)  # PX4's is the conservative one
+
+
+def test_auto_climb_brakes_on_px4s_vertical_curve() -> None:
+    """A 20 m AUTO climb: the reference's climb rate on its last metres follows computeMaxSpeedFromDistance with
+    MPC_JERK_AUTO and MPC_ACC_UP_MAX (an approach at jerk / 2 acc = 0.5 /s), not a hard stop."""
+    rig = Rig(X500)
+    rig.cmd.set_auto(0, (0.0, 0.0, -30.0))
+    f = rig.fly(16.0)
+    ref_z, ref_vz = f.traj[:, 0, 2], -f.traj[:, 0, 5]
+    left = ref_z - (-30.0)  # m still to climb
+    tail = (left > 0.3) & (left < 5.0)
+    curve = np.array([max_speed_from_distance(4.0, 4.0, d) for d in left[tail]])
+    assert tail.sum() > 100
+    assert np.all(ref_vz[tail] <= curve + 0.05) and np.all(ref_vz[tail] >= 0.8 * curve)
+    t_tail = f.t[tail]
+    assert t_tail[-1] - t_tail[0] > 4.0  # ~ln(5 / 0.3) / 0.5 s plus the faster start: an exponential-like tail
+    assert f.dist((0.0, 0.0, -30.0))[-1] < 0.3
+
+
+def test_takeoff_below_land_alt1_climbs_at_the_takeoff_acceleration() -> None:
+    """PX4's FlightTaskAuto below MPC_LAND_ALT1 in a takeoff: vertical acceleration MPC_TKO_SPEED / MPC_TKO_RAMP_T
+    (1.5 / 3 = 0.5 m/s^2, not MPC_ACC_UP_MAX) and the reference's altitude kept at the vehicle's; above that ceiling
+    (or without one) the AUTO limits."""
+    rig = Rig(X500, batch=3, x0=(0.0, 0.0, -1.0))
+    ceilings = (-20.0, -6.0, math.nan)  # whole climb below / ceiling half-way / no takeoff limit
+    for b, ceil in enumerate(ceilings):
+        rig.cmd.set_auto(b, (0.0, 0.0, -11.0), speed_up=1.5, takeoff_ramp=3.0)
+        rig.cmd.takeoff_ceiling[b] = ceil
+        rig.mem.takeoff_progress[b] = 1.0  # in the air: no climb-speed ramp, the trajectory alone
+    f = rig.fly(16.0)
+    acc_up = -f.traj[:, :, 8]
+    assert acc_up[:, 0].max() <= 0.5 + 1e-9 and (-acc_up[:, 0]).max() <= 0.5 + 1e-9
+    assert np.abs(f.traj[:, 0, 2] - f.x[:, 0, 2]).max() < 0.05  # the reference rides on the vehicle
+    below = f.x[:-1, 1, 2] > -6.0 + 0.05
+    assert np.abs(acc_up[1:][below, 1]).max() <= 0.5 + 1e-9 and np.abs(acc_up[:, 1]).max() > 0.6  # ends at -6 m
+    assert acc_up[:, 2].max() > 1.0
+    fast = [float(f.t[np.flatnonzero(-f.v[:, b, 2] >= 1.4)[0]]) for b in range(3)]
+    assert fast[0] > fast[2] + 1.5  # 1.4 m/s after ~3 s at 0.5 m/s^2, not ~1 s
+    assert np.abs(f.v[:, :, 2]).max() < 1.5 * 1.1  # MPC_TKO_SPEED
 
 
 def test_the_fleet_setpoint_can_be_both_base_and_output() -> None:

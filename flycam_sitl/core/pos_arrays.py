@@ -40,7 +40,11 @@ C_TKO_RAMP = 22  # AUTO: > 0 = a takeoff, its MPC_TKO_RAMP_T (s): the climb-spee
 #: AUTO: > 0 = ArduPilot's position-controller command model (core/ap_shaper.py) with these jerks (m/s^3), horizontal
 #: and vertical; 0 = PX4's jerk-limited smoothing (core/trajectory.py)
 C_AP_JERK_XY, C_AP_JERK_Z = 23, 24
-COMMAND_SIZE = 25
+#: AUTO takeoff (C_TKO_RAMP > 0): NED z of MPC_LAND_ALT1 above the ground. Below it PX4's FlightTaskAuto climbs with
+#: the acceleration MPC_TKO_SPEED / MPC_TKO_RAMP_T (at most MPC_ACC_UP_MAX) and its reference pinned to the
+#: vehicle's altitude; NaN = no such limit
+C_TKO_CEIL = 25
+COMMAND_SIZE = 26
 CP0, CV0, CA0, CPU0, CVU0 = C_POS.start, C_VEL.start, C_ACC.start, C_POS_USED.start, C_VEL_USED.start
 CF0 = C_FREE.start
 
@@ -90,6 +94,7 @@ class EnvelopeCommand(_Packed):
         data = np.zeros((batch, COMMAND_SIZE))
         data[:, C_SPEED_XY:C_SPEED_DN + 1] = np.nan
         data[:, C_TKO_RAMP] = np.nan
+        data[:, C_TKO_CEIL] = np.nan
         return cls(data)
 
     mode = _column(C_MODE)
@@ -103,6 +108,7 @@ class EnvelopeCommand(_Packed):
     speed_dn = _column(C_SPEED_DN)
     free = _column(C_FREE)
     takeoff_ramp = _column(C_TKO_RAMP)
+    takeoff_ceiling = _column(C_TKO_CEIL)
 
     def set_offboard(self, b: int, pos: tuple[float | None, float | None, float | None] = (None, None, None),
                      vel: tuple[float | None, float | None, float | None] = (None, None, None),
@@ -131,6 +137,7 @@ class EnvelopeCommand(_Packed):
         row[C_POS] = target
         row[C_SPEED_XY], row[C_SPEED_UP], row[C_SPEED_DN] = speed_xy, speed_up, speed_dn
         row[C_TKO_RAMP] = takeoff_ramp
+        row[C_TKO_CEIL] = math.nan
         row[C_AP_JERK_XY], row[C_AP_JERK_Z] = ap_jerk
 
 

@@ -39,6 +39,7 @@ from flycam_sitl.core.pos_arrays import (
     C_SPEED_DN,
     C_SPEED_UP,
     C_SPEED_XY,
+    C_TKO_CEIL,
     C_TKO_RAMP,
     CA0,
     CF0,
@@ -113,19 +114,34 @@ def _speed(c: float, default: float) -> float:
 
 
 @inline_jit
+def _takeoff_climb(c: F64, x: F64, target_z: float) -> bool:
+    """A takeoff still climbing below its C_TKO_CEIL (MPC_LAND_ALT1 above the ground; PX4's FlightTaskAuto)."""
+    ramp, ceil = c[C_TKO_RAMP], c[C_TKO_CEIL]
+    return math.isfinite(ramp) and ramp > 0.0 and math.isfinite(ceil) and x[2] > ceil and target_z < x[2]
+
+
+@inline_jit
 def _auto_reference(m: F64, c: F64, p: F64, x: F64, dt: float) -> None:
-    """Advance the AUTO trajectory, slowed down while the vehicle lags behind it (PX4's time stretch)."""
-    lim = (
-        _speed(c[C_SPEED_XY], p[pp.P_XY_CRUISE]), _speed(c[C_SPEED_UP], p[pp.P_Z_V_AUTO_UP]),
-        _speed(c[C_SPEED_DN], p[pp.P_Z_V_AUTO_DN]), p[pp.P_ACC_HOR], p[pp.P_ACC_UP_MAX], p[pp.P_ACC_DOWN_MAX],
-        p[pp.P_JERK_AUTO],
-    )
+    """Advance the AUTO trajectory, slowed down while the vehicle lags behind it (PX4's time stretch).
+
+    A takeoff below MPC_LAND_ALT1 (:func:`_takeoff_climb`) climbs as PX4's FlightTaskAuto has it there: vertical
+    acceleration MPC_TKO_SPEED / MPC_TKO_RAMP_T (the motor ramp, at most MPC_ACC_UP_MAX) and the reference's altitude
+    set to the vehicle's each frame, so the climb is the reference's velocity alone."""
+    up = _speed(c[C_SPEED_UP], p[pp.P_Z_V_AUTO_UP])
+    acc_up, acc_dn = p[pp.P_ACC_UP_MAX], p[pp.P_ACC_DOWN_MAX]
     tr = m[M_TRAJ:M_TRAJ + TRAJ_SIZE]
     target = (m[M_POS], m[M_POS + 1], m[M_POS + 2])
     jxy, jz = c[C_AP_JERK_XY], c[C_AP_JERK_Z]
     if jxy > 0.0 and jz > 0.0:  # ArduPilot's command model: no time stretch (AC_PosControl has none)
-        ap_shape_step(tr, target, (lim[0], lim[1], lim[2], lim[3], lim[4], lim[5]), jxy, jz, dt)
+        ap_lim = (_speed(c[C_SPEED_XY], p[pp.P_XY_CRUISE]), up, _speed(c[C_SPEED_DN], p[pp.P_Z_V_AUTO_DN]),
+                  p[pp.P_ACC_HOR], acc_up, acc_dn)  # fmt: skip
+        ap_shape_step(tr, target, ap_lim, jxy, jz, dt)
         return
+    if _takeoff_climb(c, x, target[2]):
+        acc_up = acc_dn = min(acc_up, up / c[C_TKO_RAMP])
+        tr[2] = x[2]
+    lim = (_speed(c[C_SPEED_XY], p[pp.P_XY_CRUISE]), up, _speed(c[C_SPEED_DN], p[pp.P_Z_V_AUTO_DN]),
+           p[pp.P_ACC_HOR], acc_up, acc_dn, p[pp.P_JERK_AUTO])  # fmt: skip
     stretch = 1.0
     vxy = math.hypot(tr[3], tr[4])
     if p[pp.P_XY_ERR_MAX] > 0.0 and vxy > 1e-3:  # horizontal lag of the vehicle behind the reference

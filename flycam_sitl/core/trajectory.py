@@ -4,11 +4,14 @@ The reference (p, v, a) is driven toward the target in two steps per frame, afte
 (FlightTaskAuto + PositionSmoothing/VelocitySmoothing), written independently:
 
 1. a desired velocity along the straight line to the target, as fast as the horizontal cruise speed and the vertical
-   speed limits allow and never faster than the speed from which the reference can still stop at the target with
-   the acceleration and jerk limits (:func:`stop_speed`);
+   speed limits allow and never faster than the speed from which the reference can still stop at the target:
+   horizontally the exact jerk-limited stop (:func:`stop_speed`), vertically PX4's conservative braking curve
+   (:func:`max_speed_from_distance`, PositionSmoothing's vertical speed: an exponential-like approach at
+   jerk / (2 acc) per second over the last metres);
 2. the reference acceleration moves toward the acceleration that reaches that velocity, with the jerk bounded
-   (horizontal as a 2-vector, vertical on its own with separate up/down acceleration limits), and the reference is
-   integrated exactly for a constant jerk over the frame.
+   (horizontal as a 2-vector, vertical on its own within one acceleration limit chosen by the direction of the
+   desired vertical velocity, as PX4 sets its z limit: up MPC_ACC_UP_MAX, down MPC_ACC_DOWN_MAX), and the reference
+   is integrated exactly for a constant jerk over the frame.
 
 Near the target the three stages are linear (position, velocity and acceleration gains K_POS, K_VEL, K_ACC: a
 triple pole), so the reference settles without overshoot; far from it the limits shape a trapezoidal acceleration.
@@ -49,6 +52,18 @@ def stop_speed(jerk: float, acc: float, dist: float) -> float:
     return acc * (-b + math.sqrt(b * b + 2.0 * dist / acc))
 
 
+@inline_jit
+def max_speed_from_distance(jerk: float, acc: float, dist: float, final: float = 0.0) -> float:
+    """PX4's largest speed ``dist`` before a point to be passed at ``final`` (math::trajectory
+    computeMaxSpeedFromDistance): a constant-deceleration stop that first loses 2 acc / jerk seconds to the
+    acceleration's reversal, v^2 = final^2 + 2 acc (dist - 2 v acc / jerk), solved for v (never below ``final``).
+
+    Near the point v ~ jerk dist / (2 acc): the approach ends as a first-order lag, not a stop."""
+    b = 4.0 * acc * acc / jerk
+    c = -2.0 * acc * max(dist, 0.0) - final * final
+    return max(0.5 * (-b + math.sqrt(b * b - 4.0 * c)), final)
+
+
 #: gains of the linear zone near the target (1/s): the reference is a triple pole at -3/s there, no overshoot
 K_POS, K_VEL, K_ACC = 1.0, 3.0, 9.0
 #: length of the reference state: p, v, a and the last desired velocity
@@ -83,8 +98,8 @@ def desired_velocity(
     if uz > _EPS:
         down = d2 > 0.0
         v_z = v_dn if down else v_up
-        brake = acc_up if down else acc_dn  # stopping a descent needs upward acceleration, and vice versa
-        s = min(s, v_z / uz, stop_speed(jerk, brake, abs(d2)) / uz)
+        acc_z = acc_dn if down else acc_up  # PX4's z limit of the move's direction, braking included
+        s = min(s, v_z / uz, max_speed_from_distance(jerk, acc_z, abs(d2)) / uz)
     k = s / dist
     return k * d0, k * d1, k * d2
 
@@ -119,10 +134,12 @@ def smooth_step(
     nj = math.sqrt(j0 * j0 + j1 * j1)
     if nj > jerk:
         j0, j1 = j0 * jerk / nj, j1 * jerk / nj
-    # vertical (z down): downward acceleration limited by acc_dn, upward by acc_up
+    # vertical (z down): one acceleration limit both ways, the move's (PX4: MPC_ACC_UP_MAX while the desired
+    # vertical velocity is upward, MPC_ACC_DOWN_MAX otherwise)
     e2 = vd[2] - tr[5]
+    acc_z = acc_up if vd[2] < 0.0 else acc_dn
     at2 = f2 + (_acc_toward(e2, jerk) if e2 >= 0.0 else -_acc_toward(-e2, jerk))
-    at2 = min(max(at2, -acc_up), acc_dn)
+    at2 = min(max(at2, -acc_z), acc_z)
     j2 = min(max(K_ACC * (at2 - tr[8]), -jerk), jerk)
     for i, j in ((0, j0), (1, j1), (2, j2)):
         p, v, a = tr[i], tr[3 + i], tr[6 + i]

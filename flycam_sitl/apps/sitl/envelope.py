@@ -87,11 +87,13 @@ class FleetEnvelope:
         self.extrapolate[b] = False
         return True
 
-    def start_takeoff(self, b: int, ramp_s: float, spool_left_s: float) -> None:
+    def start_takeoff(self, b: int, ramp_s: float, spool_left_s: float, ceiling_z: float = math.nan) -> None:
         """Vehicle b's AUTO command (just written) is a takeoff: PX4's climb-speed ramp over ``ramp_s`` (>= 1 ms)
-        after ``spool_left_s`` more seconds of motor spool-up (the vehicle kept on the ground)."""
+        after ``spool_left_s`` more seconds of motor spool-up (the vehicle kept on the ground); below ``ceiling_z``
+        (NED: MPC_LAND_ALT1 above the ground) the climb's acceleration is the takeoff speed over ``ramp_s``."""
         ramp = max(float(ramp_s), 1e-3)
         self.command.takeoff_ramp[b] = ramp
+        self.command.takeoff_ceiling[b] = float(ceiling_z)
         self.memory.takeoff_progress[b] = -max(float(spool_left_s), 0.0) / ramp
 
     def active(self, b: int) -> bool:

@@ -52,6 +52,7 @@ SPECS: tuple[Spec, ...] = (
     Spec("rtl", "climb altitude above take-off", "m", "altitude"),
     Spec("rtl", "climb altitude reached after", "s", "info"),  # the plateau's maximum: set by estimate creep
     Spec("rtl", "climb to within 0.5 m of it after", "s", "timing"),
+    Spec("rtl", "return leg starts after", "s", "info"),  # first 1 m/s home-bound, 2 m below the top or higher
     Spec("rtl", "max horizontal speed", "m/s", "speed"),
     Spec("rtl", "max descent rate", "m/s", "speed"),
     Spec("rtl", "command to disarm", "s", "timing"),
@@ -60,23 +61,28 @@ SPECS: tuple[Spec, ...] = (
 
 CLIMB_WITHIN_M = 0.5  # the RTL climb is over once within this of its top (the top itself wanders with the estimate)
 
+RETURN_SPEED = 1.0  # m/s: the return leg has started (horizontal speed, within RETURN_BELOW_M of the top)
+RETURN_BELOW_M = 2.0
+
 #: Figures PX4 flies differently here, each bounded instead of boxed, with the reason (docs/fidelity.md "Remaining
 #: differences"); (phase, name) -> (low, high)
 KNOWN_OUT: dict[tuple[str, str], tuple[float, float]] = {
-    # the last metre of the climb: real PX4 eases in over ~1 s more (its altitude approach with the hover-thrust
-    # estimate still converging); here TAKEOFF hands over 1.5-2 s early, NAV_MC_ALT_RAD below the altitude
-    ("takeoff", "TAKEOFF mode ends after"): (9.5, 14.02),
-    # real PX4 still sat at 9.6-9.75 m when the step began (its hold after the take-off below the altitude), so the
-    # step also climbed; here the hold is at the take-off altitude and the step is level
+    # real PX4's estimate had a vertical velocity offset of 0.2-0.3 m/s in the hover after the take-off (the position
+    # estimate standing at 9.6-9.75 m), which shows in the step; here the estimate has none and the step is level
     ("step", "max vertical speed"): (0.0, 0.76),
-    # the climb to the return altitude: here straight up at MPC_Z_V_AUTO_UP and done in 8.5-9.5 s; PX4 took 12 s
-    ("rtl", "climb to within 0.5 m of it after"): (7.5, 13.47),
+    # the climb is accepted NAV_MC_ALT_RAD below the return altitude as on PX4 and the rest is flown on the way home;
+    # the top is then where the return ends (30.0 m here, the estimate's wander 29.76-30.22 there), and the plateau
+    # after the climb sits 0.5-0.6 m below it here, so this threshold is crossed late in the return
+    ("rtl", "climb to within 0.5 m of it after"): (9.0, 22.0),
 }
 #: with ``--noise sih`` too: the preset's vertical velocity noise is white at the estimate's rate, real SIH's EKF2 is
 #: smoother, so the largest descent rate of the trace (a maximum of noisy samples) comes out higher
 #: and the lift-off (0.1 m above the ground) can be a noise sample
 KNOWN_OUT_SIH: dict[tuple[str, str], tuple[float, float]] = {
-    **KNOWN_OUT, ("rtl", "max descent rate"): (1.31, 2.3), ("takeoff", "on the ground after NAV_TAKEOFF"): (0.0, 5.6)}
+    **KNOWN_OUT,
+    ("rtl", "max descent rate"): (1.31, 2.3),
+    ("takeoff", "on the ground after NAV_TAKEOFF"): (0.0, 5.6),
+}
 
 
 def _first(trace: Trace, phase: str) -> int:
@@ -153,6 +159,10 @@ def measure(trace: Trace) -> dict[str, float]:
     put("rtl", "climb altitude reached after", t[top] - t[ir])
     near_top = rt[np.flatnonzero(alt[rt] >= alt[top] - CLIMB_WITHIN_M)[0]]
     put("rtl", "climb to within 0.5 m of it after", t[near_top] - t[ir])
+    hspeed = np.hypot(vel[rt, 0], vel[rt, 1])
+    leg = rt[np.flatnonzero((alt[rt] >= alt[top] - RETURN_BELOW_M) & (hspeed >= RETURN_SPEED))]
+    if leg.size:
+        put("rtl", "return leg starts after", t[leg[0]] - t[ir])
     put("rtl", "max horizontal speed", float(np.max(np.hypot(vel[rt, 0], vel[rt, 1]))))
     put("rtl", "max descent rate", float(np.max(vel[rt, 2])))
     disarmed = _first_where(trace.rows("rtl") & ~trace.armed)

@@ -102,7 +102,7 @@ class PX4Flight(Personality):
         a.ramp(b, start, (x[0], x[1], -rel_alt), v.params["MPC_TKO_SPEED"], yaw)
         if on_ground and a.envelope.active(b):  # PX4's Takeoff: spool-up, then the climb-speed ramp
             spool_left = v.params["COM_SPOOLUP_TIME"] - (v.clock() - v.armed_time)
-            a.envelope.start_takeoff(b, v.params["MPC_TKO_RAMP_T"], spool_left)
+            a.envelope.start_takeoff(b, v.params["MPC_TKO_RAMP_T"], spool_left, start[2] - v.params["MPC_LAND_ALT1"])
         self.takeoff_target = (x[0], x[1], -rel_alt)
         return cmds.ACCEPTED
 
@@ -154,6 +154,15 @@ class PX4Flight(Personality):
             env = v.arrays.envelope
             if env.active(v.index) and v.arrays.ramp_active[v.index]:
                 env.command.speed_dn[v.index] = min(self._descent_limit(), v.params["MPC_Z_VEL_MAX_DN"])
+
+    def rtl_climb_tick(self) -> None:
+        """RTL's climb is over once the vehicle is within NAV_MC_ALT_RAD of the return altitude (PX4's navigator
+        accepts the climb item on altitude alone; the rest of the climb happens on the way home)."""
+        v = self.v
+        if v.mode is not FlightMode.RTL or self.rtl_phase is not RtlPhase.CLIMB:
+            return
+        if -v.arrays.position(v.index)[2] >= self.rtl_alt - v.params["NAV_MC_ALT_RAD"]:
+            self._rtl_step()
 
     def _rtl_land(self) -> None:
         v = self.v
