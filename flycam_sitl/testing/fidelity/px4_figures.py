@@ -76,12 +76,13 @@ KNOWN_OUT: dict[tuple[str, str], tuple[float, float]] = {
     ("rtl", "climb to within 0.5 m of it after"): (9.0, 22.0),
 }
 #: with ``--noise sih`` too: the preset's vertical velocity noise is white at the estimate's rate, real SIH's EKF2 is
-#: smoother, so the largest descent rate of the trace (a maximum of noisy samples) comes out higher
-#: and the lift-off (0.1 m above the ground) can be a noise sample
+#: smoother, so the largest descent rate of the trace (a maximum of noisy samples) comes out higher, and the lift-off
+#: (0.1 m above the ground) and the altitude when TAKEOFF ends (one sample at the next HEARTBEAT) are noise samples
 KNOWN_OUT_SIH: dict[tuple[str, str], tuple[float, float]] = {
     **KNOWN_OUT,
     ("rtl", "max descent rate"): (1.31, 2.3),
     ("takeoff", "on the ground after NAV_TAKEOFF"): (0.0, 5.6),
+    ("takeoff", "altitude when TAKEOFF ends"): (8.4, 10.4),
 }
 
 
