@@ -15,7 +15,9 @@ class ScriptedVehicle:
     """HEARTBEAT (armed, in ``custom_mode``) and SYSTEM_TIME at 5 Hz, LOCAL_POSITION_NED + ATTITUDE_QUATERNION at
     25 Hz of its own clock (``t_ms``, +40 ms a step) into an agent's udpin port; answers COMMAND_LONG (accepted) and
     PARAM_SET; records what it hears. ``utc`` False: SYSTEM_TIME carries time_unix_usec = 0 (an autopilot without
-    GPS time: ArduPilot sends 0, PX4 sends no SYSTEM_TIME before its clock is past 2001)."""
+    GPS time: ArduPilot sends 0, PX4 sends no SYSTEM_TIME before its clock is past 2001). ``silent``: a cut link (its
+    clock runs on, nothing is sent, what comes is dropped); the first step after it sends a heartbeat with the
+    telemetry."""
 
     def __init__(self, port: int, sysid: int) -> None:
         from pymavlink import mavutil
@@ -23,6 +25,7 @@ class ScriptedVehicle:
         self.conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=sysid, source_component=1)
         self.custom_mode = MAIN_OFFBOARD << 16
         self.utc = True
+        self.silent = False
         self.heard: list[str] = []
         self.t_ms = 1000
         self._stop = threading.Event()
@@ -32,6 +35,13 @@ class ScriptedVehicle:
         next_hb = 0.0
         while not self._stop.is_set():
             mav, now = self.conn.mav, time.monotonic()
+            if self.silent:
+                self.t_ms += 40
+                next_hb = 0.0
+                while self.conn.recv_match(blocking=False) is not None:
+                    pass
+                self._stop.wait(0.04)
+                continue
             if now >= next_hb:
                 next_hb = now + 0.2
                 mav.heartbeat_send(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4,

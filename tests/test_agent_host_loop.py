@@ -267,6 +267,47 @@ def test_a_reboot_goes_back_to_the_agents_thread_and_the_agent_comes_back_to_the
         loop.close()
 
 
+@pytest.mark.timeout(120)
+def test_a_link_loss_that_ends_in_rtl_is_taken_back_not_left(caplog: pytest.LogCaptureFixture) -> None:
+    """The vehicle link goes silent (a cut link) and comes back with the vehicle in RTL (PX4's offboard-loss
+    failsafe), its heartbeat in the datagrams that end the loss: the agent takes it back into OFFBOARD (LEFT_OFFBOARD
+    is for a pilot's switch while the link is up), and is ticked by the loop in READY again."""
+    import logging
+
+    from proc_helpers import wait_for
+
+    from flycam_sitl.adapters.mavlink.modes import MAIN_OFFBOARD
+    from flycam_sitl.adapters.ports import free_udp_block
+    from flycam_sitl.apps.agent.host_loop import HostLoop
+    from flycam_sitl.apps.agent.phases import ExitCode, Phase
+    from flycam_sitl.apps.agent.shared_bus import SharedFeeds
+
+    base = free_udp_block(1)
+    codes: dict[int, int] = {}
+    errors: dict[int, BaseException] = {}
+    feeds = SharedFeeds([0], rho=MISSION.law.rho)
+    router = f"tcp/127.0.0.1:{session.free_tcp_port()}"
+    with caplog.at_level(logging.INFO), zenoh.open(session.router_config(router)) as z, \
+            feeds.attached(z, "loop"), ScriptedVehicle(base, 1) as v0:  # fmt: skip
+        loop = HostLoop(MISSION.law).start()
+        (agent,), (thread,) = _start_hosted(z, feeds, loop, base, 1, codes, errors)
+        assert wait_for(lambda: list(loop._served) == [0] and agent.ticks > 20, 30), (loop._served, errors)
+        v0.silent = True
+        assert wait_for(lambda: "vehicle link lost" in caplog.text, 20), caplog.text[-2000:]
+        v0.custom_mode = (4 << 16) | (5 << 24)  # AUTO.RTL: PX4's offboard-loss failsafe took it meanwhile
+        v0.silent = False
+        taken = wait_for(lambda: "taking it back into OFFBOARD" in caplog.text or codes, 20)
+        assert taken, (codes, errors, caplog.text[-2000:])
+        assert codes == {} and thread.is_alive(), (codes, errors)
+        v0.custom_mode = MAIN_OFFBOARD << 16  # the autopilot follows the agent's DO_SET_MODE
+        assert wait_for(lambda: agent.phase is Phase.READY and list(loop._served) == [0], 30), (agent.phase, errors)
+        agent.stop = True
+        thread.join(20)
+        assert codes[0] == ExitCode.OK, (codes, errors)
+        loop.close()
+    assert "vehicle left OFFBOARD" not in caplog.text
+
+
 def test_a_bad_sample_offered_to_every_table_of_a_host_is_logged_once(caplog: pytest.LogCaptureFixture) -> None:
     import logging
 

@@ -361,7 +361,10 @@ class Agent:
         target = watch.latest()
         if st.link_back_wall is not None and self._resume_after_link_loss(link, st):
             return None
-        if tm.mode is not ModeKind.OFFBOARD and tm.last_heartbeat_wall > 0:
+        # after a link loss the mode is judged on the first heartbeat after it (above), never here: one that came in
+        # the same datagrams as the telemetry that ended the loss counts as before it, and its failsafe mode (RTL)
+        # must be taken back, not taken for a pilot's
+        if st.link_back_wall is None and tm.mode is not ModeKind.OFFBOARD and tm.last_heartbeat_wall > 0:
             log.warning("agent %d: vehicle left OFFBOARD (%s); stopping (exit %s)", cfg.agent_id, tm.mode_name,
                         ExitCode.LEFT_OFFBOARD.name)  # fmt: skip
             return ExitCode.LEFT_OFFBOARD
