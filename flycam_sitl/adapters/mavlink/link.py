@@ -242,6 +242,12 @@ class Link:
         """Frames are queued and not yet sent."""
         return bool(self._out) or (self._stage is not None and bool(self._stage.size[self._row]))
 
+    def has_unstaged(self) -> bool:
+        """Frames are queued outside the stage: what the link queued itself (command answers, a run of telemetry that
+        did not fit), or anything queued on a link without a stage. A staged link holding only staged telemetry waits
+        for its turn in the fleet's flush plan (apps/sitl/flush.py)."""
+        return bool(self._out)
+
     def flush(self) -> None:
         st = self._stage
         if st is None:

@@ -5,7 +5,9 @@ Fewer datagrams are fewer system calls (``sendto`` on loopback costs the sender 
 fifth of a 300-vehicle fleet's frame) for a bounded extra latency: at most API_EVERY - 1 frames (10 ms at the default
 10 ms frame) on the API link, which offboard controllers close their loop on, and GCS_EVERY - 1 frames (40 ms) on the
 GCS link, whose ground station only displays. Messages per second per stream are unchanged (a datagram just carries
-more frames). Command answers are not held: the fleet's poll flushes a link as soon as it has handled a datagram.
+more frames). Command answers are not held: the fleet's poll flushes a link as soon as handling a datagram queued one
+(with the staged telemetry before it); a datagram that queued nothing (a setpoint) leaves the link's staged
+telemetry for its frame of the plan.
 
 The plan also owns the fleet's :class:`~flycam_sitl.adapters.mavlink.link_out.OutStage`: every unsigned link is
 attached to it (its seq, datagram being filled and out-counters in arrays), so that :meth:`FlushPlan.flush` sends

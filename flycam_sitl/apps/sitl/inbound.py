@@ -95,7 +95,7 @@ class Inbound:
         for entries in rounds:
             self._round(entries)
         for link in {e.link for e in pending}:
-            if link.has_pending():
+            if link.has_unstaged():  # an answer (staged telemetry waits for the plan)
                 link.flush()
 
     def _round(self, entries: list[_Entry]) -> None:

@@ -3,7 +3,8 @@
 ``Fleet._poll`` waits on the selector; the sockets it reports ready are read by ``batch_udp.recv_many`` (libc
 ``recvfrom`` in numba, up to ``MAX_DATAGRAMS_PER_POLL`` per socket and event, as ``Link.receive`` reads them), then
 each link handles its datagrams in the order they came (``Link.received``: the fault model, the batched inbound
-path or pymavlink, exactly as after a ``recvfrom``) and is flushed if that queued an answer; fewer than ``FEW``
+path or pymavlink, exactly as after a ``recvfrom``) and is flushed if that queued an answer (``Link.has_unstaged``:
+the staged telemetry a link holds waits for its frame of the flush plan, apps/sitl/flush.py); fewer than ``FEW``
 ready sockets are read by ``Link.receive`` as before (small fleets). What a socket holds
 beyond the datagrams read stays for the next poll (the selector is level-triggered).
 """
@@ -40,7 +41,7 @@ class Poller:
             for key, _ in events:
                 link, handler = key.data
                 link.receive(handler, now)
-                if link.has_pending():
+                if link.has_unstaged():
                     link.flush()
             return
         fds = np.fromiter((key.fd for key, _ in events), np.int32, len(events))
@@ -60,5 +61,5 @@ class Poller:
             link, handler = key.data
             if datagrams:
                 link.received(datagrams, handler, now)
-            if link.has_pending():
+            if link.has_unstaged():
                 link.flush()
