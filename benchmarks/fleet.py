@@ -18,9 +18,14 @@ vehicles held) and goal (1000) are met in this run. The default sweep takes 2-3 
 
 The client itself must not be the limit: setpoints go out in 5 ms slots, each slot's due vehicles encoded in one
 ``batch_encode.encode`` call (the bytes pymavlink packs) and sent one datagram per vehicle from its own socket, the
-system calls made by one compiled loop (adapters/mavlink/batch_udp.send_each); the sockets of the vehicles not
-sampled are drained and their frames counted by one compiled loop per poll (batch_udp.drain_count), the sampled
-tenth is parsed by pymavlink (RTF, mode and arming). ``client_cpu_percent`` says what it cost.
+system calls made by one compiled loop (adapters/mavlink/batch_udp.send_each); the vehicles' sockets are drained by
+one compiled loop per poll (batch_udp.drain_scan) that counts their frames and reads every vehicle's latest
+ATTITUDE time_boot_ms and HEARTBEAT mode and arming from the CRC-checked frames, so the RTF (the least-squares
+slope of each vehicle's time_boot_ms over the wall clock, one sample per poll that brought a new ATTITUDE) and the
+flying mode are those of every vehicle: ``rtf`` is their mean, ``rtf_min`` the slowest vehicle's, and a size holds
+on ``rtf_min``. A few vehicles (``SAMPLE``) are parsed by pymavlink instead, and the scan is run on their datagrams
+too: ``scan_mismatches`` counts datagrams after which the two disagree (0 expected). ``client_cpu_percent`` says what
+the client cost.
 
 With ``--autopilot ardupilot`` (or a comma list, as the CLI takes it) each ArduCopter vehicle is first asked for its
 streams the way a GCS and the agent do (REQUEST_DATA_STREAM ALL at 10 Hz, SET_MESSAGE_INTERVAL 50 Hz for
@@ -48,6 +53,7 @@ from enum import Enum
 import numpy as np
 import psutil
 from calibration import Basis, Calibration, normalised
+from numpy.typing import NDArray
 from progress import steps
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -56,7 +62,8 @@ from flycam_sitl.adapters.mavlink.batch_encode import encode
 from flycam_sitl.adapters.mavlink.batch_udp import (
     SOCKADDR_LEN,
     drain_count,
-    frames_in,
+    drain_scan,
+    scan_frames,
     scratch_buffer,
     send_each,
     sockaddr,
@@ -75,6 +82,8 @@ PX4_OFFBOARD = 0x60000  # custom_mode of PX4's OFFBOARD main mode
 COPTER_GUIDED = 4  # custom_mode of ArduCopter's GUIDED
 ARMED = 128  # MAV_MODE_FLAG_SAFETY_ARMED
 SP_SLOT = 0.005  # s: setpoints go out in slots of this length, all due ones of a slot encoded in one batch
+SAMPLE = 8  # vehicles (at most) whose datagrams pymavlink parses, the cross-check of the compiled scan
+MIN_RTF_SAMPLES = 10  # polls with a new ATTITUDE a vehicle needs in the window for its RTF slope
 
 
 class Client:
@@ -94,14 +103,20 @@ class Client:
         self.api_frames = 0
         self.gcs_frames = 0
         self.sent = 0
-        self.t_boot: dict[int, int] = {}  # vehicle -> latest ATTITUDE.time_boot_ms
-        self.custom_mode = [0] * n
-        self.flying_mode = [PX4_OFFBOARD] * n  # the custom_mode a vehicle flies the circle in
-        self.armed = [False] * n
+        # per vehicle: latest ATTITUDE.time_boot_ms (-1: none yet), ATTITUDEs read, latest HEARTBEAT modes
+        self.t_boot = np.full(n, -1, np.int64)
+        self.attitudes = np.zeros(n, np.int64)
+        self.custom_mode = np.full(n, -1, np.int64)
+        self.base_mode = np.full(n, -1, np.int64)
+        self.flying_mode = np.full(n, PX4_OFFBOARD, np.int64)  # the custom_mode a vehicle flies the circle in
+        self.sample = set(range(0, n, -(-n // SAMPLE)))  # vehicles whose frames pymavlink parses
+        self._check = (np.full(n, -1, np.int64), np.zeros(n, np.int64), np.full(n, -1, np.int64),
+                       np.full(n, -1, np.int64))  # the scan of the sampled vehicles' datagrams  # fmt: skip
+        self.scan_mismatches = 0
         self.recording = False
-        self.track: dict[int, list[tuple[float, float]]] = {}  # vehicle -> (wall, sim) samples in the window
-        self.sample = set(range(0, n, max(1, n // 10)))  # vehicles whose frames are fully decoded
-        self._scratch = scratch_buffer()  # drain_count's receive buffer
+        self._track = Track(n)  # the RTF fit of every vehicle in the window
+        self._seen = np.zeros(n, np.int64)  # self.attitudes when the track last took a sample
+        self._scratch = scratch_buffer()  # drain_scan's receive buffer
         self._fds = np.array([s.fileno() for s in self.socks], np.int32)
         self._sockaddr = np.zeros((n, SOCKADDR_LEN), np.uint8)  # each vehicle's address, once it spoke
 
@@ -122,21 +137,29 @@ class Client:
 
     def poll(self, timeout: float) -> None:
         """Read what arrived: the sampled vehicles' datagrams parsed by pymavlink (and every vehicle's first, for its
-        address), the others only counted, their sockets drained in one compiled loop (batch_udp.drain_count)."""
-        api_fds: list[int] = []
+        address), the others drained, counted and scanned in one compiled loop (batch_udp.drain_scan); then every
+        vehicle with a new ATTITUDE gives the RTF fit a sample."""
+        api: list[int] = []
         gcs_fds: list[int] = []
         for key, _ in self.sel.select(timeout):
             i = key.data
             if i < 0:
                 gcs_fds.append(key.fd)
             elif self.addr[i] is not None and i not in self.sample:
-                api_fds.append(key.fd)
+                api.append(i)
             else:
                 self._read(i, key.fileobj)  # type: ignore[arg-type]
-        if api_fds:
-            self.api_frames += drain_count(np.array(api_fds, np.int32), self._scratch)[1]
+        if api:
+            idx = np.array(api, np.int64)
+            self.api_frames += drain_scan(self._fds[idx], idx, self._scratch, self.t_boot, self.attitudes,
+                                          self.custom_mode, self.base_mode)[1]  # fmt: skip
         if gcs_fds:
             self.gcs_frames += drain_count(np.array(gcs_fds, np.int32), self._scratch)[1]
+        if self.recording:
+            new = np.flatnonzero(self.attitudes != self._seen)
+            if len(new):
+                self._track.add(new, time.monotonic(), self.t_boot[new] / 1000.0)
+        self._seen[:] = self.attitudes
 
     def _read(self, i: int, sock: socket.socket) -> None:
         for _ in range(256):
@@ -152,7 +175,9 @@ class Client:
             if i in self.sample:
                 self._decode(i, data)
             else:
-                self.api_frames += frames_in(np.frombuffer(data, np.uint8), len(data))
+                buf = np.frombuffer(data, np.uint8)
+                self.api_frames += scan_frames(buf, len(data), i, self.t_boot, self.attitudes, self.custom_mode,
+                                               self.base_mode)  # fmt: skip
 
     def _decode(self, i: int, data: bytes) -> None:
         msgs = self.dec.parse_buffer(data) or []
@@ -161,11 +186,15 @@ class Client:
             t = m.get_type()
             if t == "ATTITUDE":
                 self.t_boot[i] = m.time_boot_ms
-                if self.recording:
-                    self.track.setdefault(i, []).append((time.monotonic(), m.time_boot_ms / 1000.0))
+                self.attitudes[i] += 1
             elif t == "HEARTBEAT":
                 self.custom_mode[i] = m.custom_mode
-                self.armed[i] = bool(m.base_mode & ARMED)
+                self.base_mode[i] = m.base_mode
+        t_boot, attitudes, mode, base = self._check  # the compiled scan of the same bytes must agree
+        scan_frames(np.frombuffer(data, np.uint8), len(data), i, t_boot, attitudes, mode, base)
+        if (t_boot[i], attitudes[i], mode[i], base[i]) != (self.t_boot[i], self.attitudes[i], self.custom_mode[i],
+                                                           self.base_mode[i]):  # fmt: skip
+            self.scan_mismatches += 1
 
     def send_setpoints(self, idx: list[int], t: float) -> None:
         """The circle's position+velocity setpoints of vehicles ``idx`` at time ``t``, encoded in one batch
@@ -198,8 +227,13 @@ class Client:
         self.sel.register(s, selectors.EVENT_READ, key)
         return s
 
-    def offboard_sampled(self) -> int:
-        return sum(1 for i in self.sample if self.custom_mode[i] == self.flying_mode[i] and self.armed[i])
+    def flying(self) -> int:
+        """Vehicles whose latest HEARTBEAT says armed, in the mode they fly the circle in."""
+        return int(np.count_nonzero((self.custom_mode == self.flying_mode) & (self.base_mode & ARMED != 0)))
+
+    def rtfs(self) -> NDArray[np.float64]:
+        """Each vehicle's RTF in the window (NaN: fewer than MIN_RTF_SAMPLES samples)."""
+        return self._track.slopes()
 
     def close(self) -> None:
         self.sel.close()
@@ -207,20 +241,36 @@ class Client:
             s.close()
 
 
-def slope(pts: list[tuple[float, float]]) -> float:
-    """Least-squares d(sim)/d(wall): robust to delivery jitter at the window's ends."""
-    n = len(pts)
-    mw = sum(p[0] for p in pts) / n
-    ms = sum(p[1] for p in pts) / n
-    num = sum((w - mw) * (s - ms) for w, s in pts)
-    den = sum((w - mw) ** 2 for w, _ in pts)
-    return num / den if den > 0 else 0.0
+class Track:
+    """Per vehicle the running sums of a least-squares fit d(sim)/d(wall) (robust to delivery jitter at the
+    window's ends), times taken relative to each vehicle's first sample (no loss of precision in the sums)."""
+
+    def __init__(self, n: int) -> None:
+        self.w0 = np.full(n, np.nan)
+        self.s0 = np.full(n, np.nan)
+        self.sums = np.zeros((5, n))  # count, sum w, sum s, sum w^2, sum w s
+
+    def add(self, idx: NDArray[np.int64], wall: float, sim: NDArray[np.float64]) -> None:
+        first = np.isnan(self.w0[idx])
+        self.w0[idx[first]] = wall
+        self.s0[idx[first]] = sim[first]
+        w = wall - self.w0[idx]
+        s = sim - self.s0[idx]
+        for row, x in enumerate((1.0, w, s, w * w, w * s)):
+            self.sums[row, idx] += x
+
+    def slopes(self) -> NDArray[np.float64]:
+        c, sw, ss, sww, sws = self.sums
+        den = c * sww - sw * sw
+        with np.errstate(divide="ignore", invalid="ignore"):
+            out: NDArray[np.float64] = np.where((c >= MIN_RTF_SAMPLES) & (den > 0), (c * sws - sw * ss) / den, np.nan)
+        return out
 
 
 class Phase(Enum):
     CONNECT = "connect"  # waiting for every vehicle's first datagram
     ARM = "arm"  # setpoints flowing, arm + OFFBOARD after 0.5 s of them
-    GUIDED = "guided"  # arm + flying mode (ArduCopter: streams, GUIDED, takeoff) repeated until the sampled ones fly
+    GUIDED = "guided"  # arm + flying mode (ArduCopter: streams, GUIDED, takeoff) repeated until every vehicle flies
     WARMUP = "warmup"
     MEASURE = "measure"
     DONE = "done"
@@ -254,7 +304,7 @@ class Snapshot:
     fleet_cpu: float
     client_cpu: float
     rss_mb: float
-    t_boot: dict[int, int]
+    t_boot: NDArray[np.int64]
 
     @classmethod
     def take(cls, client: Client, fleet: psutil.Process, me: psutil.Process) -> Snapshot:
@@ -264,7 +314,7 @@ class Snapshot:
         rss = sum(q.memory_info().rss for q in procs) / 2**20
         c = me.cpu_times()
         return cls(time.monotonic(), client.api_frames, client.gcs_frames, client.sent, cpu, c.user + c.system, rss,
-                   dict(client.t_boot))  # fmt: skip
+                   client.t_boot.copy())  # fmt: skip
 
 
 def _capped(extra: list[str], n: int) -> list[str]:
@@ -341,14 +391,19 @@ class Schedule:
 def measured(n: int, client: Client, s0: Snapshot, s1: Snapshot) -> dict[str, object]:
     """The figures of one size from the snapshots at the start and end of its measurement window."""
     wall = s1.wall - s0.wall
-    rtfs = [slope(pts) for pts in client.track.values() if len(pts) > 10]
-    ends = [(s1.t_boot[i] - s0.t_boot[i]) / 1000.0 / wall for i in s0.t_boot if i in s1.t_boot]
+    rtfs = client.rtfs()
+    fitted = rtfs[np.isfinite(rtfs)]
+    both = (s0.t_boot >= 0) & (s1.t_boot >= 0)
+    ends = (s1.t_boot[both] - s0.t_boot[both]) / 1000.0 / wall
     cpu = (s1.fleet_cpu - s0.fleet_cpu) / wall
-    rtf = round(sum(rtfs) / max(len(rtfs), 1), 4)
+    rtf = round(float(fitted.mean()), 4) if len(fitted) else 0.0
     r: dict[str, object] = {
         "vehicles": n,
-        "rtf": rtf,
-        "rtf_endpoints": round(sum(ends) / max(len(ends), 1), 4),
+        "rtf": rtf,  # mean over the vehicles
+        # the slowest vehicle; a vehicle without an RTF (too few ATTITUDEs in the window) counts as 0
+        "rtf_min": round(float(fitted.min()), 4) if len(fitted) == n else 0.0,
+        "rtf_vehicles": len(fitted),
+        "rtf_endpoints": round(float(ends.mean()), 4) if len(ends) else 0.0,
         "api_msgs_per_vehicle": round((s1.api - s0.api) / wall / n, 1),
         "gcs_msgs_per_vehicle": round((s1.gcs - s0.gcs) / wall / n, 1),
         "setpoints_per_vehicle": round((s1.sent - s0.sent) / wall / n, 1),
@@ -361,7 +416,8 @@ def measured(n: int, client: Client, s0: Snapshot, s1: Snapshot) -> dict[str, ob
         "rss_mb_per_vehicle": round(s1.rss_mb / n, 3),
         "client_cpu_percent": round(100.0 * (s1.client_cpu - s0.client_cpu) / wall, 1),
         "loadavg_1min": round(os.getloadavg()[0], 2),  # the machine is shared: context for noise
-        "sampled_in_offboard": f"{client.offboard_sampled()}/{len(client.sample)}",
+        "in_flying_mode": f"{client.flying()}/{n}",  # armed, in OFFBOARD (PX4) or GUIDED (ArduCopter)
+        "scan_mismatches": client.scan_mismatches,
     }
     r["holds"] = holds(r)
     # fell behind on less than 80 % of a core: the machine was busy with other work, not the fleet at its limit
@@ -372,7 +428,7 @@ def measured(n: int, client: Client, s0: Snapshot, s1: Snapshot) -> dict[str, ob
 
 
 def holds(r: dict[str, object]) -> bool:
-    return float(r["rtf"]) >= HOLD["rtf"] and float(r["api_msgs_per_vehicle"]) >= HOLD["api_msgs_per_vehicle"]  # type: ignore[arg-type]
+    return float(r["rtf_min"]) >= HOLD["rtf"] and float(r["api_msgs_per_vehicle"]) >= HOLD["api_msgs_per_vehicle"]  # type: ignore[arg-type]
 
 
 def ask_streams_and_take_off(client: Client, i: int) -> None:
@@ -386,7 +442,7 @@ def ask_streams_and_take_off(client: Client, i: int) -> None:
 
 
 def arm_all(client: Client, n: int) -> None:
-    """Arm every vehicle and put it in its flying mode (repeated by ``drive`` until the sampled ones fly)."""
+    """Arm every vehicle and put it in its flying mode (repeated by ``drive`` until every vehicle flies)."""
     for i in range(n):
         if client.flying_mode[i] == COPTER_GUIDED:
             ask_streams_and_take_off(client, i)
@@ -413,7 +469,7 @@ def drive(n: int, client: Client, fleet: psutil.Process, duration: float, warmup
             arm_all(client, n)
             phase, t_phase = Phase.GUIDED, now
         elif phase is Phase.GUIDED and now - t_phase > 1.0:  # pre-arm checks pass after a few s: ask again
-            if client.offboard_sampled() == len(client.sample) or now - t_start > CONNECT_TIMEOUT_S:
+            if client.flying() == n or now - t_start > CONNECT_TIMEOUT_S:
                 phase, t_phase = Phase.WARMUP, now + 5.0  # + the climb to 5 m
             else:
                 arm_all(client, n)
@@ -434,7 +490,8 @@ def run_size(n: int, duration: float, warmup: float, speed: str, extra: list[str
     ports = Ports.free(n)
     client = Client(n, ports.plan())
     kinds = autopilot.split(",")
-    client.flying_mode = [COPTER_GUIDED if kinds[i % len(kinds)] == "ardupilot" else PX4_OFFBOARD for i in range(n)]
+    client.flying_mode[:] = [COPTER_GUIDED if kinds[i % len(kinds)] == "ardupilot" else PX4_OFFBOARD
+                             for i in range(n)]  # fmt: skip
     try:
         proc = start_fleet(n, ports, speed, [*(extra or []), "--autopilot", autopilot])
         try:

@@ -14,7 +14,11 @@ same non-blocking file descriptors the ``socket`` objects own (nothing is re-ope
   its fd's index, offset, length and source (IPv4 address and port), so that the caller hands each one on as a
   ``recvfrom`` would have returned it.
 - :func:`drain_count`: reads every datagram waiting on each fd (until ``EAGAIN``) and counts the MAVLink frames of
-  our fleet's datagrams (whole frames back to back), discarding the bytes: the benchmark client's non-sampled peers.
+  our fleet's datagrams (whole frames back to back), discarding the bytes: the benchmark client's GCS ports.
+- :func:`drain_scan`: the same, and per fd (one vehicle each) the latest ATTITUDE ``time_boot_ms`` and HEARTBEAT
+  ``custom_mode`` / ``base_mode`` of the frames whose CRC (with the message's CRC_EXTRA) is right, read as pymavlink
+  decodes them (a MAVLink 2 payload cut of its trailing zeros read as zeros; :func:`scan_frames` on one datagram):
+  the benchmark client watches every vehicle's sim clock and mode without a pymavlink parse per message.
 
 Linux (and any libc with BSD sockets): ``sendto`` and ``recvfrom`` are found by name in the running process.
 """
@@ -33,9 +37,11 @@ __all__ = [
     "SOCKADDR_LEN",
     "address",
     "drain_count",
+    "drain_scan",
     "frames_in",
     "recv_many",
     "recvfrom",
+    "scan_frames",
     "scratch_buffer",
     "send_each",
     "sendto",
@@ -104,6 +110,91 @@ def drain_count(fds: NDArray[np.int32], scratch: NDArray[np.uint8]) -> tuple[int
                 break
             datagrams += 1
             frames += frames_in(scratch, r)
+    return datagrams, frames
+
+
+ATTITUDE_ID = 30
+HEARTBEAT_ID = 0
+_ATTITUDE_EXTRA = 39  # pymavlink's MAVLink_attitude_message.crc_extra (tests/mavlink/test_frame_scan.py checks)
+_HEARTBEAT_EXTRA = 50
+
+
+@numba.njit(cache=True, nogil=True)
+def _x25_byte(crc: int, b: int) -> int:
+    tmp = (b ^ crc) & 0xFF
+    tmp = (tmp ^ (tmp << 4)) & 0xFF
+    return ((crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)) & 0xFFFF
+
+
+@numba.njit(cache=True, nogil=True)
+def _crc_ok(buf: NDArray[np.uint8], a: int, e: int, extra: int) -> bool:
+    """CRC-16/MCRF4XX of ``buf[a:e]`` then ``extra`` against the two bytes at ``e`` (little endian)."""
+    crc = 0xFFFF
+    for i in range(a, e):
+        crc = _x25_byte(crc, buf[i])
+    crc = _x25_byte(crc, extra)
+    return crc == (int(buf[e]) | (int(buf[e + 1]) << 8))
+
+
+@numba.njit(cache=True, nogil=True)
+def _u32(buf: NDArray[np.uint8], p: int, length: int, off: int) -> int:
+    """The little-endian uint32 at payload offset ``off``; bytes past ``length`` (cut trailing zeros) read as 0."""
+    v = 0
+    for k in range(4):
+        if off + k < length:
+            v |= int(buf[p + off + k]) << (8 * k)
+    return v
+
+
+@numba.njit(cache=True, nogil=True)
+def scan_frames(buf: NDArray[np.uint8], n: int, v: int, t_boot: NDArray[np.int64], attitudes: NDArray[np.int64],
+                custom_mode: NDArray[np.int64], base_mode: NDArray[np.int64]) -> int:  # fmt: skip
+    """MAVLink 2/1 frames in ``buf[:n]`` (whole frames back to back, as :func:`frames_in` counts them); of vehicle
+    ``v`` the last valid ATTITUDE's time_boot_ms into ``t_boot[v]`` (``attitudes[v]`` + 1 each) and the last valid
+    HEARTBEAT's custom_mode and base_mode."""
+    i, c = 0, 0
+    while i + 2 < n:
+        if buf[i] == 0xFD:
+            if i + 10 > n:
+                break
+            hdr, ln = 10, int(buf[i + 1])
+            mid = int(buf[i + 7]) | (int(buf[i + 8]) << 8) | (int(buf[i + 9]) << 16)
+            end = i + 12 + ln + (13 if buf[i + 2] & 1 else 0)
+        elif buf[i] == 0xFE:
+            if i + 6 > n:
+                break
+            hdr, ln, mid = 6, int(buf[i + 1]), int(buf[i + 5])
+            end = i + 8 + ln
+        else:
+            break
+        c += 1
+        p = i + hdr
+        if p + ln + 2 <= n and (mid == ATTITUDE_ID or mid == HEARTBEAT_ID):
+            if mid == ATTITUDE_ID and _crc_ok(buf, i + 1, p + ln, _ATTITUDE_EXTRA):
+                t_boot[v] = _u32(buf, p, ln, 0)
+                attitudes[v] += 1
+            elif mid == HEARTBEAT_ID and _crc_ok(buf, i + 1, p + ln, _HEARTBEAT_EXTRA):
+                custom_mode[v] = _u32(buf, p, ln, 0)
+                base_mode[v] = int(buf[p + 6]) if ln > 6 else 0
+        i = end
+    return c
+
+
+@numba.njit(cache=True, nogil=True)
+def drain_scan(fds: NDArray[np.int32], vehicles: NDArray[np.int64], scratch: NDArray[np.uint8],
+               t_boot: NDArray[np.int64], attitudes: NDArray[np.int64], custom_mode: NDArray[np.int64],
+               base_mode: NDArray[np.int64]) -> tuple[int, int]:  # fmt: skip
+    """:func:`drain_count` whose datagrams of ``fds[i]`` are also scanned for vehicle ``vehicles[i]``
+    (:func:`scan_frames`); (datagrams, MAVLink frames)."""
+    datagrams, frames = 0, 0
+    base = scratch.ctypes.data
+    for i in range(len(fds)):
+        for _ in range(4096):
+            r = recvfrom(fds[i], base, _MAX_DATAGRAM, 0, 0, 0)
+            if r < 0:
+                break
+            datagrams += 1
+            frames += scan_frames(scratch, r, vehicles[i], t_boot, attitudes, custom_mode, base_mode)
     return datagrams, frames
 
 
