@@ -17,7 +17,15 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.apps.sitl import Fleet, FleetConfig
-from flycam_sitl.core.state import SL_X
+from flycam_sitl.apps.sitl.isolation import (
+    POSITION_LIMIT_M,
+    RATE_LIMIT_RADPS,
+    SPEED_LIMIT_MPS,
+    _good,
+    _good_numpy,
+)
+from flycam_sitl.core.setpoint import SETPOINT_SIZE
+from flycam_sitl.core.state import SL_OMEGA, SL_V, SL_X, STATE_SIZE
 from flycam_sitl.testing import fleet_ports
 
 N = 3
@@ -157,3 +165,23 @@ def test_an_isolated_vehicle_answers_refuses_to_arm_and_a_reboot_releases_it() -
             assert np.isfinite(fleet.arrays.state.data).all() and fleet.isolation.count == 1
         finally:
             fleet.close()
+
+
+def test_compiled_row_check_is_the_numpy_definition() -> None:
+    """_good (one compiled pass) says of every row what _good_numpy's reductions say: NaN, +-inf anywhere in the state
+    or setpoint row, position, speed and body rate at, just beyond and far beyond their limits, either sign."""
+    rng = np.random.default_rng(3)
+    n = 4000
+    st = rng.normal(0.0, 10.0, (n, STATE_SIZE))
+    sp = rng.normal(0.0, 10.0, (n, SETPOINT_SIZE))
+    specials = [np.nan, np.inf, -np.inf]
+    for b in range(0, n, 7):  # a bad number somewhere in the state or the setpoint
+        row = st if b % 2 else sp
+        row[b, rng.integers(row.shape[1])] = specials[b % 3]
+    for b, (sl, limit) in zip(range(3, n, 5), [(SL_X, POSITION_LIMIT_M), (SL_V, SPEED_LIMIT_MPS),
+                                               (SL_OMEGA, RATE_LIMIT_RADPS)] * n, strict=False):  # fmt: skip
+        k = sl.start + int(rng.integers(3))
+        st[b, k] = float(rng.choice([1.0, -1.0])) * limit * float(rng.choice([1.0, 1.0 + 1e-12, 2.0, 1e10]))
+    want = _good_numpy(st, sp)
+    assert 0 < want.sum() < n  # both kinds present
+    np.testing.assert_array_equal(_good(st, sp), want)

@@ -23,6 +23,7 @@ import logging
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
+import numba
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -39,13 +40,47 @@ SPEED_LIMIT_MPS = 1.0e3
 RATE_LIMIT_RADPS = 1.0e4
 
 
-def _good(st: np.ndarray, sp: np.ndarray) -> np.ndarray:
-    """(B,) True where a state row and its setpoint row are finite and within the limits."""
+def _good_numpy(st: np.ndarray, sp: np.ndarray) -> np.ndarray:
+    """(B,) True where a state row and its setpoint row are finite and within the limits (the definition: the
+    compiled :func:`_good` returns the same, tests/test_sitl_isolation.py)."""
     with np.errstate(invalid="ignore"):
         ok: np.ndarray = np.isfinite(st).all(axis=1) & np.isfinite(sp).all(axis=1)
         ok &= np.abs(st[:, SL_X]).max(axis=1) <= POSITION_LIMIT_M
         ok &= np.abs(st[:, SL_V]).max(axis=1) <= SPEED_LIMIT_MPS
         ok &= np.abs(st[:, SL_OMEGA]).max(axis=1) <= RATE_LIMIT_RADPS
+    return ok
+
+
+@numba.njit(cache=True, nogil=True)
+def _within(row: np.ndarray, start: int, limit: float) -> bool:
+    return abs(row[start]) <= limit and abs(row[start + 1]) <= limit and abs(row[start + 2]) <= limit
+
+
+@numba.njit(cache=True, nogil=True)
+def _good_kernel(st: np.ndarray, sp: np.ndarray, x: int, v: int, omega: int) -> np.ndarray:
+    n = st.shape[0]
+    ok = np.empty(n, np.bool_)
+    for b in range(n):
+        good = True
+        for k in range(st.shape[1]):
+            if not np.isfinite(st[b, k]):
+                good = False
+                break
+        if good:
+            for k in range(sp.shape[1]):
+                if not np.isfinite(sp[b, k]):
+                    good = False
+                    break
+        r = st[b]
+        ok[b] = (good and _within(r, x, POSITION_LIMIT_M) and _within(r, v, SPEED_LIMIT_MPS)
+                 and _within(r, omega, RATE_LIMIT_RADPS))  # fmt: skip
+    return ok
+
+
+def _good(st: np.ndarray, sp: np.ndarray) -> np.ndarray:
+    """(B,) True where a state row and its setpoint row are finite and within the limits: :func:`_good_numpy` in
+    one compiled pass over the rows (a 500-vehicle frame's check took ~2 % of the frame as numpy reductions)."""
+    ok: np.ndarray = _good_kernel(st, sp, SL_X.start, SL_V.start, SL_OMEGA.start)
     return ok
 
 
