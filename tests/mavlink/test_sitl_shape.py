@@ -97,6 +97,36 @@ def test_geodesy_from_geo_matches_the_old_projection_to_a_tenth_of_a_millimetre(
     assert np.array_equal(np.array(s.home_lat_e7), home_lat.astype(int))
 
 
+def test_home_fields_follow_the_home_the_spawn_points_and_the_altitude_errors():
+    """Kept from frame to frame (adapters/mavlink/telemetry._home_fields), the home fields are still those of the
+    snapshot's own inputs: computed fresh, and again whenever the home, a spawn point or an origin error changes."""
+    from flycam_sitl.adapters.mavlink.geo import offset_to_latlon
+
+    n = 4
+    zeros, R = np.zeros((n, 3)), np.repeat(np.eye(3)[None], n, axis=0)  # noqa: N806
+    spawn = np.arange(3.0 * n).reshape(n, 3)
+    home = (47.397742, 8.545594, 488.0)
+
+    def want(home: tuple[float, float, float], spawn: np.ndarray, bias: np.ndarray) -> tuple[list[int], ...]:
+        lat, lon = offset_to_latlon(home[0], home[1], spawn[:, 0], spawn[:, 1])
+        return ([int(v) for v in np.rint(lat * 1e7)], [int(v) for v in np.rint(lon * 1e7)],
+                [int(v) for v in np.rint((home[2] + bias) * 1000.0)])  # fmt: skip
+
+    bias = np.zeros(n)
+    for step in range(4):
+        if step == 1:
+            bias = np.array([0.0, 1.5, -2.25, 0.001])
+        elif step == 2:
+            spawn = spawn.copy()
+            spawn[2, 1] += 10.0
+        elif step == 3:
+            home = (home[0], home[1] + 0.001, 500.0)
+        for _ in range(2):  # the second frame reads the kept fields
+            s = make_snapshot(float(step), 0.0, home, zeros, zeros, R, zeros, zeros, spawn, gravity=9.81,
+                              alt_bias=bias)  # fmt: skip
+            assert (s.home_lat_e7, s.home_lon_e7, s.home_alt_mm) == want(home, spawn, bias), step
+
+
 def test_imu_reports_the_airframe_gravity():
     R = np.stack([np.eye(3), euler_to_R(0.0, 0.3, 1.0)])
     zeros = np.zeros((2, 3))

@@ -95,6 +95,28 @@ def _clip_int(a: np.ndarray, lo: float, hi: float) -> np.ndarray:
     return out
 
 
+_HOME_CACHE: dict[bytes, tuple[list[int], list[int], list[int]]] = {}
+
+
+def _home_fields(home: tuple[float, float, float], spawn: np.ndarray, alt_bias: np.ndarray | float, n: int
+                 ) -> tuple[list[int], list[int], list[int]]:  # fmt: skip
+    """Per vehicle its home's lat, lon (1e7 deg) and altitude (mm): the same every frame while the home, the spawn
+    points and the origins' altitude errors are (one entry kept; the lists are shared by the snapshots, read only)."""
+    bias = np.broadcast_to(np.asarray(alt_bias, np.float64), (n,))
+    key = np.asarray(home, np.float64).tobytes() + np.ascontiguousarray(spawn[:, :2], np.float64).tobytes() + \
+        np.ascontiguousarray(bias).tobytes()  # fmt: skip
+    got = _HOME_CACHE.get(key)
+    if got is None:
+        lat0, lon0, alt0 = home
+        home_lat, home_lon = offset_to_latlon(lat0, lon0, spawn[:, 0], spawn[:, 1])
+        got = (_clip_int(home_lat * 1e7, -900_000_000, 900_000_000).tolist(),
+               _clip_int(home_lon * 1e7, -1_800_000_000, 1_800_000_000).tolist(),
+               np.rint((alt0 + alt_bias + np.zeros(n)) * 1000.0).astype(np.int64).tolist())  # fmt: skip
+        _HOME_CACHE.clear()
+        _HOME_CACHE[key] = got
+    return got
+
+
 def make_snapshot(
     t_sim: float,
     unix_start: float,
@@ -122,7 +144,6 @@ def make_snapshot(
     lat0, lon0, alt0 = home
     # the fleet's finite guard keeps the state finite; clipping keeps the integer fields in range
     x = np.clip(x, -1e9, 1e9)
-    home_lat, home_lon = offset_to_latlon(lat0, lon0, spawn[:, 0], spawn[:, 1])
     lat, lon = offset_to_latlon(lat0, lon0, spawn[:, 0] + x[:, 0], spawn[:, 1] + x[:, 1])
     euler = np.stack(R_to_euler(R), axis=1)
     quat = R_to_quat(R)
@@ -132,6 +153,7 @@ def make_snapshot(
     hdg = np.degrees(euler[:, 2]) % 360.0
     gs = np.hypot(v[:, 0], v[:, 1])
     cog = np.degrees(np.arctan2(v[:, 1], v[:, 0])) % 360.0
+    home_lat_e7, home_lon_e7, home_alt_mm = _home_fields(home, spawn, alt_bias, len(x))
     arrays = SnapshotArrays(
         pos=x, vel=v.copy(), euler=euler, quat=quat, omega=omega.copy(), accel=accel_body,  # copies: the fleet's
         # state arrays advance in place, a snapshot keeps its frame's values
@@ -146,9 +168,9 @@ def make_snapshot(
         time_boot_ms=int(round(t_sim * 1000.0)) & 0xFFFFFFFF,  # rounded: sim times like 0.29 are 289.99.. ms
         time_usec=int(round(t_sim * 1e6)),
         time_unix_usec=int((unix_start + t_sim) * 1e6),
-        home_lat_e7=_clip_int(home_lat * 1e7, -900_000_000, 900_000_000).tolist(),
-        home_lon_e7=_clip_int(home_lon * 1e7, -1_800_000_000, 1_800_000_000).tolist(),
-        home_alt_mm=np.rint((alt0 + alt_bias + np.zeros(len(x))) * 1000.0).astype(np.int64).tolist(),
+        home_lat_e7=home_lat_e7,
+        home_lon_e7=home_lon_e7,
+        home_alt_mm=home_alt_mm,
         load=int(min(max(load, 0.0), 1.0) * 1000),
         arrays=arrays,
         gps=gps,
