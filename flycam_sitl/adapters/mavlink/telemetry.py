@@ -21,6 +21,8 @@ from flycam_sitl.adapters.mavlink import telemetry_extra as extra
 from flycam_sitl.adapters.mavlink.geo import offset_to_latlon
 from flycam_sitl.adapters.mavlink.stream_phases import first_due, next_on_grid
 from flycam_sitl.adapters.mavlink.telemetry_arrays import BATCHED, ListViews, SnapshotArrays
+from flycam_sitl.adapters.mavlink.telemetry_home import clip_int as _clip_int
+from flycam_sitl.adapters.mavlink.telemetry_home import home_fields
 from flycam_sitl.core.so3 import R_to_euler, R_to_quat
 
 # sensors reported present, enabled and healthy in SYS_STATUS (MAVSDK's health: gyro, accel, mag, GPS, prearm)
@@ -89,34 +91,6 @@ class Snapshot(ListViews):
     gps: list[tuple[int, int, int, int]] | None = None  # per vehicle (fix type, eph, epv, satellites); None: ideal
 
 
-def _clip_int(a: np.ndarray, lo: float, hi: float) -> np.ndarray:
-    a = np.nan_to_num(a, nan=0.0, posinf=hi, neginf=lo)
-    out: np.ndarray = np.clip(np.rint(a), lo, hi).astype(np.int64)
-    return out
-
-
-_HOME_CACHE: dict[bytes, tuple[list[int], list[int], list[int]]] = {}
-
-
-def _home_fields(home: tuple[float, float, float], spawn: np.ndarray, alt_bias: np.ndarray | float, n: int
-                 ) -> tuple[list[int], list[int], list[int]]:  # fmt: skip
-    """Per vehicle its home's lat, lon (1e7 deg) and altitude (mm): the same every frame while the home, the spawn
-    points and the origins' altitude errors are (one entry kept; the lists are shared by the snapshots, read only)."""
-    bias = np.broadcast_to(np.asarray(alt_bias, np.float64), (n,))
-    key = np.asarray(home, np.float64).tobytes() + np.ascontiguousarray(spawn[:, :2], np.float64).tobytes() + \
-        np.ascontiguousarray(bias).tobytes()  # fmt: skip
-    got = _HOME_CACHE.get(key)
-    if got is None:
-        lat0, lon0, alt0 = home
-        home_lat, home_lon = offset_to_latlon(lat0, lon0, spawn[:, 0], spawn[:, 1])
-        got = (_clip_int(home_lat * 1e7, -900_000_000, 900_000_000).tolist(),
-               _clip_int(home_lon * 1e7, -1_800_000_000, 1_800_000_000).tolist(),
-               np.rint((alt0 + alt_bias + np.zeros(n)) * 1000.0).astype(np.int64).tolist())  # fmt: skip
-        _HOME_CACHE.clear()
-        _HOME_CACHE[key] = got
-    return got
-
-
 def make_snapshot(
     t_sim: float,
     unix_start: float,
@@ -153,7 +127,7 @@ def make_snapshot(
     hdg = np.degrees(euler[:, 2]) % 360.0
     gs = np.hypot(v[:, 0], v[:, 1])
     cog = np.degrees(np.arctan2(v[:, 1], v[:, 0])) % 360.0
-    home_lat_e7, home_lon_e7, home_alt_mm = _home_fields(home, spawn, alt_bias, len(x))
+    home_lat_e7, home_lon_e7, home_alt_mm = home_fields(home, spawn, alt_bias, len(x))
     arrays = SnapshotArrays(
         pos=x, vel=v.copy(), euler=euler, quat=quat, omega=omega.copy(), accel=accel_body,  # copies: the fleet's
         # state arrays advance in place, a snapshot keeps its frame's values
