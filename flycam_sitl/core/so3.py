@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -86,8 +87,53 @@ def quat_to_R_one(q: Sequence[float] | F64) -> F64:  # noqa: N802
                      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])  # fmt: skip
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _quat_rows(R: F64) -> F64:  # noqa: N803
+    """:func:`_R_to_quat_numpy` of (m, 3, 3) rotations, row by row: only the branch the row selects is computed, with
+    the same floating-point operations in the same order (bit for bit the same quaternions)."""
+    m = R.shape[0]
+    q = np.empty((m, 4))
+    for b in range(m):
+        r = R[b]
+        tr = r[0, 0] + r[1, 1] + r[2, 2]
+        k, best = 0, tr  # np.argmax: the first maximum, a NaN counting as the maximum
+        for j in range(3):
+            d = r[j, j]
+            if not math.isnan(best) and (d > best or math.isnan(d)):
+                k, best = j + 1, d
+        if k == 0:
+            s = math.sqrt(max(1.0 + tr, 0.0)) * 2
+            w, x, y, z = 0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s
+        elif k == 1:
+            s = math.sqrt(max(1.0 + r[0, 0] - r[1, 1] - r[2, 2], 0.0)) * 2
+            w, x, y, z = (r[2, 1] - r[1, 2]) / s, 0.25 * s, (r[0, 1] + r[1, 0]) / s, (r[0, 2] + r[2, 0]) / s
+        elif k == 2:
+            s = math.sqrt(max(1.0 + r[1, 1] - r[0, 0] - r[2, 2], 0.0)) * 2
+            w, x, y, z = (r[0, 2] - r[2, 0]) / s, (r[0, 1] + r[1, 0]) / s, 0.25 * s, (r[1, 2] + r[2, 1]) / s
+        else:
+            s = math.sqrt(max(1.0 + r[2, 2] - r[0, 0] - r[1, 1], 0.0)) * 2
+            w, x, y, z = (r[1, 0] - r[0, 1]) / s, (r[0, 2] + r[2, 0]) / s, (r[1, 2] + r[2, 1]) / s, 0.25 * s
+        if w < 0:
+            w, x, y, z = -w, -x, -y, -z
+        q[b, 0], q[b, 1], q[b, 2], q[b, 3] = w, x, y, z
+    return q
+
+
 def R_to_quat(R: F64) -> F64:  # noqa: N802, N803
-    """(..., 3, 3) rotations -> (..., 4) quaternions (w, x, y, z) with w >= 0 (Shepperd's method)."""
+    """(..., 3, 3) rotations -> (..., 4) quaternions (w, x, y, z) with w >= 0 (Shepperd's method): the values of
+    :func:`_R_to_quat_numpy`, computed by one compiled pass over the rotations (the fleet's snapshot takes one per
+    vehicle per frame)."""
+    R = np.asarray(R, dtype=np.float64)  # noqa: N806
+    if R.ndim < 2 or R.shape[-2:] != (3, 3):
+        return _R_to_quat_numpy(R)
+    flat = np.ascontiguousarray(R.reshape(-1, 3, 3))
+    out: F64 = _quat_rows(flat).reshape(R.shape[:-2] + (4,))
+    return out
+
+
+def _R_to_quat_numpy(R: F64) -> F64:  # noqa: N802, N803
+    """(..., 3, 3) rotations -> (..., 4) quaternions (w, x, y, z) with w >= 0 (Shepperd's method): the definition,
+    every branch evaluated everywhere and selected."""
     R = np.asarray(R, dtype=np.float64)  # noqa: N806
     tr = R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2]
     diag = np.stack([tr, R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]], -1)

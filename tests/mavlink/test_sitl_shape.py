@@ -74,6 +74,28 @@ def test_quaternion_from_so3_is_the_same_attitude_and_the_same_float32_on_the_wi
     assert same.mean() > 0.99
 
 
+def test_compiled_quaternions_are_the_numpy_definitions_bit_for_bit():
+    """so3.R_to_quat (one compiled pass, only the selected branch) gives the bits of _R_to_quat_numpy (every branch
+    evaluated and selected): random attitudes, each of Shepperd's four branches, ties (identity, half turns),
+    near-singular and non-orthonormal matrices, NaN and inf, any leading shape."""
+    from flycam_sitl.core.so3 import _R_to_quat_numpy
+
+    rng = np.random.default_rng(11)
+    q = rng.normal(size=(3000, 4))
+    R = quat_to_R(q / np.linalg.norm(q, axis=1, keepdims=True))  # noqa: N806
+    half_turns = [np.diag(d) for d in ([1.0, -1.0, -1.0], [-1.0, 1.0, -1.0], [-1.0, -1.0, 1.0])]
+    odd = [np.eye(3), np.zeros((3, 3)), -np.eye(3), np.full((3, 3), np.nan), np.diag([np.inf, 1.0, 1.0]),
+           np.diag([1.0, np.nan, 1.0]), np.diag([-1.0, -1.0, -1.0 + 1e-15])]  # fmt: skip
+    R = np.concatenate([R, np.array(half_turns + odd), rng.normal(size=(500, 3, 3))])  # noqa: N806
+    want = _R_to_quat_numpy(R)
+    got = R_to_quat(R)
+    assert got.shape == want.shape
+    np.testing.assert_array_equal(got.view(np.uint64), want.view(np.uint64))
+    np.testing.assert_array_equal(R_to_quat(R.reshape(13, -1, 3, 3)).view(np.uint64),
+                                  want.reshape(13, -1, 4).view(np.uint64))  # fmt: skip
+    assert R_to_quat(np.eye(3)).tolist() == [1.0, 0.0, 0.0, 0.0]
+
+
 def test_euler_from_so3_matches_the_old_helper():
     R = _rotations(5000)
     assert np.allclose(np.stack(R_to_euler(R), axis=1), _old_euler(R), atol=1e-13, rtol=0)

@@ -26,6 +26,7 @@ from flycam_sitl.adapters.mavlink.stream_phases import ALIGN_ROWS
 from flycam_sitl.adapters.mavlink.telemetry import BUILDERS, NAMES, PRESENT, Snapshot, sys_status_row
 from flycam_sitl.adapters.mavlink.telemetry_arrays import BATCHED, VEHICLE_FIELDS, rows
 from flycam_sitl.apps.sitl.config import TelemetryEncoder
+from flycam_sitl.core.so3 import R_to_quat
 
 if TYPE_CHECKING:
     from flycam_sitl.apps.sitl.fleet import Fleet
@@ -99,7 +100,9 @@ class StreamQueue:
         self.rate = np.array([v.clock_rate for v in fleet.vehicles], np.float64)  # boot-clock drift (fixed)
         for v in fleet.vehicles:
             v.on_reboot.append(self._rebooted)
-        if self.kinds:  # load the compiled kernels now (numba cache), not in the first frame of the real-time loop
+        # load the compiled kernels now (numba cache), not in the first frame of the real-time loop
+        R_to_quat(np.eye(3)[None])  # the snapshot's (either encoder)
+        if self.kinds:
             _gather(np.zeros(1, np.uint8), np.zeros(1, np.int64), np.ones(1, np.int64))
 
     def _rebooted(self, b: int) -> None:
