@@ -83,6 +83,7 @@ COPTER_GUIDED = 4  # custom_mode of ArduCopter's GUIDED
 ARMED = 128  # MAV_MODE_FLAG_SAFETY_ARMED
 SP_SLOT = 0.005  # s: setpoints go out in slots of this length, all due ones of a slot encoded in one batch
 SAMPLE = 8  # vehicles (at most) whose datagrams pymavlink parses, the cross-check of the compiled scan
+ASK_EVERY_MS = 1000  # ms of a vehicle's sim clock between two requests to arm it and switch its mode
 MIN_RTF_SAMPLES = 10  # polls with a new ATTITUDE a vehicle needs in the window for its RTF slope
 
 
@@ -113,6 +114,7 @@ class Client:
         self._check = (np.full(n, -1, np.int64), np.zeros(n, np.int64), np.full(n, -1, np.int64),
                        np.full(n, -1, np.int64))  # the scan of the sampled vehicles' datagrams  # fmt: skip
         self.scan_mismatches = 0
+        self._asked = np.full(n, -(2**62), np.int64)  # time_boot_ms when arming was last asked (to_ask)
         self.recording = False
         self._track = Track(n)  # the RTF fit of every vehicle in the window
         self._seen = np.zeros(n, np.int64)  # self.attitudes when the track last took a sample
@@ -227,9 +229,21 @@ class Client:
         self.sel.register(s, selectors.EVENT_READ, key)
         return s
 
+    def flying_mask(self) -> NDArray[np.bool_]:
+        """Per vehicle: its latest HEARTBEAT says armed, in the mode it flies the circle in."""
+        mask: NDArray[np.bool_] = (self.custom_mode == self.flying_mode) & (self.base_mode & ARMED != 0)
+        return mask
+
     def flying(self) -> int:
-        """Vehicles whose latest HEARTBEAT says armed, in the mode they fly the circle in."""
-        return int(np.count_nonzero((self.custom_mode == self.flying_mode) & (self.base_mode & ARMED != 0)))
+        return int(np.count_nonzero(self.flying_mask()))
+
+    def to_ask(self) -> list[int]:
+        """The vehicles not flying yet that have not been asked (armed, mode) in the last ASK_EVERY_MS of their own
+        sim clock (ATTITUDE time_boot_ms), marked asked now: a fleet slowed down by other work gets as many requests
+        per simulated second as a fast one, not a pile of commands per wall second that slows it down further."""
+        due = ~self.flying_mask() & (self.t_boot - self._asked >= ASK_EVERY_MS)
+        self._asked[due] = self.t_boot[due]
+        return np.flatnonzero(due).tolist()
 
     def rtfs(self) -> NDArray[np.float64]:
         """Each vehicle's RTF in the window (NaN: fewer than MIN_RTF_SAMPLES samples)."""
@@ -441,9 +455,9 @@ def ask_streams_and_take_off(client: Client, i: int) -> None:
     client.command(i, mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5.0)
 
 
-def arm_all(client: Client, n: int) -> None:
-    """Arm every vehicle and put it in its flying mode (repeated by ``drive`` until every vehicle flies)."""
-    for i in range(n):
+def arm_all(client: Client, idx: list[int]) -> None:
+    """Arm vehicles ``idx`` and put them in their flying mode (repeated by ``drive`` until every vehicle flies)."""
+    for i in idx:
         if client.flying_mode[i] == COPTER_GUIDED:
             ask_streams_and_take_off(client, i)
         else:
@@ -466,13 +480,13 @@ def drive(n: int, client: Client, fleet: psutil.Process, duration: float, warmup
         elif phase is Phase.CONNECT and now - t_phase > CONNECT_TIMEOUT_S:
             raise RuntimeError(f"vehicles did not all speak within {CONNECT_TIMEOUT_S:g} s")
         elif phase is Phase.ARM and now - t_phase > 0.5:  # OFFBOARD needs setpoints already flowing
-            arm_all(client, n)
+            arm_all(client, client.to_ask())
             phase, t_phase = Phase.GUIDED, now
-        elif phase is Phase.GUIDED and now - t_phase > 1.0:  # pre-arm checks pass after a few s: ask again
+        elif phase is Phase.GUIDED and now - t_phase > 0.1:  # pre-arm checks pass after a few s: ask again
             if client.flying() == n or now - t_start > CONNECT_TIMEOUT_S:
                 phase, t_phase = Phase.WARMUP, now + 5.0  # + the climb to 5 m
             else:
-                arm_all(client, n)
+                arm_all(client, client.to_ask())
                 t_phase = now
         elif phase is Phase.WARMUP and now - t_phase >= warmup:
             s0 = Snapshot.take(client, fleet, me)
