@@ -74,6 +74,28 @@ def test_quaternion_from_so3_is_the_same_attitude_and_the_same_float32_on_the_wi
     assert same.mean() > 0.99
 
 
+def test_compiled_quaternions_are_the_numpy_definitions_bit_for_bit():
+    """so3.R_to_quat (one compiled pass, only the selected branch) gives the bits of _R_to_quat_numpy (every branch
+    evaluated and selected): random attitudes, each of Shepperd's four branches, ties (identity, half turns),
+    near-singular and non-orthonormal matrices, NaN and inf, any leading shape."""
+    from flycam_sitl.core.so3 import _R_to_quat_numpy
+
+    rng = np.random.default_rng(11)
+    q = rng.normal(size=(3000, 4))
+    R = quat_to_R(q / np.linalg.norm(q, axis=1, keepdims=True))  # noqa: N806
+    half_turns = [np.diag(d) for d in ([1.0, -1.0, -1.0], [-1.0, 1.0, -1.0], [-1.0, -1.0, 1.0])]
+    odd = [np.eye(3), np.zeros((3, 3)), -np.eye(3), np.full((3, 3), np.nan), np.diag([np.inf, 1.0, 1.0]),
+           np.diag([1.0, np.nan, 1.0]), np.diag([-1.0, -1.0, -1.0 + 1e-15])]  # fmt: skip
+    R = np.concatenate([R, np.array(half_turns + odd), rng.normal(size=(500, 3, 3))])  # noqa: N806
+    want = _R_to_quat_numpy(R)
+    got = R_to_quat(R)
+    assert got.shape == want.shape
+    np.testing.assert_array_equal(got.view(np.uint64), want.view(np.uint64))
+    np.testing.assert_array_equal(R_to_quat(R.reshape(13, -1, 3, 3)).view(np.uint64),
+                                  want.reshape(13, -1, 4).view(np.uint64))  # fmt: skip
+    assert R_to_quat(np.eye(3)).tolist() == [1.0, 0.0, 0.0, 0.0]
+
+
 def test_euler_from_so3_matches_the_old_helper():
     R = _rotations(5000)
     assert np.allclose(np.stack(R_to_euler(R), axis=1), _old_euler(R), atol=1e-13, rtol=0)
@@ -95,6 +117,36 @@ def test_geodesy_from_geo_matches_the_old_projection_to_a_tenth_of_a_millimetre(
     assert np.max(np.abs(np.array(s.lon) - lon * 1e7)) <= 0.5 + 1e-6
     home_lat = np.rint((lat0 + np.degrees(spawn[:, 0] / EARTH_RADIUS)) * 1e7)
     assert np.array_equal(np.array(s.home_lat_e7), home_lat.astype(int))
+
+
+def test_home_fields_follow_the_home_the_spawn_points_and_the_altitude_errors():
+    """Kept from frame to frame (adapters/mavlink/telemetry._home_fields), the home fields are still those of the
+    snapshot's own inputs: computed fresh, and again whenever the home, a spawn point or an origin error changes."""
+    from flycam_sitl.adapters.mavlink.geo import offset_to_latlon
+
+    n = 4
+    zeros, R = np.zeros((n, 3)), np.repeat(np.eye(3)[None], n, axis=0)  # noqa: N806
+    spawn = np.arange(3.0 * n).reshape(n, 3)
+    home = (47.397742, 8.545594, 488.0)
+
+    def want(home: tuple[float, float, float], spawn: np.ndarray, bias: np.ndarray) -> tuple[list[int], ...]:
+        lat, lon = offset_to_latlon(home[0], home[1], spawn[:, 0], spawn[:, 1])
+        return ([int(v) for v in np.rint(lat * 1e7)], [int(v) for v in np.rint(lon * 1e7)],
+                [int(v) for v in np.rint((home[2] + bias) * 1000.0)])  # fmt: skip
+
+    bias = np.zeros(n)
+    for step in range(4):
+        if step == 1:
+            bias = np.array([0.0, 1.5, -2.25, 0.001])
+        elif step == 2:
+            spawn = spawn.copy()
+            spawn[2, 1] += 10.0
+        elif step == 3:
+            home = (home[0], home[1] + 0.001, 500.0)
+        for _ in range(2):  # the second frame reads the kept fields
+            s = make_snapshot(float(step), 0.0, home, zeros, zeros, R, zeros, zeros, spawn, gravity=9.81,
+                              alt_bias=bias)  # fmt: skip
+            assert (s.home_lat_e7, s.home_lon_e7, s.home_alt_mm) == want(home, spawn, bias), step
 
 
 def test_imu_reports_the_airframe_gravity():

@@ -21,6 +21,8 @@ from flycam_sitl.adapters.mavlink import telemetry_extra as extra
 from flycam_sitl.adapters.mavlink.geo import offset_to_latlon
 from flycam_sitl.adapters.mavlink.stream_phases import first_due, next_on_grid
 from flycam_sitl.adapters.mavlink.telemetry_arrays import BATCHED, ListViews, SnapshotArrays
+from flycam_sitl.adapters.mavlink.telemetry_home import clip_int as _clip_int
+from flycam_sitl.adapters.mavlink.telemetry_home import home_fields
 from flycam_sitl.core.so3 import R_to_euler, R_to_quat
 
 # sensors reported present, enabled and healthy in SYS_STATUS (MAVSDK's health: gyro, accel, mag, GPS, prearm)
@@ -89,12 +91,6 @@ class Snapshot(ListViews):
     gps: list[tuple[int, int, int, int]] | None = None  # per vehicle (fix type, eph, epv, satellites); None: ideal
 
 
-def _clip_int(a: np.ndarray, lo: float, hi: float) -> np.ndarray:
-    a = np.nan_to_num(a, nan=0.0, posinf=hi, neginf=lo)
-    out: np.ndarray = np.clip(np.rint(a), lo, hi).astype(np.int64)
-    return out
-
-
 def make_snapshot(
     t_sim: float,
     unix_start: float,
@@ -122,7 +118,6 @@ def make_snapshot(
     lat0, lon0, alt0 = home
     # the fleet's finite guard keeps the state finite; clipping keeps the integer fields in range
     x = np.clip(x, -1e9, 1e9)
-    home_lat, home_lon = offset_to_latlon(lat0, lon0, spawn[:, 0], spawn[:, 1])
     lat, lon = offset_to_latlon(lat0, lon0, spawn[:, 0] + x[:, 0], spawn[:, 1] + x[:, 1])
     euler = np.stack(R_to_euler(R), axis=1)
     quat = R_to_quat(R)
@@ -132,6 +127,7 @@ def make_snapshot(
     hdg = np.degrees(euler[:, 2]) % 360.0
     gs = np.hypot(v[:, 0], v[:, 1])
     cog = np.degrees(np.arctan2(v[:, 1], v[:, 0])) % 360.0
+    home_lat_e7, home_lon_e7, home_alt_mm = home_fields(home, spawn, alt_bias, len(x))
     arrays = SnapshotArrays(
         pos=x, vel=v.copy(), euler=euler, quat=quat, omega=omega.copy(), accel=accel_body,  # copies: the fleet's
         # state arrays advance in place, a snapshot keeps its frame's values
@@ -146,9 +142,9 @@ def make_snapshot(
         time_boot_ms=int(round(t_sim * 1000.0)) & 0xFFFFFFFF,  # rounded: sim times like 0.29 are 289.99.. ms
         time_usec=int(round(t_sim * 1e6)),
         time_unix_usec=int((unix_start + t_sim) * 1e6),  # the team clock: team_time.utc_of
-        home_lat_e7=_clip_int(home_lat * 1e7, -900_000_000, 900_000_000).tolist(),
-        home_lon_e7=_clip_int(home_lon * 1e7, -1_800_000_000, 1_800_000_000).tolist(),
-        home_alt_mm=np.rint((alt0 + alt_bias + np.zeros(len(x))) * 1000.0).astype(np.int64).tolist(),
+        home_lat_e7=home_lat_e7,
+        home_lon_e7=home_lon_e7,
+        home_alt_mm=home_alt_mm,
         load=int(min(max(load, 0.0), 1.0) * 1000),
         arrays=arrays,
         gps=gps,
