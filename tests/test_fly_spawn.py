@@ -132,6 +132,17 @@ def test_a_fleet_not_ready_in_time_says_so() -> None:
     assert str(FleetStartError(2, 60.0, ["a", "b"])) == "fleet did not start (exited with code 2): a | b"
 
 
+def test_fly_gives_the_fleet_its_startup_timeout(tmp_path: Path) -> None:
+    """fly's --startup-timeout bounds the SITL fleet's start too (a first start compiles numba kernels: minutes on a
+    loaded machine, past a fixed 60 s): no fleet is ready within 0.05 s, and the reason says that limit."""
+    m = load_mission(ROOT / "mission" / "fc6_straight.toml")
+    runner = Runner(m, tmp_path / "out", duration=1.0, progress=False, startup_timeout=0.05)
+    metrics = runner.run()
+    assert runner.exit is FlyExit.FAILED and metrics["completed"] is False
+    reason = runner.reason or ""
+    assert reason.startswith("the SITL fleet did not start: not ready within 0.05 s; see "), reason
+
+
 def test_cpu_seconds_count_the_descendants() -> None:
     """fly's process_cpu_s of the SITL includes its worker processes (sitl --processes K)."""
     import time

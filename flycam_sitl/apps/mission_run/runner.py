@@ -143,7 +143,9 @@ class Runner:
         self.flavours = [cfg.autopilot_of(i) for i in range(n)]
         self._say(f"fly {m.name}: {n} drones, speed x{self.speed:g}, {self.duration:g} s of mission -> {out}")
         sitl_log = open(out / "logs" / "sitl.log", "wb")  # noqa: SIM115 - closed below
-        fleet = FleetProcess(cfg, stderr=sitl_log.fileno())
+        # the fleet's start (numba kernels loaded, or compiled on a first run: minutes on a loaded machine) gets the
+        # start-up timeout too: a fixed limit killed a first compile every time, so it never got cached
+        fleet = FleetProcess(cfg, ready_timeout=self.startup_timeout, stderr=sitl_log.fileno())
         self.fleet = fleet
         try:
             self._start_fleet(fleet, out / "logs" / "sitl.log")
