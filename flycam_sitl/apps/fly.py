@@ -42,8 +42,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="mission time to fly after the target starts (default: the mission's duration_s)")
     p.add_argument("--speed", type=_SPEED, default=1.0, metavar="K", help="simulation speed-up (default 1)")
     p.add_argument("--startup-timeout", type=_SECONDS, default=120.0, metavar="S",
-                   help="wall seconds allowed for the SITL fleet's start, and again for take-off and offboard entry of "
-                        "every drone")
+                   help="seconds allowed for take-off and offboard entry of every drone: simulation "
+                        "seconds over --speed (a fleet slowed by a loaded machine gets the vehicle time it needs), "
+                        "and at most 10 times it of wall time")
     p.add_argument("--setpoint", choices=["va", "pva"], default="va",
                    help="agents' setpoint kind (see flycam-sitl agent --help)")
     p.add_argument("--accel-lead", type=ct.number(0.0, 2.0, unit="s"), default=0.2, metavar="S",
