@@ -72,6 +72,9 @@ def test_target_extrapolation_is_exact_on_a_straight_line() -> None:
     ts = target_at(s, 5.03)
     np.testing.assert_allclose(ts.x[0], [10.06, 0, 0])
     assert ts.yaw[0] == 0.0
+    # a sample as old as it still counts (TargetWatch's max_lag_s, 1 s) is carried all the way, no further
+    np.testing.assert_allclose(target_at(s, 6.0).x[0], [12.0, 0, 0])
+    np.testing.assert_allclose(target_at(s, 7.0).x[0], [12.0, 0, 0])
 
 
 def test_origin_from_home() -> None:

@@ -103,20 +103,23 @@ def test_target_watch() -> None:
 def test_target_watch_staleness_on_the_vehicle_clock() -> None:
     """An agent judges the target's freshness on its vehicle's clock (the target's): at a real-time factor of 0.15
     the 50 Hz target comes ~0.13 s of wall time apart and a starved process reads it seconds late; fly's FC-10
-    on PX4 held position on 112 such false losses (0.0-0.1 s of sim time each) and missed the formation."""
+    on PX4 held position on 112 such false losses (0.0-0.1 s of sim time each) and missed the formation; FC-8 on
+    ArduCopter (load 25) lost a starved target for 0.5-0.7 s of vehicle time, held, and missed by 6-32 mm."""
     wall = [0.0]
     w = TargetWatch(stale_after_s=0.5, clock=lambda: wall[0])
+    size = np.array([4.0, 2.0, 1.5])
     ts = codec.TargetState(t=100.0, x=np.zeros(3), v=np.array([2.0, 0, 0]), a=np.zeros(3),
-                           q=np.array([1.0, 0, 0, 0]), omega=np.zeros(3), size=np.array([4.0, 2.0, 1.5]), t0=90.0)  # fmt: skip
+                           q=np.array([1.0, 0, 0, 0]), omega=np.zeros(3), size=size, t0=90.0)  # fmt: skip
     assert w.offer("k", codec.encode_target(ts))
     wall[0] = 3.0  # 3 s of wall time without a sample, 0.04 s of the vehicle's
     assert w.latest() is None  # a reader without a vehicle clock: stale
     got = w.latest(now_sim=100.04)
     assert got is not None and got.t == 100.0 and got.t0 == 90.0
-    assert w.latest(now_sim=100.5) is not None  # at the limit
-    assert w.latest(now_sim=100.51) is None  # the vehicle flew on 0.51 s without a target sample: lost
+    assert w.latest(now_sim=100.7) is not None  # a starved target missed 0.7 s of the vehicle's time: still counts
+    assert w.latest(now_sim=101.0) is not None  # at the limit, max_lag_s = 1 s
+    assert w.latest(now_sim=101.01) is None  # the vehicle flew on 1.01 s without a target sample: lost
     wall[0] = 0.1
-    assert w.latest() is not None and w.latest(now_sim=101.0) is None  # fresh by wall, stale by the vehicle's clock
+    assert w.latest() is not None and w.latest(now_sim=101.5) is None  # fresh by wall, stale by the vehicle's clock
     w.on_liveliness(type("S", (), {"kind": None})())  # the target's liveliness withdrawn (not a PUT)
     assert w.latest(now_sim=100.04) is None
 

@@ -302,8 +302,10 @@ class NeighbourTable:
 class TargetWatch:
     """Newest TargetState, with liveliness of the target process and staleness."""
 
-    def __init__(self, stale_after_s: float = 0.5, clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(self, stale_after_s: float = 0.5, clock: Callable[[], float] = time.monotonic,
+                 max_lag_s: float = 1.0) -> None:  # fmt: skip
         self.stale_after_s = stale_after_s
+        self.max_lag_s = max_lag_s
         self._clock = clock
         self._lock = threading.RLock()
         self._latest: tuple[codec.TargetState, float] | None = None
@@ -340,16 +342,19 @@ class TargetWatch:
         """The newest target state if it is fresh and the target is alive, else None.
 
         Fresh: with ``now_sim`` (the reader's own vehicle time on the team clock, the clock the target's ``t`` is
-        on) the sample's time lags it by at most ``stale_after_s``: a simulation running slower than real time
-        (fly at a real-time factor of 0.15 on a loaded machine) delivers the 50 Hz target seconds of wall time
-        apart while only a law step of its time passes. Without ``now_sim`` (a reader with no vehicle clock: the
-        recorder, the view) it arrived less than ``stale_after_s`` of wall time ago."""
+        on) the sample's time lags it by at most ``max_lag_s`` (as a neighbour's, NeighbourTable): a simulation
+        running slower than real time (fly at a real-time factor of 0.15 on a loaded machine) delivers the 50 Hz
+        target seconds of wall time apart while only a law step of its time passes, and a starved target process
+        may miss half a second of it (an agent extrapolates the sample to its own time). Without ``now_sim`` (a
+        reader with no vehicle clock: the recorder, the view) it arrived less than ``stale_after_s`` of wall time
+        ago."""
         with self._lock:
             latest, alive = self._latest, self._alive
         if latest is None or alive is False:
             return None
-        age = self._clock() - latest[1] if now_sim is None else now_sim - latest[0].t
-        return None if age > self.stale_after_s else latest[0]
+        if now_sim is None:
+            return None if self._clock() - latest[1] > self.stale_after_s else latest[0]
+        return None if now_sim - latest[0].t > self.max_lag_s else latest[0]
 
     @contextmanager
     def attached(self, session: Any, fleet: str) -> Iterator[TargetWatch]:

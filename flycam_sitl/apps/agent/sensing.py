@@ -15,6 +15,8 @@ from flycam_sitl.core.formation import Neighbours
 from flycam_sitl.core.target import TargetState
 
 MAX_EXTRAPOLATION_S = 0.5  # never extrapolate a sample further than this (s of vehicle time)
+#: a target sample is extrapolated as far as it counts (TargetWatch.max_lag_s, the agent's default)
+TARGET_MAX_EXTRAPOLATION_S = 1.0
 MAX_DIFF_S = 0.25  # s: two velocity samples further apart than this give no acceleration estimate
 MAX_ACCEL = 20.0  # m/s^2: cap of a finite-difference acceleration (a T/W 2.5 airframe gives ~22 m/s^2)
 
@@ -144,7 +146,7 @@ def yaw_of(q: np.ndarray) -> float:
 
 def target_at(s: codec.TargetState, t: float) -> TargetState:
     """The received target state moved to time ``t`` (constant acceleration, constant yaw acceleration)."""
-    dt = min(max(t - s.t, -MAX_EXTRAPOLATION_S), MAX_EXTRAPOLATION_S)
+    dt = min(max(t - s.t, -TARGET_MAX_EXTRAPOLATION_S), TARGET_MAX_EXTRAPOLATION_S)
     x = s.x + s.v * dt + 0.5 * s.a * dt * dt
     v = s.v + s.a * dt
     r, ra = float(s.omega[2]), float(s.alpha[2])
