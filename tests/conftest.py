@@ -23,10 +23,9 @@ import os
 from pathlib import Path
 
 import pytest
+from lanes import balanced_lanes
 
 ROOT = Path(__file__).resolve().parents[1]
-DURATIONS = Path(__file__).resolve().parent / "durations.json"
-DEFAULT_STACK_S = 60.0  # s a fullstack test not in DURATIONS counts for when the lanes are balanced
 
 # the test kit's fixtures (sitl, gcs, zenoh_router, agent, target); a no-op where the pytest11 entry point is installed
 pytest_plugins = ["flycam_sitl.testing.plugin"]
@@ -58,29 +57,6 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     stacks = [item for item in items if item.get_closest_marker("fullstack") is not None]
     for item, lane in zip(stacks, balanced_lanes([item.nodeid for item in stacks], stack_lanes()), strict=True):
         item.add_marker(pytest.mark.xdist_group(f"stack{lane}"))
-
-
-def measured_durations() -> dict[str, float]:
-    """Test id -> seconds from ``tests/durations.json`` (empty if absent or unreadable: the lanes then alternate)."""
-    try:
-        data = json.loads(DURATIONS.read_text())
-    except (OSError, ValueError):
-        return {}
-    return {str(k): float(v) for k, v in data.items() if isinstance(v, (int, float))} if isinstance(data, dict) else {}
-
-
-def balanced_lanes(ids: list[str], lanes: int, durations: dict[str, float] | None = None) -> list[int]:
-    """The lane of each test: longest first into the lane with the least time so far (ties: the lower lane, the
-    earlier test), deterministic for every worker."""
-    known = measured_durations() if durations is None else durations
-    cost = [known.get(i, DEFAULT_STACK_S) for i in ids]
-    load = [0.0] * max(1, lanes)
-    out = [0] * len(ids)
-    for k in sorted(range(len(ids)), key=lambda k: (-cost[k], k)):
-        lane = min(range(len(load)), key=lambda j: (load[j], j))
-        out[k] = lane
-        load[lane] += cost[k]
-    return out
 
 
 _recorded: dict[str, float] = {}

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from conftest import DEFAULT_STACK_S, balanced_lanes
+from lanes import DEFAULT_STACK_S, balanced_lanes
 
 
 def test_lanes_balance_measured_durations() -> None:

@@ -111,7 +111,8 @@ def test_same_seed_gives_the_same_faulted_flight(tmp_path: Path) -> None:
     assert np.array_equal(t0, t1) and g0 == g1 and l0 == l1  # bit for bit, datagram for datagram
     assert not np.array_equal(t0, t2) and g0 != g2  # another seed: another flight
     assert all(s.lost > 0 and s.duplicated > 0 and s.reordered > 0 for s in s0)
-    assert np.all(t0[:, 2] < -1.5), t0[:, 2]  # both took off
+    assert np.all(t0[:, 2] < -0.8), t0[:, 2]  # both off the ground and climbing (PX4 accelerates at MPC_TKO_SPEED /
+    # MPC_TKO_RAMP_T below MPC_LAND_ALT1: ~1.1 m at 7 s)
     assert w0[0].tolist() == [2.0, 1.0, 0.0] and w0[1].tolist() == [2.0, -4.0, 0.0]  # SIM_WIND_E of vehicle 2 only
 
 

@@ -39,14 +39,18 @@ def test_grpc_mavsdk_flies_a_vehicle():
 
 
 def test_mavproxy_loads_all_parameters(tmp_path):
-    with vehicles(2, speed=1.0) as (fleet, port):
-        n = len(fleet.vehicles[0].params.specs)
-        text = mavproxy_param_fetch(port, tmp_path)
-        assert f"Received {n} parameters" in text, text[-3000:]
-        assert wait_until(lambda: (tmp_path / "mav.parm").exists(), 5)
-        saved = (tmp_path / "mav.parm").read_text()
-        names = {line.split()[0] for line in saved.splitlines() if line.strip() and not line.startswith("#")}
-        assert len(names) == n and {"MIS_TAKEOFF_ALT", "COM_OF_LOSS_T", "MAV_SYS_ID"} <= names
+    for attempt in range(3):  # the port was searched free, then MAVProxy binds it: another job may take it between
+        with vehicles(2, speed=1.0) as (fleet, port):
+            n = len(fleet.vehicles[0].params.specs)
+            text = mavproxy_param_fetch(port, tmp_path)
+            if "Address already in use" in text and attempt < 2:
+                continue  # the suite's rule for racing port searches: a new search, not a failure
+            assert f"Received {n} parameters" in text, text[-3000:]
+            assert wait_until(lambda: (tmp_path / "mav.parm").exists(), 5)
+            saved = (tmp_path / "mav.parm").read_text()
+            names = {line.split()[0] for line in saved.splitlines() if line.strip() and not line.startswith("#")}
+            assert len(names) == n and {"MIS_TAKEOFF_ALT", "COM_OF_LOSS_T", "MAV_SYS_ID"} <= names
+            break
 
 
 def test_native_mavsdk_sees_every_vehicle_on_the_gcs_port_and_flies_one():
