@@ -44,7 +44,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--startup-timeout", type=_SECONDS, default=120.0, metavar="S",
                    help="seconds allowed for take-off and offboard entry of every drone: simulation "
                         "seconds over --speed (a fleet slowed by a loaded machine gets the vehicle time it needs), "
-                        "and at most 10 times it of wall time")
+                        "and at most 10 times it of wall time; the SITL fleet's own start gets this many wall "
+                        "seconds, at least 60")
     p.add_argument("--setpoint", choices=["va", "pva"], default="va",
                    help="agents' setpoint kind (see flycam-sitl agent --help)")
     p.add_argument("--accel-lead", type=ct.number(0.0, 2.0, unit="s"), default=0.2, metavar="S",

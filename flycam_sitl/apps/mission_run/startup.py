@@ -24,6 +24,9 @@ HOLDUP_EVERY_S = 10.0  # ... and names them again this often
 #: the start-up timeout counts simulation time (over the speed); a fleet that hardly moves gets this many times it in
 #: wall time before fly gives up (a real-time factor under 1 / STARTUP_WALL_FACTOR)
 STARTUP_WALL_FACTOR = 10.0
+#: wall s the SITL fleet's own start gets at least (a short --startup-timeout bounds the take-off, not the kernels'
+#: loading); a longer --startup-timeout gives it that long
+FLEET_START_MIN_S = 60.0
 
 
 def startup_over(wall_s: float, sim_s: float, timeout_s: float) -> bool:
