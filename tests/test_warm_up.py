@@ -7,4 +7,4 @@ from flycam_sitl.apps.warm_up import WARM_SIM_S, warm_up
 
 def test_warm_up_flies_the_fleet_for_its_simulation_time() -> None:
     flown = warm_up()  # compiled kernels load from numba's cache here: seconds
-    assert WARM_SIM_S <= flown < WARM_SIM_S + 1.0, flown
+    assert flown >= WARM_SIM_S, flown

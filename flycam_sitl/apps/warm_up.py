@@ -3,15 +3,14 @@
 Numba compiles a kernel on its first call and keeps it in its on-disk cache (``cache=True``); a process that finds
 no cache entry compiles it itself, and several processes starting together (a test suite's workers, ``fly``'s SITL
 and agents at once) all do, at 3-25 s per kernel on a loaded 2-core machine. ``core.sim.warm_up`` compiles the
-physics; this flies a two-vehicle fleet (one PX4, one ArduCopter personality) for WARM_SIM_S of simulation time as
-fast as it goes, with a client on vehicle 0's API link that answers with a HEARTBEAT and offboard setpoints, so
+physics; this flies a two-vehicle fleet (one PX4, one ArduCopter personality) for WARM_SIM_S of simulation time at
+WARM_SPEED, with a client on vehicle 0's API link that answers with a HEARTBEAT and offboard setpoints, so
 that the frame loop's kernels (telemetry, isolation, the batched UDP send and receive) are compiled with the types
 they are called with, and the benchmarks' frame scanner is called once. Everything binds 127.0.0.1 on free ports.
 """
 
 from __future__ import annotations
 
-import math
 import os
 import socket
 import time
@@ -26,7 +25,8 @@ from flycam_sitl.adapters.ports import free_address_plan  # noqa: E402
 from flycam_sitl.apps.sitl import Fleet, FleetConfig  # noqa: E402
 from flycam_sitl.core.sim import warm_up as warm_up_core  # noqa: E402
 
-WARM_SIM_S = 2.0  # s of simulation time flown
+WARM_SIM_S = 2.0  # s of simulation time flown (at least)
+WARM_SPEED = 4.0  # sim s per wall s once compiled: the client's answers keep up (as fast as it goes would not)
 WALL_LIMIT_S = 600.0  # wall s after which the warm-up gives up (a machine so slow that compiling takes that long)
 
 
@@ -34,7 +34,7 @@ def warm_up() -> float:
     """Compile (or load) every kernel; the simulation time flown (s)."""
     warm_up_core()
     plan = free_address_plan(2)
-    config = FleetConfig(vehicles=2, autopilot=("px4", "ardupilot"), speed=math.inf, base_port=plan.base_port,
+    config = FleetConfig(vehicles=2, autopilot=("px4", "ardupilot"), speed=WARM_SPEED, base_port=plan.base_port,
                          gcs_port=plan.gcs_port, api_local_base=plan.api_local_base,
                          gcs_local_base=plan.gcs_local_base, flight_log_min=0.0)  # fmt: skip
     mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
