@@ -132,15 +132,13 @@ def test_a_fleet_not_ready_in_time_says_so() -> None:
     assert str(FleetStartError(2, 60.0, ["a", "b"])) == "fleet did not start (exited with code 2): a | b"
 
 
-def test_fly_gives_the_fleet_its_startup_timeout(tmp_path: Path) -> None:
+def test_fly_gives_the_fleet_its_startup_timeout() -> None:
     """fly's --startup-timeout bounds the SITL fleet's start too (a first start compiles numba kernels: minutes on a
-    loaded machine, past a fixed 60 s): no fleet is ready within 0.05 s, and the reason says that limit."""
-    m = load_mission(ROOT / "mission" / "fc6_straight.toml")
-    runner = Runner(m, tmp_path / "out", duration=1.0, progress=False, startup_timeout=0.05)
-    metrics = runner.run()
-    assert runner.exit is FlyExit.FAILED and metrics["completed"] is False
-    reason = runner.reason or ""
-    assert reason.startswith("the SITL fleet did not start: not ready within 0.05 s; see "), reason
+    loaded machine, past a fixed 60 s), and a short one (a test's 3 s for the take-off) still leaves it 60 s."""
+    from flycam_sitl.apps.mission_run.startup import FLEET_START_MIN_S, fleet_start_timeout
+
+    assert fleet_start_timeout(600.0) == 600.0
+    assert fleet_start_timeout(3.0) == FLEET_START_MIN_S == 60.0
 
 
 def test_cpu_seconds_count_the_descendants() -> None:

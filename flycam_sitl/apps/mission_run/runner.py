@@ -28,10 +28,10 @@ from flycam_sitl.apps.mission_run.plots import plot_all
 from flycam_sitl.apps.mission_run.recording import Recording
 from flycam_sitl.apps.mission_run.report import holdup_lines, show_progress, summary_rows
 from flycam_sitl.apps.mission_run.startup import (
-    FLEET_START_MIN_S,
     HOLDUP_AFTER_S,
     HOLDUP_EVERY_S,
     describe,
+    fleet_start_timeout,
     holdups,
     startup_over,
 )
@@ -153,7 +153,7 @@ class Runner:
         sitl_log = open(out / "logs" / "sitl.log", "wb")  # noqa: SIM115 - closed below
         # the fleet's start (numba kernels loaded, or compiled on a first run: minutes on a loaded machine) gets the
         # start-up timeout too: a fixed limit killed a first compile every time, so it never got cached
-        fleet = FleetProcess(cfg, ready_timeout=max(FLEET_START_MIN_S, self.startup_timeout), stderr=sitl_log.fileno())
+        fleet = FleetProcess(cfg, ready_timeout=fleet_start_timeout(self.startup_timeout), stderr=sitl_log.fileno())
         self.fleet = fleet
         try:
             self._start_fleet(fleet, out / "logs" / "sitl.log")

@@ -29,6 +29,11 @@ STARTUP_WALL_FACTOR = 10.0
 FLEET_START_MIN_S = 60.0
 
 
+def fleet_start_timeout(startup_timeout_s: float) -> float:
+    """Wall s the SITL fleet's start may take: the start-up timeout, at least FLEET_START_MIN_S."""
+    return max(FLEET_START_MIN_S, startup_timeout_s)
+
+
 def startup_over(wall_s: float, sim_s: float, timeout_s: float) -> bool:
     """The start-up timed out: ``timeout_s`` of ``sim_s`` (simulation seconds over the speed: wall seconds at a
     real-time factor of 1), or STARTUP_WALL_FACTOR times it of ``wall_s``."""
