@@ -159,6 +159,18 @@ def _check_times(values: list[float], what: str) -> None:
             raise PayloadError(f"{what}: non-finite or out-of-range time {value!r}")
 
 
+def _check_state(t: float, vals: list[float], what: str) -> tuple[float, ...]:
+    """The checks every decoded vehicle state (an agent's, a traffic sample) passes: its time (the team clock's
+    range, not negative), x, v and the quaternion (vals[6:10]); the quaternion."""
+    _check_times([t], what)
+    _check_finite(vals, what)
+    if t < 0.0:
+        raise PayloadError(f"{what}: negative time {t}")
+    q = tuple(vals[6:10])
+    _check_quat(q, what)
+    return q
+
+
 def _check_quat(q: tuple[float, ...], what: str) -> None:
     n = math.sqrt(sum(c * c for c in q))
     if not 0.9 < n < 1.1:
@@ -215,12 +227,7 @@ def decode_agent(buf: bytes) -> AgentState:
     buf = bytes(buf)
     _header(buf, KIND_AGENT, AGENT_SIZE)
     _m, _v, _k, seq, t, agent_id, flags, *vals = _AGENT.unpack(buf)
-    _check_times([t], "AgentState")
-    _check_finite(vals, "AgentState")
-    if t < 0.0:
-        raise PayloadError(f"AgentState: negative time {t}")
-    q = tuple(vals[6:10])
-    _check_quat(q, "AgentState")
+    q = _check_state(t, vals, "AgentState")
     return AgentState(
         agent_id=agent_id, t=t, x=np.array(vals[0:3]), v=np.array(vals[3:6]), q=np.array(q), flags=flags, seq=seq
     )
@@ -258,11 +265,6 @@ def decode_traffic(buf: bytes) -> TrafficState:
     buf = bytes(buf)
     _header(buf, KIND_TRAFFIC, TRAFFIC_SIZE)
     _m, _v, _k, seq, t, agent_id, flags, sysid, autopilot, *vals = _TRAFFIC.unpack(buf)
-    _check_times([t], "TrafficState")
-    _check_finite(vals, "TrafficState")
-    if t < 0.0:
-        raise PayloadError(f"TrafficState: negative time {t}")
-    q = tuple(vals[6:10])
-    _check_quat(q, "TrafficState")
+    q = _check_state(t, vals, "TrafficState")
     return TrafficState(agent_id=agent_id, t=t, x=np.array(vals[0:3]), v=np.array(vals[3:6]), q=np.array(q),
                         flags=flags, sysid=sysid, autopilot=autopilot, seq=seq)  # fmt: skip
