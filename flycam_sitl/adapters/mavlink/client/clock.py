@@ -87,6 +87,13 @@ class VehicleClock:
             self.switches += 1
         return True
 
+    def system_time(self, time_boot_ms: int, time_unix_usec: int, t_wall: float) -> bool:
+        """A SYSTEM_TIME message: its boot stamp (arrived at ``t_wall``) and the UTC of that instant; False: no UTC
+        in it (the ms truncated, as PX4's: timebase.py)."""
+        boot = time_boot_ms / 1000.0
+        self.update(boot, t_wall)
+        return self.sync(boot, time_unix_usec * 1e-6)
+
     def continued(self, stamp: float) -> float:
         """A stamp of the current boot on the team clock (UTC) if synced, else on the clock continued across
         reboots."""

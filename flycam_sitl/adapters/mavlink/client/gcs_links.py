@@ -195,8 +195,8 @@ class GcsLinks:
                     fresh[key] = veh
             elif kind == "SYSTEM_TIME":
                 veh = self.vehicles.get(key)
-                if veh is not None:
-                    self._system_time(veh, m, now)
+                if veh is not None:  # its UTC: its positions are stamped on the team clock from then on
+                    veh.clock.system_time(m.time_boot_ms, m.time_unix_usec, now)
 
     def _parse(self, block: int, data: bytes) -> list[tuple[str, int, int, Any]]:
         """pymavlink's reading of a datagram (signed frames, junk): (type, sysid, compid, message) of each."""
@@ -229,15 +229,6 @@ class GcsLinks:
         veh.t, veh.position_wall = t, now
         veh.positions += 1
         return True
-
-    @staticmethod
-    def _system_time(veh: GcsVehicle, m: Any, now: float) -> None:
-        """The vehicle's UTC against its boot clock: its positions are stamped on the team clock from then on."""
-        boot, utc = m.time_boot_ms * 1e-3, m.time_unix_usec * 1e-6
-        if not (math.isfinite(boot) and math.isfinite(utc)):
-            return
-        veh.clock.update(boot, now)
-        veh.clock.sync(boot, utc)
 
     # ------------------------------------------------------------------ sending
     def _send(self, veh: GcsVehicle, msg: mavlink.MAVLink_message) -> None:

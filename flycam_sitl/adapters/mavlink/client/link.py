@@ -237,10 +237,8 @@ class VehicleLink:
                 tm.have_attitude = True
                 self.clock.update(msg.time_boot_ms / 1000.0, now)
         elif mtype == "SYSTEM_TIME":
-            boot = msg.time_boot_ms / 1000.0
-            self.clock.update(boot, now)
-            # UTC and boot time of one instant: the team's clock (timebase.py; the ms truncated, as PX4's)
-            self.clock.sync(boot, msg.time_unix_usec * 1e-6)
+            # UTC and boot time of one instant: the team's clock (timebase.py)
+            self.clock.system_time(msg.time_boot_ms, msg.time_unix_usec, now)
         elif mtype in ("ATTITUDE", "GLOBAL_POSITION_INT"):
             self.clock.update(msg.time_boot_ms / 1000.0, now)
         elif mtype == "HIGHRES_IMU":
