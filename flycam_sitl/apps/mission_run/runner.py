@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import os
 import random
 import time
@@ -47,6 +48,11 @@ if TYPE_CHECKING:
 
 MAX_RESTARTS = 3  # --restart-agents: restarts of one agent process per run
 SITL_ERROR_LINES = 3  # lines of logs/sitl.log quoted when the fleet does not start
+PORT_ATTEMPTS = 3  # fleet starts, each on a new port search, when a port was taken before the fleet bound it
+
+
+class PortsTaken(RuntimeError):
+    """The fleet exited at start because a port of its plan was taken after the search (another process)."""
 
 
 class Runner:
@@ -156,7 +162,21 @@ class Runner:
         fleet = FleetProcess(cfg, ready_timeout=fleet_start_timeout(self.startup_timeout), stderr=sitl_log.fileno())
         self.fleet = fleet
         try:
-            self._start_fleet(fleet, out / "logs" / "sitl.log")
+            for attempt in range(1, PORT_ATTEMPTS + 1):
+                try:
+                    self._start_fleet(fleet, out / "logs" / "sitl.log", last=attempt == PORT_ATTEMPTS)
+                    break
+                except PortsTaken:  # taken between the search and the bind (adapters/ports.py): a new search
+                    fleet.stop()
+                    sitl_log.write(b"fly: a port was taken before the fleet bound it; starting on new ports\n")
+                    sitl_log.flush()
+                    plan = free_address_plan(n, rng)
+                    cfg = dataclasses.replace(cfg, base_port=plan.base_port, gcs_port=plan.gcs_port,
+                                              api_local_base=plan.api_local_base,
+                                              gcs_local_base=plan.gcs_local_base)  # fmt: skip
+                    fleet = FleetProcess(cfg, ready_timeout=fleet_start_timeout(self.startup_timeout),
+                                         stderr=sitl_log.fileno())  # fmt: skip
+                    self.fleet = fleet
             _t, _rows, spawn = fleet.truth()
             mpath = str(m.path)
             if self.view_port is not None:
@@ -190,9 +210,10 @@ class Runner:
             sitl_log.close()
 
     @staticmethod
-    def _start_fleet(fleet: Any, log: Path) -> None:
+    def _start_fleet(fleet: Any, log: Path, last: bool = True) -> None:
         """Start the SITL fleet; if it exits before it is ready, fail with its own error (the last lines of its
-        stderr, logs/sitl.log); if it is not ready in time, say so."""
+        stderr, logs/sitl.log), or, unless this is the ``last`` attempt, raise PortsTaken if a port of its plan was
+        taken; if it is not ready in time, say so."""
         from flycam_sitl.apps.sitl.process import FleetStartError
 
         try:
@@ -202,6 +223,8 @@ class Runner:
                 said = f"not ready within {exc.timeout:g} s"
             else:
                 said = log_tail(log, SITL_ERROR_LINES) or f"exited with code {exc.exit_code}"
+                if not last and "Address already in use" in said:
+                    raise PortsTaken(said) from exc
             raise RuntimeError(f"the SITL fleet did not start: {said}; see {log}") from exc
 
     def _key_args(self) -> list[str]:
