@@ -8,6 +8,7 @@ import math
 import time
 
 import pytest
+from proc_helpers import PATIENCE
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -90,7 +91,7 @@ def test_link_detects_arducopter_and_stamps_positions_without_highres_imu() -> N
         peer = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=7, source_component=1)
         try:
             def send_until(pred: object, send: object) -> None:
-                end = time.monotonic() + 5.0
+                end = time.monotonic() + PATIENCE * 5.0
                 while time.monotonic() < end:
                     send()  # type: ignore[operator]
                     link.poll(0.05)

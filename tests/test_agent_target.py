@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import zenoh
+from proc_helpers import PATIENCE
 
 from flycam_sitl.adapters.config.mission import load_mission
 from flycam_sitl.adapters.zenoh_bus import codec, keys, session
@@ -36,7 +37,7 @@ def test_target_process_rate_and_trajectory(tmp_path: Path) -> None:
     try:
         with zenoh.open(session.router_config(router)) as z:
             sub = z.declare_subscriber(keys.target_state("tgt"), on_sample)
-            end = time.monotonic() + 30
+            end = time.monotonic() + PATIENCE * 30
             while time.monotonic() < end and len(samples) < 150:  # 3 s of its clock
                 time.sleep(0.05)
             sub.undeclare()
@@ -69,7 +70,7 @@ def test_default_peer_configs_meet_through_a_router() -> None:
         with zenoh.open(a_cfg) as a, zenoh.open(b_cfg) as b:
             sub = b.declare_subscriber("flycam/x/agent/1/state", lambda s: got.append(s.payload.to_bytes()))
             pub = session.state_publisher(a, "flycam/x/agent/1/state")
-            end = time.monotonic() + 5
+            end = time.monotonic() + PATIENCE * 5
             while not got and time.monotonic() < end:
                 pub.put(b"ping")
                 time.sleep(0.05)
@@ -106,7 +107,7 @@ def test_target_log_names_the_agents_it_waits_for(tmp_path: Path) -> None:
                                     stdout=f, stderr=subprocess.STDOUT)  # fmt: skip
         try:
             state = _agent(1, codec.with_phase(codec.FLAG_AIRBORNE, codec.AgentPhase.TAKEOFF))
-            end = time.monotonic() + 40
+            end = time.monotonic() + PATIENCE * 40
             while time.monotonic() < end and "not ready: 0 (not heard), 1 (TAKEOFF)" not in log.read_text():
                 pub.put(codec.encode_agent(state))
                 time.sleep(0.1)

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from proc_helpers import PATIENCE
 
 distributed = pytest.importorskip("distributed")
 
@@ -70,7 +71,7 @@ def test_a_scheduler_and_workers_in_other_processes_give_the_one_process_summary
                                  stdout=logs[0], stderr=subprocess.STDOUT, cwd=ROOT)  # fmt: skip
     worker = None
     try:
-        deadline = time.monotonic() + 120
+        deadline = time.monotonic() + PATIENCE * 120
         while not sched_file.is_file() and time.monotonic() < deadline and scheduler.poll() is None:
             time.sleep(0.2)
         assert sched_file.is_file(), f"no scheduler file; scheduler log: {(tmp_path / 'scheduler.log').read_text()}"

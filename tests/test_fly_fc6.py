@@ -12,7 +12,7 @@ from pathlib import Path
 
 import psutil
 import pytest
-from proc_helpers import pids_with, wait_for
+from proc_helpers import PATIENCE, pids_with, wait_for
 from pymavlink import mavutil
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -67,7 +67,7 @@ def test_fly_fc6_straight(tmp_path: Path) -> None:
     seen: dict[tuple[str, str], set[tuple[str, int]]] = defaultdict(set)
     try:
         root = psutil.Process(proc.pid)
-        end = time.monotonic() + 220
+        end = time.monotonic() + PATIENCE * 220
         while proc.poll() is None and time.monotonic() < end:  # every socket lives for the whole run: 1 s sampling
             for role, kind, ip, port in _sockets(root):
                 seen[(role, kind)].add((ip, port))
@@ -118,7 +118,7 @@ def test_fly_sigterm_mid_run_stops_every_process_and_writes_the_outputs(tmp_path
         proc = subprocess.Popen([sys.executable, "-m", "flycam_sitl", "fly", mission,
                                  "--out", str(out), "--speed", "2"],
                                 stdout=fh, stderr=subprocess.STDOUT)  # fmt: skip
-    end = time.monotonic() + 300
+    end = time.monotonic() + PATIENCE * 300
     while "mission t=" not in stdout.read_text(errors="replace"):  # mid-run: the target has started
         assert proc.poll() is None and time.monotonic() < end, stdout.read_text()[-3000:]
         time.sleep(0.2)

@@ -16,7 +16,7 @@ from typing import IO
 import numpy as np
 import pytest
 from gcs_watch import OFFBOARD, ModeWatch
-from proc_helpers import pids_with, spawn_cli, stop_all, wait_for
+from proc_helpers import PATIENCE, pids_with, spawn_cli, stop_all, wait_for
 from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.adapters.mavlink.modes import FlightMode, base_mode
@@ -113,7 +113,7 @@ def fly_until_mission(out: Path, *args: str) -> tuple[subprocess.Popen[bytes], P
     log = open(stdout, "wb")  # noqa: SIM115 - the child owns it
     proc = subprocess.Popen([sys.executable, "-m", "flycam_sitl", "fly", str(MISSION), "--out", str(out),
                              "--speed", "2", *args], stdout=log, stderr=subprocess.STDOUT)  # fmt: skip
-    end = time.monotonic() + 300
+    end = time.monotonic() + PATIENCE * 300
     while "mission t=" not in stdout.read_text(errors="replace"):
         assert proc.poll() is None and time.monotonic() < end, stdout.read_text()[-3000:]
         time.sleep(0.2)

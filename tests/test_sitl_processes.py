@@ -15,7 +15,7 @@ import time
 import numpy as np
 import psutil
 import pytest
-from proc_helpers import cli_in_process
+from proc_helpers import PATIENCE, cli_in_process
 from pymavlink import mavutil
 
 from flycam_sitl.adapters.config.world import NoisePreset, WorldSpec
@@ -75,7 +75,7 @@ def _heartbeat_sysids(fleet: SitlFleet) -> dict[int, int]:
              for i in range(N)}  # fmt: skip
     got: dict[int, int] = {}
     try:
-        deadline = time.monotonic() + 60.0
+        deadline = time.monotonic() + PATIENCE * 60.0
         while len(got) < N and time.monotonic() < deadline:
             for i, c in conns.items():
                 m = c.recv_match(type="HEARTBEAT", blocking=False)

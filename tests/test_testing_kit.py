@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from proc_helpers import PATIENCE
 from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.adapters.mavlink.client.flavour import ModeKind
@@ -119,7 +120,7 @@ def test_ground_station_heartbeat_says_gcs_and_survives_garbage() -> None:
         hb = mavlink.MAVLink_heartbeat_message(2, mavlink.MAV_AUTOPILOT_PX4, 1, 4 << 16 | 3 << 24, 3, 3)
         veh.sendto(hb.pack(mav), ("127.0.0.1", port))
         seen: list = []
-        deadline = time.monotonic() + 3.0
+        deadline = time.monotonic() + PATIENCE * 3.0
         while time.monotonic() < deadline and not {"HEARTBEAT", "COMMAND_LONG"} <= {m.get_type() for m in seen}:
             seen += mavlink.MAVLink(None).parse_buffer(veh.recvfrom(2048)[0]) or []
         beats = [m for m in seen if m.get_type() == "HEARTBEAT"]
@@ -292,7 +293,7 @@ def test_router_agent_and_target_fixtures_fly_one_camera(sitl, gcs, zenoh_router
         table = NeighbourTable(own_id=-1, stale_after_s=0.5)
         with table.attached(z, "kit"):
             station.wait_mode(fleet.sysid(0), ModeKind.OFFBOARD, timeout=120)
-            deadline = time.monotonic() + 10
+            deadline = time.monotonic() + PATIENCE * 10
             while table.present_ids() != [0] and time.monotonic() < deadline:
                 time.sleep(0.05)
             assert table.present_ids() == [0], cam.tail()

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import zenoh
+from proc_helpers import PATIENCE
 
 from flycam_sitl.adapters.mavlink.client import control
 from flycam_sitl.adapters.mavlink.client.gcs_links import GcsLinks
@@ -347,7 +348,7 @@ def test_bridge_publishes_a_vehicle_whose_agent_is_gone(autopilot: str) -> None:
 
 
 def _arm(link: VehicleLink) -> None:
-    end = time.monotonic() + 60.0
+    end = time.monotonic() + PATIENCE * 60.0
     while True:  # PX4 refuses to arm for a few seconds after boot
         try:
             control.arm_for_takeoff(link)

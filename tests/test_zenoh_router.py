@@ -8,6 +8,7 @@ import sys
 import time
 
 import zenoh
+from proc_helpers import PATIENCE
 
 from flycam_sitl.adapters.zenoh_bus import session
 
@@ -21,7 +22,7 @@ def test_router_subcommand_routes_and_stops() -> None:
         got: list[bytes] = []
         with zenoh.open(session.client_config(ep)) as a, zenoh.open(session.client_config(ep)) as b:
             sub = b.declare_subscriber("flycam/r/target/state", lambda s: got.append(s.payload.to_bytes()))
-            end = time.monotonic() + 5
+            end = time.monotonic() + PATIENCE * 5
             while not got and time.monotonic() < end:
                 a.put("flycam/r/target/state", b"x")
                 time.sleep(0.05)

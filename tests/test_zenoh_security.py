@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 import zenoh
+from proc_helpers import PATIENCE
 from zenoh_certs import Pki, make_pki
 
 from flycam_sitl.adapters.zenoh_bus import keys, session
@@ -327,7 +328,7 @@ def test_router_and_target_processes_over_tls_with_users_and_acl(pki: Pki, users
         with zenoh.open(as_user(ep, pki, "observer")) as ob:
             rec = Recorder(ob)
             try:
-                end = time.monotonic() + 30
+                end = time.monotonic() + PATIENCE * 30
                 while time.monotonic() < end and not any(k == keys.target_state(FLEET) for k, _ in rec.data):
                     time.sleep(0.05)
                 with rec.lock:

@@ -10,6 +10,7 @@ from collections.abc import Callable, Iterator
 from typing import Any
 
 import pytest
+from proc_helpers import PATIENCE
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mav20
 from sitl_gcs import fleet_ports
@@ -46,7 +47,7 @@ class AutoClient(APClient):
                 self.keep[t].clear()
         self.send(1, mav20.MAVLink_mission_count_message(1, 1, len(items), 0))
         sent: set[int] = set()
-        deadline = time.monotonic() + 10
+        deadline = time.monotonic() + PATIENCE * 10
         while time.monotonic() < deadline:
             if acks := self.kept("MISSION_ACK"):
                 assert acks[-1].type == 0, acks[-1]

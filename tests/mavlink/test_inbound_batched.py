@@ -12,6 +12,7 @@ import random
 import socket
 import time
 
+from proc_helpers import PATIENCE
 from pymavlink.dialects.v20 import common as mavlink
 from sitl_gcs import fleet_ports
 
@@ -54,7 +55,7 @@ class _Side:
 
     def deliver(self) -> None:
         """Poll until every datagram sent so far was read (a few datagrams per poll: batches of varied size)."""
-        deadline = time.monotonic() + 10.0
+        deadline = time.monotonic() + PATIENCE * 10.0
         while sum(link.stats.datagrams_in for links in self.fleet.links for link in links) < self.sent:
             assert time.monotonic() < deadline, "datagrams lost on loopback"
             self.fleet._poll(0.001)

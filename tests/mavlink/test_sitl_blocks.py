@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import pytest
+from proc_helpers import PATIENCE
 from sitl_gcs import MockGCS
 
 from flycam_sitl.adapters.mavlink.addressing import AddressPlan
@@ -98,7 +99,7 @@ def test_agent_link_flies_the_vehicle_with_its_own_source_sysid_250() -> None:
         with Fleet(cfg) as fleet, VehicleLink(f"udpin:127.0.0.1:{cfg.address(0).api_port}", sysid=250) as link:
             link.wait_vehicle(30.0)
             assert link.sysid == 250 and link.compid == 1
-            deadline = time.monotonic() + 10.0
+            deadline = time.monotonic() + PATIENCE * 10.0
             while True:  # PX4 refuses to arm (TEMPORARILY_REJECTED) during its preflight window after boot
                 try:
                     control.arm(link)

@@ -6,6 +6,7 @@ import math
 import struct
 
 import numpy as np
+from proc_helpers import PATIENCE
 from pymavlink.dialects.v20 import common as mavlink
 from sitl_gcs import POS_YAW_MASK, VEL_YAW_MASK
 
@@ -176,7 +177,7 @@ def test_pymavlink_mavutil_script_from_an_ephemeral_port(make_fleet):
     conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{ports['api_local_base'] + 1}", source_system=255,
                                       dialect="common")  # fmt: skip
     try:
-        deadline = time.monotonic() + 10
+        deadline = time.monotonic() + PATIENCE * 10
         hb = None
         while hb is None and time.monotonic() < deadline:
             conn.mav.heartbeat_send(6, 8, 0, 0, 0)

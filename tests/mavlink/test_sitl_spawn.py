@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 import pytest
-from proc_helpers import cli_in_process
+from proc_helpers import PATIENCE, cli_in_process
 
 from flycam_sitl.apps.sitl import FleetConfig
 
@@ -44,7 +44,7 @@ def test_fleet_process_passes_negative_spawn_points() -> None:
     cfg = FleetConfig(vehicles=n, base_port=blk, api_local_base=blk + n, gcs_local_base=blk + 2 * n,
                       gcs_port=blk + 3 * n, spawn=points)
     with FleetProcess(cfg) as proc:
-        deadline = time.monotonic() + 20.0
+        deadline = time.monotonic() + PATIENCE * 20.0
         t, rows, spawn = proc.truth()
         while t <= 0.0 and time.monotonic() < deadline:  # the first frame has not been written yet
             time.sleep(0.05)
