@@ -27,7 +27,14 @@ from flycam_sitl.core.pos_params import PARAM_NAMES, PX4_DEFAULTS, PosControlPar
 from flycam_sitl.core.setpoint import Mode, Setpoint
 from flycam_sitl.core.sim import advance_inplace
 from flycam_sitl.core.state import VehicleState
-from flycam_sitl.core.trajectory import max_speed_from_distance, stop_speed
+from flycam_sitl.core.trajectory import (
+    TRAJ_SIZE,
+    change_time,
+    max_speed_from_distance,
+    smooth_step,
+    stop_speed,
+    synced_acc,
+)
 
 X500 = dataclasses.replace(load_airframe("x500"), linear_drag=0.0)  # x500.toml carries SIH's drag; this is without
 X500_SIH = dataclasses.replace(X500, linear_drag=1.0 * X500.mass)  # SIH_KDV / SIH_MASS = 1/s
@@ -278,6 +285,48 @@ def test_auto_climb_brakes_on_px4s_vertical_curve() -> None:
     t_tail = f.t[tail]
     assert t_tail[-1] - t_tail[0] > 4.0  # ~ln(5 / 0.3) / 0.5 s plus the faster start: an exponential-like tail
     assert f.dist((0.0, 0.0, -30.0))[-1] < 0.3
+
+
+@pytest.mark.parametrize(("a0", "gap"), [(0.0, 0.3), (0.0, 5.0), (1.0, 2.0), (-1.0, 0.5), (0.0, 20.0)])
+def test_velocity_change_time_and_its_stretched_profile(a0: float, gap: float) -> None:
+    """VelocitySmoothing's durations (jerk 4, acc 3): the shortest change integrates to the gap; a change stretched
+    to a longer total time has the lower peak acceleration whose ramp-constant-ramp profile covers the same gap."""
+    jerk, acc = 4.0, 3.0
+    t = change_time(a0, gap, jerk, acc)
+    dt = 1e-4  # integrate the bang-bang profile: ramp toward the peak, hold, ramp down to zero at t
+    peak = min(math.sqrt(0.5 * (2.0 * jerk * gap + a0 * a0)), acc)
+    a, v, tt = a0, 0.0, 0.0
+    while tt < t - 1e-9:
+        down = t - tt <= a / jerk + 1e-12
+        a = max(a - jerk * dt, 0.0) if down else min(a + jerk * dt, peak)
+        v += a * dt
+        tt += dt
+    assert v == pytest.approx(gap, rel=0.01, abs=2e-3)
+    for total in (1.5 * t + 0.1, 3.0 * t + 1.0):
+        p = synced_acc(gap, total, jerk)
+        assert p * (total - p / jerk) == pytest.approx(gap, rel=1e-9)
+        assert 0.0 < p < max(peak, 1e-9) or gap == 0.0
+    assert synced_acc(gap, change_time(0.0, gap, jerk, 1e9), jerk) == pytest.approx(math.sqrt(jerk * gap), rel=1e-6)
+
+
+def test_a_climb_turning_level_keeps_climbing_while_the_horizontal_speed_builds_up() -> None:
+    """PositionSmoothing's time synchronisation: a reference climbing at 0.4 m/s, 0.5 m below a new target 50 m
+    away at its altitude, slows its climb over the ~2 s the horizontal needs to build up its speed (gaining ~0.5 m), not
+    within the fraction of a second its own velocity change would take."""
+    tr = np.zeros(TRAJ_SIZE)
+    tr[2], tr[5], tr[11] = -29.5, -0.4, -0.4
+    lim = (5.0, 3.0, 1.5, 3.0, 4.0, 3.0, 4.0)
+    dt, vz, t = 0.01, [], 0.0
+    z_start = tr[2]
+    while t < 4.0:
+        smooth_step(tr, (50.0, 0.0, -30.0), lim, dt)
+        vz.append(-tr[5])
+        t += dt
+    vz_arr = np.array(vz)
+    slow = float(np.flatnonzero(vz_arr < 0.1)[0]) * dt  # the climb rate falls below 0.1 m/s
+    assert 1.5 < slow < 3.0
+    assert z_start - tr[2] > 0.4  # altitude gained after the turn (without the synchronisation 0.27 m)
+    assert math.hypot(tr[3], tr[4]) > 4.5
 
 
 def test_takeoff_below_land_alt1_climbs_at_the_takeoff_acceleration() -> None:

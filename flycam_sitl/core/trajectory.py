@@ -11,7 +11,10 @@ The reference (p, v, a) is driven toward the target in two steps per frame, afte
 2. the reference acceleration moves toward the acceleration that reaches that velocity, with the jerk bounded
    (horizontal as a 2-vector, vertical on its own within one acceleration limit chosen by the direction of the
    desired vertical velocity, as PX4 sets its z limit: up MPC_ACC_UP_MAX, down MPC_ACC_DOWN_MAX), and the reference
-   is integrated exactly for a constant jerk over the frame.
+   is integrated exactly for a constant jerk over the frame. The axes are time-synchronised as PX4's
+   VelocitySmoothing::timeSynchronization does it: the axis (horizontal or vertical) whose velocity change would be
+   over sooner is planned to take as long as the other (:func:`change_time`, :func:`synced_acc`), so a climb that
+   turns into a level leg keeps climbing, slowing down, while the horizontal speed builds up.
 
 Near the target the three stages are linear (position, velocity and acceleration gains K_POS, K_VEL, K_ACC: a
 triple pole), so the reference settles without overshoot; far from it the limits shape a trapezoidal acceleration.
@@ -81,6 +84,34 @@ def _acc_toward(dv: float, jerk: float) -> float:
 
 
 @inline_jit
+def change_time(a0: float, gap: float, jerk: float, acc: float) -> float:
+    """Shortest time of a jerk-limited velocity change by ``gap`` (>= 0) starting at acceleration ``a0`` (along the
+    gap) and ending at zero acceleration, within +-``acc``: PX4's VelocitySmoothing durations T1 + T2 + T3."""
+    if gap <= 0.0:
+        return max(a0, 0.0) / jerk
+    if a0 > 0.0 and a0 * a0 > 2.0 * jerk * gap:  # already too fast a change: only the acceleration's ramp-down
+        return a0 / jerk
+    peak = math.sqrt(0.5 * (2.0 * jerk * gap + a0 * a0))  # triangle: up to the peak, down to zero
+    if peak <= acc:
+        return (2.0 * peak - a0) / jerk
+    flat = (gap - (2.0 * acc * acc - a0 * a0) / (2.0 * jerk)) / acc  # trapezoid: the time at the limit
+    return (2.0 * acc - a0) / jerk + max(flat, 0.0)
+
+
+@inline_jit
+def synced_acc(gap: float, total: float, jerk: float) -> float:
+    """The peak acceleration of a jerk-limited velocity change by ``gap`` (>= 0) stretched to last ``total`` seconds
+    (ramp up, constant, ramp down: gap = peak (total - peak / jerk)), as VelocitySmoothing's
+    updateDurationsGivenTotalTime plans the axes that would finish first."""
+    if gap <= 0.0 or total <= 0.0:
+        return 0.0
+    disc = total * total - 4.0 * gap / jerk
+    if disc <= 0.0:
+        return 0.5 * jerk * total
+    return 0.5 * jerk * (total - math.sqrt(disc))
+
+
+@inline_jit
 def desired_velocity(
     d0: float, d1: float, d2: float, v_xy: float, v_up: float, v_dn: float, acc_xy: float, acc_up: float,
     acc_dn: float, jerk: float,
@@ -123,9 +154,17 @@ def smooth_step(
     # horizontal: one 2-vector, so that the reference stays on the line
     e0, e1 = vd[0] - tr[3], vd[1] - tr[4]
     ne = math.sqrt(e0 * e0 + e1 * e1)
+    e2 = vd[2] - tr[5]
+    acc_z = acc_up if vd[2] < 0.0 else acc_dn
+    # time synchronisation: the shorter of the two velocity changes is stretched to the longer one's duration
+    t_xy = change_time((tr[6] * e0 + tr[7] * e1) / ne, ne, jerk, acc_xy) if ne > _EPS else 0.0
+    t_z = change_time(tr[8] * (1.0 if e2 >= 0.0 else -1.0), abs(e2), jerk, acc_z)
+    total = max(t_xy, t_z)
     at0, at1 = f0, f1
     if ne > _EPS:
         amag = _acc_toward(ne, jerk)
+        if t_xy < total:
+            amag = min(amag, synced_acc(ne, total, jerk))
         at0, at1 = at0 + amag * e0 / ne, at1 + amag * e1 / ne
     na = math.sqrt(at0 * at0 + at1 * at1)
     if na > acc_xy:
@@ -136,9 +175,10 @@ def smooth_step(
         j0, j1 = j0 * jerk / nj, j1 * jerk / nj
     # vertical (z down): one acceleration limit both ways, the move's (PX4: MPC_ACC_UP_MAX while the desired
     # vertical velocity is upward, MPC_ACC_DOWN_MAX otherwise)
-    e2 = vd[2] - tr[5]
-    acc_z = acc_up if vd[2] < 0.0 else acc_dn
-    at2 = f2 + (_acc_toward(e2, jerk) if e2 >= 0.0 else -_acc_toward(-e2, jerk))
+    az = _acc_toward(abs(e2), jerk)
+    if t_z < total:
+        az = min(az, synced_acc(abs(e2), total, jerk))
+    at2 = f2 + (az if e2 >= 0.0 else -az)
     at2 = min(max(at2, -acc_z), acc_z)
     j2 = min(max(K_ACC * (at2 - tr[8]), -jerk), jerk)
     for i, j in ((0, j0), (1, j1), (2, j2)):

@@ -70,16 +70,15 @@ KNOWN_OUT: dict[tuple[str, str], tuple[float, float]] = {
     # real PX4's estimate had a vertical velocity offset of 0.2-0.3 m/s in the hover after the take-off (the position
     # estimate standing at 9.6-9.75 m), which shows in the step; here the estimate has none and the step is level
     ("step", "max vertical speed"): (0.0, 0.76),
-    # the climb is accepted NAV_MC_ALT_RAD below the return altitude as on PX4 and the rest is flown on the way home;
-    # the top is then where the return ends (30.0 m here, the estimate's wander 29.76-30.22 there), and the plateau
-    # after the climb sits 0.5-0.6 m below it here, so this threshold is crossed late in the return
-    ("rtl", "climb to within 0.5 m of it after"): (9.0, 22.0),
 }
 #: with ``--noise sih`` too: the preset's vertical velocity noise is white at the estimate's rate, real SIH's EKF2 is
 #: smoother, so the largest descent rate of the trace (a maximum of noisy samples) comes out higher, and the lift-off
-#: (0.1 m above the ground) and the altitude when TAKEOFF ends (one sample at the next HEARTBEAT) are noise samples
+#: (0.1 m above the ground) and the altitude when TAKEOFF ends (one sample at the next HEARTBEAT) are noise samples;
+#: the RTL's climb top is the estimate's maximum over the return, which the preset's faster vertical wander raises
+#: above the plateau after the climb, so the 0.5 m threshold is crossed late in the return
 KNOWN_OUT_SIH: dict[tuple[str, str], tuple[float, float]] = {
     **KNOWN_OUT,
+    ("rtl", "climb to within 0.5 m of it after"): (9.0, 22.0),
     ("rtl", "max descent rate"): (1.31, 2.3),
     ("takeoff", "on the ground after NAV_TAKEOFF"): (0.0, 5.6),
     ("takeoff", "altitude when TAKEOFF ends"): (8.4, 10.4),
