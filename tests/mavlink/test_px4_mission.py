@@ -6,6 +6,7 @@ import math
 import time
 from typing import Any
 
+import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 from sitl_gcs import MockGCS
@@ -153,3 +154,56 @@ def test_mission_end_loiters_or_returns(make_fleet) -> None:
     gcs.wait(lambda: any(t.startswith("RTL: start return") for t in gcs.statustext[1]), 3, "RTL started")
     gcs.wait(lambda: gcs.get(1, "MISSION_CURRENT").mission_state == mavlink.MISSION_STATE_COMPLETE, 3, "complete")
     # (the RTL flight itself: test_sitl_offboard.py::test_rtl_returns_home_and_lands)
+
+
+
+@pytest.mark.slow
+def test_mission_takeoff_climbs_as_nav_takeoff_and_items_are_accepted_on_the_vehicles_position(make_fleet) -> None:
+    """A mission TAKEOFF item climbs with NAV_TAKEOFF's profile (spool-up, MPC_TKO_SPEED ramp, takeoff acceleration
+    below MPC_LAND_ALT1): vehicle 1 flies the mission, vehicle 2 a NAV_TAKEOFF to the same 5 m; and PX4 accepts an
+    item once the vehicle is within NAV_MC_ALT_RAD (0.8 m) of it, not once its trajectory has settled: the takeoff
+    item 0.8 m below 5 m, a purely vertical leg to 12 m while the vehicle still climbs."""
+    fleet, gcs, _ = make_fleet(2, speed=4.0)
+    gcs.wait_heartbeat(1)
+    gcs.wait_heartbeat(2)
+    v1, v2 = fleet.vehicles
+    runner = v1.personality.mission_runner
+    rows: list[tuple[float, float, float, int]] = []  # every frame: sim t, altitude of vehicles 1 and 2, item
+
+    def record(t: float, f: Any) -> None:
+        x = f.arrays.state.x
+        rows.append((t, -float(x[0, 2]), -float(x[1, 2]), runner.seq))
+
+    fleet.add_observer(record)
+    upload(gcs, 1, [item(v1, 0, mavlink.MAV_CMD_NAV_TAKEOFF, alt=5.0, here=True),
+                    item(v1, 1, mavlink.MAV_CMD_NAV_WAYPOINT, 0.0, 0.0, 12.0),  # straight up from the take-off point
+                    item(v1, 2, mavlink.MAV_CMD_NAV_WAYPOINT, 6.0, 0.0, 12.0)])  # fmt: skip
+    gcs.keep |= {"MISSION_ITEM_REACHED"}
+    assert gcs.command(1, mavlink.MAV_CMD_MISSION_START, 0, 0) == 0
+    gcs.wait_mode(1, MISSION)
+    assert gcs.arm(1) == 0 and gcs.arm(2) == 0
+    nan = math.nan
+    assert gcs.command(2, mavlink.MAV_CMD_NAV_TAKEOFF, nan, 0, 0, nan, nan, nan, v2.home_alt + 5.0) == 0
+    gcs.wait(lambda: 2 in reached(gcs), 60, "the vertical leg and the next waypoint")
+    assert reached(gcs) == [0, 1, 2]
+    gcs.wait(lambda: fleet.arrays.position(1)[2] < -4.9, 30, "NAV_TAKEOFF at 5 m")
+    log = np.array(rows)
+    t, alt = log[:, 0], log[:, 1:3]
+
+    def crossing(k: int, height: float) -> float:
+        return float(t[np.flatnonzero(alt[:, k] >= height)[0]])
+
+    lift = [crossing(k, 0.1) for k in (0, 1)]
+    for height in (1.0, 2.0, 3.0, 4.0):  # the same climb after the lift-off, mission item or command
+        mission, command = crossing(0, height) - lift[0], crossing(1, height) - lift[1]
+        assert abs(mission - command) < 0.1, (height, mission, command)
+    # spool-up and speed ramp first, counted from the arming (the mission's takeoff starts there): PX4 3.5-4 s
+    assert 3.0 < lift[0] - v1.armed_time < 5.0, (lift[0], v1.armed_time)
+    assert crossing(0, 4.0) - lift[0] > 3.0  # 4 m at the takeoff acceleration (0.5 m/s^2), not MPC_ACC_UP_MAX
+
+    def alt_when_reached(seq: int) -> float:
+        return float(alt[np.flatnonzero(log[:, 3] > seq)[0], 0])
+
+    assert 4.2 <= alt_when_reached(0) < 4.4  # reached 0.8 m below 5 m (NAV_MC_ALT_RAD), not once settled there
+    assert 11.2 <= alt_when_reached(1) < 11.4  # the vertical leg: within NAV_MC_ALT_RAD of 12 m, still climbing
+    assert not v1.crashed and not v2.crashed

@@ -97,24 +97,34 @@ class PX4Flight(Personality):
         x = a.position(b)
         self._switch(FlightMode.TAKEOFF)
         v.say(mavlink.MAV_SEVERITY_INFO, f"Takeoff to {rel_alt:.1f} m")
+        self.takeoff_target = (x[0], x[1], -rel_alt)
+        self.takeoff_climb(self.takeoff_target, yaw)
+        return cmds.ACCEPTED
+
+    def takeoff_climb(self, target: tuple[float, float, float], yaw: float | None = None) -> None:
+        """Climb from here to ``target`` as PX4's takeoff does (NAV_TAKEOFF and a mission's takeoff alike): at
+        MPC_TKO_SPEED; from the ground, mc_pos_control's Takeoff first (COM_SPOOLUP_TIME after arming, the climb
+        speed ramped over MPC_TKO_RAMP_T, the takeoff acceleration below MPC_LAND_ALT1)."""
+        v = self.v
+        a, b = v.arrays, v.index
+        x = a.position(b)
         start = (x[0], x[1], min(x[2], 0.0))
         on_ground = v.landed()
-        a.ramp(b, start, (x[0], x[1], -rel_alt), v.params["MPC_TKO_SPEED"], yaw)
+        a.ramp(b, start, target, v.params["MPC_TKO_SPEED"], yaw)
         if on_ground and a.envelope.active(b):  # PX4's Takeoff: spool-up, then the climb-speed ramp
             spool_left = v.params["COM_SPOOLUP_TIME"] - (v.clock() - v.armed_time)
             a.envelope.start_takeoff(b, v.params["MPC_TKO_RAMP_T"], spool_left, start[2] - v.params["MPC_LAND_ALT1"])
-        self.takeoff_target = (x[0], x[1], -rel_alt)
-        return cmds.ACCEPTED
 
-    def takeoff_reached(self) -> bool:
-        """PX4's navigator: a multicopter takeoff is reached on altitude alone, NAV_MC_ALT_RAD below the target
-        (half the takeoff altitude when that is smaller)."""
+    def takeoff_reached(self, target: float | None = None) -> bool:
+        """PX4's navigator: a multicopter takeoff (NAV_TAKEOFF, a mission's takeoff item) is reached on altitude
+        alone, NAV_MC_ALT_RAD below the target (half the takeoff altitude when that is smaller). ``target``: NED z,
+        default the NAV_TAKEOFF's."""
         v = self.v
-        target = self.takeoff_target[2]
+        z = self.takeoff_target[2] if target is None else target
         accept = v.params["NAV_MC_ALT_RAD"]
-        if -target < accept:
-            accept = -target / 2.0
-        return v.arrays.position(v.index)[2] < target + accept
+        if -z < accept:
+            accept = -z / 2.0
+        return v.arrays.position(v.index)[2] < z + accept
 
     # --------------------------------------------------------- land, RTL
     def land(self) -> int:

@@ -1,10 +1,12 @@
 """PX4's mission mode (AUTO.MISSION), after navigator/mission.cpp and MissionBlock: the stored mission is flown item
 by item from the current sequence number.
 
-- NAV_WAYPOINT: fly there (MPC_XY_CRUISE or the last DO_CHANGE_SPEED), reached inside param2 m (0: NAV_ACC_RAD)
-  horizontally and NAV_MC_ALT_RAD vertically, then hold param1 s; yaw param4 deg (NaN: face the waypoint).
-- NAV_TAKEOFF: climb at MPC_TKO_SPEED (in the air: a waypoint). A mission started on the ground with another first
-  item climbs first to that item's altitude (at least MIS_TAKEOFF_ALT), as PX4's mission takeoff does.
+- NAV_WAYPOINT: fly there (MPC_XY_CRUISE or the last DO_CHANGE_SPEED), reached once the vehicle is inside param2 m
+  (0: NAV_ACC_RAD) horizontally and NAV_MC_ALT_RAD vertically (the trajectory goes on to the point meanwhile), then
+  hold param1 s; yaw param4 deg (NaN: face the waypoint).
+- NAV_TAKEOFF: NAV_TAKEOFF's climb (spool-up, MPC_TKO_SPEED ramp, takeoff acceleration below MPC_LAND_ALT1),
+  reached NAV_MC_ALT_RAD below its altitude (in the air: a waypoint). A mission started on the ground with another
+  first item climbs first to that item's altitude (at least MIS_TAKEOFF_ALT), as PX4's mission takeoff does.
 - NAV_LOITER_TIME: hold param1 s there; NAV_LOITER_UNLIM: stay there until the mission changes.
 - NAV_LAND: fly over the point, descend at MPC_LAND_SPEED, land (auto-disarm after COM_DISARM_LAND).
 - NAV_RETURN_TO_LAUNCH: switch to RTL (the mission is complete).
@@ -164,7 +166,7 @@ class MissionRunner:
             self.climb_first = it.command != mavlink.MAV_CMD_NAV_TAKEOFF
             self.target = (x[0], x[1], -alt)
             self.phase = MissionPhase.TAKEOFF
-            a.ramp(b, (x[0], x[1], min(x[2], 0.0)), self.target, v.params["MPC_TKO_SPEED"])
+            self.p.takeoff_climb(self.target)  # NAV_TAKEOFF's climb: spool-up, speed ramp, takeoff acceleration
             return
         if it.command == mavlink.MAV_CMD_NAV_TAKEOFF:
             target = self.target = (x[0], x[1], target[2])
@@ -196,7 +198,6 @@ class MissionRunner:
 
     # ---------------------------------------------------------------- progress (10 Hz, armed, in the mode)
     def tick(self, t: float) -> None:
-        v = self.v
         self._slew_yaw()
         if self.phase in (MissionPhase.IDLE, MissionPhase.LOITER, MissionPhase.DONE, MissionPhase.LAND):
             return
@@ -204,7 +205,7 @@ class MissionRunner:
             if t >= self.hold_until:
                 self._go(self.seq + 1)
             return
-        if v.arrays.ramp_active[v.index] or not self._arrived():
+        if not self._arrived():
             return
         items = self.items()
         if not 0 <= self.seq < len(items):
@@ -234,11 +235,16 @@ class MissionRunner:
             a.set_heading(b, now + math.copysign(step, err))
 
     def _arrived(self) -> bool:
+        """PX4's MissionBlock on the vehicle's position, whatever its trajectory reference still has to fly: a
+        takeoff on altitude alone (NAV_MC_ALT_RAD below it, px4/flight.py ``takeoff_reached``), any other item
+        within its acceptance radius horizontally (param2, else NAV_ACC_RAD) and NAV_MC_ALT_RAD vertically."""
         v = self.v
         x = v.arrays.position(v.index)
         tx, ty, tz = self.target
+        if self.phase is MissionPhase.TAKEOFF:
+            return self.p.takeoff_reached(tz)
         alt_ok = abs(x[2] - tz) <= v.params["NAV_MC_ALT_RAD"]
-        return alt_ok and (self.phase is MissionPhase.TAKEOFF or math.hypot(x[0] - tx, x[1] - ty) <= self.radius)
+        return alt_ok and math.hypot(x[0] - tx, x[1] - ty) <= self.radius
 
     def _reached(self, it: MissionItem) -> None:
         v = self.v
