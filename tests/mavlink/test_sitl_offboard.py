@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -173,12 +174,26 @@ def test_rtl_returns_home_and_lands(make_fleet):
     gcs.stream(1, lambda: gcs.position_target(1, 2552, (6.0, -4.0, -3.0)))
     assert gcs.wait(lambda: gcs.offboard(1), 5)
     gcs.wait(lambda: math.dist(fleet.arrays.position(0), (6, -4, -3)) < 0.3, 15, "away from home")
+    v = fleet.vehicles[0]
+    legs: list[tuple[str, float, float]] = []  # per frame: RTL leg, distance from home, altitude
+
+    def record(_t: float, f: Any) -> None:
+        x = f.arrays.state.x[0]
+        legs.append((v.personality.rtl_phase.name, math.hypot(x[0], x[1]), -float(x[2])))
+
+    fleet.add_observer(record)
     assert gcs.command(1, 20) == 0
     gcs.stream(1, None)
     gcs.wait(lambda: fleet.arrays.position(0)[2] < -3.8, 10, "climb to RTL_RETURN_ALT")
-    gcs.wait(lambda: not fleet.vehicles[0].armed, 30, "landed home and disarmed")
+    gcs.wait(lambda: not v.armed, 30, "landed home and disarmed")
     x = fleet.arrays.position(0)
     assert math.hypot(x[0], x[1]) < 0.3 and abs(x[2]) < 1e-6
+    # PX4 accepts the return leg once the vehicle is within NAV_ACC_RAD (2 m) of home and NAV_MC_ALT_RAD of the
+    # return altitude, and lands from there while it still brakes over home (not once its trajectory has settled)
+    first_land = next(i for i, (leg, _, _) in enumerate(legs) if leg == "LAND")
+    _, dist, alt = legs[first_land]
+    assert 0.5 < dist <= 2.0 and abs(alt - 4.0) <= 0.8, legs[first_land]
+    assert legs[first_land - 1][0] == "RETURN"
 
 
 def test_global_int_position_target(make_fleet):

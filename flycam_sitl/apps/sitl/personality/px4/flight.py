@@ -165,13 +165,21 @@ class PX4Flight(Personality):
             if env.active(v.index) and v.arrays.ramp_active[v.index]:
                 env.command.speed_dn[v.index] = min(self._descent_limit(), v.params["MPC_Z_VEL_MAX_DN"])
 
-    def rtl_climb_tick(self) -> None:
-        """RTL's climb is over once the vehicle is within NAV_MC_ALT_RAD of the return altitude (PX4's navigator
-        accepts the climb item on altitude alone; the rest of the climb happens on the way home)."""
+    def rtl_accept_tick(self) -> None:
+        """RTL's legs accepted on the vehicle's position, as PX4's navigator does, whatever the trajectory still has
+        to fly: the climb once within NAV_MC_ALT_RAD of the return altitude (on altitude alone; the rest of the climb
+        happens on the way home), the return leg once within NAV_ACC_RAD of home horizontally and NAV_MC_ALT_RAD of
+        the return altitude (the descent or landing then starts while the vehicle still brakes over home)."""
         v = self.v
-        if v.mode is not FlightMode.RTL or self.rtl_phase is not RtlPhase.CLIMB:
+        if v.mode is not FlightMode.RTL or self.rtl_phase not in (RtlPhase.CLIMB, RtlPhase.RETURN):
             return
-        if -v.arrays.position(v.index)[2] >= self.rtl_alt - v.params["NAV_MC_ALT_RAD"]:
+        x = v.arrays.position(v.index)
+        alt_rad = v.params["NAV_MC_ALT_RAD"]
+        if self.rtl_phase is RtlPhase.CLIMB:
+            reached = -x[2] >= self.rtl_alt - alt_rad
+        else:
+            reached = abs(-x[2] - self.rtl_alt) <= alt_rad and math.hypot(x[0], x[1]) <= v.params["NAV_ACC_RAD"]
+        if reached:
             self._rtl_step()
 
     def _rtl_land(self) -> None:

@@ -159,7 +159,7 @@ class PX4(PX4Manual, PX4Tasks):
             self.mission_runner.tick(t)
         self.task_tick(t)  # orbit, follow-me
         self.landing_tick(t)  # Land / RTL descent speeds, RTL_LAND_DELAY
-        self.rtl_climb_tick()  # RTL's climb accepted NAV_MC_ALT_RAD below the return altitude
+        self.rtl_accept_tick()  # RTL's climb and return accepted on the vehicle's position (NAV_*_RAD)
         if v.mode is FlightMode.TAKEOFF and not landed and self.takeoff_reached():
             self.takeoff_done()
         if not landed:
