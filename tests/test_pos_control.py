@@ -359,3 +359,51 @@ def test_velocity_steps_follow_px4s_velocity_pid_against_the_drag(airframe, drag
         assert at[1.5] == pytest.approx(speed, rel=0.05)  # no drag: there in 1.5 s...
         assert speed * 1.05 < vx.max() < speed * 1.12  # ...but the integral wound up meanwhile overshoots it
         assert at[20.0] == pytest.approx(speed, rel=0.02)
+
+
+def _scurve_leg(rig: Rig, b: int, origin: tuple[float, float, float], target: tuple[float, float, float],
+                time_constant: float) -> np.ndarray:  # fmt: skip
+    from flycam_sitl.core import scurve as sc
+
+    jerk, snap = sc.wpnav_jerk_snap(1.0, 0.15)
+    lim = sc.Limits(10.0, 2.5, 1.5, 2.5, 1.0, float(jerk), float(snap))
+    prof = sc.plan_track(np.subtract(target, origin)[None, :], lim)[0]
+    rig.cmd.set_auto(b, target)
+    rig.cmd.set_scurve(b, origin, prof, time_constant)
+    rig.mem.start_scurve(b)
+    return prof  # type: ignore[no-any-return]
+
+
+def test_scurve_leg_puts_the_reference_on_arducopters_profile() -> None:
+    """An AUTO command carrying an S-curve leg (core/scurve.py): without the time scaler the reference is the
+    profile at the clock's time along the line, ends exactly on the target, and the vehicle follows it there."""
+    from flycam_sitl.core import scurve as sc
+
+    rig = Rig(X500_SIH, MPC_XY_VEL_MAX=12.0, MPC_XY_CRUISE=10.0)
+    target = (40.0, 0.0, -10.0)
+    prof = _scurve_leg(rig, 0, HOME, target, 0.0)
+    f = rig.fly(prof[sc.P_T_END] + 10.0)
+    s, v, a, _ = sc.evaluate(np.repeat(prof[None, :], len(f.t), axis=0), f.t)
+    assert f.traj[:, 0, 0] == pytest.approx(s, abs=1e-9)
+    assert f.traj[:, 0, 3] == pytest.approx(v, abs=1e-9)
+    assert f.traj[:, 0, 6] == pytest.approx(a, abs=1e-9)
+    assert np.all(f.traj[:, 0, 1] == 0.0) and np.all(f.traj[:, 0, 2] == -10.0)
+    assert np.array_equal(f.traj[-1, 0, :3], target)  # on the target: the envelope's "arrived"
+    assert f.dist(target)[-1] < 0.5
+    assert f.peak_hspeed() <= np.abs(v).max() * 1.05
+
+
+def test_scurve_time_slows_while_the_vehicle_lags() -> None:
+    """AC_WPNav's track scaler: a vehicle that cannot keep up (5 deg of tilt here) slows the leg's clock, not its
+    speeds. A free vehicle runs at ~0.8 of the clock's rate here (PX4's loops with ArduCopter's gains lag the
+    reference's start: the scaler asks for 95 % of its speed without lag); the held one falls far behind."""
+    rig = Rig(X500_SIH, batch=2)
+    rig.params.MPC_TILTMAX_AIR[1] = 5.0
+    target = (40.0, 0.0, -10.0)
+    for b in (0, 1):
+        _scurve_leg(rig, b, HOME, target, 2.5)
+    rig.fly(6.0)
+    t_free, t_slow = rig.mem.scurve_time
+    assert 4.5 <= t_free <= 6.0
+    assert t_slow < 0.8 * t_free
+    assert np.all(np.isfinite(rig.mem.data))

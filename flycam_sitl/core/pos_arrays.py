@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 
 # the kernels compile these offsets in, and core/_jit.py keys the numba cache on the files that import it
 from flycam_sitl.core._jit import inline_jit as _cache_key  # noqa: F401
+from flycam_sitl.core.scurve import PROFILE_SIZE
 from flycam_sitl.core.trajectory import TRAJ_SIZE
 
 F64 = NDArray[np.float64]
@@ -44,7 +45,13 @@ C_AP_JERK_XY, C_AP_JERK_Z = 23, 24
 #: the acceleration MPC_TKO_SPEED / MPC_TKO_RAMP_T (at most MPC_ACC_UP_MAX) and its reference pinned to the
 #: vehicle's altitude; NaN = no such limit
 C_TKO_CEIL = 25
-COMMAND_SIZE = 26
+#: AUTO: an S-curve leg (ArduPilot's AC_WPNav, core/scurve.py) when its profile's T_end > 0: the profile
+#: (scurve.PROFILE_SIZE), the leg's origin (NED; the target is C_POS) and the time constant (s) of the leg's time
+#: scaler (WPNAV_ACCEL / WPNAV_JERK; 0 = the leg's time runs at the clock's rate)
+C_SC = slice(26, 26 + PROFILE_SIZE)
+C_SC_ORIGIN = slice(C_SC.stop, C_SC.stop + 3)
+C_SC_TC = C_SC_ORIGIN.stop
+COMMAND_SIZE = C_SC_TC + 1
 CP0, CV0, CA0, CPU0, CVU0 = C_POS.start, C_VEL.start, C_ACC.start, C_POS_USED.start, C_VEL_USED.start
 CF0 = C_FREE.start
 
@@ -56,7 +63,9 @@ M_ACTIVE = M_TRAJ + TRAJ_SIZE  # mode of the last frame (0 = inactive: the next 
 M_HOLD = M_ACTIVE + 1  # last finite vehicle position
 M_VEL_SP = M_HOLD + 3  # the limited velocity setpoint of the last frame (for POSITION_TARGET_LOCAL_NED)
 M_TKO = M_VEL_SP + 3  # takeoff ramp progress (< 0 while spooling up, 1 = done)
-MEMORY_SIZE = M_TKO + 1
+M_SC_TIME = M_TKO + 1  # S-curve leg: time along its profile (s)
+M_SC_SCALE = M_TKO + 2  # S-curve leg: the filtered rate of that time (AC_WPNav's _track_dt_scalar, 0..1)
+MEMORY_SIZE = M_TKO + 3
 
 def _column(index: int | slice) -> property:
     return property(lambda self: self.data[:, index])
@@ -109,6 +118,7 @@ class EnvelopeCommand(_Packed):
     free = _column(C_FREE)
     takeoff_ramp = _column(C_TKO_RAMP)
     takeoff_ceiling = _column(C_TKO_CEIL)
+    scurve = _column(C_SC)
 
     def set_offboard(self, b: int, pos: tuple[float | None, float | None, float | None] = (None, None, None),
                      vel: tuple[float | None, float | None, float | None] = (None, None, None),
@@ -139,6 +149,16 @@ class EnvelopeCommand(_Packed):
         row[C_TKO_RAMP] = takeoff_ramp
         row[C_TKO_CEIL] = math.nan
         row[C_AP_JERK_XY], row[C_AP_JERK_Z] = ap_jerk
+        row[C_SC] = 0.0
+
+    def set_scurve(self, b: int, origin: tuple[float, float, float], profile: F64, time_constant: float) -> None:
+        """Vehicle b's AUTO command (just written by :meth:`set_auto`) is an S-curve leg from ``origin`` to its
+        target with ``profile`` (core/scurve.py) and the time scaler's ``time_constant`` (s, 0 = none); the caller
+        restarts the leg's time in the memory (:meth:`EnvelopeMemory.start_scurve`)."""
+        row = self.data[b]
+        row[C_SC] = profile
+        row[C_SC_ORIGIN] = origin
+        row[C_SC_TC] = time_constant
 
 
 @dataclass
@@ -151,7 +171,13 @@ class EnvelopeMemory(_Packed):
     def create(cls, batch: int) -> EnvelopeMemory:
         return cls(np.zeros((batch, MEMORY_SIZE)))
 
+    def start_scurve(self, b: int) -> None:
+        """Vehicle b's S-curve leg starts: its time at 0, running at the clock's rate."""
+        self.data[b, M_SC_TIME] = 0.0
+        self.data[b, M_SC_SCALE] = 1.0
+
     integral = _column(slice(M_INT, M_INT + 3))
     trajectory = _column(slice(M_TRAJ, M_TRAJ + TRAJ_SIZE))
     velocity_setpoint = _column(slice(M_VEL_SP, M_VEL_SP + 3))
     takeoff_progress = _column(M_TKO)
+    scurve_time = _column(M_SC_TIME)

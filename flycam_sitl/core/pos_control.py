@@ -3,7 +3,8 @@
 Per vehicle and per frame (100 Hz in the fleet), after PX4's mc_pos_control (written independently):
 
     AUTO only:  target -> jerk-limited trajectory (core/trajectory.py; ArduPilot's command model core/ap_shaper.py
-                when the command carries its jerks)                          -> pos_sp, vel_ff, acc_ff
+                when the command carries its jerks, ArduPilot's S-curve leg core/scurve.py when it carries a
+                profile)                                                      -> pos_sp, vel_ff, acc_ff
     position:   vel_sp = vel_ff + P (pos_sp - x), horizontal |vel_sp| <= MPC_XY_VEL_MAX with the P part first,
                 vertical in [-MPC_Z_VEL_MAX_UP, MPC_Z_VEL_MAX_DN]
     velocity:   acc_sp = acc_ff + P_v (vel_sp - v) + integral - D_v dv/dt (low-passed at MPC_VELD_LP)
@@ -36,6 +37,9 @@ from flycam_sitl.core.pos_arrays import (
     C_AP_JERK_XY,
     C_AP_JERK_Z,
     C_MODE,
+    C_SC,
+    C_SC_ORIGIN,
+    C_SC_TC,
     C_SPEED_DN,
     C_SPEED_UP,
     C_SPEED_XY,
@@ -53,6 +57,8 @@ from flycam_sitl.core.pos_arrays import (
     M_INT,
     M_POS,
     M_PREV_V,
+    M_SC_SCALE,
+    M_SC_TIME,
     M_TKO,
     M_TRAJ,
     M_VDOT,
@@ -63,6 +69,7 @@ from flycam_sitl.core.pos_arrays import (
     EnvelopeMode,
 )
 from flycam_sitl.core.pos_params import PosControlParams
+from flycam_sitl.core.scurve import P_T_END, profile_state
 from flycam_sitl.core.setpoint import Mode, Setpoint
 from flycam_sitl.core.state import VehicleState
 from flycam_sitl.core.trajectory import TRAJ_SIZE, smooth_step
@@ -90,9 +97,9 @@ def _activate(m: F64, x: F64, v: F64, fresh: bool) -> None:
     """Enter a mode: hold here, AUTO reference from the current state; ``fresh`` also clears the loops' memory
     (integral, derivative), which a switch between two active modes keeps, as PX4's controller does."""
     if fresh:
-        tko = m[M_TKO]  # a takeoff's ramp progress is the caller's (set with the command)
+        tko, sct, scs = m[M_TKO], m[M_SC_TIME], m[M_SC_SCALE]  # the caller's, set with the command
         m[:] = 0.0
-        m[M_TKO] = tko
+        m[M_TKO], m[M_SC_TIME], m[M_SC_SCALE] = tko, sct, scs
         m[M_PREV_V:M_PREV_V + 3] = v
     for i in range(3):
         m[M_POS + i], m[M_VEL + i], m[M_ACC + i] = x[i], 0.0, 0.0
@@ -121,7 +128,49 @@ def _takeoff_climb(c: F64, x: F64, target_z: float) -> bool:
 
 
 @inline_jit
-def _auto_reference(m: F64, c: F64, p: F64, x: F64, dt: float) -> None:
+def _scurve_reference(m: F64, c: F64, p: F64, x: F64, v: F64, dt: float) -> None:
+    """Advance an S-curve leg (AC_WPNav's straight leg, core/scurve.py) and put the reference on it.
+
+    The leg's time runs at AC_WPNav's track scaler: 0.05 + (the vehicle's speed along the reference's velocity
+    - PSC_POSXY_P x its lag behind the reference) / the reference's speed, within 0..1, low-passed with the time
+    constant C_SC_TC; so a vehicle that cannot keep up slows the leg's clock (not its speeds). At the end of its time
+    the reference sits on the target."""
+    tr = m[M_TRAJ:M_TRAJ + TRAJ_SIZE]
+    prof = c[C_SC]
+    tc = c[C_SC_TC]
+    rate = 1.0
+    if tc > 0.0:
+        vt = math.sqrt(tr[3] * tr[3] + tr[4] * tr[4] + tr[5] * tr[5])
+        k = 1.0
+        if vt > 0.0:
+            lag = along = 0.0
+            for i in range(3):
+                lag += (tr[i] - x[i]) * tr[3 + i] / vt
+                along += v[i] * tr[3 + i] / vt
+            k = min(max(0.05 + (along - p[pp.P_XY_P] * lag) / vt, 0.0), 1.0)
+        m[M_SC_SCALE] += (k - m[M_SC_SCALE]) * min(dt / tc, 1.0)
+        rate = m[M_SC_SCALE]
+    t_end = prof[P_T_END]
+    t = min(m[M_SC_TIME] + rate * dt, t_end)
+    m[M_SC_TIME] = t
+    o = c[C_SC_ORIGIN]
+    d0, d1, d2 = m[M_POS] - o[0], m[M_POS + 1] - o[1], m[M_POS + 2] - o[2]
+    length = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    if t >= t_end or length <= 0.0:
+        for i in range(3):
+            tr[i], tr[3 + i], tr[6 + i], tr[9 + i] = m[M_POS + i], 0.0, 0.0, 0.0
+        return
+    s, sv, sa, _ = profile_state(prof, t)
+    u = (d0 / length, d1 / length, d2 / length)
+    for i in range(3):
+        tr[i] = o[i] + u[i] * s
+        tr[3 + i] = u[i] * sv
+        tr[6 + i] = u[i] * sa
+        tr[9 + i] = tr[3 + i]
+
+
+@inline_jit
+def _auto_reference(m: F64, c: F64, p: F64, x: F64, v: F64, dt: float) -> None:
     """Advance the AUTO trajectory, slowed down while the vehicle lags behind it (PX4's time stretch).
 
     A takeoff below MPC_LAND_ALT1 (:func:`_takeoff_climb`) climbs as PX4's FlightTaskAuto has it there: vertical
@@ -131,6 +180,9 @@ def _auto_reference(m: F64, c: F64, p: F64, x: F64, dt: float) -> None:
     acc_up, acc_dn = p[pp.P_ACC_UP_MAX], p[pp.P_ACC_DOWN_MAX]
     tr = m[M_TRAJ:M_TRAJ + TRAJ_SIZE]
     target = (m[M_POS], m[M_POS + 1], m[M_POS + 2])
+    if c[C_SC.start] > 0.0:  # ArduPilot's S-curve leg (AC_WPNav)
+        _scurve_reference(m, c, p, x, v, dt)
+        return
     jxy, jz = c[C_AP_JERK_XY], c[C_AP_JERK_Z]
     if jxy > 0.0 and jz > 0.0:  # ArduPilot's command model: no time stretch (AC_PosControl has none)
         ap_lim = (_speed(c[C_SPEED_XY], p[pp.P_XY_CRUISE]), up, _speed(c[C_SPEED_DN], p[pp.P_Z_V_AUTO_DN]),
@@ -267,7 +319,7 @@ def _vehicle(s: F64, c: F64, p: F64, m: F64, base: F64, out: F64, lay: NDArray[n
         _activate(m, x, v, m[M_ACTIVE] == 0.0)
     _latch(m, c)
     if mode == EnvelopeMode.AUTO:
-        _auto_reference(m, c, p, x, dt)
+        _auto_reference(m, c, p, x, v, dt)
         sp = (m[M_TRAJ], m[M_TRAJ + 1], m[M_TRAJ + 2])
         used = (True, True, True)
         ff = (m[M_TRAJ + 3], m[M_TRAJ + 4], m[M_TRAJ + 5])

@@ -21,7 +21,7 @@ from flycam_sitl.adapters.mavlink.offboard import (
     OffboardTarget,
 )
 from flycam_sitl.adapters.mavlink.offboard_batch import PositionTargets
-from flycam_sitl.apps.sitl.envelope import FleetEnvelope
+from flycam_sitl.apps.sitl.envelope import FleetEnvelope, WaypointLeg
 from flycam_sitl.apps.sitl.failures import GpsFault
 from flycam_sitl.core import setpoint as spm
 from flycam_sitl.core.airframe import P_FMAX, P_GRAVITY, P_MASS, P_SIZE, Airframe
@@ -138,13 +138,15 @@ class FleetArrays:
         speed: float,
         yaw: float | None = None,
         ap_jerk: tuple[float, float] = (0.0, 0.0),
+        leg: WaypointLeg | None = None,
     ) -> None:
         """Move the position reference from start to target at constant speed (core propagation), then stop.
 
         Through the envelope: an AUTO trajectory from where the vehicle (or its current AUTO reference) is, with
         ``speed`` as the horizontal speed, or as the climb/descent speed of a vertical move; done (``finish_ramps``)
         when the reference settles on the target. ``ap_jerk`` > 0: ArduPilot's position-controller command model
-        (core/ap_shaper.py) instead of PX4's AUTO smoothing."""
+        (core/ap_shaper.py) instead of PX4's AUTO smoothing; ``leg``: ArduPilot's S-curve leg from ``start``
+        (core/scurve.py), done at the end of its time."""
         row = self._clear(b)
         row[spm.MODE] = Mode.POSITION
         d = np.subtract(target, start)
@@ -152,12 +154,12 @@ class FleetArrays:
         row[spm.X_D] = start
         heading = self.yaw(b) if yaw is None else yaw
         self._set_heading(row, b, heading)
-        self._intent[b] = lambda: self._resume_ramp(b, target, speed, heading, ap_jerk)
+        self._intent[b] = lambda: self._resume_ramp(b, target, speed, heading, ap_jerk, leg)
         vertical = math.hypot(float(d[0]), float(d[1])) < 1e-3
         lim = self.envelope.params  # a vertical move at its own speed, within the vertical limits
         up, dn = (min(speed, float(lim.MPC_Z_VEL_MAX_UP[b])), min(speed, float(lim.MPC_Z_VEL_MAX_DN[b]))) \
             if vertical else (math.nan, math.nan)
-        if self.envelope.auto(b, target, math.nan if vertical else speed, up, dn, ap_jerk):
+        if self.envelope.auto(b, target, math.nan if vertical else speed, up, dn, ap_jerk, leg, start):
             self.ramp_target[b] = target
             self.ramp_active[b] = n >= 1e-6
             return
@@ -170,9 +172,9 @@ class FleetArrays:
         self.ramp_active[b] = True
 
     def _resume_ramp(self, b: int, target: tuple[float, float, float], speed: float, yaw: float,
-                     ap_jerk: tuple[float, float] = (0.0, 0.0)) -> None:  # fmt: skip
+                     ap_jerk: tuple[float, float] = (0.0, 0.0), leg: WaypointLeg | None = None) -> None:  # fmt: skip
         if self.ramp_active[b]:
-            self.ramp(b, self.position(b), target, speed, yaw, ap_jerk)
+            self.ramp(b, self.position(b), target, speed, yaw, ap_jerk, leg)
         else:
             self.hold(b, target, yaw)
 

@@ -22,6 +22,7 @@ from flycam_sitl.core.airframe import Airframe
 from flycam_sitl.core.pos_arrays import M_ACTIVE, M_TRAJ, EnvelopeCommand, EnvelopeMemory, EnvelopeMode
 from flycam_sitl.core.pos_control import pos_control_inplace
 from flycam_sitl.core.pos_params import PARAM_NAMES, PosControlParams
+from flycam_sitl.core.scurve import Limits, plan_track
 from flycam_sitl.core.setpoint import Setpoint
 from flycam_sitl.core.state import VehicleState
 
@@ -29,6 +30,14 @@ SWITCH = "FC_ENVELOPE"
 SWITCH_SPEC = ParamSpec(SWITCH, INT32, 1, 0, 1, "1: position-controlled modes go through PX4's envelope (0: off)")
 Vec3 = tuple[float, float, float]
 Axes = tuple[float | None, float | None, float | None]
+
+
+@dataclass(frozen=True)
+class WaypointLeg:
+    """An S-curve leg's limits (core/scurve.py) and the time constant of its time scaler (s; 0 = none)."""
+
+    limits: Limits
+    time_constant: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -77,15 +86,27 @@ class FleetEnvelope:
         return True
 
     def auto(self, b: int, target: Vec3, speed_xy: float = math.nan, speed_up: float = math.nan,
-             speed_dn: float = math.nan, ap_jerk: tuple[float, float] = (0.0, 0.0)) -> bool:  # fmt: skip
+             speed_dn: float = math.nan, ap_jerk: tuple[float, float] = (0.0, 0.0), leg: WaypointLeg | None = None,
+             origin: Vec3 | None = None) -> bool:  # fmt: skip
         """AUTO trajectory to target (NED); NaN speeds = the AUTO defaults; ``ap_jerk`` > 0: ArduPilot's
-        position-controller command model with these jerks (core/ap_shaper.py). False (and OFF) when switched off."""
+        position-controller command model with these jerks (core/ap_shaper.py); ``leg``: ArduPilot's S-curve leg
+        from ``origin`` (core/scurve.py), its time starting now. False (and OFF) when switched off."""
         if not self.enabled[b]:
             self.off(b)
             return False
         self.command.set_auto(b, target, speed_xy=speed_xy, speed_up=speed_up, speed_dn=speed_dn, ap_jerk=ap_jerk)
+        if leg is not None and origin is not None:
+            profile = plan_track(np.subtract(target, origin)[None, :], leg.limits)[0]
+            self.command.set_scurve(b, origin, profile, leg.time_constant)
+            self.memory.start_scurve(b)
         self.extrapolate[b] = False
         return True
+
+    def leg_done(self, b: int) -> bool:
+        """Vehicle b's S-curve leg has run its whole time (SCurve finished); False if it flies none."""
+        prof = self.command.scurve[b]
+        return bool(self.command.mode[b] == EnvelopeMode.AUTO and prof[0] > 0.0
+                    and self.memory.scurve_time[b] >= prof[0])  # fmt: skip
 
     def start_takeoff(self, b: int, ramp_s: float, spool_left_s: float, ceiling_z: float = math.nan) -> None:
         """Vehicle b's AUTO command (just written) is a takeoff: PX4's climb-speed ramp over ``ramp_s`` (>= 1 ms)

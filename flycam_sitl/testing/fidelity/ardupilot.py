@@ -40,13 +40,11 @@ END_ROWS = 10  # rows recorded after the disarm
 #: tilt, below the real 7.7 m/s. 1.4 N per m/s is the linear drag at which our airframe reproduces the real 40 m
 #: step (peak, overshoot, settling): docs/fidelity.md.
 QUAD_DRAG = 1.4
+#: wall-clock deadlines: this many times the vehicle time the step needs at the requested speed
 WALL_MARGIN = 20.0
-#: figures outside their box, each with the bounds our flight stays in and its reason in docs/fidelity.md
-KNOWN_OUT: dict[tuple[str, str], tuple[float, float]] = {
-    # RTL's return is ArduCopter's S-curve (AC_WPNav, WPNAV_JERK 1 m/s^3), flown here by the position controller's
-    # command model (PSC_JERK_XY 5 m/s^3): it peaks higher over 40 m
-    ("rtl", "max speed"): (6.17, 8.6),
-}  # wall-clock deadlines: this many times the vehicle time the step needs at the requested speed
+#: figures outside their box, each with the bounds our flight stays in and its reason in docs/fidelity.md (none:
+#: every judged figure is boxed)
+KNOWN_OUT: dict[tuple[str, str], tuple[float, float]] = {}
 
 
 class ScriptError(RuntimeError):

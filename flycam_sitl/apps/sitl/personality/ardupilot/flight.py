@@ -137,15 +137,16 @@ class ArduFlight(ArduMoves):
         self._ramp_z(x, (x[0], x[1], LAND_Z), self._cms("LAND_SPEED"))
 
     def _land_tick(self) -> None:
-        """10 Hz: a LAND_SPEED_HIGH descent changes to LAND_SPEED LAND_SWITCH_M above LAND_ALT_LOW; an RTL leg whose
-        reference has (nearly) arrived is complete."""
+        """10 Hz: a LAND_SPEED_HIGH descent changes to LAND_SPEED LAND_SWITCH_M above LAND_ALT_LOW; RTL's return,
+        its S-curve over, is complete once the vehicle is within WPNAV_RADIUS of home's point at the return altitude
+        (AC_WPNav reached_wp_destination for a leg that stops)."""
         v = self.v
         if self._land_on() and self.land_phase is LandPhase.HIGH and v.arrays.ramp_active[v.index]:
             if -v.arrays.position(v.index)[2] <= self._cms("LAND_ALT_LOW") + LAND_SWITCH_M:
                 self.land_phase = LandPhase.LOW
                 self._land_step()
-        elif self._rtl_on() and self.rtl_phase in (RtlPhase.CLIMB, RtlPhase.RETURN) and self._leg_nearly_done():
-            v.arrays.ramp_active[v.index] = False
+        elif (self._rtl_on() and self.rtl_phase is RtlPhase.RETURN and not v.arrays.ramp_active[v.index]
+              and self._at_wp_destination()):  # fmt: skip
             self._rtl_step()
 
     def _rtl_step(self) -> None:
@@ -158,10 +159,10 @@ class ArduFlight(ArduMoves):
                 return
             self.rtl_phase = RtlPhase.CLIMB
             self.rtl_z = min(x[2], -self._cms("RTL_ALT"))
-            self._move((x[0], x[1], self.rtl_z), start=a.position(b), guided=True)
+            self._move((x[0], x[1], self.rtl_z), start=a.position(b), leg=True)
         elif self.rtl_phase is RtlPhase.CLIMB:
             self.rtl_phase = RtlPhase.RETURN
-            self._move((0.0, 0.0, self.rtl_z), self._cms("RTL_SPEED") or None, guided=True)
+            self._move((0.0, 0.0, self.rtl_z), self._cms("RTL_SPEED") or None, leg=True)
         elif self.rtl_phase is RtlPhase.RETURN:
             self.rtl_phase = RtlPhase.LOITER
             self.loiter_until = v.clock() + v.params["RTL_LOIT_TIME"] * 1e-3
@@ -289,8 +290,9 @@ class ArduFlight(ArduMoves):
         v = self.v
         if v.mode is CopterMode.GUIDED and self.guided in (Guided.TAKEOFF, Guided.POSITION):
             self.guided = Guided.HOLD
-        elif self._rtl_on() and self.rtl_phase in (RtlPhase.CLIMB, RtlPhase.RETURN):
-            self._rtl_step()
+        elif self._rtl_on() and (self.rtl_phase is RtlPhase.CLIMB
+                                 or (self.rtl_phase is RtlPhase.RETURN and self._at_wp_destination())):
+            self._rtl_step()  # the climb is a fast waypoint (done with its S-curve); the return needs the radius too
         elif self.land_phase is LandPhase.HIGH and self._land_on():
             self.land_phase = LandPhase.LOW
             self._land_step()

@@ -2,28 +2,31 @@
 braking), flown through the fleet's position-control envelope (apps/sitl/envelope.py) with ArduCopter's limits
 (ardupilot_params.ENVELOPE_MAP: WPNAV_SPEED, WPNAV_ACCEL, WPNAV_SPEED_UP/_DN, ANGLE_MAX, LAND_SPEED).
 
-A move is the envelope's jerk-limited AUTO trajectory to the target: horizontal cruise at WPNAV_SPEED (or the
-DO_CHANGE_SPEED / DO_REPOSITION speed), acceleration WPNAV_ACCEL, climb and descent within WPNAV_SPEED_UP / _DN, tilt
-within ANGLE_MAX. With FC_ENVELOPE 0 the reference ramps at that speed, unshaped, as for PX4.
+GUIDED position targets and the take-off fly the position controller's command model (core/ap_shaper.py); RTL's
+climb and return are AC_WPNav S-curve legs (core/scurve.py: WPNAV_SPEED or RTL_SPEED, WPNAV_SPEED_UP/_DN,
+WPNAV_ACCEL, WPNAV_ACCEL_Z, WPNAV_JERK, the snap from ATC_INPUT_TC); AUTO's items fly the envelope's jerk-limited
+trajectory. With FC_ENVELOPE 0 the reference ramps at the move's speed, unshaped, as for PX4.
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from flycam_sitl.adapters.mavlink.copter_modes import CopterMode
 from flycam_sitl.adapters.mavlink.offboard import KIND_VELOCITY, OffboardTarget
+from flycam_sitl.apps.sitl.envelope import WaypointLeg
 from flycam_sitl.apps.sitl.personality.base import Personality
 from flycam_sitl.core import setpoint as spm
 from flycam_sitl.core.pos_arrays import EnvelopeMode
+from flycam_sitl.core.scurve import Limits, wpnav_jerk_snap
 from flycam_sitl.core.setpoint import Mode
 
 LAND_Z = 0.5  # m below the ground: a descent's reference ends under the ground so the vehicle settles on it
 BRAKE_DONE = 0.2  # m/s: below this horizontal speed a brake becomes a position hold where the vehicle is
-#: an RTL leg (climb, return) is complete once its reference is this close to the target and this slow: ArduCopter's
-#: S-curve ends in finite time (AC_WPNav reached_wp_destination), the command model flown here has a slow tail
-LEG_DONE_M = 0.5
-LEG_DONE_SPEED = 0.5  # m/s
+#: ATC_INPUT_TC's default (s): the attitude controller's input time constant, which sets AC_WPNav's S-curve snap
+ATC_INPUT_TC = 0.15
 
 
 class ArduMoves(Personality):
@@ -49,12 +52,25 @@ class ArduMoves(Personality):
             return (float(x[0]), float(x[1]), float(x[2]))
         return a.position(b)
 
+    def _wp_leg(self, xy_speed: float | None) -> WaypointLeg:
+        """AC_WPNav's S-curve limits: xy_speed (default WPNAV_SPEED or the DO_CHANGE_SPEED override), WPNAV_SPEED_UP
+        / _DN, WPNAV_ACCEL, WPNAV_ACCEL_Z, WPNAV_JERK and its snap; the leg's time scaler settles in WPNAV_ACCEL /
+        WPNAV_JERK seconds."""
+        cap_xy, up, dn = self._limits()
+        accel, jerk_param = self._cms("WPNAV_ACCEL"), self.v.params["WPNAV_JERK"]
+        jerk, snap = wpnav_jerk_snap(jerk_param, ATC_INPUT_TC)
+        limits = Limits(speed_xy=xy_speed or cap_xy, speed_up=up, speed_dn=dn, accel_xy=accel,
+                        accel_z=self._cms("WPNAV_ACCEL_Z"), jerk=float(jerk), snap=float(snap))  # fmt: skip
+        return WaypointLeg(limits, accel / jerk_param)
+
     def _move(self, target: tuple[float, float, float], xy_speed: float | None = None, yaw: float | None = None,
-              start: tuple[float, float, float] | None = None, guided: bool = False) -> None:  # fmt: skip
+              start: tuple[float, float, float] | None = None, guided: bool = False,
+              leg: bool = False) -> None:  # fmt: skip
         """Move the reference from start (default: where it is) to target: horizontally at xy_speed (default
         WPNAV_SPEED or the DO_CHANGE_SPEED override), a vertical move at the climb / descent speed. ``guided``: a
         GUIDED position target or take-off, shaped by the position controller's command model (PSC_JERK_XY,
-        PSC_JERK_Z); else a waypoint leg (RTL, AUTO, LAND: WPNAV_JERK)."""
+        PSC_JERK_Z); ``leg``: an AC_WPNav S-curve leg from start (RTL's climb and return); else the envelope's
+        jerk-limited trajectory (AUTO's items: WPNAV_JERK)."""
         a, b = self.v.arrays, self.v.index
         self.braking = False
         start = self._reference() if start is None else start
@@ -67,7 +83,7 @@ class ArduMoves(Personality):
             if not a.envelope.enabled[b] and abs(d[2]) > 1e-6:  # unshaped: keep the vertical part in its limits
                 speed = min(speed, (dn if d[2] > 0 else up) * math.hypot(d[0], d[1]) / abs(d[2]))
         jerk = (self.v.params["PSC_JERK_XY"], self.v.params["PSC_JERK_Z"]) if guided else (0.0, 0.0)
-        a.ramp(b, start, target, max(speed, 0.05), yaw, jerk)
+        a.ramp(b, start, target, max(speed, 0.05), yaw, jerk, self._wp_leg(xy_speed) if leg else None)
 
     def _ramp_z(self, start: tuple[float, float, float], target: tuple[float, float, float], speed: float) -> None:
         """A vertical move at ``speed`` shaped by the position controller (LAND's descent: a climb-rate target)."""
@@ -75,14 +91,12 @@ class ArduMoves(Personality):
         self.braking = False
         self.v.arrays.ramp(self.v.index, start, target, max(speed, 0.05), None, jerk)
 
-    def _leg_nearly_done(self) -> bool:
-        """The running waypoint leg's reference is within LEG_DONE_M of its target and slower than LEG_DONE_SPEED."""
+    def _at_wp_destination(self) -> bool:
+        """The vehicle is within WPNAV_RADIUS of the running move's target (AC_WPNav reached_wp_destination's
+        second condition for a leg that stops there)."""
         a, b = self.v.arrays, self.v.index
-        if not a.ramp_active[b] or not a.envelope.enabled[b]:
-            return False
-        tr = a.envelope.memory.trajectory[b]
-        d = a.ramp_target[b] - tr[0:3]
-        return bool(math.sqrt(float(d @ d)) < LEG_DONE_M and math.sqrt(float(tr[3:6] @ tr[3:6])) < LEG_DONE_SPEED)
+        d = a.ramp_target[b] - np.asarray(a.position(b))
+        return bool(math.sqrt(float(d @ d)) <= self._cms("WPNAV_RADIUS"))
 
     def _brake(self) -> None:
         """Decelerate (the envelope's velocity loop, tilt within ANGLE_MAX) and hold where the vehicle stops, at the
