@@ -362,16 +362,24 @@ def test_velocity_steps_follow_px4s_velocity_pid_against_the_drag(airframe, drag
 
 
 def _scurve_leg(rig: Rig, b: int, origin: tuple[float, float, float], target: tuple[float, float, float],
-                time_constant: float) -> np.ndarray:  # fmt: skip
+                time_constant: float, via: tuple[float, float, float] | None = None) -> np.ndarray:  # fmt: skip
+    """Leg(s) as the ArduCopter personality commands them (apps/sitl/envelope.py does the same): WPNAV_* defaults,
+    corner within WPNAV_RADIUS 2 m, 5 m/s^2 (2 WPNAV_ACCEL), WPNAV_ACCEL_Z 1 m/s^2."""
     from flycam_sitl.core import scurve as sc
 
     jerk, snap = sc.wpnav_jerk_snap(1.0, 0.15)
     lim = sc.Limits(10.0, 2.5, 1.5, 2.5, 1.0, float(jerk), float(snap))
-    prof = sc.plan_track(np.subtract(target, origin)[None, :], lim)[0]
+    mid = target if via is None else via
+    deltas = np.array([np.subtract(mid, origin), np.subtract(target, mid)])
+    track = sc.track_limits(deltas, lim)
+    profs = sc.plan(np.linalg.norm(deltas, axis=1), track)
+    if via is None:
+        profs[1] = 0.0
+    speeds = np.asarray(track.speed_xy)
     rig.cmd.set_auto(b, target)
-    rig.cmd.set_scurve(b, origin, prof, time_constant)
+    rig.cmd.set_scurve(b, origin, mid, profs, time_constant, (2.0, 5.0, 1.0, float(speeds[0]), float(speeds[1])))
     rig.mem.start_scurve(b)
-    return prof  # type: ignore[no-any-return]
+    return profs  # type: ignore[no-any-return]
 
 
 def test_scurve_leg_puts_the_reference_on_arducopters_profile() -> None:
@@ -381,7 +389,7 @@ def test_scurve_leg_puts_the_reference_on_arducopters_profile() -> None:
 
     rig = Rig(X500_SIH, MPC_XY_VEL_MAX=12.0, MPC_XY_CRUISE=10.0)
     target = (40.0, 0.0, -10.0)
-    prof = _scurve_leg(rig, 0, HOME, target, 0.0)
+    prof = _scurve_leg(rig, 0, HOME, target, 0.0)[0]
     f = rig.fly(prof[sc.P_T_END] + 10.0)
     s, v, a, _ = sc.evaluate(np.repeat(prof[None, :], len(f.t), axis=0), f.t)
     assert f.traj[:, 0, 0] == pytest.approx(s, abs=1e-9)
@@ -407,3 +415,45 @@ def test_scurve_time_slows_while_the_vehicle_lags() -> None:
     assert 4.5 <= t_free <= 6.0
     assert t_slow < 0.8 * t_free
     assert np.all(np.isfinite(rig.mem.data))
+
+
+def test_scurve_fast_waypoint_blends_the_corner_as_ac_wpnav() -> None:
+    """RTL's climb (5 m up) with the return (40 m) as its next leg: the return starts while the climb decelerates,
+    once the blend's midpoint has left the climb's deceleration held at WPNAV_ACCEL_Z (the rest of the corner's limits
+    hold earlier), so the climb's last seconds and the return's first overlap; the reference moves on smoothly and
+    ends on the target."""
+    from flycam_sitl.core import scurve as sc
+
+    rig = Rig(X500_SIH)
+    climb, home = (0.0, 0.0, -15.0), (-40.0, 0.0, -15.0)
+    profs = _scurve_leg(rig, 0, HOME, home, 0.0, via=climb)
+    f = rig.fly(profs[0, sc.P_T_END] + profs[1, sc.P_T_END] + 4.0)
+    assert np.array_equal(f.traj[-1, 0, :3], home)
+    moving = np.flatnonzero(f.traj[:, 0, 3] < -1e-9)  # the return's horizontal motion has begun
+    start = f.t[moving[0]] - FRAME  # its first frame
+    t_climb = profs[0, sc.P_T_END]
+    # by hand: the deceleration (1 m/s^2) is held from T - 2 tj - t4 - tj ... until T - 2 tj - t2 (its last rise)
+    p = profs[0]
+    hold_end = t_climb - (2.0 * p[sc.P_TJ] + p[sc.P_T2])
+    expected = 2.0 * hold_end - t_climb  # the midpoint t + (T - t) / 2 leaves the hold
+    assert start == pytest.approx(expected, abs=FRAME + 1e-9), (start, expected)
+    assert t_climb - start == pytest.approx(2.0 * (2.0 * p[sc.P_TJ] + p[sc.P_T2]), abs=FRAME + 1e-9)
+    # the reference's velocity is continuous (no step larger than the accelerations allow in one frame)
+    dv = np.abs(np.diff(f.traj[:, 0, 3:6], axis=0)).max()
+    assert dv <= 2.6 * FRAME
+    assert f.dist(home)[-1] < 0.5
+
+
+def test_scurve_without_a_climb_starts_the_return_at_once() -> None:
+    """Already at the return altitude: the climb leg is empty (no profile), so the return starts on the first frame,
+    as AC_WPNav's finished zero-length leg hands over to its next."""
+    from flycam_sitl.core import scurve as sc
+
+    rig = Rig(X500_SIH)
+    home = (-10.0, 0.0, -10.0)
+    profs = _scurve_leg(rig, 0, HOME, home, 0.0, via=HOME)
+    assert profs[0, sc.P_T_END] == 0.0 and profs[1, sc.P_T_END] > 0.0
+    f = rig.fly(1.0)
+    assert rig.mem.scurve_next_time[0] == pytest.approx(1.0)
+    s, _, _, _ = sc.evaluate(profs[1][None, :], 1.0)
+    assert f.traj[-1, 0, 0] == pytest.approx(HOME[0] - s[0])

@@ -46,12 +46,18 @@ C_AP_JERK_XY, C_AP_JERK_Z = 23, 24
 #: vehicle's altitude; NaN = no such limit
 C_TKO_CEIL = 25
 #: AUTO: an S-curve leg (ArduPilot's AC_WPNav, core/scurve.py) when its profile's T_end > 0: the profile
-#: (scurve.PROFILE_SIZE), the leg's origin (NED; the target is C_POS) and the time constant (s) of the leg's time
-#: scaler (WPNAV_ACCEL / WPNAV_JERK; 0 = the leg's time runs at the clock's rate)
+#: (scurve.PROFILE_SIZE), the leg's origin and destination (NED) and the time constant (s) of the legs' time scaler
+#: (WPNAV_ACCEL / WPNAV_JERK; 0 = the legs' time runs at the clock's rate). A second leg (its profile's T_end > 0)
+#: from that destination to the target C_POS follows as AC_WPNav's next leg after a fast waypoint: it starts while
+#: the first decelerates once the blend's midpoint is within the corner limits C_SC_CORNER (WPNAV_RADIUS, the corner
+#: acceleration, WPNAV_ACCEL_Z, each leg's speed limit along its track), or when the first is over
 C_SC = slice(26, 26 + PROFILE_SIZE)
 C_SC_ORIGIN = slice(C_SC.stop, C_SC.stop + 3)
 C_SC_TC = C_SC_ORIGIN.stop
-COMMAND_SIZE = C_SC_TC + 1
+C_SC_VIA = slice(C_SC_TC + 1, C_SC_TC + 4)
+C_SC2 = slice(C_SC_VIA.stop, C_SC_VIA.stop + PROFILE_SIZE)
+C_SC_CORNER = slice(C_SC2.stop, C_SC2.stop + 5)  # radius, corner accel, vertical accel, speed limit 1, 2
+COMMAND_SIZE = C_SC_CORNER.stop
 CP0, CV0, CA0, CPU0, CVU0 = C_POS.start, C_VEL.start, C_ACC.start, C_POS_USED.start, C_VEL_USED.start
 CF0 = C_FREE.start
 
@@ -65,7 +71,8 @@ M_VEL_SP = M_HOLD + 3  # the limited velocity setpoint of the last frame (for PO
 M_TKO = M_VEL_SP + 3  # takeoff ramp progress (< 0 while spooling up, 1 = done)
 M_SC_TIME = M_TKO + 1  # S-curve leg: time along its profile (s)
 M_SC_SCALE = M_TKO + 2  # S-curve leg: the filtered rate of that time (AC_WPNav's _track_dt_scalar, 0..1)
-MEMORY_SIZE = M_TKO + 3
+M_SC2_TIME = M_TKO + 3  # S-curve: time along the second leg's profile (s; < 0 = not started)
+MEMORY_SIZE = M_TKO + 4
 
 def _column(index: int | slice) -> property:
     return property(lambda self: self.data[:, index])
@@ -119,6 +126,7 @@ class EnvelopeCommand(_Packed):
     takeoff_ramp = _column(C_TKO_RAMP)
     takeoff_ceiling = _column(C_TKO_CEIL)
     scurve = _column(C_SC)
+    scurve_next = _column(C_SC2)
 
     def set_offboard(self, b: int, pos: tuple[float | None, float | None, float | None] = (None, None, None),
                      vel: tuple[float | None, float | None, float | None] = (None, None, None),
@@ -150,15 +158,21 @@ class EnvelopeCommand(_Packed):
         row[C_TKO_CEIL] = math.nan
         row[C_AP_JERK_XY], row[C_AP_JERK_Z] = ap_jerk
         row[C_SC] = 0.0
+        row[C_SC2] = 0.0
 
-    def set_scurve(self, b: int, origin: tuple[float, float, float], profile: F64, time_constant: float) -> None:
-        """Vehicle b's AUTO command (just written by :meth:`set_auto`) is an S-curve leg from ``origin`` to its
-        target with ``profile`` (core/scurve.py) and the time scaler's ``time_constant`` (s, 0 = none); the caller
-        restarts the leg's time in the memory (:meth:`EnvelopeMemory.start_scurve`)."""
+    def set_scurve(self, b: int, origin: tuple[float, float, float], via: tuple[float, float, float],
+                   profiles: F64, time_constant: float, corner: tuple[float, float, float, float, float]) -> None:
+        """Vehicle b's AUTO command (just written by :meth:`set_auto`) is an S-curve leg from ``origin`` to ``via``
+        and, if ``via`` is not the target, a second from ``via`` to the target: ``profiles`` (2, PROFILE_SIZE) (the
+        second all zero for none, core/scurve.py), the time scaler's ``time_constant`` (s, 0 = none) and the
+        ``corner`` limits (C_SC_CORNER); the caller restarts the legs' time (:meth:`EnvelopeMemory.start_scurve`)."""
         row = self.data[b]
-        row[C_SC] = profile
+        row[C_SC] = profiles[0]
         row[C_SC_ORIGIN] = origin
         row[C_SC_TC] = time_constant
+        row[C_SC_VIA] = via
+        row[C_SC2] = profiles[1]
+        row[C_SC_CORNER] = corner
 
 
 @dataclass
@@ -172,12 +186,14 @@ class EnvelopeMemory(_Packed):
         return cls(np.zeros((batch, MEMORY_SIZE)))
 
     def start_scurve(self, b: int) -> None:
-        """Vehicle b's S-curve leg starts: its time at 0, running at the clock's rate."""
+        """Vehicle b's S-curve legs start: the first's time at 0, running at the clock's rate, the second's not yet."""
         self.data[b, M_SC_TIME] = 0.0
         self.data[b, M_SC_SCALE] = 1.0
+        self.data[b, M_SC2_TIME] = -1.0
 
     integral = _column(slice(M_INT, M_INT + 3))
     trajectory = _column(slice(M_TRAJ, M_TRAJ + TRAJ_SIZE))
     velocity_setpoint = _column(slice(M_VEL_SP, M_VEL_SP + 3))
     takeoff_progress = _column(M_TKO)
     scurve_time = _column(M_SC_TIME)
+    scurve_next_time = _column(M_SC2_TIME)

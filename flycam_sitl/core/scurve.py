@@ -194,6 +194,12 @@ def profile_state(prof: F64, t: float) -> tuple[float, float, float, float]:
     return (max(p, 0.0), max(v, 0.0), a, j)
 
 
+@inline_jit
+def phase_time(prof: F64) -> float:
+    """Duration of the leg's acceleration phase, which is also that of its deceleration phase (s)."""
+    return float(4.0 * prof[P_TJ] + prof[P_T2] + prof[P_T4] + prof[P_T6]) if prof[P_T_END] > 0.0 else 0.0
+
+
 @kernel_jit
 def _evaluate(prof: F64, t: F64, out: F64) -> None:
     for b in range(prof.shape[0]):

@@ -22,7 +22,7 @@ from flycam_sitl.core.airframe import Airframe
 from flycam_sitl.core.pos_arrays import M_ACTIVE, M_TRAJ, EnvelopeCommand, EnvelopeMemory, EnvelopeMode
 from flycam_sitl.core.pos_control import pos_control_inplace
 from flycam_sitl.core.pos_params import PARAM_NAMES, PosControlParams
-from flycam_sitl.core.scurve import Limits, plan_track
+from flycam_sitl.core.scurve import Limits, plan, track_limits
 from flycam_sitl.core.setpoint import Setpoint
 from flycam_sitl.core.state import VehicleState
 
@@ -34,10 +34,15 @@ Axes = tuple[float | None, float | None, float | None]
 
 @dataclass(frozen=True)
 class WaypointLeg:
-    """An S-curve leg's limits (core/scurve.py) and the time constant of its time scaler (s; 0 = none)."""
+    """AC_WPNav S-curve legs (core/scurve.py): their limits, the time constant of their time scaler (s; 0 = none)
+    and, for two legs, the fast waypoint ``via`` between them with the corner's limits (radius m, acceleration
+    m/s^2)."""
 
     limits: Limits
     time_constant: float = 0.0
+    via: Vec3 | None = None
+    radius: float = 2.0
+    accel_corner: float = 5.0
 
 
 @dataclass(frozen=True)
@@ -96,17 +101,32 @@ class FleetEnvelope:
             return False
         self.command.set_auto(b, target, speed_xy=speed_xy, speed_up=speed_up, speed_dn=speed_dn, ap_jerk=ap_jerk)
         if leg is not None and origin is not None:
-            profile = plan_track(np.subtract(target, origin)[None, :], leg.limits)[0]
-            self.command.set_scurve(b, origin, profile, leg.time_constant)
+            via = target if leg.via is None else leg.via
+            deltas = np.array([np.subtract(via, origin), np.subtract(target, via)])
+            lim = track_limits(deltas, leg.limits)
+            profiles = plan(np.linalg.norm(deltas, axis=1), lim)
+            if leg.via is None:
+                profiles[1] = 0.0
+            speeds = np.broadcast_to(np.asarray(lim.speed_xy, dtype=float), (2,))
+            corner = (leg.radius, leg.accel_corner, float(np.max(leg.limits.accel_z)), float(speeds[0]),
+                      float(speeds[1]))  # fmt: skip
+            self.command.set_scurve(b, origin, via, profiles, leg.time_constant, corner)
             self.memory.start_scurve(b)
         self.extrapolate[b] = False
         return True
 
-    def leg_done(self, b: int) -> bool:
-        """Vehicle b's S-curve leg has run its whole time (SCurve finished); False if it flies none."""
-        prof = self.command.scurve[b]
-        return bool(self.command.mode[b] == EnvelopeMode.AUTO and prof[0] > 0.0
-                    and self.memory.scurve_time[b] >= prof[0])  # fmt: skip
+    def first_leg_done(self, b: int) -> bool:
+        """Vehicle b's first S-curve leg is complete (AC_WPNav's s_finished): its time is over, or the second leg
+        has run as long as the first had left when it started (half way through the corner); False if it flies
+        none."""
+        first, second = self.command.scurve[b], self.command.scurve_next[b]
+        if self.command.mode[b] != EnvelopeMode.AUTO or (first[0] <= 0.0 and second[0] <= 0.0):
+            return False
+        left = max(first[0] - self.memory.scurve_time[b], 0.0)
+        if second[0] <= 0.0:
+            return bool(left <= 0.0)
+        t2 = self.memory.scurve_next_time[b]
+        return bool(t2 >= 0.0 and t2 >= left)
 
     def start_takeoff(self, b: int, ramp_s: float, spool_left_s: float, ceiling_z: float = math.nan) -> None:
         """Vehicle b's AUTO command (just written) is a takeoff: PX4's climb-speed ramp over ``ramp_s`` (>= 1 ms)

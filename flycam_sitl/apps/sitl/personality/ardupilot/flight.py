@@ -57,6 +57,7 @@ class ArduFlight(ArduMoves):
     loiter_until = 0.0
     rtl_landed = False  # an RTL landed and disarmed (HEARTBEAT base_mode 81 until the next mode change)
     rtl_z = 0.0  # NED z of RTL's return leg (RTL_ALT, or higher if the vehicle was higher)
+    rtl_blended = False  # RTL's climb and return are one envelope command (the climb a fast waypoint)
     takeoff_at = math.inf  # clock of the end of the take-off spool-up (then the climb to takeoff_alt starts)
     takeoff_alt = 0.0
 
@@ -137,9 +138,10 @@ class ArduFlight(ArduMoves):
         self._ramp_z(x, (x[0], x[1], LAND_Z), self._cms("LAND_SPEED"))
 
     def _land_tick(self) -> None:
-        """10 Hz: a LAND_SPEED_HIGH descent changes to LAND_SPEED LAND_SWITCH_M above LAND_ALT_LOW; RTL's return,
-        its S-curve over, is complete once the vehicle is within WPNAV_RADIUS of home's point at the return altitude
-        (AC_WPNav reached_wp_destination for a leg that stops)."""
+        """10 Hz: a LAND_SPEED_HIGH descent changes to LAND_SPEED LAND_SWITCH_M above LAND_ALT_LOW; RTL's climb is
+        complete when its S-curve leg is (half way through the corner into the return), the return, its S-curve
+        over, once the vehicle is within WPNAV_RADIUS of home's point at the return altitude (AC_WPNav
+        reached_wp_destination)."""
         v = self.v
         if self._land_on() and self.land_phase is LandPhase.HIGH and v.arrays.ramp_active[v.index]:
             if -v.arrays.position(v.index)[2] <= self._cms("LAND_ALT_LOW") + LAND_SWITCH_M:
@@ -148,21 +150,32 @@ class ArduFlight(ArduMoves):
         elif (self._rtl_on() and self.rtl_phase is RtlPhase.RETURN and not v.arrays.ramp_active[v.index]
               and self._at_wp_destination()):  # fmt: skip
             self._rtl_step()
+        elif (self._rtl_on() and self.rtl_phase is RtlPhase.CLIMB and self.rtl_blended
+              and v.arrays.envelope.first_leg_done(v.index)):  # fmt: skip
+            self._rtl_step()  # the climb is complete half way through the corner (AC_WPNav's fast waypoint)
 
     def _rtl_step(self) -> None:
         v = self.v
         a, b = v.arrays, v.index
         x = self._reference()
+        home = (0.0, 0.0, self.rtl_z)
         if self.rtl_phase is RtlPhase.START:
             if v.landed():
                 self._idle_on_ground()
                 return
             self.rtl_phase = RtlPhase.CLIMB
             self.rtl_z = min(x[2], -self._cms("RTL_ALT"))
-            self._move((x[0], x[1], self.rtl_z), start=a.position(b), leg=True)
+            here, climb = a.position(b), (x[0], x[1], self.rtl_z)
+            # ModeRTL: the climb is a fast waypoint with the return as its next leg (AC_WPNav blends the corner)
+            self.rtl_blended = bool(a.envelope.enabled[b])
+            if self.rtl_blended:
+                self._move((0.0, 0.0, self.rtl_z), self._rtl_speed(), start=here, leg=True, via=climb)
+            else:
+                self._move(climb, start=here, leg=True)
         elif self.rtl_phase is RtlPhase.CLIMB:
             self.rtl_phase = RtlPhase.RETURN
-            self._move((0.0, 0.0, self.rtl_z), self._cms("RTL_SPEED") or None, leg=True)
+            if not self.rtl_blended:
+                self._move(home, self._rtl_speed(), leg=True)
         elif self.rtl_phase is RtlPhase.RETURN:
             self.rtl_phase = RtlPhase.LOITER
             self.loiter_until = v.clock() + v.params["RTL_LOIT_TIME"] * 1e-3
@@ -170,8 +183,12 @@ class ArduFlight(ArduMoves):
             self.rtl_phase = RtlPhase.LAND
             self._land_step()
             return
-        if self.rtl_phase in (RtlPhase.CLIMB, RtlPhase.RETURN) and not a.ramp_active[b]:
+        if not a.ramp_active[b] and (self.rtl_phase is RtlPhase.CLIMB or (
+                self.rtl_phase is RtlPhase.RETURN and self._at_wp_destination())):  # fmt: skip
             self._rtl_step()  # already at RTL_ALT / over home: next leg at once
+
+    def _rtl_speed(self) -> float | None:
+        return self._cms("RTL_SPEED") or None
 
     # ----------------------------------------------------- guided targets
     def accepts_setpoints(self) -> bool:

@@ -52,25 +52,26 @@ class ArduMoves(Personality):
             return (float(x[0]), float(x[1]), float(x[2]))
         return a.position(b)
 
-    def _wp_leg(self, xy_speed: float | None) -> WaypointLeg:
+    def _wp_leg(self, xy_speed: float | None, via: tuple[float, float, float] | None = None) -> WaypointLeg:
         """AC_WPNav's S-curve limits: xy_speed (default WPNAV_SPEED or the DO_CHANGE_SPEED override), WPNAV_SPEED_UP
-        / _DN, WPNAV_ACCEL, WPNAV_ACCEL_Z, WPNAV_JERK and its snap; the leg's time scaler settles in WPNAV_ACCEL /
-        WPNAV_JERK seconds."""
+        / _DN, WPNAV_ACCEL, WPNAV_ACCEL_Z, WPNAV_JERK and its snap; the legs' time scaler settles in WPNAV_ACCEL /
+        WPNAV_JERK seconds. ``via``: a fast waypoint, the corner within WPNAV_RADIUS and the corner acceleration
+        (WPNAV_ACCEL_C's default 0: twice WPNAV_ACCEL)."""
         cap_xy, up, dn = self._limits()
         accel, jerk_param = self._cms("WPNAV_ACCEL"), self.v.params["WPNAV_JERK"]
         jerk, snap = wpnav_jerk_snap(jerk_param, ATC_INPUT_TC)
         limits = Limits(speed_xy=xy_speed or cap_xy, speed_up=up, speed_dn=dn, accel_xy=accel,
                         accel_z=self._cms("WPNAV_ACCEL_Z"), jerk=float(jerk), snap=float(snap))  # fmt: skip
-        return WaypointLeg(limits, accel / jerk_param)
+        return WaypointLeg(limits, accel / jerk_param, via, self._cms("WPNAV_RADIUS"), 2.0 * accel)
 
     def _move(self, target: tuple[float, float, float], xy_speed: float | None = None, yaw: float | None = None,
-              start: tuple[float, float, float] | None = None, guided: bool = False,
-              leg: bool = False) -> None:  # fmt: skip
+              start: tuple[float, float, float] | None = None, guided: bool = False, leg: bool = False,
+              via: tuple[float, float, float] | None = None) -> None:  # fmt: skip
         """Move the reference from start (default: where it is) to target: horizontally at xy_speed (default
         WPNAV_SPEED or the DO_CHANGE_SPEED override), a vertical move at the climb / descent speed. ``guided``: a
         GUIDED position target or take-off, shaped by the position controller's command model (PSC_JERK_XY,
-        PSC_JERK_Z); ``leg``: an AC_WPNav S-curve leg from start (RTL's climb and return); else the envelope's
-        jerk-limited trajectory (AUTO's items: WPNAV_JERK)."""
+        PSC_JERK_Z); ``leg``: an AC_WPNav S-curve leg from start (RTL's climb and return), through the fast
+        waypoint ``via`` if given; else the envelope's jerk-limited trajectory (AUTO's items: WPNAV_JERK)."""
         a, b = self.v.arrays, self.v.index
         self.braking = False
         start = self._reference() if start is None else start
@@ -83,7 +84,7 @@ class ArduMoves(Personality):
             if not a.envelope.enabled[b] and abs(d[2]) > 1e-6:  # unshaped: keep the vertical part in its limits
                 speed = min(speed, (dn if d[2] > 0 else up) * math.hypot(d[0], d[1]) / abs(d[2]))
         jerk = (self.v.params["PSC_JERK_XY"], self.v.params["PSC_JERK_Z"]) if guided else (0.0, 0.0)
-        a.ramp(b, start, target, max(speed, 0.05), yaw, jerk, self._wp_leg(xy_speed) if leg else None)
+        a.ramp(b, start, target, max(speed, 0.05), yaw, jerk, self._wp_leg(xy_speed, via) if leg else None)
 
     def _ramp_z(self, start: tuple[float, float, float], target: tuple[float, float, float], speed: float) -> None:
         """A vertical move at ``speed`` shaped by the position controller (LAND's descent: a climb-rate target)."""
