@@ -186,6 +186,36 @@ def test_arm_and_mission_start_from_the_ground_rtl_in_auto(auto):
     assert v.personality.mission_status() == (3, mav.MISSION_STATE_COMPLETE)
 
 
+@pytest.mark.slow
+def test_auto_waypoint_leg_is_an_ac_wpnav_s_curve(auto):
+    """A 40 m NAV_WAYPOINT leg flies AC_WPNav's S-curve (core/scurve.py at WPNAV_SPEED 10 m/s, WPNAV_ACCEL 2.5 m/s^2,
+    WPNAV_JERK 1 m/s^3): its reference peaks at the profile's 7.09 m/s (no cruise at WPNAV_SPEED over 40 m) and
+    the waypoint is reached once the profile's 11.3 s are over and the vehicle is within WPNAV_RADIUS."""
+    fleet, c = auto(speed=3.0)
+    v = fleet.vehicles[0]
+    c.upload([home_item(v), item(v, 1, mav.MAV_CMD_NAV_WAYPOINT, 40.0, 0.0, 10.0)])
+    c.m.set_mode("GUIDED")
+    c.wait(lambda: c.mode()[1] == GUIDED, 3, "GUIDED")
+    _armed(c)
+    assert c.command(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 10) == 0
+    c.wait(lambda: -c.local().z > 9.8, 30, "GUIDED takeoff")
+    c.m.set_mode("AUTO")
+    c.wait(lambda: c.mode()[1] == AUTO, 3, "AUTO")
+    start = v.clock()
+    peak, reached_at = 0.0, None
+    deadline = time.monotonic() + 60
+    while reached_at is None and time.monotonic() < deadline:
+        tr = v.arrays.envelope.memory.trajectory[0]
+        peak = max(peak, math.hypot(float(tr[3]), float(tr[4])))
+        if 1 in c.reached():
+            reached_at = v.clock() - start
+        time.sleep(0.02)
+    assert reached_at is not None, f"waypoint not reached; peak reference speed {peak:.2f} m/s"
+    assert 6.9 <= peak <= 7.1, peak
+    assert 11.2 <= reached_at <= 20.0, reached_at
+    assert math.dist(v.arrays.position(0), (40.0, 0.0, -10.0)) <= 2.0  # WPNAV_RADIUS
+
+
 def _tilt_deg(att: Any) -> float:
     return math.degrees(math.acos(max(-1.0, min(1.0, math.cos(att.roll) * math.cos(att.pitch)))))
 

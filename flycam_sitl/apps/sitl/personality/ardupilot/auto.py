@@ -127,7 +127,9 @@ class ArduAuto(ArduFlight):
         self._climb(alt)
 
     def auto_move(self, target: tuple[float, float, float]) -> None:
-        self._move(target, yaw=float(self.v.arrays.yaw_ref[self.v.index]))
+        """A waypoint leg (NAV_WAYPOINT, NAV_LOITER_*, NAV_LAND's flight there): an AC_WPNav S-curve from the current
+        destination, stopping at the target (reached once it is over and the vehicle within WPNAV_RADIUS)."""
+        self._move(target, yaw=float(self.v.arrays.yaw_ref[self.v.index]), leg=True)
 
     def auto_land(self) -> None:
         self.auto_landing = True

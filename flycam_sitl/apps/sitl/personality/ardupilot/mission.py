@@ -1,7 +1,8 @@
 """ArduCopter's AUTO mode (ModeAuto over AP_Mission): the stored mission flown from item 1; item 0 is home.
 
 - NAV_TAKEOFF: climb vertically to param7 m (relative); already above it: reached at once.
-- NAV_WAYPOINT: fly there (shaped move, WPNAV_SPEED or the last DO_CHANGE_SPEED), reached inside WPNAV_RADIUS (cm),
+- NAV_WAYPOINT: fly there (an AC_WPNav S-curve leg, WPNAV_SPEED or the last DO_CHANGE_SPEED), reached once it is over
+  and the vehicle inside WPNAV_RADIUS (cm),
   then hold param1 s; lat/lon 0 = the current destination, altitude 0 = the current altitude (ArduPilot's defaults).
 - NAV_LOITER_TIME: fly there, hold param1 s; NAV_LOITER_UNLIM: fly there and stay.
 - NAV_LAND: fly over lat/lon (0: land here), then descend as the LAND mode; reached on the ground.

@@ -3,9 +3,9 @@ braking), flown through the fleet's position-control envelope (apps/sitl/envelop
 (ardupilot_params.ENVELOPE_MAP: WPNAV_SPEED, WPNAV_ACCEL, WPNAV_SPEED_UP/_DN, ANGLE_MAX, LAND_SPEED).
 
 GUIDED position targets and the take-off fly the position controller's command model (core/ap_shaper.py); RTL's
-climb and return are AC_WPNav S-curve legs (core/scurve.py: WPNAV_SPEED or RTL_SPEED, WPNAV_SPEED_UP/_DN,
-WPNAV_ACCEL, WPNAV_ACCEL_Z, WPNAV_JERK, the snap from ATC_INPUT_TC); AUTO's items fly the envelope's jerk-limited
-trajectory. With FC_ENVELOPE 0 the reference ramps at the move's speed, unshaped, as for PX4.
+climb and return and AUTO's waypoint legs are AC_WPNav S-curve legs (core/scurve.py: WPNAV_SPEED or RTL_SPEED,
+WPNAV_SPEED_UP/_DN, WPNAV_ACCEL, WPNAV_ACCEL_Z, WPNAV_JERK, the snap from ATC_INPUT_TC); holds fly the envelope's
+jerk-limited trajectory. With FC_ENVELOPE 0 the reference ramps at the move's speed, unshaped, as for PX4.
 """
 
 from __future__ import annotations
@@ -70,8 +70,8 @@ class ArduMoves(Personality):
         """Move the reference from start (default: where it is) to target: horizontally at xy_speed (default
         WPNAV_SPEED or the DO_CHANGE_SPEED override), a vertical move at the climb / descent speed. ``guided``: a
         GUIDED position target or take-off, shaped by the position controller's command model (PSC_JERK_XY,
-        PSC_JERK_Z); ``leg``: an AC_WPNav S-curve leg from start (RTL's climb and return), through the fast
-        waypoint ``via`` if given; else the envelope's jerk-limited trajectory (AUTO's items: WPNAV_JERK)."""
+        PSC_JERK_Z); ``leg``: an AC_WPNav S-curve leg from start (RTL's climb and return, AUTO's waypoints),
+        through the fast waypoint ``via`` if given; else the envelope's jerk-limited trajectory (holds)."""
         a, b = self.v.arrays, self.v.index
         self.braking = False
         start = self._reference() if start is None else start
