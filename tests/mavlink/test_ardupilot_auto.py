@@ -204,8 +204,8 @@ def test_auto_waypoint_leg_is_an_ac_wpnav_s_curve(auto):
     c.wait(lambda: c.mode()[1] == AUTO, 3, "AUTO")
     start = v.clock()
     peak, reached_at = 0.0, None
-    deadline = time.monotonic() + 60
-    while reached_at is None and time.monotonic() < deadline:
+    deadline = time.monotonic() + PATIENCE * 300  # bounds a hang; the leg is judged on the vehicle's clock
+    while reached_at is None and v.clock() - start < 40.0 and time.monotonic() < deadline:
         tr = v.arrays.envelope.memory.trajectory[0]
         peak = max(peak, math.hypot(float(tr[3]), float(tr[4])))
         if 1 in c.reached():
