@@ -86,7 +86,8 @@ def test_gusts_have_their_sigma_and_correlation_time_and_follow_the_seed() -> No
 
 def test_sih_noise_wanders_like_a_real_px4_sih_hover_and_leaves_the_truth_alone() -> None:
     """Real PX4 SIH (tests/data/reference/px4): estimate against truth RMS 0.12-0.19 m horizontally, 0.34-0.50 m
-    vertically; relative altitude within about +-1 m, vertical speed noise of a few dm/s; NONE vehicles exact."""
+    vertically; relative altitude within about +-1 m; the reported vertical speed smooth as EKF2's (0.02 m/s from one
+    20 Hz sample to the next) and saying how the reported position drifts; NONE vehicles exact."""
     n, dt = 40, 0.01
     noise = EstimateNoise([NoisePreset.SIH] * (n - 1) + [NoisePreset.NONE], np.random.default_rng(3))
     x = np.tile([0.0, 0.0, -7.0], (n, 1))
@@ -95,7 +96,7 @@ def test_sih_noise_wanders_like_a_real_px4_sih_hover_and_leaves_the_truth_alone(
     alt, vz, hor = [], [], []
     for k in range(12_000):  # 120 s
         noise.step(dt)
-        if k % 10 == 0:
+        if k % 5 == 0:  # 20 Hz, as the recorded runs' LOCAL_POSITION_NED
             xr, vr, rr = noise.apply(x, v, R)
             alt.append(-xr[:, 2])
             vz.append(vr[:, 2])
@@ -108,8 +109,15 @@ def test_sih_noise_wanders_like_a_real_px4_sih_hover_and_leaves_the_truth_alone(
     err = alt_a[:, :-1] - 7.0
     assert 0.34 < np.sqrt(np.mean(err**2)) < 0.50
     assert 0.9 < np.mean(np.abs(err) < 1.0) < 0.995  # +-1 m is about 2.4 sigma
-    assert 0.12 < np.std(vz_a[:, :-1]) < 0.3  # a few dm/s
-    assert np.max(np.abs(vz_a)) < 1.5
+    assert 0.04 < np.std(vz_a[:, :-1]) < 0.08  # real EKF2 on a level leg or a steady descent: 0.03-0.055 m/s
+    assert np.std(np.diff(vz_a[:, :-1], axis=0)) < 0.02  # smooth: real EKF2 0.019-0.021 m/s per 20 Hz sample
+    assert np.max(np.abs(vz_a)) < 0.4
+    # the velocity error is the position error's (low-passed) rate of change: its integral over 2 s follows the
+    # reported altitude's drift over the same 2 s (independent errors would give no correlation)
+    drift = alt_a[40:, :-1] - alt_a[:-40, :-1]
+    integral = np.cumsum(-vz_a[:, :-1], axis=0) * 0.05
+    said = integral[40:] - integral[:-40]
+    assert np.corrcoef(drift.ravel(), said.ravel())[0, 1] > 0.3
     att = np.degrees(np.abs(noise.att[:-1, :2]))
     assert att.max() < 3.0 and att.mean() > 0.05
     gps = noise.gps()

@@ -71,15 +71,13 @@ KNOWN_OUT: dict[tuple[str, str], tuple[float, float]] = {
     # estimate standing at 9.6-9.75 m), which shows in the step; here the estimate has none and the step is level
     ("step", "max vertical speed"): (0.0, 0.76),
 }
-#: with ``--noise sih`` too: the preset's vertical velocity noise is white at the estimate's rate, real SIH's EKF2 is
-#: smoother, so the largest descent rate of the trace (a maximum of noisy samples) comes out higher, and the lift-off
-#: (0.1 m above the ground) and the altitude when TAKEOFF ends (one sample at the next HEARTBEAT) are noise samples;
-#: the RTL's climb top is the estimate's maximum over the return, which the preset's faster vertical wander raises
-#: above the plateau after the climb, so the 0.5 m threshold is crossed late in the return
+#: with ``--noise sih`` too: figures that are one threshold crossing or one sample of the noisy estimate, which the
+#: preset's vertical position error (0.42 m RMS, wandering over ~8 s) moves by more than their box: the lift-off
+#: (0.1 m above the ground), the altitude when TAKEOFF ends (one sample at the next HEARTBEAT), and the RTL's climb
+#: top, the estimate's maximum over the return, whose 0.5 m threshold then falls after the plateau of the climb
 KNOWN_OUT_SIH: dict[tuple[str, str], tuple[float, float]] = {
     **KNOWN_OUT,
     ("rtl", "climb to within 0.5 m of it after"): (9.0, 22.0),
-    ("rtl", "max descent rate"): (1.31, 2.3),
     ("takeoff", "on the ground after NAV_TAKEOFF"): (0.0, 5.6),
     ("takeoff", "altitude when TAKEOFF ends"): (8.4, 10.4),
 }
