@@ -173,6 +173,29 @@ def test_values_pymavlink_refuses_are_refused(field: str, value: float) -> None:
         be.encode(cls, {n: np.array([v]) for n, v in fields.items()}, 0, 1)
 
 
+def test_float_columns_cast_together_keep_pymavlink_bytes_and_name_the_bad_field() -> None:
+    """The float64 columns of float fields are cast and checked in one go: NaN, inf, float32 extremes and values
+    that round to float32 pack as pymavlink packs them; one too large for a float is refused naming its field."""
+    cls = mavlink.MAVLink_attitude_message
+    f32max = float(np.finfo(np.float32).max)
+    cols: dict[str, Any] = {
+        "time_boot_ms": np.array([1, 2, 3], np.int64),
+        "roll": np.array([math.nan, -math.inf, 0.1]),
+        "pitch": np.array([math.inf, f32max, -f32max]),
+        "yaw": np.array([1e-46, 1.0 + 2**-30, -0.0]),
+        "rollspeed": 0.25,  # a scalar, broadcast
+        "pitchspeed": np.array([1, 2, 3], np.int64),  # ints into a float field
+        "yawspeed": np.array([3.0, 2.0, 1.0], np.float32),
+    }
+    got = be.encode(cls, cols, np.array([5, 6, 7]), 9).frames()
+    for i, frame in enumerate(got):
+        row = {n: _python(np.broadcast_to(c, (3,))[i]) for n, c in cols.items()}
+        assert frame == cls(**row).pack(_mav(5 + i, 9))
+    bad = {**cols, "yawspeed": np.array([1.0, 1e39, 1.0])}
+    with pytest.raises(be.BatchEncodeError, match="yawspeed"):
+        be.encode(cls, bad, 0, 1)
+
+
 def test_bad_shapes_and_missing_fields() -> None:
     cls = mavlink.MAVLink_attitude_message
     with pytest.raises(be.BatchEncodeError, match="yawspeed missing"):

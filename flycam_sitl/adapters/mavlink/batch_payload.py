@@ -110,9 +110,12 @@ def _bad(where: str, f: Field, why: str) -> BatchEncodeError:
     return BatchEncodeError(f"{where}.{f.name}: {why}")
 
 
-def _column(f: Field, value: Any, b: int, where: str, deferred: list[tuple[Field, NDArray[Any]]]) -> NDArray[Any]:
+def _column(f: Field, value: Any, b: int, where: str, deferred: list[tuple[Field, NDArray[Any]]],
+            floats: list[tuple[Field, NDArray[Any]]] | None = None) -> NDArray[Any]:  # fmt: skip
     """One field's values, of shape (), (B,) or (B, count), checked as pymavlink's struct.pack checks them (int64
-    columns of shape (B,) are appended to ``deferred`` and range-checked together by :func:`_check_deferred`)."""
+    columns of shape (B,) are appended to ``deferred`` and range-checked together by :func:`_check_deferred`;
+    float64 columns of shape (B,) for a float field are appended to ``floats``, when given, and cast and checked
+    together by :func:`_cast_deferred`)."""
     a = np.asarray(value)
     shape = (b,) if f.count == 1 else (b, f.count)
     if a.ndim and a.shape != shape:
@@ -126,6 +129,9 @@ def _column(f: Field, value: Any, b: int, where: str, deferred: list[tuple[Field
         raise _bad(where, f, f"{a.dtype} values for a {f.ctype} field")
     if bounds is None:
         if np_type == "<f4" and kind == "f" and a.dtype.itemsize > 4:
+            if a.dtype == np.float64 and a.ndim == 1 and floats is not None:
+                floats.append((f, a))  # cast and checked with the others by _cast_deferred
+                return a
             with np.errstate(over="ignore", invalid="ignore"):
                 f32 = a.astype(np.float32)  # a C cast, as struct.pack("<f") rounds
             if np.isinf(f32).any() and bool(np.any(np.isinf(f32) & np.isfinite(a))):
@@ -166,6 +172,24 @@ def _check_deferred(deferred: list[tuple[Field, NDArray[Any]]], where: str) -> N
         raise _bad(where, f, f"value out of {f.ctype} range")
 
 
+def _cast_deferred(floats: list[tuple[Field, NDArray[Any]]], where: str) -> list[NDArray[np.float32]]:
+    """The float64 columns of float fields cast to float32 in one C cast (as struct.pack("<f") rounds), checked in
+    one reduction: a finite value too large for a float32 raises as pymavlink's OverflowError (a per-column cast and
+    check costs ~10 us each)."""
+    if not floats:
+        return []
+    stacked = np.concatenate([a for _, a in floats]).reshape(len(floats), -1)
+    with np.errstate(over="ignore", invalid="ignore"):
+        f32 = stacked.astype(np.float32)
+    inf = np.isinf(f32)
+    if inf.any():
+        bad = inf & np.isfinite(stacked)
+        if bad.any():
+            f = floats[int(np.argmax(bad.any(axis=1)))][0]
+            raise _bad(where, f, "value too large for a float")  # pymavlink: OverflowError
+    return list(f32)
+
+
 def _columns(lay: Layout, values: Any) -> tuple[dict[str, Any], int]:
     """Normalise the three accepted inputs to a mapping of columns, and the batch size."""
     if isinstance(values, np.ndarray) and values.dtype.names is not None:
@@ -199,13 +223,19 @@ def pack_payloads(lay: Layout, values: Any) -> NDArray[np.uint8]:
         raise BatchEncodeError(f"{lay.name}: no field {sorted(unknown)[0]}")
     rec = np.zeros(b, dtype=lay.dtype)
     deferred: list[tuple[Field, NDArray[Any]]] = []
+    floats: list[tuple[Field, NDArray[Any]]] = []
     for f in lay.fields:
         if f.name in cols:
-            rec[f.name] = _column(f, cols[f.name], b, lay.name, deferred)
+            held = len(floats)
+            column = _column(f, cols[f.name], b, lay.name, deferred, floats)
+            if len(floats) == held:  # else a float column cast and written below
+                rec[f.name] = column
         elif f.name in lay.defaults:
             rec[f.name] = lay.defaults[f.name]  # pymavlink's own default: valid
         else:
             raise BatchEncodeError(f"{lay.name}: field {f.name} missing (it has no default)")
+    for (f, _), column in zip(floats, _cast_deferred(floats, lay.name), strict=True):
+        rec[f.name] = column
     _check_deferred(deferred, lay.name)
     out: NDArray[np.uint8] = rec.view(np.uint8).reshape(b, lay.size)
     return out
