@@ -96,7 +96,12 @@ class Client:
 def _fleet(n: int, extra: dict[str, object], tries: int = 5) -> Fleet:
     """A fleet on a free block of ports (another job may take a port between the check and the bind: try again)."""
     for k in range(tries):
-        plan = free_address_plan(n)
+        try:
+            plan = free_address_plan(n)  # the suites of a busy machine hold many ports: search again
+        except OSError:
+            if k == tries - 1:
+                raise
+            continue
         cfg = FleetConfig(vehicles=n, base_port=plan.base_port, gcs_port=plan.gcs_port,
                           api_local_base=plan.api_local_base, gcs_local_base=plan.gcs_local_base, speed=math.inf,
                           **extra)  # type: ignore[arg-type]  # fmt: skip

@@ -194,6 +194,26 @@ def test_float_columns_cast_together_keep_pymavlink_bytes_and_name_the_bad_field
     bad = {**cols, "yawspeed": np.array([1.0, 1e39, 1.0])}
     with pytest.raises(be.BatchEncodeError, match="yawspeed"):
         be.encode(cls, bad, 0, 1)
+    # Python scalars (broadcast): ints into int and float fields, float32 extremes, NaN, inf
+    scalars: dict[str, Any] = {"time_boot_ms": 2**32 - 1, "roll": f32max, "pitch": -math.inf, "yaw": math.nan,
+                               "rollspeed": 7, "pitchspeed": 2**53 + 1, "yawspeed": -(2**40) - 3}  # fmt: skip
+    frame = be.encode(cls, scalars, 3, 9).frames()[0]
+    assert frame == cls(**scalars).pack(_mav(3, 9))
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [("time_boot_ms", -1), ("time_boot_ms", 2**32), ("time_boot_ms", 1.5), ("roll", 1e39), ("roll", -3.5e38),
+     ("time_boot_ms", math.nan), ("time_boot_ms", 2**64)],
+)  # fmt: skip
+def test_python_scalars_pymavlink_refuses_are_refused(field: str, value: float) -> None:
+    cls = mavlink.MAVLink_attitude_message
+    fields: dict[str, Any] = dict.fromkeys(cls.fieldnames, 0)
+    fields[field] = value
+    with pytest.raises((struct.error, OverflowError)):
+        cls(**fields).pack(_mav())
+    with pytest.raises(be.BatchEncodeError, match=field):
+        be.encode(cls, fields, 0, 1)
 
 
 def test_bad_shapes_and_missing_fields() -> None:

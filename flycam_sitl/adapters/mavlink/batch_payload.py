@@ -13,6 +13,7 @@ periodic stream has them.
 from __future__ import annotations
 
 import inspect
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cache
@@ -60,6 +61,7 @@ class Layout:
     names: tuple[str, ...]  # in the constructor's order (pymavlink's ``fieldnames``)
     defaults: Mapping[str, Any]  # constructor defaults (extension fields)
     dtype: np.dtype[Any]  # structured, packed, little-endian, itemsize == size
+    field_names: frozenset[str]  # of ``fields``
 
 
 @cache
@@ -92,7 +94,8 @@ def layout(cls: type) -> Layout:
         }
     )
     name, msg_id, crc_extra = str(cls.msgname), int(cls.id), int(cls.crc_extra)  # type: ignore[attr-defined]
-    return Layout(name, msg_id, crc_extra, size, tuple(fields), tuple(names), defaults, dtype)
+    field_names = frozenset(f.name for f in fields)
+    return Layout(name, msg_id, crc_extra, size, tuple(fields), tuple(names), defaults, dtype, field_names)
 
 
 # ------------------------------------------------------------------ payload (numpy)
@@ -111,11 +114,16 @@ def _bad(where: str, f: Field, why: str) -> BatchEncodeError:
 
 
 def _column(f: Field, value: Any, b: int, where: str, deferred: list[tuple[Field, NDArray[Any]]],
-            floats: list[tuple[Field, NDArray[Any]]] | None = None) -> NDArray[Any]:  # fmt: skip
-    """One field's values, of shape (), (B,) or (B, count), checked as pymavlink's struct.pack checks them (int64
-    columns of shape (B,) are appended to ``deferred`` and range-checked together by :func:`_check_deferred`;
-    float64 columns of shape (B,) for a float field are appended to ``floats``, when given, and cast and checked
-    together by :func:`_cast_deferred`)."""
+            floats: list[tuple[Field, NDArray[Any]]] | None = None) -> Any:  # fmt: skip
+    """One field's values (an array of shape (), (B,) or (B, count), or a Python scalar that packs as it is),
+    checked as pymavlink's struct.pack checks them (int64 columns of shape (B,) are appended to ``deferred`` and
+    range-checked together by :func:`_check_deferred`; float64 columns of shape (B,) for a float field are appended
+    to ``floats``, when given, and cast and checked together by :func:`_cast_deferred`)."""
+    tv = type(value)
+    if (tv is int or tv is float) and f.count == 1:  # a Python scalar: checked as the 0-d array it becomes
+        fast = _scalar(f, value)
+        if fast is not None:
+            return fast
     a = np.asarray(value)
     shape = (b,) if f.count == 1 else (b, f.count)
     if a.ndim and a.shape != shape:
@@ -152,6 +160,23 @@ def _column(f: Field, value: Any, b: int, where: str, deferred: list[tuple[Field
     return a
 
 
+F32_MAX = float(np.finfo(np.float32).max)
+
+
+def _scalar(f: Field, value: float) -> Any:
+    """A Python int or float that certainly packs as ``f``'s type as it is (None: let :func:`_column` decide)."""
+    np_type, bounds = C_TYPES[f.ctype]
+    if bounds is None:
+        if type(value) is int and not -(2**53) <= value <= 2**53:  # int64 -> float rounds once, Python's twice
+            return None
+        if np_type == "<f8" or not math.isfinite(value) or -F32_MAX <= value <= F32_MAX:
+            return value
+        return None
+    if type(value) is int and bounds[0] <= value <= bounds[1] and -(2**63) <= value < 2**63:
+        return value
+    return None
+
+
 @cache
 def _int64_bounds(ctype: str) -> tuple[int, int]:
     """The range of ``ctype`` clamped to int64 (an int64 column can hold no more)."""
@@ -159,14 +184,21 @@ def _int64_bounds(ctype: str) -> tuple[int, int]:
     return max(lo, -(2**63)), min(hi, 2**63 - 1)
 
 
+@cache
+def _bounds_columns(ctypes: tuple[str, ...]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Low and high int64 bounds of ``ctypes`` as (k, 1) columns (cached: one set per message kind)."""
+    lo = np.array([_int64_bounds(c)[0] for c in ctypes], np.int64)[:, None]
+    hi = np.array([_int64_bounds(c)[1] for c in ctypes], np.int64)[:, None]
+    return lo, hi
+
+
 def _check_deferred(deferred: list[tuple[Field, NDArray[Any]]], where: str) -> None:
     """Range check of several int64 columns in one reduction (a per-column min/max costs ~3 us each)."""
     if not deferred:
         return
     stacked = np.concatenate([a for _, a in deferred]).reshape(len(deferred), -1)  # faster than np.stack
-    lo = np.array([_int64_bounds(f.ctype)[0] for f, _ in deferred])
-    hi = np.array([_int64_bounds(f.ctype)[1] for f, _ in deferred])
-    bad = (stacked < lo[:, None]) | (stacked > hi[:, None])
+    lo, hi = _bounds_columns(tuple(f.ctype for f, _ in deferred))
+    bad = (stacked < lo) | (stacked > hi)
     if bad.any():
         f = deferred[int(np.argmax(bad.any(axis=1)))][0]
         raise _bad(where, f, f"value out of {f.ctype} range")
@@ -195,8 +227,8 @@ def _columns(lay: Layout, values: Any) -> tuple[dict[str, Any], int]:
     if isinstance(values, np.ndarray) and values.dtype.names is not None:
         return {n: values[n] for n in values.dtype.names}, len(values)
     if isinstance(values, Mapping):
-        shapes = (v.shape if isinstance(v, np.ndarray) else np.shape(v) for v in values.values())
-        sizes = {shape[0] for shape in shapes if shape}
+        sizes = {v.shape[0] if isinstance(v, np.ndarray) else np.shape(v)[0] for v in values.values()
+                 if not isinstance(v, int | float) and np.ndim(v)}  # Python scalars: broadcast  # fmt: skip
         if len(sizes) > 1:
             raise BatchEncodeError(f"{lay.name}: columns of different lengths {sorted(sizes)}")
         return dict(values), (sizes.pop() if sizes else 1)
@@ -218,7 +250,7 @@ def pack_payloads(lay: Layout, values: Any) -> NDArray[np.uint8]:
     """(B, size) untruncated payloads in wire order from a structured array, a mapping of columns (scalars
     broadcast; missing fields take the constructor's default) or a (B, F) array in ``fieldnames`` order."""
     cols, b = _columns(lay, values)
-    unknown = set(cols) - {f.name for f in lay.fields}
+    unknown = cols.keys() - lay.field_names
     if unknown:
         raise BatchEncodeError(f"{lay.name}: no field {sorted(unknown)[0]}")
     rec = np.zeros(b, dtype=lay.dtype)

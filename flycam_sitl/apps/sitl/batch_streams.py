@@ -92,6 +92,7 @@ class StreamQueue:
         self._width = 1
         self._signed = False
         self._ids = np.zeros((0, 2), np.int64)  # sysid, compid per key (fixed when the link is made)
+        self._sysid = self._compid = np.zeros(0, np.int64)
         self._stage: OutStage = fleet._flush.stage  # the links' staged outgoing arrays (flush.py, link_out.py)
         self._rowkey = np.zeros(0, np.int64)  # stage row per key
         self._vehicles = 0  # vehicles whose links _flat holds
@@ -127,6 +128,8 @@ class StreamQueue:
             self._width = w = max(len(v) for v in links)
             self._flat = [v[li] if li < len(v) else v[0] for v in links for li in range(w)]
             self._ids = np.array([(lk.mav.srcSystem, lk.mav.srcComponent) for lk in self._flat], np.int64)
+            self._sysid = np.ascontiguousarray(self._ids[:, 0])  # contiguous columns: encode_array takes them as is
+            self._compid = np.ascontiguousarray(self._ids[:, 1])
             self._signed = any(lk.mav.signing.sign_outgoing for lk in self._flat)
             rows = self.fleet._flush.row
             self._rowkey = np.array([rows.get(lk, -1) for lk in self._flat], np.int64)
@@ -241,9 +244,10 @@ class StreamQueue:
             if secret is not None:
                 link_id = np.array([fr.links[j].mav.signing.link_id for j in fr.group[sub].tolist()], np.int64)
                 sign = Signing(secret, link_id, fr.stamp[sub])
-            ids = self._ids[k[sub]]
+            ks = k[sub]
             try:
-                frames, offsets = encode_array(cls, columns(snap.arrays, r), fr.seq[sub], ids[:, 0], ids[:, 1], sign)
+                frames, offsets = encode_array(cls, columns(snap.arrays, r), fr.seq[sub], self._sysid[ks],
+                                               self._compid[ks], sign)  # fmt: skip
             except BatchEncodeError:  # a value pymavlink refuses too: its rows go to the builders, as without batching
                 continue
             out.append((sub, frames, offsets))
