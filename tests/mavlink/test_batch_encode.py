@@ -173,6 +173,49 @@ def test_values_pymavlink_refuses_are_refused(field: str, value: float) -> None:
         be.encode(cls, {n: np.array([v]) for n, v in fields.items()}, 0, 1)
 
 
+def test_float_columns_cast_together_keep_pymavlink_bytes_and_name_the_bad_field() -> None:
+    """The float64 columns of float fields are cast and checked in one go: NaN, inf, float32 extremes and values
+    that round to float32 pack as pymavlink packs them; one too large for a float is refused naming its field."""
+    cls = mavlink.MAVLink_attitude_message
+    f32max = float(np.finfo(np.float32).max)
+    cols: dict[str, Any] = {
+        "time_boot_ms": np.array([1, 2, 3], np.int64),
+        "roll": np.array([math.nan, -math.inf, 0.1]),
+        "pitch": np.array([math.inf, f32max, -f32max]),
+        "yaw": np.array([1e-46, 1.0 + 2**-30, -0.0]),
+        "rollspeed": 0.25,  # a scalar, broadcast
+        "pitchspeed": np.array([1, 2, 3], np.int64),  # ints into a float field
+        "yawspeed": np.array([3.0, 2.0, 1.0], np.float32),
+    }
+    got = be.encode(cls, cols, np.array([5, 6, 7]), 9).frames()
+    for i, frame in enumerate(got):
+        row = {n: _python(np.broadcast_to(c, (3,))[i]) for n, c in cols.items()}
+        assert frame == cls(**row).pack(_mav(5 + i, 9))
+    bad = {**cols, "yawspeed": np.array([1.0, 1e39, 1.0])}
+    with pytest.raises(be.BatchEncodeError, match="yawspeed"):
+        be.encode(cls, bad, 0, 1)
+    # Python scalars (broadcast): ints into int and float fields, float32 extremes, NaN, inf
+    scalars: dict[str, Any] = {"time_boot_ms": 2**32 - 1, "roll": f32max, "pitch": -math.inf, "yaw": math.nan,
+                               "rollspeed": 7, "pitchspeed": 2**53 + 1, "yawspeed": -(2**40) - 3}  # fmt: skip
+    frame = be.encode(cls, scalars, 3, 9).frames()[0]
+    assert frame == cls(**scalars).pack(_mav(3, 9))
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [("time_boot_ms", -1), ("time_boot_ms", 2**32), ("time_boot_ms", 1.5), ("roll", 1e39), ("roll", -3.5e38),
+     ("time_boot_ms", math.nan), ("time_boot_ms", 2**64)],
+)  # fmt: skip
+def test_python_scalars_pymavlink_refuses_are_refused(field: str, value: float) -> None:
+    cls = mavlink.MAVLink_attitude_message
+    fields: dict[str, Any] = dict.fromkeys(cls.fieldnames, 0)
+    fields[field] = value
+    with pytest.raises((struct.error, OverflowError)):
+        cls(**fields).pack(_mav())
+    with pytest.raises(be.BatchEncodeError, match=field):
+        be.encode(cls, fields, 0, 1)
+
+
 def test_bad_shapes_and_missing_fields() -> None:
     cls = mavlink.MAVLink_attitude_message
     with pytest.raises(be.BatchEncodeError, match="yawspeed missing"):
