@@ -87,7 +87,7 @@ def test_two_processes_searching_at_once_get_disjoint_ports(tmp_path: Path) -> N
 def test_fly_starts_again_only_when_a_port_of_its_plan_was_taken(tmp_path: Path) -> None:
     """A real fleet process whose API socket's port is held by another socket exits with "Address already in use":
     fly's start raises PortsTaken (a new search follows) but on its last attempt the error with the log's lines."""
-    from flycam_sitl.apps.mission_run.runner import PortsTaken, Runner
+    from flycam_sitl.apps.mission_run.fleet_start import PortsTaken, start_fleet
     from flycam_sitl.apps.sitl import FleetConfig, FleetProcess
     from flycam_sitl.testing.ports import fleet_ports
 
@@ -101,7 +101,7 @@ def test_fly_starts_again_only_when_a_port_of_its_plan_was_taken(tmp_path: Path)
                 fleet = FleetProcess(cfg, ready_timeout=600, stderr=fh.fileno())
                 try:
                     with pytest.raises(RuntimeError) as err:
-                        Runner._start_fleet(fleet, log, last=last)
+                        start_fleet(fleet, log, last=last)
                 finally:
                     fleet.stop()
             assert type(err.value) is raised

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import os
 import random
 import time
@@ -15,7 +14,6 @@ import numpy as np
 from flycam_sitl.adapters.config.agents import AgentHost, AgentSettings, SetpointKind, dump_agent_host
 from flycam_sitl.adapters.config.mission import Mission
 from flycam_sitl.adapters.mavlink.team_time import sim_of
-from flycam_sitl.adapters.ports import free_address_plan
 from flycam_sitl.adapters.zenoh_bus import codec, keys, session
 from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, TargetWatch
 from flycam_sitl.apps import stopping
@@ -23,7 +21,8 @@ from flycam_sitl.apps.console import Reporter
 from flycam_sitl.apps.mission_run import losses as ls
 from flycam_sitl.apps.mission_run import metrics as mx
 from flycam_sitl.apps.mission_run import outputs
-from flycam_sitl.apps.mission_run.children import Child, Crew, cpu_seconds, log_tail
+from flycam_sitl.apps.mission_run.children import Child, Crew, cpu_seconds
+from flycam_sitl.apps.mission_run.fleet_start import on_free_ports, start_on_free_ports
 from flycam_sitl.apps.mission_run.outputs import FlyExit
 from flycam_sitl.apps.mission_run.plots import plot_all
 from flycam_sitl.apps.mission_run.recording import Recording
@@ -47,14 +46,6 @@ if TYPE_CHECKING:
     from flycam_sitl.apps.traffic.bridge import TrafficBridge
 
 MAX_RESTARTS = 3  # --restart-agents: restarts of one agent process per run
-SITL_ERROR_LINES = 3  # lines of logs/sitl.log quoted when the fleet does not start
-PORT_ATTEMPTS = 3  # fleet starts, each on a new port search, when a port was taken before the fleet bound it
-
-
-class PortsTaken(RuntimeError):
-    """The fleet exited at start because a port of its plan was taken after the search (another process)."""
-
-
 class Runner:
     def __init__(self, mission: Mission, out: Path, duration: float, speed: float = 1.0,
                  startup_timeout: float = 120.0, progress: bool = True, setpoint: str = "va",
@@ -127,7 +118,7 @@ class Runner:
         stopping.on_stop(lambda _signum: os.write(2, b"flycam-sitl fly: stopping, writing the outputs\n"))
 
     def _run(self) -> None:
-        from flycam_sitl.apps.sitl import FleetConfig, FleetProcess
+        from flycam_sitl.apps.sitl import FleetConfig
 
         m = self.mission
         n = m.formation.cameras
@@ -136,8 +127,6 @@ class Runner:
         (out / "tlogs").mkdir(parents=True, exist_ok=True)
         (out / "agents").mkdir(parents=True, exist_ok=True)
         rng = random.Random()
-        plan = free_address_plan(n, rng)  # every port of the addressing rule free (adapters/mavlink/addressing.py)
-        base, gcs = plan.base_port, plan.gcs_port
         router = f"tcp/127.0.0.1:{session.free_tcp_port()}"
         zfile = session.write_client_config(out / "zenoh.json5", router)
         fleet_name = keys.check_fleet(m.name)
@@ -146,37 +135,20 @@ class Runner:
         from flycam_sitl.apps.campaign.initial import initial_poses
 
         start, _yaw = initial_poses(m, m.seed, 0)
-        cfg = FleetConfig(
-            vehicles=n, airframe=m.airframe_path, base_port=base, gcs_port=gcs, api_local_base=plan.api_local_base,
-            gcs_local_base=plan.gcs_local_base, sysid_base=plan.sysid_base, speed=self.speed, tlog_dir=out / "tlogs",
-            seed=m.seed,
+        cfg = on_free_ports(FleetConfig(  # every port of the addressing rule free (adapters/mavlink/addressing.py)
+            vehicles=n, airframe=m.airframe_path, speed=self.speed, tlog_dir=out / "tlogs", seed=m.seed,
             physics_rate=m.physics_rate_hz, spawn=tuple((float(q[0]), float(q[1])) for q in start), world=m.world,
             autopilot=self.autopilot, signing_key=None if self.signing is None else self.signing[1],
             processes=self.sitl_processes, utc_start=self.utc_start,
-        )
+        ), rng)  # fmt: skip
         self.flavours = [cfg.autopilot_of(i) for i in range(n)]
         self._say(f"fly {m.name}: {n} drones, speed x{self.speed:g}, {self.duration:g} s of mission -> {out}")
         sitl_log = open(out / "logs" / "sitl.log", "wb")  # noqa: SIM115 - closed below
-        # the fleet's start (numba kernels loaded, or compiled on a first run: minutes on a loaded machine) gets the
-        # start-up timeout too: a fixed limit killed a first compile every time, so it never got cached
-        fleet = FleetProcess(cfg, ready_timeout=fleet_start_timeout(self.startup_timeout), stderr=sitl_log.fileno())
-        self.fleet = fleet
         try:
-            for attempt in range(1, PORT_ATTEMPTS + 1):
-                try:
-                    self._start_fleet(fleet, out / "logs" / "sitl.log", last=attempt == PORT_ATTEMPTS)
-                    break
-                except PortsTaken:  # taken between the search and the bind (adapters/ports.py): a new search
-                    fleet.stop()
-                    sitl_log.write(b"fly: a port was taken before the fleet bound it; starting on new ports\n")
-                    sitl_log.flush()
-                    plan = free_address_plan(n, rng)
-                    cfg = dataclasses.replace(cfg, base_port=plan.base_port, gcs_port=plan.gcs_port,
-                                              api_local_base=plan.api_local_base,
-                                              gcs_local_base=plan.gcs_local_base)  # fmt: skip
-                    fleet = FleetProcess(cfg, ready_timeout=fleet_start_timeout(self.startup_timeout),
-                                         stderr=sitl_log.fileno())  # fmt: skip
-                    self.fleet = fleet
+            # the fleet's start (numba kernels loaded, or compiled on a first run: minutes on a loaded machine) gets
+            # the start-up timeout too: a fixed limit killed a first compile every time, so it never got cached
+            fleet, cfg = start_on_free_ports(cfg, rng, fleet_start_timeout(self.startup_timeout), sitl_log,
+                                             out / "logs" / "sitl.log", self._keep_fleet)  # fmt: skip
             _t, _rows, spawn = fleet.truth()
             mpath = str(m.path)
             if self.view_port is not None:
@@ -185,7 +157,7 @@ class Runner:
                 self._say(f"  live view: http://127.0.0.1:{self.view_port}/")
             self.crew.add(Child("target", [
                 "target", "--mission", mpath, "--zenoh", str(zfile), "--fleet", fleet_name,
-                "--clock", f"mavlink:udpout:127.0.0.1:{plan.gcs_local_base}",  # vehicle 0's GCS link, spoken to alone
+                "--clock", f"mavlink:udpout:127.0.0.1:{cfg.gcs_local_base}",  # vehicle 0's GCS link, spoken to alone
                 "--wait-agents", str(n), *self._key_args()], out / "logs" / "target.log"))
             for name, log_name, host in self._agent_hosts(cfg, spawn, start, zfile, fleet_name):
                 cfg_path = dump_agent_host(host, out / "agents" / f"{log_name}.toml")
@@ -205,27 +177,13 @@ class Runner:
                 finally:
                     self._stop_children(fleet)  # while the router still runs: their zenoh sessions close at once
         finally:
-            self._stop_children(fleet)
-            fleet.stop()
+            if self.fleet is not None:
+                self._stop_children(self.fleet)
+                self.fleet.stop()
             sitl_log.close()
 
-    @staticmethod
-    def _start_fleet(fleet: Any, log: Path, last: bool = True) -> None:
-        """Start the SITL fleet; if it exits before it is ready, fail with its own error (the last lines of its
-        stderr, logs/sitl.log), or, unless this is the ``last`` attempt, raise PortsTaken if a port of its plan was
-        taken; if it is not ready in time, say so."""
-        from flycam_sitl.apps.sitl.process import FleetStartError
-
-        try:
-            fleet.start()
-        except FleetStartError as exc:
-            if exc.exit_code is None:  # killed after the timeout: its stderr says nothing of why
-                said = f"not ready within {exc.timeout:g} s"
-            else:
-                said = log_tail(log, SITL_ERROR_LINES) or f"exited with code {exc.exit_code}"
-                if not last and "Address already in use" in said:
-                    raise PortsTaken(said) from exc
-            raise RuntimeError(f"the SITL fleet did not start: {said}; see {log}") from exc
+    def _keep_fleet(self, fleet: Any) -> None:
+        self.fleet = fleet
 
     def _key_args(self) -> list[str]:
         return [] if self.signing is None else ["--signing-key", str(self.signing[0].resolve())]
