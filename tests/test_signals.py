@@ -201,6 +201,35 @@ def test_a_second_signal_is_noted_and_never_interrupts(capfd: pytest.CaptureFixt
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # pytest's handler is back
 
 
+def test_a_first_signal_swallowed_in_a_weakref_callback_is_raised_after_it(capfd: pytest.CaptureFixture[str]) -> None:
+    """A signal whose handler runs inside a weakref callback (as importlib's module-lock callback during an import
+    at start-up): Python cannot raise Interrupted there and would print "Exception ignored" and go on; the signal
+    is delivered again and raised just after the callback, and nothing is printed."""
+    import weakref
+
+    class Obj:
+        pass
+
+    def callback(_ref: object) -> None:
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(0.2)  # the handler runs here, inside the callback
+
+    with stopping.installed("t"):
+        obj = Obj()
+        ref = weakref.ref(obj, callback)
+        with pytest.raises(stopping.Interrupted) as err:
+            del obj  # the callback runs now
+            time.sleep(2)
+        assert err.value.signum == signal.SIGTERM and stopping.requested() == signal.SIGTERM
+        assert ref() is None
+        os.kill(os.getpid(), signal.SIGINT)  # the first one was taken: this one is only noted
+        time.sleep(0.01)
+    err_text = capfd.readouterr().err
+    assert "Exception ignored" not in err_text and "Traceback" not in err_text, err_text
+    assert "t: SIGINT while stopping: ignored" in err_text
+    assert sys.unraisablehook is sys.__unraisablehook__ or sys.unraisablehook is not stopping._unraisable
+
+
 def test_a_child_whose_parent_died_before_it_watched_stops_at_once() -> None:
     """The race: the parent died before the child asked for the parent-death signal; it stops at once."""
     code = ("import os, signal, time\n"

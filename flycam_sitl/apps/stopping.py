@@ -6,7 +6,10 @@ traceback) or an inherited ``SIG_IGN`` (a shell starts a script's ``cmd &`` with
 
 - **Start-up** (no stop callback registered): the first signal raises :class:`Interrupted` (a
   ``KeyboardInterrupt``) in the main thread, so whatever blocking start-up step is under way (imports, the numba
-  cache, waiting for a vehicle, opening a zenoh session) unwinds through its ``with``/``finally`` at once.
+  cache, waiting for a vehicle, opening a zenoh session) unwinds through its ``with``/``finally`` at once. Where
+  Python cannot raise it (the handler ran inside a weakref callback or a ``__del__``, e.g. importlib's module-lock
+  callback: Python would print "Exception ignored" and go on), the unraisable hook takes it and delivers the
+  signal once more, so it is raised at the next instruction outside that callback.
 - **Running** (the command called :func:`on_stop` with its loop's stop callback): the first signal calls it; the
   loop ends and the command shuts down its own way.
 - **Shutting down** (any signal after the first): noted on stderr with ``os.write`` (no buffered I/O inside a
@@ -22,11 +25,14 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
+import sys
 import threading
 from collections.abc import Callable, Iterator
 from types import FrameType
+from typing import Any
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
+REDELIVER_S = 0.01  # s after a swallowed Interrupted (see _unraisable) its signal is delivered again
 
 
 class Interrupted(KeyboardInterrupt):
@@ -42,6 +48,7 @@ class _State:
         self.first: int | None = None  # the first stop signal received
         self.callback: Callable[[int], None] | None = None  # the running command's stop; None: raise Interrupted
         self.prog = "flycam-sitl"
+        self.redeliver = False  # the first signal's Interrupted was swallowed (unraisable): raise it once more
 
 
 _state = _State()
@@ -49,16 +56,38 @@ _state = _State()
 
 def _handler(signum: int, _frame: FrameType | None) -> None:
     st = _state
-    if st.first is not None:  # shutting down already: never interrupt it
+    if st.redeliver:  # the first signal, delivered again (see _unraisable)
+        st.redeliver = False
+    elif st.first is not None:  # shutting down already: never interrupt it
         with contextlib.suppress(OSError):
             os.write(2, f"{st.prog}: {signal.Signals(signum).name} while stopping: ignored\n".encode())
         return
-    st.first = signum
+    else:
+        st.first = signum
     callback = st.callback
     if callback is None:
         raise Interrupted(signum)
     with contextlib.suppress(OSError):  # a note on a closed stderr
         callback(signum)
+
+
+def _unraisable(unraisable: Any) -> None:
+    """``sys.unraisablehook``: an :class:`Interrupted` raised where Python cannot propagate it (a weakref callback,
+    a ``__del__``) is not lost: the same signal is delivered once more, and raised outside that callback."""
+    st = _state
+    if isinstance(unraisable.exc_value, Interrupted) and st.first is not None and st.callback is None:
+        st.redeliver = True
+        signum, pid = st.first, os.getpid()
+        # from another thread, a moment later: delivered now, the handler would run inside this hook (unraisable
+        # again); the main thread runs it at its first instruction after the callback
+        again = threading.Timer(REDELIVER_S, lambda: os.kill(pid, signum))
+        again.daemon = True
+        again.start()
+        return
+    _previous_hook(unraisable)
+
+
+_previous_hook: Callable[[Any], object] = sys.unraisablehook
 
 
 def requested() -> int | None:
@@ -100,8 +129,12 @@ def installed(prog: str = "flycam-sitl", restore: bool = True) -> Iterator[None]
     if threading.current_thread() is not threading.main_thread():
         yield
         return
+    global _previous_hook
     old = {s: signal.signal(s, _handler) for s in SIGNALS}
-    _state.first, _state.callback, _state.prog = None, None, prog
+    _state.first, _state.callback, _state.prog, _state.redeliver = None, None, prog, False
+    hook = sys.unraisablehook
+    if hook is not _unraisable:  # installed twice (a test calling the CLI's main): keep the first one's previous
+        _previous_hook, sys.unraisablehook = hook, _unraisable
     try:
         yield
     finally:
@@ -109,6 +142,8 @@ def installed(prog: str = "flycam-sitl", restore: bool = True) -> Iterator[None]
         if restore:
             for s, h in old.items():
                 signal.signal(s, h)
+            if hook is not _unraisable:
+                sys.unraisablehook = _previous_hook
 
 
 def _exiting(_signum: int) -> None:
@@ -123,8 +158,6 @@ def exit_code(signum: int) -> int:
 def say(line: str) -> None:
     """Print ``line`` on stdout (flushed); a reader that is gone (a parent that died: a broken pipe) is no error:
     stdout goes to /dev/null from then on, so the interpreter's own last flush is quiet too."""
-    import sys
-
     try:
         print(line, flush=True)
     except (BrokenPipeError, ValueError):  # ValueError: stdout closed
@@ -142,7 +175,6 @@ def exit_now(code: int) -> None:
     can abort the process (agent/cli.py)."""
     import atexit
     import logging
-    import sys
 
     logging.shutdown()
     with contextlib.suppress(Exception):
