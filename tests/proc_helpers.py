@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import contextlib
 import io
-import os
 import signal
 import subprocess
 import time
@@ -12,14 +11,10 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 
 from flycam_sitl.testing.process import spawn_cli
+from flycam_sitl.testing.waiting import PATIENCE  # the suite's patience (FLYCAM_TEST_PATIENCE)
 
 __all__ = ["PATIENCE", "cli_in_process", "pids_with", "spawn_cli", "stop_all", "wait_for"]
 
-#: The suite's wall-clock waits bound a hang, never a speed: each returns as soon as its outcome is seen, and its
-#: timeout (what the wait takes on a quiet machine, with a margin) is stretched by this factor, so a machine loaded
-#: 8-16 on 2 cores (a starved real-time factor, slow process start-up) still sees the outcome. What a test asserts
-#: about timing is in sim time or a count, never in these timeouts (docs/testing.md). FLYCAM_TEST_PATIENCE=K sets it.
-PATIENCE = float(os.environ.get("FLYCAM_TEST_PATIENCE", "") or 4.0)
 
 
 def wait_for(pred: Callable[[], object], timeout: float, period: float = 0.02) -> bool:

@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from proc_helpers import PATIENCE
 from pymavlink import mavutil
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -41,7 +42,7 @@ def test_fly_fc6_with_ardupilot_vehicles(tmp_path: Path, choice: str, expected: 
     proc = subprocess.run(
         [sys.executable, "-m", "flycam_sitl", "fly", str(ROOT / "mission" / "fc6_straight.toml"), "--out", str(out),
          "--speed", "2", "--autopilot", choice, "--quiet", "--duration", "30"],
-        capture_output=True, text=True, timeout=240,
+        capture_output=True, text=True, timeout=PATIENCE * 240,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     m = json.loads((out / "metrics.json").read_text())

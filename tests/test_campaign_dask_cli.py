@@ -42,7 +42,7 @@ def _what(summary: dict[str, Any]) -> dict[str, Any]:
 def _campaign(missions: list[Path], out: Path, *extra: str) -> dict[str, Any]:
     argv = [sys.executable, "-m", "flycam_sitl", "campaign", *map(str, missions), "--runs", "3", "--chunk-runs", "1",
             "--seed", "7", "--out", str(out), "--quiet", *extra]  # fmt: skip
-    proc = subprocess.run(argv, capture_output=True, text=True, timeout=600, cwd=ROOT)
+    proc = subprocess.run(argv, capture_output=True, text=True, timeout=PATIENCE * 600, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr[-3000:]
     summary: dict[str, Any] = json.loads((out / "summary.json").read_text())
     return summary

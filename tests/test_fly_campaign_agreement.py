@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from proc_helpers import PATIENCE
 
 from flycam_sitl.adapters.config.mission import load_mission
 from flycam_sitl.apps.campaign.autopilot import Autopilot, Feeding
@@ -29,7 +30,7 @@ def test_fly_and_the_px4_campaign_reach_the_fc6_formation_at_the_same_time(tmp_p
     out = tmp_path / "fc6"
     argv = [sys.executable, "-m", "flycam_sitl", "fly", str(MISSION), "--out", str(out), "--speed", "1",
             "--autopilot", "px4", "--quiet", "--startup-timeout", "400"]  # fmt: skip
-    proc = subprocess.run(argv, capture_output=True, text=True, timeout=850, cwd=ROOT)
+    proc = subprocess.run(argv, capture_output=True, text=True, timeout=PATIENCE * 850, cwd=ROOT)
     metrics_path = out / "metrics.json"
     assert metrics_path.is_file(), f"fly wrote no metrics (exit {proc.returncode}): {proc.stderr[-2000:]}"
     metrics = json.loads(metrics_path.read_text())

@@ -3,11 +3,18 @@ state it saw, so a failing test says why without a debugger."""
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable
 from typing import TypeVar
 
 T = TypeVar("T")
+
+#: A test's wall-clock waits bound a hang, never a speed: each returns as soon as its outcome is seen, and its
+#: timeout (what the wait takes on a quiet machine, with a margin) is stretched by this factor, so a machine loaded
+#: 8-16 on 2 cores (a starved real-time factor, slow process start-up) still sees the outcome. What a test asserts
+#: about timing is in sim time or a count, never in these timeouts (docs/testing.md). FLYCAM_TEST_PATIENCE=K sets it.
+PATIENCE = float(os.environ.get("FLYCAM_TEST_PATIENCE", "") or 4.0)
 
 
 class WaitTimeout(TimeoutError):

@@ -15,6 +15,8 @@ from grpc_client import autopilot, disarmed, first, print_result
 from mavsdk_grpc.action import OrbitYawBehavior
 from mavsdk_grpc.follow_me import Config, TargetLocation
 
+from flycam_sitl.testing.waiting import PATIENCE
+
 M_PER_DEG = 111_195.0
 
 
@@ -46,18 +48,22 @@ async def fly(udp: int, grpc_port: int, speed: float) -> dict[str, object]:
         out["orbit_mode"] = (await first(drone.telemetry.flight_mode())).name
         await drone.follow_me.start()
         # MAVSDK calls follow-me active once a HEARTBEAT shows the mode: PX4's next one, within a second
-        deadline = time.monotonic() + 5.0
+        deadline = time.monotonic() + PATIENCE * 5.0
         while not (active := await drone.follow_me.is_active()) and time.monotonic() < deadline:
             await asyncio.sleep(0.05)
         out["follow_active"] = active
-        t0 = time.monotonic()
-        for _ in range(60):  # a target walking east at 1 m/s of sim time, 10 m north of home, 10 Hz for 6 s
-            e = speed * (time.monotonic() - t0)
+        async def sim_s() -> float:  # the vehicle's clock (ATTITUDE_QUATERNION's time_boot_ms), whatever the load
+            return float((await first(drone.telemetry.attitude_euler())).timestamp_us) * 1e-6
+
+        t0, e = await sim_s(), 0.0
+        deadline = time.monotonic() + PATIENCE * 6.0 / speed
+        while e < 6.0 and time.monotonic() < deadline:  # a target walking east at 1 m/s of sim time, 10 m north
+            e = await sim_s() - t0
             await drone.follow_me.set_target_location(TargetLocation(
                 lat0 + 10.0 / M_PER_DEG, lon0 + e / (M_PER_DEG * math.cos(math.radians(lat0))), alt0, 1e-3, 1.0, 0.0))
-            await asyncio.sleep(0.1)
+            await asyncio.sleep(0.1 / speed)
         pv = await first(drone.telemetry.position_velocity_ned())
-        out["follow_target_east"] = speed * (time.monotonic() - t0)
+        out["follow_target_east"] = e
         out["follow_position"] = [pv.position.north_m, pv.position.east_m, pv.position.down_m]
         out["follow_mode"] = (await first(drone.telemetry.flight_mode())).name
         await drone.follow_me.stop()

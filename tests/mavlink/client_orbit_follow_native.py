@@ -17,6 +17,8 @@ from mavsdk.plugins.follow_me import Config, FollowMe, TargetLocation
 from mavsdk.plugins.telemetry import Telemetry
 from native_client import first_autopilot, until
 
+from flycam_sitl.testing.waiting import PATIENCE
+
 M_PER_DEG = 111_195.0
 
 
@@ -53,15 +55,19 @@ def main() -> None:
     out["orbit_mode"] = tel.flight_mode().name
     fm.start()
     out["follow_active"] = until(fm.is_active, 5, "follow active")
-    t0 = time.monotonic()
-    for _ in range(60):  # a target walking east at 1 m/s of sim time, 10 m north of home, 10 Hz for 6 s
-        e = speed * (time.monotonic() - t0)
+    def sim_s() -> float:  # the vehicle's clock (ATTITUDE_QUATERNION's time_boot_ms), whatever the load
+        return tel.attitude_euler().timestamp_us * 1e-6
+
+    t0, e = sim_s(), 0.0
+    deadline = time.monotonic() + PATIENCE * 6.0 / speed
+    while e < 6.0 and time.monotonic() < deadline:  # a target walking east at 1 m/s of sim time, 10 m north, 6 s
+        e = sim_s() - t0
         fm.set_target_location(TargetLocation(lat0 + 10.0 / M_PER_DEG,
                                               lon0 + e / (M_PER_DEG * math.cos(math.radians(lat0))),
                                               alt0, 1e-3, 1.0, 0.0))  # fmt: skip
-        time.sleep(0.1)
+        time.sleep(0.1 / speed)
     pv = tel.position_velocity_ned()
-    out["follow_target_east"] = speed * (time.monotonic() - t0)
+    out["follow_target_east"] = e
     out["follow_position"] = [pv.position.north_m, pv.position.east_m, pv.position.down_m]
     out["follow_mode"] = tel.flight_mode().name
     fm.stop()

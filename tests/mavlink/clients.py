@@ -17,6 +17,7 @@ from sitl_gcs import fleet_ports
 
 from flycam_sitl.adapters.zenoh_bus.session import free_tcp_port
 from flycam_sitl.apps.sitl import Fleet, FleetConfig
+from flycam_sitl.testing.waiting import PATIENCE
 
 HERE = Path(__file__).resolve().parent
 
@@ -33,8 +34,10 @@ def vehicles(n: int = 1, speed: float = 2.0, **config: Any) -> Iterator[tuple[Fl
 
 
 def run_client(script: str, *args: object, timeout: float = 120) -> dict[str, Any]:
-    """Run ``python SCRIPT ARGS...`` from this directory; its last stdout line starting with "{", decoded."""
-    out = subprocess.run([sys.executable, script, *map(str, args)], capture_output=True, text=True, timeout=timeout,
+    """Run ``python SCRIPT ARGS...`` from this directory (for at most ``timeout`` s stretched by PATIENCE); its last
+    stdout line starting with "{", decoded."""
+    out = subprocess.run([sys.executable, script, *map(str, args)], capture_output=True, text=True,
+                         timeout=PATIENCE * timeout,
                          cwd=HERE)  # fmt: skip
     lines = [x for x in out.stdout.splitlines() if x.startswith("{")]
     assert out.returncode == 0 and lines, f"client failed ({out.returncode}): {out.stdout[-2000:]} {out.stderr[-2000:]}"

@@ -12,6 +12,8 @@ from typing import Any
 
 from mavsdk_grpc import System
 
+from flycam_sitl.testing.waiting import PATIENCE
+
 
 async def first(gen):  # type: ignore[no-untyped-def]
     """The first item of a telemetry stream."""
@@ -53,6 +55,7 @@ async def autopilot(udp: int, grpc_port: int, home: bool = True) -> AsyncIterato
 
 
 def print_result(flight: Awaitable[dict[str, object]], timeout: float) -> None:
-    """Run the script's flight with a deadline and print its observations as the one JSON line the test reads."""
-    out = asyncio.run(asyncio.wait_for(flight, timeout))  # type: ignore[arg-type]
+    """Run the script's flight with a deadline (``timeout`` stretched by the suite's PATIENCE) and print its
+    observations as the one JSON line the test reads."""
+    out = asyncio.run(asyncio.wait_for(flight, PATIENCE * timeout))  # type: ignore[arg-type]
     print(json.dumps(out), flush=True)

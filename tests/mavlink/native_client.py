@@ -4,13 +4,14 @@ from __future__ import annotations
 
 from mavsdk import ComponentType, Configuration, Mavsdk
 
-from flycam_sitl.testing.waiting import WaitTimeout, wait_until
+from flycam_sitl.testing.waiting import PATIENCE, WaitTimeout, wait_until
 
 
 def until(pred, timeout: float, what: str):  # type: ignore[no-untyped-def]
-    """Poll ``pred`` every 50 ms until it returns something truthy (returned); exit the script on the timeout."""
+    """Poll ``pred`` every 50 ms until it returns something truthy (returned); exit the script after ``timeout``
+    stretched by the suite's PATIENCE (a loaded machine starves the SITL's real-time factor)."""
     try:
-        return wait_until(pred, timeout, what, lambda: "(not met)", period=0.05)
+        return wait_until(pred, PATIENCE * timeout, what, lambda: "(not met)", period=0.05)
     except WaitTimeout:
         raise SystemExit(f"timeout: {what}") from None
 

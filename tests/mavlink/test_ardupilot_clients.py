@@ -11,6 +11,7 @@ import time
 import numpy as np
 import pytest
 from clients import mavproxy_param_fetch, vehicles
+from proc_helpers import PATIENCE
 from pymavlink.dialects.v20 import common as mavlink
 from sitl_gcs import fleet_ports, flood
 from test_ardupilot import GUIDED, POS_MASK, APClient
@@ -124,6 +125,6 @@ def test_cli_autopilot_option():
         assert [c.heartbeat(s).autopilot for s in (1, 2)] == [3, 12]
     finally:
         proc.terminate()
-        _out, err = proc.communicate(timeout=60)
+        _out, err = proc.communicate(timeout=PATIENCE * 60)
         c.close()
     assert proc.returncode == 0, err[-2000:]

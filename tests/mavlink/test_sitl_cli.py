@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from proc_helpers import cli_in_process
+from proc_helpers import PATIENCE, cli_in_process
 from sitl_gcs import MockGCS, fleet_ports
 
 from flycam_sitl.apps.sitl import FleetConfig, FleetProcess
@@ -77,7 +77,7 @@ def test_prints_vehicles_and_exits_cleanly_on_signal(sig):
         for s in (1, 2, 3):
             gcs.wait_heartbeat(s)
         proc.send_signal(sig)
-        out, err = proc.communicate(timeout=15)
+        out, err = proc.communicate(timeout=PATIENCE * 15)
         assert proc.returncode == 0, err
         assert "fleet stopped" in out
     finally:
