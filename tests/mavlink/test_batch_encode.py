@@ -159,20 +159,6 @@ def test_input_forms_agree_and_defaults_apply() -> None:
     assert got[1] == cls(**{n: _python(c[1]) for n, c in base.items()}).pack(_mav(7, 9))
 
 
-@pytest.mark.parametrize(
-    ("field", "value"),
-    [("time_boot_ms", -1), ("time_boot_ms", 2**32), ("time_boot_ms", 1.5), ("roll", 1e39), ("time_boot_ms", math.nan)],
-)
-def test_values_pymavlink_refuses_are_refused(field: str, value: float) -> None:
-    cls = mavlink.MAVLink_attitude_message
-    fields: dict[str, Any] = dict.fromkeys(cls.fieldnames, 0)
-    fields[field] = value
-    with pytest.raises((struct.error, OverflowError)):
-        cls(**fields).pack(_mav())
-    with pytest.raises(be.BatchEncodeError, match=field):
-        be.encode(cls, {n: np.array([v]) for n, v in fields.items()}, 0, 1)
-
-
 def test_float_columns_cast_together_keep_pymavlink_bytes_and_name_the_bad_field() -> None:
     """The float64 columns of float fields are cast and checked in one go: NaN, inf, float32 extremes and values
     that round to float32 pack as pymavlink packs them; one too large for a float is refused naming its field."""
@@ -201,19 +187,22 @@ def test_float_columns_cast_together_keep_pymavlink_bytes_and_name_the_bad_field
     assert frame == cls(**scalars).pack(_mav(3, 9))
 
 
+@pytest.mark.parametrize("as_column", [True, False], ids=["columns", "python-scalars"])
 @pytest.mark.parametrize(
     ("field", "value"),
     [("time_boot_ms", -1), ("time_boot_ms", 2**32), ("time_boot_ms", 1.5), ("roll", 1e39), ("roll", -3.5e38),
      ("time_boot_ms", math.nan), ("time_boot_ms", 2**64)],
 )  # fmt: skip
-def test_python_scalars_pymavlink_refuses_are_refused(field: str, value: float) -> None:
+def test_values_pymavlink_refuses_are_refused(field: str, value: float, as_column: bool) -> None:
+    """As one-row columns and as Python scalars (broadcast): refused naming the field, as pymavlink refuses them."""
     cls = mavlink.MAVLink_attitude_message
     fields: dict[str, Any] = dict.fromkeys(cls.fieldnames, 0)
     fields[field] = value
     with pytest.raises((struct.error, OverflowError)):
         cls(**fields).pack(_mav())
+    given = {n: np.array([v]) for n, v in fields.items()} if as_column else fields
     with pytest.raises(be.BatchEncodeError, match=field):
-        be.encode(cls, fields, 0, 1)
+        be.encode(cls, given, 0, 1)
 
 
 def test_bad_shapes_and_missing_fields() -> None:
