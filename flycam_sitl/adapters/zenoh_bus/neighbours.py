@@ -299,11 +299,15 @@ class NeighbourTable:
         return frozenset() if self._cells is None else self._cells.cells
 
 
+#: s a target sample may lag the reader's vehicle time and still count (TargetWatch.latest; as a neighbour's)
+TARGET_MAX_LAG_S = 1.0
+
+
 class TargetWatch:
     """Newest TargetState, with liveliness of the target process and staleness."""
 
     def __init__(self, stale_after_s: float = 0.5, clock: Callable[[], float] = time.monotonic,
-                 max_lag_s: float = 1.0) -> None:  # fmt: skip
+                 max_lag_s: float = TARGET_MAX_LAG_S) -> None:  # fmt: skip
         self.stale_after_s = stale_after_s
         self.max_lag_s = max_lag_s
         self._clock = clock

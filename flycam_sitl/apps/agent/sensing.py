@@ -11,12 +11,12 @@ from collections.abc import Sequence
 import numpy as np
 
 from flycam_sitl.adapters.zenoh_bus import codec
+from flycam_sitl.adapters.zenoh_bus.neighbours import TARGET_MAX_LAG_S
 from flycam_sitl.core.formation import Neighbours
 from flycam_sitl.core.target import TargetState
 
 MAX_EXTRAPOLATION_S = 0.5  # never extrapolate a sample further than this (s of vehicle time)
-#: a target sample is extrapolated as far as it counts (TargetWatch.max_lag_s, the agent's default)
-TARGET_MAX_EXTRAPOLATION_S = 1.0
+TARGET_MAX_EXTRAPOLATION_S = TARGET_MAX_LAG_S  # a target sample is extrapolated as far as it counts (TargetWatch)
 MAX_DIFF_S = 0.25  # s: two velocity samples further apart than this give no acceleration estimate
 MAX_ACCEL = 20.0  # m/s^2: cap of a finite-difference acceleration (a T/W 2.5 airframe gives ~22 m/s^2)
 

@@ -46,6 +46,8 @@ if TYPE_CHECKING:
     from flycam_sitl.apps.traffic.bridge import TrafficBridge
 
 MAX_RESTARTS = 3  # --restart-agents: restarts of one agent process per run
+
+
 class Runner:
     def __init__(self, mission: Mission, out: Path, duration: float, speed: float = 1.0,
                  startup_timeout: float = 120.0, progress: bool = True, setpoint: str = "va",

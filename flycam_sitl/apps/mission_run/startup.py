@@ -38,6 +38,8 @@ def startup_over(wall_s: float, sim_s: float, timeout_s: float) -> bool:
     """The start-up timed out: ``timeout_s`` of ``sim_s`` (simulation seconds over the speed: wall seconds at a
     real-time factor of 1), or STARTUP_WALL_FACTOR times it of ``wall_s``."""
     return sim_s > timeout_s or wall_s > STARTUP_WALL_FACTOR * timeout_s
+
+
 LOG_TAIL_BYTES = 65536  # how much of the end of an agent log is searched for its last line
 
 
