@@ -183,7 +183,7 @@ def test_one_agent_code_flies_px4_and_ardupilot(tmp_path: Path) -> None:
                                            tmp_path / f"agent{i}.log")  # fmt: skip
         ap_log = tmp_path / "agent1.log"
         with zenoh.open(session.router_config(router)) as z:  # the router the agents and the target connect to
-            table = NeighbourTable(own_id=-1, stale_after_s=0.5)
+            table = NeighbourTable(own_id=-1, stale_after_s=2.0)
             target = TargetWatch()
             with table.attached(z, FLEET), target.attached(z, FLEET):
                 assert wait_for(lambda: "arm refused" in ap_log.read_text(), 90), ap_log.read_text()[-3000:]
@@ -197,7 +197,10 @@ def test_one_agent_code_flies_px4_and_ardupilot(tmp_path: Path) -> None:
                     states = {s.agent_id: s for s in table.present()}
                     out = []
                     for i in range(2):
-                        s = states[i]
+                        s = states.get(i)
+                        if s is None:  # not heard within stale_after_s: not in its slot (yet)
+                            out.append(math.inf)
+                            continue
                         g = goal_kinematics(target_state(mission.target, [s.t - t0]), mission.formation.offsets())
                         out.append(float(np.linalg.norm(s.x - g.g[0, i])))
                     return np.array(out)

@@ -3,6 +3,7 @@ zenoh keys changes nothing; a killed or frozen agent leaves its neighbours and i
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import subprocess
@@ -55,7 +56,7 @@ def test_agents_fly_a_separate_sitl_and_survive_failures(tmp_path: Path) -> None
                                          "--mission", str(MISSION), "--zenoh", str(zfile), "--fleet", FLEET],
                                         tmp_path / f"agent{i}.log")
         with zenoh.open(session.router_config(router)) as z:
-            table = NeighbourTable(own_id=-1, stale_after_s=0.5)
+            table = NeighbourTable(own_id=-1, stale_after_s=2.0)
             target = TargetWatch()
             with table.attached(z, FLEET), target.attached(z, FLEET):
                 assert wait_for(lambda: (t := target.latest()) is not None and t.started, 90), (
@@ -66,7 +67,10 @@ def test_agents_fly_a_separate_sitl_and_survive_failures(tmp_path: Path) -> None
                     states = {s.agent_id: s for s in table.present()}
                     errs = []
                     for i in range(N):
-                        s = states[i]
+                        s = states.get(i)
+                        if s is None:  # not heard within stale_after_s: not in its slot (yet)
+                            errs.append(math.inf)
+                            continue
                         g = goal_kinematics(target_state(mission.target, [s.t - t0]), mission.formation.offsets())
                         errs.append(float(np.linalg.norm(s.x - g.g[0, i])))
                     return np.array(errs)

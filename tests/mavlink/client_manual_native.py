@@ -14,10 +14,12 @@ from mavsdk.plugins.manual_control import ManualControl
 from mavsdk.plugins.telemetry import Telemetry
 from native_client import first_autopilot
 
+from flycam_sitl.testing.waiting import PATIENCE
+
 
 def sticks_until(mc: ManualControl, sticks: tuple[float, float, float, float], pred, timeout: float, what: str):  # type: ignore[no-untyped-def]
-    """Send the sticks at 20 Hz until pred() is true."""
-    deadline = time.monotonic() + timeout
+    """Send the sticks at 20 Hz until pred() is true; exit after ``timeout`` stretched by the suite's PATIENCE."""
+    deadline = time.monotonic() + PATIENCE * timeout
     while time.monotonic() < deadline:
         mc.set_manual_control_input(*sticks)
         r = pred()

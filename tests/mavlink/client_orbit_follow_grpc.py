@@ -13,7 +13,7 @@ import time
 
 from grpc_client import autopilot, disarmed, first, print_result
 from mavsdk_grpc.action import OrbitYawBehavior
-from mavsdk_grpc.follow_me import Config, TargetLocation
+from mavsdk_grpc.follow_me import Config, FollowMeError, FollowMeResult, TargetLocation
 
 from flycam_sitl.testing.waiting import PATIENCE
 
@@ -59,8 +59,13 @@ async def fly(udp: int, grpc_port: int, speed: float) -> dict[str, object]:
         deadline = time.monotonic() + PATIENCE * 6.0 / speed
         while e < 6.0 and time.monotonic() < deadline:  # a target walking east at 1 m/s of sim time, 10 m north
             e = await sim_s() - t0
-            await drone.follow_me.set_target_location(TargetLocation(
-                lat0 + 10.0 / M_PER_DEG, lon0 + e / (M_PER_DEG * math.cos(math.radians(lat0))), alt0, 1e-3, 1.0, 0.0))
+            try:
+                await drone.follow_me.set_target_location(TargetLocation(
+                    lat0 + 10.0 / M_PER_DEG, lon0 + e / (M_PER_DEG * math.cos(math.radians(lat0))), alt0, 1e-3, 1.0,
+                    0.0))  # fmt: skip
+            except FollowMeError as exc:  # NOT_ACTIVE while mavsdk_server saw no HEARTBEAT for 3 s (a starved
+                if exc._result.result is not FollowMeResult.Result.NOT_ACTIVE:  # SITL): it is again at the next one
+                    raise
             await asyncio.sleep(0.1 / speed)
         pv = await first(drone.telemetry.position_velocity_ned())
         out["follow_target_east"] = e

@@ -39,15 +39,21 @@ def wait(pred: Callable[[], Any], timeout: float = 10.0, what: str = "condition"
 
 
 def flood(send: Callable[[bytes], Any], datagrams: list[bytes], received: Callable[[], int]) -> None:
-    """Send every datagram, flow-controlled: every 100, wait (up to 2 s) until the vehicle has read all but 300
-    (``received()`` counts its datagrams in since the start), so the kernel does not drop what it has not read."""
+    """Send every datagram, flow-controlled on the outcome: every 100, wait until the vehicle has read all but 100
+    (``received()`` counts its datagrams in since the start), so the kernel never holds more than its receive buffer
+    takes and drops nothing a starved vehicle has not read yet; at the end, wait until it has read them all. Each
+    wait is bounded (a hang, not a speed: ``PATIENCE`` x 5 s); what the vehicle did not read by then is left to the
+    test's counts."""
     in0 = received()
     for k, d in enumerate(datagrams):
         send(d)
         if k % 100 == 99:
-            deadline = time.monotonic() + 2.0
-            while received() - in0 < k - 300 and time.monotonic() < deadline:
+            deadline = time.monotonic() + 5.0 * PATIENCE
+            while received() - in0 < k - 100 and time.monotonic() < deadline:
                 time.sleep(0.001)
+    deadline = time.monotonic() + 5.0 * PATIENCE
+    while received() - in0 < len(datagrams) - 10 and time.monotonic() < deadline:
+        time.sleep(0.01)
 
 
 class MockGCS:

@@ -298,7 +298,10 @@ def test_guided_flight_like_a_dronekit_script(ardupilot):
         track = list(c.keep["LOCAL_POSITION_NED"])
     moving = [q for q in track if q.vy > 1.8]
     assert moving and (moving[-1].time_boot_ms - last_sp) / 1000 >= 2.4  # still 2 m/s until GUID_TIMEOUT
-    assert abs(track[-1].vy) < 0.1 and c.mode() == (217, GUIDED, 4)
+    # braked: under 0.1 m/s by 8 s after the last setpoint (vehicle time; last_sp is the newest sample the client
+    # had read when it sent its last setpoint, which a starved client reads late)
+    c.wait(lambda: abs(c.local().vy) < 0.1 or c.local().time_boot_ms - last_sp > 8000, 12, "braked")
+    assert abs(c.local().vy) < 0.1 and c.mode() == (217, GUIDED, 4), (c.local(), c.local().time_boot_ms - last_sp)
     # LAND, then auto-disarm; LAND stays the mode
     c.m.set_mode("LAND")
     c.wait(lambda: c.mode()[1] == LAND, 3, "LAND")

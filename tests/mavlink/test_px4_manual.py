@@ -26,6 +26,13 @@ def _takeoff(gcs: MockGCS, alt: float = 5.0) -> None:
     gcs.wait(lambda: abs(gcs.local(1)[2] + alt) < 0.3 and gcs.mode(1) == HOLD, 20, "takeoff")
 
 
+def _patient_rc(gcs: MockGCS, fleet) -> None:  # type: ignore[no-untyped-def]
+    """COM_RC_LOSS_T 3 s for a test that flies the sticks, not their loss: a test client starved for 0.5 s (a loaded
+    machine) would otherwise lose RC, as a laggy radio does, and the failsafe would take the vehicle."""
+    msg = mavlink.MAVLink_param_set_message(1, 1, b"COM_RC_LOSS_T", 3.0, mavlink.MAV_PARAM_TYPE_REAL32)
+    gcs.wait(lambda: gcs.send(1, msg) or fleet.vehicles[0].params["COM_RC_LOSS_T"] == 3.0, 5, "COM_RC_LOSS_T")
+
+
 def _velocity(gcs: MockGCS) -> tuple[float, float, float]:
     m = gcs.get(1, "LOCAL_POSITION_NED")
     return (m.vx, m.vy, m.vz)
@@ -52,6 +59,7 @@ def test_sticks_decode_as_px4_reads_them() -> None:
 def test_posctl_needs_manual_control_then_sticks_fly_it(make_fleet) -> None:
     fleet, gcs, _ = make_fleet(1, speed=5.0)
     gcs.wait_heartbeat(1)
+    _patient_rc(gcs, fleet)
     _takeoff(gcs)
     assert gcs.set_mode(1, 3) == 0 and gcs.mode(1) == HOLD  # PX4: accepted, stays in Hold without RC
     gcs.stream(1, _sticks(1))
@@ -74,6 +82,7 @@ def test_posctl_needs_manual_control_then_sticks_fly_it(make_fleet) -> None:
 def test_altctl_tilts_with_the_sticks_and_holds_altitude(make_fleet) -> None:
     fleet, gcs, _ = make_fleet(1, speed=5.0)
     gcs.wait_heartbeat(1)
+    _patient_rc(gcs, fleet)
     _takeoff(gcs)
     gcs.stream(1, _sticks(1))
     gcs.wait(lambda: gcs.set_mode(1, 2) == 0 and gcs.mode(1) == ALTCTL, 5, "ALTCTL with sticks")

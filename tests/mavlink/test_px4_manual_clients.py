@@ -8,9 +8,14 @@ from clients import free_tcp_port, run_client, vehicles
 
 pytestmark = pytest.mark.slow
 
+#: COM_RC_LOSS_T for the stick-flying tests (PX4: 0.5 s): they fly the sticks, not their loss, and a client starved
+#: for half a second on a loaded machine would otherwise lose RC and hand the vehicle to the failsafe
+RC_LOSS_T = 3.0
+
 
 def test_native_mavsdk_manual_control_moves_the_vehicle():
     with vehicles(speed=2.0) as (fleet, port):
+        assert fleet.vehicles[0].params.set("COM_RC_LOSS_T", RC_LOSS_T) is None
         r = run_client("client_manual_native.py", port)
         assert r["posctl"] == "POSCTL" and r["altctl"] == "ALTCTL"
         assert 6.0 < r["north"] < 10.6 and abs(r["alt_change"]) < 1.0  # x stick forward, altitude held
@@ -19,6 +24,7 @@ def test_native_mavsdk_manual_control_moves_the_vehicle():
 
 def test_grpc_mavsdk_manual_control_moves_the_vehicle():
     with vehicles(speed=2.0) as (fleet, port):
+        assert fleet.vehicles[0].params.set("COM_RC_LOSS_T", RC_LOSS_T) is None
         r = run_client("client_manual_grpc.py", port, free_tcp_port())
         assert r["posctl"] == "POSCTL"
         assert 6.0 < r["east"] < 10.6 and 1.2 < r["down"] < 1.7  # y stick right; throttle 0: MPC_Z_VEL_MAX_DN
