@@ -149,8 +149,12 @@ def test_yaw_rate_and_attitude_and_rates_fly(make_fleet):
     q = (math.cos(roll / 2), math.sin(roll / 2), 0.0, 0.0)
     y = fleet.arrays.yaw(0)
     qz = (math.cos(y / 2), 0.0, 0.0, math.sin(y / 2))
-    qq = (qz[0] * q[0] - qz[3] * q[3], qz[0] * q[1] - qz[3] * q[2],
-          qz[0] * q[2] + qz[3] * q[1], qz[3] * q[0] + qz[0] * q[3])  # yaw then roll (Hamilton product)
+    qq = (
+        qz[0] * q[0] - qz[3] * q[3],
+        qz[0] * q[1] - qz[3] * q[2],
+        qz[0] * q[2] + qz[3] * q[1],
+        qz[3] * q[0] + qz[0] * q[3],
+    )  # yaw then roll (Hamilton product)
     thrust = hover / math.cos(roll)
     gcs.stream(1, lambda: mavlink.MAVLink_set_attitude_target_message(0, 1, 1, 7, list(qq), 0, 0, 0, thrust))
     t0 = fleet.t
@@ -228,3 +232,45 @@ def test_do_reposition_goto(make_fleet):
     gcs.acks.clear()
     gcs.send(1, bad)
     gcs.wait(lambda: any(a.command == 192 and a.result == 2 for a in gcs.acks), 3, "bad lat denied")
+
+
+def _reposition_int(gcs, home, north_m: float, alt_above_home: float):  # type: ignore[no-untyped-def]
+    dlat = int(round(math.degrees(north_m / 6_378_137.0) * 1e7))
+    return mavlink.MAVLink_command_int_message(1, 1, mavlink.MAV_FRAME_GLOBAL_INT, 192, 0, 0, -1, 1, 0, math.nan,
+                                               home.latitude + dlat, home.longitude,
+                                               home.altitude / 1000.0 + alt_above_home)  # fmt: skip
+
+
+def test_do_reposition_from_the_ground_takes_off(make_fleet):
+    """PX4 executes a DO_REPOSITION whenever armed (navigator: "only update the reposition setpoint if armed"; Loiter
+    copies it into the setpoint, on the ground too): a setpoint above the vehicle makes mc_pos_control take off. So
+    MAVSDK's goto example, which sends goto_location 1 s after takeoff (Hold, then DO_REPOSITION, while the take-off
+    still spools up on the ground), flies to its point; one at ground level leaves the vehicle on the ground."""
+    fleet, gcs, _ = make_fleet(1, speed=4.0)
+    gcs.wait_heartbeat(1)
+    home = gcs.wait(lambda: gcs.get(1, "HOME_POSITION"), 10, "home")
+    assert gcs.arm(1) == 0 and gcs.set_mode(1, 4, 3) == 0  # armed, Hold (MAVSDK's goto_location sets Hold first)
+    assert fleet.vehicles[0].landed()
+    gcs.acks.clear()
+    gcs.send(1, _reposition_int(gcs, home, -5.0, 4.0))
+    acks = gcs.wait(lambda: [a.result for a in gcs.acks if a.command == 192], 5, "reposition ACK")
+    assert acks[0] == 0, f"DO_REPOSITION on the ground: ACK {acks}"
+    last = [fleet.arrays.position(0)]
+    gcs.wait(lambda: math.dist(last.__setitem__(0, fleet.arrays.position(0)) or last[0], (-5.0, 0.0, -4.0)) < 0.3,
+             60, f"at the goto point (last at {last[0]})")  # fmt: skip
+    assert fleet.vehicles[0].mode.name == "HOLD" and not fleet.vehicles[0].landed()
+
+
+def test_do_reposition_on_the_ground_at_ground_level_stays(make_fleet):
+    fleet, gcs, _ = make_fleet(1, speed=4.0)
+    gcs.wait_heartbeat(1)
+    home = gcs.wait(lambda: gcs.get(1, "HOME_POSITION"), 10, "home")
+    assert gcs.arm(1) == 0
+    gcs.acks.clear()
+    gcs.send(1, _reposition_int(gcs, home, -5.0, 0.0))
+    acks = gcs.wait(lambda: [a.result for a in gcs.acks if a.command == 192], 5, "reposition ACK")
+    assert acks[0] == 0
+    t_end = fleet.vehicles[0].clock() + 3.0
+    gcs.wait(lambda: fleet.vehicles[0].clock() > t_end, 30, "3 s of sim time")
+    x = fleet.arrays.position(0)
+    assert fleet.vehicles[0].landed() and math.hypot(x[0], x[1]) < 0.3, f"moved on the ground to {x}"

@@ -25,6 +25,7 @@ if TYPE_CHECKING:
 IDLE_THRUST_FRACTION = 0.1  # of hover thrust, armed on the ground
 MAX_ALTITUDE = 1000.0  # m above home for takeoff and goto targets
 MAX_DISTANCE = 10_000.0  # m from home for goto targets
+TAKEOFF_MIN_HEIGHT = 0.2  # m: a setpoint this far above a landed vehicle takes off (FlightTask::_checkTakeoff)
 LAND_Z = 0.5  # m below the ground: a landing reference ends under the ground so the vehicle settles on it
 
 
@@ -111,7 +112,15 @@ class PX4Flight(Personality):
         start = (x[0], x[1], min(x[2], 0.0))
         on_ground = v.landed()
         a.ramp(b, start, target, v.params["MPC_TKO_SPEED"], yaw)
-        if on_ground and a.envelope.active(b):  # PX4's Takeoff: spool-up, then the climb-speed ramp
+        if on_ground:
+            self._lift_off(start)
+
+    def _lift_off(self, start: tuple[float, float, float]) -> None:
+        """The AUTO move just written starts on the ground: mc_pos_control's Takeoff (spool-up until
+        COM_SPOOLUP_TIME after arming, then the climb speed ramped over MPC_TKO_RAMP_T)."""
+        v = self.v
+        a, b = v.arrays, v.index
+        if a.envelope.active(b):
             spool_left = v.params["COM_SPOOLUP_TIME"] - (v.clock() - v.armed_time)
             a.envelope.start_takeoff(b, v.params["MPC_TKO_RAMP_T"], spool_left, start[2] - v.params["MPC_LAND_ALT1"])
 
@@ -230,9 +239,11 @@ class PX4Flight(Personality):
     # --------------------------------------------------------------- goto
     def reposition(self, c: Command) -> int:
         """DO_REPOSITION (MAVSDK goto_location): fly in a straight line to lat/lon/alt (AMSL; above home for the
-        relative/terrain frames of COMMAND_INT), then hold there (mode AUTO.LOITER)."""
+        relative/terrain frames of COMMAND_INT), then hold there (mode AUTO.LOITER). Armed on the ground too, as PX4's
+        navigator takes it whenever armed: a point above the vehicle takes off there (mc_pos_control's Takeoff: the
+        setpoint is above), one at ground level leaves it on the ground."""
         v = self.v
-        if not v.armed or v.landed():
+        if not v.armed:
             return cmds.TEMPORARILY_REJECTED
         a, b = v.arrays, v.index
         x = a.position(b)
@@ -250,7 +261,14 @@ class PX4Flight(Personality):
         speed = c.param(1) if math.isfinite(c.param(1)) and 0.1 <= c.param(1) <= 20.0 else v.params["MPC_XY_CRUISE"]
         yaw = math.radians(c.param(4)) if math.isfinite(c.param(4)) else None
         self._switch(FlightMode.HOLD)
-        a.ramp(b, x, target, speed, yaw)
+        if not v.landed():
+            a.ramp(b, x, target, speed, yaw)
+        elif x[2] - down > TAKEOFF_MIN_HEIGHT:  # above the vehicle: a take-off to it
+            start = (x[0], x[1], min(x[2], 0.0))
+            a.ramp(b, start, target, speed, yaw)
+            self._lift_off(start)
+        else:
+            self._idle_on_ground()
         return cmds.ACCEPTED
 
     # ------------------------------------------------------- mode -> row
