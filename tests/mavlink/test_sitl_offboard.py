@@ -245,19 +245,19 @@ def test_do_reposition_from_the_ground_takes_off(make_fleet):
     """PX4 executes a DO_REPOSITION whenever armed (navigator: "only update the reposition setpoint if armed"; Loiter
     copies it into the setpoint, on the ground too): a setpoint above the vehicle makes mc_pos_control take off. So
     MAVSDK's goto example, which sends goto_location 1 s after takeoff (Hold, then DO_REPOSITION, while the take-off
-    still spools up on the ground), flies to its point; one at ground level leaves the vehicle on the ground."""
+    still spools up on the ground), flies to its point: here a shallow leg like the example's (40 m at 5 m up)."""
     fleet, gcs, _ = make_fleet(1, speed=4.0)
     gcs.wait_heartbeat(1)
     home = gcs.wait(lambda: gcs.get(1, "HOME_POSITION"), 10, "home")
-    assert gcs.arm(1) == 0 and gcs.set_mode(1, 4, 3) == 0  # armed, Hold (MAVSDK's goto_location sets Hold first)
-    assert fleet.vehicles[0].landed()
+    assert gcs.arm(1) == 0 and gcs.command(1, 22, *[math.nan] * 7) == 0 and gcs.set_mode(1, 4, 3) == 0
+    assert fleet.vehicles[0].landed() and fleet.vehicles[0].mode.name == "HOLD"
     gcs.acks.clear()
-    gcs.send(1, _reposition_int(gcs, home, -5.0, 4.0))
+    gcs.send(1, _reposition_int(gcs, home, -40.0, 5.0))
     acks = gcs.wait(lambda: [a.result for a in gcs.acks if a.command == 192], 5, "reposition ACK")
     assert acks[0] == 0, f"DO_REPOSITION on the ground: ACK {acks}"
     last = [fleet.arrays.position(0)]
-    gcs.wait(lambda: math.dist(last.__setitem__(0, fleet.arrays.position(0)) or last[0], (-5.0, 0.0, -4.0)) < 0.3,
-             60, f"at the goto point (last at {last[0]})")  # fmt: skip
+    gcs.wait(lambda: math.dist(last.__setitem__(0, fleet.arrays.position(0)) or last[0], (-40.0, 0.0, -5.0)) < 0.3,
+             90, f"at the goto point (last at {last[0]})")  # fmt: skip
     assert fleet.vehicles[0].mode.name == "HOLD" and not fleet.vehicles[0].landed()
 
 

@@ -44,6 +44,7 @@ class PX4Flight(Personality):
     takeoff_target: tuple[float, float, float] = (0.0, 0.0, 0.0)
     rtl_alt = 0.0  # m above home: the return altitude of this RTL
     rtl_descended = math.inf  # sim time RTL reached RTL_DESCEND_ALT over home
+    goto_after_climb: tuple[tuple[float, float, float], float, float | None] | None = None  # (target, speed, yaw)
 
     def __init__(self, vehicle: Vehicle) -> None:
         super().__init__(vehicle)
@@ -68,6 +69,7 @@ class PX4Flight(Personality):
     def _switch(self, mode: FlightMode) -> None:
         self.v.mode = mode
         self.v.failsafe = False
+        self.goto_after_climb = None
 
     # ------------------------------------------------------------ takeoff
     def takeoff_command(self, c: Command) -> int:
@@ -240,8 +242,9 @@ class PX4Flight(Personality):
     def reposition(self, c: Command) -> int:
         """DO_REPOSITION (MAVSDK goto_location): fly in a straight line to lat/lon/alt (AMSL; above home for the
         relative/terrain frames of COMMAND_INT), then hold there (mode AUTO.LOITER). Armed on the ground too, as PX4's
-        navigator takes it whenever armed: a point above the vehicle takes off there (mc_pos_control's Takeoff: the
-        setpoint is above), one at ground level leaves it on the ground."""
+        navigator takes it whenever armed: a point above the vehicle takes off (mc_pos_control's Takeoff: the setpoint
+        is above), here straight up to the point's altitude and then on to it (PX4 climbs on the synchronised line),
+        one at ground level leaves it on the ground."""
         v = self.v
         if not v.armed:
             return cmds.TEMPORARILY_REJECTED
@@ -263,10 +266,9 @@ class PX4Flight(Personality):
         self._switch(FlightMode.HOLD)
         if not v.landed():
             a.ramp(b, x, target, speed, yaw)
-        elif x[2] - down > TAKEOFF_MIN_HEIGHT:  # above the vehicle: a take-off to it
-            start = (x[0], x[1], min(x[2], 0.0))
-            a.ramp(b, start, target, speed, yaw)
-            self._lift_off(start)
+        elif x[2] - down > TAKEOFF_MIN_HEIGHT:  # above the vehicle: take off to its altitude, then fly there
+            self.takeoff_climb((x[0], x[1], down), yaw)
+            self.goto_after_climb = (target, speed, yaw)
         else:
             self._idle_on_ground()
         return cmds.ACCEPTED
@@ -307,5 +309,9 @@ class PX4Flight(Personality):
         v = self.v
         if v.mode is FlightMode.TAKEOFF:
             self.takeoff_done()
+        elif v.mode is FlightMode.HOLD and self.goto_after_climb is not None:  # a goto from the ground: climbed
+            target, speed, yaw = self.goto_after_climb
+            self.goto_after_climb = None
+            v.arrays.ramp(v.index, v.arrays.position(v.index), target, speed, yaw)
         elif v.mode is FlightMode.RTL and self.rtl_phase in (RtlPhase.CLIMB, RtlPhase.RETURN, RtlPhase.DESCEND):
             self._rtl_step()
