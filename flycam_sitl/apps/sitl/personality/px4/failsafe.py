@@ -64,6 +64,7 @@ def loss_action(value: float, rc_available: bool = False) -> OffboardLossAction:
 class PX4Failsafe(PX4Flight):
     def on_reboot(self) -> None:
         self.rtl_phase = RtlPhase.START
+        self.after_disarm = FlightMode.HOLD
 
     def rc_available(self) -> bool:
         """Manual control (RC) is present (personality/px4/manual.py); the RC loss actions need it."""

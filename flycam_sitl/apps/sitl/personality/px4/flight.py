@@ -27,6 +27,10 @@ MAX_ALTITUDE = 1000.0  # m above home for takeoff and goto targets
 MAX_DISTANCE = 10_000.0  # m from home for goto targets
 LAND_Z = 0.5  # m below the ground: a landing reference ends under the ground so the vehicle settles on it
 
+#: the modes PX4 cannot arm in (ModeUtil/mode_requirements.cpp, mode_req_prevent_arming): a user's switch to one of them
+#: (or to Takeoff) is not remembered as the mode to return to after a disarm (UserModeIntention::change)
+PREVENTS_ARMING = (FlightMode.LAND, FlightMode.RTL, FlightMode.ORBIT, FlightMode.FOLLOW, FlightMode.TAKEOFF)
+
 
 class RtlPhase(enum.Enum):
     """The legs of PX4's RTL, in order."""
@@ -43,6 +47,7 @@ class PX4Flight(Personality):
     takeoff_target: tuple[float, float, float] = (0.0, 0.0, 0.0)
     rtl_alt = 0.0  # m above home: the return altitude of this RTL
     rtl_descended = math.inf  # sim time RTL reached RTL_DESCEND_ALT over home
+    after_disarm = FlightMode.HOLD  # PX4's _nav_state_after_disarming: the mode a disarm switches to
 
     def __init__(self, vehicle: Vehicle) -> None:
         super().__init__(vehicle)
@@ -67,6 +72,13 @@ class PX4Flight(Personality):
     def _switch(self, mode: FlightMode) -> None:
         self.v.mode = mode
         self.v.failsafe = False
+
+    def intend(self, mode: FlightMode) -> None:
+        """A mode change PX4's commander takes as the user's intention (UserModeIntention::change: a mode command
+        or SET_MODE, Takeoff finishing into Hold, DO_REPOSITION), as opposed to a failsafe's: the last such mode
+        that allows arming is the one a disarm returns to (``after_disarm``; Hold until the first)."""
+        if mode not in PREVENTS_ARMING:
+            self.after_disarm = mode
 
     # ------------------------------------------------------------ takeoff
     def takeoff_command(self, c: Command) -> int:
@@ -250,6 +262,7 @@ class PX4Flight(Personality):
         speed = c.param(1) if math.isfinite(c.param(1)) and 0.1 <= c.param(1) <= 20.0 else v.params["MPC_XY_CRUISE"]
         yaw = math.radians(c.param(4)) if math.isfinite(c.param(4)) else None
         self._switch(FlightMode.HOLD)
+        self.intend(FlightMode.HOLD)
         a.ramp(b, x, target, speed, yaw)
         return cmds.ACCEPTED
 
@@ -282,6 +295,7 @@ class PX4Flight(Personality):
         """TAKEOFF -> Hold (PX4: AUTO.LOITER at the takeoff point, so the climb goes on to its altitude)."""
         v = self.v
         self._switch(FlightMode.HOLD)
+        self.intend(FlightMode.HOLD)  # Commander: mission_result finished in Takeoff -> the user intends Hold
         v.arrays.hold(v.index, self.takeoff_target, float(v.arrays.yaw_ref[v.index]))
         v.say(mavlink.MAV_SEVERITY_INFO, "Takeoff complete, holding")
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import enum
 import math
+from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -23,11 +24,15 @@ from flycam_sitl.apps.sitl.personality.px4.battery import battery_failsafe, batt
 from flycam_sitl.apps.sitl.personality.px4.envelope import PX4_ENVELOPE_MAP, envelope_specs
 from flycam_sitl.apps.sitl.personality.px4.flight import RtlPhase
 from flycam_sitl.apps.sitl.personality.px4.geofence import GEOFENCE_PARAMS
+from flycam_sitl.apps.sitl.personality.px4.land_detector import LAND_DETECTOR_PARAMS, LandDetector
 from flycam_sitl.apps.sitl.personality.px4.manual import MANUAL_PARAMS, PX4Manual
 from flycam_sitl.apps.sitl.personality.px4.mission import MissionPhase
 from flycam_sitl.apps.sitl.personality.px4.params import PX4_PARAMS
 from flycam_sitl.apps.sitl.personality.px4.tasks import TASK_MODES, PX4Tasks
 from flycam_sitl.core.airframe import Airframe
+
+if TYPE_CHECKING:
+    from flycam_sitl.apps.sitl.vehicle import Vehicle
 
 #: modes a disarm or an arm on the ground leaves for Hold (PX4 does not stay in a finished flight task)
 _FLIGHT_TASKS = (FlightMode.LAND, FlightMode.TAKEOFF, FlightMode.RTL, FlightMode.ORBIT, FlightMode.FOLLOW)
@@ -43,8 +48,14 @@ class PX4(PX4Manual, PX4Tasks):
     @staticmethod
     def param_specs(airframe: Airframe) -> list[ParamSpec]:
         own = {s.name for s in PX4_PARAMS}
-        return (list(PX4_PARAMS) + MANUAL_PARAMS + GEOFENCE_PARAMS + envelope_specs(airframe, own)
-                + airframe_specs(airframe) + battery_specs(airframe))
+        return (list(PX4_PARAMS) + MANUAL_PARAMS + GEOFENCE_PARAMS + LAND_DETECTOR_PARAMS
+                + envelope_specs(airframe, own) + airframe_specs(airframe) + battery_specs(airframe))
+
+    land_detector: LandDetector
+
+    def __init__(self, vehicle: Vehicle) -> None:
+        super().__init__(vehicle)
+        self.land_detector = LandDetector()
 
     @property
     def initial_mode(self) -> enum.Enum:
@@ -93,10 +104,11 @@ class PX4(PX4Manual, PX4Tasks):
             if not v.armed:
                 return cmds.TEMPORARILY_REJECTED
             return self.takeoff(v.params["MIS_TAKEOFF_ALT"])
+        assert isinstance(mode, FlightMode)
+        self.intend(mode)
         same = mode is v.mode and mode is not FlightMode.OFFBOARD
         if same and (not v.arrays.ramp_active[v.index] or mode in TASK_MODES):  # a flight task goes on
             return cmds.ACCEPTED
-        assert isinstance(mode, FlightMode)
         self.leave_mission(mode)
         self._switch(mode)
         self.rtl_phase = RtlPhase.START
@@ -130,21 +142,25 @@ class PX4(PX4Manual, PX4Tasks):
         if v.mode is FlightMode.OFFBOARD and not v.setpoint_fresh():
             v.say(mavlink.MAV_SEVERITY_CRITICAL, "Arming denied: no offboard signal")
             return cmds.DENIED
-        return self.manual_arming_refused()
+        refused = self.manual_arming_refused()
+        if refused is None:
+            self.land_detector.reset(True)
+        return refused
 
     def on_disarmed(self) -> None:
+        """PX4's UserModeIntention::onDisarm: back to the last mode the user selected that allows arming (``intend``;
+        e.g. Offboard after an RTL flown from Offboard, whether a command or a failsafe started the RTL)."""
         self.geofence.disarmed()
-        self.leave_mission(FlightMode.HOLD)
-        if self.v.mode in _FLIGHT_TASKS:
-            self.v.mode = FlightMode.HOLD
+        self.leave_mission(FlightMode.HOLD)  # a mission in progress pauses (resumed from its item when re-armed)
+        self.v.mode = self.after_disarm
 
     # -------------------------------------------------------------- timers
     def on_touchdown(self) -> None:
         landing_item = self.v.mode is FlightMode.MISSION and self.mission_runner.phase is MissionPhase.LAND
         if self.v.mode in (FlightMode.LAND, FlightMode.RTL) or landing_item:
-            self.v.say(mavlink.MAV_SEVERITY_INFO, "Landing detected")
-            self._idle_on_ground()
+            self._idle_on_ground()  # mc_pos_control: no thrust once on the ground (the land detector follows)
             self.mission_runner.touchdown()
+            self.land_detector.auto_landing = True
 
     def tick(self, t: float, landed: bool) -> None:
         """Offboard loss (COM_OF_LOSS_T -> COM_OBL_RC_ACT, failsafe flag) and auto-disarm (COM_DISARM_LAND/_PRFLT)."""
@@ -162,11 +178,14 @@ class PX4(PX4Manual, PX4Tasks):
         self.rtl_accept_tick()  # RTL's climb and return accepted on the vehicle's position (NAV_*_RAD)
         if v.mode is FlightMode.TAKEOFF and not landed and self.takeoff_reached():
             self.takeoff_done()
-        if not landed:
+        detector = self.land_detector
+        if detector.update(t, landed, v.params) and v.has_flown:
+            v.say(mavlink.MAV_SEVERITY_INFO, "Landing detected")
+        if not landed or not detector.landed:
             return
         if v.has_flown:
-            delay = v.params["COM_DISARM_LAND"]
-            if delay > 0 and t - v.landed_since >= delay:
+            delay = v.params["COM_DISARM_LAND"]  # Commander's auto-disarm: after the land detector's landed
+            if delay > 0 and t - max(detector.landed_at, v.landed_since) >= delay:
                 v.disarm(False, "auto disarm on land")
         else:
             delay = v.params["COM_DISARM_PRFLT"]
@@ -177,6 +196,10 @@ class PX4(PX4Manual, PX4Tasks):
         mode = self.v.mode
         phase = self.mission_runner.phase if mode is FlightMode.MISSION else None
         taking_off = mode is FlightMode.TAKEOFF or (phase is MissionPhase.TAKEOFF and self.v.armed)
+        detector = self.land_detector
+        if landed and self.v.armed and detector.touching_down:  # not yet landed for PX4's land detector
+            auto = detector.auto_landing
+            return int(mavlink.MAV_LANDED_STATE_LANDING if auto else mavlink.MAV_LANDED_STATE_IN_AIR)
         if landed and not taking_off:
             return int(mavlink.MAV_LANDED_STATE_ON_GROUND)
         if taking_off:
