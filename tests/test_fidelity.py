@@ -30,6 +30,7 @@ def test_reference_figures_are_the_readme_table() -> None:
     assert two["orbit: horizontal speed mean"] == pytest.approx(2.30, abs=0.01)
     assert one["rtl: climb altitude above take-off"] == pytest.approx(30.22, abs=0.01)
     assert two["rtl: command to disarm"] == pytest.approx(61.30, abs=0.01)
+    assert (one["rtl: touchdown to disarm"], two["rtl: touchdown to disarm"]) == pytest.approx((4.14, 5.40), abs=0.01)
     assert phase_rms(runs[0], runs[1], "step") == pytest.approx(0.89, abs=0.01)
     assert all(math.isfinite(v) for v in one.values()) and set(one) == {f"{s.phase}: {s.name}" for s in SPECS}
 
@@ -70,3 +71,6 @@ def test_px4_script_inside_the_real_runs_box(noise: str) -> None:
                 out.append(f"{f.phase}: {f.name} = {f.ours:.2f} (a known difference, bounded {lo:.2f}..{hi:.2f})")
     assert not out, "outside the real runs' box:\n  " + "\n  ".join(out) + "\n" + text
     assert set(np.unique(trace.mode[trace.rows("rtl") & trace.armed])) <= {"RTL", "POSCTL"}, text
+    # once disarmed after the RTL: OFFBOARD, the last mode the script selected, as on both real runs
+    rtl_start = trace.t[trace.rows("rtl")][0]
+    assert set(np.unique(trace.mode[(trace.t > rtl_start) & ~trace.armed])) == {"OFFBOARD"}, text

@@ -56,10 +56,14 @@ SPECS: tuple[Spec, ...] = (
     Spec("rtl", "max horizontal speed", "m/s", "speed"),
     Spec("rtl", "max descent rate", "m/s", "speed"),
     Spec("rtl", "command to disarm", "s", "timing"),
+    Spec("rtl", "touchdown to disarm", "s", "timing"),  # PX4's land detector stages, then COM_DISARM_LAND
 )
 
 
 CLIMB_WITHIN_M = 0.5  # the RTL climb is over once within this of its top (the top itself wanders with the estimate)
+
+TOUCHDOWN_ALT = 1.0  # m above the take-off point: the RTL's touchdown is the first row below it ...
+TOUCHDOWN_VZ = 0.1  # m/s: ... that no longer descends faster than this (after the climb's top)
 
 RETURN_SPEED = 1.0  # m/s: the return leg has started (horizontal speed, within RETURN_BELOW_M of the top)
 RETURN_BELOW_M = 2.0
@@ -166,6 +170,9 @@ def measure(trace: Trace) -> dict[str, float]:
     disarmed = _first_where(trace.rows("rtl") & ~trace.armed)
     if disarmed is not None:
         put("rtl", "command to disarm", t[disarmed] - t[ir])
+        down = _first_where(trace.rows("rtl") & (t > t[top]) & (alt < TOUCHDOWN_ALT) & (vel[:, 2] < TOUCHDOWN_VZ))
+        if down is not None and down < disarmed:
+            put("rtl", "touchdown to disarm", t[disarmed] - t[down])
     return out
 
 
