@@ -10,6 +10,8 @@ from typing import Any
 from pymavlink.dialects.v20 import common as mavlink
 from sitl_gcs import MockGCS
 
+from flycam_sitl.adapters.mavlink.client import control
+from flycam_sitl.adapters.mavlink.client.link import VehicleLink
 from flycam_sitl.apps.sitl.personality.px4.land_detector import landed_delay_s, low_thrust_s
 
 HOLD, OFFBOARD, RTL, LAND = 0x03040000, 0x00060000, 0x05040000, 0x06040000
@@ -28,6 +30,7 @@ def _landed_states(gcs: MockGCS) -> list[int]:
 def _take_off(gcs: MockGCS, fleet: Any) -> None:
     """Arm and NAV_TAKEOFF to MIS_TAKEOFF_ALT (2.5 m), until Takeoff has handed over to Hold."""
     v = fleet.vehicles[0]
+    gcs.wait_heartbeat(1)
     gcs.wait(lambda: v.personality.preflight_ok(), 30, "preflight checks")
     assert gcs.arm(1) == 0
     assert gcs.command(1, mavlink.MAV_CMD_NAV_TAKEOFF, *([math.nan] * 7)) == 0
@@ -105,3 +108,20 @@ def test_offboard_loss_rtl_and_takeoff_land_return_to_the_users_mode(make_fleet:
     gcs.wait_mode(1, LAND, 10)
     _wait_disarmed(gcs, fleet)
     gcs.wait_mode(1, HOLD, 5)
+
+
+def test_a_client_arming_for_takeoff_leaves_offboard_first(make_fleet: Any) -> None:
+    """The agent's arm (control.arm_for_takeoff) on a vehicle that reads OFFBOARD disarmed (as after an RTL from
+    OFFBOARD) selects Hold first: PX4 would refuse to arm there without a setpoint stream."""
+    fleet, gcs, ports = make_fleet(1, speed=2.0)
+    v = fleet.vehicles[0]
+    gcs.wait_heartbeat(1)
+    gcs.stream(1, lambda: gcs.position_target(1, POSITION_MASK, (0.0, 0.0, -2.0)))
+    gcs.wait(lambda: gcs.offboard(1), 30, "OFFBOARD while disarmed")
+    gcs.stream(1, None)
+    gcs.wait(lambda: not v.setpoint_fresh() and v.personality.preflight_ok(), 30, "stream stale, preflight done")
+    assert gcs.mode(1) == OFFBOARD and not v.armed
+    with VehicleLink(f"udpin:127.0.0.1:{ports['base_port']}") as link:
+        link.wait_vehicle(60.0, need_position=False)
+        control.arm_for_takeoff(link)
+    gcs.wait(lambda: gcs.armed(1) and gcs.mode(1) == HOLD, 10, f"armed in Hold (mode {gcs.mode(1):#x})")

@@ -95,8 +95,12 @@ def arm(link: VehicleLink) -> None:
 
 
 def arm_for_takeoff(link: VehicleLink) -> None:
-    """Select the flavour's take-off mode first if it has one (ArduCopter: GUIDED), then arm."""
+    """Select the flavour's take-off mode first if it has one (ArduCopter: GUIDED), then arm. PX4 has none, but a
+    vehicle that landed after flying OFFBOARD reads OFFBOARD once disarmed (the user's last mode) and refuses to arm
+    there without a setpoint stream: Hold first, as a PX4 client has to."""
     kind = link.tm.flavour.arm_mode
+    if kind is None and link.tm.mode is ModeKind.OFFBOARD:
+        kind = ModeKind.HOLD
     if kind is not None and link.tm.mode is not kind:
         set_mode(link, kind)
     arm(link)
