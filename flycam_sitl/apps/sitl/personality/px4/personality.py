@@ -34,7 +34,7 @@ from flycam_sitl.core.airframe import Airframe
 if TYPE_CHECKING:
     from flycam_sitl.apps.sitl.vehicle import Vehicle
 
-#: modes a disarm or an arm on the ground leaves for Hold (PX4 does not stay in a finished flight task)
+#: modes an arm on the ground leaves for Hold (selected while disarmed; a disarm goes to ``after_disarm``)
 _FLIGHT_TASKS = (FlightMode.LAND, FlightMode.TAKEOFF, FlightMode.RTL, FlightMode.ORBIT, FlightMode.FOLLOW)
 
 
