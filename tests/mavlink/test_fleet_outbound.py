@@ -11,6 +11,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 from sitl_gcs import fleet_ports
 
+from flycam_sitl.adapters.mavlink import telemetry_battery as battery
 from flycam_sitl.adapters.mavlink.link import MAX_DATAGRAM, Link
 from flycam_sitl.adapters.mavlink.signing import SigningConfig
 from flycam_sitl.adapters.mavlink.stream_phases import ALIGN_ROWS, ALIGN_SLOTS
@@ -151,6 +152,7 @@ def test_a_big_fleet_batches_its_aligned_low_rate_streams_byte_identically() -> 
             socks[p] = s
         fleet = Fleet(cfg)
         fleet.unix_start = 1.7e9
+        _vary_packs(fleet)
         sides.append((fleet, socks, {p: [] for p in ports}))
         cfgs.append(cfg)
     try:
@@ -173,3 +175,40 @@ def test_a_big_fleet_batches_its_aligned_low_rate_streams_byte_identically() -> 
             fleet.close()
             for s in socks.values():
                 s.close()
+
+
+def _vary_packs(fleet: Fleet) -> None:
+    """Packs in every SYS_STATUS state: disconnected, low, critical, emergency, full."""
+    for i, soc in ((5, 0.12), (6, 0.06), (7, 0.04), (8, 1.0), (9, 0.5)):
+        fleet.battery.model.set_charge(i, soc)
+    for i in range(0, fleet.n, 7):
+        fleet.battery.inject_failure(i, mavlink.FAILURE_TYPE_OFF)
+    fleet.battery.step(fleet.frame_dt)  # the levels of the new charges
+
+
+def test_sys_status_battery_columns_equal_the_per_reading_fields() -> None:
+    n = 12
+    with Fleet(FleetConfig(vehicles=n, **fleet_ports(n))) as fleet:
+        fleet.stop()
+        _vary_packs(fleet)
+        m = fleet.battery.model
+        m.voltage[1], m.current[1] = 12.3125, 1.125  # x 1000 and x 100 are exact halves: rounded to even
+        m.voltage[2], m.current[2] = 12.3135, 1.135
+        m.voltage[3], m.current[3], m.soc[3] = 70.0, 400.0, 1e-4  # clipped to UINT16_MAX - 1, 32767 and 1 %
+        m.voltage[4], m.current[4] = -1.0, -2.0  # clipped to 0
+        idx = np.arange(n)
+        cols = fleet.battery.sys_status_columns(idx)
+        assert cols is not None
+        healthy, fields = cols
+        for i in range(n):
+            r = fleet.battery.reading(i)
+            assert bool(healthy[i]) == battery.healthy(r), i
+            assert tuple(fields[i].tolist()) == battery.sys_status_fields(r), i
+        assert fields[0].tolist() == [65535, -1, -1] and not healthy[0]  # disconnected
+        assert fields[1, :2].tolist() == [12312, 112] and fields[3].tolist() == [65534, 32767, 1]
+        assert healthy[5] and not healthy[6] and not healthy[7]  # low is healthy, critical and emergency are not
+        m.soc[9] = np.nan  # a value the per-reading path refuses (round(nan)): the columns leave it to that path
+        assert fleet.battery.sys_status_columns(idx) is None
+        m.soc[9] = 0.5
+        m.voltage[0] = np.nan  # a disconnected pack's values are not read
+        assert fleet.battery.sys_status_columns(idx) is not None

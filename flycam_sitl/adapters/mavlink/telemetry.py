@@ -174,13 +174,18 @@ def sys_status_row(v: VehicleView) -> tuple[int, int, int, int]:
     """SYS_STATUS's per-vehicle fields: sensors health, voltage_battery mV, current_battery cA, battery_remaining %
     (the builder's, and the batched encoder's column twin's: telemetry_arrays._sys_status)."""
     r = v.battery_reading()
-    health = SENSORS if v.prearm_ok else SENSORS & ~mavlink.MAV_SYS_STATUS_PREARM_CHECK
+    mv, ca, pct = battery.sys_status_fields(r)
+    return sys_status_health(v, battery.healthy(r)), mv, ca, pct
+
+
+def sys_status_health(v: VehicleView, battery_healthy: bool) -> int:
+    """SYS_STATUS's sensors health of vehicle ``v`` whose battery health bit is ``battery_healthy``."""
+    health: int = SENSORS if v.prearm_ok else SENSORS & ~mavlink.MAV_SYS_STATUS_PREARM_CHECK
     if not v.gps_ok:
         health &= ~mavlink.MAV_SYS_STATUS_SENSOR_GPS
-    if battery.healthy(r):
+    if battery_healthy:
         health |= mavlink.MAV_SYS_STATUS_SENSOR_BATTERY
-    mv, ca, pct = battery.sys_status_fields(r)
-    return health, mv, ca, pct
+    return health
 
 
 def _sys_status(s: Snapshot, b: int, v: VehicleView) -> mavlink.MAVLink_message:

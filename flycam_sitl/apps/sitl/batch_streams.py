@@ -23,7 +23,14 @@ from flycam_sitl.adapters.mavlink.batch_encode import BatchEncodeError, Signing,
 from flycam_sitl.adapters.mavlink.link import Link
 from flycam_sitl.adapters.mavlink.link_out import OutStage
 from flycam_sitl.adapters.mavlink.stream_phases import ALIGN_ROWS
-from flycam_sitl.adapters.mavlink.telemetry import BUILDERS, NAMES, PRESENT, Snapshot, sys_status_row
+from flycam_sitl.adapters.mavlink.telemetry import (
+    BUILDERS,
+    NAMES,
+    PRESENT,
+    Snapshot,
+    sys_status_health,
+    sys_status_row,
+)
 from flycam_sitl.adapters.mavlink.telemetry_arrays import BATCHED, VEHICLE_FIELDS, rows
 from flycam_sitl.apps.sitl.config import TelemetryEncoder
 from flycam_sitl.core.so3 import R_to_quat
@@ -224,9 +231,22 @@ class StreamQueue:
         if need == "landed":
             return {"landed": np.fromiter((vehicles[v].landed_state for v in b.tolist()), np.int64, len(b))}
         if need == "status":
-            status = np.array([sys_status_row(vehicles[v]) for v in b.tolist()], np.int64).reshape(-1, 4)
-            return {"status": status, "load": snap.load, "present": PRESENT}
+            return {"status": self._status(b), "load": snap.load, "present": PRESENT}
         return {}
+
+    def _status(self, b: I64) -> I64:
+        """(k, 4) SYS_STATUS fields of the rows ``b`` (telemetry.sys_status_row's): the battery's as columns of the
+        fleet's packs, the health bits per vehicle."""
+        vehicles, pack = self.fleet.vehicles, self.fleet.battery
+        bl = b.tolist()
+        cols = pack.sys_status_columns(b) if all(vehicles[v].battery is pack for v in bl) else None
+        if cols is None:
+            return np.array([sys_status_row(vehicles[v]) for v in bl], np.int64).reshape(-1, 4)
+        healthy, fields = cols
+        out = np.empty((len(bl), 4), np.int64)
+        out[:, 0] = [sys_status_health(vehicles[v], ok) for v, ok in zip(bl, healthy.tolist(), strict=True)]
+        out[:, 1:] = fields
+        return out
 
     def _encode(self, snap: Snapshot, kind: int, sel: I64, b: I64, k: I64, fr: _Frame
                 ) -> list[tuple[I64, NDArray[np.uint8], I64]]:  # fmt: skip

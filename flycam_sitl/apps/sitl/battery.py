@@ -17,11 +17,12 @@ import math
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import NDArray
 from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.adapters.mavlink import commands as cmds
 from flycam_sitl.adapters.mavlink.params import REAL32, ParamSpec, ParamTable
-from flycam_sitl.adapters.mavlink.telemetry_battery import DISCONNECTED, BatteryReading
+from flycam_sitl.adapters.mavlink.telemetry_battery import DISCONNECTED, UINT16_MAX, BatteryReading
 from flycam_sitl.core.airframe import P_FMAX
 from flycam_sitl.core.battery import MAH_PER_AS, BatteryState, motor_current_max
 from flycam_sitl.core.state import SL_ROTOR
@@ -30,6 +31,7 @@ if TYPE_CHECKING:
     from flycam_sitl.apps.sitl.config import FleetConfig
     from flycam_sitl.apps.sitl.fleet import Fleet
     from flycam_sitl.apps.sitl.vehicle import Vehicle
+
 
 class BatteryLevel(enum.IntEnum):
     """PX4's battery_status warning levels."""
@@ -46,6 +48,7 @@ CHARGE_STATE = {
     BatteryLevel.CRITICAL: mavlink.MAV_BATTERY_CHARGE_STATE_CRITICAL,
     BatteryLevel.EMERGENCY: mavlink.MAV_BATTERY_CHARGE_STATE_EMERGENCY,
 }
+_CHARGE_STATE_OF_LEVEL = np.array([CHARGE_STATE[BatteryLevel(k)] for k in range(len(BatteryLevel))], np.int64)
 #: PX4's default thresholds (remaining fraction), BAT_LOW_THR, BAT_CRIT_THR, BAT_EMERGEN_THR
 THRESHOLDS = {"BAT_LOW_THR": 0.15, "BAT_CRIT_THR": 0.07, "BAT_EMERGEN_THR": 0.05}
 
@@ -121,6 +124,7 @@ class FleetBattery:
     @staticmethod
     def _check(params: ParamTable, name: str, value: float) -> str | None:
         """Combinations PX4 documents as invalid: V_EMPTY < V_CHARGED, EMERGEN < CRIT < LOW."""
+
         def other(n: str) -> float:
             return value if n == name else (params[n] if n in params else math.nan)
 
@@ -167,6 +171,23 @@ class FleetBattery:
         left = soc * cap / MAH_PER_AS / drain if drain > 1e-6 else math.inf
         level = BatteryLevel(int(self.level[i]))
         return BatteryReading(True, float(m.voltage[i]), amps, soc, (1.0 - soc) * cap, left, CHARGE_STATE[level])
+
+    def sys_status_columns(self, idx: NDArray[np.int64]) -> tuple[NDArray[np.bool_], NDArray[np.int64]] | None:
+        """SYS_STATUS's battery part of the vehicles ``idx`` at once, equal to what ``telemetry_battery.healthy``
+        and ``sys_status_fields`` give for each one's :meth:`reading`: (the battery health bit, (k, 3) voltage mV,
+        current cA, remaining %). None if a connected pack's value is not finite (the per-reading path decides)."""
+        m = self.model
+        conn = self.connected[idx]
+        volt, amps, soc = m.voltage[idx], m.current[idx], m.soc[idx]
+        if not bool(np.all(~conn | (np.isfinite(volt) & np.isfinite(amps) & np.isfinite(soc)))):
+            return None
+        out = np.empty((len(idx), 3), np.int64)  # Python's round and np.rint both round half to even
+        out[:, 0] = np.minimum(np.maximum(np.rint(volt * 1000.0), 0.0), UINT16_MAX - 1)
+        out[:, 1] = np.minimum(np.maximum(np.rint(amps * 100.0), 0.0), 32767)
+        out[:, 2] = np.minimum(np.maximum(np.ceil(soc * 100.0 - 1e-9), 0.0), 100)
+        out[~conn] = (UINT16_MAX, -1, -1)
+        healthy = conn & (_CHARGE_STATE_OF_LEVEL[self.level[idx]] < mavlink.MAV_BATTERY_CHARGE_STATE_CRITICAL)
+        return healthy, out
 
     # ------------------------------------------------------------ failures
     def inject_failure(self, vehicle_index: int, failure_type: int) -> int:
