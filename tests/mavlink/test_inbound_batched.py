@@ -132,10 +132,15 @@ def test_batched_and_pymavlink_inbound_paths_give_identical_fleets() -> None:
     try:
         mavs = [mavlink.MAVLink(None, srcSystem=245, srcComponent=190) for _ in range(N)]
         rng = random.Random(5)
+        offline = 0  # frames vehicle 4 spent rebooting
         for frame in range(FRAMES):
             if frame == 100:  # a personality bug in vehicle 2: isolated on either path, the others fly on
                 for side in (a, b):
                     side.fleet.vehicles[2].personality.accepts_setpoints = _raise  # type: ignore[method-assign]
+            if frame == 40:  # vehicle 4 reboots: its setpoints meanwhile are not flown (Vehicle.offline)
+                for side in (a, b):
+                    side.fleet.vehicles[4].reboot()
+            offline += 4 in b.fleet.rebooting
             for i in range(N):
                 px4 = a.fleet.vehicles[i].personality.name == "px4"
                 for data in _traffic(rng, frame, i, a.cfg.address(i).sysid, mavs[i], px4):
@@ -147,6 +152,7 @@ def test_batched_and_pymavlink_inbound_paths_give_identical_fleets() -> None:
                 side.drain()
             assert _arrays(a.fleet) == _arrays(b.fleet), f"frame {frame}: the arrays differ"
         assert a.fleet.isolation.isolated == b.fleet.isolation.isolated == [2]
+        assert offline > 10, f"vehicle 4 was rebooting in {offline} frames"
         for va, vb in zip(a.fleet.vehicles, b.fleet.vehicles, strict=True):
             assert (va.counts, va.mode, va.armed) == (vb.counts, vb.mode, vb.armed)
             assert va.offboard.last_target == vb.offboard.last_target
@@ -185,7 +191,6 @@ def test_column_validation_equals_the_per_message_decoder() -> None:
             assert targets.target(r) == want
             r += 1
     assert 1200 < int(ok.sum()) < 3900
-
 
 
 def test_the_cli_and_the_worker_processes_take_the_switch() -> None:

@@ -66,6 +66,9 @@ class Inbound:
         self._vehicle: dict[Link, int] = {}
         self._pending: list[_Entry] = []
         self.batched_rows = 0  # setpoints written by the batched writer (the others went through the router)
+        # per vehicle (both fixed when it is made): its sysid, and whether its personality writes setpoints as given
+        self._sysid = np.array([v.sysid for v in fleet.vehicles], np.int64)
+        self._as_given = np.array([v.personality.setpoints_as_given() for v in fleet.vehicles], bool)
         if fleet.config.inbound is not InboundPath.BATCHED:
             return
         for i, links in enumerate(fleet.links):
@@ -118,22 +121,21 @@ class Inbound:
             self._one_by_one(entries, rows.tolist())
             return
         ok, targets = position_targets(rows)
-        rank = np.cumsum(ok).tolist()
-        ok_list = ok.tolist()
-        ts, tc = rows["target_system"].tolist(), rows["target_component"].tolist()
+        rank = (np.cumsum(ok) - 1).tolist()
+        b = np.fromiter((e.vehicle for e in entries), np.int64, len(entries))
+        ts, tc = rows["target_system"], rows["target_component"]
+        fast = ok & ((ts == 0) | (ts == self._sysid[b])) & ((tc == 0) | (tc == 1)) & self._as_given[b]
+        quiet = self.fleet.rebooting  # Vehicle.offline
+        if quiet:
+            fast &= ~np.isin(b, list(quiet))
         vehicles, isolation = self.fleet.vehicles, self.fleet.isolation
         wall = time.monotonic()
-        slow: list[int] = []
         idx: list[int] = []
         picked: list[int] = []
         propagate: list[bool] = []
-        for j, e in enumerate(entries):
-            v = vehicles[e.vehicle]
-            if not (ok_list[j] and (ts[j] == 0 or ts[j] == v.sysid) and tc[j] in (0, 1) and not v.offline
-                    and v.personality.setpoints_as_given()):  # fmt: skip
-                slow.append(j)
-                continue
-            r = rank[j] - 1
+        for j in np.flatnonzero(fast).tolist():
+            v = vehicles[entries[j].vehicle]
+            r = rank[j]
             try:
                 if v.offboard.take_batched(targets, r, wall):
                     idx.append(v.index)
@@ -143,8 +145,9 @@ class Inbound:
                 isolation.failed(v, exc, _WHERE)
         if idx:
             self._write(targets, idx, picked, propagate)
-        if slow:
-            self._one_by_one([entries[j] for j in slow], rows[slow].tolist())
+        slow = np.flatnonzero(~fast)
+        if len(slow):
+            self._one_by_one([entries[j] for j in slow.tolist()], rows[slow].tolist())
 
     def _write(self, targets: PositionTargets, idx: list[int], rows: list[int], propagate: list[bool]) -> None:
         arrays = self.fleet.arrays
