@@ -96,6 +96,27 @@ def test_compiled_quaternions_are_the_numpy_definitions_bit_for_bit():
     assert R_to_quat(np.eye(3)).tolist() == [1.0, 0.0, 0.0, 0.0]
 
 
+def test_compiled_clip_int_is_the_numpy_formula():
+    """telemetry_home.clip_int's compiled pass gives what nan_to_num, rint, clip and the int64 cast give: random
+    values over every snapshot field's range, exact halves (rounded to even), NaN, inf, huge values, each bound pair
+    of the snapshot and one above zero (NaN -> 0 -> clipped to it); other inputs take the numpy formula itself."""
+    from flycam_sitl.adapters.mavlink.telemetry_home import clip_int
+
+    def numpy_formula(a: np.ndarray, lo: float, hi: float) -> np.ndarray:
+        return np.clip(np.rint(np.nan_to_num(a, nan=0.0, posinf=hi, neginf=lo)), lo, hi).astype(np.int64)
+
+    rng = np.random.default_rng(4)
+    a = np.concatenate([rng.normal(0, 1e9, 2000), rng.uniform(-1.0, 40000.0, 2000), np.arange(-40, 40) + 0.5,
+                        [np.nan, np.inf, -np.inf, 1e300, -1e300, -0.0, 35998.5, 35999.5, 899_999_999.5]])  # fmt: skip
+    for lo, hi in ((-900_000_000, 900_000_000), (-1_800_000_000, 1_800_000_000), (-(2**31) + 1, 2**31 - 1),
+                   (0, 35999), (5, 9)):  # fmt: skip
+        got = clip_int(a, lo, hi)
+        assert got.dtype == np.int64
+        np.testing.assert_array_equal(got, numpy_formula(a, lo, hi))
+    b = a[:60].reshape(20, 3)
+    np.testing.assert_array_equal(clip_int(b, -5, 5), numpy_formula(b, -5, 5))  # 2-D: the formula
+
+
 def test_euler_from_so3_matches_the_old_helper():
     R = _rotations(5000)
     assert np.allclose(np.stack(R_to_euler(R), axis=1), _old_euler(R), atol=1e-13, rtol=0)

@@ -8,6 +8,7 @@ shared by the snapshots, read only).
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from flycam_sitl.adapters.mavlink.geo import offset_to_latlon
@@ -16,9 +17,29 @@ __all__ = ["clip_int", "home_fields"]
 
 
 def clip_int(a: np.ndarray, lo: float, hi: float) -> np.ndarray:
-    """``a`` rounded to integers within [lo, hi] (NaN -> 0, +-inf -> the bounds)."""
+    """``a`` rounded to integers within [lo, hi] (NaN -> 0, +-inf -> the bounds; int64): what
+    ``np.clip(np.rint(np.nan_to_num(a, nan=0.0, posinf=hi, neginf=lo)), lo, hi).astype(np.int64)`` gives, in one
+    compiled pass for the 1-D float64 columns of the snapshot (a few us where those numpy calls cost ~15)."""
+    if isinstance(a, np.ndarray) and a.ndim == 1 and a.dtype == np.float64:
+        return _clip_int(a, float(lo), float(hi))
     a = np.nan_to_num(a, nan=0.0, posinf=hi, neginf=lo)
     out: np.ndarray = np.clip(np.rint(a), lo, hi).astype(np.int64)
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _clip_int(a: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    out = np.empty(len(a), np.int64)
+    for i in range(len(a)):
+        x = a[i]
+        if x != x:
+            x = 0.0
+        elif x == np.inf:
+            x = hi
+        elif x == -np.inf:
+            x = lo
+        x = np.rint(x)  # round half to even, as numpy's
+        out[i] = int(min(max(x, lo), hi))
     return out
 
 
