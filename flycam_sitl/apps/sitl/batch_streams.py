@@ -32,6 +32,7 @@ from flycam_sitl.adapters.mavlink.telemetry import (
     sys_status_row,
 )
 from flycam_sitl.adapters.mavlink.telemetry_arrays import BATCHED, VEHICLE_FIELDS, rows
+from flycam_sitl.adapters.mavlink.telemetry_home import clip_int
 from flycam_sitl.apps.sitl.config import TelemetryEncoder
 from flycam_sitl.core.so3 import R_to_quat
 
@@ -110,6 +111,7 @@ class StreamQueue:
             v.on_reboot.append(self._rebooted)
         # load the compiled kernels now (numba cache), not in the first frame of the real-time loop
         R_to_quat(np.eye(3)[None])  # the snapshot's (either encoder)
+        clip_int(np.zeros(1), 0, 1)
         if self.kinds:
             _gather(np.zeros(1, np.uint8), np.zeros(1, np.int64), np.ones(1, np.int64))
 
