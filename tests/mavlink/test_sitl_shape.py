@@ -24,6 +24,7 @@ from flycam_sitl.apps.sitl.personality import PERSONALITIES, PX4
 from flycam_sitl.apps.sitl.personality.px4.battery import battery_specs
 from flycam_sitl.apps.sitl.personality.px4.flight import RtlPhase
 from flycam_sitl.apps.sitl.personality.px4.geofence import GEOFENCE_PARAMS
+from flycam_sitl.apps.sitl.personality.px4.land_detector import LAND_DETECTOR_PARAMS
 from flycam_sitl.apps.sitl.personality.px4.manual import MANUAL_PARAMS
 from flycam_sitl.apps.sitl.personality.px4.params import PX4_PARAMS
 from flycam_sitl.apps.sitl.world import world_params
@@ -252,7 +253,8 @@ def test_vehicle_routing_table_and_personality():
         battery = {s.name for s in battery_specs(fleet.airframe) + sim_battery_params(fleet.config)}  # BAT1_*
         manual = {s.name for s in MANUAL_PARAMS}  # personality/px4/manual.py (sticks, RC loss, SYS_FAILURE_EN)
         fence = {s.name for s in GEOFENCE_PARAMS}  # personality/px4/geofence.py
-        features = world | battery | manual | fence
+        landing = {s.name for s in LAND_DETECTOR_PARAMS}  # personality/px4/land_detector.py (LNDMC_*)
+        features = world | battery | manual | fence | landing
         assert names == {s.name for s in PX4_PARAMS} | envelope | set(AIRFRAME_PARAMS) | features
         assert "COM_OF_LOSS_T" in names
 

@@ -174,8 +174,7 @@ def sys_status_row(v: VehicleView) -> tuple[int, int, int, int]:
     """SYS_STATUS's per-vehicle fields: sensors health, voltage_battery mV, current_battery cA, battery_remaining %
     (the builder's, and the batched encoder's column twin's: telemetry_arrays._sys_status)."""
     r = v.battery_reading()
-    mv, ca, pct = battery.sys_status_fields(r)
-    return sys_status_health(v, battery.healthy(r)), mv, ca, pct
+    return (sys_status_health(v, battery.healthy(r)), *battery.sys_status_fields(r))
 
 
 def sys_status_health(v: VehicleView, battery_healthy: bool) -> int:
