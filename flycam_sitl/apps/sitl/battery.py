@@ -181,6 +181,7 @@ class FleetBattery:
         volt, amps, soc = m.voltage[idx], m.current[idx], m.soc[idx]
         if not bool(np.all(~conn | (np.isfinite(volt) & np.isfinite(amps) & np.isfinite(soc)))):
             return None
+        volt, amps, soc = (np.where(conn, c, 0.0) for c in (volt, amps, soc))  # a disconnected pack's may be NaN
         out = np.empty((len(idx), 3), np.int64)  # Python's round and np.rint both round half to even
         out[:, 0] = np.minimum(np.maximum(np.rint(volt * 1000.0), 0.0), UINT16_MAX - 1)
         out[:, 1] = np.minimum(np.maximum(np.rint(amps * 100.0), 0.0), 32767)
