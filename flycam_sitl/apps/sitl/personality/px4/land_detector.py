@@ -21,8 +21,8 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from flycam_sitl.adapters.mavlink.params import REAL32, ParamSpec
+from flycam_sitl.core.airframe import GRAVITY
 
-GRAVITY = 9.80665  # m/s^2
 LOW_THRUST_SHARE = 0.3  # of MPC_THR_MIN..MPC_THR_HOVER: ground contact needs the thrust below it
 
 
