@@ -32,10 +32,10 @@ def split_frames(data: bytes) -> list[bytes]:
 
 
 class TlogWriter:
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, append: bool = False) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._f = open(self.path, "wb", buffering=1 << 16)  # noqa: SIM115 - closed by close()
+        self._f = open(self.path, "ab" if append else "wb", buffering=1 << 16)  # noqa: SIM115 - closed by close()
         self.frames = 0
 
     def write_frames(self, data: bytes | bytearray) -> None:

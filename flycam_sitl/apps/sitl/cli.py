@@ -31,6 +31,20 @@ def _speed(text: str) -> float:
     return v
 
 
+def _utc_resume(text: str) -> tuple[float, float, float]:
+    parts = text.split(",")
+    try:
+        vals = tuple(float(p) for p in parts)
+    except ValueError:
+        vals = ()
+    rate = vals[2] if len(vals) == 3 else 0.0
+    if len(vals) not in (2, 3) or not all(math.isfinite(v) and 1e9 <= v <= 4e9 for v in vals[:2]) or not (
+            math.isfinite(rate) and 0.0 <= rate <= 1e6):  # fmt: skip
+        raise argparse.ArgumentTypeError(f"expected UTC,WALL[,RATE] (two unix times in s, 1e9..4e9, and the sim s "
+                                         f"per wall s the clock ran at), got {text!r}")  # fmt: skip
+    return (vals[0], vals[1], rate)
+
+
 def _home(text: str) -> tuple[float, float, float]:
     parts = text.split(",")
     try:
@@ -117,6 +131,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--home", type=_home, default=None, help="LAT,LON,ALT of the fleet origin")
     p.add_argument("--bind", default="127.0.0.1", help="local address of every socket (default 127.0.0.1)")
     p.add_argument("--tlog", default=None, metavar="DIR", help="write DIR/vehicle_NNN.tlog per vehicle")
+    p.add_argument("--tlog-append", action="store_true",
+                   help="add to the tlogs already in DIR instead of starting them anew (a restarted fleet)")
     p.add_argument("--flight-log", type=ct.number(0.0, 1440.0, unit="minutes"), default=60.0, metavar="MINUTES",
                    help="minutes of flight log each vehicle keeps in memory for log download (default 60, at most "
                         "128 MiB for the fleet; 0: none). With --tlog the tlog is the log")
@@ -146,6 +162,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="fly the fleet in K worker processes (default: 1 below 50 vehicles, else min(cores, N // 25))")
     p.add_argument("--utc-start", type=ct.number(1e9, 4e9, unit="s"), default=None, metavar="UNIX_S",
                    help="unix time (UTC) of sim t = 0 in SYSTEM_TIME and GPS time (default: the start's wall clock)")
+    p.add_argument("--utc-resume", type=_utc_resume, default=None, metavar="UTC,WALL[,RATE]",
+                   help="join a running team's clock: it read UTC (unix s) at unix wall time WALL, running RATE sim s "
+                        "per wall s (default --speed); sim t = 0 gets UTC + RATE x the wall time since (a restarted "
+                        "fleet; not with --utc-start)")
     p.add_argument("--log-level", default="info", choices=["debug", "info", "warning", "error"])
     add_world_arguments(p)
     p.set_defaults(_parser=p)
@@ -159,11 +179,13 @@ def _fleet_config(args: argparse.Namespace, key: bytes | None) -> FleetConfig:
         vehicles=args.vehicles, airframe=args.airframe, base_port=args.base_port, gcs_port=args.gcs_port,
         api_local_base=args.api_local_base, gcs_local_base=args.gcs_local_base, sysid_base=args.sysid_base,
         speed=args.speed, home=args.home or DEFAULT_HOME, bind=args.bind, tlog_dir=args.tlog, signing_key=key,
+        tlog_append=args.tlog_append,
         flight_log_min=args.flight_log,
         seed=args.seed, physics_rate=args.physics_rate, frame_steps=args.frame_steps, spacing=args.spacing,
         truth_shm=_truth_name(args), spawn=args.spawn, autopilot=args.autopilot, world=world_spec(args),
         battery_start=args.battery, battery_drain=args.battery_drain, telemetry_encoder=args.telemetry_encoder,
         processes=args.processes or 0, inbound=args.inbound, utc_start=args.utc_start,
+        utc_resume=args.utc_resume,
     )  # fmt: skip
 
 
@@ -232,6 +254,11 @@ def run(args: argparse.Namespace) -> int:
         gc.freeze()
         gc.set_threshold(100_000, 50, 100)
         w0 = time.monotonic()
+        if cfg.utc_resume is not None:  # the clock starts now
+            fleet.unix_start = cfg.unix_start_at(time.time())
+            if fleet.flight_log is not None:
+                fleet.flight_log.unix_start = fleet.unix_start
+        stopping.say(multi.clock_line(fleet.unix_start))  # a parent that died: no broken pipe
         fleet.run()
         wall = time.monotonic() - w0
         stopping.say(multi.stopped_line(fleet.t, wall, fleet.overruns))  # a parent that died: no broken pipe

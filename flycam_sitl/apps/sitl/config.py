@@ -47,6 +47,7 @@ class FleetConfig:
     bind: str = "127.0.0.1"
     remote_host: str = "127.0.0.1"
     tlog_dir: str | Path | None = None
+    tlog_append: bool = False  # add to the tlogs already in tlog_dir (a restarted fleet: fly --restart-sitl)
     flight_log_min: float = 60.0  # minutes of flight log each vehicle keeps in memory (0: none; flight_log.py)
     signing_key: bytes | None = None
     seed: int = 0
@@ -67,6 +68,18 @@ class FleetConfig:
     fleet_size: int = 0
     processes: int = 0  # worker processes of `sitl --processes` (0: the default rule, multi.py); a Fleet is one
     utc_start: float | None = None  # unix time (UTC) of sim t = 0 in SYSTEM_TIME and GPS time; None: the start's
+    # (UTC, unix wall time, rate): a running team's clock read UTC at that wall time and ran at rate sim s per wall s
+    # (0: this fleet's speed); sim t = 0 then gets that UTC plus rate x the wall time since, when the loop starts (a
+    # fleet restarted into a team: fly --restart-sitl)
+    utc_resume: tuple[float, float, float] | None = None
+
+    def unix_start_at(self, wall: float) -> float:
+        """The UTC of sim t = 0 for a loop that starts at unix wall time ``wall``."""
+        if self.utc_resume is not None:
+            utc, at, rate = self.utc_resume
+            rate = rate or (self.speed if math.isfinite(self.speed) else 1.0)
+            return utc + rate * max(0.0, wall - at)
+        return wall if self.utc_start is None else self.utc_start
 
     @property
     def total(self) -> int:
@@ -95,6 +108,13 @@ class FleetConfig:
             p.append(f"frame_steps: must be 1..100, got {self.frame_steps}")
         if self.utc_start is not None and not (math.isfinite(self.utc_start) and 1e9 <= self.utc_start <= 4e9):
             p.append(f"utc_start: must be a unix time in 1e9..4e9 s, got {self.utc_start}")
+        if self.utc_resume is not None and not (
+                len(self.utc_resume) == 3 and all(math.isfinite(v) and 1e9 <= v <= 4e9 for v in self.utc_resume[:2])
+                and math.isfinite(self.utc_resume[2]) and 0.0 <= self.utc_resume[2] <= 1e6):  # fmt: skip
+            p.append(f"utc_resume: must be two unix times (UTC, wall) in 1e9..4e9 s and a rate >= 0, got "
+                     f"{self.utc_resume}")  # fmt: skip
+        if self.utc_resume is not None and self.utc_start is not None:
+            p.append("utc_resume: not with utc_start (one start of the clock)")
         if not (0.0 <= self.battery_start <= 100.0):
             p.append(f"battery_start: must be 0..100 %, got {self.battery_start}")
         if not (0.0 <= self.battery_drain <= 86400.0):

@@ -150,10 +150,9 @@ class Fleet:
         """Vehicle i: its links (and tlog), parameter table, personality, geographic frame; its sockets polled."""
         config = self.config
         addr = config.address(i)
-        sysid = addr.sysid
-        tlog = None
+        sysid, tlog, k = addr.sysid, None, config.first_vehicle + i + 1
         if config.tlog_dir is not None:  # named by index: sysids repeat from block to block
-            tlog = TlogWriter(Path(config.tlog_dir) / f"vehicle_{config.first_vehicle + i + 1:03d}.tlog")
+            tlog = TlogWriter(Path(config.tlog_dir) / f"vehicle_{k:03d}.tlog", append=config.tlog_append)
             self.tlogs.append(tlog)
         links = [self._open(i, f"api{i}", sysid, addr.api_local, addr.api_port, signing, tlog)]
         if addr.gcs_port:

@@ -75,6 +75,13 @@ def part_config(cfg: FleetConfig, first: int, count: int) -> FleetConfig:
                                truth_shm=None, processes=1)  # fmt: skip
 
 
+CLOCK_LINE = "clock: sim t = 0 at UTC"  # printed when the loop starts (fly --restart-sitl reads it)
+
+
+def clock_line(unix_start: float) -> str:
+    return f"{CLOCK_LINE} {unix_start:.6f}"
+
+
 def ready_line(cfg: FleetConfig, airframe: str, processes: int = 1) -> str:
     speed = "max" if math.isinf(cfg.speed) else f"{cfg.speed:g}"
     more = f", {processes} processes" if processes > 1 else ""
@@ -164,12 +171,13 @@ class Workers:
         except (BrokenPipeError, ValueError):  # it died; wait() reports it
             pass
 
-    def go(self) -> None:
-        """Start every worker's loop at the same CLOCK_MONOTONIC instant."""
+    def go(self) -> float:
+        """Start every worker's loop at the same CLOCK_MONOTONIC instant; returns the UTC of their sim t = 0."""
         t0 = time.monotonic() + START_DELAY_S
-        unix0 = time.time() + START_DELAY_S if self.cfg.utc_start is None else self.cfg.utc_start
+        unix0 = self.cfg.unix_start_at(time.time() + START_DELAY_S)
         for w in self.workers:
             self._send(w, f"go {t0!r} {unix0!r}\n".encode())
+        return unix0
 
     def signal(self, signum: int) -> None:
         for w in self.workers:
@@ -231,7 +239,7 @@ def run(cfg: FleetConfig, airframe: str, k: int, view_port: int | None, log_leve
             print(line)
         print(ready_line(cfg, airframe, k), flush=True)
         view = spawn_view(cfg.truth_shm, view_port) if view_port is not None and cfg.truth_shm else None
-        workers.go()
+        stopping.say(clock_line(workers.go()))
         code = workers.wait(stop)
         stopping.say(workers.summary())
         return code

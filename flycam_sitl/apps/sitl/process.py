@@ -36,6 +36,8 @@ def cli_args(config: FleetConfig, key_file: str | None = None) -> list[str]:
         args += ["--airframe", str(c.airframe)]
     if c.tlog_dir is not None:
         args += ["--tlog", str(c.tlog_dir)]
+        if c.tlog_append:
+            args.append("--tlog-append")
     if c.flight_log_min != 60.0:
         args += ["--flight-log", repr(c.flight_log_min)]
     if c.truth_shm:
@@ -51,6 +53,8 @@ def cli_args(config: FleetConfig, key_file: str | None = None) -> list[str]:
         args += ["--processes", str(c.processes)]
     if c.utc_start is not None:
         args += ["--utc-start", repr(c.utc_start)]
+    if c.utc_resume is not None:
+        args += ["--utc-resume", ",".join(repr(float(v)) for v in c.utc_resume)]
     if key_file:
         args += ["--signing-key", key_file]
     args += ["--telemetry-encoder", c.telemetry_encoder.value, "--inbound", c.inbound.value]

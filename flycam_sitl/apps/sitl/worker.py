@@ -86,6 +86,8 @@ def serve(spec: WorkerSpec, stdin: IO[bytes], stop: threading.Event) -> int:
         if len(go) != 3 or go[0] != b"go":
             return 0  # the parent gave up before the start
         fleet.unix_start = float(go[2])  # one unix time of sim t = 0 for every worker (SYSTEM_TIME, GPS time)
+        if fleet.flight_log is not None:
+            fleet.flight_log.unix_start = fleet.unix_start
         threading.Thread(target=_watch_stdin, args=(stdin.fileno(), stop), daemon=True).start()
         gc.collect()
         gc.freeze()
