@@ -351,3 +351,13 @@ def test_crew_reports_each_death_once_and_restarts_into_the_same_log(tmp_path: P
     assert [c.name for c in crew.deaths()] == ["agents0-1"]
     assert crew.stop() == {"agents0-1": 2}
     assert log.read_text().startswith(first) and log.read_text().count("--no-such-option") == 2  # appended
+
+
+def test_a_moved_target_start_maps_the_samples_since_the_sitl_restart() -> None:
+    rec = Recording(ts=[10.0, 10.1, 10.2, 20.0, 20.1], t0s=[np.nan, 10.05, 10.05, 10.05, 10.05], t0=10.05)
+    rec.since_restart = 3  # the fleet restarted before the sample at 20.0
+    rec.move_t0(12.0)
+    assert rec.t0 == 12.0 and np.isnan(rec.t0s[0]) and rec.t0s[1:] == [10.05, 10.05, 12.0, 12.0]
+    rec.t0s.append(12.0)
+    rec.move_t0(12.5)  # a later move: from now on only
+    assert rec.t0s[1:] == [10.05, 10.05, 12.0, 12.0, 12.0] and rec.t0 == 12.5

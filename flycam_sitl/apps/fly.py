@@ -2,14 +2,16 @@
 
 Starts the SITL fleet (one process, ground truth over shared memory), the target process and one agent process
 per drone (each given an agent file, DIR/agents/*.toml: docs/agent-file-format.md), links them through a zenoh
-router hosted here (loopback TCP on a free port, multicast scouting off), prints progress while the mission runs
+router it runs as a child too (loopback TCP on a free port, multicast scouting off; restarted on the same port if it
+dies: mission_run/router_child.py), prints progress while the mission runs
 (naming the cameras that hold up the start, if any: mission_run/startup.py), then writes DIR/metrics.json,
 DIR/distance_to_goal.png, DIR/views.png, DIR/tlogs/*.tlog (every vehicle's MAVLink traffic), DIR/logs/*.log,
 DIR/truth.npz, DIR/trajectories.png and DIR/flight.gif (flycam-sitl replay redraws them). ``--view`` serves the
 live view meanwhile (docs/view.md).
 
 A part that dies mid-run (an agent, an agent host, the target) is recorded in metrics.json ("losses") and the others
-fly on; ``--restart-agents`` restarts a dead agent process, which takes its vehicle back from the failsafe. The
+fly on; ``--restart-agents`` restarts a dead agent process, which takes its vehicle back from the failsafe, and
+``--restart-sitl`` a dead SITL fleet on the same ports (mission_run/sitl_restart.py). The
 outputs are written (atomically) on every ending: success, a death, SIGINT/SIGTERM, a failed start (then with
 "completed": false and the "reason"). Exit codes: :class:`mission_run.outputs.FlyExit` (docs/agent.md, "When a
 part fails").
@@ -61,6 +63,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--restart-agents", action="store_true",
                    help="restart an agent process that dies (it re-finds its vehicle in its failsafe mode and takes "
                         "it back into OFFBOARD); default: fly on without it")
+    p.add_argument("--restart-sitl", action="store_true",
+                   help="start the SITL fleet again on the same ports if it dies (every vehicle reboots on the "
+                        "ground, the team clock goes on, the agents take off again and fly back to their slots); "
+                        "default: the run ends FAILED")
     p.add_argument("--autopilot", choices=list(AUTOPILOTS), default="px4",
                    help="autopilot the SITL vehicles simulate: px4, ardupilot (ArduCopter) or mixed (alternating, "
                         "px4 first); the agents detect it (docs/ardupilot.md)")
@@ -116,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
     runner = Runner(mission, out, duration=args.duration or mission.duration_s, speed=args.speed,
                     startup_timeout=args.startup_timeout, progress=not args.quiet, setpoint=args.setpoint,
                     accel_lead=args.accel_lead, agent_hosts=args.agent_hosts, sitl_processes=args.sitl_processes,
-                    restart_agents=args.restart_agents, view_port=args.view,
+                    restart_agents=args.restart_agents, restart_sitl=args.restart_sitl, view_port=args.view,
                     autopilot=AUTOPILOTS[args.autopilot],
                     setpoint_repeat_s=args.setpoint_repeat,
                     origin=args.origin or ("spawn" if args.realism is Realism.NONE else "home"),

@@ -165,6 +165,21 @@ def write_client_config(path: str | Path, router_endpoint: str, lease_ms: int = 
     return p
 
 
+def write_router_config(path: str | Path, listen: str, lease_ms: int = DEFAULT_LEASE_MS) -> Path:
+    """Write a JSON5 router config that listens on ``listen`` only and connects nowhere, without multicast scouting
+    (used by ``fly`` for its router child, ``flycam-sitl router --zenoh PATH``)."""
+    p = Path(path)
+    cfg = {
+        "mode": "router",
+        "connect": {"endpoints": []},
+        "listen": {"endpoints": [listen]},
+        "scouting": {"multicast": {"enabled": False}},
+        "transport": {"link": {"tx": {"lease": int(lease_ms), "keep_alive": DEFAULT_KEEP_ALIVE}}},
+    }
+    p.write_text("// written by flycam-sitl fly\n" + json.dumps(cfg, indent=2) + "\n", encoding="utf-8")
+    return p
+
+
 def free_tcp_port() -> int:
     """A currently free TCP port on 127.0.0.1 (for routers started by ``fly``, tests and benchmarks)."""
     import socket

@@ -99,31 +99,36 @@ class Crew:
         self.children[self.children.index(child)] = new
         return new
 
-    def stop(self, grace: float = STOP_GRACE_S, cap: float = STOP_CAP_S) -> dict[str, int]:
-        """SIGTERM to every child at once; each may take ``grace`` s to exit, and longer while it is still working
-        (its CPU time grows: on a loaded machine an agent commanding Hold and closing its zenoh session just runs
-        slowly), up to ``cap`` s; a child that is idle after the grace (stuck) or still running at the cap gets
-        SIGKILL. Returns every child's exit code."""
+    def named(self, name: str) -> Child | None:
+        return next((c for c in self.children if c.name == name), None)
+
+    def stop(self, grace: float = STOP_GRACE_S, cap: float = STOP_CAP_S, keep: tuple[str, ...] = ()) -> dict[str, int]:
+        """SIGTERM to every child at once but those named in ``keep`` (stopped by a later call: fly's router, which
+        must outlive the sessions of the others); each may take ``grace`` s to exit, and longer while it is still
+        working (its CPU time grows: on a loaded machine an agent commanding Hold and closing its zenoh session just
+        runs slowly), up to ``cap`` s; a child that is idle after the grace (stuck) or still running at the cap gets
+        SIGKILL. Returns the exit code of every child stopped."""
         import time
 
-        for c in self.children:
+        going = [c for c in self.children if c.name not in keep]
+        for c in going:
             c.terminate()
         t0 = time.monotonic()
-        cpu = {id(c): c.cpu_seconds() for c in self.children}
+        cpu = {id(c): c.cpu_seconds() for c in going}
         checked = t0
-        while any(c.alive for c in self.children):
+        while any(c.alive for c in going):
             time.sleep(0.05)
             now = time.monotonic()
             if now - t0 >= cap:
                 break
             if now - t0 >= grace and now - checked >= STUCK_WINDOW_S:
-                for c in self.children:
+                for c in going:
                     used = c.cpu_seconds()
                     if c.alive and used is not None and used == cpu[id(c)]:
                         c.proc.kill()  # no CPU used over the last window: stuck, not slow
                     cpu[id(c)] = used
                 checked = now
-        return {c.name: c.stop(0.0) for c in self.children}
+        return {c.name: c.stop(0.0) for c in going}
 
 
 def log_tail(path: Path, n: int = 5) -> str:

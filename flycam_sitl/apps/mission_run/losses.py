@@ -56,7 +56,7 @@ class VehicleAfter:
 class Loss:
     """One process that died while ``fly`` ran."""
 
-    process: str  # the child's name: agent2, agents0-2, target
+    process: str  # the child's name: agent2, agents0-2, target, router, sitl
     exit_code: int
     sim_t_s: float  # vehicle time when fly saw it dead
     mission_t_s: float | None  # mission time (since the target started); None: during start-up
@@ -64,6 +64,7 @@ class Loss:
     vehicles: list[VehicleAfter]  # one per camera it flew (none for the target)
     restarted_sim_t_s: float | None = None  # --restart-agents: when the new process was started
     rejoined_mission_t_s: float | None = None  # ... and when all its cameras were READY again on the bus
+    kind: str = "agent"  # agent (an agent or agent host), target, router or sitl (every camera's vehicle rebooted)
 
     @property
     def agent_ids(self) -> tuple[int, ...]:
@@ -71,7 +72,7 @@ class Loss:
 
     def as_dict(self) -> dict[str, Any]:
         return {
-            "process": self.process, "agent_ids": list(self.agent_ids), "exit_code": self.exit_code,
+            "process": self.process, "kind": self.kind, "agent_ids": list(self.agent_ids), "exit_code": self.exit_code,
             "exit": exit_name(self.exit_code), "sim_t_s": round(self.sim_t_s, 3),
             "mission_t_s": None if self.mission_t_s is None else round(self.mission_t_s, 3),
             "restarted": self.restarted_sim_t_s is not None,

@@ -113,6 +113,8 @@ def traffic_passes(losses: list[Any], t: np.ndarray, x: np.ndarray, collision_m:
     passes = []
     n = x.shape[1] if x.ndim == 3 else 0
     for loss in losses:
+        if loss.kind != "agent":  # a vehicle without its agent is traffic; a rebooted fleet's vehicles are not
+            continue
         start = loss.sim_t_s - t0_sim
         end = loss.rejoined_mission_t_s if loss.rejoined_mission_t_s is not None else np.inf
         k = np.flatnonzero((t >= start) & (t <= end))

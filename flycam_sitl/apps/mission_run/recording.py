@@ -16,7 +16,19 @@ class Recording:
     walls: list[float] = field(default_factory=list)  # time.time() of each sample (maps tlog stamps to sim time)
     xs: list[np.ndarray] = field(default_factory=list)
     Rs: list[np.ndarray] = field(default_factory=list)  # noqa: N815
-    t0: float | None = None  # sim time at which the target started
+    t0: float | None = None  # sim time at which the target started (as it says now: it moves with its clock)
+    t0s: list[float] = field(default_factory=list)  # t0 when each sample was taken (NaN before the start)
+    since_restart: int | None = None  # first sample of a restarted SITL fleet, until the target's start moved
+
+    def move_t0(self, t0: float) -> None:
+        """The target moved its start: from now on, and for the samples since the SITL's last restart if this is
+        the first move since (the target's clock jumped onto the new fleet's UTC at its first stamps, before fly
+        heard of the move)."""
+        self.t0 = t0
+        for k in range(len(self.t0s) if self.since_restart is None else self.since_restart, len(self.t0s)):
+            if self.t0s[k] == self.t0s[k]:  # not NaN: taken after the start
+                self.t0s[k] = t0
+        self.since_restart = None
     wall0: float = field(default_factory=time.monotonic)
     started_wall: float | None = None
     crashes: list[int] | None = None  # per vehicle, read at the end of the recording (apps/sitl/crash.py)

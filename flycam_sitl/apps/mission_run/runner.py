@@ -14,19 +14,21 @@ import numpy as np
 from flycam_sitl.adapters.config.agents import AgentHost, AgentSettings, SetpointKind, dump_agent_host
 from flycam_sitl.adapters.config.mission import Mission
 from flycam_sitl.adapters.mavlink.team_time import sim_of
-from flycam_sitl.adapters.zenoh_bus import codec, keys, session
+from flycam_sitl.adapters.zenoh_bus import keys, session
 from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, TargetWatch
 from flycam_sitl.apps import stopping
 from flycam_sitl.apps.console import Reporter
 from flycam_sitl.apps.mission_run import losses as ls
 from flycam_sitl.apps.mission_run import metrics as mx
-from flycam_sitl.apps.mission_run import outputs
+from flycam_sitl.apps.mission_run import outputs, router_child
 from flycam_sitl.apps.mission_run.children import Child, Crew, cpu_seconds
 from flycam_sitl.apps.mission_run.fleet_start import on_free_ports, start_on_free_ports
 from flycam_sitl.apps.mission_run.outputs import FlyExit
 from flycam_sitl.apps.mission_run.plots import plot_all
 from flycam_sitl.apps.mission_run.recording import Recording
+from flycam_sitl.apps.mission_run.recovery import Recovery
 from flycam_sitl.apps.mission_run.report import holdup_lines, show_progress, summary_rows
+from flycam_sitl.apps.mission_run.sitl_restart import FlySitl
 from flycam_sitl.apps.mission_run.startup import (
     HOLDUP_AFTER_S,
     HOLDUP_EVERY_S,
@@ -45,16 +47,14 @@ if TYPE_CHECKING:
     from flycam_sitl.apps.sitl.config import FleetConfig
     from flycam_sitl.apps.traffic.bridge import TrafficBridge
 
-MAX_RESTARTS = 3  # --restart-agents: restarts of one agent process per run
-
 
 class Runner:
     def __init__(self, mission: Mission, out: Path, duration: float, speed: float = 1.0,
                  startup_timeout: float = 120.0, progress: bool = True, setpoint: str = "va",
                  accel_lead: float = 0.2, agent_hosts: int = 0, restart_agents: bool = False,
                  view_port: int | None = None, autopilot: tuple[str, ...] = ("px4",),
-                 signing: tuple[Path, bytes] | None = None, sitl_processes: int = 0,
-                 origin: str = "spawn", setpoint_repeat_s: float = 0.25) -> None:  # fmt: skip
+                 signing: tuple[Path, bytes] | None = None, sitl_processes: int = 0, origin: str = "spawn",
+                 setpoint_repeat_s: float = 0.25, restart_sitl: bool = False) -> None:  # fmt: skip
         self.mission = mission
         self.origin = origin  # "spawn": given exactly; "home": the agents find them from HOME_POSITION (real drones)
         self.setpoint_repeat_s = setpoint_repeat_s  # the agents' setpoint repeater (apps/agent/repeater.py)
@@ -70,6 +70,7 @@ class Runner:
         self.accel_lead = accel_lead
         self.agent_hosts = agent_hosts  # 0: one agent process per drone; K: the agents in K hosts (docs/agent.md)
         self.restart_agents = restart_agents
+        self.restart_sitl = restart_sitl  # a dead SITL fleet is started again on the same ports (sitl_restart.py)
         self.view_port = view_port  # serve the live view (docs/view.md) on this port
         self.signing = signing  # (key file, key): every vehicle link, agent and the target's clock link sign
         self.crew = Crew()
@@ -77,7 +78,9 @@ class Runner:
         self.flavours: list[str] = []  # the autopilot of vehicle (camera) i, recorded in metrics.json
         self.fleet: Any = None
         self.rec = Recording()
-        self.losses: list[ls.Loss] = []
+        self.recovery = Recovery(self.crew, mission.formation.cameras, out / "logs", self.utc_start, restart_agents,
+                                 restart_sitl, self._say)  # a part that dies: recorded, restarted (recovery.py)
+        self.losses = self.recovery.losses
         self.completed = False
         self.reason: str | None = None  # why the run did not complete
         self.exit = FlyExit.OK
@@ -129,8 +132,7 @@ class Runner:
         (out / "tlogs").mkdir(parents=True, exist_ok=True)
         (out / "agents").mkdir(parents=True, exist_ok=True)
         rng = random.Random()
-        router = f"tcp/127.0.0.1:{session.free_tcp_port()}"
-        zfile = session.write_client_config(out / "zenoh.json5", router)
+        router_proc, router = router_child.start(self.crew, out)  # boots while the fleet starts
         fleet_name = keys.check_fleet(m.name)
         # the paper's random spatial initialisation, exactly as run 0 of a campaign draws it: each drone stands on
         # the ground below its initial point and takes off to its initial altitude
@@ -149,9 +151,13 @@ class Runner:
         try:
             # the fleet's start (numba kernels loaded, or compiled on a first run: minutes on a loaded machine) gets
             # the start-up timeout too: a fixed limit killed a first compile every time, so it never got cached
-            fleet, cfg = start_on_free_ports(cfg, rng, fleet_start_timeout(self.startup_timeout), sitl_log,
-                                             out / "logs" / "sitl.log", self._keep_fleet)  # fmt: skip
+            timeout = fleet_start_timeout(self.startup_timeout)
+            first, cfg = start_on_free_ports(cfg, rng, timeout, sitl_log, out / "logs" / "sitl.log",
+                                             self._keep_fleet)  # fmt: skip
+            fleet = FlySitl(first, self.utc_start, timeout, sitl_log, out / "logs" / "sitl.log", self._keep_fleet)
             _t, _rows, spawn = fleet.truth()
+            router_proc, router = router_child.wait_ready(self.crew, router_proc, router, out, timeout)
+            zfile = session.write_client_config(out / "zenoh.json5", router)
             mpath = str(m.path)
             if self.view_port is not None:
                 argv = view_argv(cfg.truth_shm or "", self.view_port, str(zfile), fleet_name, mpath)
@@ -167,8 +173,8 @@ class Runner:
                 self.agent_logs |= {a.agent_id: log_path for a in host.agents}
                 ids = tuple(a.agent_id for a in host.agents)
                 self.crew.add(Child(name, ["agent", "--config", str(cfg_path)], log_path, ids))
-            # every child is running: only now open a zenoh session in this process
-            with session.open_session(session.router_config(router)) as z:
+            # every child is running: only now open a zenoh session in this process (a client of the router child)
+            with session.open_session(session.client_config(router)) as z:
                 watch = TargetWatch(stale_after_s=2.0)
                 agents = NeighbourTable(own_id=-1, stale_after_s=2.0)
                 try:
@@ -182,10 +188,16 @@ class Runner:
             if self.fleet is not None:
                 self._stop_children(self.fleet)
                 self.fleet.stop()
+            self._stop_router()  # once fly's own session is closed too
             sitl_log.close()
 
     def _keep_fleet(self, fleet: Any) -> None:
         self.fleet = fleet
+
+    def _stop_router(self) -> None:
+        router = self.crew.named(router_child.NAME)
+        if router is not None and "router" not in self._codes:
+            self._codes[router.name] = router.stop()
 
     def _key_args(self) -> list[str]:
         return [] if self.signing is None else ["--signing-key", str(self.signing[0].resolve())]
@@ -201,9 +213,9 @@ class Runner:
         cpu = {c.name: c.cpu_seconds() for c in self.crew.children}
         if fleet.proc is not None:
             cpu["sitl"] = cpu_seconds(fleet.proc.pid)
-        cpu["fly"] = time.process_time()  # this process: the zenoh router, the truth sampling, the progress
+        cpu["fly"] = time.process_time()  # this process: the truth sampling, the traffic bridge, the progress
         self.cpu = {k: round(v, 2) for k, v in cpu.items() if v is not None}
-        self._codes = self.crew.stop()
+        self._codes = self.crew.stop(keep=(router_child.NAME,))  # the router last (_stop_router)
 
     def _agent_hosts(self, cfg: FleetConfig, spawn: np.ndarray, start: np.ndarray, zfile: Path,
                      fleet: str) -> list[tuple[str, str, AgentHost]]:  # fmt: skip
@@ -246,18 +258,21 @@ class Runner:
         while True:
             time.sleep(poll)
             now = time.monotonic()
-            if fleet.proc is not None and fleet.proc.poll() is not None:
-                raise RuntimeError(f"the SITL fleet exited with code {fleet.proc.returncode}; see {self.out / 'logs'}")
+            if fleet.dead():
+                self.recovery.on_sitl_death(fleet, rec.t0)
+                rec.since_restart = len(rec.ts)
+                continue
             t, rows, _spawn = fleet.truth()
             sim0 = t if sim0 is None else sim0
             for c in self.crew.deaths():
-                self._on_death(c, t, rows)
-            self._check_rejoined(agents)
+                self.recovery.on_death(c, t, rows, rec.t0)
+            if self._hearing_agents:
+                self.recovery.check_rejoined(agents, rec.t0)
             if rec.t0 is None:
                 tgt = watch.latest()
                 if tgt is not None and tgt.started:
                     rec.t0, rec.started_wall = sim_of(tgt.t0, self.utc_start), now  # team clock (UTC) -> sim time
-                    if not self.restart_agents:
+                    if not (self.restart_agents or self.restart_sitl):
                         hearing.close()
                         self._hearing_agents = False
                     if self.console is not None:
@@ -266,8 +281,11 @@ class Runner:
                               f"{now - rec.wall0:.0f} s wall)")  # fmt: skip
                 else:
                     self._watch_start(now - rec.wall0, (t - sim0) / self.speed, rows, agents)
+            else:
+                self._follow_t0(watch.latest())
             if t >= t_next:
                 st = VehicleState(rows)
+                rec.t0s.append(np.nan if rec.t0 is None else rec.t0)
                 rec.ts.append(t)
                 rec.walls.append(time.time())
                 rec.xs.append(st.x.copy())
@@ -282,38 +300,15 @@ class Runner:
                 show_progress(self.console, self.mission, self.duration, rec.ts[-1] if rec.ts else t, rec.t0,
                               rec.xs, agents.present(), self._hearing_agents, rec.wall0, rec.started_wall)  # fmt: skip
 
-    def _on_death(self, child: Child, t: float, rows: np.ndarray) -> None:
-        """Record a dead child as a :class:`losses.Loss`, fly on without it, restart it if asked (agents only)."""
-        x = VehicleState(rows).x
-        tm = None if self.rec.t0 is None else t - self.rec.t0
-        loss = ls.Loss(child.name, int(child.proc.returncode), t, tm, time.time(),
-                       [ls.VehicleAfter(i, ls.position(x, i)) for i in child.agent_ids])  # fmt: skip
-        self.losses.append(loss)
-        when = "during start-up" if tm is None else f"at mission t={tm:.2f} s"
-        what = f"camera(s) {list(child.agent_ids)}" if child.agent_ids else "the target (the agents hold)"
-        self._say(f"  {child.name} exited with code {loss.exit_code} ({ls.exit_name(loss.exit_code)}) {when}: "
-                  f"flying on without {what}; last log: {child.tail(2)}")  # fmt: skip
-        if self.restart_agents and child.agent_ids and child.restarts < MAX_RESTARTS:
-            new = self.crew.restart(child)
-            loss.restarted_sim_t_s = round(t, 3)
-            self._say(f"  restarted {new.name} (restart {new.restarts} of at most {MAX_RESTARTS})")
-
-    def _check_rejoined(self, agents: NeighbourTable) -> None:
-        """A restarted agent rejoined once all its cameras publish READY again (a state newer than the restart)."""
-        pending = [loss for loss in self.losses if loss.restarted_sim_t_s is not None
-                   and loss.rejoined_mission_t_s is None]  # fmt: skip
-        if not pending:
+    def _follow_t0(self, tgt: Any) -> None:
+        """The target moves its start with its clock when that clock jumps (its vehicle's UTC came late, or after
+        the vehicle rebooted: apps/target.py); the mission time of the samples from then on follows it."""
+        if tgt is None or not tgt.started or self.rec.t0 is None:
             return
-        ready = {}
-        for s in agents.present():
-            if s.flags & codec.FLAG_READY:
-                ready[s.agent_id] = sim_of(s.t, self.utc_start)  # team clock (UTC) -> sim time
-        for loss in pending:
-            restarted = loss.restarted_sim_t_s or 0.0
-            if all(ready.get(i, -1.0) > restarted for i in loss.agent_ids):
-                t = max(ready[i] for i in loss.agent_ids)
-                loss.rejoined_mission_t_s = None if self.rec.t0 is None else round(t - self.rec.t0, 3)
-                self._say(f"  {loss.process} rejoined the formation (mission t={loss.rejoined_mission_t_s} s)")
+        t0 = sim_of(tgt.t0, self.utc_start)
+        if abs(t0 - self.rec.t0) > 1e-6:
+            self._say(f"  the target moved its start by {t0 - self.rec.t0:+.3f} s (its clock jumped)")
+            self.rec.move_t0(t0)
 
     def _watch_start(self, waited: float, sim_waited: float, rows: np.ndarray, agents: NeighbourTable) -> None:
         """While the target waits for its agents: name the cameras not READY (after HOLDUP_AFTER_S of wall time,
@@ -351,7 +346,8 @@ class Runner:
         t_all = np.array(rec.ts)
         x_all = np.array(rec.xs).reshape(-1, n, 3)
         R_all = np.array(rec.Rs).reshape(-1, n, 3, 3)  # noqa: N806
-        keep = t_all >= (rec.t0 if rec.t0 is not None else np.inf)
+        t0s = np.array(rec.t0s)  # the target's start when each sample was taken (it moves with the target's clock)
+        keep = ~np.isnan(t0s) & (t_all >= np.nan_to_num(t0s, nan=np.inf))
         if not keep.any():  # the mission never started: the take-off part of the truth, in sim time
             metrics: dict[str, Any] = {"mission": m.name, "cameras": n, "started": False, "samples": len(t_all)}
             metrics |= extra
@@ -359,7 +355,7 @@ class Runner:
             outputs.save_npz(self.out / "truth.npz", t_sim=t_all, x=x_all, R=R_all)
             self._say(f"  no mission flown ({self.reason}); outputs in {self.out}")
             return metrics
-        t, x, R = t_all[keep] - rec.t0, x_all[keep], R_all[keep]  # noqa: N806
+        t, x, R = t_all[keep] - t0s[keep], x_all[keep], R_all[keep]  # noqa: N806
         s = mx.series(m, t, x, R)
         mission_wall = time.monotonic() - (rec.started_wall or rec.wall0)
         extra["real_time_factor"] = round(float(t[-1]) / max(mission_wall, 1e-9), 3)
