@@ -1,22 +1,24 @@
-"""Soak: ``fly --restart-agents`` under faults injected on a schedule; resources, exceptions, samples, recovery.
+"""Soak: ``fly --restart-agents --restart-sitl`` under faults on a schedule; resources, exceptions, samples, recovery.
 
-Runs ``flycam-sitl fly MISSION --restart-agents`` for ``--minutes`` of wall time (default 30; fly's ``--duration``
-is set so that it cannot end first, and the soak stops it with SIGINT, as a user would: its outputs must still be
-written), or for ``--duration`` s of mission time if given, and injects one fault every ``--fault-every`` s of
-mission time (none in the last ``--settle`` s), in turn:
+Runs ``flycam-sitl fly MISSION --restart-agents --restart-sitl`` for ``--minutes`` of wall time (default 30; fly's
+``--duration`` is set so that it cannot end first, and the soak stops it with SIGINT, as a user would: its outputs
+must still be written), or for ``--duration`` s of mission time if given, and injects one fault every
+``--fault-every`` s of mission time (none in the last ``--settle`` s), in turn:
 
-- ``kill``: SIGKILL of a random agent process (fly restarts it; it re-finds its vehicle in Hold or RTL; meanwhile
-  fly's traffic bridge publishes the vehicle for the others' repulsion);
+- ``kill``: SIGKILL of an agent process, the one killed least so far (fly restarts it, at most 3 times per process;
+  it re-finds its vehicle in Hold or RTL; meanwhile fly's traffic bridge publishes the vehicle for the others'
+  repulsion);
 - ``mavlink-garbage``: 200 random datagrams to every agent's MAVLink port (its ``udpin``);
 - ``zenoh-garbage``: 1 s of random / wrong-id / truncated payloads on every agent-state and traffic key and the
   target key;
 - ``link-loss``: a random vehicle's MAVLink signal lost for ``--link-loss-s`` (MAV_CMD_INJECT_FAILURE
   SYSTEM_MAVLINK_SIGNAL OFF then OK on its GCS socket, after SYS_FAILURE_EN = 1: the vehicle sends nothing on any
-  link; PX4 vehicles only, as the parameter is PX4's).
-
-Not injected (fly cannot survive them by design, so a soak of fly cannot either): a router restart (fly hosts the
-router in its own process) and a SITL restart (fly ends FAILED when its SITL dies; an agent riding out its
-vehicle's reboot and its SITL's restart is tests/test_agent_reboot.py; PX4 refuses a reboot while armed).
+  link; PX4 vehicles only, as the parameter is PX4's);
+- ``router-restart``: SIGKILL of fly's zenoh router (fly starts it again on the same port; every client reconnects);
+- ``sitl-restart``: SIGKILL of the SITL fleet in flight (fly starts it again on the same ports: every vehicle
+  reboots on the ground at its spawn point, the agents take off again and fly back to the target, wherever it has
+  got to), at most ``--sitl-restarts`` times (default 3; later turns skip it). The next fault waits until every
+  camera is READY again (fly says so), at most ``--settle`` x 10 s of mission time.
 
 Every ``--sample-every`` s it samples the RSS (MB) of every process (fly, sitl, target, each agent; a restarted
 agent is a new process) and the open file descriptors, and at the end reports: per process the RSS first / last /
@@ -52,7 +54,9 @@ if TYPE_CHECKING:
     from flycam_sitl.adapters.config.mission import Mission
 
 ROOT = Path(__file__).resolve().parents[1]
-FAULTS = ("kill", "mavlink-garbage", "zenoh-garbage", "link-loss")
+FAULTS = ("kill", "mavlink-garbage", "zenoh-garbage", "link-loss", "router-restart", "sitl-restart")
+RECOVERED_M = 0.1  # largest goal error of a team back in formation after a fault (m)
+SITL_BACK = "every camera READY again after the SITL restart"  # what fly prints once its cameras are back
 OUTPUTS = ("metrics.json", "truth.npz", "distance_to_goal.png", "views.png", "trajectories.png", "flight.gif")
 
 
@@ -93,7 +97,7 @@ def role_of(pid: int, fly_pid: int) -> str:
     for a in argv:
         if a.endswith(".toml") and "/agents/" in a:
             return Path(a).stem
-    for name in ("sitl", "target", "view"):
+    for name in ("sitl", "target", "view", "router"):
         if name in argv:
             return name
     return "other"
@@ -228,13 +232,26 @@ def agent_ports(out: Path) -> list[int]:
     return ports
 
 
-def kill_agent(out: Path, rng: random.Random) -> str:
-    agents = [p for p in pids_of(out / "agents") if p != os.getpid()]
+def kill_agent(out: Path, rng: random.Random, kills: dict[str, int]) -> str:
+    """SIGKILL of the agent process killed least so far (``kills``: per agent file), a random one among those."""
+    agents = {p: role_of(p, -1) for p in pids_of(out / "agents") if p != os.getpid()}
     if not agents:
         return "no agent to kill"
-    pid = rng.choice(agents)
+    fewest = min(kills.get(r, 0) for r in agents.values())
+    pid = rng.choice(sorted(p for p, r in agents.items() if kills.get(r, 0) == fewest))
+    kills[agents[pid]] = fewest + 1
     os.kill(pid, signal.SIGKILL)
-    return f"SIGKILL pid {pid}"
+    return f"SIGKILL pid {pid} ({agents[pid]})"
+
+
+def kill_role(out: Path, role: str) -> str:
+    """SIGKILL of the run's process of ``role`` (router, sitl)."""
+    pids = [p for p in pids_of(out) if role_of(p, -1) == role and p not in _ancestors()]
+    if not pids:
+        return f"no {role} process"
+    for pid in pids:
+        os.kill(pid, signal.SIGKILL)
+    return f"SIGKILL pid {', '.join(map(str, pids))} ({role})"
 
 
 def mavlink_garbage(out: Path, rng: random.Random) -> str:
@@ -285,6 +302,7 @@ def main() -> int:
     ap.add_argument("--fault-every", type=float, default=12.0, metavar="S", help="mission seconds between faults")
     ap.add_argument("--sample-every", type=float, default=5.0, metavar="S")
     ap.add_argument("--settle", type=float, default=10.0, metavar="S", help="mission s after a fault to judge it")
+    ap.add_argument("--sitl-restarts", type=int, default=3, help="SITL restarts at most (default 3)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
@@ -307,7 +325,8 @@ def main() -> int:
     with open(stdout, "wb") as fh:
         fly = subprocess.Popen([sys.executable, "-m", "flycam_sitl", "fly", args.mission, "--out", str(out),
                                 "--duration", str(duration), "--speed", str(args.speed), "--restart-agents",
-                                "--startup-timeout", "900"], stdout=fh, stderr=subprocess.STDOUT)  # fmt: skip
+                                "--restart-sitl", "--startup-timeout", "900"],
+                               stdout=fh, stderr=subprocess.STDOUT)  # fmt: skip
     what = f"{args.minutes:g} min of wall time" if by_wall else f"{duration:g} s of mission"
     print(f"soak: {mission.name}, {what} at speed {args.speed:g}, a fault every {args.fault_every:g} s of mission "
           f"-> {out}", flush=True)  # fmt: skip
@@ -324,6 +343,8 @@ def main() -> int:
     stop_at = wall0 + args.minutes * 60.0 if by_wall else float("inf")
     interrupted = False
     next_fault, next_sample, k = args.fault_every, wall0, 0
+    kills: dict[str, int] = {}
+    sitl_wait: float | None = None  # mission time until which the next fault waits for a SITL restart's recovery
     while fly.poll() is None:
         now = time.monotonic()
         if now >= stop_at and not interrupted:
@@ -341,17 +362,28 @@ def main() -> int:
             print(f"  wall {now - wall0:7.1f} s  mission t={mission_time(stdout)}  RSS {rss:7.1f} MB  fds {fds}",
                   flush=True)  # fmt: skip
         t = mission_time(stdout)
+        if sitl_wait is not None and t is not None:
+            backs = stdout.read_text(errors="replace").count(SITL_BACK)
+            if backs >= sum(1 for f in faults if f["kind"] == "sitl-restart") or t >= sitl_wait:
+                sitl_wait, next_fault = None, max(next_fault, t + args.fault_every)
         if (t is not None and t >= next_fault and t < duration - args.settle and not interrupted
-                and now < stop_at - 60.0):  # fmt: skip
+                and now < stop_at - 60.0 and sitl_wait is None):  # fmt: skip
             next_fault += args.fault_every
             kind = FAULTS[k % len(FAULTS)]
             k += 1
+            if kind == "sitl-restart" and sum(f["kind"] == kind for f in faults) >= args.sitl_restarts:
+                kind = FAULTS[k % len(FAULTS)]
+                k += 1
             try:
-                what = (kill_agent(out, rng) if kind == "kill" else mavlink_garbage(out, rng)
+                what = (kill_agent(out, rng, kills) if kind == "kill" else mavlink_garbage(out, rng)
                         if kind == "mavlink-garbage" else link_loss(out, rng, args.link_loss_s)
-                        if kind == "link-loss" else zenoh_garbage(out, fleet, mission, rng))
+                        if kind == "link-loss" else kill_role(out, "router") if kind == "router-restart"
+                        else kill_role(out, "sitl") if kind == "sitl-restart"
+                        else zenoh_garbage(out, fleet, mission, rng))  # fmt: skip
             except (OSError, ValueError) as exc:  # the run may be ending
                 what = f"not injected: {exc}"
+            if kind == "sitl-restart":
+                sitl_wait = t + 10.0 * args.settle
             faults.append({"kind": kind, "mission_t_s": t, "what": what})
             print(f"  fault {kind} at mission t={t}: {what}", flush=True)
         time.sleep(0.2)
@@ -387,11 +419,18 @@ def report(args: argparse.Namespace, mission: object, out: Path, code: int, faul
         if isinstance(tf, float) and len(t):
             k = min(int(np.searchsorted(t, tf + args.settle)), len(t) - 1)
             f["goal_error_max_m_after_settle"] = round(float(err[k, flying].max()), 4)
+            after = np.flatnonzero((t > tf) & (err[:, flying].max(axis=1) < RECOVERED_M))
+            f["back_within_0.1m_after_s"] = round(float(t[after[0]] - tf), 2) if len(after) else None
+    # a SITL restart's outage: no vehicle simulated, so no truth sample (not a lost one)
+    outage_s = sum(x["restarted_sim_t_s"] - x["sim_t_s"] for x in m["losses"]
+                   if x.get("kind") == "sitl" and x.get("restarted_sim_t_s") is not None)  # fmt: skip
+    expected -= int(outage_s / dk)
     summary = {
         "mission": m["mission"], "exit": m.get("exit"), "fly_exit_code": code, "completed": m.get("completed"),
         "duration_s": m.get("duration_s"), "samples": m.get("samples"), "samples_expected": expected,
         "samples_lost": max(0, expected - int(m.get("samples", 0))), "exceptions": exceptions,
-        "losses": [{k: x[k] for k in ("process", "mission_t_s", "exit", "rejoined_mission_t_s")} for x in m["losses"]],
+        "losses": [{k: x.get(k) for k in ("process", "kind", "mission_t_s", "exit", "rejoined_mission_t_s")}
+                   for x in m["losses"]], "sitl_outage_s": round(outage_s, 2),
         "faults": faults, "final_goal_error_flying_max_m": m.get("final_goal_error_flying_max_m"),
         "collisions": len(m.get("collisions", [])), "traffic": m.get("traffic"),
         "wall_s": round(wall_s, 1), "ended_by": "soak's SIGINT" if interrupted else "fly's --duration",
