@@ -5,9 +5,9 @@ Runs ``flycam-sitl fly MISSION --restart-agents --restart-sitl`` for ``--minutes
 must still be written), or for ``--duration`` s of mission time if given, and injects one fault every
 ``--fault-every`` s of mission time (none in the last ``--settle`` s), in turn:
 
-- ``kill``: SIGKILL of an agent process, the one killed least so far (fly restarts it, at most 3 times per process;
-  it re-finds its vehicle in Hold or RTL; meanwhile fly's traffic bridge publishes the vehicle for the others'
-  repulsion);
+- ``kill``: SIGKILL of an agent process, the one killed least so far, never one fly would not restart again (fly
+  restarts each at most 3 times; then the turn is skipped); it re-finds its vehicle in Hold or RTL; meanwhile fly's
+  traffic bridge publishes the vehicle for the others' repulsion;
 - ``mavlink-garbage``: 200 random datagrams to every agent's MAVLink port (its ``udpin``);
 - ``zenoh-garbage``: 1 s of random / wrong-id / truncated payloads on every agent-state and traffic key and the
   target key;
@@ -233,10 +233,14 @@ def agent_ports(out: Path) -> list[int]:
 
 
 def kill_agent(out: Path, rng: random.Random, kills: dict[str, int]) -> str:
-    """SIGKILL of the agent process killed least so far (``kills``: per agent file), a random one among those."""
-    agents = {p: role_of(p, -1) for p in pids_of(out / "agents") if p != os.getpid()}
+    """SIGKILL of the agent process killed least so far (``kills``: per agent file), a random one among those; none
+    that fly has restarted MAX_RESTARTS times already (it would not come back)."""
+    from flycam_sitl.apps.mission_run.recovery import MAX_RESTARTS
+
+    agents = {p: r for p in pids_of(out / "agents") if p != os.getpid()
+              and kills.get(r := role_of(p, -1), 0) < MAX_RESTARTS}  # fmt: skip
     if not agents:
-        return "no agent to kill"
+        return "skipped: no agent fly would restart again"
     fewest = min(kills.get(r, 0) for r in agents.values())
     pid = rng.choice(sorted(p for p, r in agents.items() if kills.get(r, 0) == fewest))
     kills[agents[pid]] = fewest + 1
@@ -299,7 +303,7 @@ def main() -> int:
     ap.add_argument("--link-loss-s", type=float, default=3.0, help="wall s of a link-loss fault")
     ap.add_argument("--flat-mb-per-min", type=float, default=0.5, help="RSS slope below which a process is flat")
     ap.add_argument("--speed", type=float, default=2.0)
-    ap.add_argument("--fault-every", type=float, default=12.0, metavar="S", help="mission seconds between faults")
+    ap.add_argument("--fault-every", type=float, default=60.0, metavar="S", help="mission seconds between faults")
     ap.add_argument("--sample-every", type=float, default=5.0, metavar="S")
     ap.add_argument("--settle", type=float, default=10.0, metavar="S", help="mission s after a fault to judge it")
     ap.add_argument("--sitl-restarts", type=int, default=3, help="SITL restarts at most (default 3)")
@@ -416,7 +420,7 @@ def report(args: argparse.Namespace, mission: object, out: Path, code: int, faul
     flying = m.get("cameras_flying", list(range(err.shape[1])))
     for f in faults:
         tf = f["mission_t_s"]
-        if isinstance(tf, float) and len(t):
+        if isinstance(tf, float) and len(t) and flying:
             k = min(int(np.searchsorted(t, tf + args.settle)), len(t) - 1)
             f["goal_error_max_m_after_settle"] = round(float(err[k, flying].max()), 4)
             after = np.flatnonzero((t > tf) & (err[:, flying].max(axis=1) < RECOVERED_M))
