@@ -124,13 +124,16 @@ def _column(f: Field, value: Any, b: int, where: str, deferred: list[tuple[Field
         fast = _scalar(f, value)
         if fast is not None:
             return fast
-    a = np.asarray(value)
-    shape = (b,) if f.count == 1 else (b, f.count)
-    if a.ndim and a.shape != shape:
-        try:
-            a = np.broadcast_to(a, shape)
-        except ValueError:
-            raise _bad(where, f, f"shape {a.shape} does not fit {shape}") from None
+    if tv is np.ndarray and f.count == 1 and value.shape == (b,):  # the common case: a column as it is
+        a: NDArray[Any] = value
+    else:
+        a = np.asarray(value)
+        shape = (b,) if f.count == 1 else (b, f.count)
+        if a.ndim and a.shape != shape:
+            try:
+                a = np.broadcast_to(a, shape)
+            except ValueError:
+                raise _bad(where, f, f"shape {a.shape} does not fit {shape}") from None
     kind = a.dtype.kind
     np_type, bounds = C_TYPES[f.ctype]
     if kind not in "biuf":
@@ -227,8 +230,14 @@ def _columns(lay: Layout, values: Any) -> tuple[dict[str, Any], int]:
     if isinstance(values, np.ndarray) and values.dtype.names is not None:
         return {n: values[n] for n in values.dtype.names}, len(values)
     if isinstance(values, Mapping):
-        sizes = {v.shape[0] if isinstance(v, np.ndarray) else np.shape(v)[0] for v in values.values()
-                 if not isinstance(v, int | float) and np.ndim(v)}  # Python scalars: broadcast  # fmt: skip
+        sizes = set()
+        for v in values.values():  # Python scalars: broadcast
+            tv = type(v)
+            if tv is np.ndarray:  # the common case, without np.ndim's dispatch
+                if v.ndim:
+                    sizes.add(v.shape[0])
+            elif not isinstance(v, int | float) and np.ndim(v):
+                sizes.add(np.shape(v)[0])
         if len(sizes) > 1:
             raise BatchEncodeError(f"{lay.name}: columns of different lengths {sorted(sizes)}")
         return dict(values), (sizes.pop() if sizes else 1)
