@@ -313,9 +313,14 @@ class Link:
         """Handle datagrams read from this link's socket elsewhere (batch_udp.recv_many), in their order, as
         :meth:`receive` handles what it reads; returns the frames handled."""
         frames = 0
+        stats = self._stats
         for data, addr in datagrams:
-            frames += self._datagram(data, addr, handle, now_wall)
-        self._stats.frames_in += frames
+            if self.faults is None:  # _datagram's common case without its call (a handler may set a fault model)
+                stats.datagrams_in += 1
+                frames += self._deliver(data, addr, handle, now_wall)
+            else:
+                frames += self._datagram(data, addr, handle, now_wall)
+        stats.frames_in += frames
         return frames
 
     def _datagram(self, data: bytes, addr: Address, handle: Handler, now: float) -> int:

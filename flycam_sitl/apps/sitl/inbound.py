@@ -79,7 +79,10 @@ class Inbound:
 
     def take(self, link: Link, data: bytes, frames: list[Frame], handle: Handler) -> None:
         i = self._vehicle[link]
-        self._pending.extend(_Entry(i, link, handle, data, f) for f in frames)
+        if len(frames) == 1:  # nearly always: one setpoint per datagram
+            self._pending.append(_Entry(i, link, handle, data, frames[0]))
+        else:
+            self._pending.extend(_Entry(i, link, handle, data, f) for f in frames)
 
     def flush(self) -> None:
         """Apply everything held, vehicle by vehicle in arrival order; send the answers it caused."""

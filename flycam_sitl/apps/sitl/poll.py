@@ -51,11 +51,12 @@ class Poller:
         addresses = self._addresses
         if len(addresses) > MAX_ADDRESSES:
             addresses.clear()
-        for i, a, n, s in zip(idx.tolist(), start.tolist(), length.tolist(), src, strict=True):
-            key = s.tobytes()
+        sources, w = src.tobytes(), src.shape[1]  # the sockaddrs as one bytes object: a slice per datagram
+        for k, (i, a, n) in enumerate(zip(idx.tolist(), start.tolist(), length.tolist(), strict=True)):
+            key = sources[k * w : (k + 1) * w]
             addr = addresses.get(key)
             if addr is None:
-                addr = addresses[key] = address(s)
+                addr = addresses[key] = address(src[k])
             per[i].append((raw[a : a + n], addr))
         for (key, _), datagrams in zip(events, per, strict=True):
             link, handler = key.data
