@@ -53,10 +53,10 @@ class Poller:
             addresses.clear()
         sources, w = src.tobytes(), src.shape[1]  # the sockaddrs as one bytes object: a slice per datagram
         for k, (i, a, n) in enumerate(zip(idx.tolist(), start.tolist(), length.tolist(), strict=True)):
-            key = sources[k * w : (k + 1) * w]
-            addr = addresses.get(key)
+            sa = sources[k * w : (k + 1) * w]
+            addr = addresses.get(sa)
             if addr is None:
-                addr = addresses[key] = address(src[k])
+                addr = addresses[sa] = address(src[k])
             per[i].append((raw[a : a + n], addr))
         for (key, _), datagrams in zip(events, per, strict=True):
             link, handler = key.data
