@@ -90,8 +90,31 @@ class GeofenceMonitor:
 
     def __init__(self, personality: PX4Mission) -> None:
         self.p = personality
-        self.areas = FenceAreas()
+        self._areas = FenceAreas()
         self.breached = False  # latched at a breach while armed; cleared once back inside or disarmed
+        self._idle: bool | None = None  # nothing to check (no area, no GF_MAX_*), until a GF_* or the fence changes
+        personality.v.params.on_change.append(self._param_changed)
+
+    @property
+    def areas(self) -> FenceAreas:
+        return self._areas
+
+    @areas.setter
+    def areas(self, areas: FenceAreas) -> None:
+        self._areas = areas
+        self._idle = None
+
+    def _param_changed(self, name: str, value: float) -> None:
+        if name.startswith("GF_"):
+            self._idle = None
+
+    def _nothing_to_check(self) -> bool:
+        """No area and neither GF_MAX_HOR_DIST nor GF_MAX_VER_DIST set (the default): no array work in the tick."""
+        idle = self._idle
+        if idle is None:
+            idle = self._idle = (self.areas.empty and self._param("GF_MAX_HOR_DIST", 0) <= 0
+                                 and self._param("GF_MAX_VER_DIST", 0) <= 0)  # fmt: skip
+        return idle
 
     def _param(self, name: str, default: float) -> float:
         params = self.p.v.params
@@ -138,7 +161,7 @@ class GeofenceMonitor:
     def check(self) -> Breach:
         """Breaches of the test point (the position, or the braking point with GF_PREDICT) now."""
         v = self.p.v
-        if self.areas.empty and self._param("GF_MAX_HOR_DIST", 0) <= 0 and self._param("GF_MAX_VER_DIST", 0) <= 0:
+        if self._nothing_to_check():
             return Breach()  # nothing to check (the default): no array work in the 10 Hz tick
         st = v.arrays.state
         b = v.index
@@ -151,7 +174,7 @@ class GeofenceMonitor:
 
     def tick(self) -> None:
         """10 Hz while armed: act once per breach."""
-        if self.areas.empty and self._param("GF_MAX_HOR_DIST", 0) <= 0 and self._param("GF_MAX_VER_DIST", 0) <= 0:
+        if self._nothing_to_check():
             self.breached = False  # nothing to check (the default): what check() would find, without the action
             return
         action = self.action()
