@@ -36,6 +36,7 @@ from numpy.typing import NDArray
 __all__ = [
     "SOCKADDR_LEN",
     "address",
+    "crc_ok",
     "drain_count",
     "drain_scan",
     "frames_in",
@@ -134,6 +135,9 @@ def _crc_ok(buf: NDArray[np.uint8], a: int, e: int, extra: int) -> bool:
         crc = _x25_byte(crc, buf[i])
     crc = _x25_byte(crc, extra)
     return crc == (int(buf[e]) | (int(buf[e + 1]) << 8))
+
+
+crc_ok = _crc_ok  # for the other compiled frame scans (batch_split.py)
 
 
 @numba.njit(cache=True, nogil=True)

@@ -309,16 +309,21 @@ class Link:
         self._stats.frames_in += frames
         return frames
 
-    def received(self, datagrams: Sequence[tuple[bytes, Address]], handle: Handler, now_wall: float) -> int:
+    def received(self, datagrams: Sequence[tuple[bytes, Address]], handle: Handler, now_wall: float,
+                 hot: Sequence[list[Frame] | None] | None = None) -> int:  # fmt: skip
         """Handle datagrams read from this link's socket elsewhere (batch_udp.recv_many), in their order, as
-        :meth:`receive` handles what it reads; returns the frames handled."""
+        :meth:`receive` handles what it reads; returns the frames handled. ``hot``: per datagram what
+        ``split_frames`` returns for it, found for many datagrams at once (batch_split.split_datagrams)."""
         frames = 0
         stats = self._stats
-        for data, addr in datagrams:
+        for j, (data, addr) in enumerate(datagrams):
             if self.faults is None:  # _datagram's common case without its call (a handler may set a fault model)
                 stats.datagrams_in += 1
-                frames += self._deliver(data, addr, handle, now_wall)
-            else:
+                if hot is None:
+                    frames += self._deliver(data, addr, handle, now_wall)
+                else:
+                    frames += self._deliver(data, addr, handle, now_wall, hot[j], False)
+            else:  # the fault model may hold, drop or reorder: each datagram split as it is delivered
                 frames += self._datagram(data, addr, handle, now_wall)
         stats.frames_in += frames
         return frames
@@ -332,10 +337,13 @@ class Link:
             frames += self._deliver(held, src, handle, now)
         return frames
 
-    def _deliver(self, data: bytes, addr: Address, handle: Handler, now: float) -> int:
-        """Parse one datagram and handle its valid frames (or hand them to the fast sink); returns how many."""
+    def _deliver(self, data: bytes, addr: Address, handle: Handler, now: float, hot: list[Frame] | None = None,
+                 split: bool = True) -> int:  # fmt: skip
+        """Parse one datagram and handle its valid frames (or hand them to the fast sink); returns how many.
+        ``split`` False: ``hot`` is already what ``split_frames(data)`` returns."""
         if self.fast is not None:
-            hot = split_frames(data)
+            if split:
+                hot = split_frames(data)
             if hot is not None:
                 if self.tlog is not None:
                     self.tlog.write_frames(data)

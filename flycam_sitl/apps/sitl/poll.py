@@ -3,7 +3,8 @@
 ``Fleet._poll`` waits on the selector; the sockets it reports ready are read by ``batch_udp.recv_many`` (libc
 ``recvfrom`` in numba, up to ``MAX_DATAGRAMS_PER_POLL`` per socket and event, as ``Link.receive`` reads them), then
 each link handles its datagrams in the order they came (``Link.received``: the fault model, the batched inbound
-path or pymavlink, exactly as after a ``recvfrom``) and is flushed if that queued an answer (``Link.has_unstaged``:
+path or pymavlink, exactly as after a ``recvfrom``; the hot frames of every datagram found by one compiled pass,
+adapters/mavlink/batch_split.py) and is flushed if that queued an answer (``Link.has_unstaged``:
 the staged telemetry a link holds waits for its frame of the flush plan, apps/sitl/flush.py); fewer than ``FEW``
 ready sockets are read by ``Link.receive`` as before (small fleets). What a socket holds
 beyond the datagrams read stays for the next poll (the selector is level-triggered).
@@ -16,6 +17,9 @@ import time
 
 import numpy as np
 
+from flycam_sitl.adapters.mavlink import batch_split
+from flycam_sitl.adapters.mavlink.batch_decode import Frame
+from flycam_sitl.adapters.mavlink.batch_split import split_datagrams
 from flycam_sitl.adapters.mavlink.batch_udp import address, recv_many
 from flycam_sitl.adapters.mavlink.link import MAX_DATAGRAMS_PER_POLL, Address
 
@@ -31,6 +35,7 @@ class Poller:
         self.selector = selector
         self.buf = np.empty(BUFFER, np.uint8)
         self._addresses: dict[bytes, Address] = {}
+        batch_split.warm_up()
 
     def poll(self, timeout: float) -> None:
         events = self.selector.select(timeout)
@@ -48,6 +53,8 @@ class Poller:
         idx, start, length, src = recv_many(fds, self.buf, MAX_DATAGRAMS_PER_POLL)
         raw = self.buf[: int(start[-1] + length[-1])].tobytes() if len(idx) else b""
         per: list[list[tuple[bytes, Address]]] = [[] for _ in events]
+        hot: list[list[list[Frame] | None]] = [[] for _ in events]
+        split = split_datagrams(self.buf, start, length)  # the hot frames of every datagram, one compiled pass
         addresses = self._addresses
         if len(addresses) > MAX_ADDRESSES:
             addresses.clear()
@@ -58,9 +65,10 @@ class Poller:
             if addr is None:
                 addr = addresses[sa] = address(src[k])
             per[i].append((raw[a : a + n], addr))
-        for (key, _), datagrams in zip(events, per, strict=True):
+            hot[i].append(split[k])
+        for (key, _), datagrams, frames in zip(events, per, hot, strict=True):
             link, handler = key.data
             if datagrams:
-                link.received(datagrams, handler, now)
+                link.received(datagrams, handler, now, frames)
             if link.has_unstaged():
                 link.flush()
