@@ -316,15 +316,25 @@ class Link:
         ``split_frames`` returns for it, found for many datagrams at once (batch_split.split_datagrams)."""
         frames = 0
         stats = self._stats
+        fast, remotes = self.fast, self.remotes
         for j, (data, addr) in enumerate(datagrams):
-            if self.faults is None:  # _datagram's common case without its call (a handler may set a fault model)
-                stats.datagrams_in += 1
-                if hot is None:
-                    frames += self._deliver(data, addr, handle, now_wall)
-                else:
-                    frames += self._deliver(data, addr, handle, now_wall, hot[j], False)
-            else:  # the fault model may hold, drop or reorder: each datagram split as it is delivered
+            if self.faults is not None:  # the fault model may hold, drop or reorder: each split as it is delivered
                 frames += self._datagram(data, addr, handle, now_wall)
+                continue
+            stats.datagrams_in += 1  # _datagram's common case without its call (a handler may set a fault model)
+            if hot is None:
+                frames += self._deliver(data, addr, handle, now_wall)
+                continue
+            frames_j = hot[j]
+            if frames_j is not None and fast is not None and self.tlog is None:  # _deliver's hot case, inline
+                fast.take(self, data, frames_j, handle)
+                if addr in remotes:
+                    remotes[addr] = now_wall
+                else:
+                    self._add_remote(addr, now_wall)
+                frames += len(frames_j)
+            else:
+                frames += self._deliver(data, addr, handle, now_wall, frames_j, False)
         stats.frames_in += frames
         return frames
 
