@@ -148,6 +148,52 @@ def test_a_link_through_the_fast_path_ends_where_pymavlink_alone_ends() -> None:
         tx.close()
 
 
+def test_a_mixed_datagram_is_parsed_whole_and_the_next_ones_stay_on_the_fast_path() -> None:
+    """A datagram with a kind fast_rx leaves to pymavlink (SYSTEM_TIME beside the hot telemetry, as the SITL sends
+    its 1 Hz stream in a frame's datagram) goes to pymavlink whole: the hot datagrams queued behind it are still read
+    by fast_rx (pymavlink parses one message per datagram it reads and would keep the rest, and then every datagram
+    behind them, to itself), and the link ends where pymavlink alone ends."""
+    fast, slow, tx = _link_pair()
+    vehicle = mavlink.MAVLink(None, srcSystem=42, srcComponent=1)
+    try:
+        ports = [ln.conn.port.getsockname()[1] for ln in (fast, slow)]
+
+        def hot(k: int) -> bytes:
+            return b"".join(m.pack(vehicle) for m in (
+                mavlink.MAVLink_local_position_ned_message(1000 + 40 * k, 0.1 * k, -0.2 * k, -5.0, 1.0, 2.0, 0.0),
+                mavlink.MAVLink_attitude_quaternion_message(1000 + 40 * k, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+                mavlink.MAVLink_highres_imu_message((1000 + 40 * k) * 1000 + 137, *([0.5] * 13), 0, 0),
+            ))  # fmt: skip
+
+        first = mavlink.MAVLink_heartbeat_message(2, 12, 129, 6 << 16, 4, 3).pack(vehicle)
+        mixed = hot(1) + mavlink.MAVLink_system_time_message(1_798_000_000_000_000, 1040).pack(vehicle)
+        for p in ports:
+            tx.sendto(first, ("127.0.0.1", p))
+        for ln in (fast, slow):
+            assert ln.poll(0.5) == 1  # pymavlink's protocol detection: its first datagram
+        parsed = fast.conn.mav.total_packets_received
+        for data in (mixed, *(hot(k) for k in range(2, 8))):
+            for p in ports:
+                tx.sendto(data, ("127.0.0.1", p))
+        for ln in (fast, slow):
+            n = 0
+            while n < 4 + 6 * 3:
+                got = ln.poll(0.5)
+                assert got, f"the link read {n} of the 22 messages sent"
+                n += got
+        assert fast.conn.mav.buf_len() == 0
+        assert fast.conn.mav.total_packets_received - parsed == 4  # the mixed datagram only
+        for name in ("t_ms", "t_boot", "have_position"):
+            assert same_values(getattr(fast.tm, name), getattr(slow.tm, name)), name
+        for name in ("x", "v", "q"):
+            np.testing.assert_array_equal(getattr(fast.tm, name), getattr(slow.tm, name), err_msg=name)
+        np.testing.assert_allclose(fast.tm.x, [0.7, -1.4, -5.0], atol=1e-6)
+    finally:
+        for ln in (fast, slow):
+            ln.close()
+        tx.close()
+
+
 def test_telemetry_rotation_is_bit_for_bit_quat_to_r() -> None:
     rng = np.random.default_rng(5)
     tm = Telemetry()

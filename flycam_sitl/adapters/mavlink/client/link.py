@@ -189,9 +189,13 @@ class VehicleLink:
                 for m in msgs:
                     self._handle(m)
                 return len(msgs)
-            msg = self.conn.mav.parse_char(data)  # what pymavlink's recv_msg does with the datagram it read
-            if msg is not None:
+            # every message of the datagram, in order: what pymavlink's recv_msg calls give one by one (it parses one
+            # message per call and keeps the rest buffered, which would send the next datagrams through it too)
+            parsed = self.conn.mav.parse_buffer(data) or []
+            for msg in parsed:
                 self.conn.post_message(msg)
+                self._handle(msg)
+            return len(parsed)
         else:
             msg = self.conn.recv_match(blocking=False)
         if msg is None:
