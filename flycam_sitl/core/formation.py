@@ -189,6 +189,28 @@ def goal_kinematics(target: TargetState, offsets: F64) -> Goals:
     return Goals(g, vg, ag, target.v[:, None, :].copy(), target.a[:, None, :].copy(), jg, jt[:, None, :].copy())
 
 
+def goal_kinematics_one(target: TargetState, offset: F64) -> tuple[Goals, F64]:
+    """:func:`goal_kinematics` and ``target.heading`` of ONE target state (T = 1) and ONE slot (``offset`` (1, 3)),
+    element for element the same operations on floats (an agent's law step: tens of numpy calls on 3-vectors cost
+    more than the law's arithmetic); (goals (1, 1, 3) each, heading (1, 3))."""
+    cos, sin = np.cos(target.yaw), np.sin(target.yaw)  # the batched call's ufuncs: bit for bit its values
+    c, s = float(cos[0]), float(sin[0])
+    o0, o1, o2 = (float(u) for u in np.asarray(offset, dtype=np.float64).reshape(3))
+    x0, x1, x2 = (float(u) for u in target.x[0])
+    v0, v1, v2 = (float(u) for u in target.v[0])
+    a0, a1, a2 = (float(u) for u in target.a[0])
+    r, ra = float(target.yaw_rate[0]), float(target.yaw_acc[0])
+    dx, dy, dz = c * o0 - s * o1, s * o0 + c * o1, o2
+    j0, j1, j2 = (0.0, 0.0, 0.0) if target.j is None else (float(u) for u in target.j[0])
+    cj = (0.0 if target.yaw_jerk is None else float(target.yaw_jerk[0])) - r * r * r
+    g = np.array([[[x0 + dx, x1 + dy, x2 + dz]]])
+    vg = np.array([[[v0 + -r * dy, v1 + r * dx, v2 + 0.0]]])
+    ag = np.array([[[a0 + (-ra * dy - r * r * dx), a1 + (ra * dx - r * r * dy), a2 + 0.0]]])
+    jg = np.array([[[j0 + (-cj * dy - 3.0 * r * ra * dx), j1 + (cj * dx - 3.0 * r * ra * dy), j2 + 0.0]]])
+    goals = Goals(g, vg, ag, np.array([[[v0, v1, v2]]]), np.array([[[a0, a1, a2]]]), jg, np.array([[[j0, j1, j2]]]))
+    return goals, np.array([[c, s, 0.0]])
+
+
 def beta_ramp(t: F64 | float, t0: F64 | float, tau: float) -> F64:
     """Eq. 8: 0 at initialisation t0, rising linearly to 1 at t0 + tau, then 1."""
     out: F64 = np.clip((np.asarray(t, dtype=np.float64) - t0) / tau, 0.0, 1.0)

@@ -40,10 +40,24 @@ class MotionEstimate:
             self._a = np.concatenate([self._a, np.zeros((size - k, 3))])
 
     def update(self, key: int, t: float, v: np.ndarray) -> np.ndarray:
-        """The acceleration estimate of ``key`` after its sample (t, v)."""
-        one = self.update_many([key], np.array([t], dtype=np.float64), np.asarray(v, np.float64)[None])
-        out: np.ndarray = one[0].copy()
-        return out
+        """The acceleration estimate of ``key`` after its sample (t, v): :meth:`update_many` of one key, the same
+        operations on one row (an agent's own vehicle, every law tick)."""
+        if key < 0:
+            raise ValueError(f"motion keys must be >= 0, got {[key]}")
+        self._grow(key + 1)
+        t = float(t)
+        v = np.asarray(v, np.float64)
+        t_prev = float(self._t[key])
+        if not t > t_prev:
+            out: np.ndarray = self._a[key].copy()
+            return out
+        dt = t - t_prev
+        a = (v - self._v[key]) / dt if dt <= MAX_DIFF_S else np.zeros(3)
+        a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+        n = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+        a = a * min(1.0, MAX_ACCEL / max(n, 1e-300)) if math.isfinite(n) else np.zeros(3)
+        self._t[key], self._v[key], self._a[key] = t, v, a
+        return a.copy()
 
     def update_many(self, keys: list[int], t: np.ndarray, v: np.ndarray) -> np.ndarray:
         """:meth:`update` for M distinct bodies at once: ``t`` (M,), ``v`` (M, 3) -> (M, 3)."""
@@ -106,6 +120,15 @@ def ahead(x: np.ndarray, v: np.ndarray, a: np.ndarray, h: float | np.ndarray) ->
     return x + v * h + (0.5 * h * h) * a, v + a * h
 
 
+def state_arrays(others: Sequence[codec.AgentState | codec.TrafficState]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The stamps (M,), positions and velocities (M, 3) of ``others``, float64."""
+    m = len(others)
+    ts = np.fromiter((s.t for s in others), dtype=np.float64, count=m)
+    xs = np.array([s.x for s in others], dtype=np.float64).reshape(m, 3)
+    vs = np.array([s.v for s in others], dtype=np.float64).reshape(m, 3)
+    return ts, xs, vs
+
+
 def relative_neighbours(
     t: float,
     x: np.ndarray,
@@ -115,17 +138,18 @@ def relative_neighbours(
     noise_std: float,
     rng: np.random.Generator,
     accel: np.ndarray | None = None,
+    arrays: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> Neighbours:
     """L_ij = x_j - x_i for each neighbour (an agent or traffic), each sample moved to time ``t`` with its velocity
     (and, given ``accel`` (M, 3), its acceleration: velocity too), plus Gaussian noise (``noise_std`` per component),
-    sensed only within ``rho`` of the measured distance. Shapes (1, 1, M, ...)."""
+    sensed only within ``rho`` of the measured distance. Shapes (1, 1, M, ...). ``arrays``: the neighbours' stamps
+    (M,), positions and velocities (M, 3) when the caller has them already (:func:`state_arrays`)."""
     m = len(others)
     rel = np.zeros((1, 1, m, 3))
     rel_v = np.zeros((1, 1, m, 3))
     if m:  # one array operation over the neighbours (element for element what a loop over them computes)
-        xs = np.array([s.x for s in others], dtype=np.float64)
-        vs = np.array([s.v for s in others], dtype=np.float64)
-        dt = np.clip(t - np.array([s.t for s in others], dtype=np.float64), -MAX_EXTRAPOLATION_S, MAX_EXTRAPOLATION_S)
+        ts, xs, vs = state_arrays(others) if arrays is None else arrays
+        dt = np.clip(t - ts, -MAX_EXTRAPOLATION_S, MAX_EXTRAPOLATION_S)
         if accel is None:
             rel[0, 0] = xs + vs * dt[:, None] - x
             rel_v[0, 0] = vs - v
@@ -151,4 +175,6 @@ def target_at(s: codec.TargetState, t: float) -> TargetState:
     v = s.v + s.a * dt
     r, ra = float(s.omega[2]), float(s.alpha[2])
     yaw = yaw_of(s.q) + r * dt + 0.5 * ra * dt * dt
-    return TargetState.from_arrays(x, v, s.a, yaw, r + ra * dt, ra)
+    f64 = np.float64  # what TargetState.from_arrays(x, v, s.a, yaw, r + ra * dt, ra) builds, without its broadcasts
+    return TargetState(np.array(x, f64).reshape(1, 3), np.array(v, f64).reshape(1, 3), np.array(s.a, f64).reshape(1, 3),
+                       np.array([yaw], f64), np.array([r + ra * dt], f64), np.array([ra], f64))  # fmt: skip

@@ -13,9 +13,9 @@ from flycam_sitl.adapters.mavlink.client import control
 from flycam_sitl.adapters.mavlink.client.link import VehicleLink
 from flycam_sitl.adapters.zenoh_bus import codec
 from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable
-from flycam_sitl.apps.agent.sensing import MotionEstimate, StampAge, ahead, relative_neighbours, target_at
+from flycam_sitl.apps.agent.sensing import MotionEstimate, StampAge, ahead, relative_neighbours, state_arrays, target_at
 from flycam_sitl.core.accel_lead import lead_acceleration
-from flycam_sitl.core.formation import FormationCommand, formation_command, goal_kinematics
+from flycam_sitl.core.formation import FormationCommand, formation_command, goal_kinematics_one
 from flycam_sitl.core.formation_batch import LawInput
 from flycam_sitl.core.target import TargetState
 
@@ -98,19 +98,20 @@ class Setpoints:
         h = self.lead(link)
         x, v = tm.x + self.origin, tm.v
         accel = None
+        arrays = state_arrays(others)
         if self.compensate_latency:
             x, v = ahead(x, v, self.own_motion.update(0, t, tm.v), h)
-            accel = self.motion.update_many([s.agent_id for s in others], np.array([s.t for s in others], dtype=float),
-                                            np.array([s.v for s in others], dtype=float).reshape(-1, 3))
-            self.motion.forget({s.agent_id for s in others})
+            ids = [s.agent_id for s in others]
+            accel = self.motion.update_many(ids, arrays[0], arrays[2])
+            self.motion.forget(set(ids))
             self.lead_s = h
             self.lead_sum_s += h
             self.lead_count += 1
         nb = relative_neighbours(t + h, x, v, others, self.law.rho, self.mission.sensing.range_noise_m, self.rng,
-                                 accel)  # fmt: skip
+                                 accel, arrays)  # fmt: skip
         ts, offset, t0 = goal(t + h)
-        return LawInput(t + h, t0, x[None, None], v[None, None], tm.R[None, None],
-                        goal_kinematics(ts, offset), nb, ts.heading)  # fmt: skip
+        goals, heading = goal_kinematics_one(ts, offset)
+        return LawInput(t + h, t0, x[None, None], v[None, None], tm.R[None, None], goals, nb, heading)
 
     def _avoiding(self, link: VehicleLink, table: NeighbourTable) -> bool:
         """The hold that still avoids (the target is lost in FORMATION): the law with the hold point as a goal at
