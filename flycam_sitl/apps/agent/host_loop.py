@@ -17,11 +17,13 @@ What it saves: the thread per agent woke on its own datagrams, took the GIL, and
 from __future__ import annotations
 
 import logging
+import os
 import selectors
 import socket
 import threading
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from flycam_sitl.apps.agent.host_batch import BatchedSetpoints, TickBatch
@@ -35,6 +37,8 @@ log = logging.getLogger("flycam_sitl.agent.host")
 
 DRAIN_ROUNDS = 4  # looks for more datagrams before a wake-up's law steps run (none waits)
 BATCH_WINDOW_S = 0.005  # wall s: the longest a posted law step waits for the others of its wake-up
+#: environment variable naming a directory: the I/O loop runs under cProfile and writes host-loop-PID.prof there
+PROFILE_ENV = "FLYCAM_SITL_PROFILE_DIR"
 POLL_S = 0.05  # wall s between ticks of the agents whose link stayed silent (an agent's own loop: agent.POLL_S)
 
 
@@ -98,6 +102,25 @@ class HostLoop:
 
     # ----------------------------------------------------------------- loop
     def _run(self) -> None:
+        out = os.environ.get(PROFILE_ENV)
+        if not out:
+            self._serve()
+            return
+        import cProfile
+
+        prof = cProfile.Profile()  # this thread's calls only: the host's hot path (docs/agent.md "Speed")
+        try:
+            prof.runcall(self._serve)
+        finally:
+            path = Path(out) / f"host-loop-{os.getpid()}.prof"
+            try:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                prof.dump_stats(path)
+                log.info("host: the I/O loop's profile is in %s", path)
+            except OSError as exc:
+                log.warning("host: cannot write the I/O loop's profile to %s: %s", path, exc)
+
+    def _serve(self) -> None:
         next_sweep = 0.0
         try:
             while not self._closed:

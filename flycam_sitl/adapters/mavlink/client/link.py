@@ -234,7 +234,8 @@ class VehicleLink:
             self._on_position(msg, now)
         elif mtype == "ATTITUDE_QUATERNION":
             q = np.array((msg.q1, msg.q2, msg.q3, msg.q4), dtype=np.float64)
-            norm = np.linalg.norm(q) if all(map(math.isfinite, (msg.q1, msg.q2, msg.q3, msg.q4))) else math.nan
+            # np.linalg.norm's own sqrt(q.dot(q)), without its wrapper
+            norm = math.sqrt(q.dot(q)) if all(map(math.isfinite, (msg.q1, msg.q2, msg.q3, msg.q4))) else math.nan
             if 0.5 < norm < 1.5:
                 tm.q = q / norm
                 tm.omega = np.array([msg.rollspeed, msg.pitchspeed, msg.yawspeed], dtype=np.float64)
