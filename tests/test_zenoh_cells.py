@@ -14,7 +14,7 @@ import zenoh
 
 from flycam_sitl.adapters.zenoh_bus import codec, keys, session
 from flycam_sitl.adapters.zenoh_bus.cells import CELL_HYSTERESIS_M, CellPublisher, wanted_cells
-from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable
+from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, Received
 from flycam_sitl.apps.agent.shared_bus import SharedFeeds
 
 FLEET = "cells"
@@ -56,16 +56,15 @@ class Reader:
         self.table = table
         self.follow = follow
         self.heard: set[int] = set()
-        offer = table.offer_decoded  # what table.offer and a host's fan-out both end in
+        offer = table.offer_received  # what table.offer and a host's fan-out both end in
 
-        def recording_offer(key: str, parsed: tuple[int, keys.Cell] | None,
-                            state: codec.AgentState) -> codec.AgentState | None:  # fmt: skip
-            stored = offer(key, parsed, state)
+        def recording_offer(key: str, parsed: tuple[int, keys.Cell] | None, rec: Received) -> codec.AgentState | None:
+            stored = offer(key, parsed, rec)
             if stored is not None:
                 self.heard.add(stored.agent_id)
             return stored
 
-        table.offer_decoded = recording_offer  # type: ignore[method-assign]
+        table.offer_received = recording_offer  # type: ignore[method-assign]
 
 
 @contextmanager

@@ -197,13 +197,18 @@ class NeighbourTable:
                       state: codec.AgentState) -> codec.AgentState | None:  # fmt: skip
         """:meth:`offer` for a payload already decoded (``state``) on ``key`` (``parsed``: its id and cell): a
         multi-agent host decodes a sample once for all its agents' tables."""
+        return self.offer_received(key, parsed, Received(state, self._clock(), None if parsed is None else parsed[1]))
+
+    def offer_received(self, key: str, parsed: tuple[int, keys.Cell] | None, rec: Received) -> codec.AgentState | None:
+        """:meth:`offer_decoded` of a sample already stamped with its reception (``rec``; its cell: the key's): a
+        multi-agent host stamps a sample once for all its agents' tables (tables of one clock)."""
+        state = rec.state
         key_id, key_cell = (None, None) if parsed is None else parsed
         if key_id is None or key_id != state.agent_id:
             self._reject(key, f"payload for agent {state.agent_id} arrived on key {key}")
             return None
         if state.agent_id == self.own_id:
             return None
-        now = self._clock()
         with self._lock:
             if self._alive.get(state.agent_id) is False:
                 if key_cell in self._gone.get(state.agent_id, ()):
@@ -214,7 +219,7 @@ class NeighbourTable:
             if prev is not None and state.t < prev.state.t:
                 self._reject(key, f"stale sample t={state.t:.3f} < {prev.state.t:.3f} on {key}")
                 return None
-            self._latest[state.agent_id] = Received(state, now, key_cell)
+            self._latest[state.agent_id] = rec
             self.accepted += 1
         return state
 

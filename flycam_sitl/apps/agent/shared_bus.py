@@ -23,7 +23,7 @@ from typing import Any
 from flycam_sitl.adapters.zenoh_bus import codec, keys
 from flycam_sitl.adapters.zenoh_bus.cells import CellSubscriptions, moved, wanted_cells
 from flycam_sitl.adapters.zenoh_bus.keys import Cell
-from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, RateLimitedLog, TargetWatch, put_kind
+from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable, RateLimitedLog, Received, TargetWatch, put_kind
 
 log = logging.getLogger("flycam_sitl.agent.host")
 
@@ -40,6 +40,7 @@ class SharedFeeds:
         self.rho = float(rho)
         self.cell_m = float(cell_m or rho)
         self.watch = TargetWatch(clock=clock)
+        self._clock = clock
         self.on_delivery: Callable[[int, codec.AgentState], None] | None = None  # (reader id, state): benchmarks
         self._lock = threading.Lock()  # the tables below (zenoh callbacks take it too)
         self._move_lock = threading.Lock()  # one move of the subscriptions at a time (callbacks never take it)
@@ -67,12 +68,17 @@ class SharedFeeds:
         readers = self._readers.get(parsed[1], ()) if parsed is not None else tuple(self.tables.values())
         payload = sample.payload.to_bytes()
         try:
-            decoded = codec.decode_agent(payload)  # once for all the readers
+            decoded = codec.decode_agent(payload)  # once for all the readers, stamped once (the tables' one clock)
         except codec.PayloadError:
             decoded = None
         hook = self.on_delivery
-        for t in readers:  # garbage: each table rejects (and logs) it itself
-            state = t.offer(key, payload) if decoded is None else t.offer_decoded(key, parsed, decoded)
+        if decoded is None:
+            for t in readers:  # garbage: each table rejects (and logs) it itself
+                t.offer(key, payload)
+            return
+        rec = Received(decoded, self._clock(), None if parsed is None else parsed[1])
+        for t in readers:
+            state = t.offer_received(key, parsed, rec)
             if hook is not None and state is not None:
                 hook(t.own_id, state)
 
