@@ -108,7 +108,9 @@ class HostLoop:
             return
         import cProfile
 
-        prof = cProfile.Profile()  # this thread's calls only: the host's hot path (docs/agent.md "Speed")
+        # this thread's calls only (the host's hot path, docs/agent.md "Speed"), in its CPU time: on a loaded machine
+        # wall times are mostly waits for a core
+        prof = cProfile.Profile(time.thread_time)
         try:
             prof.runcall(self._serve)
         finally:
