@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
+from flycam_sitl.adapters.mavlink.client import fast_rx
 from flycam_sitl.adapters.mavlink.client.link import VehicleLink
 from flycam_sitl.adapters.mavlink.telemetry import STREAM_INDEX, StreamTable
 from flycam_sitl.apps.agent.connect import TICK_STREAMS, request_streams, stream_rates, wait_team_clock
@@ -79,6 +80,18 @@ def test_a_vehicle_sends_the_agent_one_datagram_per_tick(autopilot: str) -> None
                 refined += link.tm.t_boot == msg.time_usec * 1e-6
 
         link._handle = counting_handle  # type: ignore[method-assign]
+        handle_hot = link._handle_hot
+
+        def counting_hot(f: fast_rx.Flat) -> None:  # the hot frames fast_rx decoded (no message objects)
+            nonlocal refined
+            mid, _src, _comp, vals = f
+            name = str(mavlink.mavlink_map[mid].msgname)
+            kinds[name] += 1
+            handle_hot(f)
+            if name == "HIGHRES_IMU":
+                refined += link.tm.t_boot == vals[fast_rx.INDEX[mid]["time_usec"]] * 1e-6
+
+        link._handle_hot = counting_hot  # type: ignore[method-assign]
         t_asked = link.tm.t
         while link.tm.t - t_asked < 0.5:  # 0.5 s of vehicle time: the rates of before the requests are gone
             link.poll(0.05)

@@ -61,22 +61,24 @@ class HotMessage:
         return self._comp
 
 
-def _fields(msg_id: int, payload: bytes) -> dict[str, Any]:
-    """The payload's fields by name, unpacked as pymavlink's decode does (its class's own struct unpacker)."""
-    flat = _CLASSES[msg_id].unpacker.unpack(payload)
-    out: dict[str, Any] = {}
-    k = 0
-    for name, count in zip(_WIRE_NAMES[msg_id], _COUNTS[msg_id], strict=True):
-        if count == 1:
-            out[name] = flat[k]
-        else:
-            out[name] = list(flat[k : k + count])
+def _starts(mid: int) -> dict[str, int]:
+    out, k = {}, 0
+    for name, count in zip(_WIRE_NAMES[mid], _COUNTS[mid], strict=True):
+        out[name] = k
         k += count
     return out
 
 
-def decode(data: bytes) -> list[HotMessage] | None:
-    """The messages of one datagram if it holds nothing but valid unsigned frames of the hot kinds, else None."""
+#: where each field starts in the flat tuple of pymavlink's unpacker (wire order), by message id and field name
+INDEX: dict[int, dict[str, int]] = {mid: _starts(mid) for mid in HOT_IDS}
+
+#: one decoded hot frame: (message id, source system, source component, its flat unpacked fields, wire order)
+Flat = tuple[int, int, int, tuple[Any, ...]]
+
+
+def decode_flat(data: bytes) -> list[Flat] | None:
+    """:func:`decode` without the message objects: each frame's ids and its fields as pymavlink's unpacker gives
+    them (read them with :data:`INDEX`); None as for :func:`decode`."""
     frames = split_frames(data, _EXTRAS)
     if frames is None:
         return None
@@ -86,8 +88,25 @@ def decode(data: bytes) -> list[HotMessage] | None:
             src, comp = data[f.start + 5], data[f.start + 6]
         else:
             src, comp = data[f.start + 3], data[f.start + 4]
-        out.append(HotMessage(f.msg_id, src, comp, _fields(f.msg_id, payload_of(data, f, LAYOUTS))))
+        out.append((f.msg_id, src, comp, _CLASSES[f.msg_id].unpacker.unpack(payload_of(data, f, LAYOUTS))))
     return out
+
+
+def message(flat: Flat) -> HotMessage:
+    """The :class:`HotMessage` of one :func:`decode_flat` frame."""
+    mid, src, comp, vals = flat
+    out: dict[str, Any] = {}
+    k = 0
+    for name, count in zip(_WIRE_NAMES[mid], _COUNTS[mid], strict=True):
+        out[name] = vals[k] if count == 1 else list(vals[k : k + count])
+        k += count
+    return HotMessage(mid, src, comp, out)
+
+
+def decode(data: bytes) -> list[HotMessage] | None:
+    """The messages of one datagram if it holds nothing but valid unsigned frames of the hot kinds, else None."""
+    flat = decode_flat(data)
+    return None if flat is None else [message(f) for f in flat]
 
 
 class UdpReader:

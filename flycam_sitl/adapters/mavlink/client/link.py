@@ -13,7 +13,7 @@ import math
 import os
 import re
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -38,6 +38,11 @@ SOURCE_COMPONENT = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
 F64 = npt.NDArray[np.float64]
 #: PX4's "Using default takeoff altitude: 2.5 m" (a NaN NAV_TAKEOFF), our SITL's and ArduPilot-style "Takeoff to 7.0 m"
 _TAKEOFF_ALT_TEXT = re.compile(r"(?:takeoff altitude:|takeoff to)\s*(-?[0-9]+(?:\.[0-9]+)?)\s*m", re.IGNORECASE)
+_HEARTBEAT, _LPN, _AQ, _IMU, _EXT_SYS = fast_rx.HOT_IDS
+# the runs _handle_hot slices out of the unpacked fields (wire order: all of them 4-byte, in declaration order)
+assert [fast_rx.INDEX[_LPN][n] - fast_rx.INDEX[_LPN]["x"] for n in ("x", "y", "z", "vx", "vy", "vz")] == [*range(6)]
+assert [fast_rx.INDEX[_AQ][n] - fast_rx.INDEX[_AQ]["q1"]
+        for n in ("q1", "q2", "q3", "q4", "rollspeed", "pitchspeed", "yawspeed")] == [*range(7)]  # fmt: skip
 WAIT_SLICE_S = 0.05  # longest single wait for a datagram in poll() (a datagram ends it at once; heartbeats at 1 Hz)
 
 
@@ -184,11 +189,15 @@ class VehicleLink:
             data = self._udp.recv()
             if not data:
                 return 0
-            msgs = fast_rx.decode(data)
-            if msgs is not None:
-                for m in msgs:
-                    self._handle(m)
-                return len(msgs)
+            flat = fast_rx.decode_flat(data)
+            if flat is not None:
+                if self.sysid is None:  # still looking for the vehicle: what pymavlink's messages go through
+                    for f in flat:
+                        self._handle(fast_rx.message(f))
+                else:
+                    for f in flat:
+                        self._handle_hot(f)
+                return len(flat)
             # every message of the datagram, in order: what pymavlink's recv_msg calls give one by one (it parses one
             # message per call and keeps the rest buffered, which would send the next datagrams through it too)
             parsed = self.conn.mav.parse_buffer(data) or []
@@ -225,35 +234,19 @@ class VehicleLink:
         tm = self.tm
         now = time.monotonic()
         if mtype == "HEARTBEAT":
-            tm.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-            tm.custom_mode = int(msg.custom_mode)
-            if tm.autopilot != int(msg.autopilot) or tm.last_heartbeat_wall == 0.0:
-                tm.autopilot, tm.flavour = int(msg.autopilot), flavour_for(int(msg.autopilot))
-            tm.last_heartbeat_wall = now
+            self._on_heartbeat(msg.base_mode, msg.custom_mode, msg.autopilot, now)
         elif mtype == "LOCAL_POSITION_NED":
-            self._on_position(msg, now)
+            self._on_position(msg.time_boot_ms, (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz), now)
         elif mtype == "ATTITUDE_QUATERNION":
-            q = np.array((msg.q1, msg.q2, msg.q3, msg.q4), dtype=np.float64)
-            # np.linalg.norm's own sqrt(q.dot(q)), without its wrapper
-            norm = math.sqrt(q.dot(q)) if all(map(math.isfinite, (msg.q1, msg.q2, msg.q3, msg.q4))) else math.nan
-            if 0.5 < norm < 1.5:
-                tm.q = q / norm
-                tm.omega = np.array([msg.rollspeed, msg.pitchspeed, msg.yawspeed], dtype=np.float64)
-                tm.have_attitude = True
-                self.clock.update(msg.time_boot_ms / 1000.0, now)
+            self._on_attitude(msg.time_boot_ms, (msg.q1, msg.q2, msg.q3, msg.q4),
+                              (msg.rollspeed, msg.pitchspeed, msg.yawspeed), now)  # fmt: skip
         elif mtype == "SYSTEM_TIME":
             # UTC and boot time of one instant: the team's clock (timebase.py)
             self.clock.system_time(msg.time_boot_ms, msg.time_unix_usec, now)
         elif mtype in ("ATTITUDE", "GLOBAL_POSITION_INT"):
             self.clock.update(msg.time_boot_ms / 1000.0, now)
         elif mtype == "HIGHRES_IMU":
-            # microsecond stamp of the same instant as a position stamped in whole ms: refine the position's time
-            t_us = msg.time_usec * 1e-6
-            self._t_us = t_us
-            self.clock.update(t_us, now)
-            if tm.have_position and -1e-3 < t_us * 1000.0 - tm.t_ms < 1.0:
-                tm.t_boot = t_us
-                tm.t = self.clock.continued(t_us)
+            self._on_imu(msg.time_usec, now)
         elif mtype == "EXTENDED_SYS_STATE":
             tm.landed_state = LandedState.of(int(msg.landed_state))
         elif mtype == "HOME_POSITION":
@@ -287,13 +280,62 @@ class VehicleLink:
             log.info("vehicle sysid %d found on %s (autopilot %d)", src, self.url, msg.autopilot)
         return bool(src == self.sysid and comp == self.compid)
 
-    def _on_position(self, msg: mavlink.MAVLink_message | fast_rx.HotMessage, now: float) -> None:
+    def _handle_hot(self, f: fast_rx.Flat) -> None:
+        """:meth:`_handle` of one :func:`fast_rx.decode_flat` frame once the vehicle is known: the same handlers,
+        fed from the unpacked fields without a message object."""
+        mid, src, comp, vals = f
+        if src != self.sysid or comp != self.compid:
+            return
+        now = time.monotonic()
+        ix = fast_rx.INDEX[mid]
+        if mid == _LPN:
+            k = ix["x"]
+            self._on_position(vals[ix["time_boot_ms"]], vals[k : k + 6], now)
+        elif mid == _AQ:
+            k = ix["q1"]
+            self._on_attitude(vals[ix["time_boot_ms"]], vals[k : k + 4], vals[k + 4 : k + 7], now)
+        elif mid == _IMU:
+            self._on_imu(vals[ix["time_usec"]], now)
+        elif mid == _HEARTBEAT:
+            self._on_heartbeat(vals[ix["base_mode"]], vals[ix["custom_mode"]], vals[ix["autopilot"]], now)
+        elif mid == _EXT_SYS:
+            self.tm.landed_state = LandedState.of(int(vals[ix["landed_state"]]))
+
+    def _on_heartbeat(self, base_mode: int, custom_mode: int, autopilot: int, now: float) -> None:
         tm = self.tm
-        vals = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
+        tm.armed = bool(base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        tm.custom_mode = int(custom_mode)
+        if tm.autopilot != int(autopilot) or tm.last_heartbeat_wall == 0.0:
+            tm.autopilot, tm.flavour = int(autopilot), flavour_for(int(autopilot))
+        tm.last_heartbeat_wall = now
+
+    def _on_attitude(self, time_boot_ms: int, quat: Sequence[float], rates: Sequence[float], now: float) -> None:
+        tm = self.tm
+        q = np.array(quat, dtype=np.float64)
+        # np.linalg.norm's own sqrt(q.dot(q)), without its wrapper
+        norm = math.sqrt(q.dot(q)) if all(map(math.isfinite, quat)) else math.nan
+        if 0.5 < norm < 1.5:
+            tm.q = q / norm
+            tm.omega = np.array(rates, dtype=np.float64)
+            tm.have_attitude = True
+            self.clock.update(time_boot_ms / 1000.0, now)
+
+    def _on_imu(self, time_usec: int, now: float) -> None:
+        # microsecond stamp of the same instant as a position stamped in whole ms: refine the position's time
+        tm = self.tm
+        t_us = time_usec * 1e-6
+        self._t_us = t_us
+        self.clock.update(t_us, now)
+        if tm.have_position and -1e-3 < t_us * 1000.0 - tm.t_ms < 1.0:
+            tm.t_boot = t_us
+            tm.t = self.clock.continued(t_us)
+
+    def _on_position(self, time_boot_ms: int, vals: Sequence[float], now: float) -> None:
+        tm = self.tm
         if all(math.isfinite(v) for v in vals):
             tm.x = np.array(vals[:3], dtype=np.float64)
             tm.v = np.array(vals[3:], dtype=np.float64)
-            tm.t_ms = int(msg.time_boot_ms)
+            tm.t_ms = int(time_boot_ms)
             t = tm.t_ms / 1000.0 + 0.0005  # centre of the millisecond (refined by HIGHRES_IMU)
             if -1e-3 < self._t_us * 1000.0 - tm.t_ms < 1.0:
                 t = self._t_us
