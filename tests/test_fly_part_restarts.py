@@ -147,8 +147,9 @@ def test_fly_rides_out_a_router_restart_and_a_sitl_restart(tmp_path: Path) -> No
     with np.load(out / "truth.npz") as z:
         t = z["t"]
     assert np.all(np.diff(t) > 0) and t[-1] >= 89.9  # the run's sim time goes on across the restart
-    gap = sitl["restarted_sim_t_s"] - sitl["sim_t_s"]
-    assert np.diff(t).max() == pytest.approx(gap, abs=1.0)  # no samples while no vehicle was simulated
+    gap = sitl["restarted_sim_t_s"] - sitl["sim_t_s"]  # no samples while no vehicle was simulated: one gap, the
+    big = np.diff(t)[np.diff(t) > 1.0]  # outage, in mission time less the target's moved start (its clock's jump)
+    assert len(big) == 1 and big[0] == pytest.approx(gap, abs=3.0), (big, gap)
     assert (out / "logs" / "router.log").read_text().count(router_child.READY_LINE) == 2
     # the tlogs were added to, not started anew: both boots are in them (time_boot_ms goes back once)
     from pymavlink import mavutil

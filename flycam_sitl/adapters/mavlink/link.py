@@ -29,14 +29,13 @@ from __future__ import annotations
 import socket
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
-from typing import Protocol
 
 from pymavlink.dialects.v20 import common as mavlink
 
 from flycam_sitl.adapters.mavlink.batch_decode import Frame, split_frames
 from flycam_sitl.adapters.mavlink.link_faults import LinkFaults
 from flycam_sitl.adapters.mavlink.link_out import MAX_DATAGRAM, OutStage, StagedMAVLink
+from flycam_sitl.adapters.mavlink.link_parts import Address, FastSink, Handler, LinkStats
 from flycam_sitl.adapters.mavlink.signing import SigningConfig
 from flycam_sitl.adapters.mavlink.tlog import TlogWriter
 
@@ -45,30 +44,6 @@ __all__ = ["MAX_DATAGRAM", "MAX_REMOTES", "REMOTE_TTL", "FastSink", "Handler", "
 REMOTE_TTL = 10.0  # s (wall) a replying client stays a remote without sending anything
 MAX_REMOTES = 4
 MAX_DATAGRAMS_PER_POLL = 64  # per socket and readiness event: a flood on one link cannot starve the others
-
-Address = tuple[str, int]
-Handler = Callable[[mavlink.MAVLink_message], None]
-
-
-class FastSink(Protocol):
-    """Takes the datagrams of hot frames (batch_decode.split_frames) and applies them at its ``flush``."""
-
-    def take(self, link: Link, data: bytes, frames: list[Frame], handle: Handler) -> None: ...
-
-    def flush(self) -> None: ...
-
-
-@dataclass
-class LinkStats:
-    datagrams_in: int = 0
-    frames_in: int = 0
-    bad_frames: int = 0
-    bad_signature: int = 0
-    frames_out: int = 0
-    datagrams_out: int = 0
-    send_errors: int = 0
-    per_msg_out: dict[int, int] = field(default_factory=dict)
-
 
 class Link:
     """A vehicle's UDP MAVLink link (API/offboard or GCS)."""
