@@ -47,7 +47,7 @@ def _check_loopback_only(seen: dict[tuple[str, str], set[tuple[str, int]]]) -> N
     assert addresses == {"127.0.0.1"}, {k: sorted(v) for k, v in seen.items() if any(ip != "127.0.0.1" for ip, _ in v)}
     # and the watch saw what fly runs: the router listening, 2 links per vehicle, one per agent, the target's clock
     counts = {k: len(v) for k, v in seen.items()}
-    assert counts.get(("fly", "tcp-listen"), 0) == 1, counts
+    assert counts.get(("router", "tcp-listen"), 0) == 1 and ("fly", "tcp-listen") not in counts, counts
     assert counts.get(("sitl", "udp"), 0) == 2 * 6, counts
     assert counts.get(("agent", "udp"), 0) == 6, counts
     assert counts.get(("target", "udp"), 0) >= 1, counts

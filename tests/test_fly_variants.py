@@ -39,7 +39,7 @@ def test_fly_fc6_in_two_agent_hosts_over_two_sitl_processes_signed(tmp_path: Pat
     assert m["collisions"] == [] and m["min_separation_m"] > m["safety_distance_m"]
     assert min(m["mean_vertices_in_view"]) >= 3.0
     # two agent hosts
-    assert m["exit_codes"] == {"target": 0, "agents0-2": 0, "agents3-5": 0}, m["exit_codes"]
+    assert m["exit_codes"] == {"target": 0, "agents0-2": 0, "agents3-5": 0, "router": 0}, m["exit_codes"]
     assert (out / "logs" / "agents_0-2.log").is_file() and (out / "logs" / "agents_3-5.log").is_file()
     log = (out / "logs" / "agents_0-2.log").read_text()
     assert "host: 3 agents [0, 1, 2] on one zenoh session" in log
