@@ -68,6 +68,17 @@ def test_a_fleet_resuming_a_team_clock_starts_it_where_the_team_is_now(tmp_path:
     assert FleetConfig(speed=2.0, utc_resume=(utc, asked, 1.5)).unix_start_at(asked + 4.0) == utc + 6.0
 
 
+@pytest.mark.parametrize("bad", ["5,abc", "1.9e9", "1.9e9,1.9e9,-1", "1.9e9,nan", "1.9e9,1.9e9,1,2"])
+def test_a_bad_utc_resume_is_refused_with_its_value(bad: str) -> None:
+    from proc_helpers import cli_in_process
+
+    out = cli_in_process("sitl", "--utc-resume", bad)
+    assert out.returncode == 2 and "argument --utc-resume: expected UTC,WALL[,RATE]" in out.stderr, out.stderr
+    assert repr(bad) in out.stderr
+    both = cli_in_process("sitl", "--utc-resume", "1.9e9,1.9e9", "--utc-start", "1.9e9")
+    assert both.returncode == 2 and "--utc-resume: not with utc_start" in both.stderr, both.stderr
+
+
 def test_a_sitl_crash_loop_is_not_restarted_again(tmp_path: Path) -> None:
     with open(tmp_path / "sitl.log", "wb") as log:
         s = FlySitl(FleetProcess(FleetConfig(vehicles=2)), 1.8e9, 60.0, log, tmp_path / "sitl.log")

@@ -31,12 +31,16 @@ def _speed(text: str) -> float:
     return v
 
 
-def _utc_resume(text: str) -> tuple[float, float, float]:
-    parts = text.split(",")
+def _floats(text: str) -> tuple[float, ...]:
+    """The comma-separated numbers of ``text`` (() if one is not a number)."""
     try:
-        vals = tuple(float(p) for p in parts)
+        return tuple(float(p) for p in text.split(","))
     except ValueError:
-        vals = ()
+        return ()
+
+
+def _utc_resume(text: str) -> tuple[float, float, float]:
+    vals = _floats(text)
     rate = vals[2] if len(vals) == 3 else 0.0
     if len(vals) not in (2, 3) or not all(math.isfinite(v) and 1e9 <= v <= 4e9 for v in vals[:2]) or not (
             math.isfinite(rate) and 0.0 <= rate <= 1e6):  # fmt: skip
@@ -46,11 +50,7 @@ def _utc_resume(text: str) -> tuple[float, float, float]:
 
 
 def _home(text: str) -> tuple[float, float, float]:
-    parts = text.split(",")
-    try:
-        vals = tuple(float(p) for p in parts)
-    except ValueError:
-        vals = ()
+    vals = _floats(text)
     if len(vals) != 3 or not all(math.isfinite(v) for v in vals):
         raise argparse.ArgumentTypeError(f"expected LAT,LON,ALT (degrees, degrees, m), got {text!r}")
     if not (-89 <= vals[0] <= 89 and -180 <= vals[1] <= 180 and -500 <= vals[2] <= 9000):
