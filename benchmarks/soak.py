@@ -250,7 +250,8 @@ def kill_agent(out: Path, rng: random.Random, kills: dict[str, int]) -> str:
 
 def kill_role(out: Path, role: str) -> str:
     """SIGKILL of the run's process of ``role`` (router, sitl)."""
-    pids = [p for p in pids_of(out) if role_of(p, -1) == role and p not in _ancestors()]
+    mine = _ancestors()
+    pids = [p for p in pids_of(out) if role_of(p, -1) == role and p not in mine]
     if not pids:
         return f"no {role} process"
     for pid in pids:

@@ -153,27 +153,24 @@ def _reachable(cfg: zenoh.Config) -> list[str]:
 
 def write_client_config(path: str | Path, router_endpoint: str, lease_ms: int = DEFAULT_LEASE_MS) -> Path:
     """Write a JSON5 client config that talks only to ``router_endpoint`` (used by ``fly`` for its processes)."""
-    p = Path(path)
-    cfg = {
-        "mode": "client",
-        "connect": {"endpoints": [router_endpoint]},
-        "listen": {"endpoints": []},
-        "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
-        "transport": {"link": {"tx": {"lease": int(lease_ms), "keep_alive": DEFAULT_KEEP_ALIVE}}},
-    }
-    p.write_text("// written by flycam-sitl fly\n" + json.dumps(cfg, indent=2) + "\n", encoding="utf-8")
-    return p
+    scouting = {"multicast": {"enabled": False}, "gossip": {"enabled": False}}
+    return _write_config(path, "client", [], [router_endpoint], scouting, lease_ms)
 
 
 def write_router_config(path: str | Path, listen: str, lease_ms: int = DEFAULT_LEASE_MS) -> Path:
     """Write a JSON5 router config that listens on ``listen`` only and connects nowhere, without multicast scouting
     (used by ``fly`` for its router child, ``flycam-sitl router --zenoh PATH``)."""
+    return _write_config(path, "router", [listen], [], {"multicast": {"enabled": False}}, lease_ms)
+
+
+def _write_config(path: str | Path, mode: str, listen: list[str], connect: list[str], scouting: dict[str, Any],
+                  lease_ms: int) -> Path:  # fmt: skip
     p = Path(path)
     cfg = {
-        "mode": "router",
-        "connect": {"endpoints": []},
-        "listen": {"endpoints": [listen]},
-        "scouting": {"multicast": {"enabled": False}},
+        "mode": mode,
+        "connect": {"endpoints": connect},
+        "listen": {"endpoints": listen},
+        "scouting": scouting,
         "transport": {"link": {"tx": {"lease": int(lease_ms), "keep_alive": DEFAULT_KEEP_ALIVE}}},
     }
     p.write_text("// written by flycam-sitl fly\n" + json.dumps(cfg, indent=2) + "\n", encoding="utf-8")

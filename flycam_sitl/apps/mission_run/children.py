@@ -91,13 +91,20 @@ class Crew:
             c.reported = True
         return dead
 
+    def place(self, new: Child, old: Child | None = None) -> Child:
+        """``new`` in ``old``'s place (whose log is closed), or added when there is no ``old``."""
+        if old is None:
+            self.children.append(new)
+        else:
+            old.close_log()
+            self.children[self.children.index(old)] = new
+        return new
+
     def restart(self, child: Child) -> Child:
         """A new process with the same arguments in ``child``'s place (its log appended to)."""
-        child.close_log()
         new = Child(child.name, child.args, child.log_path, child.agent_ids, append=True)
         new.restarts = child.restarts + 1
-        self.children[self.children.index(child)] = new
-        return new
+        return self.place(new, child)
 
     def named(self, name: str) -> Child | None:
         return next((c for c in self.children if c.name == name), None)

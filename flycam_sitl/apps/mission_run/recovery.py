@@ -28,7 +28,7 @@ from flycam_sitl.adapters.zenoh_bus.neighbours import NeighbourTable
 from flycam_sitl.apps.mission_run import losses as ls
 from flycam_sitl.apps.mission_run import router_child
 from flycam_sitl.apps.mission_run.children import Child, Crew
-from flycam_sitl.apps.mission_run.sitl_restart import RESTART_LIMIT, RESTART_WINDOW_S, FlySitl
+from flycam_sitl.apps.mission_run.sitl_restart import RESTART_LIMIT, RESTART_WINDOW_S, FlySitl, crash_looping
 from flycam_sitl.core.state import VehicleState
 
 MAX_RESTARTS = 3  # --restart-agents: restarts of one agent process per run
@@ -63,7 +63,7 @@ class Recovery:
         self.say(f"  {child.name} exited with code {loss.exit_code} ({ls.exit_name(loss.exit_code)}) {when}: "
                  f"flying on without {what}; last log: {child.tail(2)}")  # fmt: skip
         now = time.monotonic()
-        if is_router and sum(1 for w in self._router_restarts if now - w < RESTART_WINDOW_S) < RESTART_LIMIT:
+        if is_router and not crash_looping(self._router_restarts, now):
             self._router_restarts.append(now)
             self.crew.restart(child)
             loss.restarted_sim_t_s = round(t, 3)

@@ -22,15 +22,10 @@ def start(crew: Crew, out: Path) -> tuple[Child, str]:
     """A router child on a new free port (not waited for: :func:`wait_ready`); returns it and its endpoint."""
     endpoint = f"tcp/127.0.0.1:{session.free_tcp_port()}"
     cfg = session.write_router_config(out / "router.json5", endpoint)
-    old = crew.named(NAME)
+    old = crew.named(NAME)  # a start on another port goes in the dead one's place
     child = Child(NAME, ["router", "--zenoh", str(cfg), "--log-level", "WARNING"], out / "logs" / "router.log",
                   append=old is not None)  # fmt: skip
-    if old is None:
-        crew.add(child)
-    else:  # a start on another port: in the dead one's place
-        old.close_log()
-        crew.children[crew.children.index(old)] = child
-    return child, endpoint
+    return crew.place(child, old), endpoint
 
 
 def ready(child: Child) -> bool:

@@ -36,6 +36,12 @@ RESTART_LIMIT = 5  # restarts within RESTART_WINDOW_S: more is a crash loop
 RESTART_WINDOW_S = 60.0
 BIND_ATTEMPTS = 20  # starts on the same ports while the dead fleet's workers still hold them (they end within 2 s)
 BIND_WAIT_S = 0.5
+def crash_looping(restarts: list[float], now: float) -> bool:
+    """True when ``restarts`` (monotonic times) hold RESTART_LIMIT within the last RESTART_WINDOW_S: the router's
+    rule and the fleet's (recovery.py)."""
+    return sum(1 for w in restarts if now - w < RESTART_WINDOW_S) >= RESTART_LIMIT
+
+
 PACE_WINDOW_S = 1.0  # wall s over which the fleet's pace is measured (the agents' clocks fit their rate over 1 s)
 
 
@@ -88,7 +94,7 @@ class FlySitl:
         return max(0.0, (pace[-1][1] - pace[0][1]) / (pace[-1][0] - pace[0][0]))
 
     def may_restart(self, now: float) -> bool:
-        return sum(1 for w in self.restarts if now - w < RESTART_WINDOW_S) < RESTART_LIMIT
+        return not crash_looping(self.restarts, now)
 
     def restart(self) -> float:
         """Start a new fleet of the same configuration on the same ports (again, while the dead one's ports are
